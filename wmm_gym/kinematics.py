@@ -1,0 +1,129 @@
+"""Vectorised kinematics: link frames, end-effector state (eq. 12) and its inverse for the
+platform pose (eq. 13). Pure functions of arrays and a :class:`RobotModel`.
+
+All functions broadcast over leading dimensions ``...`` (typically (B, S)).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wmm_gym.robots.model import RobotModel
+
+
+def rot_z(theta: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations about z."""
+    c, s = np.cos(theta), np.sin(theta)
+    z, o = np.zeros_like(c), np.ones_like(c)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def _rot_x_const(alpha: float) -> np.ndarray:
+    c, s = np.cos(alpha), np.sin(alpha)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames of the arm links in the platform frame P.
+
+    Parameters
+    ----------
+    qa : (..., na) joint angles (rad).
+
+    Returns
+    -------
+    P_R_j : (..., na, 3, 3) rotation of frame j in P.
+    P_p_j : (..., na, 3) origin of frame j in P (joint j's position; its axis is P_R_j[..., :, 2]).
+    """
+    qa = np.asarray(qa, dtype=float)
+    lead = qa.shape[:-1]
+    R = np.broadcast_to(np.eye(3), lead + (3, 3))
+    p = np.zeros(lead + (3,))
+    Rs, ps = [], []
+    for j, lk in enumerate(robot.links):
+        # Rot(x, alpha) Trans(x, d): a constant step in the parent frame
+        p = p + R @ np.array([lk.d, 0.0, 0.0])
+        R = R @ _rot_x_const(lk.alpha)
+        # Rot(z, theta) Trans(z, r)
+        R = R @ rot_z(qa[..., j] + lk.theta_offset)
+        p = p + R[..., :, 2] * lk.r
+        Rs.append(R)
+        ps.append(p)
+    return np.stack(Rs, -3), np.stack(ps, -2)
+
+
+def world_frames(robot: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames of the arm links in the world frame W.
+
+    q : (..., 3 + na) as (x, y, theta, qa...). Returns (..., na, 3, 3) and (..., na, 3).
+    """
+    q = np.asarray(q, dtype=float)
+    P_R, P_p = arm_frames(robot, q[..., 3:])
+    W_R_P = rot_z(q[..., 2])[..., None, :, :]
+    origin = np.zeros(q.shape[:-1] + (1, 3))
+    origin[..., 0, 0] = q[..., 0]
+    origin[..., 0, 1] = q[..., 1]
+    W_R = W_R_P @ P_R
+    W_p = origin + np.einsum("...ij,...j->...i", W_R_P, P_p)
+    return W_R, W_p
+
+
+def euler_zyx(R: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) rotations -> (..., 3) angles (yaw, pitch, roll) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    return np.stack([yaw, pitch, roll], -1)
+
+
+def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
+    """F(qa) of eq. (12): the end-effector state (x, y, z, yaw, pitch, roll) in P. Shape (..., 6)."""
+    P_R, P_p = arm_frames(robot, qa)
+    R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
+    pos = p_n + R_n @ robot.ee_offset
+    return np.concatenate([pos, euler_zyx(R_n)], -1)
+
+
+def ee_state(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """U_e of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in W, shape (..., 6).
+
+    Yaw is wrapped to (-pi, pi].
+    """
+    q = np.asarray(q, dtype=float)
+    F = arm_ee_state(robot, q[..., 3:])
+    c, s = np.cos(q[..., 2]), np.sin(q[..., 2])
+    x = q[..., 0] + c * F[..., 0] - s * F[..., 1]
+    y = q[..., 1] + s * F[..., 0] + c * F[..., 1]
+    yaw = np.angle(np.exp(1j * (q[..., 2] + F[..., 3])))
+    return np.stack([x, y, F[..., 2], yaw, F[..., 4], F[..., 5]], -1)
+
+
+def platform_pose_for_ee(
+    robot: RobotModel, ee_goal: np.ndarray, qa: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. (13): the platform pose X_p = (x, y, theta) that puts the end-effector at ``ee_goal``.
+
+    Parameters
+    ----------
+    ee_goal : (6,) or (..., 6) target (x, y, z, yaw, pitch, roll) in W.
+    qa : (..., na) arm configuration.
+
+    Returns
+    -------
+    pose : (..., 3) exact in x, y and yaw (rotations about z commute with the platform's).
+    residual : (..., 3) what the platform cannot reach: (z, pitch, roll) of the target minus
+        those of F(qa) (angles wrapped). Zero for the planar robots when the target's z is the
+        arm height and pitch = roll = 0.
+    """
+    F = arm_ee_state(robot, qa)
+    ee_goal = np.asarray(ee_goal, dtype=float)
+    theta = ee_goal[..., 3] - F[..., 3]
+    c, s = np.cos(theta), np.sin(theta)
+    x = ee_goal[..., 0] - (c * F[..., 0] - s * F[..., 1])
+    y = ee_goal[..., 1] - (s * F[..., 0] + c * F[..., 1])
+    pose = np.stack(np.broadcast_arrays(x, y, theta), -1)
+    wrap = lambda a: np.angle(np.exp(1j * a))  # noqa: E731
+    residual = np.stack(np.broadcast_arrays(
+        ee_goal[..., 2] - F[..., 2], wrap(ee_goal[..., 4] - F[..., 4]), wrap(ee_goal[..., 5] - F[..., 5])
+    ), -1)
+    return pose, residual

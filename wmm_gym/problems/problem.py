@@ -1,0 +1,131 @@
+"""Planning problems as immutable data (PROBLEMS.md), loaded from TOML files.
+
+The dataclasses here are the contract between the loader, the profiles, the collision test,
+the clipping and the evaluator. Angles are radians here (degrees only in the files).
+Orders: q columns (x, y, theta, qa...); tau / actuated columns (right wheel, left wheel, qa...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmm_gym.robots.model import RobotModel
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A vertical prism: a convex polygon (``vertices`` (k, 2), counter-clockwise) or a circle
+    (``center`` (2,), ``radius``), occupying heights ``z_min <= z <= z_max`` (default: from the
+    floor up, taller than any robot)."""
+
+    kind: str  # "polygon" or "circle"
+    vertices: np.ndarray | None = None
+    center: np.ndarray | None = None
+    radius: float = 0.0
+    z_min: float = 0.0
+    z_max: float = float("inf")
+
+
+@dataclass(frozen=True)
+class Goal:
+    """Either a configuration (GPP: ``kind == "config"``, ``q`` (3 + na,)) or an end-effector
+    state (MPP: ``kind == "ee"``, ``ee`` (6,) = (x, y, z, yaw, pitch, roll) in W, with ``free``
+    (6,) bool marking the components left free, e.g. the yaw of Problem 5b)."""
+
+    kind: str  # "config" or "ee"
+    q: np.ndarray | None = None
+    ee: np.ndarray | None = None
+    free: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Bounds on the motion, each asymmetric (``*_min`` <= value <= ``*_max``), inf when absent.
+
+    ``qa_min, qa_max`` (na,) arm joint positions (rad); ``v_min, v_max`` and ``a_min, a_max``
+    (2 + na,) velocities and accelerations of the actuated joints in tau order (wheel rates
+    phidot_R, phidot_L in rad/s, then arm joint rates); ``tau_min, tau_max`` (2 + na,) torques
+    (N m, default +-the robot's); ``curvature_max`` bound on the platform path's curvature (1/m).
+    """
+
+    qa_min: np.ndarray
+    qa_max: np.ndarray
+    v_min: np.ndarray
+    v_max: np.ndarray
+    a_min: np.ndarray
+    a_max: np.ndarray
+    tau_min: np.ndarray
+    tau_max: np.ndarray
+    curvature_max: float = float("inf")
+
+
+@dataclass(frozen=True)
+class Cost:
+    """Eq. (7): J = (1 - alpha) T + alpha ((1 - beta) E + beta P), with weights ``w`` (2 + na,)
+    in tau order; ``et_max`` optional bound E/T <= et_max (Problem 3's variant), None when off."""
+
+    alpha: float = 0.0
+    beta: float = 0.0
+    w: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    et_max: float | None = None
+
+
+@dataclass(frozen=True)
+class Discretisation:
+    """Free nodes of the motion profile (``nm``), platform path (``np_``) and arm path (``na``);
+    B-spline ``order`` of the paths; ``samples`` S of the xi grid; ``corridor_half_width`` (m) of
+    the box each platform node searches; ``decimate`` enables the paper's adaptive decimation
+    (section 5.6) of ``np_`` and ``na`` down to ``np_min``, ``na_min``."""
+
+    nm: int = 3
+    np_: int = 7
+    na: int = 5
+    order: int = 4
+    samples: int = 100
+    corridor_half_width: float = 1.0
+    decimate: bool = False
+    np_min: int = 3
+    na_min: int = 2
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The paper's score for this problem, for comparison tables only (never returned)."""
+
+    T: float | None = None
+    J: float | None = None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One point-to-point planning problem. Immutable.
+
+    ``floor`` (W, H): the workspace [0, W] x [0, H]; ``obstacles``; ``start`` (3 + na,);
+    ``goal``; ``limits``; ``stability`` (ZMP constraint on or off); ``cost``;
+    ``discretisation``; ``milestones`` (k, 2) optional corridor through the free floor
+    (start and goal positions excluded), None to compute one; ``collision_tolerance`` (m):
+    the most any body point may move between two checked configurations.
+    """
+
+    id: str
+    description: str
+    robot: RobotModel
+    floor: tuple[float, float]
+    obstacles: tuple[Obstacle, ...]
+    start: np.ndarray
+    goal: Goal
+    limits: Limits
+    stability: bool
+    cost: Cost
+    discretisation: Discretisation
+    milestones: np.ndarray | None = None
+    collision_tolerance: float = 0.02
+    reference: Reference = field(default_factory=Reference)
+    source: str = field(default="", compare=False)
+
+    @property
+    def is_mpp(self) -> bool:
+        return self.goal.kind == "ee"
