@@ -1,0 +1,1 @@
+"""Independent oracles for the tests (Pinocchio models built from a RobotModel)."""

@@ -1,0 +1,131 @@
+"""Robot descriptions: the shipped robots carry MODEL.md's values; bad files fail precisely."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wmm_gym.robots import available_robots, load_robot
+from wmm_gym.robots.model import ROBOTS_DIR
+
+WMM2_TEXT = (ROBOTS_DIR / "wmm2.toml").read_text()
+
+
+def test_available_robots():
+    assert available_robots() == ["wmm1", "wmm2", "wmm3"]
+
+
+def test_wmm1_values():
+    r = load_robot("wmm1")
+    assert (r.platform_mass, r.platform_inertia[2, 2]) == (51.0, 3.475)
+    np.testing.assert_array_equal(r.platform_com, [0.0, 0.0, 0.20])
+    assert (r.wheel_radius, r.half_track, r.wheel_mass) == (0.15, 0.25, 0.0)
+    assert r.na == 1
+    lk = r.links[0]
+    assert (lk.d, lk.r, lk.mass, lk.inertia[2, 2]) == (0.0, 0.65, 15.0, 0.30)
+    np.testing.assert_array_equal(lk.com, [0.5, 0.0, 0.0])
+    np.testing.assert_array_equal(r.tau_max, [12.0, 12.0, 8.0])
+    assert (r.zmp_a, r.zmp_b) == (0.25, 0.25)
+    np.testing.assert_array_equal(r.ee_offset, [1.0, 0.0, 0.0])
+    assert r.total_mass == 66.0 and r.is_planar
+
+
+def test_wmm2_values():
+    r = load_robot("wmm2")
+    assert (r.platform_mass, r.platform_inertia[2, 2]) == (45.0, 3.0)
+    np.testing.assert_array_equal(r.platform_com, [0.10, 0.0, 0.20])
+    assert (r.wheel_radius, r.half_track, r.wheel_mass) == (0.15, 0.25, 3.0)
+    assert (r.wheel_spin_inertia, r.wheel_diameter_inertia) == (0.10, 0.05)
+    assert [(lk.d, lk.r) for lk in r.links] == [(0.10, 0.65), (0.50, 0.0)]
+    assert all(lk.mass == 15.0 and lk.inertia[2, 2] == 0.30 for lk in r.links)
+    np.testing.assert_allclose(np.rad2deg(r.qa_max), [135.0, 135.0])
+    np.testing.assert_allclose(np.rad2deg(r.qa_min), [-135.0, -135.0])
+    np.testing.assert_array_equal(r.tau_max, [12.0, 12.0, 8.0, 5.0])
+    np.testing.assert_array_equal(r.msp, [0.0, 0.0])
+    np.testing.assert_array_equal(r.footprint, [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]])
+    assert r.platform_height == (0.0, 0.45) and r.is_planar
+
+
+def test_wmm3_values():
+    r = load_robot("wmm3")
+    assert r.wheel_tau_max == 20.0 and r.platform_mass == 45.0 and not r.is_planar
+    table = [  # alpha deg, d, r, m, com, (Ix, Iy, Iz) (Ix, Iy of link 1 unused), |q| max, tau max
+        (0.0, 0.1, 1.0, 20.0, [0, 0, -0.30], (None, None, 0.120), 135.0, 20.0),
+        (-90.0, 0.0, 0.0, 7.0, [0.25, 0, 0], (0.003, 0.020, 0.020), 80.0, 45.0),
+        (0.0, 0.5, 0.0, 5.0, [0.25, 0, 0], (0.002, 0.010, 0.010), 120.0, 20.0),
+    ]
+    for lk, (al, d, rr, m, com, inertia, qmax, tmax) in zip(r.links, table, strict=True):
+        assert np.rad2deg(lk.alpha) == pytest.approx(al)
+        assert (lk.d, lk.r, lk.mass, lk.tau_max) == (d, rr, m, tmax)
+        np.testing.assert_array_equal(lk.com, com)
+        for k, val in enumerate(inertia):
+            if val is not None:
+                assert lk.inertia[k, k] == val
+        assert np.rad2deg(lk.q_max) == pytest.approx(qmax)
+        assert np.rad2deg(lk.q_min) == pytest.approx(-qmax)
+    np.testing.assert_array_equal(r.ee_offset, [0.5, 0.0, 0.0])
+
+
+def test_robots_are_immutable():
+    r = load_robot("wmm2")
+    with pytest.raises(AttributeError):
+        r.platform_mass = 1.0  # type: ignore[misc]
+    with pytest.raises(ValueError):
+        r.platform_com[0] = 1.0
+
+
+def test_unknown_robot_lists_available():
+    with pytest.raises(ValueError, match=r"unknown robot 'nope'; available: wmm1, wmm2, wmm3"):
+        load_robot("nope")
+
+
+BAD_FILES = {
+    "missing field": (
+        WMM2_TEXT.replace("mass = 45.0\n", ""),
+        r"field 'platform\.mass' is missing",
+    ),
+    "wrong type": (
+        WMM2_TEXT.replace("mass = 45.0", 'mass = "heavy"'),
+        r"field 'platform\.mass' is 'heavy'; expected a finite number",
+    ),
+    "negative mass": (
+        WMM2_TEXT.replace("mass = 15.0", "mass = -15.0", 1),
+        r"field 'arm\.links\[0\]\.mass' is -15\.0; expected a number in \[0\.0, inf\]",
+    ),
+    "unknown key": (
+        WMM2_TEXT.replace("[wheels]\n", '[wheels]\ncolour = "red"\n'),
+        r"unknown field\(s\) 'wheels\.colour' in table 'wheels'",
+    ),
+    "non-convex footprint": (
+        WMM2_TEXT.replace(
+            "footprint = [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]",
+            "footprint = [[-0.3, -0.3], [0.3, -0.3], [0.0, 0.0], [0.3, 0.3], [-0.3, 0.3]]",
+        ),
+        r"field 'platform\.footprint' is \[\[-0\.3, -0\.3\], \[0\.3, -0\.3\], \[0\.0, 0\.0\].*"
+        r"expected a convex polygon",
+    ),
+    "bad joint limits": (
+        WMM2_TEXT.replace("q_limit_deg = [-135.0, 135.0]", "q_limit_deg = [135.0, -135.0]", 1),
+        r"field 'arm\.links\[0\]\.q_limit_deg' is \[135\.0, -135\.0\]; expected \[min, max\]",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_bad_files_name_file_field_and_value(case, tmp_path: Path):
+    text, message = BAD_FILES[case]
+    assert text != WMM2_TEXT  # the edit took place
+    path = tmp_path / "robot.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message) as info:
+        load_robot(path)
+    assert str(info.value).startswith(f"{path}: ")
+
+
+def test_modified_copy_of_a_shipped_file_loads(tmp_path: Path):
+    path = tmp_path / "heavy.toml"
+    path.write_text(WMM2_TEXT.replace("mass = 45.0", "mass = 60.0"))
+    r = load_robot(path)
+    assert r.platform_mass == 60.0 and r.source == str(path)
