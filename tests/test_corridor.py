@@ -1,0 +1,289 @@
+"""Tests of wmm_gym.corridor: milestones, node centres, nominal MPP goal, decimation, initial guess.
+
+Oracle: an independent shapely model of MODEL.md's collision shapes (platform footprint prism,
+link capsules, floor rectangle, prism obstacles), checked at the samples of the path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import LineString, Point, Polygon, box
+
+from tests.test_profiles import PROBLEMS, cfg, make_problem, square
+from wmm_gym import corridor
+from wmm_gym.kinematics import ee_state, world_frames
+from wmm_gym.problems.problem import Discretisation, Goal, Problem
+from wmm_gym.profiles import Parametrisation
+
+
+# -- a shapely collision oracle -------------------------------------------------------------
+def _obstacle_distance(geoms, ob) -> np.ndarray:
+    """Distance of each shapely geometry to an obstacle's footprint (0 when overlapping)."""
+    if ob.kind == "circle":
+        return np.maximum(shapely.distance(geoms, Point(ob.center)) - ob.radius, 0.0)
+    return shapely.distance(geoms, Polygon(ob.vertices))
+
+
+def configs_free(problem: Problem, q: np.ndarray) -> np.ndarray:
+    """(...) bool: the configurations q (..., 3 + na) are inside the floor and hit no obstacle."""
+    robot = problem.robot
+    lead = q.shape[:-1]
+    q = q.reshape(-1, q.shape[-1])
+    W, H = problem.floor
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    fp = robot.footprint
+    corners = np.stack(
+        [q[:, None, 0] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
+         q[:, None, 1] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1]], -1,
+    )  # fmt: skip
+    polys = shapely.polygons(corners)
+    ok = shapely.covered_by(polys, box(0, 0, W, H))
+    z0, z1 = robot.platform_height
+    for ob in problem.obstacles:
+        if ob.z_min < z1 and ob.z_max > z0:
+            ok &= _obstacle_distance(polys, ob) > 0.0
+    W_R, W_p = world_frames(robot, q)
+    for j, lk in enumerate(robot.links):
+        a = W_p[:, j] + W_R[:, j] @ lk.capsule_start
+        b = W_p[:, j] + W_R[:, j] @ lk.capsule_end
+        r = lk.capsule_radius
+        ends = np.concatenate([a[:, :2], b[:, :2]])
+        inside = (
+            (ends[:, 0] >= r) & (ends[:, 0] <= W - r) & (ends[:, 1] >= r) & (ends[:, 1] <= H - r)
+        )
+        ok &= inside[: len(q)] & inside[len(q) :]
+        segs = shapely.linestrings(np.stack([a[:, :2], b[:, :2] + 1e-12], 1))
+        z_lo, z_hi = np.minimum(a[:, 2], b[:, 2]) - r, np.maximum(a[:, 2], b[:, 2]) + r
+        for ob in problem.obstacles:
+            overlap = (z_lo < ob.z_max) & (z_hi > ob.z_min)
+            ok &= ~overlap | (_obstacle_distance(segs, ob) > r)
+    return ok.reshape(lead)
+
+
+def path_free(problem: Problem):
+    """is_free(q (B, S, 3 + na)) -> (B,) for the corridor functions."""
+    return lambda q: configs_free(problem, q).all(axis=-1)
+
+
+def config_free(problem: Problem):
+    return lambda q: configs_free(problem, q)
+
+
+def tunnel() -> Problem:
+    """Two rooms joined by a 1.6 m wide tunnel: the arm held sideways (as at start and goal)
+    hits the tunnel walls, folded it passes."""
+    walls = [square(3.0, 0.0, 7.0, 1.2), square(3.0, 2.8, 7.0, 4.0)]
+    return make_problem(
+        "tunnel", "wmm2", (10, 4), walls, cfg(1.5, 2.0, 0, 90, 0),
+        Goal("config", q=cfg(8.5, 2.0, 0, 90, 0)),
+    )  # fmt: skip
+
+
+# -- the oracle itself ------------------------------------------------------------------------
+def test_oracle_accepts_start_and_goal_and_rejects_known_collisions():
+    for name in ("p1", "p2", "p7"):
+        p = PROBLEMS[name]
+        assert configs_free(p, np.stack([p.start, p.goal.q])).all(), name
+    p2 = PROBLEMS["p2"]
+    assert not configs_free(p2, cfg(4.0, 4.0, 0, 0, 0))  # platform on the circle
+    assert not configs_free(p2, cfg(0.2, 3.0, 0, 0, 0))  # platform across the wall x = 0
+    assert not configs_free(p2, cfg(3.6, 3.0, 90, -90, 0))  # arm reaches into the square
+    t = tunnel()
+    assert configs_free(t, np.stack([t.start, t.goal.q])).all()
+    assert not configs_free(t, cfg(5.0, 2.0, 0, 90, 0))
+
+
+# -- milestones and centres -------------------------------------------------------------------
+def _assert_clears(problem: Problem, pts: np.ndarray, radius: float):
+    line = LineString(pts)
+    W, H = problem.floor
+    assert box(radius, radius, W - radius, H - radius).buffer(1e-9).covers(line)
+    for ob in problem.obstacles:
+        geom = (
+            Point(ob.center).buffer(ob.radius, 256) if ob.kind == "circle" else Polygon(ob.vertices)
+        )
+        assert line.distance(geom) >= radius - 1e-6, (ob, line.distance(geom))
+
+
+@pytest.mark.parametrize("name", ["p2", "p5a", "p7"])
+def test_milestones_clear_the_inflated_obstacles(name):
+    p = PROBLEMS[name]
+    goal = corridor.goal_position(p)
+    ms = corridor.milestones(p, goal_xy=goal)
+    assert len(ms) >= 1  # the straight line is blocked in these layouts
+    assert LineString([p.start[:2], goal]).distance(
+        shapely.union_all([Polygon(o.vertices) if o.kind == "polygon"
+                           else Point(o.center).buffer(o.radius) for o in p.obstacles])
+    ) < corridor.platform_radius(p)  # fmt: skip
+    _assert_clears(
+        p, np.vstack([p.start[:2], ms, goal]), corridor.platform_radius(p) + corridor.MARGIN
+    )
+
+
+def test_grid_fallback_clears_the_inflated_obstacles():
+    p = PROBLEMS["p2"]
+    r = corridor.platform_radius(p) + corridor.MARGIN
+    free = corridor._Free(p, r)
+    path = corridor._grid_path(p, free, p.start[:2], p.goal.q[:2])
+    assert path is not None and len(path) >= 3
+    _assert_clears(p, np.array(path), r)
+    vis = corridor._visibility_path(p, free, p.start[:2], p.goal.q[:2])
+    length = lambda pts: np.sum(np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1))  # noqa: E731
+    assert length(vis) <= length(path) + 1e-9  # the visibility graph gives the shortest
+
+
+def test_milestones_free_floor_given_and_blocked():
+    assert corridor.milestones(PROBLEMS["p1"]).shape == (0, 2)
+    assert corridor.milestones(tunnel()).shape == (0, 2)
+    import dataclasses
+
+    given = np.array([[2.0, 5.0], [6.0, 6.0]])
+    p = dataclasses.replace(PROBLEMS["p2"], milestones=given)
+    np.testing.assert_array_equal(corridor.milestones(p), given)
+    wall = make_problem(
+        "wall", "wmm2", (6, 4), [square(2.5, 0.0, 3.5, 4.0)], cfg(1, 2, 0, 0, 0),
+        Goal("config", q=cfg(5, 2, 0, 0, 0)),
+    )  # fmt: skip
+    with pytest.raises(ValueError, match="milestones"):
+        corridor.milestones(wall)
+
+
+@pytest.mark.parametrize("np_", [1, 4, 7, 12])
+def test_node_centres_lie_evenly_on_the_broken_line(np_):
+    p = PROBLEMS["p2"]
+    ms = corridor.milestones(p)
+    pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
+    line = LineString(pts)
+    c = corridor.node_centres(p, ms, np_)
+    assert c.shape == (np_, 2)
+    assert max(line.distance(Point(x)) for x in c) < 1e-9
+    s = np.array([line.project(Point(x)) for x in c])
+    np.testing.assert_allclose(s, line.length * np.arange(1, np_ + 1) / (np_ + 1), atol=1e-9)
+
+
+# -- MPP nominal goal -------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["p5a", "p5b"])
+def test_nominal_goal_is_free_and_reaches_the_target(name):
+    p = PROBLEMS[name]
+    nom = corridor.nominal_goal(p, config_free(p))
+    assert configs_free(p, nom.q)
+    ee = ee_state(p.robot, nom.q)
+    np.testing.assert_allclose(ee[[0, 1, 2, 4, 5]], p.goal.ee[[0, 1, 2, 4, 5]], atol=1e-9)
+    np.testing.assert_allclose(np.angle(np.exp(1j * (ee[3] - nom.ee[3]))), 0.0, atol=1e-9)
+    assert np.all((nom.qa >= p.robot.qa_min) & (nom.qa <= p.robot.qa_max))
+    again = corridor.nominal_goal(p, config_free(p))
+    np.testing.assert_array_equal(again.q, nom.q)
+
+
+# -- initial guess ----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["p1", "p2", "p5a", "p7"])
+def test_initial_guess_is_collision_free_and_deterministic(name):
+    p = PROBLEMS[name]
+    nom = corridor.nominal_goal(p, config_free(p)) if p.is_mpp else None
+    goal = corridor.goal_position(p, nom)
+    ms = corridor.milestones(p, goal_xy=goal)
+    kw = {} if nom is None else {"goal_arm": nom.qa, "goal_ee": nom.ee}
+    par = Parametrisation(p, corridor.node_centres(p, ms, p.discretisation.np_, goal), **kw)
+    is_free = path_free(p)
+    x0 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
+    assert x0.shape == (par.dim,) and np.all(np.abs(x0) <= 1)
+    pr = par.profiles(x0, np.linspace(0, 1, 400))
+    assert is_free(pr.q)[0]
+    if nom is not None:
+        np.testing.assert_allclose(pr.q[0, -1, 3:], nom.qa, atol=1e-12)
+    x1 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
+    np.testing.assert_array_equal(x0, x1)
+
+
+def test_initial_guess_folds_the_arm_when_the_straight_arm_path_collides():
+    p = tunnel()
+    par = Parametrisation(p)
+    is_free = path_free(p)
+    x0 = corridor.initial_guess(p, par, is_free)
+    pr = par.profiles(x0)
+    assert is_free(pr.q)[0]
+    straight = pr.q.copy()
+    straight[..., 3:] = p.start[3:]  # the arm held as at start and goal all along
+    assert not is_free(straight)[0]
+    assert np.abs(pr.q[0, :, 4]).max() > np.deg2rad(45)  # joint 2 folded on the way
+
+
+def test_initial_guess_without_a_free_candidate_raises():
+    p = tunnel()
+    par = Parametrisation(p)
+    with pytest.raises(RuntimeError, match="initial guess"):
+        corridor.initial_guess(p, par, lambda q: np.zeros(len(q), bool), random_batches=1, batch=4)
+
+
+# -- decimation and the whole pre-processing --------------------------------------------------
+def test_decimation_reaches_the_minimums_on_a_free_floor():
+    p = PROBLEMS["p1"]
+    d = p.discretisation
+    assert corridor.decimate(p, path_free(p)) == (d.np_min, d.na_min)
+
+
+def _decimated_path_free(p: Problem, np_: int, na: int, arm_path: np.ndarray) -> bool:
+    """The decimation's test path, rebuilt here: platform nodes on the broken line, arm nodes
+    on ``arm_path`` at the Greville abscissae (interpolated), default motion."""
+    q = corridor.with_nodes(p, np_, na)
+    ms = corridor.milestones(q)
+    par = Parametrisation(q, corridor.node_centres(q, ms, np_))
+    cp = par.decode(np.zeros(par.dim))
+    grid = np.linspace(0, 1, len(arm_path))
+    g = par.arm.greville[1:-1]
+    nodes = np.stack([np.interp(g, grid, arm_path[:, j]) for j in range(arm_path.shape[1])], 1)
+    platform = cp.platform.copy()
+    platform[0, 2:-2] = par.centres
+    arm = cp.arm.copy()
+    arm[0, 1:-1] = nodes
+    cp = type(cp)(cp.motion, platform, arm, cp.goal_q, cp.ee_goal, cp.residual)
+    return bool(path_free(p)(par.evaluate(cp).q)[0])
+
+
+def test_decimation_stops_at_the_last_collision_free_counts():
+    import dataclasses
+
+    p = PROBLEMS["p2"]
+    p = dataclasses.replace(
+        p, discretisation=Discretisation(np_=9, na=4, np_min=1, na_min=1, decimate=True)
+    )
+    par = Parametrisation(p)
+    x0 = corridor.initial_guess(p, par, path_free(p))
+    arm_path = corridor.arm_path_of(par, x0)
+    assert not _decimated_path_free(p, 9, 4, np.stack([p.start[3:], p.goal.q[3:]]))
+    assert _decimated_path_free(p, 9, 4, arm_path)
+    np_, na = corridor.decimate(p, path_free(p), arm_path=arm_path)
+    assert 1 <= np_ <= 9 and 1 <= na <= 4 and (np_, na) != (9, 4)
+    assert _decimated_path_free(p, np_, na, arm_path)
+    for trial in [(np_ - 1, na - 1), (np_ - 1, na), (np_, na - 1)]:
+        if min(trial) >= 1:
+            assert not _decimated_path_free(p, *trial, arm_path), trial
+
+
+def test_plan_chains_the_steps():
+    import dataclasses
+
+    p = PROBLEMS["p2"]
+    p = dataclasses.replace(p, discretisation=dataclasses.replace(p.discretisation, decimate=True))
+    plan = corridor.plan(p, path_free(p))
+    assert plan.parametrisation.np_ == plan.problem.discretisation.np_ == len(plan.centres)
+    assert plan.problem.discretisation.np_ <= p.discretisation.np_
+    assert path_free(p)(plan.parametrisation.profiles(plan.x0).q)[0]
+
+
+def test_milestones_from_a_start_inside_the_inflated_region():
+    """The start 0.4 m from a wall (free, but closer than the circumscribed radius)."""
+    p = make_problem(
+        "near_wall", "wmm1", (6, 4), [square(2.5, 1.0, 3.5, 3.0)], cfg(0.4, 2.0, 0, 0),
+        Goal("config", q=cfg(5.5, 2.0, 0, 0)),
+    )  # fmt: skip
+    assert configs_free(p, p.start)
+    r = corridor.platform_radius(p) + corridor.MARGIN
+    ms = corridor.milestones(p)
+    assert len(ms) >= 1
+    pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
+    first = pts[1] - pts[0]
+    pts[0] += r * first / np.linalg.norm(first)  # the first radius is exempt
+    _assert_clears(p, pts, r)

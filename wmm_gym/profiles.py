@@ -1,0 +1,571 @@
+"""Trajectory profiles from a point of the search box (paper sections 5.1-5.3).
+
+``x in [-1, 1]^d  ->  control points  ->  Q(xi) = P(lambda(xi))`` sampled on the xi grid, with the
+xi-derivatives the dynamics need. One :class:`Parametrisation` per problem and corridor; its
+knots are fixed, so every spline is evaluated from precomputed piecewise-polynomial matrices,
+vectorised over candidates and samples.
+
+Models (choices of this project, where the paper leaves room):
+
+- Motion profile lambda(xi), eqs. (10a)-(10c). The paper fits a clamped cubic spline through
+  Nm + 2 nodes; a spline through free nodes is monotone only under constraints on the nodes. Here
+  monotonicity holds by construction: the speed lambda' is proportional to a clamped B-spline
+  s(xi) of degree min(3, Nm + 1) with Nm + 2 uniform coefficients ``(0, c_1 .. c_Nm, 0)``,
+  ``c_j = exp(MOTION_LOG_RANGE * x_j) > 0``, and ``lambda = S(xi) / S(1)`` with S the
+  antiderivative of s. Then lambda(0) = 0, lambda(1) = 1, lambda'(0) = lambda'(1) = 0,
+  lambda' > 0 on ]0, 1[ for every x, and lambda'' = s' / S(1) is continuous.
+  x = 0 gives the symmetric bell-shaped speed of equal coefficients.
+- Platform path, eqs. (6a), (11): a clamped B-spline of order ``discretisation.order`` with
+  uniform knots and Np + 4 control points ``P_0 = start, P_1 = P_0 + d0 u_s, P_{n-1} = G - d1 u_g,
+  P_n = G`` (u_s, u_g the start and goal heading directions, G the goal position), so the tangent
+  leaves along the start heading and arrives along the goal heading. ``d0 = d1 = l / 3`` with l
+  the corridor length divided by Np + 1: for order 4, with the nodes evenly spaced on a straight
+  line, this is the B-spline's linear precision (Greville abscissae), i.e. a straight path with
+  uniform parametrisation. Each interior node searches a box: the square of half-width
+  ``discretisation.corridor_half_width`` about its corridor centre intersected with the floor,
+  mapped linearly from x (so encode is the exact inverse). The heading is the tangent's
+  direction, so the nonholonomic constraint (11) holds by construction; the platform always
+  drives forwards (reversing is not modelled).
+- Arm path: per joint a clamped uniform B-spline of order min(order, Na + 2) with Na + 2 control
+  points, the end ones at the start and goal arm configurations, the Na free ones mapped linearly
+  from x to [qa_min, qa_max] (the problem's limits, the robot's joint bounds where those are
+  infinite).
+- MPP tasks (section 5.3): extra variables for the final arm configuration (joint ranges) and for
+  the free end-effector components that move the platform: x in [0, W], y in [0, H], yaw in
+  [-pi, pi]. The final platform pose follows from eq. (13); free z, pitch or roll need no variable
+  (only their residual is zeroed).
+
+Layout of x (see :class:`Layout`): ``[motion (Nm) | platform (Np, 2) node-major, x then y |
+arm (Na, na) node-major | goal_arm (na), MPP only | goal_ee (free ones among x, y, yaw), MPP
+only]``. Values of x outside [-1, 1] are clipped to the box; NaN or inf raise ValueError.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline, PPoly
+
+from wmm_gym.kinematics import ee_state, platform_pose_for_ee
+from wmm_gym.problems.problem import Problem
+
+#: motion coefficients are exp(MOTION_LOG_RANGE * x): their ratio spans exp(2 * 2) ~ 55
+MOTION_LOG_RANGE = 2.0
+
+#: end-effector components (x, y, yaw) of the MPP target that move the platform, and their index
+_EE_PLATFORM_COMPONENTS = (0, 1, 3)
+#: end-effector components (z, pitch, roll) only the arm can reach (the residual of eq. (13))
+_EE_ARM_COMPONENTS = (2, 4, 5)
+
+
+def clamped_uniform_knots(n_ctrl: int, order: int) -> np.ndarray:
+    """Knot vector (n_ctrl + order,) of a clamped B-spline on [0, 1] with uniform interior knots."""
+    inner = np.linspace(0.0, 1.0, n_ctrl - order + 2)[1:-1]
+    return np.concatenate([np.zeros(order), inner, np.ones(order)])
+
+
+def greville(knots: np.ndarray, order: int) -> np.ndarray:
+    """Greville abscissae (n_ctrl,): where each control point sits under linear precision."""
+    deg = order - 1
+    n_ctrl = len(knots) - order
+    return np.array([knots[i + 1 : i + 1 + deg].mean() for i in range(n_ctrl)])
+
+
+class UniformBSpline:
+    """A clamped uniform B-spline basis evaluated for many control polygons at many parameters.
+
+    The knots are fixed, so each span's polynomial coefficients are a fixed linear map of the
+    control points (taken from ``scipy.interpolate.PPoly.from_spline``): evaluation is one
+    matrix product, one gather of the span of each parameter and a Horner scheme.
+
+    Parameters
+    ----------
+    n_ctrl : number of control points.
+    order : B-spline order (degree + 1), 2 <= order <= n_ctrl.
+    n_der : highest derivative returned by :meth:`evaluate`.
+    """
+
+    def __init__(self, n_ctrl: int, order: int, n_der: int):
+        if not 2 <= order <= n_ctrl:
+            raise ValueError(
+                f"B-spline order is {order}; expected 2 <= order <= {n_ctrl} (controls)"
+            )
+        self.n_ctrl, self.order, self.n_der = n_ctrl, order, n_der
+        self.knots = clamped_uniform_knots(n_ctrl, order)
+        self.greville = greville(self.knots, order)
+        self.n_spans = n_ctrl - order + 1
+        deg = order - 1
+        # M[j, p, m, i]: coefficient of r^p in the m-th derivative of basis i on span j,
+        # r = u - j / n_spans (powers outermost, so Horner's steps read contiguous blocks)
+        M = np.zeros((self.n_spans, order, n_der + 1, n_ctrl))
+        for i in range(n_ctrl):
+            c = np.zeros(n_ctrl)
+            c[i] = 1.0
+            pp = PPoly.from_spline(BSpline(self.knots, c, deg))
+            base = pp.c[::-1, deg : deg + self.n_spans].T  # (n_spans, order), ascending powers
+            for m in range(min(n_der, deg) + 1):
+                for p in range(order - m):
+                    M[:, p, m, i] = base[:, p + m] * math.perm(p + m, m)
+        self._M = M.reshape(-1, n_ctrl)
+
+    def evaluate(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Values and derivatives of the splines with control points ``ctrl`` at parameters ``u``.
+
+        Parameters
+        ----------
+        ctrl : (B, n_ctrl, D) control points of B splines in D dimensions.
+        u : (B, S) parameters in [0, 1] (clipped).
+
+        Returns
+        -------
+        (n_der + 1, D, B, S): ``[m, d]`` is the m-th derivative of coordinate d with respect to u
+        (samples innermost, so each ``[m, d]`` block is contiguous).
+        """
+        B, S = u.shape
+        D = ctrl.shape[-1]
+        F = (self.n_der + 1) * D
+        coef = (self._M @ ctrl).reshape(B * self.n_spans, self.order, F)
+        coef = np.ascontiguousarray(coef.transpose(1, 2, 0))  # (order, F, B J)
+        scaled = np.clip(u, 0.0, 1.0).ravel() * self.n_spans
+        span = np.minimum(scaled.astype(np.intp), self.n_spans - 1)
+        r = (scaled - span) / self.n_spans
+        span += np.repeat(np.arange(B) * self.n_spans, S)
+        G = np.take(coef, span, axis=2)  # (order, F, B S)
+        out = G[-1] * r
+        for p in range(self.order - 2, 0, -1):
+            out += G[p]
+            out *= r
+        out += G[0]
+        return out.reshape(self.n_der + 1, D, B, S)
+
+
+class MotionBasis:
+    """The motion profile's linear maps (eqs. (10a)-(10c)): coefficients -> lambda and derivatives.
+
+    lambda' is proportional to a clamped uniform B-spline s with coefficients (0, c_1..c_Nm, 0)
+    of degree min(3, Nm + 1); lambda = S / S(1) with S the antiderivative of s.
+    """
+
+    def __init__(self, nm: int):
+        if nm < 1:
+            raise ValueError(f"discretisation.nm is {nm}; expected at least 1 free motion node")
+        self.nm = nm
+        self.degree = min(3, nm + 1)
+        self.knots = clamped_uniform_knots(nm + 2, self.degree + 1)
+        self._s = BSpline(self.knots, np.eye(nm + 2), self.degree)
+        self._S = self._s.antiderivative()
+        self._ds = self._s.derivative()
+        self.total = self._S(1.0)[1:-1]  # (nm,) integral of each interior basis
+
+    def matrices(self, xi: np.ndarray) -> np.ndarray:
+        """(3, nm, S): rows map the interior coefficients to S, s, s' at ``xi``."""
+        return np.stack([self._S(xi).T, self._s(xi).T, self._ds(xi).T])[:, 1:-1]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Slices of x, one per block of variables (empty slices for absent blocks).
+
+    ``motion`` (Nm) motion coefficients; ``platform`` (Np * 2) interior platform nodes, node-major
+    (x then y); ``arm`` (Na * na) free arm nodes, node-major; ``goal_arm`` (na) final arm
+    configuration (MPP); ``goal_ee`` free end-effector components among (x, y, yaw), in that
+    order (MPP).
+    """
+
+    motion: slice
+    platform: slice
+    arm: slice
+    goal_arm: slice
+    goal_ee: slice
+
+
+@dataclass(frozen=True)
+class ControlPoints:
+    """Control points of B candidates.
+
+    ``motion`` (B, Nm + 2) coefficients of lambda' (up to a factor; ends zero);
+    ``platform`` (B, Np + 4, 2) platform path control points (m);
+    ``arm`` (B, Na + 2, na) arm path control points (rad);
+    ``goal_q`` (B, 3 + na) final configuration (x, y, theta, qa...);
+    ``ee_goal`` (B, 6) end-effector target (x, y, z, yaw, pitch, roll) in W (for a GPP task the
+    end-effector state of the goal configuration);
+    ``residual`` (B, 3) what eq. (13) cannot reach: (z, pitch, roll) of the target minus those of
+    the arm at ``goal_q`` on the fixed components (zero for GPP tasks and free components).
+    """
+
+    motion: np.ndarray
+    platform: np.ndarray
+    arm: np.ndarray
+    goal_q: np.ndarray
+    ee_goal: np.ndarray
+    residual: np.ndarray
+
+
+@dataclass(frozen=True)
+class Profiles:
+    """Sampled trajectory profiles Q(xi) = P(lambda(xi)) of B candidates on S samples.
+
+    ``xi`` (S,); ``lam, lam_xi, lam_xixi`` (B, S) the motion profile and its xi-derivatives;
+    ``q, q_xi, q_xixi`` (B, S, 3 + na) configurations (x, y, theta, qa...) and their
+    xi-derivatives, ``q_xi = P_l lambda'``, ``q_xixi = P_ll lambda'^2 + P_l lambda''``
+    (m, rad per unit xi); the heading is continuous (unwrapped) with ``q[:, 0, 2]`` exactly the
+    start heading; ``curvature`` (B, S) signed curvature of the platform path (1/m, positive
+    turning left); ``goal_q`` (B, 3 + na) the final configuration (``q[:, -1]`` equals it, the
+    heading modulo 2 pi, when the grid ends at xi = 1); ``residual`` (B, 3) as in
+    :class:`ControlPoints`.
+    """
+
+    xi: np.ndarray
+    lam: np.ndarray
+    lam_xi: np.ndarray
+    lam_xixi: np.ndarray
+    q: np.ndarray
+    q_xi: np.ndarray
+    q_xixi: np.ndarray
+    curvature: np.ndarray
+    goal_q: np.ndarray
+    residual: np.ndarray
+
+
+def default_goal_arm(problem: Problem) -> np.ndarray:
+    """Nominal final arm configuration of an MPP task without a collision oracle: mid-range."""
+    lo, hi = arm_bounds(problem)
+    return 0.5 * (lo + hi)
+
+
+def arm_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """(na,), (na,): joint ranges searched, the problem's limits where finite, else the robot's."""
+    lim = problem.limits
+    lo = np.where(np.isfinite(lim.qa_min), lim.qa_min, problem.robot.qa_min).astype(float)
+    hi = np.where(np.isfinite(lim.qa_max), lim.qa_max, problem.robot.qa_max).astype(float)
+    return lo, hi
+
+
+def mpp_free_variables(problem: Problem) -> tuple[int, ...]:
+    """Indices (into the 6 end-effector components) of the MPP goal variables, in x order."""
+    if not problem.is_mpp:
+        return ()
+    free = np.asarray(problem.goal.free, dtype=bool)
+    return tuple(i for i in _EE_PLATFORM_COMPONENTS if free[i])
+
+
+class Parametrisation:
+    """The map x in [-1, 1]^d <-> control points -> sampled profiles of one problem.
+
+    Parameters
+    ----------
+    problem : the problem (robot, start, goal, floor, limits, discretisation).
+    centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor. Default:
+        :func:`wmm_gym.corridor.node_centres` on :func:`wmm_gym.corridor.milestones` with
+        ``discretisation.np_`` nodes. Np is ``len(centres)``; Na is ``discretisation.na``.
+    goal_arm : (na,) MPP only: nominal final arm configuration that fixes the corridor's end (for
+        the default centres and d0, d1). Default: the middle of the joint ranges.
+    goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
+        the problem's ``goal.ee``.
+
+    Attributes
+    ----------
+    dim : d, the length of x. ``layout`` : :class:`Layout`. ``np_, na_nodes, nm`` : node counts.
+    ``nominal_goal_q`` : (3 + na,) the nominal final configuration.
+    ``box_lo, box_hi`` : (Np, 2) the boxes of the platform nodes (m).
+    ``qa_lo, qa_hi`` : (na,) the joint ranges of the arm nodes (rad).
+    ``d0, d1`` : distances of P_1 and P_{n-1} from the start and goal positions (m).
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        centres: np.ndarray | None = None,
+        *,
+        goal_arm: np.ndarray | None = None,
+        goal_ee: np.ndarray | None = None,
+    ):
+        disc = problem.discretisation
+        robot = problem.robot
+        self.problem = problem
+        self.robot = robot
+        self.nq = robot.nq
+        na = robot.na
+        if disc.order < 3:
+            raise ValueError(f"discretisation.order is {disc.order}; expected >= 3 (C1 heading)")
+        if disc.na < 0 or disc.np_ < 0:
+            raise ValueError(f"discretisation np_={disc.np_}, na={disc.na}; expected >= 0 nodes")
+        if not disc.corridor_half_width > 0:
+            raise ValueError(
+                f"discretisation.corridor_half_width is {disc.corridor_half_width}; expected > 0"
+            )
+        if disc.samples < 2:
+            raise ValueError(f"discretisation.samples is {disc.samples}; expected >= 2")
+        self.start = np.asarray(problem.start, dtype=float)
+        self.qa_lo, self.qa_hi = arm_bounds(problem)
+        if np.any(self.qa_hi <= self.qa_lo):
+            raise ValueError(
+                f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "
+                "expected qa_min < qa_max"
+            )
+
+        # -- goal ---------------------------------------------------------------------------
+        self.is_mpp = problem.is_mpp
+        self.free_vars = mpp_free_variables(problem)
+        if self.is_mpp:
+            free = np.asarray(problem.goal.free, dtype=bool)
+            self._free_residual = np.array([free[i] for i in _EE_ARM_COMPONENTS])
+            W, H = problem.floor
+            ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
+            self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
+            self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
+            qa_g = default_goal_arm(problem) if goal_arm is None else np.asarray(goal_arm, float)
+            ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
+            if qa_g.shape != (na,) or ee_g.shape != (6,):
+                raise ValueError(
+                    f"goal_arm has shape {qa_g.shape}, goal_ee {ee_g.shape}; expected ({na},), (6,)"
+                )
+            ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
+            ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
+            pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
+            self.nominal_goal_q = np.concatenate([pose, qa_g])
+            self.nominal_ee = ee_n
+        else:
+            self.nominal_goal_q = np.asarray(problem.goal.q, dtype=float)
+            self.nominal_ee = ee_state(robot, self.nominal_goal_q)
+        if self.nominal_goal_q.shape != (self.nq,) or self.start.shape != (self.nq,):
+            raise ValueError(
+                f"start has shape {self.start.shape}, goal {self.nominal_goal_q.shape}; "
+                f"expected ({self.nq},) for robot {robot.name}"
+            )
+
+        # -- corridor boxes -----------------------------------------------------------------
+        if centres is None:
+            from wmm_gym import corridor  # lazy: corridor builds on this module
+
+            goal_xy = self.nominal_goal_q[:2]
+            ms = corridor.milestones(problem, goal_xy=goal_xy)
+            centres = corridor.node_centres(problem, ms, disc.np_, goal_xy=goal_xy)
+        centres = np.asarray(centres, dtype=float).reshape(-1, 2)
+        W, H = problem.floor
+        if not np.all(np.isfinite(centres)) or np.any(centres < 0) or np.any(centres > [W, H]):
+            raise ValueError(
+                f"corridor centres {centres.tolist()}; expected finite points inside the floor "
+                f"[0, {W}] x [0, {H}]"
+            )
+        self.centres = centres
+        self.np_ = len(centres)
+        hw = disc.corridor_half_width
+        self.box_lo = np.maximum(centres - hw, 0.0)
+        self.box_hi = np.minimum(centres + hw, [W, H])
+        if np.any(self.box_hi <= self.box_lo):
+            raise ValueError(
+                f"a corridor box is empty: centres {centres.tolist()} on the floor edge"
+            )
+        pts = np.vstack([self.start[:2], centres, self.nominal_goal_q[:2]])
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        self.d0 = self.d1 = max(length / (3.0 * (self.np_ + 1)), 1e-3)
+
+        # -- bases --------------------------------------------------------------------------
+        self.nm = disc.nm
+        self.na_nodes = disc.na
+        self.motion = MotionBasis(disc.nm)
+        self.platform = UniformBSpline(self.np_ + 4, min(disc.order, self.np_ + 4), n_der=3)
+        self.arm = UniformBSpline(self.na_nodes + 2, min(disc.order, self.na_nodes + 2), n_der=2)
+        self.xi = np.linspace(0.0, 1.0, disc.samples)
+        self._grid = self._motion_grid(self.xi)
+
+        # -- layout -------------------------------------------------------------------------
+        sizes = [self.nm, 2 * self.np_, na * self.na_nodes]
+        sizes += [na, len(self.free_vars)] if self.is_mpp else [0, 0]
+        ends = np.cumsum([0] + sizes)
+        self.layout = Layout(
+            *(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
+        )
+        self.dim = int(ends[-1])
+
+    # -- x <-> control points ---------------------------------------------------------------
+    def _check(self, X: np.ndarray) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X[None]
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"x has shape {X.shape}; expected (B, {self.dim}) or ({self.dim},)")
+        bad = ~np.isfinite(X)
+        if bad.any():
+            b, j = np.argwhere(bad)[0]
+            raise ValueError(f"x[{b}, {j}] is {X[b, j]}; expected finite values in [-1, 1]")
+        return np.clip(X, -1.0, 1.0)
+
+    def decode(self, X: np.ndarray) -> ControlPoints:
+        """Control points of the candidates ``X`` (B, d) (or (d,), as B = 1), clipped to the box."""
+        X = self._check(X)
+        B, L, na = len(X), self.layout, self.robot.na
+        motion = np.zeros((B, self.nm + 2))
+        motion[:, 1:-1] = np.exp(MOTION_LOG_RANGE * X[:, L.motion])
+        nodes = X[:, L.platform].reshape(B, self.np_, 2)
+        nodes = self.box_lo + 0.5 * (nodes + 1.0) * (self.box_hi - self.box_lo)
+        arm_free = X[:, L.arm].reshape(B, self.na_nodes, na)
+        arm_free = self.qa_lo + 0.5 * (arm_free + 1.0) * (self.qa_hi - self.qa_lo)
+
+        if self.is_mpp:  # eq. (13)
+            qa_g = self.qa_lo + 0.5 * (X[:, L.goal_arm] + 1.0) * (self.qa_hi - self.qa_lo)
+            ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
+            ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (X[:, L.goal_ee] + 1.0) * (
+                self._ee_hi - self._ee_lo
+            )
+            pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
+            residual = np.where(self._free_residual, 0.0, residual)
+            goal_q = np.concatenate([pose, qa_g], axis=1)
+        else:
+            goal_q = np.repeat(self.nominal_goal_q[None], B, axis=0)
+            ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
+            residual = np.zeros((B, 3))
+
+        platform = np.empty((B, self.np_ + 4, 2))  # eq. (6a): four fixed control points
+        s = self.start
+        platform[:, 0] = s[:2]
+        platform[:, 1] = s[:2] + self.d0 * np.array([np.cos(s[2]), np.sin(s[2])])
+        platform[:, 2:-2] = nodes
+        g_dir = np.stack([np.cos(goal_q[:, 2]), np.sin(goal_q[:, 2])], axis=1)
+        platform[:, -2] = goal_q[:, :2] - self.d1 * g_dir
+        platform[:, -1] = goal_q[:, :2]
+
+        arm = np.empty((B, self.na_nodes + 2, na))
+        arm[:, 0] = s[3:]
+        arm[:, 1:-1] = arm_free
+        arm[:, -1] = goal_q[:, 3:]
+        return ControlPoints(motion, platform, arm, goal_q, ee_goal, residual)
+
+    def encode(self, cp: ControlPoints) -> np.ndarray:
+        """x (B, d) of control points: the exact inverse of :meth:`decode` on the box.
+
+        Only the free control points are read (fixed ones follow from start and goal); the motion
+        coefficients must be positive. Points outside their boxes give x outside [-1, 1]
+        (not clipped).
+        """
+        B, L = len(cp.platform), self.layout
+        c = np.asarray(cp.motion, dtype=float)[:, 1:-1]
+        if c.shape != (B, self.nm) or np.any(~(c > 0)) or not np.all(np.isfinite(c)):
+            raise ValueError(
+                f"motion coefficients of shape {np.shape(cp.motion)}; "
+                f"expected ({B}, {self.nm + 2}) "
+                "with positive finite interior values"
+            )
+        X = np.empty((B, self.dim))
+        X[:, L.motion] = np.log(c) / MOTION_LOG_RANGE
+        nodes = np.asarray(cp.platform, dtype=float)[:, 2:-2]
+        X[:, L.platform] = (
+            2.0 * (nodes - self.box_lo) / (self.box_hi - self.box_lo) - 1.0
+        ).reshape(B, -1)
+        span = self.qa_hi - self.qa_lo
+        arm = np.asarray(cp.arm, dtype=float)[:, 1:-1]
+        X[:, L.arm] = (2.0 * (arm - self.qa_lo) / span - 1.0).reshape(B, -1)
+        if self.is_mpp:
+            X[:, L.goal_arm] = 2.0 * (np.asarray(cp.goal_q)[:, 3:] - self.qa_lo) / span - 1.0
+            ee = np.asarray(cp.ee_goal, dtype=float)[:, list(self.free_vars)]
+            X[:, L.goal_ee] = 2.0 * (ee - self._ee_lo) / (self._ee_hi - self._ee_lo) - 1.0
+        return X
+
+    # -- sampled profiles -------------------------------------------------------------------
+    def _motion_grid(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        return xi, self.motion.matrices(xi), (xi == 0.0), (xi == 1.0)
+
+    def _lambda(self, c, A, at0, at1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """lambda, lambda', lambda'' (B, S) of the interior motion coefficients c (B, Nm)."""
+        # eqs. (10a)-(10c): lambda = S(xi) / S(1), lambda' = s / S(1), lambda'' = s' / S(1)
+        inv = 1.0 / (c @ self.motion.total)[:, None]
+        lam = (c @ A[0]) * inv
+        lam[:, at0] = 0.0
+        lam[:, at1] = 1.0
+        np.clip(lam, 0.0, 1.0, out=lam)
+        return lam, (c @ A[1]) * inv, (c @ A[2]) * inv
+
+    def _unwrapped(self, theta: np.ndarray) -> np.ndarray:
+        """Heading samples (B, S) from lambda = 0 on, made continuous with theta(0) = start's."""
+        theta = np.unwrap(theta, axis=1)
+        theta += self.start[2] - theta[:, :1]
+        return theta
+
+    def profiles(self, X: np.ndarray, xi: np.ndarray | None = None) -> Profiles:
+        """Sampled profiles of the candidates ``X`` (B, d) on ``xi`` (S,) (default: the
+        ``discretisation.samples`` uniform points on [0, 1]). See :meth:`evaluate`."""
+        return self.evaluate(self.decode(X), xi)
+
+    def evaluate(self, cp: ControlPoints, xi: np.ndarray | None = None) -> Profiles:
+        """Sampled profiles of the candidates with control points ``cp``.
+
+        Parameters
+        ----------
+        cp : control points of B candidates (from :meth:`decode`).
+        xi : (S,) non-decreasing points of [0, 1]; default the problem's uniform grid.
+
+        The heading is unwrapped along the default grid (merged with ``xi`` when given), which
+        must be fine enough that it turns less than pi between neighbouring samples (at a
+        near-cusp of the path it may not: such candidates have huge curvature anyway).
+        """
+        custom = xi is not None
+        if not custom:
+            xi, A, at0, at1 = self._grid
+        else:
+            xi = np.asarray(xi, dtype=float)
+            if xi.ndim != 1 or len(xi) < 1 or np.any(~np.isfinite(xi)):
+                raise ValueError(f"xi has shape {xi.shape}; expected (S,) finite values")
+            if np.any(xi < 0) or np.any(xi > 1) or np.any(np.diff(xi) < 0):
+                raise ValueError(
+                    f"xi spans [{xi.min()}, {xi.max()}] with steps down to {np.diff(xi).min()}; "
+                    "expected a non-decreasing grid on [0, 1]"
+                )
+            xi, A, at0, at1 = self._motion_grid(xi)
+        c = cp.motion[:, 1:-1]
+        B, S, na = len(c), len(xi), self.robot.na
+        lam, lam_xi, lam_xixi = self._lambda(c, A, at0, at1)
+
+        # platform path and its lambda-derivatives; heading from the tangent, eq. (11)
+        P = self.platform.evaluate(cp.platform, lam)  # (4, 2, B, S): P, P_l, P_ll, P_lll
+        theta = np.arctan2(P[1, 1], P[1, 0])
+        if custom:  # the branch of the heading, unwrapped on the union with the default grid
+            xi_all = np.union1d(self._grid[0], xi)
+            lam_all = self._lambda(c, *self._motion_grid(xi_all)[1:])[0]
+            P_all = self.platform.evaluate(cp.platform, lam_all)
+            ref = self._unwrapped(np.arctan2(P_all[1, 1], P_all[1, 0]))
+            ref = ref[:, np.searchsorted(xi_all, xi)]
+            theta += 2 * np.pi * np.round((ref - theta) / (2 * np.pi))
+            theta[:, at0] = self.start[2]
+        else:
+            theta = self._unwrapped(theta)
+        (x, y), (xl, yl), (xll, yll), (xlll, ylll) = P
+        n2 = np.maximum(xl * xl + yl * yl, 1e-300)
+        cross = xl * yll - yl * xll
+        th_l = cross / n2
+        # d/dlambda of (x' y'' - y' x'') / |P'|^2; the x'' y'' terms cancel
+        th_ll = ((xl * ylll - yl * xlll) - 2.0 * th_l * (xl * xll + yl * yll)) / n2
+        curvature = th_l / np.sqrt(n2)
+
+        Qa = self.arm.evaluate(cp.arm, lam)  # (3, na, B, S)
+
+        l1, l1sq, l2 = lam_xi, lam_xi * lam_xi, lam_xixi
+        q = np.empty((3 + na, B, S))  # filled coordinate-major, returned as (B, S, 3 + na) views
+        q_xi = np.empty_like(q)
+        q_xixi = np.empty_like(q)
+        q[0], q[1], q[2] = x, y, theta
+        q[3:] = Qa[0]
+        # chain rule: q_xi = P_l lambda', q_xixi = P_ll lambda'^2 + P_l lambda''
+        np.multiply(xl, l1, out=q_xi[0])
+        np.multiply(yl, l1, out=q_xi[1])
+        np.multiply(th_l, l1, out=q_xi[2])
+        np.multiply(Qa[1], l1, out=q_xi[3:])
+        q_xixi[0] = xll * l1sq + xl * l2
+        q_xixi[1] = yll * l1sq + yl * l2
+        q_xixi[2] = th_ll * l1sq + th_l * l2
+        q_xixi[3:] = Qa[2] * l1sq + Qa[1] * l2
+        q, q_xi, q_xixi = (np.moveaxis(a, 0, -1) for a in (q, q_xi, q_xixi))
+        return Profiles(
+            xi=xi,
+            lam=lam,
+            lam_xi=lam_xi,
+            lam_xixi=lam_xixi,
+            q=q,
+            q_xi=q_xi,
+            q_xixi=q_xixi,
+            curvature=curvature,
+            goal_q=cp.goal_q,
+            residual=cp.residual,
+        )
