@@ -1,0 +1,632 @@
+"""One ask/tell contract for every search method, the result types and the driver.
+
+Every method searches the box ``[-1, 1]^d`` of the evaluator's decision vector and is a peer of
+the others: the same evaluator, the same budget counted in evaluations (rows of ``x`` passed to
+``evaluator.evaluate``), the same starting point and the same result type (STYLE item 7, after
+pycma's ``OOOptimizer`` and nevergrad's ``base.py``).
+
+- :class:`Optimiser`: public :meth:`~Optimiser.ask` / :meth:`~Optimiser.tell` validate and count;
+  each method implements the small core ``_ask(n)``, ``_tell(X, costs)`` (and ``_batch_size``).
+- :class:`Recorder`: the accounting of one run (incumbent, :class:`History`, wall time), reusable
+  by drivers other than :func:`minimize` (e.g. an RL adapter) so every method reports alike.
+- :func:`minimize`: the driver loop: ask, evaluate (one evaluator call per ask), tell, record,
+  call back; it stops exactly at the budget (the last ask is truncated to what remains).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+from optimisers.registry import get as _get_factory
+
+BOX_TOLERANCE = 1e-9
+"""Points at most this far outside ``[-1, 1]`` are clipped; farther ones are an error."""
+
+
+class EvaluatorLike(Protocol):
+    """What the optimisers rely on from ``wmm_gym.evaluator.Evaluator``."""
+
+    dim: int
+    problem: Any
+
+    def initial_guess(self) -> np.ndarray: ...
+
+    def evaluate(self, X: np.ndarray) -> Any: ...
+
+
+# --------------------------------------------------------------------------------------------
+# Results
+# --------------------------------------------------------------------------------------------
+
+
+def _json_float(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _float_or_nan(value: float | None) -> float:
+    return math.nan if value is None else float(value)
+
+
+def _frozen(array: Any, dtype: Any) -> np.ndarray:
+    out = np.array(array, dtype=dtype)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class History:
+    """Anytime curve of a run, one row per evaluator call (per ask), shapes (K,).
+
+    ``evaluations`` (int) cumulative evaluations after the call; ``wall_time`` (s) since the
+    start of the run; ``best_cost`` lowest cost so far; ``best_T`` (s) travel time of the best
+    feasible candidate so far (lowest cost among the feasible ones), ``nan`` until one is found.
+    """
+
+    evaluations: np.ndarray
+    wall_time: np.ndarray
+    best_cost: np.ndarray
+    best_T: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name, dtype in (
+            ("evaluations", np.int64),
+            ("wall_time", float),
+            ("best_cost", float),
+            ("best_T", float),
+        ):
+            object.__setattr__(self, name, _frozen(getattr(self, name), dtype))
+        lengths = {getattr(self, name).shape for name in ("wall_time", "best_cost", "best_T")}
+        if lengths != {self.evaluations.shape} or self.evaluations.ndim != 1:
+            raise ValueError(
+                f"History arrays must all have shape (K,), got evaluations "
+                f"{self.evaluations.shape} and {sorted(lengths)}"
+            )
+
+    def __len__(self) -> int:
+        return int(self.evaluations.shape[0])
+
+    def to_dict(self) -> dict[str, list]:
+        """JSON-serialisable lists (``nan`` -> ``None``)."""
+        return {
+            "evaluations": [int(v) for v in self.evaluations],
+            "wall_time": [float(v) for v in self.wall_time],
+            "best_cost": [_json_float(v) for v in self.best_cost],
+            "best_T": [_json_float(v) for v in self.best_T],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, list]) -> History:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            evaluations=data["evaluations"],
+            wall_time=data["wall_time"],
+            best_cost=[_float_or_nan(v) for v in data["best_cost"]],
+            best_T=[_float_or_nan(v) for v in data["best_T"]],
+        )
+
+
+@dataclass(frozen=True)
+class Result:
+    """Outcome of one run.
+
+    ``x`` (d,) in [-1, 1]: the best candidate: the feasible one of lowest cost if any was
+    found, else the one of lowest cost; ``cost``, ``T`` (s), ``J``, ``feasible``: its
+    evaluation; ``evaluations``: evaluator evaluations used (== the budget unless the callback
+    stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the anytime
+    curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
+    ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``: every
+    option of the method, defaults included.
+    """
+
+    x: np.ndarray
+    cost: float
+    T: float
+    J: float
+    feasible: bool
+    evaluations: int
+    wall_time: float
+    history: History
+    optimiser: str
+    seed: int | None
+    problem_id: str | None
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "x", _frozen(self.x, float))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dictionary (``json.dumps(..., allow_nan=False)`` works)."""
+        return {
+            "optimiser": self.optimiser,
+            "problem_id": self.problem_id,
+            "seed": self.seed,
+            "options": _json_options(self.options),
+            "x": [float(v) for v in self.x],
+            "cost": _json_float(self.cost),
+            "T": _json_float(self.T),
+            "J": _json_float(self.J),
+            "feasible": bool(self.feasible),
+            "evaluations": int(self.evaluations),
+            "wall_time": float(self.wall_time),
+            "history": self.history.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Result:
+        """Inverse of :meth:`to_dict`."""
+        return cls(
+            x=data["x"],
+            cost=_float_or_nan(data["cost"]),
+            T=_float_or_nan(data["T"]),
+            J=_float_or_nan(data["J"]),
+            feasible=bool(data["feasible"]),
+            evaluations=int(data["evaluations"]),
+            wall_time=float(data["wall_time"]),
+            history=History.from_dict(data["history"]),
+            optimiser=data["optimiser"],
+            seed=data["seed"],
+            problem_id=data["problem_id"],
+            options=dict(data["options"]),
+        )
+
+
+def _json_options(options: Mapping[str, Any]) -> dict[str, Any]:
+    def convert(value: Any) -> Any:
+        if isinstance(value, np.generic):
+            value = value.item()
+        if isinstance(value, float):
+            return _json_float(value)
+        if isinstance(value, Mapping):
+            return {str(k): convert(v) for k, v in value.items()}
+        if isinstance(value, (list, tuple, np.ndarray)):
+            return [convert(v) for v in value]
+        if value is None or isinstance(value, (bool, int, str)):
+            return value
+        return repr(value)
+
+    return {str(k): convert(v) for k, v in options.items()}
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What a ``callback`` receives after each evaluator call.
+
+    ``evaluations`` used so far of ``budget``; ``wall_time`` (s); ``best_cost`` lowest cost so
+    far; ``best_T`` (s) travel time of the best feasible candidate (``nan`` if none yet).
+    """
+
+    evaluations: int
+    budget: int
+    wall_time: float
+    best_cost: float
+    best_T: float
+
+
+# --------------------------------------------------------------------------------------------
+# The ask/tell contract
+# --------------------------------------------------------------------------------------------
+
+
+def _check_count(what: str, value: Any, minimum: int = 1) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{what} must be an integer >= {minimum}, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{what} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_seed(seed: Any) -> int | None:
+    if seed is None:
+        return None
+    return _check_count("seed", seed, minimum=0)
+
+
+def check_box(what: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``X`` as a float array of ``shape``, finite and inside ``[-1, 1]`` (clipped within
+    :data:`BOX_TOLERANCE`); ``ValueError`` naming ``what`` otherwise."""
+    try:
+        X = np.array(X, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{what} must be a numeric array of shape {shape}: {exc}") from None
+    if X.shape != shape:
+        raise ValueError(f"{what} must have shape {shape}, got {X.shape}")
+    bad = ~np.isfinite(X)
+    if bad.any():
+        raise ValueError(f"{what} must be finite, got {X[bad][:5]} at {np.argwhere(bad)[:5]}")
+    excess = np.abs(X) - 1.0
+    if excess.max(initial=-1.0) > BOX_TOLERANCE:
+        where = np.argwhere(excess > BOX_TOLERANCE)[:5]
+        raise ValueError(
+            f"{what} must lie in [-1, 1], got values {X[tuple(where.T)]} at indices "
+            f"{where.tolist()}"
+        )
+    return np.clip(X, -1.0, 1.0)
+
+
+class Optimiser:
+    """Base class of every search method over ``[-1, 1]^dim``.
+
+    Parameters
+    ----------
+    dim : int
+        Dimension d of the decision vector.
+    x0 : (d,) array in [-1, 1], optional
+        Starting point; every method's first asked point is ``x0``. Default: the centre 0.
+    seed : int >= 0, optional
+        Seed of the method's ``numpy.random.Generator`` (``self.rng``); the same seed gives the
+        same sequence of asked points for the same told costs. None: fresh entropy.
+    budget : int >= 1, optional
+        Evaluations the run will use, for methods whose schedule depends on it (the annealing
+        of ``sa``); None when unknown.
+    **options
+        The method's options: the keys of its ``defaults``; any other is a ``ValueError``.
+
+    Notes
+    -----
+    Public protocol: ``X = opt.ask(n)`` returns ``(n, d)`` points in the box (``n`` defaults to
+    :attr:`batch_size`); ``opt.tell(X, costs)`` gives back the costs ``(n,)`` of exactly that
+    batch. Asks and tells alternate. :attr:`evaluations` counts the told points and
+    :attr:`best_x`, :attr:`best_cost` track the lowest told cost.
+
+    Subclasses set ``name`` and ``defaults`` and implement ``_ask(n) -> (n, d)`` (points in the
+    box), ``_tell(X, costs)`` (X is the batch of the last ``_ask``) and, if their natural batch
+    is not one point, ``_batch_size()``; ``_max_ask()`` bounds ``n`` when it must (e.g. the rest
+    of a generation). When ``_tell`` runs, :attr:`evaluations` does not yet include the batch.
+    """
+
+    name: ClassVar[str] = "optimiser"
+    defaults: ClassVar[Mapping[str, Any]] = {}
+
+    def __init__(
+        self,
+        dim: int,
+        *,
+        x0: Any = None,
+        seed: int | None = None,
+        budget: int | None = None,
+        **options: Any,
+    ) -> None:
+        self.dim = _check_count("dim", dim)
+        self.x0 = np.zeros(self.dim) if x0 is None else check_box("x0", x0, (self.dim,))
+        self.x0.setflags(write=False)
+        self.seed = _check_seed(seed)
+        self.budget = None if budget is None else _check_count("budget", budget)
+        self.rng = np.random.default_rng(self.seed)
+        unknown = sorted(set(options) - set(self.defaults))
+        if unknown:
+            raise ValueError(
+                f"unknown option{'s' if len(unknown) > 1 else ''} "
+                f"{', '.join(repr(k) for k in unknown)} for optimiser {self.name!r}; "
+                f"valid options: {', '.join(sorted(self.defaults)) or '(none)'}"
+            )
+        self.options: dict[str, Any] = {**self.defaults, **options}
+        self.evaluations = 0
+        self.best_x: np.ndarray | None = None
+        self.best_cost = math.inf
+        self._pending: np.ndarray | None = None
+
+    # -- public contract ---------------------------------------------------------------------
+
+    @property
+    def batch_size(self) -> int:
+        """The method's natural number of points for the next :meth:`ask` (>= 1)."""
+        n = int(self._batch_size())
+        if n < 1:
+            raise RuntimeError(f"{self.name}._batch_size() returned {n}, expected >= 1")
+        return n
+
+    def ask(self, n: int | None = None) -> np.ndarray:
+        """The next ``(n, d)`` points to evaluate, in ``[-1, 1]^d``."""
+        if self._pending is not None:
+            raise RuntimeError(
+                f"{self.name}: ask() called again before tell() of the previous "
+                f"{len(self._pending)} points"
+            )
+        n = self.batch_size if n is None else _check_count("n", n)
+        limit = self._max_ask()
+        if limit is not None and n > limit:
+            raise ValueError(
+                f"{self.name}: ask(n) can return at most {limit} points now (the rest of the "
+                f"current generation), got n={n}"
+            )
+        X = np.array(self._ask(n), dtype=float)
+        if X.shape != (n, self.dim) or not np.isfinite(X).all():
+            raise RuntimeError(f"{self.name}._ask({n}) returned a bad array of shape {X.shape}")
+        if np.abs(X).max(initial=0.0) > 1.0 + BOX_TOLERANCE:
+            raise RuntimeError(f"{self.name}._ask({n}) returned points outside [-1, 1]")
+        X = np.clip(X, -1.0, 1.0)
+        X.setflags(write=False)
+        self._pending = X
+        return X.copy()
+
+    def tell(self, X: Any, costs: Any) -> None:
+        """Report ``costs`` ``(n,)`` (finite) of the batch ``X`` ``(n, d)`` of the last ask."""
+        pending = self._pending
+        if pending is None:
+            raise RuntimeError(f"{self.name}: tell() called without a pending ask()")
+        X = np.asarray(X, dtype=float)
+        if X.shape != pending.shape or not np.array_equal(X, pending):
+            raise ValueError(
+                f"{self.name}: tell() must receive the {pending.shape} batch of the last ask(), "
+                f"unchanged; got an array of shape {X.shape}"
+            )
+        costs = np.array(costs, dtype=float)
+        if costs.shape != (len(pending),):
+            raise ValueError(
+                f"{self.name}: costs must have shape ({len(pending)},), got {costs.shape}"
+            )
+        bad = ~np.isfinite(costs)
+        if bad.any():
+            raise ValueError(
+                f"{self.name}: costs must be finite, got {costs[bad][:5]} at rows "
+                f"{np.flatnonzero(bad)[:5].tolist()}"
+            )
+        self._tell(pending, costs)
+        self._pending = None
+        self.evaluations += len(costs)
+        i = int(np.argmin(costs))
+        if costs[i] < self.best_cost:
+            self.best_cost, self.best_x = float(costs[i]), pending[i].copy()
+
+    # -- core, per method --------------------------------------------------------------------
+
+    def _batch_size(self) -> int:
+        return 1
+
+    def _max_ask(self) -> int | None:
+        return None
+
+    def _ask(self, n: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
+        raise NotImplementedError
+
+    # -- option checks for subclasses -------------------------------------------------------
+
+    def _int_option(self, key: str, minimum: int = 1) -> int:
+        value = self.options[key]
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            value = None
+        if value is None or value < minimum:
+            raise ValueError(
+                f"option {key!r} of optimiser {self.name!r} must be an integer >= {minimum}, "
+                f"got {self.options[key]!r}"
+            )
+        return int(value)
+
+    def _float_option(
+        self,
+        key: str,
+        low: float = -math.inf,
+        high: float = math.inf,
+        *,
+        open_low: bool = False,
+        open_high: bool = False,
+    ) -> float:
+        value = self.options[key]
+        ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(
+            value, (bool, np.bool_)
+        )
+        if ok:
+            value = float(value)
+            ok = (
+                math.isfinite(value)
+                and (value > low if open_low else value >= low)
+                and (value < high if open_high else value <= high)
+            )
+        if not ok:
+            interval = f"{'(' if open_low else '['}{low}, {high}{')' if open_high else ']'}"
+            raise ValueError(
+                f"option {key!r} of optimiser {self.name!r} must be a number in {interval}, "
+                f"got {self.options[key]!r}"
+            )
+        return float(value)
+
+    def _choice_option(self, key: str, choices: tuple[str, ...]) -> str:
+        value = self.options[key]
+        if value not in choices:
+            raise ValueError(
+                f"option {key!r} of optimiser {self.name!r} must be one of "
+                f"{', '.join(map(repr, choices))}, got {value!r}"
+            )
+        return str(value)
+
+    def _uniform(self, n: int) -> np.ndarray:
+        """``(n, d)`` points uniform in the box."""
+        return self.rng.uniform(-1.0, 1.0, size=(n, self.dim))
+
+
+# --------------------------------------------------------------------------------------------
+# Accounting and driver
+# --------------------------------------------------------------------------------------------
+
+
+def _evaluation_fields(evaluation: Any, n: int) -> tuple[np.ndarray, ...]:
+    """``cost, T, J, feasible`` ``(n,)`` of an evaluator's result, checked."""
+    out = []
+    for name, dtype in (("cost", float), ("T", float), ("J", float), ("feasible", bool)):
+        try:
+            array = np.asarray(getattr(evaluation, name), dtype=dtype)
+        except AttributeError:
+            raise ValueError(f"the evaluator's result has no field {name!r}") from None
+        if array.shape != (n,):
+            raise ValueError(
+                f"the evaluator returned {name} of shape {array.shape} for {n} candidates, "
+                f"expected ({n},)"
+            )
+        out.append(array)
+    bad = ~np.isfinite(out[0])
+    if bad.any():
+        raise ValueError(
+            f"the evaluator returned non-finite costs {out[0][bad][:5]} at rows "
+            f"{np.flatnonzero(bad)[:5].tolist()}"
+        )
+    return tuple(out)
+
+
+class Recorder:
+    """Accounting of one run: the incumbent, the :class:`History` and the wall time.
+
+    ``record(X, evaluation)`` after every evaluator call; ``result(...)`` at the end. The clock
+    starts when the recorder is made. The incumbent is the feasible candidate of lowest cost,
+    or the candidate of lowest cost while none is feasible.
+    """
+
+    def __init__(self, budget: int) -> None:
+        self.budget = _check_count("budget", budget)
+        self.evaluations = 0
+        self._start = time.perf_counter()
+        self._rows: list[tuple[int, float, float, float]] = []
+        self._best_cost = math.inf
+        self._best: tuple[np.ndarray, float, float, float, bool] | None = None
+
+    def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
+        """Account for the evaluation of ``X`` ``(n, d)``; return its costs ``(n,)``."""
+        cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
+        self.evaluations += len(X)
+        self._best_cost = min(self._best_cost, float(cost.min()))
+        candidates = np.flatnonzero(feasible) if feasible.any() else np.arange(len(X))
+        i = int(candidates[np.argmin(cost[candidates])])
+        if self._best is None or (bool(feasible[i]), -cost[i]) > (self._best[4], -self._best[1]):
+            self._best = (
+                np.array(X[i], dtype=float),
+                float(cost[i]),
+                float(T[i]),
+                float(J[i]),
+                bool(feasible[i]),
+            )
+        self._rows.append(
+            (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
+        )
+        return cost
+
+    @property
+    def best_T(self) -> float:
+        """Travel time of the best feasible candidate so far (``nan`` if none)."""
+        return self._best[2] if self._best is not None and self._best[4] else math.nan
+
+    def progress(self) -> Progress:
+        """The state after the last :meth:`record`."""
+        _, wall_time, best_cost, best_T = self._rows[-1]
+        return Progress(self.evaluations, self.budget, wall_time, best_cost, best_T)
+
+    def result(
+        self,
+        *,
+        optimiser: str,
+        seed: int | None,
+        problem_id: str | None,
+        options: Mapping[str, Any],
+    ) -> Result:
+        """The :class:`Result` of the run so far (at least one :meth:`record` needed)."""
+        if self._best is None:
+            raise RuntimeError("Recorder.result() before any evaluation was recorded")
+        x, cost, T, J, feasible = self._best
+        columns = list(zip(*self._rows, strict=True))
+        return Result(
+            x=x,
+            cost=cost,
+            T=T,
+            J=J,
+            feasible=feasible,
+            evaluations=self.evaluations,
+            wall_time=time.perf_counter() - self._start,
+            history=History(*columns),
+            optimiser=optimiser,
+            seed=seed,
+            problem_id=problem_id,
+            options=dict(options),
+        )
+
+
+def as_evaluator(problem: Any) -> EvaluatorLike:
+    """``problem`` itself if it is an evaluator (has ``dim``, ``initial_guess``, ``evaluate``),
+    else ``wmm_gym.evaluator.Evaluator`` built on it (a ``Problem``, a problem id or a path)."""
+    if all(hasattr(problem, a) for a in ("dim", "initial_guess", "evaluate")):
+        return problem
+    if isinstance(problem, (str, os.PathLike)) or hasattr(problem, "robot"):
+        from wmm_gym.evaluator import Evaluator  # lazy: the optimisers need only the protocol
+
+        return Evaluator(os.fspath(problem) if isinstance(problem, os.PathLike) else problem)
+    raise ValueError(
+        f"problem must be an evaluator (with dim, initial_guess() and evaluate(X)), a Problem, "
+        f"a problem id or a path to a problem file; got {type(problem).__name__}"
+    )
+
+
+def _problem_id(evaluator: Any) -> str | None:
+    problem_id = getattr(getattr(evaluator, "problem", None), "id", None)
+    return None if problem_id is None else str(problem_id)
+
+
+def minimize(
+    method: str,
+    problem: Any,
+    *,
+    budget: int,
+    seed: int | None = None,
+    x0: Any = None,
+    callback: Callable[[Progress], bool | None] | None = None,
+    **options: Any,
+) -> Result:
+    """Minimise the evaluator's cost with the search method ``method`` (see ``available()``).
+
+    Parameters
+    ----------
+    method : str
+        Registered name: ``"sa"``, ``"cmaes"``, ``"de"``, ``"random"``, ... (unknown names are a
+        ``ValueError`` listing the choices).
+    problem : evaluator, Problem, problem id or path
+        An object with ``dim``, ``initial_guess()`` and ``evaluate(X)``, or what
+        ``wmm_gym.evaluator.Evaluator`` accepts (then imported lazily and built).
+    budget : int >= 1
+        Evaluations of the evaluator (rows of ``X``) the run uses: exactly this many, the last
+        batch truncated, unless ``callback`` stops the run.
+    seed : int >= 0, optional
+        Seeds all randomness of the method; the same seed gives the same result. None: a seed is
+        drawn from fresh entropy and recorded in ``Result.seed``.
+    x0 : (d,) array in [-1, 1], optional
+        Starting point, the first point evaluated. Default: ``evaluator.initial_guess()``.
+    callback : callable, optional
+        ``callback(Progress)`` after every evaluator call; returning True stops the run.
+    **options
+        The method's options (see its class docstring); unknown ones are a ``ValueError``.
+
+    Returns
+    -------
+    Result
+        The best candidate, its evaluation, the evaluations used, the wall time of the search
+        loop and the :class:`History`.
+    """
+    factory = _get_factory(method)
+    budget = _check_count("budget", budget)
+    seed = _check_seed(seed)
+    if seed is None:
+        seed = int(np.random.SeedSequence().generate_state(1)[0])
+    evaluator = as_evaluator(problem)
+    if x0 is None:
+        x0 = evaluator.initial_guess()
+    optimiser = factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
+    recorder = Recorder(budget)
+    while recorder.evaluations < budget:
+        n = min(optimiser.batch_size, budget - recorder.evaluations)
+        X = optimiser.ask(n)
+        costs = recorder.record(X, evaluator.evaluate(X))  # one evaluator call per ask
+        optimiser.tell(X, costs)
+        if callback is not None and callback(recorder.progress()) is True:
+            break
+    return recorder.result(
+        optimiser=method,
+        seed=seed,
+        problem_id=_problem_id(evaluator),
+        options=optimiser.options,
+    )

@@ -1,0 +1,206 @@
+"""Simulated annealing, the master routine of the paper's RPA (section 5.1)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from optimisers.base import Optimiser
+from optimisers.registry import register
+
+_STEP_MIN, _STEP_MAX = 1e-8, 1.0
+
+
+class SimulatedAnnealing(Optimiser):
+    """Simulated annealing (Kirkpatrick et al. 1983) with a Metropolis chain, as in the RPA.
+
+    The paper (section 5.1) runs the clipping as the fitness of a simulated-annealing master
+    routine whose Metropolis algorithm "disrupts randomly the control points"; its parameters
+    are those of Haddad et al. (2007a), not given in the text. This implementation:
+
+    1. **Start.** The first proposal is ``x0``; it becomes the current state.
+    2. **Neighbours.** A proposal perturbs ``n_perturb`` distinct coordinates of the current
+       state (chosen uniformly), each by ``step * U(-1, 1)``, and reflects coordinates that
+       leave ``[-1, 1]`` back into it. ``step`` is relative to the box half-width.
+    3. **Calibration of the initial temperature.** The next ``calibration`` proposals are
+       accepted only if they do not increase the cost (greedy). From their cost increases
+       ``dC > 0``: ``T0 = -median(dC) / ln(accept0)``, so that a median uphill move is first
+       accepted with probability ``accept0`` (after White 1984; the median, not the mean,
+       because the graded cost of infeasible candidates can be much larger than the rest). If
+       no proposal increased the cost, ``T0`` is the median of the nonzero ``|dC|``, and
+       ``1e-8 (1 + |C|)`` if all were equal. ``t0`` given skips the calibration.
+    4. **Metropolis acceptance.** A proposal of cost increase ``dC`` is accepted with
+       probability ``min(1, exp(-dC / T))``.
+    5. **Cooling (geometric).** ``T`` is multiplied by ``cooling`` after every annealing
+       proposal. Default: chosen from the budget so that ``T`` falls from ``T0`` to
+       ``t_final * T0`` at the last evaluation; ``0.999`` when the budget is unknown.
+    6. **Adaptive step.** Every ``adapt_every`` annealing proposals, with ``a`` the fraction
+       accepted in that window, ``step *= exp(adapt_gain * (a - target_accept))``, kept in
+       ``[1e-8, 1]``: steps shrink as the temperature falls (after Corana et al. 1987).
+    7. **Restarts from the best (optional).** After ``restart_after`` proposals without a new
+       best, the current state jumps back to the best point and ``step`` to ``step0``; the
+       temperature keeps its schedule.
+    8. **Batches.** An ask of ``n`` points proposes ``n`` neighbours of the current state; the
+       tell accepts them one after the other in order (the current state, hence the reference
+       cost, can change within the batch). ``batch = 1`` is the plain sequential chain.
+
+    Options
+    -------
+    batch : int, default 1
+        Proposals per ask (evaluator call).
+    n_perturb : int, default 3
+        Coordinates perturbed per proposal ("a few control points"), at most d.
+    step0 : float in (0, 1], default 0.1
+        Initial step.
+    target_accept : float in (0, 1), default 0.44
+        Acceptance rate the step adaptation aims at.
+    adapt_every : int, default 20
+        Annealing proposals per step adaptation.
+    adapt_gain : float >= 0, default 1.0
+        Gain of the step adaptation (0 keeps the step fixed).
+    calibration : int, default 20
+        Proposals used to calibrate ``T0`` (ignored when ``t0`` is given).
+    accept0 : float in (0, 1), default 0.8
+        Initial acceptance probability of a median uphill move.
+    t0 : float > 0 or None, default None
+        Initial temperature (in cost units); None: calibrated.
+    t_final : float in (0, 1), default 1e-3
+        Final temperature relative to ``T0`` (when ``cooling`` is None and the budget is known).
+    cooling : float in (0, 1] or None, default None
+        Cooling factor per proposal; None: from ``t_final`` and the budget.
+    restart_after : int or None, default None
+        Proposals without improvement before a restart from the best; None: no restarts.
+    """
+
+    name = "sa"
+    defaults = {
+        "batch": 1,
+        "n_perturb": 3,
+        "step0": 0.1,
+        "target_accept": 0.44,
+        "adapt_every": 20,
+        "adapt_gain": 1.0,
+        "calibration": 20,
+        "accept0": 0.8,
+        "t0": None,
+        "t_final": 1e-3,
+        "cooling": None,
+        "restart_after": None,
+    }
+
+    def __init__(self, dim: int, **kwargs: Any) -> None:
+        super().__init__(dim, **kwargs)
+        self._batch = self._int_option("batch")
+        self._k = min(self._int_option("n_perturb"), self.dim)
+        self.step0 = self._float_option("step0", 0.0, 1.0, open_low=True)
+        self._target = self._float_option("target_accept", 0.0, 1.0, open_low=True, open_high=True)
+        self._adapt_every = self._int_option("adapt_every")
+        self._gain = self._float_option("adapt_gain", 0.0)
+        self._accept0 = self._float_option("accept0", 0.0, 1.0, open_low=True, open_high=True)
+        t_final = self._float_option("t_final", 0.0, 1.0, open_low=True, open_high=True)
+        if self.options["t0"] is None:
+            self._calibration = self._int_option("calibration")
+            self.temperature = math.nan
+        else:
+            self._calibration = 0
+            self.temperature = self._float_option("t0", 0.0, open_low=True)
+        if self.options["cooling"] is not None:
+            self.cooling = self._float_option("cooling", 0.0, 1.0, open_low=True)
+        elif self.budget is not None:
+            steps = max(self.budget - 1 - self._calibration, 1)
+            self.cooling = t_final ** (1.0 / steps)
+        else:
+            self.cooling = 0.999
+        self._restart_after = (
+            None if self.options["restart_after"] is None else self._int_option("restart_after")
+        )
+        self.step = self.step0
+        self.current: np.ndarray | None = None  # (d,) state of the chain, None before x0 is told
+        self.current_cost = math.inf
+        self.restarts = 0
+        self._chain_best = (self.x0, math.inf)
+        self._proposals = 0  # proposals told after x0
+        self._uphill: list[float] = []  # calibration: cost differences
+        self._window_accepted = 0
+        self._window = 0
+        self._since_best = 0
+
+    def _batch_size(self) -> int:
+        return self._batch
+
+    def _neighbours(self, x: np.ndarray, n: int) -> np.ndarray:
+        """``(n, d)`` perturbations of ``x`` (d,) on ``n_perturb`` coordinates each."""
+        if n == 0:
+            return np.empty((0, self.dim))
+        idx = np.argsort(self.rng.random((n, self.dim)), axis=1)[:, : self._k]
+        Y = np.repeat(x[None, :], n, axis=0)
+        Y[np.arange(n)[:, None], idx] += self.step * self.rng.uniform(-1.0, 1.0, (n, self._k))
+        Y = np.where(Y > 1.0, 2.0 - Y, Y)  # reflect: |step| <= 1 so one reflection suffices
+        Y = np.where(Y < -1.0, -2.0 - Y, Y)
+        return np.clip(Y, -1.0, 1.0)
+
+    def _ask(self, n: int) -> np.ndarray:
+        if self.current is None:
+            return np.vstack([self.x0[None, :], self._neighbours(self.x0, n - 1)])
+        return self._neighbours(self.current, n)
+
+    def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
+        u = self.rng.random(len(costs))  # one uniform per proposal, used or not
+        start = 0
+        if self.current is None:
+            self.current, self.current_cost = X[0], float(costs[0])
+            self._chain_best = (X[0], float(costs[0]))
+            start = 1
+        for j in range(start, len(costs)):  # sequential by nature: the chain's state changes
+            self._step_chain(X[j], float(costs[j]), float(u[j]))
+
+    def _step_chain(self, x: np.ndarray, cost: float, u: float) -> None:
+        delta = cost - self.current_cost
+        if self._proposals < self._calibration:
+            self._uphill.append(delta)
+            accept = delta <= 0.0
+            if len(self._uphill) == self._calibration:
+                self.temperature = self._calibrated_t0()
+        else:
+            accept = delta <= 0.0 or u < math.exp(-delta / self.temperature)
+            self.temperature *= self.cooling
+            self._window += 1
+            self._window_accepted += int(accept)
+            if self._window == self._adapt_every:
+                rate = self._window_accepted / self._window
+                self.step = float(
+                    np.clip(
+                        self.step * math.exp(self._gain * (rate - self._target)),
+                        _STEP_MIN,
+                        _STEP_MAX,
+                    )
+                )
+                self._window = self._window_accepted = 0
+        self._proposals += 1
+        if accept:
+            self.current, self.current_cost = x, cost
+        if cost < self._chain_best[1]:
+            self._chain_best = (x, cost)
+            self._since_best = 0
+        else:
+            self._since_best += 1
+        if self._restart_after is not None and self._since_best >= self._restart_after:
+            self.current, self.current_cost = self._chain_best
+            self.step = self.step0
+            self._since_best = 0
+            self.restarts += 1
+
+    def _calibrated_t0(self) -> float:
+        deltas = np.asarray(self._uphill)
+        uphill = deltas[deltas > 0.0]
+        if uphill.size:
+            return float(-np.median(uphill) / math.log(self._accept0))
+        nonzero = np.abs(deltas[deltas != 0.0])
+        if nonzero.size:
+            return float(np.median(nonzero))
+        return 1e-8 * (1.0 + abs(self.current_cost))
+
+
+register(SimulatedAnnealing.name, SimulatedAnnealing)
