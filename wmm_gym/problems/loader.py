@@ -1,0 +1,627 @@
+"""Benchmark problems as TOML files, and their validating loader.
+
+Each shipped problem (PROBLEMS.md) is one file beside this module, named by its id
+(``p1.toml`` ... ``p3-et.toml`` ... ``p7.toml``); a user's file has the same format.
+:func:`load_problem` reads either, checks everything once, and returns an immutable
+:class:`~wmm_gym.problems.problem.Problem` (SI units, angles in radians). Any mistake raises
+:class:`~wmm_gym._fields.FileFormatError` (a ``ValueError``) naming the file, the field, the
+value and what was expected.
+
+File format
+-----------
+Units: metres, seconds, newton-metres; **angles in degrees** (converted on load).
+A configuration is ``[x, y, theta, qa_1, ..., qa_na]`` (m, m, deg, deg...), 3 + na numbers
+for the file's robot. Vectors "in tau order" have 2 + na entries: (right wheel, left wheel,
+arm joint 1, ..., arm joint na). Keys not listed here are rejected (typos).
+
+Top level (before any table)
+    ``id`` (string, default: the file name without ``.toml``), ``description`` (string),
+    ``robot``: a shipped robot (``"wmm1"``, ``"wmm2"``, ``"wmm3"``) or the path of a robot
+    file, relative to this file's folder; ``floor = [W, H]``: the workspace [0, W] x [0, H];
+    ``stability``: true to keep the zero-moment point in the stable region (eq. 6h);
+    ``start``: the start configuration; ``collision_tolerance`` (m, default 0.02): the most
+    any body point may move between two checked configurations; ``milestones`` (optional)
+    ``[[x, y], ...]``: a corridor through the free floor (section 5.6), start and goal
+    excluded; computed by a roadmap when absent.
+
+``[goal]``: exactly one of
+    ``config = [...]``: a goal configuration (a GPP task), or
+    ``ee = [x, y, z, yaw, pitch, roll]``: an end-effector state in W (an MPP task, eq. 13),
+    with ``free = ["yaw", ...]`` (optional) naming components left free (their values in
+    ``ee`` are then ignored; names x, y, z, yaw, pitch, roll).
+
+``[[obstacles]]`` (any number): a vertical prism, with exactly one of
+    ``polygon = [[x, y], ...]``: a convex polygon (either orientation), or
+    ``circle = { center = [x, y], radius = r }``;
+    and at most one of ``height = h`` (from the floor up to h) or ``z = [z_min, z_max]``;
+    without either the obstacle is taller than any robot. Obstacles lie inside the floor.
+
+``[limits]`` (optional; bounds are ``[min, max]`` pairs, ``inf`` allowed where it makes sense)
+    ``qa_deg``: na pairs, arm joint positions within the robot's joint range (default: it);
+    ``velocity_deg_s``: 2 + na pairs in tau order (wheel rates, arm joint rates; deg/s),
+    each with min <= 0 <= max (default: unbounded);
+    ``acceleration_deg_s2``: 2 + na pairs likewise (deg/s^2);
+    ``torque``: 2 + na pairs in tau order (N m) within the robot's +-tau_max (default: those);
+    ``curvature_max``: bound on the platform path's curvature (1/m, default: none).
+
+``[cost]`` (optional; eq. 7: J = (1 - alpha) T + alpha ((1 - beta) E + beta P))
+    ``alpha`` in [0, 1) (default 0: minimum time), ``beta`` in [0, 1] (default 0; beta > 0
+    needs finite velocity bounds on the weighted joints), ``w``: 2 + na weights in tau order
+    (default all 1), ``et_max`` (optional): the bound E/T <= et_max of section 6.3.
+
+``[discretisation]`` (optional; section 5.2, the paper's defaults)
+    ``nm`` (3) free motion nodes, ``np`` (7) free platform nodes, ``na`` (5) free arm nodes,
+    ``order`` (4) of the B-spline paths (np + 4 >= order and na + 2 >= order), ``samples``
+    (100) of the xi grid, ``corridor_half_width`` (1.0 m) of the box each platform node
+    searches, ``decimate`` (false) the adaptive decimation of section 5.6 down to ``np_min``
+    (3) and ``na_min`` (2).
+
+``[reference]`` (optional; the paper's result, for comparison tables only)
+    ``T`` (s), ``J`` (s), ``note`` (string).
+
+Checks beyond the types and ranges: start and goal have 3 + na entries, lie inside the floor
+with every body, within the joint bounds, collision-free (obstacles and self); an MPP goal must
+be reachable: some arm configuration within the joint bounds attains the target's z, pitch and
+roll (random samples, refined by least squares) with a platform pose that is collision-free and
+inside the floor (:func:`goal_configurations`).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wmm_gym._fields import Fields, FileFormatError, read_toml, resolve_named_file
+from wmm_gym.collision import configuration_margin
+from wmm_gym.kinematics import platform_pose_for_ee
+from wmm_gym.problems.problem import (
+    Cost,
+    Discretisation,
+    Goal,
+    Limits,
+    Obstacle,
+    Problem,
+    Reference,
+)
+from wmm_gym.robots.model import ROBOTS_DIR, RobotModel, _convex_ccw, load_robot
+
+PROBLEMS_DIR = Path(__file__).resolve().parent
+EE_NAMES = ("x", "y", "z", "yaw", "pitch", "roll")
+_TOL = 1e-9  # m: "inside the floor" tolerance for obstacle vertices
+_REACH_TOL = 1e-6  # m and rad: an MPP goal is reached when z, pitch, roll match this well
+
+
+def available_problems() -> list[str]:
+    """Ids of the shipped problems, sorted."""
+    return sorted(p.stem for p in PROBLEMS_DIR.glob("*.toml"))
+
+
+def load_problem(id_or_path: str | Path | Problem) -> Problem:
+    """Load a shipped problem by id (``"p1"`` ... ``"p7"``, see :func:`available_problems`) or a
+    problem file by path; a :class:`Problem` is returned as is.
+
+    Raises ``ValueError`` (a :class:`FileFormatError` for a bad file) naming the file, field,
+    value and what was expected; an unknown id lists the available ones.
+    """
+    if isinstance(id_or_path, Problem):
+        return id_or_path
+    path = resolve_named_file(id_or_path, PROBLEMS_DIR, "problem")
+    return parse_problem(read_toml(path), path)
+
+
+# -------------------------------------------------------------------------------------------
+# Parsing
+# -------------------------------------------------------------------------------------------
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _robot(t: Fields, file: Path | str) -> RobotModel:
+    name = t.string("robot")
+    try:
+        if (ROBOTS_DIR / f"{name}.toml").is_file():
+            return load_robot(name)
+        path = Path(name).expanduser()
+        if not path.is_absolute() and isinstance(file, Path):
+            path = file.parent / path
+        return load_robot(path)
+    except FileFormatError:
+        raise
+    except (ValueError, OSError) as exc:
+        raise t.error(
+            "robot", name, f"a shipped robot or the path of a robot file ({exc})"
+        ) from None
+
+
+def _floor(t: Fields) -> tuple[float, float]:
+    floor = t.vector("floor", 2, lo=0.0)
+    if np.any(floor <= 0):
+        raise t.error("floor", floor.tolist(), "[W, H] with W > 0 and H > 0 (m)")
+    return float(floor[0]), float(floor[1])
+
+
+def _configuration(t: Fields, key: str, robot: RobotModel, floor, qa_lo, qa_hi) -> np.ndarray:
+    """A configuration in the file's units (m, m, deg, deg...) -> (3 + na,) in radians."""
+    value = t.raw(key)
+    layout = "[x m, y m, theta deg" + "".join(f", qa_{j + 1} deg" for j in range(robot.na)) + "]"
+    if not isinstance(value, list) or len(value) != robot.nq:
+        n = len(value) if isinstance(value, list) else "not an array"
+        raise t.error(key, value, f"{robot.nq} numbers {layout} for robot {robot.name!r} (got {n})")
+    q = t.vector(key, robot.nq)
+    W, H = floor
+    if not (0.0 <= q[0] <= W and 0.0 <= q[1] <= H):
+        raise t.error(
+            key,
+            value,
+            f"a platform position (x, y) inside the floor [0, {_fmt(W)}] x [0, {_fmt(H)}]",
+        )
+    if abs(q[2]) > 360.0:
+        raise t.error(key, value, "a heading theta in [-360, 360] deg")
+    for j in range(robot.na):
+        v = q[3 + j]
+        lo, hi = np.rad2deg(qa_lo[j]), np.rad2deg(qa_hi[j])
+        if not (lo - 1e-9 <= v <= hi + 1e-9):
+            raise t.error(
+                key,
+                value,
+                f"qa_{j + 1} = {_fmt(v)} deg within the joint bounds [{_fmt(lo)}, {_fmt(hi)}] deg",
+            )
+    out = q.copy()
+    out[2:] = np.deg2rad(q[2:])
+    return out
+
+
+def _obstacle(t: Fields, floor) -> Obstacle:
+    W, H = floor
+    inside = f"inside the floor [0, {_fmt(W)}] x [0, {_fmt(H)}]"
+    if t.has("polygon") == t.has("circle"):
+        raise FileFormatError(
+            f"{t.file}: table '{t.prefix}' has "
+            f"{'both' if t.has('polygon') else 'neither'} 'polygon' and 'circle'; "
+            "expected exactly one of them"
+        )
+    if t.has("height") and t.has("z"):
+        raise FileFormatError(
+            f"{t.file}: table '{t.prefix}' has both 'height' and 'z'; expected at most one"
+        )
+    z_min, z_max = 0.0, math.inf
+    if t.has("height"):
+        z_max = t.number("height", lo=0.0, lo_open=True)
+    elif t.has("z"):
+        z = t.vector("z", 2, lo=0.0)
+        if z[0] >= z[1]:
+            raise t.error("z", z.tolist(), "[z_min, z_max] with 0 <= z_min < z_max (m)")
+        z_min, z_max = float(z[0]), float(z[1])
+    if t.has("polygon"):
+        poly = _convex_ccw(t.matrix("polygon", 2, min_rows=3), t, "polygon")
+        if np.any(poly < -_TOL) or np.any(poly[:, 0] > W + _TOL) or np.any(poly[:, 1] > H + _TOL):
+            raise t.error("polygon", poly.tolist(), f"vertices {inside}")
+        poly.setflags(write=False)
+        ob = Obstacle("polygon", vertices=poly, z_min=z_min, z_max=z_max)
+    else:
+        c = t.table("circle")
+        center = c.vector("center", 2)
+        radius = c.number("radius", lo=0.0, lo_open=True)
+        c.done()
+        if (
+            center[0] - radius < -_TOL
+            or center[1] - radius < -_TOL
+            or center[0] + radius > W + _TOL
+            or center[1] + radius > H + _TOL
+        ):
+            raise t.error("circle", t.data["circle"], f"a circle {inside}")
+        center.setflags(write=False)
+        ob = Obstacle("circle", center=center, radius=radius, z_min=z_min, z_max=z_max)
+    t.done()
+    return ob
+
+
+def _pairs(t: Fields, key: str, n: int, default: np.ndarray, what: str) -> np.ndarray:
+    """``n`` bounds ``[min, max]`` (``inf`` allowed) -> (n, 2); ``default`` (n, 2) when absent."""
+    if not t.has(key):
+        t.raw(key, None)
+        return default.copy()
+    value = t.raw(key)
+    ok = (
+        isinstance(value, list)
+        and len(value) == n
+        and all(
+            isinstance(p, list)
+            and len(p) == 2
+            and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and not math.isnan(v)
+                for v in p
+            )
+            for p in value
+        )
+    )
+    if not ok:
+        raise t.error(key, value, f"{n} pairs [min, max] ({what})")
+    out = np.array(value, dtype=float)
+    if np.any(out[:, 0] >= out[:, 1]):
+        raise t.error(key, value, f"pairs [min, max] with min < max ({what})")
+    return out
+
+
+def _limits(t: Fields, robot: RobotModel) -> Limits:
+    na, nt = robot.na, robot.ntau
+    robot_qa = np.rad2deg(np.column_stack([robot.qa_min, robot.qa_max]))
+    qa = _pairs(t, "qa_deg", na, robot_qa, f"{na} arm joints, deg")
+    if np.any(qa[:, 0] < robot_qa[:, 0] - 1e-9) or np.any(qa[:, 1] > robot_qa[:, 1] + 1e-9):
+        raise t.error(
+            "qa_deg", qa.tolist(), f"bounds within the robot's joint range {robot_qa.tolist()} deg"
+        )
+    free = np.column_stack([np.full(nt, -np.inf), np.full(nt, np.inf)])
+    tau_order = "tau order: right wheel, left wheel, arm joints"
+    v = _pairs(t, "velocity_deg_s", nt, free, f"{tau_order}; deg/s")
+    a = _pairs(t, "acceleration_deg_s2", nt, free, f"{tau_order}; deg/s^2")
+    for key, arr in (("velocity_deg_s", v), ("acceleration_deg_s2", a)):
+        if np.any(arr[:, 0] > 0) or np.any(arr[:, 1] < 0):
+            raise t.error(
+                key, arr.tolist(), "pairs with min <= 0 <= max (the motion starts and ends at rest)"
+            )
+    robot_tau = np.column_stack([-robot.tau_max, robot.tau_max])
+    tau = _pairs(t, "torque", nt, robot_tau, f"{tau_order}; N m")
+    if np.any(tau[:, 0] < robot_tau[:, 0] - 1e-9) or np.any(tau[:, 1] > robot_tau[:, 1] + 1e-9):
+        raise t.error(
+            "torque",
+            tau.tolist(),
+            f"bounds within the robot's +-tau_max {robot.tau_max.tolist()} N m",
+        )
+    curvature = math.inf
+    if t.has("curvature_max"):
+        curvature = t.number("curvature_max", lo=0.0, lo_open=True)
+    t.done()
+    qa_r, v_r, a_r = np.deg2rad(qa), np.deg2rad(v), np.deg2rad(a)
+    return Limits(
+        qa_min=qa_r[:, 0],
+        qa_max=qa_r[:, 1],
+        v_min=v_r[:, 0],
+        v_max=v_r[:, 1],
+        a_min=a_r[:, 0],
+        a_max=a_r[:, 1],
+        tau_min=tau[:, 0],
+        tau_max=tau[:, 1],
+        curvature_max=float(curvature),
+    )
+
+
+def _cost(t: Fields, robot: RobotModel, limits: Limits) -> Cost:
+    alpha = t.number("alpha", 0.0, lo=0.0, hi=1.0)
+    if alpha >= 1.0:
+        raise t.error("alpha", alpha, "a number in [0, 1): alpha = 1 needs a fixed travel time")
+    beta = t.number("beta", 0.0, lo=0.0, hi=1.0)
+    w = t.vector("w", robot.ntau, default=[1.0] * robot.ntau, lo=0.0)
+    et_max = t.number("et_max", lo=0.0, lo_open=True) if t.has("et_max") else None
+    t.done()
+    if beta > 0:
+        vmax = np.maximum(-limits.v_min, limits.v_max)
+        bad = [i for i in range(robot.ntau) if w[i] > 0 and not np.isfinite(vmax[i])]
+        if bad:
+            raise t.error(
+                "beta",
+                beta,
+                "0 unless limits.velocity_deg_s bounds every weighted joint "
+                f"(the power P of eq. 7 divides by qdot_max; unbounded: tau index {bad})",
+            )
+    return Cost(alpha=alpha, beta=beta, w=w, et_max=et_max)
+
+
+def _discretisation(t: Fields) -> Discretisation:
+    d = Discretisation()
+    out = Discretisation(
+        nm=t.integer("nm", d.nm, lo=1, hi=100),
+        np_=t.integer("np", d.np_, lo=0, hi=500),
+        na=t.integer("na", d.na, lo=0, hi=500),
+        order=t.integer("order", d.order, lo=2, hi=10),
+        samples=t.integer("samples", d.samples, lo=2, hi=100000),
+        corridor_half_width=t.number(
+            "corridor_half_width", d.corridor_half_width, lo=0.0, lo_open=True
+        ),
+        decimate=t.boolean("decimate", d.decimate),
+        np_min=t.integer("np_min", d.np_min, lo=0, hi=500),
+        na_min=t.integer("na_min", d.na_min, lo=0, hi=500),
+    )
+    t.done()
+    k = out.order
+    for key, value, extra in (
+        ("np", out.np_, 4),
+        ("na", out.na, 2),
+        ("np_min", out.np_min, 4),
+        ("na_min", out.na_min, 2),
+    ):
+        if value + extra < k:
+            raise t.error(
+                key,
+                value,
+                f"at least order - {extra} = {k - extra} (a B-spline of order "
+                f"{k} needs {k} control points; {key} + {extra} are used)",
+            )
+    if out.np_min > out.np_:
+        raise t.error("np_min", out.np_min, f"at most np = {out.np_}")
+    if out.na_min > out.na:
+        raise t.error("na_min", out.na_min, f"at most na = {out.na}")
+    return out
+
+
+def _goal(t: Fields, robot: RobotModel, floor, limits: Limits) -> Goal:
+    if t.has("config") == t.has("ee"):
+        raise FileFormatError(
+            f"{t.file}: table 'goal' has {'both' if t.has('config') else 'neither'} 'config' and "
+            "'ee'; expected exactly one of them (a goal configuration, or an end-effector state)"
+        )
+    if t.has("config"):
+        if t.has("free"):
+            raise t.error("free", t.data["free"], "no 'free' with a goal configuration")
+        q = _configuration(t, "config", robot, floor, limits.qa_min, limits.qa_max)
+        t.done()
+        return Goal("config", q=q)
+    ee = t.vector("ee", 6)
+    free_names = t.raw("free", [])
+    if (
+        not isinstance(free_names, list)
+        or not all(isinstance(v, str) and v in EE_NAMES for v in free_names)
+        or len(set(free_names)) != len(free_names)
+    ):
+        raise t.error("free", free_names, f"a list of distinct names among {list(EE_NAMES)}")
+    t.done()
+    free = np.array([n in free_names for n in EE_NAMES])
+    W, H = floor
+    value = t.data["ee"]
+    if (not free[0] and not 0 <= ee[0] <= W) or (not free[1] and not 0 <= ee[1] <= H):
+        raise t.error(
+            "ee", value, f"an end-effector (x, y) inside the floor [0, {_fmt(W)}] x [0, {_fmt(H)}]"
+        )
+    for i, lim in ((3, 360.0), (4, 90.0), (5, 180.0)):
+        if not free[i] and abs(ee[i]) > lim:
+            raise t.error("ee", value, f"{EE_NAMES[i]} in [-{_fmt(lim)}, {_fmt(lim)}] deg")
+    ee = ee.copy()
+    ee[3:] = np.deg2rad(ee[3:])
+    ee[free] = 0.0
+    return Goal("ee", ee=ee, free=free)
+
+
+def _reference(t: Fields) -> Reference:
+    ref = Reference(
+        T=t.number("T", lo=0.0) if t.has("T") else None,
+        J=t.number("J", lo=0.0) if t.has("J") else None,
+        note=t.string("note", ""),
+    )
+    t.done()
+    return ref
+
+
+def _warn_radians(file, start: np.ndarray, goal: Goal, robot: RobotModel) -> None:
+    """Angles in a file are degrees; warn when they all look like radians."""
+    angles = list(start[2:])
+    if goal.kind == "config":
+        angles += list(goal.q[2:])
+    else:
+        angles += [a for a, f in zip(goal.ee[3:], goal.free[3:], strict=True) if not f]
+    angles = np.rad2deg(angles)  # back to the file's numbers
+    if np.all(np.abs(angles) <= math.pi) and np.any(np.abs(angles - np.round(angles)) > 1e-6):
+        warnings.warn(
+            f"{file}: every angle of 'start' and 'goal' lies within +-pi and some are not "
+            f"whole degrees ({np.round(angles, 4).tolist()}): are they radians? Problem files "
+            "use degrees",
+            UserWarning,
+            stacklevel=3,
+        )
+
+
+def parse_problem(data: dict[str, Any], source: str | Path) -> Problem:
+    """Build and validate a :class:`Problem` from a parsed TOML table; errors name ``source``."""
+    top = Fields(data, source)
+    stem = Path(str(source)).stem
+    pid = top.string("id", stem)
+    description = top.string("description", "")
+    robot = _robot(top, source)
+    floor = _floor(top)
+    stability = top.boolean("stability")
+    tolerance = top.number("collision_tolerance", 0.02, lo=0.0, lo_open=True)
+    limits = _limits(top.table("limits", {}), robot)
+    start = _configuration(top, "start", robot, floor, limits.qa_min, limits.qa_max)
+    goal = _goal(top.table("goal"), robot, floor, limits)
+    obstacles = tuple(_obstacle(t, floor) for t in top.tables("obstacles"))
+    cost = _cost(top.table("cost", {}), robot, limits)
+    disc = _discretisation(top.table("discretisation", {}))
+    milestones = (
+        top.matrix("milestones", 2) if top.has("milestones") else top.raw("milestones", None)
+    )
+    reference = _reference(top.table("reference", {}))
+    top.done()
+    for arr in (start, goal.q, goal.ee, goal.free, milestones):
+        if arr is not None:
+            arr.setflags(write=False)
+
+    problem = Problem(
+        id=pid,
+        description=description,
+        robot=robot,
+        floor=floor,
+        obstacles=obstacles,
+        start=start,
+        goal=goal,
+        limits=limits,
+        stability=stability,
+        cost=cost,
+        discretisation=disc,
+        milestones=milestones,
+        collision_tolerance=tolerance,
+        reference=reference,
+        source=str(source),
+    )
+    _warn_radians(source, start, goal, robot)
+    _check_free(problem, top, "start", start, data["start"])
+    if goal.kind == "config":
+        _check_free(
+            problem, Fields(data["goal"], source, "goal"), "config", goal.q, data["goal"]["config"]
+        )
+    else:
+        _check_reachable(problem, Fields(data["goal"], source, "goal"))
+    if milestones is not None:
+        _check_milestones(problem, top, milestones)
+    return problem
+
+
+# -------------------------------------------------------------------------------------------
+# Geometric checks
+# -------------------------------------------------------------------------------------------
+def _why_not_free(problem: Problem, q: np.ndarray) -> str | None:
+    """None when ``q`` (3 + na,) is collision-free and inside the floor, else the reason."""
+    m = configuration_margin(problem, q)
+    names = m.body_names
+    if m.floor < 0:
+        W, H = problem.floor
+        return (
+            f"{names[int(m.floor_body)]} is {-float(m.floor):.3g} m outside the floor "
+            f"[0, {_fmt(W)}] x [0, {_fmt(H)}]"
+        )
+    if m.obstacle < 0:
+        return (
+            f"{names[int(m.body)]} penetrates obstacles[{int(m.obstacle_index)}] by "
+            f"{-float(m.obstacle):.3g} m"
+        )
+    if m.self < 0:
+        return f"the arm collides with the robot itself (by {-float(m.self):.3g} m)"
+    return None
+
+
+def _check_free(problem: Problem, t: Fields, key: str, q: np.ndarray, value) -> None:
+    why = _why_not_free(problem, q)
+    if why is not None:
+        raise t.error(key, value, f"a configuration free of collisions and inside the floor: {why}")
+
+
+def goal_configurations(problem: Problem, samples: int = 2048, seed: int = 0) -> np.ndarray:
+    """Valid goal configurations: inside the floor, collision-free, within the joint bounds,
+    and (MPP) putting the end-effector at the goal.
+
+    GPP: the goal configuration, (1, 3 + na) (or (0, 3 + na) if it is not valid).
+    MPP: ``samples`` arm configurations drawn uniformly within the joint bounds (free goal
+    components drawn too: x, y over the floor, yaw over a turn), each completed by the platform
+    pose of eq. (13) (:func:`~wmm_gym.kinematics.platform_pose_for_ee`); when no sample meets
+    the target's fixed z, pitch and roll to 1e-6 (m, rad), the 64 closest are refined by
+    Gauss-Newton within the bounds. Returns (k, 3 + na) configurations (m, m, rad...), k >= 0.
+    """
+    if not problem.is_mpp:
+        q = problem.goal.q[None, :]
+    else:
+        qa, ee, _ = _reaching_arms(problem, samples, seed)
+        pose, _ = platform_pose_for_ee(problem.robot, ee, qa)
+        q = np.concatenate([pose, qa], axis=1)
+    if len(q) == 0:
+        return q
+    return q[~configuration_margin(problem, q).collides]
+
+
+def _reaching_arms(problem: Problem, samples: int, seed: int):
+    """Arm configurations within the bounds whose F(qa) meets the target's fixed z, pitch, roll.
+
+    Returns ``qa`` (k, na), the targets ``ee`` (k, 6) (free components drawn) and the residual
+    (fixed components of z, pitch, roll; m, rad) of the closest arm configuration tried.
+    """
+    robot, lim, goal = problem.robot, problem.limits, problem.goal
+    rng = np.random.default_rng(seed)
+    qa = rng.uniform(lim.qa_min, lim.qa_max, (samples, robot.na))
+    ee = np.tile(goal.ee, (samples, 1))
+    W, H = problem.floor
+    for i, lo, hi in ((0, 0.0, W), (1, 0.0, H), (3, -np.pi, np.pi)):
+        if goal.free[i]:
+            ee[:, i] = rng.uniform(lo, hi, samples)
+    check = ~goal.free[[2, 4, 5]]  # z, pitch, roll: what the platform cannot adjust
+    if not check.any():
+        return qa, ee, np.zeros(0)
+
+    def residual(qa_):
+        return platform_pose_for_ee(robot, goal.ee, qa_)[1][..., check]
+
+    res = np.abs(residual(qa))
+    worst = res.max(axis=1)
+    if np.any(worst <= _REACH_TOL):
+        keep = worst <= _REACH_TOL
+        return qa[keep], ee[keep], res[np.argmin(worst)]
+    closest = np.argsort(worst)[:64]
+    refined = _gauss_newton(residual, qa[closest], lim.qa_min, lim.qa_max)
+    res = np.abs(residual(refined))
+    worst = res.max(axis=1)
+    keep = worst <= _REACH_TOL
+    return refined[keep], ee[closest][keep], res[np.argmin(worst)]
+
+
+def _gauss_newton(residual, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, iters: int = 40):
+    """Batched projected Gauss-Newton for ``residual(x) = 0`` (x (k, n), residual (k, m)),
+    with forward-difference Jacobians and minimum-norm steps clipped to [lo, hi]."""
+    h = 1e-7
+    for _ in range(iters):
+        r = residual(x)
+        if np.all(np.abs(r) <= 1e-12):
+            break
+        J = np.stack([(residual(x + h * e) - r) / h for e in np.eye(x.shape[1])], axis=-1)
+        step = np.einsum("knm,km->kn", np.linalg.pinv(J, rcond=1e-10), r)
+        x = np.clip(x - step, lo, hi)
+    return x
+
+
+def _check_reachable(problem: Problem, t: Fields) -> None:
+    value = t.data["ee"]
+    qa, ee, best = _reaching_arms(problem, 2048, 0)
+    if len(qa) == 0:
+        fixed = ~problem.goal.free[[2, 4, 5]]
+        names = [n for n, f in zip(("z", "pitch", "roll"), fixed, strict=True) if f]
+        miss = ", ".join(
+            f"{n} by {b:.3g} {'m' if n == 'z' else 'rad'}"
+            for n, b in zip(names, best, strict=True)
+            if b > _REACH_TOL
+        )
+        raise t.error(
+            "ee",
+            value,
+            "an end-effector state some arm configuration within the "
+            f"joint bounds reaches (the closest of 2048 sampled and refined ones misses "
+            f"{miss})",
+        )
+    pose, _ = platform_pose_for_ee(problem.robot, ee, qa)
+    q = np.concatenate([pose, qa], axis=1)
+    m = configuration_margin(problem, q)
+    if np.all(m.collides):
+        k = int(np.argmax(np.minimum(np.minimum(m.obstacle, m.floor), m.self)))
+        raise t.error(
+            "ee",
+            value,
+            f"an end-effector state reachable with the robot inside the "
+            f"floor and free of collisions: all {len(q)} reaching configurations "
+            f"tried fail, the best one because {_why_not_free(problem, q[k])}",
+        )
+
+
+def _check_milestones(problem: Problem, t: Fields, milestones: np.ndarray) -> None:
+    W, H = problem.floor
+    h0, h1 = problem.robot.platform_height
+    for i, (x, y) in enumerate(milestones):
+        if not (0 <= x <= W and 0 <= y <= H):
+            raise t.error(
+                "milestones",
+                milestones.tolist(),
+                f"points inside the floor; point {i} ({_fmt(x)}, {_fmt(y)}) is not",
+            )
+        for o, ob in enumerate(problem.obstacles):
+            if ob.z_min > h1 or ob.z_max < h0:
+                continue  # the platform passes under or over it
+            if ob.kind == "circle":
+                inside = np.hypot(x - ob.center[0], y - ob.center[1]) < ob.radius
+            else:
+                v = ob.vertices
+                e = np.roll(v, -1, axis=0) - v
+                inside = np.all(e[:, 0] * (y - v[:, 1]) - e[:, 1] * (x - v[:, 0]) > 0)
+            if inside:
+                raise t.error(
+                    "milestones",
+                    milestones.tolist(),
+                    f"points outside the obstacles; "
+                    f"point {i} ({_fmt(x)}, {_fmt(y)}) is inside obstacles[{o}]",
+                )
