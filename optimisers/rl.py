@@ -1,0 +1,590 @@
+"""Reinforcement learning methods ``ppo`` and ``sac``: stable-baselines3 policies as optimisers.
+
+The RPA task is a contextual bandit (``wmm_gym.env``): an episode is one candidate, the
+reward is minus its cost. An RL method here trains an SB3 policy whose actions are the
+candidates and returns, like every other method, the best candidate it evaluated.
+
+Two ways in:
+
+- ``optimisers.minimize("ppo" | "sac", problem, budget=..., seed=..., x0=...)``: the same
+  ask/tell contract, budget accounting and :class:`~optimisers.base.Result` as the other
+  methods (:class:`PPOMethod`, :class:`SACMethod`). SB3's own ``learn()`` runs unchanged in a
+  worker thread on :class:`SB3VecEnv` over a vector environment of ``n_envs`` one-step
+  episodes whose ``step`` hands the batch of actions to ``ask`` and waits for ``tell``'s costs:
+  each vector step is one evaluator call of ``n_envs`` evaluations, counted by ``minimize``.
+  The hand-over is strictly sequential (one side runs at a time) and each side's global random
+  states (torch, numpy, random) are saved and restored at every switch, so runs are
+  reproducible from their seed even when interleaved. The task is fixed, so the observation
+  is constant (a zero of shape (1,)): the policy learns a distribution over candidates.
+- :func:`make_model` on ``SB3VecEnv(gym.make_vec("RPA-WMM-v0", num_envs=N, randomize=True))``:
+  a policy learning across tasks from the observation (``model.learn(...)``), SB3 stepping
+  :class:`wmm_gym.vector_env.WMMVectorEnv` directly (one evaluator call per step).
+
+``x0``: the policy starts centred on it: PPO's Gaussian mean is the bias of its action layer,
+set to x0 (the layer's weights start at SB3's 0.01-gain orthogonal values), with standard
+deviation ``sigma0``; SAC's pre-squash mean bias is ``atanh(x0)`` (clipped to |x0| <= 0.999),
+its weights scaled by 0.01, and its log standard deviation bias ``log(sigma0)``. SAC explores
+from its policy from the start (``learning_starts = 0``), not uniformly. The action is the
+candidate itself (no residual), so the policy's mean is directly a candidate.
+
+Reward given to SB3 (option ``reward``): ``"log"`` (default) ``-log(1 + cost)``, which keeps
+the jump of 1000 between infeasible and feasible costs from swamping the value targets, or
+``"cost"``: ``-cost``, the environment's reward. The result's costs are always the evaluator's.
+
+Seeds: ``seed`` seeds SB3 (``random``, numpy, torch), the policy runs on the CPU with
+``torch.use_deterministic_algorithms(True)`` and one torch thread during training (these
+networks are small: on two busy cores, two threads made SAC 15 times slower). With
+:func:`make_model`, call ``torch.set_num_threads(1)`` yourself.
+
+Requires the ``rl`` extra: ``pip install -e ".[rl]"``.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import random
+import threading
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from optimisers.base import Optimiser
+from optimisers.registry import register
+
+RL_INSTALL = 'pip install -e ".[rl]"'
+
+try:
+    import torch
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as exc:  # pragma: no cover - exercised only without the extra
+    raise ImportError(
+        f"optimisers.rl (methods 'ppo', 'sac') needs stable-baselines3 and torch: {exc}; "
+        f"install them with: {RL_INSTALL}"
+    ) from exc
+
+REWARDS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "log": lambda cost: -np.log1p(np.maximum(cost, 0.0)),
+    "cost": lambda cost: -cost,
+}
+"""Reward transforms: cost (B,) -> reward (B,) given to SB3."""
+
+
+# --------------------------------------------------------------------------------------------
+# SB3's VecEnv over a Gymnasium vector environment
+# --------------------------------------------------------------------------------------------
+def _item(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _unbatch(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Row i of a Gymnasium vector info dict (``_key`` masks dropped, masked-out keys left out)."""
+    out = {}
+    for key, value in info.items():
+        if key.startswith("_"):
+            continue
+        mask = info.get(f"_{key}")
+        if mask is not None and not mask[i]:
+            continue
+        out[key] = _unbatch(value, i) if isinstance(value, dict) else _item(value[i])
+    return out
+
+
+class SB3VecEnv(VecEnv):
+    """stable-baselines3's ``VecEnv`` over a Gymnasium ``VectorEnv`` in ``SAME_STEP`` mode.
+
+    Parameters
+    ----------
+    env : a Gymnasium vector environment whose ``metadata["autoreset_mode"]`` is
+        ``AutoresetMode.SAME_STEP`` (e.g. :class:`wmm_gym.vector_env.WMMVectorEnv`).
+    reward : None (the environment's reward) or a function of the costs ``-reward`` (N,)
+        returning the rewards given to SB3, e.g. ``REWARDS["log"]``.
+
+    ``step_wait`` returns SB3's ``(obs, rewards, dones, infos)``: the observations of the next
+    episodes, ``dones = terminated | truncated`` and per-env infos: the finished episode's
+    ``final_info`` row plus ``terminal_observation`` and ``TimeLimit.truncated``. Attributes
+    and methods (``get_attr``, ``env_method``) are those of the vector environment, shared by
+    all its copies.
+    """
+
+    def __init__(self, env: VectorEnv, reward: Callable[[np.ndarray], np.ndarray] | None = None):
+        mode = env.metadata.get("autoreset_mode")
+        if mode != AutoresetMode.SAME_STEP:
+            raise ValueError(
+                f"SB3VecEnv needs a vector environment with metadata['autoreset_mode'] = "
+                f"AutoresetMode.SAME_STEP, got {mode!r}"
+            )
+        self.env = env
+        self.reward = reward
+        self._actions: np.ndarray | None = None
+        super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
+
+    def reset(self) -> np.ndarray:
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        obs, info = self.env.reset(seed=seeds)
+        self.reset_infos = [_unbatch(info, i) for i in range(self.num_envs)]
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.env.step(self._actions)
+        dones = np.logical_or(terminated, truncated)
+        final_info = info.get("final_info", {})
+        final_obs = info.get("final_obs")
+        infos = []
+        for i in range(self.num_envs):
+            row = _unbatch(final_info, i) if dones[i] else {}
+            if dones[i]:
+                row["terminal_observation"] = final_obs[i]
+                row["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            infos.append(row)
+        reward = np.asarray(reward, dtype=float)
+        if self.reward is not None:
+            reward = self.reward(-reward)
+        return obs, reward.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.env, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        result = getattr(self.env, method_name)(*method_args, **method_kwargs)
+        return [result] * len(self._indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._indices(indices))
+
+    def get_images(self):
+        frames = self.env.render()
+        return list(frames) if frames is not None else [None] * self.num_envs
+
+
+# --------------------------------------------------------------------------------------------
+# Policies centred on x0
+# --------------------------------------------------------------------------------------------
+def _check_x0(x0: Any, dim: int) -> np.ndarray:
+    x0 = np.zeros(dim) if x0 is None else np.asarray(x0, dtype=float)
+    if x0.shape != (dim,) or not np.all(np.isfinite(x0)) or np.abs(x0).max(initial=0) > 1:
+        raise ValueError(f"x0 must be a finite (d,) = ({dim},) array in [-1, 1], got {x0!r}")
+    return x0
+
+
+def make_model(
+    method: str,
+    env: VecEnv,
+    *,
+    seed: int | None = None,
+    x0: Any = None,
+    sigma0: float = 0.05,
+    net_arch: tuple[int, ...] = (64, 64),
+    **sb3_options: Any,
+) -> BaseAlgorithm:
+    """An SB3 ``PPO`` or ``SAC`` model on ``env`` (an SB3 ``VecEnv`` of Box spaces), with the
+    policy centred on ``x0`` (d,) (default 0) and spread ``sigma0`` (see the module docstring).
+
+    ``sb3_options`` go to the SB3 constructor (``learning_rate``, ``n_steps``, ...). Runs on the
+    CPU; ``seed`` seeds SB3.
+    """
+    if method not in ("ppo", "sac"):
+        raise ValueError(f"method must be 'ppo' or 'sac', got {method!r}")
+    if not (isinstance(sigma0, (int, float)) and 0 < sigma0 <= 2):
+        raise ValueError(f"sigma0 must be a number in (0, 2], got {sigma0!r}")
+    dim = int(np.prod(env.action_space.shape))
+    x0 = _check_x0(x0, dim)
+    arch = [int(n) for n in net_arch]
+    if method == "ppo":
+        kwargs = {"net_arch": arch, "log_std_init": math.log(sigma0)}
+        model = PPO("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=kwargs, **sb3_options)
+        with torch.no_grad():
+            model.policy.action_net.bias.copy_(torch.as_tensor(x0, dtype=torch.float32))
+        return model
+    sb3_options.setdefault("learning_starts", 0)
+    model = SAC(
+        "MlpPolicy", env, seed=seed, device="cpu", policy_kwargs={"net_arch": arch}, **sb3_options
+    )
+    actor = model.policy.actor
+    with torch.no_grad():
+        actor.mu.weight.mul_(0.01)
+        actor.mu.bias.copy_(
+            torch.as_tensor(np.arctanh(np.clip(x0, -0.999, 0.999)), dtype=torch.float32)
+        )
+        actor.log_std.weight.mul_(0.01)
+        actor.log_std.bias.fill_(math.log(sigma0))
+    return model
+
+
+# --------------------------------------------------------------------------------------------
+# ask/tell over SB3's learn(): a worker thread and a hand-over
+# --------------------------------------------------------------------------------------------
+def _rng_state() -> tuple:
+    # SB3 draws from the legacy global numpy state, so that is the state to save
+    return torch.get_rng_state(), np.random.get_state(), random.getstate()  # noqa: NPY002
+
+
+def _set_rng_state(state: tuple) -> None:
+    torch.set_rng_state(state[0])
+    np.random.set_state(state[1])  # noqa: NPY002
+    random.setstate(state[2])
+
+
+class _Stopped(Exception):
+    """Raised in the worker's environment to end ``learn()`` when the run is over."""
+
+
+_STOP = object()
+
+
+class _Bridge:
+    """The hand-over between the optimiser (main side) and SB3's ``learn()`` (worker side).
+
+    Exactly one side runs at a time: the worker posts a batch of actions and waits for its
+    costs; the main side waits for the next batch. Each side's global random state is saved
+    when it hands over and restored when it resumes.
+    """
+
+    def __init__(self) -> None:
+        self._to_main: queue.Queue = queue.Queue()
+        self._to_worker: queue.Queue = queue.Queue()
+        self._main_rng: tuple | None = None
+        self._worker_rng: tuple | None = None
+        self.thread: threading.Thread | None = None
+
+    # -- worker side ---------------------------------------------------------------------------
+    def exchange(self, actions: np.ndarray) -> np.ndarray:
+        """Hand ``actions`` (N, d) to the main side; return their costs (N,)."""
+        self._worker_rng = _rng_state()
+        self._to_main.put(("actions", np.array(actions, dtype=float)))
+        message = self._to_worker.get()
+        if message is _STOP:
+            raise _Stopped
+        _set_rng_state(self._worker_rng)
+        return message
+
+    def _run(self, train: Callable[[_Bridge], None]) -> None:
+        try:
+            train(self)
+        except _Stopped:
+            return
+        except BaseException as exc:  # handed to the main side, re-raised there
+            self._to_main.put(("error", exc))
+            return
+        self._to_main.put(("done", None))
+
+    # -- main side -----------------------------------------------------------------------------
+    def _receive(self) -> np.ndarray:
+        kind, payload = self._to_main.get()
+        _set_rng_state(self._main_rng)
+        if kind == "error":
+            raise RuntimeError(f"the SB3 training thread failed: {payload!r}") from payload
+        if kind == "done":
+            raise RuntimeError("SB3's learn() returned before the budget was spent")
+        return payload
+
+    def start(self, train: Callable[[_Bridge], None]) -> np.ndarray:
+        """Start the worker running ``train(bridge)``; return its first batch of actions."""
+        self._main_rng = _rng_state()
+        self.thread = threading.Thread(
+            target=self._run, args=(train,), daemon=True, name="sb3-learn"
+        )
+        self.thread.start()
+        return self._receive()
+
+    def reply(self, costs: np.ndarray) -> np.ndarray:
+        """Give the worker the costs of its batch; return its next batch of actions."""
+        self._main_rng = _rng_state()
+        self._to_worker.put(np.array(costs, dtype=float))
+        return self._receive()
+
+    def stop(self) -> None:
+        """End the worker (its ``learn()`` unwinds) and wait for it."""
+        if self.thread is not None and self.thread.is_alive():
+            self._to_worker.put(_STOP)
+            self.thread.join(timeout=60.0)
+
+
+class _AskTellVectorEnv(VectorEnv):
+    """Vector environment of one-step episodes whose costs come through a :class:`_Bridge`.
+
+    Observation: a constant zero (1,) (the task is fixed); action: Box(-1, 1, (d,)).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int, dim: int, bridge: _Bridge):
+        self.num_envs = num_envs
+        self.render_mode = None
+        self.bridge = bridge
+        self.single_observation_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)
+        self.single_action_space = spaces.Box(-1.0, 1.0, (dim,), dtype=np.float32)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._obs = np.zeros((num_envs, 1), dtype=np.float32)
+
+    def reset(self, *, seed=None, options=None):
+        return self._obs.copy(), {}
+
+    def step(self, actions):
+        X = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+        cost = self.bridge.exchange(X)
+        final_obs = np.empty(self.num_envs, dtype=object)
+        for i in range(self.num_envs):
+            final_obs[i] = self._obs[i].copy()
+        done = np.ones(self.num_envs, dtype=bool)
+        info = {"final_obs": final_obs, "_final_obs": done, "final_info": {}, "_final_info": done}
+        return self._obs.copy(), -cost, done, np.zeros(self.num_envs, dtype=bool), info
+
+
+@dataclass(frozen=True)
+class _TrainSpec:
+    """Everything the worker needs (no reference to the optimiser, so it can be collected)."""
+
+    method: str
+    dim: int
+    n_envs: int
+    total: int
+    seed: int | None
+    x0: np.ndarray
+    reward: str
+    model_options: dict
+
+    def __call__(self, bridge: _Bridge) -> None:
+        deterministic = torch.are_deterministic_algorithms_enabled()
+        threads = torch.get_num_threads()
+        torch.use_deterministic_algorithms(True)
+        torch.set_num_threads(1)  # small networks: extra threads only contend (15x slower on 2)
+        try:
+            env = SB3VecEnv(
+                _AskTellVectorEnv(self.n_envs, self.dim, bridge), reward=REWARDS[self.reward]
+            )
+            model = make_model(self.method, env, seed=self.seed, x0=self.x0, **self.model_options)
+            model.learn(total_timesteps=self.total)
+        finally:
+            torch.use_deterministic_algorithms(deterministic)
+            torch.set_num_threads(threads)
+
+
+class _SB3Method(Optimiser):
+    """Base of :class:`PPOMethod` and :class:`SACMethod` (ask/tell over a worker thread).
+
+    The first ``ask`` returns ``x0`` alone (as every method's first point; its cost is not
+    given to SB3); then ``ask`` serves the rows of the policy's current batch of ``n_envs``
+    actions (a shorter ask serves part of it; :attr:`batch_size` is what is left of it); when
+    every row is told, the costs go to SB3, which steps, maybe trains, and samples the next
+    batch. When ``budget`` evaluations are told, the worker is stopped; it is also stopped when
+    the optimiser is garbage-collected.
+    """
+
+    method: ClassVar[str] = ""
+    sb3_keys: ClassVar[tuple[str, ...]] = ()
+
+    def __init__(self, dim: int, **kwargs: Any) -> None:
+        super().__init__(dim, **kwargs)
+        self._n_envs = self._int_option("n_envs")
+        self._float_option("sigma0", 0.0, 2.0, open_low=True)
+        self._choice_option("reward", tuple(REWARDS))
+        arch = self.options["net_arch"]
+        if not (
+            isinstance(arch, (tuple, list))
+            and all(isinstance(n, (int, np.integer)) and n >= 1 for n in arch)
+        ):
+            raise ValueError(
+                f"option 'net_arch' of optimiser {self.name!r} must be a sequence of layer "
+                f"widths >= 1, got {arch!r}"
+            )
+        self._bridge: _Bridge | None = None
+        self._x0_pending = True  # the first evaluation is x0 itself, not given to SB3
+        self._batch: np.ndarray | None = None
+        self._costs = np.zeros(self._n_envs)
+        self._cursor = 0
+
+    def _spec(self) -> _TrainSpec:
+        o = self.options
+        budget = self.budget - 1 if self.budget is not None else 10**9
+        total = max(-(-budget // self._n_envs), 1) * self._n_envs
+        sb3 = {k: o[k] for k in self.sb3_keys}
+        return _TrainSpec(
+            method=self.method,
+            dim=self.dim,
+            n_envs=self._n_envs,
+            total=int(total),
+            seed=self.seed,
+            x0=np.array(self.x0),
+            reward=o["reward"],
+            model_options={"sigma0": float(o["sigma0"]), "net_arch": tuple(o["net_arch"]), **sb3},
+        )
+
+    def _batch_size(self) -> int:
+        return 1 if self._x0_pending else self._n_envs - self._cursor
+
+    def _max_ask(self) -> int | None:
+        return self._batch_size()
+
+    def _ask(self, n: int) -> np.ndarray:
+        if self._x0_pending:
+            return self.x0[None, :].copy()
+        if self._bridge is None:
+            self._bridge = _Bridge()
+            weakref.finalize(self, self._bridge.stop)
+            self._batch = self._bridge.start(self._spec())
+        return self._batch[self._cursor : self._cursor + n]
+
+    def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
+        n = len(X)
+        if self._x0_pending:
+            self._x0_pending = False
+            return
+        self._costs[self._cursor : self._cursor + n] = costs
+        self._cursor += n
+        if self.budget is not None and self.evaluations + n >= self.budget:
+            self._bridge.stop()
+            return
+        if self._cursor == self._n_envs:
+            self._cursor = 0
+            self._batch = self._bridge.reply(self._costs.copy())
+
+    def close(self) -> None:
+        """Stop the training thread now (it is stopped at the budget anyway)."""
+        if self._bridge is not None:
+            self._bridge.stop()
+
+
+class PPOMethod(_SB3Method):
+    """Proximal policy optimisation (SB3 ``PPO``) of a Gaussian policy over candidates.
+
+    Options
+    -------
+    n_envs : int, default 16
+        Candidates per vector step (per evaluator call).
+    n_steps : int, default 4
+        Vector steps per rollout: the policy is updated every ``n_envs * n_steps`` evaluations.
+    batch_size : int, default 32
+        Minibatch size of the PPO update (at most ``n_envs * n_steps``).
+    n_epochs : int, default 5
+        Passes over each rollout.
+    learning_rate : float, default 1e-3
+    clip_range : float, default 0.2
+    ent_coef : float, default 0.0
+    sigma0 : float, default 0.05
+        Initial standard deviation of the policy around x0.
+    net_arch : tuple of int, default (64, 64)
+        Hidden layers of the policy and value networks.
+    reward : "log" or "cost", default "log"
+        Reward given to SB3 (module docstring).
+    """
+
+    name = "ppo"
+    method = "ppo"
+    sb3_keys = ("n_steps", "batch_size", "n_epochs", "learning_rate", "clip_range", "ent_coef")
+    defaults = {
+        "n_envs": 16,
+        "n_steps": 4,
+        "batch_size": 32,
+        "n_epochs": 5,
+        "learning_rate": 1e-3,
+        "clip_range": 0.2,
+        "ent_coef": 0.0,
+        "sigma0": 0.05,
+        "net_arch": (64, 64),
+        "reward": "log",
+    }
+
+    def __init__(self, dim: int, **kwargs: Any) -> None:
+        super().__init__(dim, **kwargs)
+        for key in ("n_steps", "batch_size", "n_epochs"):
+            self._int_option(key)
+        self._float_option("learning_rate", 0.0, 1.0, open_low=True)
+        self._float_option("clip_range", 0.0, 1.0, open_low=True)
+        self._float_option("ent_coef", 0.0)
+
+    def _spec(self) -> _TrainSpec:
+        spec = super()._spec()
+        rollout = self._n_envs * self.options["n_steps"]  # a minibatch is at most one rollout
+        options = {**spec.model_options, "batch_size": min(self.options["batch_size"], rollout)}
+        return _TrainSpec(**{**spec.__dict__, "model_options": options})
+
+
+class SACMethod(_SB3Method):
+    """Soft actor-critic (SB3 ``SAC``) with a squashed Gaussian policy over candidates.
+
+    Options
+    -------
+    n_envs : int, default 8
+        Candidates per vector step (per evaluator call).
+    batch_size : int, default 64
+        Minibatch size of the updates (sampled from every evaluation so far).
+    gradient_steps : int, default 4
+        Gradient steps after each vector step.
+    learning_rate : float, default 1e-3
+    tau : float, default 0.02
+        Soft update coefficient of the target networks.
+    ent_coef : float or str, default "auto_0.01"
+        Entropy coefficient (SB3: ``"auto_<initial value>"`` tunes it).
+    sigma0 : float, default 0.02
+        Initial standard deviation (before the tanh squashing) around x0.
+    net_arch : tuple of int, default (64, 64)
+        Hidden layers of the actor and critics.
+    reward : "log" or "cost", default "log"
+        Reward given to SB3 (module docstring).
+    """
+
+    name = "sac"
+    method = "sac"
+    sb3_keys = ("batch_size", "gradient_steps", "learning_rate", "tau", "ent_coef")
+    defaults = {
+        "n_envs": 8,
+        "batch_size": 64,
+        "gradient_steps": 4,
+        "learning_rate": 1e-3,
+        "tau": 0.02,
+        "ent_coef": "auto_0.01",
+        "sigma0": 0.02,
+        "net_arch": (64, 64),
+        "reward": "log",
+    }
+
+    def __init__(self, dim: int, **kwargs: Any) -> None:
+        super().__init__(dim, **kwargs)
+        for key in ("batch_size", "gradient_steps"):
+            self._int_option(key)
+        self._float_option("learning_rate", 0.0, 1.0, open_low=True)
+        self._float_option("tau", 0.0, 1.0, open_low=True)
+
+    def _spec(self) -> _TrainSpec:
+        spec = super()._spec()
+        buffer = max(spec.total, self.options["batch_size"]) + self._n_envs
+        return _TrainSpec(
+            **{
+                **spec.__dict__,
+                "model_options": {
+                    **spec.model_options,
+                    "buffer_size": int(buffer),
+                    "train_freq": 1,
+                },
+            }
+        )
+
+
+register(PPOMethod.name, PPOMethod)
+register(SACMethod.name, SACMethod)

@@ -1,0 +1,445 @@
+"""The Gymnasium environment ``RPA-WMM-v0``: one RPA candidate per episode (a contextual bandit).
+
+The task (robot, floor, obstacles, start, goal, limits, cost) is the context, encoded as a
+fixed-size observation (:func:`encode_task`); the action is one candidate of the evaluator's
+parametrisation; the reward is minus its graded cost. See :class:`WMMEnv`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from wmm_gym.evaluator import Evaluation, Evaluator, Trajectory
+from wmm_gym.problems import Problem, load_problem
+from wmm_gym.robots.model import RobotModel
+
+MAX_OBSTACLES = 8
+"""Default number of obstacle slots in the observation."""
+
+MAX_VERTICES = 8
+"""Vertex slots per obstacle: convex polygons with more vertices are encoded by their
+bounding box, circles by the regular 8-gon inscribed in them."""
+
+FLOOR_SCALE = 20.0
+"""m: the floor's width and height are observed divided by this (and clipped to 1)."""
+
+HEIGHT_SCALE = 2.5
+"""m: heights (obstacle z range, end-effector z) are observed divided by this, clipped."""
+
+RATE_SCALE = 10.0
+"""rad/s and rad/s^2: joint velocity and acceleration bounds are observed as s(v / 10)."""
+
+
+def squash(v: np.ndarray) -> np.ndarray:
+    """``s(v) = v / (1 + |v|)`` in (-1, 1), with ``s(+-inf) = +-1`` (unbounded limits)."""
+    v = np.asarray(v, dtype=float)
+    with np.errstate(invalid="ignore"):
+        out = v / (1.0 + np.abs(v))
+    return np.where(np.isinf(v), np.sign(v), out)
+
+
+def observation_fields(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) -> dict[str, slice]:
+    """The observation layout: field name -> slice of the observation vector.
+
+    ``na`` is the robot's number of arm joints, ``M`` = ``max_obstacles``, ``V`` =
+    :data:`MAX_VERTICES`; the table of :class:`WMMEnv` describes each field.
+    """
+    na = robot.na
+    sizes = [
+        ("floor", 2),
+        ("start_xy", 2),
+        ("start_heading", 2),
+        ("start_qa", na),
+        ("goal_is_ee", 1),
+        ("goal_xy", 2),
+        ("goal_heading", 2),
+        ("goal_qa", na),
+        ("goal_ee_z_pitch_roll", 3),
+        ("goal_free", 6),
+        ("qa_bounds", 2 * na),
+        ("velocity_bounds", 2 * (2 + na)),
+        ("acceleration_bounds", 2 * (2 + na)),
+        ("torque_bounds", 2 * (2 + na)),
+        ("curvature_max", 1),
+        ("stability", 1),
+        ("cost_alpha_beta", 2),
+        ("cost_w", 2 + na),
+        ("et_max", 2),
+        ("obstacles", max_obstacles * (7 + 2 * MAX_VERTICES)),
+    ]
+    out, k = {}, 0
+    for name, n in sizes:
+        out[name] = slice(k, k + n)
+        k += n
+    return out
+
+
+def observation_size(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) -> int:
+    """Length of the observation vector for ``robot``."""
+    return observation_fields(robot, max_obstacles)["obstacles"].stop
+
+
+def _obstacle_vertices(ob) -> np.ndarray:
+    """(MAX_VERTICES, 2) vertices (m, world) describing an obstacle's footprint: a polygon's own
+    (padded by repeating the last), its bounding box if it has more than MAX_VERTICES, or the
+    regular MAX_VERTICES-gon inscribed in a circle."""
+    V = MAX_VERTICES
+    if ob.kind == "circle":
+        ang = 2.0 * np.pi * np.arange(V) / V
+        return np.asarray(ob.center) + ob.radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    v = np.asarray(ob.vertices, dtype=float)
+    if len(v) > V:
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        v = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+    return np.concatenate([v, np.repeat(v[-1:], V - len(v), axis=0)])
+
+
+def encode_task(problem: Problem, max_obstacles: int = MAX_OBSTACLES) -> np.ndarray:
+    """The task as a float32 observation in [-1, 1] (layout: :func:`observation_fields`).
+
+    Positions are taken relative to the floor's centre ``c`` and divided by ``L = max(W, H) / 2``
+    (lengths by ``L`` too), so the floor spans [-1, 1] along its longer side. Raises
+    ``ValueError`` when the problem has more than ``max_obstacles`` obstacles.
+    """
+    robot, lim, goal = problem.robot, problem.limits, problem.goal
+    if len(problem.obstacles) > max_obstacles:
+        raise ValueError(
+            f"problem {problem.id!r} has {len(problem.obstacles)} obstacles but the observation "
+            f"holds at most max_obstacles={max_obstacles}; pass a larger max_obstacles"
+        )
+    f = observation_fields(robot, max_obstacles)
+    obs = np.zeros(f["obstacles"].stop)
+    W, H = problem.floor
+    centre, L = np.array([W, H]) / 2.0, max(W, H) / 2.0
+    qa_lo, qa_hi = robot.qa_min, robot.qa_max
+
+    def qa_norm(qa):
+        return 2.0 * (np.asarray(qa) - qa_lo) / (qa_hi - qa_lo) - 1.0
+
+    def xy(p):
+        return (np.asarray(p, dtype=float) - centre) / L
+
+    obs[f["floor"]] = np.array([W, H]) / FLOOR_SCALE
+    obs[f["start_xy"]] = xy(problem.start[:2])
+    obs[f["start_heading"]] = np.cos(problem.start[2]), np.sin(problem.start[2])
+    obs[f["start_qa"]] = qa_norm(problem.start[3:])
+    if goal.kind == "config":
+        obs[f["goal_xy"]] = xy(goal.q[:2])
+        obs[f["goal_heading"]] = np.cos(goal.q[2]), np.sin(goal.q[2])
+        obs[f["goal_qa"]] = qa_norm(goal.q[3:])
+    else:
+        free = np.asarray(goal.free, dtype=bool)
+        ee = np.asarray(goal.ee, dtype=float)
+        obs[f["goal_is_ee"]] = 1.0
+        obs[f["goal_xy"]] = np.where(free[:2], 0.0, xy(ee[:2]))
+        obs[f["goal_heading"]] = (0.0, 0.0) if free[3] else (np.cos(ee[3]), np.sin(ee[3]))
+        zpr = np.array([ee[2] / HEIGHT_SCALE, ee[4] / np.pi, ee[5] / np.pi])
+        obs[f["goal_ee_z_pitch_roll"]] = np.where(free[[2, 4, 5]], 0.0, zpr)
+        obs[f["goal_free"]] = free
+    obs[f["qa_bounds"]] = np.concatenate([qa_norm(lim.qa_min), qa_norm(lim.qa_max)])
+    obs[f["velocity_bounds"]] = squash(np.concatenate([lim.v_min, lim.v_max]) / RATE_SCALE)
+    obs[f["acceleration_bounds"]] = squash(np.concatenate([lim.a_min, lim.a_max]) / RATE_SCALE)
+    tau_ref = np.tile(robot.tau_max, 2)
+    obs[f["torque_bounds"]] = np.concatenate([lim.tau_min, lim.tau_max]) / tau_ref
+    obs[f["curvature_max"]] = squash(lim.curvature_max)
+    obs[f["stability"]] = float(problem.stability)
+    obs[f["cost_alpha_beta"]] = problem.cost.alpha, problem.cost.beta
+    w = np.asarray(problem.cost.w, dtype=float)
+    obs[f["cost_w"]] = squash(w) if w.size else 0.0
+    if problem.cost.et_max is not None:
+        obs[f["et_max"]] = 1.0, squash(problem.cost.et_max)
+    slots = obs[f["obstacles"]].reshape(max_obstacles, 7 + 2 * MAX_VERTICES)
+    for k, ob in enumerate(problem.obstacles):
+        verts = _obstacle_vertices(ob)
+        if ob.kind == "circle":
+            c, r = np.asarray(ob.center, dtype=float), ob.radius
+        else:
+            v = np.asarray(ob.vertices, dtype=float)
+            c = v.mean(axis=0)
+            r = float(np.max(np.linalg.norm(v - c, axis=1)))
+        slots[k, 0] = 1.0
+        slots[k, 1] = float(ob.kind == "circle")
+        slots[k, 2:4] = xy(c)
+        slots[k, 4] = r / L
+        slots[k, 5] = ob.z_min / HEIGHT_SCALE
+        slots[k, 6] = min(ob.z_max, HEIGHT_SCALE) / HEIGHT_SCALE
+        slots[k, 7:] = xy(verts).ravel()
+    return np.clip(obs, -1.0, 1.0).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task ready to evaluate: the problem, its evaluator and its observation (float32)."""
+
+    problem: Problem
+    evaluator: Evaluator
+    observation: np.ndarray
+
+    @classmethod
+    def make(cls, problem: Problem | str, max_obstacles: int = MAX_OBSTACLES) -> Task:
+        problem = load_problem(problem)
+        obs = encode_task(problem, max_obstacles)
+        obs.setflags(write=False)
+        return cls(problem, Evaluator(problem), obs)
+
+
+def check_actions(actions: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Validate actions: ``(clipped float64 array of shape, clipped flags (shape[:-1]))``.
+
+    NaN or inf entries and a wrong shape raise ``ValueError``; entries outside [-1, 1] are
+    clipped to the box and flagged.
+    """
+    try:
+        a = np.asarray(actions, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"action must be a numeric array of shape {shape}: {exc}") from None
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        raise ValueError(
+            f"action must be finite, got {a[bad][:5].tolist()} at indices "
+            f"{np.argwhere(bad)[:5].tolist()}"
+        )
+    clipped = np.clip(a, -1.0, 1.0)
+    return clipped, np.any(clipped != a, axis=-1)
+
+
+def evaluation_info(ev: Evaluation, i: int, action_clipped: bool) -> dict[str, Any]:
+    """The ``info`` of candidate ``i`` of an evaluation (keys: see :class:`WMMEnv`); ``T`` and
+    ``J`` are ``inf`` (not the evaluator's ``nan``) for an infeasible candidate."""
+    info = ev.row(i)
+    for key in ("T", "J"):  # inf, not nan, when infeasible: infos compare equal (env_checker)
+        if math.isnan(info[key]):
+            info[key] = math.inf
+    info["violations"] = {k: float(v[i]) for k, v in ev.violations.items()}
+    info["action_clipped"] = bool(action_clipped)
+    return info
+
+
+def single_spaces(task: Task) -> tuple[spaces.Box, spaces.Box]:
+    """The action space Box(-1, 1, (d,)) and observation space Box(-1, 1, (n,)) of a task."""
+    d, n = task.evaluator.dim, task.observation.shape[0]
+    return (
+        spaces.Box(-1.0, 1.0, (d,), dtype=np.float32),
+        spaces.Box(-1.0, 1.0, (n,), dtype=np.float32),
+    )
+
+
+def init_tasks(
+    env, problem, randomize, sampler, max_obstacles, render_mode, render_size, render_instants
+) -> None:
+    """The set-up :class:`WMMEnv` and the vector environment share: render settings (checked
+    against ``env.metadata``), ``max_obstacles``, the ``base`` task, ``randomize`` and the
+    ``sampler`` (a default :class:`~wmm_gym.task_sampler.TaskSampler` when randomising)."""
+    modes = env.metadata["render_modes"]
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be one of {modes} or None, got {render_mode!r}")
+    env.render_mode = render_mode
+    env.render_size = (int(render_size[0]), int(render_size[1]))
+    env.render_instants = int(render_instants)
+    env.max_obstacles = int(max_obstacles)
+    env.base = Task.make(problem, env.max_obstacles)
+    env.randomize = bool(randomize)
+    if env.randomize and sampler is None:
+        from wmm_gym.task_sampler import TaskSampler
+
+        sampler = TaskSampler(env.base.problem, max_obstacles=env.max_obstacles)
+    env.sampler = sampler if env.randomize else None
+
+
+class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
+    """
+    ## Description
+
+    Random-Profile trajectory planning (Haddad et al. 2009) of a wheeled mobile manipulator as a
+    one-step episode: the agent sees the task and proposes one candidate (the control points of
+    the motion profile, the platform path and the arm paths); the candidate is evaluated
+    (profiles, collision, dynamics, time-scaling clipping) and the episode ends. It is a
+    contextual bandit: one policy can serve many tasks (``randomize=True``).
+
+    ## Action Space
+
+    ``Box(-1, 1, (d,), float32)``: the evaluator's parametrisation
+    (:class:`wmm_gym.evaluator.Evaluator`, ``d = evaluator.dim``): motion-profile nodes,
+    platform nodes in their corridor boxes, arm nodes (and the free goal variables of an MPP
+    task), each mapped from [-1, 1]. Actions outside the box are clipped (``info
+    ["action_clipped"]`` is True); NaN or inf actions raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-1, 1, (n,), float32)``, constant for a fixed problem. With ``na`` arm joints,
+    ``M = max_obstacles`` (default 8) and ``V = 8`` vertex slots, positions are
+    ``(p - floor centre) / L`` with ``L = max(W, H) / 2``, lengths are ``/ L``, heights
+    ``/ 2.5 m``, ``s(v) = v / (1 + |v|)`` (``s(inf) = 1``):
+
+    | Num                | Observation                                              | Min | Max |
+    |--------------------|----------------------------------------------------------|-----|-----|
+    | 0, 1               | floor W, H / 20 m                                        | 0   | 1   |
+    | 2, 3               | start x, y (normalised)                                  | -1  | 1   |
+    | 4, 5               | start cos theta, sin theta                               | -1  | 1   |
+    | 6 .. 5+na          | start qa, over the robot's joint range                   | -1  | 1   |
+    | 6+na               | goal is an end-effector state (MPP): 1, else 0           | 0   | 1   |
+    | 7+na, 8+na         | goal x, y (config, or end-effector; 0 when free)         | -1  | 1   |
+    | 9+na, 10+na        | goal cos, sin of heading (theta, or end-effector yaw)    | -1  | 1   |
+    | 11+na .. 10+2na    | goal qa (GPP; 0 for MPP)                                 | -1  | 1   |
+    | 11+2na .. 13+2na   | MPP goal z / 2.5 m, pitch / pi, roll / pi (0 when free)  | -1  | 1   |
+    | 14+2na .. 19+2na   | MPP free mask (x, y, z, yaw, pitch, roll)                | 0   | 1   |
+    | then 2na           | joint bounds qa_min, qa_max (normalised as qa)           | -1  | 1   |
+    | then 2(2+na)       | velocity bounds v_min, v_max: s(v / 10 rad/s)            | -1  | 1   |
+    | then 2(2+na)       | acceleration bounds a_min, a_max: s(a / 10 rad/s^2)      | -1  | 1   |
+    | then 2(2+na)       | torque bounds tau_min, tau_max / the robot's tau_max     | -1  | 1   |
+    | then 1             | s(curvature_max * 1 m)                                   | 0   | 1   |
+    | then 1             | stability constraint on: 1                               | 0   | 1   |
+    | then 2             | cost alpha, beta (eq. 7)                                 | 0   | 1   |
+    | then 2+na          | cost weights s(w)                                        | 0   | 1   |
+    | then 2             | E/T bound on: 1, s(et_max)                               | 0   | 1   |
+    | then M x (7 + 2V)  | per obstacle: present, is circle, centre x, y, bounding  | -1  | 1   |
+    |                    | radius, z_min, min(z_max, 2.5 m) (heights / 2.5 m), then |     |     |
+    |                    | V vertices (x, y): the polygon's own (padded by its last |     |     |
+    |                    | vertex; its bounding box beyond V), or for a circle the  |     |     |
+    |                    | regular V-gon inscribed in it                            |     |     |
+
+    Absent obstacles are zero rows; every value is clipped to [-1, 1] (an obstacle's vertices
+    to the square [-1, 1]^2 around the floor). :func:`observation_fields` gives the slices.
+
+    ## Rewards
+
+    ``-cost``: minus the evaluator's graded cost. A feasible candidate costs J(T*) (seconds;
+    T* for minimum time); an infeasible one ``INFEASIBLE_COST`` (1000) plus its normalised
+    violations, so feasible candidates always score higher.
+
+    ## Starting State
+
+    The task: the fixed problem, or with ``randomize=True`` a task drawn at every ``reset``
+    from the problem's family by :class:`wmm_gym.task_sampler.TaskSampler` with
+    ``self.np_random``.
+
+    ## Episode End
+
+    Every step terminates the episode (``terminated=True``, ``truncated=False``).
+
+    ## Info
+
+    ``step``: ``cost``, ``T`` (s, inf if infeasible), ``J`` (inf if infeasible), ``feasible``,
+    ``failed`` (names of the broken constraints), ``margins`` and ``violations`` (one float per
+    constraint of :data:`wmm_gym.evaluator.CONSTRAINTS`), ``action_clipped``. ``reset``:
+    ``problem_id``.
+
+    ## Arguments
+
+    ``problem``: a shipped id (``"p2"``), a problem file path or a ``Problem``;
+    ``randomize``; ``sampler`` (a ``TaskSampler``, default one over ``problem``);
+    ``max_obstacles``; ``render_mode`` (``"rgb_array"``: an (H, W, 3) uint8 image of the last
+    candidate; ``"human"``: a matplotlib window); ``render_size`` (width, height) in pixels;
+    ``render_instants``: robot postures drawn along the path.
+
+    ```python
+    >>> import gymnasium as gym, wmm_gym
+    >>> env = gym.make("RPA-WMM-v0", problem="p2")
+    >>> obs, info = env.reset(seed=0)
+    >>> obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    ```
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 1}
+
+    def __init__(
+        self,
+        problem: Problem | str = "p2",
+        *,
+        randomize: bool = False,
+        sampler: Any = None,
+        max_obstacles: int = MAX_OBSTACLES,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 560),
+        render_instants: int = 8,
+    ):
+        init_tasks(
+            self,
+            problem,
+            randomize,
+            sampler,
+            max_obstacles,
+            render_mode,
+            render_size,
+            render_instants,
+        )
+        self.task = self.base
+        self.action_space, self.observation_space = single_spaces(self.base)
+        self._last_x: np.ndarray | None = None
+        self._last_trajectory: Trajectory | None = None
+        self._figure = None
+
+    # -- Gymnasium API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if self.randomize:
+            self.task = self.sampler.sample_task(
+                self.np_random, self.base.evaluator.dim, self.max_obstacles
+            )
+        self._last_x = None
+        self._last_trajectory = None
+        if self.render_mode == "human":
+            self.render()
+        return self.task.observation.copy(), {"problem_id": self.task.problem.id}
+
+    def step(self, action):
+        x, clipped = check_actions(action, self.action_space.shape)
+        ev = self.task.evaluator.evaluate(x[None, :])
+        self._last_x = x
+        self._last_trajectory = None
+        info = evaluation_info(ev, 0, bool(clipped))
+        if self.render_mode == "human":
+            self.render()
+        return self.task.observation.copy(), -float(ev.cost[0]), True, False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'You can specify the render_mode at initialization, e.g. gym.make("RPA-WMM-v0", '
+                'render_mode="rgb_array")'
+            )
+            return None
+        from wmm_gym import render
+
+        traj = self.last_trajectory()
+        if self.render_mode == "rgb_array":
+            return render.render_rgb(
+                self.task.problem, traj, size=self.render_size, instants=self.render_instants
+            )
+        self._figure = render.show(
+            self.task.problem, traj, figure=self._figure, instants=self.render_instants
+        )
+        return None
+
+    def close(self):
+        if self._figure is not None:
+            from wmm_gym import render
+
+            render.close(self._figure)
+            self._figure = None
+
+    # -- helpers -------------------------------------------------------------------------------
+    @property
+    def problem(self) -> Problem:
+        """The current task's problem."""
+        return self.task.problem
+
+    @property
+    def evaluator(self) -> Evaluator:
+        """The current task's evaluator."""
+        return self.task.evaluator
+
+    def last_trajectory(self) -> Trajectory | None:
+        """The last stepped candidate replayed at its T (None before the first step)."""
+        if self._last_x is not None and self._last_trajectory is None:
+            self._last_trajectory = self.task.evaluator.trajectory(self._last_x)
+        return self._last_trajectory

@@ -1,0 +1,421 @@
+"""Drawing a task and a candidate's trajectory with matplotlib (imported lazily, in functions).
+
+Reusable ``draw_*(ax, problem, trajectory, ...)`` functions draw on a given matplotlib axes, so
+the environment's ``render()`` and the command line's paper-like figures share them:
+
+- :func:`draw_scene`: the floor, obstacles, start and goal, the platform path, footprints and
+  arm capsules at several instants, the end-effector path, and (stability on) the world ZMP
+  trace ``MSP + R(theta) zmp`` with the stable regions;
+- :func:`draw_joint_velocities`, :func:`draw_torques`: actuated joint rates and torques
+  against time with their bounds; :func:`draw_zmp`: the ZMP in the platform frame with the
+  stable ellipse.
+
+:func:`render_rgb` rasterises a scene with the Agg canvas (no pyplot, no window);
+:func:`show` draws it in a pyplot window; :func:`plot_solution_figures` writes the four figures.
+Conventions: MODEL.md (q = (x, y, theta, qa...), tau order (right wheel, left wheel, qa...)).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wmm_gym.collision import capsule_endpoints
+from wmm_gym.problems import Problem
+
+#: colours of the fixed elements
+OBSTACLE_COLOR = "#8c8c8c"
+START_COLOR = "#2ca02c"
+GOAL_COLOR = "#d62728"
+PATH_COLOR = "#1f77b4"
+ZMP_COLOR = "#ff7f0e"
+
+
+def joint_names(problem: Problem) -> list[str]:
+    """Names of the actuated joints in tau order: right wheel, left wheel, arm joints."""
+    return ["right wheel", "left wheel"] + [f"arm {j + 1}" for j in range(problem.robot.na)]
+
+
+def instant_indices(n_samples: int, instants: int) -> np.ndarray:
+    """``instants`` sample indices evenly spread in time over ``n_samples`` samples (int)."""
+    if instants < 1 or n_samples < 1:
+        return np.zeros(0, dtype=int)
+    return np.unique(np.round(np.linspace(0, n_samples - 1, instants)).astype(int))
+
+
+def _stadium(a: np.ndarray, b: np.ndarray, r: float, n: int = 10) -> np.ndarray:
+    """(2n + 2, 2) outline of the 2-D capsule of radius r around the segment a-b (m)."""
+    d = b - a
+    phi = np.arctan2(d[1], d[0]) if np.hypot(*d) > 1e-12 else 0.0
+    half = np.linspace(-np.pi / 2, np.pi / 2, n + 1)
+    cap_b = b + r * np.stack([np.cos(phi + half), np.sin(phi + half)], axis=1)
+    cap_a = a + r * np.stack([np.cos(phi + np.pi + half), np.sin(phi + np.pi + half)], axis=1)
+    return np.vstack([cap_b, cap_a])
+
+
+def _world(q: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(k, 2) points of the platform frame P in W for the pose q[:3]."""
+    c, s = np.cos(q[2]), np.sin(q[2])
+    return q[:2] + points @ np.array([[c, s], [-s, c]])
+
+
+def draw_floor(ax: Any, problem: Problem) -> None:
+    """The floor [0, W] x [0, H] and the obstacles (grey; a low obstacle is hatched)."""
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    W, H = problem.floor
+    ax.add_patch(Rectangle((0, 0), W, H, fill=False, lw=1.5, ec="k", zorder=1))
+    for ob in problem.obstacles:
+        low = np.isfinite(ob.z_max) and ob.z_max < problem.robot.platform_height[1]
+        style = {"fc": OBSTACLE_COLOR, "ec": "k", "lw": 0.8, "alpha": 0.6, "zorder": 2}
+        if low:
+            style.update(fc="none", hatch="//")
+        if ob.kind == "circle":
+            ax.add_patch(Circle(tuple(ob.center), ob.radius, **style))
+        else:
+            ax.add_patch(Polygon(np.asarray(ob.vertices), closed=True, **style))
+    pad = 0.03 * max(W, H)
+    ax.set_xlim(-pad, W + pad)
+    ax.set_ylim(-pad, H + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+
+
+def draw_configuration(
+    ax: Any,
+    problem: Problem,
+    q: np.ndarray,
+    *,
+    color: Any = "k",
+    alpha: float = 1.0,
+    fill: bool = True,
+    zorder: int = 4,
+) -> None:
+    """The robot at configuration q (3 + na,): footprint with a heading tick, the wheels and the
+    arm's link capsules (their floor projections), the end-effector as a dot."""
+    from matplotlib.patches import Polygon
+
+    robot = problem.robot
+    q = np.asarray(q, dtype=float)
+    foot = _world(q, np.asarray(robot.footprint))
+    ax.add_patch(
+        Polygon(
+            foot,
+            closed=True,
+            fc=color if fill else "none",
+            ec=color,
+            alpha=0.25 * alpha if fill else alpha,
+            lw=1.0,
+            zorder=zorder,
+        )
+    )
+    ax.add_patch(
+        Polygon(foot, closed=True, fill=False, ec=color, alpha=alpha, lw=1.0, zorder=zorder)
+    )
+    rw, lw = robot.wheel_radius, robot.half_track
+    for side in (-1.0, 1.0):
+        wheel = _world(q, np.array([[-rw, side * lw], [rw, side * lw]]))
+        ax.plot(
+            wheel[:, 0],
+            wheel[:, 1],
+            color=color,
+            lw=3,
+            alpha=alpha,
+            zorder=zorder,
+            solid_capstyle="butt",
+        )
+    nose = _world(q, np.array([[0.0, 0.0], [np.max(robot.footprint[:, 0]), 0.0]]))
+    ax.plot(nose[:, 0], nose[:, 1], color=color, lw=1.0, alpha=alpha, zorder=zorder)
+    if robot.na:
+        a, b = capsule_endpoints(robot, q)
+        for j, link in enumerate(robot.links):
+            out = _stadium(a[j, :2], b[j, :2], max(link.capsule_radius, 1e-3))
+            ax.add_patch(
+                Polygon(
+                    out,
+                    closed=True,
+                    fc=color,
+                    ec=color,
+                    alpha=0.55 * alpha,
+                    lw=0.8,
+                    zorder=zorder + 1,
+                )
+            )
+        from wmm_gym.kinematics import ee_state
+
+        ee = ee_state(robot, q)
+        ax.plot(ee[0], ee[1], "o", color=color, ms=3, alpha=alpha, zorder=zorder + 2)
+
+
+def draw_start_goal(ax: Any, problem: Problem) -> None:
+    """The start configuration (green) and the goal: a configuration (red) or, for an MPP task,
+    the end-effector target (a red star with its yaw unless free)."""
+    draw_configuration(ax, problem, problem.start, color=START_COLOR, fill=False, zorder=6)
+    goal = problem.goal
+    if goal.kind == "config":
+        draw_configuration(ax, problem, goal.q, color=GOAL_COLOR, fill=False, zorder=6)
+        return
+    ee, free = np.asarray(goal.ee), np.asarray(goal.free, dtype=bool)
+    if not (free[0] or free[1]):
+        ax.plot(ee[0], ee[1], "*", color=GOAL_COLOR, ms=12, zorder=7)
+        if not free[3]:
+            ax.annotate(
+                "",
+                xy=(ee[0] + 0.4 * np.cos(ee[3]), ee[1] + 0.4 * np.sin(ee[3])),
+                xytext=(ee[0], ee[1]),
+                zorder=7,
+                arrowprops={"arrowstyle": "->", "color": GOAL_COLOR},
+            )
+
+
+def world_zmp(problem: Problem, trajectory: Any) -> np.ndarray:
+    """(S, 2) the ZMP in W: ``(x, y) + R(theta) (msp + zmp)`` (zmp is relative to the MSP in P)."""
+    q = np.asarray(trajectory.q)
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    p = np.asarray(problem.robot.msp)[None, :] + np.asarray(trajectory.zmp)
+    return np.stack([q[:, 0] + c * p[:, 0] - s * p[:, 1], q[:, 1] + s * p[:, 0] + c * p[:, 1]], 1)
+
+
+def draw_scene(
+    ax: Any,
+    problem: Problem,
+    trajectory: Any = None,
+    instants: int = 8,
+    *,
+    title: str | None = None,
+    zmp: bool | None = None,
+) -> None:
+    """The task and, if given, the trajectory (a :class:`wmm_gym.evaluator.Trajectory`).
+
+    The robot is drawn at ``instants`` times evenly spread over [0, T] (colours from dark to
+    light with time), over the platform path and the end-effector path (dashed). With the
+    stability constraint on (or ``zmp=True``) the ZMP trace in W and the stable region (the
+    ellipse a x b about the MSP) at each drawn instant are added.
+    """
+    from matplotlib import colormaps
+    from matplotlib.patches import Ellipse
+
+    draw_floor(ax, problem)
+    draw_start_goal(ax, problem)
+    if trajectory is None:
+        ax.set_title(title if title is not None else f"{problem.id}: task")
+        return
+    q = np.asarray(trajectory.q)
+    ax.plot(q[:, 0], q[:, 1], color=PATH_COLOR, lw=1.5, zorder=3, label="platform path")
+    if problem.robot.na:
+        ee = np.asarray(trajectory.ee)
+        ax.plot(ee[:, 0], ee[:, 1], "--", color="k", lw=0.8, zorder=3, label="end-effector")
+    idx = instant_indices(len(q), instants)
+    cmap = colormaps["viridis"]
+    for k, i in enumerate(idx):
+        color = cmap(0.85 * k / max(len(idx) - 1, 1))
+        draw_configuration(ax, problem, q[i], color=color, alpha=0.9, zorder=4)
+    if problem.stability if zmp is None else zmp:
+        robot = problem.robot
+        zw = world_zmp(problem, trajectory)
+        ax.plot(zw[:, 0], zw[:, 1], color=ZMP_COLOR, lw=1.2, zorder=8, label="ZMP")
+        for i in idx:
+            centre = _world(q[i], np.asarray(robot.msp)[None, :])[0]
+            ax.add_patch(
+                Ellipse(
+                    tuple(centre),
+                    2 * robot.zmp_a,
+                    2 * robot.zmp_b,
+                    angle=float(np.rad2deg(q[i, 2])),
+                    fill=False,
+                    ec=ZMP_COLOR,
+                    lw=0.8,
+                    ls=":",
+                    zorder=8,
+                )
+            )
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    if title is None:
+        title = f"{problem.id}: " + (
+            f"T = {trajectory.T:.3f} s" if trajectory.feasible else "infeasible candidate"
+        )
+        failed = (getattr(trajectory, "evaluation", None) or {}).get("failed") or []
+        if failed:
+            title += f" ({', '.join(failed)})"
+    ax.set_title(title, fontsize=10)
+
+
+def _bounds(ax: Any, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, colors: list) -> None:
+    for j, c in enumerate(colors):
+        for v in (lo[j], hi[j]):
+            if np.isfinite(v):
+                ax.plot(t[[0, -1]], [v, v], ls="--", lw=0.8, color=c)
+
+
+def _draw_joint_series(
+    ax: Any,
+    problem: Problem,
+    trajectory: Any,
+    values: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    ylabel: str,
+    title: str,
+) -> None:
+    """One line per actuated joint (tau order) against time, with its bounds dashed."""
+    t = np.asarray(trajectory.t)
+    lines = ax.plot(t, np.asarray(values))
+    for line, name in zip(lines, joint_names(problem), strict=True):
+        line.set_label(name)
+    _bounds(ax, t, lo, hi, [ln.get_color() for ln in lines])
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+
+
+def draw_joint_velocities(ax: Any, problem: Problem, trajectory: Any) -> None:
+    """Actuated joint rates nu (rad/s; wheels, arm joints) against time, bounds dashed."""
+    lim = problem.limits
+    _draw_joint_series(
+        ax,
+        problem,
+        trajectory,
+        trajectory.nu,
+        lim.v_min,
+        lim.v_max,
+        "joint rate (rad/s)",
+        "actuated joint velocities",
+    )
+
+
+def draw_torques(ax: Any, problem: Problem, trajectory: Any) -> None:
+    """Torques tau (N m, tau order) against time with the bounds tau_min, tau_max dashed."""
+    lim = problem.limits
+    _draw_joint_series(
+        ax,
+        problem,
+        trajectory,
+        trajectory.tau,
+        lim.tau_min,
+        lim.tau_max,
+        "torque (N m)",
+        "torques and their bounds",
+    )
+
+
+def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
+    """The ZMP path (x0, y0) relative to the MSP in P's axes (m) and the stable ellipse."""
+    from matplotlib.patches import Ellipse
+
+    robot = problem.robot
+    z = np.asarray(trajectory.zmp)
+    ax.add_patch(
+        Ellipse(
+            (0.0, 0.0),
+            2 * robot.zmp_a,
+            2 * robot.zmp_b,
+            fc="#dfefff",
+            ec=PATH_COLOR,
+            lw=1.0,
+            label="stable region",
+        )
+    )
+    ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.2, label="ZMP")
+    ax.plot(z[0, 0], z[0, 1], "o", color=START_COLOR, ms=4)
+    ax.plot(z[-1, 0], z[-1, 1], "s", color=GOAL_COLOR, ms=4)
+    r = max(robot.zmp_a, robot.zmp_b, float(np.max(np.abs(z), initial=0.0))) * 1.15
+    ax.set_xlim(-r, r)
+    ax.set_ylim(-r, r)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x0 (m, along P's x)")
+    ax.set_ylabel("y0 (m, along P's y)")
+    ax.set_title(
+        "ZMP relative to the MSP" + ("" if problem.stability else " (stability not imposed)"),
+        fontsize=10,
+    )
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+
+
+def _agg_figure(size: tuple[int, int], dpi: int = 100):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def render_rgb(
+    problem: Problem,
+    trajectory: Any = None,
+    *,
+    size: tuple[int, int] = (640, 560),
+    instants: int = 8,
+) -> np.ndarray:
+    """The scene (:func:`draw_scene`) as an image (height, width, 3) uint8; ``size`` is
+    (width, height) in pixels. Uses the Agg canvas: no window, no pyplot."""
+    fig = _agg_figure(size)
+    ax = fig.add_axes((0.1, 0.08, 0.86, 0.85))
+    draw_scene(ax, problem, trajectory, instants)
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+def show(problem: Problem, trajectory: Any = None, *, figure: Any = None, instants: int = 8):
+    """Draw the scene in a pyplot window (reusing ``figure``); returns the figure."""
+    import matplotlib.pyplot as plt
+
+    if figure is None or not plt.fignum_exists(figure.number):
+        plt.ion()
+        figure = plt.figure(figsize=(6.4, 5.6))
+    figure.clf()
+    draw_scene(figure.add_subplot(1, 1, 1), problem, trajectory, instants)
+    figure.canvas.draw_idle()
+    plt.pause(0.001)
+    return figure
+
+
+def close(figure: Any) -> None:
+    """Close a window opened by :func:`show`."""
+    import matplotlib.pyplot as plt
+
+    plt.close(figure)
+
+
+def plot_solution_figures(
+    problem: Problem,
+    trajectory: Any,
+    out_dir: str | Path,
+    *,
+    prefix: str | None = None,
+    instants: int = 8,
+    dpi: int = 150,
+) -> list[Path]:
+    """Write the four figures of a solution as PNG files in ``out_dir`` (created if needed).
+
+    ``<prefix>_scene.png`` (floor, obstacles, path, footprints and arm postures),
+    ``<prefix>_velocities.png`` (joint rates against time), ``<prefix>_torques.png`` (torques
+    against their bounds), ``<prefix>_zmp.png`` (ZMP path and stable region); ``prefix``
+    defaults to the problem id. Returns the paths, in that order.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    prefix = problem.id if prefix is None else prefix
+    W, H = problem.floor
+    scene_size = (900, int(900 * min(max(H / W, 0.5), 1.6)) + 60)
+    jobs = [
+        ("scene", scene_size, lambda ax: draw_scene(ax, problem, trajectory, instants)),
+        ("velocities", (900, 520), lambda ax: draw_joint_velocities(ax, problem, trajectory)),
+        ("torques", (900, 520), lambda ax: draw_torques(ax, problem, trajectory)),
+        ("zmp", (640, 600), lambda ax: draw_zmp(ax, problem, trajectory)),
+    ]
+    paths = []
+    for name, size, draw in jobs:
+        fig = _agg_figure(size)
+        draw(fig.add_subplot(1, 1, 1))
+        fig.tight_layout()
+        path = out_dir / f"{prefix}_{name}.png"
+        fig.savefig(path, dpi=dpi)
+        paths.append(path)
+    return paths

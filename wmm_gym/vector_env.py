@@ -1,0 +1,198 @@
+"""The batched form of ``RPA-WMM-v0``: N one-step episodes evaluated in one evaluator call.
+
+``gym.make_vec("RPA-WMM-v0", num_envs=N, problem="p2")`` builds :class:`WMMVectorEnv` (the
+registered vector entry point). Episodes last one step, so autoreset happens in the same step
+(Gymnasium's ``AutoresetMode.SAME_STEP``): every ``step`` ends all N episodes, returns the
+observations of the next episodes, and puts the finished episodes' observations and infos in
+``info["final_obs"]`` and ``info["final_info"]``, exactly as ``SyncVectorEnv`` does in that
+mode. No step is spent on resets.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from wmm_gym.env import MAX_OBSTACLES, Task, check_actions, init_tasks, single_spaces
+from wmm_gym.evaluator import CONSTRAINTS
+from wmm_gym.problems import Problem
+
+
+class WMMVectorEnv(VectorEnv):
+    """N copies of :class:`wmm_gym.env.WMMEnv` stepped together.
+
+    With a fixed problem all copies share one evaluator and ``step`` calls
+    ``evaluator.evaluate`` once on the (N, d) batch. With ``randomize=True`` copy i draws its own
+    task at every reset with its own generator (seeded ``seed + i`` by ``reset(seed=seed)``, as
+    Gymnasium's vector environments do), so copy i sees the same tasks as a ``WMMEnv`` reset
+    with ``seed + i`` and then after every step; copies with different tasks are evaluated by
+    their own evaluators (one call per distinct task).
+
+    Parameters are those of :class:`wmm_gym.env.WMMEnv`, plus ``num_envs``. ``render_mode``
+    ``"rgb_array"``: ``render()`` returns a tuple of N images of the last candidates.
+
+    ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
+    infeasible),
+    ``feasible``, ``action_clipped``, an object array ``failed`` (lists of names), dicts
+    ``margins`` and ``violations`` of arrays (N,), each with its ``_key`` mask; the top-level
+    ``info`` is the next episodes' reset info (``problem_id``).
+    """
+
+    metadata = {
+        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "render_modes": ["rgb_array"],
+        "render_fps": 1,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        problem: Problem | str = "p2",
+        *,
+        randomize: bool = False,
+        sampler: Any = None,
+        max_obstacles: int = MAX_OBSTACLES,
+        render_mode: str | None = None,
+        render_size: tuple[int, int] = (640, 560),
+        render_instants: int = 8,
+    ):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        self.num_envs = int(num_envs)
+        init_tasks(
+            self,
+            problem,
+            randomize,
+            sampler,
+            max_obstacles,
+            render_mode,
+            render_size,
+            render_instants,
+        )
+        self.tasks: list[Task] = [self.base] * self.num_envs
+        self._generators: list[np.random.Generator | None] = [None] * self.num_envs
+        self.single_action_space, self.single_observation_space = single_spaces(self.base)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._last_x: np.ndarray | None = None
+
+    # -- Gymnasium API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        """Reset every copy. ``seed``: an int (copy i gets ``seed + i``), a list of N seeds
+        or None (fresh entropy for copies never seeded)."""
+        if seed is None:
+            seeds: list[int | None] = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"reset() got {len(seeds)} seeds for {self.num_envs} envs")
+        if seed is not None:
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        for i, s in enumerate(seeds):
+            if s is not None or self._generators[i] is None:
+                self._generators[i], _ = seeding.np_random(s)
+        self._new_tasks()
+        self._last_x = None
+        return self._observations(), self._reset_info()
+
+    def step(self, actions):
+        X, clipped = check_actions(actions, self.action_space.shape)
+        n = self.num_envs
+        cost, T, J = np.empty(n), np.empty(n), np.empty(n)
+        feasible = np.zeros(n, dtype=bool)
+        failed = np.empty(n, dtype=object)
+        margins = {k: np.empty(n) for k in CONSTRAINTS}
+        violations = {k: np.empty(n) for k in CONSTRAINTS}
+        for task, rows in self._groups():
+            ev = task.evaluator.evaluate(X[rows])  # one call per distinct task
+            cost[rows], feasible[rows] = ev.cost, ev.feasible
+            T[rows] = np.where(ev.feasible, ev.T, np.inf)  # as WMMEnv's info: inf, not nan
+            J[rows] = np.where(ev.feasible, ev.J, np.inf)
+            for k in CONSTRAINTS:
+                margins[k][rows] = ev.margins[k]
+                violations[k][rows] = ev.violations[k]
+            for j, i in enumerate(rows):
+                failed[i] = ev.failed(j)
+        final_obs = np.empty(n, dtype=object)
+        for i in range(n):
+            final_obs[i] = self.tasks[i].observation.copy()
+        mask = np.ones(n, dtype=bool)
+        final_info: dict[str, Any] = {
+            "cost": cost,
+            "T": T,
+            "J": J,
+            "feasible": feasible,
+            "failed": failed,
+            "action_clipped": clipped,
+            "margins": {**margins, **{f"_{k}": mask.copy() for k in CONSTRAINTS}},
+            "violations": {**violations, **{f"_{k}": mask.copy() for k in CONSTRAINTS}},
+        }
+        for key in (
+            "cost",
+            "T",
+            "J",
+            "feasible",
+            "failed",
+            "action_clipped",
+            "margins",
+            "violations",
+        ):
+            final_info[f"_{key}"] = mask.copy()
+        self._last_x = X
+        if self.randomize:
+            self._new_tasks()  # same-step autoreset: the next episodes' tasks
+        info = self._reset_info()
+        info.update(
+            final_obs=final_obs,
+            _final_obs=mask.copy(),
+            final_info=final_info,
+            _final_info=mask.copy(),
+        )
+        return (self._observations(), -cost, np.ones(n, dtype=bool), np.zeros(n, dtype=bool), info)
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from wmm_gym import render
+
+        frames = []
+        for i, task in enumerate(self.tasks):
+            traj = None if self._last_x is None else task.evaluator.trajectory(self._last_x[i])
+            frames.append(
+                render.render_rgb(
+                    task.problem, traj, size=self.render_size, instants=self.render_instants
+                )
+            )
+        return tuple(frames)
+
+    # -- internals -----------------------------------------------------------------------------
+    def _new_tasks(self) -> None:
+        if not self.randomize:
+            return
+        d = self.base.evaluator.dim
+        self.tasks = [
+            self.sampler.sample_task(rng, d, self.max_obstacles) for rng in self._generators
+        ]
+
+    def _groups(self) -> list[tuple[Task, np.ndarray]]:
+        groups: dict[int, tuple[Task, list[int]]] = {}
+        for i, task in enumerate(self.tasks):
+            groups.setdefault(id(task), (task, []))[1].append(i)
+        return [(task, np.array(rows)) for task, rows in groups.values()]
+
+    def _observations(self) -> np.ndarray:
+        return np.stack([task.observation for task in self.tasks]).astype(np.float32)
+
+    def _reset_info(self) -> dict[str, Any]:
+        ids = np.empty(self.num_envs, dtype=object)
+        for i, task in enumerate(self.tasks):
+            ids[i] = task.problem.id
+        return {"problem_id": ids, "_problem_id": np.ones(self.num_envs, dtype=bool)}
