@@ -257,8 +257,10 @@ def test_default_motion_is_a_symmetric_bell():
     v = pr.lam_xi[0]
     np.testing.assert_allclose(v, v[::-1], atol=1e-12)
     np.testing.assert_allclose(pr.lam[0] + pr.lam[0, ::-1], 1.0, atol=1e-12)
-    assert np.argmax(v) == 100
-    assert np.all(np.diff(v[:101]) > 0) and np.all(np.diff(v[100:]) < 0)
+    # unimodal: rises to its peak at xi = 1/2 (a plateau is allowed with the quadratic speed spline)
+    assert v[100] == pytest.approx(v.max(), abs=1e-12)
+    assert np.all(np.diff(v[:101]) > -1e-12) and np.all(np.diff(v[100:]) < 1e-12)
+    assert v[50] > 0.5 * v[100] and v[0] == 0.0
 
 
 @pytest.mark.parametrize("name", NAMES)

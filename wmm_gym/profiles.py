@@ -145,14 +145,19 @@ class MotionBasis:
     """The motion profile's linear maps (eqs. (10a)-(10c)): coefficients -> lambda and derivatives.
 
     lambda' is proportional to a clamped uniform B-spline s with coefficients (0, c_1..c_Nm, 0)
-    of degree min(3, Nm + 1); lambda = S / S(1) with S the antiderivative of s.
+    of degree min(``degree``, Nm + 1); lambda = S / S(1) with S the antiderivative of s.
+    The default degree 2 keeps lambda'' (so accelerations and torques) continuous while coming
+    close to bang-bang: the least max |lambda''| with Nm = 3 is 4.15 (degree 2) against 4.50
+    (degree 3) and the bang-bang 4.0 (degree 1, torque jumps).
     """
 
-    def __init__(self, nm: int):
+    def __init__(self, nm: int, degree: int = 2):
         if nm < 1:
             raise ValueError(f"discretisation.nm is {nm}; expected at least 1 free motion node")
+        if degree < 1:
+            raise ValueError(f"discretisation.motion_degree is {degree}; expected at least 1")
         self.nm = nm
-        self.degree = min(3, nm + 1)
+        self.degree = min(degree, nm + 1)
         self.knots = clamped_uniform_knots(nm + 2, self.degree + 1)
         self._s = BSpline(self.knots, np.eye(nm + 2), self.degree)
         self._S = self._s.antiderivative()
@@ -366,7 +371,7 @@ class Parametrisation:
         # -- bases --------------------------------------------------------------------------
         self.nm = disc.nm
         self.na_nodes = disc.na
-        self.motion = MotionBasis(disc.nm)
+        self.motion = MotionBasis(disc.nm, disc.motion_degree)
         self.platform = UniformBSpline(self.np_ + 4, min(disc.order, self.np_ + 4), n_der=3)
         self.arm = UniformBSpline(self.na_nodes + 2, min(disc.order, self.na_nodes + 2), n_der=2)
         self.xi = np.linspace(0.0, 1.0, disc.samples)

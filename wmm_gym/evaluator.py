@@ -1,0 +1,240 @@
+"""The RPA fitness: one batched evaluation of candidate control-point vectors.
+
+Data flow (DESIGN.md): x (B, d) in [-1, 1] -> profiles (q, q_xi, q_xixi on the xi grid)
+-> geometric checks (joint bounds, curvature, collision, floor, MPP reach) -> dynamics
+coefficients (D_tau, Q_tau, H0, H2, H4) -> clipping (admissible T windows, T*, J(T*))
+-> graded cost.
+
+The graded cost: a feasible candidate costs J(T*) (seconds). An infeasible one costs
+``INFEASIBLE_COST`` plus a sum of normalised violation magnitudes, so that it is worse than
+any feasible candidate yet decreases as the candidate approaches feasibility.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmm_gym import clipping, collision, corridor, dynamics
+from wmm_gym.kinematics import ee_state
+from wmm_gym.problems import Problem, load_problem
+from wmm_gym.profiles import Parametrisation
+
+#: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
+INFEASIBLE_COST = 1000.0
+
+#: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``.
+CONSTRAINTS = (
+    "collision",
+    "floor",
+    "joint",
+    "curvature",
+    "reach",
+    "velocity",
+    "acceleration",
+    "torque",
+    "stability",
+    "et",
+)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The outcome of evaluating B candidates. Every array has shape (B,).
+
+    ``cost`` graded cost (lower is better); ``T`` optimal travel time (s, nan if infeasible);
+    ``J`` cost of eq. (7) at T (nan if infeasible); ``feasible``;
+    ``margins[name]`` the slack of each constraint (>= 0 when met; units: metres for geometry,
+    normalised otherwise); ``violations[name]`` >= 0, zero when the constraint is met.
+    """
+
+    cost: np.ndarray
+    T: np.ndarray
+    J: np.ndarray
+    feasible: np.ndarray
+    margins: dict[str, np.ndarray]
+    violations: dict[str, np.ndarray]
+
+    def __len__(self) -> int:
+        return len(self.cost)
+
+    def failed(self, i: int) -> list[str]:
+        """Names of the constraints candidate ``i`` breaks."""
+        return [k for k, v in self.violations.items() if v[i] > 0]
+
+    def row(self, i: int) -> dict:
+        """Candidate ``i`` as plain Python values (for ``info`` dicts and JSON)."""
+        return {
+            "cost": float(self.cost[i]),
+            "T": float(self.T[i]),
+            "J": float(self.J[i]),
+            "feasible": bool(self.feasible[i]),
+            "failed": self.failed(i),
+            "margins": {k: float(v[i]) for k, v in self.margins.items()},
+        }
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """One candidate replayed at its travel time T, in MODEL.md's orders.
+
+    ``t (S,)`` s; ``q, qd, qdd (S, 3 + na)``; ``tau (S, 2 + na)`` N m; ``nu (S, 2 + na)``
+    actuated joint rates (wheel rates, arm rates); ``zmp (S, 2)`` relative to the MSP in P's
+    axes (m); ``phi (S,)`` stability index; ``ee (S, 6)`` end-effector state.
+    """
+
+    T: float
+    J: float
+    feasible: bool
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    qdd: np.ndarray
+    tau: np.ndarray
+    nu: np.ndarray
+    zmp: np.ndarray
+    phi: np.ndarray
+    ee: np.ndarray
+    evaluation: dict = field(default_factory=dict)
+
+
+class Evaluator:
+    """Batched RPA fitness for one :class:`Problem` (section 5).
+
+    Parameters
+    ----------
+    problem : a Problem, a shipped problem id (``"p2"``) or the path of a problem file.
+    """
+
+    def __init__(self, problem: Problem | str):
+        problem = load_problem(problem)
+        self.robot = problem.robot
+        self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
+        plan = corridor.plan(problem, self._path_free, self._config_free)
+        #: the problem as evaluated (after adaptive decimation of Np, Na when enabled)
+        self.problem = plan.problem
+        self.corridor = plan
+        self.parametrisation = plan.parametrisation
+        self._x0 = np.asarray(plan.x0, dtype=float)
+        self._clipper = clipping.Clipper(
+            self.parametrisation.xi, self.problem.limits, self.problem.cost
+        )
+        # normaliser of the stability excess: a^2 b^2 (M g)^2, so that it reads as -Phi
+        r = self.robot
+        self._H_scale = (r.zmp_a * r.zmp_b * r.total_mass * dynamics.G) ** 2
+
+    # -- public API ------------------------------------------------------------------------
+    @property
+    def dim(self) -> int:
+        return self.parametrisation.dim
+
+    def initial_guess(self) -> np.ndarray:
+        """x (d,) of a collision-free corridor-following profile (deterministic)."""
+        return self._x0.copy()
+
+    def _path_free(self, q: np.ndarray) -> np.ndarray:
+        return ~collision.collision_margins(self._geometry_problem, q).collides
+
+    def _config_free(self, q: np.ndarray) -> np.ndarray:
+        return ~collision.configuration_margin(self._geometry_problem, q).collides
+
+    def evaluate(self, X: np.ndarray) -> Evaluation:
+        """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`."""
+        X = self._check(X)
+        prof = self.parametrisation.profiles(X)
+        return self._evaluate_profiles(prof)[0]
+
+    def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
+        """Replay candidate x (d,) at its T on ``samples`` points (default: the problem's grid)."""
+        X = self._check(x)
+        if X.shape[0] != 1:
+            raise ValueError(
+                f"trajectory() takes one candidate of shape ({self.dim},); got {np.shape(x)}"
+            )
+        xi = None if samples is None else np.linspace(0.0, 1.0, int(samples))
+        ev = self.evaluate(X)
+        prof = self.parametrisation.profiles(X, xi=xi)
+        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        nu_xi = coef.nu_xi
+        T = float(ev.T[0])
+        Tr = T if np.isfinite(T) else 1.0
+        return Trajectory(
+            T=T,
+            J=float(ev.J[0]),
+            feasible=bool(ev.feasible[0]),
+            t=prof.xi * Tr,
+            q=prof.q[0],
+            qd=prof.q_xi[0] / Tr,
+            qdd=prof.q_xixi[0] / Tr**2,
+            tau=coef.tau(Tr)[0],
+            nu=nu_xi[0] / Tr,
+            zmp=coef.zmp(Tr)[0],
+            phi=coef.phi(Tr)[0],
+            ee=ee_state(self.robot, prof.q[0]),
+            evaluation=ev.row(0),
+        )
+
+    # -- internals --------------------------------------------------------------------------
+    def _check(self, X) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        if X.ndim == 1:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(
+                f"candidates must have shape (B, {self.dim}) or ({self.dim},); got {X.shape}"
+            )
+        if not np.all(np.isfinite(X)):
+            raise ValueError("candidates contain NaN or inf")
+        return np.clip(X, -1.0, 1.0)
+
+    def _evaluate_profiles(self, prof):
+        p = self.problem
+        lim = p.limits
+        q = prof.q
+        B = q.shape[0]
+        viol: dict[str, np.ndarray] = {}
+        marg: dict[str, np.ndarray] = {}
+
+        # geometry: joint bounds (6d), curvature, collision (6c), floor, MPP reach
+        qa = q[..., 3:]
+        span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
+        jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
+        marg["joint"] = jm
+        viol["joint"] = np.maximum(-jm, 0.0)
+        if np.isfinite(lim.curvature_max):
+            cm = (lim.curvature_max - np.max(np.abs(prof.curvature), axis=1)) / lim.curvature_max
+        else:
+            cm = np.full(B, np.inf)
+        marg["curvature"] = cm
+        viol["curvature"] = np.maximum(-cm, 0.0)
+        rep = collision.collision_margins(p, q)
+        marg["collision"] = rep.obstacle_margin
+        marg["floor"] = rep.floor_margin
+        viol["collision"] = np.maximum(-rep.obstacle_margin, 0.0)
+        viol["floor"] = np.maximum(-rep.floor_margin, 0.0)
+        reach = getattr(prof, "residual", None)
+        if reach is not None and p.is_mpp:
+            r = np.max(np.abs(reach), axis=-1)
+            marg["reach"] = -r
+            viol["reach"] = np.where(r > 1e-9, r, 0.0)
+        else:
+            marg["reach"] = np.zeros(B)
+            viol["reach"] = np.zeros(B)
+
+        # dynamics and clipping
+        coef = dynamics.coefficients(self.robot, q, prof.q_xi, prof.q_xixi)
+        H = (coef.H0, coef.H2, coef.H4) if p.stability else None
+        clip = self._clipper(
+            coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
+        )
+        viol.update(clip.violations)
+        marg.update(clip.margins)
+
+        geometric = sum(viol[k] for k in ("joint", "curvature", "collision", "floor", "reach"))
+        feasible = clip.feasible & (geometric == 0)
+        T = np.where(feasible, clip.T, np.nan)
+        J = np.where(feasible, clip.J, np.nan)
+        cost = np.where(feasible, J, INFEASIBLE_COST + 10.0 * geometric + clip.violation)
+        ev = Evaluation(cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol)
+        return ev, coef
