@@ -255,14 +255,14 @@ def test_motion_bounds_cover_dense_motion(robot):
     path = np.hypot(np.diff(fx, axis=1), np.diff(fy, axis=1)).sum(axis=1).max(axis=1)
     assert np.all(path <= step[:, 0, 0] + 1e-9)
     a, b = capsule_endpoints(r, dense)  # (50, 301, na, 3)
-    mid = 0.5 * (a + b)
     zero = dense.copy()
     zero[..., :3] = 0.0  # the same arm motion on a fixed platform
     (
         a0,
         b0,
     ) = capsule_endpoints(r, zero)
-    for pts, pts_rel in ((a, a0), (b, b0), (mid, 0.5 * (a0 + b0))):
+    inner = [(a + (b - a) * f, a0 + (b0 - a0) * f) for f in (0.25, 0.5, 0.75)]
+    for pts, pts_rel in [(a, a0), (b, b0)] + inner:
         length = np.linalg.norm(np.diff(pts, axis=1), axis=-1).sum(axis=1)  # (50, na)
         assert np.all(length <= step[:, 0, 1:] + 1e-9)
         length_rel = np.linalg.norm(np.diff(pts_rel, axis=1), axis=-1).sum(axis=1)
@@ -347,3 +347,38 @@ def test_bad_inputs():
     q = np.tile(p.start, (2, 3, 1))
     q[1, 1, 0] = np.nan
     assert collision_margins(p, q).collides.tolist() == [False, True]
+
+
+def test_motion_bound_is_tight_for_a_counter_rotating_arm():
+    """The platform turns in place by 0.5 rad while joint 1 turns back: the links only follow
+    joint 1's point, 0.1 m off the turning axis, along a 0.05 m arc; the bound says so."""
+    p = load_problem("p2")
+    q0 = np.array([4.0, 5.0, 0.0, 0.0, -np.pi / 2])
+    q1 = q0 + np.array([0.0, 0.0, 0.5, -0.5, 0.0])
+    step, _ = motion_bounds(p, np.stack([q0, q1])[None])
+    np.testing.assert_allclose(step[0, 0, 1:], [0.05, 0.05], rtol=1e-12)
+    assert step[0, 0, 0] == pytest.approx(0.5 * np.hypot(0.3, 0.3))  # the footprint's corners
+    dense = q0 + (q1 - q0) * np.linspace(0, 1, 2001)[:, None]
+    a, _ = capsule_endpoints(p.robot, dense)
+    actual = np.linalg.norm(np.diff(a, axis=0), axis=-1).sum(axis=0)
+    np.testing.assert_allclose(actual, [0.05, 0.05], rtol=1e-6)
+
+
+def test_refinement_certifies_a_close_pass():
+    """Big steps along a wall 4 cm away: the growth alone cannot certify the motion, sub-steps
+    can; dense re-sampling agrees, and the refined margin stays a lower bound."""
+    wall = Obstacle(
+        "polygon", vertices=np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 1.0], [0.0, 1.0]])
+    )
+    p = problem_with("wmm2", [wall], floor=(10.0, 10.0))
+    # platform 4 cm above the wall, arm folded over the platform's top-left, moving along +x
+    q = np.zeros((1, 6, 5))
+    q[0, :, 0] = np.linspace(2.0, 4.5, 6)  # 0.5 m steps: 25 sub-steps each
+    q[0, :, 1] = 1.34
+    q[0, :, 3:] = [np.pi / 2, np.pi / 2]
+    coarse = collision_margins(p, q, refine=False)
+    fine = collision_margins(p, q)
+    assert coarse.collides[0] and not fine.collides[0]
+    dense = q[0, 0] + (q[0, -1] - q[0, 0]) * np.linspace(0, 1, 2000)[:, None]
+    truth = configuration_margin(p, dense).obstacle.min()
+    assert truth == pytest.approx(0.04) and fine.obstacle_margin[0] <= truth

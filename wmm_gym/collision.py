@@ -29,17 +29,24 @@ stands on it). Self-collision: each link not attached to the platform (links 2..
 platform prism, and non-adjacent links against each other as true 3-D capsules; pairs that can
 never meet (the planar arms at z = 0.65 above a platform 0.45 m tall) are left out once.
 
-Between samples: inflation, not sub-sampling
---------------------------------------------
+Between samples: growth, then sub-steps where in doubt
+------------------------------------------------------
 Between two consecutive samples ``q_k``, ``q_k+1`` the configuration is taken to move linearly.
-Then every point of body b moves at most ``L_b = |dxy| + |dtheta| rho_theta,b + sum_i |dqa_i|
-rho_i,b``, with ``rho`` static bounds on the point's distance to each rotation axis (the
-platform's vertical axis, joint i's axis). Each point is within ``L_b / 2`` of where it is at
-the nearer sample, so the motion is collision-free if both samples are, with the body grown by
+Then every point of body b moves at most ``L_b = |dxy| + sum_i |dW_i| c_i,b``: ``dW_i`` the
+increments of the angles of groups of parallel axes accumulated along the chain (for the planar
+arms the world headings theta, theta + qa_1, ...), ``c_i,b`` static lengths (the distances
+between parallel axes, bounds on body points' distances to an axis; :func:`_reach`), refined
+per step for a spatial arm. Each point is within ``L_b / 2`` of where it is at the nearer
+sample, so the motion is collision-free if both samples are with the body grown by
 ``delta_b,k = max(L_b,k-1, L_b,k) / 2`` at sample k (its footprint by a disc, its height range
-at both ends). This is rigorous under the linear model whatever the sampling, so
-``problem.collision_tolerance`` is not needed here; ``CollisionReport.max_step`` reports the
-largest ``L`` for a caller that wants to check or refine its sampling.
+at both ends). This is rigorous under the linear model whatever the sampling (a smooth profile
+departs from it by second-order terms), and a thin obstacle between two samples is caught.
+Growth alone is conservative when steps are long, so a path left in doubt (some step not
+certified, but no sample surely in collision) has its doubtful steps split into sub-steps,
+checked the same way, recursively, until certified, surely colliding, or the motion of a
+sub-step is at most ``problem.collision_tolerance``: then the margin errs by at most half that
+tolerance (within a budget of extra configurations), always on the safe side.
+``CollisionReport.max_step`` reports the largest ``L``.
 
 Speed
 -----
@@ -85,7 +92,8 @@ class CollisionReport:
     self_margin : (B,) smallest clearance between bodies of the robot, at most ``cap``.
     margin : (B,) the smallest of the three.
     collides : (B,) bool, ``margin < 0`` (NaN inputs count as colliding).
-    sample_margin : (B, S) the smallest of the three kinds at each sample.
+    sample_margin : (B, S) the smallest of the three kinds over the motion through each sample
+        (its two steps; at the sample alone without ``inflate``).
     max_step : (B,) largest bound ``L`` on any body point's motion between two samples (m).
     """
 
@@ -177,7 +185,7 @@ class _Geometry:
     footprint: _Poly  # in P
     fp_height: tuple[float, float]
     links: tuple  # robot.links
-    rho: np.ndarray  # (1 + na, 1 + na) motion-bound coefficients, see _reach
+    reach: _Reach  # motion-bound coefficients
     self_platform: tuple[int, ...]  # links (0-based) checked against the platform
     self_pairs: tuple[tuple[int, int], ...]  # non-adjacent link pairs
     body_names: tuple[str, ...]
@@ -213,29 +221,83 @@ def _obstacle(ob: Obstacle) -> _Obs:
     return _Obs(poly, 0.0, 0.0, 0.0, poly.aabb, zlo, zhi, tall)
 
 
-def _reach(robot: RobotModel) -> np.ndarray:
-    """Static bounds on body points' distances to the rotation axes (see the module docstring).
+@dataclass(frozen=True)
+class _Reach:
+    """Static coefficients of the motion bound (module docstring), see :func:`_reach`.
 
-    Returns ``rho`` (1 + na, 1 + na): ``rho[i, b]`` bounds the distance of body b's points
-    (b = 0 the platform, b = j link j) to axis i (i = 0 the platform's vertical axis through
-    P's origin, i = j joint j's axis); zero where axis i does not move body b. The first offset
-    of the chain (frame i+1's origin from axis i, ``hypot(d, r sin(alpha))``) is exact, the
-    following ones are bounded by ``hypot(d, r)`` and the capsule by its farthest endpoint.
+    ``groups`` (1 + na, 1 + na): row i sums the signed angle increments (dtheta, dqa_1, ...)
+    of the axes before i in i's group of parallel axes, i included; ``coef`` (1 + na, 1 + na):
+    ``coef[i, b]`` multiplies that sum's magnitude in the bound of body b (0 platform, j link j).
+    """
+
+    groups: np.ndarray
+    coef: np.ndarray
+    dynamic: tuple[tuple[int, int], ...]  # (axis i, link b): coef[i, b] refined per step
+
+
+def _reach(robot: RobotModel) -> _Reach:
+    """Motion-bound coefficients for a robot.
+
+    Axis 0 is the platform's vertical axis through P's origin, axis j joint j's axis. Runs of
+    consecutive parallel axes form groups. Moving q linearly at unit rate, a point p of body b
+    has velocity ``v_P + sum_i w_i z_i x (p - o_i)`` over the axes i <= b; within a group of
+    parallel axes i_1 < ... < i_k (Abel summation, W_m = w_i1 + ... + w_im with signs for
+    anti-parallel axes) that part is ``z x (sum_{m<k} W_m (o_{i_m+1} - o_{i_m}) + W_k (p -
+    o_{i_k}))``. So ``|p'| <= |v_P| + sum_m |W_m| c_m``, with c_m the distance between the
+    consecutive parallel axes (exactly |d| of the joint between them) or, for the group's last
+    axis moving b, a bound on the distance of b's points to that axis: the chain of frame
+    offsets from its origin, each offset's part across the axis (exact ``hypot(d, r sin(alpha))``
+    while the previous axis is parallel to it, ``hypot(d, r)`` otherwise), plus the capsule's
+    farthest endpoint (its part across the axis when link b's axis is parallel to it).
+
+    Where joints that are not parallel to that last axis follow it (a spatial arm) the
+    distance changes with the configuration and the static bound can be loose: those pairs are
+    listed in ``dynamic`` and refined per step by :func:`_steps`.
     """
     na = robot.na
-    links = (None,) + robot.links  # 1-based
-    rho = np.zeros((1 + na, 1 + na))
-    rho[0, 0] = np.max(np.hypot(robot.footprint[:, 0], robot.footprint[:, 1]))
+    links = (None,) + robot.links  # 1-based; axis j is joint j's, axis 0 the platform's
+    par = [True] + [abs(np.sin(links[j].alpha)) < 1e-12 for j in range(1, na + 1)]
+    sign = [1.0]
+    for j in range(1, na + 1):  # direction of z_j along z_{j-1} when parallel
+        sign.append(sign[-1] * (np.sign(np.cos(links[j].alpha)) if par[j] else 1.0))
+    group = [0]
     for j in range(1, na + 1):
-        s, e = links[j].capsule_start, links[j].capsule_end
-        cap_r = max(np.linalg.norm(s), np.linalg.norm(e))  # from frame j's origin
-        rho[j, j] = max(np.hypot(s[0], s[1]), np.hypot(e[0], e[1]))  # from frame j's z axis
-        for i in range(0, j):  # axis i moves frame i+1's origin at this distance
-            lk = links[i + 1]
-            first = np.hypot(lk.d, lk.r * np.sin(lk.alpha))
-            rest = sum(np.hypot(links[m].d, links[m].r) for m in range(i + 2, j + 1))
-            rho[i, j] = first + rest + cap_r
-    return rho
+        group.append(group[-1] if par[j] else group[-1] + 1)
+
+    def parallel(i: int, j: int) -> bool:  # z_j parallel to z_i (i <= j)
+        return all(par[m] for m in range(i + 1, j + 1))
+
+    groups = np.zeros((1 + na, 1 + na))
+    for i in range(1 + na):
+        for m in range(i + 1):
+            if group[m] == group[i]:
+                groups[i, m] = sign[m] * sign[i]  # z_m = +-z_i
+    coef = np.zeros((1 + na, 1 + na))
+    coef[0, 0] = np.max(np.hypot(robot.footprint[:, 0], robot.footprint[:, 1]))
+    for b in range(1, na + 1):
+        s, e = links[b].capsule_start, links[b].capsule_end
+        for i in range(b + 1):  # the axes that move link b
+            if i < b and group[i + 1] == group[i]:
+                coef[i, b] = abs(links[i + 1].d)  # to the next parallel axis
+                continue
+            chain = sum(
+                np.hypot(links[m].d, links[m].r * np.sin(links[m].alpha))
+                if parallel(i, m - 1)
+                else np.hypot(links[m].d, links[m].r)
+                for m in range(i + 1, b + 1)
+            )
+            if parallel(i, b):
+                cap = max(np.hypot(s[0], s[1]), np.hypot(e[0], e[1]))
+            else:
+                cap = max(np.linalg.norm(s), np.linalg.norm(e))
+            coef[i, b] = chain + cap
+    dynamic = tuple(
+        (i, b)
+        for b in range(1, na + 1)
+        for i in range(b)
+        if group[i + 1] != group[i] and group[b] != group[i]
+    )
+    return _Reach(groups, coef, dynamic)
 
 
 def _link_z_ranges_planar(robot: RobotModel) -> list[tuple[float, float]]:
@@ -272,7 +334,7 @@ def _build_geometry(problem: Problem) -> _Geometry:
         footprint=_Poly.make(robot.footprint),
         fp_height=fp_h,
         links=robot.links,
-        rho=_reach(robot),
+        reach=_reach(robot),
         self_platform=tuple(self_platform),
         self_pairs=tuple(self_pairs),
         body_names=("platform",) + tuple(f"link {j + 1}" for j in range(na)),
@@ -306,17 +368,20 @@ def _sum(*xs):
 
 @dataclass(frozen=True)
 class _Chain:
-    """Capsule endpoints in P: ``a[j] = (x, y, z)``, ``b[j]``; components floats or (n,)."""
+    """In P, per link j: capsule endpoints ``a[j] = (x, y, z)``, ``b[j]``, frame origin
+    ``o[j]`` and joint axis ``z[j]``; components floats (constants) or (n,)."""
 
     a: list
     b: list
+    o: list
+    z: list
 
 
 def _arm_chain(robot: RobotModel, qa_cols) -> _Chain:
     """Modified DH chain (robots/model.py) in P; ``qa_cols`` (na, n) joint angles."""
     cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # columns of P_R_j
     p = [0.0, 0.0, 0.0]
-    a_out, b_out = [], []
+    a_out, b_out, o_out, z_out = [], [], [], []
     for j, lk in enumerate(robot.links):
         if lk.alpha != 0.0:
             ca, sa = float(np.cos(lk.alpha)), float(np.sin(lk.alpha))
@@ -330,6 +395,8 @@ def _arm_chain(robot: RobotModel, qa_cols) -> _Chain:
         cols[0] = [_sum(_times(cq, c0[i]), _times(sq, c1[i])) for i in range(3)]
         cols[1] = [_sum(_times(-sq, c0[i]), _times(cq, c1[i])) for i in range(3)]
         p = [_sum(p[i], _scale(lk.r, cols[2][i])) for i in range(3)]
+        o_out.append(tuple(p))
+        z_out.append(tuple(cols[2]))
         for pt, out in ((lk.capsule_start, a_out), (lk.capsule_end, b_out)):
             out.append(
                 tuple(
@@ -337,7 +404,7 @@ def _arm_chain(robot: RobotModel, qa_cols) -> _Chain:
                     for i in range(3)
                 )
             )
-    return _Chain(a_out, b_out)
+    return _Chain(a_out, b_out, o_out, z_out)
 
 
 def capsule_endpoints(robot: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -660,29 +727,33 @@ class _Capsule:
         return _point_vs_segment(ob.cx, ob.cy, *self._seg(idx)) - ob.r - self.r
 
 
-def _pair(body, idx, ob: _Obs, delta, dz, cur) -> np.ndarray:
-    """Clearances (len(idx),) of a body and an obstacle on rows idx (None: all rows), grown by
-    ``delta``, with heights' gap ``dz``: exact where they can be below ``cur`` (the running
-    minimum on those rows), lower bounds elsewhere.
+def _pair(body, idx, ob: _Obs, delta, dz, cur) -> tuple[np.ndarray, np.ndarray]:
+    """Clearances (len(idx),) of a body and an obstacle on rows idx (None: all rows).
+
+    Returns ``m``: grown by ``delta`` (heights' gap ``dz`` already grown), exact where it can be
+    below ``cur`` (the running minimum on those rows), a lower bound elsewhere; and ``raw``:
+    the clearance without the growth where it was computed exactly, ``inf`` elsewhere.
 
     The body's core shape (footprint or segment) and the polygon are first compared along the
     separating axes: where they overlap that gap is exact; where it is positive it is a lower
     bound, replaced by the exact distance where it matters. The capsule's radius comes last.
     """
     d_i, dz_i = _take(delta, idx), _take(dz, idx)
+    dz_raw = dz_i if (np.ndim(dz_i) == 0 and dz_i == -np.inf) else dz_i + d_i
     if ob.poly is None:
-        return _prism(body.circle(idx, ob) - d_i, dz_i)
+        sd = body.circle(idx, ob)
+        return _prism(sd - d_i, dz_i), _prism(sd, dz_raw)
     g = body.gap(idx, ob.poly)
     separated = g > 0.0
-    g -= body.r
-    g -= d_i
-    m = _prism(g, dz_i)
+    sd = g - body.r
+    m = _prism(sd - d_i, dz_i)
     need = np.flatnonzero(separated & (m < cur))
+    sd[separated] = np.inf
     if need.size:
         rows = need if idx is None else idx[need]
-        g_n = body.dist(rows, ob.poly) - body.r - _take(delta, rows)
-        m[need] = _prism(g_n, _take(dz, rows))
-    return m
+        sd[need] = body.dist(rows, ob.poly) - body.r
+        m[need] = _prism(sd[need] - _take(delta, rows), _take(dz, rows))
+    return m, _prism(sd, dz_raw)
 
 
 # -------------------------------------------------------------------------------------------
@@ -694,27 +765,40 @@ def _full(v, n: int) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _Rows:
+    """Per row: grown clearances of each kind, and ``raw`` an upper bound on the clearance
+    without growth (exact where computed; negative: surely in collision)."""
+
     obstacle: np.ndarray
     floor: np.ndarray
     self: np.ndarray
+    raw: np.ndarray
     obstacle_index: np.ndarray | None = None
     body: np.ndarray | None = None
     floor_body: np.ndarray | None = None
 
 
 def _rows(
-    problem: Problem, geom: _Geometry, qT: np.ndarray, delta, delta_rel, cap: float, track: bool
+    problem: Problem,
+    geom: _Geometry,
+    qT: np.ndarray,
+    delta,
+    delta_rel,
+    cap: float,
+    track: bool,
+    chain: _Chain | None = None,
 ) -> _Rows:
     """Clearances of n configurations ``qT`` (3 + na, n).
 
     ``delta`` (1 + na, n) growth of each body (platform, links) or None; ``delta_rel`` (na, n)
     growth of each link relative to the platform (self-collision) or None; ``track``: also
-    return which obstacle and bodies are closest.
+    return which obstacle and bodies are closest; ``chain``: the arm chain of these rows if
+    already computed.
     """
     n = qT.shape[1]
     x, y = qT[0], qT[1]
     c, s = np.cos(qT[2]), np.sin(qT[2])
-    chain = _arm_chain(problem.robot, qT[3:])
+    if chain is None:
+        chain = _arm_chain(problem.robot, qT[3:])
     bodies = [_Platform.make(x, y, c, s, geom.footprint, geom.fp_height)]
     for j, lk in enumerate(geom.links):
         (apx, apy, az), (bpx, bpy, bz) = chain.a[j], chain.b[j]
@@ -726,11 +810,13 @@ def _rows(
     # floor: the walls (exact from the bounding boxes of convex bodies), the ground for links
     W, H = geom.floor
     floor, floor_body = None, (np.zeros(n, dtype=int) if track else None)
+    raw = np.full(n, np.inf)
     for b, body in enumerate(bodies):
         xlo, xhi, ylo, yhi = body.aabb
         m = np.minimum(np.minimum(xlo, W - xhi), np.minimum(ylo, H - yhi))
         if b > 0:
             m = np.minimum(m, body.z[0])
+        np.minimum(raw, m, out=raw)
         m -= growth[b]
         if floor is None:
             floor = m
@@ -771,7 +857,11 @@ def _rows(
             if idx.size == n:
                 idx = None
             cur = _take(obst, idx)
-            m = _pair(body, idx, ob, dl, dz, cur)
+            m, u = _pair(body, idx, ob, dl, dz, cur)
+            if idx is None:
+                np.minimum(raw, u, out=raw)
+            else:
+                raw[idx] = np.minimum(raw[idx], u)
             if track:
                 better = m < cur
                 rows = np.flatnonzero(better) if idx is None else idx[better]
@@ -792,17 +882,20 @@ def _rows(
         dr = 0.0 if delta_rel is None else delta_rel[j]
         dz = np.maximum(h0 - (link.z[1] + dr), (link.z[0] - dr) - h1)
         plat = _Obs(geom.footprint, 0.0, 0.0, 0.0, geom.footprint.aabb, h0, h1, False)
-        np.minimum(slf, _pair(link, None, plat, dr, dz, slf), out=slf)
+        m, u = _pair(link, None, plat, dr, dz, slf)
+        np.minimum(slf, m, out=slf)
+        np.minimum(raw, u, out=raw)
     for i, j in geom.self_pairs:
         seg = [
             np.stack([_full(v, n) for v in pt])
             for pt in (chain.a[i], chain.b[i], chain.a[j], chain.b[j])
         ]
         d = _segment_segment_3d(*seg) - geom.links[i].capsule_radius - geom.links[j].capsule_radius
+        np.minimum(raw, d, out=raw)
         if delta_rel is not None:
             d = d - delta_rel[i] - delta_rel[j]
         np.minimum(slf, d, out=slf)
-    return _Rows(obst, floor, slf, ob_idx, ob_body, floor_body)
+    return _Rows(obst, floor, slf, raw, ob_idx, ob_body, floor_body)
 
 
 def _check_q(problem: Problem, q, ndim: int | None) -> np.ndarray:
@@ -817,13 +910,47 @@ def _check_q(problem: Problem, q, ndim: int | None) -> np.ndarray:
     return q
 
 
-def _steps(rho: np.ndarray, q3: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _axis_distance(chain: _Chain, i: int, b: int, shape) -> np.ndarray:
+    """(B, S) largest distance of link b's capsule segment to axis i (0: the platform's vertical
+    axis through P's origin, j: joint j's axis), from a chain computed on B * S rows."""
+    out = None
+    for pt in (chain.a[b - 1], chain.b[b - 1]):
+        if i == 0:
+            d = np.hypot(pt[0], pt[1])
+        else:
+            w = [pt[k] - chain.o[i - 1][k] for k in range(3)]
+            z = chain.z[i - 1]
+            along = _sum(*(_times(np.asarray(w[k]), z[k]) for k in range(3)))
+            d = np.sqrt(np.maximum(sum(np.square(w[k] - along * z[k]) for k in range(3)), 0.0))
+        d = np.broadcast_to(d, (shape[0] * shape[1],)).reshape(shape)
+        out = d if out is None else np.maximum(out, d)
+    return out
+
+
+def _steps(reach: _Reach, q3: np.ndarray, chain: _Chain | None = None):
     """Motion bounds from configurations laid out (3 + na, B, S): (1 + na, B, S - 1) for the
-    bodies in W and (na, B, S - 1) for the links relative to the platform (m)."""
-    dq = np.abs(np.diff(q3, axis=2))
-    step = np.tensordot(rho.T, dq[2:], axes=1)
+    bodies in W and (na, B, S - 1) for the links relative to the platform (m).
+
+    With ``chain`` (computed on the B * S rows), the distances of ``reach.dynamic`` pairs are
+    refined per step: a point at distance r_k, r_k+1 from the axis at the two samples, moving
+    by at most L' across it (the joints after the axis), stays within (r_k + r_k+1 + L') / 2.
+    """
+    dq = np.diff(q3, axis=2)
+    turn = np.abs(np.tensordot(reach.groups, dq[2:], axes=1))  # group-cumulative increments
+    turn_rel = np.abs(np.tensordot(reach.groups[1:, 1:], dq[3:], axes=1))  # theta held still
+    coef = reach.coef
+    step = np.tensordot(coef.T, turn, axes=1)
+    step_rel = np.tensordot(coef[1:, 1:].T, turn_rel, axes=1)
+    if chain is not None:
+        for i, b in reach.dynamic:
+            r = _axis_distance(chain, i, b, q3.shape[1:])
+            after = np.tensordot(coef[i + 1 : b + 1, b], turn[i + 1 : b + 1], axes=1)
+            c_dyn = np.minimum(0.5 * (r[:, 1:] + r[:, :-1] + after), coef[i, b])
+            step[b] -= turn[i] * (coef[i, b] - c_dyn)
+            if i > 0:
+                step_rel[b - 1] -= turn_rel[i - 1] * (coef[i, b] - c_dyn)
     step += np.hypot(dq[0], dq[1])
-    return step, np.tensordot(rho[1:, 1:].T, dq[3:], axes=1)
+    return step, step_rel
 
 
 def motion_bounds(problem: Problem, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -839,7 +966,9 @@ def motion_bounds(problem: Problem, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
     step_rel : (B, S - 1, na) the same for each link relative to the platform (m).
     """
     q = _check_q(problem, q, 3)
-    step, step_rel = _steps(_geometry(problem).rho, np.moveaxis(q, 2, 0))
+    q3 = np.ascontiguousarray(np.moveaxis(q, 2, 0))
+    chain = _arm_chain(problem.robot, q3.reshape(q3.shape[0], -1)[3:])
+    step, step_rel = _steps(_geometry(problem).reach, q3, chain)
     return np.moveaxis(step, 0, 2), np.moveaxis(step_rel, 0, 2)
 
 
@@ -853,18 +982,33 @@ def _growth(step: np.ndarray) -> np.ndarray:
     return g
 
 
+_REFINE_SPLIT = 8  # at most this many sub-steps per step and level of refinement
+_REFINE_LEVELS = 4
+
+
 def collision_margins(
-    problem: Problem, q: np.ndarray, *, inflate: bool = True, cap: float = CLEARANCE_CAP
+    problem: Problem,
+    q: np.ndarray,
+    *,
+    inflate: bool = True,
+    refine: bool = True,
+    cap: float = CLEARANCE_CAP,
 ) -> CollisionReport:
     """Clearances of a batch of sampled paths against the obstacles, the floor and the robot itself.
 
     Parameters
     ----------
-    problem : the problem (robot, floor, obstacles).
+    problem : the problem (robot, floor, obstacles, ``collision_tolerance``).
     q : (B, S, 3 + na) configurations (x m, y m, theta rad, qa rad...) along each path.
-    inflate : grow each body at each sample by half the larger motion bound of the two steps
-        next to it (the module docstring), so that the whole motion is covered, not only the
-        samples. False: the samples alone.
+    inflate : cover the motion between samples, not only the samples: grow each body at each
+        sample by half the larger motion bound of the two steps next to it (module docstring).
+        False: the samples alone.
+    refine : where that growth leaves a path in doubt (a step not certified, but no sample
+        surely in collision), split the doubtful steps into sub-steps (linear in q), check
+        those likewise, and repeat on the sub-steps still in doubt until their motion bound is
+        at most ``problem.collision_tolerance`` (at most 4 rounds of at most 8 sub-steps, and
+        at most max(B * S, 4096) extra configurations in all). The margins stay guaranteed
+        lower bounds.
     cap : obstacle and self clearances above it are reported as ``cap`` (m); ``inf`` for exact
         values everywhere (slower).
 
@@ -875,21 +1019,16 @@ def collision_margins(
     q = _check_q(problem, q, 3)
     B, S, nq = q.shape
     geom = _geometry(problem)
-    qT = np.ascontiguousarray(np.moveaxis(q, 2, 0))  # (3 + na, B, S): one row per sample
-    delta = delta_rel = None
-    max_step = np.zeros(B)
-    if S > 1:
-        step, step_rel = _steps(geom.rho, qT)
-        max_step = step.max(axis=(0, 2))
-        if inflate:
-            delta = _growth(step).reshape(len(step), B * S)
-            delta_rel = _growth(step_rel).reshape(len(step_rel), B * S)
-    qT = qT.reshape(nq, B * S)
-    rows = _rows(problem, geom, qT, delta, delta_rel, float(cap), track=False)
-    sample = np.minimum(np.minimum(rows.obstacle, rows.floor), rows.self).reshape(B, S)
-    obstacle = rows.obstacle.reshape(B, S).min(axis=1)
-    floor = rows.floor.reshape(B, S).min(axis=1)
-    slf = rows.self.reshape(B, S).min(axis=1)
+    kinds, raw, step, max_step = _path_margins(problem, geom, q, inflate, float(cap))
+    if step is not None and refine:
+        _refine(problem, geom, q, kinds, raw, step, float(cap))
+    obstacle, floor, slf = (m.min(axis=1) for m in kinds)
+    sample = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
+    if step is not None:  # a sample takes the worse of its two steps
+        sample = np.minimum(
+            np.pad(sample, ((0, 0), (1, 0)), mode="edge"),
+            np.pad(sample, ((0, 0), (0, 1)), mode="edge"),
+        )
     margin = np.minimum(np.minimum(obstacle, floor), slf)
     return CollisionReport(
         obstacle_margin=obstacle,
@@ -900,6 +1039,97 @@ def collision_margins(
         sample_margin=sample,
         max_step=max_step,
     )
+
+
+def _path_margins(problem: Problem, geom: _Geometry, q: np.ndarray, inflate: bool, cap: float):
+    """Margins of paths q (B, S, 3 + na).
+
+    Returns ``kinds``: the obstacle, floor and self margins, per step (B, S - 1) when the
+    motion between samples is covered (``inflate`` and S > 1), else per sample (B, S);
+    ``raw`` (B, S) upper bounds on the clearances at the samples without growth (negative:
+    surely in collision); ``step`` (B, S - 1) the largest motion bound of each step, or None
+    when not covered; ``max_step`` (B,).
+    """
+    B, S, nq = q.shape
+    q3 = np.ascontiguousarray(np.moveaxis(q, 2, 0))  # (3 + na, B, S): one row per sample
+    qT = q3.reshape(nq, B * S)
+    chain = _arm_chain(problem.robot, qT[3:])
+    delta = delta_rel = step = None
+    max_step = np.zeros(B)
+    if S > 1:
+        step_b, step_rel = _steps(geom.reach, q3, chain)
+        max_step = step_b.max(axis=(0, 2))
+        if inflate:
+            step = step_b.max(axis=0)
+            delta = _growth(step_b).reshape(len(step_b), B * S)
+            delta_rel = _growth(step_rel).reshape(len(step_rel), B * S)
+    rows = _rows(problem, geom, qT, delta, delta_rel, cap, track=False, chain=chain)
+    kinds = [m.reshape(B, S) for m in (rows.obstacle, rows.floor, rows.self)]
+    if step is not None:  # each step's margin: both ends grown by at least half its bound
+        kinds = [np.minimum(m[:, 1:], m[:, :-1]) for m in kinds]
+    return kinds, rows.raw.reshape(B, S), step, max_step
+
+
+def _refine(problem: Problem, geom: _Geometry, q, kinds, raw, step, cap: float) -> None:
+    """Raise the step margins ``kinds`` (obstacle, floor, self; (B, S - 1) each, in place) of
+    the paths in doubt by checking their doubtful steps in sub-steps, recursively.
+
+    A step's refined margin is the minimum over the pieces it ends up split into, each piece's
+    margin covering its motion (grown by half its own motion bound): a lower bound still.
+    """
+    B, S, _ = q.shape
+    tol = problem.collision_tolerance
+    sure = np.any(raw < 0.0, axis=1)  # (B,) some sample surely collides: no doubt left
+    total = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
+    b_idx, k_idx = np.nonzero(~sure[:, None] & (total < 0.0))
+    if b_idx.size == 0:
+        return
+    # pieces still to split: the step they belong to, their span [t0, t1] of it, motion
+    # bound, and current margins
+    owner = np.arange(b_idx.size)
+    t0, t1, bound = np.zeros(b_idx.size), np.ones(b_idx.size), step[b_idx, k_idx]
+    margins = [m[b_idx, k_idx] for m in kinds]
+    best = [np.full(b_idx.size, np.inf) for _ in kinds]  # over the pieces that are final
+    budget = max(B * S, 4096)  # extra configurations at most
+    for level in range(_REFINE_LEVELS):
+        last = level + 1 == _REFINE_LEVELS
+        # as many pieces as the deficit suggests: a piece's margin is about its clearance
+        # (margin + bound / 2 here) less half its own bound; never finer than the tolerance
+        slack = np.minimum(np.minimum(margins[0], margins[1]), margins[2]) + bound / 2
+        want = np.where(slack > 0, 0.625 * bound / np.maximum(slack, 1e-12), np.inf)
+        n_split = np.clip(np.minimum(np.ceil(want), np.ceil(bound / tol)), 2, _REFINE_SPLIT)
+        n_split = (2 ** np.ceil(np.log2(n_split))).astype(int)  # a few sizes: 2, 4, 8
+        cost = np.cumsum(n_split + 1)
+        go = cost <= budget
+        budget -= int(cost[go][-1]) if go.any() else 0
+        for bst, m in zip(best, margins, strict=True):  # left as they are: final
+            np.minimum.at(bst, owner[~go], m[~go])
+        nxt = [[] for _ in range(7)]
+        for ns in np.unique(n_split[go]):
+            sel = np.flatnonzero(go & (n_split == ns))
+            o = owner[sel]
+            t = t0[sel, None] + (t1 - t0)[sel, None] * np.linspace(0.0, 1.0, ns + 1)
+            qa, qb = q[b_idx[o], k_idx[o]], q[b_idx[o], k_idx[o] + 1]
+            sub = qa[:, None] + (qb - qa)[:, None] * t[..., None]
+            sub_kinds, sub_raw, sub_step, _ = _path_margins(problem, geom, sub, True, cap)
+            sure[b_idx[o][np.any(sub_raw < 0.0, axis=1)]] = True
+            sub_total = np.minimum(np.minimum(sub_kinds[0], sub_kinds[1]), sub_kinds[2])
+            again = (sub_total < 0.0) & (sub_step > tol) & ~sure[b_idx[o]][:, None] & (not last)
+            for bst, m in zip(best, sub_kinds, strict=True):
+                np.minimum.at(bst, o, np.where(again, np.inf, m).min(axis=1))
+            ii, jj = np.nonzero(again)
+            for lst, v in zip(
+                nxt,
+                [o[ii], t[ii, jj], t[ii, jj + 1], sub_step[ii, jj]]
+                + [m[ii, jj] for m in sub_kinds],
+                strict=True,
+            ):
+                lst.append(v)
+        if sum(a.size for a in nxt[0]) == 0:
+            break  # (after the last round nothing is left: every piece is final)
+        owner, t0, t1, bound, *margins = (np.concatenate(a) for a in nxt)
+    for m, bst in zip(kinds, best, strict=True):
+        m[b_idx, k_idx] = np.maximum(m[b_idx, k_idx], bst)
 
 
 def configuration_margin(problem: Problem, q: np.ndarray) -> ConfigurationMargin:
