@@ -554,17 +554,21 @@ def _point_vs_segment(px, py, ax, ay, bx, by) -> np.ndarray:
 
 
 def _segment_segment_3d(a0, a1, b0, b1) -> np.ndarray:
-    """(n,) distance between 3-D segments a0-a1 and b0-b1, each given as (3, n) arrays.
+    """(n,) distance between 3-D segments a0-a1 and b0-b1, each a sequence of 3 components
+    (floats or (n,) arrays).
 
     Closest points of two segments (Ericson, Real-Time Collision Detection, 5.1.9), vectorised;
     degenerate (point) segments included.
     """
-    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a = np.einsum("in,in->n", d1, d1)
-    e = np.einsum("in,in->n", d2, d2)
-    f = np.einsum("in,in->n", d2, r)
-    c = np.einsum("in,in->n", d1, r)
-    b = np.einsum("in,in->n", d1, d2)
+    d1 = [p - q for p, q in zip(a1, a0, strict=True)]
+    d2 = [p - q for p, q in zip(b1, b0, strict=True)]
+    r = [p - q for p, q in zip(a0, b0, strict=True)]
+
+    def dot(u, v):
+        return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+    a, e, f, c, b = dot(d1, d1), dot(d2, d2), dot(d2, r), dot(d1, r), dot(d1, d2)
+    a, e, f, c, b = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (a, e, f, c, b)))
     a_ok, e_ok = a > _EPS, e > _EPS
     a_s, e_s = np.where(a_ok, a, 1.0), np.where(e_ok, e, 1.0)
     denom = a * e - b * b
@@ -580,8 +584,8 @@ def _segment_segment_3d(a0, a1, b0, b1) -> np.ndarray:
     t = np.where(~a_ok, np.clip(f / e_s, 0.0, 1.0), t)
     s = np.where(~a_ok, 0.0, s)
     t = np.where(~a_ok & ~e_ok, 0.0, t)
-    diff = a0 + d1 * s - (b0 + d2 * t)
-    return np.sqrt(np.einsum("in,in->n", diff, diff))
+    diff = [r[k] + d1[k] * s - d2[k] * t for k in range(3)]
+    return np.sqrt(dot(diff, diff))
 
 
 def _prism(d: np.ndarray, h) -> np.ndarray:
@@ -886,11 +890,8 @@ def _rows(
         np.minimum(slf, m, out=slf)
         np.minimum(raw, u, out=raw)
     for i, j in geom.self_pairs:
-        seg = [
-            np.stack([_full(v, n) for v in pt])
-            for pt in (chain.a[i], chain.b[i], chain.a[j], chain.b[j])
-        ]
-        d = _segment_segment_3d(*seg) - geom.links[i].capsule_radius - geom.links[j].capsule_radius
+        d = _segment_segment_3d(chain.a[i], chain.b[i], chain.a[j], chain.b[j])
+        d = np.broadcast_to(d, (n,)) - geom.links[i].capsule_radius - geom.links[j].capsule_radius
         np.minimum(raw, d, out=raw)
         if delta_rel is not None:
             d = d - delta_rel[i] - delta_rel[j]
@@ -927,6 +928,16 @@ def _axis_distance(chain: _Chain, i: int, b: int, shape) -> np.ndarray:
     return out
 
 
+def _combine(matrix: np.ndarray, arrays: np.ndarray) -> np.ndarray:
+    """``matrix @ arrays`` over the first axis, (m, k) x (k, ...) -> (m, ...), skipping zeros
+    (small constant matrices: cheaper than a general product)."""
+    out = np.zeros((matrix.shape[0],) + arrays.shape[1:])
+    for r, row in enumerate(matrix):
+        for c in np.flatnonzero(row):
+            out[r] += row[c] * arrays[c] if row[c] != 1.0 else arrays[c]
+    return out
+
+
 def _steps(reach: _Reach, q3: np.ndarray, chain: _Chain | None = None):
     """Motion bounds from configurations laid out (3 + na, B, S): (1 + na, B, S - 1) for the
     bodies in W and (na, B, S - 1) for the links relative to the platform (m).
@@ -936,15 +947,15 @@ def _steps(reach: _Reach, q3: np.ndarray, chain: _Chain | None = None):
     by at most L' across it (the joints after the axis), stays within (r_k + r_k+1 + L') / 2.
     """
     dq = np.diff(q3, axis=2)
-    turn = np.abs(np.tensordot(reach.groups, dq[2:], axes=1))  # group-cumulative increments
-    turn_rel = np.abs(np.tensordot(reach.groups[1:, 1:], dq[3:], axes=1))  # theta held still
+    turn = np.abs(_combine(reach.groups, dq[2:]))  # group-cumulative angle increments
+    turn_rel = np.abs(_combine(reach.groups[1:, 1:], dq[3:]))  # the same, theta held still
     coef = reach.coef
-    step = np.tensordot(coef.T, turn, axes=1)
-    step_rel = np.tensordot(coef[1:, 1:].T, turn_rel, axes=1)
+    step = _combine(coef.T, turn)
+    step_rel = _combine(coef[1:, 1:].T, turn_rel)
     if chain is not None:
         for i, b in reach.dynamic:
             r = _axis_distance(chain, i, b, q3.shape[1:])
-            after = np.tensordot(coef[i + 1 : b + 1, b], turn[i + 1 : b + 1], axes=1)
+            after = _combine(coef[None, i + 1 : b + 1, b], turn[i + 1 : b + 1])[0]
             c_dyn = np.minimum(0.5 * (r[:, 1:] + r[:, :-1] + after), coef[i, b])
             step[b] -= turn[i] * (coef[i, b] - c_dyn)
             if i > 0:
