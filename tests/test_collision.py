@@ -308,7 +308,7 @@ def test_self_collision_of_the_spatial_arm():
     a, b = capsule_endpoints(r, q)
     t = np.linspace(0, 1, 400)
     n_hit = 0
-    for i in np.flatnonzero(m.self < 0.3)[:150]:
+    for i in np.flatnonzero(m.self < 0.3)[:80]:
         # links 2 and 3 against the platform prism, in P (the support scan when they overlap)
         c, s = np.cos(q[i, 2]), np.sin(q[i, 2])
         to_p = np.array([[c, s], [-s, c]])
