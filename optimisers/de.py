@@ -2,9 +2,14 @@
 
 Written in ask/tell rather than wrapped around ``scipy.optimize.differential_evolution``: scipy
 drives its own loop, so a wrapper would need a thread or an exception to stop exactly at the
-budget. The defaults follow scipy's (dithered mutation in [0.5, 1), recombination 0.7, Latin
-hypercube initialisation, out-of-box coordinates redrawn uniformly, "deferred" updating as with
-``vectorized=True``).
+budget. As in scipy: dithered mutation in [0.5, 1), Latin hypercube initialisation,
+out-of-box coordinates redrawn uniformly, "deferred" updating as with ``vectorized=True``.
+
+Unlike scipy, the default population is small, the crossover rate high and the population
+starts around ``x0``. Measured on p1 (budget 20000, seed 0): with scipy's defaults (NP = 15 d,
+CR = 0.7, whole box) DE never improved on ``x0`` (T = 4.71 s); with NP = 40, CR = 0.9 (Storn &
+Price's advice for non-separable functions) and ``init_radius`` 0.1 it reached T = 3.42 s
+(3.48 s with seed 1), with whole-box initialisation 4.47 s.
 """
 
 from __future__ import annotations
@@ -22,8 +27,8 @@ class DifferentialEvolution(Optimiser):
     """DE/rand/1/bin over ``[-1, 1]^d``.
 
     The points are served in a fixed order: first the initial population (member 0 is ``x0``,
-    the others a Latin hypercube sample of the box, or uniform), then, generation after
-    generation, one trial per member ``i = 0 .. NP-1``: the mutant
+    the others a Latin hypercube sample of the box around ``x0``, or uniform), then,
+    generation after generation, one trial per member ``i = 0 .. NP-1``: the mutant
     ``v = x_r1 + F (x_r2 - x_r3)`` (r1, r2, r3 distinct and != i, from the population as it is
     when the trial is asked), binomial crossover with ``x_i`` (each coordinate from ``v`` with
     probability ``CR``, at least one), coordinates outside the box redrawn uniformly. A trial
@@ -34,38 +39,47 @@ class DifferentialEvolution(Optimiser):
     Options
     -------
     popsize : int >= 4 or None, default None
-        Population size NP; None: ``max(10 d, 5)`` (Storn & Price's rule of thumb).
+        Population size NP; None: ``max(2 d, 8)``.
     mutation : float or (float, float) in (0, 2], default (0.5, 1.0)
         Differential weight F, or the range it is drawn from per generation.
-    recombination : float in [0, 1], default 0.7
+    recombination : float in [0, 1], default 0.9
         Crossover probability CR.
     init : "latinhypercube" or "random", default "latinhypercube"
         Sampling of the initial population (besides ``x0``).
+    init_radius : float > 0 or None, default 0.1
+        The initial population fills the box ``[x0 - r, x0 + r]`` (within ``[-1, 1]``), or
+        the whole box (None).
     """
 
     name = "de"
     defaults = {
         "popsize": None,
         "mutation": (0.5, 1.0),
-        "recombination": 0.7,
+        "recombination": 0.9,
         "init": "latinhypercube",
+        "init_radius": 0.1,
     }
 
     def __init__(self, dim: int, **kwargs: Any) -> None:
         super().__init__(dim, **kwargs)
         if self.options["popsize"] is None:
-            self.popsize = max(10 * self.dim, 5)
+            self.popsize = max(2 * self.dim, 8)
         else:
             self.popsize = self._int_option("popsize", minimum=4)
         self._mutation = self._check_mutation(self.options["mutation"])
         self._cr = self._float_option("recombination", 0.0, 1.0)
         init = self._choice_option("init", ("latinhypercube", "random"))
+        low, high = -np.ones(self.dim), np.ones(self.dim)
+        if self.options["init_radius"] is not None:
+            radius = self._float_option("init_radius", 0.0, open_low=True)
+            low, high = np.maximum(low, self.x0 - radius), np.minimum(high, self.x0 + radius)
         m = self.popsize - 1
         if init == "latinhypercube":
             strata = self.rng.permuted(np.tile(np.arange(m), (self.dim, 1)), axis=1).T
-            others = 2.0 * (strata + self.rng.random((m, self.dim))) / m - 1.0
+            unit = (strata + self.rng.random((m, self.dim))) / m  # (m, d) in [0, 1)
         else:
-            others = self._uniform(m)
+            unit = self.rng.random((m, self.dim))
+        others = low + (high - low) * unit
         self.population = np.vstack([self.x0[None, :], others])  # (NP, d)
         self.population_cost = np.full(self.popsize, math.nan)  # (NP,), nan until told
         self._served = 0  # index of the next point in the fixed order

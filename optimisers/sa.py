@@ -26,29 +26,39 @@ class SimulatedAnnealing(Optimiser):
        leave ``[-1, 1]`` back into it. ``step`` is relative to the box half-width.
     3. **Calibration of the initial temperature.** The next ``calibration`` proposals are
        accepted only if they do not increase the cost (greedy). From their cost increases
-       ``dC > 0``: ``T0 = -median(dC) / ln(accept0)``, so that a median uphill move is first
-       accepted with probability ``accept0`` (after White 1984; the median, not the mean,
-       because the graded cost of infeasible candidates can be much larger than the rest). If
-       no proposal increased the cost, ``T0`` is the median of the nonzero ``|dC|``, and
-       ``1e-8 (1 + |C|)`` if all were equal. ``t0`` given skips the calibration.
-    4. **Metropolis acceptance.** A proposal of cost increase ``dC`` is accepted with
-       probability ``min(1, exp(-dC / T))``.
+       ``dC > 0`` over the state they perturb, ``T0 = -median(dC) / ln(accept0)``: a median
+       uphill move is first accepted with probability ``accept0`` (after White 1984; the
+       median, not the mean, because the graded cost of infeasible candidates can be much
+       larger than the rest). If no proposal increased the cost, ``T0`` is the median of the
+       nonzero ``|dC|``, and ``1e-8 (1 + |C|)`` if all were equal. ``t0`` given skips this.
+    4. **Metropolis acceptance.** A proposal of cost increase ``dC`` over the current state is
+       accepted with probability ``min(1, exp(-dC / T))``.
     5. **Cooling (geometric).** ``T`` is multiplied by ``cooling`` after every annealing
        proposal. Default: chosen from the budget so that ``T`` falls from ``T0`` to
        ``t_final * T0`` at the last evaluation; ``0.999`` when the budget is unknown.
     6. **Adaptive step.** Every ``adapt_every`` annealing proposals, with ``a`` the fraction
-       accepted in that window, ``step *= exp(adapt_gain * (a - target_accept))``, kept in
-       ``[1e-8, 1]``: steps shrink as the temperature falls (after Corana et al. 1987).
+       of them the Metropolis test accepts against the state they perturb,
+       ``step *= exp(adapt_gain * (a - target_accept))``, kept in ``[1e-8, 1]``: steps shrink
+       as the temperature falls (after Corana et al. 1987).
     7. **Restarts from the best (optional).** After ``restart_after`` proposals without a new
        best, the current state jumps back to the best point and ``step`` to ``step0``; the
        temperature keeps its schedule.
     8. **Batches.** An ask of ``n`` points proposes ``n`` neighbours of the current state; the
-       tell accepts them one after the other in order (the current state, hence the reference
-       cost, can change within the batch). ``batch = 1`` is the plain sequential chain.
+       tell runs the Metropolis test on them one after the other, in order, against the
+       current state, which can change within the batch. The calibration and the step
+       adaptation judge each proposal against the state it perturbs, so they do not depend
+       on the batch. ``batch = 1`` is the paper's plain sequential chain.
+
+    Two defaults were measured on p1 (budget 20000, seeds 0 and 1; the paper gives none).
+    ``accept0``: final T = 4.29, 4.42 s with the classic 0.8 (the chain stays hot too long for
+    such budgets), 3.67, 3.38 s with 0.5, 3.56, 3.28 s with 0.3, 3.37, 3.30 s with 0.1 (all
+    with ``batch=16``). ``batch``: one evaluator call of 16 candidates costs little more than
+    one of 1 (about 6 ms), and ``batch=1`` took 90 s per run for T = 3.63, 3.73 s against
+    about 8 s for ``batch=16``.
 
     Options
     -------
-    batch : int, default 1
+    batch : int, default 16
         Proposals per ask (evaluator call).
     n_perturb : int, default 3
         Coordinates perturbed per proposal ("a few control points"), at most d.
@@ -62,7 +72,7 @@ class SimulatedAnnealing(Optimiser):
         Gain of the step adaptation (0 keeps the step fixed).
     calibration : int, default 20
         Proposals used to calibrate ``T0`` (ignored when ``t0`` is given).
-    accept0 : float in (0, 1), default 0.8
+    accept0 : float in (0, 1), default 0.3
         Initial acceptance probability of a median uphill move.
     t0 : float > 0 or None, default None
         Initial temperature (in cost units); None: calibrated.
@@ -76,14 +86,14 @@ class SimulatedAnnealing(Optimiser):
 
     name = "sa"
     defaults = {
-        "batch": 1,
+        "batch": 16,
         "n_perturb": 3,
         "step0": 0.1,
         "target_accept": 0.44,
         "adapt_every": 20,
         "adapt_gain": 1.0,
         "calibration": 20,
-        "accept0": 0.8,
+        "accept0": 0.3,
         "t0": None,
         "t_final": 1e-3,
         "cooling": None,
@@ -153,21 +163,25 @@ class SimulatedAnnealing(Optimiser):
             self.current, self.current_cost = X[0], float(costs[0])
             self._chain_best = (X[0], float(costs[0]))
             start = 1
+        base_cost = self.current_cost  # the batch's proposals are neighbours of this state
         for j in range(start, len(costs)):  # sequential by nature: the chain's state changes
-            self._step_chain(X[j], float(costs[j]), float(u[j]))
+            self._step_chain(X[j], float(costs[j]), float(u[j]), base_cost)
 
-    def _step_chain(self, x: np.ndarray, cost: float, u: float) -> None:
-        delta = cost - self.current_cost
+    def _metropolis(self, delta: float, u: float) -> bool:
+        return delta <= 0.0 or u < math.exp(-delta / self.temperature)
+
+    def _step_chain(self, x: np.ndarray, cost: float, u: float, base_cost: float) -> None:
+        """One proposal ``x`` of ``cost``, made from a state of cost ``base_cost``."""
         if self._proposals < self._calibration:
-            self._uphill.append(delta)
-            accept = delta <= 0.0
+            self._uphill.append(cost - base_cost)
+            accept = cost <= self.current_cost
             if len(self._uphill) == self._calibration:
                 self.temperature = self._calibrated_t0()
         else:
-            accept = delta <= 0.0 or u < math.exp(-delta / self.temperature)
+            accept = self._metropolis(cost - self.current_cost, u)
+            self._window += 1  # the step is judged against the state it perturbed
+            self._window_accepted += int(self._metropolis(cost - base_cost, u))
             self.temperature *= self.cooling
-            self._window += 1
-            self._window_accepted += int(accept)
             if self._window == self._adapt_every:
                 rate = self._window_accepted / self._window
                 self.step = float(

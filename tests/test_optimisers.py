@@ -67,6 +67,13 @@ class FakeQuadraticEvaluator:
         return np.vstack(self.batches)
 
 
+def assert_reports_its_evaluation(result, evaluator):
+    """``result``'s cost, T, J, feasible are those of ``evaluator`` at ``result.x``."""
+    e = evaluator.evaluate(result.x[None])
+    reported = (result.cost, result.T, result.J, result.feasible)
+    assert reported == (e.cost[0], e.T[0], e.J[0], e.feasible[0])
+
+
 def run(method, budget=300, seed=0, evaluator=None, **kwargs):
     evaluator = FakeQuadraticEvaluator() if evaluator is None else evaluator
     return optimisers.minimize(method, evaluator, budget=budget, seed=seed, **kwargs), evaluator
@@ -125,7 +132,7 @@ def test_budget_is_exact(method, budget):
 def test_batches_follow_the_method_batch_size(method):
     _, ev = run(method, budget=500)
     sizes = [len(b) for b in ev.batches]
-    expected = {"sa": 1, "random": 32, "de": 40}.get(method)
+    expected = {"sa": 16, "random": 32, "de": 8}.get(method)
     if expected is not None:
         assert sizes[:-1] == [expected] * (len(sizes) - 1)
         assert sizes[-1] == 500 - expected * (len(sizes) - 1)
@@ -206,7 +213,7 @@ def test_seed_none_is_recorded_and_reproduces():
 @pytest.mark.parametrize("method", METHODS)
 def test_history_matches_a_recomputation_from_the_log(method):
     start = np.array([-0.9, -0.9, 0.9, -0.9])  # infeasible: best_T is nan at first
-    result, ev = run(method, budget=600, evaluator=FakeQuadraticEvaluator(start=start))
+    result, ev = run(method, budget=1500, evaluator=FakeQuadraticEvaluator(start=start))
     h = result.history
     assert np.all(np.diff(h.evaluations) > 0)
     assert np.all(np.diff(h.wall_time) >= 0) and h.wall_time[-1] <= result.wall_time
@@ -222,18 +229,12 @@ def test_history_matches_a_recomputation_from_the_log(method):
             if x_best is None or e.cost[i] < oracle.evaluate(x_best[None]).cost[0]:
                 x_best, best_T = X[i], e.T[i]
         np.testing.assert_equal(h.best_T[k], best_T)
-    if len(ev.batches[0]) == 1:  # x0 alone, infeasible
+    if not oracle.evaluate(ev.batches[0]).feasible.any():  # x0 and its neighbours: infeasible
         assert math.isnan(h.best_T[0])
     feasible_T = h.best_T[~np.isnan(h.best_T)]
     assert feasible_T.size  # a feasible point was found
     np.testing.assert_array_equal(result.x, x_best)
-    e = oracle.evaluate(result.x[None])
-    assert (result.cost, result.T, result.J, result.feasible) == (
-        e.cost[0],
-        e.T[0],
-        e.J[0],
-        e.feasible[0],
-    )
+    assert_reports_its_evaluation(result, oracle)
 
 
 def test_incumbent_prefers_feasible_even_if_costs_overlap():
@@ -267,7 +268,7 @@ def test_result_to_dict_is_json_and_round_trips():
     )
     assert back.options == {**result.options, "mutation": [0.5, 1.0]}  # tuples become lists
     assert (back.optimiser, back.problem_id, back.seed) == ("de", "fake-quadratic", 0)
-    assert result.options["popsize"] is None and result.options["recombination"] == 0.7
+    assert result.options["popsize"] is None and result.options["recombination"] == 0.9
 
 
 def test_result_is_immutable():
@@ -474,7 +475,7 @@ def test_rl_method_without_the_extra_says_how_to_install(monkeypatch):
 
 def test_sa_calibration_and_cooling_follow_their_formulas():
     budget = 500
-    opt = optimisers.get("sa")(4, x0=FakeQuadraticEvaluator.C, seed=5, budget=budget)
+    opt = optimisers.get("sa")(4, x0=FakeQuadraticEvaluator.C, seed=5, budget=budget, batch=1)
     ev = FakeQuadraticEvaluator()
     costs = []
     for _ in range(budget):
@@ -487,7 +488,7 @@ def test_sa_calibration_and_cooling_follow_their_formulas():
                 if c > current:
                     uphill.append(c - current)
                 current = min(current, c)
-            t0 = -np.median(uphill) / math.log(0.8)
+            t0 = -np.median(uphill) / math.log(0.3)
             assert opt.temperature == pytest.approx(t0, rel=1e-12)
     # geometric cooling from the budget: T0 * t_final after the last of 479 annealing steps
     assert opt.temperature == pytest.approx(t0 * 1e-3, rel=1e-9)
@@ -498,7 +499,7 @@ def test_sa_proposals_perturb_few_coordinates_and_restart_from_best():
     a neighbour of x0; restarts reset the step to step0."""
     x0 = np.array([0.5, -0.5, 0.9, 0.0, 0.3])
     opt = optimisers.get("sa")(
-        5, x0=x0, seed=1, budget=300, t0=1e-12, n_perturb=2, step0=0.4, restart_after=50
+        5, x0=x0, seed=1, budget=300, t0=1e-12, n_perturb=2, step0=0.4, restart_after=50, batch=1
     )
     proposals = []
     for _ in range(300):
@@ -514,7 +515,7 @@ def test_sa_proposals_perturb_few_coordinates_and_restart_from_best():
 
 
 def test_sa_step_grows_when_everything_is_accepted():
-    opt = optimisers.get("sa")(3, seed=0, budget=81, step0=0.05, t0=1.0)
+    opt = optimisers.get("sa")(3, seed=0, budget=81, step0=0.05, t0=1.0, batch=1)
     for _ in range(81):
         X = opt.ask()
         opt.tell(X, [0.0])  # flat cost: every move is accepted
@@ -529,7 +530,9 @@ def test_de_generation_is_greedy_selection_of_trials():
     init = ev.evaluate(X).cost
     opt.tell(X, init)
     np.testing.assert_array_equal(X[0], ev.C)
-    strata = np.sort(np.floor((X[1:] + 1.0) / 2.0 * 11), axis=0)  # Latin hypercube: 11 strata
+    low = ev.C - 0.1  # the population fills [x0 - 0.1, x0 + 0.1], 11 Latin hypercube strata
+    strata = np.sort(np.floor((X[1:] - low) / 0.2 * 11), axis=0)
+    assert np.abs(X - ev.C).max() <= 0.1
     np.testing.assert_array_equal(strata, np.tile(np.arange(11)[:, None], (1, 4)))
     for _ in range(5):
         before, before_cost = opt.population.copy(), opt.population_cost.copy()
@@ -592,3 +595,81 @@ def test_cmaes_leaves_the_global_numpy_state_alone():
     state = np.random.get_state()[1].copy()  # noqa: NPY002 (the legacy global state on purpose)
     run("cmaes", budget=200)
     np.testing.assert_array_equal(np.random.get_state()[1], state)  # noqa: NPY002 (the legacy global state on purpose)
+
+
+# --------------------------------------------------------------------------------------------
+# The real problem p1 (small budgets)
+# --------------------------------------------------------------------------------------------
+
+
+class CountingEvaluator:
+    """Test double around the real evaluator: delegates, and logs every call in ``batches``."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.dim = inner.dim
+        self.problem = inner.problem
+        self.batches: list[np.ndarray] = []
+
+    def initial_guess(self):
+        return self.inner.initial_guess()
+
+    def evaluate(self, X):
+        self.batches.append(np.array(X, dtype=float))
+        return self.inner.evaluate(X)
+
+    @property
+    def evaluated(self) -> np.ndarray:
+        return np.vstack(self.batches)
+
+
+@pytest.fixture(scope="module")
+def p1():
+    from wmm_gym.evaluator import Evaluator
+
+    return Evaluator("p1")
+
+
+@pytest.mark.parametrize(("method", "budget"), [("sa", 300), ("de", 300), ("cmaes", 2000)])
+def test_p1_methods_improve_on_the_initial_guess(p1, method, budget):
+    """Measured: sa and de improve within 200 evaluations, cmaes (sigma0 0.3 in 22
+    dimensions) only after about 1000 for seed 0; random search never does in 20000."""
+    result = optimisers.minimize(method, p1, budget=budget, seed=0)
+    start = p1.evaluate(p1.initial_guess()[None])
+    assert start.feasible[0]
+    assert result.feasible and result.cost < start.cost[0] - 0.05
+    assert result.T < start.T[0]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_p1_budget_x0_and_result_are_consistent(p1, method):
+    ev = CountingEvaluator(p1)
+    result = optimisers.minimize(method, ev, budget=97, seed=1)
+    assert sum(len(b) for b in ev.batches) == 97 == result.evaluations
+    assert len(result.history) == len(ev.batches) and result.problem_id == "p1"
+    np.testing.assert_array_equal(ev.batches[0][0], p1.initial_guess())
+    again = p1.evaluate(ev.evaluated)  # the evaluator is deterministic: replay the log
+    sizes = np.cumsum([len(b) for b in ev.batches])
+    running = np.minimum.accumulate(again.cost)[sizes - 1]
+    np.testing.assert_array_equal(result.history.best_cost, running)
+    assert_reports_its_evaluation(result, p1)
+    if again.feasible.any():
+        assert result.cost == again.cost[again.feasible].min() and result.feasible
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_p1_same_seed_same_run(p1, method):
+    a, b = CountingEvaluator(p1), CountingEvaluator(p1)
+    ra = optimisers.minimize(method, a, budget=60, seed=3)
+    rb = optimisers.minimize(method, b, budget=60, seed=3)
+    np.testing.assert_array_equal(a.evaluated, b.evaluated)
+    assert ra.to_dict() | {"wall_time": 0, "history": 0} == rb.to_dict() | {
+        "wall_time": 0,
+        "history": 0,
+    }
+
+
+def test_p1_by_problem_id(p1):
+    result = optimisers.minimize("random", "p1", budget=3, seed=0)
+    assert result.problem_id == "p1" and result.evaluations == 3
+    assert result.cost <= p1.evaluate(p1.initial_guess()[None]).cost[0]  # x0 was evaluated
