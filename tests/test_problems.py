@@ -51,7 +51,8 @@ def to_rad(cfg):
 
 
 def test_available_problems():
-    assert available_problems() == sorted(IDS)
+    assert set(IDS) <= set(available_problems())  # PROBLEMS.md's, and possibly variants
+    assert available_problems() == sorted(available_problems())
 
 
 @pytest.mark.parametrize("pid", IDS)
@@ -138,8 +139,8 @@ def shapely_free(p, q) -> bool:
     return True
 
 
-@pytest.mark.parametrize("pid", IDS)
-def test_start_and_goal_are_free(pid):
+@pytest.mark.parametrize("pid", available_problems())
+def test_start_and_goal_are_free(pid):  # every shipped problem
     p = load_problem(pid)
     assert shapely_free(p, p.start)
     goals = goal_configurations(p)
