@@ -160,7 +160,13 @@ def test_node_centres_lie_evenly_on_the_broken_line(np_):
     assert c.shape == (np_, 2)
     assert max(line.distance(Point(x)) for x in c) < 1e-9
     s = np.array([line.project(Point(x)) for x in c])
-    np.testing.assert_allclose(s, line.length * np.arange(1, np_ + 1) / (np_ + 1), atol=1e-9)
+    # Greville abscissae of the clamped uniform platform spline, written out independently
+    k = min(p.discretisation.platform_order, np_ + 4)
+    knots = np.r_[np.zeros(k), np.linspace(0, 1, np_ + 4 - k + 2)[1:-1], np.ones(k)]
+    g = np.array([knots[i + 1 : i + k].mean() for i in range(np_ + 4)])
+    np.testing.assert_allclose(s, line.length * g[2:-2], atol=1e-9)
+    if k == 4:  # cubic: evenly spread, j / (np_ + 1)
+        np.testing.assert_allclose(g[2:-2], np.arange(1, np_ + 1) / (np_ + 1), atol=1e-12)
 
 
 # -- MPP nominal goal -------------------------------------------------------------------------

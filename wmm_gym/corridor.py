@@ -37,6 +37,7 @@ from wmm_gym.profiles import (
     arm_bounds,
     default_goal_arm,
     mpp_free_variables,
+    platform_greville,
 )
 
 PathFree = Callable[[np.ndarray], np.ndarray]
@@ -249,17 +250,19 @@ _milestones = milestones  # for functions whose argument of that name shadows it
 def node_centres(
     problem: Problem, milestones: np.ndarray, np_: int, goal_xy: np.ndarray | None = None
 ) -> np.ndarray:
-    """(np_, 2) points evenly spread by arc length on the broken line start -> milestones -> goal.
+    """(np_, 2) points spread by arc length on the broken line start -> milestones -> goal.
 
-    Node j (1..np_) sits at the fraction j / (np_ + 1) of the length: the Greville abscissae of
-    the uniform platform spline, so nodes on a straight line give a uniformly parametrised path.
+    Node j (1..np_) sits at the fraction of the length given by the Greville abscissae of the
+    uniform platform spline (j / (np_ + 1) for order 4), so nodes on a straight line give a
+    uniformly parametrised path.
     """
     if np_ < 0:
         raise ValueError(f"np_ is {np_}; expected >= 0 platform nodes")
     goal = goal_position(problem) if goal_xy is None else np.asarray(goal_xy, dtype=float)
     pts = np.vstack([problem.start[:2], np.asarray(milestones, float).reshape(-1, 2), goal])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
-    target = s[-1] * np.arange(1, np_ + 1) / (np_ + 1)
+    g = platform_greville(np_, problem.discretisation.platform_order)
+    target = s[-1] * g[2:-2]
     return np.stack([np.interp(target, s, pts[:, 0]), np.interp(target, s, pts[:, 1])], axis=1)
 
 

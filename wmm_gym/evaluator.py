@@ -19,7 +19,6 @@ import numpy as np
 from wmm_gym import clipping, collision, corridor, dynamics
 from wmm_gym.kinematics import ee_state
 from wmm_gym.problems import Problem, load_problem
-from wmm_gym.profiles import Parametrisation
 
 #: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
 INFEASIBLE_COST = 1000.0
@@ -209,9 +208,10 @@ class Evaluator:
         marg["curvature"] = cm
         viol["curvature"] = np.maximum(-cm, 0.0)
         rep = collision.collision_margins(p, q)
-        marg["collision"] = rep.obstacle_margin
+        # obstacles and self-collision (wmm3's links against the platform and each other)
+        marg["collision"] = np.minimum(rep.obstacle_margin, rep.self_margin)
         marg["floor"] = rep.floor_margin
-        viol["collision"] = np.maximum(-rep.obstacle_margin, 0.0)
+        viol["collision"] = np.maximum(-marg["collision"], 0.0)
         viol["floor"] = np.maximum(-rep.floor_margin, 0.0)
         reach = getattr(prof, "residual", None)
         if reach is not None and p.is_mpp:

@@ -15,12 +15,14 @@ Models (choices of this project, where the paper leaves room):
   antiderivative of s. Then lambda(0) = 0, lambda(1) = 1, lambda'(0) = lambda'(1) = 0,
   lambda' > 0 on ]0, 1[ for every x, and lambda'' = s' / S(1) is continuous.
   x = 0 gives the symmetric bell-shaped speed of equal coefficients.
-- Platform path, eqs. (6a), (11): a clamped B-spline of order ``discretisation.order`` with
+- Platform path, eqs. (6a), (11): a clamped B-spline of order ``discretisation.platform_order``
+  (default 5, so that the heading's second derivative and the torques are continuous) with
   uniform knots and Np + 4 control points ``P_0 = start, P_1 = P_0 + d0 u_s, P_{n-1} = G - d1 u_g,
   P_n = G`` (u_s, u_g the start and goal heading directions, G the goal position), so the tangent
-  leaves along the start heading and arrives along the goal heading. ``d0 = d1 = l / 3`` with l
-  the corridor length divided by Np + 1: for order 4, with the nodes evenly spaced on a straight
-  line, this is the B-spline's linear precision (Greville abscissae), i.e. a straight path with
+  leaves along the start heading and arrives along the goal heading. ``d0``, ``d1`` are the
+  corridor length times the first and last interior Greville abscissae (l / 3 with l the length
+  over Np + 1 for order 4): with the nodes at the Greville fractions of a straight line (the
+  corridor's node centres), this is the B-spline's linear precision, i.e. a straight path with
   uniform parametrisation. Each interior node searches a box: the square of half-width
   ``discretisation.corridor_half_width`` about its corridor centre intersected with the floor,
   mapped linearly from x (so encode is the exact inverse). The heading is the tangent's
@@ -71,6 +73,17 @@ def greville(knots: np.ndarray, order: int) -> np.ndarray:
     deg = order - 1
     n_ctrl = len(knots) - order
     return np.array([knots[i + 1 : i + 1 + deg].mean() for i in range(n_ctrl)])
+
+
+def platform_greville(np_: int, order: int) -> np.ndarray:
+    """(np_ + 4,) Greville abscissae of the platform spline (order capped at np_ + 4).
+
+    Control points placed at these fractions of a straight line's length give that line with a
+    uniform parametrisation (linear precision): the corridor puts its node centres there and
+    P_1, P_{n-1} at the first and last interior ones.
+    """
+    k = min(order, np_ + 4)
+    return greville(clamped_uniform_knots(np_ + 4, k), k)
 
 
 class UniformBSpline:
@@ -293,8 +306,12 @@ class Parametrisation:
         self.robot = robot
         self.nq = robot.nq
         na = robot.na
-        if disc.order < 3:
-            raise ValueError(f"discretisation.order is {disc.order}; expected >= 3 (C1 heading)")
+        if disc.platform_order < 3:
+            raise ValueError(
+                f"discretisation.platform_order is {disc.platform_order}; expected >= 3 (C1 heading)"
+            )
+        if disc.order < 2:
+            raise ValueError(f"discretisation.order is {disc.order}; expected >= 2")
         if disc.na < 0 or disc.np_ < 0:
             raise ValueError(f"discretisation np_={disc.np_}, na={disc.na}; expected >= 0 nodes")
         if not disc.corridor_half_width > 0:
@@ -366,13 +383,17 @@ class Parametrisation:
             )
         pts = np.vstack([self.start[:2], centres, self.nominal_goal_q[:2]])
         length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-        self.d0 = self.d1 = max(length / (3.0 * (self.np_ + 1)), 1e-3)
+        g = platform_greville(self.np_, disc.platform_order)
+        self.d0 = max(length * g[1], 1e-3)
+        self.d1 = max(length * (1.0 - g[-2]), 1e-3)
 
         # -- bases --------------------------------------------------------------------------
         self.nm = disc.nm
         self.na_nodes = disc.na
         self.motion = MotionBasis(disc.nm, disc.motion_degree)
-        self.platform = UniformBSpline(self.np_ + 4, min(disc.order, self.np_ + 4), n_der=3)
+        self.platform = UniformBSpline(
+            self.np_ + 4, min(disc.platform_order, self.np_ + 4), n_der=3
+        )
         self.arm = UniformBSpline(self.na_nodes + 2, min(disc.order, self.na_nodes + 2), n_der=2)
         self.xi = np.linspace(0.0, 1.0, disc.samples)
         self._grid = self._motion_grid(self.xi)

@@ -51,7 +51,9 @@ Top level (before any table)
 
 ``[discretisation]`` (optional; section 5.2, the paper's defaults)
     ``nm`` (3) free motion nodes, ``np`` (7) free platform nodes, ``na`` (5) free arm nodes,
-    ``order`` (4) of the B-spline paths (np + 4 >= order and na + 2 >= order), ``samples``
+    ``order`` (4) of the arm B-spline paths (na + 2 >= order), ``platform_order`` (5) of the
+    platform path (np + 4 >= platform_order; 5 keeps the heading's second derivative, hence the
+    torques, continuous), ``motion_degree`` (2) of the speed spline lambda'(xi), ``samples``
     (100) of the xi grid, ``corridor_half_width`` (1.0 m) of the box each platform node
     searches, ``decimate`` (false) the adaptive decimation of section 5.6 down to ``np_min``
     (3) and ``na_min`` (2).
@@ -318,6 +320,8 @@ def _discretisation(t: Fields) -> Discretisation:
         np_=t.integer("np", d.np_, lo=0, hi=500),
         na=t.integer("na", d.na, lo=0, hi=500),
         order=t.integer("order", d.order, lo=2, hi=10),
+        platform_order=t.integer("platform_order", d.platform_order, lo=3, hi=10),
+        motion_degree=t.integer("motion_degree", d.motion_degree, lo=1, hi=5),
         samples=t.integer("samples", d.samples, lo=2, hi=100000),
         corridor_half_width=t.number(
             "corridor_half_width", d.corridor_half_width, lo=0.0, lo_open=True
@@ -327,12 +331,11 @@ def _discretisation(t: Fields) -> Discretisation:
         na_min=t.integer("na_min", d.na_min, lo=0, hi=500),
     )
     t.done()
-    k = out.order
-    for key, value, extra in (
-        ("np", out.np_, 4),
-        ("na", out.na, 2),
-        ("np_min", out.np_min, 4),
-        ("na_min", out.na_min, 2),
+    for key, value, extra, k in (
+        ("np", out.np_, 4, out.platform_order),
+        ("na", out.na, 2, out.order),
+        ("np_min", out.np_min, 4, out.platform_order),
+        ("na_min", out.na_min, 2, out.order),
     ):
         if value + extra < k:
             raise t.error(

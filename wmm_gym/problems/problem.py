@@ -75,7 +75,10 @@ class Cost:
 @dataclass(frozen=True)
 class Discretisation:
     """Free nodes of the motion profile (``nm``), platform path (``np_``) and arm path (``na``);
-    B-spline ``order`` of the paths; ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid; ``corridor_half_width`` (m) of
+    B-spline ``order`` of the arm paths and ``platform_order`` of the platform path (5: the
+    heading's second derivative, which needs the path's third, is then continuous, and so are
+    the torques; with 4 they jump at every knot, and a sampled check misses the jumps' peaks);
+    ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid; ``corridor_half_width`` (m) of
     the box each platform node searches; ``decimate`` enables the paper's adaptive decimation
     (section 5.6) of ``np_`` and ``na`` down to ``np_min``, ``na_min``."""
 
@@ -83,6 +86,7 @@ class Discretisation:
     np_: int = 7
     na: int = 5
     order: int = 4
+    platform_order: int = 5
     motion_degree: int = 2
     samples: int = 100
     corridor_half_width: float = 1.0
