@@ -308,7 +308,8 @@ class Parametrisation:
         na = robot.na
         if disc.platform_order < 3:
             raise ValueError(
-                f"discretisation.platform_order is {disc.platform_order}; expected >= 3 (C1 heading)"
+                f"discretisation.platform_order is {disc.platform_order}; "
+                "expected >= 3 (C1 heading)"
             )
         if disc.order < 2:
             raise ValueError(f"discretisation.order is {disc.order}; expected >= 2")

@@ -78,9 +78,10 @@ class Discretisation:
     B-spline ``order`` of the arm paths and ``platform_order`` of the platform path (5: the
     heading's second derivative, which needs the path's third, is then continuous, and so are
     the torques; with 4 they jump at every knot, and a sampled check misses the jumps' peaks);
-    ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid; ``corridor_half_width`` (m) of
-    the box each platform node searches; ``decimate`` enables the paper's adaptive decimation
-    (section 5.6) of ``np_`` and ``na`` down to ``np_min``, ``na_min``."""
+    ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid;
+    ``corridor_half_width`` (m) of the box each platform node searches; ``decimate`` enables
+    the paper's adaptive decimation (section 5.6) of ``np_`` and ``na`` down to ``np_min``,
+    ``na_min``."""
 
     nm: int = 3
     np_: int = 7
