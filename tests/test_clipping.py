@@ -22,7 +22,11 @@ T_SCAN = np.geomspace(1e-2, 1e3, 4000)
 
 
 def limits(v=np.inf, a=np.inf, tau=np.inf) -> Limits:
+    """Symmetric bounds, or asymmetric ones given as (min, max) pairs."""
+
     def pair(x):
+        if isinstance(x, tuple):
+            return tuple(np.broadcast_to(np.asarray(y, float), (N,)).copy() for y in x)
         x = np.broadcast_to(np.asarray(x, float), (N,)).copy()
         return -x, x
 
@@ -86,6 +90,19 @@ def case(kind: str, seed: int = 0, B: int = 6):
             Tmax = 1.0 / np.sqrt(0.1 / k[:, 0])
             nu_xi = nu_xi * (1.5 * Tmax / np.abs(nu_xi).max(axis=(1, 2)))[:, None, None]
             lim = limits(v=1.0, a=50.0, tau=1.0)
+    elif kind == "torque_fast":  # torque alone fails, least near u = 0.35, velocity caps u
+        D = np.zeros_like(D)
+        Q = np.zeros_like(D)
+        g = rng.uniform(0.9, 1.1, (B, 1))
+        Q[:, 4, 2], D[:, 4, 2] = 1.5, -1.0 * g[:, 0]  # needs u >= 0.5 / g
+        Q[:, 9, 3], D[:, 9, 3] = 0.8, 1.0  # needs u <= 0.2
+        nu_xi = nu_xi * (np.sqrt(10.0) / np.abs(nu_xi).max(axis=(1, 2)))[:, None, None]
+        lim = limits(v=1.0, a=50.0, tau=1.0)  # velocity: u <= 0.1
+    elif kind == "asymmetric":  # asymmetric bounds, a gravity offset within them
+        Q = np.broadcast_to(np.array([0.0, 0.0, 0.5, -0.2]), D.shape).copy()
+        lim = limits(v=(-0.4, 0.9), a=(-3.0, 1.5), tau=((-0.6, -1, -0.5, -1.5), (1.5, 1, 2.0, 0.5)))
+    elif kind == "odd_bounds":  # a_min > 0: no rest-to-rest profile can meet it
+        lim = limits(v=5.0, a=(0.05, 10.0), tau=50.0)
     elif kind == "gravity":  # |Q| > tau_max with D = 0 at one sample: no T at all
         lim = limits(v=5.0, a=20.0, tau=1.0)
         D = D * 0.1
@@ -242,8 +259,15 @@ def run(c, cost):
     return clip(XI, *args, H_scale=c["H_scale"])
 
 
-FEASIBLE = ["velocity", "acceleration", "torque", "torque_window", "stability", "et"]
-INFEASIBLE = ["gravity", "conflict", "stability_bad", "stability_static"]
+FEASIBLE = ["velocity", "acceleration", "torque", "torque_window", "stability", "et", "asymmetric"]
+INFEASIBLE = [
+    "gravity",
+    "conflict",
+    "torque_fast",
+    "odd_bounds",
+    "stability_bad",
+    "stability_static",
+]
 
 
 def cost_for(kind, c, alpha=0.0, beta=0.0):
@@ -324,7 +348,9 @@ def test_each_kind_can_be_the_active_one():
 
 
 @pytest.mark.parametrize("beta", [0.0, 0.4, 1.0])
-@pytest.mark.parametrize("kind", ["torque", "torque_window", "stability", "et", "velocity"])
+@pytest.mark.parametrize(
+    "kind", ["torque", "torque_window", "stability", "et", "velocity", "asymmetric"]
+)
 def test_cost_is_minimal_over_the_admissible_set(kind, beta):
     c = case(kind, seed=5)
     cost = cost_for(kind, c, alpha=0.6, beta=beta)

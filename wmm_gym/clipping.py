@@ -46,25 +46,20 @@ admissible T.
 Grading of infeasible candidates: every bound has a normalised excess at u (0 when satisfied):
 ``max(v - v_max, v_min - v) / qdot_ref`` (and alike for accelerations and torques, with each
 joint's reference bound), ``max(-(H0 + H2 u + H4 u^2)) / H_scale`` for stability (H_scale, e.g.
-``a^2 b^2 Q_Fz^2`` so that this reads as ``-Phi``; by default the candidate's largest ``|H0|``)
-and ``(E/T - et_max) / et_max``. A kind's ``violation`` is the least over u >= 0 (T -> inf
-included) of its largest excess, 0 when it admits some T alone; the total ``violation`` is the
-least over u >= 0 of the largest excess of all kinds, 0 exactly when the candidate is feasible
-(a positive floor stands in when only the limit T -> inf is admissible). It is computed for the
-infeasible rows only: a first level v0 (the largest excess at u = 0, in the gap between the
-conflicting interval bounds and at the best point of a log grid of the cheap kinds), then the
-set where every excess is <= v0 (an interval for the velocity, acceleration, torque and E/T
-bounds, the relaxed windows for stability), which holds the least; on it, only the torque lines
-and stability samples that can be the largest excess are kept (exact pruning), the excess is
-scanned on a log grid plus every window end, and the best cells are refined by zooming in with
-uniform grids (two starts with stability, whose excess is not quasi-convex in u; the others'
-largest excess is, so their least is found exactly). The margins (minus the excess: negative
-when violated) are reported at the optimal T of feasible rows and at the least-violating T
-(``T_eval``) of infeasible ones.
-
-Cost of a call (B = 256, S = 100, n = 4, one core): a few ms for feasible batches with or without
-stability; beta > 0 adds the batched 3 x 3 eigenvalue problems; infeasible rows add the grading
-search (see the report of the commit that introduced this module for measured figures).
+``a^2 b^2 (M g)^2`` so that this reads as ``-Phi`` for a planar robot; by default the
+candidate's largest ``|H0|``) and ``(E/T - et_max) / et_max``. A kind's ``violation`` is the
+least over u >= 0 (T -> inf included) of its largest excess, 0 when it admits some T alone; the
+total ``violation`` is the least over u >= 0 of the largest excess of all kinds, 0 exactly when
+the candidate is feasible (a positive floor stands in when only the limit T -> inf is
+admissible). It is computed for the infeasible rows only (see :func:`_least_excess`): a first
+level v0, then the set where every excess is <= v0, which holds the least (an interval for the
+velocity, acceleration, torque and E/T bounds, cut to the hull of the relaxed stability
+windows); there, only the torque lines and stability samples that can be the largest excess are
+kept (an exact pruning), the excess is scanned on a log grid plus every window end, and the best
+cells are zoomed into with uniform grids, to about 1e-7 of a cell (two starts where stability
+binds, as its excess is not quasi-convex in u; the largest excess of the other kinds is, so one
+start finds its least). The margins (minus the excess: negative when violated) are reported at
+the optimal T of feasible rows and at the least-violating T (``T_eval``) of infeasible ones.
 """
 
 from __future__ import annotations
@@ -789,14 +784,21 @@ class _ExcessData:
         H4 u^2)."""
         return tuple(h[rows] / self.H_scale[rows] for h in self.H)
 
-    def bracket_fns(self, rows, a, b, lines=None) -> dict[str, Callable]:
-        """As :meth:`cheap`, with only the stability samples (and the torque lines (R, K) when
-        given) that can matter on [a, b] (R,)."""
+    def bracket_fns(self, rows, a, b, state=None) -> dict[str, Callable]:
+        """As :meth:`cheap`, with only the stability samples and the torque lines that can
+        matter on [a, b] (R,). state: {"terms": stability (H0, H2, H4) (R, S') or None (all
+        samples), "lines": torque (Dn, Qh, Ql) (R, K) or absent (no torque)}; the kept ones are
+        written back, so that nested ranges prune further."""
+        state = {} if state is None else state
         out = self.cheap(rows, stability=False)
         if self.H is not None:
-            out["stability"] = _stability_fn(*_prune_quadratics(*self.stability_terms(rows), a, b))
-        if lines is not None:
-            out["torque"] = _torque_fn(*_prune_lines(*lines, a, b))
+            terms = state.get("terms")
+            terms = self.stability_terms(rows) if terms is None else terms
+            state["terms"] = _prune_quadratics(*terms, a, b)
+            out["stability"] = _stability_fn(*state["terms"])
+        if state.get("lines") is not None:
+            state["lines"] = _prune_lines(*state["lines"], a, b)
+            out["torque"] = _torque_fn(*state["lines"])
         return out
 
     def margins(self, u: np.ndarray) -> dict[str, np.ndarray]:
@@ -830,17 +832,44 @@ def _joint_excess(x, cmax, cmin, lo, hi, ref):
 
 
 def _stability_fn(H0: np.ndarray, H2: np.ndarray, H4: np.ndarray):
-    """f(u (R, m)) -> (R, m) largest stability excess -(H0 + H2 u + H4 u^2) over (R, S)."""
+    """f(u (R, m)) -> (R, m) largest stability excess -(H0 + H2 u + H4 u^2) over (R, S)
+    (padding: H0 = inf)."""
+
+    def few(h0, h2, h4, u):  # a loop over the few samples (see _joint_excess)
+        out = None
+        for k in range(h0.shape[1]):
+            p = h0[:, k, None] + u * (h2[:, k, None] + u * h4[:, k, None])
+            out = p if out is None else np.minimum(out, p)
+        return -out
+
+    def many(h0, h2, h4, u):
+        uu = u[..., None]
+        return -(h0[:, None, :] + uu * (h2[:, None, :] + uu * h4[:, None, :])).min(axis=-1)
+
+    return _by_count(few, many, np.isfinite(H0), H0, H2, H4)
+
+
+def _by_count(few, many, real, *arrays):
+    """f(u (R, m)) -> (R, m): few(*arrays, u) on the rows with at most _SHORT real columns
+    (left-justified; only those columns), many(*arrays, u) on the others."""
+    K = real.shape[1]
+    if K <= _SHORT:
+        return lambda u: few(*arrays, u)
+    small = real.sum(axis=1) <= _SHORT
+    if small.all():
+        cut = [x[:, :_SHORT] for x in arrays]
+        return lambda u: few(*cut, u)
+    if not small.any():
+        return lambda u: many(*arrays, u)
+    i_few, i_many = np.nonzero(small)[0], np.nonzero(~small)[0]
+    a_few = [x[i_few, :_SHORT] for x in arrays]
+    a_many = [x[i_many] for x in arrays]
 
     def fun(u):
-        if H0.shape[1] <= _SHORT:  # a loop over the few samples (see _joint_excess)
-            out = None
-            for k in range(H0.shape[1]):
-                p = H0[:, k, None] + u * (H2[:, k, None] + u * H4[:, k, None])
-                out = p if out is None else np.minimum(out, p)
-            return -out
-        uu = u[..., None]
-        return -(H0[:, None, :] + uu * (H2[:, None, :] + uu * H4[:, None, :])).min(axis=-1)
+        out = np.empty(u.shape)
+        out[i_few] = few(*a_few, u[i_few])
+        out[i_many] = many(*a_many, u[i_many])
+        return out
 
     return fun
 
@@ -878,20 +907,58 @@ def _gather(keep: np.ndarray, *arrays):
 
 
 def _torque_fn(Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray):
-    """f(u (R, m)) -> (R, m) largest torque excess over the lines (R, K)."""
+    """f(u (R, m)) -> (R, m) largest torque excess over the lines (R, K) (padding: -inf)."""
 
-    def fun(u):
-        if Dn.shape[1] <= _SHORT:  # a loop over the few lines (see _joint_excess)
-            out = None
-            for k in range(Dn.shape[1]):
-                t = Dn[:, k, None] * u
-                e = np.maximum(t + Qh[:, k, None], Ql[:, k, None] - t)
-                out = e if out is None else np.maximum(out, e)
-            return out
-        t = Dn[:, None, :] * u[:, :, None]
-        return np.maximum(t + Qh[:, None, :], Ql[:, None, :] - t).max(axis=2)
+    def few(dn, qh, ql, u):  # a loop over the few lines (see _joint_excess)
+        out = None
+        for k in range(dn.shape[1]):
+            t = dn[:, k, None] * u
+            e = np.maximum(t + qh[:, k, None], ql[:, k, None] - t)
+            out = e if out is None else np.maximum(out, e)
+        return out
 
-    return fun
+    def many(dn, qh, ql, u):
+        t = dn[:, None, :] * u[:, :, None]
+        return np.maximum(t + qh[:, None, :], ql[:, None, :] - t).max(axis=2)
+
+    return _by_count(few, many, np.isfinite(Qh) | np.isfinite(Ql), Dn, Qh, Ql)
+
+
+def _torque_at(Dn, Qh, Ql, u):
+    """(R,) largest torque excess over the lines (R, M) at u (R,) (in-place (R, M) passes)."""
+    t = np.multiply(Dn, u[:, None])
+    e = np.add(t, Qh)
+    np.subtract(Ql, t, out=t)
+    np.maximum(e, t, out=e)
+    return e.max(axis=1)
+
+
+def _lines_min(Dn, Qh, Ql, a, b, iters=30):
+    """(R,) least on [a, b] (R,) of the largest excess over the torque lines (R, K): the
+    function is convex and piecewise linear in u, so bisection on the sign of its slope brackets
+    the least, and the crossing of the lines active at the bracket's ends gives it."""
+    r = np.arange(Dn.shape[0])
+    S2 = np.concatenate([Dn, -Dn], axis=1)  # slopes and intercepts of all lines
+    B2 = np.concatenate([Qh, Ql], axis=1)
+    for _ in range(iters):
+        m = 0.5 * (a + b)
+        slope = S2[r, np.argmax(S2 * m[:, None] + B2, axis=1)]
+        a = np.where(slope <= 0.0, m, a)
+        b = np.where(slope >= 0.0, m, b)
+    ka = np.argmax(S2 * a[:, None] + B2, axis=1)
+    kb = np.argmax(S2 * b[:, None] + B2, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = (B2[r, ka] - B2[r, kb]) / (S2[r, kb] - S2[r, ka])
+    x = np.where(np.isfinite(x), np.clip(x, a, b), a)
+    pts = np.stack([a, b, x], axis=1)
+    return np.maximum(_torque_fn(Dn, Qh, Ql)(pts).min(axis=1), 0.0)
+
+
+def _torque_range(Dn, Qh, Ql, v0, u0, cap):
+    """(a, b) (R,): the u in [0, cap] where the torque excess over the lines (R, M) is <= v0
+    (R,) (an interval), widened to hold u0 (where v0 is attained)."""
+    a, b = _ratio_interval(Ql - v0[:, None], v0[:, None] - Qh, None, Dn)
+    return np.minimum(np.maximum(a, 0.0), u0), np.maximum(np.minimum(b, cap), u0)
 
 
 def _prune_lines(Dn, Qh, Ql, ua, ub):
@@ -900,13 +967,14 @@ def _prune_lines(Dn, Qh, Ql, ua, ub):
     A line whose largest value on the range is below LB, the largest over all lines of their
     least value there (and below 0), never is; the others are kept, padded with -inf lines.
     """
-    a, b = ua[:, None], ub[:, None]
-    ua_up, ub_up = Dn * a + Qh, Dn * b + Qh
-    ua_lo, ub_lo = Ql - Dn * a, Ql - Dn * b
-    least = np.maximum(np.minimum(ua_up, ub_up), np.minimum(ua_lo, ub_lo))
+    ta, tb = Dn * ua[:, None], Dn * ub[:, None]  # the slope term at both ends (0 <= ua <= ub)
+    mn = np.minimum(ta, tb)
+    mx = np.maximum(ta, tb, out=ta)
+    least = np.maximum(Qh + mn, Ql - mx)  # each line's least on the range, per column
     LB = np.maximum(least.max(axis=1, keepdims=True), 0.0)
-    top = np.maximum(np.maximum(ua_up, ub_up), np.maximum(ua_lo, ub_lo))
-    keep = top >= LB
+    np.add(Qh, mx, out=least)
+    np.subtract(Ql, mn, out=mn)
+    keep = np.maximum(least, mn, out=least) >= LB  # each column's largest vs LB
     return _gather(keep, (Dn, 0.0), (Qh, -np.inf), (Ql, -np.inf))
 
 
@@ -919,22 +987,23 @@ def _log_grid(lo: np.ndarray, hi: np.ndarray, extra: np.ndarray) -> np.ndarray:
     return grid
 
 
-def _refine(grid, values, make_fun, n_starts):
-    """Refine the least of values (R, G) on grid (R, G): around the best grid point (and the best
-    other local minimum three cells or more away when n_starts = 2), zoom on the two cells on
-    each side (:func:`_zoom`). make_fun(rows,
-    a, b) gives the function ((r,) -> (r,)) of those rows specialised to [a, b]. Returns (v, u)
-    (R,)."""
+def _refine(grid, values, make_fun, second=None):
+    """Refine the least of values (R, G) on grid (R, G): zoom (:func:`_zoom`) on the two cells on
+    each side of the best grid point, and, for the rows where second (R,) is True, of the best
+    other local minimum three cells or more away. make_fun(rows) gives, for those rows, the
+    specialiser of :func:`_zoom`. Returns (v, u) (R,)."""
     R, G = values.shape
     r = np.arange(R)
-    ks = [np.argmin(values, axis=1)]
-    if n_starts == 2:
+    k1 = np.argmin(values, axis=1)
+    rr, k = r, k1
+    if second is not None and second.any():
         pad = np.pad(values, ((0, 0), (1, 1)), constant_values=np.inf)
         local = (values <= pad[:, :-2]) & (values <= pad[:, 2:])
-        far = np.abs(np.arange(G)[None, :] - ks[0][:, None]) >= 3
-        ks.append(np.argmin(np.where(local & far, values, np.inf), axis=1))
-    k = np.concatenate(ks)
-    rr = np.concatenate([r] * n_starts)
+        far = np.abs(np.arange(G)[None, :] - k1[:, None]) >= 3
+        other = np.where(local & far, values, np.inf)
+        k2 = np.argmin(other, axis=1)
+        two = second & np.isfinite(other[r, k2])
+        rr, k = np.concatenate([r, r[two]]), np.concatenate([k1, k2[two]])
     g, gk = grid[rr], grid[rr, k][:, None]  # two distinct grid values on each side of gk
     below = np.where(g < gk, g, -np.inf)
     above = np.where(g > gk, g, np.inf)
@@ -944,17 +1013,17 @@ def _refine(grid, values, make_fun, n_starts):
     b = np.where(above > b1, above, np.inf).min(axis=1)
     a = np.where(np.isfinite(a), a, np.where(np.isfinite(a1[:, 0]), a1[:, 0], gk[:, 0]))
     b = np.where(np.isfinite(b), b, np.where(np.isfinite(b1[:, 0]), b1[:, 0], gk[:, 0]))
-    u_gs, v_gs = _zoom(make_fun(rr, a, b), a, b)
-    u_gs, v_gs = u_gs.reshape(n_starts, -1), v_gs.reshape(n_starts, -1)
-    m = np.argmin(v_gs, axis=0)
-    u_gs, v_gs = u_gs[m, r], v_gs[m, r]
-    best_u, best_v = grid[r, ks[0]], values[r, ks[0]]
-    better = v_gs < best_v
-    return np.where(better, v_gs, best_v), np.where(better, u_gs, best_u)
+    u_z, v_z = _zoom(make_fun(rr), a, b)
+    best_u, best_v = grid[r, k1], values[r, k1]
+    for sl in (slice(0, R), slice(R, None)):  # the first starts, then the second ones
+        rows, uz, vz = rr[sl], u_z[sl], v_z[sl]
+        better = vz < best_v[rows]
+        best_u[rows[better]], best_v[rows[better]] = uz[better], vz[better]
+    return best_v, best_u
 
 
 def _breakpoints(raw: dict, stab_u, st_sets, bad):
-    """For the rows bad: (pts (R, m), lin_lo (R,), lin_hi (R,)) of :func:`_least_excess` from the
+    """For the rows bad: (pts (R, m), lin_lo, lin_hi (R,)) of :func:`_least_excess` from the
     kinds' raw u intervals, the stability windows (B, K, 2) and per-sample sets (or None)."""
     pts = [
         np.stack([x for v in raw.values() for x in v], 1)[bad],
@@ -973,16 +1042,18 @@ def _breakpoints(raw: dict, stab_u, st_sets, bad):
     return np.concatenate(pts, 1), lin_lo, lin_hi
 
 
-def _stability_grid(data, rows, terms, v0, u0, lo, hi, extra):
-    """(grid (R, G), stability excess on it (R, G)) on the hull of the u where the stability
-    excess is <= v0 (R,) (attained at u0), capped at hi."""
+def _stability_grid(terms, v0, u0, lo, hi, extra):
+    """(grid (R, G), stability excess on it (R, G), the samples that matter there (R, S'))
+    on the hull of the u where the stability excess is <= v0 (R,) (attained at u0), capped at
+    hi."""
     sa, sb = _stability_range(terms, v0, u0)
     sb = np.maximum(np.minimum(sb, hi), u0)
     sb = np.maximum(sb, sa + 1e-12 * hi)
     grid = _range_grid(lo, sa, sb, np.concatenate([extra, u0[:, None]], 1))
+    kept = _prune_quadratics(*terms, sa, sb)
     with np.errstate(invalid="ignore", over="ignore"):
-        ex = np.maximum(data.bracket_fns(rows, sa, sb)["stability"](grid), 0.0)
-    return grid, ex
+        ex = np.maximum(_stability_fn(*kept)(grid), 0.0)
+    return grid, ex, kept
 
 
 def _range_grid(lo, ua, ub, extra):
@@ -1010,12 +1081,16 @@ def _least_excess(data, rows, pts, lin_lo, lin_hi, alone):
 
     pts (R, m): breakpoints of the rows' bounds (window ends; nan/inf/<= 0 ignored); lin_lo,
     lin_hi (R,): the velocity, acceleration, torque and E/T bounds' common interval, crossed
-    (lin_lo > lin_hi) when they conflict. Steps: (1) the kinds but torque on a log grid over
-    the breakpoints' range (widened 10x) plus u = 0; (2) the level v0 of the largest excess at
-    u = 0, at the gap's geometric middle and at the best point of (1); (3) the u where the torque
-    excess is <= v0, which holds the least, and the torque lines that matter there; (4) the
-    largest excess on a log grid over that range, refined by zooming (two starts when
-    stability is on: its excess is not quasi-convex in u). Returns (violation (R,), its u (R,),
+    (lin_lo > lin_hi) when they conflict. Steps: (1) the velocity, acceleration and E/T excess
+    on a log grid over the breakpoints' range (widened 10x) plus u = 0, the stability excess on
+    its level set at u = 0; (2) a first level v0: the least of the largest excess at u = 0, at
+    the best points of (1) and in the conflict gap (or at the fastest point of the common
+    interval); (3) the set where every excess is <= v0, which holds the least: an interval for
+    the torque, velocity, acceleration and E/T bounds (cut to the hull of the relaxed stability
+    windows), with the torque lines that can matter there; (4) the largest excess on a log grid
+    over it plus the breakpoints, refined by zooming (two starts where stability binds: its
+    excess is not quasi-convex in u). A kind that fails alone gets the same search on its own
+    level set (the torque's, convex in u, by bisection). Returns (violation (R,), its u (R,),
     {kind: (rows of that kind infeasible alone, violation)}).
     """
     R = rows.size
@@ -1041,7 +1116,7 @@ def _least_excess(data, rows, pts, lin_lo, lin_hi, alone):
     if data.H is not None:
         terms = data.stability_terms(rows)
         v_s = np.maximum(-terms[0].min(axis=1), 0.0)  # the excess at u = 0
-        grid_s, ex_s = _stability_grid(data, rows, terms, v_s, np.zeros(R), lo, hi, extra)
+        grid_s, ex_s, _ = _stability_grid(terms, v_s, np.zeros(R), lo, hi, extra)
         j = np.argmin(ex_s, axis=1)
         firsts.append(grid_s[np.arange(R), j])
     # (2) a first level
@@ -1051,87 +1126,114 @@ def _least_excess(data, rows, pts, lin_lo, lin_hi, alone):
     u_mid = np.where(np.isfinite(lin_hi) & (lin_hi > 0.0) & (lin_lo <= lin_hi), lin_hi, u_mid)
     first = np.stack([*firsts, u_mid], axis=1)
     Dn, Qh, Ql = data.torque_lines(rows)
+    t_first = np.stack([_torque_at(Dn, Qh, Ql, first[:, j]) for j in range(first.shape[1])], 1)
     v_first = np.maximum(
         np.max(np.stack(list(clipped(data.cheap(rows), first).values())), axis=0),
-        clipped({"t": _torque_fn(Dn, Qh, Ql)}, first)["t"],
+        np.maximum(t_first, 0.0),
     )
     k0 = np.argmin(v_first, axis=1)
     v0 = v_first[np.arange(R), k0]
     u0 = first[np.arange(R), k0]
     # (3) where the torque (and velocity, acceleration, E/T) excess is <= v0
-    ua, ub = _ratio_interval(Ql - v0[:, None], v0[:, None] - Qh, None, Dn)
-    ub = np.minimum(ub, data.level_cap(rows, v0))
+    ua, ub = _torque_range(Dn, Qh, Ql, v0, u0, np.minimum(hi, data.level_cap(rows, v0)))
     if data.c.et_max is not None:
         e0, e2, e4 = data.E[rows].T
         fl, cp, _, _ = _quadratic_sets(-e4, -e2, data.c.et_max * (1.0 + v0) - e0)
-        ua, ub = np.maximum(ua, fl), np.minimum(ub, cp)
-    ua = np.minimum(np.maximum(ua, 0.0), u0)
-    ub = np.maximum(np.minimum(ub, hi), u0)
+        ua, ub = np.maximum(ua, np.minimum(fl, u0)), np.minimum(ub, np.maximum(cp, u0))
     if data.H is not None:  # and the stability excess
-        sa, sb = _stability_range(data.stability_terms(rows), v0, u0)
+        sa, sb = _stability_range(terms, v0, u0)
         ua, ub = np.maximum(ua, sa), np.minimum(ub, sb)
     ub = np.maximum(ub, ua + 1e-12 * hi)  # the level set may be the point u0 alone
     lines = _prune_lines(Dn, Qh, Ql, ua, ub)
     # (4) everything on a grid over [ua, ub], refined
     grid = _range_grid(lo, ua, ub, np.concatenate([extra, u0[:, None]], axis=1))
-    ex = clipped(data.bracket_fns(rows, ua, ub), grid)
+    st = {"terms": terms if data.H is not None else None}
+    ex = clipped(data.bracket_fns(rows, ua, ub, state=st), grid)
+    kept = st["terms"]
     ex["torque"] = clipped({"t": _torque_fn(*lines)}, grid)["t"]
     v_tot = np.max(np.stack(list(ex.values())), axis=0)
-    starts = 2 if data.H is not None else 1
 
-    def make_total(sub, a, b):
-        fs = list(data.bracket_fns(rows[sub], a, b, lines=[x[sub] for x in lines]).values())
+    def make_total(sub):
+        state = {
+            "lines": [x[sub] for x in lines],
+            "terms": None if kept is None else [x[sub] for x in kept],
+        }
 
-        def fun(u):
-            with np.errstate(**errs):
-                return np.max([np.maximum(g(u), 0.0) for g in fs], axis=0)
+        def specialise(a, b):
+            fs = data.bracket_fns(rows[sub], a, b, state=state)
 
-        return fun
+            def fun(u):
+                with np.errstate(**errs):
+                    return np.max([np.maximum(g(u), 0.0) for g in fs.values()], axis=0)
 
-    v, u = _refine(grid, v_tot, make_total, starts)
+            return fun
+
+        return specialise
+
+    binding = None
+    if data.H is not None:  # two starts where stability binds at the best grid point
+        kb = np.argmin(v_tot, axis=1)
+        binding = ex["stability"][np.arange(R), kb] >= v_tot[np.arange(R), kb]
+    v, u = _refine(grid, v_tot, make_total, binding)
     per_kind = {}
     for kind in KINDS:
         sub = np.nonzero(~alone[kind][rows])[0]
         if sub.size == 0:
             continue
-        if kind == "torque":
-            g_sub, ex_sub = grid[sub], ex["torque"][sub]
+        kept_s = None
+        if kind == "torque":  # convex in u: bisection on its level set
+            i = np.arange(sub.size)
+            j = np.argmin(t_first[sub], axis=1)
+            v0t, u0t = np.maximum(t_first[sub][i, j], 0.0), first[sub][i, j]
+            sub_lines = (Dn[sub], Qh[sub], Ql[sub])
+            ta, tb = _torque_range(*sub_lines, v0t, u0t, hi[sub])
+            inside = (ta >= ua[sub]) & (tb <= ub[sub])
+            if inside.all():  # lines pruned on [ua, ub] serve on any sub-range
+                vk = _lines_min(*(x[sub] for x in lines), ta, tb)
+            else:
+                vk = _lines_min(*_prune_lines(*sub_lines, ta, tb), ta, tb)
+            per_kind[kind] = (rows[sub], np.where(vk > 0.0, vk, np.finfo(float).tiny))
+            continue
         elif kind == "stability":  # on the stability excess's level set at its best so far
             i = np.arange(sub.size)
             j = np.argmin(ex_s[sub], axis=1)
             v0s, u0s = ex_s[sub][i, j], grid_s[sub][i, j]
             t_sub = tuple(x[sub] for x in terms)
-            g_sub, ex_sub = _stability_grid(
-                data, rows[sub], t_sub, v0s, u0s, lo[sub], hi[sub], extra[sub]
-            )
+            g_sub, ex_sub, kept_s = _stability_grid(t_sub, v0s, u0s, lo[sub], hi[sub], extra[sub])
         else:
             g_sub, ex_sub = grid0[sub], ex0[kind][sub]
 
-        def make(s, a, b, sub=sub, kind=kind):
-            ls = [x[sub][s] for x in lines] if kind == "torque" else None
-            g = data.bracket_fns(rows[sub][s], a, b, lines=ls)[kind]
+        def make(s, sub=sub, kind=kind, kept_s=kept_s):
+            state = {"terms": [x[s] for x in kept_s] if kind == "stability" else None}
 
-            def fun(uu):
-                with np.errstate(**errs):
-                    return np.maximum(g(uu), 0.0)
+            def specialise(a, b):
+                g = data.bracket_fns(rows[sub][s], a, b, state=state)[kind]
 
-            return fun
+                def fun(uu):
+                    with np.errstate(**errs):
+                        return np.maximum(g(uu), 0.0)
 
-        vk, _ = _refine(g_sub, ex_sub, make, 2 if kind == "stability" else 1)
+                return fun
+
+            return specialise
+
+        vk, _ = _refine(g_sub, ex_sub, make, np.full(sub.size, kind == "stability"))
         per_kind[kind] = (rows[sub], np.where(vk > 0.0, vk, np.finfo(float).tiny))
     return v, u, per_kind
 
 
-def _zoom(fun, a: np.ndarray, b: np.ndarray):
-    """Least of fun ((R, m) -> (R, m)) on [a, b] (R,): _ZOOM_LEVELS times, a uniform grid of
-    _DENSE points and the two cells around its best point as the next range (each level divides
-    the range by (_DENSE - 1) / 2). Returns (u, value) (R,) of the best point seen."""
+def _zoom(specialise, a: np.ndarray, b: np.ndarray):
+    """Least on [a, b] (R,) of a function of u: _ZOOM_LEVELS times, a uniform grid of _DENSE
+    points and the two cells around its best point as the next range (each level divides the
+    range by (_DENSE - 1) / 2). specialise(a, b) gives the function ((R, m) -> (R, m)) valid on
+    [a, b] (the ranges are nested, so it may prune what it keeps from one call to the next).
+    Returns (u, value) (R,) of the best point seen."""
     t = np.linspace(0.0, 1.0, _DENSE)
     i = np.arange(a.size)
     best_u = best_v = None
     for _ in range(_ZOOM_LEVELS):
         g = a[:, None] + (b - a)[:, None] * t
-        v = fun(g)
+        v = specialise(a, b)(g)
         j = np.argmin(v, axis=1)
         u_j, v_j = g[i, j], v[i, j]
         if best_v is None:
