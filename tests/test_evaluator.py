@@ -269,10 +269,10 @@ def test_fine_trajectory_meets_bounds(pid, i):
     """Between the evaluator's samples the bounds hold too: torques, rates and accelerations
     within 1 % of their bounds, Phi >= -0.01.
 
-    Known bug (reported): the bounds are checked at the S samples only. The torques jump at the
-    platform spline's knots (the heading's third lambda-derivative of a cubic path is piecewise
-    constant) and have sharp peaks between samples, so some candidates exceed them by several
-    per cent between samples."""
+    Known bug (reported): the bounds are checked at the S samples only. The torques have kinks
+    at the platform spline's knots (order 5: the heading acceleration is continuous, its
+    derivative is not; order 4 had jumps) and sharp smooth peaks, both of which can fall between
+    samples, so some candidates exceed their bounds there by several per cent."""
     ev, X = feasible_set(pid)
     x = X[i]
     p, lim = ev.problem, ev.problem.limits
