@@ -1,0 +1,509 @@
+"""``wmm-rpa``: solve a problem, show a solution, reproduce the paper, sweep optimisers, plot.
+
+::
+
+    wmm-rpa reproduce [--budget-scale F] [--out DIR] [--workers W]
+    wmm-rpa solve PROBLEM [--optimiser NAME] [--budget N] [--seed S] [--out DIR]
+    wmm-rpa show DIR
+    wmm-rpa sweep --problems p1,p2 --optimisers sa,cmaes,random --seeds 5 --budget N
+                  [--workers W | --scheduler ADDRESS] [--out DIR]
+    wmm-rpa plot DIR
+    wmm-rpa list
+
+Mistakes of the user (an unknown problem or optimiser, a malformed problem file, a missing
+directory) end with a one-line message on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+DEFAULT_OPTIMISER = "cmaes"
+"""Method of ``solve`` and ``reproduce`` when ``--optimiser`` is not given (the best of the
+registered methods on p1, p2 and p4 in a 20 000-evaluation sweep)."""
+
+FALLBACK_BUDGET = 100_000
+"""Evaluations of ``solve`` on a problem file of the user's when ``--budget`` is not given."""
+
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
+
+
+def default_budget(problem_id: str) -> int:
+    """Evaluations of ``solve`` when ``--budget`` is not given: half the reproduction's budget
+    of a shipped problem (about a minute with cmaes on p2), :data:`FALLBACK_BUDGET` otherwise."""
+    from experiments.reproduce import DEFAULT_BUDGETS
+
+    if problem_id in DEFAULT_BUDGETS:
+        return max(1, DEFAULT_BUDGETS[problem_id] // 2)
+    return FALLBACK_BUDGET
+
+
+# --------------------------------------------------------------------------------------------
+# Arguments
+# --------------------------------------------------------------------------------------------
+
+
+def _bounded(convert: Any, what: str, ok: Any) -> Any:
+    """An argparse ``type``: ``convert(text)``, rejected unless ``ok(value)``."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = convert(text)
+        except ValueError:
+            value = None
+        if value is None or not ok(value):
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+        return value
+
+    return parse
+
+
+_positive_int = _bounded(int, "an integer >= 1", lambda v: v >= 1)
+_seed = _bounded(int, "an integer >= 0", lambda v: v >= 0)
+_positive_float = _bounded(float, "a finite number > 0", lambda v: 0 < v < float("inf"))
+
+
+def _option(text: str) -> tuple[str, Any]:
+    """``NAME=VALUE`` with VALUE read as JSON when it parses (numbers, true, null, lists)."""
+    import json
+
+    name, sep, value = text.partition("=")
+    if not sep or not name.strip():
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+    try:
+        parsed = json.loads(value)
+    except json.JSONDecodeError:
+        parsed = value
+    return name.strip(), parsed
+
+
+def _add_parallel_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=2,
+        metavar="W",
+        help="parallel local processes (default 2; 1 runs in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on this Dask scheduler (tcp://host:8786) instead of local processes",
+    )
+
+
+def _add_out_argument(p: argparse.ArgumentParser, default: Path) -> None:
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=default,
+        metavar="DIR",
+        help=f"output directory (default {default})",
+    )
+
+
+def _add_option_argument(p: argparse.ArgumentParser, help: str) -> None:
+    p.add_argument(
+        "--option", type=_option, action="append", default=[], metavar="NAME=VALUE", help=help
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``wmm-rpa`` (one subparser per command)."""
+    parser = argparse.ArgumentParser(
+        prog="wmm-rpa",
+        description=(
+            "Time-optimal trajectories of wheeled mobile manipulators by the Random-Profile "
+            "Approach: solve the benchmark problems, reproduce the paper, compare optimisers."
+        ),
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser(
+        "reproduce",
+        help="run the paper's problems and write a report beside its scores",
+        description=(
+            "Run the paper's problems (p1, p2, p3, p3-et, p4, p4-zmp, p5a, p5b, p6, p7), the "
+            "two-step variant of p2 and p7-carry (a feasible variant of p7), then write "
+            "DIR/report.md (scores beside the paper's, every figure), DIR/table.md and "
+            "DIR/table.csv. Resumable: problems already in "
+            "DIR/runs.jsonl are not rerun."
+        ),
+    )
+    p.add_argument(
+        "--budget-scale",
+        type=_positive_float,
+        default=1.0,
+        metavar="F",
+        help="multiply every problem's default budget by F (default 1)",
+    )
+    _add_out_argument(p, Path("runs/reproduce"))
+    _add_parallel_arguments(p)
+    p.add_argument(
+        "--problems",
+        metavar="IDS",
+        help="comma-separated subset of the paper's problems (default: all)",
+    )
+    p.add_argument(
+        "--optimiser",
+        default=DEFAULT_OPTIMISER,
+        metavar="NAME",
+        help=f"search method (default {DEFAULT_OPTIMISER})",
+    )
+    p.add_argument("--seed", type=_seed, default=0, help="seed of every run (default 0)")
+    p.add_argument("--no-figures", action="store_true", help="skip the solution figures")
+
+    p = sub.add_parser(
+        "solve",
+        help="solve one problem and write its solution and figures",
+        description=(
+            "Solve one problem, showing a progress bar, then write DIR/solution.json and the "
+            "figures. Ctrl-C stops the search and saves the best solution found so far."
+        ),
+    )
+    p.add_argument(
+        "problem",
+        metavar="PROBLEM",
+        help="a shipped problem id (see 'wmm-rpa list') or the path of a problem file",
+    )
+    p.add_argument(
+        "--optimiser",
+        default=DEFAULT_OPTIMISER,
+        metavar="NAME",
+        help=f"search method (default {DEFAULT_OPTIMISER}; see 'wmm-rpa list')",
+    )
+    p.add_argument(
+        "--budget",
+        type=_positive_int,
+        metavar="N",
+        help="evaluations (default: half the reproduction's budget of the problem, about a "
+        f"minute with cmaes on p2; {FALLBACK_BUDGET} for other problem files)",
+    )
+    p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="output directory (default runs/PROBLEM-OPTIMISER-sSEED)",
+    )
+    _add_option_argument(p, "an option of the optimiser (repeatable), e.g. --option sigma0=0.2")
+    p.add_argument("--no-figures", action="store_true", help="write solution.json only")
+
+    p = sub.add_parser(
+        "show",
+        help="re-render the figures of a solution",
+        description="Rebuild the problem's evaluator, replay DIR/solution.json's x and redraw "
+        "the figures into DIR (or --out).",
+    )
+    p.add_argument(
+        "directory", type=Path, metavar="DIR", help="a directory written by 'wmm-rpa solve'"
+    )
+    p.add_argument("--out", type=Path, metavar="OUT", help="where to draw (default DIR)")
+
+    p = sub.add_parser(
+        "sweep",
+        help="run problems x optimisers x seeds in parallel (resumable)",
+        description=(
+            "Run the grid problems x optimisers x seeds; each finished run appends one JSON "
+            "line to DIR/runs.jsonl. Rerunning the same command skips the finished runs."
+        ),
+    )
+    p.add_argument(
+        "--problems", required=True, metavar="IDS", help="comma-separated problem ids or files"
+    )
+    p.add_argument(
+        "--optimisers", required=True, metavar="NAMES", help="comma-separated search methods"
+    )
+    p.add_argument(
+        "--seeds",
+        default="5",
+        metavar="N|LIST",
+        help="N (seeds 0..N-1), a list '3,7' or a range '10-14' (default 5)",
+    )
+    p.add_argument(
+        "--budget", type=_positive_int, required=True, metavar="N", help="evaluations per run"
+    )
+    _add_parallel_arguments(p)
+    _add_out_argument(p, Path("runs/sweep"))
+    _add_option_argument(p, "an option given to every optimiser (repeatable)")
+
+    p = sub.add_parser(
+        "plot",
+        help="plot a sweep's reward curves and score table",
+        description="From DIR/runs.jsonl write DIR/curves_evaluations.png, DIR/curves_time.png "
+        "and DIR/scores.md.",
+    )
+    p.add_argument(
+        "directory",
+        type=Path,
+        metavar="DIR",
+        help="a directory written by 'wmm-rpa sweep' (or reproduce)",
+    )
+
+    sub.add_parser(
+        "list",
+        help="list the shipped problems and the optimisers",
+        description="List the shipped problems and the optimisers.",
+    )
+    return parser
+
+
+# --------------------------------------------------------------------------------------------
+# Commands
+# --------------------------------------------------------------------------------------------
+
+
+class _StopFlag:
+    """Ctrl-C while a search runs: the first sets the flag (the search stops at the next
+    evaluator call and its best is saved); a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.stopped = False
+        self._previous: Any = None
+
+    def __enter__(self) -> _StopFlag:
+        self._previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        signal.signal(signal.SIGINT, self._previous)
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        if self.stopped:
+            raise KeyboardInterrupt
+        self.stopped = True
+
+
+def solve(
+    problem_spec: str,
+    *,
+    optimiser: str = DEFAULT_OPTIMISER,
+    budget: int | None = None,
+    seed: int = 0,
+    out: Path | None = None,
+    options: dict[str, Any] | None = None,
+    figures: bool = True,
+    progress: bool = True,
+    stop: Any = None,
+) -> tuple[Path, dict[str, Any]]:
+    """Solve one problem; write ``out/solution.json`` and the figures.
+
+    ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
+    after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
+    far is saved with ``"interrupted": true``. Returns the run directory and the record.
+    """
+    from tqdm.auto import tqdm
+
+    import optimisers
+    from experiments import solution_io
+    from wmm_gym.evaluator import Evaluator
+
+    optimisers.get(optimiser)  # unknown names fail before the (slower) evaluator is built
+    problem = solution_io.load_problem(problem_spec)
+    budget = default_budget(str(problem.id)) if budget is None else int(budget)
+    out = Path(out) if out is not None else Path("runs") / f"{problem.id}-{optimiser}-s{seed}"
+    evaluator = Evaluator(problem)
+    with tqdm(
+        total=budget,
+        unit="eval",
+        desc=f"{problem.id} {optimiser}",
+        disable=not progress or None,
+        dynamic_ncols=True,
+    ) as bar:
+
+        def report(p: Any) -> bool:
+            bar.update(p.evaluations - bar.n)
+            if p.best_T == p.best_T:  # not nan: a feasible candidate is known
+                bar.set_postfix_str(f"best J={p.best_cost:.4g} T={p.best_T:.4g}s", refresh=False)
+            else:
+                bar.set_postfix_str(f"infeasible, cost={p.best_cost:.5g}", refresh=False)
+            return bool(stop is not None and stop())
+
+        result = optimisers.minimize(
+            optimiser, evaluator, budget=budget, seed=seed, callback=report, **(options or {})
+        )
+    interrupted = result.evaluations < budget
+    record = solution_io.solution_record(
+        problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
+    )
+    solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
+    if figures:
+        trajectory = evaluator.trajectory(result.x)
+        solution_io.render_figures(problem, trajectory, out)
+    return out, record
+
+
+def _describe(record: dict[str, Any]) -> str:
+    if not record["feasible"]:
+        failed = ", ".join(record["evaluation"]["failed"]) or "?"
+        return f"no feasible trajectory found (cost {record['cost']:.5g}; violated: {failed})"
+    ref = record.get("reference") or {}
+    paper = f" (paper: T = {ref['T']:.2f} s)" if ref.get("T") is not None else ""
+    return f"T = {record['T']:.4f} s, J = {record['J']:.4f}{paper}"
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    with _StopFlag() as flag:
+        out, record = solve(
+            args.problem,
+            optimiser=args.optimiser,
+            budget=args.budget,
+            seed=args.seed,
+            out=args.out,
+            options=dict(args.option),
+            figures=not args.no_figures,
+            stop=lambda: flag.stopped,
+        )
+    print(f"{record['problem']} with {record['optimiser']}: {_describe(record)}")
+    if record["interrupted"]:
+        print(
+            f"interrupted after {record['evaluations']} of {record['budget']} evaluations: "
+            f"saved the best solution so far to {out}"
+        )
+        return EXIT_INTERRUPTED
+    figures = "" if args.no_figures else f" and the figures in {out}"
+    print(f"wrote {out / 'solution.json'}{figures}")
+    return 0
+
+
+def show(directory: Path, out: Path | None = None) -> list[Path]:
+    """Re-render the figures of ``directory/solution.json`` into ``out`` (default: there)."""
+    from experiments import solution_io
+
+    record = solution_io.read_solution(directory)
+    problem, evaluator, trajectory = solution_io.replay(record)
+    note = solution_io.replay_mismatch(
+        record, solution_io.evaluation_record(evaluator, record["x"])
+    )
+    if note:
+        print(f"wmm-rpa show: warning: {note} (the library changed since the run)", file=sys.stderr)
+    target = Path(out) if out is not None else Path(directory)
+    if target.is_file():
+        target = target.parent
+    return solution_io.render_figures(problem, trajectory, target)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    paths = show(args.directory, args.out)
+    print("\n".join(str(p) for p in paths))
+    return 0
+
+
+def _interrupted(directory: Path) -> int:
+    from experiments.sweep import RUNS_FILE
+
+    print(
+        f"\ninterrupted: the finished runs are in {directory / RUNS_FILE}; "
+        "rerun the same command to resume",
+        file=sys.stderr,
+    )
+    return EXIT_INTERRUPTED
+
+
+def _summary_line(summary: Any) -> str:
+    parts = [f"{summary.ran} runs done", f"{summary.skipped} already there"]
+    if summary.dropped:
+        parts.append(f"{summary.dropped} corrupt lines dropped")
+    if summary.failed:
+        parts.append(f"{len(summary.failed)} failed")
+    return f"{', '.join(parts)}; results in {summary.path}"
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from experiments import sweep
+
+    specs = sweep.grid(
+        sweep.parse_names(args.problems, "--problems"),
+        sweep.parse_names(args.optimisers, "--optimisers"),
+        sweep.parse_seeds(args.seeds),
+        args.budget,
+        options=dict(args.option),
+    )
+    sweep.validate(specs)
+    try:
+        summary = sweep.run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
+    except KeyboardInterrupt:
+        return _interrupted(args.out)
+    print(_summary_line(summary))
+    return 1 if summary.failed else 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from experiments import reproduce, sweep
+
+    problems = (
+        sweep.parse_names(args.problems, "--problems")
+        if args.problems
+        else reproduce.REPRODUCED_PROBLEMS
+    )
+    start = time.perf_counter()
+    try:
+        result = reproduce.reproduce(
+            args.out,
+            problems=problems,
+            budget_scale=args.budget_scale,
+            optimiser=args.optimiser,
+            seed=args.seed,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            figures=not args.no_figures,
+        )
+    except KeyboardInterrupt:
+        return _interrupted(args.out)
+    print(_summary_line(result.summary))
+    print(result.table_md.read_text(), end="")
+    print(f"report: {result.report} ({time.perf_counter() - start:.0f} s)")
+    return 1 if result.summary.failed else 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from experiments import plots
+
+    for path in plots.plot_sweep(args.directory):
+        print(path)
+    return 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    import optimisers
+    from experiments.solution_io import load_problem
+    from wmm_gym.problems import available_problems
+
+    print("problems:")
+    for pid in available_problems():
+        print(f"  {pid:8s} {load_problem(pid).description}")
+    print("optimisers: " + ", ".join(optimisers.available()))
+    return 0
+
+
+COMMANDS = {
+    "reproduce": cmd_reproduce,
+    "solve": cmd_solve,
+    "show": cmd_show,
+    "sweep": cmd_sweep,
+    "plot": cmd_plot,
+    "list": cmd_list,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``wmm-rpa``; returns the exit code (2 for a mistake of the user)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (ValueError, FileNotFoundError, ImportError) as exc:
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"wmm-rpa {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,537 @@
+"""Optimiser sweeps: the grid problems x optimisers x seeds, run in parallel, resumable.
+
+Every finished run appends one JSON line to ``DIR/runs.jsonl`` as soon as it ends (one
+``write`` of the whole line, then ``flush`` and ``fsync``), so an interrupted sweep loses only
+the runs that were still going. Rerunning the same grid skips the runs already in the file (a run
+is identified by :meth:`RunSpec.key`: problem, optimiser, seed, budget, variant, options), and a
+torn last line (no newline, or not valid JSON) left by a crash is dropped before appending.
+
+Runs execute in local processes (``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
+start method, one BLAS/OpenMP thread per worker) or on an existing Dask cluster
+(``dask.distributed.Client(address)``; its nannies already start workers with one thread per
+BLAS library). One worker runs in this process, without a pool.
+
+A row of ``runs.jsonl`` holds the spec (``problem, optimiser, seed, budget, variant,
+requested_options``), the result (``T, J, cost, feasible, evaluations, wall_time, x`` and the
+whole ``history``: arrays ``evaluations, wall_time, best_cost, best_T``, one entry per evaluator
+call), the optimiser's full ``options``, ``problem_id`` and the library ``version``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import importlib
+import json
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from experiments.solution_io import atomic_write
+
+RUNS_FILE = "runs.jsonl"
+"""Name of the results file inside a sweep directory."""
+
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
+"""Environment variables that cap the threads of the numerical libraries of a worker."""
+
+ROW_KEYS = ("problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost", "history")
+"""Keys every valid row has (rows without them are dropped as corrupt)."""
+
+VARIANTS: dict[str, str] = {
+    "joint": "experiments.sweep:run_joint",
+    "two-step": "experiments.reproduce:run_two_step",
+}
+"""Ways of running a spec: ``name -> "module:function"``; the function takes a
+:class:`RunSpec` and returns the row of the run."""
+
+
+# --------------------------------------------------------------------------------------------
+# What to run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the grid.
+
+    ``problem``: a shipped problem id or the absolute path of a problem file; ``optimiser``:
+    a registered name; ``seed`` >= 0; ``budget`` >= 1 evaluations; ``variant``: a key of
+    :data:`VARIANTS` (``"joint"``: one search over the whole x); ``options``: the optimiser's
+    options, as sorted ``(name, value)`` pairs (JSON values).
+    """
+
+    problem: str
+    optimiser: str
+    seed: int
+    budget: int
+    variant: str = "joint"
+    options: tuple[tuple[str, Any], ...] = field(default=())
+
+    def key(self) -> str:
+        """The identity of the run in ``runs.jsonl`` (a canonical JSON text)."""
+        return _key(
+            self.problem, self.optimiser, self.seed, self.budget, self.variant, dict(self.options)
+        )
+
+    @property
+    def label(self) -> str:
+        """Short human-readable name, e.g. ``p2/cmaes/s3``."""
+        variant = "" if self.variant == "joint" else f"/{self.variant}"
+        return f"{Path(self.problem).stem}{variant}/{self.optimiser}/s{self.seed}"
+
+
+def _key(problem, optimiser, seed, budget, variant, options) -> str:
+    return json.dumps(
+        [str(problem), str(optimiser), int(seed), int(budget), str(variant), dict(options)],
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+
+
+def row_key(row: Mapping[str, Any]) -> str:
+    """The :meth:`RunSpec.key` of the run a row of ``runs.jsonl`` records."""
+    return _key(
+        row["problem"],
+        row["optimiser"],
+        row["seed"],
+        row["budget"],
+        row.get("variant", "joint"),
+        row.get("requested_options", {}),
+    )
+
+
+def parse_seeds(text: str | int) -> tuple[int, ...]:
+    """Seeds from ``"5"`` (0..4), ``"3,7,11"`` (a list) or ``"10-14"`` (a range, inclusive)."""
+    text = str(text).strip()
+    try:
+        if "," in text:
+            seeds = tuple(int(s) for s in text.split(",") if s.strip())
+        elif "-" in text.lstrip("-"):
+            low, high = (int(s) for s in text.split("-", 1))
+            seeds = tuple(range(low, high + 1))
+        else:
+            seeds = tuple(range(int(text)))
+    except ValueError:
+        seeds = ()
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(
+            f"seeds {text!r}: expected a count N >= 1 (seeds 0..N-1), a list '3,7,11' or a "
+            "range '10-14' of distinct integers >= 0"
+        )
+    return seeds
+
+
+def parse_names(text: str | Sequence[str], what: str) -> tuple[str, ...]:
+    """Names from a comma-separated text (or a sequence), stripped, in order, duplicates removed."""
+    items = text.split(",") if isinstance(text, str) else list(text)
+    names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
+    if not names:
+        raise ValueError(f"{what}: expected a comma-separated list of names, got {text!r}")
+    return names
+
+
+def canonical_problem(spec: str) -> str:
+    """``spec`` as the sweep records it: a shipped id as it is, an existing file as its absolute
+    path, anything else unchanged (the loader will reject it)."""
+    from wmm_gym.problems import available_problems
+
+    if str(spec) in available_problems():  # a shipped id wins, as in the loader
+        return str(spec)
+    path = Path(spec).expanduser()
+    return str(path.resolve()) if path.is_file() else str(spec)
+
+
+def grid(
+    problems: Iterable[str],
+    optimisers: Iterable[str],
+    seeds: Iterable[int],
+    budget: int,
+    *,
+    variant: str = "joint",
+    options: Mapping[str, Any] | None = None,
+) -> list[RunSpec]:
+    """Every ``(problem, optimiser, seed)`` combination, problems outermost, as specs."""
+    pairs = tuple(sorted((options or {}).items()))
+    return [
+        RunSpec(canonical_problem(p), o, int(s), int(budget), variant, pairs)
+        for p in problems
+        for o in optimisers
+        for s in seeds
+    ]
+
+
+def validate(specs: Sequence[RunSpec]) -> None:
+    """Check every problem loads and every optimiser and option exists, before anything runs.
+
+    Raises the loaders' ``ValueError`` / ``FileNotFoundError`` (unknown problem, listing the
+    shipped ones; bad file), the registry's ``ValueError`` (unknown optimiser, listing the
+    choices; unknown option) or ``ImportError`` (a method's optional dependency is missing).
+    """
+    import optimisers
+    from experiments.solution_io import load_problem
+
+    for problem in dict.fromkeys(s.problem for s in specs):
+        load_problem(problem)
+    for name, options in {(s.optimiser, s.options) for s in specs}:
+        defaults = getattr(optimisers.get(name), "defaults", None)
+        unknown = sorted(set(dict(options)) - set(defaults or {}))
+        if defaults is not None and unknown:
+            raise ValueError(
+                f"unknown option {', '.join(map(repr, unknown))} for optimiser {name!r}; "
+                f"valid options: {', '.join(sorted(defaults)) or '(none)'}"
+            )
+    for spec in specs:
+        if spec.variant not in VARIANTS:
+            raise ValueError(
+                f"unknown run variant {spec.variant!r}; available: {', '.join(sorted(VARIANTS))}"
+            )
+        if spec.budget < 1 or spec.seed < 0:
+            raise ValueError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
+
+
+# --------------------------------------------------------------------------------------------
+# One run (executes in a worker)
+# --------------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=8)
+def cached_evaluator(problem: str) -> Any:
+    """The evaluator of ``problem`` (id or path), built once per worker process."""
+    from wmm_gym.evaluator import Evaluator
+
+    return Evaluator(problem)
+
+
+def result_row(spec: RunSpec, result: Any, **extra: Any) -> dict[str, Any]:
+    """The ``runs.jsonl`` row of ``spec``'s ``result`` (an ``optimisers.Result``)."""
+    import wmm_gym
+
+    data = result.to_dict()
+    return {
+        "problem": spec.problem,
+        "optimiser": spec.optimiser,
+        "seed": spec.seed,
+        "budget": spec.budget,
+        "variant": spec.variant,
+        "requested_options": dict(spec.options),
+        "T": data["T"],
+        "J": data["J"],
+        "cost": data["cost"],
+        "feasible": data["feasible"],
+        "evaluations": data["evaluations"],
+        "wall_time": data["wall_time"],
+        "problem_id": data["problem_id"],
+        "options": data["options"],
+        "version": wmm_gym.__version__,
+        **extra,
+        "x": data["x"],
+        "history": data["history"],
+    }
+
+
+def run_joint(spec: RunSpec) -> dict[str, Any]:
+    """One search over the whole decision vector: ``optimisers.minimize`` from the initial guess."""
+    import optimisers
+
+    result = optimisers.minimize(
+        spec.optimiser,
+        cached_evaluator(spec.problem),
+        budget=spec.budget,
+        seed=spec.seed,
+        **dict(spec.options),
+    )
+    return result_row(spec, result)
+
+
+def run_one(spec: RunSpec) -> dict[str, Any]:
+    """Run ``spec`` (in whatever process this is) and return its row."""
+    if "torch" in sys.modules:  # an RL method in a shared worker: one thread as for BLAS
+        sys.modules["torch"].set_num_threads(1)
+    module, _, function = VARIANTS[spec.variant].partition(":")
+    return getattr(importlib.import_module(module), function)(spec)
+
+
+# --------------------------------------------------------------------------------------------
+# The results file
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunsFile:
+    """The valid rows of a ``runs.jsonl`` and what was dropped reading it.
+
+    ``rows`` in file order, one per key (the first kept); ``dropped_partial``: a last line
+    without its newline; ``dropped_invalid``: lines that are not JSON objects with
+    :data:`ROW_KEYS`; ``dropped_duplicates``: rows whose key came earlier.
+    """
+
+    path: Path
+    rows: list[dict[str, Any]]
+    dropped_partial: int = 0
+    dropped_invalid: int = 0
+    dropped_duplicates: int = 0
+
+    @property
+    def dropped(self) -> int:
+        return self.dropped_partial + self.dropped_invalid + self.dropped_duplicates
+
+    def keys(self) -> set[str]:
+        return {row_key(row) for row in self.rows}
+
+
+def _parse_line(line: bytes) -> dict[str, Any] | None:
+    try:
+        row = json.loads(line)
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    if not isinstance(row, dict) or any(k not in row for k in ROW_KEYS):
+        return None
+    try:
+        row_key(row)
+    except (TypeError, ValueError):
+        return None
+    return row
+
+
+def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
+    """Read ``path`` (a ``runs.jsonl``; a missing file has no rows).
+
+    With ``repair``, a file with dropped lines is rewritten (atomically) with the valid rows
+    only, so that appending after it gives well-formed lines again.
+    """
+    path = Path(path)
+    data = path.read_bytes() if path.exists() else b""
+    lines = data.split(b"\n")
+    tail = lines.pop()  # b"" when the file ends with a newline
+    rows: list[dict[str, Any]] = []
+    raw: list[bytes] = []
+    seen: set[str] = set()
+    invalid = duplicates = 0
+    for line in lines:
+        if not line.strip():
+            continue
+        row = _parse_line(line)
+        if row is None:
+            invalid += 1
+            continue
+        key = row_key(row)
+        if key in seen:
+            duplicates += 1
+            continue
+        seen.add(key)
+        rows.append(row)
+        raw.append(line)
+    partial = int(bool(tail.strip()))
+    runs = RunsFile(path, rows, partial, invalid, duplicates)
+    if repair and (runs.dropped or (tail and not tail.strip())):
+        atomic_write(path, b"".join(line + b"\n" for line in raw))
+    return runs
+
+
+def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
+    """Append ``row`` as one JSON line: one ``write`` of the line (``O_APPEND``), then ``fsync``."""
+    line = (json.dumps(row, allow_nan=False, separators=(",", ":")) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        written = os.write(fd, line)
+        while written < len(line):  # a regular file takes it whole; this is only a safeguard
+            written += os.write(fd, line[written:])
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+# --------------------------------------------------------------------------------------------
+# Running the grid
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SweepSummary:
+    """What :func:`run_sweep` did: runs ``ran`` now, ``skipped`` (already in the file),
+    ``dropped`` corrupt lines removed, ``failed``: ``(label, message)`` of runs that raised."""
+
+    path: Path
+    ran: int
+    skipped: int
+    dropped: int
+    failed: tuple[tuple[str, str], ...] = ()
+
+
+@contextlib.contextmanager
+def single_threaded_children() -> Iterator[None]:
+    """Set :data:`THREAD_VARIABLES` to 1 in ``os.environ`` for processes started inside.
+
+    This process's libraries are loaded already and keep their threads; children spawned
+    meanwhile read the variables when they load numpy.
+    """
+    saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
+    os.environ.update({name: "1" for name in THREAD_VARIABLES})
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def _serial(specs: Sequence[RunSpec]) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
+    for spec in specs:
+        try:
+            yield spec, run_one(spec), None
+        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
+            yield spec, None, f"{type(exc).__name__}: {exc}"
+
+
+def ignore_interrupts() -> None:
+    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each worker)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def spawn_pool(workers: int) -> Any:
+    """A ``ProcessPoolExecutor`` of ``workers`` spawned processes that ignore Ctrl-C; start it
+    inside :func:`single_threaded_children` for one BLAS thread per worker."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=ignore_interrupts,
+    )
+
+
+def _processes(
+    specs: Sequence[RunSpec], workers: int
+) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
+    from concurrent.futures import as_completed
+
+    with single_threaded_children():
+        pool = spawn_pool(workers)
+        try:
+            futures = {pool.submit(run_one, spec): spec for spec in specs}
+            for future in as_completed(futures):
+                try:
+                    yield futures[future], future.result(), None
+                except Exception as exc:  # noqa: BLE001
+                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
+        except BaseException:  # Ctrl-C (or a failure here): stop the workers now
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown(wait=True)
+
+
+def _dask(
+    specs: Sequence[RunSpec], scheduler: str
+) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
+    try:
+        from dask.distributed import Client, as_completed
+    except ImportError as exc:  # pragma: no cover - dask is a dependency
+        raise ImportError(f"--scheduler needs dask.distributed: {exc}") from exc
+    try:
+        client = Client(scheduler, timeout=10)
+    except OSError as exc:
+        raise ValueError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from None
+    try:
+        futures = {
+            client.submit(run_one, spec, pure=False, key=f"wmm-run-{i}-{spec.label}"): spec
+            for i, spec in enumerate(specs)
+        }
+        try:
+            for future in as_completed(futures):
+                try:
+                    yield futures[future], future.result(), None
+                except Exception as exc:  # noqa: BLE001
+                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
+        except BaseException:
+            client.cancel(list(futures))
+            raise
+    finally:
+        client.close()
+
+
+def pending(specs: Sequence[RunSpec], out_dir: Path | str) -> tuple[list[RunSpec], RunsFile]:
+    """The specs not yet in ``out_dir/runs.jsonl`` (duplicates removed) and the file's state
+    (after dropping corrupt lines)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = read_runs(out / RUNS_FILE)
+    done = runs.keys()
+    todo = {}
+    for spec in specs:
+        if spec.key() not in done:
+            todo.setdefault(spec.key(), spec)
+    return list(todo.values()), runs
+
+
+def run_sweep(
+    specs: Sequence[RunSpec],
+    out_dir: Path | str,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> SweepSummary:
+    """Run the specs not yet in ``out_dir/runs.jsonl``, appending each row as it finishes.
+
+    Parameters
+    ----------
+    specs : the runs (see :func:`grid`); validate them first with :func:`validate`.
+    out_dir : the sweep directory (created).
+    workers : local processes (1: run here, serially). Ignored with ``scheduler``.
+    scheduler : address of a Dask scheduler (``"tcp://host:8786"``) to run on instead.
+    progress : show a tqdm bar (on a terminal).
+    on_row : called with each new row after it is written.
+
+    Returns
+    -------
+    SweepSummary
+        On ``KeyboardInterrupt`` the rows written so far stay; the interrupt propagates.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out = Path(out_dir)
+    todo, runs = pending(specs, out)
+    skipped = len({s.key() for s in specs}) - len(todo)
+    path = out / RUNS_FILE
+    if scheduler:
+        stream = _dask(todo, scheduler)
+    elif workers > 1 and len(todo) > 1:
+        stream = _processes(todo, min(workers, len(todo)))
+    else:
+        stream = _serial(todo)
+    from tqdm.auto import tqdm
+
+    failed: list[tuple[str, str]] = []
+    ran = 0
+    with tqdm(total=len(todo), unit="run", disable=not progress or None, leave=True) as bar:
+        for spec, row, error in stream:
+            if row is None:
+                failed.append((spec.label, str(error)))
+                bar.write(f"run {spec.label} failed: {error}")
+            else:
+                append_row(path, row)
+                ran += 1
+                if on_row is not None:
+                    on_row(row)
+                score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
+                bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
+            bar.update(1)
+    return SweepSummary(path, ran, skipped, runs.dropped, tuple(failed))
