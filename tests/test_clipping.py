@@ -545,3 +545,16 @@ def test_unbounded_optimum_and_default_stability_scale():
     H0, H2, H4 = c["H"]
     p = (H0 + H2 * u[:, None] + H4 * u[:, None] ** 2) / np.abs(H0).max(axis=1, keepdims=True)
     np.testing.assert_allclose(r_default.stability.margin, p.min(axis=1), rtol=1e-9, atol=1e-15)
+
+
+def test_cost_function_errors():
+    c = case("velocity", seed=13, B=2)
+    args = (XI, c["nu_xi"], c["D"], c["Q"])
+    with pytest.raises(ValueError, match=r"T must have shape \(B,\) or \(B, m\) with B = 2"):
+        j_of_T(np.ones(3), *args, Cost(), c["limits"])
+    with pytest.raises(ValueError, match=r"travel times T must be >= 0 s"):
+        j_of_T(np.array([1.0, -1.0]), *args, Cost(), c["limits"])
+    with pytest.raises(ValueError, match=r"eq. \(15\) holds for cost.beta = 0"):
+        cost_coefficients(
+            XI, c["D"], c["Q"], Cost(alpha=0.5, beta=0.5, w=np.ones(N)), limits(1, 1, 1)
+        )

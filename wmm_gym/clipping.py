@@ -60,6 +60,11 @@ cells are zoomed into with uniform grids, to about 1e-7 of a cell (two starts wh
 binds, as its excess is not quasi-convex in u; the largest excess of the other kinds is, so one
 start finds its least). The margins (minus the excess: negative when violated) are reported at
 the optimal T of feasible rows and at the least-violating T (``T_eval``) of infeasible ones.
+
+Cost (B = 256, S = 100, n = 4, one core): about 3 ms per feasible batch without stability and
+4 ms with it (measured on a quiet machine); beta > 0 adds up to about 15 us per candidate; the
+grading search of infeasible rows adds 0.1 to 0.25 ms per row on a loaded machine (where numpy
+runs 3 to 5 times slower than on a quiet one).
 """
 
 from __future__ import annotations
@@ -470,15 +475,23 @@ class Clipper:
     xi : (S,) strictly increasing grid from 0 to 1 (integrals over xi use the trapezoid rule).
     limits : :class:`Limits`; its v/a/tau bounds fix n = 2 + na.
     cost : :class:`Cost`; ``w`` of shape (n,) (or empty: all zero).
+    checks : number of extra check-only samples that follow the grid's S in every array of a
+        call (so arrays have S + checks samples): every bound holds there too, but they carry no
+        weight in the integrals (the evaluator puts the paths' knots there, where torques have
+        kinks).
     """
 
-    def __init__(self, xi, limits: Limits, cost: Cost):
+    def __init__(self, xi, limits: Limits, cost: Cost, checks: int = 0):
         self.xi = _grid(xi)
-        self.wx = _trapezoid_weights(self.xi)
+        if isinstance(checks, bool) or not isinstance(checks, (int, np.integer)) or checks < 0:
+            raise ValueError(f"checks must be an integer >= 0, got {checks!r}")
+        self.checks = int(checks)
+        self.S = self.xi.size + self.checks
+        self.wx = np.concatenate([_trapezoid_weights(self.xi), np.zeros(self.checks)])
         if np.ndim(limits.tau_max) != 1 or np.size(limits.tau_max) < 1:
             raise ValueError(f"limits.tau_max must have shape (n,), got {np.shape(limits.tau_max)}")
         n = int(np.size(limits.tau_max))
-        S = self.xi.size
+        S = self.S
         self.n = n
         self.v_lo, self.v_hi, self.v_ref = _bound_pair("v", limits.v_min, limits.v_max, n)
         self.a_lo, self.a_hi, self.a_ref = _bound_pair("a", limits.a_min, limits.a_max, n)
@@ -570,7 +583,7 @@ class Clipper:
 
     def _check(self, nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale):
         D_tau = np.asarray(D_tau, dtype=float)
-        S, n = self.xi.size, self.n
+        S, n = self.S, self.n
         if D_tau.ndim != 3 or D_tau.shape[1:] != (S, n):
             raise ValueError(
                 f"D_tau must have shape (B, S, n) = (B, {S}, {n}) (S from xi, n from limits), "
@@ -688,7 +701,7 @@ class Clipper:
     def _intervals(self, nu_xi, nu_xixi, vmax, vmin, amax, amin, D2, Q2, E):
         """{kind: raw (lo, hi) (B,) u interval} of the velocity, acceleration, torque and E/T
         bounds (raw: crossed or <= 0 when empty)."""
-        B, S = D2.shape[0], self.xi.size
+        B, S = D2.shape[0], self.S
         # velocity, eq. (18a), in s = 1/T
         if self.v_rest:
             sh = _rest_interval(vmax, vmin, self.v_lo, self.v_hi)[1]
@@ -788,9 +801,12 @@ class _ExcessData:
         """As :meth:`cheap`, with only the stability samples and the torque lines that can
         matter on [a, b] (R,). state: {"terms": stability (H0, H2, H4) (R, S') or None (all
         samples), "lines": torque (Dn, Qh, Ql) (R, K) or absent (no torque)}; the kept ones are
-        written back, so that nested ranges prune further."""
+        written back, so that nested ranges prune further (and the other kinds' functions are
+        kept under "cheap")."""
         state = {} if state is None else state
-        out = self.cheap(rows, stability=False)
+        if "cheap" not in state:  # independent of the range: made once per state
+            state["cheap"] = self.cheap(rows, stability=False)
+        out = dict(state["cheap"])
         if self.H is not None:
             terms = state.get("terms")
             terms = self.stability_terms(rows) if terms is None else terms
@@ -1279,8 +1295,8 @@ def cost_polynomial(xi, nu_xi, D_tau, Q_tau, cost: Cost, limits: Limits) -> np.n
     c = Clipper(xi, limits, cost)
     D_tau = np.asarray(D_tau, dtype=float)
     shape = D_tau.shape
-    if D_tau.ndim != 3 or shape[1:] != (c.xi.size, c.n):
-        raise ValueError(f"D_tau must have shape (B, S, n) = (B, {c.xi.size}, {c.n}), got {shape}")
+    if D_tau.ndim != 3 or shape[1:] != (c.S, c.n):
+        raise ValueError(f"D_tau must have shape (B, S, n) = (B, {c.S}, {c.n}), got {shape}")
     D_tau = _batch("D_tau", D_tau, shape, "(B, S, n)")
     Q_tau = _batch("Q_tau", Q_tau, shape, "(B, S, n)")
     nu_xi = _batch("nu_xi", nu_xi, shape, "(B, S, n)")
@@ -1293,6 +1309,8 @@ def j_of_T(T, xi, nu_xi, D_tau, Q_tau, cost: Cost, limits: Limits) -> np.ndarray
     T = np.asarray(T, dtype=float)
     if T.ndim not in (1, 2) or T.shape[0] != A.shape[0]:
         raise ValueError(f"T must have shape (B,) or (B, m) with B = {A.shape[0]}, got {T.shape}")
+    if np.any(T < 0.0):
+        raise ValueError(f"travel times T must be >= 0 s (nan allowed), got min {np.nanmin(T)}")
     with np.errstate(divide="ignore"):
         u = 1.0 / (T * T)
     return _j_of_u(u, A)
