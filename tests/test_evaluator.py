@@ -27,6 +27,7 @@ import cma
 import numpy as np
 import pytest
 import shapely
+from scipy.optimize import brentq
 from shapely.geometry import Point, Polygon
 
 from wmm_gym import collision, dynamics
@@ -184,21 +185,40 @@ def shapely_clearances(problem: Problem, q: np.ndarray) -> tuple[np.ndarray, np.
     return obst, floor
 
 
-def rate_profile(ev: Evaluator, x: np.ndarray):
-    """Profiles and dynamics coefficients of x on the evaluator's own grid (B = 1)."""
-    prof = ev.parametrisation.profiles(x[None])
+def rate_profile(ev: Evaluator, x: np.ndarray, xi: np.ndarray | None = None):
+    """Profiles and dynamics coefficients of x on ``xi`` (default: the evaluator's grid)."""
+    prof = ev.parametrisation.profiles(x[None], xi=xi)
     coef = dynamics.coefficients(ev.robot, prof.q, prof.q_xi, prof.q_xixi)
     return prof, coef
 
 
+def knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
+    """(K,) xi where lambda(xi) crosses the interior knots of the platform and arm splines
+    (clamped uniform knots, written out from the discretisation), by Brent's method."""
+    d = ev.problem.discretisation
+    kp, ka = min(d.platform_order, d.np_ + 4), min(d.order, d.na + 2)
+    knots = np.union1d(
+        np.linspace(0, 1, d.np_ + 4 - kp + 2)[1:-1], np.linspace(0, 1, d.na + 2 - ka + 2)[1:-1]
+    )
+
+    def lam(s):
+        return ev.parametrisation.profiles(x[None], xi=np.array([s])).lam[0, 0]
+
+    return np.array([brentq(lambda s, k=k: lam(s) - k, 0.0, 1.0, xtol=1e-15) for k in knots])
+
+
 def admissible(ev: Evaluator, x: np.ndarray, T: np.ndarray) -> np.ndarray:
-    """(m,) bool: every bound holds on the evaluator's grid at each travel time T (m,) (s).
+    """(m,) bool: every bound holds at each travel time T (m,) (s) on the evaluator's grid and
+    where lambda crosses the paths' knots (the torques' kinks, which the evaluator checks too).
 
     Torques D_tau / T^2 + Q_tau, rates nu_xi / T, accelerations nu_xixi / T^2, stability from
-    the ZMP (Phi >= 0 with the force and moment D u + Q), E/T by the trapezoid rule of eq. (7).
+    the ZMP (Phi >= 0 with the force and moment D u + Q), E/T by the trapezoid rule of eq. (7)
+    on the grid.
     """
     p, lim = ev.problem, ev.problem.limits
-    prof, coef = rate_profile(ev, x)
+    prof_g, coef_g = rate_profile(ev, x)
+    xi = np.union1d(prof_g.xi, knot_crossings(ev, x))
+    _, coef = rate_profile(ev, x, xi)
     T = np.asarray(T, dtype=float)
     u = 1.0 / T**2
     U = u[:, None, None]
@@ -215,7 +235,8 @@ def admissible(ev: Evaluator, x: np.ndarray, T: np.ndarray) -> np.ndarray:
         phi = 1.0 - (x0 / ev.robot.zmp_a) ** 2 - (y0 / ev.robot.zmp_b) ** 2
         ok &= np.all(phi >= 0.0, axis=1)
     if p.cost.et_max is not None:
-        ok &= effort_per_time(ev, tau, prof.xi) <= p.cost.et_max
+        tau_g = coef_g.D_tau[0] * U + coef_g.Q_tau[0]
+        ok &= effort_per_time(ev, tau_g, prof_g.xi) <= p.cost.et_max
     return ok
 
 
@@ -483,7 +504,8 @@ def test_graded_cost_falls_towards_feasibility(pid, start):
         s, e = _segment_costs(ev, xa, xb)
         assert not e.feasible[0] and e.feasible[-1]
         bad = ~e.feasible
-        near, far = bad & (s > 0.5), bad & (s <= 0.5)
+        mid = np.median(s[bad])  # the infeasible points nearer / farther from the feasible end
+        near, far = bad & (s > mid), bad & (s <= mid)
         if near.any():
             assert np.mean(e.cost[near]) < np.mean(e.cost[far])
             checked += 1
@@ -609,7 +631,8 @@ def test_self_collision_is_a_collision():
     rng = np.random.default_rng(0)
     X = np.clip(ev.initial_guess() + rng.normal(0, 0.5, (256, ev.dim)), -1, 1)
     prof = ev.parametrisation.profiles(X)
-    rep = collision.collision_margins(ev.problem, prof.q)
+    # on the samples the evaluator checks (every collision_stride-th and the last)
+    rep = collision.collision_margins(ev.problem, prof.q[:, ev._collision_rows])
     hits = rep.self_margin < 0
     assert hits.sum() >= 5
     e = ev.evaluate(X)
@@ -620,10 +643,8 @@ def test_self_collision_is_a_collision():
 def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
     """A feasible candidate must cost less than every infeasible one whatever its T: here p1
     with torque bounds a million times smaller, so that every T is about a thousand times
-    longer (T ~ 1 / sqrt(tau_max)), beyond INFEASIBLE_COST seconds.
-
-    Known bug (reported): a feasible cost is J, unbounded, while infeasible costs start at
-    INFEASIBLE_COST = 1000 (p4-zmp candidates near static instability reach T ~ 1e8 s too)."""
+    longer (T ~ 1 / sqrt(tau_max)), beyond INFEASIBLE_COST seconds. Such a motion is reported
+    infeasible ("duration"), graded in [INFEASIBLE_COST, INFEASIBLE_COST + 1) by its T."""
     p = load_problem("p1")
     lim = dataclasses.replace(
         p.limits, tau_min=1e-6 * p.limits.tau_min, tau_max=1e-6 * p.limits.tau_max
@@ -633,9 +654,17 @@ def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
     X = np.concatenate([ev.initial_guess()[None], rng.uniform(-1, 1, (63, ev.dim))])
     e = ev.evaluate(X)
     f = e.feasible
-    assert f[0] and (~f).sum() >= 8
-    assert e.T[0] > INFEASIBLE_COST  # the premise: a long but feasible motion
-    assert e.cost[f].max() < e.cost[~f].min()
+    assert not f.any()  # every T is over INFEASIBLE_COST s
+    assert e.failed(0) == ["duration"]
+    assert INFEASIBLE_COST <= e.cost[0] < INFEASIBLE_COST + 1
+    # graded by T: the same candidates under the real bounds keep their order of T
+    real = Evaluator("p1").evaluate(X)
+    both = real.feasible & (e.violations["duration"] > 0)
+    assert both.sum() >= 2
+    order = np.argsort(real.T[both])
+    assert np.all(np.diff(e.cost[both][order]) >= 0)
+    # and with the real bounds, feasible candidates cost less than the infeasible ones
+    assert real.cost[real.feasible].max() < real.cost[~real.feasible].min()
 
 
 @pytest.mark.parametrize("pid", ["p2", "p5b"])

@@ -8,11 +8,11 @@ rejects keys nobody asked for (typos). The rest of the package never sees raw TO
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomllib
 
 
 class FileFormatError(ValueError):
@@ -99,8 +99,9 @@ class Fields:
             raise self.error(key, value, "true or false")
         return value
 
-    def integer(self, key: str, default: Any = _MISSING, lo: int | None = None,
-                hi: int | None = None) -> int:
+    def integer(
+        self, key: str, default: Any = _MISSING, lo: int | None = None, hi: int | None = None
+    ) -> int:
         value = self.raw(key, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(key, value, "an integer")
@@ -108,13 +109,23 @@ class Fields:
             raise self.error(key, value, f"an integer in [{lo}, {hi}]")
         return value
 
-    def number(self, key: str, default: Any = _MISSING, lo: float = -math.inf,
-               hi: float = math.inf, lo_open: bool = False) -> float:
+    def number(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        lo: float = -math.inf,
+        hi: float = math.inf,
+        lo_open: bool = False,
+    ) -> float:
         value = self.raw(key, default)
         return self._check_number(key, value, value, lo, hi, lo_open)
 
     def _check_number(self, key, value, shown, lo, hi, lo_open) -> float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+        ):
             raise self.error(key, shown, "a finite number")
         below = value <= lo if lo_open else value < lo
         if below or value > hi:
@@ -122,8 +133,14 @@ class Fields:
             raise self.error(key, shown, f"a number in {lo_s}{lo}, {hi}]")
         return float(value)
 
-    def vector(self, key: str, n: int | None = None, default: Any = _MISSING,
-               lo: float = -math.inf, hi: float = math.inf) -> np.ndarray:
+    def vector(
+        self,
+        key: str,
+        n: int | None = None,
+        default: Any = _MISSING,
+        lo: float = -math.inf,
+        hi: float = math.inf,
+    ) -> np.ndarray:
         value = self.raw(key, default)
         if value is None:
             return None  # type: ignore[return-value]
@@ -135,11 +152,19 @@ class Fields:
 
     def matrix(self, key: str, cols: int, default: Any = _MISSING, min_rows: int = 1) -> np.ndarray:
         value = self.raw(key, default)
-        ok = isinstance(value, list) and len(value) >= min_rows and all(
-            isinstance(r, list) and len(r) == cols and all(
-                isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                for v in r)
-            for r in value)
+        ok = (
+            isinstance(value, list)
+            and len(value) >= min_rows
+            and all(
+                isinstance(r, list)
+                and len(r) == cols
+                and all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    for v in r
+                )
+                for r in value
+            )
+        )
         if not ok:
             raise self.error(key, value, f"an array of at least {min_rows} rows of {cols} numbers")
         return np.array(value, dtype=float)
@@ -169,5 +194,6 @@ def resolve_named_file(name_or_path: str | Path, folder: Path, kind: str) -> Pat
         return path
     available = sorted(p.stem for p in folder.glob("*.toml"))
     raise ValueError(
-        f"unknown {kind} {text!r}; available: {', '.join(available)} (or give the path of a .toml file)"
+        f"unknown {kind} {text!r}; available: {', '.join(available)} "
+        "(or give the path of a .toml file)"
     )

@@ -116,8 +116,12 @@ class Evaluator:
         self.corridor = plan
         self.parametrisation = plan.parametrisation
         self._x0 = np.asarray(plan.x0, dtype=float)
+        S, stride = self.parametrisation.xi.size, self.problem.discretisation.collision_stride
+        self._collision_rows = np.unique(np.r_[np.arange(0, S, stride), S - 1])
+        # the bounds are also checked where lambda crosses the paths' knots (torque kinks)
+        self._n_knots = max(len(self.parametrisation.path_knots()), 1)
         self._clipper = clipping.Clipper(
-            self.parametrisation.xi, self.problem.limits, self.problem.cost
+            self.parametrisation.xi, self.problem.limits, self.problem.cost, checks=self._n_knots
         )
         # normaliser of the stability excess: a^2 b^2 (M g)^2, so that it reads as -Phi
         r = self.robot
@@ -133,7 +137,10 @@ class Evaluator:
         return self._x0.copy()
 
     def _path_free(self, q: np.ndarray) -> np.ndarray:
-        return ~collision.collision_margins(self._geometry_problem, q).collides
+        """Collision-free (B,) on the checked samples, as :meth:`evaluate` checks them."""
+        S, stride = q.shape[1], self._geometry_problem.discretisation.collision_stride
+        rows = np.unique(np.r_[np.arange(0, S, stride), S - 1])
+        return ~collision.collision_margins(self._geometry_problem, q[:, rows]).collides
 
     def _config_free(self, q: np.ndarray) -> np.ndarray:
         return ~collision.configuration_margin(self._geometry_problem, q).collides
@@ -141,8 +148,10 @@ class Evaluator:
     def evaluate(self, X: np.ndarray) -> Evaluation:
         """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`."""
         X = self._check(X)
-        prof = self.parametrisation.profiles(X)
-        return self._evaluate_profiles(prof)[0]
+        cp = self.parametrisation.decode(X)
+        prof = self.parametrisation.evaluate(cp)
+        knots = self.parametrisation.at_knots(cp, prof)
+        return self._evaluate_profiles(prof, knots)
 
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
         """Replay candidate x (d,) at its T on ``samples`` points (default: the problem's grid)."""
@@ -187,7 +196,8 @@ class Evaluator:
             raise ValueError("candidates contain NaN or inf")
         return np.clip(X, -1.0, 1.0)
 
-    def _evaluate_profiles(self, prof):
+    def _evaluate_profiles(self, prof, knots) -> Evaluation:
+        """The chain after the profiles: ``prof`` on the grid, ``knots`` at the knot crossings."""
         p = self.problem
         lim = p.limits
         q = prof.q
@@ -199,6 +209,7 @@ class Evaluator:
         qa = q[..., 3:]
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
         jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
+        jm = np.where(jm > -1e-12, np.maximum(jm, 0.0), jm)  # rounding at the box edge
         marg["joint"] = jm
         viol["joint"] = np.maximum(-jm, 0.0)
         if np.isfinite(lim.curvature_max):
@@ -207,7 +218,7 @@ class Evaluator:
             cm = np.full(B, np.inf)
         marg["curvature"] = cm
         viol["curvature"] = np.maximum(-cm, 0.0)
-        rep = collision.collision_margins(p, q)
+        rep = collision.collision_margins(p, q[:, self._collision_rows])
         # obstacles and self-collision (wmm3's links against the platform and each other)
         marg["collision"] = np.minimum(rep.obstacle_margin, rep.self_margin)
         marg["floor"] = rep.floor_margin
@@ -222,19 +233,33 @@ class Evaluator:
             marg["reach"] = np.zeros(B)
             viol["reach"] = np.zeros(B)
 
-        # dynamics and clipping
-        coef = dynamics.coefficients(self.robot, q, prof.q_xi, prof.q_xixi)
+        # dynamics (grid and knot samples in one call) and clipping
+        cat = lambda a, b: np.concatenate([a, b], axis=1)  # noqa: E731
+        coef = dynamics.coefficients(
+            self.robot, cat(q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
+        )
         H = (coef.H0, coef.H2, coef.H4) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
         )
         viol.update(clip.violations)
         marg.update(clip.margins)
+        # kinds that each admit some T but not a common one: name those failing at T_eval
+        joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)
+        if joint_only.any():
+            for k in clipping.KINDS:
+                viol[k] = np.where(joint_only, np.maximum(-marg[k], 0.0), viol[k])
+
+        # a travel time longer than INFEASIBLE_COST s is no trajectory (and would cost more
+        # than the infeasible candidates): graded in [1000, 1001) towards shorter ones
+        slow = clip.feasible & ~(clip.J < INFEASIBLE_COST)
+        marg["duration"] = np.where(clip.feasible, 1.0 - clip.J / INFEASIBLE_COST, np.nan)
+        viol["duration"] = np.where(slow, 1.0 - INFEASIBLE_COST / clip.J, 0.0)
 
         geometric = sum(viol[k] for k in ("joint", "curvature", "collision", "floor", "reach"))
-        feasible = clip.feasible & (geometric == 0)
+        feasible = clip.feasible & (geometric == 0) & ~slow
         T = np.where(feasible, clip.T, np.nan)
         J = np.where(feasible, clip.J, np.nan)
-        cost = np.where(feasible, J, INFEASIBLE_COST + 10.0 * geometric + clip.violation)
-        ev = Evaluation(cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol)
-        return ev, coef
+        graded = INFEASIBLE_COST + 10.0 * geometric + clip.violation + viol["duration"]
+        cost = np.where(feasible, J, graded)
+        return Evaluation(cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol)

@@ -15,7 +15,9 @@ def rot_z(theta: np.ndarray) -> np.ndarray:
     """(..., 3, 3) rotations about z."""
     c, s = np.cos(theta), np.sin(theta)
     z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )
 
 
 def _rot_x_const(alpha: float) -> np.ndarray:
@@ -69,7 +71,7 @@ def world_frames(robot: RobotModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def euler_zyx(R: np.ndarray) -> np.ndarray:
-    """(..., 3, 3) rotations -> (..., 3) angles (yaw, pitch, roll) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    """(..., 3, 3) rotations -> (..., 3) (yaw, pitch, roll) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
     yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     pitch = np.arctan2(-R[..., 2, 0], np.hypot(R[..., 2, 1], R[..., 2, 2]))
     roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
@@ -77,7 +79,7 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 
 
 def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
-    """F(qa) of eq. (12): the end-effector state (x, y, z, yaw, pitch, roll) in P. Shape (..., 6)."""
+    """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6)."""
     P_R, P_p = arm_frames(robot, qa)
     R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
     pos = p_n + R_n @ robot.ee_offset
@@ -123,7 +125,12 @@ def platform_pose_for_ee(
     y = ee_goal[..., 1] - (s * F[..., 0] + c * F[..., 1])
     pose = np.stack(np.broadcast_arrays(x, y, theta), -1)
     wrap = lambda a: np.angle(np.exp(1j * a))  # noqa: E731
-    residual = np.stack(np.broadcast_arrays(
-        ee_goal[..., 2] - F[..., 2], wrap(ee_goal[..., 4] - F[..., 4]), wrap(ee_goal[..., 5] - F[..., 5])
-    ), -1)
+    residual = np.stack(
+        np.broadcast_arrays(
+            ee_goal[..., 2] - F[..., 2],
+            wrap(ee_goal[..., 4] - F[..., 4]),
+            wrap(ee_goal[..., 5] - F[..., 5]),
+        ),
+        -1,
+    )
     return pose, residual

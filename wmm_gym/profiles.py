@@ -505,59 +505,9 @@ class Parametrisation:
         np.clip(lam, 0.0, 1.0, out=lam)
         return lam, (c @ A[1]) * inv, (c @ A[2]) * inv
 
-    def _unwrapped(self, theta: np.ndarray) -> np.ndarray:
-        """Heading samples (B, S) from lambda = 0 on, made continuous with theta(0) = start's."""
-        theta = np.unwrap(theta, axis=1)
-        theta += self.start[2] - theta[:, :1]
-        return theta
-
-    def profiles(self, X: np.ndarray, xi: np.ndarray | None = None) -> Profiles:
-        """Sampled profiles of the candidates ``X`` (B, d) on ``xi`` (S,) (default: the
-        ``discretisation.samples`` uniform points on [0, 1]). See :meth:`evaluate`."""
-        return self.evaluate(self.decode(X), xi)
-
-    def evaluate(self, cp: ControlPoints, xi: np.ndarray | None = None) -> Profiles:
-        """Sampled profiles of the candidates with control points ``cp``.
-
-        Parameters
-        ----------
-        cp : control points of B candidates (from :meth:`decode`).
-        xi : (S,) non-decreasing points of [0, 1]; default the problem's uniform grid.
-
-        The heading is unwrapped along the default grid (merged with ``xi`` when given), which
-        must be fine enough that it turns less than pi between neighbouring samples (at a
-        near-cusp of the path it may not: such candidates have huge curvature anyway).
-        """
-        custom = xi is not None
-        if not custom:
-            xi, A, at0, at1 = self._grid
-        else:
-            xi = np.asarray(xi, dtype=float)
-            if xi.ndim != 1 or len(xi) < 1 or np.any(~np.isfinite(xi)):
-                raise ValueError(f"xi has shape {xi.shape}; expected (S,) finite values")
-            if np.any(xi < 0) or np.any(xi > 1) or np.any(np.diff(xi) < 0):
-                raise ValueError(
-                    f"xi spans [{xi.min()}, {xi.max()}] with steps down to {np.diff(xi).min()}; "
-                    "expected a non-decreasing grid on [0, 1]"
-                )
-            xi, A, at0, at1 = self._motion_grid(xi)
-        c = cp.motion[:, 1:-1]
-        B, S, na = len(c), len(xi), self.robot.na
-        lam, lam_xi, lam_xixi = self._lambda(c, A, at0, at1)
-
-        # platform path and its lambda-derivatives; heading from the tangent, eq. (11)
-        P = self.platform.evaluate(cp.platform, lam)  # (4, 2, B, S): P, P_l, P_ll, P_lll
-        theta = np.arctan2(P[1, 1], P[1, 0])
-        if custom:  # the branch of the heading, unwrapped on the union with the default grid
-            xi_all = np.union1d(self._grid[0], xi)
-            lam_all = self._lambda(c, *self._motion_grid(xi_all)[1:])[0]
-            P_all = self.platform.evaluate(cp.platform, lam_all)
-            ref = self._unwrapped(np.arctan2(P_all[1, 1], P_all[1, 0]))
-            ref = ref[:, np.searchsorted(xi_all, xi)]
-            theta += 2 * np.pi * np.round((ref - theta) / (2 * np.pi))
-            theta[:, at0] = self.start[2]
-        else:
-            theta = self._unwrapped(theta)
+    def _assemble(self, cp, xi, lam, lam_xi, lam_xixi, P, theta) -> Profiles:
+        """Profiles from lambda and its xi-derivatives (B, S) and the platform path P there."""
+        B, S, na = lam.shape[0], lam.shape[1], self.robot.na
         (x, y), (xl, yl), (xll, yll), (xlll, ylll) = P
         n2 = np.maximum(xl * xl + yl * yl, 1e-300)
         cross = xl * yll - yl * xll
@@ -596,3 +546,102 @@ class Parametrisation:
             goal_q=cp.goal_q,
             residual=cp.residual,
         )
+
+    def path_knots(self) -> np.ndarray:
+        """(K,) interior knots, in lambda, of the platform and arm splines.
+
+        At these the path's highest derivative jumps, so torques and the stability index have
+        kinks there, possibly their peaks: the evaluator checks the bounds there too.
+        """
+        kp = self.platform.knots[self.platform.order : -self.platform.order]
+        ka = self.arm.knots[self.arm.order : -self.arm.order]
+        return np.union1d(kp, ka)
+
+    def at_knots(self, cp: ControlPoints, prof: Profiles) -> Profiles:
+        """Profiles of the candidates at the xi where lambda crosses each of :meth:`path_knots`.
+
+        ``prof`` is the candidates' profile on a grid (its lambda brackets each crossing); the
+        crossing is refined by Newton's method on lambda(xi) - knot. ``xi`` of the result is
+        (B, K) (one row per candidate); the heading is the tangent's direction in (-pi, pi]
+        (not unwrapped: torques and the ZMP do not depend on its branch).
+        """
+        kappa = self.path_knots()
+        B, K = prof.lam.shape[0], kappa.size
+        if K == 0:
+            kappa = np.array([0.5])
+            K = 1
+        lam_g, xi_g = prof.lam, prof.xi
+        S = xi_g.size
+        idx = np.clip((lam_g[:, :, None] < kappa).sum(axis=1), 1, S - 1)  # (B, K)
+        l0 = np.take_along_axis(lam_g, idx - 1, axis=1)
+        l1 = np.take_along_axis(lam_g, idx, axis=1)
+        x0, x1 = xi_g[idx - 1], xi_g[idx]
+        xs = x0 + (kappa - l0) / np.maximum(l1 - l0, 1e-300) * (x1 - x0)
+        c = cp.motion[:, 1:-1]
+        inv = 1.0 / (c @ self.motion.total)[:, None]
+        for _ in range(4):
+            A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
+            lam = np.einsum("bn,nbk->bk", c, A[0]) * inv
+            lam_xi = np.einsum("bn,nbk->bk", c, A[1]) * inv
+            xs = np.clip(xs - (lam - kappa) / np.maximum(lam_xi, 1e-300), x0, x1)
+        A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
+        lam_xi = np.einsum("bn,nbk->bk", c, A[1]) * inv
+        lam_xixi = np.einsum("bn,nbk->bk", c, A[2]) * inv
+        lam = np.broadcast_to(kappa, (B, K)).copy()
+        P = self.platform.evaluate(cp.platform, lam)
+        theta = np.arctan2(P[1, 1], P[1, 0])
+        return self._assemble(cp, xs, lam, lam_xi, lam_xixi, P, theta)
+
+    def _unwrapped(self, theta: np.ndarray) -> np.ndarray:
+        """Heading samples (B, S) from lambda = 0 on, made continuous with theta(0) = start's."""
+        theta = np.unwrap(theta, axis=1)
+        theta += self.start[2] - theta[:, :1]
+        return theta
+
+    def profiles(self, X: np.ndarray, xi: np.ndarray | None = None) -> Profiles:
+        """Sampled profiles of the candidates ``X`` (B, d) on ``xi`` (S,) (default: the
+        ``discretisation.samples`` uniform points on [0, 1]). See :meth:`evaluate`."""
+        return self.evaluate(self.decode(X), xi)
+
+    def evaluate(self, cp: ControlPoints, xi: np.ndarray | None = None) -> Profiles:
+        """Sampled profiles of the candidates with control points ``cp``.
+
+        Parameters
+        ----------
+        cp : control points of B candidates (from :meth:`decode`).
+        xi : (S,) non-decreasing points of [0, 1]; default the problem's uniform grid.
+
+        The heading is unwrapped along the default grid (merged with ``xi`` when given), which
+        must be fine enough that it turns less than pi between neighbouring samples (at a
+        near-cusp of the path it may not: such candidates have huge curvature anyway).
+        """
+        custom = xi is not None
+        if not custom:
+            xi, A, at0, at1 = self._grid
+        else:
+            xi = np.asarray(xi, dtype=float)
+            if xi.ndim != 1 or len(xi) < 1 or np.any(~np.isfinite(xi)):
+                raise ValueError(f"xi has shape {xi.shape}; expected (S,) finite values")
+            if np.any(xi < 0) or np.any(xi > 1) or np.any(np.diff(xi) < 0):
+                raise ValueError(
+                    f"xi spans [{xi.min()}, {xi.max()}] with steps down to {np.diff(xi).min()}; "
+                    "expected a non-decreasing grid on [0, 1]"
+                )
+            xi, A, at0, at1 = self._motion_grid(xi)
+        c = cp.motion[:, 1:-1]
+        lam, lam_xi, lam_xixi = self._lambda(c, A, at0, at1)
+
+        # platform path and its lambda-derivatives; heading from the tangent, eq. (11)
+        P = self.platform.evaluate(cp.platform, lam)  # (4, 2, B, S): P, P_l, P_ll, P_lll
+        theta = np.arctan2(P[1, 1], P[1, 0])
+        if custom:  # the branch of the heading, unwrapped on the union with the default grid
+            xi_all = np.union1d(self._grid[0], xi)
+            lam_all = self._lambda(c, *self._motion_grid(xi_all)[1:])[0]
+            P_all = self.platform.evaluate(cp.platform, lam_all)
+            ref = self._unwrapped(np.arctan2(P_all[1, 1], P_all[1, 0]))
+            ref = ref[:, np.searchsorted(xi_all, xi)]
+            theta += 2 * np.pi * np.round((ref - theta) / (2 * np.pi))
+            theta[:, at0] = self.start[2]
+        else:
+            theta = self._unwrapped(theta)
+        return self._assemble(cp, xi, lam, lam_xi, lam_xixi, P, theta)

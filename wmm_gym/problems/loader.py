@@ -54,9 +54,10 @@ Top level (before any table)
     ``order`` (4) of the arm B-spline paths (na + 2 >= order), ``platform_order`` (5) of the
     platform path (np + 4 >= platform_order; 5 keeps the heading's second derivative, hence the
     torques, continuous), ``motion_degree`` (2) of the speed spline lambda'(xi), ``samples``
-    (100) of the xi grid, ``corridor_half_width`` (1.0 m) of the box each platform node
-    searches, ``decimate`` (false) the adaptive decimation of section 5.6 down to ``np_min``
-    (3) and ``na_min`` (2).
+    (200) of the xi grid, ``collision_stride`` (2): collisions are checked on every
+    stride-th sample (shapes grown by the motion in between), ``corridor_half_width``
+    (1.0 m) of the box each platform node searches, ``decimate`` (false) the adaptive
+    decimation of section 5.6 down to ``np_min`` (3) and ``na_min`` (2).
 
 ``[reference]`` (optional; the paper's result, for comparison tables only)
     ``T`` (s), ``J`` (s), ``note`` (string).
@@ -323,6 +324,7 @@ def _discretisation(t: Fields) -> Discretisation:
         platform_order=t.integer("platform_order", d.platform_order, lo=3, hi=10),
         motion_degree=t.integer("motion_degree", d.motion_degree, lo=1, hi=5),
         samples=t.integer("samples", d.samples, lo=2, hi=100000),
+        collision_stride=t.integer("collision_stride", d.collision_stride, lo=1, hi=1000),
         corridor_half_width=t.number(
             "corridor_half_width", d.corridor_half_width, lo=0.0, lo_open=True
         ),

@@ -78,7 +78,10 @@ class Discretisation:
     B-spline ``order`` of the arm paths and ``platform_order`` of the platform path (5: the
     heading's second derivative, which needs the path's third, is then continuous, and so are
     the torques; with 4 they jump at every knot, and a sampled check misses the jumps' peaks);
-    ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid;
+    ``motion_degree`` of the speed spline lambda'(xi); ``samples`` S of the xi grid (the
+    bounds are checked there and at the paths' knots); ``collision_stride``: collisions are
+    checked on every stride-th sample (and the last), the shapes grown by the motion between
+    checked samples, so nothing tunnels;
     ``corridor_half_width`` (m) of the box each platform node searches; ``decimate`` enables
     the paper's adaptive decimation (section 5.6) of ``np_`` and ``na`` down to ``np_min``,
     ``na_min``."""
@@ -89,7 +92,8 @@ class Discretisation:
     order: int = 4
     platform_order: int = 5
     motion_degree: int = 2
-    samples: int = 100
+    samples: int = 200
+    collision_stride: int = 2
     corridor_half_width: float = 1.0
     decimate: bool = False
     np_min: int = 3

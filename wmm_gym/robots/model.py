@@ -104,7 +104,9 @@ class RobotModel:
     @property
     def tau_max(self) -> np.ndarray:
         """(2 + na,) symmetric torque bounds in tau order."""
-        return np.array([self.wheel_tau_max, self.wheel_tau_max] + [lk.tau_max for lk in self.links])
+        return np.array(
+            [self.wheel_tau_max, self.wheel_tau_max] + [lk.tau_max for lk in self.links]
+        )
 
     @property
     def qa_min(self) -> np.ndarray:
@@ -129,11 +131,13 @@ def _inertia(t: Fields, key: str) -> np.ndarray:
     vals = {k: tab.number(k, 0.0, lo=0.0) for k in ("ixx", "iyy", "izz")}
     prods = {k: tab.number(k, 0.0) for k in ("ixy", "ixz", "iyz")}
     tab.done()
-    return np.array([
-        [vals["ixx"], prods["ixy"], prods["ixz"]],
-        [prods["ixy"], vals["iyy"], prods["iyz"]],
-        [prods["ixz"], prods["iyz"], vals["izz"]],
-    ])
+    return np.array(
+        [
+            [vals["ixx"], prods["ixy"], prods["ixz"]],
+            [prods["ixy"], vals["iyy"], prods["iyz"]],
+            [prods["ixz"], prods["iyz"], vals["izz"]],
+        ]
+    )
 
 
 def _convex_ccw(poly: np.ndarray, t: Fields, key: str) -> np.ndarray:
@@ -216,17 +220,28 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
     arm = top.table("arm")
     links = tuple(_link(t) for t in arm.tables("links"))
     if not links:
-        raise FileFormatError(f"{source}: field 'arm.links' is empty; expected at least one [[arm.links]]")
+        raise FileFormatError(
+            f"{source}: field 'arm.links' is empty; expected at least one [[arm.links]]"
+        )
     ee = arm.vector("ee", 3)
     arm.done()
     top.done()
 
     return RobotModel(
-        name=name, description=description,
-        platform_mass=p_mass, platform_com=_frozen(p_com), platform_inertia=_frozen(p_inertia),
-        footprint=_frozen(footprint), platform_height=(float(height[0]), float(height[1])),
-        zmp_a=zmp_a, zmp_b=zmp_b, msp=_frozen(msp), links=links, ee_offset=_frozen(ee),
-        source=str(source), **wheels,
+        name=name,
+        description=description,
+        platform_mass=p_mass,
+        platform_com=_frozen(p_com),
+        platform_inertia=_frozen(p_inertia),
+        footprint=_frozen(footprint),
+        platform_height=(float(height[0]), float(height[1])),
+        zmp_a=zmp_a,
+        zmp_b=zmp_b,
+        msp=_frozen(msp),
+        links=links,
+        ee_offset=_frozen(ee),
+        source=str(source),
+        **wheels,
     )
 
 
