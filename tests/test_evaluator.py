@@ -192,9 +192,19 @@ def rate_profile(ev: Evaluator, x: np.ndarray, xi: np.ndarray | None = None):
     return prof, coef
 
 
+_CROSSINGS: dict = {}
+
+
 def knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
     """(K,) xi where lambda(xi) crosses the interior knots of the platform and arm splines
-    (clamped uniform knots, written out from the discretisation), by Brent's method."""
+    (clamped uniform knots, written out from the discretisation), by Brent's method (cached)."""
+    key = (id(ev), x.tobytes())
+    if key not in _CROSSINGS:
+        _CROSSINGS[key] = _knot_crossings(ev, x)
+    return _CROSSINGS[key]
+
+
+def _knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
     d = ev.problem.discretisation
     kp, ka = min(d.platform_order, d.np_ + 4), min(d.order, d.na + 2)
     knots = np.union1d(

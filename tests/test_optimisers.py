@@ -462,6 +462,15 @@ def test_lazy_registration_imports_the_module(tmp_path, monkeypatch):
 
 
 def test_rl_method_without_the_extra_says_how_to_install(monkeypatch):
+    # a fresh registry: another test of the same process may have loaded optimisers.rl already
+    fresh = registry.Registry()
+    fresh.register_lazy(
+        "ppo",
+        "optimisers.rl",
+        requires=("stable_baselines3", "torch"),
+        install=optimisers.RL_INSTALL,
+    )
+    monkeypatch.setattr(registry, "REGISTRY", fresh)
     monkeypatch.setattr(registry, "_is_installed", lambda package: package != "stable_baselines3")
     with pytest.raises(ImportError, match="'ppo' needs stable_baselines3") as info:
         optimisers.minimize("ppo", FakeQuadraticEvaluator(), budget=10)

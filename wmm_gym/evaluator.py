@@ -253,7 +253,7 @@ class Evaluator:
         # a travel time longer than INFEASIBLE_COST s is no trajectory (and would cost more
         # than the infeasible candidates): graded in [1000, 1001) towards shorter ones
         slow = clip.feasible & ~(clip.J < INFEASIBLE_COST)
-        marg["duration"] = np.where(clip.feasible, 1.0 - clip.J / INFEASIBLE_COST, np.nan)
+        marg["duration"] = np.where(clip.feasible, 1.0 - clip.J / INFEASIBLE_COST, np.inf)
         viol["duration"] = np.where(slow, 1.0 - INFEASIBLE_COST / clip.J, 0.0)
 
         geometric = sum(viol[k] for k in ("joint", "curvature", "collision", "floor", "reach"))

@@ -498,12 +498,16 @@ class Parametrisation:
     def _lambda(self, c, A, at0, at1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """lambda, lambda', lambda'' (B, S) of the interior motion coefficients c (B, Nm)."""
         # eqs. (10a)-(10c): lambda = S(xi) / S(1), lambda' = s / S(1), lambda'' = s' / S(1)
-        inv = 1.0 / (c @ self.motion.total)[:, None]
-        lam = (c @ A[0]) * inv
+        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
+        # explicit sums over the few coefficients: the same bits whatever the batch size
+        # (a matrix product's rounding may depend on it)
+        lam, lam_xi, lam_xixi = (
+            sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv for r in range(3)
+        )
         lam[:, at0] = 0.0
         lam[:, at1] = 1.0
         np.clip(lam, 0.0, 1.0, out=lam)
-        return lam, (c @ A[1]) * inv, (c @ A[2]) * inv
+        return lam, lam_xi, lam_xixi
 
     def _assemble(self, cp, xi, lam, lam_xi, lam_xixi, P, theta) -> Profiles:
         """Profiles from lambda and its xi-derivatives (B, S) and the platform path P there."""
@@ -578,15 +582,17 @@ class Parametrisation:
         x0, x1 = xi_g[idx - 1], xi_g[idx]
         xs = x0 + (kappa - l0) / np.maximum(l1 - l0, 1e-300) * (x1 - x0)
         c = cp.motion[:, 1:-1]
-        inv = 1.0 / (c @ self.motion.total)[:, None]
+        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
+
+        def rows(A, r):  # sum over the motion coefficients, the same for any batch size
+            return sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv
+
         for _ in range(4):
             A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
-            lam = np.einsum("bn,nbk->bk", c, A[0]) * inv
-            lam_xi = np.einsum("bn,nbk->bk", c, A[1]) * inv
+            lam, lam_xi = rows(A, 0), rows(A, 1)
             xs = np.clip(xs - (lam - kappa) / np.maximum(lam_xi, 1e-300), x0, x1)
         A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
-        lam_xi = np.einsum("bn,nbk->bk", c, A[1]) * inv
-        lam_xixi = np.einsum("bn,nbk->bk", c, A[2]) * inv
+        lam_xi, lam_xixi = rows(A, 1), rows(A, 2)
         lam = np.broadcast_to(kappa, (B, K)).copy()
         P = self.platform.evaluate(cp.platform, lam)
         theta = np.arctan2(P[1, 1], P[1, 0])
