@@ -53,8 +53,9 @@ def workload(ev, batch: int, seed: int = 0) -> list[np.ndarray]:
 @contextlib.contextmanager
 def timed_stages(ev):
     """Within the block, ``ev.evaluate`` adds the seconds of each stage call to the dict yielded:
-    the evaluator's own calls of ``parametrisation.profiles``, ``collision.collision_margins``,
-    ``dynamics.coefficients`` and its clipper are wrapped in timers (a few microseconds each)."""
+    the evaluator's own calls of the parametrisation (``decode``, ``evaluate`` on the grid and
+    ``at_knots``), ``collision.collision_margins``, ``dynamics.coefficients`` and its clipper
+    are wrapped in timers (a few microseconds each)."""
     from wmm_gym import collision, dynamics
 
     acc = dict.fromkeys(STAGES, 0.0)
@@ -69,7 +70,9 @@ def timed_stages(ev):
         return wrapped
 
     targets = [
-        (ev.parametrisation, "profiles", "profiles"),
+        (ev.parametrisation, "decode", "profiles"),
+        (ev.parametrisation, "evaluate", "profiles"),
+        (ev.parametrisation, "at_knots", "profiles"),
         (collision, "collision_margins", "collision"),
         (dynamics, "coefficients", "dynamics"),
         (ev, "_clipper", "clipping"),

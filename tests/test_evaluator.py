@@ -694,3 +694,21 @@ def test_arm_nodes_on_the_box_boundary_are_within_joint_bounds(pid):
     e = ev.evaluate(X)
     np.testing.assert_array_equal(e.violations["joint"], 0.0)
     assert np.all(e.margins["joint"] >= 0.0)
+
+
+def test_a_goal_the_robot_cannot_hold_at_rest_is_infeasible():
+    """p7's goal posture (90, 0, 0) deg holds links 2 and 3 horizontal: gravity alone needs
+    9.81 (7 x 0.25 + 5 x (0.5 + 0.25)) N m on joint a2, over its 45 N m bound (Table 3). No
+    candidate may count as feasible (its deceleration could hold the arm for an instant only);
+    p7-carry, which ends in the start posture, can."""
+    need = 9.81 * (7.0 * 0.25 + 5.0 * 0.75)
+    ev = Evaluator("p7")
+    rng = np.random.default_rng(1)
+    X = np.clip(ev.initial_guess() + rng.normal(0, 0.1, (64, ev.dim)), -1, 1)
+    e = ev.evaluate(X)
+    assert not e.feasible.any()
+    np.testing.assert_allclose(e.violations["rest"], (need - 45.0) / 45.0, rtol=1e-9)
+    assert all("rest" in e.failed(i) for i in range(len(e)))
+    carry = Evaluator("p7-carry")
+    e2 = carry.evaluate(carry.initial_guess())
+    assert e2.feasible[0] and e2.violations["rest"][0] == 0.0

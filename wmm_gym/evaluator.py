@@ -2,8 +2,9 @@
 
 Data flow (DESIGN.md): x (B, d) in [-1, 1] -> profiles (q, q_xi, q_xixi on the xi grid)
 -> geometric checks (joint bounds, curvature, collision, floor, MPP reach) -> dynamics
-coefficients (D_tau, Q_tau, H0, H2, H4) -> clipping (admissible T windows, T*, J(T*))
--> graded cost.
+coefficients (D_tau, Q_tau, H0, H2, H4) on the grid and where lambda crosses the paths' knots
+-> rest check (gravity's torques at the start and the goal within the bounds) -> clipping
+(admissible T windows, T*, J(T*)) -> graded cost.
 
 The graded cost: a feasible candidate costs J(T*) (seconds). An infeasible one costs
 ``INFEASIBLE_COST`` plus a sum of normalised violation magnitudes, so that it is worse than
@@ -244,6 +245,15 @@ class Evaluator:
         )
         viol.update(clip.violations)
         marg.update(clip.margins)
+        # the robot must be able to stay at rest at the start and at the goal: gravity's torques
+        # there within the bounds (else, like p7's goal posture, it ends at rest only for an
+        # instant, its deceleration holding the arm up)
+        S = prof.xi.size
+        Q_ends = coef.Q_tau[:, [0, S - 1]]
+        ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+        rest = np.max(np.maximum(Q_ends - lim.tau_max, lim.tau_min - Q_ends) / ref, axis=(1, 2))
+        marg["rest"] = -rest
+        viol["rest"] = np.maximum(rest, 0.0)
         # kinds that each admit some T but not a common one: name those failing at T_eval
         joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)
         if joint_only.any():
@@ -256,7 +266,9 @@ class Evaluator:
         marg["duration"] = np.where(clip.feasible, 1.0 - clip.J / INFEASIBLE_COST, np.inf)
         viol["duration"] = np.where(slow, 1.0 - INFEASIBLE_COST / clip.J, 0.0)
 
-        geometric = sum(viol[k] for k in ("joint", "curvature", "collision", "floor", "reach"))
+        geometric = sum(
+            viol[k] for k in ("joint", "curvature", "collision", "floor", "reach", "rest")
+        )
         feasible = clip.feasible & (geometric == 0) & ~slow
         T = np.where(feasible, clip.T, np.nan)
         J = np.where(feasible, clip.J, np.nan)
