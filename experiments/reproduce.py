@@ -56,36 +56,38 @@ REPRODUCED_PROBLEMS = (*PAPER_PROBLEMS, "p7-carry")
 project's feasible variant of p7 (p7's goal posture needs more torque at rest than wmm3 has)."""
 
 MEASURED_RATES: dict[str, float] = {
-    "p1": 1095.0,
-    "p2": 558.0,
-    "p3": 721.0,
-    "p3-et": 795.0,
-    "p4": 489.0,
-    "p4-zmp": 258.0,
-    "p5a": 419.0,
-    "p5b": 409.0,
-    "p6": 175.0,
-    "p7": 203.0,
-    "p7-carry": 383.0,
+    "p1": 1550.0,
+    "p2": 834.0,
+    "p3": 723.0,
+    "p3-et": 834.0,
+    "p4": 960.0,
+    "p4-zmp": 768.0,
+    "p5a": 826.0,
+    "p5b": 814.0,
+    "p6": 303.0,
+    "p7": 384.0,
+    "p7-carry": 708.0,
 }
 """Evaluations per second of cmaes on each problem (3000 evaluations from the initial guess,
-one process, on the shared 2-core development machine at a load of 1 to 3)."""
+one process with about a whole core of the 2-core development machine, load 1.2 to 1.6)."""
 
 TARGET_SECONDS: dict[str, float] = {
-    "p1": 60.0,
-    "p2": 90.0,
-    "p3": 90.0,
-    "p3-et": 90.0,
-    "p4": 90.0,
-    "p4-zmp": 90.0,
-    "p5a": 100.0,
-    "p5b": 100.0,
-    "p6": 150.0,
-    "p7": 100.0,
-    "p7-carry": 100.0,
+    "p1": 35.0,
+    "p2": 50.0,
+    "p3": 50.0,
+    "p3-et": 50.0,
+    "p4": 50.0,
+    "p4-zmp": 50.0,
+    "p5a": 55.0,
+    "p5b": 55.0,
+    "p6": 85.0,
+    "p7": 55.0,
+    "p7-carry": 55.0,
 }
-"""Planned search time of each problem (s, one worker); the two-step variant gets p2's. The sum,
-1150 s, on 2 workers plus the figures fits the 15 minutes of the default reproduction."""
+"""Planned search time of each problem (s, one worker with a whole core); the two-step variant
+gets p2's. The sum is 640 s. Measured: budgets planned for 760 s took 15 min of wall time on the
+2-core machine shared with other jobs (load 3 to 4; 929 s of CPU), so these take about 13 min
+there and about 7 min on 2 free cores."""
 
 DEFAULT_BUDGETS: dict[str, int] = {
     p: int(5000 * max(1, round(MEASURED_RATES[p] * TARGET_SECONDS[p] / 5000)))
@@ -406,13 +408,14 @@ def report_markdown(
     import wmm_gym
 
     total_time = sum(float(r.get("wall_time") or 0.0) for r in rows)
+    total_cpu = sum(float(r.get("cpu_time") or 0.0) for r in rows)
     lines = [
         "# Reproduction of the paper's section 6",
         "",
         f"wmm-gym {wmm_gym.__version__}; optimiser(s) "
         f"{', '.join(sorted({str(r['optimiser']) for r in rows}))}; "
         f"seed(s) {', '.join(sorted({str(r['seed']) for r in rows}))}; "
-        f"{len(rows)} runs, {total_time:.0f} s of search in total"
+        f"{len(rows)} runs, {total_time:.0f} s of search in total ({total_cpu:.0f} s of CPU)"
         + (f", {elapsed:.0f} s wall time for this invocation" if elapsed is not None else "")
         + f"; {os.cpu_count()} cores.",
         "",

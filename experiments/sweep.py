@@ -12,9 +12,9 @@ start method, one BLAS/OpenMP thread per worker) or on an existing Dask cluster
 BLAS library). One worker runs in this process, without a pool.
 
 A row of ``runs.jsonl`` holds the spec (``problem, optimiser, seed, budget, variant,
-requested_options``), the result (``T, J, cost, feasible, evaluations, wall_time, x`` and the
-whole ``history``: arrays ``evaluations, wall_time, best_cost, best_T``, one entry per evaluator
-call), the optimiser's full ``options``, ``problem_id`` and the library ``version``.
+requested_options``), the result (``T, J, cost, feasible, evaluations, wall_time, cpu_time, x``
+and the whole ``history``: arrays ``evaluations, wall_time, best_cost, best_T``, one entry per
+evaluator call), the optimiser's full ``options``, ``problem_id`` and the library ``version``.
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ import importlib
 import json
 import os
 import sys
+import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -254,11 +255,15 @@ def run_joint(spec: RunSpec) -> dict[str, Any]:
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
-    """Run ``spec`` (in whatever process this is) and return its row."""
+    """Run ``spec`` (in whatever process this is) and return its row, with ``cpu_time``: the
+    CPU seconds of this process during the run (unlike ``wall_time``, blind to other load)."""
     if "torch" in sys.modules:  # an RL method in a shared worker: one thread as for BLAS
         sys.modules["torch"].set_num_threads(1)
     module, _, function = VARIANTS[spec.variant].partition(":")
-    return getattr(importlib.import_module(module), function)(spec)
+    start = time.process_time()
+    row = getattr(importlib.import_module(module), function)(spec)
+    row["cpu_time"] = time.process_time() - start
+    return row
 
 
 # --------------------------------------------------------------------------------------------

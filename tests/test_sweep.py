@@ -54,6 +54,7 @@ def test_grid_runs_every_combination_once_and_rows_replay(tmp_path, p1_evaluator
     for row in rows:
         assert {"problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost"} <= set(row)
         assert row["evaluations"] == BUDGET and row["budget"] == BUDGET
+        assert 0 < row["cpu_time"] and 0 < row["wall_time"]
         h = row["history"]
         assert h["evaluations"][-1] == BUDGET and len(h["best_cost"]) == len(h["evaluations"])
         assert np.all(np.diff(h["best_cost"]) <= 0)  # best so far never rises
