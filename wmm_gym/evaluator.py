@@ -99,6 +99,11 @@ class Trajectory:
     evaluation: dict = field(default_factory=dict)
 
 
+def _checked_rows(S: int, stride: int) -> np.ndarray:
+    """Indices of the samples the collision test checks: every ``stride``-th and the last."""
+    return np.unique(np.r_[np.arange(0, S, stride), S - 1])
+
+
 class Evaluator:
     """Batched RPA fitness for one :class:`Problem` (section 5).
 
@@ -117,8 +122,9 @@ class Evaluator:
         self.corridor = plan
         self.parametrisation = plan.parametrisation
         self._x0 = np.asarray(plan.x0, dtype=float)
-        S, stride = self.parametrisation.xi.size, self.problem.discretisation.collision_stride
-        self._collision_rows = np.unique(np.r_[np.arange(0, S, stride), S - 1])
+        self._collision_rows = _checked_rows(
+            self.parametrisation.xi.size, self.problem.discretisation.collision_stride
+        )
         # the bounds are also checked where lambda crosses the paths' knots (torque kinks)
         self._n_knots = max(len(self.parametrisation.path_knots()), 1)
         self._clipper = clipping.Clipper(
@@ -139,8 +145,7 @@ class Evaluator:
 
     def _path_free(self, q: np.ndarray) -> np.ndarray:
         """Collision-free (B,) on the checked samples, as :meth:`evaluate` checks them."""
-        S, stride = q.shape[1], self._geometry_problem.discretisation.collision_stride
-        rows = np.unique(np.r_[np.arange(0, S, stride), S - 1])
+        rows = _checked_rows(q.shape[1], self._geometry_problem.discretisation.collision_stride)
         return ~collision.collision_margins(self._geometry_problem, q[:, rows]).collides
 
     def _config_free(self, q: np.ndarray) -> np.ndarray:
@@ -165,7 +170,6 @@ class Evaluator:
         ev = self.evaluate(X)
         prof = self.parametrisation.profiles(X, xi=xi)
         coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
-        nu_xi = coef.nu_xi
         T = float(ev.T[0])
         Tr = T if np.isfinite(T) else 1.0
         return Trajectory(
@@ -177,7 +181,7 @@ class Evaluator:
             qd=prof.q_xi[0] / Tr,
             qdd=prof.q_xixi[0] / Tr**2,
             tau=coef.tau(Tr)[0],
-            nu=nu_xi[0] / Tr,
+            nu=coef.nu_xi[0] / Tr,
             zmp=coef.zmp(Tr)[0],
             phi=coef.phi(Tr)[0],
             ee=ee_state(self.robot, prof.q[0]),
@@ -225,14 +229,10 @@ class Evaluator:
         marg["floor"] = rep.floor_margin
         viol["collision"] = np.maximum(-marg["collision"], 0.0)
         viol["floor"] = np.maximum(-rep.floor_margin, 0.0)
-        reach = getattr(prof, "residual", None)
-        if reach is not None and p.is_mpp:
-            r = np.max(np.abs(reach), axis=-1)
-            marg["reach"] = -r
-            viol["reach"] = np.where(r > 1e-9, r, 0.0)
-        else:
-            marg["reach"] = np.zeros(B)
-            viol["reach"] = np.zeros(B)
+        # what eq. (13) cannot reach of an MPP target (zero for GPP tasks)
+        r = np.max(np.abs(prof.residual), axis=-1)
+        marg["reach"] = -r
+        viol["reach"] = np.where(r > 1e-9, r, 0.0)
 
         # dynamics (grid and knot samples in one call) and clipping
         cat = lambda a, b: np.concatenate([a, b], axis=1)  # noqa: E731
