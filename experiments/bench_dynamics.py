@@ -4,7 +4,7 @@ Run from the repository root (the Pinocchio model is the test oracle, tests/orac
 
     python -m experiments.bench_dynamics [--batch 256] [--samples 200] [--repeats 7]
 
-For each robot it times ``wmm_gym.dynamics.coefficients`` on a (B, S) batch (best of several
+For each robot it times ``wmm_gym.model.dynamics.coefficients`` on a (B, S) batch (best of several
 repeats) and a Python loop that does the same job with Pinocchio for one sample at a time:
 ``rnea`` (inertial + gravity torques), ``computeGeneralizedGravity`` (gravity part) and
 ``computeCentroidalMomentumTimeVariation`` (force and moment for the ZMP). The loop is given every
@@ -48,8 +48,8 @@ def bench_robot(name: str, B: int, S: int, repeats: int, n_pin: int, seed: int =
     import pinocchio as pin
 
     from tests.oracles.pinocchio_models import build, random_states
-    from wmm_gym.dynamics import coefficients
-    from wmm_gym.robots import load_robot
+    from wmm_gym.model import load_robot
+    from wmm_gym.model.dynamics import coefficients
 
     robot = load_robot(name)
     rng = np.random.default_rng(seed)

@@ -56,7 +56,8 @@ def timed_stages(ev):
     the evaluator's own calls of the parametrisation (``decode``, ``evaluate`` on the grid and
     ``at_knots``), ``collision.collision_margins``, ``dynamics.coefficients`` and its clipper
     are wrapped in timers (a few microseconds each)."""
-    from wmm_gym import collision, dynamics
+    from wmm_gym.geometry import collision
+    from wmm_gym.model import dynamics
 
     acc = dict.fromkeys(STAGES, 0.0)
 
@@ -92,7 +93,7 @@ def timed_stages(ev):
 
 def bench(pid: str, batch: int, repeats: int) -> dict:
     """Evaluations per second and stage shares of problem ``pid`` at batch size ``batch``."""
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     ev = Evaluator(pid)
     batches = workload(ev, batch)
@@ -134,7 +135,7 @@ def bench(pid: str, batch: int, repeats: int) -> dict:
 
 def profile(pid: str, batch: int, calls: int = 20, top: int = 25) -> str:
     """cProfile's top ``top`` entries by internal time over ``calls`` evaluations of a batch."""
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     ev = Evaluator(pid)
     (X,) = workload(ev, batch)[:1]

@@ -100,7 +100,7 @@ def _one(problem: str, method: str, seed: int, budget: int) -> dict:
     import numpy as np
 
     import optimisers
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     ev = Evaluator(problem)
     t0 = time.perf_counter()
@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError:
         raise SystemExit(f"--seeds {a.seeds!r}: expected integers separated by commas") from None
     import optimisers
-    from wmm_gym.problems.loader import available_problems
+    from wmm_gym.tasks.loader import available_problems
 
     for given, known, flag in (
         (problems, available_problems(), "--problems"),

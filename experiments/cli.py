@@ -303,7 +303,7 @@ def solve(
 
     import optimisers
     from experiments import solution_io
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     optimisers.get(optimiser)  # unknown names fail before the (slower) evaluator is built
     problem = solution_io.load_problem(problem_spec)
@@ -474,7 +474,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 def cmd_list(args: argparse.Namespace) -> int:
     import optimisers
     from experiments.solution_io import load_problem
-    from wmm_gym.problems import available_problems
+    from wmm_gym.tasks import available_problems
 
     print("problems:")
     for pid in available_problems():

@@ -10,7 +10,7 @@ a rerun skips the problems already solved. It then writes, for every run, ``DIR/
 paper's, ``Problem.reference``) and ``DIR/report.md`` (the table and every figure).
 
 The two-step variant (:func:`run_two_step`) searches sub-blocks of x (the layout of
-:class:`wmm_gym.profiles.Layout`) through :class:`FixedBlocks`, an evaluator that holds the other
+:class:`wmm_gym.rpa.profiles.Layout`) through :class:`FixedBlocks`, an evaluator that holds the other
 coordinates fixed: step 1 frees the motion profile and the platform nodes while the arms follow
 the initial guess's arm path; step 2 frees the motion profile and the arm nodes along step 1's
 platform path. The paper's step 1 plans the platform *alone* (no arms at all); this project's
@@ -295,7 +295,7 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
         figures = tuple(directory / name for name in index.read_text().split())
         if saved["x"] == row["x"] and all(f.is_file() for f in figures):
             return RunOutputs(label, directory, figures, replay_mismatch(saved))
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     problem = load_problem(row["problem"])
     evaluator = Evaluator(problem)

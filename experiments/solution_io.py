@@ -2,7 +2,7 @@
 
 A solution file records what reproduces and checks the run: the problem (id and source file), the
 optimiser, seed and budget, the decision vector ``x`` (d,) in [-1, 1], its travel time ``T`` (s),
-cost ``J``, feasibility and every constraint margin (``wmm_gym.evaluator.CONSTRAINTS``), the
+cost ``J``, feasibility and every constraint margin (``wmm_gym.rpa.evaluator.CONSTRAINTS``), the
 library version and the wall time. Non-finite numbers (an infeasible ``T``, an absent constraint's
 infinite margin) are stored as ``null``, so the file is strict JSON.
 
@@ -65,12 +65,12 @@ def write_json(path: Path | str, data: Mapping[str, Any]) -> Path:
 
 
 def load_problem(spec: Any) -> Any:
-    """The :class:`~wmm_gym.problems.Problem` of an id (``"p2"``) or a problem file path.
+    """The :class:`~wmm_gym.tasks.Problem` of an id (``"p2"``) or a problem file path.
 
     Raises the loader's ``ValueError`` (unknown id, listing the shipped ones; malformed file,
     naming file and field) or ``FileNotFoundError``.
     """
-    from wmm_gym.problems import load_problem as _load
+    from wmm_gym.tasks import load_problem as _load
 
     return _load(os.fspath(spec) if isinstance(spec, os.PathLike) else spec)
 
@@ -196,7 +196,7 @@ def replay(record: Mapping[str, Any], samples: int | None = None) -> tuple[Any, 
 
     ``samples``: points of the replayed trajectory (default: the problem's grid).
     """
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     source = str(record["problem_source"])
     problem = load_problem(source if Path(source).is_file() else record["problem"])
@@ -216,8 +216,8 @@ def use_agg() -> None:
 
 
 def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[Path]:
-    """The solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.render``), their paths."""
+    """The solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.envs.render``), their paths."""
     use_agg()
-    from wmm_gym import render
+    from wmm_gym.envs import render
 
     return [Path(p) for p in render.plot_solution_figures(problem, trajectory, Path(out_dir))]

@@ -144,7 +144,7 @@ def parse_names(text: str | Sequence[str], what: str) -> tuple[str, ...]:
 def canonical_problem(spec: str) -> str:
     """``spec`` as the sweep records it: a shipped id as it is, an existing file as its absolute
     path, anything else unchanged (the loader will reject it)."""
-    from wmm_gym.problems import available_problems
+    from wmm_gym.tasks import available_problems
 
     if str(spec) in available_problems():  # a shipped id wins, as in the loader
         return str(spec)
@@ -208,7 +208,7 @@ def validate(specs: Sequence[RunSpec]) -> None:
 @functools.lru_cache(maxsize=8)
 def cached_evaluator(problem: str) -> Any:
     """The evaluator of ``problem`` (id or path), built once per worker process."""
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     return Evaluator(problem)
 

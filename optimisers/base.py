@@ -31,7 +31,7 @@ BOX_TOLERANCE = 1e-9
 
 
 class EvaluatorLike(Protocol):
-    """What the optimisers rely on from ``wmm_gym.evaluator.Evaluator``."""
+    """What the optimisers rely on from ``wmm_gym.rpa.evaluator.Evaluator``."""
 
     dim: int
     problem: Any
@@ -554,11 +554,11 @@ class Recorder:
 
 def as_evaluator(problem: Any) -> EvaluatorLike:
     """``problem`` itself if it is an evaluator (has ``dim``, ``initial_guess``, ``evaluate``),
-    else ``wmm_gym.evaluator.Evaluator`` built on it (a ``Problem``, a problem id or a path)."""
+    else ``wmm_gym.rpa.evaluator.Evaluator`` built on it (a ``Problem``, a problem id or a path)."""
     if all(hasattr(problem, a) for a in ("dim", "initial_guess", "evaluate")):
         return problem
     if isinstance(problem, (str, os.PathLike)) or hasattr(problem, "robot"):
-        from wmm_gym.evaluator import Evaluator  # lazy: the optimisers need only the protocol
+        from wmm_gym.rpa.evaluator import Evaluator  # lazy: the optimisers need only the protocol
 
         return Evaluator(os.fspath(problem) if isinstance(problem, os.PathLike) else problem)
     raise ValueError(
@@ -591,7 +591,7 @@ def minimize(
         ``ValueError`` listing the choices).
     problem : evaluator, Problem, problem id or path
         An object with ``dim``, ``initial_guess()`` and ``evaluate(X)``, or what
-        ``wmm_gym.evaluator.Evaluator`` accepts (then imported lazily and built).
+        ``wmm_gym.rpa.evaluator.Evaluator`` accepts (then imported lazily and built).
     budget : int >= 1
         Evaluations of the evaluator (rows of ``X``) the run uses: exactly this many, the last
         batch truncated, unless ``callback`` stops the run.

@@ -1,6 +1,6 @@
 """Reinforcement learning methods ``ppo`` and ``sac``: stable-baselines3 policies as optimisers.
 
-The RPA task is a contextual bandit (``wmm_gym.env``): an episode is one candidate, the
+The RPA task is a contextual bandit (``wmm_gym.envs.env``): an episode is one candidate, the
 reward is minus its cost. An RL method here trains an SB3 policy whose actions are the
 candidates and returns, like every other method, the best candidate it evaluated.
 
@@ -18,7 +18,7 @@ Two ways in:
   is constant (a zero of shape (1,)): the policy learns a distribution over candidates.
 - :func:`make_model` on ``SB3VecEnv(gym.make_vec("RPA-WMM-v0", num_envs=N, randomize=True))``:
   a policy learning across tasks from the observation (``model.learn(...)``), SB3 stepping
-  :class:`wmm_gym.vector_env.WMMVectorEnv` directly (one evaluator call per step).
+  :class:`wmm_gym.envs.vector_env.WMMVectorEnv` directly (one evaluator call per step).
 
 ``x0``: the policy starts centred on it: PPO's Gaussian mean is the bias of its action layer,
 set to x0 (the layer's weights start at SB3's 0.01-gain orthogonal values), with standard
@@ -103,7 +103,7 @@ class SB3VecEnv(VecEnv):
     Parameters
     ----------
     env : a Gymnasium vector environment whose ``metadata["autoreset_mode"]`` is
-        ``AutoresetMode.SAME_STEP`` (e.g. :class:`wmm_gym.vector_env.WMMVectorEnv`).
+        ``AutoresetMode.SAME_STEP`` (e.g. :class:`wmm_gym.envs.vector_env.WMMVectorEnv`).
     reward : None (the environment's reward) or a function of the costs ``-reward`` (N,)
         returning the rewards given to SB3, e.g. ``REWARDS["log"]``.
 

@@ -21,7 +21,7 @@ import pytest
 
 from experiments import cli, reproduce, sweep
 from experiments.solution_io import SOLUTION_FILE, load_problem, read_solution
-from wmm_gym.evaluator import CONSTRAINTS, Evaluator
+from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluator
 
 FIGURES = ("p1_scene.png", "p1_velocities.png", "p1_torques.png", "p1_zmp.png")
 

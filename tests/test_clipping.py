@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wmm_gym.clipping import KINDS, Clipper, clip, cost_coefficients, cost_polynomial, j_of_T
-from wmm_gym.problems.problem import Cost, Limits
+from wmm_gym.rpa.clipping import KINDS, Clipper, clip, cost_coefficients, cost_polynomial, j_of_T
+from wmm_gym.tasks.problem import Cost, Limits
 
 S, N = 24, 4
 XI = np.linspace(0.0, 1.0, S) ** 1.3  # a non-uniform grid on [0, 1]

@@ -10,15 +10,15 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
-from wmm_gym.collision import (
+from wmm_gym.geometry.collision import (
     CLEARANCE_CAP,
     capsule_endpoints,
     collision_margins,
     configuration_margin,
     motion_bounds,
 )
-from wmm_gym.kinematics import world_frames
-from wmm_gym.problems import Obstacle, load_problem
+from wmm_gym.model.kinematics import world_frames
+from wmm_gym.tasks import Obstacle, load_problem
 
 BASE = {"wmm1": "p1", "wmm2": "p2", "wmm3": "p7"}
 

@@ -1,4 +1,4 @@
-"""Tests of wmm_gym.corridor: milestones, node centres, nominal MPP goal, decimation, initial guess.
+"""Tests of wmm_gym.rpa.roadmap and .corridor: milestones, node centres, nominal MPP goal, decimation, initial guess.
 
 Oracle: an independent shapely model of MODEL.md's collision shapes (platform footprint prism,
 link capsules, floor rectangle, prism obstacles), checked at the samples of the path.
@@ -12,10 +12,10 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
 from tests.test_profiles import PROBLEMS, cfg, make_problem, square
-from wmm_gym import corridor
-from wmm_gym.kinematics import ee_state, world_frames
-from wmm_gym.problems.problem import Discretisation, Goal, Problem
-from wmm_gym.profiles import Parametrisation
+from wmm_gym.model.kinematics import ee_state, world_frames
+from wmm_gym.rpa import corridor, roadmap
+from wmm_gym.rpa.profiles import Parametrisation
+from wmm_gym.tasks.problem import Discretisation, Goal, Problem
 
 
 # -- a shapely collision oracle -------------------------------------------------------------
@@ -110,53 +110,53 @@ def _assert_clears(problem: Problem, pts: np.ndarray, radius: float):
 @pytest.mark.parametrize("name", ["p2", "p5a", "p7"])
 def test_milestones_clear_the_inflated_obstacles(name):
     p = PROBLEMS[name]
-    goal = corridor.goal_position(p)
-    ms = corridor.milestones(p, goal_xy=goal)
+    goal = roadmap.goal_position(p)
+    ms = roadmap.milestones(p, goal_xy=goal)
     assert len(ms) >= 1  # the straight line is blocked in these layouts
     assert LineString([p.start[:2], goal]).distance(
         shapely.union_all([Polygon(o.vertices) if o.kind == "polygon"
                            else Point(o.center).buffer(o.radius) for o in p.obstacles])
-    ) < corridor.platform_radius(p)  # fmt: skip
+    ) < roadmap.platform_radius(p)  # fmt: skip
     _assert_clears(
-        p, np.vstack([p.start[:2], ms, goal]), corridor.platform_radius(p) + corridor.MARGIN
+        p, np.vstack([p.start[:2], ms, goal]), roadmap.platform_radius(p) + roadmap.MARGIN
     )
 
 
 def test_grid_fallback_clears_the_inflated_obstacles():
     p = PROBLEMS["p2"]
-    r = corridor.platform_radius(p) + corridor.MARGIN
-    free = corridor._Free(p, r)
-    path = corridor._grid_path(p, free, p.start[:2], p.goal.q[:2])
+    r = roadmap.platform_radius(p) + roadmap.MARGIN
+    free = roadmap._Free(p, r)
+    path = roadmap._grid_path(p, free, p.start[:2], p.goal.q[:2])
     assert path is not None and len(path) >= 3
     _assert_clears(p, np.array(path), r)
-    vis = corridor._visibility_path(p, free, p.start[:2], p.goal.q[:2])
+    vis = roadmap._visibility_path(p, free, p.start[:2], p.goal.q[:2])
     length = lambda pts: np.sum(np.linalg.norm(np.diff(np.array(pts), axis=0), axis=1))  # noqa: E731
     assert length(vis) <= length(path) + 1e-9  # the visibility graph gives the shortest
 
 
 def test_milestones_free_floor_given_and_blocked():
-    assert corridor.milestones(PROBLEMS["p1"]).shape == (0, 2)
-    assert corridor.milestones(tunnel()).shape == (0, 2)
+    assert roadmap.milestones(PROBLEMS["p1"]).shape == (0, 2)
+    assert roadmap.milestones(tunnel()).shape == (0, 2)
     import dataclasses
 
     given = np.array([[2.0, 5.0], [6.0, 6.0]])
     p = dataclasses.replace(PROBLEMS["p2"], milestones=given)
-    np.testing.assert_array_equal(corridor.milestones(p), given)
+    np.testing.assert_array_equal(roadmap.milestones(p), given)
     wall = make_problem(
         "wall", "wmm2", (6, 4), [square(2.5, 0.0, 3.5, 4.0)], cfg(1, 2, 0, 0, 0),
         Goal("config", q=cfg(5, 2, 0, 0, 0)),
     )  # fmt: skip
     with pytest.raises(ValueError, match="milestones"):
-        corridor.milestones(wall)
+        roadmap.milestones(wall)
 
 
 @pytest.mark.parametrize("np_", [1, 4, 7, 12])
 def test_node_centres_lie_evenly_on_the_broken_line(np_):
     p = PROBLEMS["p2"]
-    ms = corridor.milestones(p)
+    ms = roadmap.milestones(p)
     pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
     line = LineString(pts)
-    c = corridor.node_centres(p, ms, np_)
+    c = roadmap.node_centres(p, ms, np_)
     assert c.shape == (np_, 2)
     assert max(line.distance(Point(x)) for x in c) < 1e-9
     s = np.array([line.project(Point(x)) for x in c])
@@ -188,10 +188,10 @@ def test_nominal_goal_is_free_and_reaches_the_target(name):
 def test_initial_guess_is_collision_free_and_deterministic(name):
     p = PROBLEMS[name]
     nom = corridor.nominal_goal(p, config_free(p)) if p.is_mpp else None
-    goal = corridor.goal_position(p, nom)
-    ms = corridor.milestones(p, goal_xy=goal)
+    goal = roadmap.goal_position(p, nom)
+    ms = roadmap.milestones(p, goal_xy=goal)
     kw = {} if nom is None else {"goal_arm": nom.qa, "goal_ee": nom.ee}
-    par = Parametrisation(p, corridor.node_centres(p, ms, p.discretisation.np_, goal), **kw)
+    par = Parametrisation(p, roadmap.node_centres(p, ms, p.discretisation.np_, goal), **kw)
     is_free = path_free(p)
     x0 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
     assert x0.shape == (par.dim,) and np.all(np.abs(x0) <= 1)
@@ -234,8 +234,8 @@ def _decimated_path_free(p: Problem, np_: int, na: int, arm_path: np.ndarray) ->
     """The decimation's test path, rebuilt here: platform nodes on the broken line, arm nodes
     on ``arm_path`` at the Greville abscissae (interpolated), default motion."""
     q = corridor.with_nodes(p, np_, na)
-    ms = corridor.milestones(q)
-    par = Parametrisation(q, corridor.node_centres(q, ms, np_))
+    ms = roadmap.milestones(q)
+    par = Parametrisation(q, roadmap.node_centres(q, ms, np_))
     cp = par.decode(np.zeros(par.dim))
     grid = np.linspace(0, 1, len(arm_path))
     g = par.arm.greville[1:-1]
@@ -286,8 +286,8 @@ def test_milestones_from_a_start_inside_the_inflated_region():
         Goal("config", q=cfg(5.5, 2.0, 0, 0)),
     )  # fmt: skip
     assert configs_free(p, p.start)
-    r = corridor.platform_radius(p) + corridor.MARGIN
-    ms = corridor.milestones(p)
+    r = roadmap.platform_radius(p) + roadmap.MARGIN
+    ms = roadmap.milestones(p)
     assert len(ms) >= 1
     pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
     first = pts[1] - pts[0]

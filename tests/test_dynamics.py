@@ -13,9 +13,9 @@ import pinocchio as pin
 import pytest
 
 from tests.oracles.pinocchio_models import build, random_states
-from wmm_gym import dynamics as dyn
-from wmm_gym.kinematics import world_frames
-from wmm_gym.robots import load_robot
+from wmm_gym.model import dynamics as dyn
+from wmm_gym.model import load_robot
+from wmm_gym.model.kinematics import world_frames
 
 ROBOTS = ["wmm1", "wmm2", "wmm3"]
 RTOL = 1e-9

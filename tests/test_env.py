@@ -1,5 +1,5 @@
-"""Tests of the Gymnasium environments (wmm_gym.env, wmm_gym.vector_env, registration,
-wmm_gym.task_sampler): API checkers on every registered id, the observation against the
+"""Tests of the Gymnasium environments (wmm_gym.envs.env, wmm_gym.envs.vector_env, registration,
+wmm_gym.tasks.sampler): API checkers on every registered id, the observation against the
 problem, rewards against the evaluator, determinism, random and extreme actions, and the
 vector environment against Gymnasium's own SyncVectorEnv of single environments."""
 
@@ -20,13 +20,14 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 import wmm_gym
-from wmm_gym.env import MAX_VERTICES, WMMEnv, encode_task, observation_fields
-from wmm_gym.evaluator import Evaluator
-from wmm_gym.problems import available_problems, load_problem
-from wmm_gym.problems.loader import PROBLEMS_DIR
-from wmm_gym.registration import BASE_ID, problem_env_id, register_envs
-from wmm_gym.task_sampler import TaskSampler
-from wmm_gym.vector_env import WMMVectorEnv
+from wmm_gym.envs.env import WMMEnv
+from wmm_gym.envs.registration import BASE_ID, problem_env_id, register_envs
+from wmm_gym.envs.task import MAX_VERTICES, encode_task, observation_fields, sample_task
+from wmm_gym.envs.vector_env import WMMVectorEnv
+from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.tasks import available_problems, load_problem
+from wmm_gym.tasks.loader import PROBLEMS_DIR
+from wmm_gym.tasks.sampler import TaskSampler
 
 _ENVS: dict[str, WMMEnv] = {}
 
@@ -45,8 +46,8 @@ def test_env_ids_are_the_base_id_and_one_per_shipped_problem():
     assert "RPA-WMM-p2-v0" in wmm_gym.ENV_IDS
     for env_id in wmm_gym.ENV_IDS:
         spec = gym.spec(env_id)
-        assert spec.entry_point == "wmm_gym.env:WMMEnv"
-        assert spec.vector_entry_point == "wmm_gym.vector_env:WMMVectorEnv"
+        assert spec.entry_point == "wmm_gym.envs.env:WMMEnv"
+        assert spec.vector_entry_point == "wmm_gym.envs.vector_env:WMMVectorEnv"
 
 
 def test_registration_is_idempotent():
@@ -285,7 +286,7 @@ def test_sampled_tasks_are_valid_members_of_the_family():
     W, H = base.floor
     floor = shapely.box(0, 0, W, H)
     for _ in range(4):
-        task = sampler.sample_task(rng, d)
+        task = sample_task(sampler, rng, d)
         p = task.problem
         assert task.evaluator.dim == d and p.robot is base.robot and p.limits is base.limits
         assert 2 <= len(p.obstacles) <= 5 or len(p.obstacles) < 2  # obstacles may be dropped

@@ -1,4 +1,4 @@
-"""End-to-end tests of the RPA fitness, ``wmm_gym.evaluator``.
+"""End-to-end tests of the RPA fitness, ``wmm_gym.rpa.evaluator``.
 
 Oracles, independent of the evaluator's own chain where it matters:
 
@@ -7,7 +7,7 @@ Oracles, independent of the evaluator's own chain where it matters:
   to the goal at rest, and is collision-free, by :func:`collision_margins` on the fine samples and
   by an exact shapely model of MODEL.md's shapes (:func:`shapely_clearances`);
 - its T is the smallest T of a brute-force scan of the bounds in T (torques ``D / T^2 + Q`` of
-  :func:`wmm_gym.dynamics.coefficients`, the ZMP's Phi, E/T by the trapezoid rule) refined by
+  :func:`wmm_gym.model.dynamics.coefficients`, the ZMP's Phi, E/T by the trapezoid rule) refined by
   bisection, and for p3 its J is the least of a scan of J(T) over the admissible T;
 - the graded cost orders every infeasible candidate after every feasible one and falls along a
   segment towards feasibility; determinism, input errors and batch consistency.
@@ -30,11 +30,12 @@ import shapely
 from scipy.optimize import brentq
 from shapely.geometry import Point, Polygon
 
-from wmm_gym import collision, dynamics
-from wmm_gym.evaluator import CONSTRAINTS, INFEASIBLE_COST, Evaluator
-from wmm_gym.kinematics import ee_state, world_frames
-from wmm_gym.problems import available_problems, load_problem
-from wmm_gym.problems.problem import Problem
+from wmm_gym.geometry import collision
+from wmm_gym.model import dynamics
+from wmm_gym.model.kinematics import ee_state, world_frames
+from wmm_gym.rpa.evaluator import CONSTRAINTS, INFEASIBLE_COST, Evaluator
+from wmm_gym.tasks import available_problems, load_problem
+from wmm_gym.tasks.problem import Problem
 
 FINE = 4  # resampling factor of the trajectory checks
 GEOMETRIC = ("joint", "curvature", "collision", "floor", "reach")

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from tests.oracles.pinocchio_models import build
-from wmm_gym.kinematics import arm_ee_state, ee_state, platform_pose_for_ee, world_frames
-from wmm_gym.robots import load_robot
+from wmm_gym.model import load_robot
+from wmm_gym.model.kinematics import arm_ee_state, ee_state, platform_pose_for_ee, world_frames
 
 ROBOTS = ["wmm1", "wmm2", "wmm3"]
 

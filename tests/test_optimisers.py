@@ -23,7 +23,7 @@ METHODS = ("sa", "cmaes", "de", "scipy-de", "random")
 
 
 class FakeQuadraticEvaluator:
-    """Test double of ``wmm_gym.evaluator.Evaluator``: a constrained quadratic in 4 dimensions.
+    """Test double of ``wmm_gym.rpa.evaluator.Evaluator``: a constrained quadratic in 4 dimensions.
 
     Feasible: the ball ``|x - C| <= R``, where ``J = 1 + |x - A|^2``, ``cost = J`` and
     ``T = 2 J + 0.1 sum(x)`` (positive, distinct from J). Infeasible: ``cost = 10 + (|x - C| -
@@ -778,7 +778,7 @@ class CountingEvaluator:
 
 @pytest.fixture(scope="module")
 def p1():
-    from wmm_gym.evaluator import Evaluator
+    from wmm_gym.rpa.evaluator import Evaluator
 
     return Evaluator("p1")
 

@@ -11,10 +11,10 @@ import pytest
 from shapely.geometry import LineString, Point, Polygon, box
 
 from wmm_gym import FileFormatError
-from wmm_gym.collision import capsule_endpoints
-from wmm_gym.kinematics import ee_state
-from wmm_gym.problems import available_problems, goal_configurations, load_problem
-from wmm_gym.problems.loader import PROBLEMS_DIR
+from wmm_gym.geometry.collision import capsule_endpoints
+from wmm_gym.model.kinematics import ee_state
+from wmm_gym.tasks import available_problems, goal_configurations, load_problem
+from wmm_gym.tasks.loader import PROBLEMS_DIR
 
 IDS = ["p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7"]
 DEG = np.pi / 180

@@ -1,7 +1,7 @@
-"""Tests of wmm_gym.profiles: x <-> control points, sampled profiles and their derivatives.
+"""Tests of wmm_gym.rpa.profiles: x <-> control points, sampled profiles and their derivatives.
 
 Oracles: scipy's BSpline (the path splines), central finite differences (the xi-derivatives),
-three-point (Menger) curvature, wmm_gym.kinematics.ee_state (MPP goals).
+three-point (Menger) curvature, wmm_gym.model.kinematics.ee_state (MPP goals).
 Problems are built from the dataclasses (``make_problem``), independently of the loader.
 """
 
@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import BSpline
 
-from wmm_gym.kinematics import ee_state
-from wmm_gym.problems.problem import Cost, Discretisation, Goal, Limits, Obstacle, Problem
-from wmm_gym.profiles import Parametrisation
-from wmm_gym.robots.model import load_robot
+from wmm_gym.model.kinematics import ee_state
+from wmm_gym.model.robot import load_robot
+from wmm_gym.rpa.profiles import Parametrisation
+from wmm_gym.tasks.problem import Cost, Discretisation, Goal, Limits, Obstacle, Problem
 
 D = np.deg2rad
 

@@ -1,4 +1,4 @@
-"""Tests of wmm_gym.render and the environments' render(): image shape and content, the four
+"""Tests of wmm_gym.envs.render and the environments' render(): image shape and content, the four
 solution figures, the world ZMP against the platform-frame transform, and lazy imports."""
 
 from __future__ import annotations
@@ -10,11 +10,11 @@ import warnings
 import numpy as np
 import pytest
 
-from wmm_gym import render
-from wmm_gym.env import WMMEnv
-from wmm_gym.evaluator import Evaluator
-from wmm_gym.kinematics import rot_z
-from wmm_gym.vector_env import WMMVectorEnv
+from wmm_gym.envs import render
+from wmm_gym.envs.env import WMMEnv
+from wmm_gym.envs.vector_env import WMMVectorEnv
+from wmm_gym.model.kinematics import rot_z
+from wmm_gym.rpa.evaluator import Evaluator
 
 
 @pytest.fixture(scope="module")
@@ -124,11 +124,11 @@ def test_plot_solution_figures_writes_four_readable_pngs(tmp_path, p4zmp):
 def test_render_module_imports_matplotlib_only_when_drawing():
     code = (
         "import sys\n"
-        "import wmm_gym.render, wmm_gym.env, wmm_gym.vector_env\n"
+        "import wmm_gym.envs.render, wmm_gym.envs.env, wmm_gym.envs.vector_env\n"
         "assert 'matplotlib' not in sys.modules\n"
-        "from wmm_gym.evaluator import Evaluator\n"
+        "from wmm_gym.rpa.evaluator import Evaluator\n"
         "e = Evaluator('p1')\n"
-        "img = wmm_gym.render.render_rgb(e.problem, e.trajectory(e.initial_guess()))\n"
+        "img = wmm_gym.envs.render.render_rgb(e.problem, e.trajectory(e.initial_guess()))\n"
         "assert 'matplotlib' in sys.modules and 'matplotlib.pyplot' not in sys.modules\n"
         "print(img.shape)\n"
     )

@@ -13,7 +13,7 @@ import pytest
 import optimisers
 import wmm_gym  # noqa: F401  (registers the ids)
 from optimisers.rl import REWARDS, SB3VecEnv, make_model
-from wmm_gym.evaluator import Evaluator
+from wmm_gym.rpa.evaluator import Evaluator
 
 RL = ("ppo", "sac")
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wmm_gym.robots import available_robots, load_robot
-from wmm_gym.robots.model import ROBOTS_DIR
+from wmm_gym.model import available_robots, load_robot
+from wmm_gym.model.robot import ROBOTS_DIR
 
 WMM2_TEXT = (ROBOTS_DIR / "wmm2.toml").read_text()
 

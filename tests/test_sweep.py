@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from experiments import cli, sweep
-from wmm_gym.evaluator import Evaluator
+from wmm_gym.rpa.evaluator import Evaluator
 
 BUDGET = 40
 

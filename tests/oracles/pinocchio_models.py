@@ -1,6 +1,6 @@
 """Pinocchio models of the robots, built generically from a :class:`RobotModel`.
 
-The oracle shares nothing with ``wmm_gym.dynamics`` but the robot description:
+The oracle shares nothing with ``wmm_gym.model.dynamics`` but the robot description:
 
 - the platform is a planar root joint (x, y, theta) carrying the platform's inertia;
 - the two wheels are revolute-Y joints, children of the platform, at (0, -+Lw, rw) in P;
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from wmm_gym.robots.model import RobotModel
+from wmm_gym.model.robot import RobotModel
 
 GRAVITY = 9.81
 

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from wmm_gym.collision import capsule_endpoints
-from wmm_gym.problems import Problem
+from wmm_gym.geometry.collision import capsule_endpoints
+from wmm_gym.tasks import Problem
 
 #: colours of the fixed elements
 OBSTACLE_COLOR = "#8c8c8c"
@@ -144,7 +144,7 @@ def draw_configuration(
                     zorder=zorder + 1,
                 )
             )
-        from wmm_gym.kinematics import ee_state
+        from wmm_gym.model.kinematics import ee_state
 
         ee = ee_state(robot, q)
         ax.plot(ee[0], ee[1], "o", color=color, ms=3, alpha=alpha, zorder=zorder + 2)
@@ -188,7 +188,7 @@ def draw_scene(
     title: str | None = None,
     zmp: bool | None = None,
 ) -> None:
-    """The task and, if given, the trajectory (a :class:`wmm_gym.evaluator.Trajectory`).
+    """The task and, if given, the trajectory (a :class:`wmm_gym.rpa.evaluator.Trajectory`).
 
     The robot is drawn at ``instants`` times evenly spread over [0, T] (colours from dark to
     light with time), over the platform path and the end-effector path (dashed). With the

@@ -44,14 +44,16 @@ only]``. Values of x outside [-1, 1] are clipped to the box; NaN or inf raise Va
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BSpline, PPoly
+from scipy.interpolate import BSpline
 
-from wmm_gym.kinematics import ee_state, platform_pose_for_ee
-from wmm_gym.problems.problem import Problem
+from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
+from wmm_gym.rpa import roadmap
+from wmm_gym.rpa.roadmap import arm_bounds, default_goal_arm
+from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
+from wmm_gym.tasks.problem import Problem
 
 #: motion coefficients are exp(MOTION_LOG_RANGE * x): their ratio spans exp(2 * 2) ~ 55
 MOTION_LOG_RANGE = 2.0
@@ -60,98 +62,6 @@ MOTION_LOG_RANGE = 2.0
 _EE_PLATFORM_COMPONENTS = (0, 1, 3)
 #: end-effector components (z, pitch, roll) only the arm can reach (the residual of eq. (13))
 _EE_ARM_COMPONENTS = (2, 4, 5)
-
-
-def clamped_uniform_knots(n_ctrl: int, order: int) -> np.ndarray:
-    """Knot vector (n_ctrl + order,) of a clamped B-spline on [0, 1] with uniform interior knots."""
-    inner = np.linspace(0.0, 1.0, n_ctrl - order + 2)[1:-1]
-    return np.concatenate([np.zeros(order), inner, np.ones(order)])
-
-
-def greville(knots: np.ndarray, order: int) -> np.ndarray:
-    """Greville abscissae (n_ctrl,): where each control point sits under linear precision."""
-    deg = order - 1
-    n_ctrl = len(knots) - order
-    return np.array([knots[i + 1 : i + 1 + deg].mean() for i in range(n_ctrl)])
-
-
-def platform_greville(np_: int, order: int) -> np.ndarray:
-    """(np_ + 4,) Greville abscissae of the platform spline (order capped at np_ + 4).
-
-    Control points placed at these fractions of a straight line's length give that line with a
-    uniform parametrisation (linear precision): the corridor puts its node centres there and
-    P_1, P_{n-1} at the first and last interior ones.
-    """
-    k = min(order, np_ + 4)
-    return greville(clamped_uniform_knots(np_ + 4, k), k)
-
-
-class UniformBSpline:
-    """A clamped uniform B-spline basis evaluated for many control polygons at many parameters.
-
-    The knots are fixed, so each span's polynomial coefficients are a fixed linear map of the
-    control points (taken from ``scipy.interpolate.PPoly.from_spline``): evaluation is one
-    matrix product, one gather of the span of each parameter and a Horner scheme.
-
-    Parameters
-    ----------
-    n_ctrl : number of control points.
-    order : B-spline order (degree + 1), 2 <= order <= n_ctrl.
-    n_der : highest derivative returned by :meth:`evaluate`.
-    """
-
-    def __init__(self, n_ctrl: int, order: int, n_der: int):
-        if not 2 <= order <= n_ctrl:
-            raise ValueError(
-                f"B-spline order is {order}; expected 2 <= order <= {n_ctrl} (controls)"
-            )
-        self.n_ctrl, self.order, self.n_der = n_ctrl, order, n_der
-        self.knots = clamped_uniform_knots(n_ctrl, order)
-        self.greville = greville(self.knots, order)
-        self.n_spans = n_ctrl - order + 1
-        deg = order - 1
-        # M[j, p, m, i]: coefficient of r^p in the m-th derivative of basis i on span j,
-        # r = u - j / n_spans (powers outermost, so Horner's steps read contiguous blocks)
-        M = np.zeros((self.n_spans, order, n_der + 1, n_ctrl))
-        for i in range(n_ctrl):
-            c = np.zeros(n_ctrl)
-            c[i] = 1.0
-            pp = PPoly.from_spline(BSpline(self.knots, c, deg))
-            base = pp.c[::-1, deg : deg + self.n_spans].T  # (n_spans, order), ascending powers
-            for m in range(min(n_der, deg) + 1):
-                for p in range(order - m):
-                    M[:, p, m, i] = base[:, p + m] * math.perm(p + m, m)
-        self._M = M.reshape(-1, n_ctrl)
-
-    def evaluate(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """Values and derivatives of the splines with control points ``ctrl`` at parameters ``u``.
-
-        Parameters
-        ----------
-        ctrl : (B, n_ctrl, D) control points of B splines in D dimensions.
-        u : (B, S) parameters in [0, 1] (clipped).
-
-        Returns
-        -------
-        (n_der + 1, D, B, S): ``[m, d]`` is the m-th derivative of coordinate d with respect to u
-        (samples innermost, so each ``[m, d]`` block is contiguous).
-        """
-        B, S = u.shape
-        D = ctrl.shape[-1]
-        F = (self.n_der + 1) * D
-        coef = (self._M @ ctrl).reshape(B * self.n_spans, self.order, F)
-        coef = np.ascontiguousarray(coef.transpose(1, 2, 0))  # (order, F, B J)
-        scaled = np.clip(u, 0.0, 1.0).ravel() * self.n_spans
-        span = np.minimum(scaled.astype(np.intp), self.n_spans - 1)
-        r = (scaled - span) / self.n_spans
-        span += np.repeat(np.arange(B) * self.n_spans, S)
-        G = np.take(coef, span, axis=2)  # (order, F, B S)
-        out = G[-1] * r
-        for p in range(self.order - 2, 0, -1):
-            out += G[p]
-            out *= r
-        out += G[0]
-        return out.reshape(self.n_der + 1, D, B, S)
 
 
 class MotionBasis:
@@ -247,20 +157,6 @@ class Profiles:
     residual: np.ndarray
 
 
-def default_goal_arm(problem: Problem) -> np.ndarray:
-    """Nominal final arm configuration of an MPP task without a collision oracle: mid-range."""
-    lo, hi = arm_bounds(problem)
-    return 0.5 * (lo + hi)
-
-
-def arm_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """(na,), (na,): joint ranges searched, the problem's limits where finite, else the robot's."""
-    lim = problem.limits
-    lo = np.where(np.isfinite(lim.qa_min), lim.qa_min, problem.robot.qa_min).astype(float)
-    hi = np.where(np.isfinite(lim.qa_max), lim.qa_max, problem.robot.qa_max).astype(float)
-    return lo, hi
-
-
 def mpp_free_variables(problem: Problem) -> tuple[int, ...]:
     """Indices (into the 6 end-effector components) of the MPP goal variables, in x order."""
     if not problem.is_mpp:
@@ -276,7 +172,7 @@ class Parametrisation:
     ----------
     problem : the problem (robot, start, goal, floor, limits, discretisation).
     centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor. Default:
-        :func:`wmm_gym.corridor.node_centres` on :func:`wmm_gym.corridor.milestones` with
+        :func:`wmm_gym.rpa.corridor.node_centres` on :func:`wmm_gym.rpa.corridor.milestones` with
         ``discretisation.np_`` nodes. Np is ``len(centres)``; Na is ``discretisation.na``.
     goal_arm : (na,) MPP only: nominal final arm configuration that fixes the corridor's end (for
         the default centres and d0, d1). Default: the middle of the joint ranges.
@@ -361,11 +257,9 @@ class Parametrisation:
 
         # -- corridor boxes -----------------------------------------------------------------
         if centres is None:
-            from wmm_gym import corridor  # lazy: corridor builds on this module
-
             goal_xy = self.nominal_goal_q[:2]
-            ms = corridor.milestones(problem, goal_xy=goal_xy)
-            centres = corridor.node_centres(problem, ms, disc.np_, goal_xy=goal_xy)
+            ms = roadmap.milestones(problem, goal_xy=goal_xy)
+            centres = roadmap.node_centres(problem, ms, disc.np_, goal_xy=goal_xy)
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         W, H = problem.floor
         if not np.all(np.isfinite(centres)) or np.any(centres < 0) or np.any(centres > [W, H]):

@@ -67,9 +67,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # at run time only duck-typed: wmm_gym.problems imports this module
-    from wmm_gym.problems.problem import Obstacle, Problem
-    from wmm_gym.robots.model import RobotModel
+if TYPE_CHECKING:  # at run time only duck-typed: wmm_gym.tasks imports this module
+    from wmm_gym.model.robot import RobotModel
+    from wmm_gym.tasks.problem import Obstacle, Problem
 
 CLEARANCE_CAP = 0.5
 """Obstacle and self clearances (m) above which :func:`collision_margins` reports the cap."""

@@ -1,8 +1,8 @@
-"""Benchmark problems (PROBLEMS.md): TOML files beside this module, the immutable
+"""Tasks: the benchmark problems (``problems/*.toml``), the immutable
 :class:`Problem` they load into, and the validating loader (format: :mod:`.loader`)."""
 
-from wmm_gym.problems.loader import available_problems, goal_configurations, load_problem
-from wmm_gym.problems.problem import (
+from wmm_gym.tasks.loader import available_problems, goal_configurations, load_problem
+from wmm_gym.tasks.problem import (
     Cost,
     Discretisation,
     Goal,

@@ -10,7 +10,7 @@ The generator (:meth:`TaskSampler.sample`), all draws from the caller's ``numpy`
    footprint's circumradius, heading uniform in [-pi, pi), arm joints uniform in the middle
    ``arm_range`` fraction of the problem's joint bounds; redrawn until the configuration is
    inside the floor with ``clearance`` to spare and free of self-collision
-   (:func:`wmm_gym.collision.configuration_margin`), and the goal is at least
+   (:func:`wmm_gym.geometry.collision.configuration_margin`), and the goal is at least
    ``min_distance`` from the start. An MPP family gets the end-effector state of the drawn goal
    configuration as its goal, with the base problem's free components.
 2. ``k`` obstacles, ``k`` uniform in ``n_obstacles``: each a circle or a convex polygon (3 to 6
@@ -18,7 +18,7 @@ The generator (:meth:`TaskSampler.sample`), all draws from the caller's ``numpy`
    centred so that it lies inside the floor, as tall as the base problem's tallest obstacle
    (default: taller than the robot); an obstacle is redrawn (up to ``attempts`` times, then
    left out) unless both the start and the goal clear it by ``clearance``.
-3. the loader's own checks (:func:`wmm_gym.problems.goal_configurations`: the goal is valid,
+3. the loader's own checks (:func:`wmm_gym.tasks.goal_configurations`: the goal is valid,
    reachable for MPP; the start is free), and :meth:`TaskSampler.sample_task` builds the
    evaluator, which needs a corridor from start to goal; a task failing either is redrawn.
 """
@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmm_gym.collision import configuration_margin
-from wmm_gym.kinematics import ee_state
-from wmm_gym.problems import Goal, Obstacle, Problem, Reference, goal_configurations, load_problem
+from wmm_gym.geometry.collision import configuration_margin
+from wmm_gym.model.kinematics import ee_state
+from wmm_gym.tasks import Goal, Obstacle, Problem, Reference, goal_configurations, load_problem
 
 
 @dataclass(frozen=True)
@@ -166,22 +166,3 @@ class TaskSampler:
             if start_free and len(goal_configurations(task)) > 0:
                 return task
         raise RuntimeError(f"TaskSampler: no valid task of {base.id!r} in {self.attempts} draws")
-
-    def sample_task(self, rng: np.random.Generator, dim: int | None = None, max_obstacles=None):
-        """A new :class:`wmm_gym.env.Task` (problem, evaluator, observation), redrawn while the
-        evaluator cannot be built (no corridor or no collision-free initial guess) or its
-        dimension differs from ``dim``."""
-        from wmm_gym.env import Task
-
-        slots = self.max_obstacles if max_obstacles is None else max_obstacles
-        for _ in range(self.attempts):
-            try:
-                task = Task.make(self.sample(rng), slots)
-            except (ValueError, RuntimeError):  # no corridor, no free initial guess
-                continue
-            if dim is None or task.evaluator.dim == dim:
-                return task
-        raise RuntimeError(
-            f"TaskSampler: no task of {self.base.id!r} with a corridor and dimension {dim} in "
-            f"{self.attempts} draws"
-        )

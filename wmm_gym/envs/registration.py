@@ -1,10 +1,10 @@
 """Gymnasium registration of the RPA environments: one loop over one list of ids.
 
 ``RPA-WMM-v0`` is the environment of any problem (``problem=`` a shipped id, a file path or a
-:class:`~wmm_gym.problems.Problem`; default ``"p2"``); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``,
+:class:`~wmm_gym.tasks.Problem`; default ``"p2"``); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``,
 ...) is the same environment bound to one shipped problem. Every id has the single-environment
-entry point :class:`wmm_gym.env.WMMEnv` and the vector entry point
-:class:`wmm_gym.vector_env.WMMVectorEnv` (``gym.make_vec(id, num_envs=N)``).
+entry point :class:`wmm_gym.envs.env.WMMEnv` and the vector entry point
+:class:`wmm_gym.envs.vector_env.WMMVectorEnv` (``gym.make_vec(id, num_envs=N)``).
 
 Gymnasium 1.x has no plugin entry points: ``import wmm_gym`` (or the id ``"wmm_gym:RPA-WMM-v0"``,
 which imports it) runs :func:`register_envs`, which is idempotent. Entry points are strings, so
@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-from wmm_gym.problems import available_problems
+from wmm_gym.tasks import available_problems
 
 BASE_ID = "RPA-WMM-v0"
 """The id whose ``problem=`` keyword selects the task."""
 
-ENTRY_POINT = "wmm_gym.env:WMMEnv"
-VECTOR_ENTRY_POINT = "wmm_gym.vector_env:WMMVectorEnv"
+ENTRY_POINT = "wmm_gym.envs.env:WMMEnv"
+VECTOR_ENTRY_POINT = "wmm_gym.envs.vector_env:WMMVectorEnv"
 
 
 def problem_env_id(problem_id: str) -> str:

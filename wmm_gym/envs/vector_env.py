@@ -17,13 +17,14 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from wmm_gym.env import MAX_OBSTACLES, Task, check_actions, init_tasks, single_spaces
-from wmm_gym.evaluator import CONSTRAINTS
-from wmm_gym.problems import Problem
+from wmm_gym.envs.env import check_actions, init_tasks, single_spaces
+from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
+from wmm_gym.rpa.evaluator import CONSTRAINTS
+from wmm_gym.tasks import Problem
 
 
 class WMMVectorEnv(VectorEnv):
-    """N copies of :class:`wmm_gym.env.WMMEnv` stepped together.
+    """N copies of :class:`wmm_gym.envs.env.WMMEnv` stepped together.
 
     With a fixed problem all copies share one evaluator and ``step`` calls
     ``evaluator.evaluate`` once on the (N, d) batch. With ``randomize=True`` copy i draws its own
@@ -32,7 +33,7 @@ class WMMVectorEnv(VectorEnv):
     with ``seed + i`` and then after every step; copies with different tasks are evaluated by
     their own evaluators (one call per distinct task).
 
-    Parameters are those of :class:`wmm_gym.env.WMMEnv`, plus ``num_envs``. ``render_mode``
+    Parameters are those of :class:`wmm_gym.envs.env.WMMEnv`, plus ``num_envs``. ``render_mode``
     ``"rgb_array"``: ``render()`` returns a tuple of N images of the last candidates.
 
     ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
@@ -161,7 +162,7 @@ class WMMVectorEnv(VectorEnv):
     def render(self):
         if self.render_mode is None:
             return None
-        from wmm_gym import render
+        from wmm_gym.envs import render
 
         frames = []
         for i, task in enumerate(self.tasks):
@@ -179,7 +180,7 @@ class WMMVectorEnv(VectorEnv):
             return
         d = self.base.evaluator.dim
         self.tasks = [
-            self.sampler.sample_task(rng, d, self.max_obstacles) for rng in self._generators
+            sample_task(self.sampler, rng, d, self.max_obstacles) for rng in self._generators
         ]
 
     def _groups(self) -> list[tuple[Task, np.ndarray]]:

@@ -74,7 +74,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmm_gym.problems.problem import Cost, Limits
+from wmm_gym.tasks.problem import Cost, Limits
 
 KINDS = ("velocity", "acceleration", "torque", "stability", "et")
 

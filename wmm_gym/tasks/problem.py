@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wmm_gym.robots.model import RobotModel
+from wmm_gym.model.robot import RobotModel
 
 
 @dataclass(frozen=True)

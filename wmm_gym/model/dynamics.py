@@ -41,7 +41,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmm_gym.robots.model import RobotModel
+from wmm_gym.model.robot import RobotModel
 
 G = 9.81
 """Gravity (m/s^2), along -z of the world frame (MODEL.md)."""

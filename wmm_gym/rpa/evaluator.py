@@ -17,9 +17,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wmm_gym import clipping, collision, corridor, dynamics
-from wmm_gym.kinematics import ee_state
-from wmm_gym.problems import Problem, load_problem
+from wmm_gym.geometry import collision
+from wmm_gym.model import dynamics
+from wmm_gym.model.kinematics import ee_state
+from wmm_gym.rpa import clipping, corridor
+from wmm_gym.tasks import Problem, load_problem
 
 #: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
 INFEASIBLE_COST = 1000.0

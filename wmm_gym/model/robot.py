@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from wmm_gym._fields import Fields, FileFormatError, read_toml, resolve_named_file
+from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file
 
-ROBOTS_DIR = Path(__file__).resolve().parent
+ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
 
 def _frozen(a) -> np.ndarray:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wmm_gym.robots.model import RobotModel
+from wmm_gym.model.robot import RobotModel
 
 
 def rot_z(theta: np.ndarray) -> np.ndarray:

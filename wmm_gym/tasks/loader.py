@@ -3,8 +3,8 @@
 Each shipped problem (PROBLEMS.md) is one file beside this module, named by its id
 (``p1.toml`` ... ``p3-et.toml`` ... ``p7.toml``); a user's file has the same format.
 :func:`load_problem` reads either, checks everything once, and returns an immutable
-:class:`~wmm_gym.problems.problem.Problem` (SI units, angles in radians). Any mistake raises
-:class:`~wmm_gym._fields.FileFormatError` (a ``ValueError``) naming the file, the field, the
+:class:`~wmm_gym.tasks.problem.Problem` (SI units, angles in radians). Any mistake raises
+:class:`~wmm_gym.fields.FileFormatError` (a ``ValueError``) naming the file, the field, the
 value and what was expected.
 
 File format
@@ -78,10 +78,11 @@ from typing import Any
 
 import numpy as np
 
-from wmm_gym._fields import Fields, FileFormatError, read_toml, resolve_named_file
-from wmm_gym.collision import configuration_margin
-from wmm_gym.kinematics import platform_pose_for_ee
-from wmm_gym.problems.problem import (
+from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file
+from wmm_gym.geometry.collision import configuration_margin
+from wmm_gym.model.kinematics import platform_pose_for_ee
+from wmm_gym.model.robot import ROBOTS_DIR, RobotModel, _convex_ccw, load_robot
+from wmm_gym.tasks.problem import (
     Cost,
     Discretisation,
     Goal,
@@ -90,9 +91,8 @@ from wmm_gym.problems.problem import (
     Problem,
     Reference,
 )
-from wmm_gym.robots.model import ROBOTS_DIR, RobotModel, _convex_ccw, load_robot
 
-PROBLEMS_DIR = Path(__file__).resolve().parent
+PROBLEMS_DIR = Path(__file__).resolve().parent / "problems"
 EE_NAMES = ("x", "y", "z", "yaw", "pitch", "roll")
 _TOL = 1e-9  # m: "inside the floor" tolerance for obstacle vertices
 _REACH_TOL = 1e-6  # m and rad: an MPP goal is reached when z, pitch, roll match this well
@@ -509,7 +509,7 @@ def goal_configurations(problem: Problem, samples: int = 2048, seed: int = 0) ->
     GPP: the goal configuration, (1, 3 + na) (or (0, 3 + na) if it is not valid).
     MPP: ``samples`` arm configurations drawn uniformly within the joint bounds (free goal
     components drawn too: x, y over the floor, yaw over a turn), each completed by the platform
-    pose of eq. (13) (:func:`~wmm_gym.kinematics.platform_pose_for_ee`); when no sample meets
+    pose of eq. (13) (:func:`~wmm_gym.model.kinematics.platform_pose_for_ee`); when no sample meets
     the target's fixed z, pitch and roll to 1e-6 (m, rad), the 64 closest are refined by
     Gauss-Newton within the bounds. Returns (k, 3 + na) configurations (m, m, rad...), k >= 0.
     """

@@ -1,0 +1,7 @@
+"""The robot model: descriptions (``robots/*.toml``) and the immutable :class:`RobotModel` they
+load into (:mod:`.robot`), placements and end-effector state (:mod:`.kinematics`), batched
+inverse dynamics and ZMP coefficients under time scaling (:mod:`.dynamics`)."""
+
+from wmm_gym.model.robot import Link, RobotModel, available_robots, load_robot
+
+__all__ = ["Link", "RobotModel", "available_robots", "load_robot"]
