@@ -50,8 +50,8 @@ class Corridor:
 
 
 def with_nodes(problem: Problem, np_: int, na: int) -> Problem:
-    """The problem with ``discretisation.np_`` and ``na`` replaced."""
-    disc = dataclasses.replace(problem.discretisation, np_=np_, na=na)
+    """The problem with ``discretisation.platform_nodes`` and ``na`` replaced."""
+    disc = dataclasses.replace(problem.discretisation, platform_nodes=np_, arm_nodes=na)
     return dataclasses.replace(problem, discretisation=disc)
 
 
@@ -116,7 +116,7 @@ def arm_path_of(par: Parametrisation, x: np.ndarray, samples: int = 101) -> np.n
     """(samples, na) the arm path of candidate ``x`` (d,) at lambda = linspace(0, 1, samples)."""
     cp = par.decode(x)
     lam = np.linspace(0.0, 1.0, samples)[None]
-    return par.arm.evaluate(cp.arm, lam)[0, :, 0].T
+    return par.arm.derivatives(cp.arm, lam)[0, :, 0].T
 
 
 def _reference_x(
@@ -140,7 +140,7 @@ def decimate(
 ) -> tuple[int, int]:
     """The paper's adaptive decimation of Np and Na (section 5.6).
 
-    From ``discretisation.np_`` and ``na``: Np platform nodes evenly spread on the broken line
+    From ``discretisation.platform_nodes`` and ``na``: Np platform nodes evenly spread on the broken line
     through ``milestones`` (default :func:`milestones`); Na arm nodes on the selected arm path
     ``arm_path`` (K, na), samples at lambda = linspace(0, 1, K) (default the straight line from
     the start to the goal arm configuration), at the platform positions of the same lambda; the
@@ -167,13 +167,13 @@ def decimate(
             out.append(par.profiles(x).q[0])
         return np.asarray(is_free(np.stack(out)), dtype=bool)
 
-    cur = (disc.np_, disc.na)
+    cur = (disc.platform_nodes, disc.arm_nodes)
     if not free([cur])[0]:
         return cur
     while True:
         n, a = cur
         trials = [(n - 1, a - 1), (n - 1, a), (n, a - 1)]
-        trials = [t for t in trials if t[0] >= disc.np_min and t[1] >= disc.na_min]
+        trials = [t for t in trials if t[0] >= disc.platform_nodes_min and t[1] >= disc.arm_nodes_min]
         if not trials:
             return cur
         ok = free(trials)
@@ -210,7 +210,7 @@ def _fitted_nodes(par: Parametrisation, ms: np.ndarray, goal_q: np.ndarray) -> n
     u = np.linspace(0.0, 1.0, 20 * (par.np_ + 4))
     target = _along_arclength(pts, u)
     n = par.np_ + 4
-    N = par.platform.evaluate(np.eye(n)[None], u[None])[0, :, 0].T  # (samples, n) basis values
+    N = par.platform.derivatives(np.eye(n)[None], u[None])[0, :, 0].T  # (samples, n) basis values
     s, g = par.start, goal_q
     fixed = np.array([
         s[:2], s[:2] + par.d0 * np.array([np.cos(s[2]), np.sin(s[2])]),
@@ -301,7 +301,7 @@ def plan(
     """The whole pre-processing of section 5.6.
 
     Nominal goal (MPP tasks, with ``config_free``; else mid-range), milestones, node centres,
-    parametrisation and initial guess at ``discretisation.np_``, ``na``; then, when
+    parametrisation and initial guess at ``discretisation.platform_nodes``, ``na``; then, when
     ``discretisation.decimate``, the decimation along the initial guess's arm path, and the
     decimated reference profile (collision-free by construction) as the initial guess.
     """
@@ -311,13 +311,13 @@ def plan(
     kw = {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
     goal_xy = goal_position(problem, nominal)
     ms = roadmap.milestones(problem, goal_xy=goal_xy)
-    centres = node_centres(problem, ms, problem.discretisation.np_, goal_xy)
+    centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
     par = Parametrisation(problem, centres, **kw)
     x0 = initial_guess(problem, par, is_free, rng, milestones=ms)
     if problem.discretisation.decimate:
         arm_path = arm_path_of(par, x0)
         counts = decimate(problem, is_free, ms, nominal, arm_path)
-        if counts != (problem.discretisation.np_, problem.discretisation.na):
+        if counts != (problem.discretisation.platform_nodes, problem.discretisation.arm_nodes):
             problem = with_nodes(problem, *counts)
             centres = node_centres(problem, ms, counts[0], goal_xy)
             par = Parametrisation(problem, centres, **kw)

@@ -157,7 +157,7 @@ class Evaluator:
         """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`."""
         X = self._check(X)
         cp = self.parametrisation.decode(X)
-        prof = self.parametrisation.evaluate(cp)
+        prof = self.parametrisation.sample(cp)
         knots = self.parametrisation.at_knots(cp, prof)
         return self._evaluate_profiles(prof, knots)
 

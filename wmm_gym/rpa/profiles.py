@@ -173,7 +173,7 @@ class Parametrisation:
     problem : the problem (robot, start, goal, floor, limits, discretisation).
     centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor. Default:
         :func:`wmm_gym.rpa.corridor.node_centres` on :func:`wmm_gym.rpa.corridor.milestones` with
-        ``discretisation.np_`` nodes. Np is ``len(centres)``; Na is ``discretisation.na``.
+        ``discretisation.platform_nodes`` nodes. Np is ``len(centres)``; Na is ``discretisation.arm_nodes``.
     goal_arm : (na,) MPP only: nominal final arm configuration that fixes the corridor's end (for
         the default centres and d0, d1). Default: the middle of the joint ranges.
     goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
@@ -209,8 +209,8 @@ class Parametrisation:
             )
         if disc.order < 2:
             raise ValueError(f"discretisation.order is {disc.order}; expected >= 2")
-        if disc.na < 0 or disc.np_ < 0:
-            raise ValueError(f"discretisation np_={disc.np_}, na={disc.na}; expected >= 0 nodes")
+        if disc.arm_nodes < 0 or disc.platform_nodes < 0:
+            raise ValueError(f"discretisation np_={disc.platform_nodes}, na={disc.arm_nodes}; expected >= 0 nodes")
         if not disc.corridor_half_width > 0:
             raise ValueError(
                 f"discretisation.corridor_half_width is {disc.corridor_half_width}; expected > 0"
@@ -259,7 +259,7 @@ class Parametrisation:
         if centres is None:
             goal_xy = self.nominal_goal_q[:2]
             ms = roadmap.milestones(problem, goal_xy=goal_xy)
-            centres = roadmap.node_centres(problem, ms, disc.np_, goal_xy=goal_xy)
+            centres = roadmap.node_centres(problem, ms, disc.platform_nodes, goal_xy=goal_xy)
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         W, H = problem.floor
         if not np.all(np.isfinite(centres)) or np.any(centres < 0) or np.any(centres > [W, H]):
@@ -284,7 +284,7 @@ class Parametrisation:
 
         # -- bases --------------------------------------------------------------------------
         self.nm = disc.nm
-        self.na_nodes = disc.na
+        self.na_nodes = disc.arm_nodes
         self.motion = MotionBasis(disc.nm, disc.motion_degree)
         self.platform = UniformBSpline(
             self.np_ + 4, min(disc.platform_order, self.np_ + 4), n_der=3
@@ -414,7 +414,7 @@ class Parametrisation:
         th_ll = ((xl * ylll - yl * xlll) - 2.0 * th_l * (xl * xll + yl * yll)) / n2
         curvature = th_l / np.sqrt(n2)
 
-        Qa = self.arm.evaluate(cp.arm, lam)  # (3, na, B, S)
+        Qa = self.arm.derivatives(cp.arm, lam)  # (3, na, B, S)
 
         l1, l1sq, l2 = lam_xi, lam_xi * lam_xi, lam_xixi
         q = np.empty((3 + na, B, S))  # filled coordinate-major, returned as (B, S, 3 + na) views
@@ -488,7 +488,7 @@ class Parametrisation:
         A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
         lam_xi, lam_xixi = rows(A, 1), rows(A, 2)
         lam = np.broadcast_to(kappa, (B, K)).copy()
-        P = self.platform.evaluate(cp.platform, lam)
+        P = self.platform.derivatives(cp.platform, lam)
         theta = np.arctan2(P[1, 1], P[1, 0])
         return self._assemble(cp, xs, lam, lam_xi, lam_xixi, P, theta)
 
@@ -501,9 +501,9 @@ class Parametrisation:
     def profiles(self, X: np.ndarray, xi: np.ndarray | None = None) -> Profiles:
         """Sampled profiles of the candidates ``X`` (B, d) on ``xi`` (S,) (default: the
         ``discretisation.samples`` uniform points on [0, 1]). See :meth:`evaluate`."""
-        return self.evaluate(self.decode(X), xi)
+        return self.sample(self.decode(X), xi)
 
-    def evaluate(self, cp: ControlPoints, xi: np.ndarray | None = None) -> Profiles:
+    def sample(self, cp: ControlPoints, xi: np.ndarray | None = None) -> Profiles:
         """Sampled profiles of the candidates with control points ``cp``.
 
         Parameters
@@ -532,12 +532,12 @@ class Parametrisation:
         lam, lam_xi, lam_xixi = self._lambda(c, A, at0, at1)
 
         # platform path and its lambda-derivatives; heading from the tangent, eq. (11)
-        P = self.platform.evaluate(cp.platform, lam)  # (4, 2, B, S): P, P_l, P_ll, P_lll
+        P = self.platform.derivatives(cp.platform, lam)  # (4, 2, B, S): P, P_l, P_ll, P_lll
         theta = np.arctan2(P[1, 1], P[1, 0])
         if custom:  # the branch of the heading, unwrapped on the union with the default grid
             xi_all = np.union1d(self._grid[0], xi)
             lam_all = self._lambda(c, *self._motion_grid(xi_all)[1:])[0]
-            P_all = self.platform.evaluate(cp.platform, lam_all)
+            P_all = self.platform.derivatives(cp.platform, lam_all)
             ref = self._unwrapped(np.arctan2(P_all[1, 1], P_all[1, 0]))
             ref = ref[:, np.searchsorted(xi_all, xi)]
             theta += 2 * np.pi * np.round((ref - theta) / (2 * np.pi))

@@ -69,7 +69,7 @@ class UniformBSpline:
                     M[:, p, m, i] = base[:, p + m] * math.perm(p + m, m)
         self._M = M.reshape(-1, n_ctrl)
 
-    def evaluate(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def derivatives(self, ctrl: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Values and derivatives of the splines with control points ``ctrl`` at parameters ``u``.
 
         Parameters

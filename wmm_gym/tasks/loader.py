@@ -318,8 +318,8 @@ def _discretisation(t: Fields) -> Discretisation:
     d = Discretisation()
     out = Discretisation(
         nm=t.integer("nm", d.nm, lo=1, hi=100),
-        np_=t.integer("np", d.np_, lo=0, hi=500),
-        na=t.integer("na", d.na, lo=0, hi=500),
+        platform_nodes=t.integer("np", d.platform_nodes, lo=0, hi=500),
+        arm_nodes=t.integer("na", d.arm_nodes, lo=0, hi=500),
         order=t.integer("order", d.order, lo=2, hi=10),
         platform_order=t.integer("platform_order", d.platform_order, lo=3, hi=10),
         motion_degree=t.integer("motion_degree", d.motion_degree, lo=1, hi=5),
@@ -329,15 +329,15 @@ def _discretisation(t: Fields) -> Discretisation:
             "corridor_half_width", d.corridor_half_width, lo=0.0, lo_open=True
         ),
         decimate=t.boolean("decimate", d.decimate),
-        np_min=t.integer("np_min", d.np_min, lo=0, hi=500),
-        na_min=t.integer("na_min", d.na_min, lo=0, hi=500),
+        platform_nodes_min=t.integer("np_min", d.platform_nodes_min, lo=0, hi=500),
+        arm_nodes_min=t.integer("na_min", d.arm_nodes_min, lo=0, hi=500),
     )
     t.done()
     for key, value, extra, k in (
-        ("np", out.np_, 4, out.platform_order),
-        ("na", out.na, 2, out.order),
-        ("np_min", out.np_min, 4, out.platform_order),
-        ("na_min", out.na_min, 2, out.order),
+        ("np", out.platform_nodes, 4, out.platform_order),
+        ("na", out.arm_nodes, 2, out.order),
+        ("np_min", out.platform_nodes_min, 4, out.platform_order),
+        ("na_min", out.arm_nodes_min, 2, out.order),
     ):
         if value + extra < k:
             raise t.error(
@@ -346,10 +346,10 @@ def _discretisation(t: Fields) -> Discretisation:
                 f"at least order - {extra} = {k - extra} (a B-spline of order "
                 f"{k} needs {k} control points; {key} + {extra} are used)",
             )
-    if out.np_min > out.np_:
-        raise t.error("np_min", out.np_min, f"at most np = {out.np_}")
-    if out.na_min > out.na:
-        raise t.error("na_min", out.na_min, f"at most na = {out.na}")
+    if out.platform_nodes_min > out.platform_nodes:
+        raise t.error("np_min", out.platform_nodes_min, f"at most np = {out.platform_nodes}")
+    if out.arm_nodes_min > out.arm_nodes:
+        raise t.error("na_min", out.arm_nodes_min, f"at most na = {out.arm_nodes}")
     return out
 
 

@@ -74,7 +74,8 @@ class Cost:
 
 @dataclass(frozen=True)
 class Discretisation:
-    """Free nodes of the motion profile (``nm``), platform path (``np_``) and arm path (``na``);
+    """Free nodes of the motion profile (``nm``), platform path (``platform_nodes``, file key
+    ``np``) and arm path (``arm_nodes``, file key ``na``; not the robot's ``na`` arm joints);
     B-spline ``order`` of the arm paths and ``platform_order`` of the platform path (5: the
     heading's second derivative, which needs the path's third, is then continuous, and so are
     the torques; with 4 they jump at every knot, and a sampled check misses the jumps' peaks);
@@ -83,12 +84,12 @@ class Discretisation:
     checked on every stride-th sample (and the last), the shapes grown by the motion between
     checked samples, so nothing tunnels;
     ``corridor_half_width`` (m) of the box each platform node searches; ``decimate`` enables
-    the paper's adaptive decimation (section 5.6) of ``np_`` and ``na`` down to ``np_min``,
-    ``na_min``."""
+    the paper's adaptive decimation (section 5.6) of ``platform_nodes`` and ``arm_nodes`` down
+    to ``platform_nodes_min``, ``arm_nodes_min``."""
 
     nm: int = 3
-    np_: int = 7
-    na: int = 5
+    platform_nodes: int = 7
+    arm_nodes: int = 5
     order: int = 4
     platform_order: int = 5
     motion_degree: int = 2
@@ -96,8 +97,8 @@ class Discretisation:
     collision_stride: int = 2
     corridor_half_width: float = 1.0
     decimate: bool = False
-    np_min: int = 3
-    na_min: int = 2
+    platform_nodes_min: int = 3
+    arm_nodes_min: int = 2
 
 
 @dataclass(frozen=True)

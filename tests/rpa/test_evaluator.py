@@ -207,9 +207,9 @@ def knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
 
 def _knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
     d = ev.problem.discretisation
-    kp, ka = min(d.platform_order, d.np_ + 4), min(d.order, d.na + 2)
+    kp, ka = min(d.platform_order, d.platform_nodes + 4), min(d.order, d.arm_nodes + 2)
     knots = np.union1d(
-        np.linspace(0, 1, d.np_ + 4 - kp + 2)[1:-1], np.linspace(0, 1, d.na + 2 - ka + 2)[1:-1]
+        np.linspace(0, 1, d.platform_nodes + 4 - kp + 2)[1:-1], np.linspace(0, 1, d.arm_nodes + 2 - ka + 2)[1:-1]
     )
 
     def lam(s):

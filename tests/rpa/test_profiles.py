@@ -70,7 +70,7 @@ def problems() -> dict[str, Problem]:
     no_free = np.zeros(6, bool)
     yaw_free = no_free.copy()
     yaw_free[3] = True
-    mpp_disc = Discretisation(na=6)
+    mpp_disc = Discretisation(arm_nodes=6)
     return {
         "p1": make_problem(
             "p1", "wmm1", (6, 6), [], cfg(1, 1, 45, -20), Goal("config", q=cfg(5, 5, 45, 20))
@@ -131,7 +131,7 @@ def test_layout_covers_x_once(name):
     p = PROBLEMS[name]
     L, na, disc = par.layout, p.robot.na, p.discretisation
     sizes = {
-        "motion": disc.nm, "platform": 2 * disc.np_, "arm": na * disc.na,
+        "motion": disc.nm, "platform": 2 * disc.platform_nodes, "arm": na * disc.arm_nodes,
         "goal_arm": na if p.is_mpp else 0,
         "goal_ee": int(np.sum(p.goal.free[[0, 1, 3]])) if p.is_mpp else 0,
     }  # fmt: skip
@@ -200,7 +200,7 @@ def test_paths_equal_scipy_bsplines_at_lambda(name):
             pr.q_xi[b, :, 3:], arm.derivative(1)(pr.lam[b]) * pr.lam_xi[b, :, None], atol=1e-10
         )
         u = np.random.default_rng(b).uniform(0, 1, (1, 50))
-        ours = par.platform.evaluate(cp.platform[b : b + 1], u)  # (4, 2, 1, 50)
+        ours = par.platform.derivatives(cp.platform[b : b + 1], u)  # (4, 2, 1, 50)
         for m in range(4):
             np.testing.assert_allclose(
                 ours[m, :, 0].T, spl.derivative(m)(u[0]) if m else spl(u[0]), atol=1e-9
@@ -283,7 +283,7 @@ def test_straight_corridor_gives_a_straight_uniform_path():
     plat = cp.platform.copy()
     plat[:, 2:-2] = par.centres
     cp = type(cp)(cp.motion, plat, cp.arm, cp.goal_q, cp.ee_goal, cp.residual)
-    pr = par.evaluate(cp)
+    pr = par.sample(cp)
     np.testing.assert_allclose(pr.curvature, 0.0, atol=1e-10)
     np.testing.assert_allclose(pr.q[0, :, 2], D(45.0), atol=1e-12)
     np.testing.assert_allclose(pr.q[0, :, 0], pr.q[0, :, 1], atol=1e-12)

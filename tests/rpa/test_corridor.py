@@ -11,7 +11,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon, box
 
-from tests.test_profiles import PROBLEMS, cfg, make_problem, square
+from tests.rpa.test_profiles import PROBLEMS, cfg, make_problem, square
 from wmm_gym.model.kinematics import ee_state, world_frames
 from wmm_gym.rpa import corridor, roadmap
 from wmm_gym.rpa.profiles import Parametrisation
@@ -191,7 +191,7 @@ def test_initial_guess_is_collision_free_and_deterministic(name):
     goal = roadmap.goal_position(p, nom)
     ms = roadmap.milestones(p, goal_xy=goal)
     kw = {} if nom is None else {"goal_arm": nom.qa, "goal_ee": nom.ee}
-    par = Parametrisation(p, roadmap.node_centres(p, ms, p.discretisation.np_, goal), **kw)
+    par = Parametrisation(p, roadmap.node_centres(p, ms, p.discretisation.platform_nodes, goal), **kw)
     is_free = path_free(p)
     x0 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
     assert x0.shape == (par.dim,) and np.all(np.abs(x0) <= 1)
@@ -227,7 +227,7 @@ def test_initial_guess_without_a_free_candidate_raises():
 def test_decimation_reaches_the_minimums_on_a_free_floor():
     p = PROBLEMS["p1"]
     d = p.discretisation
-    assert corridor.decimate(p, path_free(p)) == (d.np_min, d.na_min)
+    assert corridor.decimate(p, path_free(p)) == (d.platform_nodes_min, d.arm_nodes_min)
 
 
 def _decimated_path_free(p: Problem, np_: int, na: int, arm_path: np.ndarray) -> bool:
@@ -245,7 +245,7 @@ def _decimated_path_free(p: Problem, np_: int, na: int, arm_path: np.ndarray) ->
     arm = cp.arm.copy()
     arm[0, 1:-1] = nodes
     cp = type(cp)(cp.motion, platform, arm, cp.goal_q, cp.ee_goal, cp.residual)
-    return bool(path_free(p)(par.evaluate(cp).q)[0])
+    return bool(path_free(p)(par.sample(cp).q)[0])
 
 
 def test_decimation_stops_at_the_last_collision_free_counts():
@@ -253,7 +253,7 @@ def test_decimation_stops_at_the_last_collision_free_counts():
 
     p = PROBLEMS["p2"]
     p = dataclasses.replace(
-        p, discretisation=Discretisation(np_=9, na=4, np_min=1, na_min=1, decimate=True)
+        p, discretisation=Discretisation(platform_nodes=9, arm_nodes=4, platform_nodes_min=1, arm_nodes_min=1, decimate=True)
     )
     par = Parametrisation(p)
     x0 = corridor.initial_guess(p, par, path_free(p))
@@ -274,8 +274,8 @@ def test_plan_chains_the_steps():
     p = PROBLEMS["p2"]
     p = dataclasses.replace(p, discretisation=dataclasses.replace(p.discretisation, decimate=True))
     plan = corridor.plan(p, path_free(p))
-    assert plan.parametrisation.np_ == plan.problem.discretisation.np_ == len(plan.centres)
-    assert plan.problem.discretisation.np_ <= p.discretisation.np_
+    assert plan.parametrisation.np_ == plan.problem.discretisation.platform_nodes == len(plan.centres)
+    assert plan.problem.discretisation.platform_nodes <= p.discretisation.platform_nodes
     assert path_free(p)(plan.parametrisation.profiles(plan.x0).q)[0]
 
 
