@@ -1,6 +1,7 @@
 """Benchmark: batched dynamics coefficients against a per-sample Pinocchio loop.
 
-Run from the repository root (the Pinocchio model is the test oracle, tests/oracles)::
+Run from the repository root (the Pinocchio model, experiments/pinocchio_models.py, is also the
+tests' oracle)::
 
     python -m experiments.bench_dynamics [--batch 256] [--samples 200] [--repeats 7]
 
@@ -47,7 +48,7 @@ def _best(fn, repeats: int) -> float:
 def bench_robot(name: str, B: int, S: int, repeats: int, n_pin: int, seed: int = 0) -> dict:
     import pinocchio as pin
 
-    from tests.oracles.pinocchio_models import build, random_states
+    from experiments.pinocchio_models import build, random_states
     from wmm_gym.model import load_robot
     from wmm_gym.model.dynamics import coefficients
 

@@ -45,7 +45,7 @@ DEFAULT_BUDGETS: dict[str, tuple[int, ...]] = {
     "p7": (2000,),
     "p7-carry": (10000,),
 }
-FALLBACK_BUDGET = 20000
+UNLISTED_BUDGET = 20000
 RL_BUDGET_SHARE = 0.25  # ppo/sac train slowly: a quarter of the budget (said in the table)
 TIME_LIMIT = 60.0  # s: the "best T within 60 s" column
 
@@ -74,7 +74,7 @@ def budgets_for(budgets: dict[str, tuple[int, ...]], problem: str, method: str) 
     RL methods get ``RL_BUDGET_SHARE`` of a problem-wide budget."""
     if f"{problem}:{method}" in budgets:
         return budgets[f"{problem}:{method}"]
-    base = budgets.get(problem, (FALLBACK_BUDGET,))
+    base = budgets.get(problem, (UNLISTED_BUDGET,))
     if method in ("ppo", "sac"):
         return tuple(int(b * RL_BUDGET_SHARE) for b in base)
     return base

@@ -24,12 +24,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-DEFAULT_OPTIMISER = "cmaes"
-"""Method of ``solve`` and ``reproduce`` when ``--optimiser`` is not given (the best of the
-registered methods on p1, p2 and p4 in a 20 000-evaluation sweep)."""
-
-FALLBACK_BUDGET = 100_000
-"""Evaluations of ``solve`` on a problem file of the user's when ``--budget`` is not given."""
+from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
@@ -38,8 +33,6 @@ EXIT_INTERRUPTED = 130
 def default_budget(problem_id: str) -> int:
     """Evaluations of ``solve`` when ``--budget`` is not given: half the reproduction's budget
     of a shipped problem (about a minute with cmaes on p2), :data:`FALLBACK_BUDGET` otherwise."""
-    from experiments.reproduce import DEFAULT_BUDGETS
-
     if problem_id in DEFAULT_BUDGETS:
         return max(1, DEFAULT_BUDGETS[problem_id] // 2)
     return FALLBACK_BUDGET

@@ -9,13 +9,10 @@ a rerun skips the problems already solved. It then writes, for every run, ``DIR/
 (:mod:`experiments.plots`), ``DIR/table.md`` and ``DIR/table.csv`` (our scores beside the
 paper's, ``Problem.reference``) and ``DIR/report.md`` (the table and every figure).
 
-The two-step variant (:func:`run_two_step`) searches sub-blocks of x (the layout of
-:class:`wmm_gym.rpa.profiles.Layout`) through :class:`FixedBlocks`, an evaluator that holds the other
-coordinates fixed: step 1 frees the motion profile and the platform nodes while the arms follow
-the initial guess's arm path; step 2 frees the motion profile and the arm nodes along step 1's
-platform path. The paper's step 1 plans the platform *alone* (no arms at all); this project's
-models always carry the arms, so step 1 here moves the whole robot with the arms on their
-initial path, and its T is not the paper's 4.05 s "platform alone" score.
+The two-step variant is :mod:`experiments.two_step`. The paper's step 1 plans the platform
+*alone* (no arms at all); this project's models always carry the arms, so step 1 here moves the
+whole robot with the arms on their initial path, and its T is not the paper's 4.05 s "platform
+alone" score.
 """
 
 from __future__ import annotations
@@ -33,9 +30,16 @@ from typing import Any
 import numpy as np
 
 from experiments import sweep
+from experiments.defaults import (
+    DEFAULT_BUDGETS,
+    DEFAULT_OPTIMISER,
+    FALLBACK_BUDGET,
+    MEASURED_RATES,
+    PAPER_PROBLEMS,
+    REPRODUCED_PROBLEMS,
+)
 from experiments.solution_io import (
     SOLUTION_FILE,
-    json_number,
     load_problem,
     read_solution,
     reference_record,
@@ -45,193 +49,13 @@ from experiments.solution_io import (
     write_json,
 )
 
-PAPER_PROBLEMS = ("p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7")
-"""The problems of the paper's section 6, in its order (ids of PROBLEMS.md)."""
-
-DEFAULT_OPTIMISER = "cmaes"
-"""The method of the reproduction (and the default of ``wmm-rpa solve``)."""
-
-REPRODUCED_PROBLEMS = (*PAPER_PROBLEMS, "p7-carry")
-"""What ``wmm-rpa reproduce`` runs by default: the paper's problems and ``p7-carry``, the
-project's feasible variant of p7 (p7's goal posture needs more torque at rest than wmm3 has)."""
-
-MEASURED_RATES: dict[str, float] = {
-    "p1": 1550.0,
-    "p2": 834.0,
-    "p3": 723.0,
-    "p3-et": 834.0,
-    "p4": 960.0,
-    "p4-zmp": 768.0,
-    "p5a": 826.0,
-    "p5b": 814.0,
-    "p6": 303.0,
-    "p7": 384.0,
-    "p7-carry": 708.0,
-}
-"""Evaluations per second of cmaes on each problem (3000 evaluations from the initial guess,
-one process with about a whole core of the 2-core development machine, load 1.2 to 1.6)."""
-
-TARGET_SECONDS: dict[str, float] = {
-    "p1": 35.0,
-    "p2": 50.0,
-    "p3": 50.0,
-    "p3-et": 50.0,
-    "p4": 50.0,
-    "p4-zmp": 50.0,
-    "p5a": 55.0,
-    "p5b": 55.0,
-    "p6": 85.0,
-    "p7": 55.0,
-    "p7-carry": 55.0,
-}
-"""Planned search time of each problem (s, one worker with a whole core); the two-step variant
-gets p2's. The sum is 640 s. Measured: budgets planned for 760 s took 15 min of wall time on the
-2-core machine shared with other jobs (load 3 to 4; 929 s of CPU), so these take about 13 min
-there and about 7 min on 2 free cores."""
-
-DEFAULT_BUDGETS: dict[str, int] = {
-    p: int(5000 * max(1, round(MEASURED_RATES[p] * TARGET_SECONDS[p] / 5000)))
-    for p in REPRODUCED_PROBLEMS
-}
-"""Evaluations per problem of the default reproduction: the planned time at the measured rate,
-rounded to a multiple of 5000 (``--budget-scale`` multiplies them)."""
-
-FALLBACK_BUDGET = 50_000
-"""Budget of a problem outside :data:`DEFAULT_BUDGETS` (a user's file given to ``--problems``)."""
-
 TWO_STEP_PROBLEM = "p2"
 """The problem of the two-step variant (section 6.2)."""
 
-STEP1_SHARE = 0.25
-"""Share of the budget spent by step 1 of the two-step variant (the paper: 29 s of 29 + 92 s)."""
 
 PAPER_TWO_STEP = {"platform": 4.05, "arms": 7.26}
 """The paper's scores of the two-step variant (section 6.2, s): the platform alone after step 1,
 the whole robot after step 2. References for the table only."""
-
-
-# --------------------------------------------------------------------------------------------
-# The two-step variant
-# --------------------------------------------------------------------------------------------
-
-
-def _indices(*blocks: slice) -> np.ndarray:
-    return np.concatenate([np.arange(b.start, b.stop) for b in blocks]).astype(np.intp)
-
-
-class FixedBlocks:
-    """An evaluator over some coordinates of x, the others held at ``x_fixed``.
-
-    Parameters
-    ----------
-    evaluator : the evaluator of the whole x (``dim``, ``evaluate``, ``problem``).
-    free : (k,) indices of the coordinates searched, into x (d,).
-    x_fixed : (d,) in [-1, 1], the values of the other coordinates; ``x_fixed[free]`` is the
-        initial guess.
-
-    ``evaluate(Z)`` with ``Z`` (B, k) evaluates ``embed(Z)`` (B, d): the same graded cost, T, J,
-    feasibility and margins as the full evaluator at those points.
-    """
-
-    def __init__(self, evaluator: Any, free: np.ndarray, x_fixed: np.ndarray):
-        self.base = evaluator
-        self.problem = evaluator.problem
-        self.free = np.asarray(free, dtype=np.intp)
-        self.x_fixed = np.clip(np.asarray(x_fixed, dtype=float), -1.0, 1.0)
-        if self.x_fixed.shape != (evaluator.dim,):
-            raise ValueError(f"x_fixed has shape {self.x_fixed.shape}; expected ({evaluator.dim},)")
-        if len(self.free) == 0 or len(set(self.free.tolist())) != len(self.free):
-            raise ValueError(f"free must list distinct coordinates, got {self.free.tolist()}")
-        self.dim = len(self.free)
-
-    def initial_guess(self) -> np.ndarray:
-        return self.x_fixed[self.free].copy()
-
-    def embed(self, Z: np.ndarray) -> np.ndarray:
-        """(B, d) points of the whole box for ``Z`` (B, k) (or (k,) -> (d,))."""
-        Z = np.asarray(Z, dtype=float)
-        X = np.repeat(self.x_fixed[None], len(np.atleast_2d(Z)), axis=0)
-        X[:, self.free] = np.atleast_2d(Z)
-        return X[0] if Z.ndim == 1 else X
-
-    def evaluate(self, Z: np.ndarray) -> Any:
-        return self.base.evaluate(self.embed(Z))
-
-
-def two_step_blocks(layout: Any) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of x searched by step 1 (motion, platform nodes, MPP end-effector variables) and
-    step 2 (motion, arm nodes, MPP final arm configuration)."""
-    return (
-        _indices(layout.motion, layout.platform, layout.goal_ee),
-        _indices(layout.motion, layout.arm, layout.goal_arm),
-    )
-
-
-def _step_record(name: str, frees: str, result: Any, x: np.ndarray) -> dict[str, Any]:
-    return {
-        "step": name,
-        "free": frees,
-        "T": json_number(result.T),
-        "J": json_number(result.J),
-        "cost": json_number(result.cost),
-        "feasible": bool(result.feasible),
-        "evaluations": int(result.evaluations),
-        "wall_time": float(result.wall_time),
-        "x": [float(v) for v in x],
-    }
-
-
-def run_two_step(spec: sweep.RunSpec) -> dict[str, Any]:
-    """Section 6.2's two-step variant as one sweep run (variant ``"two-step"``).
-
-    Step 1 spends ``round(STEP1_SHARE * budget)`` evaluations on the motion profile and the
-    platform path, the arms on the initial guess's path; step 2 the rest on the motion profile
-    and the arm path, from step 1's best point, its platform path fixed. The row's result is
-    step 2's (x the whole vector), its history the two steps end to end; ``steps`` holds each
-    step's record.
-    """
-    import optimisers
-
-    evaluator = sweep.cached_evaluator(spec.problem)
-    budget1 = min(max(1, round(STEP1_SHARE * spec.budget)), spec.budget - 1)
-    if budget1 < 1:
-        raise ValueError(f"the two-step variant needs a budget >= 2, got {spec.budget}")
-    free1, free2 = two_step_blocks(evaluator.parametrisation.layout)
-    options = dict(spec.options)
-    step1 = FixedBlocks(evaluator, free1, evaluator.initial_guess())
-    result1 = optimisers.minimize(spec.optimiser, step1, budget=budget1, seed=spec.seed, **options)
-    x1 = step1.embed(result1.x)
-    step2 = FixedBlocks(evaluator, free2, x1)
-    result2 = optimisers.minimize(
-        spec.optimiser, step2, budget=spec.budget - budget1, seed=spec.seed, **options
-    )
-    x2 = step2.embed(result2.x)
-    h1, h2 = result1.history, result2.history
-    history = optimisers.History(
-        evaluations=np.concatenate([h1.evaluations, h2.evaluations + result1.evaluations]),
-        wall_time=np.concatenate([h1.wall_time, h2.wall_time + result1.wall_time]),
-        best_cost=np.minimum.accumulate(np.concatenate([h1.best_cost, h2.best_cost])),
-        best_T=np.concatenate([h1.best_T, h2.best_T]),
-    )
-    combined = optimisers.Result(
-        x=x2,
-        cost=result2.cost,
-        T=result2.T,
-        J=result2.J,
-        feasible=result2.feasible,
-        evaluations=result1.evaluations + result2.evaluations,
-        wall_time=result1.wall_time + result2.wall_time,
-        history=history,
-        optimiser=spec.optimiser,
-        seed=spec.seed,
-        problem_id=result2.problem_id,
-        options=result2.options,
-    )
-    steps = [
-        _step_record("platform", "motion + platform nodes", result1, x1),
-        _step_record("arms", "motion + arm nodes", result2, x2),
-    ]
-    return sweep.result_row(spec, combined, steps=steps)
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,18 +20,28 @@ evaluator call), the optimiser's full ``options``, ``problem_id`` and the librar
 from __future__ import annotations
 
 import contextlib
-import functools
-import importlib
 import json
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from experiments.runs import (  # noqa: F401  (re-exported: the sweep's vocabulary)
+    RunSpec,
+    cached_evaluator,
+    canonical_problem,
+    grid,
+    parse_names,
+    parse_seeds,
+    result_row,
+    row_key,
+    run_joint,
+)
 from experiments.solution_io import atomic_write
+from experiments.two_step import run_two_step
 
 RUNS_FILE = "runs.jsonl"
 """Name of the results file inside a sweep directory."""
@@ -48,127 +58,14 @@ THREAD_VARIABLES = (
 ROW_KEYS = ("problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost", "history")
 """Keys every valid row has (rows without them are dropped as corrupt)."""
 
-VARIANTS: dict[str, str] = {
-    "joint": "experiments.sweep:run_joint",
-    "two-step": "experiments.reproduce:run_two_step",
+
+
+VARIANTS: dict[str, Callable[[RunSpec], dict[str, Any]]] = {
+    "joint": run_joint,
+    "two-step": run_two_step,
 }
-"""Ways of running a spec: ``name -> "module:function"``; the function takes a
-:class:`RunSpec` and returns the row of the run."""
-
-
-# --------------------------------------------------------------------------------------------
-# What to run
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of the grid.
-
-    ``problem``: a shipped problem id or the absolute path of a problem file; ``optimiser``:
-    a registered name; ``seed`` >= 0; ``budget`` >= 1 evaluations; ``variant``: a key of
-    :data:`VARIANTS` (``"joint"``: one search over the whole x); ``options``: the optimiser's
-    options, as sorted ``(name, value)`` pairs (JSON values).
-    """
-
-    problem: str
-    optimiser: str
-    seed: int
-    budget: int
-    variant: str = "joint"
-    options: tuple[tuple[str, Any], ...] = field(default=())
-
-    def key(self) -> str:
-        """The identity of the run in ``runs.jsonl`` (a canonical JSON text)."""
-        return _key(
-            self.problem, self.optimiser, self.seed, self.budget, self.variant, dict(self.options)
-        )
-
-    @property
-    def label(self) -> str:
-        """Short human-readable name, e.g. ``p2/cmaes/s3``."""
-        variant = "" if self.variant == "joint" else f"/{self.variant}"
-        return f"{Path(self.problem).stem}{variant}/{self.optimiser}/s{self.seed}"
-
-
-def _key(problem, optimiser, seed, budget, variant, options) -> str:
-    return json.dumps(
-        [str(problem), str(optimiser), int(seed), int(budget), str(variant), dict(options)],
-        sort_keys=True,
-        separators=(",", ":"),
-    )
-
-
-def row_key(row: Mapping[str, Any]) -> str:
-    """The :meth:`RunSpec.key` of the run a row of ``runs.jsonl`` records."""
-    return _key(
-        row["problem"],
-        row["optimiser"],
-        row["seed"],
-        row["budget"],
-        row.get("variant", "joint"),
-        row.get("requested_options", {}),
-    )
-
-
-def parse_seeds(text: str | int) -> tuple[int, ...]:
-    """Seeds from ``"5"`` (0..4), ``"3,7,11"`` (a list) or ``"10-14"`` (a range, inclusive)."""
-    text = str(text).strip()
-    try:
-        if "," in text:
-            seeds = tuple(int(s) for s in text.split(",") if s.strip())
-        elif "-" in text.lstrip("-"):
-            low, high = (int(s) for s in text.split("-", 1))
-            seeds = tuple(range(low, high + 1))
-        else:
-            seeds = tuple(range(int(text)))
-    except ValueError:
-        seeds = ()
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise ValueError(
-            f"seeds {text!r}: expected a count N >= 1 (seeds 0..N-1), a list '3,7,11' or a "
-            "range '10-14' of distinct integers >= 0"
-        )
-    return seeds
-
-
-def parse_names(text: str | Sequence[str], what: str) -> tuple[str, ...]:
-    """Names from a comma-separated text (or a sequence), stripped, in order, duplicates removed."""
-    items = text.split(",") if isinstance(text, str) else list(text)
-    names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
-    if not names:
-        raise ValueError(f"{what}: expected a comma-separated list of names, got {text!r}")
-    return names
-
-
-def canonical_problem(spec: str) -> str:
-    """``spec`` as the sweep records it: a shipped id as it is, an existing file as its absolute
-    path, anything else unchanged (the loader will reject it)."""
-    from wmm_gym.tasks import available_problems
-
-    if str(spec) in available_problems():  # a shipped id wins, as in the loader
-        return str(spec)
-    path = Path(spec).expanduser()
-    return str(path.resolve()) if path.is_file() else str(spec)
-
-
-def grid(
-    problems: Iterable[str],
-    optimisers: Iterable[str],
-    seeds: Iterable[int],
-    budget: int,
-    *,
-    variant: str = "joint",
-    options: Mapping[str, Any] | None = None,
-) -> list[RunSpec]:
-    """Every ``(problem, optimiser, seed)`` combination, problems outermost, as specs."""
-    pairs = tuple(sorted((options or {}).items()))
-    return [
-        RunSpec(canonical_problem(p), o, int(s), int(budget), variant, pairs)
-        for p in problems
-        for o in optimisers
-        for s in seeds
-    ]
+"""Ways of running a spec: ``name -> function`` taking a :class:`RunSpec` and returning the row
+of the run."""
 
 
 def validate(specs: Sequence[RunSpec]) -> None:
@@ -200,68 +97,13 @@ def validate(specs: Sequence[RunSpec]) -> None:
             raise ValueError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
 
 
-# --------------------------------------------------------------------------------------------
-# One run (executes in a worker)
-# --------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=8)
-def cached_evaluator(problem: str) -> Any:
-    """The evaluator of ``problem`` (id or path), built once per worker process."""
-    from wmm_gym.rpa.evaluator import Evaluator
-
-    return Evaluator(problem)
-
-
-def result_row(spec: RunSpec, result: Any, **extra: Any) -> dict[str, Any]:
-    """The ``runs.jsonl`` row of ``spec``'s ``result`` (an ``optimisers.Result``)."""
-    import wmm_gym
-
-    data = result.to_dict()
-    return {
-        "problem": spec.problem,
-        "optimiser": spec.optimiser,
-        "seed": spec.seed,
-        "budget": spec.budget,
-        "variant": spec.variant,
-        "requested_options": dict(spec.options),
-        "T": data["T"],
-        "J": data["J"],
-        "cost": data["cost"],
-        "feasible": data["feasible"],
-        "evaluations": data["evaluations"],
-        "wall_time": data["wall_time"],
-        "problem_id": data["problem_id"],
-        "options": data["options"],
-        "version": wmm_gym.__version__,
-        **extra,
-        "x": data["x"],
-        "history": data["history"],
-    }
-
-
-def run_joint(spec: RunSpec) -> dict[str, Any]:
-    """One search over the whole decision vector: ``optimisers.minimize`` from the initial guess."""
-    import optimisers
-
-    result = optimisers.minimize(
-        spec.optimiser,
-        cached_evaluator(spec.problem),
-        budget=spec.budget,
-        seed=spec.seed,
-        **dict(spec.options),
-    )
-    return result_row(spec, result)
-
-
 def run_one(spec: RunSpec) -> dict[str, Any]:
     """Run ``spec`` (in whatever process this is) and return its row, with ``cpu_time``: the
     CPU seconds of this process during the run (unlike ``wall_time``, blind to other load)."""
     if "torch" in sys.modules:  # an RL method in a shared worker: one thread as for BLAS
         sys.modules["torch"].set_num_threads(1)
-    module, _, function = VARIANTS[spec.variant].partition(":")
     start = time.process_time()
-    row = getattr(importlib.import_module(module), function)(spec)
+    row = VARIANTS[spec.variant](spec)
     row["cpu_time"] = time.process_time() - start
     return row
 

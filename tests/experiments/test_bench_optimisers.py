@@ -16,7 +16,7 @@ def test_budgets_problem_wide_method_specific_and_rl_share():
     assert bench.budgets_for(budgets, "p2", "de") == (500, 4000)
     assert bench.budgets_for(budgets, "p2", "ppo") == (250,)  # a quarter for RL
     assert bench.budgets_for(budgets, "p1", "sac") == (10000,)
-    assert bench.budgets_for(budgets, "p5a", "sa") == (bench.FALLBACK_BUDGET,)
+    assert bench.budgets_for(budgets, "p5a", "sa") == (bench.UNLISTED_BUDGET,)
     defaults = bench.parse_budgets([])
     assert bench.budgets_for(defaults, "p1", "de") == (40000, 200000)
     assert bench.budgets_for(defaults, "p1", "cmaes") == (40000,)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import cli, reproduce, sweep
+from experiments import cli, reproduce, sweep, two_step
 from experiments.solution_io import SOLUTION_FILE, load_problem, read_solution
 from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluator
 
@@ -226,7 +226,7 @@ def rows_in_order(rows):
 
 def test_two_step_variant_searches_only_its_blocks():
     spec = sweep.RunSpec("p2", "cmaes", 0, 60, "two-step")
-    row = reproduce.run_two_step(spec)
+    row = two_step.run_two_step(spec)
     evaluator = sweep.cached_evaluator("p2")
     layout = evaluator.parametrisation.layout
     x0 = evaluator.initial_guess()
@@ -248,12 +248,12 @@ def test_fixed_blocks_evaluator_matches_the_full_evaluator():
     rng = np.random.default_rng(0)
     x_fixed = rng.uniform(-1, 1, evaluator.dim)
     free = np.array([0, 3, 5, evaluator.dim - 1])
-    sub = reproduce.FixedBlocks(evaluator, free, x_fixed)
+    sub = two_step.FixedBlocks(evaluator, free, x_fixed)
     Z = rng.uniform(-1, 1, (6, 4))
     X = np.repeat(x_fixed[None], 6, axis=0)
     X[:, free] = Z
     np.testing.assert_array_equal(sub.evaluate(Z).cost, evaluator.evaluate(X).cost)
     np.testing.assert_array_equal(sub.initial_guess(), x_fixed[free])
     with pytest.raises(ValueError, match="distinct"):
-        reproduce.FixedBlocks(evaluator, np.array([1, 1]), x_fixed)
+        two_step.FixedBlocks(evaluator, np.array([1, 1]), x_fixed)
     assert os.path.basename(sweep.canonical_problem("p2")) == "p2"

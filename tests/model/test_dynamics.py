@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from tests.oracles.pinocchio_models import build, random_states
+from experiments.pinocchio_models import build, random_states
 from wmm_gym.model import dynamics as dyn
 from wmm_gym.model import load_robot
 from wmm_gym.model.kinematics import world_frames

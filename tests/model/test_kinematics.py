@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.oracles.pinocchio_models import build
+from experiments.pinocchio_models import build
 from wmm_gym.model import load_robot
 from wmm_gym.model.kinematics import arm_ee_state, ee_state, platform_pose_for_ee, world_frames
 
