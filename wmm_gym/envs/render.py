@@ -93,9 +93,11 @@ def draw_configuration(
     alpha: float = 1.0,
     fill: bool = True,
     zorder: int = 4,
+    label: str | None = None,
 ) -> None:
     """The robot at configuration q (3 + na,): footprint with a heading tick, the wheels and the
-    arm's link capsules (their floor projections), the end-effector as a dot."""
+    arm's link capsules (their floor projections), the end-effector as a dot; ``label`` names
+    the footprint in the legend."""
     from matplotlib.patches import Polygon
 
     robot = problem.robot
@@ -113,7 +115,9 @@ def draw_configuration(
         )
     )
     ax.add_patch(
-        Polygon(foot, closed=True, fill=False, ec=color, alpha=alpha, lw=1.0, zorder=zorder)
+        Polygon(
+            foot, closed=True, fill=False, ec=color, alpha=alpha, lw=1.0, zorder=zorder, label=label
+        )
     )
     rw, lw = robot.wheel_radius, robot.half_track
     for side in (-1.0, 1.0):
@@ -153,14 +157,18 @@ def draw_configuration(
 def draw_start_goal(ax: Any, problem: Problem) -> None:
     """The start configuration (green) and the goal: a configuration (red) or, for an MPP task,
     the end-effector target (a red star with its yaw unless free)."""
-    draw_configuration(ax, problem, problem.start, color=START_COLOR, fill=False, zorder=6)
+    draw_configuration(
+        ax, problem, problem.start, color=START_COLOR, fill=False, zorder=6, label="start"
+    )
     goal = problem.goal
     if goal.kind == "config":
-        draw_configuration(ax, problem, goal.q, color=GOAL_COLOR, fill=False, zorder=6)
+        draw_configuration(
+            ax, problem, goal.q, color=GOAL_COLOR, fill=False, zorder=6, label="goal"
+        )
         return
     ee, free = np.asarray(goal.ee), np.asarray(goal.free, dtype=bool)
     if not (free[0] or free[1]):
-        ax.plot(ee[0], ee[1], "*", color=GOAL_COLOR, ms=12, zorder=7)
+        ax.plot(ee[0], ee[1], "*", color=GOAL_COLOR, ms=12, zorder=7, label="goal (end-effector)")
         if not free[3]:
             ax.annotate(
                 "",
@@ -195,13 +203,13 @@ def draw_scene(
     stability constraint on (or ``zmp=True``) the ZMP trace in W and the stable region (the
     ellipse a x b about the MSP) at each drawn instant are added.
     """
-    from matplotlib import colormaps
     from matplotlib.patches import Ellipse
 
     draw_floor(ax, problem)
     draw_start_goal(ax, problem)
     if trajectory is None:
         ax.set_title(title if title is not None else f"{problem.id}: task")
+        ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
         return
     q = np.asarray(trajectory.q)
     ax.plot(q[:, 0], q[:, 1], color=PATH_COLOR, lw=1.5, zorder=3, label="platform path")
@@ -209,14 +217,16 @@ def draw_scene(
         ee = np.asarray(trajectory.ee)
         ax.plot(ee[:, 0], ee[:, 1], "--", color="k", lw=0.8, zorder=3, label="end-effector")
     idx = instant_indices(len(q), instants)
-    cmap = colormaps["viridis"]
-    for k, i in enumerate(idx):
-        color = cmap(0.85 * k / max(len(idx) - 1, 1))
-        draw_configuration(ax, problem, q[i], color=color, alpha=0.9, zorder=4)
+    t = np.asarray(trajectory.t)
+    cmap, norm = _time_colours(float(t[-1]) if len(t) else 1.0)
+    for i in idx:
+        draw_configuration(ax, problem, q[i], color=cmap(norm(t[i])), alpha=0.9, zorder=4)
+    _time_colour_bar(ax, cmap, norm)
     if problem.stability if zmp is None else zmp:
         robot = problem.robot
         zw = world_zmp(problem, trajectory)
         ax.plot(zw[:, 0], zw[:, 1], color=ZMP_COLOR, lw=1.2, zorder=8, label="ZMP")
+        _ends(ax, zw, zorder=9)
         for i in idx:
             centre = _world(q[i], np.asarray(robot.msp)[None, :])[0]
             ax.add_patch(
@@ -237,17 +247,100 @@ def draw_scene(
         title = f"{problem.id}: " + (
             f"T = {trajectory.T:.3f} s" if trajectory.feasible else "infeasible candidate"
         )
-        failed = (getattr(trajectory, "evaluation", None) or {}).get("failed") or []
-        if failed:
-            title += f" ({', '.join(failed)})"
     ax.set_title(title, fontsize=10)
+    infeasible_banner(ax, trajectory)
 
 
-def _bounds(ax: Any, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, colors: list) -> None:
-    for j, c in enumerate(colors):
+def _time_colours(T: float):
+    """The colour map of the robot's time stamps (viridis, its light end cut) and its norm."""
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap, Normalize
+
+    cmap = ListedColormap(colormaps["viridis"](np.linspace(0.0, 0.85, 256)))
+    return cmap, Normalize(0.0, T if T > 0 else 1.0)
+
+
+def _time_colour_bar(ax: Any, cmap: Any, norm: Any) -> None:
+    """A colour bar beside ``ax`` giving the time (s) of each drawn posture."""
+    from matplotlib.cm import ScalarMappable
+
+    bar = ax.figure.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.035, pad=0.02)
+    bar.set_label("time of the drawn posture (s)", fontsize=8)
+    bar.ax.tick_params(labelsize=7)
+
+
+def _ends(ax: Any, points: np.ndarray, zorder: int = 5) -> None:
+    """Markers of the first (circle, "ZMP start") and last (square, "ZMP end") points."""
+    ax.plot(*points[0], "o", color=START_COLOR, ms=5, zorder=zorder, label="ZMP start")
+    ax.plot(*points[-1], "s", color=GOAL_COLOR, ms=5, zorder=zorder, label="ZMP end")
+
+
+def infeasible_banner(ax: Any, trajectory: Any) -> None:
+    """For an infeasible candidate, a red banner over ``ax``: the broken constraints and the
+    travel time it is drawn at (its least-violating T when known)."""
+    if trajectory is None or trajectory.feasible:
+        return
+    failed = (getattr(trajectory, "evaluation", None) or {}).get("failed") or []
+    t = np.asarray(trajectory.t)
+    text = "infeasible: " + (", ".join(failed) if failed else "constraints broken")
+    if len(t):
+        text += f" (drawn at T = {float(t[-1]):.3g} s)"
+    ax.text(
+        0.5,
+        0.98,
+        text,
+        transform=ax.transAxes,
+        ha="center",
+        va="top",
+        fontsize=8,
+        color="white",
+        zorder=20,
+        bbox={"boxstyle": "round", "fc": GOAL_COLOR, "ec": "none", "alpha": 0.9},
+    )
+
+
+def _plain_ticks(ax: Any) -> None:
+    """Tick labels without an offset or a power of ten factored out (readable values)."""
+    from matplotlib.ticker import ScalarFormatter
+
+    for axis in (ax.xaxis, ax.yaxis):
+        formatter = ScalarFormatter(useOffset=False)
+        formatter.set_scientific(False)
+        axis.set_major_formatter(formatter)
+
+
+BOUND_STYLES = ("--", ":", "-.", (0, (5, 1, 1, 1)), (0, (1, 2)))
+"""Line styles of the bounds, one per joint (a bound shared by several joints is drawn once)."""
+
+
+def _bounds(
+    ax: Any, t: np.ndarray, lo: np.ndarray, hi: np.ndarray, colors: list, names: list[str]
+) -> None:
+    """Each finite bound value as a horizontal line labelled with the joints it bounds: in the
+    joint's colour and style when it bounds one joint, black dash-dot when it bounds several."""
+    shared: dict[float, list[int]] = {}
+    for j in range(len(colors)):
         for v in (lo[j], hi[j]):
             if np.isfinite(v):
-                ax.plot(t[[0, -1]], [v, v], ls="--", lw=0.8, color=c)
+                shared.setdefault(float(v), []).append(j)
+    labelled: set[str] = set()
+    for v, joints in shared.items():
+        joints = sorted(set(joints))
+        if len(joints) == 1:
+            j = joints[0]
+            color, style = colors[j], BOUND_STYLES[j % len(BOUND_STYLES)]
+        else:
+            color, style = "k", "-."
+        label = "bound: " + ", ".join(names[j] for j in joints)
+        ax.plot(
+            t[[0, -1]],
+            [v, v],
+            ls=style,
+            lw=1.0,
+            color=color,
+            label=None if label in labelled else label,
+        )
+        labelled.add(label)
 
 
 def _draw_joint_series(
@@ -263,14 +356,17 @@ def _draw_joint_series(
     """One line per actuated joint (tau order) against time, with its bounds dashed."""
     t = np.asarray(trajectory.t)
     lines = ax.plot(t, np.asarray(values))
-    for line, name in zip(lines, joint_names(problem), strict=True):
+    names = joint_names(problem)
+    for line, name in zip(lines, names, strict=True):
         line.set_label(name)
-    _bounds(ax, t, lo, hi, [ln.get_color() for ln in lines])
+    _bounds(ax, t, lo, hi, [ln.get_color() for ln in lines], names)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
-    ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    ax.set_title(f"{problem.id}: {title}", fontsize=10)
+    ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
+    _plain_ticks(ax)
+    infeasible_banner(ax, trajectory)
 
 
 def draw_joint_velocities(ax: Any, problem: Problem, trajectory: Any) -> None:
@@ -321,8 +417,7 @@ def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
         )
     )
     ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.2, label="ZMP")
-    ax.plot(z[0, 0], z[0, 1], "o", color=START_COLOR, ms=4)
-    ax.plot(z[-1, 0], z[-1, 1], "s", color=GOAL_COLOR, ms=4)
+    _ends(ax, z)
     r = max(robot.zmp_a, robot.zmp_b, float(np.max(np.abs(z), initial=0.0))) * 1.15
     ax.set_xlim(-r, r)
     ax.set_ylim(-r, r)
@@ -330,11 +425,14 @@ def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
     ax.set_xlabel("x0 (m, along P's x)")
     ax.set_ylabel("y0 (m, along P's y)")
     ax.set_title(
-        "ZMP relative to the MSP" + ("" if problem.stability else " (stability not imposed)"),
+        f"{problem.id}: ZMP relative to the MSP"
+        + ("" if problem.stability else " (stability not imposed)"),
         fontsize=10,
     )
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
+    _plain_ticks(ax)
+    infeasible_banner(ax, trajectory)
 
 
 def _agg_figure(size: tuple[int, int], dpi: int = 100):
