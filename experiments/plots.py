@@ -150,6 +150,19 @@ def _cost_axis(ax: Any, values: np.ndarray) -> None:
         )
 
 
+def cost_unit(row: Mapping[str, Any]) -> str:
+    """The unit of a run's cost axis: ``"T, s"`` for a minimum-time problem (alpha = 0), ``"J of
+    eq. (7)"`` otherwise (a weighted sum of time and effort); ``"J"`` when the problem cannot be
+    loaded any more."""
+    from experiments.solution_io import load_problem
+
+    try:
+        alpha = load_problem(str(row["problem"])).cost.alpha
+    except (ValueError, OSError):
+        return "J"
+    return "T, s" if alpha == 0 else "J of eq. (7)"
+
+
 def _tick_label(value: float, _: Any = None) -> str:
     """Plain numbers on log axes: 1, 10, 100, 1000, 1e+04 ... and 0.01 s."""
     return f"{value:g}"
@@ -158,6 +171,18 @@ def _tick_label(value: float, _: Any = None) -> str:
 def plot_curves(rows: Sequence[Mapping[str, Any]], path: Path | str, axis: str) -> Path:
     """Draw the reward curves of ``rows`` against ``axis`` (``"evaluations"`` or ``"time"``)
     into the PNG ``path``: one panel per problem, median and interquartile band per line."""
+    import matplotlib.pyplot as plt
+
+    fig = curves_figure(rows, axis)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def curves_figure(rows: Sequence[Mapping[str, Any]], axis: str) -> Any:
+    """The figure of :func:`plot_curves` (pyplot, Agg backend; the caller closes it)."""
     if axis not in CURVES:
         raise ValueError(f"unknown curve axis {axis!r}; available: {', '.join(CURVES)}")
     from experiments.solution_io import use_agg
@@ -180,7 +205,8 @@ def plot_curves(rows: Sequence[Mapping[str, Any]], path: Path | str, axis: str) 
         for name, runs in by_line.items():
             grid, (q25, q50, q75) = band(runs, axis)
             colour = colours[name]
-            ax.fill_between(grid, q25, q75, color=colour, alpha=0.2, lw=0, step="post")
+            if len(runs) > 1:
+                ax.fill_between(grid, q25, q75, color=colour, alpha=0.2, lw=0, step="post")
             ax.step(grid, q50, where="post", color=colour, lw=1.6, label=f"{name} (n={len(runs)})")
             values.append(np.concatenate([q25, q50, q75]))
         ax.set_xscale("log")
@@ -189,17 +215,17 @@ def plot_curves(rows: Sequence[Mapping[str, Any]], path: Path | str, axis: str) 
         _cost_axis(ax, np.concatenate(values))
         ax.set_title(panel)
         ax.set_xlabel(CURVES[axis])
-        ax.set_ylabel("best cost so far (J, s)")
+        ax.set_ylabel(f"best cost so far ({cost_unit(next(iter(by_line.values()))[0])})")
         ax.grid(True, which="major", alpha=0.3)
         ax.legend(fontsize=8, loc="best")
     for ax in list(axes.flat)[n:]:
         ax.set_visible(False)
-    fig.suptitle(f"best cost against {CURVES[axis]}: median over seeds, interquartile band")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    seeds = max(len(runs) for by_line in panels.values() for runs in by_line.values())
+    fig.suptitle(
+        f"best cost against {CURVES[axis]}: "
+        + ("median over seeds, interquartile band" if seeds > 1 else "one run per line")
+    )
+    return fig
 
 
 def _finals(runs: Sequence[Mapping[str, Any]], key: str) -> np.ndarray:
