@@ -21,6 +21,7 @@ import csv
 import io
 import math
 import os
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -340,10 +341,11 @@ def reproduce(
     specs.sort(key=lambda s: -_planned_seconds(s))  # longest first: the best packing
     sweep.validate(specs)
     summary = sweep.run_sweep(specs, out, workers=workers, scheduler=scheduler, progress=progress)
-    by_key = {sweep.row_key(r): r for r in sweep.read_runs(out / sweep.RUNS_FILE).rows}
-    rows = tuple(by_key[s.key()] for s in _paper_order(specs) if s.key() in by_key)
+    rows = report_rows(sweep.read_runs(out / sweep.RUNS_FILE).rows)
     outputs = {}
     if figures:
+        if progress:
+            print(f"writing the figures of {len(rows)} runs ...", file=sys.stderr, flush=True)
         for result in _map(write_run_outputs, rows, out, workers=workers):
             outputs[result.label] = result
     from experiments import plots
@@ -375,9 +377,17 @@ def _planned_seconds(spec: sweep.RunSpec) -> float:
     return spec.budget / MEASURED_RATES.get(Path(spec.problem).stem, 1000.0)
 
 
-def _paper_order(specs: Sequence[sweep.RunSpec]) -> list[sweep.RunSpec]:
+def report_rows(rows: Sequence[Mapping[str, Any]]) -> tuple[Mapping[str, Any], ...]:
+    """The rows the report shows: every run of the directory's ``runs.jsonl`` (not only this
+    call's, so ``--problems p1`` adds p1 to the report instead of replacing it), the last row
+    of each (problem, variant, optimiser, seed), in the paper's order of problems, then others."""
+    latest: dict[tuple, Mapping[str, Any]] = {}
+    for row in rows:
+        latest[(row["problem"], row.get("variant", "joint"), row["optimiser"], row["seed"])] = row
     order = {p: i for i, p in enumerate(PAPER_PROBLEMS)}
-    return sorted(
-        specs,
-        key=lambda s: (order.get(Path(s.problem).stem, len(order)), s.variant != "joint"),
-    )
+
+    def rank(row: Mapping[str, Any]) -> tuple:
+        stem = Path(str(row["problem"])).stem
+        return (order.get(stem, len(order)), stem, row.get("variant", "joint") != "joint")
+
+    return tuple(sorted(latest.values(), key=rank))

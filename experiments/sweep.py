@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from experiments.progress import Progress
 from experiments.runs import (  # noqa: F401  (re-exported: the sweep's vocabulary)
     RunSpec,
     cached_evaluator,
@@ -344,7 +345,8 @@ def run_sweep(
     out_dir : the sweep directory (created).
     workers : local processes (1: run here, serially). Ignored with ``scheduler``.
     scheduler : address of a Dask scheduler (``"tcp://host:8786"``) to run on instead.
-    progress : show a tqdm bar (on a terminal).
+    progress : show progress (:class:`experiments.progress.Progress`: a bar on a terminal,
+        a line per finished run otherwise).
     on_row : called with each new row after it is written.
 
     Returns
@@ -364,21 +366,17 @@ def run_sweep(
         stream = _processes(todo, min(workers, len(todo)))
     else:
         stream = _serial(todo)
-    from tqdm.auto import tqdm
-
     failed: list[tuple[str, str]] = []
     ran = 0
-    with tqdm(total=len(todo), unit="run", disable=not progress or None, leave=True) as bar:
+    with Progress(len(todo), enabled=progress) as bar:
         for spec, row, error in stream:
             if row is None:
                 failed.append((spec.label, str(error)))
-                bar.write(f"run {spec.label} failed: {error}")
+                bar.failed(spec.label, str(error))
             else:
                 append_row(path, row)
                 ran += 1
                 if on_row is not None:
                     on_row(row)
-                score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
-                bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
-            bar.update(1)
+                bar.done(spec.label, "infeasible" if not row["feasible"] else f"J={row['J']:.3f}")
     return SweepSummary(path, ran, skipped, runs.dropped, tuple(failed))
