@@ -9,10 +9,8 @@ a rerun skips the problems already solved. It then writes, for every run, ``DIR/
 (:mod:`experiments.plots`), ``DIR/table.md`` and ``DIR/table.csv`` (our scores beside the
 paper's, ``Problem.reference``) and ``DIR/report.md`` (the table and every figure).
 
-The two-step variant is :mod:`experiments.two_step`. The paper's step 1 plans the platform
-*alone* (no arms at all); this project's models always carry the arms, so step 1 here moves the
-whole robot with the arms on their initial path, and its T is not the paper's 4.05 s "platform
-alone" score.
+The two-step variant is :mod:`experiments.two_step`: step 1 plans the platform alone (its arm a
+locked payload), step 2 the arms along that platform path.
 """
 
 from __future__ import annotations
@@ -210,9 +208,9 @@ def two_step_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     paper_joint = reference_record(load_problem(TWO_STEP_PROBLEM))["T"]
     return (
         "| search of Problem 2 | T (s) | evaluations | paper T (s) |\n|---|---|---|---|\n"
-        f"| step 1: motion + platform path (arms on the initial path) "
+        f"| step 1: the platform alone (arm a locked payload) "
         f"| {_fmt(steps['platform']['T'])} | {steps['platform']['evaluations']} "
-        f"| {_fmt(PAPER_TWO_STEP['platform'])} (platform alone, no arms) |\n"
+        f"| {_fmt(PAPER_TWO_STEP['platform'])} (platform alone) |\n"
         f"| step 2: motion + arm path (step 1's platform path) | {_fmt(steps['arms']['T'])} "
         f"| {steps['arms']['evaluations']} | {_fmt(PAPER_TWO_STEP['arms'])} |\n"
         f"| joint search (all of x) | {_fmt(ours_joint)} "
@@ -265,9 +263,10 @@ def report_markdown(
             "## Problem 2: the two-step variant (section 6.2)",
             "",
             two,
-            "Step 1 here moves the whole robot, its arms on the initial guess's path (this "
-            "project's models always carry the arms); the paper's step 1 plans the platform "
-            "alone (4.05 s).",
+            "Step 1 plans the platform alone: the robot without arm joints, its arm a rigid "
+            "payload locked at the start posture (the links' masses and inertias lumped into "
+            "the platform body; the arm's collision shapes dropped). The paper's "
+            "platform alone (4.05 s) may leave the arm's mass out.",
             "",
         ]
     if curves:

@@ -1,10 +1,12 @@
 """The paper's two-step variant of Problem 2 (section 6.2) as a sweep run (variant ``"two-step"``).
 
-:func:`run_two_step` searches sub-blocks of x (the layout of
-:class:`wmm_gym.rpa.profiles.Layout`) through :class:`FixedBlocks`, an evaluator that holds the
-other coordinates fixed: step 1 frees the motion profile and the platform nodes while the arms
-follow the initial guess's arm path; step 2 frees the motion profile and the arm nodes along
-step 1's platform path.
+Step 1 plans the platform alone: the problem of :func:`wmm_gym.tasks.variants.platform_problem`
+(the robot without arm joints, its arm a rigid payload locked at the start posture: the links'
+masses and inertias lumped into the platform body; the arm's collision shapes dropped), over the
+motion profile and the platform nodes. Step 2 plans the whole robot along step 1's platform path:
+:class:`FixedBlocks` holds the platform nodes at step 1's values (the two problems share the
+corridor, hence the meaning of those coordinates) and frees the motion profile and the arm
+nodes, starting from step 1's motion profile and the initial guess's arm path.
 """
 
 from __future__ import annotations
@@ -91,14 +93,40 @@ def _step_record(name: str, frees: str, result: Any, x: np.ndarray) -> dict[str,
     }
 
 
+def platform_evaluator(evaluator: Any) -> Any:
+    """The evaluator of ``evaluator``'s problem for the platform alone (step 1)."""
+    from wmm_gym.rpa.evaluator import Evaluator
+    from wmm_gym.tasks.variants import platform_problem
+
+    platform = Evaluator(platform_problem(evaluator.problem))
+    ours, theirs = evaluator.parametrisation, platform.parametrisation
+    same = np.allclose(ours.box_lo, theirs.box_lo) and np.allclose(ours.box_hi, theirs.box_hi)
+    if not same or ours.layout.platform != theirs.layout.platform:
+        raise ValueError(
+            f"problem {evaluator.problem.id!r}: the platform-alone corridor differs from the "
+            "whole robot's (decimation or an MPP goal?); the two-step variant needs the same one"
+        )
+    return platform
+
+
+def full_x(evaluator: Any, platform: Any, x_platform: np.ndarray) -> np.ndarray:
+    """The whole robot's x (d,): the platform-alone ``x_platform``'s motion profile and
+    platform nodes, the initial guess's arm path."""
+    x = evaluator.initial_guess()
+    lay, lay1 = evaluator.parametrisation.layout, platform.parametrisation.layout
+    x[lay.motion] = x_platform[lay1.motion]
+    x[lay.platform] = x_platform[lay1.platform]
+    return x
+
+
 def run_two_step(spec: RunSpec) -> dict[str, Any]:
     """Section 6.2's two-step variant as one sweep run (variant ``"two-step"``).
 
-    Step 1 spends ``round(STEP1_SHARE * budget)`` evaluations on the motion profile and the
-    platform path, the arms on the initial guess's path; step 2 the rest on the motion profile
-    and the arm path, from step 1's best point, its platform path fixed. The row's result is
-    step 2's (x the whole vector), its history the two steps end to end; ``steps`` holds each
-    step's record.
+    Step 1 spends ``round(STEP1_SHARE * budget)`` evaluations on the platform alone (motion
+    profile and platform path, see the module's docstring); step 2 the rest on the whole robot's
+    motion profile and arm path along step 1's platform path. The row's result is step 2's (x
+    the whole vector), its history the two steps end to end; ``steps`` holds each step's record
+    (step 1's T is the platform alone's).
     """
     import optimisers
 
@@ -106,11 +134,13 @@ def run_two_step(spec: RunSpec) -> dict[str, Any]:
     budget1 = min(max(1, round(STEP1_SHARE * spec.budget)), spec.budget - 1)
     if budget1 < 1:
         raise ValueError(f"the two-step variant needs a budget >= 2, got {spec.budget}")
-    free1, free2 = two_step_blocks(evaluator.parametrisation.layout)
+    platform = platform_evaluator(evaluator)
     options = dict(spec.options)
-    step1 = FixedBlocks(evaluator, free1, evaluator.initial_guess())
-    result1 = optimisers.minimize(spec.optimiser, step1, budget=budget1, seed=spec.seed, **options)
-    x1 = step1.embed(result1.x)
+    result1 = optimisers.minimize(
+        spec.optimiser, platform, budget=budget1, seed=spec.seed, **options
+    )
+    x1 = full_x(evaluator, platform, result1.x)
+    _, free2 = two_step_blocks(evaluator.parametrisation.layout)
     step2 = FixedBlocks(evaluator, free2, x1)
     result2 = optimisers.minimize(
         spec.optimiser, step2, budget=spec.budget - budget1, seed=spec.seed, **options
@@ -138,7 +168,7 @@ def run_two_step(spec: RunSpec) -> dict[str, Any]:
         options=result2.options,
     )
     steps = [
-        _step_record("platform", "motion + platform nodes", result1, x1),
+        _step_record("platform", "platform alone: motion + platform nodes", result1, x1),
         _step_record("arms", "motion + arm nodes", result2, x2),
     ]
     return result_row(spec, combined, steps=steps)

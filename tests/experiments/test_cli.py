@@ -235,9 +235,15 @@ def test_two_step_variant_searches_only_its_blocks():
     np.testing.assert_array_equal(step1[layout.arm], x0[layout.arm])  # arms fixed in step 1
     np.testing.assert_array_equal(step2[layout.platform], step1[layout.platform])  # and path
     np.testing.assert_array_equal(np.array(row["x"]), step2)
-    for step in row["steps"]:
-        evaluation = evaluator.evaluate(np.array(step["x"]))
-        assert evaluation.cost[0] == pytest.approx(step["cost"], rel=1e-12)
+    # step 1 is the platform alone: its cost is the platform evaluator's at step 1's blocks
+    platform = two_step.platform_evaluator(evaluator)
+    lay1 = platform.parametrisation.layout
+    x_platform = np.empty(platform.dim)
+    x_platform[lay1.motion] = step1[layout.motion]
+    x_platform[lay1.platform] = step1[layout.platform]
+    cost1 = platform.evaluate(x_platform).cost[0]
+    assert cost1 == pytest.approx(row["steps"][0]["cost"], rel=1e-12)
+    assert evaluator.evaluate(step2).cost[0] == pytest.approx(row["steps"][1]["cost"], rel=1e-12)
     assert row["cost"] == row["steps"][1]["cost"] and row["evaluations"] == 60
     assert row["history"]["evaluations"][-1] == 60
     assert np.all(np.diff(row["history"]["best_cost"]) <= 0)

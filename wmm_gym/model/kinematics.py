@@ -51,6 +51,8 @@ def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarra
         p = p + R[..., :, 2] * lk.r
         Rs.append(R)
         ps.append(p)
+    if not Rs:  # a robot without arm joints
+        return np.zeros(lead + (0, 3, 3)), np.zeros(lead + (0, 3))
     return np.stack(Rs, -3), np.stack(ps, -2)
 
 
@@ -81,7 +83,11 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
     """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6)."""
     P_R, P_p = arm_frames(robot, qa)
-    R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
+    if robot.na == 0:  # no arm: the end-effector is fixed on the platform (ee_offset in P)
+        lead = np.shape(qa)[:-1]
+        R_n, p_n = np.broadcast_to(np.eye(3), lead + (3, 3)), np.zeros(lead + (3,))
+    else:
+        R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
     pos = p_n + R_n @ robot.ee_offset
     return np.concatenate([pos, euler_zyx(R_n)], -1)
 

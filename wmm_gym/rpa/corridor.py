@@ -109,7 +109,8 @@ def _control_points(par: Parametrisation, platform_nodes, arm_nodes, goal_q, ee)
 def _along(path: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Points (n, D) of ``path`` (K, D), sampled at lambda = linspace(0, 1, K), at ``lam`` (n,)."""
     grid = np.linspace(0.0, 1.0, len(path))
-    return np.stack([np.interp(lam, grid, path[:, j]) for j in range(path.shape[1])], axis=1)
+    columns = [np.interp(lam, grid, path[:, j]) for j in range(path.shape[1])]
+    return np.stack(columns, axis=1) if columns else np.zeros((len(lam), 0))
 
 
 def arm_path_of(par: Parametrisation, x: np.ndarray, samples: int = 101) -> np.ndarray:
@@ -190,7 +191,7 @@ def _fold_alternatives(par: Parametrisation, linear: np.ndarray) -> list[np.ndar
     mid = 0.5 * (lo + hi)
     na = par.robot.na
     w = np.clip(2.5 * np.sin(np.pi * par.arm.greville[1:-1]), 0.0, 1.0)[:, None]
-    joints = [1, 0] + list(range(2, na)) if na > 1 else [0]
+    joints = [1, 0] + list(range(2, na)) if na > 1 else list(range(na))
     out = []
     for strength in (0.9, 0.45):
         for j in joints:

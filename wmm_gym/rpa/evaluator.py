@@ -215,7 +215,7 @@ class Evaluator:
         # geometry: joint bounds (6d), curvature, collision (6c), floor, MPP reach
         qa = q[..., 3:]
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
-        jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
+        jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2), initial=np.inf)
         jm = np.where(jm > -1e-12, np.maximum(jm, 0.0), jm)  # rounding at the box edge
         marg["joint"] = jm
         viol["joint"] = np.maximum(-jm, 0.0)
