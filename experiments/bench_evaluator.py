@@ -11,7 +11,7 @@ initial guess perturbed by N(0, 0.2^2) per coordinate and clipped to the box, a 
 and infeasible candidates like a search population. Each call is timed ``--repeats`` times and
 its best time kept (on a machine shared with other jobs the best is the least disturbed).
 Then the same calls are repeated with the evaluator's own stage calls wrapped in timers
-(:func:`timed_stages`): ``parametrisation.profiles``, ``collision.collision_margins``,
+(:func:`timed_stages`): ``parametrisation.profiles``, ``collision_model.margins``,
 ``dynamics.coefficients`` and the evaluator's clipper; "rest" is the rest of the call (input
 checks, joint and curvature bounds, the graded cost). Threads are limited to one (BLAS) and the
 process is pinned to one core where the OS allows.
@@ -54,9 +54,8 @@ def workload(ev, batch: int, seed: int = 0) -> list[np.ndarray]:
 def timed_stages(ev):
     """Within the block, ``ev.evaluate`` adds the seconds of each stage call to the dict yielded:
     the evaluator's own calls of the parametrisation (``decode``, ``evaluate`` on the grid and
-    ``at_knots``), ``collision.collision_margins``, ``dynamics.coefficients`` and its clipper
+    ``at_knots``), ``collision_model.margins``, ``dynamics.coefficients`` and its clipper
     are wrapped in timers (a few microseconds each)."""
-    from wmm_gym.geometry import collision
     from wmm_gym.model import dynamics
 
     acc = dict.fromkeys(STAGES, 0.0)
@@ -74,7 +73,7 @@ def timed_stages(ev):
         (ev.parametrisation, "decode", "profiles"),
         (ev.parametrisation, "evaluate", "profiles"),
         (ev.parametrisation, "at_knots", "profiles"),
-        (collision, "collision_margins", "collision"),
+        (ev.collision_model, "margins", "collision"),
         (dynamics, "coefficients", "dynamics"),
         (ev, "_clipper", "clipping"),
     ]

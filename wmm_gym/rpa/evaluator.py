@@ -118,6 +118,8 @@ class Evaluator:
         problem = load_problem(problem)
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
+        #: the collision test of the problem, its geometry prepared once
+        self.collision_model = collision.CollisionModel(problem)
         plan = corridor.plan(problem, self._path_free, self._config_free)
         #: the problem as evaluated (after adaptive decimation of Np, Na when enabled)
         self.problem = plan.problem
@@ -148,10 +150,10 @@ class Evaluator:
     def _path_free(self, q: np.ndarray) -> np.ndarray:
         """Collision-free (B,) on the checked samples, as :meth:`evaluate` checks them."""
         rows = _checked_rows(q.shape[1], self._geometry_problem.discretisation.collision_stride)
-        return ~collision.collision_margins(self._geometry_problem, q[:, rows]).collides
+        return ~self.collision_model.margins(q[:, rows]).collides
 
     def _config_free(self, q: np.ndarray) -> np.ndarray:
-        return ~collision.configuration_margin(self._geometry_problem, q).collides
+        return ~self.collision_model.configuration(q).collides
 
     def evaluate(self, X: np.ndarray) -> Evaluation:
         """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`."""
@@ -225,7 +227,7 @@ class Evaluator:
             cm = np.full(B, np.inf)
         marg["curvature"] = cm
         viol["curvature"] = np.maximum(-cm, 0.0)
-        rep = collision.collision_margins(p, q[:, self._collision_rows])
+        rep = self.collision_model.margins(q[:, self._collision_rows])
         # obstacles and self-collision (wmm3's links against the platform and each other)
         marg["collision"] = np.minimum(rep.obstacle_margin, rep.self_margin)
         marg["floor"] = rep.floor_margin
