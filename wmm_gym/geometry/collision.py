@@ -193,6 +193,14 @@ class CollisionModel:
     ----------
     problem : the problem.
     body_names : ``("platform", "link 1", ...)``, the bodies' order in every result.
+    floor : (W, H) of the floor [0, W] x [0, H] (m).
+    obstacles : tuple of :class:`~.shapes.Prism`, in the order of ``problem.obstacles``.
+    footprint, fp_height, platform_prism : the platform's footprint in P
+        (:class:`~.shapes.ConvexPolygon`), its height range (m) and both as a prism (the
+        obstacle the links are checked against for self-collision).
+    reach : :class:`~.motion.Reach`, the motion-bound coefficients.
+    self_platform, self_pairs : links (0-based) checked against the platform, and link pairs
+        checked against each other.
     """
 
     def __init__(self, problem: Problem):
