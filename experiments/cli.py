@@ -342,7 +342,10 @@ def solve(
 
 def _describe(record: dict[str, Any]) -> str:
     if not record["feasible"]:
-        failed = ", ".join(record["evaluation"]["failed"]) or "?"
+        from wmm_gym.rpa.constraints import LABELS
+
+        names = record["evaluation"]["failed"]
+        failed = ", ".join(f"{n} ({LABELS.get(n, n)})" for n in names) or "?"
         return f"no feasible trajectory found (cost {record['cost']:.5g}; violated: {failed})"
     ref = record.get("reference") or {}
     paper = f" (paper: T = {ref['T']:.2f} s)" if ref.get("T") is not None else ""

@@ -7,7 +7,7 @@
   median over the seeds with the interquartile band. A finished run keeps its final value up to
   the longest run of its group. The cost axis is symmetric-log: linear over the feasible
   costs (J, seconds), logarithmic above, where the infeasible candidates' graded costs lie
-  (``wmm_gym.rpa.evaluator.INFEASIBLE_COST`` and up, dashed line).
+  (``wmm_gym.rpa.constraints.INFEASIBLE_COST`` and up, dashed line).
 - ``DIR/scores.md``: per problem and optimiser, the runs, the feasibility rate and the median,
   best and worst final score J of the feasible runs (J = T for minimum-time problems), the
   median T and run time.
@@ -25,9 +25,7 @@ from typing import Any
 import numpy as np
 
 from experiments.sweep import RUNS_FILE, read_runs
-
-INFEASIBLE_COST = 1000.0
-"""Graded cost from which a candidate is infeasible (``wmm_gym.rpa.evaluator.INFEASIBLE_COST``)."""
+from wmm_gym.rpa.constraints import INFEASIBLE_COST
 
 GRID_POINTS = 200
 """Points of the common axis the curves of a group are resampled on."""

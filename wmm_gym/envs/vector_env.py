@@ -19,7 +19,7 @@ from gymnasium.vector.utils import batch_space
 
 from wmm_gym.envs.env import check_actions, init_tasks, single_spaces
 from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
-from wmm_gym.rpa.evaluator import CONSTRAINTS
+from wmm_gym.rpa.constraints import NAMES as CONSTRAINTS
 from wmm_gym.tasks import Problem
 
 

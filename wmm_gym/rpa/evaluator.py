@@ -1,14 +1,16 @@
 """The RPA fitness: one batched evaluation of candidate control-point vectors.
 
 Data flow (DESIGN.md): x (B, d) in [-1, 1] -> profiles (q, q_xi, q_xixi on the xi grid)
--> geometric checks (joint bounds, curvature, collision, floor, MPP reach) -> dynamics
-coefficients (D_tau, Q_tau, H0, H2, H4) on the grid and where lambda crosses the paths' knots
--> rest check (gravity's torques at the start and the goal within the bounds) -> clipping
-(admissible T windows, T*, J(T*)) -> graded cost.
+-> collision report of the checked samples -> dynamics coefficients (D_tau, Q_tau, H0, H2, H4)
+on the grid and where lambda crosses the paths' knots -> clipping (admissible T windows, T*,
+J(T*)) -> every constraint of the registry (:mod:`wmm_gym.rpa.constraints`, in its order:
+joint bounds, curvature, collision, floor, MPP reach, the time-scaling kinds, rest at the ends,
+duration) -> graded cost.
 
-The graded cost: a feasible candidate costs J(T*) (seconds). An infeasible one costs
-``INFEASIBLE_COST`` plus a sum of normalised violation magnitudes, so that it is worse than
-any feasible candidate yet decreases as the candidate approaches feasibility.
+The graded cost (:func:`wmm_gym.rpa.constraints.graded_cost`): a feasible candidate costs
+J(T*) (seconds). An infeasible one costs ``INFEASIBLE_COST`` plus a sum of normalised violation
+magnitudes, so that it is worse than any feasible candidate yet decreases as the candidate
+approaches feasibility.
 """
 
 from __future__ import annotations
@@ -20,25 +22,15 @@ import numpy as np
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
 from wmm_gym.model.kinematics import ee_state
-from wmm_gym.rpa import clipping, corridor
+from wmm_gym.rpa import clipping, constraints, corridor
+from wmm_gym.rpa.constraints import INFEASIBLE_COST
 from wmm_gym.tasks import Problem, load_problem
 
-#: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
-INFEASIBLE_COST = 1000.0
+__all__ = ["CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
 
-#: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``.
-CONSTRAINTS = (
-    "collision",
-    "floor",
-    "joint",
-    "curvature",
-    "reach",
-    "velocity",
-    "acceleration",
-    "torque",
-    "stability",
-    "et",
-)
+#: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``
+#: (the registry's, :data:`wmm_gym.rpa.constraints.NAMES`).
+CONSTRAINTS = constraints.NAMES
 
 
 @dataclass(frozen=True)
@@ -47,8 +39,9 @@ class Evaluation:
 
     ``cost`` graded cost (lower is better); ``T`` optimal travel time (s, nan if infeasible);
     ``J`` cost of eq. (7) at T (nan if infeasible); ``feasible``;
-    ``margins[name]`` the slack of each constraint (>= 0 when met; units: metres for geometry,
-    normalised otherwise); ``violations[name]`` >= 0, zero when the constraint is met.
+    ``margins[name]`` the slack of each constraint (>= 0 when met; units:
+    :data:`wmm_gym.rpa.constraints.UNITS`); ``violations[name]`` >= 0, zero when the constraint
+    is met. Keys: :data:`CONSTRAINTS`, in the registry's order.
     """
 
     cost: np.ndarray
@@ -154,8 +147,15 @@ class Evaluator:
         return ~collision.configuration_margin(self._geometry_problem, q).collides
 
     def evaluate(self, X: np.ndarray) -> Evaluation:
-        """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`."""
-        X = self._check(X)
+        """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`.
+
+        X is checked here, once (shape (B, d) or (d,), finite: ValueError otherwise) and clipped
+        to [-1, 1]; the stages after it (profiles, collision, dynamics, clipping, the registry's
+        constraints) trust their arrays.
+        """
+        return self._evaluate(self._check(X))
+
+    def _evaluate(self, X: np.ndarray) -> Evaluation:
         cp = self.parametrisation.decode(X)
         prof = self.parametrisation.sample(cp)
         knots = self.parametrisation.at_knots(cp, prof)
@@ -169,7 +169,7 @@ class Evaluator:
                 f"trajectory() takes one candidate of shape ({self.dim},); got {np.shape(x)}"
             )
         xi = None if samples is None else np.linspace(0.0, 1.0, int(samples))
-        ev = self.evaluate(X)
+        ev = self._evaluate(X)
         prof = self.parametrisation.profiles(X, xi=xi)
         coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         T = float(ev.T[0])
@@ -192,6 +192,7 @@ class Evaluator:
 
     # -- internals --------------------------------------------------------------------------
     def _check(self, X) -> np.ndarray:
+        """X as a (B, d) float array clipped to the box (ValueError on a bad shape or NaN/inf)."""
         X = np.asarray(X, dtype=float)
         if X.ndim == 1:
             X = X[None, :]
@@ -204,39 +205,10 @@ class Evaluator:
         return np.clip(X, -1.0, 1.0)
 
     def _evaluate_profiles(self, prof, knots) -> Evaluation:
-        """The chain after the profiles: ``prof`` on the grid, ``knots`` at the knot crossings."""
-        p = self.problem
-        lim = p.limits
-        q = prof.q
-        B = q.shape[0]
-        viol: dict[str, np.ndarray] = {}
-        marg: dict[str, np.ndarray] = {}
-
-        # geometry: joint bounds (6d), curvature, collision (6c), floor, MPP reach
-        qa = q[..., 3:]
-        span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
-        jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
-        jm = np.where(jm > -1e-12, np.maximum(jm, 0.0), jm)  # rounding at the box edge
-        marg["joint"] = jm
-        viol["joint"] = np.maximum(-jm, 0.0)
-        if np.isfinite(lim.curvature_max):
-            cm = (lim.curvature_max - np.max(np.abs(prof.curvature), axis=1)) / lim.curvature_max
-        else:
-            cm = np.full(B, np.inf)
-        marg["curvature"] = cm
-        viol["curvature"] = np.maximum(-cm, 0.0)
+        """The chain after the profiles (``prof`` on the grid, ``knots`` at the knot crossings):
+        collision, dynamics and clipping, then every constraint of the registry in order."""
+        p, q = self.problem, prof.q
         rep = collision.collision_margins(p, q[:, self._collision_rows])
-        # obstacles and self-collision (wmm3's links against the platform and each other)
-        marg["collision"] = np.minimum(rep.obstacle_margin, rep.self_margin)
-        marg["floor"] = rep.floor_margin
-        viol["collision"] = np.maximum(-marg["collision"], 0.0)
-        viol["floor"] = np.maximum(-rep.floor_margin, 0.0)
-        # what eq. (13) cannot reach of an MPP target (zero for GPP tasks)
-        r = np.max(np.abs(prof.residual), axis=-1)
-        marg["reach"] = -r
-        viol["reach"] = np.where(r > 1e-9, r, 0.0)
-
-        # dynamics (grid and knot samples in one call) and clipping
         cat = lambda a, b: np.concatenate([a, b], axis=1)  # noqa: E731
         coef = dynamics.coefficients(
             self.robot, cat(q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
@@ -245,35 +217,29 @@ class Evaluator:
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
         )
-        viol.update(clip.violations)
-        marg.update(clip.margins)
-        # the robot must be able to stay at rest at the start and at the goal: gravity's torques
-        # there within the bounds (else, like p7's goal posture, it ends at rest only for an
-        # instant, its deceleration holding the arm up)
-        S = prof.xi.size
-        Q_ends = coef.Q_tau[:, [0, S - 1]]
-        ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
-        rest = np.max(np.maximum(Q_ends - lim.tau_max, lim.tau_min - Q_ends) / ref, axis=(1, 2))
-        marg["rest"] = -rest
-        viol["rest"] = np.maximum(rest, 0.0)
-        # kinds that each admit some T but not a common one: name those failing at T_eval
-        joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)
-        if joint_only.any():
-            for k in clipping.KINDS:
-                viol[k] = np.where(joint_only, np.maximum(-marg[k], 0.0), viol[k])
-
-        # a travel time longer than INFEASIBLE_COST s is no trajectory (and would cost more
-        # than the infeasible candidates): graded in [1000, 1001) towards shorter ones
-        slow = clip.feasible & ~(clip.J < INFEASIBLE_COST)
-        marg["duration"] = np.where(clip.feasible, 1.0 - clip.J / INFEASIBLE_COST, np.inf)
-        viol["duration"] = np.where(slow, 1.0 - INFEASIBLE_COST / clip.J, 0.0)
-
-        geometric = sum(
-            viol[k] for k in ("joint", "curvature", "collision", "floor", "reach", "rest")
+        stages = constraints.Stages(p, prof, rep, coef, clip)
+        marg: dict[str, np.ndarray] = {}
+        viol: dict[str, np.ndarray] = {}
+        for kind in constraints.REGISTRY:
+            if isinstance(kind, constraints.Check):
+                marg[kind.name], viol[kind.name] = kind.measure(stages)
+            else:  # a time-scaling kind: from the clipper
+                marg[kind.name] = clip.margins[kind.name]
+                viol[kind.name] = clip.violations[kind.name]
+        _name_conflicts(clip, marg, viol)
+        feasible = clip.feasible & np.logical_and.reduce(
+            [viol[k.name] == 0 for k in constraints.CHECKS]
         )
-        feasible = clip.feasible & (geometric == 0) & ~slow
         T = np.where(feasible, clip.T, np.nan)
         J = np.where(feasible, clip.J, np.nan)
-        graded = INFEASIBLE_COST + 10.0 * geometric + clip.violation + viol["duration"]
-        cost = np.where(feasible, J, graded)
+        cost = np.where(feasible, J, constraints.graded_cost(viol, clip.violation))
         return Evaluation(cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol)
+
+
+def _name_conflicts(clip, marg: dict, viol: dict) -> None:
+    """Time-scaling kinds that each admit some T but not a common one: name those that fail at
+    T_eval (their margins there), in place."""
+    joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)
+    if joint_only.any():
+        for k in constraints.KINDS:
+            viol[k] = np.where(joint_only, np.maximum(-marg[k], 0.0), viol[k])
