@@ -1,32 +1,168 @@
-"""Reading TOML data files with precise error messages.
+"""Reading TOML data files with precise error messages, within resource limits.
 
-Every robot and problem file goes through :class:`Fields`: each accessor names the file,
-the dotted field, the offending value and what was expected, and :meth:`Fields.done`
-rejects keys nobody asked for (typos). The rest of the package never sees raw TOML.
+Every robot and problem file goes through :func:`read_toml` and :class:`Fields`: each accessor
+names the file, the dotted field, the offending value and what was expected, and
+:meth:`Fields.done` rejects keys nobody asked for (typos). The rest of the package never sees
+raw TOML.
+
+A file is untrusted input. Before the TOML parser sees it, :func:`read_toml` refuses a file
+larger than :data:`MAX_FILE_BYTES`, text that is not UTF-8, and (by a scan of the raw text that
+skips strings and comments) arrays or inline tables nested deeper than :data:`MAX_NESTING` and
+keys of more than :data:`MAX_KEY_PARTS` dotted parts: the parser recurses on nesting and grows
+quadratically with the parts of a dotted key. Arrays read through :class:`Fields` hold at most
+:data:`MAX_ARRAY` entries. Strings from a file are echoed with ``repr`` (control characters
+escaped) and long values shortened, so no message carries raw terminal codes or megabytes.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import tomllib
 
+MAX_FILE_BYTES = 1 << 20
+"""Largest robot or problem file accepted (bytes): 1 MiB."""
+MAX_NESTING = 32
+"""Deepest nesting of arrays and inline tables accepted in a file."""
+MAX_KEY_PARTS = 32
+"""Most parts of one dotted key (``a.b.c`` has 3) or table header accepted in a file."""
+MAX_ARRAY = 10_000
+"""Most entries of an array read by :meth:`Fields.vector` or :meth:`Fields.matrix`."""
+_SHOWN_CHARS = 200  # longest repr of a value in a message
+
 
 class FileFormatError(ValueError):
     """A robot or problem file is malformed. The message names file, field, value, expectation."""
 
 
+def shown(value: Any) -> str:
+    """``repr(value)`` for a message: control characters escaped, at most 200 characters."""
+    text = repr(value)
+    if len(text) > _SHOWN_CHARS:
+        text = text[: _SHOWN_CHARS - 30] + f"... ({len(text)} characters)"
+    return text
+
+
+def shown_path(path: Path | str) -> str:
+    """A file name for a message: as is when printable, else its ``repr``."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)
+
+
+_TOKENS = re.compile(
+    r'"""(?:[^\\]|\\.)*?"""|\'\'\'.*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\''
+    r"|#[^\n]*|[\[\]{}=,.\n]|[^\[\]{}=,.\n\"'#]+|.",
+    re.S,
+)
+
+
+class _Structure:
+    """State of the scan of :func:`_check_structure`: open arrays and inline tables, whether a
+    key is being read, the depth of an open table header and the current key's parts."""
+
+    def __init__(self, path: Path | str):
+        self.path = path
+        self.stack: list[str] = []
+        self.key, self.header, self.parts, self.line = True, 0, 1, 1
+
+    def fail(self, what: str, limit: int) -> FileFormatError:
+        return FileFormatError(
+            f"{shown_path(self.path)}: line {self.line}: {what} {limit}; expected at most {limit}"
+        )
+
+    def open(self, tok: str) -> None:
+        if tok == "[" and not self.stack and self.key:
+            self.header += 1  # a table header [a.b] or [[a.b]]
+            return
+        self.stack.append(tok)
+        self.key, self.parts = tok == "{", 1
+        if len(self.stack) > MAX_NESTING:
+            raise self.fail("arrays or inline tables nested deeper than", MAX_NESTING)
+
+    def close(self) -> None:
+        if self.header:
+            self.header -= 1
+            self.parts = 1
+        elif self.stack:
+            self.stack.pop()
+            self.key = False
+
+    def step(self, tok: str) -> None:
+        if tok in ("[", "{"):
+            self.open(tok)
+        elif tok in ("]", "}"):
+            self.close()
+        elif tok == "\n":
+            self.line += 1
+            if not self.stack and not self.header:
+                self.key, self.parts = True, 1
+        elif tok == "=":
+            self.key, self.parts = False, 1
+        elif tok == ",":
+            if self.stack and self.stack[-1] == "{":
+                self.key, self.parts = True, 1
+        elif tok == "." and (self.key or self.header):
+            self.parts += 1
+            if self.parts > MAX_KEY_PARTS:
+                raise self.fail("a dotted key or table header of more parts than", MAX_KEY_PARTS)
+        else:
+            self.line += tok.count("\n")  # multi-line strings
+
+
+def _check_structure(text: str, path: Path | str) -> None:
+    """Refuse nesting deeper than MAX_NESTING and keys longer than MAX_KEY_PARTS parts.
+
+    A linear scan of the raw text: strings and comments are skipped; ``[`` and ``{`` in a value
+    open a level; ``.`` in a key (at the start of a line, in a table header, or after ``{`` or
+    ``,`` in an inline table) starts a new key part. Malformed text is left to the parser.
+    """
+    scan = _Structure(path)
+    for m in _TOKENS.finditer(text):
+        scan.step(m.group())
+
+
 def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file within the limits above.
+
+    Raises
+    ------
+    FileFormatError : a directory, too large, not UTF-8, too deeply nested, or not valid TOML;
+        the message names the file (and the line or the limit).
+    FileNotFoundError : the file does not exist.
+    """
+    name = shown_path(path)
+    path = Path(path)
+    if path.is_dir():
+        raise FileFormatError(f"{name}: is a directory; expected a TOML file")
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise FileFormatError(f"{path}: not valid TOML: {exc}") from None
+            raw = fh.read(MAX_FILE_BYTES + 1)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"file {name} does not exist") from None
     except OSError as exc:
-        raise FileFormatError(f"{path}: cannot be read: {exc.strerror}") from None
+        raise FileFormatError(f"{name}: cannot be read: {exc.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise FileFormatError(
+            f"{name}: larger than {MAX_FILE_BYTES} bytes (1 MiB); expected a smaller TOML file"
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise FileFormatError(
+            f"{name}: line {line}: byte {raw[exc.start]:#04x} is not UTF-8; expected UTF-8 text"
+        ) from None
+    _check_structure(text, name)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise FileFormatError(f"{name}: not valid TOML: {exc}") from None
+    except RecursionError:  # the scan above should make this unreachable
+        raise FileFormatError(f"{name}: nested too deeply for the TOML parser") from None
 
 
 _MISSING = object()
@@ -44,7 +180,9 @@ class Fields:
 
     def __init__(self, data: dict[str, Any], file: Path | str, prefix: str = ""):
         if not isinstance(data, dict):
-            raise FileFormatError(f"{file}: field '{prefix}' is {data!r}; expected a table")
+            raise FileFormatError(
+                f"{shown_path(file)}: field '{prefix}' is {shown(data)}; expected a table"
+            )
         self.data = data
         self.file = file
         self.prefix = prefix
@@ -56,7 +194,8 @@ class Fields:
 
     def error(self, key: str, value: Any, expected: str) -> FileFormatError:
         return FileFormatError(
-            f"{self.file}: field '{self.name(key)}' is {value!r}; expected {expected}"
+            f"{shown_path(self.file)}: field '{self.name(key)}' is {shown(value)}; "
+            f"expected {expected}"
         )
 
     # -- access -----------------------------------------------------------------------------
@@ -67,7 +206,9 @@ class Fields:
         self._used.add(key)
         if key not in self.data:
             if default is _MISSING:
-                raise FileFormatError(f"{self.file}: field '{self.name(key)}' is missing")
+                raise FileFormatError(
+                    f"{shown_path(self.file)}: field '{self.name(key)}' is missing"
+                )
             return default
         return self.data[key]
 
@@ -76,13 +217,15 @@ class Fields:
         if value is None:
             return None  # type: ignore[return-value]
         if default is _MISSING and key not in self.data:
-            raise FileFormatError(f"{self.file}: table '{self.name(key)}' is missing")
+            raise FileFormatError(f"{shown_path(self.file)}: table '{self.name(key)}' is missing")
         return Fields(value, self.file, self.name(key))
 
-    def tables(self, key: str) -> list[Fields]:
+    def tables(self, key: str, max_len: int = MAX_ARRAY) -> list[Fields]:
         value = self.raw(key, [])
         if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
             raise self.error(key, value, "an array of tables ([[...]])")
+        if len(value) > max_len:
+            raise self.error(key, value, f"at most {max_len} tables (got {len(value)})")
         return [Fields(v, self.file, f"{self.name(key)}[{i}]") for i, v in enumerate(value)]
 
     def string(self, key: str, default: Any = _MISSING, choices: tuple[str, ...] = ()) -> str:
@@ -140,18 +283,33 @@ class Fields:
         default: Any = _MISSING,
         lo: float = -math.inf,
         hi: float = math.inf,
+        max_len: int = MAX_ARRAY,
     ) -> np.ndarray:
         value = self.raw(key, default)
         if value is None:
             return None  # type: ignore[return-value]
         if not isinstance(value, list) or (n is not None and len(value) != n):
             raise self.error(key, value, f"an array of {n if n is not None else 'some'} numbers")
+        if len(value) > max_len:
+            raise self.error(key, value, f"an array of at most {max_len} numbers")
         for v in value:
             self._check_number(key, v, value, lo, hi, False)
         return np.array(value, dtype=float)
 
-    def matrix(self, key: str, cols: int, default: Any = _MISSING, min_rows: int = 1) -> np.ndarray:
+    def matrix(
+        self,
+        key: str,
+        cols: int,
+        default: Any = _MISSING,
+        min_rows: int = 1,
+        max_rows: int = MAX_ARRAY,
+    ) -> np.ndarray:
         value = self.raw(key, default)
+        if isinstance(value, list) and len(value) > max_rows:
+            raise self.error(
+                key, value, f"an array of at most {max_rows} rows of {cols} numbers "
+                f"(got {len(value)})"
+            )
         ok = (
             isinstance(value, list)
             and len(value) >= min_rows
@@ -174,9 +332,11 @@ class Fields:
         unknown = sorted(set(self.data) - self._used)
         if unknown:
             known = ", ".join(sorted(self._used)) or "none"
-            where = f"table '{self.prefix}'" if self.prefix else "the top level"
+            where = f"table {shown(self.prefix)}" if self.prefix else "the top level"
+            listed = ", ".join(shown(self.name(k)) for k in unknown[:5])
+            more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
             raise FileFormatError(
-                f"{self.file}: unknown field(s) {', '.join(repr(self.name(k)) for k in unknown)}"
+                f"{shown_path(self.file)}: unknown field(s) {listed}{more}"
                 f" in {where}; known fields here: {known}"
             )
 
@@ -189,8 +349,12 @@ def resolve_named_file(name_or_path: str | Path, folder: Path, kind: str) -> Pat
         return shipped
     path = Path(text).expanduser()
     if path.suffix == ".toml" or path.exists() or "/" in text:
-        if not path.is_file():
+        if path.is_dir():
+            raise FileFormatError(f"{kind} file {text!r} is a directory; expected a TOML file")
+        if not path.exists():
             raise FileNotFoundError(f"{kind} file {text!r} does not exist")
+        if not path.is_file():
+            raise FileFormatError(f"{kind} file {text!r} is not a regular file")
         return path
     available = sorted(p.stem for p in folder.glob("*.toml"))
     raise ValueError(

@@ -92,7 +92,7 @@ BAD_FILES = {
     ),
     "negative mass": (
         WMM2_TEXT.replace("mass = 15.0", "mass = -15.0", 1),
-        r"field 'arm\.links\[0\]\.mass' is -15\.0; expected a number in \[0\.0, inf\]",
+        r"field 'arm\.links\[0\]\.mass' is -15\.0; expected a number in \[0\.001, 100000\.0\]",
     ),
     "unknown key": (
         WMM2_TEXT.replace("[wheels]\n", '[wheels]\ncolour = "red"\n'),

@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file
+from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file, shown_path
+from wmm_gym.geometry.polygons import PolygonError, check_polygon
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
@@ -126,62 +127,149 @@ class RobotModel:
         return self.platform_mass + 2 * self.wheel_mass + sum(lk.mass for lk in self.links)
 
 
-def _inertia(t: Fields, key: str) -> np.ndarray:
+# Physically sensible ranges: a value outside is a typo or a unit mistake, and would make the
+# dynamics overflow or the figures unreadable long after loading.
+LENGTH_MAX = 100.0  # m: any offset, coordinate or capsule end
+WHEEL_RADIUS = (0.01, 2.0)  # m
+HALF_TRACK = (0.01, 5.0)  # m
+MASS = (1e-3, 1e5)  # kg: platform and links (wheels may be massless)
+INERTIA_MAX = 1e5  # kg m^2
+TAU_MAX = (1e-3, 1e6)  # N m
+ZMP_AXIS = (1e-3, 10.0)  # m
+CAPSULE_RADIUS_MAX = 5.0  # m
+MAX_LINKS = 12
+MAX_FOOTPRINT_VERTICES = 64
+
+
+def _range(lo: float, hi: float) -> dict:
+    return {"lo": lo, "hi": hi}
+
+
+def _inertia(t: Fields, key: str, planar_ok: bool) -> np.ndarray:
+    """An inertia tensor (3, 3) about the centre of mass: symmetric positive semi-definite with
+    principal moments obeying the triangle inequality (I1 + I2 >= I3, a property of every rigid
+    body). ``planar_ok``: the body only rotates about the vertical axis, so giving izz alone
+    (ixx = iyy = 0, no products) is accepted, the shipped planar models' convention."""
     tab = t.table(key)
-    vals = {k: tab.number(k, 0.0, lo=0.0) for k in ("ixx", "iyy", "izz")}
-    prods = {k: tab.number(k, 0.0) for k in ("ixy", "ixz", "iyz")}
+    vals = {k: tab.number(k, 0.0, lo=0.0, hi=INERTIA_MAX) for k in ("ixx", "iyy", "izz")}
+    prods = {k: tab.number(k, 0.0, lo=-INERTIA_MAX, hi=INERTIA_MAX) for k in ("ixy", "ixz", "iyz")}
     tab.done()
-    return np.array(
+    inertia = np.array(
         [
             [vals["ixx"], prods["ixy"], prods["ixz"]],
             [prods["ixy"], vals["iyy"], prods["iyz"]],
             [prods["ixz"], prods["iyz"], vals["izz"]],
         ]
     )
+    only_z = vals["ixx"] == vals["iyy"] == 0.0 and not any(prods.values())
+    if planar_ok and only_z:
+        return inertia
+    moments = np.linalg.eigvalsh(inertia)
+    tol = 1e-9 * max(float(np.trace(inertia)), 1e-300)
+    given = {**vals, **prods}
+    if moments[0] < -tol:
+        raise t.error(key, given, "a positive semi-definite inertia tensor (kg m^2)")
+    if moments[0] + moments[1] < moments[2] - tol:
+        why = " (izz alone is accepted only for a body that only yaws)" if only_z else ""
+        raise t.error(
+            key,
+            given,
+            "principal moments I1 <= I2 <= I3 with I1 + I2 >= I3 (the triangle inequality of "
+            f"every rigid body; here {moments[0]:.4g} + {moments[1]:.4g} < {moments[2]:.4g})"
+            + why,
+        )
+    return inertia
 
 
-def _convex_ccw(poly: np.ndarray, t: Fields, key: str) -> np.ndarray:
-    """Check that a polygon is convex and return it counter-clockwise."""
-    if len(poly) < 3:
-        raise t.error(key, poly.tolist(), "at least 3 vertices of a convex polygon")
-    area2 = np.sum(poly[:, 0] * np.roll(poly[:, 1], -1) - np.roll(poly[:, 0], -1) * poly[:, 1])
-    if abs(area2) < 1e-12:
-        raise t.error(key, poly.tolist(), "a polygon with non-zero area")
-    if area2 < 0:
-        poly = poly[::-1].copy()
-    e = np.roll(poly, -1, axis=0) - poly
-    cross = e[:, 0] * np.roll(e, -1, axis=0)[:, 1] - e[:, 1] * np.roll(e, -1, axis=0)[:, 0]
-    if np.any(cross < -1e-12):
-        raise t.error(key, poly.tolist(), "a convex polygon")
-    return poly
+def convex_polygon(poly: np.ndarray, t: Fields, key: str) -> np.ndarray:
+    """Check a polygon read from ``t[key]`` is simple and convex; return it counter-clockwise.
+
+    :func:`wmm_gym.geometry.polygons.check_polygon` does the checks; its reason (naming the
+    vertex or the edges at fault) becomes a :class:`FileFormatError` naming file and field.
+    """
+    try:
+        return check_polygon(poly, convex=True)
+    except PolygonError as exc:
+        raise t.error(key, poly.tolist(), str(exc)) from None
 
 
-def _link(t: Fields) -> Link:
+def _check_lengths(t: Fields, keys: tuple[str, ...]) -> None:
+    for key in keys:
+        value = t.data.get(key)
+        arr = np.abs(np.asarray(value, dtype=float)) if value is not None else np.zeros(1)
+        if np.any(arr > LENGTH_MAX):
+            raise t.error(key, value, f"coordinates within +-{LENGTH_MAX:g} m")
+
+
+def _link(t: Fields, planar_ok: bool) -> Link:
     q_lim = t.vector("q_limit_deg", 2, default=[-180.0, 180.0], lo=-360.0, hi=360.0)
     if q_lim[0] >= q_lim[1]:
         raise t.error("q_limit_deg", q_lim.tolist(), "[min, max] with min < max")
     cap = t.table("capsule")
-    start = cap.vector("start", 3)
-    end = cap.vector("end", 3)
-    radius = cap.number("radius", lo=0.0)
+    start = cap.vector("start", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    end = cap.vector("end", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    radius = cap.number("radius", lo=0.0, hi=CAPSULE_RADIUS_MAX)
     cap.done()
+    length = {"lo": -LENGTH_MAX, "hi": LENGTH_MAX}
     link = Link(
         alpha=np.deg2rad(t.number("alpha_deg", 0.0, lo=-180.0, hi=180.0)),
-        d=t.number("d", 0.0),
-        r=t.number("r", 0.0),
+        d=t.number("d", 0.0, **length),
+        r=t.number("r", 0.0, **length),
         theta_offset=np.deg2rad(t.number("theta_offset_deg", 0.0, lo=-180.0, hi=180.0)),
-        mass=t.number("mass", lo=0.0),
-        com=_frozen(t.vector("com", 3)),
-        inertia=_frozen(_inertia(t, "inertia")),
+        mass=t.number("mass", **_range(*MASS)),
+        com=_frozen(t.vector("com", 3, **length)),
+        inertia=_frozen(_inertia(t, "inertia", planar_ok)),
         q_min=float(np.deg2rad(q_lim[0])),
         q_max=float(np.deg2rad(q_lim[1])),
-        tau_max=t.number("tau_max", lo=0.0, lo_open=True),
+        tau_max=t.number("tau_max", **_range(*TAU_MAX)),
         capsule_start=_frozen(start),
         capsule_end=_frozen(end),
         capsule_radius=radius,
     )
     t.done()
     return link
+
+
+def _links(arm: Fields, source) -> tuple[Link, ...]:
+    """The arm's links; a link's izz-only inertia is accepted while every joint so far is
+    vertical (alpha = 0 mod 180 deg), i.e. while the link can only yaw."""
+    tables = arm.tables("links", max_len=MAX_LINKS)
+    if not tables:
+        raise FileFormatError(
+            f"{shown_path(source)}: field 'arm.links' is empty; expected at least one "
+            "[[arm.links]]"
+        )
+    links: list[Link] = []
+    yaw_only = True
+    for tab in tables:
+        alpha = tab.data.get("alpha_deg", 0.0)
+        if isinstance(alpha, (int, float)) and not isinstance(alpha, bool):
+            yaw_only = yaw_only and float(alpha) % 180.0 == 0.0
+        else:
+            yaw_only = False  # the link's own check reports the bad alpha_deg
+        links.append(_link(tab, yaw_only))
+    return tuple(links)
+
+
+def _wheels(wh: Fields) -> dict:
+    wheels = dict(
+        wheel_radius=wh.number("radius", **_range(*WHEEL_RADIUS)),
+        half_track=wh.number("half_track", **_range(*HALF_TRACK)),
+        wheel_mass=wh.number("mass", 0.0, lo=0.0, hi=MASS[1]),
+        wheel_spin_inertia=wh.number("spin_inertia", 0.0, lo=0.0, hi=INERTIA_MAX),
+        wheel_diameter_inertia=wh.number("diameter_inertia", 0.0, lo=0.0, hi=INERTIA_MAX),
+        wheel_tau_max=wh.number("tau_max", **_range(*TAU_MAX)),
+    )
+    spin, diam = wheels["wheel_spin_inertia"], wheels["wheel_diameter_inertia"]
+    if spin > 2 * diam * (1 + 1e-9):
+        raise wh.error(
+            "spin_inertia",
+            spin,
+            f"at most 2 diameter_inertia = {2 * diam:g} kg m^2 (triangle inequality: "
+            "Ixw + Izw >= Iyw for a wheel with Ixw = Izw)",
+        )
+    wh.done()
+    return wheels
 
 
 def parse_robot(data: dict, source: str | Path) -> RobotModel:
@@ -191,39 +279,29 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
     description = top.string("description", "")
 
     plat = top.table("platform")
-    footprint = _convex_ccw(plat.matrix("footprint", 2, min_rows=3), plat, "footprint")
-    height = plat.vector("height", 2, lo=0.0)
+    footprint = convex_polygon(
+        plat.matrix("footprint", 2, min_rows=3, max_rows=MAX_FOOTPRINT_VERTICES), plat, "footprint"
+    )
+    _check_lengths(plat, ("footprint",))
+    height = plat.vector("height", 2, lo=0.0, hi=LENGTH_MAX)
     if height[0] >= height[1]:
         raise plat.error("height", height.tolist(), "[z_min, z_max] with z_min < z_max")
-    p_mass = plat.number("mass", lo=0.0, lo_open=True)
-    p_com = plat.vector("com", 3)
-    p_inertia = _inertia(plat, "inertia")
+    p_mass = plat.number("mass", **_range(*MASS))
+    p_com = plat.vector("com", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    p_inertia = _inertia(plat, "inertia", planar_ok=True)
     plat.done()
 
-    wh = top.table("wheels")
-    wheels = dict(
-        wheel_radius=wh.number("radius", lo=0.0, lo_open=True),
-        half_track=wh.number("half_track", lo=0.0, lo_open=True),
-        wheel_mass=wh.number("mass", 0.0, lo=0.0),
-        wheel_spin_inertia=wh.number("spin_inertia", 0.0, lo=0.0),
-        wheel_diameter_inertia=wh.number("diameter_inertia", 0.0, lo=0.0),
-        wheel_tau_max=wh.number("tau_max", lo=0.0, lo_open=True),
-    )
-    wh.done()
+    wheels = _wheels(top.table("wheels"))
 
     st = top.table("stability")
-    zmp_a = st.number("a", lo=0.0, lo_open=True)
-    zmp_b = st.number("b", lo=0.0, lo_open=True)
-    msp = st.vector("msp", 2, default=[0.0, 0.0])
+    zmp_a = st.number("a", **_range(*ZMP_AXIS))
+    zmp_b = st.number("b", **_range(*ZMP_AXIS))
+    msp = st.vector("msp", 2, default=[0.0, 0.0], lo=-LENGTH_MAX, hi=LENGTH_MAX)
     st.done()
 
     arm = top.table("arm")
-    links = tuple(_link(t) for t in arm.tables("links"))
-    if not links:
-        raise FileFormatError(
-            f"{source}: field 'arm.links' is empty; expected at least one [[arm.links]]"
-        )
-    ee = arm.vector("ee", 3)
+    links = _links(arm, source)
+    ee = arm.vector("ee", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
     arm.done()
     top.done()
 

@@ -15,7 +15,9 @@ for the file's robot. Vectors "in tau order" have 2 + na entries: (right wheel, 
 arm joint 1, ..., arm joint na). Keys not listed here are rejected (typos).
 
 Top level (before any table)
-    ``id`` (string, default: the file name without ``.toml``), ``description`` (string),
+    ``id`` (string, default: the file name without ``.toml``; 1 to 64 letters, digits, ``.``,
+    ``_``, ``-``, starting with a letter or digit, no ``..``: it names output folders),
+    ``description`` (string),
     ``robot``: a shipped robot (``"wmm1"``, ``"wmm2"``, ``"wmm3"``) or the path of a robot
     file, relative to this file's folder; ``floor = [W, H]``: the workspace [0, W] x [0, H];
     ``stability``: true to keep the zero-moment point in the stable region (eq. 6h);
@@ -28,10 +30,13 @@ Top level (before any table)
     ``config = [...]``: a goal configuration (a GPP task), or
     ``ee = [x, y, z, yaw, pitch, roll]``: an end-effector state in W (an MPP task, eq. 13),
     with ``free = ["yaw", ...]`` (optional) naming components left free (their values in
-    ``ee`` are then ignored; names x, y, z, yaw, pitch, roll).
+    ``ee`` are then ignored; names x, y, z, yaw, pitch, roll; a free x or y is nominally the
+    start's end-effector x or y, where the corridor then ends).
 
-``[[obstacles]]`` (any number): a vertical prism, with exactly one of
-    ``polygon = [[x, y], ...]``: a convex polygon (either orientation), or
+``[[obstacles]]`` (at most 256): a vertical prism, with exactly one of
+    ``polygon = [[x, y], ...]``: a convex polygon of at most 64 vertices (either orientation;
+    simple: no crossing or touching edges, no repeated vertex, no vertex on the line through its
+    neighbours, positive area), or
     ``circle = { center = [x, y], radius = r }``;
     and at most one of ``height = h`` (from the floor up to h) or ``z = [z_min, z_max]``;
     without either the obstacle is taller than any robot. Obstacles lie inside the floor.
@@ -62,6 +67,13 @@ Top level (before any table)
 ``[reference]`` (optional; the paper's result, for comparison tables only)
     ``T`` (s), ``J`` (s), ``note`` (string).
 
+Limits (an untrusted file cannot exhaust memory or time): the file at most 1 MiB, nesting at
+most 32 deep, keys of at most 32 dotted parts (:mod:`wmm_gym.fields`); floor sides at most
+30 m; at most 1000 milestones; ``np``, ``na`` at most 200, ``nm`` at most 50, ``samples`` in
+[3 c, 20000] with c the control points of the finest spline, ``collision_stride`` at most
+(samples - 1) // 10; and the estimated memory of one evaluation of 64 candidates
+(:func:`evaluation_bytes`) at most 1 GiB.
+
 Checks beyond the types and ranges: start and goal have 3 + na entries, lie inside the floor
 with every body, within the joint bounds, collision-free (obstacles and self); an MPP goal must
 be reachable: some arm configuration within the joint bounds attains the target's z, pitch and
@@ -72,16 +84,17 @@ inside the floor (:func:`goal_configurations`).
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file
+from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file, shown_path
 from wmm_gym.geometry.collision import configuration_margin
-from wmm_gym.model.kinematics import platform_pose_for_ee
-from wmm_gym.model.robot import ROBOTS_DIR, RobotModel, _convex_ccw, load_robot
+from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
+from wmm_gym.model.robot import ROBOTS_DIR, RobotModel, convex_polygon, load_robot
 from wmm_gym.tasks.problem import (
     Cost,
     Discretisation,
@@ -96,6 +109,23 @@ PROBLEMS_DIR = Path(__file__).resolve().parent / "problems"
 EE_NAMES = ("x", "y", "z", "yaw", "pitch", "roll")
 _TOL = 1e-9  # m: "inside the floor" tolerance for obstacle vertices
 _REACH_TOL = 1e-6  # m and rad: an MPP goal is reached when z, pitch, roll match this well
+
+ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+"""A problem id: a letter or digit, then up to 63 letters, digits, '.', '_' or '-', no '..'
+(ids name output folders, so they must be safe file names)."""
+MAX_FLOOR = 30.0
+"""Longest side (m) of a floor: the roadmap's fallback grid has a node every 0.1 m."""
+MAX_OBSTACLES = 256
+MAX_POLYGON_VERTICES = 64
+MAX_MILESTONES = 1000
+MAX_SAMPLES = 20_000
+MAX_NODES = 200
+MAX_MOTION_NODES = 50
+MAX_EVALUATION_BYTES = 1 << 30
+"""Largest estimated memory of one evaluation of :data:`DEFAULT_BATCH` candidates (1 GiB)."""
+DEFAULT_BATCH = 64
+"""The batch the memory limit is checked at (twice cmaes's default population on the shipped
+problems, and the initial guess's batch)."""
 
 
 def available_problems() -> list[str]:
@@ -142,8 +172,10 @@ def _robot(t: Fields, file: Path | str) -> RobotModel:
 
 def _floor(t: Fields) -> tuple[float, float]:
     floor = t.vector("floor", 2, lo=0.0)
-    if np.any(floor <= 0):
-        raise t.error("floor", floor.tolist(), "[W, H] with W > 0 and H > 0 (m)")
+    if np.any(floor <= 0) or np.any(floor > MAX_FLOOR):
+        raise t.error(
+            "floor", floor.tolist(), f"[W, H] with 0 < W, H <= {_fmt(MAX_FLOOR)} (m)"
+        )
     return float(floor[0]), float(floor[1])
 
 
@@ -183,13 +215,14 @@ def _obstacle(t: Fields, floor) -> Obstacle:
     inside = f"inside the floor [0, {_fmt(W)}] x [0, {_fmt(H)}]"
     if t.has("polygon") == t.has("circle"):
         raise FileFormatError(
-            f"{t.file}: table '{t.prefix}' has "
+            f"{shown_path(t.file)}: table '{t.prefix}' has "
             f"{'both' if t.has('polygon') else 'neither'} 'polygon' and 'circle'; "
             "expected exactly one of them"
         )
     if t.has("height") and t.has("z"):
         raise FileFormatError(
-            f"{t.file}: table '{t.prefix}' has both 'height' and 'z'; expected at most one"
+            f"{shown_path(t.file)}: table '{t.prefix}' has both 'height' and 'z'; "
+            "expected at most one"
         )
     z_min, z_max = 0.0, math.inf
     if t.has("height"):
@@ -200,7 +233,9 @@ def _obstacle(t: Fields, floor) -> Obstacle:
             raise t.error("z", z.tolist(), "[z_min, z_max] with 0 <= z_min < z_max (m)")
         z_min, z_max = float(z[0]), float(z[1])
     if t.has("polygon"):
-        poly = _convex_ccw(t.matrix("polygon", 2, min_rows=3), t, "polygon")
+        poly = convex_polygon(
+            t.matrix("polygon", 2, min_rows=3, max_rows=MAX_POLYGON_VERTICES), t, "polygon"
+        )
         if np.any(poly < -_TOL) or np.any(poly[:, 0] > W + _TOL) or np.any(poly[:, 1] > H + _TOL):
             raise t.error("polygon", poly.tolist(), f"vertices {inside}")
         poly.setflags(write=False)
@@ -317,22 +352,23 @@ def _cost(t: Fields, robot: RobotModel, limits: Limits) -> Cost:
 def _discretisation(t: Fields) -> Discretisation:
     d = Discretisation()
     out = Discretisation(
-        nm=t.integer("nm", d.nm, lo=1, hi=100),
-        platform_nodes=t.integer("np", d.platform_nodes, lo=0, hi=500),
-        arm_nodes=t.integer("na", d.arm_nodes, lo=0, hi=500),
+        nm=t.integer("nm", d.nm, lo=1, hi=MAX_MOTION_NODES),
+        platform_nodes=t.integer("np", d.platform_nodes, lo=0, hi=MAX_NODES),
+        arm_nodes=t.integer("na", d.arm_nodes, lo=0, hi=MAX_NODES),
         order=t.integer("order", d.order, lo=2, hi=10),
         platform_order=t.integer("platform_order", d.platform_order, lo=3, hi=10),
         motion_degree=t.integer("motion_degree", d.motion_degree, lo=1, hi=5),
-        samples=t.integer("samples", d.samples, lo=2, hi=100000),
+        samples=t.integer("samples", d.samples, lo=20, hi=MAX_SAMPLES),
         collision_stride=t.integer("collision_stride", d.collision_stride, lo=1, hi=1000),
         corridor_half_width=t.number(
             "corridor_half_width", d.corridor_half_width, lo=0.0, lo_open=True
         ),
         decimate=t.boolean("decimate", d.decimate),
-        platform_nodes_min=t.integer("np_min", d.platform_nodes_min, lo=0, hi=500),
-        arm_nodes_min=t.integer("na_min", d.arm_nodes_min, lo=0, hi=500),
+        platform_nodes_min=t.integer("np_min", d.platform_nodes_min, lo=0, hi=MAX_NODES),
+        arm_nodes_min=t.integer("na_min", d.arm_nodes_min, lo=0, hi=MAX_NODES),
     )
     t.done()
+    _check_sampling(t, out)
     for key, value, extra, k in (
         ("np", out.platform_nodes, 4, out.platform_order),
         ("na", out.arm_nodes, 2, out.order),
@@ -353,11 +389,73 @@ def _discretisation(t: Fields) -> Discretisation:
     return out
 
 
-def _goal(t: Fields, robot: RobotModel, floor, limits: Limits) -> Goal:
+def _check_sampling(t: Fields, d: Discretisation) -> None:
+    """The xi grid must resolve the splines and the collision test must check enough samples.
+
+    ``samples`` >= 3 per control point of the finest spline (Np + 4 platform, Na + 2 arm,
+    nm + motion_degree + 1 motion), so every basis function is seen on several samples;
+    ``collision_stride`` <= (samples - 1) // 10, so at least 10 checked intervals: with fewer,
+    the shapes grown by the motion between checked samples cover most of the floor and no
+    collision-free initial guess exists.
+    """
+    ctrl = max(d.platform_nodes + 4, d.arm_nodes + 2, d.nm + d.motion_degree + 1)
+    if d.samples < 3 * ctrl:
+        raise t.error(
+            "samples",
+            d.samples,
+            f"an integer in [{3 * ctrl}, {MAX_SAMPLES}]: at least 3 samples per control point of "
+            f"the finest spline ({ctrl} control points)",
+        )
+    most = max(1, (d.samples - 1) // 10)
+    if d.collision_stride > most:
+        raise t.error(
+            "collision_stride",
+            d.collision_stride,
+            f"an integer in [1, {most}]: (samples - 1) // 10 with samples = {d.samples}, so "
+            "that collisions are checked on at least 10 intervals",
+        )
+
+
+def evaluation_bytes(problem: Problem, batch: int) -> int:
+    """Estimated peak memory (bytes) of evaluating ``batch`` candidates of ``problem``.
+
+    An upper estimate, measured on the shipped problems with varied samples, nodes and batch
+    (tracemalloc peaks of :class:`~wmm_gym.rpa.evaluator.Evaluator` construction and of one
+    ``evaluate``; the estimate is above every measurement): per candidate and sample
+    ``200 nq + 8 d + 50 n_obstacles + 400`` bytes for the evaluation (nq = 3 + na coordinates,
+    d the dimension of x), and ``2 d^2 + 64 * 50 nq`` bytes per sample for the construction
+    (the initial guess tries 64 candidates at once). Returns the larger of the two. Use it to
+    bound a batch option (a population size) so that one evaluation stays within memory.
+    """
+    d = problem.discretisation
+    nq = problem.robot.nq
+    dim = 2 * d.platform_nodes + d.arm_nodes * problem.robot.na + d.nm + 6
+    rows = d.samples + dim  # the grid and the knots checked besides it
+    per = 200 * nq + 8 * dim + 50 * len(problem.obstacles) + 400
+    evaluation = int(batch) * rows * per
+    construction = rows * (2 * dim * dim + 64 * 50 * nq)
+    return int(max(evaluation, construction))
+
+
+def _check_memory(problem: Problem, t: Fields) -> None:
+    need = evaluation_bytes(problem, DEFAULT_BATCH)
+    if need > MAX_EVALUATION_BYTES:
+        d = problem.discretisation
+        raise t.error(
+            "discretisation",
+            {"samples": d.samples, "np": d.platform_nodes, "na": d.arm_nodes, "nm": d.nm},
+            f"sizes whose evaluation of {DEFAULT_BATCH} candidates needs at most "
+            f"{MAX_EVALUATION_BYTES >> 20} MiB (estimated {need >> 20} MiB: "
+            "evaluation_bytes); fewer samples or nodes",
+        )
+
+
+def _goal(t: Fields, robot: RobotModel, floor, limits: Limits, start: np.ndarray) -> Goal:
     if t.has("config") == t.has("ee"):
         raise FileFormatError(
-            f"{t.file}: table 'goal' has {'both' if t.has('config') else 'neither'} 'config' and "
-            "'ee'; expected exactly one of them (a goal configuration, or an end-effector state)"
+            f"{shown_path(t.file)}: table 'goal' has "
+            f"{'both' if t.has('config') else 'neither'} 'config' and 'ee'; expected exactly one "
+            "of them (a goal configuration, or an end-effector state)"
         )
     if t.has("config"):
         if t.has("free"):
@@ -387,6 +485,8 @@ def _goal(t: Fields, robot: RobotModel, floor, limits: Limits) -> Goal:
     ee = ee.copy()
     ee[3:] = np.deg2rad(ee[3:])
     ee[free] = 0.0
+    # a free x or y is nominally the start's: the corridor needs a target inside the floor
+    ee[:2] = np.where(free[:2], ee_state(robot, start)[:2], ee[:2])
     return Goal("ee", ee=ee, free=free)
 
 
@@ -410,9 +510,9 @@ def _warn_radians(file, start: np.ndarray, goal: Goal, robot: RobotModel) -> Non
     angles = np.rad2deg(angles)  # back to the file's numbers
     if np.all(np.abs(angles) <= math.pi) and np.any(np.abs(angles - np.round(angles)) > 1e-6):
         warnings.warn(
-            f"{file}: every angle of 'start' and 'goal' lies within +-pi and some are not "
-            f"whole degrees ({np.round(angles, 4).tolist()}): are they radians? Problem files "
-            "use degrees",
+            f"{shown_path(file)}: every angle of 'start' and 'goal' lies within +-pi and some "
+            f"are not whole degrees ({np.round(angles, 4).tolist()}): are they radians? "
+            "Problem files use degrees",
             UserWarning,
             stacklevel=3,
         )
@@ -423,6 +523,14 @@ def parse_problem(data: dict[str, Any], source: str | Path) -> Problem:
     top = Fields(data, source)
     stem = Path(str(source)).stem
     pid = top.string("id", stem)
+    if not ID_PATTERN.fullmatch(pid) or ".." in pid:
+        raise top.error(
+            "id",
+            pid,
+            "1 to 64 letters, digits, '.', '_' or '-', starting with a letter or digit, without "
+            "'..' (an id names output folders)" + ("; rename the file or give 'id'" if pid == stem
+                                                   and not top.has("id") else ""),
+        )
     description = top.string("description", "")
     robot = _robot(top, source)
     floor = _floor(top)
@@ -430,12 +538,16 @@ def parse_problem(data: dict[str, Any], source: str | Path) -> Problem:
     tolerance = top.number("collision_tolerance", 0.02, lo=0.0, lo_open=True)
     limits = _limits(top.table("limits", {}), robot)
     start = _configuration(top, "start", robot, floor, limits.qa_min, limits.qa_max)
-    goal = _goal(top.table("goal"), robot, floor, limits)
-    obstacles = tuple(_obstacle(t, floor) for t in top.tables("obstacles"))
+    goal = _goal(top.table("goal"), robot, floor, limits, start)
+    obstacles = tuple(
+        _obstacle(t, floor) for t in top.tables("obstacles", max_len=MAX_OBSTACLES)
+    )
     cost = _cost(top.table("cost", {}), robot, limits)
     disc = _discretisation(top.table("discretisation", {}))
     milestones = (
-        top.matrix("milestones", 2) if top.has("milestones") else top.raw("milestones", None)
+        top.matrix("milestones", 2, max_rows=MAX_MILESTONES)
+        if top.has("milestones")
+        else top.raw("milestones", None)
     )
     reference = _reference(top.table("reference", {}))
     top.done()
@@ -460,6 +572,7 @@ def parse_problem(data: dict[str, Any], source: str | Path) -> Problem:
         reference=reference,
         source=str(source),
     )
+    _check_memory(problem, top)
     _warn_radians(source, start, goal, robot)
     _check_free(problem, top, "start", start, data["start"])
     if goal.kind == "config":
