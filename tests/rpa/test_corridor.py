@@ -219,7 +219,7 @@ def test_initial_guess_folds_the_arm_when_the_straight_arm_path_collides():
 def test_initial_guess_without_a_free_candidate_raises():
     p = tunnel()
     par = Parametrisation(p)
-    with pytest.raises(RuntimeError, match="initial guess"):
+    with pytest.raises(ValueError, match="initial guess"):
         corridor.initial_guess(p, par, lambda q: np.zeros(len(q), bool), random_batches=1, batch=4)
 
 

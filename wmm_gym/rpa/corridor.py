@@ -254,7 +254,8 @@ def initial_guess(
 
     Raises
     ------
-    RuntimeError : no candidate was collision-free.
+    ValueError : no candidate was collision-free; the message names the problem file and what
+        to change in it.
     """
     par = parametrisation
     rng = np.random.default_rng(0) if rng is None else rng
@@ -285,11 +286,17 @@ def initial_guess(
         ok = np.asarray(is_free(par.profiles(Xr).q), dtype=bool)
         if ok.any():
             return Xr[int(np.argmax(ok))]
-    raise RuntimeError(
-        f"problem {problem.id!r}: no collision-free initial guess in "
-        f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file "
-        "or widen discretisation.corridor_half_width"
+    raise ValueError(
+        f"{_where(problem)}: no collision-free initial guess in "
+        f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file, "
+        "widen discretisation.corridor_half_width or lower discretisation.collision_stride"
     )
+
+
+def _where(problem: Problem) -> str:
+    """The problem's file (printable) for messages, else its id."""
+    src = problem.source or f"problem {problem.id!r}"
+    return src if src.isprintable() else repr(src)
 
 
 def plan(
@@ -310,7 +317,10 @@ def plan(
         nominal = nominal_goal(problem, config_free)
     kw = {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
     goal_xy = goal_position(problem, nominal)
-    ms = roadmap.milestones(problem, goal_xy=goal_xy)
+    try:
+        ms = roadmap.milestones(problem, goal_xy=goal_xy)
+    except ValueError as exc:
+        raise ValueError(f"{_where(problem)}: {exc}") from None
     centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
     par = Parametrisation(problem, centres, **kw)
     x0 = initial_guess(problem, par, is_free, rng, milestones=ms)

@@ -1,0 +1,322 @@
+"""Hostile and broken problem files (issue 14 items 1, 2, 3, 7; issue 11 item 4).
+
+Every hostile input is generated here. Each must be refused with a FileFormatError / ValueError
+whose one line names the file and the field (or the limit), with no control character or
+megabyte echoed raw; nothing may raise another exception type or exhaust memory.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Polygon
+
+from wmm_gym import FileFormatError
+from wmm_gym.fields import MAX_FILE_BYTES, MAX_KEY_PARTS, MAX_NESTING
+from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.tasks import load_problem
+from wmm_gym.tasks.loader import (
+    DEFAULT_BATCH,
+    MAX_EVALUATION_BYTES,
+    PROBLEMS_DIR,
+    evaluation_bytes,
+)
+
+P1 = (PROBLEMS_DIR / "p1.toml").read_text()
+P2 = (PROBLEMS_DIR / "p2.toml").read_text()
+P5A = (PROBLEMS_DIR / "p5a.toml").read_text()
+NO_OBSTACLES = "# no obstacles; torque bounds: the robot's (12, 12, 8 N m)"
+
+
+def write(tmp_path: Path, text: str | bytes, name: str = "bad.toml") -> Path:
+    path = tmp_path / name
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def edit(text: str, old: str, new: str) -> str:
+    assert old in text
+    return text.replace(old, new, 1)
+
+
+def refused(path: Path, *needles: str) -> str:
+    """Load ``path``; it must raise a FileFormatError naming the file and every needle."""
+    with pytest.raises(FileFormatError) as info:
+        load_problem(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: "), msg
+    assert "\n" not in msg and "\x1b" not in msg, msg
+    for needle in needles:
+        assert needle in msg, (needle, msg)
+    return msg
+
+
+# -- 1. ids and echoed strings -------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "bad_id",
+    ["../../escaped_by_id", "/tmp/x", "a\n\x1b[31mred", "", ".hidden", "a..b", "x" * 65, "é"],
+)
+def test_unsafe_ids_are_refused_naming_the_field(bad_id, tmp_path):
+    path = write(tmp_path, edit(P1, 'id = "p1"', f"id = {bad_id!r}".replace("'", '"')
+                                if "\n" not in bad_id else 'id = "a\\n\\u001b[31mred"'))
+    msg = refused(path, "field 'id'")
+    assert repr(bad_id)[1:-1] in msg or bad_id == ""
+
+
+@pytest.mark.parametrize("good_id", ["p1", "my-problem_2.v3", "A", "0" * 64])
+def test_safe_ids_load(good_id, tmp_path):
+    assert load_problem(write(tmp_path, edit(P1, 'id = "p1"', f'id = "{good_id}"'))).id == good_id
+
+
+def test_a_file_name_with_control_characters_is_echoed_escaped(tmp_path):
+    path = write(tmp_path, edit(P1, 'id = "p1"\n', ""), name="evil\x1b[31m.toml")
+    with pytest.raises(FileFormatError) as info:
+        load_problem(path)
+    msg = str(info.value)
+    assert "\x1b" not in msg and "\\x1b" in msg and "field 'id'" in msg
+
+
+def test_a_description_with_control_characters_is_echoed_escaped(tmp_path):
+    text = edit(P1, "stability = false", 'stability = "no\\u001b[2J"')
+    msg = refused(write(tmp_path, text), "field 'stability'")
+    assert "\\x1b[2J" in msg
+
+
+def test_a_huge_value_is_echoed_shortened(tmp_path):
+    text = edit(P1, "stability = false", "stability = [" + "1," * 5000 + "]")
+    msg = refused(write(tmp_path, text), "field 'stability'")
+    assert len(msg) < 600
+
+
+# -- 2. what cannot work is refused at load ------------------------------------------------------
+@pytest.mark.parametrize(
+    ("line", "field", "expected"),
+    [
+        ("samples = 2", "discretisation.samples", "[20, 20000]"),
+        ("samples = 100000", "discretisation.samples", "[20, 20000]"),
+        ("collision_stride = 1000", "discretisation.collision_stride", "[1, 19]"),
+        ("np = 100000", "discretisation.np", "[0, 200]"),
+        ("nm = 1000", "discretisation.nm", "[1, 50]"),
+    ],
+)
+def test_unworkable_discretisations_are_refused(line, field, expected, tmp_path):
+    key = line.split(" ")[0]
+    text = P2.replace(f"\n{key} = ", f"\n# {key} = ")
+    text = edit(text, "[discretisation]\n", f"[discretisation]\n{line}\n")
+    refused(write(tmp_path, text), f"field '{field}'", expected)
+
+
+def test_samples_must_resolve_the_finest_spline(tmp_path):
+    text = edit(edit(P2, "np = 7", "np = 40"), "[discretisation]\n", "[discretisation]\nsamples = 100\n")
+    refused(write(tmp_path, text), "field 'discretisation.samples'", "132", "44 control points")
+
+
+@pytest.mark.parametrize(("count", "needle"), [(2000, "at most 1000 rows"), (100_000, "larger than")])
+def test_many_milestones_are_refused(count, needle, tmp_path):
+    ms = "milestones = [" + ", ".join(["[3.0, 3.0]"] * count) + "]\n"
+    text = edit(P2, "stability = false\n", "stability = false\n" + ms)
+    refused(write(tmp_path, text), *(["field 'milestones'"] if count < 10_000 else []), needle)
+
+
+def test_no_corridor_is_a_value_error_naming_the_file(tmp_path):
+    wall = "\n[[obstacles]]\npolygon = [[2.5, 0.0], [3.0, 0.0], [3.0, 6.0], [2.5, 6.0]]\n"
+    path = write(tmp_path, edit(P1, NO_OBSTACLES, wall))
+    problem = load_problem(path)  # start and goal are free: the file itself is well formed
+    with pytest.raises(ValueError, match="no corridor") as info:
+        Evaluator(problem)
+    assert str(info.value).startswith(f"{path}: ") and "milestones" in str(info.value)
+
+
+def test_no_initial_guess_is_a_value_error_naming_the_file_and_what_to_change(tmp_path):
+    box = "\n[[obstacles]]\npolygon = [[2.6, 2.6], [3.4, 2.6], [3.4, 3.4], [2.6, 3.4]]\n"
+    text = edit(P1, NO_OBSTACLES, box)
+    text = edit(text, "stability = false\n", "stability = false\nmilestones = [[1.5, 1.5]]\n")
+    text = edit(text, "nm = 3\n", "nm = 3\ncorridor_half_width = 0.001\n")
+    path = write(tmp_path, text)
+    with pytest.raises(ValueError, match="no collision-free initial guess") as info:
+        Evaluator(load_problem(path))
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: ") and "corridor_half_width" in msg
+
+
+@pytest.mark.parametrize(
+    "nested",
+    ["[" * 100_000 + "]" * 100_000, "{a = " * 5000 + "1" + "}" * 5000],
+    ids=["array", "inline-table"],
+)
+def test_deep_nesting_is_refused_before_parsing(nested, tmp_path):
+    text = edit(P1, "stability = false\n", f"stability = false\nfoo = {nested}\n")
+    refused(write(tmp_path, text), "line ", f"nested deeper than {MAX_NESTING}")
+
+
+def test_nesting_inside_strings_and_comments_is_not_counted(tmp_path):
+    deep = "[" * 100 + "{" * 100
+    text = edit(P1, 'description = "', f'# {deep}\ndescription = "{deep} ')
+    text = edit(text, "[goal]", f"[goal]  # {deep}")
+    assert load_problem(write(tmp_path, text)).description.startswith(deep)
+
+
+def test_shallow_nesting_still_reaches_the_field_checks(tmp_path):
+    text = edit(P1, "stability = false\n", "stability = false\nfoo = " + "[" * 30 + "]" * 30 + "\n")
+    refused(write(tmp_path, text), "unknown field(s) 'foo'")
+
+
+def test_a_long_dotted_key_is_refused_quickly(tmp_path):
+    text = edit(P1, "stability = false\n", "stability = false\n" + ".".join(["a"] * 20_000) + " = 1\n")
+    t0 = time.perf_counter()
+    refused(write(tmp_path, text), f"more parts than {MAX_KEY_PARTS}")
+    assert time.perf_counter() - t0 < 1.0
+    header = "[" + ".".join(["b"] * 40) + "]\nx = 1\n"
+    refused(write(tmp_path, P1 + header, "h.toml".replace("h", "bad")), "table header")
+
+
+def test_a_file_over_the_size_limit_is_refused_without_reading_it_all(tmp_path):
+    big = P1 + "# " + "x" * MAX_FILE_BYTES + "\n"
+    refused(write(tmp_path, big), "larger than 1048576 bytes")
+
+
+def test_non_utf8_is_refused_naming_file_and_line(tmp_path):
+    raw = P1.encode().replace(b"1-link", b"\xff\xfe-link")
+    line = P1[: P1.index("1-link")].count("\n") + 1
+    refused(write(tmp_path, raw), f"line {line}", "0xff", "UTF-8")
+
+
+def test_a_directory_is_not_called_missing(tmp_path):
+    folder = tmp_path / "folder.toml"
+    folder.mkdir()
+    with pytest.raises(FileFormatError, match="is a directory"):
+        load_problem(folder)
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        load_problem(tmp_path / "missing.toml")
+
+
+def test_an_mpp_goal_with_every_component_free_ends_inside_the_floor(tmp_path):
+    free = 'free = ["x", "y", "z", "yaw", "pitch", "roll"]\n'
+    text = edit(P5A, "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n",
+                "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n" + free)
+    problem = load_problem(write(tmp_path, text))
+    W, H = problem.floor
+    assert 0 < problem.goal.ee[0] < W and 0 < problem.goal.ee[1] < H
+    ev = Evaluator(problem)  # no "no corridor ... to a point outside the floor"
+    assert np.all(np.isfinite(ev.evaluate(ev.initial_guess()[None]).cost))
+
+
+# -- 3. memory -----------------------------------------------------------------------------------
+def _measured_peak(problem, batch: int) -> int:
+    """tracemalloc peak of building the evaluator and of one evaluation of ``batch``."""
+    tracemalloc.start()
+    try:
+        ev = Evaluator(problem)
+        _, build = tracemalloc.get_traced_memory()
+        tracemalloc.reset_peak()
+        X = np.random.default_rng(0).uniform(-1, 1, (batch, ev.dim))
+        ev.evaluate(X)
+        _, run = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    return max(build, run)
+
+
+@pytest.mark.parametrize(
+    ("pid", "batch", "disc"),
+    [
+        ("p1", 64, {}),
+        ("p2", 16, {"samples": 800}),
+        ("p2", 64, {"platform_nodes": 60, "arm_nodes": 60}),
+        ("p7", 128, {}),
+    ],
+)
+def test_evaluation_bytes_bounds_the_measured_peak(pid, batch, disc):
+    p = load_problem(pid)
+    p = dataclasses.replace(p, discretisation=dataclasses.replace(p.discretisation, **disc))
+    estimate, measured = evaluation_bytes(p, batch), _measured_peak(p, batch)
+    assert measured <= estimate <= 6 * measured, (measured, estimate)
+
+
+def test_every_shipped_problem_fits_the_memory_limit():
+    for pid in ("p1", "p2", "p6", "p7"):
+        assert evaluation_bytes(load_problem(pid), DEFAULT_BATCH) < MAX_EVALUATION_BYTES / 10
+
+
+def test_discretisation_maxima_together_are_refused_by_the_memory_limit(tmp_path):
+    text = P2
+    for key, value in (("np", 200), ("na", 200), ("nm", 50)):
+        text = text.replace(f"\n{key} = ", f"\n# {key} = ")
+        text = edit(text, "[discretisation]\n", f"[discretisation]\n{key} = {value}\n")
+    text = edit(text, "[discretisation]\n", "[discretisation]\nsamples = 20000\n")
+    msg = refused(write(tmp_path, text), "field 'discretisation'", "1024 MiB", "evaluation_bytes")
+    assert "estimated" in msg
+
+
+# -- 4. polygons ---------------------------------------------------------------------------------
+PENTAGRAM = "[[6.25, 3.25], [5.368, 0.536], [7.677, 2.214], [4.823, 2.214], [7.132, 0.536]]"
+
+
+@pytest.mark.parametrize(
+    ("polygon", "needle"),
+    [
+        (PENTAGRAM, "edge 0 (vertex 0 -> 1) and edge 2"),
+        ("[[6.0, 0.5], [7.0, 1.5], [7.0, 0.5], [6.0, 1.5]]", "cross"),  # bow-tie
+        ("[[6.0, 0.5], [7.0, 0.5], [7.0, 1.5], [6.0, 0.5]]", "repeats vertex 0"),
+        ("[[6.0, 0.5], [6.5, 0.5], [7.0, 0.5], [7.0, 1.5]]", "vertex 1"),  # collinear
+        ("[[6.0, 0.5], [7.0, 0.5], [6.5, 0.7], [7.0, 1.5], [6.0, 1.5]]", "convex"),
+    ],
+    ids=["pentagram", "bow-tie", "repeated", "collinear", "reflex"],
+)
+def test_bad_obstacle_polygons_name_the_vertex_or_edges(polygon, needle, tmp_path):
+    text = edit(P2, "[[obstacles]]", f"[[obstacles]]\npolygon = {polygon}\n\n[[obstacles]]")
+    refused(write(tmp_path, text), "field 'obstacles[0].polygon'", needle)
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(pts=st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), min_size=3, max_size=6))
+def test_random_polygons_load_exactly_when_shapely_calls_them_simple_and_convex(pts, tmp_path):
+    """Oracle: shapely's is_valid / is_simple, convex hull area, and no vertex on a straight
+    line through its neighbours; the polygon sits in p1's free top-left corner."""
+    v = [(0.2 + 0.25 * x, 4.5 + 0.25 * y) for x, y in pts]
+    ring = Polygon(v)
+    flat = any(
+        abs((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])) < 1e-12
+        for a, b, c in zip(np.roll(v, 1, 0), v, np.roll(v, -1, 0), strict=True)
+    )
+    ok = (
+        len(set(v)) == len(v)
+        and not flat
+        and ring.is_valid
+        and ring.exterior.is_simple
+        and ring.area > 0
+        and abs(ring.convex_hull.area - ring.area) < 1e-9
+    )
+    poly = "[" + ", ".join(f"[{x!r}, {y!r}]" for x, y in v) + "]"
+    text = edit(P1, NO_OBSTACLES, f"[[obstacles]]\npolygon = {poly}")
+    path = write(tmp_path, text)
+    if ok:
+        got = load_problem(path).obstacles[0].vertices
+        assert Polygon(got).equals(ring) and Polygon(got).exterior.is_ccw
+    else:
+        refused(path, "field 'obstacles[0].polygon'")
+
+
+def test_a_pentagram_robot_footprint_is_refused(tmp_path):
+    from wmm_gym.model.robot import ROBOTS_DIR
+
+    robot = (ROBOTS_DIR / "wmm1.toml").read_text()
+    star = "[[0.0, 0.3], [-0.176, -0.243], [0.285, 0.093], [-0.285, 0.093], [0.176, -0.243]]"
+    robot = edit(robot, "footprint = [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]",
+                 f"footprint = {star}")
+    rpath = write(tmp_path, robot, "star.toml")
+    path = write(tmp_path, edit(P1, 'robot = "wmm1"', 'robot = "star.toml"'))
+    with pytest.raises(FileFormatError) as info:
+        load_problem(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{rpath}: ") and "'platform.footprint'" in msg and "cross" in msg
