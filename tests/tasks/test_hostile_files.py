@@ -67,8 +67,16 @@ def refused(path: Path, *needles: str) -> str:
     ["../../escaped_by_id", "/tmp/x", "a\n\x1b[31mred", "", ".hidden", "a..b", "x" * 65, "é"],
 )
 def test_unsafe_ids_are_refused_naming_the_field(bad_id, tmp_path):
-    path = write(tmp_path, edit(P1, 'id = "p1"', f"id = {bad_id!r}".replace("'", '"')
-                                if "\n" not in bad_id else 'id = "a\\n\\u001b[31mred"'))
+    path = write(
+        tmp_path,
+        edit(
+            P1,
+            'id = "p1"',
+            f"id = {bad_id!r}".replace("'", '"')
+            if "\n" not in bad_id
+            else 'id = "a\\n\\u001b[31mred"',
+        ),
+    )
     msg = refused(path, "field 'id'")
     assert repr(bad_id)[1:-1] in msg or bad_id == ""
 
@@ -117,11 +125,15 @@ def test_unworkable_discretisations_are_refused(line, field, expected, tmp_path)
 
 
 def test_samples_must_resolve_the_finest_spline(tmp_path):
-    text = edit(edit(P2, "np = 7", "np = 40"), "[discretisation]\n", "[discretisation]\nsamples = 100\n")
+    text = edit(
+        edit(P2, "np = 7", "np = 40"), "[discretisation]\n", "[discretisation]\nsamples = 100\n"
+    )
     refused(write(tmp_path, text), "field 'discretisation.samples'", "132", "44 control points")
 
 
-@pytest.mark.parametrize(("count", "needle"), [(2000, "at most 1000 rows"), (100_000, "larger than")])
+@pytest.mark.parametrize(
+    ("count", "needle"), [(2000, "at most 1000 rows"), (100_000, "larger than")]
+)
 def test_many_milestones_are_refused(count, needle, tmp_path):
     ms = "milestones = [" + ", ".join(["[3.0, 3.0]"] * count) + "]\n"
     text = edit(P2, "stability = false\n", "stability = false\n" + ms)
@@ -172,7 +184,9 @@ def test_shallow_nesting_still_reaches_the_field_checks(tmp_path):
 
 
 def test_a_long_dotted_key_is_refused_quickly(tmp_path):
-    text = edit(P1, "stability = false\n", "stability = false\n" + ".".join(["a"] * 20_000) + " = 1\n")
+    text = edit(
+        P1, "stability = false\n", "stability = false\n" + ".".join(["a"] * 20_000) + " = 1\n"
+    )
     t0 = time.perf_counter()
     refused(write(tmp_path, text), f"more parts than {MAX_KEY_PARTS}")
     assert time.perf_counter() - t0 < 1.0
@@ -202,8 +216,11 @@ def test_a_directory_is_not_called_missing(tmp_path):
 
 def test_an_mpp_goal_with_every_component_free_ends_inside_the_floor(tmp_path):
     free = 'free = ["x", "y", "z", "yaw", "pitch", "roll"]\n'
-    text = edit(P5A, "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n",
-                "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n" + free)
+    text = edit(
+        P5A,
+        "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n",
+        "ee = [1.222, 7.071, 0.65, 135.0, 0.0, 0.0]\n" + free,
+    )
     problem = load_problem(write(tmp_path, text))
     W, H = problem.floor
     assert 0 < problem.goal.ee[0] < W and 0 < problem.goal.ee[1] < H
@@ -278,7 +295,9 @@ def test_bad_obstacle_polygons_name_the_vertex_or_edges(polygon, needle, tmp_pat
     refused(write(tmp_path, text), "field 'obstacles[0].polygon'", needle)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(pts=st.lists(st.tuples(st.integers(0, 4), st.integers(0, 4)), min_size=3, max_size=6))
 def test_random_polygons_load_exactly_when_shapely_calls_them_simple_and_convex(pts, tmp_path):
     """Oracle: shapely's is_valid / is_simple, convex hull area, and no vertex on a straight
@@ -312,8 +331,11 @@ def test_a_pentagram_robot_footprint_is_refused(tmp_path):
 
     robot = (ROBOTS_DIR / "wmm1.toml").read_text()
     star = "[[0.0, 0.3], [-0.176, -0.243], [0.285, 0.093], [-0.285, 0.093], [0.176, -0.243]]"
-    robot = edit(robot, "footprint = [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]",
-                 f"footprint = {star}")
+    robot = edit(
+        robot,
+        "footprint = [[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]",
+        f"footprint = {star}",
+    )
     rpath = write(tmp_path, robot, "star.toml")
     path = write(tmp_path, edit(P1, 'robot = "wmm1"', 'robot = "star.toml"'))
     with pytest.raises(FileFormatError) as info:
