@@ -419,21 +419,22 @@ def _check_sampling(t: Fields, d: Discretisation) -> None:
 def evaluation_bytes(problem: Problem, batch: int) -> int:
     """Estimated peak memory (bytes) of evaluating ``batch`` candidates of ``problem``.
 
-    An upper estimate, measured on the shipped problems with varied samples, nodes and batch
-    (tracemalloc peaks of :class:`~wmm_gym.rpa.evaluator.Evaluator` construction and of one
-    ``evaluate``; the estimate is above every measurement): per candidate and sample
-    ``200 nq + 8 d + 50 n_obstacles + 400`` bytes for the evaluation (nq = 3 + na coordinates,
-    d the dimension of x), and ``2 d^2 + 64 * 50 nq`` bytes per sample for the construction
-    (the initial guess tries 64 candidates at once). Returns the larger of the two. Use it to
-    bound a batch option (a population size) so that one evaluation stays within memory.
+    An upper estimate fitted to tracemalloc peaks of
+    :class:`~wmm_gym.rpa.evaluator.Evaluator` construction and of one ``evaluate`` on the
+    shipped problems with varied samples, nodes and batch (it lies above each): the evaluation
+    takes ``150 nq + 6 d + 50 n_obstacles + 200`` bytes per candidate and checked row (nq = 3 + na
+    coordinates, d the dimension of x, rows = samples + d for the grid and the knots), and the
+    construction ``2 d^2`` bytes per sample plus ``64 * 50 nq`` per row (the initial guess tries
+    64 candidates at once). Returns the larger of the two. Use it to bound a batch option (a
+    population size) so that one evaluation stays within memory.
     """
     d = problem.discretisation
     nq = problem.robot.nq
     dim = 2 * d.platform_nodes + d.arm_nodes * problem.robot.na + d.nm + 6
-    rows = d.samples + dim  # the grid and the knots checked besides it
-    per = 200 * nq + 8 * dim + 50 * len(problem.obstacles) + 400
+    rows = d.samples + dim
+    per = 150 * nq + 6 * dim + 50 * len(problem.obstacles) + 200
     evaluation = int(batch) * rows * per
-    construction = rows * (2 * dim * dim + 64 * 50 * nq)
+    construction = d.samples * 2 * dim * dim + rows * 64 * 50 * nq
     return int(max(evaluation, construction))
 
 
