@@ -32,6 +32,8 @@ MAX_KEY_PARTS = 32
 """Most parts of one dotted key (``a.b.c`` has 3) or table header accepted in a file."""
 MAX_ARRAY = 10_000
 """Most entries of an array read by :meth:`Fields.vector` or :meth:`Fields.matrix`."""
+MAX_STRING = 1000
+"""Longest string read by :meth:`Fields.string` (characters)."""
 _SHOWN_CHARS = 200  # longest repr of a value in a message
 
 
@@ -228,10 +230,22 @@ class Fields:
             raise self.error(key, value, f"at most {max_len} tables (got {len(value)})")
         return [Fields(v, self.file, f"{self.name(key)}[{i}]") for i, v in enumerate(value)]
 
-    def string(self, key: str, default: Any = _MISSING, choices: tuple[str, ...] = ()) -> str:
+    def string(
+        self,
+        key: str,
+        default: Any = _MISSING,
+        choices: tuple[str, ...] = (),
+        max_len: int = MAX_STRING,
+    ) -> str:
+        """A string of at most ``max_len`` printable characters (no control characters: strings
+        from files end up on terminals and in figures)."""
         value = self.raw(key, default)
         if not isinstance(value, str):
             raise self.error(key, value, "a string")
+        if not value.isprintable():
+            raise self.error(key, value, "a string of printable characters (no control characters)")
+        if len(value) > max_len:
+            raise self.error(key, value, f"a string of at most {max_len} characters")
         if choices and value not in choices:
             raise self.error(key, value, "one of " + ", ".join(repr(c) for c in choices))
         return value

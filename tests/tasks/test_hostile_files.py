@@ -100,6 +100,22 @@ def test_a_description_with_control_characters_is_echoed_escaped(tmp_path):
     assert "\\x1b[2J" in msg
 
 
+@pytest.mark.parametrize("key", ["description", "note"])
+def test_strings_with_control_characters_are_refused(key, tmp_path):
+    text = edit(P1, f'{key} = "', f'{key} = "\\u001b[2J\\n')
+    msg = refused(write(tmp_path, text), "printable characters")
+    assert "\\x1b[2J\\n" in msg
+
+
+def test_a_robot_name_must_be_safe(tmp_path):
+    from wmm_gym.model.robot import ROBOTS_DIR, load_robot
+
+    robot = edit((ROBOTS_DIR / "wmm1.toml").read_text(), 'name = "wmm1"', 'name = "../wmm1"')
+    path = write(tmp_path, robot, "r.toml")
+    with pytest.raises(FileFormatError, match=r"field 'name' is '\.\./wmm1'"):
+        load_robot(path)
+
+
 def test_a_huge_value_is_echoed_shortened(tmp_path):
     text = edit(P1, "stability = false", "stability = [" + "1," * 5000 + "]")
     msg = refused(write(tmp_path, text), "field 'stability'")

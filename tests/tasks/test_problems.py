@@ -74,7 +74,8 @@ def test_values_match_problems_md(pid):
     np.testing.assert_allclose(p.limits.qa_max, p.robot.qa_max)
     d = p.discretisation
     assert (d.nm, d.order) == (3, 4)
-    assert (d.platform_nodes, d.arm_nodes) == {"p6": (32, 32), "p5a": (7, 6), "p5b": (7, 6)}.get(pid, (7, 5))
+    nodes = {"p6": (32, 32), "p5a": (7, 6), "p5b": (7, 6)}.get(pid, (7, 5))
+    assert (d.platform_nodes, d.arm_nodes) == nodes
     expected_cost = {
         "p3": (0.7, 0.0, [0, 0, 0.5, 0.5], None),
         "p3-et": (0.0, 0.0, [0, 0, 0.5, 0.5], 0.2),

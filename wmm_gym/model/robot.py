@@ -12,6 +12,7 @@ Orders used everywhere:
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -276,6 +277,11 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
     """Build a :class:`RobotModel` from a parsed TOML table; errors name ``source``."""
     top = Fields(data, source)
     name = top.string("name")
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}", name) or ".." in name:
+        raise top.error(
+            "name", name, "1 to 64 letters, digits, '.', '_' or '-', starting with a letter or "
+            "digit, without '..'"
+        )
     description = top.string("description", "")
 
     plat = top.table("platform")
