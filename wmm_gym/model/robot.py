@@ -8,6 +8,17 @@ Rot(z, theta_offset_j + qa_j) Trans(z, r_j), frame 0 = the platform frame P.
 Orders used everywhere:
 - generalized coordinates q = (x, y, theta, qa_1 .. qa_na)  (3 + na columns);
 - torques tau = (tau_p1 right wheel, tau_p2 left wheel, tau_a1 .. tau_a_na)  (2 + na columns).
+
+A robot file is checked at load against physically sensible ranges (a value outside is a typo
+or a unit mistake that would otherwise surface as NaN dynamics or unreadable figures much
+later): wheel radius [0.01, 2] m, half track [0.01, 5] m, platform and link masses
+[0.001, 1e5] kg (wheels [0, 1e5]), torque bounds [0.001, 1e6] N m, ZMP half-axes [0.001, 10] m,
+lengths and coordinates within +-100 m, moments of inertia at most 1e5 kg m^2, at most 12 links.
+Inertia tensors must be positive semi-definite with principal moments obeying the triangle
+inequality I1 + I2 >= I3; giving ``izz`` alone (``ixx = iyy = 0``) is accepted for a body that
+only yaws (the platform, and links behind vertical joints only); a wheel needs
+``spin_inertia <= 2 diameter_inertia``. The footprint must be a simple convex polygon of at most
+64 vertices (:func:`wmm_gym.geometry.polygons.check_polygon`).
 """
 
 from __future__ import annotations
