@@ -10,8 +10,11 @@
     wmm-rpa plot DIR
     wmm-rpa list
 
-Mistakes of the user (an unknown problem or optimiser, a malformed problem file, a missing
-directory) end with a one-line message on stderr and exit code 2, never a traceback.
+Mistakes of the user (an unknown problem or optimiser, a malformed problem or solution file,
+a bad option, an unwritable output folder) end with a one-line message on stderr and exit code
+2, never a traceback; they are recognised where the input enters (:mod:`experiments.errors`).
+Any other error is an internal one: exit code 1, a short message, and the traceback with
+``--debug``.
 """
 
 from __future__ import annotations
@@ -25,7 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
+from experiments.errors import UserError, one_line, user_input
 
+EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
@@ -117,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
             "Approach: solve the benchmark problems, reproduce the paper, compare optimisers."
         ),
     )
+    from wmm_gym import __version__
+
+    parser.add_argument("--version", action="version", version=f"wmm-rpa {__version__}")
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of an internal error"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     p = sub.add_parser(
@@ -184,7 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--out",
         type=Path,
         metavar="DIR",
-        help="output directory (default runs/PROBLEM-OPTIMISER-sSEED)",
+        help="output directory (default runs/PROBLEM-OPTIMISER-sSEED, unsafe characters of "
+        "the id replaced by _)",
     )
     _add_option_argument(p, "an option of the optimiser (repeatable), e.g. --option sigma0=0.2")
     p.add_argument("--no-figures", action="store_true", help="write solution.json only")
@@ -298,11 +310,19 @@ def solve(
     from experiments import solution_io
     from wmm_gym.rpa.evaluator import Evaluator
 
-    optimisers.get(optimiser)  # unknown names fail before the (slower) evaluator is built
-    problem = solution_io.load_problem(problem_spec)
+    with user_input(f"--optimiser {optimiser!r}"):
+        optimisers.get(optimiser)  # unknown names fail before the (slower) evaluator is built
+    with user_input(f"problem {str(problem_spec)!r}"):
+        problem = solution_io.load_problem(problem_spec)
     budget = default_budget(str(problem.id)) if budget is None else int(budget)
-    out = Path(out) if out is not None else Path("runs") / f"{problem.id}-{optimiser}-s{seed}"
+    if out is None:
+        out = Path("runs") / solution_io.safe_name(f"{problem.id}-{optimiser}-s{seed}")
+    out = solution_io.check_writable(out)  # before the search, not after it
     evaluator = Evaluator(problem)
+    with user_input("--option"):  # names, batch memory and values, before the search
+        optimisers.base.prepare(
+            optimiser, evaluator, budget=budget, seed=seed, options=options
+        ).close()
     with tqdm(
         total=budget,
         unit="eval",
@@ -354,7 +374,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             stop=lambda: flag.stopped,
         )
-    print(f"{record['problem']} with {record['optimiser']}: {_describe(record)}")
+    print(one_line(f"{record['problem']} with {record['optimiser']}: {_describe(record)}"))
     if record["interrupted"]:
         print(
             f"interrupted after {record['evaluations']} of {record['budget']} evaluations: "
@@ -380,6 +400,7 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
     target = Path(out) if out is not None else Path(directory)
     if target.is_file():
         target = target.parent
+    solution_io.check_writable(target, "--out" if out is not None else "DIR")
     return solution_io.render_figures(problem, trajectory, target)
 
 
@@ -410,16 +431,18 @@ def _summary_line(summary: Any) -> str:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from experiments import sweep
+    from experiments import solution_io, sweep
 
-    specs = sweep.grid(
-        sweep.parse_names(args.problems, "--problems"),
-        sweep.parse_names(args.optimisers, "--optimisers"),
-        sweep.parse_seeds(args.seeds),
-        args.budget,
-        options=dict(args.option),
-    )
-    sweep.validate(specs)
+    with user_input("--problems, --optimisers or --seeds"):
+        specs = sweep.grid(
+            sweep.parse_names(args.problems, "--problems"),
+            sweep.parse_names(args.optimisers, "--optimisers"),
+            sweep.parse_seeds(args.seeds),
+            args.budget,
+            options=dict(args.option),
+        )
+    sweep.validate(specs)  # raises UserError
+    solution_io.check_writable(args.out)
     try:
         summary = sweep.run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
     except KeyboardInterrupt:
@@ -429,13 +452,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from experiments import reproduce, sweep
+    from experiments import reproduce, solution_io, sweep
 
-    problems = (
-        sweep.parse_names(args.problems, "--problems")
-        if args.problems
-        else reproduce.REPRODUCED_PROBLEMS
-    )
+    with user_input("--problems"):
+        problems = (
+            sweep.parse_names(args.problems, "--problems")
+            if args.problems
+            else reproduce.REPRODUCED_PROBLEMS
+        )
+    solution_io.check_writable(args.out)
     start = time.perf_counter()
     try:
         result = reproduce.reproduce(
@@ -457,8 +482,13 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from experiments import plots
+    from experiments import plots, sweep
 
+    runs = Path(args.directory) / sweep.RUNS_FILE
+    if not runs.is_file():
+        raise UserError(f"no sweep results {str(runs)!r} (run 'wmm-rpa sweep' first)")
+    if not sweep.read_runs(runs, repair=False).rows:
+        raise UserError(f"{runs}: no finished runs to plot")
     for path in plots.plot_sweep(args.directory):
         print(path)
     return 0
@@ -487,15 +517,33 @@ COMMANDS = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``wmm-rpa``; returns the exit code (2 for a mistake of the user)."""
+    """Entry point of ``wmm-rpa``; returns the exit code: 0, 2 for a mistake of the user
+    (:class:`~experiments.errors.UserError`, or ``FileFormatError``: a malformed file of the
+    user's), 1 for an internal error (its traceback with ``--debug``), 130 when interrupted."""
+    from wmm_gym.fields import FileFormatError
+
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return COMMANDS[args.command](args)
-    except (ValueError, FileNotFoundError, ImportError) as exc:
-        message = " ".join(str(exc).split()) or type(exc).__name__
-        print(f"wmm-rpa {args.command}: error: {message}", file=sys.stderr)
+    except (UserError, FileFormatError) as exc:
+        print(f"wmm-rpa {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:
+        print(f"\nwmm-rpa {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001  (an internal error: short message, exit 1)
+        if args.debug:
+            import traceback
+
+            traceback.print_exc()
+        message = one_line(f"{type(exc).__name__}: {exc}")
+        print(
+            f"wmm-rpa {args.command}: internal error: {message} (a bug: rerun with --debug "
+            "for the traceback and report it)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -23,6 +24,13 @@ from typing import Any
 
 SOLUTION_FILE = "solution.json"
 """Name of the solution file inside a run directory."""
+
+MAX_SOLUTION_BYTES = 64 << 20
+"""Largest solution file read (64 MiB; a run's history is a few bytes per evaluator call), so
+that a hostile file cannot make the parser take the machine's memory."""
+
+MAX_DIMENSION = 100_000
+"""Longest decision vector ``x`` a solution file may hold."""
 
 FORMAT = "wmm-rpa-solution/1"
 """Tag of the solution file format (key ``format``)."""
@@ -62,6 +70,40 @@ def atomic_write(path: Path | str, data: bytes) -> Path:
 def write_json(path: Path | str, data: Mapping[str, Any]) -> Path:
     """Write ``data`` as indented strict JSON to ``path``, atomically (:func:`atomic_write`)."""
     return atomic_write(path, (json.dumps(data, indent=2, allow_nan=False) + "\n").encode())
+
+
+def safe_name(text: object, limit: int = 100) -> str:
+    """``text`` as one safe path component: characters other than ``A-Z a-z 0-9 . _ -``
+    become ``_``, leading dots too (never ``.``, ``..`` or a hidden name), at most ``limit``
+    characters, ``_`` if nothing is left. Output names built from a problem's id go through
+    this, so no id (``"../x"``, ``"/tmp/x"``, control characters) writes outside the chosen
+    folder."""
+    name = re.sub(r"[^A-Za-z0-9._-]", "_", str(text))[:limit]
+    name = re.sub(r"^\.+", lambda m: "_" * len(m.group()), name)
+    return name or "_"
+
+
+def check_writable(directory: Path | str, what: str = "--out") -> Path:
+    """Create ``directory`` (and its parents) and probe that a file can be written there, so
+    that an unwritable output folder is found before a long search, not after it.
+
+    Raises :class:`~experiments.errors.UserError` naming ``what`` and the folder.
+    """
+    from experiments.errors import UserError, one_line
+
+    path = Path(directory)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".wmm-rpa-probe.", dir=path)
+        try:
+            os.write(fd, b"probe")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise UserError(one_line(f"{what} {str(path)!r}: cannot write there ({reason})")) from None
+    return path
 
 
 def load_problem(spec: Any) -> Any:
@@ -169,25 +211,172 @@ def replay_mismatch(record: Mapping[str, Any], evaluation: Mapping[str, Any] | N
     return ""
 
 
-def read_solution(directory: Path | str) -> dict[str, Any]:
-    """The record in ``directory/solution.json`` (or in the file ``directory`` itself).
+def _finite(value: Any) -> bool:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:  # an integer beyond float's range
+        return False
 
-    Raises ``FileNotFoundError`` when it is missing and ``ValueError`` when it is not a
-    solution file (invalid JSON, or keys ``problem_source`` and ``x`` missing).
+
+def _count(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+
+
+def _numbers(value: Any) -> bool:
+    return isinstance(value, list) and all(v is None or _finite(v) for v in value)
+
+
+_CHECKS: dict[str, tuple[Any, str]] = {
+    "string": (lambda v: isinstance(v, str) and len(v) <= 10_000, "a string"),
+    "number": (_finite, "a finite number"),
+    "number?": (lambda v: v is None or _finite(v), "a finite number or null"),
+    "count": (_count, "an integer >= 0"),
+    "count?": (lambda v: v is None or _count(v), "an integer >= 0 or null"),
+    "bool": (lambda v: isinstance(v, bool), "true or false"),
+    "object": (lambda v: isinstance(v, dict), "a JSON object"),
+    "strings": (
+        lambda v: isinstance(v, list) and all(isinstance(s, str) for s in v),
+        "a list of strings",
+    ),
+    "numbers": (_numbers, "a list of finite numbers or nulls"),
+    "margins": (
+        lambda v: isinstance(v, dict) and all(m is None or _finite(m) for m in v.values()),
+        "an object of finite numbers or nulls",
+    ),
+}
+"""Kinds of field of a solution file: ``kind -> (test, what is expected)``."""
+
+SCHEMA: dict[str, tuple[str, bool]] = {
+    "format": ("string", False),
+    "problem": ("string", True),
+    "problem_source": ("string", True),
+    "description": ("string", False),
+    "optimiser": ("string", False),
+    "options": ("object", False),
+    "seed": ("count?", False),
+    "budget": ("count", False),
+    "evaluations": ("count", False),
+    "interrupted": ("bool", False),
+    "T": ("number?", True),
+    "J": ("number?", True),
+    "cost": ("number?", True),
+    "feasible": ("bool", True),
+    "evaluation": ("object", False),
+    "reference": ("object", False),
+    "wall_time": ("number", False),
+    "version": ("string", False),
+    "history": ("object", False),
+}
+"""The fields of a solution file ``name -> (kind, required)``; ``x`` (a list of numbers in
+[-1, 1]) is checked on its own. Other keys are allowed (later versions add fields)."""
+
+EVALUATION_SCHEMA: dict[str, tuple[str, bool]] = {
+    "cost": ("number?", True),
+    "T": ("number?", True),
+    "J": ("number?", True),
+    "feasible": ("bool", True),
+    "failed": ("strings", True),
+    "margins": ("margins", True),
+}
+"""The fields of a solution's ``evaluation`` (:func:`evaluation_record`)."""
+
+HISTORY_SCHEMA = {
+    name: ("numbers", True) for name in ("evaluations", "wall_time", "best_cost", "best_T")
+}
+"""The fields of a solution's ``history`` (``optimisers.History.to_dict``)."""
+
+
+def _shown(value: Any) -> str:
+    text = json.dumps(value) if not isinstance(value, (dict, list)) else type(value).__name__
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _check_fields(path: Path, data: dict, schema: dict, prefix: str = "") -> None:
+    from experiments.errors import UserError, one_line
+
+    for name, (kind, required) in schema.items():
+        field = f"{prefix}{name}"
+        if name not in data:
+            if required:
+                raise UserError(one_line(f"{path}: field {field!r} is missing"))
+            continue
+        test, expected = _CHECKS[kind]
+        if not test(data[name]):
+            raise UserError(
+                one_line(f"{path}: field {field!r} = {_shown(data[name])}: expected {expected}")
+            )
+
+
+def check_solution(path: Path | str, data: Any) -> dict[str, Any]:
+    """``data`` (a parsed solution file) checked against :data:`SCHEMA`; returned unchanged.
+
+    Raises :class:`~experiments.errors.UserError` naming ``path``, the first bad field, its
+    value and what was expected: a document that is not an object, a required field missing,
+    a field of the wrong type, a non-finite number, ``x`` not a list of at most
+    :data:`MAX_DIMENSION` numbers in [-1, 1]. Whether ``x`` has the problem's dimension is
+    checked by :func:`replay`, which knows the problem.
     """
+    from experiments.errors import UserError, one_line
+
+    path = Path(path)
+    if not isinstance(data, dict):
+        raise UserError(f"{path}: expected a JSON object (a wmm-rpa solution), got {_shown(data)}")
+    if "format" in data and data["format"] != FORMAT:
+        raise UserError(
+            one_line(f"{path}: field 'format' = {_shown(data['format'])}: expected {FORMAT!r}")
+        )
+    _check_fields(path, data, SCHEMA)
+    if "evaluation" in data:
+        _check_fields(path, data["evaluation"], EVALUATION_SCHEMA, "evaluation.")
+    if "history" in data:
+        _check_fields(path, data["history"], HISTORY_SCHEMA, "history.")
+    x = data.get("x")
+    if not isinstance(x, list) or not 0 < len(x) <= MAX_DIMENSION:
+        what = "missing" if x is None and "x" not in data else f"= {_shown(x)}"
+        raise UserError(
+            f"{path}: field 'x' {what}: expected a list of 1 to {MAX_DIMENSION} numbers in [-1, 1]"
+        )
+    for i, v in enumerate(x):
+        if not _finite(v) or abs(float(v)) > 1.0:
+            raise UserError(
+                one_line(f"{path}: field 'x[{i}]' = {_shown(v)}: expected a number in [-1, 1]")
+            )
+    return data
+
+
+def read_solution(directory: Path | str) -> dict[str, Any]:
+    """The record in ``directory/solution.json`` (or in the file ``directory`` itself),
+    validated by :func:`check_solution`.
+
+    Raises :class:`~experiments.errors.UserError` (a ``ValueError``) naming the file: missing,
+    over :data:`MAX_SOLUTION_BYTES`, not UTF-8, not JSON, nested too deeply, or not a solution
+    (the field named).
+    """
+    from experiments.errors import UserError, one_line
+
     path = Path(directory)
     if path.is_dir():
         path = path / SOLUTION_FILE
     if not path.is_file():
-        raise FileNotFoundError(f"no solution file {str(path)!r} (run 'wmm-rpa solve' first)")
+        raise UserError(f"no solution file {str(path)!r} (run 'wmm-rpa solve' first)")
+    size = path.stat().st_size
+    if size > MAX_SOLUTION_BYTES:
+        raise UserError(
+            f"{path}: {size} bytes, more than a solution file may have ({MAX_SOLUTION_BYTES})"
+        )
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{path}: not a valid JSON solution file: {exc}") from None
-    missing = [k for k in ("problem", "problem_source", "x") if k not in data]
-    if not isinstance(data, dict) or missing:
-        raise ValueError(f"{path}: not a wmm-rpa solution file (missing keys {missing})")
-    return data
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise UserError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise UserError(one_line(f"{path}: not a valid JSON solution file: {exc}")) from None
+    except RecursionError:
+        raise UserError(f"{path}: nested too deeply for a solution file") from None
+    except OSError as exc:
+        raise UserError(f"{path}: cannot be read ({exc.strerror})") from None
+    return check_solution(path, data)
 
 
 def replay(record: Mapping[str, Any], samples: int | None = None) -> tuple[Any, Any, Any]:
@@ -196,11 +385,21 @@ def replay(record: Mapping[str, Any], samples: int | None = None) -> tuple[Any, 
 
     ``samples``: points of the replayed trajectory (default: the problem's grid).
     """
+    from experiments.errors import UserError, one_line, user_input
     from wmm_gym.rpa.evaluator import Evaluator
 
     source = str(record["problem_source"])
-    problem = load_problem(source if Path(source).is_file() else record["problem"])
+    spec = source if Path(source).is_file() else str(record["problem"])
+    with user_input(f"the solution's problem {spec!r}"):
+        problem = load_problem(spec)
     evaluator = Evaluator(problem)
+    if len(record["x"]) != evaluator.dim:
+        raise UserError(
+            one_line(
+                f"the solution's field 'x' has {len(record['x'])} values; problem "
+                f"{problem.id!r} has dimension {evaluator.dim}"
+            )
+        )
     trajectory = evaluator.trajectory(record["x"], samples=samples)
     return problem, evaluator, trajectory
 
@@ -220,4 +419,7 @@ def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[P
     use_agg()
     from wmm_gym.envs import render
 
-    return [Path(p) for p in render.plot_solution_figures(problem, trajectory, Path(out_dir))]
+    figures = render.plot_solution_figures(
+        problem, trajectory, Path(out_dir), prefix=safe_name(problem.id)
+    )
+    return [Path(p) for p in figures]

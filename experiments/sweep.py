@@ -69,32 +69,47 @@ of the run."""
 
 
 def validate(specs: Sequence[RunSpec]) -> None:
-    """Check every problem loads and every optimiser and option exists, before anything runs.
+    """Check every problem loads and every optimiser, option and run variant exists and fits,
+    before anything runs: each (problem, optimiser, options) is built once
+    (``optimisers.base.prepare``: option names and values, the batch's memory) and closed.
 
-    Raises the loaders' ``ValueError`` / ``FileNotFoundError`` (unknown problem, listing the
-    shipped ones; bad file), the registry's ``ValueError`` (unknown optimiser, listing the
-    choices; unknown option) or ``ImportError`` (a method's optional dependency is missing).
+    Raises :class:`~experiments.errors.UserError` (a ``ValueError``) naming the input: an
+    unknown problem (listing the shipped ones) or a bad problem file, an unknown optimiser
+    (listing the choices) or one whose optional dependency is missing, a bad option, an
+    unknown variant, a budget < 1 or a seed < 0.
     """
     import optimisers
+    from experiments.errors import UserError, user_input
     from experiments.solution_io import load_problem
+    from optimisers.base import prepare
 
-    for problem in dict.fromkeys(s.problem for s in specs):
-        load_problem(problem)
-    for name, options in {(s.optimiser, s.options) for s in specs}:
-        defaults = getattr(optimisers.get(name), "defaults", None)
-        unknown = sorted(set(dict(options)) - set(defaults or {}))
-        if defaults is not None and unknown:
-            raise ValueError(
-                f"unknown option {', '.join(map(repr, unknown))} for optimiser {name!r}; "
-                f"valid options: {', '.join(sorted(defaults)) or '(none)'}"
-            )
     for spec in specs:
         if spec.variant not in VARIANTS:
-            raise ValueError(
+            raise UserError(
                 f"unknown run variant {spec.variant!r}; available: {', '.join(sorted(VARIANTS))}"
             )
         if spec.budget < 1 or spec.seed < 0:
-            raise ValueError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
+            raise UserError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
+    for name in dict.fromkeys(s.optimiser for s in specs):
+        with user_input(f"optimiser {name!r}"):
+            optimisers.get(name)
+    for problem in dict.fromkeys(s.problem for s in specs):
+        with user_input(f"problem {problem!r}"):
+            load_problem(problem)
+    checked = set()
+    for spec in specs:
+        if (spec.problem, spec.optimiser, spec.options) in checked:
+            continue
+        checked.add((spec.problem, spec.optimiser, spec.options))
+        evaluator = cached_evaluator(spec.problem)
+        with user_input(f"the options of optimiser {spec.optimiser!r}"):
+            prepare(
+                spec.optimiser,
+                evaluator,
+                budget=spec.budget,
+                seed=spec.seed,
+                options=dict(spec.options),
+            ).close()
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
@@ -294,7 +309,9 @@ def _dask(
     try:
         client = Client(scheduler, timeout=10)
     except OSError as exc:
-        raise ValueError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from None
+        from experiments.errors import UserError
+
+        raise UserError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from None
     try:
         futures = {
             client.submit(run_one, spec, pure=False, key=f"wmm-run-{i}-{spec.label}"): spec

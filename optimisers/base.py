@@ -29,6 +29,17 @@ from optimisers.registry import get as _get_factory
 BOX_TOLERANCE = 1e-9
 """Points at most this far outside ``[-1, 1]`` are clipped; farther ones are an error."""
 
+MEMORY_LIMIT = 1 << 30
+"""Bytes (1 GiB) one evaluator call of a batch may take, by :func:`candidate_bytes`'s estimate:
+options asking for larger batches (``popsize``, ``batch``, ``n_envs``) are refused before the
+method is built (a population of 10^8 would otherwise grow until the machine runs out)."""
+
+BATCH_OPTIONS = ("batch", "popsize", "n_envs")
+"""Options that are numbers of candidates evaluated together (one evaluator call)."""
+
+RESERVED_OPTIONS = ("budget", "seed", "x0", "callback")
+"""Arguments of :func:`minimize` itself, never options of a method."""
+
 
 class EvaluatorLike(Protocol):
     """What the optimisers rely on from ``wmm_gym.rpa.evaluator.Evaluator``."""
@@ -376,6 +387,21 @@ class Optimiser:
         if costs[i] < self.best_cost:
             self.best_cost, self.best_x = float(costs[i]), pending[i].copy()
 
+    @classmethod
+    def candidates_per_ask(cls, dim: int, options: Mapping[str, Any]) -> int:
+        """The largest batch (candidates per evaluator call) the method's ``options`` (its
+        defaults overridden) ask for in dimension ``dim``, known before it is built: the
+        largest integer among :data:`BATCH_OPTIONS`, 1 when none is set. Values of other
+        types count as 1 (the constructor rejects them). A method whose batch follows from
+        its options otherwise (scipy's ``popsize`` is per dimension) overrides this."""
+        merged = {**cls.defaults, **options}
+        sizes = [
+            int(v)
+            for k in BATCH_OPTIONS
+            if isinstance(v := merged.get(k), (int, np.integer)) and not isinstance(v, bool)
+        ]
+        return max(sizes, default=1)
+
     # -- core, per method --------------------------------------------------------------------
 
     def close(self) -> None:
@@ -480,13 +506,17 @@ def _evaluation_fields(evaluation: Any, n: int) -> tuple[np.ndarray, ...]:
 class Recorder:
     """Accounting of one run: the incumbent, the :class:`History` and the wall time.
 
+    The recorder is the one count of the run's budget: :attr:`evaluations` is the number of
+    candidates evaluated, and a driver stops on it. ``budget`` (an integer >= 1) is trusted:
+    the driver validated it where it entered.
+
     ``record(X, evaluation)`` after every evaluator call; ``result(...)`` at the end. The clock
     starts when the recorder is made. The incumbent is the feasible candidate of lowest cost,
     or the candidate of lowest cost while none is feasible.
     """
 
     def __init__(self, budget: int) -> None:
-        self.budget = _check_count("budget", budget)
+        self.budget = budget  # an int >= 1, validated where it entered (minimize, a driver)
         self.evaluations = 0
         self._start = time.perf_counter()
         self._rows: list[tuple[int, float, float, float]] = []
@@ -572,6 +602,91 @@ def _problem_id(evaluator: Any) -> str | None:
     return None if problem_id is None else str(problem_id)
 
 
+def candidate_bytes(evaluator: Any) -> int:
+    """Estimated peak bytes one candidate takes in one evaluator call (the evaluator's arrays
+    grow linearly with the batch), for :data:`MEMORY_LIMIT`.
+
+    ``wmm_gym.tasks.loader.evaluation_bytes(problem, 1)`` when the library provides it; else
+    ``8 (S + 1) (4 n^2 + 8 n + 16) + 64 d`` bytes from the problem's ``samples`` S, the
+    robot's ``nq`` = n coordinates and the dimension d: the batched Newton-Euler terms hold
+    n x n matrices per sample (an upper bound of the shipped problems' measured peaks). An
+    evaluator without a problem counts ``64 d``.
+    """
+    dim = int(getattr(evaluator, "dim", 1))
+    problem = getattr(evaluator, "problem", None)
+    try:
+        from wmm_gym.tasks.loader import evaluation_bytes  # the loader's own estimate, if any
+
+        return max(1, int(evaluation_bytes(problem, 1)))
+    except (ImportError, AttributeError, TypeError):
+        pass
+    samples = getattr(getattr(problem, "discretisation", None), "samples", None)
+    nq = getattr(getattr(problem, "robot", None), "nq", None)
+    if not isinstance(samples, int) or not isinstance(nq, int):
+        return 64 * dim
+    return 8 * (samples + 1) * (4 * nq * nq + 8 * nq + 16) + 64 * dim
+
+
+def check_options(method: str, evaluator: Any, options: Mapping[str, Any]) -> None:
+    """Check ``options`` of ``method`` on ``evaluator`` before the method is built.
+
+    Raises ``ValueError`` naming the option: a name of :data:`RESERVED_OPTIONS` (set by
+    :func:`minimize`'s own arguments), a name the method does not have, or a batch
+    (:meth:`Optimiser.candidates_per_ask`) whose evaluation would exceed :data:`MEMORY_LIMIT`.
+    Option *values* are checked by the method's constructor.
+    """
+    factory = _get_factory(method)
+    reserved = [k for k in RESERVED_OPTIONS if k in options]
+    if reserved:
+        name = reserved[0]
+        flag = f"; --{name} on the command line" if name in ("budget", "seed") else ""
+        raise ValueError(
+            f"{name!r} is not an option of optimiser {method!r}: the run sets it "
+            f"(minimize's {name} argument{flag})"
+        )
+    defaults = getattr(factory, "defaults", None)
+    unknown = sorted(set(options) - set(defaults)) if defaults is not None else []
+    if unknown:
+        raise ValueError(
+            f"unknown option {', '.join(map(repr, unknown))} for optimiser {method!r}; "
+            f"valid options: {', '.join(sorted(defaults)) or '(none)'}"
+        )
+    per_ask = getattr(factory, "candidates_per_ask", None)
+    if per_ask is None:
+        return
+    batch = per_ask(int(evaluator.dim), options)
+    per_candidate = candidate_bytes(evaluator)
+    limit = max(1, MEMORY_LIMIT // per_candidate)
+    if batch > limit:
+        names = [k for k in BATCH_OPTIONS if k in {**defaults, **options}]
+        raise ValueError(
+            f"option {'/'.join(names) or 'batch'} of optimiser {method!r} asks for {batch} "
+            f"candidates per evaluation; at most {limit} fit the memory limit of "
+            f"{MEMORY_LIMIT / 2**30:.0f} GiB on this problem (about {per_candidate} bytes each)"
+        )
+
+
+def prepare(
+    method: str,
+    evaluator: Any,
+    *,
+    budget: int,
+    seed: int,
+    x0: Any = None,
+    options: Mapping[str, Any] | None = None,
+) -> Optimiser:
+    """The optimiser :func:`minimize` runs: ``options`` checked (:func:`check_options`), then
+    the method built on ``evaluator`` (``x0`` default: its initial guess). ``budget`` and
+    ``seed`` are trusted (validated by the caller); the constructor checks the option values.
+    A caller that validates a run before starting it builds it here, then closes it."""
+    options = dict(options or {})
+    check_options(method, evaluator, options)
+    factory = _get_factory(method)
+    if x0 is None:
+        x0 = evaluator.initial_guess()
+    return factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
+
+
 def minimize(
     method: str,
     problem: Any,
@@ -603,7 +718,8 @@ def minimize(
     callback : callable, optional
         ``callback(Progress)`` after every evaluator call; returning True stops the run.
     **options
-        The method's options (see its class docstring); unknown ones are a ``ValueError``.
+        The method's options (see its class docstring); unknown ones, and batches over
+        :data:`MEMORY_LIMIT`, are a ``ValueError`` (:func:`check_options`).
 
     Returns
     -------
@@ -611,15 +727,13 @@ def minimize(
         The best candidate, its evaluation, the evaluations used, the wall time of the search
         loop and the :class:`History`.
     """
-    factory = _get_factory(method)
-    budget = _check_count("budget", budget)
+    _get_factory(method)  # an unknown name fails before an evaluator is built
+    budget = _check_count("budget", budget)  # validated here, once: the loop trusts it
     seed = _check_seed(seed)
     if seed is None:
         seed = int(np.random.SeedSequence().generate_state(1)[0])
     evaluator = as_evaluator(problem)
-    if x0 is None:
-        x0 = evaluator.initial_guess()
-    optimiser = factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
+    optimiser = prepare(method, evaluator, budget=budget, seed=seed, x0=x0, options=options)
     recorder = Recorder(budget)
     try:
         while recorder.evaluations < budget:

@@ -100,6 +100,11 @@ class ScipyDifferentialEvolution(Optimiser):
         "polish": False,
     }
 
+    @classmethod
+    def candidates_per_ask(cls, dim: int, options: Any) -> int:
+        """scipy's population: ``popsize`` per dimension (at least 5 members)."""
+        return max(5, super().candidates_per_ask(dim, options) * int(dim))
+
     def __init__(self, dim: int, **kwargs: Any) -> None:
         super().__init__(dim, **kwargs)
         o = self.options
