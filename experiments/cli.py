@@ -423,8 +423,12 @@ def _interrupted(directory: Path) -> int:
 
 def _summary_line(summary: Any) -> str:
     parts = [f"{summary.ran} runs done", f"{summary.skipped} already there"]
+    if getattr(summary, "elsewhere", ()):
+        parts.append(f"{len(summary.elsewhere)} being run by another sweep")
     if summary.dropped:
         parts.append(f"{summary.dropped} corrupt lines dropped")
+    if getattr(summary, "duplicates", 0):
+        parts.append(f"{summary.duplicates} duplicate rows dropped")
     if summary.failed:
         parts.append(f"{len(summary.failed)} failed")
     return f"{', '.join(parts)}; results in {summary.path}"

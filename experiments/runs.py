@@ -22,8 +22,8 @@ class RunSpec:
 
     ``problem``: a shipped problem id or the absolute path of a problem file; ``optimiser``:
     a registered name; ``seed`` >= 0; ``budget`` >= 1 evaluations; ``variant``: a key of
-    :data:`experiments.sweep.VARIANTS` (``"joint"``: one search over the whole x); ``options``: the optimiser's
-    options, as sorted ``(name, value)`` pairs (JSON values).
+    :data:`experiments.sweep.VARIANTS` (``"joint"``: one search over the whole x);
+    ``options``: the optimiser's options, as sorted ``(name, value)`` pairs (JSON values).
     """
 
     problem: str

@@ -415,7 +415,8 @@ def use_agg() -> None:
 
 
 def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[Path]:
-    """The solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.envs.render``), their paths."""
+    """Draw the solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.envs.render``),
+    named after the problem's id made safe (:func:`safe_name`); return their paths."""
     use_agg()
     from wmm_gym.envs import render
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from experiments.claims import Claims, file_lock
 from experiments.runs import (  # noqa: F401  (re-exported: the sweep's vocabulary)
     RunSpec,
     cached_evaluator,
@@ -57,7 +58,6 @@ THREAD_VARIABLES = (
 
 ROW_KEYS = ("problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost", "history")
 """Keys every valid row has (rows without them are dropped as corrupt)."""
-
 
 
 VARIANTS: dict[str, Callable[[RunSpec], dict[str, Any]]] = {
@@ -147,6 +147,11 @@ class RunsFile:
     def dropped(self) -> int:
         return self.dropped_partial + self.dropped_invalid + self.dropped_duplicates
 
+    @property
+    def corrupt(self) -> int:
+        """Dropped lines that were not valid rows (torn or invalid), duplicates excluded."""
+        return self.dropped_partial + self.dropped_invalid
+
     def keys(self) -> set[str]:
         return {row_key(row) for row in self.rows}
 
@@ -169,9 +174,17 @@ def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
     """Read ``path`` (a ``runs.jsonl``; a missing file has no rows).
 
     With ``repair``, a file with dropped lines is rewritten (atomically) with the valid rows
-    only, so that appending after it gives well-formed lines again.
+    only, so that appending after it gives well-formed lines again; the file's lock
+    (:func:`experiments.claims.file_lock`) is held meanwhile, so no concurrent append is lost.
     """
     path = Path(path)
+    if repair and path.exists():
+        with file_lock(path):
+            return _read_runs(path, repair=True)
+    return _read_runs(path, repair=False)
+
+
+def _read_runs(path: Path, repair: bool) -> RunsFile:
     data = path.read_bytes() if path.exists() else b""
     lines = data.split(b"\n")
     tail = lines.pop()  # b"" when the file ends with a newline
@@ -201,10 +214,20 @@ def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
 
 
 def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
-    """Append ``row`` as one JSON line: one ``write`` of the line (``O_APPEND``), then ``fsync``."""
+    """Append ``row`` as one JSON line: one ``write`` of the line (``O_APPEND``), then ``fsync``,
+    holding the file's lock (:func:`experiments.claims.file_lock`). After a torn last line
+    (a writer killed mid-line) a newline comes first, so the new row stays a line of its own."""
     line = (json.dumps(row, allow_nan=False, separators=(",", ":")) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    with file_lock(path):
+        _append(Path(path), line)
+
+
+def _append(path: Path, line: bytes) -> None:
+    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
     try:
+        size = os.fstat(fd).st_size
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            line = b"\n" + line
         written = os.write(fd, line)
         while written < len(line):  # a regular file takes it whole; this is only a safeguard
             written += os.write(fd, line[written:])
@@ -220,14 +243,19 @@ def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What :func:`run_sweep` did: runs ``ran`` now, ``skipped`` (already in the file),
-    ``dropped`` corrupt lines removed, ``failed``: ``(label, message)`` of runs that raised."""
+    """What :func:`run_sweep` did: runs ``ran`` now, ``skipped`` (already in the file, or
+    finished meanwhile by a concurrent sweep), ``dropped`` corrupt lines removed,
+    ``duplicates``: rows of a run already in the file, removed; ``elsewhere``: labels of runs
+    left to a concurrent sweep that holds their claim; ``failed``: ``(label, message)`` of runs
+    that raised."""
 
     path: Path
     ran: int
     skipped: int
     dropped: int
     failed: tuple[tuple[str, str], ...] = ()
+    duplicates: int = 0
+    elsewhere: tuple[str, ...] = ()
 
 
 @contextlib.contextmanager
@@ -247,14 +275,6 @@ def single_threaded_children() -> Iterator[None]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
-
-
-def _serial(specs: Sequence[RunSpec]) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    for spec in specs:
-        try:
-            yield spec, run_one(spec), None
-        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
-            yield spec, None, f"{type(exc).__name__}: {exc}"
 
 
 def ignore_interrupts() -> None:
@@ -277,62 +297,157 @@ def spawn_pool(workers: int) -> Any:
     )
 
 
-def _processes(
-    specs: Sequence[RunSpec], workers: int
-) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    from concurrent.futures import as_completed
+class _Serial:
+    """Runs each spec in this process when it is submitted (a window of one run)."""
 
-    with single_threaded_children():
-        pool = spawn_pool(workers)
+    window = 1
+
+    def submit(self, spec: RunSpec) -> Any:
+        from concurrent.futures import Future
+
+        future: Future = Future()
         try:
-            futures = {pool.submit(run_one, spec): spec for spec in specs}
-            for future in as_completed(futures):
-                try:
-                    yield futures[future], future.result(), None
-                except Exception as exc:  # noqa: BLE001
-                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
-        except BaseException:  # Ctrl-C (or a failure here): stop the workers now
-            for process in list((getattr(pool, "_processes", None) or {}).values()):
+            future.set_result(run_one(spec))
+        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
+            future.set_exception(exc)
+        return future
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        return list(futures)
+
+    def close(self, cancel: bool) -> None:
+        pass
+
+
+class _Pool:
+    """Runs specs in ``workers`` spawned local processes (one BLAS thread each)."""
+
+    def __init__(self, workers: int) -> None:
+        self.window = workers
+        # the pool spawns its processes on demand: keep the variables set while it lives
+        self._threads = contextlib.ExitStack()
+        self._threads.enter_context(single_threaded_children())
+        self._pool = spawn_pool(workers)
+
+    def submit(self, spec: RunSpec) -> Any:
+        return self._pool.submit(run_one, spec)
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        return list(wait(futures, return_when=FIRST_COMPLETED).done)
+
+    def close(self, cancel: bool) -> None:
+        if cancel:  # Ctrl-C (or a failure here): stop the workers now
+            for process in list((getattr(self._pool, "_processes", None) or {}).values()):
                 process.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            self._pool.shutdown(wait=True)
+        self._threads.close()
 
 
-def _dask(
-    specs: Sequence[RunSpec], scheduler: str
-) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise ImportError(f"--scheduler needs dask.distributed: {exc}") from exc
-    try:
-        client = Client(scheduler, timeout=10)
-    except OSError as exc:
-        from experiments.errors import UserError
+class _Dask:
+    """Runs specs on the Dask scheduler at ``address``, as many at a time as it has threads."""
 
-        raise UserError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from None
-    try:
-        futures = {
-            client.submit(run_one, spec, pure=False, key=f"wmm-run-{i}-{spec.label}"): spec
-            for i, spec in enumerate(specs)
-        }
+    def __init__(self, address: str) -> None:
         try:
-            for future in as_completed(futures):
+            from dask.distributed import Client
+        except ImportError as exc:  # pragma: no cover - dask is a dependency
+            raise ImportError(f"--scheduler needs dask.distributed: {exc}") from exc
+        try:
+            self._client = Client(address, timeout=10)
+        except OSError as exc:
+            from experiments.errors import UserError
+
+            raise UserError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+        self.window = max(1, sum(self._client.nthreads().values()))
+        self._submitted = 0
+
+    def submit(self, spec: RunSpec) -> Any:
+        self._submitted += 1
+        key = f"wmm-run-{os.getpid()}-{self._submitted}-{spec.label}"
+        return self._client.submit(run_one, spec, pure=False, key=key)
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        from dask.distributed import wait
+
+        return list(wait(futures, return_when="FIRST_COMPLETED").done)
+
+    def close(self, cancel: bool) -> None:
+        try:
+            if cancel:
+                self._client.cancel(list(self._client.futures))
+        finally:
+            self._client.close()
+
+
+class _ClaimedRuns:
+    """Runs ``todo`` on a runner, claiming each run just before it starts (at most the
+    runner's window at a time), so concurrent sweeps on the folder share the runs; appends
+    each row, then marks its claim done. The counts make the :class:`SweepSummary`."""
+
+    def __init__(self, todo: Sequence[RunSpec], out: Path, runner: Any) -> None:
+        self.queue = list(reversed(todo))
+        self.path = out / RUNS_FILE
+        self.claims = Claims(out)
+        self.runner = runner
+        self.running: dict[Any, tuple[RunSpec, Any]] = {}
+        self.ran = self.finished_elsewhere = 0
+        self.failed: list[tuple[str, str]] = []
+        self.elsewhere: list[str] = []
+
+    def _finished_elsewhere(self, spec: RunSpec) -> bool:
+        """A ``.done`` marker: the row is in the file unless the file was replaced since."""
+        if not self.claims.done(spec.key()):
+            return False
+        if spec.key() in read_runs(self.path, repair=False).keys():
+            return True
+        self.claims.forget(spec.key())  # a stale marker (runs.jsonl was removed or edited)
+        return False
+
+    def fill(self) -> None:
+        while self.queue and len(self.running) < self.runner.window:
+            spec = self.queue.pop()
+            claim = self.claims.take(spec.key())
+            if claim is None:
+                self.elsewhere.append(spec.label)
+            elif self._finished_elsewhere(spec):
+                claim.release()
+                self.finished_elsewhere += 1
+            else:
                 try:
-                    yield futures[future], future.result(), None
-                except Exception as exc:  # noqa: BLE001
-                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
-        except BaseException:
-            client.cancel(list(futures))
-            raise
-    finally:
-        client.close()
+                    self.running[self.runner.submit(spec)] = (spec, claim)
+                except BaseException:
+                    claim.release()
+                    raise
+
+    def collect(self, future: Any, bar: Any, on_row: Any) -> None:
+        spec, claim = self.running.pop(future)
+        try:
+            row = future.result()
+        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
+            claim.release()
+            self.failed.append((spec.label, f"{type(exc).__name__}: {exc}"))
+            bar.write(f"run {spec.label} failed: {type(exc).__name__}: {exc}")
+            return
+        append_row(self.path, row)
+        claim.finish()
+        self.ran += 1
+        if on_row is not None:
+            on_row(row)
+        score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
+        bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
+
+    def release_all(self) -> None:
+        for _, claim in self.running.values():
+            claim.release()
+        self.running.clear()
 
 
 def pending(specs: Sequence[RunSpec], out_dir: Path | str) -> tuple[list[RunSpec], RunsFile]:
     """The specs not yet in ``out_dir/runs.jsonl`` (duplicates removed) and the file's state
-    (after dropping corrupt lines)."""
+    (after dropping corrupt lines and duplicate rows)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = read_runs(out / RUNS_FILE)
@@ -342,6 +457,14 @@ def pending(specs: Sequence[RunSpec], out_dir: Path | str) -> tuple[list[RunSpec
         if spec.key() not in done:
             todo.setdefault(spec.key(), spec)
     return list(todo.values()), runs
+
+
+def _runner(workers: int, scheduler: str | None, runs: int) -> Any:
+    if scheduler:
+        return _Dask(scheduler)
+    if workers > 1 and runs > 1:
+        return _Pool(min(workers, runs))
+    return _Serial()
 
 
 def run_sweep(
@@ -354,6 +477,11 @@ def run_sweep(
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> SweepSummary:
     """Run the specs not yet in ``out_dir/runs.jsonl``, appending each row as it finishes.
+
+    Each run is claimed (:mod:`experiments.claims`) just before it starts, so sweeps started
+    at once on the same folder (here or on other machines sharing it) split the grid between
+    them and no run is done twice; a run claimed by a live concurrent sweep is left to it
+    (``SweepSummary.elsewhere``), one whose sweep died is taken over.
 
     Parameters
     ----------
@@ -374,28 +502,29 @@ def run_sweep(
     out = Path(out_dir)
     todo, runs = pending(specs, out)
     skipped = len({s.key() for s in specs}) - len(todo)
-    path = out / RUNS_FILE
-    if scheduler:
-        stream = _dask(todo, scheduler)
-    elif workers > 1 and len(todo) > 1:
-        stream = _processes(todo, min(workers, len(todo)))
-    else:
-        stream = _serial(todo)
     from tqdm.auto import tqdm
 
-    failed: list[tuple[str, str]] = []
-    ran = 0
+    runner = _runner(workers, scheduler, len(todo))
+    state = _ClaimedRuns(todo, out, runner)
     with tqdm(total=len(todo), unit="run", disable=not progress or None, leave=True) as bar:
-        for spec, row, error in stream:
-            if row is None:
-                failed.append((spec.label, str(error)))
-                bar.write(f"run {spec.label} failed: {error}")
-            else:
-                append_row(path, row)
-                ran += 1
-                if on_row is not None:
-                    on_row(row)
-                score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
-                bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
-            bar.update(1)
-    return SweepSummary(path, ran, skipped, runs.dropped, tuple(failed))
+        try:
+            state.fill()
+            while state.running:
+                for future in runner.wait(list(state.running)):
+                    state.collect(future, bar, on_row)
+                    bar.update(1)
+                state.fill()
+        except BaseException:
+            state.release_all()
+            runner.close(cancel=True)
+            raise
+        runner.close(cancel=False)
+    return SweepSummary(
+        out / RUNS_FILE,
+        state.ran,
+        skipped + state.finished_elsewhere,
+        runs.corrupt,
+        tuple(state.failed),
+        runs.dropped_duplicates,
+        tuple(state.elsewhere),
+    )
