@@ -16,6 +16,42 @@ Usage::
 ``--budget PROBLEM=N`` sets every method's budget on a problem, ``PROBLEM:METHOD=N[,N...]`` one
 method's (several budgets give several rows). Each run is pinned to one core (one BLAS thread);
 finished runs are appended to the JSONL file and skipped when the same command is run again.
+
+Tuning measurements behind the defaults of ``sa`` and ``de`` (moved from their docstrings;
+runs of earlier versions of this benchmark):
+
+``sa`` (final T in s; four defaults measured on p1, the paper gives none).
+``p_adaptive`` (budget 40000, ``n_perturb`` 2, seeds 0-2): 0.5 gives T = 3.177, 3.190,
+3.203 s (the benchmark's runs),
+against 3.292, 3.231, 3.212 s with 0; in a first version (scale capped at 1, seeds 0, 1):
+0.25 3.187, 3.181 s, 0.75 3.173, 3.170 s; memory 5000 instead of 1000 3.205, 3.196 s. On
+p2 (20000) 9.36, 8.57, 7.37 s against 9.79, 8.61, 8.18 s; on p4-zmp 11.19, 11.67, 10.41 s
+against 9.80, 11.09, 11.27 s. ``n_perturb`` (budget 40000, no correlated moves, seeds
+0-4): with 2, final T = 3.292, 3.231, 3.212, 3.199, 3.209 s (median 3.21); with 3,
+3.531, 3.476, 3.257 s (seeds 0-2); with 1, 3.38, 3.26 s (seeds 0, 1); on p2 and p4-zmp
+(20000, seeds 0, 1) 2 and 3 are alike (9.79, 8.61 against 8.34, 9.27 s; 9.80, 11.09
+against 11.20, 7.38 s). A Corana-style step per coordinate did not help (with
+``n_perturb`` 2: 3.28, 3.22, 3.22, 3.25, 3.43 s). Budget 20000, seeds 0 and 1, no
+correlated moves:
+``accept0``: final T = 4.29, 4.42 s with the classic 0.8 (the chain stays hot too long for
+such budgets), 3.67, 3.38 s with 0.5, 3.56, 3.28 s with 0.3, 3.37, 3.30 s with 0.1 (all
+with ``n_perturb`` 3, ``batch=16``). ``batch``: one evaluator call of 16 candidates costs
+little more than one of 1 (about 6 ms), and ``batch=1`` took 90 s per run for T = 3.63,
+3.73 s against about 8 s for ``batch=16``.
+
+``de`` on p1 (T in s; one core each, two runs at a time on a 2-core machine):
+
+- budget 20000, seed 0: scipy's defaults (NP = 15 d, CR = 0.7, whole box) never improved on
+  ``x0`` (4.71); NP = 40, CR = 0.9 (Storn & Price's advice for non-separable functions),
+  ``init_radius`` 0.1: 3.42 (3.48 with seed 1); whole-box initialisation 4.47.
+- budget 200000 (about 52 s), seeds 0, 1, axis-aligned crossover only: NP = 2 d 3.194 (seed 0,
+  90000 evaluations); current-to-best/1 (faster, but it stalls by 80000 evaluations): NP = 3 d
+  3.154, 3.161; NP = 4 d 3.157, 3.175.
+- the same with ``eigen_crossover`` 0.5: NP = 3 d 3.151, 3.153 (the default); NP = 2 d 3.165,
+  3.168 (seeds 2, 3 with NP = 3 d: 3.150, 3.151). ``eigen_crossover`` 1 (every trial rotated,
+  so rotation invariant) fails: 3.51, 3.43 with NP = 2 d, as does CR = 1 for current-to-best/1
+  at 80000 evaluations (3.48, 3.58, against 3.155, 3.165 with CR = 0.9): p1 also needs
+  axis-aligned moves.
 """
 
 from __future__ import annotations

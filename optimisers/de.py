@@ -11,19 +11,12 @@ around ``x0``, and half of the trials cross over in the eigenbasis of the popula
 TEVC 19(1)), which lets DE follow the correlated valleys of the RPA's control points (a
 platform node moves along the start-goal diagonal, x and y together).
 
-Measured on p1 (T in s; one core each, two runs at a time on the 2-core machine):
-
-- budget 20000, seed 0: scipy's defaults (NP = 15 d, CR = 0.7, whole box) never improved on
-  ``x0`` (4.71); NP = 40, CR = 0.9 (Storn & Price's advice for non-separable functions),
-  ``init_radius`` 0.1: 3.42 (3.48 with seed 1); whole-box initialisation 4.47.
-- budget 200000 (about 52 s), seeds 0, 1, axis-aligned crossover only: NP = 2 d 3.194 (seed 0,
-  90000 evaluations); current-to-best/1 (faster, but it stalls by 80000 evaluations): NP = 3 d
-  3.154, 3.161; NP = 4 d 3.157, 3.175.
-- the same with ``eigen_crossover`` 0.5: NP = 3 d 3.151, 3.153 (the default); NP = 2 d 3.165,
-  3.168 (seeds 2, 3 with NP = 3 d: 3.150, 3.151). ``eigen_crossover`` 1 (every trial rotated,
-  so rotation invariant) fails: 3.51, 3.43 with NP = 2 d, as does CR = 1 for current-to-best/1
-  at 80000 evaluations (3.48, 3.58, against 3.155, 3.165 with CR = 0.9): p1 also needs
-  axis-aligned moves.
+Why the defaults (the measurements behind them are listed in :mod:`experiments.bench_optimisers`):
+scipy's population of 15 d over the whole box never improves on ``x0`` within a budget of
+tens of thousands of evaluations, so the population is 3 d and starts within ``init_radius``
+of ``x0``; ``recombination`` 0.9 is Storn & Price's advice for non-separable functions;
+``eigen_crossover`` 0.5, because the RPA's valleys need both rotated moves (to follow a
+correlated valley) and axis-aligned ones (every trial rotated fails).
 """
 
 from __future__ import annotations

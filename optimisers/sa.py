@@ -62,23 +62,13 @@ class SimulatedAnnealing(Optimiser):
        adaptation judge each proposal against the state it perturbs, so they do not depend
        on the batch. ``batch = 1`` is the paper's plain sequential chain.
 
-    Four defaults were measured on p1 (the paper gives none). ``p_adaptive`` (budget 40000,
-    ``n_perturb`` 2, seeds 0-2): 0.5 gives T = 3.177, 3.190, 3.203 s (the benchmark's runs),
-    against 3.292, 3.231, 3.212 s with 0; in a first version (scale capped at 1, seeds 0, 1):
-    0.25 3.187, 3.181 s, 0.75 3.173, 3.170 s; memory 5000 instead of 1000 3.205, 3.196 s. On
-    p2 (20000) 9.36, 8.57, 7.37 s against 9.79, 8.61, 8.18 s; on p4-zmp 11.19, 11.67, 10.41 s
-    against 9.80, 11.09, 11.27 s. ``n_perturb`` (budget 40000, no correlated moves, seeds
-    0-4): with 2, final T = 3.292, 3.231, 3.212, 3.199, 3.209 s (median 3.21); with 3,
-    3.531, 3.476, 3.257 s (seeds 0-2); with 1, 3.38, 3.26 s (seeds 0, 1); on p2 and p4-zmp
-    (20000, seeds 0, 1) 2 and 3 are alike (9.79, 8.61 against 8.34, 9.27 s; 9.80, 11.09
-    against 11.20, 7.38 s). A Corana-style step per coordinate did not help (with
-    ``n_perturb`` 2: 3.28, 3.22, 3.22, 3.25, 3.43 s). Budget 20000, seeds 0 and 1, no
-    correlated moves:
-    ``accept0``: final T = 4.29, 4.42 s with the classic 0.8 (the chain stays hot too long for
-    such budgets), 3.67, 3.38 s with 0.5, 3.56, 3.28 s with 0.3, 3.37, 3.30 s with 0.1 (all
-    with ``n_perturb`` 3, ``batch=16``). ``batch``: one evaluator call of 16 candidates costs
-    little more than one of 1 (about 6 ms), and ``batch=1`` took 90 s per run for T = 3.63,
-    3.73 s against about 8 s for ``batch=16``.
+    Why the defaults (the paper gives none; the measurements behind them are listed in
+    :mod:`experiments.bench_optimisers`): ``p_adaptive`` 0.5, because correlated moves follow
+    the RPA's diagonal valleys that moves of two coordinates follow badly; ``n_perturb`` 2,
+    because one coordinate moves too little and three break more constraints at once;
+    ``accept0`` 0.3, because the classic 0.8 keeps the chain hot for most of a budget of tens of
+    thousands of evaluations; ``batch`` 16, because one evaluator call of 16 candidates costs
+    little more than one of 1, so the chain runs about ten times faster per evaluation.
 
     Options
     -------
