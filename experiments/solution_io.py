@@ -74,12 +74,12 @@ def write_json(path: Path | str, data: Mapping[str, Any]) -> Path:
 
 def safe_name(text: object, limit: int = 100) -> str:
     """``text`` as one safe path component: characters other than ``A-Z a-z 0-9 . _ -``
-    become ``_``, leading dots too (never ``.``, ``..`` or a hidden name), at most ``limit``
-    characters, ``_`` if nothing is left. Output names built from a problem's id go through
-    this, so no id (``"../x"``, ``"/tmp/x"``, control characters) writes outside the chosen
-    folder."""
+    become ``_``, leading dots and dashes too (never ``.``, ``..``, a hidden name or one read
+    as an option), at most ``limit`` characters, ``_`` if nothing is left. Output names built
+    from a problem's id go through this, so no id (``"../x"``, ``"/tmp/x"``, control
+    characters) writes outside the chosen folder."""
     name = re.sub(r"[^A-Za-z0-9._-]", "_", str(text))[:limit]
-    name = re.sub(r"^\.+", lambda m: "_" * len(m.group()), name)
+    name = re.sub(r"^[.-]+", lambda m: "_" * len(m.group()), name)
     return name or "_"
 
 

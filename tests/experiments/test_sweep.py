@@ -192,3 +192,120 @@ def test_a_failing_run_is_reported_and_not_recorded(tmp_path, capsys):
     assert summary.ran == 1 and len(summary.failed) == 1
     assert "nosuch" in summary.failed[0][1]
     assert _keys(tmp_path / sweep.RUNS_FILE) == [good[0].key()]
+
+
+# --------------------------------------------------------------------------------------------
+# Concurrent sweeps on one folder: claims
+# --------------------------------------------------------------------------------------------
+
+
+def _sweep_command(out, seeds, budget=20):
+    import sys
+
+    return [
+        sys.executable,
+        "-m",
+        "experiments.cli",
+        "sweep",
+        "--problems",
+        "p1",
+        "--optimisers",
+        "random",
+        "--seeds",
+        str(seeds),
+        "--budget",
+        str(budget),
+        "--workers",
+        "1",
+        "--out",
+        str(out),
+    ]
+
+
+def test_two_concurrent_sweeps_share_the_grid_and_never_duplicate_a_run(tmp_path):
+    import re
+    import subprocess
+
+    seeds = 12
+    processes = [
+        subprocess.Popen(
+            _sweep_command(tmp_path, seeds), stdout=subprocess.PIPE, stderr=subprocess.PIPE
+        )
+        for _ in range(2)
+    ]
+    outputs = [p.communicate(timeout=300) for p in processes]
+    assert [p.returncode for p in processes] == [0, 0], outputs
+    ran = [int(re.search(rb"(\d+) runs done", out).group(1)) for out, _ in outputs]
+    assert sum(ran) == seeds, outputs  # each run by exactly one of the two
+    keys = _keys(tmp_path / sweep.RUNS_FILE)
+    expected = {s.key() for s in sweep.grid(["p1"], ["random"], range(seeds), 20)}
+    assert len(keys) == seeds and set(keys) == expected
+    rerun = subprocess.run(_sweep_command(tmp_path, seeds), capture_output=True, text=True)
+    assert f"0 runs done, {seeds} already there" in rerun.stdout
+    assert "corrupt" not in rerun.stdout and "duplicate" not in rerun.stdout
+
+
+def test_a_claim_of_a_live_sweep_is_left_to_it_and_taken_over_when_it_dies(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    specs = sweep.grid(["p1"], ["random"], [0, 1, 2], 20)
+    held = specs[1]
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from experiments.claims import Claims; "
+            "claim = Claims(sys.argv[1]).take(sys.argv[2]); print(claim is not None, flush=True); "
+            "time.sleep(120)",
+            str(tmp_path),
+            held.key(),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout.readline().strip() == "True"
+        summary = sweep.run_sweep(specs, tmp_path, progress=False)
+        assert (summary.ran, summary.elsewhere) == (2, (held.label,))
+        assert held.key() not in _keys(tmp_path / sweep.RUNS_FILE)
+    finally:
+        holder.send_signal(signal.SIGKILL)  # dies holding the claim: no cleanup at all
+        holder.wait()
+    summary = sweep.run_sweep(specs, tmp_path, progress=False)
+    assert (summary.ran, summary.skipped, summary.elsewhere) == (1, 2, ())
+    assert sorted(_keys(tmp_path / sweep.RUNS_FILE)) == sorted(s.key() for s in specs)
+
+
+def test_a_run_finished_meanwhile_is_skipped_and_a_stale_done_marker_is_ignored(tmp_path):
+    specs = sweep.grid(["p1"], ["random"], [0], 20)
+    sweep.run_sweep(specs, tmp_path, progress=False)
+    # another sweep that read runs.jsonl before this run ended: it takes the claim, sees done
+    state = sweep._ClaimedRuns(specs, tmp_path, sweep._Serial())
+    state.fill()
+    assert (state.finished_elsewhere, len(state.running)) == (1, 0)
+    assert len(_lines(tmp_path / sweep.RUNS_FILE)) == 1
+    (tmp_path / sweep.RUNS_FILE).unlink()  # the results removed: the marker must not block
+    summary = sweep.run_sweep(specs, tmp_path, progress=False)
+    assert summary.ran == 1 and _keys(tmp_path / sweep.RUNS_FILE) == [specs[0].key()]
+
+
+def test_duplicate_rows_are_reported_as_duplicates_not_corrupt_lines(tmp_path, capsys):
+    args = _sweep_command(tmp_path, 1)[3:]
+    assert cli.main(args) == 0
+    path = tmp_path / sweep.RUNS_FILE
+    line = _lines(path)[0]
+    path.write_bytes(line + b"\n" + line + b"\n" + b"{torn")
+    capsys.readouterr()
+    assert cli.main(args) == 0
+    out = capsys.readouterr().out
+    assert "1 duplicate rows dropped" in out and "1 corrupt lines dropped" in out
+    assert _lines(path) == [line]
+
+
+def test_an_append_after_a_torn_line_stays_a_line_of_its_own(tmp_path):
+    path = tmp_path / sweep.RUNS_FILE
+    path.write_bytes(b'{"torn": ')
+    sweep.append_row(path, {"a": 1})
+    assert path.read_bytes() == b'{"torn": \n{"a":1}\n'

@@ -1,0 +1,313 @@
+"""The command line under hostile input: errors by kind, options that are not options, batches
+that would not fit in memory, tampered solution files, unwritable and escaping output folders.
+
+Every test feeds the hostile input itself and checks the exit code (2 for a mistake of the
+user, 1 for an internal error), that stderr holds one line without a traceback naming the bad
+input, and that nothing is written outside the output folder. The memory bound is checked
+against tracemalloc's measured peak of real evaluations (the oracle)."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import optimisers
+from experiments import cli, solution_io
+from experiments.solution_io import SOLUTION_FILE
+from optimisers import base
+from wmm_gym.rpa.evaluator import Evaluator
+
+
+def _files(root: Path) -> set[Path]:
+    return {p for p in Path(root).rglob("*")}
+
+
+def _user_error(capsys, *needles: str) -> str:
+    """stderr after a user error: one line, no traceback, every needle in it."""
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    for needle in needles:
+        assert needle in err, (needle, err)
+    return err
+
+
+@pytest.fixture(scope="module")
+def solution(tmp_path_factory) -> dict:
+    """A real solution record of p1 (20 evaluations, no figures)."""
+    out = tmp_path_factory.mktemp("solution")
+    _, record = cli.solve("p1", budget=20, seed=0, out=out, figures=False, progress=False)
+    return json.loads((out / SOLUTION_FILE).read_text())
+
+
+# --------------------------------------------------------------------------------------------
+# Errors by kind, --version
+# --------------------------------------------------------------------------------------------
+
+
+def test_an_internal_value_error_exits_1_not_2(monkeypatch, tmp_path, capsys):
+    def broken(self, X):
+        raise ValueError("an internal bug deep in the library")
+
+    monkeypatch.setattr(Evaluator, "evaluate", broken)
+    args = ["solve", "p1", "--budget", "5", "--no-figures", "--out", str(tmp_path / "o")]
+    assert cli.main(args) == cli.EXIT_INTERNAL
+    err = capsys.readouterr().err
+    assert "internal error" in err and "an internal bug" in err and "--debug" in err
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert cli.main(["--debug", *args]) == cli.EXIT_INTERNAL
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "broken" in err  # the traceback reaches the faulty frame
+
+
+def test_version(capsys):
+    import wmm_gym
+
+    with pytest.raises(SystemExit) as exit_info:
+        cli.main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"wmm-rpa {wmm_gym.__version__}"
+
+
+# --------------------------------------------------------------------------------------------
+# Options: reserved names, unknown names, batches beyond the memory limit
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["budget", "seed", "callback", "x0"])
+def test_an_option_that_is_an_argument_of_the_run_exits_2(name, tmp_path, capsys):
+    args = ["solve", "p1", "--budget", "5", "--no-figures", "--out", str(tmp_path)]
+    assert cli.main([*args, "--option", f"{name}=3"]) == 2
+    _user_error(capsys, repr(name))
+    assert not (tmp_path / SOLUTION_FILE).exists()
+
+
+@pytest.mark.parametrize(
+    "method, option",
+    [("cmaes", "popsize"), ("de", "popsize"), ("sa", "batch"), ("random", "batch")],
+)
+def test_a_population_beyond_the_memory_limit_is_refused_at_once(method, option, tmp_path, capsys):
+    args = ["solve", "p2", "--optimiser", method, "--budget", "5", "--no-figures"]
+    start = time.perf_counter()
+    code = cli.main([*args, "--out", str(tmp_path), "--option", f"{option}=100000000"])
+    assert code == 2 and time.perf_counter() - start < 10
+    limit = base.MEMORY_LIMIT // base.candidate_bytes(Evaluator("p2"))
+    _user_error(capsys, option, "100000000", f"at most {limit}", "GiB")
+
+
+def test_scipy_de_popsize_counts_per_dimension(capsys, tmp_path):
+    evaluator = Evaluator("p2")
+    limit = base.MEMORY_LIMIT // base.candidate_bytes(evaluator)
+    per_dim = limit // evaluator.dim + 1  # the smallest popsize over the limit
+    args = ["solve", "p2", "--optimiser", "scipy-de", "--budget", "5", "--no-figures"]
+    assert cli.main([*args, "--out", str(tmp_path), "--option", f"popsize={per_dim}"]) == 2
+    _user_error(capsys, "popsize", str(per_dim * evaluator.dim))
+    base.check_options("scipy-de", evaluator, {"popsize": limit // evaluator.dim})  # fits
+
+
+@pytest.mark.parametrize("problem", ["p1", "p2", "p7"])
+def test_the_memory_estimate_bounds_the_measured_peak_of_an_evaluation(problem):
+    """Oracle: tracemalloc's peak of one evaluator call of 48 candidates, per candidate."""
+    evaluator = Evaluator(problem)
+    rng = np.random.default_rng(0)
+    X = np.clip(evaluator.initial_guess() + 0.05 * rng.standard_normal((48, evaluator.dim)), -1, 1)
+    evaluator.evaluate(X[:2])  # caches built outside the measurement
+    tracemalloc.start()
+    evaluator.evaluate(X)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    estimate = base.candidate_bytes(evaluator)
+    assert peak / 48 <= estimate <= 4 * peak / 48  # an upper bound, not a wild one
+
+
+def test_minimize_refuses_the_same_options_for_library_callers():
+    evaluator = Evaluator("p1")
+    with pytest.raises(ValueError, match="popsize.*memory limit"):
+        optimisers.minimize("de", evaluator, budget=5, popsize=10**8)
+    with pytest.raises(ValueError, match="'budget' is not an option"):
+        base.check_options("sa", evaluator, {"budget": 3})
+    with pytest.raises(ValueError, match="unknown option 'nosuch'"):
+        base.check_options("cmaes", evaluator, {"nosuch": 1})
+
+
+# --------------------------------------------------------------------------------------------
+# Tampered solution files
+# --------------------------------------------------------------------------------------------
+
+
+def _without(key):
+    return lambda r: {k: v for k, v in r.items() if k != key}
+
+
+def _with(key, value):
+    return lambda r: {**r, key: value}
+
+
+def _deep(depth: int) -> str:
+    return "[" * depth + "]" * depth
+
+
+TAMPERED = {
+    # name: (how to change the record or the file's text, a needle of the message)
+    "no feasible": (_without("feasible"), "'feasible'"),
+    "no T": (_without("T"), "'T'"),
+    "no J": (_without("J"), "'J'"),
+    "no cost": (_without("cost"), "'cost'"),
+    "no x": (_without("x"), "'x'"),
+    "no problem": (_without("problem"), "'problem'"),
+    "x of objects": (lambda r: {**r, "x": [{"a": 1}] * len(r["x"])}, "x[0]"),
+    "x 1e308": (lambda r: {**r, "x": [1e308] + r["x"][1:]}, "x[0]"),
+    "x nan": (lambda r: {**r, "x": r["x"][:3] + [float("nan")] + r["x"][4:]}, "x[3]"),
+    "x short": (lambda r: {**r, "x": r["x"][:5]}, "dimension"),
+    "x empty": (_with("x", []), "'x'"),
+    "x a string": (_with("x", "0.1, 0.2"), "'x'"),
+    "T a string": (_with("T", "3.2"), "'T'"),
+    "T infinite": (_with("T", float("inf")), "'T'"),
+    "feasible a number": (_with("feasible", 1), "'feasible'"),
+    "seed negative": (_with("seed", -1), "'seed'"),
+    "margins of strings": (
+        lambda r: {**r, "evaluation": {**r["evaluation"], "margins": {"torque": "big"}}},
+        "evaluation.margins",
+    ),
+    "history of objects": (
+        lambda r: {**r, "history": {**r["history"], "best_T": [{}]}},
+        "history.best_T",
+    ),
+    "format": (_with("format", "wmm-rpa-solution/99"), "'format'"),
+    "problem unknown": (
+        lambda r: {**r, "problem": "p-nosuch", "problem_source": "/nonexistent/p.toml"},
+        "p-nosuch",
+    ),
+    "just 5": ("5", "JSON object"),
+    "just null": ("null", "JSON object"),
+    "a list": ("[1, 2]", "JSON object"),
+    "deep nesting": (_deep(100_000), "nested too deeply"),
+    "deep object": ('{"a":' * 100_000 + "1" + "}" * 100_000, "nested too deeply"),
+    "not json": ("{'x': [0.1]}", "not a valid JSON"),
+    "truncated": (lambda r: json.dumps(r)[:200], "not a valid JSON"),
+    "empty": ("", "not a valid JSON"),
+}
+
+
+def _write_tampered(directory: Path, record: dict, change) -> None:
+    directory.mkdir(parents=True, exist_ok=True)
+    if isinstance(change, str):
+        text = change
+    else:
+        changed = change(json.loads(json.dumps(record)))
+        text = changed if isinstance(changed, str) else json.dumps(changed)
+    (directory / SOLUTION_FILE).write_text(text)
+
+
+@pytest.mark.parametrize("name", sorted(TAMPERED))
+def test_show_rejects_a_tampered_solution_naming_the_field(name, solution, tmp_path, capsys):
+    change, needle = TAMPERED[name]
+    _write_tampered(tmp_path / "run", solution, change)
+    before = _files(tmp_path)
+    assert cli.main(["show", str(tmp_path / "run"), "--out", str(tmp_path / "figs")]) == 2
+    err = _user_error(capsys, needle)
+    assert "library changed" not in err
+    assert _files(tmp_path) - before <= {tmp_path / "figs"}  # no figure drawn
+
+
+def test_show_rejects_non_utf8_and_oversized_files(solution, tmp_path, capsys, monkeypatch):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / SOLUTION_FILE).write_bytes(b'{"problem": "\xff\xfe"}')
+    assert cli.main(["show", str(run)]) == 2
+    _user_error(capsys, "UTF-8", SOLUTION_FILE)
+    (run / SOLUTION_FILE).write_text(json.dumps(solution))
+    monkeypatch.setattr(solution_io, "MAX_SOLUTION_BYTES", 1000)
+    assert cli.main(["show", str(run)]) == 2
+    _user_error(capsys, "bytes", "1000")
+
+
+def test_a_tampered_solution_exits_2_without_traceback_from_the_console(solution, tmp_path):
+    _write_tampered(tmp_path, solution, _deep(100_000))
+    command = [sys.executable, "-m", "experiments.cli", "show", str(tmp_path)]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=os.getcwd())
+    assert result.returncode == 2, result.stderr
+    assert "Traceback" not in result.stderr and "nested too deeply" in result.stderr
+
+
+# --------------------------------------------------------------------------------------------
+# Output folders
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("out", ["/proc/wmm-rpa-x", "/dev/null/x"])
+def test_an_unwritable_out_is_found_before_the_search(out, monkeypatch, capsys):
+    calls = []
+    real = Evaluator.evaluate
+    monkeypatch.setattr(Evaluator, "evaluate", lambda self, X: calls.append(1) or real(self, X))
+    assert cli.main(["solve", "p1", "--budget", "50", "--out", out]) == 2
+    _user_error(capsys, "--out", out, "cannot write there")
+    assert calls == []  # refused before the first evaluation
+
+
+def test_an_out_that_is_a_file_is_refused(tmp_path, capsys):
+    (tmp_path / "file").write_text("x")
+    assert cli.main(["solve", "p1", "--budget", "5", "--out", str(tmp_path / "file")]) == 2
+    _user_error(capsys, "--out", "file")
+    args = ["sweep", "--problems", "p1", "--optimisers", "random", "--seeds", "1"]
+    assert cli.main([*args, "--budget", "5", "--out", str(tmp_path / "file")]) == 2
+    _user_error(capsys, "--out")
+
+
+def test_show_into_an_unwritable_out_exits_2(solution, tmp_path, capsys):
+    _write_tampered(tmp_path / "run", solution, lambda r: r)
+    assert cli.main(["show", str(tmp_path / "run"), "--out", "/proc/wmm-rpa-x"]) == 2
+    _user_error(capsys, "/proc/wmm-rpa-x")
+
+
+@given(st.text(max_size=60))
+def test_safe_name_is_one_harmless_path_component(text):
+    name = solution_io.safe_name(text)
+    assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", name)
+    base_dir = Path("/base")
+    assert (base_dir / name).parent == base_dir and name not in (".", "..")
+
+
+@pytest.mark.parametrize("problem_id", ["../../escaped_by_id", "/tmp/abs-id", "x\n\x1b[31mred"])
+def test_a_hostile_problem_id_writes_nothing_outside_the_folder(
+    problem_id, tmp_path, monkeypatch, capsys
+):
+    """Without --out, solve writes under ./runs/ in a folder named from the id's safe parts;
+    if the loader refuses such ids, the refusal is a user error naming the field."""
+    from wmm_gym.tasks import load_problem
+
+    text = Path(load_problem("p1").source).read_text()
+    line = f"id = {json.dumps(problem_id)}"
+    text = re.sub(r'(?m)^id\s*=\s*".*"$', lambda m: line, text, count=1)
+    cwd = tmp_path / "cwd"
+    cwd.mkdir()
+    problem_file = cwd / "hostile.toml"
+    problem_file.write_text(text)
+    monkeypatch.chdir(cwd)
+    outside = _files(tmp_path.parent)
+    figures = [] if problem_id.startswith("..") else ["--no-figures"]  # figures named by id
+    args = ["solve", str(problem_file), "--budget", "5", "--optimiser", "random", *figures]
+    code = cli.main(args)
+    captured = capsys.readouterr()
+    assert "\x1b" not in captured.out + captured.err  # control characters never reach the tty
+    new = _files(tmp_path.parent) - outside
+    assert all(cwd / "runs" in p.parents or p == cwd / "runs" for p in new), new
+    if code == 2:
+        assert "id" in captured.err and "Traceback" not in captured.err
+    else:
+        assert code == 0
+        (run,) = (cwd / "runs").iterdir()
+        assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", run.name)
+        assert (run / SOLUTION_FILE).is_file()
+        assert all(run in p.parents for p in new if p.is_file())
