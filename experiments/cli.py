@@ -326,7 +326,7 @@ def solve(
     with tqdm(
         total=budget,
         unit="eval",
-        desc=f"{problem.id} {optimiser}",
+        desc=one_line(f"{problem.id} {optimiser}"),
         disable=not progress or None,
         dynamic_ncols=True,
     ) as bar:
