@@ -9,10 +9,8 @@ a rerun skips the problems already solved. It then writes, for every run, ``DIR/
 (:mod:`experiments.plots`), ``DIR/table.md`` and ``DIR/table.csv`` (our scores beside the
 paper's, ``Problem.reference``) and ``DIR/report.md`` (the table and every figure).
 
-The two-step variant is :mod:`experiments.two_step`. The paper's step 1 plans the platform
-*alone* (no arms at all); this project's models always carry the arms, so step 1 here moves the
-whole robot with the arms on their initial path, and its T is not the paper's 4.05 s "platform
-alone" score.
+The two-step variant is :mod:`experiments.two_step`: step 1 plans the platform alone (its arm a
+locked payload), step 2 the arms along that platform path.
 """
 
 from __future__ import annotations
@@ -21,6 +19,7 @@ import csv
 import io
 import math
 import os
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -209,9 +208,9 @@ def two_step_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     paper_joint = reference_record(load_problem(TWO_STEP_PROBLEM))["T"]
     return (
         "| search of Problem 2 | T (s) | evaluations | paper T (s) |\n|---|---|---|---|\n"
-        f"| step 1: motion + platform path (arms on the initial path) "
+        f"| step 1: the platform alone (arm a locked payload) "
         f"| {_fmt(steps['platform']['T'])} | {steps['platform']['evaluations']} "
-        f"| {_fmt(PAPER_TWO_STEP['platform'])} (platform alone, no arms) |\n"
+        f"| {_fmt(PAPER_TWO_STEP['platform'])} (platform alone) |\n"
         f"| step 2: motion + arm path (step 1's platform path) | {_fmt(steps['arms']['T'])} "
         f"| {steps['arms']['evaluations']} | {_fmt(PAPER_TWO_STEP['arms'])} |\n"
         f"| joint search (all of x) | {_fmt(ours_joint)} "
@@ -264,9 +263,10 @@ def report_markdown(
             "## Problem 2: the two-step variant (section 6.2)",
             "",
             two,
-            "Step 1 here moves the whole robot, its arms on the initial guess's path (this "
-            "project's models always carry the arms); the paper's step 1 plans the platform "
-            "alone (4.05 s).",
+            "Step 1 plans the platform alone: the robot without arm joints, its arm a rigid "
+            "payload locked at the start posture (the links' masses and inertias lumped into "
+            "the platform body; the arm's collision shapes dropped). The paper's "
+            "platform alone (4.05 s) may leave the arm's mass out.",
             "",
         ]
     if curves:
@@ -340,10 +340,11 @@ def reproduce(
     specs.sort(key=lambda s: -_planned_seconds(s))  # longest first: the best packing
     sweep.validate(specs)
     summary = sweep.run_sweep(specs, out, workers=workers, scheduler=scheduler, progress=progress)
-    by_key = {sweep.row_key(r): r for r in sweep.read_runs(out / sweep.RUNS_FILE).rows}
-    rows = tuple(by_key[s.key()] for s in _paper_order(specs) if s.key() in by_key)
+    rows = report_rows(sweep.read_runs(out / sweep.RUNS_FILE).rows)
     outputs = {}
     if figures:
+        if progress:
+            print(f"writing the figures of {len(rows)} runs ...", file=sys.stderr, flush=True)
         for result in _map(write_run_outputs, rows, out, workers=workers):
             outputs[result.label] = result
     from experiments import plots
@@ -375,9 +376,17 @@ def _planned_seconds(spec: sweep.RunSpec) -> float:
     return spec.budget / MEASURED_RATES.get(Path(spec.problem).stem, 1000.0)
 
 
-def _paper_order(specs: Sequence[sweep.RunSpec]) -> list[sweep.RunSpec]:
+def report_rows(rows: Sequence[Mapping[str, Any]]) -> tuple[Mapping[str, Any], ...]:
+    """The rows the report shows: every run of the directory's ``runs.jsonl`` (not only this
+    call's, so ``--problems p1`` adds p1 to the report instead of replacing it), the last row
+    of each (problem, variant, optimiser, seed), in the paper's order of problems, then others."""
+    latest: dict[tuple, Mapping[str, Any]] = {}
+    for row in rows:
+        latest[(row["problem"], row.get("variant", "joint"), row["optimiser"], row["seed"])] = row
     order = {p: i for i, p in enumerate(PAPER_PROBLEMS)}
-    return sorted(
-        specs,
-        key=lambda s: (order.get(Path(s.problem).stem, len(order)), s.variant != "joint"),
-    )
+
+    def rank(row: Mapping[str, Any]) -> tuple:
+        stem = Path(str(row["problem"])).stem
+        return (order.get(stem, len(order)), stem, row.get("variant", "joint") != "joint")
+
+    return tuple(sorted(latest.values(), key=rank))

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from experiments.claims import Claims, file_lock
+from experiments.progress import Progress
 from experiments.runs import (  # noqa: F401  (re-exported: the sweep's vocabulary)
     RunSpec,
     cached_evaluator,
@@ -406,15 +407,18 @@ class _ClaimedRuns:
         self.claims.forget(spec.key())  # a stale marker (runs.jsonl was removed or edited)
         return False
 
-    def fill(self) -> None:
+    def fill(self, bar: Any) -> None:
         while self.queue and len(self.running) < self.runner.window:
             spec = self.queue.pop()
             claim = self.claims.take(spec.key())
             if claim is None:
                 self.elsewhere.append(spec.label)
+                owner = self.claims.owner(spec.key())
+                bar.done(spec.label, f"left to the sweep running it ({owner or 'elsewhere'})")
             elif self._finished_elsewhere(spec):
                 claim.release()
                 self.finished_elsewhere += 1
+                bar.done(spec.label, "finished meanwhile by another sweep")
             else:
                 try:
                     self.running[self.runner.submit(spec)] = (spec, claim)
@@ -429,15 +433,14 @@ class _ClaimedRuns:
         except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
             claim.release()
             self.failed.append((spec.label, f"{type(exc).__name__}: {exc}"))
-            bar.write(f"run {spec.label} failed: {type(exc).__name__}: {exc}")
+            bar.failed(spec.label, f"{type(exc).__name__}: {exc}")
             return
         append_row(self.path, row)
         claim.finish()
         self.ran += 1
         if on_row is not None:
             on_row(row)
-        score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
-        bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
+        bar.done(spec.label, "infeasible" if not row["feasible"] else f"J={row['J']:.3f}")
 
     def release_all(self) -> None:
         for _, claim in self.running.values():
@@ -489,7 +492,8 @@ def run_sweep(
     out_dir : the sweep directory (created).
     workers : local processes (1: run here, serially). Ignored with ``scheduler``.
     scheduler : address of a Dask scheduler (``"tcp://host:8786"``) to run on instead.
-    progress : show a tqdm bar (on a terminal).
+    progress : show progress (:class:`experiments.progress.Progress`: a bar on a terminal,
+        a line per finished run otherwise).
     on_row : called with each new row after it is written.
 
     Returns
@@ -502,18 +506,15 @@ def run_sweep(
     out = Path(out_dir)
     todo, runs = pending(specs, out)
     skipped = len({s.key() for s in specs}) - len(todo)
-    from tqdm.auto import tqdm
-
     runner = _runner(workers, scheduler, len(todo))
     state = _ClaimedRuns(todo, out, runner)
-    with tqdm(total=len(todo), unit="run", disable=not progress or None, leave=True) as bar:
+    with Progress(len(todo), enabled=progress) as bar:
         try:
-            state.fill()
+            state.fill(bar)
             while state.running:
                 for future in runner.wait(list(state.running)):
                     state.collect(future, bar, on_row)
-                    bar.update(1)
-                state.fill()
+                state.fill(bar)
         except BaseException:
             state.release_all()
             runner.close(cancel=True)

@@ -282,8 +282,10 @@ def test_a_run_finished_meanwhile_is_skipped_and_a_stale_done_marker_is_ignored(
     specs = sweep.grid(["p1"], ["random"], [0], 20)
     sweep.run_sweep(specs, tmp_path, progress=False)
     # another sweep that read runs.jsonl before this run ended: it takes the claim, sees done
+    from experiments.progress import Progress
+
     state = sweep._ClaimedRuns(specs, tmp_path, sweep._Serial())
-    state.fill()
+    state.fill(Progress(1, enabled=False))
     assert (state.finished_elsewhere, len(state.running)) == (1, 0)
     assert len(_lines(tmp_path / sweep.RUNS_FILE)) == 1
     (tmp_path / sweep.RUNS_FILE).unlink()  # the results removed: the marker must not block
