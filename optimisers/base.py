@@ -380,6 +380,13 @@ class Optimiser:
                 f"{self.name}: costs must be finite, got {costs[bad][:5]} at rows "
                 f"{np.flatnonzero(bad)[:5].tolist()}"
             )
+        self._commit(costs)
+
+    def _commit(self, costs: np.ndarray) -> None:
+        """:meth:`tell` after its checks: ``costs`` (n,) finite float of the pending batch.
+        :func:`minimize` calls this directly with the costs its :class:`Recorder` checked
+        (validated once, where the evaluator's result enters)."""
+        pending = self._pending
         self._tell(pending, costs)
         self._pending = None
         self.evaluations += len(costs)
@@ -740,7 +747,7 @@ def minimize(
             n = min(optimiser.batch_size, budget - recorder.evaluations)
             X = optimiser.ask(n)
             costs = recorder.record(X, evaluator.evaluate(X))  # one evaluator call per ask
-            optimiser.tell(X, costs)
+            optimiser._commit(np.array(costs))  # checked by the recorder; X is the asked batch
             if callback is not None and callback(recorder.progress()) is True:
                 break
     finally:
