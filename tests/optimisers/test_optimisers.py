@@ -366,6 +366,61 @@ def test_bad_option_values(method, options, match):
         run(method, **options)
 
 
+@pytest.mark.parametrize(
+    ("method", "options"),
+    [
+        ("sa", {"batch": 7}),
+        ("random", {"batch": 9}),
+        ("de", {"popsize": 12}),
+        ("cmaes", {"popsize": 6, "restarts": "none"}),
+        ("scipy-de", {"popsize": 3}),
+    ],
+)
+def test_candidates_per_ask_is_the_largest_batch_the_run_evaluates(method, options):
+    """Oracle: the batches the evaluator actually received."""
+    result, evaluator = run(method, budget=200, **options)
+    largest = max(len(batch) for batch in evaluator.batches)
+    assert optimisers.get(method).candidates_per_ask(evaluator.dim, options) == largest
+
+
+def test_batches_over_the_memory_limit_are_refused_before_the_method_is_built(monkeypatch):
+    from optimisers import base
+
+    evaluator = FakeQuadraticEvaluator()
+    per_candidate = 64 * evaluator.dim  # the fallback estimate: no problem discretisation
+    assert base.candidate_bytes(evaluator) == per_candidate
+    monkeypatch.setattr(base, "MEMORY_LIMIT", 100 * per_candidate)
+    built = []
+    monkeypatch.setattr(base, "_get_factory", lambda name: built.append(name) or registry.get(name))
+    with pytest.raises(
+        ValueError, match=r"option batch of optimiser 'sa' asks for 101 .*at most 100"
+    ):
+        optimisers.minimize("sa", evaluator, budget=5, batch=101)
+    assert evaluator.batches == []  # nothing evaluated
+    result, _ = run("sa", budget=150, batch=100)  # at the limit: runs
+    assert result.evaluations == 150
+    with pytest.raises(ValueError, match="popsize of optimiser 'scipy-de' asks for 104"):
+        run("scipy-de", popsize=26)  # 26 per dimension x 4 dimensions
+
+
+@pytest.mark.parametrize("name", ["budget", "seed", "x0", "callback"])
+def test_arguments_of_the_run_are_not_options(name):
+    from optimisers import base
+
+    with pytest.raises(ValueError, match=rf"'{name}' is not an option of optimiser 'cmaes'"):
+        base.check_options("cmaes", FakeQuadraticEvaluator(), {name: 3})
+
+
+def test_the_recorder_is_the_one_count_of_the_budget():
+    """The driver stops on the recorder's count; the optimiser's own count agrees with it."""
+    evaluator = FakeQuadraticEvaluator()
+    seen = []
+    result = optimisers.minimize(
+        "de", evaluator, budget=57, seed=1, callback=lambda p: seen.append(p.evaluations)
+    )
+    assert seen[-1] == result.evaluations == len(evaluator.evaluated) == 57
+
+
 def test_ask_tell_protocol_errors():
     opt = optimisers.get("sa")(4, seed=0, budget=10, batch=3)
     with pytest.raises(RuntimeError, match="tell\\(\\) called without a pending ask"):
