@@ -390,8 +390,6 @@ def test_batches_over_the_memory_limit_are_refused_before_the_method_is_built(mo
     per_candidate = 64 * evaluator.dim  # the fallback estimate: no problem discretisation
     assert base.candidate_bytes(evaluator) == per_candidate
     monkeypatch.setattr(base, "MEMORY_LIMIT", 100 * per_candidate)
-    built = []
-    monkeypatch.setattr(base, "_get_factory", lambda name: built.append(name) or registry.get(name))
     with pytest.raises(
         ValueError, match=r"option batch of optimiser 'sa' asks for 101 .*at most 100"
     ):
