@@ -613,7 +613,8 @@ def candidate_bytes(evaluator: Any) -> int:
     """Estimated peak bytes one candidate takes in one evaluator call (the evaluator's arrays
     grow linearly with the batch), for :data:`MEMORY_LIMIT`.
 
-    ``wmm_gym.tasks.loader.evaluation_bytes(problem, 1)`` when the library provides it; else
+    ``wmm_gym.tasks.loader.evaluation_bytes(problem, B) / B`` for a large batch B when the
+    library provides it; else
     ``8 (S + 1) (4 n^2 + 8 n + 16) + 64 d`` bytes from the problem's ``samples`` S, the
     robot's ``nq`` = n coordinates and the dimension d: the batched Newton-Euler terms hold
     n x n matrices per sample (an upper bound of the shipped problems' measured peaks). An
@@ -624,7 +625,9 @@ def candidate_bytes(evaluator: Any) -> int:
     try:
         from wmm_gym.tasks.loader import evaluation_bytes  # the loader's own estimate, if any
 
-        return max(1, int(evaluation_bytes(problem, 1)))
+        # per candidate: a large batch's estimate over its size (at batch 1 the evaluator's
+        # construction, a fixed cost, dominates the estimate)
+        return max(1, int(evaluation_bytes(problem, 4096)) // 4096)
     except (ImportError, AttributeError, TypeError):
         pass
     samples = getattr(getattr(problem, "discretisation", None), "samples", None)
