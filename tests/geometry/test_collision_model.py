@@ -103,7 +103,7 @@ def test_evaluator_holds_the_model_of_its_problem():
     assert not collision_margins(ev.problem, q).collides[0]
 
 
-_ALLOWED = {"__future__", "math", "dataclasses", "typing", "numpy"}
+_ALLOWED = {"__future__", "math", "dataclasses", "typing", "collections.abc", "numpy"}
 
 
 def _runtime_imports(path: Path) -> set[str]:
@@ -126,3 +126,13 @@ def _runtime_imports(path: Path) -> set[str]:
 def test_geometry_imports_point_down(path):
     for mod in _runtime_imports(path):
         assert mod in _ALLOWED or mod.startswith("wmm_gym.geometry."), (path.name, mod)
+
+
+@pytest.mark.parametrize("path", sorted(Path(wmm_gym.geometry.__file__).parent.glob("*.py")),
+                         ids=lambda p: p.name)
+def test_geometry_names_no_task_type_even_for_type_checkers(path):
+    """The tasks import the geometry (the loader checks start and goal): the geometry must not
+    import the tasks back, not even under TYPE_CHECKING (it reads problems through Scene)."""
+    tree = ast.parse(path.read_text())
+    modules = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert not any(m and m.startswith("wmm_gym.tasks") for m in modules), path.name

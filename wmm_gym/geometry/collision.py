@@ -72,7 +72,6 @@ one per call. A caller checking many batches of one problem (the evaluator) hold
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -81,9 +80,7 @@ from wmm_gym.geometry.chain import ArmChain, arm_chain, capsule_endpoints, plana
 from wmm_gym.geometry.distances import segment_segment_3d
 from wmm_gym.geometry.motion import growth, reach_coefficients, steps
 from wmm_gym.geometry.shapes import ConvexPolygon, Prism
-
-if TYPE_CHECKING:  # at run time only duck-typed: wmm_gym.tasks imports this module
-    from wmm_gym.tasks.problem import Problem
+from wmm_gym.geometry.shapes import Scene as Problem
 
 __all__ = [
     "CLEARANCE_CAP",

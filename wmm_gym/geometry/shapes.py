@@ -8,13 +8,38 @@ prepared here, so each polygon's edges, normals and bounding box are computed on
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-if TYPE_CHECKING:  # at run time only duck-typed: wmm_gym.tasks imports this package
-    from wmm_gym.tasks.problem import Obstacle
+if TYPE_CHECKING:
+    from wmm_gym.model.robot import RobotModel
+
+
+class Obstacle(Protocol):
+    """What the collision test reads of an obstacle (:class:`wmm_gym.tasks.problem.Obstacle`
+    is one): ``kind`` ("polygon" or "circle"), ``vertices`` (k, 2) or ``center`` (2,) and
+    ``radius`` (m), the height range ``z_min``, ``z_max`` (m)."""
+
+    kind: str
+    vertices: np.ndarray | None
+    center: np.ndarray | None
+    radius: float
+    z_min: float
+    z_max: float
+
+
+class Scene(Protocol):
+    """What the collision test reads of a problem (:class:`wmm_gym.tasks.problem.Problem` is
+    one): the ``robot``, the ``floor`` (W, H), the ``obstacles`` and the
+    ``collision_tolerance`` (m). Geometry sits below the tasks, so it names no task type."""
+
+    robot: RobotModel
+    floor: tuple[float, float]
+    obstacles: Sequence[Obstacle]
+    collision_tolerance: float
 
 
 @dataclass(frozen=True)
