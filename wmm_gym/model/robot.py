@@ -18,7 +18,7 @@ Inertia tensors must be positive semi-definite with principal moments obeying th
 inequality I1 + I2 >= I3; giving ``izz`` alone (``ixx = iyy = 0``) is accepted for a body that
 only yaws (the platform, and links behind vertical joints only); a wheel needs
 ``spin_inertia <= 2 diameter_inertia``. The footprint must be a simple convex polygon of at most
-64 vertices (:func:`wmm_gym.geometry.polygons.check_polygon`).
+64 vertices (:func:`wmm_gym.polygons.check_polygon`).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_file, shown_path
-from wmm_gym.geometry.polygons import PolygonError, check_polygon
+from wmm_gym.polygons import PolygonError, check_polygon
 
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 
@@ -196,7 +196,7 @@ def _inertia(t: Fields, key: str, planar_ok: bool) -> np.ndarray:
 def convex_polygon(poly: np.ndarray, t: Fields, key: str) -> np.ndarray:
     """Check a polygon read from ``t[key]`` is simple and convex; return it counter-clockwise.
 
-    :func:`wmm_gym.geometry.polygons.check_polygon` does the checks; its reason (naming the
+    :func:`wmm_gym.polygons.check_polygon` does the checks; its reason (naming the
     vertex or the edges at fault) becomes a :class:`FileFormatError` naming file and field.
     """
     try:

@@ -14,7 +14,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from shapely.geometry import LinearRing, LineString, Polygon
 
-from wmm_gym.geometry.polygons import PolygonError, check_polygon, signed_area
+from wmm_gym.polygons import PolygonError, check_polygon, signed_area
 
 PENTAGRAM = [[6.25, 3.25], [5.368, 0.536], [7.677, 2.214], [4.823, 2.214], [7.132, 0.536]]
 
