@@ -210,3 +210,21 @@ def test_malformed_input(bad, match):
 def test_tiny_polygon_is_scale_free():
     p = np.array([[0, 0], [1, 0], [0.5, 1.0]]) * 1e-6
     _assert_ccw_of(check_polygon(p, convex=True), p)
+
+
+@pytest.mark.parametrize("flat,match", [
+    ([[0, 0], [0, 0], [0, 0]], "repeats"),
+    ([[0, 0], [1, 0], [3, 0]], "collinear"),
+    ([[0, 0], [2, 0], [1, 0], [3, 0]], "collinear"),
+])
+def test_zero_area_inputs_refused(flat, match):
+    assert Polygon(flat).area == 0.0
+    with pytest.raises(PolygonError, match=match):
+        check_polygon(flat, convex=False)
+
+
+def test_far_from_the_origin_still_decided():
+    p = np.array([[0, 0], [2, 0], [2, 1], [0, 1]], float) + 1e5
+    _assert_ccw_of(check_polygon(p, convex=True), p)
+    with pytest.raises(PolygonError, match="cross"):
+        check_polygon(p[[0, 2, 1, 3]], convex=False)

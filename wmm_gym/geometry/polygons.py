@@ -196,7 +196,8 @@ def check_polygon(vertices, *, convex: bool) -> np.ndarray:
         A ``ValueError`` saying which vertex or edges are at fault, checked in this order: fewer
         than 3 vertices or non-finite coordinates; a repeated vertex; a vertex collinear with its
         neighbours (on a straight edge, or where the boundary doubles back); two non-adjacent
-        edges that cross or touch; zero area; with ``convex``, a reflex vertex.
+        edges that cross or touch; with ``convex``, a reflex vertex. A polygon that passes has
+        positive area (it is simple), so degenerate and zero-area inputs fail one of these.
     """
     p = _as_vertices(vertices)
     n = len(p)
@@ -206,9 +207,7 @@ def check_polygon(vertices, *, convex: bool) -> np.ndarray:
     cross, dot = _turns(p)
     _check_collinear(p, cross, dot)
     _check_simple(p, tol)
-    area = signed_area(p)
-    if abs(area) <= _REL_DIST * size * size:
-        raise PolygonError(f"a polygon of positive area, not {area:.3g} m^2")
+    area = signed_area(p)  # non-zero: a simple polygon encloses a region
     if convex:
         reflex = np.flatnonzero(cross * np.sign(area) < 0)
         if reflex.size:
