@@ -15,7 +15,6 @@ Oracles, independent of the evaluator's own chain where it matters:
 Feasible candidates: the corridor's initial guess perturbed (p1, p2, p3, p3-et, p4), a short
 seeded CMA-ES run where that guess is infeasible (p4-zmp, p5b), and variants of p2 and p3 that
 make the other bounds active at T* (rates and accelerations, E/T, an interior optimum of J).
-Tests marked "known bug" in their docstring demonstrate a defect reported to the lead.
 """
 
 from __future__ import annotations
@@ -209,7 +208,8 @@ def _knot_crossings(ev: Evaluator, x: np.ndarray) -> np.ndarray:
     d = ev.problem.discretisation
     kp, ka = min(d.platform_order, d.platform_nodes + 4), min(d.order, d.arm_nodes + 2)
     knots = np.union1d(
-        np.linspace(0, 1, d.platform_nodes + 4 - kp + 2)[1:-1], np.linspace(0, 1, d.arm_nodes + 2 - ka + 2)[1:-1]
+        np.linspace(0, 1, d.platform_nodes + 4 - kp + 2)[1:-1],
+        np.linspace(0, 1, d.arm_nodes + 2 - ka + 2)[1:-1],
     )
 
     def lam(s):
@@ -299,12 +299,9 @@ def _excess(val: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[float, int
 @pytest.mark.parametrize("pid,i", cases(FEASIBLE))
 def test_fine_trajectory_meets_bounds(pid, i):
     """Between the evaluator's samples the bounds hold too: torques, rates and accelerations
-    within 1 % of their bounds, Phi >= -0.01.
-
-    Known bug (reported): the bounds are checked at the S samples only. The torques have kinks
-    at the platform spline's knots (order 5: the heading acceleration is continuous, its
-    derivative is not; order 4 had jumps) and sharp smooth peaks, both of which can fall between
-    samples, so some candidates exceed their bounds there by several per cent."""
+    within 1 % of their bounds, Phi >= -0.01. The torques have kinks at the platform spline's
+    knots (order 5: the heading acceleration is continuous, its derivative is not), which could
+    fall between samples: the evaluator also checks every bound where lambda crosses a knot."""
     ev, X = feasible_set(pid)
     x = X[i]
     p, lim = ev.problem, ev.problem.limits
@@ -481,10 +478,9 @@ def test_infeasible_costs_more_than_feasible(pid):
 @pytest.mark.parametrize("pid", ["p2", "p4-zmp", "p5b"])
 def test_infeasible_candidate_names_a_failed_constraint(pid):
     """``failed(i)`` is empty exactly for the feasible candidates (near the border of
-    feasibility too, where the stability and torque windows each admit some T but not both).
-
-    Known bug (reported): such a candidate is infeasible with every per-kind violation zero,
-    so it names no constraint."""
+    feasibility too, where the stability and torque windows each admit some T but not both:
+    there every per-kind violation of the clipper is zero, and the evaluator names the kinds
+    that fail at the least-violating T)."""
     ev, X = feasible_set(pid)
     e = ev.evaluate(_pool(ev, X, seed=7))
     broken = np.array([len(e.failed(i)) > 0 for i in range(len(e))])
@@ -681,10 +677,9 @@ def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
 @pytest.mark.parametrize("pid", ["p2", "p5b"])
 def test_arm_nodes_on_the_box_boundary_are_within_joint_bounds(pid):
     """Arm control points at the ends of their range (x = +-1, what clipping produces) keep the
-    arm path within the joint bounds (convex hull of a B-spline): no joint violation.
-
-    Known bug (reported): for MPP tasks the final arm configuration at +-1 lands an ulp
-    outside its range, a joint violation of ~1e-16 that makes the candidate infeasible."""
+    arm path within the joint bounds (convex hull of a B-spline): no joint violation. For MPP
+    tasks the final arm configuration at +-1 may land an ulp outside its range: the joint
+    margin treats slack within 1e-12 of the box edge as 0."""
     ev = Evaluator(pid)
     lay = ev.parametrisation.layout
     rng = np.random.default_rng(4)
