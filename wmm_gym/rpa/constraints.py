@@ -160,7 +160,8 @@ class Check(Constraint):
         raise NotImplementedError
 
 
-def _excess_to(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _from_margin(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(margin, violation = max(-margin, 0))."""
     return m, np.maximum(-m, 0.0)
 
 
@@ -170,7 +171,7 @@ class Joint(Check):
         lim, qa = st.problem.limits, st.profiles.q[..., 3:]
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
         jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
-        return _excess_to(np.where(jm > -1e-12, np.maximum(jm, 0.0), jm))  # rounding at the edge
+        return _from_margin(np.where(jm > -1e-12, np.maximum(jm, 0.0), jm))  # rounding at the edge
 
 
 class Curvature(Check):
@@ -178,20 +179,20 @@ class Curvature(Check):
         """(kappa_max - max |kappa|) / kappa_max of the platform path (inf when unbounded)."""
         kmax, kappa = st.problem.limits.curvature_max, st.profiles.curvature
         if np.isfinite(kmax):
-            return _excess_to((kmax - np.max(np.abs(kappa), axis=1)) / kmax)
-        return _excess_to(np.full(kappa.shape[0], np.inf))
+            return _from_margin((kmax - np.max(np.abs(kappa), axis=1)) / kmax)
+        return _from_margin(np.full(kappa.shape[0], np.inf))
 
 
 class Collision(Check):
     def measure(self, st):
         """Least clearance to the obstacles and between the robot's own bodies (6c), m."""
-        return _excess_to(np.minimum(st.collision.obstacle_margin, st.collision.self_margin))
+        return _from_margin(np.minimum(st.collision.obstacle_margin, st.collision.self_margin))
 
 
 class Floor(Check):
     def measure(self, st):
         """Least distance of the footprint inside the floor, m."""
-        return _excess_to(st.collision.floor_margin)
+        return _from_margin(st.collision.floor_margin)
 
 
 class Reach(Check):

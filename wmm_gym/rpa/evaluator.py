@@ -134,6 +134,12 @@ class Evaluator:
     def dim(self) -> int:
         return self.parametrisation.dim
 
+    @property
+    def clipper(self) -> clipping.Clipper:
+        """The :class:`~wmm_gym.rpa.clipping.Clipper` of the problem (its ``coefficients`` give
+        the registry's time-scaling kinds their arrays, e.g. to check bounds between samples)."""
+        return self._clipper
+
     def initial_guess(self) -> np.ndarray:
         """x (d,) of a collision-free corridor-following profile (deterministic)."""
         return self._x0.copy()
