@@ -39,8 +39,9 @@ class WMMVectorEnv(VectorEnv):
     ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
     infeasible),
     ``feasible``, ``action_clipped``, an object array ``failed`` (lists of names), dicts
-    ``margins`` and ``violations`` of arrays (N,), each with its ``_key`` mask; the top-level
-    ``info`` is the next episodes' reset info (``problem_id``).
+    ``margins`` and ``violations`` of arrays (N,), one per constraint of
+    :data:`wmm_gym.rpa.constraints.NAMES` (as the single env's), each with its ``_key`` mask;
+    the top-level ``info`` is the next episodes' reset info (``problem_id``).
     """
 
     metadata = {

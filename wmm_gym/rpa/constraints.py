@@ -426,17 +426,17 @@ _NORM = "normalised"
 
 #: Every constraint, in the order of the evaluation's dicts (the pipeline's order).
 REGISTRY: tuple[Constraint, ...] = (
-    Joint("joint", _NORM, "arm joint bounds (eq. 6d)", "geometric"),
+    Joint("joint", _NORM, "arm joint bounds, eq. 6d", "geometric"),
     Curvature("curvature", _NORM, "platform path curvature", "geometric"),
-    Collision("collision", "m", "collision with obstacles or itself (eq. 6c)", "geometric"),
+    Collision("collision", "m", "collision with obstacles or itself, eq. 6c", "geometric"),
     Floor("floor", "m", "footprint outside the floor", "geometric"),
-    Reach("reach", "m", "unreachable end-effector target (eq. 13)", "geometric"),
-    Velocity("velocity", _NORM, "joint velocity bounds (eq. 18a)", "time"),
-    Acceleration("acceleration", _NORM, "joint acceleration bounds (eq. 18b)", "time"),
-    Torque("torque", _NORM, "torque bounds (eq. 18c)", "time"),
-    Stability("stability", _NORM, "dynamic stability, ZMP (eqs. 20-21)", "time"),
+    Reach("reach", "m", "unreachable end-effector target, eq. 13", "geometric"),
+    Velocity("velocity", _NORM, "joint velocity bounds, eq. 18a", "time"),
+    Acceleration("acceleration", _NORM, "joint acceleration bounds, eq. 18b", "time"),
+    Torque("torque", _NORM, "torque bounds, eq. 18c", "time"),
+    Stability("stability", _NORM, "dynamic stability of the ZMP, eqs. 20-21", "time"),
     EnergyPerTime("et", _NORM, "effort per time E/T", "time"),
-    Rest("rest", _NORM, "gravity's torques at rest at the start or goal", "geometric"),
+    Rest("rest", _NORM, "gravity's torques at rest at the start or the goal", "geometric"),
     Duration("duration", _NORM, f"travel time cost over {INFEASIBLE_COST:g} s", "duration"),
 )
 
