@@ -558,3 +558,15 @@ def test_cost_function_errors():
         cost_coefficients(
             XI, c["D"], c["Q"], Cost(alpha=0.5, beta=0.5, w=np.ones(N)), limits(1, 1, 1)
         )
+
+
+def test_result_reports_follow_the_registry():
+    c = case("stability", seed=2, B=3)
+    r = clip(XI, c["nu_xi"], c["nu_xixi"], c["D"], c["Q"], c["limits"], Cost(), c["H"])
+    assert tuple(r.reports) == KINDS
+    for k in KINDS:
+        assert getattr(r, k) is r.bound(k) is r.reports[k]
+    with pytest.raises(ValueError, match=r"unknown bound kind 'nope'"):
+        r.bound("nope")
+    with pytest.raises(AttributeError, match="nope"):
+        r.nope  # noqa: B018

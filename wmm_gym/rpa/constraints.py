@@ -35,7 +35,7 @@ condition on the geometry, a :class:`TimeScaling` kind for a bound on T) and its
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -47,6 +47,13 @@ from wmm_gym.rpa.windows import (
     rest_interval,
     stability_windows,
 )
+
+if TYPE_CHECKING:  # for annotations only: these modules import this one or sit above it
+    from wmm_gym.geometry.collision import CollisionReport
+    from wmm_gym.model.dynamics import DynamicsCoefficients
+    from wmm_gym.rpa.clipping import ClipResult
+    from wmm_gym.rpa.profiles import Profiles
+    from wmm_gym.tasks.problem import Problem
 
 #: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
 INFEASIBLE_COST = 1000.0
@@ -131,11 +138,11 @@ class Stages:
     on the grid and knot samples: Q_tau (B, S', n)), ``clip`` (the :class:`ClipResult`).
     """
 
-    problem: Any
-    profiles: Any
-    collision: Any
-    dynamics: Any
-    clip: Any
+    problem: Problem
+    profiles: Profiles
+    collision: CollisionReport
+    dynamics: DynamicsCoefficients
+    clip: ClipResult
 
 
 # ---------------------------------------------------------------------------------------------
