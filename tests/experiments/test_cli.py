@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import cli, reproduce, sweep
+from experiments import cli, reproduce, sweep, two_step
 from experiments.solution_io import SOLUTION_FILE, load_problem, read_solution
 from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluator
 
@@ -226,7 +226,7 @@ def rows_in_order(rows):
 
 def test_two_step_variant_searches_only_its_blocks():
     spec = sweep.RunSpec("p2", "cmaes", 0, 60, "two-step")
-    row = reproduce.run_two_step(spec)
+    row = two_step.run_two_step(spec)
     evaluator = sweep.cached_evaluator("p2")
     layout = evaluator.parametrisation.layout
     x0 = evaluator.initial_guess()
@@ -235,9 +235,15 @@ def test_two_step_variant_searches_only_its_blocks():
     np.testing.assert_array_equal(step1[layout.arm], x0[layout.arm])  # arms fixed in step 1
     np.testing.assert_array_equal(step2[layout.platform], step1[layout.platform])  # and path
     np.testing.assert_array_equal(np.array(row["x"]), step2)
-    for step in row["steps"]:
-        evaluation = evaluator.evaluate(np.array(step["x"]))
-        assert evaluation.cost[0] == pytest.approx(step["cost"], rel=1e-12)
+    # step 1 is the platform alone: its cost is the platform evaluator's at step 1's blocks
+    platform = two_step.platform_evaluator(evaluator)
+    lay1 = platform.parametrisation.layout
+    x_platform = np.empty(platform.dim)
+    x_platform[lay1.motion] = step1[layout.motion]
+    x_platform[lay1.platform] = step1[layout.platform]
+    cost1 = platform.evaluate(x_platform).cost[0]
+    assert cost1 == pytest.approx(row["steps"][0]["cost"], rel=1e-12)
+    assert evaluator.evaluate(step2).cost[0] == pytest.approx(row["steps"][1]["cost"], rel=1e-12)
     assert row["cost"] == row["steps"][1]["cost"] and row["evaluations"] == 60
     assert row["history"]["evaluations"][-1] == 60
     assert np.all(np.diff(row["history"]["best_cost"]) <= 0)
@@ -248,12 +254,12 @@ def test_fixed_blocks_evaluator_matches_the_full_evaluator():
     rng = np.random.default_rng(0)
     x_fixed = rng.uniform(-1, 1, evaluator.dim)
     free = np.array([0, 3, 5, evaluator.dim - 1])
-    sub = reproduce.FixedBlocks(evaluator, free, x_fixed)
+    sub = two_step.FixedBlocks(evaluator, free, x_fixed)
     Z = rng.uniform(-1, 1, (6, 4))
     X = np.repeat(x_fixed[None], 6, axis=0)
     X[:, free] = Z
     np.testing.assert_array_equal(sub.evaluate(Z).cost, evaluator.evaluate(X).cost)
     np.testing.assert_array_equal(sub.initial_guess(), x_fixed[free])
     with pytest.raises(ValueError, match="distinct"):
-        reproduce.FixedBlocks(evaluator, np.array([1, 1]), x_fixed)
+        two_step.FixedBlocks(evaluator, np.array([1, 1]), x_fixed)
     assert os.path.basename(sweep.canonical_problem("p2")) == "p2"

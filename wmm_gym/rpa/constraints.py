@@ -177,7 +177,8 @@ class Joint(Check):
         """Least slack of the arm joints to their bounds (6d), over the samples, / the range."""
         lim, qa = st.problem.limits, st.profiles.q[..., 3:]
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
-        jm = np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span, axis=(1, 2))
+        slack = np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span
+        jm = np.min(slack, axis=(1, 2), initial=np.inf)  # inf without arm joints
         return _from_margin(np.where(jm > -1e-12, np.maximum(jm, 0.0), jm))  # rounding at the edge
 
 

@@ -109,7 +109,8 @@ def _control_points(par: Parametrisation, platform_nodes, arm_nodes, goal_q, ee)
 def _along(path: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """Points (n, D) of ``path`` (K, D), sampled at lambda = linspace(0, 1, K), at ``lam`` (n,)."""
     grid = np.linspace(0.0, 1.0, len(path))
-    return np.stack([np.interp(lam, grid, path[:, j]) for j in range(path.shape[1])], axis=1)
+    columns = [np.interp(lam, grid, path[:, j]) for j in range(path.shape[1])]
+    return np.stack(columns, axis=1) if columns else np.zeros((len(lam), 0))
 
 
 def arm_path_of(par: Parametrisation, x: np.ndarray, samples: int = 101) -> np.ndarray:
@@ -190,7 +191,7 @@ def _fold_alternatives(par: Parametrisation, linear: np.ndarray) -> list[np.ndar
     mid = 0.5 * (lo + hi)
     na = par.robot.na
     w = np.clip(2.5 * np.sin(np.pi * par.arm.greville[1:-1]), 0.0, 1.0)[:, None]
-    joints = [1, 0] + list(range(2, na)) if na > 1 else [0]
+    joints = [1, 0] + list(range(2, na)) if na > 1 else list(range(na))
     out = []
     for strength in (0.9, 0.45):
         for j in joints:
@@ -254,7 +255,8 @@ def initial_guess(
 
     Raises
     ------
-    RuntimeError : no candidate was collision-free.
+    ValueError : no candidate was collision-free; the message names the problem file and what
+        to change in it.
     """
     par = parametrisation
     rng = np.random.default_rng(0) if rng is None else rng
@@ -285,11 +287,17 @@ def initial_guess(
         ok = np.asarray(is_free(par.profiles(Xr).q), dtype=bool)
         if ok.any():
             return Xr[int(np.argmax(ok))]
-    raise RuntimeError(
-        f"problem {problem.id!r}: no collision-free initial guess in "
-        f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file "
-        "or widen discretisation.corridor_half_width"
+    raise ValueError(
+        f"{_where(problem)}: no collision-free initial guess in "
+        f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file, "
+        "widen discretisation.corridor_half_width or lower discretisation.collision_stride"
     )
+
+
+def _where(problem: Problem) -> str:
+    """The problem's file (printable) for messages, else its id."""
+    src = problem.source or f"problem {problem.id!r}"
+    return src if src.isprintable() else repr(src)
 
 
 def plan(
@@ -310,7 +318,10 @@ def plan(
         nominal = nominal_goal(problem, config_free)
     kw = {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
     goal_xy = goal_position(problem, nominal)
-    ms = roadmap.milestones(problem, goal_xy=goal_xy)
+    try:
+        ms = roadmap.milestones(problem, goal_xy=goal_xy)
+    except ValueError as exc:
+        raise ValueError(f"{_where(problem)}: {exc}") from None
     centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
     par = Parametrisation(problem, centres, **kw)
     x0 = initial_guess(problem, par, is_free, rng, milestones=ms)
