@@ -53,7 +53,7 @@ def workload(ev, batch: int, seed: int = 0) -> list[np.ndarray]:
 @contextlib.contextmanager
 def timed_stages(ev):
     """Within the block, ``ev.evaluate`` adds the seconds of each stage call to the dict yielded:
-    the evaluator's own calls of the parametrisation (``decode``, ``evaluate`` on the grid and
+    the evaluator's own calls of the parametrisation (``decode``, ``sample`` on the grid and
     ``at_knots``), ``collision.collision_margins``, ``dynamics.coefficients`` and its clipper
     are wrapped in timers (a few microseconds each)."""
     from wmm_gym.geometry import collision
@@ -72,7 +72,7 @@ def timed_stages(ev):
 
     targets = [
         (ev.parametrisation, "decode", "profiles"),
-        (ev.parametrisation, "evaluate", "profiles"),
+        (ev.parametrisation, "sample", "profiles"),
         (ev.parametrisation, "at_knots", "profiles"),
         (collision, "collision_margins", "collision"),
         (dynamics, "coefficients", "dynamics"),

@@ -128,7 +128,7 @@ class Evaluator:
             self.parametrisation.xi.size, self.problem.discretisation.collision_stride
         )
         # the bounds are also checked where lambda crosses the paths' knots (torque kinks)
-        self._n_knots = max(len(self.parametrisation.path_knots()), 1)
+        self._n_knots = self.parametrisation.knot_count  # and the motion knots (time-law kinks)
         self._clipper = clipping.Clipper(
             self.parametrisation.xi, self.problem.limits, self.problem.cost, checks=self._n_knots
         )

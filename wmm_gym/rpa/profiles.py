@@ -455,19 +455,36 @@ class Parametrisation:
         ka = self.arm.knots[self.arm.order : -self.arm.order]
         return np.union1d(kp, ka)
 
-    def at_knots(self, cp: ControlPoints, prof: Profiles) -> Profiles:
-        """Profiles of the candidates at the xi where lambda crosses each of :meth:`path_knots`.
+    def motion_knots(self) -> np.ndarray:
+        """(Km,) interior knots, in xi, of the motion profile's speed spline lambda'.
 
-        ``prof`` is the candidates' profile on a grid (its lambda brackets each crossing); the
-        crossing is refined by Newton's method on lambda(xi) - knot. ``xi`` of the result is
-        (B, K) (one row per candidate); the heading is the tangent's direction in (-pi, pi]
-        (not unwrapped: torques and the ZMP do not depend on its branch).
+        The third xi-derivative of lambda jumps there (lambda'' has a kink), so the torques have
+        kinks in xi there, and their peaks often sit exactly there (1/3 and 2/3 for Nm = 3): the
+        evaluator checks the bounds there too.
         """
-        kappa = self.path_knots()
-        B, K = prof.lam.shape[0], kappa.size
-        if K == 0:
-            kappa = np.array([0.5])
-            K = 1
+        order = self.motion.degree + 1
+        return np.unique(self.motion.knots[order:-order])
+
+    @property
+    def knot_count(self) -> int:
+        """Columns of :meth:`at_knots`: the path-knot crossings (at least one) and the motion
+        knots."""
+        return max(len(self.path_knots()), 1) + len(self.motion_knots())
+
+    def _motion_rows(self, cp: ControlPoints, xs: np.ndarray) -> tuple[np.ndarray, ...]:
+        """lambda, lambda', lambda'' (B, K) of the candidates at per-row points ``xs`` (B, K)."""
+        B, K = xs.shape
+        c = cp.motion[:, 1:-1]
+        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
+        A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
+        # sums over the few coefficients: the same bits for any batch size
+        return tuple(
+            sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv for r in range(3)
+        )
+
+    def _crossings(self, cp: ControlPoints, prof: Profiles, kappa: np.ndarray) -> np.ndarray:
+        """xi (B, K) where lambda crosses each ``kappa`` (K,): bracketed on ``prof``'s grid,
+        refined by Newton's method on lambda(xi) - kappa."""
         lam_g, xi_g = prof.lam, prof.xi
         S = xi_g.size
         idx = np.clip((lam_g[:, :, None] < kappa).sum(axis=1), 1, S - 1)  # (B, K)
@@ -475,22 +492,46 @@ class Parametrisation:
         l1 = np.take_along_axis(lam_g, idx, axis=1)
         x0, x1 = xi_g[idx - 1], xi_g[idx]
         xs = x0 + (kappa - l0) / np.maximum(l1 - l0, 1e-300) * (x1 - x0)
-        c = cp.motion[:, 1:-1]
-        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
-
-        def rows(A, r):  # sum over the motion coefficients, the same for any batch size
-            return sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv
-
         for _ in range(4):
-            A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
-            lam, lam_xi = rows(A, 0), rows(A, 1)
+            lam, lam_xi, _ = self._motion_rows(cp, xs)
             xs = np.clip(xs - (lam - kappa) / np.maximum(lam_xi, 1e-300), x0, x1)
-        A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
-        lam_xi, lam_xixi = rows(A, 1), rows(A, 2)
-        lam = np.broadcast_to(kappa, (B, K)).copy()
+        return xs
+
+    def at_xi(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray | None = None) -> Profiles:
+        """Profiles of the candidates at their own points ``xs`` (B, K) of [0, 1] (row b at
+        ``xs[b]``); ``xi`` of the result is (B, K).
+
+        ``lam`` (B, K), when given, replaces lambda(xs) (exact values at knot crossings). The
+        heading is the tangent's direction in (-pi, pi] (not unwrapped: torques and the ZMP do not
+        depend on its branch). The caller passes points of [0, 1] (not checked).
+        """
+        lam_c, lam_xi, lam_xixi = self._motion_rows(cp, xs)
+        if lam is None:
+            lam = np.clip(lam_c, 0.0, 1.0)
         P = self.platform.derivatives(cp.platform, lam)
         theta = np.arctan2(P[1, 1], P[1, 0])
         return self._assemble(cp, xs, lam, lam_xi, lam_xixi, P, theta)
+
+    def at_knots(self, cp: ControlPoints, prof: Profiles) -> Profiles:
+        """Profiles of the candidates at every kink of the time law: first the xi where lambda
+        crosses each of :meth:`path_knots` (one column at lambda = 1/2 when there are none),
+        then each of :meth:`motion_knots`.
+
+        ``prof`` is the candidates' profile on a grid (its lambda brackets each crossing).
+        ``xi`` of the result is (B, :attr:`knot_count`); headings as in :meth:`at_xi`.
+        """
+        kappa = self.path_knots()
+        if kappa.size == 0:
+            kappa = np.array([0.5])
+        B = prof.lam.shape[0]
+        xs = self._crossings(cp, prof, kappa)
+        lam = np.broadcast_to(kappa, (B, kappa.size))
+        km = self.motion_knots()
+        if km.size:
+            xm = np.broadcast_to(km, (B, km.size))
+            lam_m = np.clip(self._motion_rows(cp, xm)[0], 0.0, 1.0)
+            xs, lam = np.concatenate([xs, xm], axis=1), np.concatenate([lam, lam_m], axis=1)
+        return self.at_xi(cp, xs, np.ascontiguousarray(lam))
 
     def _unwrapped(self, theta: np.ndarray) -> np.ndarray:
         """Heading samples (B, S) from lambda = 0 on, made continuous with theta(0) = start's."""
