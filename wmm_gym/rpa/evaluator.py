@@ -20,6 +20,7 @@ import numpy as np
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
 from wmm_gym.model.kinematics import ee_state
+from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa import clipping, corridor
 from wmm_gym.tasks import Problem, load_problem
 
@@ -161,15 +162,25 @@ class Evaluator:
         knots = self.parametrisation.at_knots(cp, prof)
         return self._evaluate_profiles(prof, knots)
 
+    def certify(self, X: np.ndarray, evaluation: Evaluation | None = None) -> Evaluation:
+        """:meth:`evaluate` (or ``evaluation`` of X) with T, J and cost of the feasible rows
+        certified between samples (see :mod:`wmm_gym.rpa.certify`)."""
+        X = self._check(X)
+        if getattr(self, "_certifier", None) is None:
+            self._certifier = _certify.Certifier(self.problem, self.parametrisation, self._H_scale)
+        ev = self.evaluate(X) if evaluation is None else evaluation
+        return _certify.certified(self._certifier, X, ev, INFEASIBLE_COST)
+
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
-        """Replay candidate x (d,) at its T on ``samples`` points (default: the problem's grid)."""
+        """Replay candidate x (d,) at its certified T on ``samples`` points (default: the
+        problem's grid)."""
         X = self._check(x)
         if X.shape[0] != 1:
             raise ValueError(
                 f"trajectory() takes one candidate of shape ({self.dim},); got {np.shape(x)}"
             )
         xi = None if samples is None else np.linspace(0.0, 1.0, int(samples))
-        ev = self.evaluate(X)
+        ev = self.certify(X)
         prof = self.parametrisation.profiles(X, xi=xi)
         coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         T = float(ev.T[0])

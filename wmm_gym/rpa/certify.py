@@ -1,0 +1,296 @@
+"""Certified travel times: every bound holds at every instant of [0, T], not only on the grid.
+
+The evaluator checks the bounds of section 4.1 on its xi grid and at every kink of the time law
+(the path knots' crossings and the motion knots). Between those samples a torque, velocity,
+acceleration or the stability index may still peak above its bound, and a search finds such
+candidates (their reported T is then a little too short). Between samples the per-sample
+coefficients (``nu_xi``, ``nu_xixi``, ``D_tau``, ``Q_tau``, ``H0``, ``H2``, ``H4``) are smooth in
+xi, so each peak is found by local search:
+
+1. at the current travel time T (u = 1 / T^2) compute every bound's normalised excess on the
+   samples (grid, knots and the points located so far), per channel (each joint's velocity,
+   acceleration and torque, and the stability index);
+2. bracket each near-active discrete local maximum (excess above ``-NEAR``) between its
+   neighbouring samples and zoom into it: ``ZOOM_POINTS`` points across the bracket, keep the best
+   and its neighbours, ``ZOOM_LEVELS`` times, on the continuous profile
+   (:meth:`Parametrisation.at_xi` and :func:`wmm_gym.model.dynamics.coefficients`); the located
+   point is within about 1e-5 of the peak in xi;
+3. stop when every located excess is at most ``CONVERGED``; else add the located points to the
+   checked samples (no weight in the cost integrals) and clip again (section 5.5), which gives the
+   smallest admissible T (for min-time; for alpha > 0 the cost's optimum within the new windows),
+   and go back to 1 (the peaks move a little with T).
+
+Every step is batched over candidates and brackets (numpy), so certifying a population costs a
+few dynamics calls on (brackets, ``ZOOM_POINTS``) arrays per level and round.
+
+A certified T meets every bound at each located peak exactly (up to ``CONVERGED``) and the dense
+grid between them up to the located peak's error, far below ``TOLERANCE`` (1e-4 relative) and
+``PHI_TOLERANCE`` (1e-5 of the stability index). Candidates whose windows vanish once the peaks
+are checked are not certified (``feasible`` False).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from wmm_gym.model import dynamics
+from wmm_gym.rpa import clipping
+from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles
+from wmm_gym.tasks.problem import Problem
+
+#: largest normalised excess of a velocity, acceleration or torque bound a certified T allows
+TOLERANCE = 1e-4
+#: largest violation of the stability index (Phi >= -PHI_TOLERANCE) a certified T allows
+PHI_TOLERANCE = 1e-5
+#: discrete local maxima with an excess above -NEAR (2 % of the bound) are searched
+NEAR = 0.02
+#: the located excess at which the rounds stop (the peaks then move less than this with T)
+CONVERGED = 1e-8
+ZOOM_POINTS = 9  # points per bracket and zoom level
+ZOOM_LEVELS = 5  # zoom levels: each keeps 2 / (ZOOM_POINTS - 1) of the bracket
+MAX_ROUNDS = 4  # clipping rounds at most
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """Certified travel times of B candidates; every array has shape (B,).
+
+    ``T`` (s) and ``J`` the certified travel time and the cost of eq. (7) there (nan where not
+    certified); ``feasible`` certified (the grid said feasible and an admissible T remains with
+    every located peak checked, all within tolerance); ``T_grid``, ``J_grid`` what the grid and
+    knots alone give; ``excess`` the largest normalised excess at the located peaks at ``T``
+    (velocity, acceleration and torque relative to the bound, stability as -Phi; <= 0 up to
+    rounding when certified), ``worst`` the channel of that peak (see :meth:`Certifier.excess`);
+    ``peaks`` the number of located peaks; ``rounds`` clipping rounds
+    used (an int for the batch).
+    """
+
+    T: np.ndarray
+    J: np.ndarray
+    feasible: np.ndarray
+    T_grid: np.ndarray
+    J_grid: np.ndarray
+    excess: np.ndarray
+    worst: np.ndarray
+    peaks: np.ndarray
+    rounds: int
+
+
+def take_rows(cp: ControlPoints, rows: np.ndarray) -> ControlPoints:
+    """The control points of the candidates ``rows`` (M,) (repeats allowed)."""
+    return ControlPoints(*(getattr(cp, f.name)[rows] for f in fields(ControlPoints)))
+
+
+def _cat(*arrays: np.ndarray) -> np.ndarray:
+    return np.concatenate(arrays, axis=1)
+
+
+class Certifier:
+    """Certifies candidates of one problem as evaluated (see the module docstring).
+
+    Parameters
+    ----------
+    problem : the problem as the evaluator evaluates it (after decimation): its robot, limits,
+        cost and stability flag.
+    parametrisation : the evaluator's :class:`Parametrisation`.
+    H_scale : normaliser of the stability excess (the evaluator's ``a^2 b^2 (M g)^2``, so that it
+        reads as -Phi).
+    """
+
+    def __init__(self, problem: Problem, parametrisation: Parametrisation, H_scale: float):
+        self.problem = problem
+        self.par = parametrisation
+        self.robot = problem.robot
+        self.H_scale = float(H_scale)
+        self.stability = bool(problem.stability)
+        lim = problem.limits
+        n = int(np.size(lim.tau_max))
+        lo = np.concatenate([np.broadcast_to(np.asarray(b, float), (n,)) for b in
+                             (lim.v_min, lim.a_min, lim.tau_min)])  # fmt: skip
+        hi = np.concatenate([np.broadcast_to(np.asarray(b, float), (n,)) for b in
+                             (lim.v_max, lim.a_max, lim.tau_max)])  # fmt: skip
+        ref = np.maximum(np.abs(lo), np.abs(hi))
+        self.n = n
+        self._lo, self._hi = lo, hi
+        self._inv_ref = np.where(np.isfinite(ref) & (ref > 0), 1.0 / np.where(ref > 0, ref, 1), 0)
+        tol = np.full(3 * n + self.stability, TOLERANCE)
+        if self.stability:
+            tol[-1] = PHI_TOLERANCE
+        self.tolerance = tol
+        self._clippers: dict[int, clipping.Clipper] = {}
+
+    # -- pieces ---------------------------------------------------------------------------------
+    def _clipper(self, checks: int) -> clipping.Clipper:
+        if checks not in self._clippers:
+            p = self.problem
+            self._clippers[checks] = clipping.Clipper(self.par.xi, p.limits, p.cost, checks=checks)
+        return self._clippers[checks]
+
+    def _coefficients(self, prof: Profiles) -> dynamics.DynamicsCoefficients:
+        return dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+
+    def excess(self, coef: dynamics.DynamicsCoefficients, u: np.ndarray) -> np.ndarray:
+        """Normalised excess (B, S, C) of every channel at u (B,): velocity, acceleration and
+        torque of each joint (over the bound), then stability (-H / H_scale) when it is on;
+        <= 0 where met, -inf for a channel without finite bounds."""
+        uu = u[:, None, None]
+        vals = np.concatenate([coef.nu_xi * np.sqrt(uu), coef.nu_xixi * uu,
+                               coef.D_tau * uu + coef.Q_tau], axis=2)  # fmt: skip
+        with np.errstate(invalid="ignore"):
+            e = np.maximum(vals - self._hi, self._lo - vals) * self._inv_ref
+        e = np.where(self._inv_ref > 0, e, -np.inf)
+        if self.stability:
+            H = coef.H0 + (coef.H2 + coef.H4 * u[:, None]) * u[:, None]
+            e = np.concatenate([e, (-H / self.H_scale)[..., None]], axis=2)
+        return e
+
+    def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
+        """Near-active discrete local maxima of the excess ``E`` (B, N, C) over the samples at
+        ``xs`` (B, N): (rows, lo, hi, channels), each (M,), the brackets between neighbours."""
+        order = np.argsort(xs, axis=1, kind="stable")
+        xs = np.take_along_axis(xs, order, axis=1)
+        E = np.take_along_axis(E, order[..., None], axis=1)
+        pad = np.full((E.shape[0], 1, E.shape[2]), -np.inf)
+        left, right = _cat(pad, E[:, :-1]), _cat(E[:, 1:], pad)
+        peak = (E >= left) & (E > right) & (E > -near)
+        b, i, c = np.nonzero(peak)
+        last = xs.shape[1] - 1
+        lo = xs[b, np.maximum(i - 1, 0)]
+        hi = xs[b, np.minimum(i + 1, last)]
+        return b, lo, hi, c
+
+    def _zoom(self, cp, u, rows, lo, hi, channels) -> tuple[np.ndarray, np.ndarray]:
+        """Located peaks (xi (M,), excess (M,)) of each bracket, on the continuous profile."""
+        if rows.size == 0:
+            return np.zeros(0), np.zeros(0)
+        sub = take_rows(cp, rows)
+        m = np.arange(rows.size)
+        t = np.linspace(0.0, 1.0, ZOOM_POINTS)
+        for _ in range(ZOOM_LEVELS):
+            pts = lo[:, None] + (hi - lo)[:, None] * t
+            coef = self._coefficients(self.par.at_xi(sub, pts))
+            e = self.excess(coef, u[rows])[m, :, channels]  # (M, ZOOM_POINTS)
+            j = np.argmax(e, axis=1)
+            best_x, best_e = pts[m, j], e[m, j]
+            lo = pts[m, np.maximum(j - 1, 0)]
+            hi = pts[m, np.minimum(j + 1, ZOOM_POINTS - 1)]
+        return best_x, best_e
+
+    # -- the rounds -----------------------------------------------------------------------------
+    def __call__(self, X: np.ndarray) -> Certificate:
+        """Certify candidates ``X`` (B, d) in [-1, 1] (or one (d,)); see :class:`Certificate`."""
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        par = self.par
+        cp = par.decode(X)
+        prof = par.sample(cp)
+        knots = par.at_knots(cp, prof)
+        B, S = X.shape[0], prof.xi.size
+        base = dynamics.coefficients(
+            self.robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi),
+            _cat(prof.q_xixi, knots.q_xixi),
+        )  # fmt: skip
+        base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
+        clip = self._clip(base, None)
+        T_grid, J_grid = clip.T.copy(), clip.J.copy()
+        T, J, ok = clip.T, clip.J, clip.feasible.copy()
+        pts = np.zeros((B, 0))
+        extra = None
+        excess = np.full(B, -np.inf)
+        over = np.zeros(B, dtype=bool)
+        worst = np.zeros(B, dtype=int)
+        peaks = np.zeros(B, dtype=int)
+        rounds = 0
+        for rnd in range(MAX_ROUNDS + 1):
+            live = np.flatnonzero(ok)
+            if live.size == 0:
+                break
+            u = np.where(ok, 1.0 / np.where(ok, T, 1.0) ** 2, 1.0)
+            coef = base if extra is None else _join(base, extra)
+            E = self.excess(coef, u)[live]
+            b, lo, hi, c = self._brackets(_cat(base_xs, pts)[live], E, NEAR if rnd == 0 else 1e-3)
+            rows = live[b]
+            xstar, estar = self._zoom(cp, u, rows, lo, hi, c)
+            excess[:], over[:] = -np.inf, False
+            np.maximum.at(excess, rows, estar)
+            hit = estar >= excess[rows]
+            worst[rows[hit]] = c[hit]
+            over[rows[estar > self.tolerance[c]]] = True
+            if rnd == MAX_ROUNDS or not np.any(estar > CONVERGED):
+                break
+            pts = _cat(pts, _scatter(rows, xstar, B))
+            peaks = np.count_nonzero(pts > 0, axis=1)
+            extra = self._coefficients(par.at_xi(cp, pts))
+            clip = self._clip(base, extra)
+            rounds += 1
+            T, J = clip.T, clip.J
+            ok &= clip.feasible
+        ok &= ~over
+        return Certificate(
+            T=np.where(ok, T, np.nan), J=np.where(ok, J, np.nan), feasible=ok,
+            T_grid=T_grid, J_grid=J_grid, excess=excess, worst=worst, peaks=peaks, rounds=rounds,
+        )  # fmt: skip
+
+    def _clip(self, base, extra) -> clipping.ClipResult:
+        coef = base if extra is None else _join(base, extra)
+        checks = coef.D_tau.shape[1] - self.par.xi.size
+        H = (coef.H0, coef.H2, coef.H4) if self.stability else None
+        return self._clipper(checks)(
+            coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self.H_scale
+        )
+
+
+def _scatter(rows: np.ndarray, values: np.ndarray, B: int) -> np.ndarray:
+    """(B, R) array holding each row's ``values`` (R the most any row has), padded with 0 (the
+    start, already a grid sample)."""
+    counts = np.bincount(rows, minlength=B)
+    out = np.zeros((B, int(counts.max(initial=0))))
+    order = np.argsort(rows, kind="stable")
+    r = rows[order]
+    rank = np.arange(r.size) - np.searchsorted(r, r)
+    out[r, rank] = values[order]
+    return out
+
+
+def _join(a: dynamics.DynamicsCoefficients, b: dynamics.DynamicsCoefficients):
+    """The coefficients of two sample sets side by side (only what clipping and excess read)."""
+    return _Joined(
+        **{k: _cat(getattr(a, k), getattr(b, k))
+           for k in ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4")}
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class _Joined:
+    nu_xi: np.ndarray
+    nu_xixi: np.ndarray
+    D_tau: np.ndarray
+    Q_tau: np.ndarray
+    H0: np.ndarray
+    H2: np.ndarray
+    H4: np.ndarray
+
+
+#: the kind of bound of each channel block, in :meth:`Certifier.excess` order
+CHANNEL_KINDS = ("velocity", "acceleration", "torque", "stability")
+
+
+def certified(certifier: Certifier, X: np.ndarray, ev, infeasible_cost: float):
+    """The evaluation ``ev`` of ``X`` (B, d) with ``T``, ``J`` and ``cost`` of its feasible rows
+    replaced by the certified ones; rows the certification refutes (a peak between samples that
+    no travel time can meet) become infeasible, cost ``infeasible_cost`` plus their excess, and
+    the kind of their worst peak is named in ``violations``. Margins stay those of the grid."""
+    rows = np.flatnonzero(ev.feasible)
+    if rows.size == 0:
+        return ev
+    c = certifier(X[rows])
+    T, J, cost, feasible = ev.T.copy(), ev.J.copy(), ev.cost.copy(), ev.feasible.copy()
+    T[rows], J[rows], feasible[rows] = c.T, c.J, c.feasible
+    bad = ~c.feasible
+    cost[rows] = np.where(bad, infeasible_cost + np.maximum(c.excess, 1e-9), c.J)
+    violations = {k: v.copy() for k, v in ev.violations.items()}
+    for r, w, e in zip(rows[bad], c.worst[bad], c.excess[bad], strict=True):
+        kind = CHANNEL_KINDS[min(int(w) // certifier.n, 3)]
+        violations[kind][r] = max(float(e), 1e-9)
+    return replace(ev, cost=cost, T=T, J=J, feasible=feasible, violations=violations)
