@@ -119,11 +119,12 @@ class Result:
 
     ``x`` (d,) in [-1, 1]: the best candidate: the feasible one of lowest cost if any was
     found, else the one of lowest cost; ``cost``, ``T`` (s), ``J``, ``feasible``: its
-    evaluation; ``evaluations``: evaluator evaluations used (== the budget unless the callback
-    stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the anytime
-    curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
-    ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``: every
-    option of the method, defaults included.
+    evaluation (certified between samples when the evaluator has ``certify``, see
+    :class:`Recorder`); ``evaluations``: evaluator evaluations used (== the budget unless the
+    callback stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the
+    anytime curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
+    ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``:
+    every option of the method, defaults included.
     """
 
     x: np.ndarray
@@ -483,10 +484,17 @@ class Recorder:
     ``record(X, evaluation)`` after every evaluator call; ``result(...)`` at the end. The clock
     starts when the recorder is made. The incumbent is the feasible candidate of lowest cost,
     or the candidate of lowest cost while none is feasible.
+
+    ``certify``, optional: ``certify(X) -> evaluation`` of the rows ``X`` with certified values
+    (``Evaluator.certify``: T, J and cost checked between samples, never below the grid's). Then
+    the incumbent, ``Result`` and ``History`` hold certified values: the feasible rows whose
+    (grid) cost is below the incumbent's certified cost are certified (the only ones that can
+    beat it), while the optimiser is still told the grid costs.
     """
 
-    def __init__(self, budget: int) -> None:
+    def __init__(self, budget: int, certify: Callable[[np.ndarray], Any] | None = None) -> None:
         self.budget = _check_count("budget", budget)
+        self._certify = certify
         self.evaluations = 0
         self._start = time.perf_counter()
         self._rows: list[tuple[int, float, float, float]] = []
@@ -495,7 +503,10 @@ class Recorder:
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
         """Account for the evaluation of ``X`` ``(n, d)``; return its costs ``(n,)``."""
-        cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
+        grid_cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
+        cost = grid_cost
+        if self._certify is not None:
+            cost, T, J, feasible = self._certified(X, grid_cost, T, J, feasible)
         self.evaluations += len(X)
         self._best_cost = min(self._best_cost, float(cost.min()))
         candidates = np.flatnonzero(feasible) if feasible.any() else np.arange(len(X))
@@ -511,7 +522,18 @@ class Recorder:
         self._rows.append(
             (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
         )
-        return cost
+        return grid_cost
+
+    def _certified(self, X, cost, T, J, feasible) -> tuple[np.ndarray, ...]:
+        """``cost, T, J, feasible`` with the rows that may beat the incumbent certified."""
+        bar = self._best[1] if self._best is not None and self._best[4] else math.inf
+        rows = np.flatnonzero(feasible & (cost < bar))
+        if rows.size == 0:
+            return cost, T, J, feasible
+        out = _evaluation_fields(self._certify(np.asarray(X)[rows]), rows.size)
+        cost, T, J, feasible = (a.copy() for a in (cost, T, J, feasible))
+        cost[rows], T[rows], J[rows], feasible[rows] = out
+        return cost, T, J, feasible
 
     @property
     def best_T(self) -> float:
@@ -620,7 +642,7 @@ def minimize(
     if x0 is None:
         x0 = evaluator.initial_guess()
     optimiser = factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
-    recorder = Recorder(budget)
+    recorder = Recorder(budget, certify=getattr(evaluator, "certify", None))
     try:
         while recorder.evaluations < budget:
             n = min(optimiser.batch_size, budget - recorder.evaluations)

@@ -167,16 +167,16 @@ def test_too_many_obstacles_is_a_clear_error():
 
 
 # -- step --------------------------------------------------------------------------------------
-def test_step_rewards_minus_the_evaluators_cost_and_ends_the_episode():
+def test_step_rewards_minus_the_evaluators_certified_cost_and_ends_the_episode():
     env = env_of("p2")
     evaluator = Evaluator("p2")
     obs0, _ = env.reset(seed=0)
     X = np.random.default_rng(0).uniform(-1, 1, (4, env.action_space.shape[0]))
     X[0] = evaluator.initial_guess()
-    ev = evaluator.evaluate(X)
+    ev = evaluator.certify(X)  # the env reports certified values
     for i, x in enumerate(X):
         obs, reward, terminated, truncated, info = env.step(x.astype(np.float32))
-        ref = evaluator.evaluate(x.astype(np.float32)[None].astype(float))
+        ref = evaluator.certify(x.astype(np.float32)[None].astype(float))
         assert reward == pytest.approx(-ref.cost[0], rel=1e-12)
         assert reward == pytest.approx(-ev.cost[i], rel=1e-5)
         assert terminated is True and truncated is False

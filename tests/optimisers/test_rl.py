@@ -148,7 +148,7 @@ def test_sb3_vec_env_over_the_vector_env_returns_rewards_and_terminal_observatio
     obs = env.reset()
     A = np.random.default_rng(0).uniform(-1, 1, (4, venv.single_action_space.shape[0]))
     nxt, rewards, dones, infos = env.step(A)
-    ref = Evaluator("p1").evaluate(A)
+    ref = Evaluator("p1").certify(A)  # the vector env reports certified values
     np.testing.assert_allclose(rewards, -ref.cost.astype(np.float32), rtol=1e-6)
     assert dones.all() and nxt.shape == obs.shape == (4, venv.single_observation_space.shape[0])
     for i, info in enumerate(infos):

@@ -141,8 +141,9 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    ``-cost``: minus the evaluator's graded cost. A feasible candidate costs J(T*) (seconds;
-    T* for minimum time); an infeasible one ``INFEASIBLE_COST`` (1000) plus its normalised
+    ``-cost``: minus the evaluator's graded cost, certified (``Evaluator.certify``: every bound
+    checked between samples too). A feasible candidate costs J(T*) (seconds; T* for minimum
+    time); an infeasible one ``INFEASIBLE_COST`` (1000) plus its normalised
     violations, so feasible candidates always score higher.
 
     ## Starting State
@@ -223,7 +224,7 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action):
         x, clipped = check_actions(action, self.action_space.shape)
-        ev = self.task.evaluator.evaluate(x[None, :])
+        ev = self.task.evaluator.certify(x[None, :])  # T, J checked between samples
         self._last_x = x
         self._last_trajectory = None
         info = evaluation_info(ev, 0, bool(clipped))

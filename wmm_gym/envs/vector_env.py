@@ -113,7 +113,7 @@ class WMMVectorEnv(VectorEnv):
         margins = {k: np.empty(n) for k in CONSTRAINTS}
         violations = {k: np.empty(n) for k in CONSTRAINTS}
         for task, rows in self._groups():
-            ev = task.evaluator.evaluate(X[rows])  # one call per distinct task
+            ev = task.evaluator.certify(X[rows])  # one call per task; T, J certified
             cost[rows], feasible[rows] = ev.cost, ev.feasible
             T[rows] = np.where(ev.feasible, ev.T, np.inf)  # as WMMEnv's info: inf, not nan
             J[rows] = np.where(ev.feasible, ev.J, np.inf)
