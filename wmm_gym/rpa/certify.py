@@ -219,7 +219,9 @@ class Certifier:
             over[rows[estar > self.tolerance[c]]] = True
             if rnd == MAX_ROUNDS or not np.any(estar > CONVERGED):
                 break
-            pts = _cat(pts, _scatter(rows, xstar, B))
+            # rows stop one by one (so a row's T does not depend on the batch)
+            moving = np.isin(rows, rows[estar > CONVERGED])
+            pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
             extra = self._coefficients(par.at_xi(cp, pts))
             clip = self._clip(base, extra)
