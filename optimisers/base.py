@@ -487,10 +487,15 @@ class Recorder:
 
     ``certify``, optional: ``certify(X) -> evaluation`` of the rows ``X`` with certified values
     (``Evaluator.certify``: T, J and cost checked between samples, never below the grid's). Then
-    the incumbent, ``Result`` and ``History`` hold certified values: the feasible rows whose
-    (grid) cost is below the incumbent's certified cost are certified (the only ones that can
-    beat it), while the optimiser is still told the grid costs.
+    the incumbent, ``Result`` and ``History`` hold certified values only, while the optimiser is
+    still told the grid costs: the feasible rows whose grid cost is below the incumbent's
+    certified cost (the only ones that can beat it) are queued and certified together, in one
+    call once ``CERTIFY_BATCH`` rows are queued and at :meth:`result`; the calls since are then
+    replayed in order. Between such calls :meth:`progress` reports the certified state of the
+    last one (it may lag by up to ``CERTIFY_BATCH`` queued rows).
     """
+
+    CERTIFY_BATCH = 64
 
     def __init__(self, budget: int, certify: Callable[[np.ndarray], Any] | None = None) -> None:
         self.budget = _check_count("budget", budget)
@@ -500,40 +505,58 @@ class Recorder:
         self._rows: list[tuple[int, float, float, float]] = []
         self._best_cost = math.inf
         self._best: tuple[np.ndarray, float, float, float, bool] | None = None
+        # calls since the last certification: (history index, (X, cost, T, J, feasible) of the
+        # rows kept now, queued rows X); and the state before them
+        self._log: list[tuple[int, tuple[np.ndarray, ...], np.ndarray]] = []
+        self._queued = 0
+        self._before = (self._best_cost, self._best)
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
         """Account for the evaluation of ``X`` ``(n, d)``; return its costs ``(n,)``."""
-        grid_cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
-        cost = grid_cost
-        if self._certify is not None:
-            cost, T, J, feasible = self._certified(X, grid_cost, T, J, feasible)
+        cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
+        X = np.asarray(X, dtype=float)
         self.evaluations += len(X)
+        now = (X, cost, T, J, feasible)
+        if self._certify is not None:
+            bar = self._best[1] if self._best is not None and self._best[4] else math.inf
+            later = feasible & (cost < bar)
+            now = tuple(a[~later] for a in now)
+            self._log.append((len(self._rows), now, X[later]))
+            self._queued += int(later.sum())
+        self._consider(*now)
+        self._rows.append(
+            (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
+        )
+        if self._queued >= self.CERTIFY_BATCH:
+            self._flush()
+        return cost
+
+    def _consider(self, X, cost, T, J, feasible) -> None:
+        """Update the incumbent and the least cost with rows ``(X, cost, T, J, feasible)``."""
+        if len(X) == 0:
+            return
         self._best_cost = min(self._best_cost, float(cost.min()))
         candidates = np.flatnonzero(feasible) if feasible.any() else np.arange(len(X))
         i = int(candidates[np.argmin(cost[candidates])])
         if self._best is None or (bool(feasible[i]), -cost[i]) > (self._best[4], -self._best[1]):
-            self._best = (
-                np.array(X[i], dtype=float),
-                float(cost[i]),
-                float(T[i]),
-                float(J[i]),
-                bool(feasible[i]),
-            )
-        self._rows.append(
-            (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
-        )
-        return grid_cost
+            self._best = (X[i].copy(), float(cost[i]), float(T[i]), float(J[i]), bool(feasible[i]))
 
-    def _certified(self, X, cost, T, J, feasible) -> tuple[np.ndarray, ...]:
-        """``cost, T, J, feasible`` with the rows that may beat the incumbent certified."""
-        bar = self._best[1] if self._best is not None and self._best[4] else math.inf
-        rows = np.flatnonzero(feasible & (cost < bar))
-        if rows.size == 0:
-            return cost, T, J, feasible
-        out = _evaluation_fields(self._certify(np.asarray(X)[rows]), rows.size)
-        cost, T, J, feasible = (a.copy() for a in (cost, T, J, feasible))
-        cost[rows], T[rows], J[rows], feasible[rows] = out
-        return cost, T, J, feasible
+    def _flush(self) -> None:
+        """Certify the queued rows in one call and replay the calls since the last flush."""
+        if self._queued:
+            queued = np.concatenate([q for _, _, q in self._log])
+            out = _evaluation_fields(self._certify(queued), len(queued))
+            self._best_cost, self._best = self._before
+            start = 0
+            for k, now, q in self._log:
+                rows = slice(start, start + len(q))
+                start += len(q)
+                self._consider(*now)
+                self._consider(q, *(a[rows] for a in out))
+                _, wall, _, _ = self._rows[k]
+                self._rows[k] = (self._rows[k][0], wall, self._best_cost, self.best_T)
+        self._log, self._queued = [], 0
+        self._before = (self._best_cost, self._best)
 
     @property
     def best_T(self) -> float:
@@ -554,6 +577,7 @@ class Recorder:
         options: Mapping[str, Any],
     ) -> Result:
         """The :class:`Result` of the run so far (at least one :meth:`record` needed)."""
+        self._flush()
         if self._best is None:
             raise RuntimeError("Recorder.result() before any evaluation was recorded")
         x, cost, T, J, feasible = self._best
