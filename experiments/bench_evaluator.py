@@ -16,6 +16,11 @@ Then the same calls are repeated with the evaluator's own stage calls wrapped in
 checks, joint and curvature bounds, the graded cost). Threads are limited to one (BLAS) and the
 process is pinned to one core where the OS allows.
 
+The certification columns time ``Evaluator.certify`` given each call's evaluation (so only the
+certification of its feasible rows between samples, :mod:`wmm_gym.rpa.certify`): per call, per
+feasible row, and the evaluation rate a search would have if every feasible row were certified
+inside the evaluation (the searches do not: only the rows that may beat the best so far are).
+
 ``--profile P`` also runs cProfile on the batched path of problem P and prints the top entries by
 internal time.
 """
@@ -122,6 +127,18 @@ def bench(pid: str, batch: int, repeats: int) -> dict:
                 best[k] += parts[k]
             best["rest"] += t - sum(parts.values())
     timed = sum(best.values())
+    # certification of the feasible rows between samples (Evaluator.certify, given the
+    # evaluation): its cost per call, and the rate if the search saw certified values
+    evals = [ev.evaluate(X) for X in batches]
+    ev.certify(batches[0], evals[0])  # warm (builds the certifier)
+    certs = np.empty((repeats, len(batches)))
+    for r in range(repeats):
+        for j, (X, e) in enumerate(zip(batches, evals, strict=True)):
+            t0 = time.perf_counter()
+            ev.certify(X, e)
+            certs[r, j] = time.perf_counter() - t0
+    cert = float(certs.min(axis=0).sum())
+    n_feasible = int(sum(e.feasible.sum() for e in evals))
 
     return {
         "problem": pid,
@@ -130,6 +147,9 @@ def bench(pid: str, batch: int, repeats: int) -> dict:
         "ms_per_call": 1e3 * total / len(batches),
         "feasible": feasible,
         "shares": {k: v / timed for k, v in best.items()},
+        "certify_ms_per_call": 1e3 * cert / len(batches),
+        "certify_ms_per_row": 1e3 * cert / max(n_feasible, 1),
+        "certified_rate": n / (total + cert),
     }
 
 
@@ -163,15 +183,17 @@ def main(argv=None) -> None:
     where = _pin_one_core()
     print(f"default sampling, best of {args.repeats} passes; {where}; 1 BLAS thread\n")
     head = " | ".join(f"{k} %" for k in (*STAGES, "rest"))
-    print(f"| problem | B | evaluations/s | ms per call | feasible | {head} |")
-    print("|---|---|---|---|---|" + "---|" * (len(STAGES) + 1))
+    cert = "certify ms per call | certify ms per feasible row | evaluations/s if all certified"
+    print(f"| problem | B | evaluations/s | ms per call | feasible | {head} | {cert} |")
+    print("|---|---|---|---|---|" + "---|" * (len(STAGES) + 4))
     for pid in args.problems:
         for batch in args.batches:
             r = bench(pid, batch, args.repeats)
             shares = " | ".join(f"{100 * v:.0f}" for v in r["shares"].values())
             print(
                 f"| {pid} | {batch} | {r['rate']:.0f} | {r['ms_per_call']:.2f} | "
-                f"{100 * r['feasible']:.0f} % | {shares} |"
+                f"{100 * r['feasible']:.0f} % | {shares} | {r['certify_ms_per_call']:.2f} | "
+                f"{r['certify_ms_per_row']:.3f} | {r['certified_rate']:.0f} |"
             )
     if args.profile:
         print(f"\ncProfile of {args.profile}, B = {args.profile_batch}:\n")

@@ -165,6 +165,148 @@ def mpp_free_variables(problem: Problem) -> tuple[int, ...]:
     return tuple(i for i in _EE_PLATFORM_COMPONENTS if free[i])
 
 
+def check_discretisation(disc) -> None:
+    """ValueError naming the field unless the discretisation can build a parametrisation."""
+    if disc.platform_order < 3:
+        raise ValueError(
+            f"discretisation.platform_order is {disc.platform_order}; expected >= 3 (C1 heading)"
+        )
+    if disc.order < 2:
+        raise ValueError(f"discretisation.order is {disc.order}; expected >= 2")
+    if disc.arm_nodes < 0 or disc.platform_nodes < 0:
+        raise ValueError(
+            f"discretisation np_={disc.platform_nodes}, na={disc.arm_nodes}; expected >= 0 nodes"
+        )
+    if not disc.corridor_half_width > 0:
+        raise ValueError(
+            f"discretisation.corridor_half_width is {disc.corridor_half_width}; expected > 0"
+        )
+    if disc.samples < 2:
+        raise ValueError(f"discretisation.samples is {disc.samples}; expected >= 2")
+
+
+def build_layout(
+    nm: int, np_: int, na_nodes: int, na: int, is_mpp: bool, n_free: int
+) -> tuple[Layout, int]:
+    """The :class:`Layout` of x and its length d: motion (nm), platform (2 np_), arm
+    (na na_nodes), then for MPP tasks goal_arm (na) and goal_ee (n_free)."""
+    sizes = [nm, 2 * np_, na * na_nodes]
+    sizes += [na, n_free] if is_mpp else [0, 0]
+    ends = np.cumsum([0] + sizes)
+    layout = Layout(*(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True)))
+    return layout, int(ends[-1])
+
+
+class GoalMap:
+    """The final configuration of the candidates: fixed (GPP) or from the x variables (MPP).
+
+    For an MPP task (section 5.3) the final arm configuration is searched over the joint ranges
+    ``qa_lo, qa_hi`` and the free end-effector components among (x, y, yaw) over the floor and
+    [-pi, pi]; the final platform pose follows from eq. (13), and ``residual`` is what it cannot
+    reach of the fixed (z, pitch, roll) components.
+
+    Attributes: ``is_mpp``; ``free_vars`` (indices of the free end-effector components, in x
+    order); ``nominal_goal_q`` (3 + na,) and ``nominal_ee`` (6,) the nominal final configuration
+    and end-effector state (``goal_arm``, ``goal_ee`` or their defaults for MPP tasks).
+    """
+
+    def __init__(self, problem: Problem, qa_lo, qa_hi, goal_arm=None, goal_ee=None):
+        robot, na = problem.robot, problem.robot.na
+        self.robot, self.qa_lo, self.qa_hi = robot, qa_lo, qa_hi
+        self.is_mpp = problem.is_mpp
+        self.free_vars = mpp_free_variables(problem)
+        if not self.is_mpp:
+            self.nominal_goal_q = np.asarray(problem.goal.q, dtype=float)
+            self.nominal_ee = ee_state(robot, self.nominal_goal_q)
+            return
+        free = np.asarray(problem.goal.free, dtype=bool)
+        self._free_residual = np.array([free[i] for i in _EE_ARM_COMPONENTS])
+        W, H = problem.floor
+        ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
+        self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
+        self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
+        qa_g = default_goal_arm(problem) if goal_arm is None else np.asarray(goal_arm, float)
+        ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
+        if qa_g.shape != (na,) or ee_g.shape != (6,):
+            raise ValueError(
+                f"goal_arm has shape {qa_g.shape}, goal_ee {ee_g.shape}; expected ({na},), (6,)"
+            )
+        ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
+        ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
+        pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
+        self.nominal_goal_q = np.concatenate([pose, qa_g])
+        self.nominal_ee = ee_n
+
+    def decode(self, x_arm: np.ndarray, x_ee: np.ndarray) -> tuple[np.ndarray, ...]:
+        """``goal_q`` (B, 3 + na), ``ee_goal`` (B, 6), ``residual`` (B, 3) of the goal variables
+        ``x_arm`` (B, na) and ``x_ee`` (B, len(free_vars)) in [-1, 1] (empty for GPP tasks)."""
+        B = len(x_arm)
+        ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
+        if not self.is_mpp:
+            return np.repeat(self.nominal_goal_q[None], B, axis=0), ee_goal, np.zeros((B, 3))
+        qa_g = self.qa_lo + 0.5 * (x_arm + 1.0) * (self.qa_hi - self.qa_lo)  # eq. (13)
+        ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (x_ee + 1.0) * (
+            self._ee_hi - self._ee_lo
+        )
+        pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
+        residual = np.where(self._free_residual, 0.0, residual)
+        return np.concatenate([pose, qa_g], axis=1), ee_goal, residual
+
+    def encode(self, goal_q: np.ndarray, ee_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee``."""
+        span = self.qa_hi - self.qa_lo
+        x_arm = 2.0 * (np.asarray(goal_q)[:, 3:] - self.qa_lo) / span - 1.0
+        ee = np.asarray(ee_goal, dtype=float)[:, list(self.free_vars)]
+        return x_arm, 2.0 * (ee - self._ee_lo) / (self._ee_hi - self._ee_lo) - 1.0
+
+
+def assemble(
+    arm: UniformBSpline, cp: ControlPoints, xi, lam, lam_xi, lam_xixi, P, theta
+) -> Profiles:
+    """Profiles from lambda and its xi-derivatives (B, S), the platform path P (4, 2, B, S) and
+    its heading there, and the arm path (basis ``arm``, control points ``cp.arm``): the chain
+    rule of eq. (9) and the path's curvature."""
+    B, S, na = lam.shape[0], lam.shape[1], cp.arm.shape[2]
+    (x, y), (xl, yl), (xll, yll), (xlll, ylll) = P
+    n2 = np.maximum(xl * xl + yl * yl, 1e-300)
+    cross = xl * yll - yl * xll
+    th_l = cross / n2
+    # d/dlambda of (x' y'' - y' x'') / |P'|^2; the x'' y'' terms cancel
+    th_ll = ((xl * ylll - yl * xlll) - 2.0 * th_l * (xl * xll + yl * yll)) / n2
+    curvature = th_l / np.sqrt(n2)
+
+    Qa = arm.derivatives(cp.arm, lam)  # (3, na, B, S)
+
+    l1, l1sq, l2 = lam_xi, lam_xi * lam_xi, lam_xixi
+    q = np.empty((3 + na, B, S))  # filled coordinate-major, returned as (B, S, 3 + na) views
+    q_xi = np.empty_like(q)
+    q_xixi = np.empty_like(q)
+    q[0], q[1], q[2] = x, y, theta
+    q[3:] = Qa[0]
+    # chain rule: q_xi = P_l lambda', q_xixi = P_ll lambda'^2 + P_l lambda''
+    np.multiply(xl, l1, out=q_xi[0])
+    np.multiply(yl, l1, out=q_xi[1])
+    np.multiply(th_l, l1, out=q_xi[2])
+    np.multiply(Qa[1], l1, out=q_xi[3:])
+    q_xixi[0] = xll * l1sq + xl * l2
+    q_xixi[1] = yll * l1sq + yl * l2
+    q_xixi[2] = th_ll * l1sq + th_l * l2
+    q_xixi[3:] = Qa[2] * l1sq + Qa[1] * l2
+    q, q_xi, q_xixi = (np.moveaxis(a, 0, -1) for a in (q, q_xi, q_xixi))
+    return Profiles(
+        xi=xi,
+        lam=lam,
+        lam_xi=lam_xi,
+        lam_xixi=lam_xixi,
+        q=q,
+        q_xi=q_xi,
+        q_xixi=q_xixi,
+        curvature=curvature,
+        goal_q=cp.goal_q,
+        residual=cp.residual,
+    )
+
+
 class Parametrisation:
     """The map x in [-1, 1]^d <-> control points -> sampled profiles of one problem.
 
@@ -172,8 +314,9 @@ class Parametrisation:
     ----------
     problem : the problem (robot, start, goal, floor, limits, discretisation).
     centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor. Default:
-        :func:`wmm_gym.rpa.corridor.node_centres` on :func:`wmm_gym.rpa.corridor.milestones` with
-        ``discretisation.platform_nodes`` nodes. Np is ``len(centres)``; Na is ``discretisation.arm_nodes``.
+        :func:`wmm_gym.rpa.roadmap.node_centres` on :func:`wmm_gym.rpa.roadmap.milestones` with
+        ``discretisation.platform_nodes`` nodes. Np is ``len(centres)``; Na is
+        ``discretisation.arm_nodes``.
     goal_arm : (na,) MPP only: nominal final arm configuration that fixes the corridor's end (for
         the default centres and d0, d1). Default: the middle of the joint ranges.
     goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
@@ -196,27 +339,10 @@ class Parametrisation:
         goal_arm: np.ndarray | None = None,
         goal_ee: np.ndarray | None = None,
     ):
-        disc = problem.discretisation
-        robot = problem.robot
+        check_discretisation(problem.discretisation)
         self.problem = problem
-        self.robot = robot
-        self.nq = robot.nq
-        na = robot.na
-        if disc.platform_order < 3:
-            raise ValueError(
-                f"discretisation.platform_order is {disc.platform_order}; "
-                "expected >= 3 (C1 heading)"
-            )
-        if disc.order < 2:
-            raise ValueError(f"discretisation.order is {disc.order}; expected >= 2")
-        if disc.arm_nodes < 0 or disc.platform_nodes < 0:
-            raise ValueError(f"discretisation np_={disc.platform_nodes}, na={disc.arm_nodes}; expected >= 0 nodes")
-        if not disc.corridor_half_width > 0:
-            raise ValueError(
-                f"discretisation.corridor_half_width is {disc.corridor_half_width}; expected > 0"
-            )
-        if disc.samples < 2:
-            raise ValueError(f"discretisation.samples is {disc.samples}; expected >= 2")
+        self.robot = problem.robot
+        self.nq = problem.robot.nq
         self.start = np.asarray(problem.start, dtype=float)
         self.qa_lo, self.qa_hi = arm_bounds(problem)
         if np.any(self.qa_hi <= self.qa_lo):
@@ -224,38 +350,27 @@ class Parametrisation:
                 f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "
                 "expected qa_min < qa_max"
             )
+        self._init_goal(goal_arm, goal_ee)
+        self._init_corridor(centres)
+        self._init_bases()
+        self.layout, self.dim = build_layout(
+            self.nm, self.np_, self.na_nodes, self.robot.na, self.is_mpp, len(self.free_vars)
+        )
 
-        # -- goal ---------------------------------------------------------------------------
-        self.is_mpp = problem.is_mpp
-        self.free_vars = mpp_free_variables(problem)
-        if self.is_mpp:
-            free = np.asarray(problem.goal.free, dtype=bool)
-            self._free_residual = np.array([free[i] for i in _EE_ARM_COMPONENTS])
-            W, H = problem.floor
-            ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
-            self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
-            self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
-            qa_g = default_goal_arm(problem) if goal_arm is None else np.asarray(goal_arm, float)
-            ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
-            if qa_g.shape != (na,) or ee_g.shape != (6,):
-                raise ValueError(
-                    f"goal_arm has shape {qa_g.shape}, goal_ee {ee_g.shape}; expected ({na},), (6,)"
-                )
-            ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
-            ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
-            pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
-            self.nominal_goal_q = np.concatenate([pose, qa_g])
-            self.nominal_ee = ee_n
-        else:
-            self.nominal_goal_q = np.asarray(problem.goal.q, dtype=float)
-            self.nominal_ee = ee_state(robot, self.nominal_goal_q)
+    def _init_goal(self, goal_arm: np.ndarray | None, goal_ee: np.ndarray | None) -> None:
+        """The final configuration's map (:class:`GoalMap`) and its nominal values."""
+        self.goal = GoalMap(self.problem, self.qa_lo, self.qa_hi, goal_arm, goal_ee)
+        self.is_mpp, self.free_vars = self.goal.is_mpp, self.goal.free_vars
+        self.nominal_goal_q, self.nominal_ee = self.goal.nominal_goal_q, self.goal.nominal_ee
         if self.nominal_goal_q.shape != (self.nq,) or self.start.shape != (self.nq,):
             raise ValueError(
                 f"start has shape {self.start.shape}, goal {self.nominal_goal_q.shape}; "
-                f"expected ({self.nq},) for robot {robot.name}"
+                f"expected ({self.nq},) for robot {self.robot.name}"
             )
 
-        # -- corridor boxes -----------------------------------------------------------------
+    def _init_corridor(self, centres: np.ndarray | None) -> None:
+        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a))."""
+        problem, disc = self.problem, self.problem.discretisation
         if centres is None:
             goal_xy = self.nominal_goal_q[:2]
             ms = roadmap.milestones(problem, goal_xy=goal_xy)
@@ -282,7 +397,9 @@ class Parametrisation:
         self.d0 = max(length * g[1], 1e-3)
         self.d1 = max(length * (1.0 - g[-2]), 1e-3)
 
-        # -- bases --------------------------------------------------------------------------
+    def _init_bases(self) -> None:
+        """The motion, platform and arm spline bases and the default xi grid."""
+        disc = self.problem.discretisation
         self.nm = disc.nm
         self.na_nodes = disc.arm_nodes
         self.motion = MotionBasis(disc.nm, disc.motion_degree)
@@ -292,15 +409,6 @@ class Parametrisation:
         self.arm = UniformBSpline(self.na_nodes + 2, min(disc.order, self.na_nodes + 2), n_der=2)
         self.xi = np.linspace(0.0, 1.0, disc.samples)
         self._grid = self._motion_grid(self.xi)
-
-        # -- layout -------------------------------------------------------------------------
-        sizes = [self.nm, 2 * self.np_, na * self.na_nodes]
-        sizes += [na, len(self.free_vars)] if self.is_mpp else [0, 0]
-        ends = np.cumsum([0] + sizes)
-        self.layout = Layout(
-            *(slice(int(a), int(b)) for a, b in zip(ends[:-1], ends[1:], strict=True))
-        )
-        self.dim = int(ends[-1])
 
     # -- x <-> control points ---------------------------------------------------------------
     def _check(self, X: np.ndarray) -> np.ndarray:
@@ -326,19 +434,7 @@ class Parametrisation:
         arm_free = X[:, L.arm].reshape(B, self.na_nodes, na)
         arm_free = self.qa_lo + 0.5 * (arm_free + 1.0) * (self.qa_hi - self.qa_lo)
 
-        if self.is_mpp:  # eq. (13)
-            qa_g = self.qa_lo + 0.5 * (X[:, L.goal_arm] + 1.0) * (self.qa_hi - self.qa_lo)
-            ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
-            ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (X[:, L.goal_ee] + 1.0) * (
-                self._ee_hi - self._ee_lo
-            )
-            pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
-            residual = np.where(self._free_residual, 0.0, residual)
-            goal_q = np.concatenate([pose, qa_g], axis=1)
-        else:
-            goal_q = np.repeat(self.nominal_goal_q[None], B, axis=0)
-            ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
-            residual = np.zeros((B, 3))
+        goal_q, ee_goal, residual = self.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
 
         platform = np.empty((B, self.np_ + 4, 2))  # eq. (6a): four fixed control points
         s = self.start
@@ -380,9 +476,7 @@ class Parametrisation:
         arm = np.asarray(cp.arm, dtype=float)[:, 1:-1]
         X[:, L.arm] = (2.0 * (arm - self.qa_lo) / span - 1.0).reshape(B, -1)
         if self.is_mpp:
-            X[:, L.goal_arm] = 2.0 * (np.asarray(cp.goal_q)[:, 3:] - self.qa_lo) / span - 1.0
-            ee = np.asarray(cp.ee_goal, dtype=float)[:, list(self.free_vars)]
-            X[:, L.goal_ee] = 2.0 * (ee - self._ee_lo) / (self._ee_hi - self._ee_lo) - 1.0
+            X[:, L.goal_arm], X[:, L.goal_ee] = self.goal.encode(cp.goal_q, cp.ee_goal)
         return X
 
     # -- sampled profiles -------------------------------------------------------------------
@@ -402,48 +496,6 @@ class Parametrisation:
         lam[:, at1] = 1.0
         np.clip(lam, 0.0, 1.0, out=lam)
         return lam, lam_xi, lam_xixi
-
-    def _assemble(self, cp, xi, lam, lam_xi, lam_xixi, P, theta) -> Profiles:
-        """Profiles from lambda and its xi-derivatives (B, S) and the platform path P there."""
-        B, S, na = lam.shape[0], lam.shape[1], self.robot.na
-        (x, y), (xl, yl), (xll, yll), (xlll, ylll) = P
-        n2 = np.maximum(xl * xl + yl * yl, 1e-300)
-        cross = xl * yll - yl * xll
-        th_l = cross / n2
-        # d/dlambda of (x' y'' - y' x'') / |P'|^2; the x'' y'' terms cancel
-        th_ll = ((xl * ylll - yl * xlll) - 2.0 * th_l * (xl * xll + yl * yll)) / n2
-        curvature = th_l / np.sqrt(n2)
-
-        Qa = self.arm.derivatives(cp.arm, lam)  # (3, na, B, S)
-
-        l1, l1sq, l2 = lam_xi, lam_xi * lam_xi, lam_xixi
-        q = np.empty((3 + na, B, S))  # filled coordinate-major, returned as (B, S, 3 + na) views
-        q_xi = np.empty_like(q)
-        q_xixi = np.empty_like(q)
-        q[0], q[1], q[2] = x, y, theta
-        q[3:] = Qa[0]
-        # chain rule: q_xi = P_l lambda', q_xixi = P_ll lambda'^2 + P_l lambda''
-        np.multiply(xl, l1, out=q_xi[0])
-        np.multiply(yl, l1, out=q_xi[1])
-        np.multiply(th_l, l1, out=q_xi[2])
-        np.multiply(Qa[1], l1, out=q_xi[3:])
-        q_xixi[0] = xll * l1sq + xl * l2
-        q_xixi[1] = yll * l1sq + yl * l2
-        q_xixi[2] = th_ll * l1sq + th_l * l2
-        q_xixi[3:] = Qa[2] * l1sq + Qa[1] * l2
-        q, q_xi, q_xixi = (np.moveaxis(a, 0, -1) for a in (q, q_xi, q_xixi))
-        return Profiles(
-            xi=xi,
-            lam=lam,
-            lam_xi=lam_xi,
-            lam_xixi=lam_xixi,
-            q=q,
-            q_xi=q_xi,
-            q_xixi=q_xixi,
-            curvature=curvature,
-            goal_q=cp.goal_q,
-            residual=cp.residual,
-        )
 
     def path_knots(self) -> np.ndarray:
         """(K,) interior knots, in lambda, of the platform and arm splines.
@@ -510,7 +562,7 @@ class Parametrisation:
             lam = np.clip(lam_c, 0.0, 1.0)
         P = self.platform.derivatives(cp.platform, lam)
         theta = np.arctan2(P[1, 1], P[1, 0])
-        return self._assemble(cp, xs, lam, lam_xi, lam_xixi, P, theta)
+        return assemble(self.arm, cp, xs, lam, lam_xi, lam_xixi, P, theta)
 
     def at_knots(self, cp: ControlPoints, prof: Profiles) -> Profiles:
         """Profiles of the candidates at every kink of the time law: first the xi where lambda
@@ -585,4 +637,4 @@ class Parametrisation:
             theta[:, at0] = self.start[2]
         else:
             theta = self._unwrapped(theta)
-        return self._assemble(cp, xi, lam, lam_xi, lam_xixi, P, theta)
+        return assemble(self.arm, cp, xi, lam, lam_xi, lam_xixi, P, theta)
