@@ -488,11 +488,14 @@ class Recorder:
     ``certify``, optional: ``certify(X) -> evaluation`` of the rows ``X`` with certified values
     (``Evaluator.certify``: T, J and cost checked between samples, never below the grid's). Then
     the incumbent, ``Result`` and ``History`` hold certified values only, while the optimiser is
-    still told the grid costs: the feasible rows whose grid cost is below the incumbent's
-    certified cost (the only ones that can beat it) are queued and certified together, in one
-    call once ``CERTIFY_BATCH`` rows are queued and at :meth:`result`; the calls since are then
-    replayed in order. Between such calls :meth:`progress` reports the certified state of the
-    last one (it may lag by up to ``CERTIFY_BATCH`` queued rows).
+    still told the grid costs. A feasible row counts only once certified; the ones certified
+    are those that improve the least grid cost of the run so far (a few per improving call, so
+    the cost stays small; every row below the certified incumbent's cost would let most of a
+    converging population through, its grid costs being that close). They
+    are queued and certified together, in one call once ``CERTIFY_BATCH`` rows are queued and at
+    :meth:`result`; the calls since are then replayed in order. Between such calls
+    :meth:`progress` reports the certified state after the last one (it lags by up to
+    ``CERTIFY_BATCH`` queued rows).
     """
 
     CERTIFY_BATCH = 64
@@ -510,6 +513,7 @@ class Recorder:
         self._log: list[tuple[int, tuple[np.ndarray, ...], np.ndarray]] = []
         self._queued = 0
         self._before = (self._best_cost, self._best)
+        self._grid_best = math.inf  # least grid cost of a feasible row so far
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
         """Account for the evaluation of ``X`` ``(n, d)``; return its costs ``(n,)``."""
@@ -517,10 +521,11 @@ class Recorder:
         X = np.asarray(X, dtype=float)
         self.evaluations += len(X)
         now = (X, cost, T, J, feasible)
-        if self._certify is not None:
-            bar = self._best[1] if self._best is not None and self._best[4] else math.inf
-            later = feasible & (cost < bar)
-            now = tuple(a[~later] for a in now)
+        if self._certify is not None:  # feasible rows count once certified
+            later = feasible & (cost < self._grid_best)
+            if feasible.any():
+                self._grid_best = min(self._grid_best, float(cost[feasible].min()))
+            now = tuple(a[~feasible] for a in now)
             self._log.append((len(self._rows), now, X[later]))
             self._queued += int(later.sum())
         self._consider(*now)
