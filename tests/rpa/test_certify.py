@@ -210,3 +210,66 @@ def test_pinocchio_torques_and_zmp_at_the_certified_time():
     assert worst <= 1.0 + TOLERANCE and phi >= -PHI_TOLERANCE, (worst, phi)
     worst_g, phi_g = pinocchio_worst(ev, x, T_grid)
     assert T > T_grid and (worst_g > 1.0 + 1e-6 or phi_g < -1e-9), (worst_g, phi_g)
+
+
+# -- what a run reports ----------------------------------------------------------------------------
+class _Toy:
+    """An evaluator whose certified cost is its grid cost times 1 + |x_1| / 100 (feasible where
+    x_0 > -0.5), to check the Recorder's bookkeeping against a plain replay."""
+
+    dim = 3
+    problem = None
+
+    def __init__(self):
+        self.certified_rows = 0
+
+    def initial_guess(self):
+        return np.full(self.dim, 0.5)
+
+    def _ev(self, X, factor):
+        from wmm_gym.rpa.evaluator import Evaluation
+
+        X = np.asarray(X, dtype=float)
+        ok = X[:, 0] > -0.5
+        c = 1.0 + np.sum(X**2, axis=1) * factor
+        cost = np.where(ok, c, 1000.0 + np.abs(X[:, 0]))
+        T = np.where(ok, c, np.nan)
+        return Evaluation(cost=cost, T=T, J=T, feasible=ok, margins={}, violations={})
+
+    def evaluate(self, X):
+        return self._ev(X, 1.0)
+
+    def certify(self, X):
+        self.certified_rows += len(X)
+        return self._ev(X, 1.0 + np.abs(np.asarray(X)[:, 1]) / 100)
+
+
+def test_run_reports_the_best_certified_row_among_the_grid_improvements():
+    toy = _Toy()
+    res = optimisers.minimize("random", toy, budget=600, seed=3)
+    # replay: every feasible row improving the least grid cost so far is certified; the result
+    # is the least certified among them, and the history the running least at every call
+    rng_rows = []
+    grid_best, best = np.inf, (np.inf, None)
+    for X in _batches_of_random(toy, 600, seed=3):
+        e, c = toy.evaluate(X), toy.certify(X)
+        for i in range(len(X)):  # rows of one call are measured against the previous calls
+            if e.feasible[i] and e.cost[i] < grid_best and c.cost[i] < best[0]:
+                best = (float(c.cost[i]), X[i])
+        if e.feasible.any():
+            grid_best = min(grid_best, float(e.cost[e.feasible].min()))
+        rng_rows.append(best[0])
+    assert res.T == best[0] and np.array_equal(res.x, best[1])
+    np.testing.assert_array_equal(res.history.best_T, rng_rows)
+    assert res.T == float(toy.certify(res.x[None]).T[0])
+
+
+def _batches_of_random(toy, budget, seed):
+    """The batches ``minimize("random", ...)`` evaluates (ask/tell replayed)."""
+    opt = optimisers.get("random")(toy.dim, x0=toy.initial_guess(), seed=seed, budget=budget)
+    done = 0
+    while done < budget:
+        X = opt.ask(min(opt.batch_size, budget - done))
+        opt.tell(X, toy.evaluate(X).cost)
+        done += len(X)
+        yield X

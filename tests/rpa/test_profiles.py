@@ -1,13 +1,15 @@
 """Tests of wmm_gym.rpa.profiles: x <-> control points, sampled profiles and their derivatives.
 
 Oracles: scipy's BSpline (the path splines), central finite differences (the xi-derivatives),
-three-point (Menger) curvature, wmm_gym.model.kinematics.ee_state (MPP goals).
+three-point (Menger) curvature, wmm_gym.model.kinematics.ee_state (MPP goals); one-sided
+differences of lambda'' (the motion knots' kinks); the shared-grid sampler (per-row points).
 Problems are built from the dataclasses (``make_problem``), independently of the loader.
 """
 
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -398,3 +400,72 @@ def test_mpp_wmm3_reports_the_unreachable_residual():
     np.testing.assert_allclose(pr.residual[:, 1], wrap(target[4] - ee[:, 4]), atol=1e-9)
     np.testing.assert_allclose(pr.residual[:, 2], wrap(target[5] - ee[:, 5]), atol=1e-9)
     assert np.abs(pr.residual).max() > 0.05
+
+
+# -- the kinks of the time law ----------------------------------------------------------------
+@pytest.mark.parametrize("nm", [1, 3, 6])
+def test_motion_knots_are_where_lambda_third_derivative_jumps(nm):
+    """The motion knots are the interior knots of lambda' (uniform: j / nm for degree 2);
+    one-sided finite differences of lambda'' have different slopes there, and nowhere else."""
+    p = PROBLEMS["p1"]
+    p = replace(p, discretisation=replace(p.discretisation, nm=nm))
+    par = Parametrisation(p, par_of("p1").centres)
+    km = par.motion_knots()
+    np.testing.assert_allclose(km, np.arange(1, nm) / nm, atol=1e-15)
+    x = random_x(par, 1, seed=5)
+    h = 1e-4
+    for xi0 in [*km, 0.123, 0.777]:
+        l2 = par.profiles(
+            x, xi=np.array([xi0 - 2 * h, xi0 - h, xi0, xi0 + h, xi0 + 2 * h])
+        ).lam_xixi[0]
+        left, right = (l2[2] - l2[0]) / (2 * h), (l2[4] - l2[2]) / (2 * h)
+        jump = abs(right - left) > 1e-3 * (abs(left) + abs(right) + 1e-9)
+        assert jump == any(abs(xi0 - k) < 1e-12 for k in km), (xi0, left, right)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_at_knots_checks_the_path_crossings_and_the_motion_knots(name):
+    par = par_of(name)
+    X = random_x(par, 4, seed=6)
+    cp = par.decode(X)
+    kn = par.at_knots(cp, par.sample(cp))
+    kp, km = par.path_knots(), par.motion_knots()
+    assert kn.xi.shape == (4, par.knot_count) == (4, max(kp.size, 1) + km.size)
+    np.testing.assert_array_equal(
+        kn.xi[:, kn.xi.shape[1] - km.size :], np.broadcast_to(km, (4, km.size))
+    )
+    if kp.size:  # lambda crosses each path knot at its column
+        np.testing.assert_allclose(
+            kn.lam[:, : kp.size], np.broadcast_to(kp, (4, kp.size)), atol=1e-12
+        )
+    for b in range(4):  # every column equals the shared-grid sampler at that xi
+        ref = par.profiles(X[b], xi=np.sort(kn.xi[b]))
+        order = np.argsort(kn.xi[b])
+        for f in ("lam_xi", "lam_xixi"):
+            np.testing.assert_allclose(
+                getattr(kn, f)[b, order], getattr(ref, f)[0], rtol=1e-9, atol=1e-12
+            )
+        for f in ("q_xi", "q_xixi"):
+            np.testing.assert_allclose(
+                getattr(kn, f)[b, order], getattr(ref, f)[0], rtol=1e-7, atol=1e-9
+            )
+
+
+@pytest.mark.parametrize("name", ["p2", "p5b", "w3mpp"])
+def test_at_xi_gives_each_row_its_own_points(name):
+    par = par_of(name)
+    X = random_x(par, 3, seed=7)
+    xs = np.random.default_rng(8).uniform(0.0, 1.0, (3, 5))
+    got = par.at_xi(par.decode(X), xs)
+    for b in range(3):
+        order = np.argsort(xs[b])
+        ref = par.profiles(X[b], xi=xs[b, order])
+        for f in ("lam", "lam_xi", "lam_xixi", "curvature"):
+            np.testing.assert_allclose(
+                getattr(got, f)[b, order], getattr(ref, f)[0], rtol=1e-10, atol=1e-12
+            )
+        for f in ("q_xi", "q_xixi"):
+            np.testing.assert_allclose(
+                getattr(got, f)[b, order], getattr(ref, f)[0], rtol=1e-10, atol=1e-10
+            )
+        np.testing.assert_allclose(wrap(got.q[b, order] - ref.q[0]), 0.0, atol=1e-10)
