@@ -553,13 +553,14 @@ class Parametrisation:
         """Profiles of the candidates at their own points ``xs`` (B, K) of [0, 1] (row b at
         ``xs[b]``); ``xi`` of the result is (B, K).
 
-        ``lam`` (B, K), when given, replaces lambda(xs) (exact values at knot crossings). The
+        ``lam`` (B, K), when given, replaces lambda(xs) where it is not nan (exact values at
+        knot crossings). The
         heading is the tangent's direction in (-pi, pi] (not unwrapped: torques and the ZMP do not
         depend on its branch). The caller passes points of [0, 1] (not checked).
         """
         lam_c, lam_xi, lam_xixi = self._motion_rows(cp, xs)
-        if lam is None:
-            lam = np.clip(lam_c, 0.0, 1.0)
+        lam_c = np.clip(lam_c, 0.0, 1.0)
+        lam = lam_c if lam is None else np.where(np.isnan(lam), lam_c, lam)
         P = self.platform.derivatives(cp.platform, lam)
         theta = np.arctan2(P[1, 1], P[1, 0])
         return assemble(self.arm, cp, xs, lam, lam_xi, lam_xixi, P, theta)
@@ -579,10 +580,9 @@ class Parametrisation:
         xs = self._crossings(cp, prof, kappa)
         lam = np.broadcast_to(kappa, (B, kappa.size))
         km = self.motion_knots()
-        if km.size:
-            xm = np.broadcast_to(km, (B, km.size))
-            lam_m = np.clip(self._motion_rows(cp, xm)[0], 0.0, 1.0)
-            xs, lam = np.concatenate([xs, xm], axis=1), np.concatenate([lam, lam_m], axis=1)
+        if km.size:  # lambda there from at_xi's own motion rows (nan: not given)
+            xs = np.concatenate([xs, np.broadcast_to(km, (B, km.size))], axis=1)
+            lam = np.concatenate([lam, np.full((B, km.size), np.nan)], axis=1)
         return self.at_xi(cp, xs, np.ascontiguousarray(lam))
 
     def _unwrapped(self, theta: np.ndarray) -> np.ndarray:
