@@ -148,7 +148,7 @@ def bench(pid: str, batch: int, repeats: int) -> dict:
         "feasible": feasible,
         "shares": {k: v / timed for k, v in best.items()},
         "certify_ms_per_call": 1e3 * cert / len(batches),
-        "certify_ms_per_row": 1e3 * cert / max(n_feasible, 1),
+        "certify_ms_per_row": 1e3 * cert / n_feasible if n_feasible else float("nan"),
         "certified_rate": n / (total + cert),
     }
 
@@ -193,7 +193,7 @@ def main(argv=None) -> None:
             print(
                 f"| {pid} | {batch} | {r['rate']:.0f} | {r['ms_per_call']:.2f} | "
                 f"{100 * r['feasible']:.0f} % | {shares} | {r['certify_ms_per_call']:.2f} | "
-                f"{r['certify_ms_per_row']:.3f} | {r['certified_rate']:.0f} |"
+                f"{r['certify_ms_per_row']:.3f} | {r['certified_rate']:.0f} |".replace("nan", "-")
             )
     if args.profile:
         print(f"\ncProfile of {args.profile}, B = {args.profile_batch}:\n")
