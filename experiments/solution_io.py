@@ -83,8 +83,9 @@ def problem_spec(problem: Any) -> str:
 
 def evaluation_record(evaluator: Any, x: Any) -> dict[str, Any]:
     """Evaluate ``x`` (d,) once: ``cost, T, J, feasible``, ``failed`` (names of the broken
-    constraints) and ``margins`` (every constraint's slack, ``null`` when unbounded)."""
-    row = evaluator.evaluate(x).row(0)
+    constraints) and ``margins`` (every constraint's slack, ``null`` when unbounded). T, J and
+    cost are certified between samples when the evaluator can (``Evaluator.certify``)."""
+    row = getattr(evaluator, "certify", evaluator.evaluate)(x).row(0)
     return {
         "cost": json_number(row["cost"]),
         "T": json_number(row["T"]),
