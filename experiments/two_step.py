@@ -69,6 +69,10 @@ class FixedBlocks:
     def evaluate(self, Z: np.ndarray) -> Any:
         return self.base.evaluate(self.embed(Z))
 
+    def certify(self, Z: np.ndarray, evaluation: Any = None) -> Any:
+        """The full evaluator's certified values at ``embed(Z)`` (see ``Evaluator.certify``)."""
+        return self.base.certify(self.embed(Z), evaluation)
+
 
 def two_step_blocks(layout: Any) -> tuple[np.ndarray, np.ndarray]:
     """Indices of x searched by step 1 (motion, platform nodes, MPP end-effector variables) and

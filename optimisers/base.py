@@ -130,11 +130,12 @@ class Result:
 
     ``x`` (d,) in [-1, 1]: the best candidate: the feasible one of lowest cost if any was
     found, else the one of lowest cost; ``cost``, ``T`` (s), ``J``, ``feasible``: its
-    evaluation; ``evaluations``: evaluator evaluations used (== the budget unless the callback
-    stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the anytime
-    curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
-    ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``: every
-    option of the method, defaults included.
+    evaluation (certified between samples when the evaluator has ``certify``, see
+    :class:`Recorder`); ``evaluations``: evaluator evaluations used (== the budget unless the
+    callback stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the
+    anytime curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
+    ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``:
+    every option of the method, defaults included.
     """
 
     x: np.ndarray
@@ -520,35 +521,84 @@ class Recorder:
     ``record(X, evaluation)`` after every evaluator call; ``result(...)`` at the end. The clock
     starts when the recorder is made. The incumbent is the feasible candidate of lowest cost,
     or the candidate of lowest cost while none is feasible.
+
+    ``certify``, optional: ``certify(X) -> evaluation`` of the rows ``X`` with certified values
+    (``Evaluator.certify``: T, J and cost checked between samples, never below the grid's). Then
+    the incumbent, ``Result`` and ``History`` hold certified values only, while the optimiser is
+    still told the grid costs. A feasible row counts only once certified; the ones certified
+    are those that improve the least grid cost of the run so far (a few per improving call, so
+    the cost stays small; every row below the certified incumbent's cost would let most of a
+    converging population through, its grid costs being that close). They
+    are queued and certified together, in one call once ``CERTIFY_BATCH`` rows are queued and at
+    :meth:`result`; the calls since are then replayed in order. Between such calls
+    :meth:`progress` reports the certified state after the last one (it lags by up to
+    ``CERTIFY_BATCH`` queued rows).
     """
 
-    def __init__(self, budget: int) -> None:
+    CERTIFY_BATCH = 64
+
+    def __init__(self, budget: int, certify: Callable[[np.ndarray], Any] | None = None) -> None:
         self.budget = budget  # an int >= 1, validated where it entered (minimize, a driver)
+        self._certify = certify
         self.evaluations = 0
         self._start = time.perf_counter()
         self._rows: list[tuple[int, float, float, float]] = []
         self._best_cost = math.inf
         self._best: tuple[np.ndarray, float, float, float, bool] | None = None
+        # calls since the last certification: (history index, (X, cost, T, J, feasible) of the
+        # rows kept now, queued rows X); and the state before them
+        self._log: list[tuple[int, tuple[np.ndarray, ...], np.ndarray]] = []
+        self._queued = 0
+        self._before = (self._best_cost, self._best)
+        self._grid_best = math.inf  # least grid cost of a feasible row so far
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
         """Account for the evaluation of ``X`` ``(n, d)``; return its costs ``(n,)``."""
         cost, T, J, feasible = _evaluation_fields(evaluation, len(X))
+        X = np.asarray(X, dtype=float)
         self.evaluations += len(X)
+        now = (X, cost, T, J, feasible)
+        if self._certify is not None:  # feasible rows count once certified
+            later = feasible & (cost < self._grid_best)
+            if feasible.any():
+                self._grid_best = min(self._grid_best, float(cost[feasible].min()))
+            now = tuple(a[~feasible] for a in now)
+            self._log.append((len(self._rows), now, X[later]))
+            self._queued += int(later.sum())
+        self._consider(*now)
+        self._rows.append(
+            (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
+        )
+        if self._queued >= self.CERTIFY_BATCH:
+            self._flush()
+        return cost
+
+    def _consider(self, X, cost, T, J, feasible) -> None:
+        """Update the incumbent and the least cost with rows ``(X, cost, T, J, feasible)``."""
+        if len(X) == 0:
+            return
         self._best_cost = min(self._best_cost, float(cost.min()))
         candidates = np.flatnonzero(feasible) if feasible.any() else np.arange(len(X))
         i = int(candidates[np.argmin(cost[candidates])])
         if self._best is None or (bool(feasible[i]), -cost[i]) > (self._best[4], -self._best[1]):
-            self._best = (
-                np.array(X[i], dtype=float),
-                float(cost[i]),
-                float(T[i]),
-                float(J[i]),
-                bool(feasible[i]),
-            )
-        self._rows.append(
-            (self.evaluations, time.perf_counter() - self._start, self._best_cost, self.best_T)
-        )
-        return cost
+            self._best = (X[i].copy(), float(cost[i]), float(T[i]), float(J[i]), bool(feasible[i]))
+
+    def _flush(self) -> None:
+        """Certify the queued rows in one call and replay the calls since the last flush."""
+        if self._queued:
+            queued = np.concatenate([q for _, _, q in self._log])
+            out = _evaluation_fields(self._certify(queued), len(queued))
+            self._best_cost, self._best = self._before
+            start = 0
+            for k, now, q in self._log:
+                rows = slice(start, start + len(q))
+                start += len(q)
+                self._consider(*now)
+                self._consider(q, *(a[rows] for a in out))
+                _, wall, _, _ = self._rows[k]
+                self._rows[k] = (self._rows[k][0], wall, self._best_cost, self.best_T)
+        self._log, self._queued = [], 0
+        self._before = (self._best_cost, self._best)
 
     @property
     def best_T(self) -> float:
@@ -569,6 +619,7 @@ class Recorder:
         options: Mapping[str, Any],
     ) -> Result:
         """The :class:`Result` of the run so far (at least one :meth:`record` needed)."""
+        self._flush()
         if self._best is None:
             raise RuntimeError("Recorder.result() before any evaluation was recorded")
         x, cost, T, J, feasible = self._best
@@ -744,7 +795,7 @@ def minimize(
         seed = int(np.random.SeedSequence().generate_state(1)[0])
     evaluator = as_evaluator(problem)
     optimiser = prepare(method, evaluator, budget=budget, seed=seed, x0=x0, options=options)
-    recorder = Recorder(budget)
+    recorder = Recorder(budget, certify=getattr(evaluator, "certify", None))
     try:
         while recorder.evaluations < budget:
             n = min(optimiser.batch_size, budget - recorder.evaluations)

@@ -210,7 +210,7 @@ def test_reproduce_writes_the_table_beside_the_papers_and_resumes(tmp_path, caps
         assert float(line["T"]) == pytest.approx(row["T"], rel=1e-9)
         if line["variant"] == "joint":
             assert float(line["paper_T"]) == problem.reference.T
-        evaluation = Evaluator(problem).evaluate(np.array(row["x"]))
+        evaluation = Evaluator(problem).certify(np.array(row["x"]))  # rows report certified T
         assert evaluation.T[0] == pytest.approx(row["T"], rel=1e-12)
     report = (tmp_path / "report.md").read_text()
     assert "two-step" in report and "| p1 |" in report
@@ -241,9 +241,9 @@ def test_two_step_variant_searches_only_its_blocks():
     x_platform = np.empty(platform.dim)
     x_platform[lay1.motion] = step1[layout.motion]
     x_platform[lay1.platform] = step1[layout.platform]
-    cost1 = platform.evaluate(x_platform).cost[0]
+    cost1 = platform.certify(x_platform).cost[0]  # results hold certified values
     assert cost1 == pytest.approx(row["steps"][0]["cost"], rel=1e-12)
-    assert evaluator.evaluate(step2).cost[0] == pytest.approx(row["steps"][1]["cost"], rel=1e-12)
+    assert evaluator.certify(step2).cost[0] == pytest.approx(row["steps"][1]["cost"], rel=1e-12)
     assert row["cost"] == row["steps"][1]["cost"] and row["evaluations"] == 60
     assert row["history"]["evaluations"][-1] == 60
     assert np.all(np.diff(row["history"]["best_cost"]) <= 0)
