@@ -39,8 +39,8 @@ def user_input(what: str) -> Iterator[None]:
     raises about that input become :class:`UserError`.
 
     Mapped: ``ValueError`` (``FileFormatError`` included: unknown names, malformed files, bad
-    option values), ``FileNotFoundError`` / ``IsADirectoryError`` / ``PermissionError`` (the
-    input cannot be read), ``ImportError`` (an optional dependency of the chosen method is
+    option values), ``OSError`` (the input cannot be read: missing, a folder, no permission,
+    a name too long), ``ImportError`` (an optional dependency of the chosen method is
     missing; the message says how to install it), ``RecursionError`` (a file nested too deeply
     to parse) and ``UnicodeDecodeError`` (a file that is not UTF-8 text). Anything else is an
     internal error and propagates unchanged.
@@ -53,7 +53,7 @@ def user_input(what: str) -> Iterator[None]:
         raise UserError(f"{what}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     except (ValueError, FileFormatError, ImportError) as exc:
         raise UserError(one_line(exc)) from exc
-    except (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
-        raise UserError(f"{what}: {exc.strerror or exc}") from exc
+    except OSError as exc:  # the input cannot be read: missing, a folder, too long a name, ...
+        raise UserError(one_line(f"{what}: {exc.strerror or exc}")) from exc
     except RecursionError:
         raise UserError(f"{what}: nested too deeply to read") from None

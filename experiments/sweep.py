@@ -99,9 +99,10 @@ def validate(specs: Sequence[RunSpec]) -> None:
             load_problem(problem)
     checked = set()
     for spec in specs:
-        if (spec.problem, spec.optimiser, spec.options) in checked:
+        what = json.dumps([spec.problem, spec.optimiser, dict(spec.options)], sort_keys=True)
+        if what in checked:  # (options may hold lists: a JSON text, not a tuple, is the key)
             continue
-        checked.add((spec.problem, spec.optimiser, spec.options))
+        checked.add(what)
         evaluator = cached_evaluator(spec.problem)
         with user_input(f"the options of optimiser {spec.optimiser!r}"):
             prepare(
