@@ -9,6 +9,8 @@
                   [--workers W | --scheduler ADDRESS] [--out DIR]
     wmm-rpa plot DIR
     wmm-rpa list
+    wmm-rpa --version
+    wmm-rpa --debug COMMAND ...   (the traceback of an internal error)
 
 Mistakes of the user (an unknown problem or optimiser, a malformed problem or solution file,
 a bad option, an unwritable output folder) end with a one-line message on stderr and exit code
