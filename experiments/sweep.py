@@ -5,6 +5,8 @@ Every finished run appends one JSON line to ``DIR/runs.jsonl`` as soon as it end
 the runs that were still going. Rerunning the same grid skips the runs already in the file (a run
 is identified by :meth:`RunSpec.key`: problem, optimiser, seed, budget, variant, options), and a
 torn last line (no newline, or not valid JSON) left by a crash is dropped before appending.
+Each run is claimed just before it starts (:mod:`experiments.claims`), so sweeps started at once
+on one folder, here or on machines sharing it, split the grid and never run a run twice.
 
 Runs execute in local processes (``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
 start method, one BLAS/OpenMP thread per worker) or on an existing Dask cluster
