@@ -44,6 +44,7 @@ from experiments.solution_io import (
     reference_record,
     render_figures,
     replay_mismatch,
+    safe_name,
     solution_record,
     write_json,
 )
@@ -88,8 +89,9 @@ def reproduction_specs(
 
 
 def run_label(row: Mapping[str, Any]) -> str:
-    """Folder name of a run in the reproduction directory: the problem, with ``-two-step``."""
-    stem = Path(str(row["problem"])).stem
+    """Folder name of a run in the reproduction directory: the problem, with ``-two-step``
+    (made safe: a row of a tampered ``runs.jsonl`` never names a folder outside)."""
+    stem = safe_name(Path(str(row["problem"])).stem)
     return stem if row.get("variant", "joint") == "joint" else f"{stem}-{row['variant']}"
 
 

@@ -311,3 +311,13 @@ def test_a_hostile_problem_id_writes_nothing_outside_the_folder(
         assert re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9._-]*", run.name)
         assert (run / SOLUTION_FILE).is_file()
         assert all(run in p.parents for p in new if p.is_file())
+
+
+@pytest.mark.parametrize("problem", ["..", "/x/..", "a/../../..", "/tmp/.hidden.toml", "p1"])
+def test_a_reproduction_folder_is_one_component_whatever_runs_jsonl_says(problem, tmp_path):
+    from experiments.reproduce import run_label
+
+    for variant in ("joint", "two-step"):
+        label = run_label({"problem": problem, "variant": variant})
+        assert (tmp_path / label).resolve().parent == tmp_path.resolve(), label
+        assert not label.startswith(".")
