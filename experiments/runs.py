@@ -41,9 +41,13 @@ class RunSpec:
 
     @property
     def label(self) -> str:
-        """Short human-readable name, e.g. ``p2/cmaes/s3``."""
-        variant = "" if self.variant == "joint" else f"/{self.variant}"
-        return f"{Path(self.problem).stem}{variant}/{self.optimiser}/s{self.seed}"
+        """Short human-readable name, e.g. ``p2/cmaes/s3`` (its parts made safe: it is
+        printed and names Dask tasks)."""
+        from experiments.solution_io import safe_name
+
+        variant = "" if self.variant == "joint" else f"/{safe_name(self.variant)}"
+        problem, optimiser = safe_name(Path(self.problem).stem), safe_name(self.optimiser)
+        return f"{problem}{variant}/{optimiser}/s{self.seed}"
 
 
 def _key(problem, optimiser, seed, budget, variant, options) -> str:
