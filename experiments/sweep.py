@@ -438,7 +438,11 @@ class _ClaimedRuns:
             self.failed.append((spec.label, f"{type(exc).__name__}: {exc}"))
             bar.failed(spec.label, f"{type(exc).__name__}: {exc}")
             return
-        append_row(self.path, row)
+        try:
+            append_row(self.path, row)
+        except BaseException:
+            claim.release()
+            raise
         claim.finish()
         self.ran += 1
         if on_row is not None:
