@@ -401,7 +401,11 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
         record, solution_io.evaluation_record(evaluator, record["x"])
     )
     if note:
-        print(f"wmm-rpa show: warning: {note} (the library changed since the run)", file=sys.stderr)
+        print(
+            f"wmm-rpa show: warning: {note} (the library changed since the run, or the file "
+            "was edited)",
+            file=sys.stderr,
+        )
     target = Path(out) if out is not None else Path(directory)
     if target.is_file():
         target = target.parent
