@@ -319,12 +319,12 @@ def solve(
     budget = default_budget(str(problem.id)) if budget is None else int(budget)
     if out is None:
         out = Path("runs") / solution_io.safe_name(f"{problem.id}-{optimiser}-s{seed}")
-    out = solution_io.check_writable(out)  # before the search, not after it
     evaluator = Evaluator(problem)
     with user_input("--option"):  # names, batch memory and values, before the search
         optimisers.base.prepare(
             optimiser, evaluator, budget=budget, seed=seed, options=options
         ).close()
+    out = solution_io.check_writable(out)  # before the search, not after it
     with tqdm(
         total=budget,
         unit="eval",
