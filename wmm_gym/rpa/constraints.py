@@ -35,7 +35,7 @@ condition on the geometry, a :class:`TimeScaling` kind for a bound on T) and its
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -47,6 +47,13 @@ from wmm_gym.rpa.windows import (
     rest_interval,
     stability_windows,
 )
+
+if TYPE_CHECKING:  # for annotations only: these modules import this one or sit above it
+    from wmm_gym.geometry.collision import CollisionReport
+    from wmm_gym.model.dynamics import DynamicsCoefficients
+    from wmm_gym.rpa.clipping import ClipResult
+    from wmm_gym.rpa.profiles import Profiles
+    from wmm_gym.tasks.problem import Problem
 
 #: Base cost of an infeasible candidate: larger than the cost of any feasible one (seconds).
 INFEASIBLE_COST = 1000.0
@@ -131,11 +138,11 @@ class Stages:
     on the grid and knot samples: Q_tau (B, S', n)), ``clip`` (the :class:`ClipResult`).
     """
 
-    problem: Any
-    profiles: Any
-    collision: Any
-    dynamics: Any
-    clip: Any
+    problem: Problem
+    profiles: Profiles
+    collision: CollisionReport
+    dynamics: DynamicsCoefficients
+    clip: ClipResult
 
 
 # ---------------------------------------------------------------------------------------------
@@ -160,7 +167,8 @@ class Check(Constraint):
         raise NotImplementedError
 
 
-def _excess_to(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _from_margin(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(margin, violation = max(-margin, 0))."""
     return m, np.maximum(-m, 0.0)
 
 
@@ -171,7 +179,7 @@ class Joint(Check):
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
         slack = np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span
         jm = np.min(slack, axis=(1, 2), initial=np.inf)  # inf without arm joints
-        return _excess_to(np.where(jm > -1e-12, np.maximum(jm, 0.0), jm))  # rounding at the edge
+        return _from_margin(np.where(jm > -1e-12, np.maximum(jm, 0.0), jm))  # rounding at the edge
 
 
 class Curvature(Check):
@@ -179,20 +187,20 @@ class Curvature(Check):
         """(kappa_max - max |kappa|) / kappa_max of the platform path (inf when unbounded)."""
         kmax, kappa = st.problem.limits.curvature_max, st.profiles.curvature
         if np.isfinite(kmax):
-            return _excess_to((kmax - np.max(np.abs(kappa), axis=1)) / kmax)
-        return _excess_to(np.full(kappa.shape[0], np.inf))
+            return _from_margin((kmax - np.max(np.abs(kappa), axis=1)) / kmax)
+        return _from_margin(np.full(kappa.shape[0], np.inf))
 
 
 class Collision(Check):
     def measure(self, st):
         """Least clearance to the obstacles and between the robot's own bodies (6c), m."""
-        return _excess_to(np.minimum(st.collision.obstacle_margin, st.collision.self_margin))
+        return _from_margin(np.minimum(st.collision.obstacle_margin, st.collision.self_margin))
 
 
 class Floor(Check):
     def measure(self, st):
         """Least distance of the footprint inside the floor, m."""
-        return _excess_to(st.collision.floor_margin)
+        return _from_margin(st.collision.floor_margin)
 
 
 class Reach(Check):
@@ -426,17 +434,17 @@ _NORM = "normalised"
 
 #: Every constraint, in the order of the evaluation's dicts (the pipeline's order).
 REGISTRY: tuple[Constraint, ...] = (
-    Joint("joint", _NORM, "arm joint bounds (eq. 6d)", "geometric"),
+    Joint("joint", _NORM, "arm joint bounds, eq. 6d", "geometric"),
     Curvature("curvature", _NORM, "platform path curvature", "geometric"),
-    Collision("collision", "m", "collision with obstacles or itself (eq. 6c)", "geometric"),
+    Collision("collision", "m", "collision with obstacles or itself, eq. 6c", "geometric"),
     Floor("floor", "m", "footprint outside the floor", "geometric"),
-    Reach("reach", "m", "unreachable end-effector target (eq. 13)", "geometric"),
-    Velocity("velocity", _NORM, "joint velocity bounds (eq. 18a)", "time"),
-    Acceleration("acceleration", _NORM, "joint acceleration bounds (eq. 18b)", "time"),
-    Torque("torque", _NORM, "torque bounds (eq. 18c)", "time"),
-    Stability("stability", _NORM, "dynamic stability, ZMP (eqs. 20-21)", "time"),
+    Reach("reach", "m", "unreachable end-effector target, eq. 13", "geometric"),
+    Velocity("velocity", _NORM, "joint velocity bounds, eq. 18a", "time"),
+    Acceleration("acceleration", _NORM, "joint acceleration bounds, eq. 18b", "time"),
+    Torque("torque", _NORM, "torque bounds, eq. 18c", "time"),
+    Stability("stability", _NORM, "dynamic stability of the ZMP, eqs. 20-21", "time"),
     EnergyPerTime("et", _NORM, "effort per time E/T", "time"),
-    Rest("rest", _NORM, "gravity's torques at rest at the start or goal", "geometric"),
+    Rest("rest", _NORM, "gravity's torques at rest at the start or the goal", "geometric"),
     Duration("duration", _NORM, f"travel time cost over {INFEASIBLE_COST:g} s", "duration"),
 )
 
