@@ -9,6 +9,8 @@
                   [--workers W | --scheduler ADDRESS] [--out DIR]
     wmm-rpa plot DIR
     wmm-rpa list
+    wmm-rpa --version
+    wmm-rpa --debug COMMAND ...   (the traceback of an internal error)
 
 Mistakes of the user (an unknown problem or optimiser, a malformed problem or solution file,
 a bad option, an unwritable output folder) end with a one-line message on stderr and exit code
@@ -317,12 +319,12 @@ def solve(
     budget = default_budget(str(problem.id)) if budget is None else int(budget)
     if out is None:
         out = Path("runs") / solution_io.safe_name(f"{problem.id}-{optimiser}-s{seed}")
-    out = solution_io.check_writable(out)  # before the search, not after it
     evaluator = Evaluator(problem)
     with user_input("--option"):  # names, batch memory and values, before the search
         optimisers.base.prepare(
             optimiser, evaluator, budget=budget, seed=seed, options=options
         ).close()
+    out = solution_io.check_writable(out)  # before the search, not after it
     with tqdm(
         total=budget,
         unit="eval",
@@ -399,7 +401,11 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
         record, solution_io.evaluation_record(evaluator, record["x"])
     )
     if note:
-        print(f"wmm-rpa show: warning: {note} (the library changed since the run)", file=sys.stderr)
+        print(
+            f"wmm-rpa show: warning: {note} (the library changed since the run, or the file "
+            "was edited)",
+            file=sys.stderr,
+        )
     target = Path(out) if out is not None else Path(directory)
     if target.is_file():
         target = target.parent

@@ -5,6 +5,8 @@ Every finished run appends one JSON line to ``DIR/runs.jsonl`` as soon as it end
 the runs that were still going. Rerunning the same grid skips the runs already in the file (a run
 is identified by :meth:`RunSpec.key`: problem, optimiser, seed, budget, variant, options), and a
 torn last line (no newline, or not valid JSON) left by a crash is dropped before appending.
+Each run is claimed just before it starts (:mod:`experiments.claims`), so sweeps started at once
+on one folder, here or on machines sharing it, split the grid and never run a run twice.
 
 Runs execute in local processes (``concurrent.futures.ProcessPoolExecutor`` with the ``spawn``
 start method, one BLAS/OpenMP thread per worker) or on an existing Dask cluster
@@ -99,9 +101,10 @@ def validate(specs: Sequence[RunSpec]) -> None:
             load_problem(problem)
     checked = set()
     for spec in specs:
-        if (spec.problem, spec.optimiser, spec.options) in checked:
+        what = json.dumps([spec.problem, spec.optimiser, dict(spec.options)], sort_keys=True)
+        if what in checked:  # (options may hold lists: a JSON text, not a tuple, is the key)
             continue
-        checked.add((spec.problem, spec.optimiser, spec.options))
+        checked.add(what)
         evaluator = cached_evaluator(spec.problem)
         with user_input(f"the options of optimiser {spec.optimiser!r}"):
             prepare(
@@ -435,7 +438,11 @@ class _ClaimedRuns:
             self.failed.append((spec.label, f"{type(exc).__name__}: {exc}"))
             bar.failed(spec.label, f"{type(exc).__name__}: {exc}")
             return
-        append_row(self.path, row)
+        try:
+            append_row(self.path, row)
+        except BaseException:
+            claim.release()
+            raise
         claim.finish()
         self.ran += 1
         if on_row is not None:
