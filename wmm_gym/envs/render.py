@@ -285,13 +285,14 @@ def infeasible_banner(ax: Any, trajectory: Any) -> None:
     text = "infeasible: " + (", ".join(failed) if failed else "constraints broken")
     if len(t):
         text += f" (drawn at T = {float(t[-1]):.3g} s)"
+    ax.set_title(ax.get_title(), fontsize=ax.title.get_fontsize(), pad=20)
     ax.text(
         0.5,
-        0.98,
+        1.01,
         text,
         transform=ax.transAxes,
         ha="center",
-        va="top",
+        va="bottom",
         fontsize=8,
         color="white",
         zorder=20,

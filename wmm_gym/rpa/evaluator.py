@@ -15,6 +15,7 @@ approaches feasibility.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -42,7 +43,9 @@ class Evaluation:
     ``J`` cost of eq. (7) at T (nan if infeasible); ``feasible``;
     ``margins[name]`` the slack of each constraint (>= 0 when met; units:
     :data:`wmm_gym.rpa.constraints.UNITS`); ``violations[name]`` >= 0, zero when the constraint
-    is met. Keys: :data:`CONSTRAINTS`, in the registry's order.
+    is met. Keys: :data:`CONSTRAINTS`, in the registry's order. ``T_eval`` the travel time the
+    margins are given at: T where feasible, the least-violating T of an infeasible candidate
+    (nan where even that is undefined).
     """
 
     cost: np.ndarray
@@ -51,6 +54,7 @@ class Evaluation:
     feasible: np.ndarray
     margins: dict[str, np.ndarray]
     violations: dict[str, np.ndarray]
+    T_eval: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.cost)
@@ -181,7 +185,8 @@ class Evaluator:
 
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
         """Replay candidate x (d,) at its certified T on ``samples`` points (default: the
-        problem's grid)."""
+        problem's grid); an infeasible candidate at its least-violating T (``T_eval``, where its
+        margins are reported; 1 s if it has none), with ``T`` nan."""
         X = self._check(x)
         if X.shape[0] != 1:
             raise ValueError(
@@ -192,7 +197,8 @@ class Evaluator:
         prof = self.parametrisation.profiles(X, xi=xi)
         coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         T = float(ev.T[0])
-        Tr = T if np.isfinite(T) else 1.0
+        T_eval = float(ev.T_eval[0]) if ev.T_eval is not None else math.nan
+        Tr = T if np.isfinite(T) else (T_eval if np.isfinite(T_eval) else self._drawing_T(X))
         return Trajectory(
             T=T,
             J=float(ev.J[0]),
@@ -208,6 +214,26 @@ class Evaluator:
             ee=ee_state(self.robot, prof.q[0]),
             evaluation=ev.row(0),
         )
+
+    def _drawing_T(self, X: np.ndarray) -> float:
+        """A finite T to draw an infeasible candidate (1, d) whose least violation of the
+        time-scaling bounds is only reached as T -> inf (gravity beyond a torque bound, as
+        p7's goal posture): the shortest T of a log scan (u = 1/T^2 in [1e-8, 100]) whose
+        largest excess is within 0.1 % of the scan's least."""
+        prof = self.parametrisation.profiles(X)
+        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        H = (coef.H0, coef.H2, coef.H4) if self.problem.stability else None
+        c = self._clipper.coefficients(
+            coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
+        )
+        u = np.geomspace(1e-8, 1e2, 400)[None, :]
+        with np.errstate(invalid="ignore", over="ignore"):
+            total = np.max(
+                [k.excess_fn(c, None)(u)[0] for k in constraints.TIME_SCALING if k.enabled(c)],
+                axis=0,
+            )
+        near = np.nonzero(total <= np.nanmin(total) * (1 + 1e-3) + 1e-12)[0]
+        return float(1.0 / np.sqrt(u[0, near.max()])) if near.size else 1.0
 
     # -- internals --------------------------------------------------------------------------
     def _check(self, X) -> np.ndarray:
@@ -252,7 +278,10 @@ class Evaluator:
         T = np.where(feasible, clip.T, np.nan)
         J = np.where(feasible, clip.J, np.nan)
         cost = np.where(feasible, J, constraints.graded_cost(viol, clip.violation))
-        return Evaluation(cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol)
+        T_eval = np.where(np.isfinite(clip.T_eval) & (clip.T_eval > 0), clip.T_eval, np.nan)
+        return Evaluation(
+            cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol, T_eval=T_eval
+        )
 
 
 def _name_conflicts(clip, marg: dict, viol: dict) -> None:
