@@ -207,10 +207,19 @@ class CMAES(Optimiser):
             self._start_run(mean, popsize, self.sigma0 * 10.0 ** (-2.0 * u), regime="small")
         else:
             self._large_restarts += 1
-            self._large_popsize = int(
-                round(self.default_popsize * self._incpopsize**self._large_restarts)
-            )
+            grown = int(round(self.default_popsize * self._incpopsize**self._large_restarts))
+            self._large_popsize = min(grown, self._popsize_cap())
             self._start_run(mean, self._large_popsize, self.sigma0, regime="large")
+
+    MAX_RESTART_POPSIZE = 2048
+    """Largest population an IPOP restart grows to (unless the first one was larger): with
+    the shipped problems' ~0.3 MB per candidate, one generation's evaluation stays well under
+    the memory limit of ``optimisers.base.MEMORY_LIMIT``."""
+
+    def _popsize_cap(self) -> int:
+        """A restart's largest population: :data:`MAX_RESTART_POPSIZE`, or the first run's
+        if that was larger (the user's popsize, checked against memory when it was set)."""
+        return max(self.MAX_RESTART_POPSIZE, self.default_popsize)
 
     def _best_including(self, X: np.ndarray, costs: np.ndarray) -> np.ndarray:
         """Best point told so far, counting the batch ``X``, ``costs`` being told now."""
