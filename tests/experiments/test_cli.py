@@ -40,14 +40,12 @@ def _non_blank_png(path):
 
 
 @pytest.fixture(scope="module")
-def solved(tmp_path_factory):
-    out = tmp_path_factory.mktemp("solve") / "p1-run"
-    code = cli.main(["solve", "p1", "--budget", "60", "--seed", "1", "--out", str(out)])
-    assert code == 0
-    return out
+def solved(p1_solution):
+    """The shared solved run of p1 (conftest: cmaes, 60 evaluations, seed 1, figures)."""
+    return p1_solution
 
 
-def test_solve_writes_a_solution_that_a_fresh_evaluator_confirms(solved):
+def test_solve_writes_a_solution_that_a_fresh_evaluator_confirms(solved, evaluator):
     record = json.loads((solved / SOLUTION_FILE).read_text())
     assert (record["problem"], record["optimiser"], record["seed"]) == ("p1", "cmaes", 1)
     assert record["budget"] == record["evaluations"] == 60 and not record["interrupted"]
@@ -56,7 +54,7 @@ def test_solve_writes_a_solution_that_a_fresh_evaluator_confirms(solved):
     import wmm_gym
 
     assert record["version"] == wmm_gym.__version__ and record["wall_time"] > 0
-    evaluation = Evaluator("p1").evaluate(np.array(record["x"]))  # the oracle
+    evaluation = evaluator("p1").evaluate(np.array(record["x"]))  # the oracle
     assert bool(evaluation.feasible[0]) == record["feasible"] is True
     assert evaluation.T[0] == pytest.approx(record["T"], rel=1e-12)
     assert evaluation.J[0] == pytest.approx(record["J"], rel=1e-12)
@@ -97,7 +95,7 @@ def test_show_warns_when_the_replay_disagrees_with_the_saved_run(solved, tmp_pat
     assert "warning" in err and f"{record['T']:.6g}" in err
 
 
-def test_a_stopped_solve_saves_the_best_point_so_far(tmp_path):
+def test_a_stopped_solve_saves_the_best_point_so_far(tmp_path, evaluator):
     calls = []
     out, record = cli.solve(
         "p1",
@@ -112,12 +110,12 @@ def test_a_stopped_solve_saves_the_best_point_so_far(tmp_path):
     assert saved == record and saved["interrupted"]
     assert saved["evaluations"] < 10_000 and saved["budget"] == 10_000
     assert saved["evaluations"] == saved["history"]["evaluations"][-1]
-    evaluation = Evaluator("p1").evaluate(np.array(saved["x"]))
+    evaluation = evaluator("p1").evaluate(np.array(saved["x"]))
     assert evaluation.cost[0] == pytest.approx(saved["cost"], rel=1e-12)
     assert min(saved["history"]["best_cost"]) == pytest.approx(saved["cost"], rel=1e-12)
 
 
-def test_ctrl_c_stops_the_search_and_writes_the_best_solution(tmp_path):
+def test_ctrl_c_stops_the_search_and_writes_the_best_solution(tmp_path, evaluator):
     out = tmp_path / "interrupted"
     process = subprocess.Popen(
         _command("solve", "p1", "--budget", "100000000", "--no-figures", "--out", str(out)),
@@ -132,7 +130,7 @@ def test_ctrl_c_stops_the_search_and_writes_the_best_solution(tmp_path):
     assert "Traceback" not in stderr and "saved the best solution so far" in stdout
     record = read_solution(out)
     assert record["interrupted"] and 0 < record["evaluations"] < 100000000
-    evaluation = Evaluator("p1").evaluate(np.array(record["x"]))
+    evaluation = evaluator("p1").evaluate(np.array(record["x"]))
     assert evaluation.cost[0] == pytest.approx(record["cost"], rel=1e-12)
 
 

@@ -44,11 +44,9 @@ def _user_error(capsys, *needles: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def solution(tmp_path_factory) -> dict:
-    """A real solution record of p1 (20 evaluations, no figures)."""
-    out = tmp_path_factory.mktemp("solution")
-    _, record = cli.solve("p1", budget=20, seed=0, out=out, figures=False, progress=False)
-    return json.loads((out / SOLUTION_FILE).read_text())
+def solution(p1_solution) -> dict:
+    """A real solution record of p1 (the shared solved run of conftest, read afresh)."""
+    return json.loads((p1_solution / SOLUTION_FILE).read_text())
 
 
 # --------------------------------------------------------------------------------------------
@@ -97,17 +95,19 @@ def test_an_option_that_is_an_argument_of_the_run_exits_2(name, tmp_path, capsys
     "method, option",
     [("cmaes", "popsize"), ("de", "popsize"), ("sa", "batch"), ("random", "batch")],
 )
-def test_a_population_beyond_the_memory_limit_is_refused_at_once(method, option, tmp_path, capsys):
+def test_a_population_beyond_the_memory_limit_is_refused_at_once(
+    method, option, tmp_path, capsys, evaluator
+):
     args = ["solve", "p2", "--optimiser", method, "--budget", "5", "--no-figures"]
     start = time.perf_counter()
     code = cli.main([*args, "--out", str(tmp_path), "--option", f"{option}=100000000"])
     assert code == 2 and time.perf_counter() - start < 10
-    limit = base.MEMORY_LIMIT // base.candidate_bytes(Evaluator("p2"))
+    limit = base.MEMORY_LIMIT // base.candidate_bytes(evaluator("p2"))
     _user_error(capsys, option, "100000000", f"at most {limit}", "GiB")
 
 
-def test_scipy_de_popsize_counts_per_dimension(capsys, tmp_path):
-    evaluator = Evaluator("p2")
+def test_scipy_de_popsize_counts_per_dimension(capsys, tmp_path, evaluator):
+    evaluator = evaluator("p2")
     limit = base.MEMORY_LIMIT // base.candidate_bytes(evaluator)
     per_dim = limit // evaluator.dim + 1  # the smallest popsize over the limit
     args = ["solve", "p2", "--optimiser", "scipy-de", "--budget", "5", "--no-figures"]
@@ -131,8 +131,8 @@ def test_the_memory_estimate_bounds_the_measured_peak_of_an_evaluation(problem):
     assert peak / 48 <= estimate <= 4 * peak / 48  # an upper bound, not a wild one
 
 
-def test_minimize_refuses_the_same_options_for_library_callers():
-    evaluator = Evaluator("p1")
+def test_minimize_refuses_the_same_options_for_library_callers(evaluator):
+    evaluator = evaluator("p1")
     with pytest.raises(ValueError, match="popsize.*memory limit"):
         optimisers.minimize("de", evaluator, budget=5, popsize=10**8)
     with pytest.raises(ValueError, match="'budget' is not an option"):

@@ -347,7 +347,10 @@ def test_each_kind_can_be_the_active_one():
 # Cost
 
 
-@pytest.mark.parametrize("beta", [0.0, 0.4, 1.0])
+@pytest.mark.parametrize(  # beta 0.4 (time and effort mixed) by default, the ends slow
+    "beta",
+    [pytest.param(0.0, marks=pytest.mark.slow), 0.4, pytest.param(1.0, marks=pytest.mark.slow)],
+)
 @pytest.mark.parametrize(
     "kind", ["torque", "torque_window", "stability", "et", "velocity", "asymmetric"]
 )

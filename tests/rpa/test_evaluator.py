@@ -127,7 +127,13 @@ MIN_TIME = [p for p in FEASIBLE if p not in WEIGHTED]
 
 
 def cases(pids):
-    return [(p, i) for p in pids for i in range(4)]
+    """``(pid, i)`` for the 4 feasible candidates of each problem: the first (shortest T) in
+    the default run, the other three marked slow (the same checks on more candidates)."""
+    return [
+        pytest.param(p, i, marks=() if i == 0 else pytest.mark.slow)
+        for p in pids
+        for i in range(4)
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -563,8 +569,8 @@ def test_evaluate_is_deterministic_on_a_batch():
         np.testing.assert_array_equal(a.margins[k], b.margins[k])
 
 
-def test_bad_input_is_a_value_error():
-    ev = Evaluator("p2")
+def test_bad_input_is_a_value_error(evaluator):
+    ev = evaluator("p2")
     d = ev.dim
     x = ev.initial_guess()
     for bad in (np.zeros(d + 1), np.zeros((2, d - 1)), np.zeros((2, 3, d)), np.zeros(())):
@@ -586,8 +592,8 @@ def test_bad_input_is_a_value_error():
 
 
 @pytest.mark.parametrize("pid", ["p2", "p5b"])
-def test_out_of_box_is_clipped(pid):
-    ev = Evaluator(pid)
+def test_out_of_box_is_clipped(pid, evaluator):
+    ev = evaluator(pid)
     rng = np.random.default_rng(5)
     X = ev.initial_guess() + rng.normal(0, 1.5, (8, ev.dim))
     assert np.any(np.abs(X) > 1)
@@ -616,8 +622,8 @@ def _assert_rows_equal(batch, single, i, rtol=1e-12):
 
 
 @pytest.mark.parametrize("pid", ["p1", "p2", "p4-zmp", "p5b", "p7"])
-def test_batch_rows_equal_single_rows(pid):
-    ev = Evaluator(pid)
+def test_batch_rows_equal_single_rows(pid, evaluator):
+    ev = evaluator(pid)
     rng = np.random.default_rng(9)
     x0 = ev.initial_guess()
     X = np.clip(
@@ -632,9 +638,9 @@ def test_batch_rows_equal_single_rows(pid):
         _assert_rows_equal(batch, ev.evaluate(X[i]), i)
 
 
-def test_self_collision_is_a_collision():
+def test_self_collision_is_a_collision(evaluator):
     """p7's spatial arm can hit the platform or itself: such a path is not collision-free."""
-    ev = Evaluator("p7")
+    ev = evaluator("p7")
     rng = np.random.default_rng(0)
     X = np.clip(ev.initial_guess() + rng.normal(0, 0.5, (256, ev.dim)), -1, 1)
     prof = ev.parametrisation.profiles(X)
@@ -647,7 +653,7 @@ def test_self_collision_is_a_collision():
     assert np.all(e.margins["collision"] <= rep.self_margin + 1e-12)
 
 
-def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
+def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times(evaluator):
     """A feasible candidate must cost less than every infeasible one whatever its T: here p1
     with torque bounds a million times smaller, so that every T is about a thousand times
     longer (T ~ 1 / sqrt(tau_max)), beyond INFEASIBLE_COST seconds. Such a motion is reported
@@ -665,7 +671,7 @@ def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
     assert e.failed(0) == ["duration"]
     assert INFEASIBLE_COST <= e.cost[0] < INFEASIBLE_COST + 1
     # graded by T: the same candidates under the real bounds keep their order of T
-    real = Evaluator("p1").evaluate(X)
+    real = evaluator("p1").evaluate(X)
     both = real.feasible & (e.violations["duration"] > 0)
     assert both.sum() >= 2
     order = np.argsort(real.T[both])
@@ -675,12 +681,12 @@ def test_feasible_cost_stays_below_infeasible_cost_for_long_travel_times():
 
 
 @pytest.mark.parametrize("pid", ["p2", "p5b"])
-def test_arm_nodes_on_the_box_boundary_are_within_joint_bounds(pid):
+def test_arm_nodes_on_the_box_boundary_are_within_joint_bounds(pid, evaluator):
     """Arm control points at the ends of their range (x = +-1, what clipping produces) keep the
     arm path within the joint bounds (convex hull of a B-spline): no joint violation. For MPP
     tasks the final arm configuration at +-1 may land an ulp outside its range: the joint
     margin treats slack within 1e-12 of the box edge as 0."""
-    ev = Evaluator(pid)
+    ev = evaluator(pid)
     lay = ev.parametrisation.layout
     rng = np.random.default_rng(4)
     X = np.clip(ev.initial_guess() + rng.normal(0, 0.2, (64, ev.dim)), -1, 1)
@@ -692,19 +698,19 @@ def test_arm_nodes_on_the_box_boundary_are_within_joint_bounds(pid):
     assert np.all(e.margins["joint"] >= 0.0)
 
 
-def test_a_goal_the_robot_cannot_hold_at_rest_is_infeasible():
+def test_a_goal_the_robot_cannot_hold_at_rest_is_infeasible(evaluator):
     """p7's goal posture (90, 0, 0) deg holds links 2 and 3 horizontal: gravity alone needs
     9.81 (7 x 0.25 + 5 x (0.5 + 0.25)) N m on joint a2, over its 45 N m bound (Table 3). No
     candidate may count as feasible (its deceleration could hold the arm for an instant only);
     p7-carry, which ends in the start posture, can."""
     need = 9.81 * (7.0 * 0.25 + 5.0 * 0.75)
-    ev = Evaluator("p7")
+    ev = evaluator("p7")
     rng = np.random.default_rng(1)
     X = np.clip(ev.initial_guess() + rng.normal(0, 0.1, (64, ev.dim)), -1, 1)
     e = ev.evaluate(X)
     assert not e.feasible.any()
     np.testing.assert_allclose(e.violations["rest"], (need - 45.0) / 45.0, rtol=1e-9)
     assert all("rest" in e.failed(i) for i in range(len(e)))
-    carry = Evaluator("p7-carry")
+    carry = evaluator("p7-carry")
     e2 = carry.evaluate(carry.initial_guess())
     assert e2.feasible[0] and e2.violations["rest"][0] == 0.0
