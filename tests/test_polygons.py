@@ -50,9 +50,7 @@ grid_polygons = st.integers(3, 9).flatmap(
 )
 
 
-@settings(max_examples=600, deadline=None)
-@given(grid_polygons, st.booleans())
-def test_grid_polygons_against_shapely(verts, convex):
+def _grid_polygon_against_shapely(verts, convex):
     p = np.array(verts, dtype=float)
     if _has_repeat(p):
         expected = "repeats"
@@ -69,6 +67,16 @@ def test_grid_polygons_against_shapely(verts, convex):
     else:
         with pytest.raises(PolygonError, match=expected):
             check_polygon(p, convex=convex)
+
+
+_GRID = given(grid_polygons, st.booleans())
+test_grid_polygons_against_shapely = settings(max_examples=150)(
+    _GRID(_grid_polygon_against_shapely)
+)
+#: the same oracle on 600 polygons of the grid (slow: about 4 times the default run's)
+test_grid_polygons_against_shapely_exhaustive = pytest.mark.slow(
+    settings(max_examples=600)(_GRID(_grid_polygon_against_shapely))
+)
 
 
 def _well_conditioned(p: np.ndarray, gap: float = 1e-4) -> bool:
@@ -95,10 +103,7 @@ def _well_conditioned(p: np.ndarray, gap: float = 1e-4) -> bool:
 coords = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=400, deadline=None)
-@given(st.integers(3, 8).flatmap(
-    lambda n: st.lists(st.tuples(coords, coords), min_size=n, max_size=n)), st.booleans())
-def test_float_polygons_against_shapely(verts, convex):
+def _float_polygon_against_shapely(verts, convex):
     p = np.array(verts)
     assume(_well_conditioned(p))
     ok = _shapely_simple(p) and (not convex or _shapely_convex(p))
@@ -107,6 +112,17 @@ def test_float_polygons_against_shapely(verts, convex):
     else:
         with pytest.raises(PolygonError):
             check_polygon(p, convex=convex)
+
+
+_FLOAT = given(st.integers(3, 8).flatmap(
+    lambda n: st.lists(st.tuples(coords, coords), min_size=n, max_size=n)), st.booleans())
+test_float_polygons_against_shapely = settings(max_examples=100)(
+    _FLOAT(_float_polygon_against_shapely)
+)
+#: the same oracle on 400 polygons (slow)
+test_float_polygons_against_shapely_exhaustive = pytest.mark.slow(
+    settings(max_examples=400)(_FLOAT(_float_polygon_against_shapely))
+)
 
 
 @settings(max_examples=200, deadline=None)
