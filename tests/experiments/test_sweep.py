@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 
 from experiments import cli, sweep
-from wmm_gym.rpa.evaluator import Evaluator
 
 BUDGET = 40
 
@@ -26,8 +25,8 @@ def _keys(path):
 
 
 @pytest.fixture(scope="module")
-def p1_evaluator():
-    return Evaluator("p1")
+def p1_evaluator(evaluator):
+    return evaluator("p1")
 
 
 def test_parse_seeds_and_names():
@@ -127,6 +126,7 @@ def test_local_processes_give_the_rows_of_a_serial_run(tmp_path):
         assert pooled[key]["history"]["best_cost"] == row["history"]["best_cost"]
 
 
+@pytest.mark.slow  # starts a Dask scheduler and worker process; the local pool test is fast
 def test_runs_on_a_dask_cluster(tmp_path):
     distributed = pytest.importorskip("distributed")
     specs = sweep.grid(["p1"], ["random", "cmaes"], [5], BUDGET)

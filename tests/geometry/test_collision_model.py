@@ -28,7 +28,6 @@ from wmm_gym.geometry.collision import (
     configuration_margin,
     motion_bounds,
 )
-from wmm_gym.rpa.evaluator import Evaluator
 from wmm_gym.tasks import Obstacle, load_problem
 
 
@@ -95,8 +94,8 @@ def test_a_replaced_problem_gets_its_own_geometry():
         assert m.obstacle == pytest.approx(_oracle(p, q[None])[0], abs=1e-9)
 
 
-def test_evaluator_holds_the_model_of_its_problem():
-    ev = Evaluator("p2")
+def test_evaluator_holds_the_model_of_its_problem(evaluator):
+    ev = evaluator("p2")
     assert isinstance(ev.collision_model, CollisionModel)
     assert ev.collision_model.problem is ev._geometry_problem
     q = ev.parametrisation.profiles(ev.initial_guess()[None]).q

@@ -830,16 +830,19 @@ class CountingEvaluator:
 
 
 @pytest.fixture(scope="module")
-def p1():
-    from wmm_gym.rpa.evaluator import Evaluator
+def p1(evaluator):
+    """The shared evaluator of p1 (conftest)."""
+    return evaluator("p1")
 
-    return Evaluator("p1")
 
-
-@pytest.mark.parametrize(("method", "budget"), [("sa", 300), ("de", 300), ("cmaes", 2000)])
+@pytest.mark.parametrize(
+    ("method", "budget"),
+    [("sa", 300), ("de", 300), pytest.param("cmaes", 2000, marks=pytest.mark.slow)],
+)
 def test_p1_methods_improve_on_the_initial_guess(p1, method, budget):
-    """Measured: sa and de improve within 200 evaluations, cmaes (sigma0 0.3 in 22
-    dimensions) only after about 1000 for seed 0; random search never does in 20000."""
+    """Each method improves on the corridor's guess of p1 within its budget: sa and de within
+    300 evaluations; cmaes (sigma0 0.3 in 22 dimensions) needs about 2000, so its case is
+    marked slow (the fake problem's tests check cmaes's search in the default run)."""
     result = optimisers.minimize(method, p1, budget=budget, seed=0)
     start = p1.evaluate(p1.initial_guess()[None])
     assert start.feasible[0]

@@ -60,8 +60,8 @@ def test_registry_declares_every_constraint_once():
         constraints.get("nope")
 
 
-def test_evaluation_and_clip_result_follow_the_registry():
-    ev = Evaluator("p1")
+def test_evaluation_and_clip_result_follow_the_registry(evaluator):
+    ev = evaluator("p1")
     e = ev.evaluate(ev.initial_guess())
     assert list(e.margins) == list(e.violations) == list(NAMES)
     c = case("velocity", seed=1, B=2)
@@ -155,7 +155,7 @@ def test_a_new_check_is_one_object(monkeypatch):
             m = np.minimum(st.collision.obstacle_margin, st.collision.self_margin) - 5.0
             return m, np.maximum(-m, 0.0)
 
-    ev = Evaluator("p2")
+    ev = Evaluator("p2")  # its own: the registry is patched under it
     rng = np.random.default_rng(1)
     X = np.clip(ev.initial_guess() + rng.normal(0.0, 0.05, (8, ev.dim)), -1, 1)
     before = ev.evaluate(X)
