@@ -268,8 +268,14 @@ def _measured_peak(problem, batch: int) -> int:
         ("p2", 64, {"platform_nodes": 60, "arm_nodes": 60}),
         ("p7", 128, {}),
         ("p6", 64, {}),
-        ("p2", 64, {"samples": 4000}),
-        ("p2", 16, {"platform_nodes": 120, "arm_nodes": 120, "samples": 400}),
+        # the two largest discretisations (a few seconds each): slow
+        pytest.param("p2", 64, {"samples": 4000}, marks=pytest.mark.slow),
+        pytest.param(
+            "p2",
+            16,
+            {"platform_nodes": 120, "arm_nodes": 120, "samples": 400},
+            marks=pytest.mark.slow,
+        ),
     ],
 )
 def test_evaluation_bytes_bounds_the_measured_peak(pid, batch, disc):
