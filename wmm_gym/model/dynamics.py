@@ -138,56 +138,71 @@ class _Tape:
         if f is np.negative:
             return _Sym(self, args[0].slot, -args[0].scale)
         if f is np.multiply:
-            a, b = args
-            if _is_num(a) or _is_num(b):
-                k, x = (a, b) if _is_num(a) else (b, a)
-                return 0.0 if k == 0 else _Sym(self, x.slot, k * x.scale)
-            return _Sym(self, self._emit(np.multiply, a.slot, b.slot), a.scale * b.scale)
+            return self._multiply(*args)
         if f in (np.add, np.subtract):
             a, b = args
-            if f is np.subtract:
-                b = -b
-            if _is_num(a):
-                a, b = b, a
-            if _is_num(b):  # a + c = sa (x + c / sa)
-                if b == 0:
-                    return a
-                return _Sym(self, self._emit(np.add, a.slot, ("c", b / a.scale)), a.scale)
-            if a.slot == b.slot:
-                k = a.scale + b.scale
-                return 0.0 if k == 0 else _Sym(self, a.slot, k)
-            if b.slot < a.slot:
-                a, b = b, a
-            r = b.scale / a.scale  # a + b = sa (x + r y)
-            if r == 1.0:
-                slot = self._emit(np.add, a.slot, b.slot)
-            elif r == -1.0:
-                slot = self._emit(np.subtract, a.slot, b.slot)
-            else:
-                slot = self._emit(np.add, a.slot, self._emit(np.multiply, b.slot, ("c", r)))
-            return _Sym(self, slot, a.scale)
+            return self._add(a, -b if f is np.subtract else b)
         return _Sym(self, self._emit(f, *(self.slot_of(a) for a in args)))
+
+    def _multiply(self, a, b):
+        """a * b: constant factors are carried in the scale, never computed."""
+        if _is_num(a) or _is_num(b):
+            k, x = (a, b) if _is_num(a) else (b, a)
+            return 0.0 if k == 0 else _Sym(self, x.slot, k * x.scale)
+        return _Sym(self, self._emit(np.multiply, a.slot, b.slot), a.scale * b.scale)
+
+    def _add(self, a, b):
+        """a + b (a subtraction arrives with b negated)."""
+        if _is_num(a):
+            a, b = b, a
+        if _is_num(b):  # a + c = sa (x + c / sa)
+            if b == 0:
+                return a
+            return _Sym(self, self._emit(np.add, a.slot, ("c", b / a.scale)), a.scale)
+        if a.slot == b.slot:
+            k = a.scale + b.scale
+            return 0.0 if k == 0 else _Sym(self, a.slot, k)
+        if b.slot < a.slot:
+            a, b = b, a
+        r = b.scale / a.scale  # a + b = sa (x + r y)
+        if r == 1.0:
+            slot = self._emit(np.add, a.slot, b.slot)
+        elif r == -1.0:
+            slot = self._emit(np.subtract, a.slot, b.slot)
+        else:
+            slot = self._emit(np.add, a.slot, self._emit(np.multiply, b.slot, ("c", r)))
+        return _Sym(self, slot, a.scale)
 
     def compile(self, outputs: list) -> _Program:
         """A replayable program computing ``outputs`` (symbols or constants)."""
-        n_in = self.n_inputs
         out_slots = [self.slot_of(o) if isinstance(o, _Sym) else float(o) for o in outputs]
+        kept = self._live_ops(out_slots)
+        last_use = _last_uses(kept, out_slots)
+        consts, steps, where, n_buf = self._allocate(kept, last_use)
+        base = self.n_inputs + n_buf
+        steps = [(f, tuple(base - k - 1 if k < 0 else k for k in idx), o) for f, idx, o in steps]
+        outs = tuple(where[o] if isinstance(o, int) else o for o in out_slots)
+        return _Program(self.n_inputs, n_buf, tuple(consts), tuple(steps), outs)
+
+    def _live_ops(self, out_slots: list) -> list[tuple]:
+        """The recorded ops some output needs, in order (dead code dropped)."""
         live = {o for o in out_slots if isinstance(o, int)}
         kept = []
-        for f, args, slot in reversed(self.ops):  # drop what no output needs
+        for f, args, slot in reversed(self.ops):
             if slot in live:
                 kept.append((f, args, slot))
                 live.update(a for a in args if isinstance(a, int))
         kept.reverse()
-        last_use = {}
-        for i, (_, args, _) in enumerate(kept):
-            for a in args:
-                if isinstance(a, int):
-                    last_use[a] = i
-        for o in out_slots:
-            if isinstance(o, int):
-                last_use[o] = len(kept)
-        # linear-scan allocation of buffers; an operand's buffer may be reused by the result
+        return kept
+
+    def _allocate(self, kept: list[tuple], last_use: dict[int, int]):
+        """Linear-scan allocation of buffers (an operand's buffer may be reused by the result).
+
+        Returns the constants, the steps (ufunc, operand indices, result index; constants as
+        negative indices patched by :meth:`compile`), slot -> value-list index, and the number
+        of buffers.
+        """
+        n_in = self.n_inputs
         consts: list[float] = []
         where: dict[int, int] = {i: i for i in range(n_in)}  # slot -> index in the value list
         free: list[int] = []
@@ -200,7 +215,7 @@ class _Tape:
                     idx.append(where[a])
                 else:
                     consts.append(a[1])
-                    idx.append(-len(consts))  # patched below once the buffers are counted
+                    idx.append(-len(consts))
             for a in set(args):
                 if isinstance(a, int) and a >= n_in and last_use[a] == i:
                     free.append(where[a])
@@ -210,10 +225,20 @@ class _Tape:
                 where[slot] = n_in + n_buf
                 n_buf += 1
             steps.append((f, idx, where[slot]))
-        base = n_in + n_buf
-        steps = [(f, tuple(base - k - 1 if k < 0 else k for k in idx), o) for f, idx, o in steps]
-        outs = tuple(where[o] if isinstance(o, int) else o for o in out_slots)
-        return _Program(n_in, n_buf, tuple(consts), tuple(steps), outs)
+        return consts, steps, where, n_buf
+
+
+def _last_uses(kept: list[tuple], out_slots: list) -> dict[int, int]:
+    """Slot -> index of the last op reading it (outputs: one past the end)."""
+    last_use = {}
+    for i, (_, args, _) in enumerate(kept):
+        for a in args:
+            if isinstance(a, int):
+                last_use[a] = i
+    for o in out_slots:
+        if isinstance(o, int):
+            last_use[o] = len(kept)
+    return last_use
 
 
 @dataclass(frozen=True)
@@ -467,9 +492,10 @@ def actuated_rates(robot: RobotModel, q, q_xi, q_xixi) -> tuple[np.ndarray, np.n
     return out["nu_xi"], out["nu_xixi"]
 
 
-def _rates(robot: RobotModel, q, q1, q2) -> dict[str, list]:
-    """Components of nu_xi and nu_xixi (see :func:`actuated_rates`)."""
-    c, s = np.cos(q[2]), np.sin(q[2])
+def _rates(robot: RobotModel, q, q1, q2, cs=None) -> dict[str, list]:
+    """Components of nu_xi and nu_xixi (see :func:`actuated_rates`); ``cs`` the heading's
+    (cos, sin) when already computed."""
+    c, s = (np.cos(q[2]), np.sin(q[2])) if cs is None else cs
     v, vdot, _, _ = _platform_speeds(c, s, q1, q2)
     na = robot.na
     return {
@@ -500,14 +526,13 @@ def _rigid_part(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return np.array([mass]), m_rho, I_O
 
 
-def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
-    """The dynamics of one sample, written on components (floats, arrays or traced symbols).
+_NUMPY_TRIG = (np.cos, np.sin)  # traced symbols dispatch these ufuncs to their tape
 
-    ``q, q1, q2`` are sequences of the 3 + na components of the profile and its xi-derivatives.
-    Returns the components of every output field of :class:`DynamicsCoefficients`.
-    Vectors are 3-tuples in P's axes; "D" parts are inertial (at T = 1), "Q" parts gravity.
-    """
-    c, s = np.cos(q[2]), np.sin(q[2])
+
+def _platform_terms(robot: RobotModel, c, s, q1, q2) -> dict:
+    """The platform and wheels: their inertial force and moments about P's origin (P's axes),
+    and the wheels' own spin terms. Returns the motion of P (``w0``, ``wd0``, ``a0``, ``v``,
+    ``thd``) with ``forces``, ``moments`` (lists of 3-tuples) and ``spin`` (R, L)."""
     thd, thdd = q1[2], q2[2]
     v, vdot, ax, ay = _platform_speeds(c, s, q1, q2)
     w0, wd0 = (0.0, 0.0, thd), (0.0, 0.0, thdd)  # platform angular velocity, acceleration
@@ -520,13 +545,27 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
     moments = [_vadd(_cross(m_rho, a0), _euler_moment(I_O, w0, wd0))]
     # the wheels' spin relative to P: dH/dt = Iyw phiddot e_y + Iyw phidot thetadot (e_z x e_y)
     # (MODEL.md; the rigid part Izw thetaddot e_z is in I_O). phidot_R + phidot_L = 2 v / rw.
-    rw, lw = robot.wheel_radius, robot.half_track
+    rw = robot.wheel_radius
     iyw = _const(robot.wheel_spin_inertia)
     phdd = _wheel_rates(robot, vdot, thdd)
     spin = [iyw * phdd[0], iyw * phdd[1]]
     moments.append(((-2.0 * iyw / rw) * (v * thd), (2.0 * iyw / rw) * vdot, 0.0))
+    return {
+        "w0": w0,
+        "wd0": wd0,
+        "a0": a0,
+        "m_rho": m_rho,
+        "forces": forces,
+        "moments": moments,
+        "spin": spin,
+    }
 
-    # arm: forward recursion of frames, velocities and accelerations (modified DH, P's axes)
+
+def _arm_forward(robot: RobotModel, q, q1, q2, w0, wd0, a0, trig) -> list[tuple]:
+    """Forward recursion of the arm's frames, velocities and accelerations (modified DH, P's
+    axes). Returns per link (joint axis z, joint origin o, mass m, centre of mass r, inertial
+    force f, moment about P's origin r x f + dH/dt)."""
+    cos, sin = trig
     cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of R_{j-1}
     o, w, wd, a_o = (0.0, 0.0, 0.0), w0, wd0, a0
     links = []
@@ -543,7 +582,7 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
         a_o = _point_acc(a_o, w, wd, step)  # o_j is fixed on link j - 1
         o = _vadd(o, step)
         qj = q[3 + j] + lk.theta_offset if lk.theta_offset else q[3 + j]
-        cq, sq = np.cos(qj), np.sin(qj)
+        cq, sq = cos(qj), sin(qj)
         cols = (
             _vadd(_vscale(cq, A[0]), _vscale(sq, A[1])),
             _vsub(_vscale(cq, A[1]), _vscale(sq, A[0])),
@@ -552,17 +591,27 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
         qd, qdd = q1[3 + j], q2[3 + j]
         wd = _vadd(wd, _vscale(qdd, z), _vscale(qd, _cross(w, z)))
         w = _vadd(w, _vscale(qd, z))
-        rc = _combine(cols, _consts(lk.com))  # centre of mass relative to o_j
-        # Euler's equation in the link's axes, rotated back to P's
-        wl, wdl = tuple(_dot(k, w) for k in cols), tuple(_dot(k, wd) for k in cols)
-        dh = _combine(cols, _euler_moment(_consts(lk.inertia), wl, wdl))
-        m = _const(lk.mass)
-        r = _vadd(o, rc)
-        f = _vscale(m, _point_acc(a_o, w, wd, rc))
-        links.append((z, o, m, r, f, _vadd(_cross(r, f), dh)))
+        links.append(_link_terms(lk, cols, z, o, w, wd, a_o))
+    return links
 
-    # backward pass: tau_j = z_j . sum_{k >= j} [(r_k - o_j) x F_k + dH_k/dt]
-    na = robot.na
+
+def _link_terms(lk, cols, z, o, w, wd, a_o) -> tuple:
+    """One link's entry of :func:`_arm_forward` from its frame ``cols`` (R_j's columns)."""
+    rc = _combine(cols, _consts(lk.com))  # centre of mass relative to o_j
+    # Euler's equation in the link's axes, rotated back to P's
+    wl, wdl = tuple(_dot(k, w) for k in cols), tuple(_dot(k, wd) for k in cols)
+    dh = _combine(cols, _euler_moment(_consts(lk.inertia), wl, wdl))
+    m = _const(lk.mass)
+    r = _vadd(o, rc)
+    f = _vscale(m, _point_acc(a_o, w, wd, rc))
+    return (z, o, m, r, f, _vadd(_cross(r, f), dh))
+
+
+def _arm_backward(links: list[tuple]):
+    """Backward pass: tau_j = z_j . sum_{k >= j} [(r_k - o_j) x F_k + dH_k/dt] (inertial) and
+    its gravity part. Returns tau_D, tau_Q (lists), and the arm's total inertial force, moment
+    about P's origin and first moment sum m_k r_k."""
+    na = len(links)
     tau_D, tau_Q = [0.0] * na, [0.0] * na
     f_out = n_out = mr_out = (0.0, 0.0, 0.0)
     m_out = 0.0
@@ -575,15 +624,33 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
         mr_out = _vadd(mr_out, _vscale(m, r))
         u = _vsub(mr_out, _vscale(m_out, o))  # sum m_k (r_k - o_j); gravity z_j . u x g e_z
         tau_Q[j] = G * (z[0] * u[1] - z[1] * u[0])
+    return tau_D, tau_Q, f_out, n_out, mr_out
 
-    F_D = _vadd(*forces, f_out)
-    N_D = _vadd(*moments, n_out)  # about P's origin
-    mr = _vadd(m_rho, mr_out)  # sum m_i r_i
+
+def _physics(robot: RobotModel, q, q1, q2, trig=_NUMPY_TRIG) -> dict[str, list]:
+    """The dynamics of one sample, written on components (floats, arrays or symbols).
+
+    ``q, q1, q2`` are sequences of the 3 + na components of the profile and its xi-derivatives;
+    ``trig`` the (cos, sin) functions for them (numpy's ufuncs by default, which traced symbols
+    record; casadi's for casadi symbols). Returns the components of every output field of
+    :class:`DynamicsCoefficients`. Vectors are 3-tuples in P's axes; "D" parts are inertial
+    (at T = 1), "Q" parts gravity.
+    """
+    c, s = trig[0](q[2]), trig[1](q[2])
+    plat = _platform_terms(robot, c, s, q1, q2)
+    links = _arm_forward(robot, q, q1, q2, plat["w0"], plat["wd0"], plat["a0"], trig)
+    tau_D, tau_Q, f_out, n_out, mr_out = _arm_backward(links)
+
+    F_D = _vadd(*plat["forces"], f_out)
+    N_D = _vadd(*plat["moments"], n_out)  # about P's origin
+    mr = _vadd(plat["m_rho"], mr_out)  # sum m_i r_i
     F_Q = (0.0, 0.0, _const(robot.total_mass * G))
     N_Q = (G * mr[1], -G * mr[0], 0.0)  # sum r_i x m_i g e_z
 
     # wheels: partial velocities of v and thetadot, plus each wheel's own spin term
+    rw, lw = robot.wheel_radius, robot.half_track
     kv, kt = 0.5 * rw, 0.5 * rw / lw
+    spin = plat["spin"]
     tau_R = kv * F_D[0] + kt * N_D[2] + spin[0]
     tau_L = kv * F_D[0] - kt * N_D[2] + spin[1]
 
@@ -591,13 +658,6 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
     msp = (_const(robot.msp[0]), _const(robot.msp[1]), 0.0)
     N_D = _vsub(N_D, _cross(msp, F_D))
     N_Q = _vsub(N_Q, _cross(msp, F_Q))
-
-    # eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2
-    a2, b2 = robot.zmp_a**2, robot.zmp_b**2
-
-    def h(f1, n1, f2, n2):
-        return a2 * b2 * (f1[2] * f2[2]) - a2 * (n1[0] * n2[0]) - b2 * (n1[1] * n2[1])
-
     return {
         "D_tau": [tau_R, tau_L, *tau_D],
         "Q_tau": [0.0, 0.0, *tau_Q],
@@ -605,10 +665,22 @@ def _physics(robot: RobotModel, q, q1, q2) -> dict[str, list]:
         "Q_F": list(F_Q),
         "D_N": list(N_D),
         "Q_N": list(N_Q),
+        **_stability_terms(robot, F_D, N_D, F_Q, N_Q),
+        **_rates(robot, q, q1, q2, (c, s)),  # shares cos, sin, v with the above
+    }
+
+
+def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
+    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP)."""
+    a2, b2 = robot.zmp_a**2, robot.zmp_b**2
+
+    def h(f1, n1, f2, n2):
+        return a2 * b2 * (f1[2] * f2[2]) - a2 * (n1[0] * n2[0]) - b2 * (n1[1] * n2[1])
+
+    return {
         "H0": [h(F_Q, N_Q, F_Q, N_Q)],
         "H2": [2.0 * h(F_D, N_D, F_Q, N_Q)],
         "H4": [h(F_D, N_D, F_D, N_D)],
-        **_rates(robot, q, q1, q2),  # shares the traced cos, sin, v with the above
     }
 
 
