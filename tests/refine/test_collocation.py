@@ -1,0 +1,143 @@
+"""Direct collocation (wmm_gym.refine.collocation) and the dynamics on CasADi symbols.
+
+Oracles: the numpy dynamics and kinematics of the project (the symbolic ones must equal them to
+round-off), the closed-form minimum time of a straight bang-bang drive, and, for p1, the
+project's numpy dynamics evaluated on the returned motion resampled densely.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from wmm_gym.geometry.collision import capsule_endpoints
+from wmm_gym.model import dynamics, load_robot
+from wmm_gym.model.kinematics import ee_state, world_frames
+from wmm_gym.refine import symbolic
+from wmm_gym.refine.collocation import CollocationResult, collocate
+from wmm_gym.refine.types import Motion
+from wmm_gym.tasks import load_problem
+
+ROBOTS = ["wmm1", "wmm2", "wmm3"]
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_symbolic_dynamics_equal_numpy(name):
+    robot = load_robot(name)
+    rng = np.random.default_rng(7)
+    S = 40
+    q, qd, qdd = (rng.uniform(-2.0, 2.0, (S, robot.nq)) for _ in range(3))
+    # the platform obeys no lateral slip: (xdot, ydot) along the heading
+    v = rng.uniform(-2.0, 2.0, S)
+    qd[:, 0], qd[:, 1] = v * np.cos(q[:, 2]), v * np.sin(q[:, 2])
+    coef = dynamics.coefficients(robot, q[None], qd[None], qdd[None])
+    tau, F, N = (np.array(x).T for x in symbolic.dynamics_function(robot).map(S)(q.T, qd.T, qdd.T))
+    for got, want in ((tau, coef.tau(1.0)[0]), (F, coef.force(1.0)[0]), (N, coef.moment(1.0)[0])):
+        scale = max(1.0, np.abs(want).max())
+        assert np.abs(got - want).max() <= 1e-12 * scale
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_symbolic_kinematics_equal_numpy(name):
+    robot = load_robot(name)
+    rng = np.random.default_rng(3)
+    kin = symbolic.kinematics_function(robot)
+    for q in rng.uniform(-2.0, 2.0, (5, robot.nq)):
+        caps, corners, ee, R = (np.array(x) for x in kin(q))
+        a, b = capsule_endpoints(robot, q)
+        np.testing.assert_allclose(caps[:, 0::2].T, a, atol=1e-12)
+        np.testing.assert_allclose(caps[:, 1::2].T, b, atol=1e-12)
+        np.testing.assert_allclose(ee.ravel(), ee_state(robot, q)[:3], atol=1e-12)
+        W_R, _ = world_frames(robot, q)
+        np.testing.assert_allclose(R, W_R[-1], atol=1e-12)
+        c, s = math.cos(q[2]), math.sin(q[2])
+        fp = robot.footprint
+        want = np.stack([q[0] + c * fp[:, 0] - s * fp[:, 1], q[1] + s * fp[:, 0] + c * fp[:, 1]])
+        np.testing.assert_allclose(corners, want, atol=1e-12)
+
+
+def _straight_motion(robot, start, goal, T, n=400) -> Motion:
+    """A smooth rest-to-rest straight drive (cubic blend), arm fixed: a warm start."""
+    t = np.linspace(0.0, T, n)
+    sg = t / T
+    s, sd, sdd = 3 * sg**2 - 2 * sg**3, (6 * sg - 6 * sg**2) / T, (6 - 12 * sg) / T**2
+    d = goal - start
+    q = start + s[:, None] * d
+    qd, qdd = sd[:, None] * d, sdd[:, None] * d
+    q[:, 2:], qd[:, 2:], qdd[:, 2:] = start[2:], 0.0, 0.0
+    tau = dynamics.coefficients(robot, q[None], qd[None], qdd[None]).tau(1.0)[0]
+    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=tau, T=T)
+
+
+def test_straight_drive_is_bang_bang():
+    """wmm1 with its arm locked (zero rate bounds) on a straight diagonal: both wheels at their
+    torque bound, T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
+    base = load_problem("p1")
+    robot = base.robot
+    start = np.array([1.0, 1.0, math.pi / 4, 0.0])
+    goal = np.array([5.0, 5.0, math.pi / 4, 0.0])
+    inf = np.inf
+    limits = dataclasses.replace(
+        base.limits, v_min=np.array([-inf, -inf, 0.0]), v_max=np.array([inf, inf, 0.0])
+    )
+    problem = dataclasses.replace(
+        base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits
+    )
+    res = collocate(problem, _straight_motion(robot, start, goal, 4.5), nodes=24)
+    assert isinstance(res, CollocationResult) and res.success, res.message
+    tau_max = robot.wheel_tau_max
+    a_max = tau_max / (
+        robot.wheel_radius * robot.total_mass / 2 + robot.wheel_spin_inertia / robot.wheel_radius
+    )
+    T_star = 2.0 * math.sqrt(math.hypot(4.0, 4.0) / a_max)
+    assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
+    m = res.motion
+    assert abs(m.T - res.J) < 1e-12
+    # bang-bang: the wheels at +bound, then -bound, away from the switch
+    mid = np.abs(m.t - m.T / 2) > 0.1 * m.T
+    assert np.all(np.abs(np.abs(m.tau[mid, :2]) - tau_max) < 1e-3 * tau_max)
+    np.testing.assert_allclose(m.q[-1], goal, atol=1e-6)
+    np.testing.assert_allclose(m.qd[[0, -1]], 0.0, atol=1e-7)  # IPOPT tolerance
+
+
+def _motion_checks(problem, m: Motion):
+    """Dense resampling of the returned motion (10 x its own density, linear in q's second
+    derivative) checked by the numpy dynamics; consistency of q, qd, qdd."""
+    robot = problem.robot
+    t = np.linspace(0.0, m.T, 10 * len(m.t))
+    # re-integrate from the accelerations (piecewise linear): an independent resampling
+    q = np.stack([np.interp(t, m.t, m.q[:, i]) for i in range(robot.nq)], 1)
+    qd = np.stack([np.interp(t, m.t, m.qd[:, i]) for i in range(robot.nq)], 1)
+    qdd = np.stack([np.interp(t, m.t, m.qdd[:, i]) for i in range(robot.nq)], 1)
+    tau = dynamics.coefficients(robot, q[None], qd[None], qdd[None]).tau(1.0)[0]
+    lim = problem.limits
+    ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+    excess = np.maximum(tau - lim.tau_max, lim.tau_min - tau) / ref
+    # q is the integral of qd: trapezoid on the motion's own samples
+    dq = np.cumsum(0.5 * (m.qd[1:] + m.qd[:-1]) * np.diff(m.t)[:, None], axis=0)
+    np.testing.assert_allclose(m.q[1:] - m.q[0], dq, atol=1e-4)
+    lateral = -m.qd[:, 0] * np.sin(m.q[:, 2]) + m.qd[:, 1] * np.cos(m.q[:, 2])
+    assert np.abs(lateral).max() < 1e-12
+    return excess.max()
+
+
+@pytest.mark.slow
+def test_p1_from_cmaes_reaches_target():
+    import optimisers
+    from wmm_gym import Evaluator
+
+    ev = Evaluator("p1")
+    r = optimisers.minimize("cmaes", ev, budget=3000, seed=0)
+    tr = ev.trajectory(r.x, samples=1000)
+    warm = Motion(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, tau=tr.tau, T=tr.T)
+    res = collocate(ev.problem, warm)
+    assert res.success, res.message
+    assert res.J <= 3.112, res.message
+    assert res.J < tr.T
+    assert _motion_checks(ev.problem, res.motion) <= 1e-4
+    np.testing.assert_allclose(res.motion.q[-1], ev.problem.goal.q, atol=1e-5)
+    np.testing.assert_allclose(res.motion.q[0], ev.problem.start, atol=1e-12)
+    assert [n for n, _ in res.mesh] == sorted(n for n, _ in res.mesh)

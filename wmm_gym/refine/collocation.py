@@ -1,0 +1,550 @@
+"""Local optimal control of a whole motion: direct collocation (Hermite-Simpson) with IPOPT.
+
+The motion is transcribed on a uniform mesh of N intervals of the free travel time T
+(h = T / N). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
+(2 + na), with ``x_dot = v cos(theta)``, ``y_dot = v sin(theta)``, ``theta_dot = w``: the
+platform cannot slip sideways by construction (the nonholonomic constraint of eq. (1) is not a
+constraint of the NLP but a property of the state). The controls are piecewise linear (their
+midpoint value is the mean of the nodes'), so the Hermite-Simpson defects
+
+    z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
+
+are exact for every component but x and y: the rates are quadratic and the angles cubic in t
+between the nodes, which :func:`_dense_motion` reproduces, integrating x and y by quadrature.
+
+Path constraints hold at every node and midpoint (2 N + 1 points): joint bounds, actuated
+rates and accelerations (wheel rates ``(v +- Lw w) / rw`` and arm rates, tau order), torques
+from the project's own dynamics run on CasADi symbols (:mod:`wmm_gym.refine.symbolic`), the
+ZMP inside the stable ellipse when ``problem.stability`` (``a^2 b^2 Fz^2 - a^2 Ny^2 - b^2 Nx^2
+>= 0``, the H form of eq. (20) at u = 1), the floor (every footprint corner and capsule end
+point, grown by its radius) and every obstacle against the footprint and each capsule: one
+separating line (angle phi, offset beta) per (body, obstacle, point) as extra decision
+variables, ``n . p >= beta + r_body + clearance`` for the body's points and ``n . o <= beta -
+r_obstacle`` for the obstacle's, exact for convex shapes. Pairs whose height ranges never meet
+are left out (planar arms only; the spatial arm's links are treated as tall, conservative).
+
+Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
+configuration (GPP) or the end-effector's non-free components (MPP; final platform pose and
+arm configuration free). Cost: eq. (7), ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)``
+with ``E = int sum_i w_i (tau_i / tau_ref_i)^2 dt`` and ``P = int sum_i w_i (nu_i tau_i /
+(tau_ref_i nu_ref_i))^2 dt`` by Simpson's rule on the same points (the clipping's normalisation),
+and ``E / T <= et_max`` when set.
+
+The mesh is doubled, each solve warm-started from the previous one, until T changes by less
+than ``mesh_tol`` (relative).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from wmm_gym.geometry.collision import capsule_endpoints
+from wmm_gym.model import dynamics
+from wmm_gym.refine import symbolic
+from wmm_gym.refine.types import Motion
+from wmm_gym.tasks.problem import Problem
+
+__all__ = ["CollocationResult", "collocate"]
+
+_TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
+_BIG = 1e6  # stands in for an infinite bound in scaled rows
+_SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
+
+
+@dataclass(frozen=True)
+class CollocationResult:
+    """The outcome of :func:`collocate`.
+
+    ``success``: IPOPT converged on the last mesh and T settled; ``message``: one line (IPOPT's
+    status, the mesh history); ``motion``: the optimal motion sampled densely and uniformly in t
+    (None when no mesh solved); ``J``: its cost of eq. (7) (s; T for minimum time); ``mesh``:
+    (N, T) of every solved mesh in order.
+    """
+
+    success: bool
+    message: str
+    motion: Motion | None
+    J: float
+    mesh: list[tuple[int, float]]
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry: bodies and obstacles as point sets with a radius
+
+
+@dataclass(frozen=True)
+class _Pair:
+    """A body (-1: the platform footprint, j >= 0: link j's capsule) against an obstacle."""
+
+    body: int
+    points: np.ndarray  # obstacle's points (k, 2)
+    radius: float  # obstacle's radius (circle) or 0
+
+
+def _z_range(problem: Problem, body: int) -> tuple[float, float]:
+    robot = problem.robot
+    if body < 0:
+        return float(robot.platform_height[0]), float(robot.platform_height[1])
+    if not robot.is_planar:
+        return -math.inf, math.inf
+    a, b = capsule_endpoints(robot, np.zeros(robot.nq))
+    lk = robot.links[body]
+    lo, hi = sorted((float(a[body, 2]), float(b[body, 2])))
+    return lo - lk.capsule_radius, hi + lk.capsule_radius
+
+
+def _pairs(problem: Problem) -> list[_Pair]:
+    out = []
+    for ob in problem.obstacles:
+        if ob.kind == "circle":
+            pts, rad = np.asarray(ob.center, dtype=float).reshape(1, 2), float(ob.radius)
+        else:
+            pts, rad = np.asarray(ob.vertices, dtype=float), 0.0
+        for body in range(-1, problem.robot.na):
+            lo, hi = _z_range(problem, body)
+            if hi < ob.z_min or lo > ob.z_max:
+                continue  # never at the obstacle's heights
+            out.append(_Pair(body, pts, rad))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The model on symbols
+
+
+class _Model:
+    """CasADi functions of one problem: state derivative, path constraints, cost integrands."""
+
+    def __init__(self, problem: Problem, clearance: float):
+        self.problem = p = problem
+        self.robot = r = problem.robot
+        self.na, self.nq = r.na, r.nq
+        self.nz, self.nu = 5 + 2 * r.na, 2 + r.na
+        self.pairs = _pairs(problem)
+        self.nl = 2 * len(self.pairs)
+        self.clearance = float(clearance)
+        lim = p.limits
+        self.t_ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+        v_ref = np.maximum(np.abs(lim.v_min), np.abs(lim.v_max))
+        self.v_ref = np.where(np.isfinite(v_ref) & (v_ref > 0), v_ref, 1.0)
+        self.dyn = symbolic.dynamics_function(r)
+        self.kin = symbolic.kinematics_function(r)
+        z, a = ca.SX.sym("z", self.nz), ca.SX.sym("a", self.nu)
+        self.f = ca.Function("f", [z, a], [self._rhs(z, a)])
+        lines = ca.SX.sym("l", self.nl)
+        g, lo, hi, integrand = self._path(z, a, lines)
+        self.path = ca.Function("path", [z, a, lines], [g, integrand])
+        self.g_lo, self.g_hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+
+    def split(self, z):
+        n, na = self.nq, self.na
+        return z[:n], z[n], z[n + 1], z[n + 2 : n + 2 + na]
+
+    def _rhs(self, z, a):
+        q, v, w, qad = self.split(z)
+        return ca.vertcat(v * ca.cos(q[2]), v * ca.sin(q[2]), w, qad, a)
+
+    def _qd_qdd(self, z, a):
+        q, v, w, qad = self.split(z)
+        c, s = ca.cos(q[2]), ca.sin(q[2])
+        qd = ca.vertcat(v * c, v * s, w, qad)
+        qdd = ca.vertcat(a[0] * c - v * w * s, a[0] * s + v * w * c, a[1], a[2:])
+        return qd, qdd
+
+    def _path(self, z, a, lines):
+        """Scaled path constraints at one point, their bounds, and the cost integrand."""
+        p, r = self.problem, self.robot
+        lim = p.limits
+        q, v, w, qad = self.split(z)
+        qd, qdd = self._qd_qdd(z, a)
+        rw, lw = r.wheel_radius, r.half_track
+        rows = []  # (expression, lo, hi); the first ones also get Bernstein rows
+        rows.append((q[3:], lim.qa_min, lim.qa_max))
+        nu = ca.vertcat((v + lw * w) / rw, (v - lw * w) / rw, qad)
+        nud = ca.vertcat((a[0] + lw * a[1]) / rw, (a[0] - lw * a[1]) / rw, a[2:])
+        rows.append((nu, lim.v_min, lim.v_max))
+        rows.append((nud, lim.a_min, lim.a_max))
+        tau, F, N = self.dyn(q, qd, qdd)
+        shrink = 1.0 - _TAU_MARGIN
+        rows.append(
+            (tau / self.t_ref, shrink * lim.tau_min / self.t_ref, shrink * lim.tau_max / self.t_ref)
+        )
+        if p.stability:
+            a2, b2 = r.zmp_a**2, r.zmp_b**2
+            scale = (r.zmp_a * r.zmp_b * r.total_mass * dynamics.G) ** 2
+            H = (a2 * b2 * F[2] ** 2 - a2 * N[1] ** 2 - b2 * N[0] ** 2) / scale
+            rows.append(
+                (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
+            )
+        n_bern = sum(e.numel() for e, _, _ in rows)
+        self.bernstein_rows = list(range(n_bern))
+        rows += self._geometry_rows(q, lines)
+        exprs = [e for e, _, _ in rows]
+        lo = np.concatenate(
+            [np.broadcast_to(np.asarray(lo_, float), (e.numel(),)) for e, lo_, _ in rows]
+        )
+        hi = np.concatenate(
+            [np.broadcast_to(np.asarray(hi_, float), (e.numel(),)) for e, _, hi_ in rows]
+        )
+        lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
+        wt = np.asarray(p.cost.w, float)
+        wt = np.zeros(r.ntau) if wt.size == 0 else wt
+        e_int = ca.sum1(wt * (tau / self.t_ref) ** 2)
+        p_int = ca.sum1(wt * (nu * tau / (self.t_ref * self.v_ref)) ** 2)
+        return ca.vertcat(*exprs), lo, hi, ca.vertcat(e_int, p_int)
+
+    def body_points(self, q):
+        """Per body (-1 platform, j link j): (2, k) world points and their radius."""
+        caps, corners, _, _ = self.kin(q)
+        out = {-1: (corners, 0.0)}
+        for j, lk in enumerate(self.robot.links):
+            out[j] = (caps[:2, 2 * j : 2 * j + 2], float(lk.capsule_radius))
+        return out, caps
+
+    def _geometry_rows(self, q, lines):
+        W, H = self.problem.floor
+        bodies, caps = self.body_points(q)
+        rows = []
+        for pts, rad in bodies.values():
+            rows.append((ca.vec(pts[0, :]), rad, W - rad))
+            rows.append((ca.vec(pts[1, :]), rad, H - rad))
+        if not self.robot.is_planar:  # links above the ground
+            rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
+            rows.append((ca.vec(caps[2, :]), rad, np.inf))
+        for i, pair in enumerate(self.pairs):
+            phi, beta = lines[2 * i], lines[2 * i + 1]
+            n = ca.vertcat(ca.cos(phi), ca.sin(phi))
+            pts, rad = bodies[pair.body]
+            body_side = ca.mtimes(n.T, pts).T - beta
+            rows.append((body_side, rad + self.clearance, np.inf))
+            obs_side = pair.points @ n - beta
+            rows.append((ca.vec(obs_side), -np.inf, -pair.radius))
+        return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# Transcription
+
+
+class _Transcription:
+    """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
+
+    def __init__(self, model: _Model, N: int, goal_theta: float, goal_yaw: float | None):
+        self.m, self.N = m, N = model, N
+        K = 2 * N + 1
+        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
+        w = ca.MX.sym("w", sum(self.sizes))
+        T, Z, A, L = self.unpack(w)
+        h = T / N
+        F = m.f.map(N + 1)(Z, A)
+        Fk, Fk1 = F[:, :-1], F[:, 1:]
+        Am = 0.5 * (A[:, :-1] + A[:, 1:])
+        Zm = 0.5 * (Z[:, :-1] + Z[:, 1:]) + (h / 8) * (Fk - Fk1)
+        Fm = m.f.map(N)(Zm, Am)
+        defect = Z[:, 1:] - Z[:, :-1] - (h / 6) * (Fk + 4 * Fm + Fk1)
+        G, integ = m.path.map(K)(ca.horzcat(Z, Zm), ca.horzcat(A, Am), L)
+        # Bernstein middle coefficient of the quadratic through each interval's three values:
+        # within the bounds with both ends, the quadratic is (convex hull property)
+        rows = m.bernstein_rows
+        Gb = G[rows, :]
+        bern = 2.0 * Gb[:, N + 1 :] - 0.5 * (Gb[:, :N] + Gb[:, 1 : N + 1])
+        simpson = np.r_[np.ones(N + 1) * 2.0, np.ones(N) * 4.0]
+        simpson[0] = simpson[N] = 1.0  # nodes 0 and N once, inner nodes twice, midpoints 4
+        quad = ca.mtimes(integ, simpson) * (h / 6)
+        E, P = quad[0], quad[1]
+        g = [ca.vec(defect), ca.vec(G), ca.vec(bern)]
+        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K), np.tile(m.g_lo[rows], N)]
+        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K), np.tile(m.g_hi[rows], N)]
+        cost = m.problem.cost
+        if cost.et_max is not None:
+            g.append(E / T)
+            lo.append([-_BIG])
+            hi.append([float(cost.et_max)])
+        goal_rows = self._goal_rows(Z[:, N], goal_yaw)
+        for e, l_, h_ in goal_rows:
+            g.append(e)
+            lo.append(l_)
+            hi.append(h_)
+        al, be = float(cost.alpha), float(cost.beta)
+        J = (1 - al) * T + al * ((1 - be) * E + be * P)
+        # a small penalty on the controls' jumps between nodes damps the chattering of singular
+        # arcs that slows IPOPT on fine meshes; J itself is reported without it
+        dA = A[:, 1:] - A[:, :-1]
+        smooth = _SMOOTH * ca.sumsqr(dA) / N
+        self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
+        self.goal_theta = goal_theta
+        self.J_fun = ca.Function("J", [w], [J])
+
+    def unpack(self, w):
+        m, N = self.m, self.N
+        o = np.cumsum((0,) + self.sizes)
+        T = w[0]
+        Z = ca.reshape(w[o[1] : o[2]], m.nz, N + 1)
+        A = ca.reshape(w[o[2] : o[3]], m.nu, N + 1)
+        L = ca.reshape(w[o[3] : o[4]], m.nl, 2 * N + 1) if m.nl else ca.MX(0, 2 * N + 1)
+        return T, Z, A, L
+
+    def _goal_rows(self, zN, goal_yaw):
+        m = self.m
+        goal = m.problem.goal
+        if goal.kind == "config":
+            return []  # as bounds on the variables
+        _, _, ee, R = m.kin(zN[: m.nq])
+        rows = []
+        target, free = np.asarray(goal.ee, float), np.asarray(goal.free, bool)
+        for i in range(2 if m.robot.is_planar else 3):
+            if not free[i]:
+                rows.append((ee[i] - target[i], [0.0], [0.0]))
+        if not free[3]:
+            c, s = math.cos(target[3]), math.sin(target[3])
+            rows.append((R[1, 0] * c - R[0, 0] * s, [0.0], [0.0]))
+            rows.append((R[0, 0] * c + R[1, 0] * s, [0.0], [np.inf]))
+        if not m.robot.is_planar:
+            if not free[4]:
+                cp, sp = math.cos(target[4]), math.sin(target[4])
+                rows.append((-R[2, 0] * cp - ca.hypot(R[2, 1], R[2, 2]) * sp, [0.0], [0.0]))
+            if not free[5]:
+                cr, sr = math.cos(target[5]), math.sin(target[5])
+                rows.append((R[2, 1] * cr - R[2, 2] * sr, [0.0], [0.0]))
+        return rows
+
+    def bounds(self, T_guess: float) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: T, start at rest, goal (GPP) at rest."""
+        m, N = self.m, self.N
+        n = sum(self.sizes)
+        lbx, ubx = np.full(n, -_BIG), np.full(n, _BIG)
+        lbx[0], ubx[0] = 0.05 * T_guess, 20.0 * T_guess
+        o = 1
+        nz = m.nz
+        start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
+        lbx[o : o + nz] = ubx[o : o + nz] = start
+        last = o + nz * N
+        lbx[last + m.nq : last + nz] = ubx[last + m.nq : last + nz] = 0.0
+        goal = m.problem.goal
+        if goal.kind == "config":
+            gq = np.asarray(goal.q, float).copy()
+            gq[2] = self.goal_theta
+            lbx[last : last + m.nq] = ubx[last : last + m.nq] = gq
+        return lbx, ubx
+
+    def pack(self, T, Z, A, L) -> np.ndarray:
+        return np.concatenate([[T], Z.ravel(order="F"), A.ravel(order="F"), L.ravel(order="F")])
+
+    def values(self, x):
+        m, N = self.m, self.N
+        o = np.cumsum((0,) + self.sizes)
+        T = float(x[0])
+        Z = np.reshape(x[o[1] : o[2]], (m.nz, N + 1), order="F")
+        A = np.reshape(x[o[2] : o[3]], (m.nu, N + 1), order="F")
+        return T, Z, A
+
+
+# ---------------------------------------------------------------------------------------------
+# Warm start and dense output
+
+
+def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """State z (nz, len(t)) and control a (nu, len(t)) of a motion, linearly interpolated."""
+
+    def at(arr):
+        return np.stack([np.interp(t, motion.t, arr[:, i]) for i in range(arr.shape[1])])
+
+    q, qd, qdd = at(motion.q), at(motion.qd), at(motion.qdd)
+    c, s = np.cos(q[2]), np.sin(q[2])
+    v = qd[0] * c + qd[1] * s
+    vd = qdd[0] * c + qdd[1] * s
+    Z = np.vstack([q, v, qd[2], qd[3:]])
+    A = np.vstack([vd, qdd[2], qdd[3:]])
+    return Z, A
+
+
+def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
+    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions."""
+    if not model.nl:
+        return np.zeros((0, Zc.shape[1]))
+    q = Zc[: model.nq].T  # (K, nq)
+    a, b = capsule_endpoints(model.robot, q)
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    fp = np.asarray(model.robot.footprint, float)
+    corners = np.stack(
+        [
+            q[:, :1] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
+            q[:, 1:2] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1],
+        ],
+        -1,
+    )
+    ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+    n = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
+    out = np.zeros((model.nl, q.shape[0]))
+    for i, pair in enumerate(model.pairs):
+        if pair.body < 0:
+            pts, rad = corners, 0.0
+        else:
+            pts = np.stack([a[:, pair.body, :2], b[:, pair.body, :2]], 1)
+            rad = model.robot.links[pair.body].capsule_radius
+        lo_body = np.min(pts @ n.T, axis=1) - rad  # (K, D)
+        hi_obs = np.max(pair.points @ n.T, axis=0) + pair.radius  # (D,)
+        gap = lo_body - hi_obs
+        best = np.argmax(gap, axis=1)
+        k = np.arange(q.shape[0])
+        out[2 * i] = ang[best]
+        out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
+    return out
+
+
+def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int) -> Motion:
+    """The collocated motion on ``per`` uniform samples per interval: controls linear, rates
+    quadratic and angles cubic on each interval (exact), x and y integrated by 3-point
+    Gauss-Legendre quadrature per sample step."""
+    N = Z.shape[1] - 1
+    h = T / N
+    nq = model.nq
+
+    def state(tt):
+        k = np.minimum((tt / h).astype(int), N - 1)
+        sg = tt / h - k
+        a0, da = A[:, k], A[:, k + 1] - A[:, k]
+        rate0 = Z[nq:, k]  # v, w, qad at node k
+        acc = a0 + da * sg
+        rate = rate0 + h * (a0 * sg + da * sg**2 / 2)
+        ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * (a0[1:] * sg**2 / 2 + da[1:] * sg**3 / 6)
+        return ang, rate, acc
+
+    t = np.linspace(0.0, T, N * per + 1)
+    ang, rate, acc = state(t)
+    gl = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
+    wgl = np.array([5.0, 8.0, 5.0]) / 18.0
+    dt = t[1] - t[0]
+    tq = (t[:-1, None] + dt * (gl + 1.0) / 2).ravel()
+    angq, rateq, _ = state(tq)
+    vx = (rateq[0] * np.cos(angq[0])).reshape(-1, 3) @ wgl * dt
+    vy = (rateq[0] * np.sin(angq[0])).reshape(-1, 3) @ wgl * dt
+    x = Z[0, 0] + np.r_[0.0, np.cumsum(vx)]
+    y = Z[1, 0] + np.r_[0.0, np.cumsum(vy)]
+    c, s = np.cos(ang[0]), np.sin(ang[0])
+    v, w = rate[0], rate[1]
+    q = np.vstack([x, y, ang]).T
+    qd = np.vstack([v * c, v * s, w, rate[2:]]).T
+    qdd = np.vstack([acc[0] * c - v * w * s, acc[0] * s + v * w * c, acc[1], acc[2:]]).T
+    coef = dynamics.coefficients(model.robot, q[None], qd[None], qdd[None])
+    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.tau(1.0)[0], T=T)
+
+
+# ---------------------------------------------------------------------------------------------
+# Driver
+
+
+def _goal_angles(problem: Problem, warm: Motion) -> tuple[float, float | None]:
+    """The goal heading (GPP) shifted by 2 pi k to the warm start's final heading."""
+    th_end = float(warm.q[-1, 2])
+    if problem.goal.kind != "config":
+        return th_end, None
+    g = float(problem.goal.q[2])
+    return g + 2 * np.pi * round((th_end - g) / (2 * np.pi)), None
+
+
+def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool):
+    opts = {
+        "expand": True,
+        "print_time": verbose,
+        "ipopt.max_iter": int(max_iter),
+        "ipopt.print_level": 5 if verbose else 0,
+        "ipopt.sb": "yes",
+        "ipopt.linear_solver": "mumps",
+        "ipopt.tol": 1e-8,
+        "ipopt.acceptable_tol": 1e-6,
+        "ipopt.mu_strategy": "adaptive",
+    }
+    if refine:  # the guess is the previous mesh's optimum: start close to the boundary
+        opts.update(
+            {
+                "ipopt.mu_init": 1e-4,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+            }
+        )
+    solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
+    stats = solver.stats()
+    return np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])
+
+
+def collocate(
+    problem: Problem,
+    warm: Motion,
+    *,
+    max_iter: int = 1000,
+    mesh_tol: float = 1e-3,
+    verbose: bool = False,
+    nodes: int | None = None,
+    max_nodes: int = 320,
+    clearance: float = 0.005,
+    samples_per_interval: int = 20,
+) -> CollocationResult:
+    """Optimise a motion locally by direct collocation, warm-started from ``warm``.
+
+    Parameters
+    ----------
+    problem : the problem as evaluated (``Evaluator(p).problem``).
+    warm : a feasible or nearly feasible motion from the start to the goal (e.g. the RPA
+        result, re-timed).
+    max_iter : IPOPT iterations per mesh.
+    mesh_tol : stop refining the mesh when T changes by less than this (relative).
+    verbose : print IPOPT's log and the mesh history.
+    nodes : intervals of the first mesh (default: about 12 per second of ``warm.T``, >= 24).
+    max_nodes : the mesh is not refined beyond this many intervals.
+    clearance : minimum clearance (m) to the obstacles kept at the collocation points.
+    samples_per_interval : uniform samples per mesh interval of the returned motion.
+
+    Returns
+    -------
+    CollocationResult; ``motion`` is the last converged mesh's solution (None if none did).
+    """
+    if not isinstance(warm, Motion):
+        raise ValueError(f"warm must be a wmm_gym.refine.types.Motion, got {type(warm).__name__}")
+    if mesh_tol <= 0 or max_iter < 1:
+        raise ValueError(f"mesh_tol must be > 0 and max_iter >= 1, got {mesh_tol}, {max_iter}")
+    model = _Model(problem, clearance)
+    goal_theta, goal_yaw = _goal_angles(problem, warm)
+    N = int(nodes) if nodes else max(24, int(round(12 * warm.T)))
+    guess, mesh, best, msg, ok = warm, [], None, "", False
+    t0 = time.perf_counter()
+    while True:
+        tr = _Transcription(model, N, goal_theta, goal_yaw)
+        tk = np.linspace(0.0, guess.T, N + 1)
+        Z, A = _states_of_motion(guess, tk)
+        Zm, _ = _states_of_motion(guess, 0.5 * (tk[:-1] + tk[1:]))
+        L = _line_guess(model, np.hstack([Z, Zm]))
+        lbx, ubx = tr.bounds(guess.T)
+        x0 = tr.pack(guess.T, Z, A, L)
+        x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh))
+        T, Zs, As = tr.values(x)
+        if verbose:
+            print(
+                f"collocation: N = {N}: {status}, T = {T:.5f} s ({time.perf_counter() - t0:.1f} s)"
+            )
+        if not ok:
+            msg = f"IPOPT: {status} on N = {N}"
+            break
+        mesh.append((N, T))
+        best = (T, float(tr.J_fun(x)), _dense_motion(model, T, Zs, As, samples_per_interval))
+        guess = best[2]
+        if len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= mesh_tol * mesh[-2][1]:
+            msg = f"converged: T changed by < {mesh_tol:g} from N = {mesh[-2][0]} to {N}"
+            break
+        if 2 * N > max_nodes:
+            ok = False
+            msg = f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
+            break
+        N *= 2
+    history = ", ".join(f"N={n}: T={t:.5f}" for n, t in mesh)
+    if best is None:
+        return CollocationResult(False, msg, None, math.nan, mesh)
+    return CollocationResult(ok, f"{msg} [{history}]", best[2], best[1], mesh)
