@@ -73,7 +73,7 @@ def _straight_motion(robot, start, goal, T, n=400) -> Motion:
 
 
 def test_straight_drive_is_bang_bang():
-    """wmm1 with its arm locked (zero rate bounds) on a straight diagonal: both wheels at their
+    """wmm1 with its arm locked (rate bounds +-1e-9 rad/s) on a straight diagonal: both wheels at their
     torque bound, T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
     base = load_problem("p1")
     robot = base.robot
@@ -81,8 +81,8 @@ def test_straight_drive_is_bang_bang():
     goal = np.array([5.0, 5.0, math.pi / 4, 0.0])
     inf = np.inf
     limits = dataclasses.replace(
-        base.limits, v_min=np.array([-inf, -inf, 0.0]), v_max=np.array([inf, inf, 0.0])
-    )
+        base.limits, v_min=np.array([-inf, -inf, -1e-9]), v_max=np.array([inf, inf, 1e-9])
+    )  # (as inequalities: equalities at every point would outnumber the variables)
     problem = dataclasses.replace(
         base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits
     )

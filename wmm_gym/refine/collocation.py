@@ -54,6 +54,29 @@ __all__ = ["CollocationResult", "collocate"]
 _TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
 _BIG = 1e6  # stands in for an infinite bound in scaled rows
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
+_INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
+_POINTS = 1 + len(_INNER)
+
+
+def _hermite(sg: float) -> tuple[float, float, float, float]:
+    """Cubic Hermite basis (h00, h10, h01, h11) at s in [0, 1]."""
+    return (
+        2 * sg**3 - 3 * sg**2 + 1,
+        sg**3 - 2 * sg**2 + sg,
+        -2 * sg**3 + 3 * sg**2,
+        sg**3 - sg**2,
+    )
+
+
+def _bernstein_from_values() -> np.ndarray:
+    """(5, 5) matrix taking a quartic's values at s = 0, 1/4, 1/2, 3/4, 1 to its Bernstein
+    coefficients."""
+    sg = np.linspace(0.0, 1.0, 5)
+    B = np.stack([math.comb(4, j) * sg**j * (1 - sg) ** (4 - j) for j in range(5)], 1)
+    return np.linalg.inv(B)
+
+
+_BERN = _bernstein_from_values()
 
 
 @dataclass(frozen=True)
@@ -236,30 +259,41 @@ class _Transcription:
 
     def __init__(self, model: _Model, N: int, goal_theta: float, goal_yaw: float | None):
         self.m, self.N = m, N = model, N
-        K = 2 * N + 1
+        K = _POINTS * N + 1
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
         w = ca.MX.sym("w", sum(self.sizes))
         T, Z, A, L = self.unpack(w)
         h = T / N
         F = m.f.map(N + 1)(Z, A)
-        Fk, Fk1 = F[:, :-1], F[:, 1:]
-        Am = 0.5 * (A[:, :-1] + A[:, 1:])
-        Zm = 0.5 * (Z[:, :-1] + Z[:, 1:]) + (h / 8) * (Fk - Fk1)
-        Fm = m.f.map(N)(Zm, Am)
-        defect = Z[:, 1:] - Z[:, :-1] - (h / 6) * (Fk + 4 * Fm + Fk1)
-        G, integ = m.path.map(K)(ca.horzcat(Z, Zm), ca.horzcat(A, Am), L)
-        # Bernstein middle coefficient of the quadratic through each interval's three values:
-        # within the bounds with both ends, the quadratic is (convex hull property)
+        Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
+        Ak, Ak1 = A[:, :-1], A[:, 1:]
+        Zs, As = [], []  # states and controls at s = 1/4, 1/2, 3/4 of every interval
+        for sg in _INNER:
+            c = _hermite(sg)
+            Zs.append(c[0] * Zk + (c[1] * h) * Fk + c[2] * Zk1 + (c[3] * h) * Fk1)
+            As.append((1.0 - sg) * Ak + sg * Ak1)
+        Fm = m.f.map(N)(Zs[1], As[1])
+        defect = Zk1 - Zk - (h / 6) * (Fk + 4 * Fm + Fk1)  # Hermite-Simpson
+        G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
+        # inner Bernstein coefficients of the quartic through each interval's five values: with
+        # them and the end values within the bounds, the quartic is (convex hull property)
         rows = m.bernstein_rows
         Gb = G[rows, :]
-        bern = 2.0 * Gb[:, N + 1 :] - 0.5 * (Gb[:, :N] + Gb[:, 1 : N + 1])
-        simpson = np.r_[np.ones(N + 1) * 2.0, np.ones(N) * 4.0]
-        simpson[0] = simpson[N] = 1.0  # nodes 0 and N once, inner nodes twice, midpoints 4
-        quad = ca.mtimes(integ, simpson) * (h / 6)
+        vals = [
+            Gb[:, :N],
+            *(Gb[:, (1 + i) * N + 1 : (2 + i) * N + 1] for i in range(3)),
+            Gb[:, 1 : N + 1],
+        ]
+        bern = [sum(_BERN[j, i] * vals[i] for i in range(5)) for j in (1, 2, 3)]
+        boole = np.r_[np.full(N + 1, 14.0), np.full(N, 32.0), np.full(N, 12.0), np.full(N, 32.0)]
+        boole[0] = boole[N] = 7.0  # Boole's rule on the quarter points
+        quad = ca.mtimes(integ, boole) * (h / 90)
         E, P = quad[0], quad[1]
-        g = [ca.vec(defect), ca.vec(G), ca.vec(bern)]
-        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K), np.tile(m.g_lo[rows], N)]
-        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K), np.tile(m.g_hi[rows], N)]
+        nb = len(rows) * N
+        g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
+        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K), *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K), *[np.tile(m.g_hi[rows], N)] * 3]
+        assert all(x.size == nb for x in lo[2:])
         cost = m.problem.cost
         if cost.et_max is not None:
             g.append(E / T)
@@ -287,7 +321,8 @@ class _Transcription:
         T = w[0]
         Z = ca.reshape(w[o[1] : o[2]], m.nz, N + 1)
         A = ca.reshape(w[o[2] : o[3]], m.nu, N + 1)
-        L = ca.reshape(w[o[3] : o[4]], m.nl, 2 * N + 1) if m.nl else ca.MX(0, 2 * N + 1)
+        K = _POINTS * N + 1
+        L = ca.reshape(w[o[3] : o[4]], m.nl, K) if m.nl else ca.MX(0, K)
         return T, Z, A, L
 
     def _goal_rows(self, zN, goal_yaw):
@@ -520,8 +555,8 @@ def collocate(
         tr = _Transcription(model, N, goal_theta, goal_yaw)
         tk = np.linspace(0.0, guess.T, N + 1)
         Z, A = _states_of_motion(guess, tk)
-        Zm, _ = _states_of_motion(guess, 0.5 * (tk[:-1] + tk[1:]))
-        L = _line_guess(model, np.hstack([Z, Zm]))
+        inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
+        L = _line_guess(model, np.hstack([Z, *inner]))
         lbx, ubx = tr.bounds(guess.T)
         x0 = tr.pack(guess.T, Z, A, L)
         x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh))
