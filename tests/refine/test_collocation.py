@@ -73,8 +73,8 @@ def _straight_motion(robot, start, goal, T, n=400) -> Motion:
 
 
 def test_straight_drive_is_bang_bang():
-    """wmm1 with its arm locked (rate bounds +-1e-9 rad/s) on a straight diagonal: both wheels at their
-    torque bound, T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
+    """wmm1 with its arm locked (rate bounds +-1e-9 rad/s) on a straight diagonal: both wheels
+    at their torque bound, T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
     base = load_problem("p1")
     robot = base.robot
     start = np.array([1.0, 1.0, math.pi / 4, 0.0])

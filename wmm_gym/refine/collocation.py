@@ -4,31 +4,43 @@ The motion is transcribed on a uniform mesh of N intervals of the free travel ti
 (h = T / N). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
 (2 + na), with ``x_dot = v cos(theta)``, ``y_dot = v sin(theta)``, ``theta_dot = w``: the
 platform cannot slip sideways by construction (the nonholonomic constraint of eq. (1) is not a
-constraint of the NLP but a property of the state). The controls are piecewise linear (their
-midpoint value is the mean of the nodes'), so the Hermite-Simpson defects
+constraint of the NLP but a property of the state). The controls are linear between the nodes,
+so the Hermite-Simpson defects
 
     z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
 
-are exact for every component but x and y: the rates are quadratic and the angles cubic in t
-between the nodes, which :func:`_dense_motion` reproduces, integrating x and y by quadrature.
+are exact for every component but x and y (the rates are quadratic and the angles cubic in t
+on each interval); :func:`_dense_motion` reproduces that motion, integrating x and y by
+quadrature.
 
-Path constraints hold at every node and midpoint (2 N + 1 points): joint bounds, actuated
-rates and accelerations (wheel rates ``(v +- Lw w) / rw`` and arm rates, tau order), torques
-from the project's own dynamics run on CasADi symbols (:mod:`wmm_gym.refine.symbolic`), the
-ZMP inside the stable ellipse when ``problem.stability`` (``a^2 b^2 Fz^2 - a^2 Ny^2 - b^2 Nx^2
->= 0``, the H form of eq. (20) at u = 1), the floor (every footprint corner and capsule end
-point, grown by its radius) and every obstacle against the footprint and each capsule: one
-separating line (angle phi, offset beta) per (body, obstacle, point) as extra decision
-variables, ``n . p >= beta + r_body + clearance`` for the body's points and ``n . o <= beta -
-r_obstacle`` for the obstacle's, exact for convex shapes. Pairs whose height ranges never meet
-are left out (planar arms only; the spatial arm's links are treated as tall, conservative).
+Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states by cubic Hermite
+interpolation, exact but for x and y): joint bounds, actuated rates and accelerations (wheel
+rates ``(v +- Lw w) / rw`` and arm rates, tau order), torques from the project's own dynamics
+run on CasADi symbols (:mod:`wmm_gym.refine.symbolic`) with the bounds tightened by 1e-4
+(relative), and the ZMP inside the stable ellipse when ``problem.stability`` (``a^2 b^2 Fz^2 -
+a^2 Ny^2 - b^2 Nx^2 >= 0``, the H form of eq. (20) at u = 1, and Fz > 0). For these, the three
+inner Bernstein coefficients of the quartic through the five values of an interval are bounded
+too: a quartic whose Bernstein coefficients lie within the bounds does (convex hull property),
+so the bounds hold between the points up to the part of the motion that is not quartic (checking
+values alone let the optimiser hide torque peaks between the points).
+
+Geometry at the same points: the floor (every footprint corner and capsule end point, grown by
+its radius; the spatial arm's capsules above the ground) and every obstacle against the
+footprint and each capsule, by one separating line (angle phi, offset beta) per (body,
+obstacle, point) as extra decision variables, ``n . p >= beta + r_body + clearance`` for the
+body's points and ``n . o <= beta - r_obstacle`` for the obstacle's, exact for convex shapes.
+Pairs whose height ranges never meet are left out (planar arms; the spatial arm's links are
+treated as tall, which is conservative). Self-collision (the pairs the collision module checks:
+links 2.. against the platform prism, links two apart or more) by separating planes (phi, psi,
+beta) in 3-D.
 
 Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
-configuration (GPP) or the end-effector's non-free components (MPP; final platform pose and
-arm configuration free). Cost: eq. (7), ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)``
-with ``E = int sum_i w_i (tau_i / tau_ref_i)^2 dt`` and ``P = int sum_i w_i (nu_i tau_i /
-(tau_ref_i nu_ref_i))^2 dt`` by Simpson's rule on the same points (the clipping's normalisation),
-and ``E / T <= et_max`` when set.
+configuration (GPP, heading shifted by 2 pi k to the warm start's) or the end-effector's
+non-free components (MPP: position, and yaw by ``sin(yaw - yaw*) = 0, cos(yaw - yaw*) >= 0``;
+pitch and roll for a spatial arm; final platform pose and arm configuration free). Cost: eq.
+(7), ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)`` with ``E = int sum_i w_i (tau_i /
+tau_ref_i)^2 dt`` and ``P = int sum_i w_i (nu_i tau_i / (tau_ref_i nu_ref_i))^2 dt`` (the
+clipping's normalisation) by Boole's rule on the same points, and ``E / T <= et_max`` when set.
 
 The mesh is doubled, each solve warm-started from the previous one, until T changes by less
 than ``mesh_tol`` (relative).
@@ -43,6 +55,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from wmm_gym.geometry import collision
 from wmm_gym.geometry.collision import capsule_endpoints
 from wmm_gym.model import dynamics
 from wmm_gym.refine import symbolic
@@ -121,6 +134,13 @@ def _z_range(problem: Problem, body: int) -> tuple[float, float]:
     return lo - lk.capsule_radius, hi + lk.capsule_radius
 
 
+def _self_pairs(problem: Problem) -> list[tuple[int, int]]:
+    """Bodies that may collide with each other (-1 the platform prism, j link j's capsule): as
+    the collision module pairs them, links 2.. with the platform, links two apart or more."""
+    geom = collision._geometry(problem)
+    return [(-1, j) for j in geom.self_platform] + [tuple(p) for p in geom.self_pairs]
+
+
 def _pairs(problem: Problem) -> list[_Pair]:
     out = []
     for ob in problem.obstacles:
@@ -149,7 +169,8 @@ class _Model:
         self.na, self.nq = r.na, r.nq
         self.nz, self.nu = 5 + 2 * r.na, 2 + r.na
         self.pairs = _pairs(problem)
-        self.nl = 2 * len(self.pairs)
+        self.self_pairs = _self_pairs(problem)
+        self.nl = 2 * len(self.pairs) + 3 * len(self.self_pairs)
         self.clearance = float(clearance)
         lim = p.limits
         self.t_ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
@@ -247,7 +268,25 @@ class _Model:
             rows.append((body_side, rad + self.clearance, np.inf))
             obs_side = pair.points @ n - beta
             rows.append((ca.vec(obs_side), -np.inf, -pair.radius))
+        o = 2 * len(self.pairs)
+        for i, (ba, bb) in enumerate(self.self_pairs):
+            phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
+            n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
+            (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
+            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf))
+            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb))
         return rows
+
+    def points_3d(self, q, body: int, caps):
+        """(3, k) world points of a body (the platform prism's corners, a capsule's segment)
+        and its radius."""
+        if body >= 0:
+            return caps[:, 2 * body : 2 * body + 2], float(self.robot.links[body].capsule_radius)
+        _, corners, _, _ = self.kin(q)
+        z0, z1 = (float(z) for z in self.robot.platform_height)
+        k = corners.shape[1]
+        zs = ca.horzcat(ca.DM.ones(1, k) * z0, ca.DM.ones(1, k) * z1)
+        return ca.vertcat(ca.horzcat(corners, corners), zs), 0.0
 
 
 # ---------------------------------------------------------------------------------------------
@@ -349,12 +388,28 @@ class _Transcription:
                 rows.append((R[2, 1] * cr - R[2, 2] * sr, [0.0], [0.0]))
         return rows
 
-    def bounds(self, T_guess: float) -> tuple[np.ndarray, np.ndarray]:
-        """Variable bounds: T, start at rest, goal (GPP) at rest."""
+    def bounds(self, T_guess: float, L_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: T, start at rest, goal (GPP) at rest; the separating lines' angles
+        within pi of their guess and offsets within the floor's reach (boxes that keep IPOPT's
+        steps in the flat directions of far-apart pairs finite)."""
         m, N = self.m, self.N
         n = sum(self.sizes)
         lbx, ubx = np.full(n, -_BIG), np.full(n, _BIG)
         lbx[0], ubx[0] = 0.05 * T_guess, 20.0 * T_guess
+        reach = 2.0 * (sum(m.problem.floor) + 5.0)
+        kind = np.r_[np.tile([0, 1], len(m.pairs)), np.tile([0, 2, 1], len(m.self_pairs))]
+        width = np.where(kind == 0, np.pi, np.where(kind == 2, 0.5 * np.pi, reach))
+        centre = np.where(kind[:, None] == 1, 0.0, L_guess)
+        o3 = sum(self.sizes[:3])
+        if m.nl:
+            lbx[o3:] = (centre - width[:, None]).ravel(order="F")
+            ubx[o3:] = (centre + width[:, None]).ravel(order="F")
+            psi = kind == 2
+            if psi.any():  # the plane normal's elevation stays in [-pi/2, pi/2]
+                lo = lbx[o3:].reshape(m.nl, -1, order="F")
+                hi = ubx[o3:].reshape(m.nl, -1, order="F")
+                lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
+                lbx[o3:], ubx[o3:] = lo.ravel(order="F"), hi.ravel(order="F")
         o = 1
         nz = m.nz
         start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
@@ -430,7 +485,39 @@ def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
         k = np.arange(q.shape[0])
         out[2 * i] = ang[best]
         out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
+    _plane_guess(model, q, a, b, corners, out[2 * len(model.pairs) :])
     return out
+
+
+def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
+    """Separating planes (phi, psi, beta) of the self-collision pairs: the best of a grid of
+    directions, written into ``out`` (3 n_self, K)."""
+    if not model.self_pairs:
+        return
+    phi, psi = np.meshgrid(
+        np.linspace(-np.pi, np.pi, 36, endpoint=False), np.linspace(-1.4, 1.4, 15)
+    )
+    phi, psi = phi.ravel(), psi.ravel()
+    n = np.stack([np.cos(phi) * np.cos(psi), np.sin(phi) * np.cos(psi), np.sin(psi)], -1)
+    z0, z1 = (float(z) for z in model.robot.platform_height)
+    k = corners.shape[1]
+    prism = np.concatenate(
+        [np.concatenate([corners, np.full((len(q), k, 1), z)], -1) for z in (z0, z1)], 1
+    )
+
+    def pts(body):
+        if body < 0:
+            return prism, 0.0
+        return np.stack([a[:, body], b[:, body]], 1), model.robot.links[body].capsule_radius
+
+    rows = np.arange(len(q))
+    for i, (ba, bb) in enumerate(model.self_pairs):
+        (pa, ra), (pb, rb) = pts(ba), pts(bb)
+        lo_a = np.min(pa @ n.T, axis=1) - ra
+        hi_b = np.max(pb @ n.T, axis=1) + rb
+        best = np.argmax(lo_a - hi_b, axis=1)
+        out[3 * i], out[3 * i + 1] = phi[best], psi[best]
+        out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
 
 
 def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int) -> Motion:
@@ -494,7 +581,11 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refin
         "ipopt.linear_solver": "mumps",
         "ipopt.tol": 1e-8,
         "ipopt.acceptable_tol": 1e-6,
-        "ipopt.mu_strategy": "adaptive",
+        "ipopt.mu_strategy": "monotone",
+        "ipopt.mu_init": 1e-3,
+        # J is a few seconds against thousands of barrier terms: weigh it up so the barrier
+        # does not push T up while mu is large
+        "ipopt.obj_scaling_factor": 100.0,
     }
     if refine:  # the guess is the previous mesh's optimum: start close to the boundary
         opts.update(
@@ -557,7 +648,7 @@ def collocate(
         Z, A = _states_of_motion(guess, tk)
         inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
         L = _line_guess(model, np.hstack([Z, *inner]))
-        lbx, ubx = tr.bounds(guess.T)
+        lbx, ubx = tr.bounds(guess.T, L)
         x0 = tr.pack(guess.T, Z, A, L)
         x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh))
         T, Zs, As = tr.values(x)
