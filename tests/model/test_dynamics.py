@@ -341,3 +341,19 @@ def test_bad_travel_times_raise():
         co.zmp(np.ones(3))
     with pytest.raises(ValueError, match=r"expected \(\.\.\., 3 \+ na\) = \(\.\.\., 4\)"):
         dyn.static_torques(robot, np.zeros(5))
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+def test_traced_program_equals_eager_physics(name):
+    """The traced, constant-folded program computes what ``_physics`` computes when run eagerly
+    on whole numpy arrays (the path the CasADi dynamics take on symbols)."""
+    robot = load_robot(name)
+    rng = np.random.default_rng(11)
+    q, q1, q2 = (rng.normal(size=(2, 30, robot.nq)) for _ in range(3))
+    coef = dyn.coefficients(robot, q, q1, q2)
+    cols = [[a[..., i] for i in range(robot.nq)] for a in (q, q1, q2)]
+    eager = dyn._physics(robot, *cols)
+    for field, comps in eager.items():
+        want = getattr(coef, field)
+        got = np.stack([np.broadcast_to(c, q.shape[:2]) for c in comps], -1)
+        close(got if want.ndim == 3 else got[..., 0], want, rtol=1e-12)
