@@ -296,7 +296,7 @@ class _Model:
 class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
-    def __init__(self, model: _Model, N: int, goal_theta: float, goal_yaw: float | None):
+    def __init__(self, model: _Model, N: int, goal_theta: float):
         self.m, self.N = m, N = model, N
         K = _POINTS * N + 1
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
@@ -338,7 +338,7 @@ class _Transcription:
             g.append(E / T)
             lo.append([-_BIG])
             hi.append([float(cost.et_max)])
-        goal_rows = self._goal_rows(Z[:, N], goal_yaw)
+        goal_rows = self._goal_rows(Z[:, N])
         for e, l_, h_ in goal_rows:
             g.append(e)
             lo.append(l_)
@@ -364,7 +364,7 @@ class _Transcription:
         L = ca.reshape(w[o[3] : o[4]], m.nl, K) if m.nl else ca.MX(0, K)
         return T, Z, A, L
 
-    def _goal_rows(self, zN, goal_yaw):
+    def _goal_rows(self, zN):
         m = self.m
         goal = m.problem.goal
         if goal.kind == "config":
@@ -562,13 +562,13 @@ def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: in
 # Driver
 
 
-def _goal_angles(problem: Problem, warm: Motion) -> tuple[float, float | None]:
-    """The goal heading (GPP) shifted by 2 pi k to the warm start's final heading."""
+def _goal_heading(problem: Problem, warm: Motion) -> float:
+    """The goal heading (GPP) shifted by 2 pi k to the warm start's final heading (MPP: unused)."""
     th_end = float(warm.q[-1, 2])
     if problem.goal.kind != "config":
-        return th_end, None
+        return th_end
     g = float(problem.goal.q[2])
-    return g + 2 * np.pi * round((th_end - g) / (2 * np.pi)), None
+    return g + 2 * np.pi * round((th_end - g) / (2 * np.pi))
 
 
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool):
@@ -638,12 +638,12 @@ def collocate(
     if mesh_tol <= 0 or max_iter < 1:
         raise ValueError(f"mesh_tol must be > 0 and max_iter >= 1, got {mesh_tol}, {max_iter}")
     model = _Model(problem, clearance)
-    goal_theta, goal_yaw = _goal_angles(problem, warm)
+    goal_theta = _goal_heading(problem, warm)
     N = int(nodes) if nodes else max(24, int(round(12 * warm.T)))
     guess, mesh, best, msg, ok = warm, [], None, "", False
     t0 = time.perf_counter()
     while True:
-        tr = _Transcription(model, N, goal_theta, goal_yaw)
+        tr = _Transcription(model, N, goal_theta)
         tk = np.linspace(0.0, guess.T, N + 1)
         Z, A = _states_of_motion(guess, tk)
         inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
