@@ -137,7 +137,7 @@ def _z_range(problem: Problem, body: int) -> tuple[float, float]:
 def _self_pairs(problem: Problem) -> list[tuple[int, int]]:
     """Bodies that may collide with each other (-1 the platform prism, j link j's capsule): as
     the collision module pairs them, links 2.. with the platform, links two apart or more."""
-    geom = collision._geometry(problem)
+    geom = collision.CollisionModel(problem)
     return [(-1, j) for j in geom.self_platform] + [tuple(p) for p in geom.self_pairs]
 
 
