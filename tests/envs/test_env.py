@@ -102,7 +102,12 @@ def test_observation_encodes_p2_as_documented():
     p = load_problem("p2")  # floor 8 x 7: centre (4, 3.5), L = 4
     obs = encode_task(p).astype(float)
     f = observation_fields(p.robot)
-    assert obs.shape == (f["obstacles"].stop,) and obs.shape == env_of("p2").observation_space.shape
+    env = env_of("p2")
+    par = env.unwrapped.evaluator.parametrisation
+    full = observation_fields(p.robot, nodes=par.np_, dim=par.dim)
+    assert obs.shape == (f["obstacles"].stop,)
+    assert env.observation_space.shape == (full["initial_guess"].stop,)
+    np.testing.assert_array_equal(env.unwrapped.task.observation[: obs.size], obs)
     np.testing.assert_allclose(obs[f["floor"]], [8 / 20, 7 / 20], atol=1e-7)
     np.testing.assert_allclose(obs[f["start_xy"]], [(1.0 - 4) / 4, (0.7 - 3.5) / 4], atol=1e-7)
     np.testing.assert_allclose(obs[f["start_heading"]], [1, 0], atol=1e-7)

@@ -14,9 +14,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
-from wmm_gym.rpa.evaluator import Evaluation, Evaluator, Trajectory
-from wmm_gym.tasks import Problem
+from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, task_pool
+from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator, Trajectory
+from wmm_gym.tasks import Problem, load_problem
+from wmm_gym.tasks.families import load_family
+from wmm_gym.tasks.sampler import TaskSampler
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -50,6 +52,7 @@ def evaluation_info(ev: Evaluation, i: int, action_clipped: bool) -> dict[str, A
             info[key] = math.inf
     info["violations"] = {k: float(v[i]) for k, v in ev.violations.items()}
     info["action_clipped"] = bool(action_clipped)
+    info["is_success"] = info["feasible"]
     return info
 
 
@@ -62,26 +65,103 @@ def single_spaces(task: Task) -> tuple[spaces.Box, spaces.Box]:
     )
 
 
-def init_tasks(
-    env, problem, randomize, sampler, max_obstacles, render_mode, render_size, render_instants
-) -> None:
-    """The set-up :class:`WMMEnv` and the vector environment share: render settings (checked
-    against ``env.metadata``), ``max_obstacles``, the ``base`` task, ``randomize`` and the
-    ``sampler`` (a default :class:`~wmm_gym.tasks.sampler.TaskSampler` when randomising)."""
+ACTION_MODES = ("absolute", "residual")
+REWARD_MODES = ("cost", "shaped")
+DEFAULT_POOL_SIZE = 1024
+"""Tasks in a family's pool when ``family`` is given without ``pool_size``."""
+
+
+def init_tasks(env, problem, *, family=None, randomize=None, sampler=None, pool="train",
+               pool_size=None, max_obstacles=MAX_OBSTACLES, action_mode="absolute",
+               residual_scale=1.0, reward="cost", render_mode=None, render_size=(640, 560),
+               render_instants=8) -> None:
+    """The set-up :class:`WMMEnv` and the vector environment share (keywords: the table of
+    :class:`WMMEnv`): render settings (checked against ``env.metadata``), the ``base`` task,
+    ``randomize``, and where random tasks come from: ``env.pool`` (a
+    :class:`~wmm_gym.envs.task.TaskPool`) or ``env.sampler`` (fresh draws)."""
     modes = env.metadata["render_modes"]
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be one of {modes} or None, got {render_mode!r}")
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+    if reward not in REWARD_MODES:
+        raise ValueError(f"reward must be one of {REWARD_MODES}, got {reward!r}")
+    if not (isinstance(residual_scale, (int, float)) and 0 < residual_scale <= 2):
+        raise ValueError(f"residual_scale must be a number in (0, 2], got {residual_scale!r}")
     env.render_mode = render_mode
     env.render_size = (int(render_size[0]), int(render_size[1]))
     env.render_instants = int(render_instants)
     env.max_obstacles = int(max_obstacles)
-    env.base = Task.make(problem, env.max_obstacles)
-    env.randomize = bool(randomize)
+    env.action_mode, env.residual_scale, env.reward_mode = action_mode, float(residual_scale), reward
+    env.family = None if family is None else load_family(family)
+    from_family = problem is None and env.family is not None
+    if problem is None:
+        problem = "p2" if env.family is None else env.family.problem
+    env.randomize = (env.family is not None) if randomize is None else bool(randomize)
+    if env.family is not None and sampler is None:
+        sampler = env.family.sampler
     if env.randomize and sampler is None:
-        from wmm_gym.tasks.sampler import TaskSampler
-
-        sampler = TaskSampler(env.base.problem, max_obstacles=env.max_obstacles)
+        sampler = TaskSampler(load_problem(problem), max_obstacles=env.max_obstacles)
+    if pool_size is None and env.family is not None:
+        pool_size = DEFAULT_POOL_SIZE
+    env.pool = None
+    if env.randomize and pool_size:
+        src = env.family if env.family is not None and sampler is env.family.sampler else sampler
+        env.pool = task_pool(src, pool, pool_size, env.max_obstacles)
     env.sampler = sampler if env.randomize else None
+    if from_family and env.pool is not None:
+        env.base = env.pool.base
+    else:
+        env.base = Task.make(problem, env.max_obstacles)
+
+
+def to_candidates(env, actions: np.ndarray, tasks) -> np.ndarray:
+    """Candidates x (B, d) of clipped actions (B, d): the actions themselves
+    (``absolute``), or ``clip(x0 + residual_scale * a, -1, 1)`` with x0 each task's initial
+    guess (``residual``: the zero action is the initial guess in every task)."""
+    if env.action_mode == "absolute":
+        return actions
+    x0 = np.stack([t.evaluator._x0 for t in tasks])
+    return np.clip(x0 + env.residual_scale * actions, -1.0, 1.0)
+
+
+def rewards(env, ev: Evaluation, tasks) -> np.ndarray:
+    """Rewards (B,) of an evaluation: ``-cost`` (``reward="cost"``), or ``shaped``:
+    ``-log(J / J0)`` for a feasible candidate (J0 the task's initial-guess J, 1 s if that is
+    infeasible), ``-2 - log(1 + cost - 1000)`` for an infeasible one (its graded violations)."""
+    if env.reward_mode == "cost":
+        return -np.asarray(ev.cost, dtype=float)
+    J0 = np.array([t.reference["J"] for t in tasks], dtype=float)
+    J0 = np.where(np.isfinite(J0) & (J0 > 0), J0, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        good = -np.log(np.where(ev.feasible, ev.J, 1.0) / J0)
+    bad = -2.0 - np.log1p(np.maximum(np.asarray(ev.cost) - INFEASIBLE_COST, 0.0))
+    return np.where(ev.feasible, good, bad)
+
+
+def resolve_task(env, spec) -> Task:
+    """The task of ``reset(options={"task": spec})``: a :class:`Task`, a ``Problem``, a problem
+    id or file, or an index into the environment's pool. It must have the action dimension."""
+    if isinstance(spec, Task):
+        task = spec
+    elif isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
+        if env.pool is None:
+            raise ValueError(f"options['task'] = {spec} is a pool index but the env has no pool")
+        task = env.pool[int(spec)]
+    elif isinstance(spec, (str, Problem)):
+        task = Task.make(spec, env.max_obstacles)
+    else:
+        raise ValueError(
+            f"options['task'] must be a Task, a Problem, a problem id or path or a pool index, "
+            f"got {type(spec).__name__}"
+        )
+    d, n = env.base.evaluator.dim, env.base.observation.shape
+    if task.evaluator.dim != d or task.observation.shape != n:
+        raise ValueError(
+            f"options['task'] {task.problem.id!r} has action dimension {task.evaluator.dim} "
+            f"and observation {task.observation.shape}; this env has {d} and {n}"
+        )
+    return task
 
 
 class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -182,11 +262,17 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self,
-        problem: Problem | str = "p2",
+        problem: Problem | str | None = None,
         *,
-        randomize: bool = False,
+        family: Any = None,
+        randomize: bool | None = None,
         sampler: Any = None,
+        pool: int | str = "train",
+        pool_size: int | None = None,
         max_obstacles: int = MAX_OBSTACLES,
+        action_mode: str = "absolute",
+        residual_scale: float = 1.0,
+        reward: str = "cost",
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 560),
         render_instants: int = 8,
@@ -194,12 +280,18 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         init_tasks(
             self,
             problem,
-            randomize,
-            sampler,
-            max_obstacles,
-            render_mode,
-            render_size,
-            render_instants,
+            family=family,
+            randomize=randomize,
+            sampler=sampler,
+            pool=pool,
+            pool_size=pool_size,
+            max_obstacles=max_obstacles,
+            action_mode=action_mode,
+            residual_scale=residual_scale,
+            reward=reward,
+            render_mode=render_mode,
+            render_size=render_size,
+            render_instants=render_instants,
         )
         self.task = self.base
         self.action_space, self.observation_space = single_spaces(self.base)
@@ -210,10 +302,17 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self.randomize:
+        options = options or {}
+        unknown = set(options) - {"task"}
+        if unknown:
+            raise ValueError(f"reset() options: unknown keys {sorted(unknown)}; expected 'task'")
+        if "task" in options:
+            self.task = resolve_task(self, options["task"])
+        elif self.pool is not None:
+            self.task = self.pool[int(self.np_random.integers(len(self.pool)))]
+        elif self.randomize:
             self.task = sample_task(
-                self.sampler,
-                self.np_random, self.base.evaluator.dim, self.max_obstacles
+                self.sampler, self.np_random, self.base.evaluator.dim, self.max_obstacles
             )
         self._last_x = None
         self._last_trajectory = None
@@ -222,14 +321,17 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.task.observation.copy(), {"problem_id": self.task.problem.id}
 
     def step(self, action):
-        x, clipped = check_actions(action, self.action_space.shape)
+        a, clipped = check_actions(action, self.action_space.shape)
+        x = to_candidates(self, a[None, :], [self.task])[0]
         ev = self.task.evaluator.evaluate(x[None, :])
         self._last_x = x
         self._last_trajectory = None
         info = evaluation_info(ev, 0, bool(clipped))
+        info["x"] = x.copy()
         if self.render_mode == "human":
             self.render()
-        return self.task.observation.copy(), -float(ev.cost[0]), True, False, info
+        reward = float(rewards(self, ev, [self.task])[0])
+        return self.task.observation.copy(), reward, True, False, info
 
     def render(self):
         if self.render_mode is None:

@@ -1,18 +1,25 @@
 """A task as the environments see it: the problem, its evaluator and its observation.
 
-The observation is a fixed-size float32 encoding of the task (:func:`encode_task`; its fields
-:func:`observation_fields`), the same for every problem of a robot.
+The observation is a fixed-size float32 encoding of the task: the problem
+(:func:`encode_task`, the same size for every problem of a robot) followed by what the
+evaluator made of it (:func:`encode_plan`: the corridor boxes the platform actions are mapped
+into and the initial guess), the same size for every task of a family; its fields:
+:func:`observation_fields`. :class:`TaskPool` is a seeded, lazily built and cached sequence of
+tasks of a family (:mod:`wmm_gym.tasks.families`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from wmm_gym.model.robot import RobotModel
 from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.rpa.multitask import compatible
 from wmm_gym.tasks import Problem, load_problem
+from wmm_gym.tasks.families import Family, load_family, task_rng
 from wmm_gym.tasks.sampler import TaskSampler
 
 MAX_OBSTACLES = 8
@@ -40,11 +47,15 @@ def squash(v: np.ndarray) -> np.ndarray:
     return np.where(np.isinf(v), np.sign(v), out)
 
 
-def observation_fields(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) -> dict[str, slice]:
+def observation_fields(
+    robot: RobotModel, max_obstacles: int = MAX_OBSTACLES, nodes: int = 0, dim: int = 0
+) -> dict[str, slice]:
     """The observation layout: field name -> slice of the observation vector.
 
     ``na`` is the robot's number of arm joints, ``M`` = ``max_obstacles``, ``V`` =
-    :data:`MAX_VERTICES`; the table of :class:`WMMEnv` describes each field.
+    :data:`MAX_VERTICES`; with ``nodes`` (the platform nodes Np) and ``dim`` (d) the fields of
+    :func:`encode_plan` follow (``corridor`` 4 Np, ``initial_guess`` d); the table of
+    :class:`WMMEnv` describes each field.
     """
     na = robot.na
     sizes = [
@@ -68,6 +79,8 @@ def observation_fields(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) ->
         ("cost_w", 2 + na),
         ("et_max", 2),
         ("obstacles", max_obstacles * (7 + 2 * MAX_VERTICES)),
+        ("corridor", 4 * nodes),
+        ("initial_guess", dim),
     ]
     out, k = {}, 0
     for name, n in sizes:
@@ -76,9 +89,11 @@ def observation_fields(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) ->
     return out
 
 
-def observation_size(robot: RobotModel, max_obstacles: int = MAX_OBSTACLES) -> int:
-    """Length of the observation vector for ``robot``."""
-    return observation_fields(robot, max_obstacles)["obstacles"].stop
+def observation_size(
+    robot: RobotModel, max_obstacles: int = MAX_OBSTACLES, nodes: int = 0, dim: int = 0
+) -> int:
+    """Length of the observation vector for ``robot`` (and a plan of ``nodes``, ``dim``)."""
+    return observation_fields(robot, max_obstacles, nodes, dim)["initial_guess"].stop
 
 
 def _obstacle_vertices(ob) -> np.ndarray:
@@ -169,37 +184,157 @@ def encode_task(problem: Problem, max_obstacles: int = MAX_OBSTACLES) -> np.ndar
     return np.clip(obs, -1.0, 1.0).astype(np.float32)
 
 
+def encode_plan(problem: Problem, evaluator: Evaluator) -> np.ndarray:
+    """The evaluator's plan of the task as float32 in [-1, 1]: ``corridor`` (Np, 4) then
+    ``initial_guess`` (d,).
+
+    Row k of ``corridor``: the centre of platform node k's box, ``(c - floor centre) / L``, and
+    its half sizes ``/ L`` (``L = max(W, H) / 2``, as :func:`encode_task`). An action's
+    platform entries are positions in these boxes, so without them the same action means a
+    different path in every task. ``initial_guess``: the evaluator's initial guess x0, already
+    in [-1, 1] (the action that the ``residual`` action mode maps 0 to).
+    """
+    par = evaluator.parametrisation
+    W, H = problem.floor
+    centre, L = np.array([W, H]) / 2.0, max(W, H) / 2.0
+    lo, hi = np.asarray(par.box_lo), np.asarray(par.box_hi)
+    boxes = np.concatenate([((lo + hi) / 2.0 - centre) / L, (hi - lo) / 2.0 / L], axis=1)
+    out = np.concatenate([boxes.ravel(), evaluator.initial_guess()])
+    return np.clip(out, -1.0, 1.0).astype(np.float32)
+
+
 @dataclass(frozen=True)
 class Task:
-    """One task ready to evaluate: the problem, its evaluator and its observation (float32)."""
+    """One task ready to evaluate: the problem, its evaluator and its observation (float32:
+    :func:`encode_task` then :func:`encode_plan`).
+
+    ``reference``: the evaluation of the evaluator's initial guess (``cost``, ``T``, ``J``,
+    ``feasible``), computed on first use; the ``shaped`` reward and ``median_T_ratio`` are
+    relative to its J and T.
+    """
 
     problem: Problem
     evaluator: Evaluator
     observation: np.ndarray
+    _reference: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
     def make(cls, problem: Problem | str, max_obstacles: int = MAX_OBSTACLES) -> Task:
         problem = load_problem(problem)
-        obs = encode_task(problem, max_obstacles)
+        evaluator = Evaluator(problem)
+        obs = np.concatenate([encode_task(problem, max_obstacles), encode_plan(problem, evaluator)])
         obs.setflags(write=False)
-        return cls(problem, Evaluator(problem), obs)
+        return cls(problem, evaluator, obs)
+
+    @property
+    def reference(self) -> dict:
+        if not self._reference:
+            row = self.evaluator.evaluate(self.evaluator.initial_guess()[None]).row(0)
+            for key in ("T", "J"):
+                if math.isnan(row[key]):
+                    row[key] = math.inf
+            self._reference.update(row)
+        return self._reference
 
 
 def sample_task(
-    sampler: TaskSampler, rng: np.random.Generator, dim: int | None = None, max_obstacles=None
+    sampler: TaskSampler,
+    rng: np.random.Generator,
+    dim: int | None = None,
+    max_obstacles=None,
+    like: Evaluator | None = None,
 ) -> Task:
     """A new :class:`Task` (problem, evaluator, observation), redrawn while the
-    evaluator cannot be built (no corridor or no collision-free initial guess) or its
-    dimension differs from ``dim``."""
+    evaluator cannot be built (no corridor or no collision-free initial guess), its
+    dimension differs from ``dim`` or it cannot share a multi-task batch with ``like``
+    (:func:`wmm_gym.rpa.multitask.compatible`)."""
     slots = sampler.max_obstacles if max_obstacles is None else max_obstacles
     for _ in range(sampler.attempts):
         try:
             task = Task.make(sampler.sample(rng), slots)
         except (ValueError, RuntimeError):  # no corridor, no free initial guess
             continue
-        if dim is None or task.evaluator.dim == dim:
+        if dim is not None and task.evaluator.dim != dim:
+            continue
+        if like is None or compatible(like, task.evaluator):
             return task
     raise RuntimeError(
         f"TaskSampler: no task of {sampler.base.id!r} with a corridor and dimension {dim} in "
         f"{sampler.attempts} draws"
     )
+
+
+class TaskPool:
+    """The tasks ``0 .. size - 1`` of a family drawn with ``seed``, built on first use and kept.
+
+    Task i is drawn with :func:`wmm_gym.tasks.families.task_rng` ``(seed, i)`` (redrawn with
+    the same generator while its evaluator cannot be built or does not match the family's
+    ``base`` task), so a pool is reproducible from its seed and any task can be built alone.
+    Pools of a shipped or file family are shared within the process (:func:`task_pool`).
+
+    Parameters
+    ----------
+    family : a :class:`~wmm_gym.tasks.families.Family`, its id or file, or a bare
+        :class:`~wmm_gym.tasks.sampler.TaskSampler`.
+    seed : the pool's seed, or ``"train"`` / ``"test"`` for the family's own seeds.
+    size : the number of tasks.
+    max_obstacles : observation slots (default: the sampler's).
+    """
+
+    def __init__(self, family, seed: int | str = "train", size: int = 1024, max_obstacles=None):
+        if isinstance(family, TaskSampler):
+            self.family, self.sampler = None, family
+        else:
+            self.family = load_family(family)
+            self.sampler = self.family.sampler
+        if isinstance(seed, str):
+            if self.family is None:
+                raise ValueError(f"seed {seed!r} needs a family; a bare sampler needs an integer")
+            seed = self.family.seed(seed)
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"pool seed must be an integer >= 0, 'train' or 'test', got {seed!r}")
+        if isinstance(size, bool) or not isinstance(size, (int, np.integer)) or size < 1:
+            raise ValueError(f"pool size must be an integer >= 1, got {size!r}")
+        self.seed, self.size = int(seed), int(size)
+        self.max_obstacles = self.sampler.max_obstacles if max_obstacles is None else max_obstacles
+        self.base = Task.make(self.sampler.base, self.max_obstacles)
+        self._tasks: dict[int, Task] = {}
+
+    def __len__(self) -> int:
+        return self.size
+
+    def __getitem__(self, i: int) -> Task:
+        i = int(i)
+        if not 0 <= i < self.size:
+            raise IndexError(f"task index {i} out of the pool's range [0, {self.size})")
+        task = self._tasks.get(i)
+        if task is None:
+            task = sample_task(
+                self.sampler,
+                task_rng(self.seed, i),
+                self.base.evaluator.dim,
+                self.max_obstacles,
+                like=self.base.evaluator,
+            )
+            self._tasks[i] = task
+        return task
+
+    def __iter__(self):
+        return (self[i] for i in range(self.size))
+
+
+_POOLS: dict[tuple, TaskPool] = {}
+
+
+def task_pool(family, seed: int | str = "train", size: int = 1024, max_obstacles=None) -> TaskPool:
+    """The process-wide shared :class:`TaskPool` of a family (by its file), seed and size: the
+    evaluators of a pool are built once however many environments draw from it."""
+    if isinstance(family, TaskSampler):
+        return TaskPool(family, seed, size, max_obstacles)
+    fam = load_family(family)
+    s = fam.seed(seed) if isinstance(seed, str) else seed
+    key = (fam.source or fam.id, s, size, max_obstacles)
+    pool = _POOLS.get(key)
+    if pool is None:
+        pool = _POOLS[key] = TaskPool(fam, s, size, max_obstacles)
+    return pool

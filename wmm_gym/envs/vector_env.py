@@ -17,9 +17,17 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from wmm_gym.envs.env import check_actions, init_tasks, single_spaces
+from wmm_gym.envs.env import (
+    check_actions,
+    init_tasks,
+    resolve_task,
+    rewards,
+    single_spaces,
+    to_candidates,
+)
 from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
-from wmm_gym.rpa.evaluator import CONSTRAINTS
+from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluation
+from wmm_gym.rpa.multitask import MultiTaskEvaluator, compatible, merge_evaluations
 from wmm_gym.tasks import Problem
 
 
@@ -49,33 +57,14 @@ class WMMVectorEnv(VectorEnv):
         "render_fps": 1,
     }
 
-    def __init__(
-        self,
-        num_envs: int = 1,
-        problem: Problem | str = "p2",
-        *,
-        randomize: bool = False,
-        sampler: Any = None,
-        max_obstacles: int = MAX_OBSTACLES,
-        render_mode: str | None = None,
-        render_size: tuple[int, int] = (640, 560),
-        render_instants: int = 8,
-    ):
+    def __init__(self, num_envs: int = 1, problem: Problem | str | None = None, **kwargs: Any):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
-        init_tasks(
-            self,
-            problem,
-            randomize,
-            sampler,
-            max_obstacles,
-            render_mode,
-            render_size,
-            render_instants,
-        )
+        kwargs.setdefault("max_obstacles", MAX_OBSTACLES)
+        init_tasks(self, problem, **kwargs)
         self.tasks: list[Task] = [self.base] * self.num_envs
         self._generators: list[np.random.Generator | None] = [None] * self.num_envs
         self.single_action_space, self.single_observation_space = single_spaces(self.base)
@@ -100,28 +89,35 @@ class WMMVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):
             if s is not None or self._generators[i] is None:
                 self._generators[i], _ = seeding.np_random(s)
-        self._new_tasks()
+        options = options or {}
+        unknown = set(options) - {"task", "tasks"}
+        if unknown:
+            raise ValueError(f"reset() options: unknown keys {sorted(unknown)}; expected 'task' or 'tasks'")
+        if "task" in options or "tasks" in options:
+            specs = options["tasks"] if "tasks" in options else [options["task"]] * self.num_envs
+            if len(specs) != self.num_envs:
+                raise ValueError(f"options['tasks'] has {len(specs)} tasks for {self.num_envs} envs")
+            made: dict[int, Task] = {}  # one Task per distinct spec
+            self.tasks = [made.setdefault(id(t), resolve_task(self, t)) for t in specs]
+        else:
+            self._new_tasks()
         self._last_x = None
         return self._observations(), self._reset_info()
 
     def step(self, actions):
-        X, clipped = check_actions(actions, self.action_space.shape)
+        A, clipped = check_actions(actions, self.action_space.shape)
+        X = to_candidates(self, A, self.tasks)
         n = self.num_envs
-        cost, T, J = np.empty(n), np.empty(n), np.empty(n)
-        feasible = np.zeros(n, dtype=bool)
+        ev = self._evaluate(X)
+        cost, feasible = ev.cost, ev.feasible
+        T = np.where(ev.feasible, ev.T, np.inf)  # as WMMEnv's info: inf, not nan
+        J = np.where(ev.feasible, ev.J, np.inf)
+        margins = {k: ev.margins[k] for k in CONSTRAINTS}
+        violations = {k: ev.violations[k] for k in CONSTRAINTS}
         failed = np.empty(n, dtype=object)
-        margins = {k: np.empty(n) for k in CONSTRAINTS}
-        violations = {k: np.empty(n) for k in CONSTRAINTS}
-        for task, rows in self._groups():
-            ev = task.evaluator.evaluate(X[rows])  # one call per distinct task
-            cost[rows], feasible[rows] = ev.cost, ev.feasible
-            T[rows] = np.where(ev.feasible, ev.T, np.inf)  # as WMMEnv's info: inf, not nan
-            J[rows] = np.where(ev.feasible, ev.J, np.inf)
-            for k in CONSTRAINTS:
-                margins[k][rows] = ev.margins[k]
-                violations[k][rows] = ev.violations[k]
-            for j, i in enumerate(rows):
-                failed[i] = ev.failed(j)
+        for i in range(n):
+            failed[i] = ev.failed(i)
+        reward = rewards(self, ev, self.tasks)
         final_obs = np.empty(n, dtype=object)
         for i in range(n):
             final_obs[i] = self.tasks[i].observation.copy()
@@ -131,6 +127,8 @@ class WMMVectorEnv(VectorEnv):
             "T": T,
             "J": J,
             "feasible": feasible,
+            "is_success": feasible.copy(),
+            "x": X,
             "failed": failed,
             "action_clipped": clipped,
             "margins": {**margins, **{f"_{k}": mask.copy() for k in CONSTRAINTS}},
@@ -141,6 +139,8 @@ class WMMVectorEnv(VectorEnv):
             "T",
             "J",
             "feasible",
+            "is_success",
+            "x",
             "failed",
             "action_clipped",
             "margins",
@@ -157,7 +157,7 @@ class WMMVectorEnv(VectorEnv):
             final_info=final_info,
             _final_info=mask.copy(),
         )
-        return (self._observations(), -cost, np.ones(n, dtype=bool), np.zeros(n, dtype=bool), info)
+        return self._observations(), reward, np.ones(n, dtype=bool), np.zeros(n, dtype=bool), info
 
     def render(self):
         if self.render_mode is None:
@@ -176,18 +176,30 @@ class WMMVectorEnv(VectorEnv):
 
     # -- internals -----------------------------------------------------------------------------
     def _new_tasks(self) -> None:
-        if not self.randomize:
-            return
-        d = self.base.evaluator.dim
-        self.tasks = [
-            sample_task(self.sampler, rng, d, self.max_obstacles) for rng in self._generators
-        ]
+        if self.pool is not None:
+            self.tasks = [self.pool[int(rng.integers(len(self.pool)))] for rng in self._generators]
+        elif self.randomize:
+            d = self.base.evaluator.dim
+            self.tasks = [
+                sample_task(self.sampler, rng, d, self.max_obstacles) for rng in self._generators
+            ]
 
-    def _groups(self) -> list[tuple[Task, np.ndarray]]:
-        groups: dict[int, tuple[Task, list[int]]] = {}
-        for i, task in enumerate(self.tasks):
-            groups.setdefault(id(task), (task, []))[1].append(i)
-        return [(task, np.array(rows)) for task, rows in groups.values()]
+    def _evaluate(self, X: np.ndarray) -> Evaluation:
+        """One evaluation of the batch: one evaluator call for a single task, else one
+        multi-task call (:mod:`wmm_gym.rpa.multitask`); tasks that cannot share a batch with
+        the first are evaluated by their own evaluators and merged."""
+        distinct: dict[int, int] = {}
+        index = np.array([distinct.setdefault(id(t), len(distinct)) for t in self.tasks])
+        evaluators = list({id(t): t.evaluator for t in self.tasks}.values())
+        if len(evaluators) == 1:
+            return evaluators[0].evaluate(X)
+        ref = evaluators[0]
+        if all(e is ref or compatible(ref, e) for e in evaluators):
+            return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index)
+        return merge_evaluations(
+            [(e.evaluate(X[index == k]), np.flatnonzero(index == k)) for k, e in enumerate(evaluators)],
+            len(X),
+        )
 
     def _observations(self) -> np.ndarray:
         return np.stack([task.observation for task in self.tasks]).astype(np.float32)

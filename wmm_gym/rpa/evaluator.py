@@ -203,8 +203,10 @@ class Evaluator:
             raise ValueError("candidates contain NaN or inf")
         return np.clip(X, -1.0, 1.0)
 
-    def _evaluate_profiles(self, prof, knots) -> Evaluation:
-        """The chain after the profiles: ``prof`` on the grid, ``knots`` at the knot crossings."""
+    def _evaluate_profiles(self, prof, knots, collide=None) -> Evaluation:
+        """The chain after the profiles: ``prof`` on the grid, ``knots`` at the knot crossings;
+        ``collide(q)`` (default this problem's collision test) maps the checked samples
+        (B, S', 3 + na) to a ``CollisionReport`` (the multi-task evaluator's hook)."""
         p = self.problem
         lim = p.limits
         q = prof.q
@@ -225,7 +227,8 @@ class Evaluator:
             cm = np.full(B, np.inf)
         marg["curvature"] = cm
         viol["curvature"] = np.maximum(-cm, 0.0)
-        rep = collision.collision_margins(p, q[:, self._collision_rows])
+        q_checked = q[:, self._collision_rows]
+        rep = collision.collision_margins(p, q_checked) if collide is None else collide(q_checked)
         # obstacles and self-collision (wmm3's links against the platform and each other)
         marg["collision"] = np.minimum(rep.obstacle_margin, rep.self_margin)
         marg["floor"] = rep.floor_margin

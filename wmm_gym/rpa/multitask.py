@@ -1,0 +1,183 @@
+"""Multi-task batched evaluation: B candidates of B different tasks of one family in one call.
+
+Tasks of a family (:mod:`wmm_gym.tasks.families`) share the robot, the limits, the cost, the
+stability setting and the node counts; they differ by their start, goal, obstacles and
+corridor boxes. So of the evaluator's stages (:mod:`wmm_gym.rpa.evaluator`) only two depend on
+the task:
+
+- decoding x into control points (the corridor boxes, the start and goal): done per task on
+  its rows (a few affine maps, cheap);
+- the collision test (the obstacles): done per task on its rows.
+
+Everything else (the sampled profiles from the control points, the profiles at the knot
+crossings, the batched dynamics, the clipping and the graded cost) runs once on the whole
+(B, ...) batch with the first task's evaluator, whose bases, limits and clipper are those of
+every task. Every stage computes each row independently of the others, so a row of a
+multi-task batch is bit-for-bit the evaluation of that candidate by its own task's evaluator
+(the tests check it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from wmm_gym.geometry import collision
+from wmm_gym.rpa.evaluator import Evaluation, Evaluator
+from wmm_gym.rpa.profiles import ControlPoints, Profiles
+
+_CP_FIELDS = ("motion", "platform", "arm", "goal_q", "ee_goal", "residual")
+_REPORT_FIELDS = (
+    "obstacle_margin",
+    "floor_margin",
+    "self_margin",
+    "margin",
+    "collides",
+    "sample_margin",
+    "max_step",
+)
+
+
+def _signature(ev: Evaluator) -> tuple:
+    """What must agree between the evaluators of one multi-task batch."""
+    par, p = ev.parametrisation, ev.problem
+    return (
+        ev.robot.name,
+        par.dim,
+        par.nm,
+        par.np_,
+        par.na_nodes,
+        par.is_mpp,
+        par.free_vars,
+        par.xi.size,
+        tuple(par.path_knots()),
+        p.stability,
+        p.limits,
+        p.cost,
+        p.discretisation.collision_stride,
+    )
+
+
+def compatible(a: Evaluator, b: Evaluator) -> bool:
+    """True when candidates of ``a``'s and ``b``'s tasks can share one multi-task batch
+    (remembered per pair of evaluators)."""
+    key = (id(a), id(b))
+    hit = _COMPATIBLE.get(key)
+    if hit is not None and hit[0] is a and hit[1] is b:
+        return hit[2]
+    sa, sb = _signature(a), _signature(b)
+    ok = all(_equal(x, y) for x, y in zip(sa, sb, strict=True))
+    if len(_COMPATIBLE) > 100_000:
+        _COMPATIBLE.clear()
+    _COMPATIBLE[key] = (a, b, ok)
+    return ok
+
+
+_COMPATIBLE: dict[tuple[int, int], tuple] = {}
+
+
+def merge_evaluations(parts, n: int) -> Evaluation:
+    """One :class:`Evaluation` of ``n`` rows from ``(evaluation, rows)`` parts (rows (k,)
+    indices into the result)."""
+    out: dict = {"margins": {}, "violations": {}}
+    for ev, rows in parts:
+        for f in ("cost", "T", "J", "feasible"):
+            v = getattr(ev, f)
+            out.setdefault(f, np.empty(n, dtype=v.dtype))[rows] = v
+        for d in ("margins", "violations"):
+            for k, v in getattr(ev, d).items():
+                out[d].setdefault(k, np.empty(n, dtype=v.dtype))[rows] = v
+    return Evaluation(**out)
+
+
+def _equal(x, y) -> bool:
+    try:
+        return bool(x == y)
+    except ValueError:  # dataclasses holding arrays
+        return all(
+            np.array_equal(np.asarray(getattr(x, f)), np.asarray(getattr(y, f)))
+            for f in x.__dataclass_fields__
+        )
+
+
+class MultiTaskEvaluator:
+    """Batched RPA fitness over tasks of one family.
+
+    Parameters
+    ----------
+    evaluators : the tasks' evaluators (all :func:`compatible` with the first; ``ValueError``
+        otherwise).
+    check : False skips the compatibility check (the caller has made it).
+
+    ``evaluate(X, tasks)`` evaluates row i of ``X`` (B, d) with ``evaluators[tasks[i]]`` and
+    returns one :class:`~wmm_gym.rpa.evaluator.Evaluation` of B rows, equal to the per-task
+    evaluations.
+    """
+
+    def __init__(self, evaluators: Sequence[Evaluator], check: bool = True):
+        self.evaluators = list(evaluators)
+        if not self.evaluators:
+            raise ValueError("MultiTaskEvaluator needs at least one evaluator")
+        ref = self.evaluators[0]
+        for k, ev in enumerate(self.evaluators[1:], start=1):
+            if check and not compatible(ref, ev):
+                raise ValueError(
+                    f"evaluator {k} ({ev.problem.id!r}) is not of the family of evaluator 0 "
+                    f"({ref.problem.id!r}): robot, limits, cost, stability and node counts "
+                    "must agree"
+                )
+        self.reference = ref
+        self.dim = ref.dim
+
+    def evaluate(self, X: np.ndarray, tasks: Sequence[int] | np.ndarray) -> Evaluation:
+        """Evaluate candidates ``X`` (B, d), row i for task ``tasks[i]`` (indices into
+        ``evaluators``)."""
+        X = self.reference._check(X)
+        tasks = np.asarray(tasks, dtype=int).reshape(-1)
+        if tasks.shape != (len(X),):
+            raise ValueError(f"tasks must have shape ({len(X)},), got {tasks.shape}")
+        if np.any((tasks < 0) | (tasks >= len(self.evaluators))):
+            raise ValueError(f"task indices must be in [0, {len(self.evaluators)}), got {tasks}")
+        groups = [(int(u), np.flatnonzero(tasks == u)) for u in np.unique(tasks)]
+        cp = self._decode(X, groups)
+        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
+        prof = _sample(self.reference.parametrisation, cp, starts)
+        knots = self.reference.parametrisation.at_knots(cp, prof)
+
+        def collide(q: np.ndarray) -> collision.CollisionReport:
+            parts = {}
+            for u, rows in groups:
+                rep = collision.collision_margins(self.evaluators[u].problem, q[rows])
+                for f in _REPORT_FIELDS:
+                    v = getattr(rep, f)
+                    if f not in parts:
+                        parts[f] = np.empty((len(q),) + v.shape[1:], dtype=v.dtype)
+                    parts[f][rows] = v
+            return collision.CollisionReport(**parts)
+
+        return self.reference._evaluate_profiles(prof, knots, collide=collide)
+
+    def _decode(self, X: np.ndarray, groups) -> ControlPoints:
+        out: dict[str, np.ndarray] = {}
+        for u, rows in groups:
+            cp = self.evaluators[u].parametrisation.decode(X[rows])
+            for f in _CP_FIELDS:
+                v = getattr(cp, f)
+                if f not in out:
+                    out[f] = np.empty((len(X),) + v.shape[1:])
+                out[f][rows] = v
+        return ControlPoints(**out)
+
+
+def _sample(par, cp: ControlPoints, starts: np.ndarray) -> Profiles:
+    """``par.sample(cp)`` on the default grid with a start configuration per row
+    (``starts`` (B, 3 + na)): the only task-dependent step of sampling is the heading's branch,
+    made continuous from each row's start heading exactly as
+    :meth:`~wmm_gym.rpa.profiles.Parametrisation.sample` does."""
+    xi, A, at0, at1 = par._grid
+    lam, lam_xi, lam_xixi = par._lambda(cp.motion[:, 1:-1], A, at0, at1)
+    P = par.platform.derivatives(cp.platform, lam)
+    theta = np.unwrap(np.arctan2(P[1, 1], P[1, 0]), axis=1)
+    theta += starts[:, 2:3] - theta[:, :1]
+    return par._assemble(cp, xi, lam, lam_xi, lam_xixi, P, theta)

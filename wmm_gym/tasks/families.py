@@ -1,0 +1,271 @@
+"""Task families as data: a problem file plus a sampler spec, loadable by id.
+
+A family file (``families/<id>.toml``, or any path) reads::
+
+    id = "p2"
+    description = "..."
+    problem = "p2"              # shipped problem id or path: robot, floor, limits, cost, ...
+
+    [sampler]                   # every key optional (defaults: TaskSampler's)
+    n_obstacles = [1, 3]        # inclusive range of the number of obstacles
+    shapes = ["circle", "polygon"]
+    polygon_vertices = [3, 6]   # inclusive range of a polygon's vertex count
+    obstacle_radius = [0.3, 0.9]  # m, circumradius
+    clearance = 0.1             # m, of start and goal to obstacles and walls
+    min_distance = 3.0          # m, least start-goal distance
+    arm_range = 0.8             # fraction of the joint bounds the arm joints are drawn in
+    start_region = [0.5, 0.5, 3.0, 6.5]   # m, x_min, y_min, x_max, y_max of the platform
+    goal_region = [5.0, 0.5, 7.5, 6.5]
+    start_heading = [-45.0, 45.0]         # deg, range of the start heading
+    goal_heading = [-45.0, 45.0]
+    max_obstacles = 8           # observation slots
+
+    [pools]
+    train_seed = 1000           # seeds of the train and test pools (task i of a pool is drawn
+    test_seed = 2000            # with numpy.random.default_rng([seed, i]))
+
+A *pool* is the sequence of tasks ``i = 0, 1, ...`` drawn with ``default_rng([seed, i])``
+(:func:`task_rng`): reproducible from its seed, each task independent of the others (so a
+pool can be built lazily and in any order). :class:`wmm_gym.envs.task.TaskPool` builds and
+caches their evaluators.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wmm_gym.fields import FileFormatError
+from wmm_gym.tasks.loader import load_problem
+from wmm_gym.tasks.problem import Obstacle, Problem
+from wmm_gym.tasks.sampler import TaskSampler
+
+FAMILIES_DIR = Path(__file__).with_name("families")
+
+
+def available_families() -> list[str]:
+    """Ids of the shipped families (``families/*.toml``)."""
+    return sorted(p.stem for p in FAMILIES_DIR.glob("*.toml"))
+
+
+def task_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator task ``index`` of the pool with ``seed`` is drawn with."""
+    return np.random.default_rng([int(seed), int(index)])
+
+
+@dataclass(frozen=True)
+class FamilySampler(TaskSampler):
+    """A :class:`~wmm_gym.tasks.sampler.TaskSampler` with start and goal regions, heading
+    ranges and obstacle shapes.
+
+    Parameters (beyond TaskSampler's)
+    ---------------------------------
+    start_region, goal_region : (x_min, y_min, x_max, y_max) m where the platform's reference
+        point is drawn (None: the whole floor less the footprint's circumradius).
+    start_heading, goal_heading : (lo, hi) rad ranges of the headings (None: [-pi, pi)).
+    shapes : obstacle kinds drawn with equal chance, from ``"circle"`` and ``"polygon"``.
+    polygon_vertices : (lo, hi) inclusive range of a polygon's vertex count (3 to 8).
+    """
+
+    start_region: tuple[float, float, float, float] | None = None
+    goal_region: tuple[float, float, float, float] | None = None
+    start_heading: tuple[float, float] | None = None
+    goal_heading: tuple[float, float] | None = None
+    shapes: tuple[str, ...] = ("circle", "polygon")
+    polygon_vertices: tuple[int, int] = (3, 6)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        W, H = self.base.floor
+        for name in ("start_region", "goal_region"):
+            r = getattr(self, name)
+            if r is not None and not (0 <= r[0] < r[2] <= W and 0 <= r[1] < r[3] <= H):
+                raise ValueError(
+                    f"{name} must be (x_min, y_min, x_max, y_max) inside the {W:g} x {H:g} m "
+                    f"floor with x_min < x_max, y_min < y_max, got {r}"
+                )
+        for name in ("start_heading", "goal_heading"):
+            h = getattr(self, name)
+            if h is not None and not (h[0] <= h[1]):
+                raise ValueError(f"{name} must be (lo, hi) with lo <= hi, got {h}")
+        if not self.shapes or any(s not in ("circle", "polygon") for s in self.shapes):
+            raise ValueError(f"shapes must be a non-empty list of 'circle', 'polygon'; got {self.shapes}")
+        lo, hi = self.polygon_vertices
+        if not (3 <= lo <= hi <= 8):
+            raise ValueError(f"polygon_vertices must be (lo, hi) with 3 <= lo <= hi <= 8, got {self.polygon_vertices}")
+
+    def _configuration(self, rng: np.random.Generator, near: np.ndarray | None) -> np.ndarray:
+        from wmm_gym.geometry.collision import configuration_margin
+
+        base = self.base
+        robot, lim = base.robot, base.limits
+        W, H = base.floor
+        r = float(np.max(np.linalg.norm(robot.footprint, axis=1)))
+        region = self.start_region if near is None else self.goal_region
+        heading = self.start_heading if near is None else self.goal_heading
+        lo, hi = ((r, r), (W - r, H - r)) if region is None else (region[:2], region[2:])
+        h_lo, h_hi = (-np.pi, np.pi) if heading is None else heading
+        mid, half = (lim.qa_min + lim.qa_max) / 2, self.arm_range * (lim.qa_max - lim.qa_min) / 2
+        far = 0.25 * np.hypot(W, H) if self.min_distance is None else self.min_distance
+        empty = dataclasses.replace(base, obstacles=())
+        for _ in range(self.attempts):
+            q = np.concatenate(
+                [rng.uniform(lo, hi), [rng.uniform(h_lo, h_hi)], rng.uniform(mid - half, mid + half)]
+            )
+            if near is not None and np.hypot(*(q[:2] - near[:2])) < far:
+                continue
+            m = configuration_margin(empty, q)
+            if m.floor >= self.clearance and m.self >= 0.0:
+                return q
+        raise RuntimeError(
+            f"FamilySampler: no free configuration in {self.attempts} draws in the region "
+            f"{region} of {base.id!r}"
+        )
+
+    def _obstacle(self, rng: np.random.Generator, z_max: float) -> Obstacle:
+        W, H = self.base.floor
+        radius = rng.uniform(*self.obstacle_radius)
+        centre = rng.uniform((radius, radius), (W - radius, H - radius))
+        kind = self.shapes[int(rng.integers(len(self.shapes)))]
+        if kind == "circle":
+            return Obstacle(kind="circle", center=centre, radius=float(radius), z_max=z_max)
+        k = int(rng.integers(self.polygon_vertices[0], self.polygon_vertices[1] + 1))
+        # k angles, each in its own sector of the circle: a convex k-gon without slivers
+        ang = (np.arange(k) + rng.uniform(0.15, 0.85, k)) * (2.0 * np.pi / k)
+        ang += rng.uniform(0.0, 2.0 * np.pi)
+        verts = centre + radius * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        return Obstacle(kind="polygon", vertices=verts, z_max=z_max)
+
+
+@dataclass(frozen=True)
+class Family:
+    """A task family: ``id``, ``description``, the ``sampler`` (its ``base`` is the problem)
+    and the seeds of the train and test pools."""
+
+    id: str
+    description: str
+    sampler: FamilySampler
+    train_seed: int
+    test_seed: int
+    source: str = ""
+
+    @property
+    def problem(self) -> Problem:
+        return self.sampler.base
+
+    def seed(self, split: str) -> int:
+        """The pool seed of ``split`` ("train" or "test")."""
+        if split not in ("train", "test"):
+            raise ValueError(f"split must be 'train' or 'test', got {split!r}")
+        return self.train_seed if split == "train" else self.test_seed
+
+
+def load_family(family: str | Path | Family) -> Family:
+    """The :class:`Family` of a shipped id (``"p2"``), a family file path, or ``family``
+    itself. Mistakes raise ``FileFormatError`` / ``ValueError`` naming the file and field."""
+    if isinstance(family, Family):
+        return family
+    text = str(family)
+    path = Path(text)
+    if not (text.endswith(".toml") or path.exists()):
+        path = FAMILIES_DIR / f"{text}.toml"
+        if not path.exists():
+            raise ValueError(
+                f"unknown family {text!r}; expected one of {available_families()} or a path "
+                "to a family file"
+            )
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"family file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise FileFormatError(f"{path}: not valid TOML: {exc}") from None
+    return _family_from_dict(data, str(path))
+
+
+def _family_from_dict(data: dict, source: str) -> Family:
+    def bad(field: str, value, expected: str) -> FileFormatError:
+        return FileFormatError(f"{source}: field {field!r} is {value!r}; expected {expected}")
+
+    known = {"id", "description", "problem", "sampler", "pools"}
+    for k in data:
+        if k not in known:
+            raise bad(k, data[k], f"one of the keys {sorted(known)}")
+    if not isinstance(data.get("id"), str):
+        raise bad("id", data.get("id"), "a string")
+    if not isinstance(data.get("problem"), str):
+        raise bad("problem", data.get("problem"), "a shipped problem id or a path")
+    problem_ref = data["problem"]
+    if problem_ref.endswith(".toml") and not Path(problem_ref).is_absolute():
+        problem_ref = str(Path(source).parent / problem_ref)
+    problem = load_problem(problem_ref)
+    s = dict(data.get("sampler", {}))
+    kw: dict = {}
+    pairs = {
+        "n_obstacles": (int, 2),
+        "obstacle_radius": (float, 2),
+        "polygon_vertices": (int, 2),
+        "start_region": (float, 4),
+        "goal_region": (float, 4),
+        "start_heading": (float, 2),
+        "goal_heading": (float, 2),
+    }
+    scalars = {
+        "clearance": float,
+        "min_distance": float,
+        "arm_range": float,
+        "max_obstacles": int,
+        "attempts": int,
+    }
+    for key, value in s.items():
+        field = f"sampler.{key}"
+        if key in pairs:
+            kind, n = pairs[key]
+            try:
+                v = tuple(kind(x) for x in value)
+            except (TypeError, ValueError):
+                v = ()
+            if len(v) != n or (kind is int and any(not isinstance(x, int) for x in value)):
+                raise bad(field, value, f"a list of {n} {'integers' if kind is int else 'numbers'}")
+            if key.endswith("heading"):
+                v = tuple(float(a) for a in np.deg2rad(v))
+            kw[key] = v
+        elif key in scalars:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad(field, value, "a number")
+            kw[key] = scalars[key](value)
+        elif key == "shapes":
+            if not isinstance(value, list) or not value or any(
+                x not in ("circle", "polygon") for x in value
+            ):
+                raise bad(field, value, "a non-empty list of 'circle' and 'polygon'")
+            kw[key] = tuple(value)
+        else:
+            raise bad(field, value, f"one of {sorted([*pairs, *scalars, 'shapes'])}")
+    pools = dict(data.get("pools", {}))
+    seeds = {}
+    for key in ("train_seed", "test_seed"):
+        v = pools.pop(key, 1000 if key == "train_seed" else 2000)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise bad(f"pools.{key}", v, "an integer >= 0")
+        seeds[key] = v
+    if pools:
+        k = next(iter(pools))
+        raise bad(f"pools.{k}", pools[k], "only train_seed and test_seed")
+    if seeds["train_seed"] == seeds["test_seed"]:
+        raise bad("pools.test_seed", seeds["test_seed"], "a seed different from train_seed")
+    try:
+        sampler = FamilySampler(problem, **kw)
+    except ValueError as exc:
+        raise FileFormatError(f"{source}: [sampler]: {exc}") from None
+    return Family(
+        id=data["id"],
+        description=str(data.get("description", "")),
+        sampler=sampler,
+        source=source,
+        **seeds,
+    )
