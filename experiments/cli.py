@@ -24,6 +24,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from experiments import policy
+
 DEFAULT_OPTIMISER = "cmaes"
 """Method of ``solve`` and ``reproduce`` when ``--optimiser`` is not given (the best of the
 registered methods on p1, p2 and p4 in a 20 000-evaluation sweep)."""
@@ -252,6 +254,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="list the shipped problems and the optimisers",
         description="List the shipped problems and the optimisers.",
     )
+    policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
     return parser
 
 
@@ -490,6 +493,7 @@ COMMANDS = {
     "sweep": cmd_sweep,
     "plot": cmd_plot,
     "list": cmd_list,
+    **policy.COMMANDS,
 }
 
 

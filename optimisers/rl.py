@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import math
 import random
+import time
 import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -106,6 +107,10 @@ class SB3VecEnv(VecEnv):
         ``AutoresetMode.SAME_STEP`` (e.g. :class:`wmm_gym.envs.vector_env.WMMVectorEnv`).
     reward : None (the environment's reward) or a function of the costs ``-reward`` (N,)
         returning the rewards given to SB3, e.g. ``REWARDS["log"]``.
+    monitor : True (default) records episode statistics as SB3's ``VecMonitor`` does: each
+        finished episode's info gets ``episode = {"r": reward, "l": 1, "t": seconds since the
+        adapter was made}``, so SB3 logs ``rollout/ep_rew_mean``, and ``is_success`` (the
+        candidate is feasible) feeds ``rollout/success_rate``.
 
     ``step_wait`` returns SB3's ``(obs, rewards, dones, infos)``: the observations of the next
     episodes, ``dones = terminated | truncated`` and per-env infos: the finished episode's
@@ -114,7 +119,12 @@ class SB3VecEnv(VecEnv):
     all its copies.
     """
 
-    def __init__(self, env: VectorEnv, reward: Callable[[np.ndarray], np.ndarray] | None = None):
+    def __init__(
+        self,
+        env: VectorEnv,
+        reward: Callable[[np.ndarray], np.ndarray] | None = None,
+        monitor: bool = True,
+    ):
         mode = env.metadata.get("autoreset_mode")
         if mode != AutoresetMode.SAME_STEP:
             raise ValueError(
@@ -123,6 +133,8 @@ class SB3VecEnv(VecEnv):
             )
         self.env = env
         self.reward = reward
+        self.monitor = bool(monitor)
+        self._t0 = time.monotonic()
         self._actions: np.ndarray | None = None
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
 
@@ -152,6 +164,10 @@ class SB3VecEnv(VecEnv):
         reward = np.asarray(reward, dtype=float)
         if self.reward is not None:
             reward = self.reward(-reward)
+        if self.monitor:  # one-step episodes: the episode's return is the step's reward
+            t = round(time.monotonic() - self._t0, 6)
+            for i in np.flatnonzero(dones):
+                infos[i]["episode"] = {"r": float(reward[i]), "l": 1, "t": t}
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:

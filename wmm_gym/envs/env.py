@@ -71,10 +71,23 @@ DEFAULT_POOL_SIZE = 1024
 """Tasks in a family's pool when ``family`` is given without ``pool_size``."""
 
 
-def init_tasks(env, problem, *, family=None, randomize=None, sampler=None, pool="train",
-               pool_size=None, max_obstacles=MAX_OBSTACLES, action_mode="absolute",
-               residual_scale=1.0, reward="cost", render_mode=None, render_size=(640, 560),
-               render_instants=8) -> None:
+def init_tasks(
+    env,
+    problem,
+    *,
+    family=None,
+    randomize=None,
+    sampler=None,
+    pool="train",
+    pool_size=None,
+    max_obstacles=MAX_OBSTACLES,
+    action_mode="absolute",
+    residual_scale=1.0,
+    reward="cost",
+    render_mode=None,
+    render_size=(640, 560),
+    render_instants=8,
+) -> None:
     """The set-up :class:`WMMEnv` and the vector environment share (keywords: the table of
     :class:`WMMEnv`): render settings (checked against ``env.metadata``), the ``base`` task,
     ``randomize``, and where random tasks come from: ``env.pool`` (a
@@ -92,7 +105,11 @@ def init_tasks(env, problem, *, family=None, randomize=None, sampler=None, pool=
     env.render_size = (int(render_size[0]), int(render_size[1]))
     env.render_instants = int(render_instants)
     env.max_obstacles = int(max_obstacles)
-    env.action_mode, env.residual_scale, env.reward_mode = action_mode, float(residual_scale), reward
+    env.action_mode, env.residual_scale, env.reward_mode = (
+        action_mode,
+        float(residual_scale),
+        reward,
+    )
     env.family = None if family is None else load_family(family)
     from_family = problem is None and env.family is not None
     if problem is None:
@@ -328,6 +345,7 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last_trajectory = None
         info = evaluation_info(ev, 0, bool(clipped))
         info["x"] = x.copy()
+        info["T_ratio"] = info["T"] / self.task.reference["T"]
         if self.render_mode == "human":
             self.render()
         reward = float(rewards(self, ev, [self.task])[0])

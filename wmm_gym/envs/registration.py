@@ -1,10 +1,13 @@
 """Gymnasium registration of the RPA environments: one loop over one list of ids.
 
 ``RPA-WMM-v0`` is the environment of any problem (``problem=`` a shipped id, a file path or a
-:class:`~wmm_gym.tasks.Problem`; default ``"p2"``); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``,
+:class:`~wmm_gym.tasks.Problem`; default ``"p2"``, or the family's problem with ``family=``); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``,
 ...) is the same environment bound to one shipped problem. Every id has the single-environment
 entry point :class:`wmm_gym.envs.env.WMMEnv` and the vector entry point
 :class:`wmm_gym.envs.vector_env.WMMVectorEnv` (``gym.make_vec(id, num_envs=N)``).
+
+Every id has ``max_episode_steps=1`` (an episode is one step; ``gym.make`` adds Gymnasium's
+``TimeLimit``, which never truncates since every step terminates).
 
 Gymnasium 1.x has no plugin entry points: ``import wmm_gym`` (or the id ``"wmm_gym:RPA-WMM-v0"``,
 which imports it) runs :func:`register_envs`, which is idempotent. Entry points are strings, so
@@ -46,6 +49,7 @@ def register_envs() -> tuple[str, ...]:
                 id=env_id,
                 entry_point=ENTRY_POINT,
                 vector_entry_point=VECTOR_ENTRY_POINT,
+                max_episode_steps=1,
                 kwargs=dict(kwargs),
             )
     return ENV_IDS

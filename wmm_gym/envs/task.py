@@ -19,7 +19,7 @@ from wmm_gym.model.robot import RobotModel
 from wmm_gym.rpa.evaluator import Evaluator
 from wmm_gym.rpa.multitask import compatible
 from wmm_gym.tasks import Problem, load_problem
-from wmm_gym.tasks.families import Family, load_family, task_rng
+from wmm_gym.tasks.families import load_family, task_rng
 from wmm_gym.tasks.sampler import TaskSampler
 
 MAX_OBSTACLES = 8

@@ -57,12 +57,30 @@ class WMMVectorEnv(VectorEnv):
         "render_fps": 1,
     }
 
-    def __init__(self, num_envs: int = 1, problem: Problem | str | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        problem: Problem | str | None = None,
+        *,
+        task_group: int = 1,
+        **kwargs: Any,
+    ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         self.num_envs = int(num_envs)
+        if isinstance(task_group, bool) or not isinstance(task_group, (int, np.integer)):
+            raise ValueError(f"task_group must be an integer >= 1, got {task_group!r}")
+        if not 1 <= task_group <= num_envs or num_envs % task_group:
+            raise ValueError(
+                f"task_group must divide num_envs={num_envs} (1 <= task_group), got {task_group}"
+            )
+        self.task_group = int(task_group)
+        # gym.make_vec passes the spec's max_episode_steps (1): episodes last one step anyway
+        steps = kwargs.pop("max_episode_steps", None)
+        if steps is not None and steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1 or None, got {steps!r}")
         kwargs.setdefault("max_obstacles", MAX_OBSTACLES)
         init_tasks(self, problem, **kwargs)
         self.tasks: list[Task] = [self.base] * self.num_envs
@@ -92,11 +110,15 @@ class WMMVectorEnv(VectorEnv):
         options = options or {}
         unknown = set(options) - {"task", "tasks"}
         if unknown:
-            raise ValueError(f"reset() options: unknown keys {sorted(unknown)}; expected 'task' or 'tasks'")
+            raise ValueError(
+                f"reset() options: unknown keys {sorted(unknown)}; expected 'task' or 'tasks'"
+            )
         if "task" in options or "tasks" in options:
             specs = options["tasks"] if "tasks" in options else [options["task"]] * self.num_envs
             if len(specs) != self.num_envs:
-                raise ValueError(f"options['tasks'] has {len(specs)} tasks for {self.num_envs} envs")
+                raise ValueError(
+                    f"options['tasks'] has {len(specs)} tasks for {self.num_envs} envs"
+                )
             made: dict[int, Task] = {}  # one Task per distinct spec
             self.tasks = [made.setdefault(id(t), resolve_task(self, t)) for t in specs]
         else:
@@ -128,6 +150,7 @@ class WMMVectorEnv(VectorEnv):
             "J": J,
             "feasible": feasible,
             "is_success": feasible.copy(),
+            "T_ratio": T / np.array([t.reference["T"] for t in self.tasks]),
             "x": X,
             "failed": failed,
             "action_clipped": clipped,
@@ -140,6 +163,7 @@ class WMMVectorEnv(VectorEnv):
             "J",
             "feasible",
             "is_success",
+            "T_ratio",
             "x",
             "failed",
             "action_clipped",
@@ -176,8 +200,10 @@ class WMMVectorEnv(VectorEnv):
 
     # -- internals -----------------------------------------------------------------------------
     def _new_tasks(self) -> None:
-        if self.pool is not None:
-            self.tasks = [self.pool[int(rng.integers(len(self.pool)))] for rng in self._generators]
+        if self.pool is not None:  # copies i // task_group share copy (i // task_group) * k's
+            k = self.task_group
+            drawn = [self.pool[int(rng.integers(len(self.pool)))] for rng in self._generators[::k]]
+            self.tasks = [drawn[i // k] for i in range(self.num_envs)]
         elif self.randomize:
             d = self.base.evaluator.dim
             self.tasks = [
@@ -197,7 +223,10 @@ class WMMVectorEnv(VectorEnv):
         if all(e is ref or compatible(ref, e) for e in evaluators):
             return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index)
         return merge_evaluations(
-            [(e.evaluate(X[index == k]), np.flatnonzero(index == k)) for k, e in enumerate(evaluators)],
+            [
+                (e.evaluate(X[index == k]), np.flatnonzero(index == k))
+                for k, e in enumerate(evaluators)
+            ],
             len(X),
         )
 

@@ -33,11 +33,11 @@ caches their evaluators.
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from wmm_gym.fields import FileFormatError
 from wmm_gym.tasks.loader import load_problem
@@ -93,10 +93,15 @@ class FamilySampler(TaskSampler):
             if h is not None and not (h[0] <= h[1]):
                 raise ValueError(f"{name} must be (lo, hi) with lo <= hi, got {h}")
         if not self.shapes or any(s not in ("circle", "polygon") for s in self.shapes):
-            raise ValueError(f"shapes must be a non-empty list of 'circle', 'polygon'; got {self.shapes}")
+            raise ValueError(
+                f"shapes must be a non-empty list of 'circle', 'polygon'; got {self.shapes}"
+            )
         lo, hi = self.polygon_vertices
         if not (3 <= lo <= hi <= 8):
-            raise ValueError(f"polygon_vertices must be (lo, hi) with 3 <= lo <= hi <= 8, got {self.polygon_vertices}")
+            raise ValueError(
+                "polygon_vertices must be (lo, hi) with 3 <= lo <= hi <= 8, got "
+                f"{self.polygon_vertices}"
+            )
 
     def _configuration(self, rng: np.random.Generator, near: np.ndarray | None) -> np.ndarray:
         from wmm_gym.geometry.collision import configuration_margin
@@ -114,7 +119,11 @@ class FamilySampler(TaskSampler):
         empty = dataclasses.replace(base, obstacles=())
         for _ in range(self.attempts):
             q = np.concatenate(
-                [rng.uniform(lo, hi), [rng.uniform(h_lo, h_hi)], rng.uniform(mid - half, mid + half)]
+                [
+                    rng.uniform(lo, hi),
+                    [rng.uniform(h_lo, h_hi)],
+                    rng.uniform(mid - half, mid + half),
+                ]
             )
             if near is not None and np.hypot(*(q[:2] - near[:2])) < far:
                 continue
@@ -187,6 +196,72 @@ def load_family(family: str | Path | Family) -> Family:
     return _family_from_dict(data, str(path))
 
 
+_PAIRS = {
+    "n_obstacles": (int, 2),
+    "obstacle_radius": (float, 2),
+    "polygon_vertices": (int, 2),
+    "start_region": (float, 4),
+    "goal_region": (float, 4),
+    "start_heading": (float, 2),
+    "goal_heading": (float, 2),
+}
+_SCALARS = {
+    "clearance": float,
+    "min_distance": float,
+    "arm_range": float,
+    "max_obstacles": int,
+    "attempts": int,
+}
+
+
+def _sampler_kwargs(section: dict, bad) -> dict:
+    """FamilySampler keywords of the ``[sampler]`` table (headings converted to rad)."""
+    kw: dict = {}
+    for key, value in section.items():
+        field = f"sampler.{key}"
+        if key in _PAIRS:
+            kind, n = _PAIRS[key]
+            try:
+                v = tuple(kind(x) for x in value)
+            except (TypeError, ValueError):
+                v = ()
+            if len(v) != n or (kind is int and any(not isinstance(x, int) for x in value)):
+                raise bad(field, value, f"a list of {n} {'integers' if kind is int else 'numbers'}")
+            if key.endswith("heading"):
+                v = tuple(float(a) for a in np.deg2rad(v))
+            kw[key] = v
+        elif key in _SCALARS:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise bad(field, value, "a number")
+            kw[key] = _SCALARS[key](value)
+        elif key == "shapes":
+            if (
+                not isinstance(value, list)
+                or not value
+                or any(x not in ("circle", "polygon") for x in value)
+            ):
+                raise bad(field, value, "a non-empty list of 'circle' and 'polygon'")
+            kw[key] = tuple(value)
+        else:
+            raise bad(field, value, f"one of {sorted([*_PAIRS, *_SCALARS, 'shapes'])}")
+    return kw
+
+
+def _pool_seeds(section: dict, bad) -> dict:
+    pools, seeds = dict(section), {}
+    for key in ("train_seed", "test_seed"):
+        v = pools.pop(key, 1000 if key == "train_seed" else 2000)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise bad(f"pools.{key}", v, "an integer >= 0")
+        seeds[key] = v
+    if pools:
+        k = next(iter(pools))
+        raise bad(f"pools.{k}", pools[k], "only train_seed and test_seed")
+    if seeds["train_seed"] == seeds["test_seed"]:
+        raise bad("pools.test_seed", seeds["test_seed"], "a seed different from train_seed")
+    return seeds
+
+
 def _family_from_dict(data: dict, source: str) -> Family:
     def bad(field: str, value, expected: str) -> FileFormatError:
         return FileFormatError(f"{source}: field {field!r} is {value!r}; expected {expected}")
@@ -203,61 +278,8 @@ def _family_from_dict(data: dict, source: str) -> Family:
     if problem_ref.endswith(".toml") and not Path(problem_ref).is_absolute():
         problem_ref = str(Path(source).parent / problem_ref)
     problem = load_problem(problem_ref)
-    s = dict(data.get("sampler", {}))
-    kw: dict = {}
-    pairs = {
-        "n_obstacles": (int, 2),
-        "obstacle_radius": (float, 2),
-        "polygon_vertices": (int, 2),
-        "start_region": (float, 4),
-        "goal_region": (float, 4),
-        "start_heading": (float, 2),
-        "goal_heading": (float, 2),
-    }
-    scalars = {
-        "clearance": float,
-        "min_distance": float,
-        "arm_range": float,
-        "max_obstacles": int,
-        "attempts": int,
-    }
-    for key, value in s.items():
-        field = f"sampler.{key}"
-        if key in pairs:
-            kind, n = pairs[key]
-            try:
-                v = tuple(kind(x) for x in value)
-            except (TypeError, ValueError):
-                v = ()
-            if len(v) != n or (kind is int and any(not isinstance(x, int) for x in value)):
-                raise bad(field, value, f"a list of {n} {'integers' if kind is int else 'numbers'}")
-            if key.endswith("heading"):
-                v = tuple(float(a) for a in np.deg2rad(v))
-            kw[key] = v
-        elif key in scalars:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise bad(field, value, "a number")
-            kw[key] = scalars[key](value)
-        elif key == "shapes":
-            if not isinstance(value, list) or not value or any(
-                x not in ("circle", "polygon") for x in value
-            ):
-                raise bad(field, value, "a non-empty list of 'circle' and 'polygon'")
-            kw[key] = tuple(value)
-        else:
-            raise bad(field, value, f"one of {sorted([*pairs, *scalars, 'shapes'])}")
-    pools = dict(data.get("pools", {}))
-    seeds = {}
-    for key in ("train_seed", "test_seed"):
-        v = pools.pop(key, 1000 if key == "train_seed" else 2000)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise bad(f"pools.{key}", v, "an integer >= 0")
-        seeds[key] = v
-    if pools:
-        k = next(iter(pools))
-        raise bad(f"pools.{k}", pools[k], "only train_seed and test_seed")
-    if seeds["train_seed"] == seeds["test_seed"]:
-        raise bad("pools.test_seed", seeds["test_seed"], "a seed different from train_seed")
+    kw = _sampler_kwargs(dict(data.get("sampler", {})), bad)
+    seeds = _pool_seeds(dict(data.get("pools", {})), bad)
     try:
         sampler = FamilySampler(problem, **kw)
     except ValueError as exc:

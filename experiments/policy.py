@@ -1,0 +1,507 @@
+"""Policies over a task family: ``wmm-rpa train-policy``, ``eval-policy`` and ``solve-pool``.
+
+- ``train-policy --family F --algo ppo|sac --minutes M --seed S --out D``: trains an SB3 policy
+  on ``RPA-WMM-v0`` over the family's train pool (residual actions, shaped reward, see
+  :data:`TRAIN_ENV`) for M minutes of wall time. ``D/model.zip`` (the final policy),
+  ``D/checkpoint.zip`` (rewritten every ``--checkpoint-minutes``, and on Ctrl-C, which stops
+  the training and keeps it), ``D/config.json`` (what eval-policy needs to rebuild the
+  environment), ``D/log.csv`` (one row per rollout: wall time, steps, mean reward, feasible
+  fraction, median T ratio of the rollout's episodes) and ``D/reward_curve.png``.
+- ``eval-policy D --tasks N --seed S --json FILE``: one-shot plans (the deterministic action)
+  on the N held-out tasks of the family's pool drawn with seed S: ``feasible_rate``,
+  ``median_T_ratio`` (median over tasks of the plan's T over the initial guess's T, an
+  infeasible plan counting as infinite), and the warm-start effect: cmaes from the policy's
+  candidate against cmaes from the initial guess, both with ``--budget`` evaluations and the
+  same seed: the evaluations each needs to reach the cold run's final cost (median over
+  tasks; a warm run that never reaches it counts as infinite).
+- ``solve-pool --family F --split test --tasks N --optimiser cmaes --budget B --out FILE``: the
+  reference results of a pool (one JSON line per task: index, T, J, feasible, x, and the
+  initial guess's T), resumable: tasks already in FILE are skipped.
+
+torch and stable-baselines3 are imported only by the commands that train or load a policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from experiments.solution_io import atomic_write, json_number, write_json
+
+TRAIN_ENV = {
+    "action_mode": "residual",
+    "residual_scale": 0.5,
+    "reward": "shaped",
+    "pool_size": 1024,
+    "task_group": 4,
+}
+"""Environment keywords of train-policy (beyond ``family``); stored in ``config.json``."""
+
+ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
+    "ppo": {
+        "n_steps": 4,
+        "batch_size": 128,
+        "n_epochs": 10,
+        "learning_rate": 3e-4,
+        "gamma": 0.0,
+        "gae_lambda": 0.0,
+        "ent_coef": 0.0,
+        "clip_range": 0.2,
+    },
+    "sac": {
+        "learning_rate": 3e-4,
+        "buffer_size": 200_000,
+        "batch_size": 256,
+        "gamma": 0.0,
+        "train_freq": 1,
+        "gradient_steps": 8,
+    },
+}
+"""SB3 options of each algorithm: episodes last one step, so ``gamma = 0`` (the value is the
+expected reward); PPO collects 4 steps of every copy per rollout."""
+
+NUM_ENVS = 64
+SIGMA0 = 0.15
+
+
+def _family_id(family: str) -> str:
+    from wmm_gym.tasks.families import load_family
+
+    return load_family(family).id
+
+
+def make_env(family: str, num_envs: int = NUM_ENVS, seed: int = 0, **env: Any):
+    """The vector environment of a policy: ``RPA-WMM-v0`` over ``family`` (keywords: ``env``,
+    default :data:`TRAIN_ENV`), reset with ``seed``."""
+    import gymnasium as gym
+
+    import wmm_gym  # noqa: F401  (registers the ids)
+
+    kwargs = {**TRAIN_ENV, **env}
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=num_envs, family=family, **kwargs)
+    venv.reset(seed=seed)
+    return venv
+
+
+# --------------------------------------------------------------------------------------------
+# train-policy
+# --------------------------------------------------------------------------------------------
+def _callback(out: Path, deadline: float, checkpoint_every: float):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        """Stops at the deadline, logs one CSV row per rollout, checkpoints periodically."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.rows: list[dict[str, float]] = []
+            self.rewards: list[float] = []
+            self.feasible: list[bool] = []
+            self.ratios: list[float] = []
+            self.t0 = time.monotonic()
+            self.last_checkpoint = self.t0
+
+        def _on_step(self) -> bool:
+            for info, r in zip(self.locals["infos"], self.locals["rewards"], strict=False):
+                if "episode" in info:
+                    self.rewards.append(float(r))
+                    self.feasible.append(bool(info.get("feasible", False)))
+                    self.ratios.append(float(info.get("T_ratio", math.inf)))
+            now = time.monotonic()
+            if now - self.last_checkpoint >= checkpoint_every:
+                self.model.save(out / "checkpoint.zip")
+                self.last_checkpoint = now
+            return now < deadline
+
+        def _on_rollout_end(self) -> None:
+            if not self.rewards:
+                return
+            self.rows.append(
+                {
+                    "wall_time_s": round(time.monotonic() - self.t0, 3),
+                    "steps": int(self.num_timesteps),
+                    "mean_reward": float(np.mean(self.rewards)),
+                    "feasible_rate": float(np.mean(self.feasible)),
+                    "median_T_ratio": float(np.median(self.ratios)),
+                }
+            )
+            self.rewards, self.feasible, self.ratios = [], [], []
+            _write_log(out / "log.csv", self.rows)
+
+    return Progress()
+
+
+def _write_log(path: Path, rows: list[dict[str, float]]) -> None:
+    if not rows:
+        return
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]))
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write(path, buf.getvalue().encode())
+
+
+def _plot(out: Path, rows: list[dict[str, float]], title: str) -> Path | None:
+    if not rows:
+        return None
+    from experiments.solution_io import use_agg
+
+    use_agg()
+    import matplotlib.pyplot as plt
+
+    t = [r["wall_time_s"] / 60 for r in rows]
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    ax[0].plot(t, [r["mean_reward"] for r in rows])
+    ax[0].set(xlabel="minutes", ylabel="mean reward of the rollout", title=title)
+    ax[1].plot(t, [r["feasible_rate"] for r in rows], label="feasible rate")
+    ratio = [min(r["median_T_ratio"], 3.0) for r in rows]
+    ax[1].plot(t, ratio, label="median T / T(initial guess)")
+    ax[1].set(xlabel="minutes", ylim=(0, 1.6))
+    ax[1].legend()
+    fig.tight_layout()
+    path = out / "reward_curve.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def train_policy(
+    family: str,
+    algo: str,
+    minutes: float,
+    seed: int,
+    out: Path,
+    *,
+    num_envs: int = NUM_ENVS,
+    checkpoint_minutes: float = 1.0,
+    env: dict | None = None,
+) -> dict[str, Any]:
+    """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring);
+    returns the config written to ``out/config.json``."""
+    if algo not in ALGO_DEFAULTS:
+        raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
+    if not (minutes > 0):
+        raise ValueError(f"--minutes must be > 0, got {minutes}")
+    family_id = _family_id(family)
+    import torch
+
+    from optimisers.rl import SB3VecEnv, make_model
+
+    torch.set_num_threads(1)
+    env_kwargs = {**TRAIN_ENV, **(env or {})}
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    config = {
+        "family": family,
+        "family_id": family_id,
+        "algo": algo,
+        "seed": seed,
+        "minutes": minutes,
+        "num_envs": num_envs,
+        "env": env_kwargs,
+        "sb3": ALGO_DEFAULTS[algo],
+        "sigma0": SIGMA0,
+    }
+    write_json(out / "config.json", config)
+    t_build = time.monotonic()
+    venv = make_env(family, num_envs, seed, **env_kwargs)
+    pool = venv.unwrapped.pool if hasattr(venv, "unwrapped") else venv.pool
+    for i in range(len(pool)):  # build the train pool before the clock starts
+        pool[i]
+    config["pool_build_s"] = round(time.monotonic() - t_build, 1)
+    model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=SIGMA0, **ALGO_DEFAULTS[algo])
+    cb = _callback(out, time.monotonic() + 60.0 * minutes, 60.0 * checkpoint_minutes)
+    interrupted = False
+    try:
+        model.learn(total_timesteps=10**12, callback=cb)
+    except KeyboardInterrupt:
+        interrupted = True
+    model.save(out / "checkpoint.zip")
+    if not interrupted:
+        model.save(out / "model.zip")
+    _write_log(out / "log.csv", cb.rows)
+    _plot(out, cb.rows, f"{algo} on family {family_id}")
+    config.update(
+        steps=int(model.num_timesteps),
+        train_s=round(time.monotonic() - cb.t0, 1),
+        interrupted=interrupted,
+    )
+    write_json(out / "config.json", config)
+    return config
+
+
+# --------------------------------------------------------------------------------------------
+# eval-policy
+# --------------------------------------------------------------------------------------------
+def load_policy(directory: Path):
+    """(config, model) of a train-policy directory (``model.zip``, else ``checkpoint.zip``)."""
+    directory = Path(directory)
+    cfg_path = directory / "config.json"
+    if not cfg_path.is_file():
+        raise FileNotFoundError(f"{directory} is not a train-policy directory (no config.json)")
+    config = json.loads(cfg_path.read_text())
+    zips = [p for p in (directory / "model.zip", directory / "checkpoint.zip") if p.is_file()]
+    if not zips:
+        raise FileNotFoundError(f"{directory} has no model.zip or checkpoint.zip")
+    import torch
+
+    from optimisers.rl import PPO, SAC
+
+    torch.set_num_threads(1)
+    cls = {"ppo": PPO, "sac": SAC}[config["algo"]]
+    return config, cls.load(zips[0], device="cpu")
+
+
+def _reach(history, target: float) -> float:
+    """Evaluations after which a run's best cost first is <= target (inf if never)."""
+    hit = np.flatnonzero(np.asarray(history.best_cost) <= target + 1e-12)
+    return float(history.evaluations[hit[0]]) if hit.size else math.inf
+
+
+def one_shot(config: dict, model, tasks) -> np.ndarray:
+    """The policy's candidates x (N, d) for ``tasks`` (its deterministic actions mapped as the
+    training environment maps them)."""
+    obs = np.stack([t.observation for t in tasks])
+    actions, _ = model.predict(obs, deterministic=True)
+    a = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+    env = config["env"]
+    if env.get("action_mode", "absolute") == "absolute":
+        return a
+    x0 = np.stack([t.evaluator.initial_guess() for t in tasks])
+    return np.clip(x0 + float(env.get("residual_scale", 1.0)) * a, -1.0, 1.0)
+
+
+def eval_policy(
+    directory: Path, n_tasks: int, seed: int, *, budget: int = 5000, warm_tasks: int | None = None
+) -> dict[str, Any]:
+    """The scores of a trained policy on ``n_tasks`` held-out tasks drawn with ``seed`` (see
+    the module docstring); warm starts on the first ``warm_tasks`` (default all; budget 0:
+    none)."""
+    from optimisers import minimize
+    from wmm_gym.envs.task import TaskPool
+
+    if n_tasks < 1:
+        raise ValueError(f"--tasks must be >= 1, got {n_tasks}")
+    config, model = load_policy(directory)
+    pool = TaskPool(config["family"], seed=seed, size=n_tasks)
+    tasks = list(pool)
+    X = one_shot(config, model, tasks)
+    rows = []
+    for i, (task, x) in enumerate(zip(tasks, X, strict=True)):
+        e = task.evaluator.evaluate(x[None])
+        T = float(e.T[0]) if e.feasible[0] else math.inf
+        rows.append(
+            {
+                "index": i,
+                "problem_id": task.problem.id,
+                "feasible": bool(e.feasible[0]),
+                "T": T,
+                "T_initial_guess": task.reference["T"],
+                "T_ratio": T / task.reference["T"],
+            }
+        )
+    n_warm = n_tasks if warm_tasks is None else min(warm_tasks, n_tasks)
+    for row, task, x in list(zip(rows, tasks, X, strict=True))[: n_warm if budget > 0 else 0]:
+        cold = minimize("cmaes", task.evaluator, budget=budget, seed=seed)
+        warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x)
+        row.update(
+            cold_T=cold.T if cold.feasible else math.inf,
+            warm_T=warm.T if warm.feasible else math.inf,
+            cold_evaluations=_reach(cold.history, cold.cost),
+            warm_evaluations=_reach(warm.history, cold.cost),
+        )
+    ratios = [r["T_ratio"] for r in rows]
+    summary: dict[str, Any] = {
+        "policy": str(directory),
+        "family": config["family_id"],
+        "algo": config["algo"],
+        "seed": seed,
+        "tasks": n_tasks,
+        "feasible_rate": float(np.mean([r["feasible"] for r in rows])),
+        "median_T_ratio": float(np.median(ratios)),
+    }
+    warm_rows = [r for r in rows if "warm_evaluations" in r]
+    if warm_rows:
+        summary.update(
+            warm_budget=budget,
+            warm_tasks=len(warm_rows),
+            median_cold_evaluations=float(np.median([r["cold_evaluations"] for r in warm_rows])),
+            median_warm_evaluations=float(np.median([r["warm_evaluations"] for r in warm_rows])),
+            median_warm_fraction=float(
+                np.median([r["warm_evaluations"] / budget for r in warm_rows])
+            ),
+        )
+    summary["per_task"] = rows
+    return summary
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return json_number(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# solve-pool
+# --------------------------------------------------------------------------------------------
+def solve_pool(
+    family: str, split: str, n_tasks: int, optimiser: str, budget: int, seed: int, out: Path
+) -> int:
+    """Solve tasks 0 .. n_tasks - 1 of a pool (``split``: "train", "test" or a seed) with
+    ``optimiser`` and append one JSON line per task to ``out``; returns the tasks solved now."""
+    from optimisers import minimize
+    from wmm_gym.envs.task import TaskPool
+
+    pool_seed: int | str = int(split) if split.isdigit() else split
+    pool = TaskPool(family, seed=pool_seed, size=n_tasks)
+    out = Path(out)
+    done = set()
+    if out.exists():
+        for line in out.read_text().splitlines():
+            try:
+                rec = json.loads(line)
+            except json.JSONDecodeError:
+                continue  # a line cut by a crash: solved again
+            if rec.get("optimiser") == optimiser and rec.get("budget") == budget:
+                done.add(rec.get("index"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    n = 0
+    for i in range(n_tasks):
+        if i in done:
+            continue
+        task = pool[i]
+        res = minimize(optimiser, task.evaluator, budget=budget, seed=seed)
+        rec = {
+            "family": pool.family.id,
+            "pool_seed": pool.seed,
+            "index": i,
+            "problem_id": task.problem.id,
+            "optimiser": optimiser,
+            "budget": budget,
+            "seed": seed,
+            "feasible": bool(res.feasible),
+            "T": json_number(res.T),
+            "J": json_number(res.J),
+            "cost": json_number(res.cost),
+            "T_initial_guess": json_number(task.reference["T"]),
+            "x": [float(v) for v in res.x],
+        }
+        with open(out, "a") as fh:
+            fh.write(json.dumps(rec, allow_nan=False) + "\n")
+        n += 1
+        print(f"task {i}: T = {res.T:.3f} s (initial guess {task.reference['T']:.3f} s)")
+    return n
+
+
+# --------------------------------------------------------------------------------------------
+# command line (registered by experiments.cli)
+# --------------------------------------------------------------------------------------------
+def _positive(kind):
+    def parse(text: str):
+        v = kind(text)
+        if not v > 0:
+            raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+        return v
+
+    return parse
+
+
+def add_parsers(sub) -> None:
+    """Add train-policy, eval-policy and solve-pool to ``wmm-rpa``'s subparsers."""
+    p = sub.add_parser("train-policy", help="train an RL policy over a task family")
+    p.add_argument("--family", default="p2", help="family id or file (default p2)")
+    p.add_argument("--algo", choices=sorted(ALGO_DEFAULTS), default="ppo")
+    p.add_argument("--minutes", type=_positive(float), default=10.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="output directory")
+    p.add_argument("--checkpoint-minutes", type=_positive(float), default=1.0)
+    p.add_argument("--pool-size", type=_positive(int), default=TRAIN_ENV["pool_size"])
+    p = sub.add_parser("eval-policy", help="score a trained policy on held-out tasks")
+    p.add_argument("policy", type=Path, metavar="DIR", help="a train-policy directory")
+    p.add_argument("--tasks", type=_positive(int), default=40)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--budget", type=int, default=5000, help="cmaes budget of the warm-start test (0: skip)"
+    )
+    p.add_argument("--warm-tasks", type=_positive(int), default=None)
+    p.add_argument("--json", type=Path, default=None, help="write the scores to this file")
+    p = sub.add_parser("solve-pool", help="reference results of a family's task pool")
+    p.add_argument("--family", default="p2")
+    p.add_argument("--split", default="test", help="train, test or a pool seed")
+    p.add_argument("--tasks", type=_positive(int), default=40)
+    p.add_argument("--optimiser", default="cmaes")
+    p.add_argument("--budget", type=_positive(int), default=5000)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, required=True, help="JSONL file (appended)")
+
+
+def cmd_train_policy(args) -> int:
+    cfg = train_policy(
+        args.family,
+        args.algo,
+        args.minutes,
+        args.seed,
+        args.out,
+        checkpoint_minutes=args.checkpoint_minutes,
+        env={"pool_size": args.pool_size},
+    )
+    state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
+    print(
+        f"{cfg['algo']} on {cfg['family_id']}: {cfg['steps']} steps in {cfg['train_s']} s "
+        f"({state}); {args.out}"
+    )
+    return 0
+
+
+def cmd_eval_policy(args) -> int:
+    s = eval_policy(
+        args.policy, args.tasks, args.seed, budget=args.budget, warm_tasks=args.warm_tasks
+    )
+    keys = [
+        "tasks",
+        "feasible_rate",
+        "median_T_ratio",
+        "median_cold_evaluations",
+        "median_warm_evaluations",
+    ]
+    for k in keys:
+        if k in s:
+            print(f"{k}: {s[k]:.4g}" if isinstance(s[k], float) else f"{k}: {s[k]}")
+    if args.json is not None:
+        write_json(args.json, _jsonable(s))
+    return 0
+
+
+def cmd_solve_pool(args) -> int:
+    from optimisers import available
+
+    if args.optimiser not in available():
+        raise ValueError(
+            f"unknown optimiser {args.optimiser!r}; available: {', '.join(available())}"
+        )
+    solve_pool(
+        args.family, args.split, args.tasks, args.optimiser, args.budget, args.seed, args.out
+    )
+    return 0
+
+
+COMMANDS = {
+    "train-policy": cmd_train_policy,
+    "eval-policy": cmd_eval_policy,
+    "solve-pool": cmd_solve_pool,
+}
