@@ -283,17 +283,29 @@ def one_shot(config: dict, model, tasks) -> np.ndarray:
 def eval_policy(
     directory: Path, n_tasks: int, seed: int, *, budget: int = 5000, warm_tasks: int | None = None
 ) -> dict[str, Any]:
-    """The scores of a trained policy on ``n_tasks`` held-out tasks drawn with ``seed`` (see
-    the module docstring); warm starts on the first ``warm_tasks`` (default all; budget 0:
-    none)."""
-    from optimisers import minimize
+    """The scores of the policy in ``directory`` on ``n_tasks`` held-out tasks of its family
+    drawn with ``seed`` (:func:`score_policy`)."""
     from wmm_gym.envs.task import TaskPool
 
     if n_tasks < 1:
         raise ValueError(f"--tasks must be >= 1, got {n_tasks}")
     config, model = load_policy(directory)
-    pool = TaskPool(config["family"], seed=seed, size=n_tasks)
-    tasks = list(pool)
+    tasks = list(TaskPool(config["family"], seed=seed, size=n_tasks))
+    summary = {
+        "policy": str(directory),
+        **score_policy(config, model, tasks, seed, budget, warm_tasks),
+    }
+    return summary
+
+
+def score_policy(
+    config: dict, model, tasks, seed: int, budget: int = 5000, warm_tasks: int | None = None
+) -> dict[str, Any]:
+    """One-shot and warm-start scores of ``model`` (anything with SB3's ``predict``) on
+    ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
+    all; ``budget`` 0: none), cmaes seeded ``seed``."""
+    from optimisers import minimize
+
     X = one_shot(config, model, tasks)
     rows = []
     for i, (task, x) in enumerate(zip(tasks, X, strict=True)):
@@ -309,7 +321,7 @@ def eval_policy(
                 "T_ratio": T / task.reference["T"],
             }
         )
-    n_warm = n_tasks if warm_tasks is None else min(warm_tasks, n_tasks)
+    n_warm = len(tasks) if warm_tasks is None else min(warm_tasks, len(tasks))
     for row, task, x in list(zip(rows, tasks, X, strict=True))[: n_warm if budget > 0 else 0]:
         cold = minimize("cmaes", task.evaluator, budget=budget, seed=seed)
         warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x)
@@ -319,26 +331,24 @@ def eval_policy(
             cold_evaluations=_reach(cold.history, cold.cost),
             warm_evaluations=_reach(warm.history, cold.cost),
         )
-    ratios = [r["T_ratio"] for r in rows]
     summary: dict[str, Any] = {
-        "policy": str(directory),
-        "family": config["family_id"],
-        "algo": config["algo"],
+        "family": config.get("family_id", config["family"]),
+        "algo": config.get("algo"),
         "seed": seed,
-        "tasks": n_tasks,
+        "tasks": len(tasks),
         "feasible_rate": float(np.mean([r["feasible"] for r in rows])),
-        "median_T_ratio": float(np.median(ratios)),
+        "median_T_ratio": float(np.median([r["T_ratio"] for r in rows])),
     }
     warm_rows = [r for r in rows if "warm_evaluations" in r]
     if warm_rows:
+        cold_n = [r["cold_evaluations"] for r in warm_rows]
+        warm_n = [r["warm_evaluations"] for r in warm_rows]
         summary.update(
             warm_budget=budget,
             warm_tasks=len(warm_rows),
-            median_cold_evaluations=float(np.median([r["cold_evaluations"] for r in warm_rows])),
-            median_warm_evaluations=float(np.median([r["warm_evaluations"] for r in warm_rows])),
-            median_warm_fraction=float(
-                np.median([r["warm_evaluations"] / budget for r in warm_rows])
-            ),
+            median_cold_evaluations=float(np.median(cold_n)),
+            median_warm_evaluations=float(np.median(warm_n)),
+            median_warm_fraction=float(np.median(np.asarray(warm_n) / budget)),
         )
     summary["per_task"] = rows
     return summary

@@ -1,0 +1,64 @@
+"""Multi-task batched evaluation (wmm_gym.rpa.multitask): every row of a batch mixing tasks of
+a family equals, bit for bit, the evaluation of that candidate by its own task's evaluator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wmm_gym.envs.task import TaskPool
+from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.rpa.multitask import MultiTaskEvaluator, compatible, merge_evaluations
+
+
+def _assert_rows_equal(batch, i, single, j=0):
+    for key in ("cost", "T", "J", "feasible"):
+        a, b = getattr(batch, key)[i], getattr(single, key)[j]
+        assert a == b or (np.isnan(a) and np.isnan(b)), (key, a, b)
+    assert batch.margins.keys() == single.margins.keys()
+    for d in ("margins", "violations"):
+        for k, v in getattr(single, d).items():
+            a, b = getattr(batch, d)[k][i], v[j]
+            assert a == b or (np.isnan(a) and np.isnan(b)), (d, k, a, b)
+
+
+@pytest.mark.parametrize("family, n", [("p2", 6), ("p4-zmp", 3)])
+def test_multitask_batch_equals_per_task_evaluations_exactly(family, n):
+    pool = TaskPool(family, seed=5, size=n)
+    evs = [t.evaluator for t in pool]
+    rng = np.random.default_rng(1)
+    tasks = rng.integers(0, n, 3 * n)  # repeats and any order
+    tasks[:n] = np.arange(n)
+    X0 = np.stack([evs[t].initial_guess() for t in tasks])
+    X = np.clip(X0 + rng.normal(0, 0.15, X0.shape), -1, 1)
+    X[-1] = rng.uniform(-1, 1, X.shape[1])  # a wild one (infeasible, graded)
+    batch = MultiTaskEvaluator(evs).evaluate(X, tasks)
+    assert batch.feasible.any() and not batch.feasible.all()
+    for i, t in enumerate(tasks):
+        _assert_rows_equal(batch, i, evs[t].evaluate(X[i : i + 1]))
+
+
+def test_multitask_rejects_tasks_of_other_families_and_bad_indices():
+    p1, p2 = Evaluator("p1"), Evaluator("p2")
+    assert not compatible(p1, p2) and compatible(p2, p2)
+    with pytest.raises(ValueError, match="not of the family"):
+        MultiTaskEvaluator([p2, p1])
+    m = MultiTaskEvaluator([p2])
+    x = p2.initial_guess()[None]
+    with pytest.raises(ValueError, match="task indices"):
+        m.evaluate(x, [1])
+    with pytest.raises(ValueError, match="shape"):
+        m.evaluate(x, [0, 0])
+
+
+def test_merge_evaluations_puts_each_part_at_its_rows():
+    ev = Evaluator("p2")
+    rng = np.random.default_rng(0)
+    X = np.clip(ev.initial_guess() + rng.normal(0, 0.3, (5, ev.dim)), -1, 1)
+    whole = ev.evaluate(X)
+    rows_a, rows_b = np.array([0, 3]), np.array([1, 2, 4])
+    merged = merge_evaluations(
+        [(ev.evaluate(X[rows_a]), rows_a), (ev.evaluate(X[rows_b]), rows_b)], 5
+    )
+    for i in range(5):
+        _assert_rows_equal(merged, i, whole, i)
