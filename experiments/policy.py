@@ -184,6 +184,8 @@ def train_policy(
     num_envs: int = NUM_ENVS,
     checkpoint_minutes: float = 1.0,
     env: dict | None = None,
+    sb3: dict | None = None,
+    sigma0: float = SIGMA0,
 ) -> dict[str, Any]:
     """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring);
     returns the config written to ``out/config.json``."""
@@ -208,8 +210,8 @@ def train_policy(
         "minutes": minutes,
         "num_envs": num_envs,
         "env": env_kwargs,
-        "sb3": ALGO_DEFAULTS[algo],
-        "sigma0": SIGMA0,
+        "sb3": {**ALGO_DEFAULTS[algo], **(sb3 or {})},
+        "sigma0": sigma0,
     }
     write_json(out / "config.json", config)
     t_build = time.monotonic()
@@ -218,7 +220,7 @@ def train_policy(
     for i in range(len(pool)):  # build the train pool before the clock starts
         pool[i]
     config["pool_build_s"] = round(time.monotonic() - t_build, 1)
-    model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=SIGMA0, **ALGO_DEFAULTS[algo])
+    model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **config["sb3"])
     cb = _callback(out, time.monotonic() + 60.0 * minutes, 60.0 * checkpoint_minutes)
     interrupted = False
     try:
@@ -441,6 +443,15 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--checkpoint-minutes", type=_positive(float), default=1.0)
     p.add_argument("--pool-size", type=_positive(int), default=TRAIN_ENV["pool_size"])
+    p.add_argument("--residual-scale", type=_positive(float), default=TRAIN_ENV["residual_scale"])
+    p.add_argument("--sigma0", type=_positive(float), default=SIGMA0, help="initial action std")
+    p.add_argument(
+        "--sb3",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an SB3 option (JSON value), e.g. learning_rate=1e-3; repeatable",
+    )
     p = sub.add_parser("eval-policy", help="score a trained policy on held-out tasks")
     p.add_argument("policy", type=Path, metavar="DIR", help="a train-policy directory")
     p.add_argument("--tasks", type=_positive(int), default=40)
@@ -460,6 +471,16 @@ def add_parsers(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="JSONL file (appended)")
 
 
+def _sb3_option(text: str) -> tuple[str, Any]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise ValueError(f"--sb3 expects KEY=VALUE, got {text!r}")
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        raise ValueError(f"--sb3 {key}: {value!r} is not a JSON value") from None
+
+
 def cmd_train_policy(args) -> int:
     cfg = train_policy(
         args.family,
@@ -468,7 +489,9 @@ def cmd_train_policy(args) -> int:
         args.seed,
         args.out,
         checkpoint_minutes=args.checkpoint_minutes,
-        env={"pool_size": args.pool_size},
+        env={"pool_size": args.pool_size, "residual_scale": args.residual_scale},
+        sb3=dict(_sb3_option(o) for o in args.sb3),
+        sigma0=args.sigma0,
     )
     state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
     print(

@@ -1,0 +1,132 @@
+"""train-policy / eval-policy / solve-pool (experiments.policy): clean errors (exit 2, one
+line), the scores against an oracle policy (the zero residual = the initial guess), a tiny
+end-to-end training, and solve-pool's dataset."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from experiments import cli
+from experiments.policy import _reach, score_policy
+from wmm_gym.envs.task import TaskPool
+
+
+def _error_line(capsys, argv):
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "\n" not in err and err.startswith(f"wmm-rpa {argv[0]}: error: "), err
+    return err
+
+
+def test_command_errors_are_one_line_exit_2(capsys, tmp_path):
+    err = _error_line(capsys, ["train-policy", "--family", "nope", "--out", str(tmp_path / "o")])
+    assert "unknown family 'nope'" in err
+    err = _error_line(capsys, ["eval-policy", str(tmp_path), "--tasks", "2"])
+    assert "no config.json" in err
+    err = _error_line(
+        capsys,
+        ["solve-pool", "--optimiser", "nope", "--tasks", "1", "--out", str(tmp_path / "r.jsonl")],
+    )
+    assert "unknown optimiser 'nope'" in err
+    err = _error_line(
+        capsys,
+        ["train-policy", "--out", str(tmp_path / "o"), "--sb3", "learning_rate"],
+    )
+    assert "KEY=VALUE" in err
+
+
+class ZeroPolicy:
+    """predict() -> the zero action: with residual actions, the initial guess of every task."""
+
+    def predict(self, obs, deterministic=True):
+        return np.zeros((len(obs), 27), dtype=np.float32), None
+
+
+def test_scores_of_the_zero_residual_policy_are_those_of_the_initial_guesses():
+    tasks = list(TaskPool("p2", seed=31, size=2))
+    config = {
+        "family": "p2",
+        "algo": "ppo",
+        "env": {"action_mode": "residual", "residual_scale": 0.5},
+    }
+    s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=60, warm_tasks=1)
+    feas = [t.evaluator.evaluate(t.evaluator.initial_guess()[None]).feasible[0] for t in tasks]
+    assert s["feasible_rate"] == pytest.approx(np.mean(feas))
+    ratios = [1.0 if f else math.inf for f in feas]
+    assert s["median_T_ratio"] == np.median(ratios)
+    # warm start from the initial guess is the cold run itself: the same evaluations
+    for row in s["per_task"][:1]:
+        assert row["warm_evaluations"] == row["cold_evaluations"] <= 60
+        assert row["warm_T"] == row["cold_T"]
+    assert "warm_evaluations" not in s["per_task"][1] and s["warm_tasks"] == 1
+
+
+def test_reach_counts_evaluations_until_the_target():
+    from optimisers.base import History
+
+    h = History(np.array([10, 20, 30]), np.zeros(3), np.array([5.0, 3.0, 3.0]), np.full(3, np.nan))
+    assert _reach(h, 3.0) == 20 and _reach(h, 5.0) == 10 and _reach(h, 2.9) == math.inf
+
+
+def test_solve_pool_writes_one_line_per_task_and_resumes(tmp_path, capsys):
+    out = tmp_path / "refs.jsonl"
+    argv = [
+        "solve-pool",
+        "--family",
+        "p2",
+        "--split",
+        "41",
+        "--tasks",
+        "2",
+        "--optimiser",
+        "random",
+        "--budget",
+        "30",
+        "--out",
+        str(out),
+    ]
+    assert cli.main(argv) == 0
+    recs = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [r["index"] for r in recs] == [0, 1] and all(r["pool_seed"] == 41 for r in recs)
+    pool = TaskPool("p2", seed=41, size=2)
+    for r in recs:
+        e = pool[r["index"]].evaluator.evaluate(np.array(r["x"])[None])
+        assert r["cost"] == pytest.approx(float(e.cost[0]), rel=1e-12)
+    assert cli.main(argv) == 0  # resumed: nothing left to solve
+    assert len(out.read_text().splitlines()) == 2
+
+
+@pytest.mark.slow
+def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
+    d = tmp_path / "pol"
+    assert (
+        cli.main(
+            [
+                "train-policy",
+                "--family",
+                "p2",
+                "--algo",
+                "ppo",
+                "--minutes",
+                "0.05",
+                "--pool-size",
+                "8",
+                "--out",
+                str(d),
+            ]
+        )
+        == 0
+    )
+    for name in ("model.zip", "checkpoint.zip", "config.json", "log.csv", "reward_curve.png"):
+        assert (d / name).is_file(), name
+    j = tmp_path / "s.json"
+    assert (
+        cli.main(["eval-policy", str(d), "--tasks", "2", "--budget", "60", "--json", str(j)]) == 0
+    )
+    s = json.loads(j.read_text())
+    assert s["tasks"] == 2 and 0 <= s["feasible_rate"] <= 1 and len(s["per_task"]) == 2
+    assert "feasible_rate" in capsys.readouterr().out
