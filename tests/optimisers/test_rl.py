@@ -202,3 +202,19 @@ def test_importing_optimisers_does_not_import_torch_and_missing_sb3_says_how_to_
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert 'pip install -e ".[rl]"' in out.stdout
+
+
+def test_sb3_vec_env_records_episode_statistics_and_success_like_vec_monitor():
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=4, problem="p2")
+    env = SB3VecEnv(venv, reward=REWARDS["log"])
+    env.reset()
+    ev = Evaluator("p2")
+    A = np.tile(ev.initial_guess(), (4, 1))
+    A[2:] = np.random.default_rng(1).uniform(-1, 1, (2, ev.dim))  # wild: infeasible
+    _, rewards, dones, infos = env.step(A)
+    ref = ev.evaluate(A)
+    assert dones.all() and not ref.feasible.all() and ref.feasible.any()
+    for i, info in enumerate(infos):
+        assert info["episode"]["l"] == 1 and info["episode"]["r"] == pytest.approx(rewards[i])
+        assert info["is_success"] == bool(ref.feasible[i])
+    assert "episode" not in SB3VecEnv(venv, monitor=False).step(A)[3][0]

@@ -233,39 +233,74 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
     |                    | vertex; its bounding box beyond V), or for a circle the  |     |     |
     |                    | regular V-gon inscribed in it                            |     |     |
 
+    | then 4 Np          | corridor box of platform node k: centre x, y             | -1  | 1   |
+    |                    | (normalised as positions), half width, half height / L   |     |     |
+    | then d             | the initial guess x0 (the evaluator's, in [-1, 1])       | -1  | 1   |
+
     Absent obstacles are zero rows; every value is clipped to [-1, 1] (an obstacle's vertices
-    to the square [-1, 1]^2 around the floor). :func:`observation_fields` gives the slices.
+    to the square [-1, 1]^2 around the floor). :func:`observation_fields` gives the slices
+    (``observation_fields(robot, max_obstacles, nodes=Np, dim=d)``); Np and d are the same for
+    every task of a family.
+
+    ## Action modes
+
+    ``action_mode="absolute"`` (default): the action is the candidate x. ``"residual"``: the
+    candidate is ``clip(x0 + residual_scale * a, -1, 1)`` with x0 the task's initial guess, so
+    the zero action is the initial guess in every task and an action means the same offset
+    whatever the task. ``info["x"]`` is the candidate evaluated.
 
     ## Rewards
 
-    ``-cost``: minus the evaluator's graded cost. A feasible candidate costs J(T*) (seconds;
-    T* for minimum time); an infeasible one ``INFEASIBLE_COST`` (1000) plus its normalised
-    violations, so feasible candidates always score higher.
+    ``reward="cost"`` (default): ``-cost``, minus the evaluator's graded cost. A feasible
+    candidate costs J(T*) (seconds; T* for minimum time); an infeasible one
+    ``INFEASIBLE_COST`` (1000) plus its normalised violations, so feasible candidates always
+    score higher. ``reward="shaped"``: ``-log(J / J0)`` for a feasible candidate (J0: the
+    task's initial guess's J; 0 at the initial guess, positive when faster), and
+    ``-2 - log(1 + violations)`` for an infeasible one (``violations = cost - 1000``): no cliff
+    of 1000, still decreasing towards feasibility.
 
     ## Starting State
 
-    The task: the fixed problem, or with ``randomize=True`` a task drawn at every ``reset``
-    from the problem's family by :class:`wmm_gym.tasks.sampler.TaskSampler` with
-    ``self.np_random``.
+    The task: the fixed ``problem``; with ``randomize=True`` a task drawn at every ``reset``
+    with ``self.np_random``: from the ``pool`` (``pool_size`` tasks of the family, built once
+    and cached) or, without a pool, freshly by the ``sampler`` (a
+    :class:`~wmm_gym.tasks.sampler.TaskSampler`, one evaluator built per reset: slow).
+    ``family=`` (an id of :func:`wmm_gym.tasks.families.available_families` or a family file)
+    implies ``randomize=True`` and a pool of 1024 tasks. ``reset(options={"task": t})`` sets
+    the task: a pool index, a :class:`~wmm_gym.envs.task.Task`, a ``Problem``, a problem id
+    or file (of the same action and observation sizes).
 
     ## Episode End
 
-    Every step terminates the episode (``terminated=True``, ``truncated=False``).
+    Every step terminates the episode (``terminated=True``, ``truncated=False``); the
+    registered specs have ``max_episode_steps=1``.
 
     ## Info
 
-    ``step``: ``cost``, ``T`` (s, inf if infeasible), ``J`` (inf if infeasible), ``feasible``,
-    ``failed`` (names of the broken constraints), ``margins`` and ``violations`` (one float per
-    constraint of :data:`wmm_gym.rpa.evaluator.CONSTRAINTS`), ``action_clipped``. ``reset``:
-    ``problem_id``.
+    ``step``: ``cost``, ``T`` (s, inf if infeasible), ``J`` (inf if infeasible), ``feasible``
+    and ``is_success`` (the same), ``T_ratio`` (T over the initial guess's T), ``failed``
+    (names of the broken constraints), ``margins`` and ``violations`` (one float per
+    constraint), ``action_clipped``, ``x``. ``reset``: ``problem_id``.
 
     ## Arguments
 
-    ``problem``: a shipped id (``"p2"``), a problem file path or a ``Problem``;
-    ``randomize``; ``sampler`` (a ``TaskSampler``, default one over ``problem``);
-    ``max_obstacles``; ``render_mode`` (``"rgb_array"``: an (H, W, 3) uint8 image of the last
-    candidate; ``"human"``: a matplotlib window); ``render_size`` (width, height) in pixels;
-    ``render_instants``: robot postures drawn along the path.
+    | keyword | default | meaning |
+    |---|---|---|
+    | ``problem`` | ``"p2"`` (with ``family``: its problem) | id, problem file or ``Problem`` |
+    | ``family`` | None | family id or file: tasks drawn from its pool |
+    | ``randomize`` | True with ``family``, else False | a new task at every reset |
+    | ``sampler`` | the family's, else ``TaskSampler(problem)`` | where new tasks come from |
+    | ``pool`` | ``"train"`` | the pool's seed: ``"train"``, ``"test"`` or an integer |
+    | ``pool_size`` | 1024 with ``family``, else None (fresh draws) | tasks in the pool |
+    | ``max_obstacles`` | 8 | obstacle slots of the observation |
+    | ``action_mode`` | ``"absolute"`` | or ``"residual"`` |
+    | ``residual_scale`` | 1.0 | residual actions: x = x0 + scale * a, in (0, 2] |
+    | ``reward`` | ``"cost"`` | or ``"shaped"`` |
+    | ``render_mode`` | None | ``"rgb_array"`` (an (H, W, 3) uint8 image) or ``"human"`` |
+    | ``render_size`` | (640, 560) | pixels (width, height) |
+    | ``render_instants`` | 8 | robot postures drawn along the path |
+    | ``num_envs`` | 1 (vector env) | copies |
+    | ``task_group`` | 1 (vector env) | copies in groups of this size share a task |
 
     ```python
     >>> import gymnasium as gym, wmm_gym

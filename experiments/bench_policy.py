@@ -1,0 +1,139 @@
+"""Benchmark of policies over a task family: throughput, one-shot plans and warm starts.
+
+``python -m experiments.bench_policy`` (defaults: family p2, PPO and SAC trained 10 minutes
+each at the same time, one process per algorithm, i.e. the two cores; 40 held-out tasks of
+seed 0; warm-start budget 5,000):
+
+1. throughput of ``randomize=True`` vector environments over the family's pool
+   (64 copies, residual actions, random actions), once the pool is built;
+2. ``wmm-rpa train-policy`` per algorithm (``--minutes``), then ``wmm-rpa eval-policy``;
+3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
+   warm cmaes runs to reach the cold run's final cost.
+
+``--minutes 1 --tasks 10 --budget 1000`` gives a quick look. The targets of the RL issue:
+PPO feasible on >= 90 % of the 40 tasks with median T ratio <= 0.60; warm cmaes reaching the
+cold run's final T in at most half the budget (median).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def throughput(family: str = "p2", num_envs: int = 64, seconds: float = 10.0, **env) -> dict:
+    """Steps per second of a ``randomize=True`` vector env over ``family``'s pool (built
+    first, not timed), with random residual actions of std 0.3."""
+    from experiments.policy import make_env
+
+    kw = {"pool_size": 256, **env}
+    venv = make_env(family, num_envs, 0, **kw)
+    for i in range(len(venv.pool)):
+        venv.pool[i]
+    d = venv.single_action_space.shape[0]
+    rng = np.random.default_rng(0)
+    venv.step(np.zeros((num_envs, d), dtype=np.float32))
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        venv.step(rng.normal(0, 0.3, (num_envs, d)).astype(np.float32))
+        n += num_envs
+    return {"num_envs": num_envs, "steps_per_s": n / (time.perf_counter() - t0), **kw}
+
+
+def _run(argv: list[str], log: Path) -> subprocess.Popen:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    with open(log, "w") as fh:
+        return subprocess.Popen(
+            [sys.executable, "-m", "experiments.cli", *argv], stdout=fh, stderr=fh, env=env
+        )
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m experiments.bench_policy")
+    ap.add_argument("--family", default="p2")
+    ap.add_argument("--algos", default="ppo,sac")
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--tasks", type=int, default=40)
+    ap.add_argument("--seed", type=int, default=0, help="held-out tasks and cmaes seed")
+    ap.add_argument("--budget", type=int, default=5000)
+    ap.add_argument("--out", type=Path, default=Path("runs/bench_policy"))
+    ap.add_argument("--skip-throughput", action="store_true")
+    ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    algos = args.algos.split(",")
+    if not args.skip_throughput:
+        for group in (1, 4):
+            r = throughput(args.family, task_group=group)
+            print(f"throughput, {args.family} family, task_group {group}: {json.dumps(r)}")
+    if not args.skip_training:
+        procs = [
+            _run(
+                [
+                    "train-policy",
+                    "--family",
+                    args.family,
+                    "--algo",
+                    a,
+                    "--minutes",
+                    str(args.minutes),
+                    "--seed",
+                    "0",
+                    "--out",
+                    str(args.out / a),
+                ],
+                args.out / f"train-{a}.log",
+            )
+            for a in algos
+        ]
+        if any(p.wait() for p in procs):
+            print(f"a training failed: see {args.out}/train-*.log", file=sys.stderr)
+            return 1
+    procs = [
+        _run(
+            [
+                "eval-policy",
+                str(args.out / a),
+                "--tasks",
+                str(args.tasks),
+                "--seed",
+                str(args.seed),
+                "--budget",
+                str(args.budget),
+                "--json",
+                str(args.out / f"{a}.json"),
+            ],
+            args.out / f"eval-{a}.log",
+        )
+        for a in algos
+    ]
+    if any(p.wait() for p in procs):
+        print(f"an evaluation failed: see {args.out}/eval-*.log", file=sys.stderr)
+        return 1
+    print(
+        "| algo | train minutes | steps | tasks | feasible | median T ratio | "
+        "median cold evals | median warm evals | warm / budget |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for a in algos:
+        s = json.loads((args.out / f"{a}.json").read_text())
+        c = json.loads((args.out / a / "config.json").read_text())
+        cell = lambda k, s=s: "-" if s.get(k) is None else f"{s[k]:.3g}"  # noqa: E731
+        print(
+            f"| {a} | {c['minutes']:g} | {c['steps']} | {s['tasks']} | "
+            f"{s['feasible_rate']:.0%} | {cell('median_T_ratio')} | "
+            f"{cell('median_cold_evaluations')} | {cell('median_warm_evaluations')} | "
+            f"{cell('median_warm_fraction')} |"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
