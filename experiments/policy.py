@@ -307,6 +307,7 @@ def score_policy(
     ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
     all; ``budget`` 0: none), cmaes seeded ``seed``."""
     from optimisers import minimize
+    from wmm_gym.envs.task import t_ratio
 
     X = one_shot(config, model, tasks)
     rows = []
@@ -320,7 +321,7 @@ def score_policy(
                 "feasible": bool(e.feasible[0]),
                 "T": T,
                 "T_initial_guess": task.reference["T"],
-                "T_ratio": T / task.reference["T"],
+                "T_ratio": float(t_ratio(T, task.reference["T"])),
             }
         )
     n_warm = len(tasks) if warm_tasks is None else min(warm_tasks, len(tasks))

@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, task_pool
+from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio, task_pool
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator, Trajectory
 from wmm_gym.tasks import Problem, load_problem
 from wmm_gym.tasks.families import load_family
@@ -380,7 +380,7 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         self._last_trajectory = None
         info = evaluation_info(ev, 0, bool(clipped))
         info["x"] = x.copy()
-        info["T_ratio"] = info["T"] / self.task.reference["T"]
+        info["T_ratio"] = float(t_ratio(info["T"], self.task.reference["T"]))
         if self.render_mode == "human":
             self.render()
         reward = float(rewards(self, ev, [self.task])[0])

@@ -209,8 +209,8 @@ class Task:
     :func:`encode_task` then :func:`encode_plan`).
 
     ``reference``: the evaluation of the evaluator's initial guess (``cost``, ``T``, ``J``,
-    ``feasible``), computed on first use; the ``shaped`` reward and ``median_T_ratio`` are
-    relative to its J and T.
+    ``feasible``; T and J inf when infeasible), computed by :meth:`make`; the ``shaped``
+    reward and ``T_ratio`` are relative to its J and T.
     """
 
     problem: Problem
@@ -224,7 +224,9 @@ class Task:
         evaluator = Evaluator(problem)
         obs = np.concatenate([encode_task(problem, max_obstacles), encode_plan(problem, evaluator)])
         obs.setflags(write=False)
-        return cls(problem, evaluator, obs)
+        task = cls(problem, evaluator, obs)
+        _ = task.reference  # one evaluation of x0, now: not inside an environment's step
+        return task
 
     @property
     def reference(self) -> dict:
@@ -235,6 +237,14 @@ class Task:
                     row[key] = math.inf
             self._reference.update(row)
         return self._reference
+
+
+def t_ratio(T, T0):
+    """T / T0 (arrays or floats): inf for an infeasible candidate (T = inf), 0 for a feasible
+    one when the initial guess is infeasible (T0 = inf)."""
+    T, T0 = np.asarray(T, dtype=float), np.asarray(T0, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.where(np.isinf(T), np.inf, T / T0)
 
 
 def sample_task(

@@ -25,7 +25,7 @@ from wmm_gym.envs.env import (
     single_spaces,
     to_candidates,
 )
-from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
+from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio
 from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluation
 from wmm_gym.rpa.multitask import MultiTaskEvaluator, compatible, merge_evaluations
 from wmm_gym.tasks import Problem
@@ -150,7 +150,7 @@ class WMMVectorEnv(VectorEnv):
             "J": J,
             "feasible": feasible,
             "is_success": feasible.copy(),
-            "T_ratio": T / np.array([t.reference["T"] for t in self.tasks]),
+            "T_ratio": t_ratio(T, [t.reference["T"] for t in self.tasks]),
             "x": X,
             "failed": failed,
             "action_clipped": clipped,
