@@ -1,8 +1,8 @@
 """Gymnasium registration of the RPA environments: one loop over one list of ids.
 
 ``RPA-WMM-v0`` is the environment of any problem (``problem=`` a shipped id, a file path or a
-:class:`~wmm_gym.tasks.Problem`; default ``"p2"``, or with ``family=`` the family's problem); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``,
-...) is the same environment bound to one shipped problem. Every id has the single-environment
+:class:`~wmm_gym.tasks.Problem`; default ``"p2"``, or with ``family=`` the family's
+problem); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``, ...) is the same environment bound to one shipped problem. Every id has the single-environment
 entry point :class:`wmm_gym.envs.env.WMMEnv` and the vector entry point
 :class:`wmm_gym.envs.vector_env.WMMVectorEnv` (``gym.make_vec(id, num_envs=N)``).
 
