@@ -124,3 +124,27 @@ def test_family_vector_step_equals_single_envs_on_the_same_tasks():
     assert [t.problem.id for t in venv2.tasks] == [t.problem.id for t in tasks]
     with pytest.raises(ValueError, match="task_group"):
         WMMVectorEnv(6, task_group=4, **POOL)
+
+
+def test_make_vec_modes_behave_as_documented():
+    from gymnasium.vector import AutoresetMode
+
+    A = np.tile(WMMEnv("p2").evaluator.initial_guess().astype(np.float32), (2, 1))
+    default = gym.make_vec("RPA-WMM-v0", num_envs=2)
+    default.reset(seed=0)
+    r_default = [default.step(A)[1] for _ in range(2)]
+    next_step = gym.make_vec("RPA-WMM-v0", num_envs=2, vectorization_mode="sync")
+    next_step.reset(seed=0)
+    r_next = [next_step.step(A)[1] for _ in range(2)]
+    same = gym.make_vec(
+        "RPA-WMM-v0",
+        num_envs=2,
+        vectorization_mode="sync",
+        vector_kwargs={"autoreset_mode": AutoresetMode.SAME_STEP},
+    )
+    same.reset(seed=0)
+    r_same = [same.step(A)[1] for _ in range(2)]
+    assert np.all(r_default[0] < 0) and np.array_equal(r_default[0], r_default[1])
+    np.testing.assert_array_equal(r_next[0], r_default[0])
+    np.testing.assert_array_equal(r_next[1], [0.0, 0.0])  # the reset step
+    np.testing.assert_array_equal(r_same[1], r_default[1])

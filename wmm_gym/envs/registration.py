@@ -2,12 +2,21 @@
 
 ``RPA-WMM-v0`` is the environment of any problem (``problem=`` a shipped id, a file path or a
 :class:`~wmm_gym.tasks.Problem`; default ``"p2"``, or with ``family=`` the family's
-problem); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``, ...) is the same environment bound to one shipped problem. Every id has the single-environment
-entry point :class:`wmm_gym.envs.env.WMMEnv` and the vector entry point
-:class:`wmm_gym.envs.vector_env.WMMVectorEnv` (``gym.make_vec(id, num_envs=N)``).
+problem); ``RPA-WMM-<id>-v0`` (``RPA-WMM-p2-v0``, ...) is the same environment bound to one
+shipped problem. Every id has the single-environment entry point
+:class:`wmm_gym.envs.env.WMMEnv` and the vector entry point
+:class:`wmm_gym.envs.vector_env.WMMVectorEnv` (the default of ``gym.make_vec(id, num_envs=N)``).
 
 Every id has ``max_episode_steps=1`` (an episode is one step; ``gym.make`` adds Gymnasium's
 ``TimeLimit``, which never truncates since every step terminates).
+
+Vectorisation modes of ``gym.make_vec``: the default (the vector entry point) evaluates the N
+candidates in one evaluator call and autoresets in the same step. ``vectorization_mode=
+"sync"`` or ``"async"`` build Gymnasium's ``SyncVectorEnv`` / ``AsyncVectorEnv`` of N
+``WMMEnv``, which autoreset on the *next* step by default: then every second step of a copy is
+its reset (reward 0, no evaluation). ``vector_kwargs={"autoreset_mode":
+gymnasium.vector.AutoresetMode.SAME_STEP}`` makes them agree with the default (and is what
+``optimisers.rl.SB3VecEnv`` requires).
 
 Gymnasium 1.x has no plugin entry points: ``import wmm_gym`` (or the id ``"wmm_gym:RPA-WMM-v0"``,
 which imports it) runs :func:`register_envs`, which is idempotent. Entry points are strings, so
