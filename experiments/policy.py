@@ -483,6 +483,12 @@ def _sb3_option(text: str) -> tuple[str, Any]:
 
 
 def cmd_train_policy(args) -> int:
+    from experiments.errors import user_input
+
+    with user_input(f"--family {args.family!r}"):
+        _family_id(args.family)
+    with user_input("--sb3"):
+        sb3 = dict(_sb3_option(o) for o in args.sb3)
     cfg = train_policy(
         args.family,
         args.algo,
@@ -491,7 +497,7 @@ def cmd_train_policy(args) -> int:
         args.out,
         checkpoint_minutes=args.checkpoint_minutes,
         env={"pool_size": args.pool_size, "residual_scale": args.residual_scale},
-        sb3=dict(_sb3_option(o) for o in args.sb3),
+        sb3=sb3,
         sigma0=args.sigma0,
     )
     state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
@@ -503,6 +509,10 @@ def cmd_train_policy(args) -> int:
 
 
 def cmd_eval_policy(args) -> int:
+    from experiments.errors import user_input
+
+    with user_input(f"policy directory {str(args.policy)!r}"):
+        load_policy(args.policy)  # a directory of train-policy's, before the tasks are built
     s = eval_policy(
         args.policy, args.tasks, args.seed, budget=args.budget, warm_tasks=args.warm_tasks
     )
@@ -522,12 +532,17 @@ def cmd_eval_policy(args) -> int:
 
 
 def cmd_solve_pool(args) -> int:
+    from experiments.errors import UserError, user_input
     from optimisers import available
 
     if args.optimiser not in available():
-        raise ValueError(
+        raise UserError(
             f"unknown optimiser {args.optimiser!r}; available: {', '.join(available())}"
         )
+    if not (args.split.isdigit() or args.split in ("train", "test")):
+        raise UserError(f"--split must be train, test or a pool seed, got {args.split!r}")
+    with user_input(f"--family {args.family!r}"):
+        _family_id(args.family)
     solve_pool(
         args.family, args.split, args.tasks, args.optimiser, args.budget, args.seed, args.out
     )

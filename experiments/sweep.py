@@ -20,18 +20,30 @@ evaluator call), the optimiser's full ``options``, ``problem_id`` and the librar
 from __future__ import annotations
 
 import contextlib
-import functools
-import importlib
 import json
 import os
 import sys
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from experiments.claims import Claims, file_lock
+from experiments.progress import Progress
+from experiments.runs import (  # noqa: F401  (re-exported: the sweep's vocabulary)
+    RunSpec,
+    cached_evaluator,
+    canonical_problem,
+    grid,
+    parse_names,
+    parse_seeds,
+    result_row,
+    row_key,
+    run_joint,
+)
 from experiments.solution_io import atomic_write
+from experiments.two_step import run_two_step
 
 RUNS_FILE = "runs.jsonl"
 """Name of the results file inside a sweep directory."""
@@ -48,210 +60,57 @@ THREAD_VARIABLES = (
 ROW_KEYS = ("problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost", "history")
 """Keys every valid row has (rows without them are dropped as corrupt)."""
 
-VARIANTS: dict[str, str] = {
-    "joint": "experiments.sweep:run_joint",
-    "two-step": "experiments.reproduce:run_two_step",
+
+VARIANTS: dict[str, Callable[[RunSpec], dict[str, Any]]] = {
+    "joint": run_joint,
+    "two-step": run_two_step,
 }
-"""Ways of running a spec: ``name -> "module:function"``; the function takes a
-:class:`RunSpec` and returns the row of the run."""
-
-
-# --------------------------------------------------------------------------------------------
-# What to run
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RunSpec:
-    """One run of the grid.
-
-    ``problem``: a shipped problem id or the absolute path of a problem file; ``optimiser``:
-    a registered name; ``seed`` >= 0; ``budget`` >= 1 evaluations; ``variant``: a key of
-    :data:`VARIANTS` (``"joint"``: one search over the whole x); ``options``: the optimiser's
-    options, as sorted ``(name, value)`` pairs (JSON values).
-    """
-
-    problem: str
-    optimiser: str
-    seed: int
-    budget: int
-    variant: str = "joint"
-    options: tuple[tuple[str, Any], ...] = field(default=())
-
-    def key(self) -> str:
-        """The identity of the run in ``runs.jsonl`` (a canonical JSON text)."""
-        return _key(
-            self.problem, self.optimiser, self.seed, self.budget, self.variant, dict(self.options)
-        )
-
-    @property
-    def label(self) -> str:
-        """Short human-readable name, e.g. ``p2/cmaes/s3``."""
-        variant = "" if self.variant == "joint" else f"/{self.variant}"
-        return f"{Path(self.problem).stem}{variant}/{self.optimiser}/s{self.seed}"
-
-
-def _key(problem, optimiser, seed, budget, variant, options) -> str:
-    return json.dumps(
-        [str(problem), str(optimiser), int(seed), int(budget), str(variant), dict(options)],
-        sort_keys=True,
-        separators=(",", ":"),
-    )
-
-
-def row_key(row: Mapping[str, Any]) -> str:
-    """The :meth:`RunSpec.key` of the run a row of ``runs.jsonl`` records."""
-    return _key(
-        row["problem"],
-        row["optimiser"],
-        row["seed"],
-        row["budget"],
-        row.get("variant", "joint"),
-        row.get("requested_options", {}),
-    )
-
-
-def parse_seeds(text: str | int) -> tuple[int, ...]:
-    """Seeds from ``"5"`` (0..4), ``"3,7,11"`` (a list) or ``"10-14"`` (a range, inclusive)."""
-    text = str(text).strip()
-    try:
-        if "," in text:
-            seeds = tuple(int(s) for s in text.split(",") if s.strip())
-        elif "-" in text.lstrip("-"):
-            low, high = (int(s) for s in text.split("-", 1))
-            seeds = tuple(range(low, high + 1))
-        else:
-            seeds = tuple(range(int(text)))
-    except ValueError:
-        seeds = ()
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise ValueError(
-            f"seeds {text!r}: expected a count N >= 1 (seeds 0..N-1), a list '3,7,11' or a "
-            "range '10-14' of distinct integers >= 0"
-        )
-    return seeds
-
-
-def parse_names(text: str | Sequence[str], what: str) -> tuple[str, ...]:
-    """Names from a comma-separated text (or a sequence), stripped, in order, duplicates removed."""
-    items = text.split(",") if isinstance(text, str) else list(text)
-    names = tuple(dict.fromkeys(s.strip() for s in items if s.strip()))
-    if not names:
-        raise ValueError(f"{what}: expected a comma-separated list of names, got {text!r}")
-    return names
-
-
-def canonical_problem(spec: str) -> str:
-    """``spec`` as the sweep records it: a shipped id as it is, an existing file as its absolute
-    path, anything else unchanged (the loader will reject it)."""
-    from wmm_gym.tasks import available_problems
-
-    if str(spec) in available_problems():  # a shipped id wins, as in the loader
-        return str(spec)
-    path = Path(spec).expanduser()
-    return str(path.resolve()) if path.is_file() else str(spec)
-
-
-def grid(
-    problems: Iterable[str],
-    optimisers: Iterable[str],
-    seeds: Iterable[int],
-    budget: int,
-    *,
-    variant: str = "joint",
-    options: Mapping[str, Any] | None = None,
-) -> list[RunSpec]:
-    """Every ``(problem, optimiser, seed)`` combination, problems outermost, as specs."""
-    pairs = tuple(sorted((options or {}).items()))
-    return [
-        RunSpec(canonical_problem(p), o, int(s), int(budget), variant, pairs)
-        for p in problems
-        for o in optimisers
-        for s in seeds
-    ]
+"""Ways of running a spec: ``name -> function`` taking a :class:`RunSpec` and returning the row
+of the run."""
 
 
 def validate(specs: Sequence[RunSpec]) -> None:
-    """Check every problem loads and every optimiser and option exists, before anything runs.
+    """Check every problem loads and every optimiser, option and run variant exists and fits,
+    before anything runs: each (problem, optimiser, options) is built once
+    (``optimisers.base.prepare``: option names and values, the batch's memory) and closed.
 
-    Raises the loaders' ``ValueError`` / ``FileNotFoundError`` (unknown problem, listing the
-    shipped ones; bad file), the registry's ``ValueError`` (unknown optimiser, listing the
-    choices; unknown option) or ``ImportError`` (a method's optional dependency is missing).
+    Raises :class:`~experiments.errors.UserError` (a ``ValueError``) naming the input: an
+    unknown problem (listing the shipped ones) or a bad problem file, an unknown optimiser
+    (listing the choices) or one whose optional dependency is missing, a bad option, an
+    unknown variant, a budget < 1 or a seed < 0.
     """
     import optimisers
+    from experiments.errors import UserError, user_input
     from experiments.solution_io import load_problem
+    from optimisers.base import prepare
 
-    for problem in dict.fromkeys(s.problem for s in specs):
-        load_problem(problem)
-    for name, options in {(s.optimiser, s.options) for s in specs}:
-        defaults = getattr(optimisers.get(name), "defaults", None)
-        unknown = sorted(set(dict(options)) - set(defaults or {}))
-        if defaults is not None and unknown:
-            raise ValueError(
-                f"unknown option {', '.join(map(repr, unknown))} for optimiser {name!r}; "
-                f"valid options: {', '.join(sorted(defaults)) or '(none)'}"
-            )
     for spec in specs:
         if spec.variant not in VARIANTS:
-            raise ValueError(
+            raise UserError(
                 f"unknown run variant {spec.variant!r}; available: {', '.join(sorted(VARIANTS))}"
             )
         if spec.budget < 1 or spec.seed < 0:
-            raise ValueError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
-
-
-# --------------------------------------------------------------------------------------------
-# One run (executes in a worker)
-# --------------------------------------------------------------------------------------------
-
-
-@functools.lru_cache(maxsize=8)
-def cached_evaluator(problem: str) -> Any:
-    """The evaluator of ``problem`` (id or path), built once per worker process."""
-    from wmm_gym.rpa.evaluator import Evaluator
-
-    return Evaluator(problem)
-
-
-def result_row(spec: RunSpec, result: Any, **extra: Any) -> dict[str, Any]:
-    """The ``runs.jsonl`` row of ``spec``'s ``result`` (an ``optimisers.Result``)."""
-    import wmm_gym
-
-    data = result.to_dict()
-    return {
-        "problem": spec.problem,
-        "optimiser": spec.optimiser,
-        "seed": spec.seed,
-        "budget": spec.budget,
-        "variant": spec.variant,
-        "requested_options": dict(spec.options),
-        "T": data["T"],
-        "J": data["J"],
-        "cost": data["cost"],
-        "feasible": data["feasible"],
-        "evaluations": data["evaluations"],
-        "wall_time": data["wall_time"],
-        "problem_id": data["problem_id"],
-        "options": data["options"],
-        "version": wmm_gym.__version__,
-        **extra,
-        "x": data["x"],
-        "history": data["history"],
-    }
-
-
-def run_joint(spec: RunSpec) -> dict[str, Any]:
-    """One search over the whole decision vector: ``optimisers.minimize`` from the initial guess."""
-    import optimisers
-
-    result = optimisers.minimize(
-        spec.optimiser,
-        cached_evaluator(spec.problem),
-        budget=spec.budget,
-        seed=spec.seed,
-        **dict(spec.options),
-    )
-    return result_row(spec, result)
+            raise UserError(f"run {spec.label}: budget must be >= 1 and seed >= 0")
+    for name in dict.fromkeys(s.optimiser for s in specs):
+        with user_input(f"optimiser {name!r}"):
+            optimisers.get(name)
+    for problem in dict.fromkeys(s.problem for s in specs):
+        with user_input(f"problem {problem!r}"):
+            load_problem(problem)
+    checked = set()
+    for spec in specs:
+        if (spec.problem, spec.optimiser, spec.options) in checked:
+            continue
+        checked.add((spec.problem, spec.optimiser, spec.options))
+        evaluator = cached_evaluator(spec.problem)
+        with user_input(f"the options of optimiser {spec.optimiser!r}"):
+            prepare(
+                spec.optimiser,
+                evaluator,
+                budget=spec.budget,
+                seed=spec.seed,
+                options=dict(spec.options),
+            ).close()
 
 
 def run_one(spec: RunSpec) -> dict[str, Any]:
@@ -259,9 +118,8 @@ def run_one(spec: RunSpec) -> dict[str, Any]:
     CPU seconds of this process during the run (unlike ``wall_time``, blind to other load)."""
     if "torch" in sys.modules:  # an RL method in a shared worker: one thread as for BLAS
         sys.modules["torch"].set_num_threads(1)
-    module, _, function = VARIANTS[spec.variant].partition(":")
     start = time.process_time()
-    row = getattr(importlib.import_module(module), function)(spec)
+    row = VARIANTS[spec.variant](spec)
     row["cpu_time"] = time.process_time() - start
     return row
 
@@ -290,6 +148,11 @@ class RunsFile:
     def dropped(self) -> int:
         return self.dropped_partial + self.dropped_invalid + self.dropped_duplicates
 
+    @property
+    def corrupt(self) -> int:
+        """Dropped lines that were not valid rows (torn or invalid), duplicates excluded."""
+        return self.dropped_partial + self.dropped_invalid
+
     def keys(self) -> set[str]:
         return {row_key(row) for row in self.rows}
 
@@ -312,9 +175,17 @@ def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
     """Read ``path`` (a ``runs.jsonl``; a missing file has no rows).
 
     With ``repair``, a file with dropped lines is rewritten (atomically) with the valid rows
-    only, so that appending after it gives well-formed lines again.
+    only, so that appending after it gives well-formed lines again; the file's lock
+    (:func:`experiments.claims.file_lock`) is held meanwhile, so no concurrent append is lost.
     """
     path = Path(path)
+    if repair and path.exists():
+        with file_lock(path):
+            return _read_runs(path, repair=True)
+    return _read_runs(path, repair=False)
+
+
+def _read_runs(path: Path, repair: bool) -> RunsFile:
     data = path.read_bytes() if path.exists() else b""
     lines = data.split(b"\n")
     tail = lines.pop()  # b"" when the file ends with a newline
@@ -344,10 +215,20 @@ def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
 
 
 def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
-    """Append ``row`` as one JSON line: one ``write`` of the line (``O_APPEND``), then ``fsync``."""
+    """Append ``row`` as one JSON line: one ``write`` of the line (``O_APPEND``), then ``fsync``,
+    holding the file's lock (:func:`experiments.claims.file_lock`). After a torn last line
+    (a writer killed mid-line) a newline comes first, so the new row stays a line of its own."""
     line = (json.dumps(row, allow_nan=False, separators=(",", ":")) + "\n").encode()
-    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    with file_lock(path):
+        _append(Path(path), line)
+
+
+def _append(path: Path, line: bytes) -> None:
+    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
     try:
+        size = os.fstat(fd).st_size
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            line = b"\n" + line
         written = os.write(fd, line)
         while written < len(line):  # a regular file takes it whole; this is only a safeguard
             written += os.write(fd, line[written:])
@@ -363,14 +244,19 @@ def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class SweepSummary:
-    """What :func:`run_sweep` did: runs ``ran`` now, ``skipped`` (already in the file),
-    ``dropped`` corrupt lines removed, ``failed``: ``(label, message)`` of runs that raised."""
+    """What :func:`run_sweep` did: runs ``ran`` now, ``skipped`` (already in the file, or
+    finished meanwhile by a concurrent sweep), ``dropped`` corrupt lines removed,
+    ``duplicates``: rows of a run already in the file, removed; ``elsewhere``: labels of runs
+    left to a concurrent sweep that holds their claim; ``failed``: ``(label, message)`` of runs
+    that raised."""
 
     path: Path
     ran: int
     skipped: int
     dropped: int
     failed: tuple[tuple[str, str], ...] = ()
+    duplicates: int = 0
+    elsewhere: tuple[str, ...] = ()
 
 
 @contextlib.contextmanager
@@ -390,14 +276,6 @@ def single_threaded_children() -> Iterator[None]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
-
-
-def _serial(specs: Sequence[RunSpec]) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    for spec in specs:
-        try:
-            yield spec, run_one(spec), None
-        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
-            yield spec, None, f"{type(exc).__name__}: {exc}"
 
 
 def ignore_interrupts() -> None:
@@ -420,60 +298,159 @@ def spawn_pool(workers: int) -> Any:
     )
 
 
-def _processes(
-    specs: Sequence[RunSpec], workers: int
-) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    from concurrent.futures import as_completed
+class _Serial:
+    """Runs each spec in this process when it is submitted (a window of one run)."""
 
-    with single_threaded_children():
-        pool = spawn_pool(workers)
+    window = 1
+
+    def submit(self, spec: RunSpec) -> Any:
+        from concurrent.futures import Future
+
+        future: Future = Future()
         try:
-            futures = {pool.submit(run_one, spec): spec for spec in specs}
-            for future in as_completed(futures):
-                try:
-                    yield futures[future], future.result(), None
-                except Exception as exc:  # noqa: BLE001
-                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
-        except BaseException:  # Ctrl-C (or a failure here): stop the workers now
-            for process in list((getattr(pool, "_processes", None) or {}).values()):
+            future.set_result(run_one(spec))
+        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
+            future.set_exception(exc)
+        return future
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        return list(futures)
+
+    def close(self, cancel: bool) -> None:
+        pass
+
+
+class _Pool:
+    """Runs specs in ``workers`` spawned local processes (one BLAS thread each)."""
+
+    def __init__(self, workers: int) -> None:
+        self.window = workers
+        # the pool spawns its processes on demand: keep the variables set while it lives
+        self._threads = contextlib.ExitStack()
+        self._threads.enter_context(single_threaded_children())
+        self._pool = spawn_pool(workers)
+
+    def submit(self, spec: RunSpec) -> Any:
+        return self._pool.submit(run_one, spec)
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        return list(wait(futures, return_when=FIRST_COMPLETED).done)
+
+    def close(self, cancel: bool) -> None:
+        if cancel:  # Ctrl-C (or a failure here): stop the workers now
+            for process in list((getattr(self._pool, "_processes", None) or {}).values()):
                 process.terminate()
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown(wait=True)
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        else:
+            self._pool.shutdown(wait=True)
+        self._threads.close()
 
 
-def _dask(
-    specs: Sequence[RunSpec], scheduler: str
-) -> Iterator[tuple[RunSpec, dict | None, str | None]]:
-    try:
-        from dask.distributed import Client, as_completed
-    except ImportError as exc:  # pragma: no cover - dask is a dependency
-        raise ImportError(f"--scheduler needs dask.distributed: {exc}") from exc
-    try:
-        client = Client(scheduler, timeout=10)
-    except OSError as exc:
-        raise ValueError(f"cannot connect to the Dask scheduler at {scheduler!r}: {exc}") from None
-    try:
-        futures = {
-            client.submit(run_one, spec, pure=False, key=f"wmm-run-{i}-{spec.label}"): spec
-            for i, spec in enumerate(specs)
-        }
+class _Dask:
+    """Runs specs on the Dask scheduler at ``address``, as many at a time as it has threads."""
+
+    def __init__(self, address: str) -> None:
         try:
-            for future in as_completed(futures):
+            from dask.distributed import Client
+        except ImportError as exc:  # pragma: no cover - dask is a dependency
+            raise ImportError(f"--scheduler needs dask.distributed: {exc}") from exc
+        try:
+            self._client = Client(address, timeout=10)
+        except OSError as exc:
+            from experiments.errors import UserError
+
+            raise UserError(f"cannot connect to the Dask scheduler at {address!r}: {exc}") from None
+        self.window = max(1, sum(self._client.nthreads().values()))
+        self._submitted = 0
+
+    def submit(self, spec: RunSpec) -> Any:
+        self._submitted += 1
+        key = f"wmm-run-{os.getpid()}-{self._submitted}-{spec.label}"
+        return self._client.submit(run_one, spec, pure=False, key=key)
+
+    def wait(self, futures: Sequence[Any]) -> list[Any]:
+        from dask.distributed import wait
+
+        return list(wait(futures, return_when="FIRST_COMPLETED").done)
+
+    def close(self, cancel: bool) -> None:
+        try:
+            if cancel:
+                self._client.cancel(list(self._client.futures))
+        finally:
+            self._client.close()
+
+
+class _ClaimedRuns:
+    """Runs ``todo`` on a runner, claiming each run just before it starts (at most the
+    runner's window at a time), so concurrent sweeps on the folder share the runs; appends
+    each row, then marks its claim done. The counts make the :class:`SweepSummary`."""
+
+    def __init__(self, todo: Sequence[RunSpec], out: Path, runner: Any) -> None:
+        self.queue = list(reversed(todo))
+        self.path = out / RUNS_FILE
+        self.claims = Claims(out)
+        self.runner = runner
+        self.running: dict[Any, tuple[RunSpec, Any]] = {}
+        self.ran = self.finished_elsewhere = 0
+        self.failed: list[tuple[str, str]] = []
+        self.elsewhere: list[str] = []
+
+    def _finished_elsewhere(self, spec: RunSpec) -> bool:
+        """A ``.done`` marker: the row is in the file unless the file was replaced since."""
+        if not self.claims.done(spec.key()):
+            return False
+        if spec.key() in read_runs(self.path, repair=False).keys():
+            return True
+        self.claims.forget(spec.key())  # a stale marker (runs.jsonl was removed or edited)
+        return False
+
+    def fill(self, bar: Any) -> None:
+        while self.queue and len(self.running) < self.runner.window:
+            spec = self.queue.pop()
+            claim = self.claims.take(spec.key())
+            if claim is None:
+                self.elsewhere.append(spec.label)
+                owner = self.claims.owner(spec.key())
+                bar.done(spec.label, f"left to the sweep running it ({owner or 'elsewhere'})")
+            elif self._finished_elsewhere(spec):
+                claim.release()
+                self.finished_elsewhere += 1
+                bar.done(spec.label, "finished meanwhile by another sweep")
+            else:
                 try:
-                    yield futures[future], future.result(), None
-                except Exception as exc:  # noqa: BLE001
-                    yield futures[future], None, f"{type(exc).__name__}: {exc}"
-        except BaseException:
-            client.cancel(list(futures))
-            raise
-    finally:
-        client.close()
+                    self.running[self.runner.submit(spec)] = (spec, claim)
+                except BaseException:
+                    claim.release()
+                    raise
+
+    def collect(self, future: Any, bar: Any, on_row: Any) -> None:
+        spec, claim = self.running.pop(future)
+        try:
+            row = future.result()
+        except Exception as exc:  # noqa: BLE001  (a failed run is reported, the sweep goes on)
+            claim.release()
+            self.failed.append((spec.label, f"{type(exc).__name__}: {exc}"))
+            bar.failed(spec.label, f"{type(exc).__name__}: {exc}")
+            return
+        append_row(self.path, row)
+        claim.finish()
+        self.ran += 1
+        if on_row is not None:
+            on_row(row)
+        bar.done(spec.label, "infeasible" if not row["feasible"] else f"J={row['J']:.3f}")
+
+    def release_all(self) -> None:
+        for _, claim in self.running.values():
+            claim.release()
+        self.running.clear()
 
 
 def pending(specs: Sequence[RunSpec], out_dir: Path | str) -> tuple[list[RunSpec], RunsFile]:
     """The specs not yet in ``out_dir/runs.jsonl`` (duplicates removed) and the file's state
-    (after dropping corrupt lines)."""
+    (after dropping corrupt lines and duplicate rows)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs = read_runs(out / RUNS_FILE)
@@ -483,6 +460,14 @@ def pending(specs: Sequence[RunSpec], out_dir: Path | str) -> tuple[list[RunSpec
         if spec.key() not in done:
             todo.setdefault(spec.key(), spec)
     return list(todo.values()), runs
+
+
+def _runner(workers: int, scheduler: str | None, runs: int) -> Any:
+    if scheduler:
+        return _Dask(scheduler)
+    if workers > 1 and runs > 1:
+        return _Pool(min(workers, runs))
+    return _Serial()
 
 
 def run_sweep(
@@ -496,13 +481,19 @@ def run_sweep(
 ) -> SweepSummary:
     """Run the specs not yet in ``out_dir/runs.jsonl``, appending each row as it finishes.
 
+    Each run is claimed (:mod:`experiments.claims`) just before it starts, so sweeps started
+    at once on the same folder (here or on other machines sharing it) split the grid between
+    them and no run is done twice; a run claimed by a live concurrent sweep is left to it
+    (``SweepSummary.elsewhere``), one whose sweep died is taken over.
+
     Parameters
     ----------
     specs : the runs (see :func:`grid`); validate them first with :func:`validate`.
     out_dir : the sweep directory (created).
     workers : local processes (1: run here, serially). Ignored with ``scheduler``.
     scheduler : address of a Dask scheduler (``"tcp://host:8786"``) to run on instead.
-    progress : show a tqdm bar (on a terminal).
+    progress : show progress (:class:`experiments.progress.Progress`: a bar on a terminal,
+        a line per finished run otherwise).
     on_row : called with each new row after it is written.
 
     Returns
@@ -515,28 +506,26 @@ def run_sweep(
     out = Path(out_dir)
     todo, runs = pending(specs, out)
     skipped = len({s.key() for s in specs}) - len(todo)
-    path = out / RUNS_FILE
-    if scheduler:
-        stream = _dask(todo, scheduler)
-    elif workers > 1 and len(todo) > 1:
-        stream = _processes(todo, min(workers, len(todo)))
-    else:
-        stream = _serial(todo)
-    from tqdm.auto import tqdm
-
-    failed: list[tuple[str, str]] = []
-    ran = 0
-    with tqdm(total=len(todo), unit="run", disable=not progress or None, leave=True) as bar:
-        for spec, row, error in stream:
-            if row is None:
-                failed.append((spec.label, str(error)))
-                bar.write(f"run {spec.label} failed: {error}")
-            else:
-                append_row(path, row)
-                ran += 1
-                if on_row is not None:
-                    on_row(row)
-                score = "infeasible" if not row["feasible"] else f"J={row['J']:.3f}"
-                bar.set_postfix_str(f"{spec.label}: {score}", refresh=False)
-            bar.update(1)
-    return SweepSummary(path, ran, skipped, runs.dropped, tuple(failed))
+    runner = _runner(workers, scheduler, len(todo))
+    state = _ClaimedRuns(todo, out, runner)
+    with Progress(len(todo), enabled=progress) as bar:
+        try:
+            state.fill(bar)
+            while state.running:
+                for future in runner.wait(list(state.running)):
+                    state.collect(future, bar, on_row)
+                state.fill(bar)
+        except BaseException:
+            state.release_all()
+            runner.close(cancel=True)
+            raise
+        runner.close(cancel=False)
+    return SweepSummary(
+        out / RUNS_FILE,
+        state.ran,
+        skipped + state.finished_elsewhere,
+        runs.corrupt,
+        tuple(state.failed),
+        runs.dropped_duplicates,
+        tuple(state.elsewhere),
+    )

@@ -130,3 +130,8 @@ def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
     s = json.loads(j.read_text())
     assert s["tasks"] == 2 and 0 <= s["feasible_rate"] <= 1 and len(s["per_task"]) == 2
     assert "feasible_rate" in capsys.readouterr().out
+
+
+def test_solve_pool_rejects_a_bad_split(capsys, tmp_path):
+    err = _error_line(capsys, ["solve-pool", "--split", "valid", "--out", str(tmp_path / "r")])
+    assert "--split" in err

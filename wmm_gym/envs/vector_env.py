@@ -26,7 +26,8 @@ from wmm_gym.envs.env import (
     to_candidates,
 )
 from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio
-from wmm_gym.rpa.evaluator import CONSTRAINTS, Evaluation
+from wmm_gym.rpa.constraints import NAMES as CONSTRAINTS
+from wmm_gym.rpa.evaluator import Evaluation
 from wmm_gym.rpa.multitask import MultiTaskEvaluator, compatible, merge_evaluations
 from wmm_gym.tasks import Problem
 
@@ -47,8 +48,9 @@ class WMMVectorEnv(VectorEnv):
     ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
     infeasible),
     ``feasible``, ``action_clipped``, an object array ``failed`` (lists of names), dicts
-    ``margins`` and ``violations`` of arrays (N,), each with its ``_key`` mask; the top-level
-    ``info`` is the next episodes' reset info (``problem_id``).
+    ``margins`` and ``violations`` of arrays (N,), one per constraint of
+    :data:`wmm_gym.rpa.constraints.NAMES` (as the single env's), each with its ``_key`` mask;
+    the top-level ``info`` is the next episodes' reset info (``problem_id``).
     """
 
     metadata = {

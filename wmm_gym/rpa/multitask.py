@@ -148,7 +148,7 @@ class MultiTaskEvaluator:
         def collide(q: np.ndarray) -> collision.CollisionReport:
             parts = {}
             for u, rows in groups:
-                rep = collision.collision_margins(self.evaluators[u].problem, q[rows])
+                rep = self.evaluators[u].collision_model.margins(q[rows])
                 for f in _REPORT_FIELDS:
                     v = getattr(rep, f)
                     if f not in parts:
