@@ -29,6 +29,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from experiments import policy
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
 from experiments.errors import UserError, one_line, user_input
 
@@ -259,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="list the shipped problems and the optimisers",
         description="List the shipped problems and the optimisers.",
     )
+    policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
     return parser
 
 
@@ -526,6 +528,7 @@ COMMANDS = {
     "sweep": cmd_sweep,
     "plot": cmd_plot,
     "list": cmd_list,
+    **policy.COMMANDS,
 }
 
 

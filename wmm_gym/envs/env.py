@@ -14,9 +14,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task
-from wmm_gym.rpa.evaluator import Evaluation, Evaluator, Trajectory
-from wmm_gym.tasks import Problem
+from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio, task_pool
+from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator, Trajectory
+from wmm_gym.tasks import Problem, load_problem
+from wmm_gym.tasks.families import load_family
+from wmm_gym.tasks.sampler import TaskSampler
 
 
 def check_actions(actions: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -50,6 +52,7 @@ def evaluation_info(ev: Evaluation, i: int, action_clipped: bool) -> dict[str, A
             info[key] = math.inf
     info["violations"] = {k: float(v[i]) for k, v in ev.violations.items()}
     info["action_clipped"] = bool(action_clipped)
+    info["is_success"] = info["feasible"]
     return info
 
 
@@ -62,26 +65,120 @@ def single_spaces(task: Task) -> tuple[spaces.Box, spaces.Box]:
     )
 
 
+ACTION_MODES = ("absolute", "residual")
+REWARD_MODES = ("cost", "shaped")
+DEFAULT_POOL_SIZE = 1024
+"""Tasks in a family's pool when ``family`` is given without ``pool_size``."""
+
+
 def init_tasks(
-    env, problem, randomize, sampler, max_obstacles, render_mode, render_size, render_instants
+    env,
+    problem,
+    *,
+    family=None,
+    randomize=None,
+    sampler=None,
+    pool="train",
+    pool_size=None,
+    max_obstacles=MAX_OBSTACLES,
+    action_mode="absolute",
+    residual_scale=1.0,
+    reward="cost",
+    render_mode=None,
+    render_size=(640, 560),
+    render_instants=8,
 ) -> None:
-    """The set-up :class:`WMMEnv` and the vector environment share: render settings (checked
-    against ``env.metadata``), ``max_obstacles``, the ``base`` task, ``randomize`` and the
-    ``sampler`` (a default :class:`~wmm_gym.tasks.sampler.TaskSampler` when randomising)."""
+    """The set-up :class:`WMMEnv` and the vector environment share (keywords: the table of
+    :class:`WMMEnv`): render settings (checked against ``env.metadata``), the ``base`` task,
+    ``randomize``, and where random tasks come from: ``env.pool`` (a
+    :class:`~wmm_gym.envs.task.TaskPool`) or ``env.sampler`` (fresh draws)."""
     modes = env.metadata["render_modes"]
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be one of {modes} or None, got {render_mode!r}")
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {action_mode!r}")
+    if reward not in REWARD_MODES:
+        raise ValueError(f"reward must be one of {REWARD_MODES}, got {reward!r}")
+    if not (isinstance(residual_scale, (int, float)) and 0 < residual_scale <= 2):
+        raise ValueError(f"residual_scale must be a number in (0, 2], got {residual_scale!r}")
     env.render_mode = render_mode
     env.render_size = (int(render_size[0]), int(render_size[1]))
     env.render_instants = int(render_instants)
     env.max_obstacles = int(max_obstacles)
-    env.base = Task.make(problem, env.max_obstacles)
-    env.randomize = bool(randomize)
+    env.action_mode, env.residual_scale, env.reward_mode = (
+        action_mode,
+        float(residual_scale),
+        reward,
+    )
+    env.family = None if family is None else load_family(family)
+    from_family = problem is None and env.family is not None
+    if problem is None:
+        problem = "p2" if env.family is None else env.family.problem
+    env.randomize = (env.family is not None) if randomize is None else bool(randomize)
+    if env.family is not None and sampler is None:
+        sampler = env.family.sampler
     if env.randomize and sampler is None:
-        from wmm_gym.tasks.sampler import TaskSampler
-
-        sampler = TaskSampler(env.base.problem, max_obstacles=env.max_obstacles)
+        sampler = TaskSampler(load_problem(problem), max_obstacles=env.max_obstacles)
+    if pool_size is None and env.family is not None:
+        pool_size = DEFAULT_POOL_SIZE
+    env.pool = None
+    if env.randomize and pool_size:
+        src = env.family if env.family is not None and sampler is env.family.sampler else sampler
+        env.pool = task_pool(src, pool, pool_size, env.max_obstacles)
     env.sampler = sampler if env.randomize else None
+    if from_family and env.pool is not None:
+        env.base = env.pool.base
+    else:
+        env.base = Task.make(problem, env.max_obstacles)
+
+
+def to_candidates(env, actions: np.ndarray, tasks) -> np.ndarray:
+    """Candidates x (B, d) of clipped actions (B, d): the actions themselves
+    (``absolute``), or ``clip(x0 + residual_scale * a, -1, 1)`` with x0 each task's initial
+    guess (``residual``: the zero action is the initial guess in every task)."""
+    if env.action_mode == "absolute":
+        return actions
+    x0 = np.stack([t.evaluator._x0 for t in tasks])
+    return np.clip(x0 + env.residual_scale * actions, -1.0, 1.0)
+
+
+def rewards(env, ev: Evaluation, tasks) -> np.ndarray:
+    """Rewards (B,) of an evaluation: ``-cost`` (``reward="cost"``), or ``shaped``:
+    ``-log(J / J0)`` for a feasible candidate (J0 the task's initial-guess J, 1 s if that is
+    infeasible), ``-2 - log(1 + cost - 1000)`` for an infeasible one (its graded violations)."""
+    if env.reward_mode == "cost":
+        return -np.asarray(ev.cost, dtype=float)
+    J0 = np.array([t.reference["J"] for t in tasks], dtype=float)
+    J0 = np.where(np.isfinite(J0) & (J0 > 0), J0, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        good = -np.log(np.where(ev.feasible, ev.J, 1.0) / J0)
+    bad = -2.0 - np.log1p(np.maximum(np.asarray(ev.cost) - INFEASIBLE_COST, 0.0))
+    return np.where(ev.feasible, good, bad)
+
+
+def resolve_task(env, spec) -> Task:
+    """The task of ``reset(options={"task": spec})``: a :class:`Task`, a ``Problem``, a problem
+    id or file, or an index into the environment's pool. It must have the action dimension."""
+    if isinstance(spec, Task):
+        task = spec
+    elif isinstance(spec, (int, np.integer)) and not isinstance(spec, bool):
+        if env.pool is None:
+            raise ValueError(f"options['task'] = {spec} is a pool index but the env has no pool")
+        task = env.pool[int(spec)]
+    elif isinstance(spec, (str, Problem)):
+        task = Task.make(spec, env.max_obstacles)
+    else:
+        raise ValueError(
+            f"options['task'] must be a Task, a Problem, a problem id or path or a pool index, "
+            f"got {type(spec).__name__}"
+        )
+    d, n = env.base.evaluator.dim, env.base.observation.shape
+    if task.evaluator.dim != d or task.observation.shape != n:
+        raise ValueError(
+            f"options['task'] {task.problem.id!r} has action dimension {task.evaluator.dim} "
+            f"and observation {task.observation.shape}; this env has {d} and {n}"
+        )
+    return task
 
 
 class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -136,40 +233,75 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
     |                    | vertex; its bounding box beyond V), or for a circle the  |     |     |
     |                    | regular V-gon inscribed in it                            |     |     |
 
+    | then 4 Np          | corridor box of platform node k: centre x, y             | -1  | 1   |
+    |                    | (normalised as positions), half width, half height / L   |     |     |
+    | then d             | the initial guess x0 (the evaluator's, in [-1, 1])       | -1  | 1   |
+
     Absent obstacles are zero rows; every value is clipped to [-1, 1] (an obstacle's vertices
-    to the square [-1, 1]^2 around the floor). :func:`observation_fields` gives the slices.
+    to the square [-1, 1]^2 around the floor). :func:`observation_fields` gives the slices
+    (``observation_fields(robot, max_obstacles, nodes=Np, dim=d)``); Np and d are the same for
+    every task of a family.
+
+    ## Action modes
+
+    ``action_mode="absolute"`` (default): the action is the candidate x. ``"residual"``: the
+    candidate is ``clip(x0 + residual_scale * a, -1, 1)`` with x0 the task's initial guess, so
+    the zero action is the initial guess in every task and an action means the same offset
+    whatever the task. ``info["x"]`` is the candidate evaluated.
 
     ## Rewards
 
-    ``-cost``: minus the evaluator's graded cost, certified (``Evaluator.certify``: every bound
-    checked between samples too). A feasible candidate costs J(T*) (seconds; T* for minimum
-    time); an infeasible one ``INFEASIBLE_COST`` (1000) plus its normalised
-    violations, so feasible candidates always score higher.
+    ``reward="cost"`` (default): ``-cost``, minus the evaluator's graded cost, certified
+    (``Evaluator.certify``: every bound checked between samples too). A feasible
+    candidate costs J(T*) (seconds; T* for minimum time); an infeasible one
+    ``INFEASIBLE_COST`` (1000) plus its normalised violations, so feasible candidates always
+    score higher. ``reward="shaped"``: ``-log(J / J0)`` for a feasible candidate (J0: the
+    task's initial guess's J; 0 at the initial guess, positive when faster), and
+    ``-2 - log(1 + violations)`` for an infeasible one (``violations = cost - 1000``): no cliff
+    of 1000, still decreasing towards feasibility.
 
     ## Starting State
 
-    The task: the fixed problem, or with ``randomize=True`` a task drawn at every ``reset``
-    from the problem's family by :class:`wmm_gym.tasks.sampler.TaskSampler` with
-    ``self.np_random``.
+    The task: the fixed ``problem``; with ``randomize=True`` a task drawn at every ``reset``
+    with ``self.np_random``: from the ``pool`` (``pool_size`` tasks of the family, built once
+    and cached) or, without a pool, freshly by the ``sampler`` (a
+    :class:`~wmm_gym.tasks.sampler.TaskSampler`, one evaluator built per reset: slow).
+    ``family=`` (an id of :func:`wmm_gym.tasks.families.available_families` or a family file)
+    implies ``randomize=True`` and a pool of 1024 tasks. ``reset(options={"task": t})`` sets
+    the task: a pool index, a :class:`~wmm_gym.envs.task.Task`, a ``Problem``, a problem id
+    or file (of the same action and observation sizes).
 
     ## Episode End
 
-    Every step terminates the episode (``terminated=True``, ``truncated=False``).
+    Every step terminates the episode (``terminated=True``, ``truncated=False``); the
+    registered specs have ``max_episode_steps=1``.
 
     ## Info
 
-    ``step``: ``cost``, ``T`` (s, inf if infeasible), ``J`` (inf if infeasible), ``feasible``,
-    ``failed`` (names of the broken constraints), ``margins`` and ``violations`` (one float per
-    constraint of :data:`wmm_gym.rpa.evaluator.CONSTRAINTS`), ``action_clipped``. ``reset``:
-    ``problem_id``.
+    ``step``: ``cost``, ``T`` (s, inf if infeasible), ``J`` (inf if infeasible), ``feasible``
+    and ``is_success`` (the same), ``T_ratio`` (T over the initial guess's T), ``failed``
+    (names of the broken constraints), ``margins`` and ``violations`` (one float per
+    constraint), ``action_clipped``, ``x``. ``reset``: ``problem_id``.
 
     ## Arguments
 
-    ``problem``: a shipped id (``"p2"``), a problem file path or a ``Problem``;
-    ``randomize``; ``sampler`` (a ``TaskSampler``, default one over ``problem``);
-    ``max_obstacles``; ``render_mode`` (``"rgb_array"``: an (H, W, 3) uint8 image of the last
-    candidate; ``"human"``: a matplotlib window); ``render_size`` (width, height) in pixels;
-    ``render_instants``: robot postures drawn along the path.
+    | keyword | default | meaning |
+    |---|---|---|
+    | ``problem`` | ``"p2"`` (with ``family``: its problem) | id, problem file or ``Problem`` |
+    | ``family`` | None | family id or file: tasks drawn from its pool |
+    | ``randomize`` | True with ``family``, else False | a new task at every reset |
+    | ``sampler`` | the family's, else ``TaskSampler(problem)`` | where new tasks come from |
+    | ``pool`` | ``"train"`` | the pool's seed: ``"train"``, ``"test"`` or an integer |
+    | ``pool_size`` | 1024 with ``family``, else None (fresh draws) | tasks in the pool |
+    | ``max_obstacles`` | 8 | obstacle slots of the observation |
+    | ``action_mode`` | ``"absolute"`` | or ``"residual"`` |
+    | ``residual_scale`` | 1.0 | residual actions: x = x0 + scale * a, in (0, 2] |
+    | ``reward`` | ``"cost"`` | or ``"shaped"`` |
+    | ``render_mode`` | None | ``"rgb_array"`` (an (H, W, 3) uint8 image) or ``"human"`` |
+    | ``render_size`` | (640, 560) | pixels (width, height) |
+    | ``render_instants`` | 8 | robot postures drawn along the path |
+    | ``num_envs`` | 1 (vector env) | copies |
+    | ``task_group`` | 1 (vector env) | copies in groups of this size share a task |
 
     ```python
     >>> import gymnasium as gym, wmm_gym
@@ -183,11 +315,17 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(
         self,
-        problem: Problem | str = "p2",
+        problem: Problem | str | None = None,
         *,
-        randomize: bool = False,
+        family: Any = None,
+        randomize: bool | None = None,
         sampler: Any = None,
+        pool: int | str = "train",
+        pool_size: int | None = None,
         max_obstacles: int = MAX_OBSTACLES,
+        action_mode: str = "absolute",
+        residual_scale: float = 1.0,
+        reward: str = "cost",
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 560),
         render_instants: int = 8,
@@ -195,12 +333,18 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         init_tasks(
             self,
             problem,
-            randomize,
-            sampler,
-            max_obstacles,
-            render_mode,
-            render_size,
-            render_instants,
+            family=family,
+            randomize=randomize,
+            sampler=sampler,
+            pool=pool,
+            pool_size=pool_size,
+            max_obstacles=max_obstacles,
+            action_mode=action_mode,
+            residual_scale=residual_scale,
+            reward=reward,
+            render_mode=render_mode,
+            render_size=render_size,
+            render_instants=render_instants,
         )
         self.task = self.base
         self.action_space, self.observation_space = single_spaces(self.base)
@@ -211,10 +355,17 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        if self.randomize:
+        options = options or {}
+        unknown = set(options) - {"task"}
+        if unknown:
+            raise ValueError(f"reset() options: unknown keys {sorted(unknown)}; expected 'task'")
+        if "task" in options:
+            self.task = resolve_task(self, options["task"])
+        elif self.pool is not None:
+            self.task = self.pool[int(self.np_random.integers(len(self.pool)))]
+        elif self.randomize:
             self.task = sample_task(
-                self.sampler,
-                self.np_random, self.base.evaluator.dim, self.max_obstacles
+                self.sampler, self.np_random, self.base.evaluator.dim, self.max_obstacles
             )
         self._last_x = None
         self._last_trajectory = None
@@ -223,14 +374,18 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         return self.task.observation.copy(), {"problem_id": self.task.problem.id}
 
     def step(self, action):
-        x, clipped = check_actions(action, self.action_space.shape)
+        a, clipped = check_actions(action, self.action_space.shape)
+        x = to_candidates(self, a[None, :], [self.task])[0]
         ev = self.task.evaluator.certify(x[None, :])  # T, J checked between samples
         self._last_x = x
         self._last_trajectory = None
         info = evaluation_info(ev, 0, bool(clipped))
+        info["x"] = x.copy()
+        info["T_ratio"] = float(t_ratio(info["T"], self.task.reference["T"]))
         if self.render_mode == "human":
             self.render()
-        return self.task.observation.copy(), -float(ev.cost[0]), True, False, info
+        reward = float(rewards(self, ev, [self.task])[0])
+        return self.task.observation.copy(), reward, True, False, info
 
     def render(self):
         if self.render_mode is None:

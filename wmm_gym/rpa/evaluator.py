@@ -249,11 +249,14 @@ class Evaluator:
             raise ValueError("candidates contain NaN or inf")
         return np.clip(X, -1.0, 1.0)
 
-    def _evaluate_profiles(self, prof, knots) -> Evaluation:
+    def _evaluate_profiles(self, prof, knots, collide=None) -> Evaluation:
         """The chain after the profiles (``prof`` on the grid, ``knots`` at the knot crossings):
-        collision, dynamics and clipping, then every constraint of the registry in order."""
+        collision, dynamics and clipping, then every constraint of the registry in order.
+        ``collide(q)`` (default: this problem's collision model) maps the checked samples
+        (B, S', 3 + na) to a ``CollisionReport`` (the multi-task evaluator's hook)."""
         p, q = self.problem, prof.q
-        rep = self.collision_model.margins(q[:, self._collision_rows])
+        q_checked = q[:, self._collision_rows]
+        rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         cat = lambda a, b: np.concatenate([a, b], axis=1)  # noqa: E731
         coef = dynamics.coefficients(
             self.robot, cat(q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
