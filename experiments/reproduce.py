@@ -130,7 +130,7 @@ class FixedBlocks:
         initial guess.
 
     ``evaluate(Z)`` with ``Z`` (B, k) evaluates ``embed(Z)`` (B, d): the same graded cost, T, J,
-    feasibility and margins as the full evaluator at those points.
+    feasibility and margins as the full evaluator at those points (``certify(Z)`` likewise).
     """
 
     def __init__(self, evaluator: Any, free: np.ndarray, x_fixed: np.ndarray):
@@ -156,6 +156,10 @@ class FixedBlocks:
 
     def evaluate(self, Z: np.ndarray) -> Any:
         return self.base.evaluate(self.embed(Z))
+
+    def certify(self, Z: np.ndarray) -> Any:
+        """``evaluate(Z)`` with certified T, J and cost (``Evaluator.certify``)."""
+        return self.base.certify(self.embed(Z))
 
 
 def two_step_blocks(layout: Any) -> tuple[np.ndarray, np.ndarray]:

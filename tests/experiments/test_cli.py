@@ -210,7 +210,7 @@ def test_reproduce_writes_the_table_beside_the_papers_and_resumes(tmp_path, caps
         assert float(line["T"]) == pytest.approx(row["T"], rel=1e-9)
         if line["variant"] == "joint":
             assert float(line["paper_T"]) == problem.reference.T
-        evaluation = Evaluator(problem).evaluate(np.array(row["x"]))
+        evaluation = Evaluator(problem).certify(np.array(row["x"]))  # rows are certified
         assert evaluation.T[0] == pytest.approx(row["T"], rel=1e-12)
     report = (tmp_path / "report.md").read_text()
     assert "two-step" in report and "| p1 |" in report
@@ -236,7 +236,7 @@ def test_two_step_variant_searches_only_its_blocks():
     np.testing.assert_array_equal(step2[layout.platform], step1[layout.platform])  # and path
     np.testing.assert_array_equal(np.array(row["x"]), step2)
     for step in row["steps"]:
-        evaluation = evaluator.evaluate(np.array(step["x"]))
+        evaluation = evaluator.certify(np.array(step["x"]))  # steps report certified costs
         assert evaluation.cost[0] == pytest.approx(step["cost"], rel=1e-12)
     assert row["cost"] == row["steps"][1]["cost"] and row["evaluations"] == 60
     assert row["history"]["evaluations"][-1] == 60
