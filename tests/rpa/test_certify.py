@@ -160,7 +160,12 @@ def test_optimised_results_are_certified(pid):
     assert res.history.best_T[-1] == res.T
     assert res.T >= float(ev.evaluate(res.x).T[0])
     X = np.asarray(res.x)[None]
-    assert_certified_and_tight(ev, X, np.array([res.T]), tight=ev.problem.cost.alpha == 0)
+    # tight where a pointwise bound sets T: not for alpha > 0 (an interior optimum may set it)
+    # nor with an E/T bound (an integral of the grid, which the certification leaves as it is)
+    cost = ev.problem.cost
+    assert_certified_and_tight(
+        ev, X, np.array([res.T]), tight=cost.alpha == 0 and cost.et_max is None
+    )
 
 
 def test_trajectory_replays_at_the_certified_time():
