@@ -26,7 +26,14 @@ few dynamics calls on (brackets, ``ZOOM_POINTS``) arrays per level and round.
 A certified T meets every bound at each located peak exactly (up to ``CONVERGED``) and the dense
 grid between them up to the located peak's error, far below ``TOLERANCE`` (1e-4 relative) and
 ``PHI_TOLERANCE`` (1e-5 of the stability index). Candidates whose windows vanish once the peaks
-are checked are not certified (``feasible`` False).
+are checked are not certified (``feasible`` False). The E/T bound is an integral over the grid
+and is left as the grid gives it.
+
+Where it runs: the searches see the grid's values (certifying every feasible row inside
+``Evaluator.evaluate`` would cost more than the evaluation itself, see
+``experiments/bench_evaluator.py``); what is reported is certified: ``Evaluator.certify`` and
+``Evaluator.trajectory``, the incumbent, ``Result`` and ``History`` of
+:class:`optimisers.base.Recorder`, the environments' reward and ``info``, ``solution.json``.
 """
 
 from __future__ import annotations
