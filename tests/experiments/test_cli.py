@@ -130,7 +130,7 @@ def test_ctrl_c_stops_the_search_and_writes_the_best_solution(tmp_path, evaluato
     assert "Traceback" not in stderr and "saved the best solution so far" in stdout
     record = read_solution(out)
     assert record["interrupted"] and 0 < record["evaluations"] < 100000000
-    evaluation = evaluator("p1").evaluate(np.array(record["x"]))
+    evaluation = evaluator("p1").certify(np.array(record["x"]))  # saved values are certified
     assert evaluation.cost[0] == pytest.approx(record["cost"], rel=1e-12)
 
 
