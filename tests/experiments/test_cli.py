@@ -54,7 +54,7 @@ def test_solve_writes_a_solution_that_a_fresh_evaluator_confirms(solved, evaluat
     import wmm_gym
 
     assert record["version"] == wmm_gym.__version__ and record["wall_time"] > 0
-    evaluation = evaluator("p1").evaluate(np.array(record["x"]))  # the oracle
+    evaluation = evaluator("p1").certify(np.array(record["x"]))  # replayed: certified values
     assert bool(evaluation.feasible[0]) == record["feasible"] is True
     assert evaluation.T[0] == pytest.approx(record["T"], rel=1e-12)
     assert evaluation.J[0] == pytest.approx(record["J"], rel=1e-12)
@@ -110,7 +110,7 @@ def test_a_stopped_solve_saves_the_best_point_so_far(tmp_path, evaluator):
     assert saved == record and saved["interrupted"]
     assert saved["evaluations"] < 10_000 and saved["budget"] == 10_000
     assert saved["evaluations"] == saved["history"]["evaluations"][-1]
-    evaluation = evaluator("p1").evaluate(np.array(saved["x"]))
+    evaluation = evaluator("p1").certify(np.array(saved["x"]))
     assert evaluation.cost[0] == pytest.approx(saved["cost"], rel=1e-12)
     assert min(saved["history"]["best_cost"]) == pytest.approx(saved["cost"], rel=1e-12)
 
