@@ -4,7 +4,7 @@ problems reproduced and the evaluation budgets (planned from measured evaluation
 from __future__ import annotations
 
 PAPER_PROBLEMS = ("p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7")
-"""The problems of the paper's section 6, in its order (ids of PROBLEMS.md)."""
+"""The problems of the paper's section 6, in its order (ids of docs/problems.md)."""
 
 DEFAULT_OPTIMISER = "cmaes"
 """The method of ``wmm-rpa solve`` and ``reproduce`` when ``--optimiser`` is not given (the best

@@ -262,7 +262,7 @@ def test_power_balance_rest_to_rest(name):
 
 
 def test_wmm1_straight_line_wheel_torques():
-    """PROBLEMS.md's sanity figure: driving straight with acceleration a, arm fixed along the
+    """docs/problems.md's sanity figure: driving straight with acceleration a, arm fixed along the
     platform, each wheel torque is 66 kg * a * 0.15 m / 2 and the arm needs no torque."""
     robot = load_robot("wmm1")
     assert robot.total_mass == pytest.approx(66.0)

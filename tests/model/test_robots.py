@@ -1,4 +1,4 @@
-"""Robot descriptions: the shipped robots carry MODEL.md's values; bad files fail precisely."""
+"""Robot descriptions: the shipped robots carry docs/model.md's values; bad files fail precisely."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Tests of wmm_gym.rpa.roadmap and .corridor: milestones, node centres, nominal MPP goal, decimation, initial guess.
 
-Oracle: an independent shapely model of MODEL.md's collision shapes (platform footprint prism,
+Oracle: an independent shapely model of docs/model.md's collision shapes (platform footprint prism,
 link capsules, floor rectangle, prism obstacles), checked at the samples of the path.
 """
 

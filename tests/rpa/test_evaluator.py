@@ -5,7 +5,7 @@ Oracles, independent of the evaluator's own chain where it matters:
 - a feasible candidate replayed 4 times finer (``trajectory(x, samples=4 S)``) meets its bounds
   at its T (torques, stability, joints, velocities, accelerations, curvature), connects the start
   to the goal at rest, and is collision-free, by :func:`collision_margins` on the fine samples and
-  by an exact shapely model of MODEL.md's shapes (:func:`shapely_clearances`);
+  by an exact shapely model of docs/model.md's shapes (:func:`shapely_clearances`);
 - its T is the smallest T of a brute-force scan of the bounds in T (torques ``D / T^2 + Q`` of
   :func:`wmm_gym.model.dynamics.coefficients`, the ZMP's Phi, E/T by the trapezoid rule) refined by
   bisection, and for p3 its J is the least of a scan of J(T) over the admissible T;

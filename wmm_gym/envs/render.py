@@ -12,7 +12,7 @@ the environment's ``render()`` and the command line's paper-like figures share t
 
 :func:`render_rgb` rasterises a scene with the Agg canvas (no pyplot, no window);
 :func:`show` draws it in a pyplot window; :func:`plot_solution_figures` writes the four figures.
-Conventions: MODEL.md (q = (x, y, theta, qa...), tau order (right wheel, left wheel, qa...)).
+Conventions: docs/model.md (q = (x, y, theta, qa...), tau order (right wheel, left wheel, qa...)).
 """
 
 from __future__ import annotations

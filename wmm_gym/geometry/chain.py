@@ -52,7 +52,7 @@ class ArmChain:
 
 
 def arm_chain(robot: RobotModel, qa_cols) -> ArmChain:
-    """Modified DH chain (MODEL.md) in P; ``qa_cols`` (na, n) joint angles (rad)."""
+    """Modified DH chain (docs/model.md) in P; ``qa_cols`` (na, n) joint angles (rad)."""
     cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # columns of P_R_j
     p = [0.0, 0.0, 0.0]
     a_out, b_out, o_out, z_out = [], [], [], []

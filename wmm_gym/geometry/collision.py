@@ -1,6 +1,6 @@
 """Batched collision test: the robot's bodies against prism obstacles, the floor and itself.
 
-Shapes (MODEL.md, "Obstacles and workspace" and each robot's collision shapes)
+Shapes (docs/model.md, "Obstacles and workspace" and each robot's collision shapes)
 -----------------------------------------------------------------------------
 Every body and obstacle is a *vertical prism*: a convex floor footprint times a height interval.
 

@@ -1,7 +1,7 @@
 """Fixed shapes prepared once per problem: convex polygons with their edges, obstacles as prisms.
 
 Every obstacle and the platform's footprint is a vertical prism (a convex floor footprint times a
-height interval, MODEL.md "Obstacles and workspace"); the collision test only reads the numbers
+height interval, docs/model.md "Obstacles and workspace"); the collision test only reads the numbers
 prepared here, so each polygon's edges, normals and bounding box are computed once.
 """
 

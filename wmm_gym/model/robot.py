@@ -1,4 +1,4 @@
-"""Immutable robot models, loaded from TOML descriptions (MODEL.md).
+"""Immutable robot models, loaded from TOML descriptions (docs/model.md).
 
 A robot is a differential-drive platform (two driven wheels on one axle, massless casters)
 carrying a serial arm of revolute joints in modified Denavit-Hartenberg parameters

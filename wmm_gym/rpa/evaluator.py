@@ -1,6 +1,6 @@
 """The RPA fitness: one batched evaluation of candidate control-point vectors.
 
-Data flow (DESIGN.md): x (B, d) in [-1, 1] -> profiles (q, q_xi, q_xixi on the xi grid)
+Data flow (the README): x (B, d) in [-1, 1] -> profiles (q, q_xi, q_xixi on the xi grid)
 -> collision report of the checked samples -> dynamics coefficients (D_tau, Q_tau, H0, H2, H4)
 on the grid and where lambda crosses the paths' knots -> clipping (admissible T windows, T*,
 J(T*)) -> every constraint of the registry (:mod:`wmm_gym.rpa.constraints`, in its order:
@@ -77,7 +77,7 @@ class Evaluation:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """One candidate replayed at its travel time T, in MODEL.md's orders.
+    """One candidate replayed at its travel time T, in docs/model.md's orders.
 
     ``t (S,)`` s; ``q, qd, qdd (S, 3 + na)``; ``tau (S, 2 + na)`` N m; ``nu (S, 2 + na)``
     actuated joint rates (wheel rates, arm rates); ``zmp (S, 2)`` relative to the MSP in P's

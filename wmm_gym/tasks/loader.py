@@ -1,6 +1,6 @@
 """Benchmark problems as TOML files, and their validating loader.
 
-Each shipped problem (PROBLEMS.md) is one file beside this module, named by its id
+Each shipped problem (docs/problems.md) is one file beside this module, named by its id
 (``p1.toml`` ... ``p3-et.toml`` ... ``p7.toml``); a user's file has the same format.
 :func:`load_problem` reads either, checks everything once, and returns an immutable
 :class:`~wmm_gym.tasks.problem.Problem` (SI units, angles in radians). Any mistake raises

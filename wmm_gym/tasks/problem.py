@@ -1,4 +1,4 @@
-"""Planning problems as immutable data (PROBLEMS.md), loaded from TOML files.
+"""Planning problems as immutable data (docs/problems.md), loaded from TOML files.
 
 The dataclasses here are the contract between the loader, the profiles, the collision test,
 the clipping and the evaluator. Angles are radians here (degrees only in the files).
