@@ -141,3 +141,33 @@ def test_p1_from_cmaes_reaches_target():
     np.testing.assert_allclose(res.motion.q[-1], ev.problem.goal.q, atol=1e-5)
     np.testing.assert_allclose(res.motion.q[0], ev.problem.start, atol=1e-12)
     assert [n for n, _ in res.mesh] == sorted(n for n, _ in res.mesh)
+
+
+@pytest.mark.slow
+def test_p5a_mpp_with_stability_and_obstacles():
+    """An MPP goal (end-effector pose, yaw fixed), the ZMP constraint and two obstacles: the
+    motion reaches the end-effector goal at rest, stays stable (phi >= -1e-5 by the numpy
+    dynamics) and collision-free by the project's collision module (grown margins)."""
+    import optimisers
+    from wmm_gym import Evaluator
+    from wmm_gym.geometry.collision import collision_margins
+
+    ev = Evaluator("p5a")
+    r = optimisers.minimize("cmaes", ev, budget=3000, seed=0)
+    tr = ev.trajectory(r.x, samples=1000)
+    warm = Motion(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, tau=tr.tau, T=tr.T)
+    p = ev.problem
+    res = collocate(p, warm, nodes=60, max_nodes=60)  # one mesh: the check, not the optimum
+    m = res.motion
+    assert m is not None and res.mesh[0][0] == 60, res.message
+    assert m.T < tr.T
+    assert _motion_checks(p, m) <= 1e-4
+    coef = dynamics.coefficients(p.robot, m.q[None], m.qd[None], m.qdd[None])
+    assert coef.phi(1.0).min() >= -1e-5
+    assert not collision_margins(p, m.q[None]).collides[0]
+    ee = ee_state(p.robot, m.q[-1])
+    keep = ~p.goal.free
+    err = ee - p.goal.ee
+    err[3:] = np.angle(np.exp(1j * err[3:]))
+    assert np.abs(err[keep]).max() < 1e-4
+    np.testing.assert_allclose(m.qd[[0, -1]], 0.0, atol=1e-7)

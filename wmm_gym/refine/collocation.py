@@ -255,8 +255,9 @@ class _Model:
         bodies, caps = self.body_points(q)
         rows = []
         for pts, rad in bodies.values():
-            rows.append((ca.vec(pts[0, :]), rad, W - rad))
-            rows.append((ca.vec(pts[1, :]), rad, H - rad))
+            r = rad + self.clearance
+            rows.append((ca.vec(pts[0, :]), r, W - r))
+            rows.append((ca.vec(pts[1, :]), r, H - r))
         if not self.robot.is_planar:  # links above the ground
             rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
             rows.append((ca.vec(caps[2, :]), rad, np.inf))
@@ -562,6 +563,14 @@ def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: in
 # Driver
 
 
+def _feasible_clearance(problem: Problem, warm: Motion, clearance: float) -> float:
+    """The clearance, reduced where the start or the warm start's end is closer than that to an
+    obstacle, a wall or itself (so that the boundary conditions stay feasible)."""
+    cm = collision.configuration_margin(problem, np.stack([problem.start, warm.q[-1]]))
+    least = float(np.min(np.minimum(np.minimum(cm.obstacle, cm.floor), cm.self)))
+    return float(max(0.0, min(clearance, 0.9 * least)))
+
+
 def _goal_heading(problem: Problem, warm: Motion) -> float:
     """The goal heading (GPP) shifted by 2 pi k to the warm start's final heading (MPP: unused)."""
     th_end = float(warm.q[-1, 2])
@@ -611,7 +620,7 @@ def collocate(
     verbose: bool = False,
     nodes: int | None = None,
     max_nodes: int = 320,
-    clearance: float = 0.005,
+    clearance: float | None = None,
     samples_per_interval: int = 20,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
@@ -626,7 +635,9 @@ def collocate(
     verbose : print IPOPT's log and the mesh history.
     nodes : intervals of the first mesh (default: about 12 per second of ``warm.T``, >= 24).
     max_nodes : the mesh is not refined beyond this many intervals.
-    clearance : minimum clearance (m) to the obstacles kept at the collocation points.
+    clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
+        collocation points; default ``problem.collision_tolerance``, which leaves room for the
+        motion between the points and for the collision module's certified (grown) margins.
     samples_per_interval : uniform samples per mesh interval of the returned motion.
 
     Returns
@@ -637,7 +648,9 @@ def collocate(
         raise ValueError(f"warm must be a wmm_gym.refine.types.Motion, got {type(warm).__name__}")
     if mesh_tol <= 0 or max_iter < 1:
         raise ValueError(f"mesh_tol must be > 0 and max_iter >= 1, got {mesh_tol}, {max_iter}")
-    model = _Model(problem, clearance)
+    if clearance is None:
+        clearance = float(problem.collision_tolerance)
+    model = _Model(problem, _feasible_clearance(problem, warm, clearance))
     goal_theta = _goal_heading(problem, warm)
     N = int(nodes) if nodes else max(24, int(round(12 * warm.T)))
     guess, mesh, best, msg, ok = warm, [], None, "", False
