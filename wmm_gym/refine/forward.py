@@ -1,0 +1,119 @@
+"""Forward dynamics and an open-loop rollout of a motion's torques.
+
+The state is the configuration q = (x, y, theta, qa...) and the independent speeds
+nu = (phidot_R, phidot_L, qadot) of MODEL.md (Kane's equations). The platform's velocity follows
+from the wheel rates by the rolling constraints, ``v = rw (phidot_R + phidot_L) / 2``,
+``thetadot = rw (phidot_R - phidot_L) / (2 Lw)``, ``xdot = v cos(theta)``, ``ydot = v sin(theta)``,
+so the rollout keeps the nonholonomic constraint exactly. The accelerations solve
+``M(q) nudot + h(q, nu) = tau``: ``h`` is the inverse dynamics of
+:func:`wmm_gym.model.dynamics.coefficients` at nudot = 0 (velocity products and gravity) and
+column j of the mass matrix M is its value at nudot = e_j minus h (the inverse dynamics are
+linear in the accelerations), all in one batched call of n + 1 samples.
+
+The rollout is feedback-free: the planned torques, linearly interpolated between the motion's
+samples, drive the model from the planned initial state, and the deviation from the planned
+configurations is measured. It validates that the torques produce the motion (not only that a
+motion's torques are within bounds); as any open-loop rollout it drifts, slowly for a dense
+and exact plan.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wmm_gym.model import dynamics
+from wmm_gym.model.robot import RobotModel
+from wmm_gym.refine.types import Motion
+
+
+def _platform_rates(robot: RobotModel, nu):
+    rw, lw = robot.wheel_radius, robot.half_track
+    v = rw * (nu[0] + nu[1]) / 2.0
+    thd = rw * (nu[0] - nu[1]) / (2.0 * lw)
+    return v, thd
+
+
+def qdot_of(robot: RobotModel, q: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """(3 + na,) configuration rates of speeds nu (2 + na,) at q (rolling without slip)."""
+    v, thd = _platform_rates(robot, nu)
+    return np.r_[v * np.cos(q[2]), v * np.sin(q[2]), thd, nu[2:]]
+
+
+def nu_of(robot: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """(..., 2 + na) independent speeds of configuration rates qd (..., 3 + na) at q."""
+    rw, lw = robot.wheel_radius, robot.half_track
+    v = qd[..., 0] * np.cos(q[..., 2]) + qd[..., 1] * np.sin(q[..., 2])
+    thd = qd[..., 2]
+    return np.concatenate(
+        [((v + lw * thd) / rw)[..., None], ((v - lw * thd) / rw)[..., None], qd[..., 3:]], -1
+    )
+
+
+def _qdd_of(robot: RobotModel, q, nu, nud):
+    """(k, 3 + na) configuration accelerations of speeds nu and rates nud (k, 2 + na)."""
+    v, thd = _platform_rates(robot, nu)
+    rw, lw = robot.wheel_radius, robot.half_track
+    vd = rw * (nud[:, 0] + nud[:, 1]) / 2.0
+    thdd = rw * (nud[:, 0] - nud[:, 1]) / (2.0 * lw)
+    c, s = np.cos(q[2]), np.sin(q[2])
+    return np.c_[vd * c - v * thd * s, vd * s + v * thd * c, thdd, nud[:, 2:]]
+
+
+def mass_matrix_and_bias(robot: RobotModel, q: np.ndarray, nu: np.ndarray):
+    """(M (n, n), h (n,)) with ``tau = M nudot + h`` at state (q, nu); n = 2 + na."""
+    n = robot.ntau
+    nud = np.vstack([np.zeros(n), np.eye(n)])
+    qd = qdot_of(robot, q, nu)
+    qdd = _qdd_of(robot, q, nu, nud)
+    k = n + 1
+    coef = dynamics.coefficients(
+        robot, np.broadcast_to(q, (1, k, q.size)), np.broadcast_to(qd, (1, k, q.size)), qdd[None]
+    )
+    tau = coef.D_tau[0] + coef.Q_tau[0]
+    h = tau[0]
+    return (tau[1:] - h).T, h
+
+
+def forward_dynamics(robot: RobotModel, q: np.ndarray, nu: np.ndarray, tau: np.ndarray):
+    """nudot (n,) under torques tau (n,) at state (q, nu)."""
+    M, h = mass_matrix_and_bias(robot, q, nu)
+    return np.linalg.solve(M, tau - h)
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """An open-loop rollout: ``t`` (M,), ``q`` (M, 3 + na) simulated, ``deviation`` (M,) the
+    largest |q_sim - q_plan| component (m or rad), ``max_deviation`` its maximum,
+    ``success`` of the integrator, ``message``."""
+
+    t: np.ndarray
+    q: np.ndarray
+    deviation: np.ndarray
+    max_deviation: float
+    success: bool
+    message: str
+
+
+def rollout(robot: RobotModel, motion: Motion, *, rtol: float = 1e-8, atol: float = 1e-10):
+    """Integrate the forward dynamics under ``motion.tau`` (feedback-free) with scipy's
+    ``solve_ivp`` (RK45); compare with ``motion.q`` at the motion's sample times."""
+    from scipy.integrate import solve_ivp
+
+    n, nq = robot.ntau, robot.nq
+    t, tau = motion.t, motion.tau
+
+    def rhs(time, y):
+        q, nu = y[:nq], y[nq:]
+        tq = np.array([np.interp(time, t, tau[:, j]) for j in range(n)])
+        return np.r_[qdot_of(robot, q, nu), forward_dynamics(robot, q, nu, tq)]
+
+    y0 = np.r_[motion.q[0], nu_of(robot, motion.q[0], motion.qd[0])]
+    step = max(motion.T / 400.0, float(np.min(np.diff(t))))
+    sol = solve_ivp(rhs, (0.0, motion.T), y0, t_eval=t, rtol=rtol, atol=atol, max_step=step)
+    if not sol.success or sol.y.shape[1] != t.size:
+        return Rollout(t, motion.q, np.full(t.size, np.inf), np.inf, False, str(sol.message))
+    q = sol.y[:nq].T
+    dev = np.max(np.abs(q - motion.q), axis=1)
+    return Rollout(t, q, dev, float(dev.max()), True, str(sol.message))
