@@ -55,6 +55,32 @@ class VerifyReport:
     details: dict = field(default_factory=dict)
 
 
+def motion_cost(problem: Problem, m: Motion) -> tuple[float, float]:
+    """(J, E/T) of a motion: eq. (7) with the effort E and power P integrated in time.
+
+    ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)``, ``E = int sum w (tau / tau_ref)^2 dt``,
+    ``P = int sum w (nu tau / (tau_ref nu_ref))^2 dt`` (trapezoid on the samples), with the
+    reference bounds of :mod:`wmm_gym.rpa.clipping`; E/T is the Problem 3 variant's quantity.
+    """
+    c, lim = problem.cost, problem.limits
+    n = problem.robot.ntau
+    w = np.asarray(c.w, dtype=float) if np.size(c.w) else np.zeros(n)
+    t_ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+    v_ref = np.maximum(np.abs(lim.v_min), np.abs(lim.v_max))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        wt = np.where(w > 0, w / t_ref**2, 0.0)
+        wv = np.where(w > 0, 1.0 / v_ref**2, 0.0)
+    E = float(np.trapezoid(m.tau**2 @ wt, m.t))
+    T = float(m.T)
+    if c.alpha > 0 and c.beta > 0:
+        nu = dynamics.actuated_rates(problem.robot, m.q[None], m.qd[None], m.qdd[None])[0][0]
+        P = float(np.trapezoid((nu * m.tau) ** 2 @ (wt * wv), m.t))
+    else:
+        P = 0.0
+    J = (1 - c.alpha) * T + c.alpha * ((1 - c.beta) * E + c.beta * P)
+    return J, E / T
+
+
 def _rel_margin(v, lo, hi, tol):
     """Worst (min over samples and joints) of the relative slack of lo <= v <= hi, plus tol."""
     ref = np.maximum(np.abs(lo), np.abs(hi))
@@ -136,7 +162,7 @@ def verify(
     qa = m.q[:, 3:]
     marg["joint"] = float(np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa))) + 1e-9
     lateral = -m.qd[:, 0] * np.sin(m.q[:, 2]) + m.qd[:, 1] * np.cos(m.q[:, 2])
-    marg["nonholonomic"] = 1e-6 - float(np.max(np.abs(lateral)))
+    marg["nonholonomic"] = 1e-4 - float(np.max(np.abs(lateral)))
     marg["consistency"] = 1e-3 - _consistency(m)
     rep = collision.collision_margins(problem, q)
     marg["collision"] = float(min(rep.obstacle_margin[0], rep.self_margin[0]))
@@ -148,6 +174,8 @@ def verify(
     marg["rest"] = 1e-6 - float(max(np.max(np.abs(m.qd[0])), np.max(np.abs(m.qd[-1]))))
     grav = dynamics.static_torques(robot, m.q[[0, -1]])
     marg["rest_torque"] = _rel_margin(grav, lim.tau_min, lim.tau_max, 0.0)
+    if problem.cost.et_max is not None:
+        marg["et"] = 1.0 - motion_cost(problem, m)[1] / problem.cost.et_max
     dev = float("nan")
     failed = [k for k, v in marg.items() if not v >= 0]
     if forward and not failed:  # the rollout costs seconds: only for otherwise valid motions

@@ -1,0 +1,274 @@
+"""The refinement pipeline: RPA best x -> re-time -> collocate -> verify -> the best verified.
+
+Stages (issue 12):
+
+1. the RPA candidate itself, feasible by the evaluator (the fallback of last resort);
+2. its path re-timed time-optimally (:mod:`~wmm_gym.refine.retime`); for a cost with an effort
+   term (alpha > 0) or an E/T tolerance, the time-optimal timing is then slowed uniformly in
+   the path velocity (sd -> k sd, so sdd -> k^2 sdd) by the factor k in (0, 1] of least J that
+   meets the bounds, a one-dimensional search on a grid of k (not the J-optimal timing);
+   verified (:mod:`~wmm_gym.refine.verify`) on ``density`` times the grid, with a retry on a
+   finer grid and bounds shrunk by ``RETRY_SHRINK`` when the first timing fails by a hair;
+3. direct collocation (:mod:`wmm_gym.refine.collocation`, when present) warm-started from the
+   re-timed motion, densified and verified the same way.
+
+The result is the verified stage of least J that is better than the RPA candidate's; every
+stage that fails to converge, to verify or to improve leaves a one-line reason, and the result
+falls back to the best verified one before it (re-timed, else RPA): never a worse or an
+unverified motion.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wmm_gym.model import dynamics
+from wmm_gym.refine.retime import GeometricPath, Retiming, RetimingError, retime
+from wmm_gym.refine.types import Motion
+from wmm_gym.refine.verify import VerifyReport, motion_cost, verify
+
+#: grid of the first re-timing; the retry's grid and bound margin
+GRID = 1000
+RETRY_GRID = 2000
+RETRY_SHRINK = 3e-4
+#: samples of the motions kept in results (>= 1,000, uniform in t)
+OUTPUT_SAMPLES = 1000
+
+
+@dataclass(frozen=True)
+class StageReport:
+    """One stage: ``name``; ``T``, ``J`` (nan when it produced nothing); ``ok`` verified (and
+    better than the RPA candidate); ``reason`` one line when not ok; ``seconds``; ``verify``."""
+
+    name: str
+    T: float = float("nan")
+    J: float = float("nan")
+    ok: bool = False
+    reason: str = ""
+    seconds: float = 0.0
+    verify: VerifyReport | None = None
+
+
+@dataclass(frozen=True)
+class Refined:
+    """A refined result.
+
+    ``stage`` the accepted stage: "collocation", "retimed" or "rpa"; ``T``, ``J`` its travel
+    time (s) and cost of eq. (7); ``reason`` one line: why the later stages were not accepted
+    (empty when the last stage was); ``motion`` the accepted :class:`Motion` (uniform in t,
+    ``OUTPUT_SAMPLES`` samples); ``rpa`` the RPA candidate's :class:`Motion`; ``rpa_T``,
+    ``rpa_J``; ``x`` the RPA candidate; ``stages`` {name: :class:`StageReport`}.
+    """
+
+    stage: str
+    T: float
+    J: float
+    reason: str
+    motion: Motion
+    rpa: Motion
+    rpa_T: float
+    rpa_J: float
+    x: np.ndarray
+    stages: dict[str, StageReport] = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """Plain values for JSON: the accepted stage, T, J, reason, and per-stage T, ok, seconds."""
+        return {
+            "stage": self.stage,
+            "T": float(self.T),
+            "J": float(self.J),
+            "reason": self.reason,
+            "stages": {
+                k: {"T": s.T, "J": s.J, "ok": s.ok, "reason": s.reason, "seconds": s.seconds,
+                    "forward_deviation": (s.verify.forward_deviation if s.verify else None)}
+                for k, s in self.stages.items()
+            },
+        }
+
+
+def rpa_motion(evaluator, x: np.ndarray, samples: int = OUTPUT_SAMPLES) -> Motion:
+    """The RPA candidate's motion at ``samples`` uniform times (its own timing)."""
+    tr = evaluator.trajectory(x, samples=samples)
+    return Motion(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, tau=tr.tau, T=tr.T)
+
+
+def slowed(r: Retiming, k: float) -> Retiming:
+    """The timing with path velocity k sd (k in (0, 1]): x k^2, u k^2, times / k."""
+    return Retiming(s=r.s, x=r.x * k * k, u=r.u * k * k, t=r.t / k, T=r.T / k,
+                    constraints=r.constraints, path=r.path)
+
+
+def _within_bounds(problem, m: Motion) -> bool:
+    lim = problem.limits
+    ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+    tol = 1e-5 * ref
+    return bool(np.all(m.tau <= lim.tau_max + tol) and np.all(m.tau >= lim.tau_min - tol))
+
+
+def best_slowdown(problem, r: Retiming, samples: int = 2000) -> tuple[Retiming, str]:
+    """The uniformly slowed timing of least J meeting the torque and E/T bounds (module doc)."""
+    c = problem.cost
+    if c.alpha == 0.0 and c.et_max is None:
+        return r, ""
+    best, best_J = None, np.inf
+    for k in np.r_[1.0, np.geomspace(1.0, 0.2, 81)[1:]]:
+        cand = slowed(r, float(k))
+        m = cand.motion(samples)
+        J, et = motion_cost(problem, m)
+        ok = _within_bounds(problem, m) and (c.et_max is None or et <= c.et_max * (1 - 1e-6))
+        if ok and J < best_J:
+            best, best_J = cand, J
+    if best is None:
+        raise RetimingError("no uniform slow-down of the time-optimal timing meets the E/T bound")
+    return best, ""
+
+
+def _retime_stage(evaluator, x, *, grid, verify_opts):
+    """(StageReport, Retiming or None, dense Motion or None)."""
+    problem = evaluator.problem
+    path = GeometricPath(evaluator.parametrisation, x)
+    last = ""
+    for K, shrink in ((grid, 0.0), (max(grid, RETRY_GRID), RETRY_SHRINK)):
+        try:
+            r = retime(problem, path, grid=K, shrink=shrink)
+            r, _ = best_slowdown(problem, r)
+        except RetimingError as e:
+            last = str(e)
+            continue
+        dense = r.motion(10 * K + 1)
+        rep = verify(problem, dense, mesh_points=K, goal_q=path.goal_q, **verify_opts)
+        J, _ = motion_cost(problem, dense)
+        if rep.ok:
+            return StageReport("retimed", r.T, J, True, "", 0.0, rep), r, dense
+        last = f"re-timed motion (grid {K}) {rep.reason}"
+    return StageReport("retimed", reason=last or "re-timing failed"), None, None
+
+
+def densify(problem, m: Motion, factor: int) -> Motion:
+    """``m`` at ``factor`` times its samples, q by quintic Hermite interpolation of (q, qd, qdd)
+    in t, torques recomputed by the project's dynamics."""
+    from scipy.interpolate import BPoly
+
+    t = np.linspace(0.0, m.T, factor * (len(m) - 1) + 1)
+    y = np.stack([m.q, m.qd, m.qdd], axis=1)  # (N, 3, n)
+    poly = BPoly.from_derivatives(m.t, y)
+    q, qd, qdd = poly(t), poly.derivative(1)(t), poly.derivative(2)(t)
+    coef = dynamics.coefficients(problem.robot, q[None], qd[None], qdd[None])
+    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.D_tau[0] + coef.Q_tau[0], T=m.T)
+
+
+def _collocation_stage(problem, warm: Motion, *, max_iter, verify_opts):
+    """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``."""
+    try:
+        from wmm_gym.refine.collocation import collocate
+    except ImportError as e:
+        return StageReport("collocation", reason=f"collocation unavailable ({e})"), None
+    try:
+        res = collocate(problem, warm, max_iter=max_iter, mesh_tol=1e-3, verbose=False)
+    except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
+        why = f"collocation raised {type(e).__name__}: {e}"
+        return StageReport("collocation", reason=why), None
+    if not res.success or res.motion is None:
+        why = f"collocation did not converge: {res.message}"
+        return StageReport("collocation", reason=why), None
+    N = int(res.mesh[-1][0]) if res.mesh else len(res.motion)
+    factor = max(1, int(np.ceil(10 * N / max(len(res.motion) - 1, 1))))
+    dense = densify(problem, res.motion, factor)
+    # the collocation chooses its own final arm configuration for an MPP goal
+    rep = verify(problem, dense, mesh_points=N, **verify_opts)
+    J, _ = motion_cost(problem, dense)
+    if not rep.ok:
+        return StageReport("collocation", dense.T, J, False, f"collocation {rep.reason}",
+                           verify=rep), None
+    return StageReport("collocation", dense.T, J, True, "", verify=rep), dense
+
+
+def _resample(problem, m: Motion, samples: int, retiming: Retiming | None) -> Motion:
+    if retiming is not None:
+        return retiming.motion(samples)
+    if len(m) == samples:
+        return m
+    t = np.linspace(0.0, m.T, samples)
+    from scipy.interpolate import BPoly
+
+    poly = BPoly.from_derivatives(m.t, np.stack([m.q, m.qd, m.qdd], axis=1))
+    q, qd, qdd = poly(t), poly.derivative(1)(t), poly.derivative(2)(t)
+    tau = np.stack([np.interp(t, m.t, m.tau[:, j]) for j in range(m.tau.shape[1])], 1)
+    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=tau, T=m.T)
+
+
+def refine(
+    evaluator,
+    x: np.ndarray,
+    *,
+    collocation: bool = True,
+    grid: int = GRID,
+    max_iter: int = 500,
+    samples: int = OUTPUT_SAMPLES,
+    forward: bool = True,
+) -> Refined:
+    """Refine the RPA candidate ``x`` of ``evaluator`` (see the module).
+
+    Parameters
+    ----------
+    evaluator : :class:`wmm_gym.rpa.evaluator.Evaluator` of the problem.
+    x : (d,) the RPA candidate (feasible: else nothing is refined and the reason says so).
+    collocation : run the collocation stage.
+    grid : re-timing grid points.  max_iter : the collocation's iteration budget.
+    samples : samples of the returned motions (uniform in t, at least 1,000 for output).
+    forward : run the forward simulation in the verification.
+    """
+    x = np.asarray(x, dtype=float)
+    problem = evaluator.problem
+    e = evaluator.evaluate(x)
+    rpa = rpa_motion(evaluator, x, samples)
+    rpa_T, rpa_J = float(e.T[0]), float(e.J[0])
+    stages = {"rpa": StageReport("rpa", rpa_T, rpa_J, bool(e.feasible[0]),
+                                 "" if e.feasible[0] else "RPA candidate infeasible")}
+    if not e.feasible[0]:
+        return Refined("rpa", rpa_T, rpa_J, "the RPA candidate is infeasible: nothing to refine",
+                       rpa, rpa, rpa_T, rpa_J, x, stages)
+    opts = {"forward": forward}
+    best = ("rpa", rpa_J, rpa, None)
+    reasons = []
+    t0 = time.perf_counter()
+    rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts)
+    rep = _timed(rep, t0)
+    if rep.ok and not rep.J < rpa_J:
+        rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
+    stages["retimed"] = rep
+    if rep.ok:
+        best = ("retimed", rep.J, dense, r)
+    else:
+        reasons.append(rep.reason)
+    if collocation:
+        t0 = time.perf_counter()
+        warm = best[2] if best[0] == "retimed" else rpa
+        crep, cdense = _collocation_stage(problem, warm, max_iter=max_iter,
+                                          verify_opts=opts)
+        crep = _timed(crep, t0)
+        if crep.ok and not crep.J < best[1]:
+            why = f"collocation J {crep.J:.4f} not below {best[0]}'s {best[1]:.4f}"
+            crep = _replace(crep, ok=False, reason=why)
+        stages["collocation"] = crep
+        if crep.ok:
+            best = ("collocation", crep.J, cdense, None)
+        else:
+            reasons.append(crep.reason)
+    name, J, m, r_best = best
+    motion = rpa if name == "rpa" else _resample(problem, m, samples, r_best)
+    return Refined(name, float(motion.T), float(J), "; ".join(reasons), motion, rpa, rpa_T,
+                   rpa_J, x, stages)
+
+
+def _replace(rep: StageReport, **kw) -> StageReport:
+    from dataclasses import replace
+
+    return replace(rep, **kw)
+
+
+def _timed(rep: StageReport, t0: float) -> StageReport:
+    return _replace(rep, seconds=time.perf_counter() - t0)
