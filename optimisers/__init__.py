@@ -23,6 +23,7 @@ from optimisers.base import (
     as_evaluator,
     minimize,
 )
+from optimisers.refine import refine
 from optimisers.registry import available, get, register, register_lazy
 
 RL_INSTALL = 'pip install -e ".[rl]"'
@@ -41,6 +42,7 @@ __all__ = [
     "available",
     "get",
     "minimize",
+    "refine",
     "register",
     "register_lazy",
 ]
