@@ -1,0 +1,87 @@
+"""The refinement pipeline's fallbacks: a collocation that fails to converge, raises, or returns
+a motion that breaks a bound leaves the verified re-timed result with its reason; a re-timing that
+fails leaves the RPA result. Never a worse or an unverified result."""
+
+import dataclasses
+import sys
+import types
+
+import numpy as np
+import pytest
+
+import optimisers
+from wmm_gym.model import dynamics
+from wmm_gym.refine import pipeline
+from wmm_gym.refine.retime import RetimingError
+from wmm_gym.rpa.evaluator import Evaluator
+
+
+@dataclasses.dataclass
+class _Result:
+    success: bool
+    message: str
+    motion: object
+    J: float
+    mesh: list
+
+
+def _fake(monkeypatch, collocate):
+    mod = types.ModuleType("wmm_gym.refine.collocation")
+    mod.collocate = collocate
+    mod.CollocationResult = _Result
+    monkeypatch.setitem(sys.modules, "wmm_gym.refine.collocation", mod)
+
+
+@pytest.fixture(scope="module")
+def ev():
+    return Evaluator("p1")
+
+
+def test_collocation_not_converged_falls_back_to_retimed(ev, monkeypatch):
+    _fake(monkeypatch, lambda problem, warm, **kw: _Result(False, "iteration limit", None, 0, []))
+    R = pipeline.refine(ev, ev.initial_guess(), forward=False)
+    assert R.stage == "retimed" and R.stages["retimed"].ok
+    assert "did not converge: iteration limit" in R.reason
+    assert R.T < R.rpa_T and R.J == pytest.approx(R.T)
+    assert len(R.motion) == 1000 and np.allclose(np.diff(R.motion.t), R.T / 999)
+
+
+def test_collocation_breaking_a_bound_is_rejected(ev, monkeypatch):
+    def too_fast(problem, warm, **kw):  # the warm start, 5 % faster: the torques exceed bounds
+        k = 0.95
+        qd, qdd = warm.qd / k, warm.qdd / k**2
+        c = dynamics.coefficients(problem.robot, warm.q[None], qd[None], qdd[None])
+        m = dataclasses.replace(warm, t=warm.t * k, T=warm.T * k, qd=qd, qdd=qdd,
+                                tau=c.D_tau[0] + c.Q_tau[0])
+        return _Result(True, "ok", m, m.T, [(len(m) // 10, m.T)])
+
+    _fake(monkeypatch, too_fast)
+    R = pipeline.refine(ev, ev.initial_guess(), forward=False)
+    assert R.stage == "retimed"
+    assert not R.stages["collocation"].ok and "torque" in R.stages["collocation"].reason
+    assert R.T == pytest.approx(R.stages["retimed"].T)
+
+
+def test_collocation_raising_and_retiming_failing_fall_back_to_rpa(ev, monkeypatch):
+    def boom(problem, warm, **kw):
+        raise RuntimeError("solver crashed")
+
+    def no_timing(*a, **kw):
+        raise RetimingError("no timing")
+
+    _fake(monkeypatch, boom)
+    monkeypatch.setattr(pipeline, "retime", no_timing)
+    x = ev.initial_guess()
+    R = optimisers.refine(ev, x, forward=False)
+    assert R.stage == "rpa" and "no timing" in R.reason and "solver crashed" in R.reason
+    assert R.T == R.rpa_T == pytest.approx(float(ev.evaluate(x).T[0]))
+
+
+def test_refine_result_of_an_optimiser(ev, monkeypatch):
+    _fake(monkeypatch, lambda problem, warm, **kw: _Result(False, "off", None, 0, []))
+    res = optimisers.minimize("random", ev, budget=64, seed=0)
+    R = optimisers.refine(ev, res)
+    assert R.rpa_J == pytest.approx(res.J)
+    assert R.J <= R.rpa_J
+    if R.stage == "retimed":
+        assert R.stages["retimed"].verify.forward_deviation < 0.02
