@@ -195,6 +195,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_option_argument(p, "an option of the optimiser (repeatable), e.g. --option sigma0=0.2")
     p.add_argument("--no-figures", action="store_true", help="write solution.json only")
+    p.add_argument(
+        "--no-refine",
+        action="store_true",
+        help="the paper's method alone: skip the re-timing and collocation of the best path",
+    )
 
     p = sub.add_parser(
         "show",
@@ -292,8 +297,13 @@ def solve(
     figures: bool = True,
     progress: bool = True,
     stop: Any = None,
+    refine: bool = True,
 ) -> tuple[Path, dict[str, Any]]:
-    """Solve one problem; write ``out/solution.json`` and the figures.
+    """Solve one problem; write ``out/solution.json``, ``out/trajectory.csv`` and the figures.
+
+    ``refine``: refine the best feasible candidate (``optimisers.refine``: time-optimal
+    re-timing, collocation, verification); the record keeps both scores (``rpa``,
+    ``refined``) and the accepted ``trajectory``.
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
@@ -333,11 +343,35 @@ def solve(
     record = solution_io.solution_record(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
+    record.update(_refinement(evaluator, result, refine and not interrupted))
     solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
+    import numpy as np
+
+    from wmm_gym.refine.types import Motion
+
+    motion = Motion(**{k: np.asarray(v) for k, v in record["trajectory"].items()},
+                    T=record["trajectory"]["t"][-1])
+    solution_io.write_trajectory_csv(out / solution_io.TRAJECTORY_CSV, motion, problem.robot.na)
     if figures:
         trajectory = evaluator.trajectory(result.x)
         solution_io.render_figures(problem, trajectory, out)
+        if record["refined"]["stage"] != "rpa":
+            solution_io.render_refined_figure(evaluator.problem, record, out)
     return out, record
+
+
+def _refinement(evaluator: Any, result: Any, refine: bool) -> dict[str, Any]:
+    """The ``rpa``, ``refined`` and ``trajectory`` keys of a solve's record."""
+    import optimisers
+    from experiments import solution_io
+    from wmm_gym.refine.pipeline import rpa_motion
+
+    if refine and result.feasible:
+        return solution_io.refinement_record(optimisers.refine(evaluator, result))
+    why = "not refined (--no-refine)" if not refine and result.feasible else (
+        "not refined: no feasible candidate" if not result.feasible else "not refined"
+    )
+    return solution_io.unrefined_record(rpa_motion(evaluator, result.x), result.T, result.J, why)
 
 
 def _describe(record: dict[str, Any]) -> str:
@@ -346,7 +380,13 @@ def _describe(record: dict[str, Any]) -> str:
         return f"no feasible trajectory found (cost {record['cost']:.5g}; violated: {failed})"
     ref = record.get("reference") or {}
     paper = f" (paper: T = {ref['T']:.2f} s)" if ref.get("T") is not None else ""
-    return f"T = {record['T']:.4f} s, J = {record['J']:.4f}{paper}"
+    text = f"T = {record['T']:.4f} s, J = {record['J']:.4f}{paper}"
+    refined = record.get("refined") or {}
+    if refined.get("stage", "rpa") != "rpa":
+        text += f"; refined ({refined['stage']}): T = {refined['T']:.4f} s, J = {refined['J']:.4f}"
+    if refined.get("reason"):
+        text += f" [{refined['reason']}]"
+    return text
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
@@ -360,6 +400,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             options=dict(args.option),
             figures=not args.no_figures,
             stop=lambda: flag.stopped,
+            refine=not args.no_refine,
         )
     print(f"{record['problem']} with {record['optimiser']}: {_describe(record)}")
     if record["interrupted"]:

@@ -221,3 +221,111 @@ def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[P
     from wmm_gym.envs import render
 
     return [Path(p) for p in render.plot_solution_figures(problem, trajectory, Path(out_dir))]
+
+
+TRAJECTORY_CSV = "trajectory.csv"
+"""Name of the refined trajectory's CSV file inside a run directory."""
+
+
+def trajectory_record(motion: Any) -> dict[str, Any]:
+    """``{"t", "q", "qd", "qdd", "tau"}`` of a motion as lists (MODEL.md's column orders)."""
+    return {k: getattr(motion, k).tolist() for k in ("t", "q", "qd", "qdd", "tau")}
+
+
+def refinement_record(refined: Any) -> dict[str, Any]:
+    """The keys ``rpa``, ``refined`` and ``trajectory`` of a solution record.
+
+    ``refined``: a :class:`wmm_gym.refine.pipeline.Refined` (``optimisers.refine``'s result).
+    ``rpa``: the search's own T and J; ``refined``: T, J, the accepted ``stage``
+    ("collocation", "retimed" or "rpa"), the one-line ``reason`` later stages were not
+    accepted, and per-stage T, J, verification and seconds; ``trajectory``: the accepted motion
+    at uniform times.
+    """
+    summary = refined.summary()
+    stages = {
+        name: {k: (json_number(v) if isinstance(v, float) else v) for k, v in s.items()}
+        for name, s in summary["stages"].items()
+    }
+    return {
+        "rpa": {"T": json_number(refined.rpa_T), "J": json_number(refined.rpa_J)},
+        "refined": {
+            "T": json_number(refined.T),
+            "J": json_number(refined.J),
+            "stage": refined.stage,
+            "reason": refined.reason,
+            "stages": stages,
+        },
+        "trajectory": trajectory_record(refined.motion),
+    }
+
+
+def unrefined_record(motion: Any, T: float, J: float, reason: str) -> dict[str, Any]:
+    """:func:`refinement_record`'s keys for a run that was not refined (``reason`` says why)."""
+    return {
+        "rpa": {"T": json_number(T), "J": json_number(J)},
+        "refined": {"T": json_number(T), "J": json_number(J), "stage": "rpa", "reason": reason,
+                    "stages": {}},
+        "trajectory": trajectory_record(motion),
+    }
+
+
+def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
+    """The motion as CSV with a header: ``t``, then q, qd, qdd (x, y, theta, qa1..) and tau
+    (tau_R, tau_L, tau_a1..) columns, one row per sample (SI units, radians)."""
+    import numpy as np
+
+    qn = ["x", "y", "theta"] + [f"qa{j + 1}" for j in range(na)]
+    head = ["t"] + qn + [f"d_{c}" for c in qn] + [f"dd_{c}" for c in qn]
+    head += ["tau_R", "tau_L"] + [f"tau_a{j + 1}" for j in range(na)]
+    data = np.column_stack([motion.t, motion.q, motion.qd, motion.qdd, motion.tau])
+    lines = [",".join(head)] + [",".join(f"{v:.10g}" for v in row) for row in data]
+    return atomic_write(path, ("\n".join(lines) + "\n").encode())
+
+
+def render_refined_figure(problem: Any, record: Mapping[str, Any], out_dir: Path | str) -> Path:
+    """``out_dir/refined.png``: the refined trajectory's platform path and torques (solid) with
+    the RPA one faintly beside them, from a record's ``trajectory`` and its ``x``'s replay."""
+    import numpy as np
+
+    use_agg()
+    import matplotlib.pyplot as plt
+
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    ev = Evaluator(problem)
+    rpa = ev.trajectory(np.asarray(record["x"], dtype=float), samples=1000)
+    tr = {k: np.asarray(v, dtype=float) for k, v in record["trajectory"].items()}
+    ref = record.get("refined", {})
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 5))
+    for ob in problem.obstacles:
+        if ob.kind == "polygon":
+            ax0.fill(*np.asarray(ob.vertices).T, color="0.6")
+        else:
+            ax0.add_patch(plt.Circle(ob.center, ob.radius, color="0.6"))
+    W, H = problem.floor
+    ax0.plot([0, W, W, 0, 0], [0, 0, H, H, 0], "k-", lw=0.8)
+    ax0.plot(rpa.q[:, 0], rpa.q[:, 1], color="C0", alpha=0.3, label=f"RPA, T = {rpa.T:.3f} s")
+    ax0.plot(tr["q"][:, 0], tr["q"][:, 1], color="C1",
+             label=f"{ref.get('stage', 'refined')}, T = {tr['t'][-1]:.3f} s")
+    ax0.set_aspect("equal")
+    ax0.set_xlabel("x (m)")
+    ax0.set_ylabel("y (m)")
+    ax0.set_title(f"{problem.id}: platform path")
+    ax0.legend(loc="best", fontsize=8)
+    lim = problem.limits
+    for j in range(tr["tau"].shape[1]):
+        ax1.plot(rpa.t, rpa.tau[:, j], color=f"C{j}", alpha=0.25)
+        ax1.plot(tr["t"], tr["tau"][:, j], color=f"C{j}", label=f"tau {j + 1}")
+        for b in (lim.tau_min[j], lim.tau_max[j]):
+            if np.isfinite(b):
+                ax1.axhline(b, color=f"C{j}", ls=":", lw=0.8)
+    ax1.set_xlabel("t (s)")
+    ax1.set_ylabel("torque (N m)")
+    ax1.set_title(f"{problem.id}: torques (refined solid, RPA faint)")
+    ax1.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    path = Path(out_dir) / "refined.png"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -278,7 +278,7 @@ def retime(
     ----------
     problem : the problem as evaluated (``Evaluator.problem``): robot, limits, stability.
     path : the geometric path (:class:`GeometricPath`).
-    grid : K, points of the uniform grid on s in [0, 1].
+    grid : K, points of the uniform grid on s in [0, 1] (the paths' knots are added).
     zmp_sides, shrink : see :func:`path_constraints`.
 
     Raises
@@ -287,7 +287,11 @@ def retime(
     """
     if grid < 3:
         raise ValueError(f"grid is {grid}; expected at least 3 points")
-    s = np.linspace(0.0, 1.0, int(grid))
+    # the paths' knots are grid points: the torques have kinks there (the highest derivative
+    # of the splines jumps), which a grid point between them would miss
+    knots = path.parametrisation.path_knots()
+    s = np.union1d(np.linspace(0.0, 1.0, int(grid)), knots)
+    s = s[np.r_[True, np.diff(s) > 1e-9]]
     con = path_constraints(problem, path(s), zmp_sides=zmp_sides, shrink=shrink)
     x, u = solve_topp(con, s)
     sd = np.sqrt(x)
