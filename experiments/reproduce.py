@@ -40,6 +40,7 @@ from experiments.solution_io import (
     read_solution,
     reference_record,
     render_figures,
+    render_refined_figure,
     replay_mismatch,
     solution_record,
     write_json,
@@ -279,6 +280,7 @@ class RunOutputs:
     directory: Path
     figures: tuple[Path, ...]
     replay_note: str = ""
+    refined: dict[str, Any] | None = None  # the record's "refined" scores (T, J, stage, reason)
 
 
 def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
@@ -293,8 +295,10 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
         except (ValueError, FileNotFoundError):
             saved = {"x": None}
         figures = tuple(directory / name for name in index.read_text().split())
-        if saved["x"] == row["x"] and all(f.is_file() for f in figures):
-            return RunOutputs(label, directory, figures, replay_mismatch(saved))
+        if saved["x"] == row["x"] and all(f.is_file() for f in figures) and "refined" in saved:
+            return RunOutputs(
+                label, directory, figures, replay_mismatch(saved), saved.get("refined")
+            )
     from wmm_gym.rpa.evaluator import Evaluator
 
     problem = load_problem(row["problem"])
@@ -303,11 +307,29 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
     if "steps" in row:
         extra["steps"] = row["steps"]
     record = solution_record(problem, evaluator, row, budget=row["budget"], **extra)
+    record.update(_refinement(evaluator, row))
     write_json(directory / SOLUTION_FILE, record)
     trajectory = evaluator.trajectory(np.asarray(row["x"]))
     figures = tuple(render_figures(problem, trajectory, directory))
+    if record["refined"]["stage"] != "rpa":
+        figures += (render_refined_figure(evaluator.problem, record, directory),)
     index.write_text("\n".join(str(f.relative_to(directory)) for f in figures) + "\n")
-    return RunOutputs(label, directory, figures, replay_mismatch(record))
+    return RunOutputs(label, directory, figures, replay_mismatch(record), record["refined"])
+
+
+def _refinement(evaluator: Any, row: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``rpa``, ``refined`` and ``trajectory`` keys of a row's record: the joint runs'
+    feasible candidates refined (``optimisers.refine``), the others kept as they are."""
+    import optimisers
+    from experiments.solution_io import refinement_record, unrefined_record
+    from wmm_gym.refine.pipeline import rpa_motion
+
+    x = np.asarray(row["x"], dtype=float)
+    if row["feasible"] and row.get("variant", "joint") == "joint":
+        return refinement_record(optimisers.refine(evaluator, x))
+    why = "not refined: infeasible" if not row["feasible"] else "not refined: two-step variant"
+    return unrefined_record(rpa_motion(evaluator, x), row["T"] or math.nan,
+                            row["J"] or math.nan, why)
 
 
 def _fmt(value: Any, digits: int = 2) -> str:
@@ -316,10 +338,18 @@ def _fmt(value: Any, digits: int = 2) -> str:
     return f"{float(value):.{digits}f}"
 
 
-def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """One line per run, ours beside the paper's: the data of ``table.md`` / ``table.csv``."""
+def table_rows(
+    rows: Sequence[Mapping[str, Any]], refined: Mapping[str, Any] | None = None
+) -> list[dict[str, Any]]:
+    """One line per run, ours beside the paper's: the data of ``table.md`` / ``table.csv``.
+
+    ``refined``: {run label: the record's "refined" scores} (RunOutputs.refined): the refined
+    T, J and accepted stage beside the RPA search's.
+    """
     out = []
+    refined = refined or {}
     for row in rows:
+        ref_scores = refined.get(run_label(row)) or {}
         problem = load_problem(row["problem"])
         ref = reference_record(problem)
         variant = row.get("variant", "joint")
@@ -331,6 +361,9 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "feasible": bool(row["feasible"]),
                 "T": row["T"],
                 "J": row["J"],
+                "refined_T": ref_scores.get("T"),
+                "refined_J": ref_scores.get("J"),
+                "refined_stage": ref_scores.get("stage"),
                 "paper_T": ref["T"] if variant == "joint" else PAPER_TWO_STEP["arms"],
                 "paper_J": ref["J"] if variant == "joint" else None,
                 "evaluations": row.get("evaluations"),
@@ -346,13 +379,16 @@ def table_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
 def table_markdown(lines: Sequence[Mapping[str, Any]]) -> str:
     """The comparison table as markdown."""
     head = (
-        "| problem | robot | feasible | T (s) | J | paper T (s) | paper J | evaluations "
-        "| run time (s) | paper's note |\n|---|---|---|---|---|---|---|---|---|---|\n"
+        "| problem | robot | feasible | RPA T (s) | RPA J | refined T (s) | refined J | stage "
+        "| paper T (s) | paper J | evaluations | run time (s) | paper's note |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     body = "".join(
         f"| {line['problem']}{'' if line['variant'] == 'joint' else ' ' + line['variant']} "
         f"| {line['robot']} | {'yes' if line['feasible'] else 'no'} | {_fmt(line['T'])} "
-        f"| {_fmt(line['J'])} | {_fmt(line['paper_T'])} | {_fmt(line['paper_J'])} "
+        f"| {_fmt(line['J'])} | {_fmt(line.get('refined_T'), 3)} "
+        f"| {_fmt(line.get('refined_J'), 3)} | {line.get('refined_stage') or '-'} "
+        f"| {_fmt(line['paper_T'])} | {_fmt(line['paper_J'])} "
         f"| {line['evaluations']} | {_fmt(line['wall_time'], 1)} | {line['paper_note']} |\n"
         for line in lines
     )
@@ -425,7 +461,7 @@ def report_markdown(
         "",
         "## Scores",
         "",
-        table_markdown(table_rows(rows)),
+        table_markdown(table_rows(rows, {k: o.refined for k, o in outputs.items()})),
     ]
     stale = [f"{label} ({o.replay_note})" for label, o in outputs.items() if o.replay_note]
     if stale:
@@ -526,7 +562,7 @@ def reproduce(
 
     written = plots.plot_runs(list(rows), out, curves=("evaluations",)) if rows else []
     curves = [p for p in written if p.suffix == ".png"]
-    lines = table_rows(rows)
+    lines = table_rows(rows, {k: o.refined for k, o in outputs.items()})
     table_md = out / "table.md"
     table_md.write_text(table_markdown(lines) + "\n" + two_step_markdown(rows))
     table_path = out / "table.csv"
