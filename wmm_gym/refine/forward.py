@@ -96,9 +96,14 @@ class Rollout:
     message: str
 
 
-def rollout(robot: RobotModel, motion: Motion, *, rtol: float = 1e-8, atol: float = 1e-10):
+def rollout(robot: RobotModel, motion: Motion, *, rtol: float = 1e-6, atol: float = 1e-8):
     """Integrate the forward dynamics under ``motion.tau`` (feedback-free) with scipy's
-    ``solve_ivp`` (RK45); compare with ``motion.q`` at the motion's sample times."""
+    ``solve_ivp`` (RK45); compare with ``motion.q`` at the motion's sample times.
+
+    The deviation includes the integrator's own error (``rtol``, ``atol``): with the default
+    tolerances it is a check at the millimetre level, not a precise measurement; tighter ones
+    cost many more steps (the interpolated torques have a kink at every sample).
+    """
     from scipy.integrate import solve_ivp
 
     n, nq = robot.ntau, robot.nq

@@ -4,9 +4,10 @@ Stages (issue 12):
 
 1. the RPA candidate itself, feasible by the evaluator (the fallback of last resort);
 2. its path re-timed time-optimally (:mod:`~wmm_gym.refine.retime`); for a cost with an effort
-   term (alpha > 0) or an E/T tolerance, the time-optimal timing is then slowed uniformly in
-   the path velocity (sd -> k sd, so sdd -> k^2 sdd) by the factor k in (0, 1] of least J that
-   meets the bounds, a one-dimensional search on a grid of k (not the J-optimal timing);
+   term (alpha > 0) or an E/T tolerance, the re-timing is time-optimal under the torque bounds
+   of the effort-weighted joints lowered by a factor rho, then slowed uniformly in the path
+   velocity (sd -> k sd, so sdd -> k^2 sdd), with (rho, k) of least J meeting every bound
+   taken from grids (a heuristic two-parameter family, not the J-optimal timing);
    verified (:mod:`~wmm_gym.refine.verify`) on ``density`` times the grid, with a retry on a
    finer grid and bounds shrunk by ``RETRY_SHRINK`` when the first timing fails by a hair;
 3. direct collocation (:mod:`wmm_gym.refine.collocation`, when present) warm-started from the
@@ -108,22 +109,40 @@ def _within_bounds(problem, m: Motion) -> bool:
     return bool(np.all(m.tau <= lim.tau_max + tol) and np.all(m.tau >= lim.tau_min - tol))
 
 
-def best_slowdown(problem, r: Retiming, samples: int = 2000) -> tuple[Retiming, str]:
-    """The uniformly slowed timing of least J meeting the torque and E/T bounds (module doc)."""
+def best_slowdown(problem, r: Retiming, samples: int = 1000) -> tuple[Retiming | None, float]:
+    """The uniformly slowed timing of least J meeting the torque and E/T bounds, and its J
+    (None, inf when no k in the grid meets them)."""
     c = problem.cost
-    if c.alpha == 0.0 and c.et_max is None:
-        return r, ""
     best, best_J = None, np.inf
-    for k in np.r_[1.0, np.geomspace(1.0, 0.2, 81)[1:]]:
+    for k in np.r_[1.0, np.geomspace(1.0, 0.25, 31)[1:]]:
         cand = slowed(r, float(k))
         m = cand.motion(samples)
         J, et = motion_cost(problem, m)
         ok = _within_bounds(problem, m) and (c.et_max is None or et <= c.et_max * (1 - 1e-6))
         if ok and J < best_J:
             best, best_J = cand, J
+    return best, best_J
+
+
+def effort_aware(problem, path, grid: int, shrink: float) -> Retiming:
+    """The re-timing of least J for costs with an effort term or an E/T bound (module doc):
+    time-optimal under the torque bounds of the effort-weighted joints lowered by a factor rho
+    (8 values of rho in [0.1, 1]), each then slowed uniformly by the best k."""
+    w = np.asarray(problem.cost.w, dtype=float)
+    w = np.zeros(problem.robot.ntau) if w.size == 0 else w
+    best, best_J = None, np.inf
+    for rho in np.geomspace(1.0, 0.1, 8):
+        scale = np.where(w > 0, rho, 1.0)
+        try:
+            r = retime(problem, path, grid=grid, shrink=shrink, tau_scale=scale)
+        except RetimingError:
+            continue
+        cand, J = best_slowdown(problem, r)
+        if cand is not None and J < best_J:
+            best, best_J = cand, J
     if best is None:
-        raise RetimingError("no uniform slow-down of the time-optimal timing meets the E/T bound")
-    return best, ""
+        raise RetimingError("no re-timing of the path meets the torque and E/T bounds")
+    return best
 
 
 def _retime_stage(evaluator, x, *, grid, verify_opts):
@@ -132,9 +151,12 @@ def _retime_stage(evaluator, x, *, grid, verify_opts):
     path = GeometricPath(evaluator.parametrisation, x)
     last = ""
     for K, shrink in ((grid, 0.0), (max(grid, RETRY_GRID), RETRY_SHRINK)):
+        c = problem.cost
         try:
-            r = retime(problem, path, grid=K, shrink=shrink)
-            r, _ = best_slowdown(problem, r)
+            if c.alpha == 0.0 and c.et_max is None:
+                r = retime(problem, path, grid=K, shrink=shrink)
+            else:
+                r = effort_aware(problem, path, K, shrink)
         except RetimingError as e:
             last = str(e)
             continue

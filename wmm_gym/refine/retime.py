@@ -114,26 +114,35 @@ class PathConstraints:
 
 
 def _bound_rows(lo, hi, offset, m, name, scale):
-    """Rows of F, g for ``lo <= v[offset + j] <= hi`` (finite bounds only)."""
+    """Rows of F, g for ``lo <= v[offset + j] <= hi`` (finite bounds only), scaled by ``scale``
+    (a float or one per joint)."""
     F, g, rows = [], [], []
+    scale = np.broadcast_to(np.asarray(scale, dtype=float), (len(hi),))
     for j in range(len(hi)):
         for sign, bound, tag in ((1.0, hi[j], "max"), (-1.0, lo[j], "min")):
             if np.isfinite(bound):
                 r = np.zeros(m)
                 r[offset + j] = sign
                 F.append(r)
-                g.append(sign * bound * scale)
+                g.append(sign * bound * scale[j])
                 rows.append(f"{name}_{tag}[{j}]")
     return F, g, rows
 
 
 def path_constraints(
-    problem: Problem, path: PathSamples, *, zmp_sides: int = ZMP_SIDES, shrink: float = 0.0
+    problem: Problem,
+    path: PathSamples,
+    *,
+    zmp_sides: int = ZMP_SIDES,
+    shrink: float = 0.0,
+    tau_scale: np.ndarray | None = None,
 ) -> PathConstraints:
     """The bounds of ``problem`` on the path samples, in TOPP's canonical form (see the module).
 
     ``shrink`` in [0, 1): every torque, velocity and acceleration bound is multiplied by
     ``1 - shrink`` and the ZMP polygon shrunk alike (a safety margin for the verification).
+    ``tau_scale`` (2 + na,) in (0, 1]: the torque bounds further multiplied per joint (the
+    pipeline lowers the weighted joints' torques for effort costs and E/T bounds).
     """
     robot, lim = problem.robot, problem.limits
     q, q1, q2 = (a[None] for a in (path.q, path.q_s, path.q_ss))
@@ -154,7 +163,8 @@ def path_constraints(
     a, b, c = (np.concatenate(p, axis=1) for p in (parts_a, parts_b, parts_c))
     m = a.shape[1]
     keep = 1.0 - shrink
-    F, g, rows = _bound_rows(lim.tau_min, lim.tau_max, 0, m, "tau", keep)
+    tau_keep = keep * (1.0 if tau_scale is None else np.asarray(tau_scale, dtype=float))
+    F, g, rows = _bound_rows(lim.tau_min, lim.tau_max, 0, m, "tau", tau_keep)
     for part in (_bound_rows(lim.a_min, lim.a_max, n, m, "acc", keep),):
         F += part[0]
         g += part[1]
@@ -271,6 +281,7 @@ def retime(
     grid: int = 1000,
     zmp_sides: int = ZMP_SIDES,
     shrink: float = 0.0,
+    tau_scale: np.ndarray | None = None,
 ) -> Retiming:
     """Time-optimal rest-to-rest timing of ``path`` under ``problem``'s bounds.
 
@@ -279,7 +290,7 @@ def retime(
     problem : the problem as evaluated (``Evaluator.problem``): robot, limits, stability.
     path : the geometric path (:class:`GeometricPath`).
     grid : K, points of the uniform grid on s in [0, 1] (the paths' knots are added).
-    zmp_sides, shrink : see :func:`path_constraints`.
+    zmp_sides, shrink, tau_scale : see :func:`path_constraints`.
 
     Raises
     ------
@@ -292,7 +303,9 @@ def retime(
     knots = path.parametrisation.path_knots()
     s = np.union1d(np.linspace(0.0, 1.0, int(grid)), knots)
     s = s[np.r_[True, np.diff(s) > 1e-9]]
-    con = path_constraints(problem, path(s), zmp_sides=zmp_sides, shrink=shrink)
+    con = path_constraints(
+        problem, path(s), zmp_sides=zmp_sides, shrink=shrink, tau_scale=tau_scale
+    )
     x, u = solve_topp(con, s)
     sd = np.sqrt(x)
     denom = sd[:-1] + sd[1:]
