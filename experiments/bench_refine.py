@@ -112,14 +112,20 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-collocation", action="store_true")
     p.add_argument("--from", dest="source", type=Path,
-                   help="take each problem's x from DIR/<problem>/solution.json (no search)")
+                   help="take each problem's x from DIR/<problem>/solution.json or from a "
+                   "bench_refine.json file (no search)")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
     args = p.parse_args(argv)
     _pin_one_core()
     lines = []
+    saved = {}
+    if args.source is not None and args.source.is_file():
+        saved = {r["problem"]: r["x"] for r in json.loads(args.source.read_text())}
     for prob in [s for s in args.problems.split(",") if s]:
         x = None
-        if args.source is not None:
+        if prob in saved:
+            x = np.asarray(saved[prob], dtype=float)
+        elif args.source is not None:
             x = np.asarray(json.loads((args.source / prob / "solution.json").read_text())["x"])
         budget = max(1, int(DEFAULT_BUDGETS.get(prob, 20000) * args.budget_scale))
         line = bench_one(prob, budget=budget, optimiser=args.optimiser, seed=args.seed,

@@ -199,6 +199,13 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, verify_opts):
     N = int(res.mesh[-1][0]) if res.mesh else len(res.motion)
     factor = max(1, int(np.ceil(10 * N / max(len(res.motion) - 1, 1))))
     dense = densify(problem, res.motion, factor)
+    # the collocation's own torques against the project's dynamics at its samples
+    lim = problem.limits
+    ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+    gap = float(np.max(np.abs(dense.tau[::factor] - res.motion.tau) / ref))
+    if not gap <= 1e-4:
+        why = f"collocation torques differ from the project's dynamics by {gap:.3g} (relative)"
+        return StageReport("collocation", dense.T, float("nan"), False, why), None
     # the collocation chooses its own final arm configuration for an MPP goal
     rep = verify(problem, dense, mesh_points=N, **verify_opts)
     J, _ = motion_cost(problem, dense)
