@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.integrate import trapezoid as _trapezoid
 
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
@@ -70,11 +71,11 @@ def motion_cost(problem: Problem, m: Motion) -> tuple[float, float]:
     with np.errstate(divide="ignore", invalid="ignore"):
         wt = np.where(w > 0, w / t_ref**2, 0.0)
         wv = np.where(w > 0, 1.0 / v_ref**2, 0.0)
-    E = float(np.trapezoid(m.tau**2 @ wt, m.t))
+    E = float(_trapezoid(m.tau**2 @ wt, m.t))
     T = float(m.T)
     if c.alpha > 0 and c.beta > 0:
         nu = dynamics.actuated_rates(problem.robot, m.q[None], m.qd[None], m.qdd[None])[0][0]
-        P = float(np.trapezoid((nu * m.tau) ** 2 @ (wt * wv), m.t))
+        P = float(_trapezoid((nu * m.tau) ** 2 @ (wt * wv), m.t))
     else:
         P = 0.0
     J = (1 - c.alpha) * T + c.alpha * ((1 - c.beta) * E + c.beta * P)
