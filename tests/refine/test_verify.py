@@ -27,10 +27,17 @@ def test_good_motion_passes_and_rollout_follows(p1):
     m = r.motion(2001)
     rep = verify(ev.problem, m, mesh_points=200)
     assert rep.ok, rep.reason
-    assert rep.forward_deviation < 5e-3
-    # the rollout is sensitive: 3 % more torque drives the robot visibly off the plan
+    assert rep.forward_deviation < 1e-3 and rep.feedback_share < 0.025
+    # the rollout is sensitive: 3 % more torque drives the robot visibly off the plan open-loop,
+    # and needs a feedback torque of more than 2.5 % of the plan's with the PD
+    plain = rollout(ev.robot, m)
     off = rollout(ev.robot, dataclasses.replace(m, tau=1.03 * m.tau))
-    assert off.max_deviation > 10 * rep.forward_deviation
+    assert off.max_deviation > 10 * plain.max_deviation
+    off_pd = rollout(ev.robot, dataclasses.replace(m, tau=1.03 * m.tau), feedback=10.0)
+    assert off_pd.feedback_share > 0.025
+    bad = verify(ev.problem, dataclasses.replace(m, tau=1.03 * m.tau), mesh_points=200,
+                 tau_rtol=0.05)
+    assert not bad.ok and "feedback" in bad.reason
 
 
 def test_too_sparse_is_rejected(p1):

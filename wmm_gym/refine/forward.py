@@ -84,22 +84,48 @@ def forward_dynamics(robot: RobotModel, q: np.ndarray, nu: np.ndarray, tau: np.n
 
 @dataclass(frozen=True)
 class Rollout:
-    """An open-loop rollout: ``t`` (M,), ``q`` (M, 3 + na) simulated, ``deviation`` (M,) the
-    largest |q_sim - q_plan| component (m or rad), ``max_deviation`` its maximum,
+    """A rollout: ``t`` (M,), ``q`` (M, 3 + na) simulated, ``deviation`` (M,) the largest
+    |q_sim - q_plan| component (m or rad), ``max_deviation`` its maximum; ``feedback`` the
+    PD natural frequency (rad/s; 0: feedback-free) and ``feedback_share`` the largest feedback
+    torque over the samples relative to each joint's largest planned torque (0 without it);
     ``success`` of the integrator, ``message``."""
 
     t: np.ndarray
     q: np.ndarray
     deviation: np.ndarray
     max_deviation: float
+    feedback: float
+    feedback_share: float
     success: bool
     message: str
 
 
-def rollout(robot: RobotModel, motion: Motion, *, rtol: float = 1e-6, atol: float = 1e-8):
-    """Integrate the forward dynamics under ``motion.tau`` (feedback-free) with scipy's
-    ``solve_ivp`` (RK45); compare with ``motion.q`` at the motion's sample times.
+def _planned_joints(robot: RobotModel, motion: Motion):
+    """Planned joint angles (wheels from their integrated rates, arm joints) and rates (N, n)."""
+    from scipy.integrate import cumulative_trapezoid
 
+    nu = nu_of(robot, motion.q, motion.qd)
+    ang = cumulative_trapezoid(nu, motion.t, axis=0, initial=0.0)
+    ang[:, 2:] = motion.q[:, 3:]
+    return ang, nu
+
+
+def rollout(
+    robot: RobotModel,
+    motion: Motion,
+    *,
+    feedback: float = 0.0,
+    rtol: float = 1e-6,
+    atol: float = 1e-8,
+) -> Rollout:
+    """Integrate the forward dynamics under ``motion.tau`` with scipy's ``solve_ivp`` (RK45);
+    compare with ``motion.q`` at the motion's sample times.
+
+    ``feedback`` = w > 0 adds a joint-space PD stabilisation (a servo on the wheel angles and
+    the arm joints, computed-torque gains ``M (w^2 e + 2 w de/dt)``, critically damped): the
+    open-loop rollout of a platform drifts with every small heading error, which then grows
+    with the distance travelled; with feedback, the feedback torque the plan needs
+    (``feedback_share``) measures how far its torques are from producing it.
     The deviation includes the integrator's own error (``rtol``, ``atol``): with the default
     tolerances it is a check at the millimetre level, not a precise measurement; tighter ones
     cost many more steps (the interpolated torques have a kink at every sample).
@@ -108,17 +134,38 @@ def rollout(robot: RobotModel, motion: Motion, *, rtol: float = 1e-6, atol: floa
 
     n, nq = robot.ntau, robot.nq
     t, tau = motion.t, motion.tau
+    ang_p, nu_p = _planned_joints(robot, motion)
+    w = float(feedback)
+
+    def planned(time):
+        return (np.array([np.interp(time, t, a[:, j]) for j in range(n)])
+                for a in (tau, ang_p, nu_p))
 
     def rhs(time, y):
-        q, nu = y[:nq], y[nq:]
-        tq = np.array([np.interp(time, t, tau[:, j]) for j in range(n)])
-        return np.r_[qdot_of(robot, q, nu), forward_dynamics(robot, q, nu, tq)]
+        q, nu, ang = y[:nq], y[nq : nq + n], y[nq + n :]
+        tq, a_p, v_p = planned(time)
+        M, h = mass_matrix_and_bias(robot, q, nu)
+        a_cur = np.r_[ang[:2], q[3:]]
+        nud = np.linalg.solve(M, tq - h)
+        if w > 0:
+            nud = nud + w * w * (a_p - a_cur) + 2.0 * w * (v_p - nu)
+        return np.r_[qdot_of(robot, q, nu), nud, nu[:2]]
 
-    y0 = np.r_[motion.q[0], nu_of(robot, motion.q[0], motion.qd[0])]
+    y0 = np.r_[motion.q[0], nu_p[0], 0.0, 0.0]
     step = max(motion.T / 400.0, float(np.min(np.diff(t))))
     sol = solve_ivp(rhs, (0.0, motion.T), y0, t_eval=t, rtol=rtol, atol=atol, max_step=step)
     if not sol.success or sol.y.shape[1] != t.size:
-        return Rollout(t, motion.q, np.full(t.size, np.inf), np.inf, False, str(sol.message))
+        return Rollout(t, motion.q, np.full(t.size, np.inf), np.inf, w, np.inf, False,
+                       str(sol.message))
     q = sol.y[:nq].T
     dev = np.max(np.abs(q - motion.q), axis=1)
-    return Rollout(t, q, dev, float(dev.max()), True, str(sol.message))
+    share = 0.0
+    if w > 0:  # the feedback torques M (w^2 e + 2 w de/dt) on about 200 of the samples
+        ref = np.maximum(np.abs(motion.tau).max(axis=0), 1e-9)
+        for k in np.unique(np.linspace(0, t.size - 1, 200).astype(int)):
+            y = sol.y[:, k]
+            M, _ = mass_matrix_and_bias(robot, y[:nq], y[nq : nq + n])
+            e = ang_p[k] - np.r_[y[nq + n :], y[3:nq]]
+            fb = M @ (w * w * e + 2.0 * w * (nu_p[k] - y[nq : nq + n]))
+            share = max(share, float(np.max(np.abs(fb) / ref)))
+    return Rollout(t, q, dev, float(dev.max()), w, share, True, str(sol.message))

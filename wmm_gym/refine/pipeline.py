@@ -84,7 +84,8 @@ class Refined:
             "reason": self.reason,
             "stages": {
                 k: {"T": s.T, "J": s.J, "ok": s.ok, "reason": s.reason, "seconds": s.seconds,
-                    "forward_deviation": (s.verify.forward_deviation if s.verify else None)}
+                    "forward_deviation": (s.verify.forward_deviation if s.verify else None),
+                    "feedback_share": (s.verify.feedback_share if s.verify else None)}
                 for k, s in self.stages.items()
             },
         }

@@ -14,8 +14,11 @@ refinement's own numbers:
 - no contact: :func:`wmm_gym.geometry.collision.collision_margins` on the samples (obstacles,
   floor, self; rigorous between samples);
 - start and goal reached, at rest at both ends, and gravity's torques there within the bounds;
-- a feedback-free forward simulation of the torques (:func:`~wmm_gym.refine.forward.rollout`)
-  stays within ``forward_tol`` (m or rad) of the planned configurations.
+- a forward simulation of the torques (:func:`~wmm_gym.refine.forward.rollout`), stabilised by
+  a joint-space PD of ``FEEDBACK`` rad/s (an open-loop platform drifts with the distance
+  travelled, whatever the torques' accuracy), stays within ``forward_tol`` (m or rad) of the
+  planned configurations while its feedback torques stay below ``FEEDBACK_SHARE`` of the
+  planned torques: the planned torques themselves produce the motion.
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ from wmm_gym.tasks.problem import Problem
 TAU_RTOL = 1e-4
 PHI_TOL = -1e-5
 FORWARD_TOL = 0.02
+FEEDBACK = 10.0  # rad/s, natural frequency of the rollout's joint PD
+FEEDBACK_SHARE = 0.025  # largest feedback torque / largest planned torque accepted
 DENSITY = 10
 
 
@@ -45,7 +50,8 @@ class VerifyReport:
     ``ok``; ``margins`` {check: worst margin}, >= 0 when met (torque, velocity, acceleration:
     relative to the reference bound, minus the tolerance; geometry in m; others as stated);
     ``reason`` one line naming the failed checks (empty when ok); ``samples`` checked;
-    ``forward_deviation`` the rollout's largest deviation (m or rad; nan when not run).
+    ``forward_deviation`` the rollout's largest deviation (m or rad; nan when not run);
+    ``feedback_share`` its largest feedback torque relative to the planned ones (nan: not run).
     """
 
     ok: bool
@@ -53,6 +59,7 @@ class VerifyReport:
     reason: str
     samples: int
     forward_deviation: float = float("nan")
+    feedback_share: float = float("nan")
     details: dict = field(default_factory=dict)
 
 
@@ -177,17 +184,18 @@ def verify(
     marg["rest_torque"] = _rel_margin(grav, lim.tau_min, lim.tau_max, 0.0)
     if problem.cost.et_max is not None:
         marg["et"] = 1.0 - motion_cost(problem, m)[1] / problem.cost.et_max
-    dev = float("nan")
+    dev = share = float("nan")
     failed = [k for k, v in marg.items() if not v >= 0]
     if forward and not failed:  # the rollout costs seconds: only for otherwise valid motions
         from wmm_gym.refine.forward import rollout
 
-        ro = rollout(robot, m)
-        dev = ro.max_deviation
+        ro = rollout(robot, m, feedback=FEEDBACK)
+        dev, share = ro.max_deviation, ro.feedback_share
         marg["forward"] = forward_tol - dev
+        marg["feedback"] = FEEDBACK_SHARE - share
         failed = [k for k, v in marg.items() if not v >= 0]
     reason = ""
     if failed:
         reason = "fails " + ", ".join(f"{k} (margin {marg[k]:.3g})" for k in failed)
     return VerifyReport(ok=not failed, margins=marg, reason=reason, samples=len(m),
-                        forward_deviation=dev)
+                        forward_deviation=dev, feedback_share=share)
