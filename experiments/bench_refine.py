@@ -133,13 +133,16 @@ def main(argv=None) -> int:
         line["budget"] = budget if x is None else None
         lines.append(line)
         print(table([line]).splitlines()[-1], flush=True)
-    args.out.mkdir(parents=True, exist_ok=True)
-    md = table(lines)
-    (args.out / "bench_refine.md").write_text(md)
-    clean = json.loads(json.dumps(lines, default=float).replace("NaN", "null"))
-    (args.out / "bench_refine.json").write_text(json.dumps(clean, indent=1))
-    print(md)
+        _write(args.out, lines)  # after every problem: a long run keeps what it measured
+    print(table(lines))
     return 0
+
+
+def _write(out: Path, lines: list[dict]) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_refine.md").write_text(table(lines))
+    clean = json.loads(json.dumps(lines, default=float).replace("NaN", "null"))
+    (out / "bench_refine.json").write_text(json.dumps(clean, indent=1))
 
 
 if __name__ == "__main__":
