@@ -112,3 +112,19 @@ def test_retime_grid_converges():
     T = [retime(ev.problem, path, grid=K).T for K in (250, 500, 1000, 2000)]
     d = np.abs(np.diff(T))
     assert d[-1] < d[0] and d[-1] < 1e-3 * T[-1]
+
+
+def test_zmp_polygon_keeps_phi_nonnegative():
+    """On a stability problem the re-timed motion's stability index, computed by the project's
+    own ZMP code (not the polygon), is >= 0 on a dense sampling; the torques within bounds."""
+    from wmm_gym.model import dynamics
+
+    ev = Evaluator("p7-carry")
+    path = GeometricPath(ev.parametrisation, ev.initial_guess())
+    r = retime(ev.problem, path, grid=400)
+    m = r.motion(4001)
+    c = dynamics.coefficients(ev.robot, m.q[None], m.qd[None], m.qdd[None])
+    assert c.phi(1.0).min() >= -1e-5
+    lim = ev.problem.limits
+    assert np.all(m.tau <= lim.tau_max * (1 + 1e-3)) and np.all(m.tau >= lim.tau_min * (1 + 1e-3))
+    assert r.T < ev.evaluate(path.x).T[0]
