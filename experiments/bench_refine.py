@@ -70,6 +70,7 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
         "J": R.J,
         "verified": R.stage != "rpa" and bool(ver is not None and ver.ok),
         "forward_deviation": None if ver is None else ver.forward_deviation,
+        "feedback_share": None if ver is None else ver.feedback_share,
         "search_s": search_s,
         "retime_s": get("retimed", "seconds"),
         "collocation_s": get("collocation", "seconds"),
@@ -83,14 +84,16 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
 def table(lines: list[dict]) -> str:
     head = (
         "| problem | RPA T (s) | RPA J | re-timed T (s) | collocation T (s) | accepted | T (s) "
-        "| J | verified (rollout dev., mm) | target T | search (s) | re-time (s) "
+        "| J | verified (rollout dev. mm, feedback %) | target T | search (s) | re-time (s) "
         "| collocation (s) | refinement (s) | reasons |\n" + "|---" * 15 + "|\n"
     )
     body = ""
     for r in lines:
         dev = r["forward_deviation"]
+        share = r.get("feedback_share")
         ver = ("yes" if r["verified"] else "no (RPA kept)") + (
-            f" ({1e3 * dev:.1f})" if dev is not None and math.isfinite(dev) else ""
+            f" ({1e3 * dev:.2f}, {1e2 * share:.1f})"
+            if r["verified"] and dev is not None and math.isfinite(dev) else ""
         )
         body += (
             f"| {r['problem']} | {_f(r['rpa_T'])} | {_f(r['rpa_J'])} | {_f(r['retimed_T'])} "
