@@ -8,8 +8,9 @@ Stages (issue 12):
    of the effort-weighted joints lowered by a factor rho, then slowed uniformly in the path
    velocity (sd -> k sd, so sdd -> k^2 sdd), with (rho, k) of least J meeting every bound
    taken from grids (a heuristic two-parameter family, not the J-optimal timing);
-   verified (:mod:`~wmm_gym.refine.verify`) on ``density`` times the grid, with a retry on a
-   finer grid and bounds shrunk by ``RETRY_SHRINK`` when the first timing fails by a hair;
+   verified (:mod:`~wmm_gym.refine.verify`) on ``density`` times the grid; where the dense
+   motion exceeds a bound between grid points the grid is refined there (midpoints) and the
+   timing recomputed, a few times, then once more with the bounds shrunk by ``RETRY_SHRINK``;
 3. direct collocation (:mod:`wmm_gym.refine.collocation`, when present) warm-started from the
    re-timed motion, densified and verified the same way.
 
@@ -29,11 +30,10 @@ import numpy as np
 from wmm_gym.model import dynamics
 from wmm_gym.refine.retime import GeometricPath, Retiming, RetimingError, retime
 from wmm_gym.refine.types import Motion
-from wmm_gym.refine.verify import VerifyReport, motion_cost, verify
+from wmm_gym.refine.verify import TAU_RTOL, VerifyReport, motion_cost, verify
 
 #: grid of the first re-timing; the retry's grid and bound margin
 GRID = 1000
-RETRY_GRID = 2000
 RETRY_SHRINK = 3e-4
 #: samples of the motions kept in results (>= 1,000, uniform in t)
 OUTPUT_SAMPLES = 1000
@@ -146,27 +146,61 @@ def effort_aware(problem, path, grid: int, shrink: float) -> Retiming:
     return best
 
 
-def _retime_stage(evaluator, x, *, grid, verify_opts):
-    """(StageReport, Retiming or None, dense Motion or None)."""
+def _violating_s(problem, r: Retiming, dense: Motion) -> np.ndarray:
+    """Path parameters of the dense samples where a torque bound is exceeded by more than half
+    the verification's tolerance or Phi < 0: where the grid is too coarse."""
+    lim = problem.limits
+    ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+    exc = np.max(np.maximum(dense.tau - lim.tau_max, lim.tau_min - dense.tau) / ref, axis=1)
+    bad = exc > 0.5 * TAU_RTOL
+    if problem.stability:
+        c = dynamics.coefficients(problem.robot, dense.q[None], dense.qd[None], dense.qdd[None])
+        bad |= c.phi(1.0)[0] < 0.0
+    return r.state(dense.t[bad])[0]
+
+
+def _refined_grid(s: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``s`` with the midpoints of the intervals holding ``at`` and of their neighbours."""
+    i = np.clip(np.searchsorted(s, at) - 1, 0, s.size - 2)
+    i = np.unique(np.clip(np.r_[i - 1, i, i + 1], 0, s.size - 2))
+    return np.union1d(s, 0.5 * (s[i] + s[i + 1]))
+
+
+def _retime_once(evaluator, path, grid, shrink):
+    problem = evaluator.problem
+    c = problem.cost
+    if c.alpha == 0.0 and c.et_max is None:
+        return retime(problem, path, grid=grid, shrink=shrink)
+    return effort_aware(problem, path, grid, shrink)
+
+
+def _retime_stage(evaluator, x, *, grid, verify_opts, refinements: int = 4):
+    """(StageReport, Retiming or None, dense Motion or None).
+
+    The grid is refined (midpoints) where the dense motion exceeds a bound, up to
+    ``refinements`` times, then once more with the bounds shrunk by ``RETRY_SHRINK``."""
     problem = evaluator.problem
     path = GeometricPath(evaluator.parametrisation, x)
-    last = ""
-    for K, shrink in ((grid, 0.0), (max(grid, RETRY_GRID), RETRY_SHRINK)):
-        c = problem.cost
+    s_grid, last = grid, ""
+    plan = [0.0] * refinements + [RETRY_SHRINK]
+    for k, shrink in enumerate(plan):
         try:
-            if c.alpha == 0.0 and c.et_max is None:
-                r = retime(problem, path, grid=K, shrink=shrink)
-            else:
-                r = effort_aware(problem, path, K, shrink)
+            r = _retime_once(evaluator, path, s_grid, shrink)
         except RetimingError as e:
-            last = str(e)
-            continue
+            return StageReport("retimed", reason=str(e)), None, None
+        K = r.s.size
         dense = r.motion(10 * K + 1)
+        bad = _violating_s(problem, r, dense)
+        if bad.size and k < len(plan) - 1:
+            s_grid = _refined_grid(r.s, bad)
+            last = f"re-timed motion (grid {K}) exceeds a bound between grid points"
+            continue
         rep = verify(problem, dense, mesh_points=K, goal_q=path.goal_q, **verify_opts)
         J, _ = motion_cost(problem, dense)
         if rep.ok:
             return StageReport("retimed", r.T, J, True, "", 0.0, rep), r, dense
         last = f"re-timed motion (grid {K}) {rep.reason}"
+        s_grid = r.s
     return StageReport("retimed", reason=last or "re-timing failed"), None, None
 
 

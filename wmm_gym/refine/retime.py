@@ -278,7 +278,7 @@ def retime(
     problem: Problem,
     path: GeometricPath,
     *,
-    grid: int = 1000,
+    grid: int | np.ndarray = 1000,
     zmp_sides: int = ZMP_SIDES,
     shrink: float = 0.0,
     tau_scale: np.ndarray | None = None,
@@ -289,19 +289,21 @@ def retime(
     ----------
     problem : the problem as evaluated (``Evaluator.problem``): robot, limits, stability.
     path : the geometric path (:class:`GeometricPath`).
-    grid : K, points of the uniform grid on s in [0, 1] (the paths' knots are added).
+    grid : K, points of the uniform grid on s in [0, 1], or the grid itself (increasing values
+        of [0, 1]); the ends and the paths' knots are added.
     zmp_sides, shrink, tau_scale : see :func:`path_constraints`.
 
     Raises
     ------
     RetimingError : no timing found.
     """
-    if grid < 3:
+    if np.ndim(grid) == 0 and grid < 3:
         raise ValueError(f"grid is {grid}; expected at least 3 points")
     # the paths' knots are grid points: the torques have kinks there (the highest derivative
     # of the splines jumps), which a grid point between them would miss
     knots = path.parametrisation.path_knots()
-    s = np.union1d(np.linspace(0.0, 1.0, int(grid)), knots)
+    base = np.linspace(0.0, 1.0, int(grid)) if np.ndim(grid) == 0 else np.asarray(grid, float)
+    s = np.union1d(np.clip(base, 0.0, 1.0), np.r_[0.0, knots, 1.0])
     s = s[np.r_[True, np.diff(s) > 1e-9]]
     con = path_constraints(
         problem, path(s), zmp_sides=zmp_sides, shrink=shrink, tau_scale=tau_scale
