@@ -85,3 +85,13 @@ def test_refine_result_of_an_optimiser(ev, monkeypatch):
     assert R.J <= R.rpa_J
     if R.stage == "retimed":
         assert R.stages["retimed"].verify.forward_deviation < 0.02
+
+
+def test_unsettled_collocation_is_verified_not_trusted(ev, monkeypatch):
+    """A collocation whose mesh did not settle but returns a motion: the verification decides;
+    the warm start itself comes back, so it is verified but not better, and rejected."""
+    _fake(monkeypatch, lambda problem, warm, **kw: _Result(False, "mesh not settled", warm,
+                                                           warm.T, [(len(warm) // 10, warm.T)]))
+    R = pipeline.refine(ev, ev.initial_guess(), forward=False)
+    assert R.stage == "retimed"
+    assert "not below" in R.stages["collocation"].reason

@@ -228,9 +228,12 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, verify_opts):
     except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
         why = f"collocation raised {type(e).__name__}: {e}"
         return StageReport("collocation", reason=why), None
-    if not res.success or res.motion is None:
+    if res.motion is None:
         why = f"collocation did not converge: {res.message}"
         return StageReport("collocation", reason=why), None
+    # a converged mesh whose refinement did not settle is still a candidate: the verification
+    # decides, and the note stays in the stage's report
+    note = "" if res.success else f"accepted unsettled: {res.message}"
     N = int(res.mesh[-1][0]) if res.mesh else len(res.motion)
     factor = max(1, int(np.ceil(10 * N / max(len(res.motion) - 1, 1))))
     dense = densify(problem, res.motion, factor)
@@ -247,7 +250,7 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, verify_opts):
     if not rep.ok:
         return StageReport("collocation", dense.T, J, False, f"collocation {rep.reason}",
                            verify=rep), None
-    return StageReport("collocation", dense.T, J, True, "", verify=rep), dense
+    return StageReport("collocation", dense.T, J, True, note, verify=rep), dense
 
 
 def _resample(problem, m: Motion, samples: int, retiming: Retiming | None) -> Motion:
