@@ -200,6 +200,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="the paper's method alone: skip the re-timing and collocation of the best path",
     )
+    p.add_argument(
+        "--no-collocation",
+        action="store_true",
+        help="refine by time-optimal re-timing only (seconds), not by collocation (minutes)",
+    )
 
     p = sub.add_parser(
         "show",
@@ -298,12 +303,13 @@ def solve(
     progress: bool = True,
     stop: Any = None,
     refine: bool = True,
+    collocation: bool = True,
 ) -> tuple[Path, dict[str, Any]]:
     """Solve one problem; write ``out/solution.json``, ``out/trajectory.csv`` and the figures.
 
     ``refine``: refine the best feasible candidate (``optimisers.refine``: time-optimal
-    re-timing, collocation, verification); the record keeps both scores (``rpa``,
-    ``refined``) and the accepted ``trajectory``.
+    re-timing, collocation unless ``collocation`` is False, verification); the record keeps
+    both scores (``rpa``, ``refined``) and the accepted ``trajectory``.
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
@@ -343,7 +349,7 @@ def solve(
     record = solution_io.solution_record(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
-    record.update(_refinement(evaluator, result, refine and not interrupted))
+    record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
     solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
     import numpy as np
 
@@ -360,14 +366,15 @@ def solve(
     return out, record
 
 
-def _refinement(evaluator: Any, result: Any, refine: bool) -> dict[str, Any]:
+def _refinement(evaluator: Any, result: Any, refine: bool, collocation: bool) -> dict[str, Any]:
     """The ``rpa``, ``refined`` and ``trajectory`` keys of a solve's record."""
     import optimisers
     from experiments import solution_io
     from wmm_gym.refine.pipeline import rpa_motion
 
     if refine and result.feasible:
-        return solution_io.refinement_record(optimisers.refine(evaluator, result))
+        refined = optimisers.refine(evaluator, result, collocation=collocation)
+        return solution_io.refinement_record(refined)
     why = "not refined (--no-refine)" if not refine and result.feasible else (
         "not refined: no feasible candidate" if not result.feasible else "not refined"
     )
@@ -401,6 +408,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             figures=not args.no_figures,
             stop=lambda: flag.stopped,
             refine=not args.no_refine,
+            collocation=not args.no_collocation,
         )
     print(f"{record['problem']} with {record['optimiser']}: {_describe(record)}")
     if record["interrupted"]:
