@@ -436,10 +436,7 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
     target = Path(out) if out is not None else Path(directory)
     if target.is_file():
         target = target.parent
-    paths = solution_io.render_figures(problem, trajectory, target)
-    if (record.get("refined") or {}).get("stage", "rpa") != "rpa" and "trajectory" in record:
-        paths.append(solution_io.render_refined_figure(evaluator.problem, record, target))
-    return paths
+    return solution_io.render_figures(problem, trajectory, target)
 
 
 def cmd_show(args: argparse.Namespace) -> int:
