@@ -35,6 +35,7 @@ import numpy as np
 
 from wmm_gym.model import dynamics
 from wmm_gym.refine.types import Motion
+from wmm_gym.rpa.profiles import assemble
 from wmm_gym.tasks.problem import Problem
 
 #: sides of the polygon inscribed in the stable ellipse (the ZMP condition)
@@ -82,7 +83,7 @@ class GeometricPath:
         ref = np.interp(s, self._ref_s, self._ref_theta)[None]
         theta = theta + 2 * np.pi * np.round((ref - theta) / (2 * np.pi))
         one = np.ones_like(lam)
-        prof = par._assemble(self.cp, s, lam, one, np.zeros_like(lam), P, theta)
+        prof = assemble(par.arm, self.cp, s, lam, one, np.zeros_like(lam), P, theta)
         return PathSamples(s=s, q=prof.q[0], q_s=prof.q_xi[0], q_ss=prof.q_xixi[0])
 
     @property
