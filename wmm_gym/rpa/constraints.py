@@ -35,7 +35,7 @@ condition on the geometry, a :class:`TimeScaling` kind for a bound on T) and its
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -51,7 +51,6 @@ from wmm_gym.rpa.windows import (
 if TYPE_CHECKING:  # for annotations only: these modules import this one or sit above it
     from wmm_gym.geometry.collision import CollisionReport
     from wmm_gym.model.dynamics import DynamicsCoefficients
-    from wmm_gym.rpa.clipping import ClipResult
     from wmm_gym.rpa.profiles import Profiles
     from wmm_gym.tasks.problem import Problem
 
@@ -135,14 +134,15 @@ class Stages:
 
     ``problem`` (as evaluated), ``profiles`` (q (B, S, 3 + na), curvature, residual, xi),
     ``collision`` (the collision report of the checked samples), ``dynamics`` (coefficients
-    on the grid and knot samples: Q_tau (B, S', n)), ``clip`` (the :class:`ClipResult`).
+    on the grid and knot samples: Q_tau (B, S', n)), ``clip`` (the
+    :class:`~wmm_gym.rpa.clipping.ClipResult`).
     """
 
     problem: Problem
     profiles: Profiles
     collision: CollisionReport
     dynamics: DynamicsCoefficients
-    clip: ClipResult
+    clip: Any  # the clipping.ClipResult (clipping builds on this module: not imported here)
 
 
 # ---------------------------------------------------------------------------------------------
