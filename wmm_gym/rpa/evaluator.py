@@ -169,7 +169,7 @@ class Evaluator:
         return self._evaluate(self._check(X))
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
-        cp = self.parametrisation.decode(X)
+        cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
         prof = self.parametrisation.sample(cp)
         knots = self.parametrisation.at_knots(cp, prof)
         return self._evaluate_profiles(prof, knots)

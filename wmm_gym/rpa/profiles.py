@@ -423,9 +423,12 @@ class Parametrisation:
             raise ValueError(f"x[{b}, {j}] is {X[b, j]}; expected finite values in [-1, 1]")
         return np.clip(X, -1.0, 1.0)
 
-    def decode(self, X: np.ndarray) -> ControlPoints:
-        """Control points of the candidates ``X`` (B, d) (or (d,), as B = 1), clipped to the box."""
-        X = self._check(X)
+    def decode(self, X: np.ndarray, *, trusted: bool = False) -> ControlPoints:
+        """Control points of the candidates ``X`` (B, d) (or (d,), as B = 1), clipped to the box.
+
+        ``trusted``: X is already a finite (B, d) float array in [-1, 1] (the evaluator checked
+        it at its boundary), so it is not checked again."""
+        X = X if trusted else self._check(X)
         B, L, na = len(X), self.layout, self.robot.na
         motion = np.zeros((B, self.nm + 2))
         motion[:, 1:-1] = np.exp(MOTION_LOG_RANGE * X[:, L.motion])
