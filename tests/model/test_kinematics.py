@@ -24,7 +24,8 @@ def random_configurations(robot, rng, n):
 
 
 def test_problem5_goal_is_problem4_end_effector():
-    """docs/model.md: Omega_GOAL = (2.0, 7.0, 135 deg, 90 deg, -90 deg) of wmm2 puts the end-effector
+    """docs/model.md: Omega_GOAL = (2.0, 7.0, 135 deg, 90 deg, -90 deg) of wmm2 puts the
+    end-effector
     at (1.222, 7.071, 0.65) with yaw 135 deg, pitch = roll = 0 (the paper's Problem 5 goal)."""
     robot = load_robot("wmm2")
     q = np.array([2.0, 7.0, *np.deg2rad([135.0, 90.0, -90.0])])

@@ -1,4 +1,5 @@
-"""Tests of wmm_gym.rpa.roadmap and .corridor: milestones, node centres, nominal MPP goal, decimation, initial guess.
+"""Tests of wmm_gym.rpa.roadmap and .corridor: milestones, node centres, nominal MPP goal,
+decimation, initial guess.
 
 Oracle: an independent shapely model of docs/model.md's collision shapes (platform footprint prism,
 link capsules, floor rectangle, prism obstacles), checked at the samples of the path.
@@ -191,7 +192,8 @@ def test_initial_guess_is_collision_free_and_deterministic(name):
     goal = roadmap.goal_position(p, nom)
     ms = roadmap.milestones(p, goal_xy=goal)
     kw = {} if nom is None else {"goal_arm": nom.qa, "goal_ee": nom.ee}
-    par = Parametrisation(p, roadmap.node_centres(p, ms, p.discretisation.platform_nodes, goal), **kw)
+    centres = roadmap.node_centres(p, ms, p.discretisation.platform_nodes, goal)
+    par = Parametrisation(p, centres, **kw)
     is_free = path_free(p)
     x0 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
     assert x0.shape == (par.dim,) and np.all(np.abs(x0) <= 1)
@@ -253,7 +255,10 @@ def test_decimation_stops_at_the_last_collision_free_counts():
 
     p = PROBLEMS["p2"]
     p = dataclasses.replace(
-        p, discretisation=Discretisation(platform_nodes=9, arm_nodes=4, platform_nodes_min=1, arm_nodes_min=1, decimate=True)
+        p,
+        discretisation=Discretisation(
+            platform_nodes=9, arm_nodes=4, platform_nodes_min=1, arm_nodes_min=1, decimate=True
+        ),
     )
     par = Parametrisation(p)
     x0 = corridor.initial_guess(p, par, path_free(p))
@@ -274,7 +279,8 @@ def test_plan_chains_the_steps():
     p = PROBLEMS["p2"]
     p = dataclasses.replace(p, discretisation=dataclasses.replace(p.discretisation, decimate=True))
     plan = corridor.plan(p, path_free(p))
-    assert plan.parametrisation.np_ == plan.problem.discretisation.platform_nodes == len(plan.centres)
+    nodes = plan.problem.discretisation.platform_nodes
+    assert plan.parametrisation.np_ == nodes == len(plan.centres)
     assert plan.problem.discretisation.platform_nodes <= p.discretisation.platform_nodes
     assert path_free(p)(plan.parametrisation.profiles(plan.x0).q)[0]
 

@@ -313,7 +313,8 @@ def test_fine_trajectory_meets_bounds(pid, i):
     p, lim = ev.problem, ev.problem.limits
     S = FINE * p.discretisation.samples
     tr = ev.trajectory(x, samples=S)
-    assert tr.feasible and np.isfinite(tr.T) and tr.T == ev.certify(x).T[0]  # replayed at the certified T
+    assert tr.feasible and np.isfinite(tr.T)
+    assert tr.T == ev.certify(x).T[0]  # replayed at the certified T
     assert tr.t.shape == (S,) and tr.t[-1] == pytest.approx(tr.T, rel=1e-12)
     prof = ev.parametrisation.profiles(x[None], xi=np.linspace(0, 1, S))
     nu_xi, nu_xixi = dynamics.actuated_rates(ev.robot, prof.q, prof.q_xi, prof.q_xixi)

@@ -19,7 +19,8 @@ from wmm_gym.tasks.loader import PROBLEMS_DIR
 IDS = ["p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7"]
 DEG = np.pi / 180
 
-# docs/problems.md, row by row: robot, floor, start, goal (config or ee), stability, obstacles (count)
+# docs/problems.md, row by row: robot, floor, start, goal (config or ee), stability, obstacles
+# (count)
 TABLE = {
     "p1": ("wmm1", (6, 6), (1.0, 1.0, 45, -20), (5.0, 5.0, 45, 20), False, 0),
     "p2": ("wmm2", (8, 7), (1.0, 0.7, 0, 0, -90), (7.2, 4.5, 0, 0, -90), False, 2),
@@ -159,7 +160,8 @@ def test_start_and_goal_are_free(pid):  # every shipped problem
 
 
 def test_p5_goal_is_the_end_effector_of_p4_goal():
-    """docs/model.md: (1.222, 7.071, 0.65, 135 deg) is the end-effector of p4's goal configuration."""
+    """docs/model.md: (1.222, 7.071, 0.65, 135 deg) is the end-effector of p4's goal
+    configuration."""
     ee = ee_state(load_problem("p4").robot, load_problem("p4").goal.q)
     np.testing.assert_allclose(ee, load_problem("p5a").goal.ee, atol=5e-4)
     assert ee[2] == pytest.approx(0.65) and ee[3] == pytest.approx(135 * DEG)

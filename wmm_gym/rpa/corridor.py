@@ -141,7 +141,8 @@ def decimate(
 ) -> tuple[int, int]:
     """The paper's adaptive decimation of Np and Na (section 5.6).
 
-    From ``discretisation.platform_nodes`` and ``na``: Np platform nodes evenly spread on the broken line
+    From ``discretisation.platform_nodes`` and ``arm_nodes``: Np platform nodes evenly spread on
+    the broken line
     through ``milestones`` (default :func:`milestones`); Na arm nodes on the selected arm path
     ``arm_path`` (K, na), samples at lambda = linspace(0, 1, K) (default the straight line from
     the start to the goal arm configuration), at the platform positions of the same lambda; the
@@ -174,7 +175,8 @@ def decimate(
     while True:
         n, a = cur
         trials = [(n - 1, a - 1), (n - 1, a), (n, a - 1)]
-        trials = [t for t in trials if t[0] >= disc.platform_nodes_min and t[1] >= disc.arm_nodes_min]
+        lowest = (disc.platform_nodes_min, disc.arm_nodes_min)
+        trials = [t for t in trials if t[0] >= lowest[0] and t[1] >= lowest[1]]
         if not trials:
             return cur
         ok = free(trials)
