@@ -21,6 +21,7 @@ def refine(
     collocation: bool = True,
     grid: int = 1000,
     max_iter: int = 500,
+    collocation_seconds: float | None = 45.0,
     samples: int = 1000,
     forward: bool = True,
 ):
@@ -32,7 +33,9 @@ def refine(
         (an evaluator built on the same problem gives the same candidate meaning).
     result : the search's :class:`~optimisers.base.Result` (its ``x``) or a candidate x (d,).
     collocation : also run the direct collocation stage (when its module is present).
-    grid : re-timing grid points; ``max_iter`` the collocation's iteration budget;
+    grid : re-timing grid points; ``max_iter`` the collocation's iteration budget per mesh;
+    collocation_seconds : its wall-time budget (None: unbounded; its last converged mesh is
+        verified like any candidate when the budget runs out);
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
         simulation in the verification.
 
@@ -48,4 +51,4 @@ def refine(
     if x.shape != (ev.dim,):
         raise ValueError(f"the candidate has shape {x.shape}; expected ({ev.dim},)")
     return _refine(ev, x, collocation=collocation, grid=grid, max_iter=max_iter,
-                   samples=samples, forward=forward)
+                   collocation_seconds=collocation_seconds, samples=samples, forward=forward)

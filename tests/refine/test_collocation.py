@@ -171,3 +171,27 @@ def test_p5a_mpp_with_stability_and_obstacles():
     err[3:] = np.angle(np.exp(1j * err[3:]))
     assert np.abs(err[keep]).max() < 1e-4
     np.testing.assert_allclose(m.qd[[0, -1]], 0.0, atol=1e-7)
+
+
+def test_a_time_budget_stops_the_mesh_refinement():
+    """With ``max_seconds`` the refinement stops when the budget is spent (the clock is the
+    oracle): the bang-bang case again, from a 12-interval mesh with room to refine, once with no
+    budget left after the first mesh (unsettled, the first mesh's motion returned)."""
+    base = load_problem("p1")
+    start = np.array([1.0, 1.0, math.pi / 4, 0.0])
+    goal = np.array([5.0, 5.0, math.pi / 4, 0.0])
+    inf = np.inf
+    limits = dataclasses.replace(
+        base.limits, v_min=np.array([-inf, -inf, -1e-9]), v_max=np.array([inf, inf, 1e-9])
+    )
+    problem = dataclasses.replace(
+        base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits
+    )
+    warm = _straight_motion(base.robot, start, goal, 4.5)
+    free = collocate(problem, warm, nodes=12, max_nodes=96)
+    assert len(free.mesh) >= 2 and free.success
+    # 1 s: the first mesh (a fraction of a second) is solved, then no mesh is started
+    res = collocate(problem, warm, nodes=12, max_nodes=96, max_seconds=1.0)
+    assert res.motion is not None and not res.success
+    assert len(res.mesh) == 1 and "time budget" in res.message
+    assert res.mesh[0] == pytest.approx(free.mesh[0], rel=1e-9)

@@ -580,7 +580,9 @@ def _goal_heading(problem: Problem, warm: Motion) -> float:
     return g + 2 * np.pi * round((th_end - g) / (2 * np.pi))
 
 
-def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool):
+def _solve(
+    tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool, seconds=None
+):
     opts = {
         "expand": True,
         "print_time": verbose,
@@ -596,6 +598,8 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refin
         # does not push T up while mu is large
         "ipopt.obj_scaling_factor": 100.0,
     }
+    if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
+        opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
     if refine:  # the guess is the previous mesh's optimum: start close to the boundary
         opts.update(
             {
@@ -622,6 +626,7 @@ def collocate(
     max_nodes: int = 320,
     clearance: float | None = None,
     samples_per_interval: int = 20,
+    max_seconds: float | None = None,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
@@ -639,6 +644,8 @@ def collocate(
         collocation points; default ``problem.collision_tolerance``, which leaves room for the
         motion between the points and for the collision module's certified (grown) margins.
     samples_per_interval : uniform samples per mesh interval of the returned motion.
+    max_seconds : wall-time budget of the whole call (None: unbounded); a mesh whose solve runs
+        out of it ends the refinement, the last converged mesh (if any) is returned unsettled.
 
     Returns
     -------
@@ -663,7 +670,11 @@ def collocate(
         L = _line_guess(model, np.hstack([Z, *inner]))
         lbx, ubx = tr.bounds(guess.T, L)
         x0 = tr.pack(guess.T, Z, A, L)
-        x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh))
+        left = None if max_seconds is None else max_seconds - (time.perf_counter() - t0)
+        if left is not None and left <= 1.0 and mesh:
+            ok, msg = False, f"time budget of {max_seconds:g} s spent after N = {mesh[-1][0]}"
+            break
+        x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh), left)
         T, Zs, As = tr.values(x)
         if verbose:
             print(

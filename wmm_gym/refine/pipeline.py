@@ -37,6 +37,8 @@ GRID = 1000
 RETRY_SHRINK = 3e-4
 #: samples of the motions kept in results (>= 1,000, uniform in t)
 OUTPUT_SAMPLES = 1000
+#: wall-time budget (s) of the collocation stage by default: one refinement takes about a minute
+COLLOCATION_SECONDS = 45.0
 
 
 @dataclass(frozen=True)
@@ -217,14 +219,16 @@ def densify(problem, m: Motion, factor: int) -> Motion:
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.D_tau[0] + coef.Q_tau[0], T=m.T)
 
 
-def _collocation_stage(problem, warm: Motion, *, max_iter, verify_opts):
+def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_opts):
     """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``."""
     try:
         from wmm_gym.refine.collocation import collocate
     except ImportError as e:
         return StageReport("collocation", reason=f"collocation unavailable ({e})"), None
     try:
-        res = collocate(problem, warm, max_iter=max_iter, mesh_tol=1e-3, verbose=False)
+        res = collocate(
+            problem, warm, max_iter=max_iter, mesh_tol=1e-3, max_seconds=max_seconds
+        )
     except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
         why = f"collocation raised {type(e).__name__}: {e}"
         return StageReport("collocation", reason=why), None
@@ -274,6 +278,7 @@ def refine(
     collocation: bool = True,
     grid: int = GRID,
     max_iter: int = 500,
+    collocation_seconds: float | None = COLLOCATION_SECONDS,
     samples: int = OUTPUT_SAMPLES,
     forward: bool = True,
 ) -> Refined:
@@ -284,13 +289,15 @@ def refine(
     evaluator : :class:`wmm_gym.rpa.evaluator.Evaluator` of the problem.
     x : (d,) the RPA candidate (feasible: else nothing is refined and the reason says so).
     collocation : run the collocation stage.
-    grid : re-timing grid points.  max_iter : the collocation's iteration budget.
+    grid : re-timing grid points.  max_iter : the collocation's iteration budget per mesh.
+    collocation_seconds : the collocation's wall-time budget (None: unbounded); when it runs
+        out, its last converged mesh is verified like any other candidate.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
     """
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
-    e = evaluator.evaluate(x)
+    e = evaluator.certify(x)  # the RPA score as reported everywhere: certified
     rpa = rpa_motion(evaluator, x, samples)
     rpa_T, rpa_J = float(e.T[0]), float(e.J[0])
     stages = {"rpa": StageReport("rpa", rpa_T, rpa_J, bool(e.feasible[0]),
@@ -314,8 +321,9 @@ def refine(
     if collocation:
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
-        crep, cdense = _collocation_stage(problem, warm, max_iter=max_iter,
-                                          verify_opts=opts)
+        crep, cdense = _collocation_stage(
+            problem, warm, max_iter=max_iter, max_seconds=collocation_seconds, verify_opts=opts
+        )
         crep = _timed(crep, t0)
         if crep.ok and not crep.J < best[1]:
             why = f"collocation J {crep.J:.4f} not below {best[0]}'s {best[1]:.4f}"
