@@ -132,7 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--debug", action="store_true", help="show the traceback of an internal error"
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for add in (_add_reproduce, _add_solve, _add_show, _add_sweep, _add_plot, _add_list):
+        add(sub)
+    policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
+    return parser
 
+
+def _add_reproduce(sub: Any) -> None:
+    """The ``reproduce`` command's arguments."""
     p = sub.add_parser(
         "reproduce",
         help="run the paper's problems and write a report beside its scores",
@@ -167,6 +174,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=_seed, default=0, help="seed of every run (default 0)")
     p.add_argument("--no-figures", action="store_true", help="skip the solution figures")
 
+
+def _add_solve(sub: Any) -> None:
+    """The ``solve`` command's arguments."""
     p = sub.add_parser(
         "solve",
         help="solve one problem and write its solution and figures",
@@ -214,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="refine by time-optimal re-timing only (seconds), not by collocation (minutes)",
     )
 
+
+def _add_show(sub: Any) -> None:
+    """The ``show`` command's arguments."""
     p = sub.add_parser(
         "show",
         help="re-render the figures of a solution",
@@ -225,6 +238,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", type=Path, metavar="OUT", help="where to draw (default DIR)")
 
+
+def _add_sweep(sub: Any) -> None:
+    """The ``sweep`` command's arguments."""
     p = sub.add_parser(
         "sweep",
         help="run problems x optimisers x seeds in parallel (resumable)",
@@ -252,6 +268,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_out_argument(p, Path("runs/sweep"))
     _add_option_argument(p, "an option given to every optimiser (repeatable)")
 
+
+def _add_plot(sub: Any) -> None:
+    """The ``plot`` command's arguments."""
     p = sub.add_parser(
         "plot",
         help="plot a sweep's reward curves and score table",
@@ -265,13 +284,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="a directory written by 'wmm-rpa sweep' (or reproduce)",
     )
 
+
+def _add_list(sub: Any) -> None:
+    """The ``list`` command (no arguments)."""
     sub.add_parser(
         "list",
         help="list the shipped problems and the optimisers",
         description="List the shipped problems and the optimisers.",
     )
-    policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
-    return parser
 
 
 # --------------------------------------------------------------------------------------------
