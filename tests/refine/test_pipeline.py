@@ -95,3 +95,16 @@ def test_unsettled_collocation_is_verified_not_trusted(ev, monkeypatch):
     R = pipeline.refine(ev, ev.initial_guess(), forward=False)
     assert R.stage == "retimed"
     assert "not below" in R.stages["collocation"].reason
+
+
+def test_an_infeasible_candidate_keeps_its_rpa_motion_at_the_least_violating_T(evaluator):
+    """p7 cannot end at rest (its goal posture needs 53.96 N m on a2, bound 45): nothing to
+    refine; the motion written for it is its replay at the least-violating T, not a NaN T."""
+    from wmm_gym.refine.pipeline import refine as refine_pipeline
+
+    ev = evaluator("p7")
+    x = ev.initial_guess()
+    out = refine_pipeline(ev, x, collocation=False)
+    assert out.stage == "rpa" and "infeasible" in out.reason
+    tr = ev.trajectory(x)
+    assert np.isfinite(out.motion.T) and out.motion.T == pytest.approx(float(tr.t[-1]))

@@ -94,9 +94,11 @@ class Refined:
 
 
 def rpa_motion(evaluator, x: np.ndarray, samples: int = OUTPUT_SAMPLES) -> Motion:
-    """The RPA candidate's motion at ``samples`` uniform times (its own timing)."""
+    """The RPA candidate's motion at ``samples`` uniform times (its own timing: its certified
+    T, or for an infeasible candidate the least-violating T it is replayed at)."""
     tr = evaluator.trajectory(x, samples=samples)
-    return Motion(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, tau=tr.tau, T=tr.T)
+    T = float(tr.T) if np.isfinite(tr.T) else float(tr.t[-1])
+    return Motion(t=tr.t, q=tr.q, qd=tr.qd, qdd=tr.qdd, tau=tr.tau, T=T)
 
 
 def slowed(r: Retiming, k: float) -> Retiming:
