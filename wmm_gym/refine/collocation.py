@@ -65,6 +65,7 @@ from wmm_gym.tasks.problem import Problem
 __all__ = ["CollocationResult", "collocate"]
 
 _TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
+_Q_MARGIN = 1e-6  # rad, tightening of the joint bounds: the dense motion may pass them by ~2e-8
 _BIG = 1e6  # stands in for an infinite bound in scaled rows
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
@@ -208,7 +209,7 @@ class _Model:
         qd, qdd = self._qd_qdd(z, a)
         rw, lw = r.wheel_radius, r.half_track
         rows = []  # (expression, lo, hi); the first ones also get Bernstein rows
-        rows.append((q[3:], lim.qa_min, lim.qa_max))
+        rows.append((q[3:], lim.qa_min + _Q_MARGIN, lim.qa_max - _Q_MARGIN))
         nu = ca.vertcat((v + lw * w) / rw, (v - lw * w) / rw, qad)
         nud = ca.vertcat((a[0] + lw * a[1]) / rw, (a[0] - lw * a[1]) / rw, a[2:])
         rows.append((nu, lim.v_min, lim.v_max))
