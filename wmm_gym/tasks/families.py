@@ -32,7 +32,6 @@ caches their evaluators.
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,37 +102,14 @@ class FamilySampler(TaskSampler):
                 f"{self.polygon_vertices}"
             )
 
-    def _configuration(self, rng: np.random.Generator, near: np.ndarray | None) -> np.ndarray:
-        from wmm_gym.geometry.collision import configuration_margin
-
-        base = self.base
-        robot, lim = base.robot, base.limits
-        W, H = base.floor
-        r = float(np.max(np.linalg.norm(robot.footprint, axis=1)))
+    def _region(self, near: np.ndarray | None):
+        """The family's start or goal region and heading range (the whole floor and every
+        heading where the file gives none)."""
+        whole, turn, _ = super()._region(near)
         region = self.start_region if near is None else self.goal_region
         heading = self.start_heading if near is None else self.goal_heading
-        lo, hi = ((r, r), (W - r, H - r)) if region is None else (region[:2], region[2:])
-        h_lo, h_hi = (-np.pi, np.pi) if heading is None else heading
-        mid, half = (lim.qa_min + lim.qa_max) / 2, self.arm_range * (lim.qa_max - lim.qa_min) / 2
-        far = 0.25 * np.hypot(W, H) if self.min_distance is None else self.min_distance
-        empty = dataclasses.replace(base, obstacles=())
-        for _ in range(self.attempts):
-            q = np.concatenate(
-                [
-                    rng.uniform(lo, hi),
-                    [rng.uniform(h_lo, h_hi)],
-                    rng.uniform(mid - half, mid + half),
-                ]
-            )
-            if near is not None and np.hypot(*(q[:2] - near[:2])) < far:
-                continue
-            m = configuration_margin(empty, q)
-            if m.floor >= self.clearance and m.self >= 0.0:
-                return q
-        raise RuntimeError(
-            f"FamilySampler: no free configuration in {self.attempts} draws in the region "
-            f"{region} of {base.id!r}"
-        )
+        box = whole if region is None else (region[:2], region[2:])
+        return box, turn if heading is None else heading, f"in the region {region}"
 
     def _obstacle(self, rng: np.random.Generator, z_max: float) -> Obstacle:
         W, H = self.base.floor

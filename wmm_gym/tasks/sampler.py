@@ -90,19 +90,27 @@ class TaskSampler:
             raise ValueError(f"attempts must be >= 1, got {self.attempts}")
 
     # -- configurations -------------------------------------------------------------------------
+    def _region(self, near: np.ndarray | None):
+        """Where a start (``near`` None) or a goal is drawn: ``(lo, hi)`` of the platform's
+        position, ``(h_lo, h_hi)`` of its heading, and the region's words for messages. Here the
+        whole floor, kept the platform's radius from the walls, and every heading."""
+        W, H = self.base.floor
+        r = float(np.max(np.linalg.norm(self.base.robot.footprint, axis=1)))
+        return ((r, r), (W - r, H - r)), (-np.pi, np.pi), f"on the {W:g} x {H:g} m floor"
+
     def _configuration(self, rng: np.random.Generator, near: np.ndarray | None) -> np.ndarray:
         base = self.base
-        robot, lim = base.robot, base.limits
+        lim = base.limits
         W, H = base.floor
-        r = float(np.max(np.linalg.norm(robot.footprint, axis=1)))
+        (lo, hi), (h_lo, h_hi), where = self._region(near)
         mid, half = (lim.qa_min + lim.qa_max) / 2, self.arm_range * (lim.qa_max - lim.qa_min) / 2
         far = 0.25 * np.hypot(W, H) if self.min_distance is None else self.min_distance
         empty = dataclasses.replace(base, obstacles=())
         for _ in range(self.attempts):
             q = np.concatenate(
                 [
-                    rng.uniform((r, r), (W - r, H - r)),
-                    [rng.uniform(-np.pi, np.pi)],
+                    rng.uniform(lo, hi),
+                    [rng.uniform(h_lo, h_hi)],
                     rng.uniform(mid - half, mid + half),
                 ]
             )
@@ -112,8 +120,8 @@ class TaskSampler:
             if m.floor >= self.clearance and m.self >= 0.0:
                 return q
         raise RuntimeError(
-            f"TaskSampler: no free configuration in {self.attempts} draws on the "
-            f"{W:g} x {H:g} m floor of {base.id!r}"
+            f"{type(self).__name__}: no free configuration in {self.attempts} draws "
+            f"{where} of {base.id!r}"
         )
 
     # -- obstacles -----------------------------------------------------------------------------
