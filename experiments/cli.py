@@ -22,6 +22,7 @@ Any other error is an internal one: exit code 1, a short message, and the traceb
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import time
@@ -617,6 +618,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"\nwmm-rpa {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader went away (wmm-rpa list | head): not an error of ours
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (no flush error at exit)
+        return 0
     except Exception as exc:  # noqa: BLE001  (an internal error: short message, exit 1)
         if args.debug:
             import traceback
