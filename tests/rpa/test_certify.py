@@ -108,10 +108,11 @@ def test_batch_equals_single_rows():
     X = X[ev.evaluate(X).feasible][:6]
     cert = Certifier(ev.problem, ev.parametrisation, ev._H_scale)
     c = cert(X)
-    for i, x in enumerate(X):
+    assert c.rounds > 0  # some row located peaks: the batch pads the others' extra samples
+    for i, x in enumerate(X):  # exactly: a row's T does not depend on the rest of the batch
         one = cert(x)
-        np.testing.assert_allclose(one.T, c.T[i], rtol=1e-11)
-        np.testing.assert_allclose(one.J, c.J[i], rtol=1e-11)
+        np.testing.assert_array_equal(one.T, c.T[i])
+        np.testing.assert_array_equal(one.J, c.J[i])
 
 
 def test_velocity_and_acceleration_bounds_are_certified():

@@ -62,3 +62,46 @@ def test_merge_evaluations_puts_each_part_at_its_rows():
     )
     for i in range(5):
         _assert_rows_equal(merged, i, whole, i)
+
+
+@pytest.mark.parametrize("family, n", [("p2", 6), ("p4-zmp", 3)])
+def test_multitask_certification_equals_each_tasks_own(family, n):
+    """One certified multi-task call (the vector env's step) against each task's
+    Evaluator.certify of its row: certified T, J, cost and feasibility agree."""
+    pool = TaskPool(family, seed=5, size=n)
+    evs = [t.evaluator for t in pool]
+    rng = np.random.default_rng(2)
+    tasks = np.concatenate([np.arange(n), rng.integers(0, n, 2 * n)])
+    X0 = np.stack([evs[t].initial_guess() for t in tasks])
+    X = np.clip(X0 + rng.normal(0, 0.1, X0.shape), -1, 1)
+    batch = MultiTaskEvaluator(evs).evaluate(X, tasks, certify=True)
+    grid = MultiTaskEvaluator(evs).evaluate(X, tasks)
+    assert batch.feasible.any()
+    moved = 0
+    for i, t in enumerate(tasks):
+        own = evs[t].certify(X[i : i + 1])
+        for key in ("cost", "T", "J", "feasible"):
+            a, b = getattr(batch, key)[i], getattr(own, key)[0]
+            assert a == b or (np.isnan(a) and np.isnan(b)), (i, key, a, b)
+        moved += bool(grid.feasible[i] and batch.T[i] != grid.T[i])
+    # the certification is not a no-op here: some grid T were too short between samples
+    assert moved > 0 or family == "p4-zmp"
+
+
+def test_certified_batch_splits_incompatible_tasks():
+    """p4 and p4-zmp (same x, stability off and on) cannot share a multi-task call: each row
+    is certified by its own evaluator, and a compatible pair shares one call; both agree with
+    the evaluators' own certification."""
+    from wmm_gym.rpa.multitask import certified_batch
+
+    a, b = Evaluator("p4"), Evaluator("p4-zmp")
+    rng = np.random.default_rng(0)
+    X = np.clip(a.initial_guess() + rng.normal(0, 0.05, (4, a.dim)), -1, 1)
+    for evs in ([a, b], [a, Evaluator("p4")]):
+        index = np.array([0, 1, 1, 0])
+        out = certified_batch(evs, index, X)
+        for i, k in enumerate(index):
+            own = evs[k].certify(X[i : i + 1])
+            for key in ("cost", "T", "feasible"):
+                x, y = getattr(out, key)[i], getattr(own, key)[0]
+                assert x == y or (np.isnan(x) and np.isnan(y)), (key, i, x, y)

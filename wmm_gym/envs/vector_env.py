@@ -28,12 +28,8 @@ from wmm_gym.envs.env import (
 from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio
 from wmm_gym.rpa.constraints import NAMES as CONSTRAINTS
 from wmm_gym.rpa.evaluator import Evaluation
-from wmm_gym.rpa.multitask import (
-    MultiTaskEvaluator,
-    compatible,
-    merge_evaluations,
-    take_evaluation,
-)
+from wmm_gym.rpa.multitask import certified_batch
+from wmm_gym.rpa.workers import Workers
 from wmm_gym.tasks import Problem
 
 
@@ -47,7 +43,10 @@ class WMMVectorEnv(VectorEnv):
     with ``seed + i`` and then after every step; copies with different tasks are evaluated by
     their own evaluators (one call per distinct task).
 
-    Parameters are those of :class:`wmm_gym.envs.env.WMMEnv`, plus ``num_envs``. ``render_mode``
+    Parameters are those of :class:`wmm_gym.envs.env.WMMEnv`, plus ``num_envs``, ``task_group``
+    (copies i // task_group share a task) and ``workers``: 0 evaluates in this process, k > 0
+    splits every step's batch between k worker processes (:class:`wmm_gym.rpa.workers.Workers`:
+    the same numbers, on k cores; ``close()`` stops them). ``render_mode``
     ``"rgb_array"``: ``render()`` returns a tuple of N images of the last candidates.
 
     ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
@@ -70,6 +69,7 @@ class WMMVectorEnv(VectorEnv):
         problem: Problem | str | None = None,
         *,
         task_group: int = 1,
+        workers: int = 0,
         **kwargs: Any,
     ):
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
@@ -84,6 +84,9 @@ class WMMVectorEnv(VectorEnv):
                 f"task_group must divide num_envs={num_envs} (1 <= task_group), got {task_group}"
             )
         self.task_group = int(task_group)
+        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
+            raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
+        self._workers: Workers | None = None
         # gym.make_vec passes the spec's max_episode_steps (1): episodes last one step anyway
         steps = kwargs.pop("max_episode_steps", None)
         if steps is not None and steps < 1:
@@ -96,6 +99,8 @@ class WMMVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._last_x: np.ndarray | None = None
+        if workers:  # last: a bad keyword above fails before any process starts
+            self._workers = Workers(int(workers))
 
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -137,7 +142,7 @@ class WMMVectorEnv(VectorEnv):
         A, clipped = check_actions(actions, self.action_space.shape)
         X = to_candidates(self, A, self.tasks)
         n = self.num_envs
-        ev = self._certify(X, self._evaluate(X))  # T, J certified between samples
+        ev = self._certified(X)  # T, J certified between samples
         cost, feasible = ev.cost, ev.feasible
         T = np.where(ev.feasible, ev.T, np.inf)  # as WMMEnv's info: inf, not nan
         J = np.where(ev.feasible, ev.J, np.inf)
@@ -205,6 +210,12 @@ class WMMVectorEnv(VectorEnv):
             )
         return tuple(frames)
 
+    def close_extras(self, **kwargs: Any) -> None:
+        """Stops the evaluation workers (``workers`` > 0)."""
+        if self._workers is not None:
+            self._workers.close()
+            self._workers = None
+
     # -- internals -----------------------------------------------------------------------------
     def _new_tasks(self) -> None:
         if self.pool is not None:  # copies i // task_group share copy (i // task_group) * k's
@@ -217,39 +228,16 @@ class WMMVectorEnv(VectorEnv):
                 sample_task(self.sampler, rng, d, self.max_obstacles) for rng in self._generators
             ]
 
-    def _evaluate(self, X: np.ndarray) -> Evaluation:
-        """One evaluation of the batch: one evaluator call for a single task, else one
-        multi-task call (:mod:`wmm_gym.rpa.multitask`); tasks that cannot share a batch with
-        the first are evaluated by their own evaluators and merged."""
+    def _certified(self, X: np.ndarray) -> Evaluation:
+        """The batch's evaluation with T, J and cost of its feasible rows certified between
+        samples (:func:`wmm_gym.rpa.multitask.certified_batch`), in this process or split
+        between the ``workers`` processes."""
+        if self._workers is not None:
+            return self._workers.certified(X, [t.problem for t in self.tasks])
         distinct: dict[int, int] = {}
         index = np.array([distinct.setdefault(id(t), len(distinct)) for t in self.tasks])
         evaluators = list({id(t): t.evaluator for t in self.tasks}.values())
-        if len(evaluators) == 1:
-            return evaluators[0].evaluate(X)
-        ref = evaluators[0]
-        if all(e is ref or compatible(ref, e) for e in evaluators):
-            return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index)
-        return merge_evaluations(
-            [
-                (e.evaluate(X[index == k]), np.flatnonzero(index == k))
-                for k, e in enumerate(evaluators)
-            ],
-            len(X),
-        )
-
-    def _certify(self, X: np.ndarray, ev: Evaluation) -> Evaluation:
-        """``ev`` with T, J and cost of its feasible rows certified between samples, by each
-        row's task's evaluator (``Evaluator.certify``)."""
-        by_task: dict[int, tuple[Any, list[int]]] = {}
-        for i, task in enumerate(self.tasks):
-            by_task.setdefault(id(task), (task, []))[1].append(i)
-        if len(by_task) == 1:
-            return self.tasks[0].evaluator.certify(X, ev)
-        parts = []
-        for task, rows in by_task.values():
-            idx = np.asarray(rows)
-            parts.append((task.evaluator.certify(X[idx], take_evaluation(ev, idx)), idx))
-        return merge_evaluations(parts, len(X))
+        return certified_batch(evaluators, index, X)
 
     def _observations(self) -> np.ndarray:
         return np.stack([task.observation for task in self.tasks]).astype(np.float32)
@@ -259,3 +247,4 @@ class WMMVectorEnv(VectorEnv):
         for i, task in enumerate(self.tasks):
             ids[i] = task.problem.id
         return {"problem_id": ids, "_problem_id": np.ones(self.num_envs, dtype=bool)}
+

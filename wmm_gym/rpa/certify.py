@@ -155,17 +155,19 @@ class Certifier:
 
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
         """Near-active discrete local maxima of the excess ``E`` (B, N, C) over the samples at
-        ``xs`` (B, N): (rows, lo, hi, channels), each (M,), the brackets between neighbours."""
+        ``xs`` (B, N): (rows, lo, hi, channels), each (M,), the brackets between neighbours.
+        Samples at ``xs = inf`` are absent (the padding of rows with fewer located points: so
+        a row's brackets do not depend on the other rows of the batch)."""
         order = np.argsort(xs, axis=1, kind="stable")
         xs = np.take_along_axis(xs, order, axis=1)
-        E = np.take_along_axis(E, order[..., None], axis=1)
+        E = np.where(np.isinf(xs)[..., None], -np.inf, np.take_along_axis(E, order[..., None], 1))
         pad = np.full((E.shape[0], 1, E.shape[2]), -np.inf)
         left, right = _cat(pad, E[:, :-1]), _cat(E[:, 1:], pad)
         peak = (E >= left) & (E > right) & (E > -near)
         b, i, c = np.nonzero(peak)
         last = xs.shape[1] - 1
         lo = xs[b, np.maximum(i - 1, 0)]
-        hi = xs[b, np.minimum(i + 1, last)]
+        hi = np.minimum(xs[b, np.minimum(i + 1, last)], 1.0)
         return b, lo, hi, c
 
     def _zoom(self, cp, u, rows, lo, hi, channels) -> tuple[np.ndarray, np.ndarray]:
@@ -189,11 +191,17 @@ class Certifier:
     def __call__(self, X: np.ndarray) -> Certificate:
         """Certify candidates ``X`` (B, d) in [-1, 1] (or one (d,)); see :class:`Certificate`."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
+        cp = self.par.decode(X)
+        return self.controls(cp, self.par.sample(cp))
+
+    def controls(self, cp: ControlPoints, prof: Profiles) -> Certificate:
+        """Certify candidates given by their control points ``cp`` and their profiles ``prof``
+        on the default grid (what :meth:`__call__` decodes and samples). Nothing here depends
+        on the task but through ``cp`` and ``prof``, so candidates of several tasks of one
+        family are certified in one batch (:mod:`wmm_gym.rpa.multitask`)."""
         par = self.par
-        cp = par.decode(X)
-        prof = par.sample(cp)
         knots = par.at_knots(cp, prof)
-        B, S = X.shape[0], prof.xi.size
+        B, S = prof.q.shape[0], prof.xi.size
         base = dynamics.coefficients(
             self.robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi),
             _cat(prof.q_xixi, knots.q_xixi),
@@ -216,7 +224,8 @@ class Certifier:
             u = np.where(ok, 1.0 / np.where(ok, T, 1.0) ** 2, 1.0)
             coef = base if extra is None else _join(base, extra)
             E = self.excess(coef, u)[live]
-            b, lo, hi, c = self._brackets(_cat(base_xs, pts)[live], E, NEAR if rnd == 0 else 1e-3)
+            xs = _cat(base_xs, np.where(pts > 0, pts, np.inf))  # 0: padding (_scatter)
+            b, lo, hi, c = self._brackets(xs[live], E, NEAR if rnd == 0 else 1e-3)
             rows = live[b]
             xstar, estar = self._zoom(cp, u, rows, lo, hi, c)
             excess[:], over[:] = -np.inf, False
@@ -230,7 +239,7 @@ class Certifier:
             moving = np.isin(rows, rows[estar > CONVERGED])
             pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
-            extra = self._coefficients(par.at_xi(cp, pts))
+            extra = _padded(self._coefficients(par.at_xi(cp, pts)), pts > 0, base)
             clip = self._clip(base, extra)
             rounds += 1
             T, J = clip.T, clip.J
@@ -262,11 +271,25 @@ def _scatter(rows: np.ndarray, values: np.ndarray, B: int) -> np.ndarray:
     return out
 
 
+def _padded(extra, real: np.ndarray, base) -> _Joined:
+    """``extra``'s coefficients (B, R, ...) where ``real`` (B, R), elsewhere (the padding of
+    rows with fewer located points) exact copies of each row's first grid sample: a repeated
+    sample changes no window, so a row's T does not depend on the other rows of the batch."""
+    out = {}
+    for k in _COEFFICIENTS:
+        e, b0 = getattr(extra, k), getattr(base, k)[:, :1]
+        mask = real.reshape(real.shape + (1,) * (e.ndim - 2))
+        out[k] = np.where(mask, e, b0)
+    return _Joined(**out)
+
+
+_COEFFICIENTS = ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4")
+
+
 def _join(a: dynamics.DynamicsCoefficients, b: dynamics.DynamicsCoefficients):
     """The coefficients of two sample sets side by side (only what clipping and excess read)."""
     return _Joined(
-        **{k: _cat(getattr(a, k), getattr(b, k))
-           for k in ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4")}
+        **{k: _cat(getattr(a, k), getattr(b, k)) for k in _COEFFICIENTS}
     )  # fmt: skip
 
 
@@ -285,15 +308,17 @@ class _Joined:
 CHANNEL_KINDS = ("velocity", "acceleration", "torque", "stability")
 
 
-def certified(certifier: Certifier, X: np.ndarray, ev, infeasible_cost: float):
+def certified(certifier: Certifier, X: np.ndarray, ev, infeasible_cost: float, certify=None):
     """The evaluation ``ev`` of ``X`` (B, d) with ``T``, ``J`` and ``cost`` of its feasible rows
     replaced by the certified ones; rows the certification refutes (a peak between samples that
     no travel time can meet) become infeasible, cost ``infeasible_cost`` plus their excess, and
-    the kind of their worst peak is named in ``violations``. Margins stay those of the grid."""
+    the kind of their worst peak is named in ``violations``. Margins stay those of the grid.
+    ``certify(rows)`` (default ``certifier(X[rows])``) gives the :class:`Certificate` of the
+    rows ``rows`` (the multi-task evaluator's hook)."""
     rows = np.flatnonzero(ev.feasible)
     if rows.size == 0:
         return ev
-    c = certifier(X[rows])
+    c = certifier(X[rows]) if certify is None else certify(rows)
     T, J, cost, feasible = ev.T.copy(), ev.J.copy(), ev.cost.copy(), ev.feasible.copy()
     T[rows], J[rows], feasible[rows] = c.T, c.J, c.feasible
     bad = ~c.feasible

@@ -178,10 +178,15 @@ class Evaluator:
         """:meth:`evaluate` (or ``evaluation`` of X) with T, J and cost of the feasible rows
         certified between samples (see :mod:`wmm_gym.rpa.certify`)."""
         X = self._check(X)
+        ev = self.evaluate(X) if evaluation is None else evaluation
+        return _certify.certified(self.certifier, X, ev, INFEASIBLE_COST)
+
+    @property
+    def certifier(self) -> _certify.Certifier:
+        """The :class:`~wmm_gym.rpa.certify.Certifier` of this problem (built on first use)."""
         if getattr(self, "_certifier", None) is None:
             self._certifier = _certify.Certifier(self.problem, self.parametrisation, self._H_scale)
-        ev = self.evaluate(X) if evaluation is None else evaluation
-        return _certify.certified(self._certifier, X, ev, INFEASIBLE_COST)
+        return self._certifier
 
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
         """Replay candidate x (d,) at its certified T on ``samples`` points (default: the

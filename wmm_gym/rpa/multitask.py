@@ -20,11 +20,13 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import fields
 
 import numpy as np
 
 from wmm_gym.geometry import collision
-from wmm_gym.rpa.evaluator import Evaluation, Evaluator
+from wmm_gym.rpa import certify as _certify
+from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
 from wmm_gym.rpa.profiles import ControlPoints, Profiles, assemble
 
 _CP_FIELDS = ("motion", "platform", "arm", "goal_q", "ee_goal", "residual")
@@ -146,24 +148,21 @@ class MultiTaskEvaluator:
         self.reference = ref
         self.dim = ref.dim
 
-    def evaluate(self, X: np.ndarray, tasks: Sequence[int] | np.ndarray) -> Evaluation:
+    def evaluate(
+        self, X: np.ndarray, tasks: Sequence[int] | np.ndarray, certify: bool = False
+    ) -> Evaluation:
         """Evaluate candidates ``X`` (B, d), row i for task ``tasks[i]`` (indices into
-        ``evaluators``)."""
-        X = self.reference._check(X)
-        tasks = np.asarray(tasks, dtype=int).reshape(-1)
-        if tasks.shape != (len(X),):
-            raise ValueError(f"tasks must have shape ({len(X)},), got {tasks.shape}")
-        if np.any((tasks < 0) | (tasks >= len(self.evaluators))):
-            raise ValueError(f"task indices must be in [0, {len(self.evaluators)}), got {tasks}")
-        groups = [(int(u), np.flatnonzero(tasks == u)) for u in np.unique(tasks)]
-        cp = self._decode(X, groups)
-        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
-        prof = _sample(self.reference.parametrisation, cp, starts)
+        ``evaluators``). ``certify``: T, J and cost of the feasible rows certified between
+        samples, all rows in one batch (reusing the evaluation's profiles), equal to each task's
+        :meth:`Evaluator.certify` of its rows: the certification depends on a task only through
+        the candidates' control points and profiles."""
+        X, tasks = self._check(X, tasks)
+        cp, prof = self._profiles(X, tasks, _groups(tasks))
         knots = self.reference.parametrisation.at_knots(cp, prof)
 
         def collide(q: np.ndarray) -> collision.CollisionReport:
             parts = {}
-            for u, rows in groups:
+            for u, rows in _groups(tasks):
                 rep = self.evaluators[u].collision_model.margins(q[rows])
                 for f in _REPORT_FIELDS:
                     v = getattr(rep, f)
@@ -172,7 +171,30 @@ class MultiTaskEvaluator:
                     parts[f][rows] = v
             return collision.CollisionReport(**parts)
 
-        return self.reference._evaluate_profiles(prof, knots, collide=collide)
+        ev = self.reference._evaluate_profiles(prof, knots, collide=collide)
+        if not certify:
+            return ev
+        certifier = self.reference.certifier
+
+        def certificate(rows: np.ndarray) -> _certify.Certificate:
+            return certifier.controls(_certify.take_rows(cp, rows), _take_profiles(prof, rows))
+
+        return _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
+
+    def _check(self, X, tasks) -> tuple[np.ndarray, np.ndarray]:
+        X = self.reference._check(X)
+        tasks = np.asarray(tasks, dtype=int).reshape(-1)
+        if tasks.shape != (len(X),):
+            raise ValueError(f"tasks must have shape ({len(X)},), got {tasks.shape}")
+        if np.any((tasks < 0) | (tasks >= len(self.evaluators))):
+            raise ValueError(f"task indices must be in [0, {len(self.evaluators)}), got {tasks}")
+        return X, tasks
+
+    def _profiles(self, X: np.ndarray, tasks: np.ndarray, groups) -> tuple[ControlPoints, Profiles]:
+        """Control points (decoded by each row's task) and profiles on the default grid."""
+        cp = self._decode(X, groups)
+        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
+        return cp, _sample(self.reference.parametrisation, cp, starts)
 
     def _decode(self, X: np.ndarray, groups) -> ControlPoints:
         out: dict[str, np.ndarray] = {}
@@ -186,6 +208,17 @@ class MultiTaskEvaluator:
         return ControlPoints(**out)
 
 
+def _take_profiles(prof: Profiles, rows: np.ndarray) -> Profiles:
+    """The rows ``rows`` of profiles on a grid shared by every row."""
+    parts = {f.name: getattr(prof, f.name) for f in fields(Profiles)}
+    return Profiles(**{k: (v if k == "xi" else v[rows]) for k, v in parts.items()})
+
+
+def _groups(tasks: np.ndarray) -> list[tuple[int, np.ndarray]]:
+    """(task, its rows) for every task of ``tasks``."""
+    return [(int(u), np.flatnonzero(tasks == u)) for u in np.unique(tasks)]
+
+
 def _sample(par, cp: ControlPoints, starts: np.ndarray) -> Profiles:
     """``par.sample(cp)`` on the default grid with a start configuration per row
     (``starts`` (B, 3 + na)): the only task-dependent step of sampling is the heading's branch,
@@ -197,3 +230,19 @@ def _sample(par, cp: ControlPoints, starts: np.ndarray) -> Profiles:
     theta = np.unwrap(np.arctan2(P[1, 1], P[1, 0]), axis=1)
     theta += starts[:, 2:3] - theta[:, :1]
     return assemble(par.arm, cp, xi, lam, lam_xi, lam_xixi, P, theta)
+
+
+def certified_batch(
+    evaluators: Sequence[Evaluator], index: np.ndarray, X: np.ndarray
+) -> Evaluation:
+    """The certified evaluation of ``X`` (B, d), row i by ``evaluators[index[i]]``: one
+    evaluator call for a single task, else one multi-task call; evaluators that cannot share a
+    batch with the first are called on their own rows and merged (the results agree)."""
+    ref = evaluators[0]
+    if len(evaluators) == 1:
+        return ref.certify(X)
+    if all(e is ref or compatible(ref, e) for e in evaluators):
+        return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index, certify=True)
+    parts = [(e.certify(X[rows]), rows) for e, rows in
+             ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))]  # fmt: skip
+    return merge_evaluations(parts, len(X))

@@ -1,0 +1,155 @@
+"""Certified evaluation of multi-task batches split between worker processes.
+
+A vector environment over a task family spends its step evaluating and certifying one batch of
+candidates of many tasks (:func:`wmm_gym.rpa.multitask.certified_batch`). :class:`Workers`
+splits the rows into contiguous chunks, one per process, and merges the results: the same
+numbers as one call in this process (the tests check it), on as many cores as there are
+workers. A worker builds the evaluator of each problem it is sent once and keeps it (up to
+``CACHE`` problems, then every cache starts afresh); a problem travels to a worker only the
+first time (about 4 kB pickled).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import traceback
+from collections.abc import Sequence
+
+import numpy as np
+
+from wmm_gym.rpa.evaluator import Evaluation
+from wmm_gym.rpa.multitask import merge_evaluations
+from wmm_gym.tasks.problem import Problem
+
+CACHE = 4096  # problems a worker keeps evaluators for
+
+
+def _serve(conn) -> None:
+    """A worker's loop: ``(clear, new, keys, X)`` in, ``("ok", evaluation)`` or
+    ``("error", kind, message, traceback)`` out; ``None`` stops it."""
+    from wmm_gym.rpa.evaluator import Evaluator
+    from wmm_gym.rpa.multitask import certified_batch
+
+    evaluators: dict[int, Evaluator] = {}
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, KeyboardInterrupt):
+            return
+        if msg is None:
+            return
+        if msg == "ping":
+            conn.send(("ok", None))
+            continue
+        clear, new, keys, X = msg
+        try:
+            if clear:
+                evaluators.clear()
+            for k, problem in new.items():
+                evaluators[k] = Evaluator(problem)
+            distinct: dict[int, int] = {}
+            index = np.array([distinct.setdefault(k, len(distinct)) for k in keys])
+            reply = ("ok", certified_batch([evaluators[k] for k in distinct], index, X))
+        except Exception as e:  # noqa: BLE001 - sent back and raised in the caller
+            reply = ("error", type(e).__name__, str(e), traceback.format_exc())
+        conn.send(reply)
+
+
+class Workers:
+    """``n`` worker processes certifying multi-task batches.
+
+    ``certified(X, problems)`` evaluates and certifies row i of ``X`` (B, d) for
+    ``problems[i]``, exactly as :func:`~wmm_gym.rpa.multitask.certified_batch` in this process
+    would. ``close()`` stops the workers (also at exit: they are daemons).
+    """
+
+    def __init__(self, n: int):
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"workers must be an integer >= 1, got {n!r}")
+        # fork where there is one: no re-import of the caller's script (spawn would need its
+        # ``if __name__ == "__main__"`` guard) and the workers start in milliseconds
+        method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
+        ctx = mp.get_context(method)
+        self._conns, self._procs = [], []
+        for _ in range(int(n)):
+            here, there = ctx.Pipe()
+            proc = ctx.Process(target=_serve, args=(there,), daemon=True)
+            proc.start()
+            there.close()
+            self._conns.append(here)
+            self._procs.append(proc)
+        # per worker, the problems it holds evaluators of, kept alive so their ids stay unique
+        self._known: list[dict[int, Problem]] = [{} for _ in range(int(n))]
+        for w in range(len(self._conns)):  # each answers before the first batch is sent
+            self._post(w, "ping")
+            self._receive(w)
+
+    def __len__(self) -> int:
+        return len(self._conns)
+
+    def certified(self, X: np.ndarray, problems: Sequence[Problem]) -> Evaluation:
+        if self._conns is None:
+            raise RuntimeError("the evaluation workers are closed")
+        B = len(X)
+        if len(problems) != B:
+            raise ValueError(f"{len(problems)} problems for {B} candidates")
+        n = min(len(self._conns), B)
+        cuts = np.linspace(0, B, n + 1).astype(int)
+        for w in range(n):
+            self._send(w, X[cuts[w] : cuts[w + 1]], problems[cuts[w] : cuts[w + 1]])
+        replies = [self._receive(w) for w in range(n)]  # every reply read: the pipes stay in step
+        for w, reply in enumerate(replies):
+            if reply[0] != "ok":
+                _, kind, message, trace = reply
+                raise RuntimeError(f"evaluation worker {w}: {kind}: {message}\n{trace}")
+        parts = [(reply[1], np.arange(cuts[w], cuts[w + 1])) for w, reply in enumerate(replies)]
+        return merge_evaluations(parts, B)
+
+    def _send(self, w: int, X: np.ndarray, problems: Sequence[Problem]) -> None:
+        known = self._known[w]
+        clear = len(known) + len(problems) > CACHE
+        if clear:
+            known.clear()
+        keys, new = [], {}
+        for p in problems:
+            k = id(p)
+            if k not in known:
+                known[k] = new[k] = p
+            keys.append(k)
+        self._post(w, (clear, new, keys, np.ascontiguousarray(X)))
+
+    def _post(self, w: int, msg) -> None:
+        try:
+            self._conns[w].send(msg)
+        except (BrokenPipeError, OSError):
+            self.close()
+            raise RuntimeError(f"evaluation worker {w} stopped unexpectedly") from None
+
+    def _receive(self, w: int) -> tuple:
+        try:
+            return self._conns[w].recv()
+        except (EOFError, OSError):
+            self.close()
+            raise RuntimeError(f"evaluation worker {w} stopped unexpectedly") from None
+
+    def close(self) -> None:
+        if self._conns is None:
+            return
+        for conn in self._conns:
+            try:
+                conn.send(None)
+                conn.close()
+            except (OSError, BrokenPipeError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=5)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns = None
+        self._procs = []
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - at interpreter exit
+            pass
