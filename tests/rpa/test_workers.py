@@ -37,9 +37,9 @@ def test_workers_give_the_numbers_of_one_call_in_this_process(monkeypatch):
     assert here.feasible.any()
     w = Workers(2)
     try:
-        problems = [pool[int(t)].problem for t in tasks]
+        problems = [pool[int(t)].evaluator for t in tasks]
         _assert_equal(w.certified(X, problems), here)
-        _assert_equal(w.certified(X, problems), here)  # evaluators kept: no problem resent
+        _assert_equal(w.certified(X, problems), here)  # evaluators kept: none resent
         monkeypatch.setattr(workers_module, "CACHE", 3)  # caches start afresh every call
         _assert_equal(w.certified(X, problems), here)
         _assert_equal(w.certified(X[:1], problems[:1]), certified_batch(evs[:1], tasks[:1], X[:1]))
@@ -50,11 +50,11 @@ def test_workers_give_the_numbers_of_one_call_in_this_process(monkeypatch):
 def test_worker_errors_are_raised_here_and_closed_workers_refuse():
     pool, tasks, X = _batch(2, 4)
     w = Workers(1)
-    problems = [pool[int(t)].problem for t in tasks]
+    problems = [pool[int(t)].evaluator for t in tasks]
     with pytest.raises(RuntimeError, match="worker 0: ValueError: candidates must have shape"):
         w.certified(X[:, :-1], problems)
     assert w.certified(X, problems).T.shape == (4,)  # still in step after the error
-    with pytest.raises(ValueError, match="3 problems for 4 candidates"):
+    with pytest.raises(ValueError, match="3 evaluators for 4 candidates"):
         w.certified(X, problems[:3])
     w.close()
     with pytest.raises(RuntimeError, match="closed"):

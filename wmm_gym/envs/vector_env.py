@@ -233,7 +233,7 @@ class WMMVectorEnv(VectorEnv):
         samples (:func:`wmm_gym.rpa.multitask.certified_batch`), in this process or split
         between the ``workers`` processes."""
         if self._workers is not None:
-            return self._workers.certified(X, [t.problem for t in self.tasks])
+            return self._workers.certified(X, [t.evaluator for t in self.tasks])
         distinct: dict[int, int] = {}
         index = np.array([distinct.setdefault(id(t), len(distinct)) for t in self.tasks])
         evaluators = list({id(t): t.evaluator for t in self.tasks}.values())

@@ -4,9 +4,9 @@ A vector environment over a task family spends its step evaluating and certifyin
 candidates of many tasks (:func:`wmm_gym.rpa.multitask.certified_batch`). :class:`Workers`
 splits the rows into contiguous chunks, one per process, and merges the results: the same
 numbers as one call in this process (the tests check it), on as many cores as there are
-workers. A worker builds the evaluator of each problem it is sent once and keeps it (up to
-``CACHE`` problems, then every cache starts afresh); a problem travels to a worker only the
-first time (about 4 kB pickled).
+workers. An evaluator travels to a worker the first time it is used there (about 0.1 MB
+pickled, 5 ms, against 50 ms to build one) and is kept (up to ``CACHE`` of them, then every
+cache starts afresh).
 """
 
 from __future__ import annotations
@@ -17,19 +17,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from wmm_gym.rpa.evaluator import Evaluation
-from wmm_gym.rpa.multitask import merge_evaluations
-from wmm_gym.tasks.problem import Problem
+from wmm_gym.rpa.evaluator import Evaluation, Evaluator
+from wmm_gym.rpa.multitask import certified_batch, merge_evaluations
 
-CACHE = 4096  # problems a worker keeps evaluators for
+CACHE = 4096  # evaluators a worker keeps
 
 
 def _serve(conn) -> None:
     """A worker's loop: ``(clear, new, keys, X)`` in, ``("ok", evaluation)`` or
     ``("error", kind, message, traceback)`` out; ``None`` stops it."""
-    from wmm_gym.rpa.evaluator import Evaluator
-    from wmm_gym.rpa.multitask import certified_batch
-
     evaluators: dict[int, Evaluator] = {}
     while True:
         try:
@@ -45,8 +41,7 @@ def _serve(conn) -> None:
         try:
             if clear:
                 evaluators.clear()
-            for k, problem in new.items():
-                evaluators[k] = Evaluator(problem)
+            evaluators.update(new)
             distinct: dict[int, int] = {}
             index = np.array([distinct.setdefault(k, len(distinct)) for k in keys])
             reply = ("ok", certified_batch([evaluators[k] for k in distinct], index, X))
@@ -58,9 +53,9 @@ def _serve(conn) -> None:
 class Workers:
     """``n`` worker processes certifying multi-task batches.
 
-    ``certified(X, problems)`` evaluates and certifies row i of ``X`` (B, d) for
-    ``problems[i]``, exactly as :func:`~wmm_gym.rpa.multitask.certified_batch` in this process
-    would. ``close()`` stops the workers (also at exit: they are daemons).
+    ``certified(X, evaluators)`` evaluates and certifies row i of ``X`` (B, d) by
+    ``evaluators[i]``, exactly as :func:`~wmm_gym.rpa.multitask.certified_batch` in this
+    process would. ``close()`` stops the workers (also at exit: they are daemons).
     """
 
     def __init__(self, n: int):
@@ -78,8 +73,8 @@ class Workers:
             there.close()
             self._conns.append(here)
             self._procs.append(proc)
-        # per worker, the problems it holds evaluators of, kept alive so their ids stay unique
-        self._known: list[dict[int, Problem]] = [{} for _ in range(int(n))]
+        # per worker, the evaluators it holds, kept alive here so that their ids stay unique
+        self._known: list[dict[int, Evaluator]] = [{} for _ in range(int(n))]
         for w in range(len(self._conns)):  # each answers before the first batch is sent
             self._post(w, "ping")
             self._receive(w)
@@ -87,16 +82,16 @@ class Workers:
     def __len__(self) -> int:
         return len(self._conns)
 
-    def certified(self, X: np.ndarray, problems: Sequence[Problem]) -> Evaluation:
+    def certified(self, X: np.ndarray, evaluators: Sequence[Evaluator]) -> Evaluation:
         if self._conns is None:
             raise RuntimeError("the evaluation workers are closed")
         B = len(X)
-        if len(problems) != B:
-            raise ValueError(f"{len(problems)} problems for {B} candidates")
+        if len(evaluators) != B:
+            raise ValueError(f"{len(evaluators)} evaluators for {B} candidates")
         n = min(len(self._conns), B)
         cuts = np.linspace(0, B, n + 1).astype(int)
         for w in range(n):
-            self._send(w, X[cuts[w] : cuts[w + 1]], problems[cuts[w] : cuts[w + 1]])
+            self._send(w, X[cuts[w] : cuts[w + 1]], evaluators[cuts[w] : cuts[w + 1]])
         replies = [self._receive(w) for w in range(n)]  # every reply read: the pipes stay in step
         for w, reply in enumerate(replies):
             if reply[0] != "ok":
@@ -105,16 +100,16 @@ class Workers:
         parts = [(reply[1], np.arange(cuts[w], cuts[w + 1])) for w, reply in enumerate(replies)]
         return merge_evaluations(parts, B)
 
-    def _send(self, w: int, X: np.ndarray, problems: Sequence[Problem]) -> None:
+    def _send(self, w: int, X: np.ndarray, evaluators: Sequence[Evaluator]) -> None:
         known = self._known[w]
-        clear = len(known) + len(problems) > CACHE
+        clear = len(known) + len(evaluators) > CACHE
         if clear:
             known.clear()
         keys, new = [], {}
-        for p in problems:
-            k = id(p)
+        for e in evaluators:
+            k = id(e)
             if k not in known:
-                known[k] = new[k] = p
+                known[k] = new[k] = e
             keys.append(k)
         self._post(w, (clear, new, keys, np.ascontiguousarray(X)))
 
