@@ -27,6 +27,7 @@ import argparse
 import csv
 import json
 import math
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -69,6 +70,9 @@ expected reward); PPO collects 4 steps of every copy per rollout."""
 
 NUM_ENVS = 64
 SIGMA0 = 0.15
+#: evaluation worker processes of train-policy's vector env (``workers`` of ``RPA-WMM-v0``):
+#: the cores beyond one, at most 2
+WORKERS = 2 if (os.cpu_count() or 1) > 1 else 0
 
 
 def _family_id(family: str) -> str:
@@ -186,9 +190,11 @@ def train_policy(
     env: dict | None = None,
     sb3: dict | None = None,
     sigma0: float = SIGMA0,
+    workers: int = WORKERS,
 ) -> dict[str, Any]:
-    """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring);
-    returns the config written to ``out/config.json``."""
+    """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring),
+    the environment's evaluations in ``workers`` processes (0: in this one); returns the config
+    written to ``out/config.json``."""
     if algo not in ALGO_DEFAULTS:
         raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
     if not (minutes > 0):
@@ -212,10 +218,11 @@ def train_policy(
         "env": env_kwargs,
         "sb3": {**ALGO_DEFAULTS[algo], **(sb3 or {})},
         "sigma0": sigma0,
+        "workers": workers,
     }
     write_json(out / "config.json", config)
     t_build = time.monotonic()
-    venv = make_env(family, num_envs, seed, **env_kwargs)
+    venv = make_env(family, num_envs, seed, workers=workers, **env_kwargs)
     pool = venv.unwrapped.pool if hasattr(venv, "unwrapped") else venv.pool
     for i in range(len(pool)):  # build the train pool before the clock starts
         pool[i]
@@ -227,6 +234,8 @@ def train_policy(
         model.learn(total_timesteps=10**12, callback=cb)
     except KeyboardInterrupt:
         interrupted = True
+    finally:
+        venv.close()  # stops the workers
     model.save(out / "checkpoint.zip")
     if not interrupted:
         model.save(out / "model.zip")
@@ -434,6 +443,16 @@ def _positive(kind):
     return parse
 
 
+def _workers(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return v
+
+
 def add_parsers(sub) -> None:
     """Add train-policy, eval-policy and solve-pool to ``wmm-rpa``'s subparsers."""
     p = sub.add_parser("train-policy", help="train an RL policy over a task family")
@@ -446,6 +465,12 @@ def add_parsers(sub) -> None:
     p.add_argument("--pool-size", type=_positive(int), default=TRAIN_ENV["pool_size"])
     p.add_argument("--residual-scale", type=_positive(float), default=TRAIN_ENV["residual_scale"])
     p.add_argument("--sigma0", type=_positive(float), default=SIGMA0, help="initial action std")
+    p.add_argument(
+        "--workers",
+        type=_workers,
+        default=WORKERS,
+        help=f"evaluation processes besides the trainer's (0: none; default {WORKERS})",
+    )
     p.add_argument(
         "--sb3",
         action="append",
@@ -499,6 +524,7 @@ def cmd_train_policy(args) -> int:
         env={"pool_size": args.pool_size, "residual_scale": args.residual_scale},
         sb3=sb3,
         sigma0=args.sigma0,
+        workers=args.workers,
     )
     state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
     print(
