@@ -292,29 +292,119 @@ def one_shot(config: dict, model, tasks) -> np.ndarray:
 
 
 def eval_policy(
-    directory: Path, n_tasks: int, seed: int, *, budget: int = 5000, warm_tasks: int | None = None
+    directory: Path,
+    n_tasks: int,
+    seed: int,
+    *,
+    budget: int = 5000,
+    warm_tasks: int | None = None,
+    reference: Path | None = None,
 ) -> dict[str, Any]:
     """The scores of the policy in ``directory`` on ``n_tasks`` held-out tasks of its family
-    drawn with ``seed`` (:func:`score_policy`)."""
+    drawn with ``seed`` (:func:`score_policy`); with ``reference`` (a solve-pool dataset of
+    cmaes), on the dataset's first ``n_tasks`` tasks, the warm starts measured against its
+    results (its budget and seed; ``seed`` and ``budget`` are then the dataset's)."""
     from wmm_gym.envs.task import TaskPool
 
     if n_tasks < 1:
         raise ValueError(f"--tasks must be >= 1, got {n_tasks}")
     config, model = load_policy(directory)
-    tasks = list(TaskPool(config["family"], seed=seed, size=n_tasks))
+    cold = None
+    if reference is None:
+        tasks = list(TaskPool(config["family"], seed=seed, size=n_tasks))
+    else:
+        refs = read_references(reference, _family_id(config["family"]))[:n_tasks]
+        pool = TaskPool(config["family"], seed=refs[0]["pool_seed"], size=refs[-1]["index"] + 1)
+        tasks = [pool[r["index"]] for r in refs]
+        seed, budget = refs[0]["seed"], refs[0]["budget"] if budget > 0 else 0
+        cold = [
+            {"cost": r["cost"], "T": r["T"], "evaluations": r.get("evaluations_to_best")}
+            for r in refs
+        ]
     summary = {
         "policy": str(directory),
-        **score_policy(config, model, tasks, seed, budget, warm_tasks),
+        **({} if reference is None else {"reference": str(reference)}),
+        **score_policy(config, model, tasks, seed, budget, warm_tasks, cold=cold),
     }
     return summary
 
 
+_REFERENCE_FIELDS = {
+    "family": str,
+    "pool_seed": int,
+    "index": int,
+    "optimiser": str,
+    "budget": int,
+    "seed": int,
+    "feasible": bool,
+}
+
+
+def read_references(path: Path, family_id: str) -> list[dict[str, Any]]:
+    """The records of a solve-pool dataset, by task index; ``UserError`` naming the file, line
+    and field for anything else (and unless every record is cmaes's on one pool of
+    ``family_id`` with one budget and seed, what the warm-start test compares with)."""
+    from experiments.errors import UserError
+
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"--reference {str(path)!r}: cannot read it ({e})") from None
+    recs = []
+    for k, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        where = f"{path}: line {k}"
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError as e:
+            raise UserError(f"{where}: not JSON ({e.msg}); expected a solve-pool record") from None
+        if not isinstance(rec, dict):
+            raise UserError(f"{where}: expected a JSON object (a solve-pool record)")
+        for key, kind in _REFERENCE_FIELDS.items():
+            v = rec.get(key)
+            if not isinstance(v, kind) or (kind is int and isinstance(v, bool)):
+                raise UserError(f"{where}: field {key!r} is {v!r}; expected {kind.__name__}")
+        cost = rec.get("cost")
+        if not isinstance(cost, (int, float)) or isinstance(cost, bool) or not cost > 0:
+            raise UserError(f"{where}: field 'cost' is {cost!r}; expected a number > 0")
+        if rec["index"] < 0 or rec["budget"] < 1:
+            raise UserError(f"{where}: index {rec['index']}, budget {rec['budget']}: "
+                            "expected index >= 0 and budget >= 1")  # fmt: skip
+        recs.append(rec)
+    if not recs:
+        raise UserError(f"{path}: no records; expected the JSON lines of wmm-rpa solve-pool")
+    first = recs[0]
+    if first["family"] != family_id or first["optimiser"] != "cmaes":
+        raise UserError(
+            f"{path}: records of family {first['family']!r} by {first['optimiser']!r}; expected "
+            f"family {family_id!r} (the policy's) by cmaes (the warm-start test's optimiser)"
+        )
+    for rec in recs:
+        for key in ("family", "pool_seed", "optimiser", "budget", "seed"):
+            if rec[key] != first[key]:
+                raise UserError(
+                    f"{path}: task {rec['index']} has {key} {rec[key]!r}, task "
+                    f"{first['index']} {first[key]!r}; expected one pool, budget and seed"
+                )
+    by_index = {r["index"]: r for r in recs}  # a resumed file may repeat a task: the last wins
+    return [by_index[i] for i in sorted(by_index)]
+
+
 def score_policy(
-    config: dict, model, tasks, seed: int, budget: int = 5000, warm_tasks: int | None = None
+    config: dict,
+    model,
+    tasks,
+    seed: int,
+    budget: int = 5000,
+    warm_tasks: int | None = None,
+    cold: list[dict] | None = None,
 ) -> dict[str, Any]:
     """One-shot and warm-start scores of ``model`` (anything with SB3's ``predict``) on
     ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
-    all; ``budget`` 0: none), cmaes seeded ``seed``."""
+    all; ``budget`` 0: none), cmaes seeded ``seed``; ``cold`` (per task: ``cost``, ``T``,
+    ``evaluations`` to its best, as a reference dataset holds them) instead of cold runs."""
     from optimisers import minimize
     from wmm_gym.envs.task import t_ratio
 
@@ -335,13 +425,19 @@ def score_policy(
         )
     n_warm = len(tasks) if warm_tasks is None else min(warm_tasks, len(tasks))
     for row, task, x in list(zip(rows, tasks, X, strict=True))[: n_warm if budget > 0 else 0]:
-        cold = minimize("cmaes", task.evaluator, budget=budget, seed=seed)
+        if cold is None:
+            c = minimize("cmaes", task.evaluator, budget=budget, seed=seed)
+            ref = {"cost": c.cost, "T": c.T if c.feasible else math.inf,
+                   "evaluations": _reach(c.history, c.cost)}  # fmt: skip
+        else:
+            ref = cold[row["index"]]
         warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x)
+        ev = ref["evaluations"]
         row.update(
-            cold_T=cold.T if cold.feasible else math.inf,
+            cold_T=math.inf if ref["T"] is None else ref["T"],
             warm_T=warm.T if warm.feasible else math.inf,
-            cold_evaluations=_reach(cold.history, cold.cost),
-            warm_evaluations=_reach(warm.history, cold.cost),
+            cold_evaluations=math.inf if ev is None else ev,
+            warm_evaluations=_reach(warm.history, ref["cost"]),
         )
     summary: dict[str, Any] = {
         "family": config.get("family_id", config["family"]),
@@ -421,6 +517,7 @@ def solve_pool(
             "J": json_number(res.J),
             "cost": json_number(res.cost),
             "T_initial_guess": json_number(task.reference["T"]),
+            "evaluations_to_best": json_number(_reach(res.history, res.cost)),
             "x": [float(v) for v in res.x],
         }
         with open(out, "a") as fh:
@@ -486,6 +583,12 @@ def add_parsers(sub) -> None:
         "--budget", type=int, default=5000, help="cmaes budget of the warm-start test (0: skip)"
     )
     p.add_argument("--warm-tasks", type=_positive(int), default=None)
+    p.add_argument(
+        "--reference",
+        type=Path,
+        default=None,
+        help="a solve-pool dataset of cmaes: score on its tasks, warm starts against its runs",
+    )
     p.add_argument("--json", type=Path, default=None, help="write the scores to this file")
     p = sub.add_parser("solve-pool", help="reference results of a family's task pool")
     p.add_argument("--family", default="p2")
@@ -540,7 +643,12 @@ def cmd_eval_policy(args) -> int:
     with user_input(f"policy directory {str(args.policy)!r}"):
         load_policy(args.policy)  # a directory of train-policy's, before the tasks are built
     s = eval_policy(
-        args.policy, args.tasks, args.seed, budget=args.budget, warm_tasks=args.warm_tasks
+        args.policy,
+        args.tasks,
+        args.seed,
+        budget=args.budget,
+        warm_tasks=args.warm_tasks,
+        reference=args.reference,
     )
     keys = [
         "tasks",

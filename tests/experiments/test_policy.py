@@ -135,3 +135,52 @@ def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
 def test_solve_pool_rejects_a_bad_split(capsys, tmp_path):
     err = _error_line(capsys, ["solve-pool", "--split", "valid", "--out", str(tmp_path / "r")])
     assert "--split" in err
+
+
+def test_scores_against_a_reference_dataset_equal_those_of_fresh_cold_runs(tmp_path):
+    """eval-policy --reference: the dataset's cmaes runs stand for the cold runs, so the
+    warm-start scores equal those of score_policy running them afresh (same seed, budget)."""
+    from experiments.policy import read_references, solve_pool
+
+    out = tmp_path / "refs.jsonl"
+    solve_pool("p2", "41", 2, "cmaes", 80, 0, out)
+    refs = read_references(out, "p2")
+    assert [r["index"] for r in refs] == [0, 1]
+    tasks = list(TaskPool("p2", seed=41, size=2))
+    config = {"family": "p2", "algo": "ppo", "env": {"action_mode": "residual"}}
+    fresh = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=80)
+    cold = [{"cost": r["cost"], "T": r["T"], "evaluations": r["evaluations_to_best"]} for r in refs]
+    ref = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=80, cold=cold)
+    for key in ("cold_T", "cold_evaluations", "warm_T", "warm_evaluations"):
+        assert [r[key] for r in ref["per_task"]] == [r[key] for r in fresh["per_task"]], key
+    assert ref["median_warm_evaluations"] == fresh["median_warm_evaluations"]
+
+
+def test_a_bad_reference_dataset_is_refused_naming_file_line_and_field(tmp_path):
+    from experiments.errors import UserError
+    from experiments.policy import read_references
+
+    good = {"family": "p2", "pool_seed": 2000, "index": 0, "optimiser": "cmaes", "budget": 5000,
+            "seed": 0, "feasible": True, "cost": 5.1, "T": 5.1}  # fmt: skip
+    cases = {
+        "not JSON": ["{", "line 1: not JSON"],
+        "field": [json.dumps({**good, "budget": "many"}), "line 1: field 'budget' is 'many'"],
+        "cost": [json.dumps({**good, "cost": -1}), "field 'cost' is -1"],
+        "family": [json.dumps({**good, "family": "p4-zmp"}), "expected family 'p2'"],
+        "optimiser": [json.dumps({**good, "optimiser": "sa"}), "by cmaes"],
+        "mixed": [json.dumps(good) + "\n" + json.dumps({**good, "index": 1, "budget": 10}),
+                  "task 1 has budget 10"],  # fmt: skip
+        "empty": ["", "no records"],
+        "array": ["[1, 2]", "expected a JSON object"],
+    }
+    for name, (text, message) in cases.items():
+        path = tmp_path / f"{name}.jsonl"
+        path.write_text(text)
+        with pytest.raises(UserError, match=message) as e:
+            read_references(path, "p2")
+        assert str(path) in str(e.value), name
+    with pytest.raises(UserError, match="cannot read"):
+        read_references(tmp_path / "missing.jsonl", "p2")
+    path = tmp_path / "resumed.jsonl"  # a task solved twice: the last record counts
+    path.write_text("\n".join(json.dumps({**good, "cost": c}) for c in (6.0, 5.5)))
+    assert [r["cost"] for r in read_references(path, "p2")] == [5.5]
