@@ -1,18 +1,21 @@
 """Benchmark of policies over a task family: throughput, one-shot plans and warm starts.
 
-``python -m experiments.bench_policy`` (defaults: family p2, PPO and SAC trained 10 minutes
-each at the same time, one process per algorithm, i.e. the two cores; 40 held-out tasks of
-seed 0; warm-start budget 5,000):
+``python -m experiments.bench_policy`` (defaults: family p2, PPO then SAC, each trained 10
+minutes with its environment's evaluations in 2 worker processes, i.e. on the machine's two
+cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start budget 5,000):
 
-1. throughput of ``randomize=True`` vector environments over the family's pool
-   (64 copies, residual actions, random actions), once the pool is built;
-2. ``wmm-rpa train-policy`` per algorithm (``--minutes``), then ``wmm-rpa eval-policy``;
+1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
+   residual actions, random actions), once the pool is built: in this process and with
+   ``workers=2``, one copy per task and 4 copies per task;
+2. ``wmm-rpa train-policy`` per algorithm (``--minutes``, ``--workers``), one after the other,
+   then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
    warm cmaes runs to reach the cold run's final cost.
 
 ``--minutes 1 --tasks 10 --budget 1000`` gives a quick look. The targets of the RL issue:
 PPO feasible on >= 90 % of the 40 tasks with median T ratio <= 0.60; warm cmaes reaching the
-cold run's final T in at most half the budget (median).
+cold run's final T in at most half the budget (median); >= 1,000 steps/s of a ``randomize=True``
+vector env over p2's family on 2 cores.
 """
 
 from __future__ import annotations
@@ -29,22 +32,27 @@ import numpy as np
 
 
 def throughput(family: str = "p2", num_envs: int = 64, seconds: float = 10.0, **env) -> dict:
-    """Steps per second of a ``randomize=True`` vector env over ``family``'s pool (built
-    first, not timed), with random residual actions of std 0.3."""
+    """Steps per second (wall clock) of a ``randomize=True`` vector env over ``family``'s pool
+    (built first and every task seen once by the workers, not timed), with random residual
+    actions of std 0.3."""
     from experiments.policy import make_env
 
     kw = {"pool_size": 256, **env}
     venv = make_env(family, num_envs, 0, **kw)
-    for i in range(len(venv.pool)):
-        venv.pool[i]
-    d = venv.single_action_space.shape[0]
-    rng = np.random.default_rng(0)
-    venv.step(np.zeros((num_envs, d), dtype=np.float32))
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        venv.step(rng.normal(0, 0.3, (num_envs, d)).astype(np.float32))
-        n += num_envs
-    return {"num_envs": num_envs, "steps_per_s": n / (time.perf_counter() - t0), **kw}
+    try:
+        for i in range(len(venv.pool)):
+            venv.pool[i]
+        d = venv.single_action_space.shape[0]
+        rng = np.random.default_rng(0)
+        for _ in range(4 * len(venv.pool) // num_envs):  # warm: the workers hold the tasks
+            venv.step(np.zeros((num_envs, d), dtype=np.float32))
+        n, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            venv.step(rng.normal(0, 0.3, (num_envs, d)).astype(np.float32))
+            n += num_envs
+        return {"num_envs": num_envs, "steps_per_s": n / (time.perf_counter() - t0), **kw}
+    finally:
+        venv.close()
 
 
 def _run(argv: list[str], log: Path) -> subprocess.Popen:
@@ -64,38 +72,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="held-out tasks and cmaes seed")
     ap.add_argument("--budget", type=int, default=5000)
     ap.add_argument("--out", type=Path, default=Path("runs/bench_policy"))
+    ap.add_argument("--workers", type=int, default=2, help="train-policy --workers")
+    ap.add_argument("--reference", type=Path, default=None, help="eval-policy --reference")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     algos = args.algos.split(",")
     if not args.skip_throughput:
-        for group in (1, 4):
-            r = throughput(args.family, task_group=group)
-            print(f"throughput, {args.family} family, task_group {group}: {json.dumps(r)}")
+        for workers in (0, 2):
+            for group in (1, 4):
+                r = throughput(args.family, task_group=group, workers=workers)
+                print(f"throughput, {args.family} family: {json.dumps(r)}", flush=True)
     if not args.skip_training:
-        procs = [
-            _run(
-                [
-                    "train-policy",
-                    "--family",
-                    args.family,
-                    "--algo",
-                    a,
-                    "--minutes",
-                    str(args.minutes),
-                    "--seed",
-                    "0",
-                    "--out",
-                    str(args.out / a),
-                ],
-                args.out / f"train-{a}.log",
-            )
-            for a in algos
-        ]
-        if any(p.wait() for p in procs):
-            print(f"a training failed: see {args.out}/train-*.log", file=sys.stderr)
-            return 1
+        for a in algos:  # one after the other: each has the workers' cores
+            argv = ["train-policy", "--family", args.family, "--algo", a, "--minutes",
+                    str(args.minutes), "--seed", "0", "--workers", str(args.workers),
+                    "--out", str(args.out / a)]  # fmt: skip
+            if _run(argv, args.out / f"train-{a}.log").wait():
+                print(f"training {a} failed: see {args.out}/train-{a}.log", file=sys.stderr)
+                return 1
     procs = [
         _run(
             [
@@ -109,6 +105,7 @@ def main(argv: list[str] | None = None) -> int:
                 str(args.budget),
                 "--json",
                 str(args.out / f"{a}.json"),
+                *([] if args.reference is None else ["--reference", str(args.reference)]),
             ],
             args.out / f"eval-{a}.log",
         )
