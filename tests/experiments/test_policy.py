@@ -184,3 +184,23 @@ def test_a_bad_reference_dataset_is_refused_naming_file_line_and_field(tmp_path)
     path = tmp_path / "resumed.jsonl"  # a task solved twice: the last record counts
     path.write_text("\n".join(json.dumps({**good, "cost": c}) for c in (6.0, 5.5)))
     assert [r["cost"] for r in read_references(path, "p2")] == [5.5]
+
+
+def test_the_shipped_reference_dataset_replays_on_its_tasks():
+    """experiments/references/p2-test-cmaes5000.jsonl: 40 tasks of p2's test pool solved by
+    cmaes; each stored x, certified again on its task, gives the stored cost (first three)."""
+    from pathlib import Path
+
+    from experiments.policy import read_references
+
+    path = Path(__file__).parents[2] / "experiments" / "references" / "p2-test-cmaes5000.jsonl"
+    refs = read_references(path, "p2")
+    assert [r["index"] for r in refs] == list(range(40))
+    assert {(r["pool_seed"], r["budget"], r["seed"]) for r in refs} == {(2000, 5000, 0)}
+    pool = TaskPool("p2", seed="test", size=3)
+    for r in refs[:3]:
+        task = pool[r["index"]]
+        e = task.evaluator.certify(np.array(r["x"])[None])
+        assert r["feasible"] and bool(e.feasible[0])
+        assert r["cost"] == pytest.approx(float(e.cost[0]), rel=1e-9)
+        assert r["T_initial_guess"] == pytest.approx(task.reference["T"], rel=1e-9)
