@@ -93,6 +93,22 @@ def _bernstein_from_values() -> np.ndarray:
 _BERN = _bernstein_from_values()
 
 
+def _bounded(rows: list) -> list:
+    """The rows (expression, lo, hi) with their bounds broadcast to arrays, keeping only the
+    components with a finite bound (an unbounded rate or acceleration is no constraint: as a
+    row it would only add slacks to every interior-point iteration)."""
+    out = []
+    for e, lo, hi in rows:
+        lo = np.broadcast_to(np.asarray(lo, float), (e.numel(),))
+        hi = np.broadcast_to(np.asarray(hi, float), (e.numel(),))
+        keep = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+        if keep.size == e.numel():
+            out.append((e, lo, hi))
+        elif keep.size:
+            out.append((e[keep.tolist()], lo[keep], hi[keep]))
+    return out
+
+
 @dataclass(frozen=True)
 class CollocationResult:
     """The outcome of :func:`collocate`.
@@ -226,16 +242,13 @@ class _Model:
             rows.append(
                 (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
             )
+        rows = _bounded(rows)
         n_bern = sum(e.numel() for e, _, _ in rows)
         self.bernstein_rows = list(range(n_bern))
-        rows += self._geometry_rows(q, lines)
+        rows += _bounded(self._geometry_rows(q, lines))
         exprs = [e for e, _, _ in rows]
-        lo = np.concatenate(
-            [np.broadcast_to(np.asarray(lo_, float), (e.numel(),)) for e, lo_, _ in rows]
-        )
-        hi = np.concatenate(
-            [np.broadcast_to(np.asarray(hi_, float), (e.numel(),)) for e, _, hi_ in rows]
-        )
+        lo = np.concatenate([lo_ for _, lo_, _ in rows])
+        hi = np.concatenate([hi_ for _, _, hi_ in rows])
         lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
         wt = np.asarray(p.cost.w, float)
         wt = np.zeros(r.ntau) if wt.size == 0 else wt
@@ -581,11 +594,20 @@ def _goal_heading(problem: Problem, warm: Motion) -> float:
     return g + 2 * np.pi * round((th_end - g) / (2 * np.pi))
 
 
-def _solve(
-    tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool, seconds=None
-):
+#: barrier parameter IPOPT starts from on a first mesh, per warm start (see :func:`_starts`)
+_MU_ARM_BLENDED = 1e-1
+_MU_WARM = 1e-3
+#: and on a refined mesh, warm-started from the previous one's optimum
+_MU_REFINE = 1e-4
+#: meshes of more intervals are solved on the MX graph: expanding it to SX costs more set-up
+#: time than it saves in function evaluations there (measured on p2, N = 160)
+_EXPAND_UP_TO = 100
+
+
+def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
+           seconds=None):
     opts = {
-        "expand": True,
+        "expand": tr.N <= _EXPAND_UP_TO,
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,
@@ -594,26 +616,104 @@ def _solve(
         "ipopt.tol": 1e-8,
         "ipopt.acceptable_tol": 1e-6,
         "ipopt.mu_strategy": "monotone",
-        "ipopt.mu_init": 1e-3,
+        "ipopt.mu_init": float(mu_init),
         # J is a few seconds against thousands of barrier terms: weigh it up so the barrier
         # does not push T up while mu is large
         "ipopt.obj_scaling_factor": 100.0,
     }
     if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
         opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
-    if refine:  # the guess is the previous mesh's optimum: start close to the boundary
-        opts.update(
-            {
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-            }
-        )
     solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
     return np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])
+
+
+def arm_blended(warm: Motion) -> Motion:
+    """``warm`` with its arm moved straight (a cubic blend in time, rest to rest) from its
+    first to its last configuration; platform unchanged. Torques are left as they were: only
+    the states and controls serve as a warm start.
+
+    The arm's motion selects the local optimum: on p2 the RPA's arm path (qa2 swung from
+    one joint limit to the other) led IPOPT to T = 5.27 s on N = 80, this start to 5.19 s."""
+    s = warm.t / warm.T
+    b, bd, bdd = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / warm.T, (6 - 12 * s) / warm.T**2
+    d = warm.q[-1, 3:] - warm.q[0, 3:]
+    q, qd, qdd = warm.q.copy(), warm.qd.copy(), warm.qdd.copy()
+    q[:, 3:] = warm.q[0, 3:] + b[:, None] * d
+    qd[:, 3:], qdd[:, 3:] = bd[:, None] * d, bdd[:, None] * d
+    return Motion(t=warm.t, q=q, qd=qd, qdd=qdd, tau=warm.tau, T=warm.T)
+
+
+def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
+    """The first mesh's warm starts (name, motion, IPOPT's initial barrier parameter), the
+    arm-blended one first: its large mu_init solves fast, and it is often the better optimum."""
+    return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
+
+
+def _mesh_guess(model: _Model, tr: _Transcription, guess: Motion):
+    """Initial point and variable bounds of mesh ``tr`` from a motion (states and controls at
+    the points, separating lines from their geometry)."""
+    N = tr.N
+    tk = np.linspace(0.0, guess.T, N + 1)
+    Z, A = _states_of_motion(guess, tk)
+    inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
+    L = _line_guess(model, np.hstack([Z, *inner]))
+    lbx, ubx = tr.bounds(guess.T, L)
+    return tr.pack(guess.T, Z, A, L), lbx, ubx
+
+
+@dataclass
+class _Run:
+    """Working state of one :func:`collocate` call."""
+
+    model: _Model
+    goal_theta: float
+    max_iter: int
+    verbose: bool
+    per: int
+    t0: float
+    max_seconds: float | None
+    mesh: list = None
+    best: tuple | None = None  # (T, J, dense motion)
+
+    def left(self) -> float | None:
+        if self.max_seconds is None:
+            return None
+        return self.max_seconds - (time.perf_counter() - self.t0)
+
+    def solve(self, N: int, guess: Motion, mu_init: float, name: str = ""):
+        """Solve mesh N from ``guess``: (T, J, motion) or None, and IPOPT's status."""
+        tr = _Transcription(self.model, N, self.goal_theta)
+        x0, lbx, ubx = _mesh_guess(self.model, tr, guess)
+        x, ok, status = _solve(tr, x0, lbx, ubx, self.max_iter, self.verbose, mu_init,
+                               self.left())
+        T, Zs, As = tr.values(x)
+        if self.verbose:
+            took = time.perf_counter() - self.t0
+            print(f"collocation: N = {N} {name}: {status}, T = {T:.5f} s ({took:.1f} s)")
+        if not ok:
+            return None, status
+        return (T, float(tr.J_fun(x)), _dense_motion(self.model, T, Zs, As, self.per)), status
+
+
+def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
+    """Solve the first mesh from every start while time is left; ``run.best`` the best
+    converged (least J). Returns the message of a failure (empty when one converged)."""
+    msgs = []
+    for name, start, mu in _starts(warm):
+        left = run.left()
+        if left is not None and left <= 1.0 and run.best is not None:
+            break
+        out, status = run.solve(N, start, mu, name)
+        if out is None:
+            msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
+        elif run.best is None or out[1] < run.best[1]:
+            run.best = out
+    if run.best is None:
+        return "; ".join(msgs)
+    run.mesh.append((N, run.best[0]))
+    return ""
 
 
 def collocate(
@@ -631,6 +731,9 @@ def collocate(
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
+    The first mesh is solved from two starts, ``warm`` and ``warm`` with its arm motion
+    replaced by a straight blend (:func:`arm_blended`), and the better optimum is refined.
+
     Parameters
     ----------
     problem : the problem as evaluated (``Evaluator(p).problem``).
@@ -639,7 +742,7 @@ def collocate(
     max_iter : IPOPT iterations per mesh.
     mesh_tol : stop refining the mesh when T changes by less than this (relative).
     verbose : print IPOPT's log and the mesh history.
-    nodes : intervals of the first mesh (default: about 12 per second of ``warm.T``, >= 24).
+    nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, >= 24).
     max_nodes : the mesh is not refined beyond this many intervals.
     clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
         collocation points; default ``problem.collision_tolerance``, which leaves room for the
@@ -659,43 +762,34 @@ def collocate(
     if clearance is None:
         clearance = float(problem.collision_tolerance)
     model = _Model(problem, _feasible_clearance(problem, warm, clearance))
-    goal_theta = _goal_heading(problem, warm)
-    N = int(nodes) if nodes else max(24, int(round(12 * warm.T)))
-    guess, mesh, best, msg, ok = warm, [], None, "", False
-    t0 = time.perf_counter()
-    while True:
-        tr = _Transcription(model, N, goal_theta)
-        tk = np.linspace(0.0, guess.T, N + 1)
-        Z, A = _states_of_motion(guess, tk)
-        inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
-        L = _line_guess(model, np.hstack([Z, *inner]))
-        lbx, ubx = tr.bounds(guess.T, L)
-        x0 = tr.pack(guess.T, Z, A, L)
-        left = None if max_seconds is None else max_seconds - (time.perf_counter() - t0)
-        if left is not None and left <= 1.0 and mesh:
-            ok, msg = False, f"time budget of {max_seconds:g} s spent after N = {mesh[-1][0]}"
-            break
-        x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh), left)
-        T, Zs, As = tr.values(x)
-        if verbose:
-            print(
-                f"collocation: N = {N}: {status}, T = {T:.5f} s ({time.perf_counter() - t0:.1f} s)"
-            )
-        if not ok:
-            msg = f"IPOPT: {status} on N = {N}"
-            break
-        mesh.append((N, T))
-        best = (T, float(tr.J_fun(x)), _dense_motion(model, T, Zs, As, samples_per_interval))
-        guess = best[2]
-        if len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= mesh_tol * mesh[-2][1]:
-            msg = f"converged: T changed by < {mesh_tol:g} from N = {mesh[-2][0]} to {N}"
+    run = _Run(model, _goal_heading(problem, warm), max_iter, verbose, samples_per_interval,
+               time.perf_counter(), max_seconds, [])
+    N = int(nodes) if nodes else max(24, int(round(6 * warm.T)))
+    msg = _first_mesh(run, N, warm)
+    ok = not msg
+    while ok:
+        if len(run.mesh) > 1 and _settled(run.mesh, mesh_tol):
+            msg = f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to {N}"
             break
         if 2 * N > max_nodes:
-            ok = False
-            msg = f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
+            ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
+            break
+        left = run.left()
+        if left is not None and left <= 1.0:
+            ok, msg = False, f"time budget of {max_seconds:g} s spent after N = {N}"
             break
         N *= 2
-    history = ", ".join(f"N={n}: T={t:.5f}" for n, t in mesh)
-    if best is None:
-        return CollocationResult(False, msg, None, math.nan, mesh)
-    return CollocationResult(ok, f"{msg} [{history}]", best[2], best[1], mesh)
+        out, status = run.solve(N, run.best[2], _MU_REFINE)
+        if out is None:
+            ok, msg = False, f"IPOPT: {status} on N = {N}"
+            break
+        run.best = out
+        run.mesh.append((N, out[0]))
+    history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)
+    if run.best is None:
+        return CollocationResult(False, msg, None, math.nan, run.mesh)
+    return CollocationResult(ok, f"{msg} [{history}]", run.best[2], run.best[1], run.mesh)
+
+
+def _settled(mesh: list, tol: float) -> bool:
+    return abs(mesh[-1][1] - mesh[-2][1]) <= tol * mesh[-2][1]
