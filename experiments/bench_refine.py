@@ -42,7 +42,7 @@ def _f(v, d=3):
 
 
 def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocation: bool,
-              x: np.ndarray | None = None) -> dict:
+              x: np.ndarray | None = None, refine_opts: dict | None = None) -> dict:
     """Search (unless ``x`` is given), refine, and return the line's numbers."""
     import optimisers
     from wmm_gym.rpa.evaluator import Evaluator
@@ -54,7 +54,7 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
         x = res.x
     search_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    R = optimisers.refine(ev, x, collocation=collocation)
+    R = optimisers.refine(ev, x, collocation=collocation, **(refine_opts or {}))
     refine_s = time.perf_counter() - t0
     st = R.stages
     get = lambda k, a: getattr(st[k], a) if k in st else float("nan")  # noqa: E731
@@ -74,6 +74,7 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
         "search_s": search_s,
         "retime_s": get("retimed", "seconds"),
         "collocation_s": get("collocation", "seconds"),
+        "mesh": [list(m) for m in st["collocation"].mesh] if "collocation" in st else [],
         "refine_s": refine_s,
         "target": TARGETS.get(problem),
         "reason": R.reason,
@@ -85,7 +86,7 @@ def table(lines: list[dict]) -> str:
     head = (
         "| problem | RPA T (s) | RPA J | re-timed T (s) | collocation T (s) | accepted | T (s) "
         "| J | verified (rollout dev. mm, feedback %) | target T | search (s) | re-time (s) "
-        "| collocation (s) | refinement (s) | reasons |\n" + "|---" * 15 + "|\n"
+        "| collocation (s) | refinement (s) | meshes N: T (s) | reasons |\n" + "|---" * 16 + "|\n"
     )
     body = ""
     for r in lines:
@@ -99,7 +100,9 @@ def table(lines: list[dict]) -> str:
             f"| {r['problem']} | {_f(r['rpa_T'])} | {_f(r['rpa_J'])} | {_f(r['retimed_T'])} "
             f"| {_f(r['collocation_T'])} | {r['stage']} | {_f(r['T'])} | {_f(r['J'])} | {ver} "
             f"| {_f(r['target'], 3)} | {_f(r['search_s'], 1)} | {_f(r['retime_s'], 1)} "
-            f"| {_f(r['collocation_s'], 1)} | {_f(r['refine_s'], 1)} | {r['reason'] or '-'} |\n"
+            f"| {_f(r['collocation_s'], 1)} | {_f(r['refine_s'], 1)} "
+            f"| {', '.join(f'{n}: {t:.4f}' for n, t in r.get('mesh', [])) or '-'} "
+            f"| {r['reason'] or '-'} |\n"
         )
     return head + body
 
@@ -117,9 +120,14 @@ def main(argv=None) -> int:
     p.add_argument("--from", dest="source", type=Path,
                    help="take each problem's x from DIR/<problem>/solution.json or from a "
                    "bench_refine.json file (no search)")
+    p.add_argument("--collocation-seconds", type=float, default=47.0,
+                   help="the collocation's wall-time budget (s; 0: unbounded)")
+    p.add_argument("--max-nodes", type=int, default=320,
+                   help="the collocation's largest mesh (intervals)")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
     args = p.parse_args(argv)
     _pin_one_core()
+    opts = {"collocation_seconds": args.collocation_seconds or None, "max_nodes": args.max_nodes}
     lines = []
     saved = {}
     if args.source is not None and args.source.is_file():
@@ -132,7 +140,7 @@ def main(argv=None) -> int:
             x = np.asarray(json.loads((args.source / prob / "solution.json").read_text())["x"])
         budget = max(1, int(DEFAULT_BUDGETS.get(prob, 20000) * args.budget_scale))
         line = bench_one(prob, budget=budget, optimiser=args.optimiser, seed=args.seed,
-                         collocation=not args.no_collocation, x=x)
+                         collocation=not args.no_collocation, x=x, refine_opts=opts)
         line["budget"] = budget if x is None else None
         lines.append(line)
         print(table([line]).splitlines()[-1], flush=True)

@@ -21,9 +21,10 @@ def refine(
     collocation: bool = True,
     grid: int = 1000,
     max_iter: int = 500,
-    collocation_seconds: float | None = 45.0,
+    collocation_seconds: float | None = 47.0,  # pipeline.COLLOCATION_SECONDS
     samples: int = 1000,
     forward: bool = True,
+    max_nodes: int = 320,
 ):
     """Refine the best candidate of ``result``; returns :class:`wmm_gym.refine.pipeline.Refined`.
 
@@ -37,7 +38,7 @@ def refine(
     collocation_seconds : its wall-time budget (None: unbounded; its last converged mesh is
         verified like any candidate when the budget runs out);
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
-        simulation in the verification.
+        simulation in the verification; ``max_nodes`` the collocation's largest mesh.
 
     The returned ``Refined`` has ``stage`` ("collocation", "retimed" or "rpa"), ``T``, ``J``,
     ``reason`` (why later stages were not accepted), ``motion`` (the accepted motion), ``rpa``
@@ -51,4 +52,5 @@ def refine(
     if x.shape != (ev.dim,):
         raise ValueError(f"the candidate has shape {x.shape}; expected ({ev.dim},)")
     return _refine(ev, x, collocation=collocation, grid=grid, max_iter=max_iter,
-                   collocation_seconds=collocation_seconds, samples=samples, forward=forward)
+                   collocation_seconds=collocation_seconds, samples=samples, forward=forward,
+                   max_nodes=max_nodes)

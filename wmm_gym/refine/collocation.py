@@ -70,6 +70,7 @@ _BIG = 1e6  # stands in for an infinite bound in scaled rows
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
 _POINTS = 1 + len(_INNER)
+_ALWAYS = -1  # row group of the path rows never dropped
 
 
 def _hermite(sg: float) -> tuple[float, float, float, float]:
@@ -98,14 +99,14 @@ def _bounded(rows: list) -> list:
     components with a finite bound (an unbounded rate or acceleration is no constraint: as a
     row it would only add slacks to every interior-point iteration)."""
     out = []
-    for e, lo, hi in rows:
+    for e, lo, hi, *tag in rows:
         lo = np.broadcast_to(np.asarray(lo, float), (e.numel(),))
         hi = np.broadcast_to(np.asarray(hi, float), (e.numel(),))
         keep = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
         if keep.size == e.numel():
-            out.append((e, lo, hi))
+            out.append((e, lo, hi, *tag))
         elif keep.size:
-            out.append((e[keep.tolist()], lo[keep], hi[keep]))
+            out.append((e[keep.tolist()], lo[keep], hi[keep], *tag))
     return out
 
 
@@ -242,13 +243,15 @@ class _Model:
             rows.append(
                 (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
             )
-        rows = _bounded(rows)
-        n_bern = sum(e.numel() for e, _, _ in rows)
+        rows = [(*r, _ALWAYS) for r in _bounded(rows)]
+        n_bern = sum(r[0].numel() for r in rows)
         self.bernstein_rows = list(range(n_bern))
         rows += _bounded(self._geometry_rows(q, lines))
-        exprs = [e for e, _, _ in rows]
-        lo = np.concatenate([lo_ for _, lo_, _ in rows])
-        hi = np.concatenate([hi_ for _, _, hi_ in rows])
+        exprs = [r[0] for r in rows]
+        lo = np.concatenate([r[1] for r in rows])
+        hi = np.concatenate([r[2] for r in rows])
+        # per row: -1 always kept, else the group it may be dropped with (_Model.groups)
+        self.row_group = np.concatenate([np.full(r[0].numel(), r[3]) for r in rows])
         lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
         wt = np.asarray(p.cost.w, float)
         wt = np.zeros(r.ntau) if wt.size == 0 else wt
@@ -265,31 +268,34 @@ class _Model:
         return out, caps
 
     def _geometry_rows(self, q, lines):
+        """Rows (expression, lo, hi, group): group b + 1 the floor rows of body b (b = -1 the
+        platform, j link j), 2 + na + i those of obstacle pair i, -1 the others."""
         W, H = self.problem.floor
         bodies, caps = self.body_points(q)
         rows = []
-        for pts, rad in bodies.values():
+        for body, (pts, rad) in bodies.items():
             r = rad + self.clearance
-            rows.append((ca.vec(pts[0, :]), r, W - r))
-            rows.append((ca.vec(pts[1, :]), r, H - r))
+            rows.append((ca.vec(pts[0, :]), r, W - r, body + 1))
+            rows.append((ca.vec(pts[1, :]), r, H - r, body + 1))
         if not self.robot.is_planar:  # links above the ground
             rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
-            rows.append((ca.vec(caps[2, :]), rad, np.inf))
+            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS))
+        g0 = 1 + self.na
         for i, pair in enumerate(self.pairs):
             phi, beta = lines[2 * i], lines[2 * i + 1]
             n = ca.vertcat(ca.cos(phi), ca.sin(phi))
             pts, rad = bodies[pair.body]
             body_side = ca.mtimes(n.T, pts).T - beta
-            rows.append((body_side, rad + self.clearance, np.inf))
+            rows.append((body_side, rad + self.clearance, np.inf, g0 + i))
             obs_side = pair.points @ n - beta
-            rows.append((ca.vec(obs_side), -np.inf, -pair.radius))
+            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i))
         o = 2 * len(self.pairs)
         for i, (ba, bb) in enumerate(self.self_pairs):
             phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
             n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
             (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
-            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf))
-            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb))
+            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS))
+            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS))
         return rows
 
     def points_3d(self, q, body: int, caps):
@@ -311,7 +317,9 @@ class _Model:
 class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
-    def __init__(self, model: _Model, N: int, goal_theta: float):
+    def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None):
+        """``drop`` (groups, K) bool: the row groups (:meth:`_Model._geometry_rows`: floor rows
+        of a body, an obstacle pair's rows) left out at each point (None: none)."""
         self.m, self.N = m, N = model, N
         K = _POINTS * N + 1
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
@@ -344,9 +352,16 @@ class _Transcription:
         quad = ca.mtimes(integ, boole) * (h / 90)
         E, P = quad[0], quad[1]
         nb = len(rows) * N
-        g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
-        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K), *[np.tile(m.g_lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K), *[np.tile(m.g_hi[rows], N)] * 3]
+        # path rows at the points, but those of the groups ``drop`` leaves out there
+        keep = np.ones((m.g_lo.size, K), bool)
+        if drop is not None:
+            grouped = m.row_group >= 0
+            keep[grouped] = ~drop[m.row_group[grouped]]
+        self.drop = drop
+        kept = np.flatnonzero(keep.ravel(order="F"))
+        g = [ca.vec(defect), ca.vec(G)[kept.tolist()], *(ca.vec(x) for x in bern)]
+        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K)[kept], *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K)[kept], *[np.tile(m.g_hi[rows], N)] * 3]
         assert all(x.size == nb for x in lo[2:])
         cost = m.problem.cost
         if cost.et_max is not None:
@@ -425,6 +440,12 @@ class _Transcription:
                 hi = ubx[o3:].reshape(m.nl, -1, order="F")
                 lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
                 lbx[o3:], ubx[o3:] = lo.ravel(order="F"), hi.ravel(order="F")
+            if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
+                P, g0 = len(m.pairs), 1 + m.na
+                fixed = np.zeros(L_guess.shape, bool)
+                fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
+                flat = fixed.ravel(order="F")
+                lbx[o3:][flat] = ubx[o3:][flat] = L_guess.ravel(order="F")[flat]
         o = 1
         nz = m.nz
         start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
@@ -469,11 +490,9 @@ def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.nda
     return Z, A
 
 
-def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
-    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions."""
-    if not model.nl:
-        return np.zeros((0, Zc.shape[1]))
-    q = Zc[: model.nq].T  # (K, nq)
+def _body_points_np(model: _Model, q: np.ndarray) -> dict:
+    """Per body (-1 platform, j link j): (K, k, 2) world points at the K configurations
+    ``q`` (K, nq) and the body's radius."""
     a, b = capsule_endpoints(model.robot, q)
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
     fp = np.asarray(model.robot.footprint, float)
@@ -484,24 +503,43 @@ def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
         ],
         -1,
     )
+    out = {-1: (corners, 0.0)}
+    for j, lk in enumerate(model.robot.links):
+        out[j] = (np.stack([a[:, j, :2], b[:, j, :2]], 1), float(lk.capsule_radius))
+    return out
+
+
+def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions; and
+    the clearance (m) of every row group (:meth:`_Model._geometry_rows`) there (groups, K): a
+    body's least distance to the walls, a pair's separation along its best direction (a
+    lower bound of their distance)."""
+    q = Zc[: model.nq].T  # (K, nq)
+    K = q.shape[0]
+    bodies = _body_points_np(model, q)
+    W, H = model.problem.floor
+    gaps = np.full((1 + model.na + len(model.pairs), K), np.inf)
+    for body, (pts, rad) in bodies.items():
+        walls = np.minimum(np.minimum(pts[..., 0], W - pts[..., 0]),
+                           np.minimum(pts[..., 1], H - pts[..., 1]))
+        gaps[body + 1] = walls.min(axis=1) - rad
+    out = np.zeros((model.nl, K))
+    if not model.nl:
+        return out, gaps
     ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
     n = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
-    out = np.zeros((model.nl, q.shape[0]))
+    k = np.arange(K)
     for i, pair in enumerate(model.pairs):
-        if pair.body < 0:
-            pts, rad = corners, 0.0
-        else:
-            pts = np.stack([a[:, pair.body, :2], b[:, pair.body, :2]], 1)
-            rad = model.robot.links[pair.body].capsule_radius
+        pts, rad = bodies[pair.body]
         lo_body = np.min(pts @ n.T, axis=1) - rad  # (K, D)
         hi_obs = np.max(pair.points @ n.T, axis=0) + pair.radius  # (D,)
-        gap = lo_body - hi_obs
-        best = np.argmax(gap, axis=1)
-        k = np.arange(q.shape[0])
+        best = np.argmax(lo_body - hi_obs, axis=1)
         out[2 * i] = ang[best]
         out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
-    _plane_guess(model, q, a, b, corners, out[2 * len(model.pairs) :])
-    return out
+        gaps[1 + model.na + i] = lo_body[k, best] - hi_obs[best]
+    a, b = capsule_endpoints(model.robot, q)
+    _plane_guess(model, q, a, b, bodies[-1][0], out[2 * len(model.pairs) :])
+    return out, gaps
 
 
 def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
@@ -601,7 +639,17 @@ _MU_WARM = 1e-3
 _MU_REFINE = 1e-4
 #: meshes of more intervals are solved on the MX graph: expanding it to SX costs more set-up
 #: time than it saves in function evaluations there (measured on p2, N = 160)
-_EXPAND_UP_TO = 100
+_EXPAND_UP_TO = 0
+#: margins (m) beyond which a body's floor rows and an obstacle pair's rows are left out at a
+#: point, on the first mesh (the optimum moves far from the warm start) and on refined meshes;
+#: re-solves allowed when the optimum comes close to a point left out
+_DROP_FIRST = None
+_DROP_REFINE = 0.3
+_DROP_RETRIES = 2
+#: a refined mesh is not started unless the time left is this many times the last mesh's
+_NEXT_MESH_COST = 1.0
+#: the part of the time left that a first-mesh start after one that converged may take
+_OTHER_START_SHARE = 0.2
 
 
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
@@ -651,16 +699,14 @@ def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
     return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
 
 
-def _mesh_guess(model: _Model, tr: _Transcription, guess: Motion):
-    """Initial point and variable bounds of mesh ``tr`` from a motion (states and controls at
-    the points, separating lines from their geometry)."""
-    N = tr.N
+def _points_guess(model: _Model, N: int, guess: Motion):
+    """States Z, controls A at the nodes of mesh N from a motion, and the separating lines L
+    and row-group clearances (:func:`_line_guess`) at its points."""
     tk = np.linspace(0.0, guess.T, N + 1)
     Z, A = _states_of_motion(guess, tk)
     inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
-    L = _line_guess(model, np.hstack([Z, *inner]))
-    lbx, ubx = tr.bounds(guess.T, L)
-    return tr.pack(guess.T, Z, A, L), lbx, ubx
+    L, gaps = _line_guess(model, np.hstack([Z, *inner]))
+    return Z, A, L, gaps
 
 
 @dataclass
@@ -676,43 +722,70 @@ class _Run:
     max_seconds: float | None
     mesh: list = None
     best: tuple | None = None  # (T, J, dense motion)
+    seconds: float = 0.0  # the last solve's wall time
 
     def left(self) -> float | None:
         if self.max_seconds is None:
             return None
         return self.max_seconds - (time.perf_counter() - self.t0)
 
-    def solve(self, N: int, guess: Motion, mu_init: float, name: str = ""):
-        """Solve mesh N from ``guess``: (T, J, motion) or None, and IPOPT's status."""
-        tr = _Transcription(self.model, N, self.goal_theta)
-        x0, lbx, ubx = _mesh_guess(self.model, tr, guess)
-        x, ok, status = _solve(tr, x0, lbx, ubx, self.max_iter, self.verbose, mu_init,
-                               self.left())
-        T, Zs, As = tr.values(x)
-        if self.verbose:
-            took = time.perf_counter() - self.t0
-            print(f"collocation: N = {N} {name}: {status}, T = {T:.5f} s ({took:.1f} s)")
-        if not ok:
-            return None, status
-        return (T, float(tr.J_fun(x)), _dense_motion(self.model, T, Zs, As, self.per)), status
+    def solve(self, N: int, guess: Motion, mu_init: float, name: str = "", margin=None,
+              share: float = 1.0):
+        """Solve mesh N from ``guess``: (T, J, motion) or None, and IPOPT's status.
+
+        With a ``margin`` (m), the floor rows of a body and the rows of an obstacle pair are
+        left out at the points where the guess keeps them farther apart than that; if the
+        optimum comes within half of it at a point left out, the mesh is solved again from
+        there with the groups chosen anew (twice at most, then with every row). ``share``:
+        of the time left, the part this solve may take. ``self.seconds`` its duration."""
+        t0 = time.perf_counter()
+        left = self.left()
+        stop = None if left is None else t0 + share * left
+        for attempt in range(_DROP_RETRIES + 2):
+            Z, A, L, gaps = _points_guess(self.model, N, guess)
+            use = margin is not None and attempt <= _DROP_RETRIES
+            drop = gaps > margin if use else None
+            tr = _Transcription(self.model, N, self.goal_theta, drop)
+            lbx, ubx = tr.bounds(guess.T, L)
+            x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, L), lbx, ubx, self.max_iter,
+                                   self.verbose, mu_init,
+                                   None if stop is None else stop - time.perf_counter())
+            self.seconds = time.perf_counter() - t0
+            T, Zs, As = tr.values(x)
+            if self.verbose:
+                took = time.perf_counter() - self.t0
+                kept = "all rows" if drop is None else f"{1 - drop.mean():.0%} of the groups"
+                print(f"collocation: N = {N} {name} ({kept}): {status}, T = {T:.5f} s "
+                      f"({took:.1f} s)")
+            if not ok:
+                return None, status
+            motion = _dense_motion(self.model, T, Zs, As, self.per)
+            if drop is not None and np.any(drop & (_points_guess(self.model, N, motion)[3]
+                                                    < 0.5 * margin)):
+                guess, mu_init = motion, _MU_REFINE
+                continue
+            return (T, float(tr.J_fun(x)), motion), status
+        raise AssertionError("unreachable")
 
 
 def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
     """Solve the first mesh from every start while time is left; ``run.best`` the best
     converged (least J). Returns the message of a failure (empty when one converged)."""
-    msgs = []
+    msgs, seconds = [], 0.0
     for name, start, mu in _starts(warm):
         left = run.left()
         if left is not None and left <= 1.0 and run.best is not None:
             break
-        out, status = run.solve(N, start, mu, name)
+        share = 1.0 if run.best is None else _OTHER_START_SHARE
+        out, status = run.solve(N, start, mu, name, _DROP_FIRST, share)
         if out is None:
             msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
         elif run.best is None or out[1] < run.best[1]:
-            run.best = out
+            run.best, seconds = out, run.seconds
     if run.best is None:
         return "; ".join(msgs)
     run.mesh.append((N, run.best[0]))
+    run.seconds = seconds  # the cost of one solve of this mesh
     return ""
 
 
@@ -775,11 +848,11 @@ def collocate(
             ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
             break
         left = run.left()
-        if left is not None and left <= 1.0:
-            ok, msg = False, f"time budget of {max_seconds:g} s spent after N = {N}"
+        if left is not None and left <= max(1.0, _NEXT_MESH_COST * run.seconds):
+            ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {2 * N}"
             break
         N *= 2
-        out, status = run.solve(N, run.best[2], _MU_REFINE)
+        out, status = run.solve(N, run.best[2], _MU_REFINE, margin=_DROP_REFINE)
         if out is None:
             ok, msg = False, f"IPOPT: {status} on N = {N}"
             break

@@ -38,13 +38,14 @@ RETRY_SHRINK = 3e-4
 #: samples of the motions kept in results (>= 1,000, uniform in t)
 OUTPUT_SAMPLES = 1000
 #: wall-time budget (s) of the collocation stage by default: one refinement takes about a minute
-COLLOCATION_SECONDS = 45.0
+COLLOCATION_SECONDS = 47.0
 
 
 @dataclass(frozen=True)
 class StageReport:
     """One stage: ``name``; ``T``, ``J`` (nan when it produced nothing); ``ok`` verified (and
-    better than the RPA candidate); ``reason`` one line when not ok; ``seconds``; ``verify``."""
+    better than the RPA candidate); ``reason`` one line when not ok; ``seconds``; ``verify``;
+    ``mesh`` the collocation's meshes (N, T)."""
 
     name: str
     T: float = float("nan")
@@ -53,6 +54,7 @@ class StageReport:
     reason: str = ""
     seconds: float = 0.0
     verify: VerifyReport | None = None
+    mesh: tuple = ()  # the collocation's solved meshes, (N, T) in order
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,8 @@ class Refined:
             "stages": {
                 k: {"T": s.T, "J": s.J, "ok": s.ok, "reason": s.reason, "seconds": s.seconds,
                     "forward_deviation": (s.verify.forward_deviation if s.verify else None),
-                    "feedback_share": (s.verify.feedback_share if s.verify else None)}
+                    "feedback_share": (s.verify.feedback_share if s.verify else None),
+                    "mesh": [[int(n), float(t)] for n, t in s.mesh]}
                 for k, s in self.stages.items()
             },
         }
@@ -221,7 +224,8 @@ def densify(problem, m: Motion, factor: int) -> Motion:
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.D_tau[0] + coef.Q_tau[0], T=m.T)
 
 
-def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_opts):
+def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_opts,
+                       max_nodes=320):
     """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``."""
     try:
         from wmm_gym.refine.collocation import collocate
@@ -229,14 +233,16 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_o
         return StageReport("collocation", reason=f"collocation unavailable ({e})"), None
     try:
         res = collocate(
-            problem, warm, max_iter=max_iter, mesh_tol=1e-3, max_seconds=max_seconds
+            problem, warm, max_iter=max_iter, mesh_tol=1e-3, max_seconds=max_seconds,
+            max_nodes=max_nodes,
         )
     except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
         why = f"collocation raised {type(e).__name__}: {e}"
         return StageReport("collocation", reason=why), None
+    mesh = tuple(res.mesh)
     if res.motion is None:
         why = f"collocation did not converge: {res.message}"
-        return StageReport("collocation", reason=why), None
+        return StageReport("collocation", reason=why, mesh=mesh), None
     # a converged mesh whose refinement did not settle is still a candidate: the verification
     # decides, and the note stays in the stage's report
     note = "" if res.success else f"accepted unsettled: {res.message}"
@@ -249,14 +255,14 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_o
     gap = float(np.max(np.abs(dense.tau[::factor] - res.motion.tau) / ref))
     if not gap <= 1e-4:
         why = f"collocation torques differ from the project's dynamics by {gap:.3g} (relative)"
-        return StageReport("collocation", dense.T, float("nan"), False, why), None
+        return StageReport("collocation", dense.T, float("nan"), False, why, mesh=mesh), None
     # the collocation chooses its own final arm configuration for an MPP goal
     rep = verify(problem, dense, mesh_points=N, **verify_opts)
     J, _ = motion_cost(problem, dense)
     if not rep.ok:
         return StageReport("collocation", dense.T, J, False, f"collocation {rep.reason}",
-                           verify=rep), None
-    return StageReport("collocation", dense.T, J, True, note, verify=rep), dense
+                           verify=rep, mesh=mesh), None
+    return StageReport("collocation", dense.T, J, True, note, verify=rep, mesh=mesh), dense
 
 
 def _resample(problem, m: Motion, samples: int, retiming: Retiming | None) -> Motion:
@@ -283,6 +289,7 @@ def refine(
     collocation_seconds: float | None = COLLOCATION_SECONDS,
     samples: int = OUTPUT_SAMPLES,
     forward: bool = True,
+    max_nodes: int = 320,
 ) -> Refined:
     """Refine the RPA candidate ``x`` of ``evaluator`` (see the module).
 
@@ -296,6 +303,7 @@ def refine(
         out, its last converged mesh is verified like any other candidate.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
+    max_nodes : the collocation's mesh is not refined beyond this many intervals.
     """
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -324,7 +332,8 @@ def refine(
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
         crep, cdense = _collocation_stage(
-            problem, warm, max_iter=max_iter, max_seconds=collocation_seconds, verify_opts=opts
+            problem, warm, max_iter=max_iter, max_seconds=collocation_seconds, verify_opts=opts,
+            max_nodes=max_nodes,
         )
         crep = _timed(crep, t0)
         if crep.ok and not crep.J < best[1]:
