@@ -10,8 +10,9 @@ so the Hermite-Simpson defects
     z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
 
 are exact for every component but x and y (the rates are quadratic and the angles cubic in t
-on each interval); :func:`_dense_motion` reproduces that motion, integrating x and y by
-quadrature.
+on each interval); x and y are advanced instead by 5-point Gauss-Legendre quadrature of
+``v cos(theta)``, ``v sin(theta)`` on those polynomials (accurate to round-off on the meshes
+used). :func:`_dense_motion` reproduces that motion, integrating x and y by quadrature.
 
 Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states by cubic Hermite
 interpolation, exact but for x and y): joint bounds, actuated rates and accelerations (wheel
@@ -67,6 +68,8 @@ __all__ = ["CollocationResult", "collocate"]
 _TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
 _Q_MARGIN = 1e-6  # rad, tightening of the joint bounds: the dense motion may pass them by ~2e-8
 _BIG = 1e6  # stands in for an infinite bound in scaled rows
+_ET_MARGIN = 1e-3  # relative tightening of E/T <= et_max: Boole's rule on the points is not
+# the verification's trapezoid on the dense motion (they differed by 2e-4 on p3-et, N = 45)
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
 _POINTS = 1 + len(_INNER)
@@ -92,6 +95,8 @@ def _bernstein_from_values() -> np.ndarray:
 
 
 _BERN = _bernstein_from_values()
+_GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
+_GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
 
 
 def _bounded(rows: list) -> list:
@@ -336,6 +341,11 @@ class _Transcription:
             As.append((1.0 - sg) * Ak + sg * Ak1)
         Fm = m.f.map(N)(Zs[1], As[1])
         defect = Zk1 - Zk - (h / 6) * (Fk + 4 * Fm + Fk1)  # Hermite-Simpson
+        # x and y: the exact rates v cos(theta), v sin(theta) (v quadratic, theta cubic on the
+        # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
+        # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal)
+        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h),
+                            defect[2:, :])
         G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
         # inner Bernstein coefficients of the quartic through each interval's five values: with
         # them and the end values within the bounds, the quartic is (convex hull property)
@@ -367,7 +377,7 @@ class _Transcription:
         if cost.et_max is not None:
             g.append(E / T)
             lo.append([-_BIG])
-            hi.append([float(cost.et_max)])
+            hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
         goal_rows = self._goal_rows(Z[:, N])
         for e, l_, h_ in goal_rows:
             g.append(e)
@@ -383,6 +393,21 @@ class _Transcription:
         self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
         self.goal_theta = goal_theta
         self.J_fun = ca.Function("J", [w], [J])
+
+    def _xy_increment(self, Zk, Ak, Ak1, h):
+        """(2, N) increments of x and y over each interval: 5-point Gauss-Legendre quadrature of
+        the rates on the interval's polynomial v and theta (controls linear)."""
+        m = self.m
+        nq = m.nq
+        th0, v0, w0 = Zk[2, :], Zk[nq, :], Zk[nq + 1, :]
+        a0, da = Ak[:2, :], Ak1[:2, :] - Ak[:2, :]
+        dx = dy = 0
+        for sg, wt in zip(*_GL5, strict=True):
+            v = v0 + h * (a0[0, :] * sg + da[0, :] * (sg**2 / 2))
+            th = th0 + h * w0 * sg + h**2 * (a0[1, :] * (sg**2 / 2) + da[1, :] * (sg**3 / 6))
+            dx = dx + wt * v * ca.cos(th)
+            dy = dy + wt * v * ca.sin(th)
+        return ca.vertcat(dx, dy) * h
 
     def unpack(self, w):
         m, N = self.m, self.N
@@ -647,7 +672,7 @@ _DROP_FIRST = None
 _DROP_REFINE = 0.3
 _DROP_RETRIES = 2
 #: a refined mesh is not started unless the time left is this many times the last mesh's
-_NEXT_MESH_COST = 1.0
+_NEXT_MESH_COST = 1.5
 #: the part of the time left that a first-mesh start after one that converged may take
 _OTHER_START_SHARE = 0.2
 
