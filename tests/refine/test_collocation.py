@@ -72,9 +72,10 @@ def _straight_motion(robot, start, goal, T, n=400) -> Motion:
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=tau, T=T)
 
 
-def test_straight_drive_is_bang_bang():
-    """wmm1 with its arm locked (rate bounds +-1e-9 rad/s) on a straight diagonal: both wheels
-    at their torque bound, T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
+def straight_drive(obstacles=()):
+    """wmm1 with its arm locked (rate bounds +-1e-9 rad/s) on a straight diagonal from (1, 1)
+    to (5, 5): the problem, a smooth warm start of 4.5 s, and the bang-bang optimum
+    T = 2 sqrt(d / a_max) with a_max = tau_max / (rw M / 2 + Iyw / rw)."""
     base = load_problem("p1")
     robot = base.robot
     start = np.array([1.0, 1.0, math.pi / 4, 0.0])
@@ -84,15 +85,24 @@ def test_straight_drive_is_bang_bang():
         base.limits, v_min=np.array([-inf, -inf, -1e-9]), v_max=np.array([inf, inf, 1e-9])
     )  # (as inequalities: equalities at every point would outnumber the variables)
     problem = dataclasses.replace(
-        base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits
+        base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits,
+        obstacles=tuple(obstacles),
     )
-    res = collocate(problem, _straight_motion(robot, start, goal, 4.5), nodes=24)
-    assert isinstance(res, CollocationResult) and res.success, res.message
-    tau_max = robot.wheel_tau_max
-    a_max = tau_max / (
+    a_max = robot.wheel_tau_max / (
         robot.wheel_radius * robot.total_mass / 2 + robot.wheel_spin_inertia / robot.wheel_radius
     )
     T_star = 2.0 * math.sqrt(math.hypot(4.0, 4.0) / a_max)
+    return problem, _straight_motion(robot, start, goal, 4.5), T_star
+
+
+def test_straight_drive_is_bang_bang():
+    """Both wheels at their torque bound, T the closed form (:func:`straight_drive`)."""
+    problem, warm, T_star = straight_drive()
+    robot = problem.robot
+    goal = problem.goal.q
+    res = collocate(problem, warm, nodes=24)
+    assert isinstance(res, CollocationResult) and res.success, res.message
+    tau_max = robot.wheel_tau_max
     assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
     m = res.motion
     assert abs(m.T - res.J) < 1e-12
@@ -177,17 +187,7 @@ def test_a_time_budget_stops_the_mesh_refinement():
     """With ``max_seconds`` the refinement stops when the budget is spent (the clock is the
     oracle): the bang-bang case again, from a 12-interval mesh with room to refine, once with no
     budget left after the first mesh (unsettled, the first mesh's motion returned)."""
-    base = load_problem("p1")
-    start = np.array([1.0, 1.0, math.pi / 4, 0.0])
-    goal = np.array([5.0, 5.0, math.pi / 4, 0.0])
-    inf = np.inf
-    limits = dataclasses.replace(
-        base.limits, v_min=np.array([-inf, -inf, -1e-9]), v_max=np.array([inf, inf, 1e-9])
-    )
-    problem = dataclasses.replace(
-        base, start=start, goal=dataclasses.replace(base.goal, q=goal), limits=limits
-    )
-    warm = _straight_motion(base.robot, start, goal, 4.5)
+    problem, warm, _ = straight_drive()
     free = collocate(problem, warm, nodes=12, max_nodes=96)
     assert len(free.mesh) >= 2 and free.success
     # 1 s: the first mesh (a fraction of a second) is solved, then no mesh is started

@@ -9,25 +9,27 @@ a square to a circle and to the walls, and the closed-form bang-bang time of a s
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from wmm_gym.model import dynamics
 from wmm_gym.refine import collocation as C
 from wmm_gym.refine.types import Motion
 from wmm_gym.tasks import load_problem
 from wmm_gym.tasks.problem import Obstacle
 
+from .test_collocation import straight_drive
+
 
 def test_rows_without_a_finite_bound_are_left_out():
     e = ca.SX.sym("e", 4)
-    rows = C._bounded([
-        (e, [-np.inf, 0.0, -np.inf, -1.0], [np.inf, np.inf, 2.0, 1.0], 7),
-        (e[:2], -np.inf, np.inf, 3),  # no bound at all: gone
-    ])
+    rows = C._bounded(
+        [
+            (e, [-np.inf, 0.0, -np.inf, -1.0], [np.inf, np.inf, 2.0, 1.0], 7),
+            (e[:2], -np.inf, np.inf, 3),  # no bound at all: gone
+        ]
+    )
     assert len(rows) == 1
     ex, lo, hi, group = rows[0]
     assert ex.numel() == 3 and group == 7
@@ -109,30 +111,10 @@ def test_clearances_of_the_row_groups():
 def test_left_out_rows_do_not_change_the_optimum():
     """The bang-bang straight drive (see test_collocation) with a circle far off the line: the
     refined meshes leave the pair's rows out, and T stays the closed-form 2 sqrt(d / a_max)."""
-    base = load_problem("p1")
-    robot = base.robot
-    start = np.array([1.0, 1.0, math.pi / 4, 0.0])
-    goal = np.array([5.0, 5.0, math.pi / 4, 0.0])
-    inf = np.inf
-    limits = dataclasses.replace(
-        base.limits, v_min=np.array([-inf, -inf, -1e-9]), v_max=np.array([inf, inf, 1e-9])
-    )
     far = Obstacle(kind="circle", vertices=None, center=np.array([6.5, 1.5]), radius=0.4)
-    problem = dataclasses.replace(base, start=start, goal=dataclasses.replace(base.goal, q=goal),
-                                  limits=limits, obstacles=(far,))
-    t = np.linspace(0.0, 4.5, 400)
-    sg = t / 4.5
-    s, sd, sdd = 3 * sg**2 - 2 * sg**3, (6 * sg - 6 * sg**2) / 4.5, (6 - 12 * sg) / 4.5**2
-    q = start + s[:, None] * (goal - start)
-    qd, qdd = sd[:, None] * (goal - start), sdd[:, None] * (goal - start)
-    tau = dynamics.coefficients(robot, q[None], qd[None], qdd[None]).tau(1.0)[0]
-    res = C.collocate(problem, Motion(t=t, q=q, qd=qd, qdd=qdd, tau=tau, T=4.5), nodes=24,
-                      max_nodes=48)
+    problem, warm, T_star = straight_drive([far])
+    res = C.collocate(problem, warm, nodes=24, max_nodes=48)
     assert res.motion is not None and len(res.mesh) == 2, res.message
-    a_max = robot.wheel_tau_max / (
-        robot.wheel_radius * robot.total_mass / 2 + robot.wheel_spin_inertia / robot.wheel_radius
-    )
-    T_star = 2.0 * math.sqrt(math.hypot(4.0, 4.0) / a_max)
     assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
     # the far pair is left out of the refined mesh: the optimum's clearances say so
     model = C._Model(problem, 0.02)

@@ -671,7 +671,8 @@ _EXPAND_UP_TO = 0
 _DROP_FIRST = None
 _DROP_REFINE = 0.3
 _DROP_RETRIES = 2
-#: a refined mesh is not started unless the time left is this many times the last mesh's
+#: a refined mesh is not started unless the time left is this many times the last refined
+#: mesh's solve (after the first mesh: one of its cold solves)
 _NEXT_MESH_COST = 1.5
 #: the part of the time left that a first-mesh start after one that converged may take
 _OTHER_START_SHARE = 0.2
@@ -748,6 +749,7 @@ class _Run:
     mesh: list = None
     best: tuple | None = None  # (T, J, dense motion)
     seconds: float = 0.0  # the last solve's wall time
+    next_cost: float = 0.0  # the time the next mesh is expected to take (s)
 
     def left(self) -> float | None:
         if self.max_seconds is None:
@@ -810,7 +812,8 @@ def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
     if run.best is None:
         return "; ".join(msgs)
     run.mesh.append((N, run.best[0]))
-    run.seconds = seconds  # the cost of one solve of this mesh
+    # the first refinement, warm from this optimum, takes about as long as one cold solve here
+    run.next_cost = seconds
     return ""
 
 
@@ -873,7 +876,7 @@ def collocate(
             ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
             break
         left = run.left()
-        if left is not None and left <= max(1.0, _NEXT_MESH_COST * run.seconds):
+        if left is not None and left <= max(1.0, run.next_cost):
             ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {2 * N}"
             break
         N *= 2
@@ -883,6 +886,7 @@ def collocate(
             break
         run.best = out
         run.mesh.append((N, out[0]))
+        run.next_cost = _NEXT_MESH_COST * run.seconds
     history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)
     if run.best is None:
         return CollocationResult(False, msg, None, math.nan, run.mesh)
