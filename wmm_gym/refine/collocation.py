@@ -662,8 +662,9 @@ _MU_ARM_BLENDED = 1e-1
 _MU_WARM = 1e-3
 #: and on a refined mesh, warm-started from the previous one's optimum
 _MU_REFINE = 1e-4
-#: meshes of more intervals are solved on the MX graph: expanding it to SX costs more set-up
-#: time than it saves in function evaluations there (measured on p2, N = 160)
+#: meshes of more intervals than this are solved on the MX graph (0: all of them): the SX
+#: Hessian's set-up took 4-11 s per mesh on p2 (N = 40-80) against 1.5-3 s for MX, more than
+#: its faster evaluations saved (same p2 result and time in bench_refine either way at N <= 100)
 _EXPAND_UP_TO = 0
 #: margins (m) beyond which a body's floor rows and an obstacle pair's rows are left out at a
 #: point, on the first mesh (the optimum moves far from the warm start) and on refined meshes;
