@@ -10,8 +10,9 @@ so the Hermite-Simpson defects
     z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
 
 are exact for every component but x and y (the rates are quadratic and the angles cubic in t
-on each interval); :func:`_dense_motion` reproduces that motion, integrating x and y by
-quadrature.
+on each interval); x and y are advanced instead by 5-point Gauss-Legendre quadrature of
+``v cos(theta)``, ``v sin(theta)`` on those polynomials (accurate to round-off on the meshes
+used). :func:`_dense_motion` reproduces that motion, integrating x and y by quadrature.
 
 Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states by cubic Hermite
 interpolation, exact but for x and y): joint bounds, actuated rates and accelerations (wheel
@@ -67,9 +68,12 @@ __all__ = ["CollocationResult", "collocate"]
 _TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
 _Q_MARGIN = 1e-6  # rad, tightening of the joint bounds: the dense motion may pass them by ~2e-8
 _BIG = 1e6  # stands in for an infinite bound in scaled rows
+_ET_MARGIN = 1e-3  # relative tightening of E/T <= et_max: Boole's rule on the points is not
+# the verification's trapezoid on the dense motion (they differed by 2e-4 on p3-et, N = 45)
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
 _POINTS = 1 + len(_INNER)
+_ALWAYS = -1  # row group of the path rows never dropped
 
 
 def _hermite(sg: float) -> tuple[float, float, float, float]:
@@ -91,6 +95,24 @@ def _bernstein_from_values() -> np.ndarray:
 
 
 _BERN = _bernstein_from_values()
+_GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
+_GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
+
+
+def _bounded(rows: list) -> list:
+    """The rows (expression, lo, hi) with their bounds broadcast to arrays, keeping only the
+    components with a finite bound (an unbounded rate or acceleration is no constraint: as a
+    row it would only add slacks to every interior-point iteration)."""
+    out = []
+    for e, lo, hi, *tag in rows:
+        lo = np.broadcast_to(np.asarray(lo, float), (e.numel(),))
+        hi = np.broadcast_to(np.asarray(hi, float), (e.numel(),))
+        keep = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+        if keep.size == e.numel():
+            out.append((e, lo, hi, *tag))
+        elif keep.size:
+            out.append((e[keep.tolist()], lo[keep], hi[keep], *tag))
+    return out
 
 
 @dataclass(frozen=True)
@@ -226,16 +248,15 @@ class _Model:
             rows.append(
                 (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
             )
-        n_bern = sum(e.numel() for e, _, _ in rows)
+        rows = [(*r, _ALWAYS) for r in _bounded(rows)]
+        n_bern = sum(r[0].numel() for r in rows)
         self.bernstein_rows = list(range(n_bern))
-        rows += self._geometry_rows(q, lines)
-        exprs = [e for e, _, _ in rows]
-        lo = np.concatenate(
-            [np.broadcast_to(np.asarray(lo_, float), (e.numel(),)) for e, lo_, _ in rows]
-        )
-        hi = np.concatenate(
-            [np.broadcast_to(np.asarray(hi_, float), (e.numel(),)) for e, _, hi_ in rows]
-        )
+        rows += _bounded(self._geometry_rows(q, lines))
+        exprs = [r[0] for r in rows]
+        lo = np.concatenate([r[1] for r in rows])
+        hi = np.concatenate([r[2] for r in rows])
+        # per row: -1 always kept, else the group it may be dropped with (_Model.groups)
+        self.row_group = np.concatenate([np.full(r[0].numel(), r[3]) for r in rows])
         lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
         wt = np.asarray(p.cost.w, float)
         wt = np.zeros(r.ntau) if wt.size == 0 else wt
@@ -252,31 +273,34 @@ class _Model:
         return out, caps
 
     def _geometry_rows(self, q, lines):
+        """Rows (expression, lo, hi, group): group b + 1 the floor rows of body b (b = -1 the
+        platform, j link j), 2 + na + i those of obstacle pair i, -1 the others."""
         W, H = self.problem.floor
         bodies, caps = self.body_points(q)
         rows = []
-        for pts, rad in bodies.values():
+        for body, (pts, rad) in bodies.items():
             r = rad + self.clearance
-            rows.append((ca.vec(pts[0, :]), r, W - r))
-            rows.append((ca.vec(pts[1, :]), r, H - r))
+            rows.append((ca.vec(pts[0, :]), r, W - r, body + 1))
+            rows.append((ca.vec(pts[1, :]), r, H - r, body + 1))
         if not self.robot.is_planar:  # links above the ground
             rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
-            rows.append((ca.vec(caps[2, :]), rad, np.inf))
+            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS))
+        g0 = 1 + self.na
         for i, pair in enumerate(self.pairs):
             phi, beta = lines[2 * i], lines[2 * i + 1]
             n = ca.vertcat(ca.cos(phi), ca.sin(phi))
             pts, rad = bodies[pair.body]
             body_side = ca.mtimes(n.T, pts).T - beta
-            rows.append((body_side, rad + self.clearance, np.inf))
+            rows.append((body_side, rad + self.clearance, np.inf, g0 + i))
             obs_side = pair.points @ n - beta
-            rows.append((ca.vec(obs_side), -np.inf, -pair.radius))
+            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i))
         o = 2 * len(self.pairs)
         for i, (ba, bb) in enumerate(self.self_pairs):
             phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
             n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
             (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
-            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf))
-            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb))
+            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS))
+            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS))
         return rows
 
     def points_3d(self, q, body: int, caps):
@@ -298,7 +322,9 @@ class _Model:
 class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
-    def __init__(self, model: _Model, N: int, goal_theta: float):
+    def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None):
+        """``drop`` (groups, K) bool: the row groups (:meth:`_Model._geometry_rows`: floor rows
+        of a body, an obstacle pair's rows) left out at each point (None: none)."""
         self.m, self.N = m, N = model, N
         K = _POINTS * N + 1
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
@@ -315,6 +341,11 @@ class _Transcription:
             As.append((1.0 - sg) * Ak + sg * Ak1)
         Fm = m.f.map(N)(Zs[1], As[1])
         defect = Zk1 - Zk - (h / 6) * (Fk + 4 * Fm + Fk1)  # Hermite-Simpson
+        # x and y: the exact rates v cos(theta), v sin(theta) (v quadratic, theta cubic on the
+        # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
+        # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal)
+        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h),
+                            defect[2:, :])
         G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
         # inner Bernstein coefficients of the quartic through each interval's five values: with
         # them and the end values within the bounds, the quartic is (convex hull property)
@@ -331,15 +362,22 @@ class _Transcription:
         quad = ca.mtimes(integ, boole) * (h / 90)
         E, P = quad[0], quad[1]
         nb = len(rows) * N
-        g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
-        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K), *[np.tile(m.g_lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K), *[np.tile(m.g_hi[rows], N)] * 3]
+        # path rows at the points, but those of the groups ``drop`` leaves out there
+        keep = np.ones((m.g_lo.size, K), bool)
+        if drop is not None:
+            grouped = m.row_group >= 0
+            keep[grouped] = ~drop[m.row_group[grouped]]
+        self.drop = drop
+        kept = np.flatnonzero(keep.ravel(order="F"))
+        g = [ca.vec(defect), ca.vec(G)[kept.tolist()], *(ca.vec(x) for x in bern)]
+        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K)[kept], *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K)[kept], *[np.tile(m.g_hi[rows], N)] * 3]
         assert all(x.size == nb for x in lo[2:])
         cost = m.problem.cost
         if cost.et_max is not None:
             g.append(E / T)
             lo.append([-_BIG])
-            hi.append([float(cost.et_max)])
+            hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
         goal_rows = self._goal_rows(Z[:, N])
         for e, l_, h_ in goal_rows:
             g.append(e)
@@ -355,6 +393,21 @@ class _Transcription:
         self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
         self.goal_theta = goal_theta
         self.J_fun = ca.Function("J", [w], [J])
+
+    def _xy_increment(self, Zk, Ak, Ak1, h):
+        """(2, N) increments of x and y over each interval: 5-point Gauss-Legendre quadrature of
+        the rates on the interval's polynomial v and theta (controls linear)."""
+        m = self.m
+        nq = m.nq
+        th0, v0, w0 = Zk[2, :], Zk[nq, :], Zk[nq + 1, :]
+        a0, da = Ak[:2, :], Ak1[:2, :] - Ak[:2, :]
+        dx = dy = 0
+        for sg, wt in zip(*_GL5, strict=True):
+            v = v0 + h * (a0[0, :] * sg + da[0, :] * (sg**2 / 2))
+            th = th0 + h * w0 * sg + h**2 * (a0[1, :] * (sg**2 / 2) + da[1, :] * (sg**3 / 6))
+            dx = dx + wt * v * ca.cos(th)
+            dy = dy + wt * v * ca.sin(th)
+        return ca.vertcat(dx, dy) * h
 
     def unpack(self, w):
         m, N = self.m, self.N
@@ -412,6 +465,12 @@ class _Transcription:
                 hi = ubx[o3:].reshape(m.nl, -1, order="F")
                 lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
                 lbx[o3:], ubx[o3:] = lo.ravel(order="F"), hi.ravel(order="F")
+            if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
+                P, g0 = len(m.pairs), 1 + m.na
+                fixed = np.zeros(L_guess.shape, bool)
+                fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
+                flat = fixed.ravel(order="F")
+                lbx[o3:][flat] = ubx[o3:][flat] = L_guess.ravel(order="F")[flat]
         o = 1
         nz = m.nz
         start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
@@ -456,11 +515,9 @@ def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.nda
     return Z, A
 
 
-def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
-    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions."""
-    if not model.nl:
-        return np.zeros((0, Zc.shape[1]))
-    q = Zc[: model.nq].T  # (K, nq)
+def _body_points_np(model: _Model, q: np.ndarray) -> dict:
+    """Per body (-1 platform, j link j): (K, k, 2) world points at the K configurations
+    ``q`` (K, nq) and the body's radius."""
     a, b = capsule_endpoints(model.robot, q)
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
     fp = np.asarray(model.robot.footprint, float)
@@ -471,24 +528,43 @@ def _line_guess(model: _Model, Zc: np.ndarray) -> np.ndarray:
         ],
         -1,
     )
+    out = {-1: (corners, 0.0)}
+    for j, lk in enumerate(model.robot.links):
+        out[j] = (np.stack([a[:, j, :2], b[:, j, :2]], 1), float(lk.capsule_radius))
+    return out
+
+
+def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions; and
+    the clearance (m) of every row group (:meth:`_Model._geometry_rows`) there (groups, K): a
+    body's least distance to the walls, a pair's separation along its best direction (a
+    lower bound of their distance)."""
+    q = Zc[: model.nq].T  # (K, nq)
+    K = q.shape[0]
+    bodies = _body_points_np(model, q)
+    W, H = model.problem.floor
+    gaps = np.full((1 + model.na + len(model.pairs), K), np.inf)
+    for body, (pts, rad) in bodies.items():
+        walls = np.minimum(np.minimum(pts[..., 0], W - pts[..., 0]),
+                           np.minimum(pts[..., 1], H - pts[..., 1]))
+        gaps[body + 1] = walls.min(axis=1) - rad
+    out = np.zeros((model.nl, K))
+    if not model.nl:
+        return out, gaps
     ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
     n = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
-    out = np.zeros((model.nl, q.shape[0]))
+    k = np.arange(K)
     for i, pair in enumerate(model.pairs):
-        if pair.body < 0:
-            pts, rad = corners, 0.0
-        else:
-            pts = np.stack([a[:, pair.body, :2], b[:, pair.body, :2]], 1)
-            rad = model.robot.links[pair.body].capsule_radius
+        pts, rad = bodies[pair.body]
         lo_body = np.min(pts @ n.T, axis=1) - rad  # (K, D)
         hi_obs = np.max(pair.points @ n.T, axis=0) + pair.radius  # (D,)
-        gap = lo_body - hi_obs
-        best = np.argmax(gap, axis=1)
-        k = np.arange(q.shape[0])
+        best = np.argmax(lo_body - hi_obs, axis=1)
         out[2 * i] = ang[best]
         out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
-    _plane_guess(model, q, a, b, corners, out[2 * len(model.pairs) :])
-    return out
+        gaps[1 + model.na + i] = lo_body[k, best] - hi_obs[best]
+    a, b = capsule_endpoints(model.robot, q)
+    _plane_guess(model, q, a, b, bodies[-1][0], out[2 * len(model.pairs) :])
+    return out, gaps
 
 
 def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
@@ -581,11 +657,32 @@ def _goal_heading(problem: Problem, warm: Motion) -> float:
     return g + 2 * np.pi * round((th_end - g) / (2 * np.pi))
 
 
-def _solve(
-    tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, refine: bool, seconds=None
-):
+#: barrier parameter IPOPT starts from on a first mesh, per warm start (see :func:`_starts`)
+_MU_ARM_BLENDED = 1e-1
+_MU_WARM = 1e-3
+#: and on a refined mesh, warm-started from the previous one's optimum
+_MU_REFINE = 1e-4
+#: meshes of more intervals than this are solved on the MX graph (0: all of them): the SX
+#: Hessian's set-up took 4-11 s per mesh on p2 (N = 40-80) against 1.5-3 s for MX, more than
+#: its faster evaluations saved (same p2 result and time in bench_refine either way at N <= 100)
+_EXPAND_UP_TO = 0
+#: margins (m) beyond which a body's floor rows and an obstacle pair's rows are left out at a
+#: point, on the first mesh (the optimum moves far from the warm start) and on refined meshes;
+#: re-solves allowed when the optimum comes close to a point left out
+_DROP_FIRST = None
+_DROP_REFINE = 0.3
+_DROP_RETRIES = 2
+#: a refined mesh is not started unless the time left is this many times the last refined
+#: mesh's solve (after the first mesh: one of its cold solves)
+_NEXT_MESH_COST = 1.5
+#: the part of the time left that a first-mesh start after one that converged may take
+_OTHER_START_SHARE = 0.2
+
+
+def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
+           seconds=None):
     opts = {
-        "expand": True,
+        "expand": tr.N <= _EXPAND_UP_TO,
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,
@@ -594,26 +691,131 @@ def _solve(
         "ipopt.tol": 1e-8,
         "ipopt.acceptable_tol": 1e-6,
         "ipopt.mu_strategy": "monotone",
-        "ipopt.mu_init": 1e-3,
+        "ipopt.mu_init": float(mu_init),
         # J is a few seconds against thousands of barrier terms: weigh it up so the barrier
         # does not push T up while mu is large
         "ipopt.obj_scaling_factor": 100.0,
     }
     if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
         opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
-    if refine:  # the guess is the previous mesh's optimum: start close to the boundary
-        opts.update(
-            {
-                "ipopt.mu_init": 1e-4,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-            }
-        )
     solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
     return np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])
+
+
+def arm_blended(warm: Motion) -> Motion:
+    """``warm`` with its arm moved straight (a cubic blend in time, rest to rest) from its
+    first to its last configuration; platform unchanged. Torques are left as they were: only
+    the states and controls serve as a warm start.
+
+    The arm's motion selects the local optimum: on p2 the RPA's arm path (qa2 swung from
+    one joint limit to the other) led IPOPT to T = 5.27 s on N = 80, this start to 5.19 s."""
+    s = warm.t / warm.T
+    b, bd, bdd = 3 * s**2 - 2 * s**3, (6 * s - 6 * s**2) / warm.T, (6 - 12 * s) / warm.T**2
+    d = warm.q[-1, 3:] - warm.q[0, 3:]
+    q, qd, qdd = warm.q.copy(), warm.qd.copy(), warm.qdd.copy()
+    q[:, 3:] = warm.q[0, 3:] + b[:, None] * d
+    qd[:, 3:], qdd[:, 3:] = bd[:, None] * d, bdd[:, None] * d
+    return Motion(t=warm.t, q=q, qd=qd, qdd=qdd, tau=warm.tau, T=warm.T)
+
+
+def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
+    """The first mesh's warm starts (name, motion, IPOPT's initial barrier parameter), the
+    arm-blended one first: its large mu_init solves fast, and it is often the better optimum."""
+    return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
+
+
+def _points_guess(model: _Model, N: int, guess: Motion):
+    """States Z, controls A at the nodes of mesh N from a motion, and the separating lines L
+    and row-group clearances (:func:`_line_guess`) at its points."""
+    tk = np.linspace(0.0, guess.T, N + 1)
+    Z, A = _states_of_motion(guess, tk)
+    inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
+    L, gaps = _line_guess(model, np.hstack([Z, *inner]))
+    return Z, A, L, gaps
+
+
+@dataclass
+class _Run:
+    """Working state of one :func:`collocate` call."""
+
+    model: _Model
+    goal_theta: float
+    max_iter: int
+    verbose: bool
+    per: int
+    t0: float
+    max_seconds: float | None
+    mesh: list = None
+    best: tuple | None = None  # (T, J, dense motion)
+    seconds: float = 0.0  # the last solve's wall time
+    next_cost: float = 0.0  # the time the next mesh is expected to take (s)
+
+    def left(self) -> float | None:
+        if self.max_seconds is None:
+            return None
+        return self.max_seconds - (time.perf_counter() - self.t0)
+
+    def solve(self, N: int, guess: Motion, mu_init: float, name: str = "", margin=None,
+              share: float = 1.0):
+        """Solve mesh N from ``guess``: (T, J, motion) or None, and IPOPT's status.
+
+        With a ``margin`` (m), the floor rows of a body and the rows of an obstacle pair are
+        left out at the points where the guess keeps them farther apart than that; if the
+        optimum comes within half of it at a point left out, the mesh is solved again from
+        there with the groups chosen anew (twice at most, then with every row). ``share``:
+        of the time left, the part this solve may take. ``self.seconds`` its duration."""
+        t0 = time.perf_counter()
+        left = self.left()
+        stop = None if left is None else t0 + share * left
+        for attempt in range(_DROP_RETRIES + 2):
+            Z, A, L, gaps = _points_guess(self.model, N, guess)
+            use = margin is not None and attempt <= _DROP_RETRIES
+            drop = gaps > margin if use else None
+            tr = _Transcription(self.model, N, self.goal_theta, drop)
+            lbx, ubx = tr.bounds(guess.T, L)
+            x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, L), lbx, ubx, self.max_iter,
+                                   self.verbose, mu_init,
+                                   None if stop is None else stop - time.perf_counter())
+            self.seconds = time.perf_counter() - t0
+            T, Zs, As = tr.values(x)
+            if self.verbose:
+                took = time.perf_counter() - self.t0
+                kept = "all rows" if drop is None else f"{1 - drop.mean():.0%} of the groups"
+                print(f"collocation: N = {N} {name} ({kept}): {status}, T = {T:.5f} s "
+                      f"({took:.1f} s)")
+            if not ok:
+                return None, status
+            motion = _dense_motion(self.model, T, Zs, As, self.per)
+            if drop is not None and np.any(drop & (_points_guess(self.model, N, motion)[3]
+                                                    < 0.5 * margin)):
+                guess, mu_init = motion, _MU_REFINE
+                continue
+            return (T, float(tr.J_fun(x)), motion), status
+        raise AssertionError("unreachable")
+
+
+def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
+    """Solve the first mesh from every start while time is left; ``run.best`` the best
+    converged (least J). Returns the message of a failure (empty when one converged)."""
+    msgs, seconds = [], 0.0
+    for name, start, mu in _starts(warm):
+        left = run.left()
+        if left is not None and left <= 1.0 and run.best is not None:
+            break
+        share = 1.0 if run.best is None else _OTHER_START_SHARE
+        out, status = run.solve(N, start, mu, name, _DROP_FIRST, share)
+        if out is None:
+            msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
+        elif run.best is None or out[1] < run.best[1]:
+            run.best, seconds = out, run.seconds
+    if run.best is None:
+        return "; ".join(msgs)
+    run.mesh.append((N, run.best[0]))
+    # the first refinement, warm from this optimum, takes about as long as one cold solve here
+    run.next_cost = seconds
+    return ""
 
 
 def collocate(
@@ -631,6 +833,9 @@ def collocate(
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
+    The first mesh is solved from two starts, ``warm`` and ``warm`` with its arm motion
+    replaced by a straight blend (:func:`arm_blended`), and the better optimum is refined.
+
     Parameters
     ----------
     problem : the problem as evaluated (``Evaluator(p).problem``).
@@ -639,7 +844,7 @@ def collocate(
     max_iter : IPOPT iterations per mesh.
     mesh_tol : stop refining the mesh when T changes by less than this (relative).
     verbose : print IPOPT's log and the mesh history.
-    nodes : intervals of the first mesh (default: about 12 per second of ``warm.T``, >= 24).
+    nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, >= 24).
     max_nodes : the mesh is not refined beyond this many intervals.
     clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
         collocation points; default ``problem.collision_tolerance``, which leaves room for the
@@ -659,43 +864,35 @@ def collocate(
     if clearance is None:
         clearance = float(problem.collision_tolerance)
     model = _Model(problem, _feasible_clearance(problem, warm, clearance))
-    goal_theta = _goal_heading(problem, warm)
-    N = int(nodes) if nodes else max(24, int(round(12 * warm.T)))
-    guess, mesh, best, msg, ok = warm, [], None, "", False
-    t0 = time.perf_counter()
-    while True:
-        tr = _Transcription(model, N, goal_theta)
-        tk = np.linspace(0.0, guess.T, N + 1)
-        Z, A = _states_of_motion(guess, tk)
-        inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
-        L = _line_guess(model, np.hstack([Z, *inner]))
-        lbx, ubx = tr.bounds(guess.T, L)
-        x0 = tr.pack(guess.T, Z, A, L)
-        left = None if max_seconds is None else max_seconds - (time.perf_counter() - t0)
-        if left is not None and left <= 1.0 and mesh:
-            ok, msg = False, f"time budget of {max_seconds:g} s spent after N = {mesh[-1][0]}"
-            break
-        x, ok, status = _solve(tr, x0, lbx, ubx, max_iter, verbose, bool(mesh), left)
-        T, Zs, As = tr.values(x)
-        if verbose:
-            print(
-                f"collocation: N = {N}: {status}, T = {T:.5f} s ({time.perf_counter() - t0:.1f} s)"
-            )
-        if not ok:
-            msg = f"IPOPT: {status} on N = {N}"
-            break
-        mesh.append((N, T))
-        best = (T, float(tr.J_fun(x)), _dense_motion(model, T, Zs, As, samples_per_interval))
-        guess = best[2]
-        if len(mesh) > 1 and abs(mesh[-1][1] - mesh[-2][1]) <= mesh_tol * mesh[-2][1]:
-            msg = f"converged: T changed by < {mesh_tol:g} from N = {mesh[-2][0]} to {N}"
+    run = _Run(model, _goal_heading(problem, warm), max_iter, verbose, samples_per_interval,
+               time.perf_counter(), max_seconds, [])
+    N = int(nodes) if nodes else max(24, int(round(6 * warm.T)))
+    msg = _first_mesh(run, N, warm)
+    ok = not msg
+    while ok:
+        if len(run.mesh) > 1 and _settled(run.mesh, mesh_tol):
+            msg = f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to {N}"
             break
         if 2 * N > max_nodes:
-            ok = False
-            msg = f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
+            ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
+            break
+        left = run.left()
+        if left is not None and left <= max(1.0, run.next_cost):
+            ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {2 * N}"
             break
         N *= 2
-    history = ", ".join(f"N={n}: T={t:.5f}" for n, t in mesh)
-    if best is None:
-        return CollocationResult(False, msg, None, math.nan, mesh)
-    return CollocationResult(ok, f"{msg} [{history}]", best[2], best[1], mesh)
+        out, status = run.solve(N, run.best[2], _MU_REFINE, margin=_DROP_REFINE)
+        if out is None:
+            ok, msg = False, f"IPOPT: {status} on N = {N}"
+            break
+        run.best = out
+        run.mesh.append((N, out[0]))
+        run.next_cost = _NEXT_MESH_COST * run.seconds
+    history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)
+    if run.best is None:
+        return CollocationResult(False, msg, None, math.nan, run.mesh)
+    return CollocationResult(ok, f"{msg} [{history}]", run.best[2], run.best[1], run.mesh)
+
+
+def _settled(mesh: list, tol: float) -> bool:
+    return abs(mesh[-1][1] - mesh[-2][1]) <= tol * mesh[-2][1]
