@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from wmm_gym.refine import collocation as C
+from wmm_gym.refine import transcription as Tr
 from wmm_gym.refine.types import Motion
 from wmm_gym.tasks import load_problem
 from wmm_gym.tasks.problem import Obstacle
@@ -24,7 +25,7 @@ from .test_collocation import straight_drive
 
 def test_rows_without_a_finite_bound_are_left_out():
     e = ca.SX.sym("e", 4)
-    rows = C._bounded(
+    rows = Tr._bounded(
         [
             (e, [-np.inf, 0.0, -np.inf, -1.0], [np.inf, np.inf, 2.0, 1.0], 7),
             (e[:2], -np.inf, np.inf, 3),  # no bound at all: gone
@@ -84,12 +85,12 @@ def test_clearances_of_the_row_groups():
     base = load_problem("p2")
     circle = Obstacle(kind="circle", vertices=None, center=np.array([4.0, 4.0]), radius=0.5)
     p = dataclasses.replace(base, obstacles=(circle,))
-    model = C._Model(p, 0.02)
+    model = Tr._Model(p, 0.02)
     xs = np.array([1.0, 2.0, 3.0, 6.0])
     Zc = np.zeros((model.nz, xs.size))
     Zc[0], Zc[1] = xs, 1.5  # heading 0, arm folded back over the platform
     Zc[3], Zc[4] = 2.35, -2.35
-    _, gaps = C._line_guess(model, Zc)
+    _, gaps = Tr._line_guess(model, Zc)
     half = float(np.abs(p.robot.footprint).max())
     for k, x in enumerate(xs):
         exact = _square_circle_distance((x, 1.5), half, circle.center, circle.radius)
@@ -98,11 +99,11 @@ def test_clearances_of_the_row_groups():
         assert gaps[0, k] == pytest.approx(min(x - half, 1.5 - half, 8.0 - x - half), abs=1e-12)
     # dropping the platform-circle pair at every point removes exactly its rows there
     N = 4
-    K = C._POINTS * N + 1
-    full = C._Transcription(model, N, 0.0)
+    K = Tr._POINTS * N + 1
+    full = Tr._Transcription(model, N, 0.0)
     drop = np.zeros((gaps.shape[0], K), bool)
     drop[1 + model.na] = True
-    part = C._Transcription(model, N, 0.0, drop)
+    part = Tr._Transcription(model, N, 0.0, drop)
     per_point = int(np.sum(model.row_group == 1 + model.na))
     assert per_point == 4 + 1  # the footprint's 4 corners, the circle's centre
     assert full.lbg.size - part.lbg.size == per_point * K
@@ -117,6 +118,6 @@ def test_left_out_rows_do_not_change_the_optimum():
     assert res.motion is not None and len(res.mesh) == 2, res.message
     assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
     # the far pair is left out of the refined mesh: the optimum's clearances say so
-    model = C._Model(problem, 0.02)
+    model = Tr._Model(problem, 0.02)
     _, _, _, gaps = C._points_guess(model, 48, res.motion)
     assert np.all(gaps[1 + model.na :] > C._DROP_REFINE)

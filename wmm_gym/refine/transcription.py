@@ -1,0 +1,616 @@
+"""The transcription of a whole motion for direct collocation (Hermite-Simpson): the NLP that
+:mod:`wmm_gym.refine.collocation` solves with IPOPT.
+
+The motion is transcribed on a uniform mesh of N intervals of the free travel time T
+(h = T / N). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
+(2 + na), with ``x_dot = v cos(theta)``, ``y_dot = v sin(theta)``, ``theta_dot = w``: the
+platform cannot slip sideways by construction (the nonholonomic constraint of eq. (1) is not a
+constraint of the NLP but a property of the state). The controls are linear between the nodes,
+so the Hermite-Simpson defects
+
+    z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
+
+are exact for every component but x and y (the rates are quadratic and the angles cubic in t
+on each interval); x and y are advanced instead by 5-point Gauss-Legendre quadrature of
+``v cos(theta)``, ``v sin(theta)`` on those polynomials (accurate to round-off on the meshes
+used). :func:`_dense_motion` reproduces that motion, integrating x and y by quadrature.
+
+Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states by cubic Hermite
+interpolation, exact but for x and y): joint bounds, actuated rates and accelerations (wheel
+rates ``(v +- Lw w) / rw`` and arm rates, tau order), torques from the project's own dynamics
+run on CasADi symbols (:mod:`wmm_gym.refine.symbolic`) with the bounds tightened by 1e-4
+(relative), and the ZMP inside the stable ellipse when ``problem.stability`` (``a^2 b^2 Fz^2 -
+a^2 Ny^2 - b^2 Nx^2 >= 0``, the H form of eq. (20) at u = 1, and Fz > 0). For these, the three
+inner Bernstein coefficients of the quartic through the five values of an interval are bounded
+too: a quartic whose Bernstein coefficients lie within the bounds does (convex hull property),
+so the bounds hold between the points up to the part of the motion that is not quartic (checking
+values alone let the optimiser hide torque peaks between the points).
+
+Geometry at the same points: the floor (every footprint corner and capsule end point, grown by
+its radius; the spatial arm's capsules above the ground) and every obstacle against the
+footprint and each capsule, by one separating line (angle phi, offset beta) per (body,
+obstacle, point) as extra decision variables, ``n . p >= beta + r_body + clearance`` for the
+body's points and ``n . o <= beta - r_obstacle`` for the obstacle's, exact for convex shapes.
+Pairs whose height ranges never meet are left out (planar arms; the spatial arm's links are
+treated as tall, which is conservative). Self-collision (the pairs the collision module checks:
+links 2.. against the platform prism, links two apart or more) by separating planes (phi, psi,
+beta) in 3-D.
+
+Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
+configuration (GPP, heading shifted by 2 pi k to the warm start's) or the end-effector's
+non-free components (MPP: position, and yaw by ``sin(yaw - yaw*) = 0, cos(yaw - yaw*) >= 0``;
+pitch and roll for a spatial arm; final platform pose and arm configuration free). Cost: eq.
+(7), ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)`` with ``E = int sum_i w_i (tau_i /
+tau_ref_i)^2 dt`` and ``P = int sum_i w_i (nu_i tau_i / (tau_ref_i nu_ref_i))^2 dt`` (the
+clipping's normalisation) by Boole's rule on the same points, and ``E / T <= et_max`` when set.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from wmm_gym.geometry import collision
+from wmm_gym.geometry.collision import capsule_endpoints
+from wmm_gym.model import dynamics
+from wmm_gym.refine import symbolic
+from wmm_gym.refine.types import Motion
+from wmm_gym.tasks.problem import Problem
+
+__all__: list[str] = []  # the transcription is internal to the collocation
+
+_TAU_MARGIN = 1e-4  # relative tightening of the torque bounds: room for the motion between points
+_Q_MARGIN = 1e-6  # rad, tightening of the joint bounds: the dense motion may pass them by ~2e-8
+_BIG = 1e6  # stands in for an infinite bound in scaled rows
+_ET_MARGIN = 1e-3  # relative tightening of E/T <= et_max: Boole's rule on the points is not
+# the verification's trapezoid on the dense motion (they differed by 2e-4 on p3-et, N = 45)
+_SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
+_INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
+_POINTS = 1 + len(_INNER)
+_ALWAYS = -1  # row group of the path rows never dropped
+
+
+def _hermite(sg: float) -> tuple[float, float, float, float]:
+    """Cubic Hermite basis (h00, h10, h01, h11) at s in [0, 1]."""
+    return (
+        2 * sg**3 - 3 * sg**2 + 1,
+        sg**3 - 2 * sg**2 + sg,
+        -2 * sg**3 + 3 * sg**2,
+        sg**3 - sg**2,
+    )
+
+
+def _bernstein_from_values() -> np.ndarray:
+    """(5, 5) matrix taking a quartic's values at s = 0, 1/4, 1/2, 3/4, 1 to its Bernstein
+    coefficients."""
+    sg = np.linspace(0.0, 1.0, 5)
+    B = np.stack([math.comb(4, j) * sg**j * (1 - sg) ** (4 - j) for j in range(5)], 1)
+    return np.linalg.inv(B)
+
+
+_BERN = _bernstein_from_values()
+_GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
+_GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
+
+
+def _bounded(rows: list) -> list:
+    """The rows (expression, lo, hi) with their bounds broadcast to arrays, keeping only the
+    components with a finite bound (an unbounded rate or acceleration is no constraint: as a
+    row it would only add slacks to every interior-point iteration)."""
+    out = []
+    for e, lo, hi, *tag in rows:
+        lo = np.broadcast_to(np.asarray(lo, float), (e.numel(),))
+        hi = np.broadcast_to(np.asarray(hi, float), (e.numel(),))
+        keep = np.flatnonzero(np.isfinite(lo) | np.isfinite(hi))
+        if keep.size == e.numel():
+            out.append((e, lo, hi, *tag))
+        elif keep.size:
+            out.append((e[keep.tolist()], lo[keep], hi[keep], *tag))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Geometry: bodies and obstacles as point sets with a radius
+
+
+@dataclass(frozen=True)
+class _Pair:
+    """A body (-1: the platform footprint, j >= 0: link j's capsule) against an obstacle."""
+
+    body: int
+    points: np.ndarray  # obstacle's points (k, 2)
+    radius: float  # obstacle's radius (circle) or 0
+
+
+def _z_range(problem: Problem, body: int) -> tuple[float, float]:
+    robot = problem.robot
+    if body < 0:
+        return float(robot.platform_height[0]), float(robot.platform_height[1])
+    if not robot.is_planar:
+        return -math.inf, math.inf
+    a, b = capsule_endpoints(robot, np.zeros(robot.nq))
+    lk = robot.links[body]
+    lo, hi = sorted((float(a[body, 2]), float(b[body, 2])))
+    return lo - lk.capsule_radius, hi + lk.capsule_radius
+
+
+def _self_pairs(problem: Problem) -> list[tuple[int, int]]:
+    """Bodies that may collide with each other (-1 the platform prism, j link j's capsule): as
+    the collision module pairs them, links 2.. with the platform, links two apart or more."""
+    geom = collision.CollisionModel(problem)
+    return [(-1, j) for j in geom.self_platform] + [tuple(p) for p in geom.self_pairs]
+
+
+def _pairs(problem: Problem) -> list[_Pair]:
+    out = []
+    for ob in problem.obstacles:
+        if ob.kind == "circle":
+            pts, rad = np.asarray(ob.center, dtype=float).reshape(1, 2), float(ob.radius)
+        else:
+            pts, rad = np.asarray(ob.vertices, dtype=float), 0.0
+        for body in range(-1, problem.robot.na):
+            lo, hi = _z_range(problem, body)
+            if hi < ob.z_min or lo > ob.z_max:
+                continue  # never at the obstacle's heights
+            out.append(_Pair(body, pts, rad))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The model on symbols
+
+
+class _Model:
+    """CasADi functions of one problem: state derivative, path constraints, cost integrands."""
+
+    def __init__(self, problem: Problem, clearance: float):
+        self.problem = p = problem
+        self.robot = r = problem.robot
+        self.na, self.nq = r.na, r.nq
+        self.nz, self.nu = 5 + 2 * r.na, 2 + r.na
+        self.pairs = _pairs(problem)
+        self.self_pairs = _self_pairs(problem)
+        self.nl = 2 * len(self.pairs) + 3 * len(self.self_pairs)
+        self.clearance = float(clearance)
+        lim = p.limits
+        self.t_ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
+        v_ref = np.maximum(np.abs(lim.v_min), np.abs(lim.v_max))
+        self.v_ref = np.where(np.isfinite(v_ref) & (v_ref > 0), v_ref, 1.0)
+        self.dyn = symbolic.dynamics_function(r)
+        self.kin = symbolic.kinematics_function(r)
+        z, a = ca.SX.sym("z", self.nz), ca.SX.sym("a", self.nu)
+        self.f = ca.Function("f", [z, a], [self._rhs(z, a)])
+        lines = ca.SX.sym("l", self.nl)
+        g, lo, hi, integrand = self._path(z, a, lines)
+        self.path = ca.Function("path", [z, a, lines], [g, integrand])
+        self.g_lo, self.g_hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+
+    def split(self, z):
+        n, na = self.nq, self.na
+        return z[:n], z[n], z[n + 1], z[n + 2 : n + 2 + na]
+
+    def _rhs(self, z, a):
+        q, v, w, qad = self.split(z)
+        return ca.vertcat(v * ca.cos(q[2]), v * ca.sin(q[2]), w, qad, a)
+
+    def _qd_qdd(self, z, a):
+        q, v, w, qad = self.split(z)
+        c, s = ca.cos(q[2]), ca.sin(q[2])
+        qd = ca.vertcat(v * c, v * s, w, qad)
+        qdd = ca.vertcat(a[0] * c - v * w * s, a[0] * s + v * w * c, a[1], a[2:])
+        return qd, qdd
+
+    def _path(self, z, a, lines):
+        """Scaled path constraints at one point, their bounds, and the cost integrand."""
+        p, r = self.problem, self.robot
+        lim = p.limits
+        q, v, w, qad = self.split(z)
+        qd, qdd = self._qd_qdd(z, a)
+        rw, lw = r.wheel_radius, r.half_track
+        rows = []  # (expression, lo, hi); the first ones also get Bernstein rows
+        rows.append((q[3:], lim.qa_min + _Q_MARGIN, lim.qa_max - _Q_MARGIN))
+        nu = ca.vertcat((v + lw * w) / rw, (v - lw * w) / rw, qad)
+        nud = ca.vertcat((a[0] + lw * a[1]) / rw, (a[0] - lw * a[1]) / rw, a[2:])
+        rows.append((nu, lim.v_min, lim.v_max))
+        rows.append((nud, lim.a_min, lim.a_max))
+        tau, F, N = self.dyn(q, qd, qdd)
+        shrink = 1.0 - _TAU_MARGIN
+        rows.append(
+            (tau / self.t_ref, shrink * lim.tau_min / self.t_ref, shrink * lim.tau_max / self.t_ref)
+        )
+        if p.stability:
+            a2, b2 = r.zmp_a**2, r.zmp_b**2
+            scale = (r.zmp_a * r.zmp_b * r.total_mass * dynamics.G) ** 2
+            H = (a2 * b2 * F[2] ** 2 - a2 * N[1] ** 2 - b2 * N[0] ** 2) / scale
+            rows.append(
+                (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
+            )
+        rows = [(*r, _ALWAYS) for r in _bounded(rows)]
+        n_bern = sum(r[0].numel() for r in rows)
+        self.bernstein_rows = list(range(n_bern))
+        rows += _bounded(self._geometry_rows(q, lines))
+        exprs = [r[0] for r in rows]
+        lo = np.concatenate([r[1] for r in rows])
+        hi = np.concatenate([r[2] for r in rows])
+        # per row: -1 always kept, else the group it may be dropped with (_Model.groups)
+        self.row_group = np.concatenate([np.full(r[0].numel(), r[3]) for r in rows])
+        lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
+        wt = np.asarray(p.cost.w, float)
+        wt = np.zeros(r.ntau) if wt.size == 0 else wt
+        e_int = ca.sum1(wt * (tau / self.t_ref) ** 2)
+        p_int = ca.sum1(wt * (nu * tau / (self.t_ref * self.v_ref)) ** 2)
+        return ca.vertcat(*exprs), lo, hi, ca.vertcat(e_int, p_int)
+
+    def body_points(self, q):
+        """Per body (-1 platform, j link j): (2, k) world points and their radius."""
+        caps, corners, _, _ = self.kin(q)
+        out = {-1: (corners, 0.0)}
+        for j, lk in enumerate(self.robot.links):
+            out[j] = (caps[:2, 2 * j : 2 * j + 2], float(lk.capsule_radius))
+        return out, caps
+
+    def _geometry_rows(self, q, lines):
+        """Rows (expression, lo, hi, group): group b + 1 the floor rows of body b (b = -1 the
+        platform, j link j), 2 + na + i those of obstacle pair i, -1 the others."""
+        W, H = self.problem.floor
+        bodies, caps = self.body_points(q)
+        rows = []
+        for body, (pts, rad) in bodies.items():
+            r = rad + self.clearance
+            rows.append((ca.vec(pts[0, :]), r, W - r, body + 1))
+            rows.append((ca.vec(pts[1, :]), r, H - r, body + 1))
+        if not self.robot.is_planar:  # links above the ground
+            rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
+            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS))
+        g0 = 1 + self.na
+        for i, pair in enumerate(self.pairs):
+            phi, beta = lines[2 * i], lines[2 * i + 1]
+            n = ca.vertcat(ca.cos(phi), ca.sin(phi))
+            pts, rad = bodies[pair.body]
+            body_side = ca.mtimes(n.T, pts).T - beta
+            rows.append((body_side, rad + self.clearance, np.inf, g0 + i))
+            obs_side = pair.points @ n - beta
+            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i))
+        o = 2 * len(self.pairs)
+        for i, (ba, bb) in enumerate(self.self_pairs):
+            phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
+            n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
+            (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
+            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS))
+            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS))
+        return rows
+
+    def points_3d(self, q, body: int, caps):
+        """(3, k) world points of a body (the platform prism's corners, a capsule's segment)
+        and its radius."""
+        if body >= 0:
+            return caps[:, 2 * body : 2 * body + 2], float(self.robot.links[body].capsule_radius)
+        _, corners, _, _ = self.kin(q)
+        z0, z1 = (float(z) for z in self.robot.platform_height)
+        k = corners.shape[1]
+        zs = ca.horzcat(ca.DM.ones(1, k) * z0, ca.DM.ones(1, k) * z1)
+        return ca.vertcat(ca.horzcat(corners, corners), zs), 0.0
+
+
+# ---------------------------------------------------------------------------------------------
+# Transcription
+
+
+class _Transcription:
+    """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
+
+    def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None):
+        """``drop`` (groups, K) bool: the row groups (:meth:`_Model._geometry_rows`: floor rows
+        of a body, an obstacle pair's rows) left out at each point (None: none)."""
+        self.m, self.N = m, N = model, N
+        K = _POINTS * N + 1
+        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
+        w = ca.MX.sym("w", sum(self.sizes))
+        T, Z, A, L = self.unpack(w)
+        h = T / N
+        F = m.f.map(N + 1)(Z, A)
+        Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
+        Ak, Ak1 = A[:, :-1], A[:, 1:]
+        Zs, As = [], []  # states and controls at s = 1/4, 1/2, 3/4 of every interval
+        for sg in _INNER:
+            c = _hermite(sg)
+            Zs.append(c[0] * Zk + (c[1] * h) * Fk + c[2] * Zk1 + (c[3] * h) * Fk1)
+            As.append((1.0 - sg) * Ak + sg * Ak1)
+        Fm = m.f.map(N)(Zs[1], As[1])
+        defect = Zk1 - Zk - (h / 6) * (Fk + 4 * Fm + Fk1)  # Hermite-Simpson
+        # x and y: the exact rates v cos(theta), v sin(theta) (v quadratic, theta cubic on the
+        # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
+        # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal)
+        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h),
+                            defect[2:, :])
+        G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
+        # inner Bernstein coefficients of the quartic through each interval's five values: with
+        # them and the end values within the bounds, the quartic is (convex hull property)
+        rows = m.bernstein_rows
+        Gb = G[rows, :]
+        vals = [
+            Gb[:, :N],
+            *(Gb[:, (1 + i) * N + 1 : (2 + i) * N + 1] for i in range(3)),
+            Gb[:, 1 : N + 1],
+        ]
+        bern = [sum(_BERN[j, i] * vals[i] for i in range(5)) for j in (1, 2, 3)]
+        boole = np.r_[np.full(N + 1, 14.0), np.full(N, 32.0), np.full(N, 12.0), np.full(N, 32.0)]
+        boole[0] = boole[N] = 7.0  # Boole's rule on the quarter points
+        quad = ca.mtimes(integ, boole) * (h / 90)
+        E, P = quad[0], quad[1]
+        nb = len(rows) * N
+        # path rows at the points, but those of the groups ``drop`` leaves out there
+        keep = np.ones((m.g_lo.size, K), bool)
+        if drop is not None:
+            grouped = m.row_group >= 0
+            keep[grouped] = ~drop[m.row_group[grouped]]
+        self.drop = drop
+        kept = np.flatnonzero(keep.ravel(order="F"))
+        g = [ca.vec(defect), ca.vec(G)[kept.tolist()], *(ca.vec(x) for x in bern)]
+        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K)[kept], *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K)[kept], *[np.tile(m.g_hi[rows], N)] * 3]
+        assert all(x.size == nb for x in lo[2:])
+        cost = m.problem.cost
+        if cost.et_max is not None:
+            g.append(E / T)
+            lo.append([-_BIG])
+            hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
+        goal_rows = self._goal_rows(Z[:, N])
+        for e, l_, h_ in goal_rows:
+            g.append(e)
+            lo.append(l_)
+            hi.append(h_)
+        al, be = float(cost.alpha), float(cost.beta)
+        J = (1 - al) * T + al * ((1 - be) * E + be * P)
+        # a small penalty on the controls' jumps between nodes damps the chattering of singular
+        # arcs that slows IPOPT on fine meshes; J itself is reported without it
+        dA = A[:, 1:] - A[:, :-1]
+        smooth = _SMOOTH * ca.sumsqr(dA) / N
+        self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
+        self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
+        self.goal_theta = goal_theta
+        self.J_fun = ca.Function("J", [w], [J])
+
+    def _xy_increment(self, Zk, Ak, Ak1, h):
+        """(2, N) increments of x and y over each interval: 5-point Gauss-Legendre quadrature of
+        the rates on the interval's polynomial v and theta (controls linear)."""
+        m = self.m
+        nq = m.nq
+        th0, v0, w0 = Zk[2, :], Zk[nq, :], Zk[nq + 1, :]
+        a0, da = Ak[:2, :], Ak1[:2, :] - Ak[:2, :]
+        dx = dy = 0
+        for sg, wt in zip(*_GL5, strict=True):
+            v = v0 + h * (a0[0, :] * sg + da[0, :] * (sg**2 / 2))
+            th = th0 + h * w0 * sg + h**2 * (a0[1, :] * (sg**2 / 2) + da[1, :] * (sg**3 / 6))
+            dx = dx + wt * v * ca.cos(th)
+            dy = dy + wt * v * ca.sin(th)
+        return ca.vertcat(dx, dy) * h
+
+    def unpack(self, w):
+        m, N = self.m, self.N
+        o = np.cumsum((0,) + self.sizes)
+        T = w[0]
+        Z = ca.reshape(w[o[1] : o[2]], m.nz, N + 1)
+        A = ca.reshape(w[o[2] : o[3]], m.nu, N + 1)
+        K = _POINTS * N + 1
+        L = ca.reshape(w[o[3] : o[4]], m.nl, K) if m.nl else ca.MX(0, K)
+        return T, Z, A, L
+
+    def _goal_rows(self, zN):
+        m = self.m
+        goal = m.problem.goal
+        if goal.kind == "config":
+            return []  # as bounds on the variables
+        _, _, ee, R = m.kin(zN[: m.nq])
+        rows = []
+        target, free = np.asarray(goal.ee, float), np.asarray(goal.free, bool)
+        for i in range(2 if m.robot.is_planar else 3):
+            if not free[i]:
+                rows.append((ee[i] - target[i], [0.0], [0.0]))
+        if not free[3]:
+            c, s = math.cos(target[3]), math.sin(target[3])
+            rows.append((R[1, 0] * c - R[0, 0] * s, [0.0], [0.0]))
+            rows.append((R[0, 0] * c + R[1, 0] * s, [0.0], [np.inf]))
+        if not m.robot.is_planar:
+            if not free[4]:
+                cp, sp = math.cos(target[4]), math.sin(target[4])
+                rows.append((-R[2, 0] * cp - ca.hypot(R[2, 1], R[2, 2]) * sp, [0.0], [0.0]))
+            if not free[5]:
+                cr, sr = math.cos(target[5]), math.sin(target[5])
+                rows.append((R[2, 1] * cr - R[2, 2] * sr, [0.0], [0.0]))
+        return rows
+
+    def bounds(self, T_guess: float, L_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Variable bounds: T, start at rest, goal (GPP) at rest; the separating lines' angles
+        within pi of their guess and offsets within the floor's reach (boxes that keep IPOPT's
+        steps in the flat directions of far-apart pairs finite)."""
+        m, N = self.m, self.N
+        n = sum(self.sizes)
+        lbx, ubx = np.full(n, -_BIG), np.full(n, _BIG)
+        lbx[0], ubx[0] = 0.05 * T_guess, 20.0 * T_guess
+        reach = 2.0 * (sum(m.problem.floor) + 5.0)
+        kind = np.r_[np.tile([0, 1], len(m.pairs)), np.tile([0, 2, 1], len(m.self_pairs))]
+        width = np.where(kind == 0, np.pi, np.where(kind == 2, 0.5 * np.pi, reach))
+        centre = np.where(kind[:, None] == 1, 0.0, L_guess)
+        o3 = sum(self.sizes[:3])
+        if m.nl:
+            lbx[o3:] = (centre - width[:, None]).ravel(order="F")
+            ubx[o3:] = (centre + width[:, None]).ravel(order="F")
+            psi = kind == 2
+            if psi.any():  # the plane normal's elevation stays in [-pi/2, pi/2]
+                lo = lbx[o3:].reshape(m.nl, -1, order="F")
+                hi = ubx[o3:].reshape(m.nl, -1, order="F")
+                lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
+                lbx[o3:], ubx[o3:] = lo.ravel(order="F"), hi.ravel(order="F")
+            if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
+                P, g0 = len(m.pairs), 1 + m.na
+                fixed = np.zeros(L_guess.shape, bool)
+                fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
+                flat = fixed.ravel(order="F")
+                lbx[o3:][flat] = ubx[o3:][flat] = L_guess.ravel(order="F")[flat]
+        o = 1
+        nz = m.nz
+        start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
+        lbx[o : o + nz] = ubx[o : o + nz] = start
+        last = o + nz * N
+        lbx[last + m.nq : last + nz] = ubx[last + m.nq : last + nz] = 0.0
+        goal = m.problem.goal
+        if goal.kind == "config":
+            gq = np.asarray(goal.q, float).copy()
+            gq[2] = self.goal_theta
+            lbx[last : last + m.nq] = ubx[last : last + m.nq] = gq
+        return lbx, ubx
+
+    def pack(self, T, Z, A, L) -> np.ndarray:
+        return np.concatenate([[T], Z.ravel(order="F"), A.ravel(order="F"), L.ravel(order="F")])
+
+    def values(self, x):
+        m, N = self.m, self.N
+        o = np.cumsum((0,) + self.sizes)
+        T = float(x[0])
+        Z = np.reshape(x[o[1] : o[2]], (m.nz, N + 1), order="F")
+        A = np.reshape(x[o[2] : o[3]], (m.nu, N + 1), order="F")
+        return T, Z, A
+
+
+# ---------------------------------------------------------------------------------------------
+# Warm start and dense output
+
+
+def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """State z (nz, len(t)) and control a (nu, len(t)) of a motion, linearly interpolated."""
+
+    def at(arr):
+        return np.stack([np.interp(t, motion.t, arr[:, i]) for i in range(arr.shape[1])])
+
+    q, qd, qdd = at(motion.q), at(motion.qd), at(motion.qdd)
+    c, s = np.cos(q[2]), np.sin(q[2])
+    v = qd[0] * c + qd[1] * s
+    vd = qdd[0] * c + qdd[1] * s
+    Z = np.vstack([q, v, qd[2], qd[3:]])
+    A = np.vstack([vd, qdd[2], qdd[3:]])
+    return Z, A
+
+
+def _body_points_np(model: _Model, q: np.ndarray) -> dict:
+    """Per body (-1 platform, j link j): (K, k, 2) world points at the K configurations
+    ``q`` (K, nq) and the body's radius."""
+    a, b = capsule_endpoints(model.robot, q)
+    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+    fp = np.asarray(model.robot.footprint, float)
+    corners = np.stack(
+        [
+            q[:, :1] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
+            q[:, 1:2] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1],
+        ],
+        -1,
+    )
+    out = {-1: (corners, 0.0)}
+    for j, lk in enumerate(model.robot.links):
+        out[j] = (np.stack([a[:, j, :2], b[:, j, :2]], 1), float(lk.capsule_radius))
+    return out
+
+
+def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions; and
+    the clearance (m) of every row group (:meth:`_Model._geometry_rows`) there (groups, K): a
+    body's least distance to the walls, a pair's separation along its best direction (a
+    lower bound of their distance)."""
+    q = Zc[: model.nq].T  # (K, nq)
+    K = q.shape[0]
+    bodies = _body_points_np(model, q)
+    W, H = model.problem.floor
+    gaps = np.full((1 + model.na + len(model.pairs), K), np.inf)
+    for body, (pts, rad) in bodies.items():
+        walls = np.minimum(np.minimum(pts[..., 0], W - pts[..., 0]),
+                           np.minimum(pts[..., 1], H - pts[..., 1]))
+        gaps[body + 1] = walls.min(axis=1) - rad
+    out = np.zeros((model.nl, K))
+    if not model.nl:
+        return out, gaps
+    ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+    n = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
+    k = np.arange(K)
+    for i, pair in enumerate(model.pairs):
+        pts, rad = bodies[pair.body]
+        lo_body = np.min(pts @ n.T, axis=1) - rad  # (K, D)
+        hi_obs = np.max(pair.points @ n.T, axis=0) + pair.radius  # (D,)
+        best = np.argmax(lo_body - hi_obs, axis=1)
+        out[2 * i] = ang[best]
+        out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
+        gaps[1 + model.na + i] = lo_body[k, best] - hi_obs[best]
+    a, b = capsule_endpoints(model.robot, q)
+    _plane_guess(model, q, a, b, bodies[-1][0], out[2 * len(model.pairs) :])
+    return out, gaps
+
+
+def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
+    """Separating planes (phi, psi, beta) of the self-collision pairs: the best of a grid of
+    directions, written into ``out`` (3 n_self, K)."""
+    if not model.self_pairs:
+        return
+    phi, psi = np.meshgrid(
+        np.linspace(-np.pi, np.pi, 36, endpoint=False), np.linspace(-1.4, 1.4, 15)
+    )
+    phi, psi = phi.ravel(), psi.ravel()
+    n = np.stack([np.cos(phi) * np.cos(psi), np.sin(phi) * np.cos(psi), np.sin(psi)], -1)
+    z0, z1 = (float(z) for z in model.robot.platform_height)
+    k = corners.shape[1]
+    prism = np.concatenate(
+        [np.concatenate([corners, np.full((len(q), k, 1), z)], -1) for z in (z0, z1)], 1
+    )
+
+    def pts(body):
+        if body < 0:
+            return prism, 0.0
+        return np.stack([a[:, body], b[:, body]], 1), model.robot.links[body].capsule_radius
+
+    rows = np.arange(len(q))
+    for i, (ba, bb) in enumerate(model.self_pairs):
+        (pa, ra), (pb, rb) = pts(ba), pts(bb)
+        lo_a = np.min(pa @ n.T, axis=1) - ra
+        hi_b = np.max(pb @ n.T, axis=1) + rb
+        best = np.argmax(lo_a - hi_b, axis=1)
+        out[3 * i], out[3 * i + 1] = phi[best], psi[best]
+        out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
+
+
+def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int) -> Motion:
+    """The collocated motion on ``per`` uniform samples per interval: controls linear, rates
+    quadratic and angles cubic on each interval (exact), x and y integrated by 3-point
+    Gauss-Legendre quadrature per sample step."""
+    N = Z.shape[1] - 1
+    h = T / N
+    nq = model.nq
+
+    def state(tt):
+        k = np.minimum((tt / h).astype(int), N - 1)
+        sg = tt / h - k
+        a0, da = A[:, k], A[:, k + 1] - A[:, k]
+        rate0 = Z[nq:, k]  # v, w, qad at node k
+        acc = a0 + da * sg
+        rate = rate0 + h * (a0 * sg + da * sg**2 / 2)
+        ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * (a0[1:] * sg**2 / 2 + da[1:] * sg**3 / 6)
+        return ang, rate, acc
+
+    t = np.linspace(0.0, T, N * per + 1)
+    ang, rate, acc = state(t)
+    gl = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
+    wgl = np.array([5.0, 8.0, 5.0]) / 18.0
+    dt = t[1] - t[0]
+    tq = (t[:-1, None] + dt * (gl + 1.0) / 2).ravel()
+    angq, rateq, _ = state(tq)
+    vx = (rateq[0] * np.cos(angq[0])).reshape(-1, 3) @ wgl * dt
+    vy = (rateq[0] * np.sin(angq[0])).reshape(-1, 3) @ wgl * dt
+    x = Z[0, 0] + np.r_[0.0, np.cumsum(vx)]
+    y = Z[1, 0] + np.r_[0.0, np.cumsum(vy)]
+    c, s = np.cos(ang[0]), np.sin(ang[0])
+    v, w = rate[0], rate[1]
+    q = np.vstack([x, y, ang]).T
+    qd = np.vstack([v * c, v * s, w, rate[2:]]).T
+    qdd = np.vstack([acc[0] * c - v * w * s, acc[0] * s + v * w * c, acc[1], acc[2:]]).T
+    coef = dynamics.coefficients(model.robot, q[None], qd[None], qdd[None])
+    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.tau(1.0)[0], T=T)
