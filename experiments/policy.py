@@ -49,7 +49,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     "ppo": {
         "n_steps": 4,
         "batch_size": 128,
-        "n_epochs": 10,
+        "n_epochs": 5,
         "learning_rate": 3e-4,
         "gamma": 0.0,
         "gae_lambda": 0.0,
@@ -66,7 +66,8 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
     },
 }
 """SB3 options of each algorithm: episodes last one step, so ``gamma = 0`` (the value is the
-expected reward); PPO collects 4 steps of every copy per rollout."""
+expected reward); PPO collects 4 steps of every copy per rollout and makes 5 passes over them
+(the README's policy table compares 5 passes with 10)."""
 
 NUM_ENVS = 64
 SIGMA0 = 0.15
