@@ -317,7 +317,8 @@ def eval_policy(
         refs = read_references(reference, _family_id(config["family"]))[:n_tasks]
         pool = TaskPool(config["family"], seed=refs[0]["pool_seed"], size=refs[-1]["index"] + 1)
         tasks = [pool[r["index"]] for r in refs]
-        seed, budget = refs[0]["seed"], refs[0]["budget"] if budget > 0 else 0
+        seed = refs[0]["seed"]
+        budget = refs[0]["budget"] if budget > 0 else 0  # 0 still skips the warm starts
         cold = [
             {"cost": r["cost"], "T": r["T"], "evaluations": r.get("evaluations_to_best")}
             for r in refs

@@ -247,4 +247,3 @@ class WMMVectorEnv(VectorEnv):
         for i, task in enumerate(self.tasks):
             ids[i] = task.problem.id
         return {"problem_id": ids, "_problem_id": np.ones(self.num_envs, dtype=bool)}
-

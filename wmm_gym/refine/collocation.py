@@ -75,14 +75,9 @@ _MU_ARM_BLENDED = 1e-1
 _MU_WARM = 1e-3
 #: and on a refined mesh, warm-started from the previous one's optimum
 _MU_REFINE = 1e-4
-#: meshes of more intervals than this are solved on the MX graph (0: all of them): the SX
-#: Hessian's set-up took 4-11 s per mesh on p2 (N = 40-80) against 1.5-3 s for MX, more than
-#: its faster evaluations saved (same p2 result and time in bench_refine either way at N <= 100)
-_EXPAND_UP_TO = 0
-#: margins (m) beyond which a body's floor rows and an obstacle pair's rows are left out at a
-#: point, on the first mesh (the optimum moves far from the warm start) and on refined meshes;
-#: re-solves allowed when the optimum comes close to a point left out
-_DROP_FIRST = None
+#: margin (m) beyond which a body's floor rows and an obstacle pair's rows are left out at a
+#: point on refined meshes (the first mesh keeps every row: its optimum moves far from the warm
+#: start); re-solves allowed when the optimum comes close to a point left out
 _DROP_REFINE = 0.3
 _DROP_RETRIES = 2
 #: a refined mesh is not started unless the time left is this many times the last refined
@@ -95,7 +90,9 @@ _OTHER_START_SHARE = 0.2
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
            seconds=None):
     opts = {
-        "expand": tr.N <= _EXPAND_UP_TO,
+        # the MX graph, never expanded to SX: the SX Hessian's set-up took 4-11 s per mesh on p2
+        # (N = 40-80) against 1.5-3 s for MX, more than its faster evaluations saved
+        "expand": False,
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,
@@ -218,7 +215,7 @@ def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
         if left is not None and left <= 1.0 and run.best is not None:
             break
         share = 1.0 if run.best is None else _OTHER_START_SHARE
-        out, status = run.solve(N, start, mu, name, _DROP_FIRST, share)
+        out, status = run.solve(N, start, mu, name, None, share)  # every row
         if out is None:
             msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
         elif run.best is None or out[1] < run.best[1]:

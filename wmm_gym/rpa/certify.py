@@ -85,9 +85,12 @@ class Certificate:
     rounds: int
 
 
-def take_rows(cp: ControlPoints, rows: np.ndarray) -> ControlPoints:
-    """The control points of the candidates ``rows`` (M,) (repeats allowed)."""
-    return ControlPoints(*(getattr(cp, f.name)[rows] for f in fields(ControlPoints)))
+def take_rows(batch, rows: np.ndarray, shared: tuple[str, ...] = ()):
+    """The candidates ``rows`` (M,) (repeats allowed) of a dataclass of per-candidate arrays
+    (:class:`ControlPoints`, :class:`Profiles`); the fields named in ``shared`` (a grid every
+    candidate shares, as ``Profiles.xi``) are kept whole."""
+    return type(batch)(**{f.name: getattr(batch, f.name) if f.name in shared
+                          else getattr(batch, f.name)[rows] for f in fields(batch)})  # fmt: skip
 
 
 def _cat(*arrays: np.ndarray) -> np.ndarray:

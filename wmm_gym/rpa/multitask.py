@@ -20,7 +20,6 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import fields
 
 import numpy as np
 
@@ -96,19 +95,6 @@ def merge_evaluations(parts, n: int) -> Evaluation:
     return Evaluation(**out)
 
 
-def take_evaluation(ev: Evaluation, rows: np.ndarray) -> Evaluation:
-    """The rows ``rows`` (k,) of an evaluation, as an :class:`Evaluation` of k rows."""
-    return Evaluation(
-        cost=ev.cost[rows],
-        T=ev.T[rows],
-        J=ev.J[rows],
-        feasible=ev.feasible[rows],
-        margins={k: v[rows] for k, v in ev.margins.items()},
-        violations={k: v[rows] for k, v in ev.violations.items()},
-        T_eval=None if ev.T_eval is None else ev.T_eval[rows],
-    )
-
-
 def _equal(x, y) -> bool:
     try:
         return bool(x == y)
@@ -157,12 +143,13 @@ class MultiTaskEvaluator:
         :meth:`Evaluator.certify` of its rows: the certification depends on a task only through
         the candidates' control points and profiles."""
         X, tasks = self._check(X, tasks)
-        cp, prof = self._profiles(X, tasks, _groups(tasks))
+        groups = _groups(tasks)
+        cp, prof = self._profiles(X, tasks, groups)
         knots = self.reference.parametrisation.at_knots(cp, prof)
 
         def collide(q: np.ndarray) -> collision.CollisionReport:
             parts = {}
-            for u, rows in _groups(tasks):
+            for u, rows in groups:
                 rep = self.evaluators[u].collision_model.margins(q[rows])
                 for f in _REPORT_FIELDS:
                     v = getattr(rep, f)
@@ -177,7 +164,8 @@ class MultiTaskEvaluator:
         certifier = self.reference.certifier
 
         def certificate(rows: np.ndarray) -> _certify.Certificate:
-            return certifier.controls(_certify.take_rows(cp, rows), _take_profiles(prof, rows))
+            rows_prof = _certify.take_rows(prof, rows, shared=("xi",))
+            return certifier.controls(_certify.take_rows(cp, rows), rows_prof)
 
         return _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
 
@@ -206,12 +194,6 @@ class MultiTaskEvaluator:
                     out[f] = np.empty((len(X),) + v.shape[1:])
                 out[f][rows] = v
         return ControlPoints(**out)
-
-
-def _take_profiles(prof: Profiles, rows: np.ndarray) -> Profiles:
-    """The rows ``rows`` of profiles on a grid shared by every row."""
-    parts = {f.name: getattr(prof, f.name) for f in fields(Profiles)}
-    return Profiles(**{k: (v if k == "xi" else v[rows]) for k, v in parts.items()})
 
 
 def _groups(tasks: np.ndarray) -> list[tuple[int, np.ndarray]]:
