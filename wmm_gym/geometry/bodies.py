@@ -155,6 +155,7 @@ class Capsule:
 def pair_clearance(body, idx, ob: Prism, delta, dz, cur) -> tuple[np.ndarray, np.ndarray]:
     """Clearances (len(idx),) of a body and an obstacle on rows idx (None: all rows).
 
+    ``delta`` is per row of the body (or a scalar), ``dz`` per row of ``idx`` (or a scalar).
     Returns ``m``: grown by ``delta`` (heights' gap ``dz`` already grown), exact where it can be
     below ``cur`` (the running minimum on those rows), a lower bound elsewhere; and ``raw``:
     the clearance without the growth where it was computed exactly, ``inf`` elsewhere.
@@ -163,7 +164,7 @@ def pair_clearance(body, idx, ob: Prism, delta, dz, cur) -> tuple[np.ndarray, np
     separating axes: where they overlap that gap is exact; where it is positive it is a lower
     bound, replaced by the exact distance where it matters. The capsule's radius comes last.
     """
-    d_i, dz_i = take(delta, idx), take(dz, idx)
+    d_i, dz_i = take(delta, idx), dz
     dz_raw = dz_i if (np.ndim(dz_i) == 0 and dz_i == -np.inf) else dz_i + d_i
     if ob.poly is None:
         sd = body.circle(idx, ob)
@@ -177,7 +178,7 @@ def pair_clearance(body, idx, ob: Prism, delta, dz, cur) -> tuple[np.ndarray, np
     if need.size:
         rows = need if idx is None else idx[need]
         sd[need] = body.dist(rows, ob.poly) - body.r
-        m[need] = prism_clearance(sd[need] - take(delta, rows), take(dz, rows))
+        m[need] = prism_clearance(sd[need] - take(delta, rows), take(dz, need))
     return m, prism_clearance(sd, dz_raw)
 
 

@@ -71,7 +71,7 @@ one per call. A caller checking many batches of one problem (the evaluator) hold
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, is_dataclass
 
 import numpy as np
 
@@ -90,7 +90,9 @@ __all__ = [
     "capsule_endpoints",
     "collision_margins",
     "configuration_margin",
+    "group_margins",
     "motion_bounds",
+    "same_robot_and_floor",
 ]
 
 CLEARANCE_CAP = 0.5
@@ -230,23 +232,7 @@ class CollisionModel:
         kinds, raw, step, max_step = self._path_margins(q, inflate, float(cap))
         if step is not None and refine:
             self._refine(q, kinds, raw, step, float(cap))
-        obstacle, floor, slf = (m.min(axis=1) for m in kinds)
-        sample = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
-        if step is not None:  # a sample takes the worse of its two steps
-            sample = np.minimum(
-                np.pad(sample, ((0, 0), (1, 0)), mode="edge"),
-                np.pad(sample, ((0, 0), (0, 1)), mode="edge"),
-            )
-        margin = np.minimum(np.minimum(obstacle, floor), slf)
-        return CollisionReport(
-            obstacle_margin=obstacle,
-            floor_margin=floor,
-            self_margin=slf,
-            margin=margin,
-            collides=~(margin >= 0.0),
-            sample_margin=sample,
-            max_step=max_step,
-        )
+        return _report(kinds, step, max_step)
 
     def configuration(self, q: np.ndarray) -> ConfigurationMargin:
         """Exact clearances of single configurations: see :func:`configuration_margin`."""
@@ -275,8 +261,9 @@ class CollisionModel:
         return np.moveaxis(step, 0, 2), np.moveaxis(step_rel, 0, 2)
 
     # -- paths ---------------------------------------------------------------------------------
-    def _path_margins(self, q: np.ndarray, inflate: bool, cap: float):
-        """Margins of paths q (B, S, 3 + na).
+    def _path_margins(self, q: np.ndarray, inflate: bool, cap: float, groups=None):
+        """Margins of paths q (B, S, 3 + na); ``groups`` ``((model, paths), ...)``: each path
+        checked against the obstacles of its group's model (default: this model's, all paths).
 
         Returns ``kinds``: the obstacle, floor and self margins, per step (B, S - 1) when the
         motion between samples is covered (``inflate`` and S > 1), else per sample (B, S);
@@ -297,7 +284,11 @@ class CollisionModel:
                 step = step_b.max(axis=0)
                 delta = growth(step_b).reshape(len(step_b), B * S)
                 delta_rel = growth(step_rel).reshape(len(step_rel), B * S)
-        rows = _rows(self, qT, delta, delta_rel, cap, track=False, chain=chain)
+        scenes = None if groups is None else tuple(
+            (m.obstacles, (np.asarray(paths)[:, None] * S + np.arange(S)).ravel())
+            for m, paths in groups
+        )
+        rows = _rows(self, qT, delta, delta_rel, cap, track=False, chain=chain, scenes=scenes)
         kinds = [m.reshape(B, S) for m in (rows.obstacle, rows.floor, rows.self)]
         if step is not None:  # each step's margin: both ends grown by at least half its bound
             kinds = [np.minimum(m[:, 1:], m[:, :-1]) for m in kinds]
@@ -364,6 +355,96 @@ class CollisionModel:
         for m, bst in zip(kinds, best, strict=True):
             m[b_idx, k_idx] = np.maximum(m[b_idx, k_idx], bst)
 
+
+
+def _report(kinds, step, max_step) -> CollisionReport:
+    """The report of step (or sample) margins ``kinds`` (obstacle, floor, self)."""
+    obstacle, floor, slf = (m.min(axis=1) for m in kinds)
+    sample = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
+    if step is not None:  # a sample takes the worse of its two steps
+        sample = np.minimum(
+            np.pad(sample, ((0, 0), (1, 0)), mode="edge"),
+            np.pad(sample, ((0, 0), (0, 1)), mode="edge"),
+        )
+    margin = np.minimum(np.minimum(obstacle, floor), slf)
+    return CollisionReport(
+        obstacle_margin=obstacle,
+        floor_margin=floor,
+        self_margin=slf,
+        margin=margin,
+        collides=~(margin >= 0.0),
+        sample_margin=sample,
+        max_step=max_step,
+    )
+
+
+def same_robot_and_floor(a: CollisionModel, b: CollisionModel) -> bool:
+    """Whether ``a`` and ``b`` check the same robot (object) on the same floor with the same
+    tolerance (they may differ in their obstacles): :func:`group_margins` can serve both in one batch."""
+    return a is b or (
+        a.floor == b.floor
+        and a.problem.collision_tolerance == b.problem.collision_tolerance
+        and (a.robot is b.robot or _same_robot(a.robot, b.robot))
+    )
+
+
+_SAME_ROBOT: dict[tuple[int, int], tuple] = {}
+
+
+def _same_robot(a, b) -> bool:
+    """Whether robots ``a`` and ``b`` (frozen) hold equal values, remembered per pair."""
+    hit = _SAME_ROBOT.get((id(a), id(b)))
+    if hit is None or hit[0] is not a or hit[1] is not b:
+        if len(_SAME_ROBOT) > 10_000:
+            _SAME_ROBOT.clear()
+        hit = _SAME_ROBOT[(id(a), id(b))] = (a, b, _equal_values(a, b))
+    return hit[2]
+
+
+def _equal_values(a, b) -> bool:
+    if a is b:
+        return True
+    if is_dataclass(a) and type(a) is type(b):
+        return all(_equal_values(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return bool(np.array_equal(a, b))
+    if isinstance(a, (tuple, list)) and type(a) is type(b):
+        return len(a) == len(b) and all(_equal_values(x, y) for x, y in zip(a, b))
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_equal_values(a[k], b[k]) for k in a)
+    return bool(a == b)
+
+
+def group_margins(models, groups, q: np.ndarray, *, cap: float = CLEARANCE_CAP) -> CollisionReport:
+    """Clearances of paths ``q`` (B, S, 3 + na) checked by several models of one robot and
+    floor (:func:`same_robot_and_floor`), e.g. the tasks of a family: ``groups``
+    ``((k, paths), ...)``, the paths (indices into q, disjoint, covering every path) checked
+    against ``models[k]``'s obstacles. Equal, path for path, to ``models[k].margins(q[paths])``:
+    the bodies, their motion bounds, the floor and self margins are computed once for every
+    path, the obstacle pairs per group, and the doubtful steps refined per group."""
+    ref = models[0]
+    for k, _ in groups:
+        if not same_robot_and_floor(ref, models[k]):
+            raise ValueError(
+                f"model {k} ({models[k].problem.id!r}) does not share the robot, floor and "
+                f"collision tolerance of model 0 ({ref.problem.id!r})"
+            )
+    q = _check_q(ref.problem, q, 3)
+    groups = [(models[k], np.asarray(paths, dtype=int)) for k, paths in groups]
+    kinds, raw, step, max_step = ref._path_margins(q, True, float(cap), groups)
+    if step is not None:
+        # the groups with a doubtful step and no sample surely colliding (the others would
+        # return from _refine at once)
+        total = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
+        doubt = ~np.any(raw < 0.0, axis=1) & np.any(total < 0.0, axis=1)
+        for model, paths in groups:
+            if not doubt[paths].any():
+                continue
+            part = [m[paths] for m in kinds]
+            model._refine(q[paths], part, raw[paths], step[paths], float(cap))
+            for m, p in zip(kinds, part, strict=True):
+                m[paths] = p
+    return _report(kinds, step, max_step)
 
 
 # -------------------------------------------------------------------------------------------
@@ -445,9 +526,11 @@ def _grown_box(body, dl) -> tuple:
 
 
 def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndarray,
-                   track: bool):
+                   track: bool, scenes=None):
     """Obstacle margins (n,) of the grown bodies, at most ``cap``; lowers ``raw`` in place.
 
+    ``scenes``: ``((obstacles, rows), ...)``, each row checked against the obstacles of the
+    scene it belongs to (rows: indices, None for all); default ``model.obstacles`` for all rows.
     Bounding boxes cull the rows where a (body, obstacle) pair cannot lower the running minimum.
     With ``track`` also the closest obstacle (-1: none) and body per row.
     """
@@ -455,31 +538,37 @@ def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndar
     obst = np.full(n, cap)
     ob_idx = np.full(n, -1, dtype=int) if track else None
     ob_body = np.zeros(n, dtype=int) if track else None
+    if scenes is None:
+        scenes = ((model.obstacles, None),)
     for b, body in enumerate(bodies):
         dl = grow[b]
-        xlo, xhi, ylo, yhi, zlo, zhi = _grown_box(body, dl)
-        for o, ob in enumerate(model.obstacles):
-            dz = -np.inf if ob.tall else np.maximum(ob.zlo - zhi, zlo - ob.zhi)
-            gap = np.maximum(
-                np.maximum(ob.aabb[0] - xhi, xlo - ob.aabb[1]),
-                np.maximum(ob.aabb[2] - yhi, ylo - ob.aabb[3]),
-            )
-            near = gap < obst
-            if not ob.tall:
-                near &= dz < obst
-            idx = np.flatnonzero(near)
-            if idx.size == 0:
-                continue
-            if idx.size == n:
-                idx = None
-            cur = take(obst, idx)
-            m, u = pair_clearance(body, idx, ob, dl, dz, cur)
-            _lower(raw, idx, u)
-            if track:
-                better = m < cur
-                rows = np.flatnonzero(better) if idx is None else idx[better]
-                ob_idx[rows], ob_body[rows] = o, b
-            _lower(obst, idx, m)
+        box = _grown_box(body, dl)
+        for obstacles, part in scenes:
+            xlo, xhi, ylo, yhi, zlo, zhi = (take(v, part) for v in box)
+            for o, ob in enumerate(obstacles):
+                dz = -np.inf if ob.tall else np.maximum(ob.zlo - zhi, zlo - ob.zhi)
+                gap = np.maximum(
+                    np.maximum(ob.aabb[0] - xhi, xlo - ob.aabb[1]),
+                    np.maximum(ob.aabb[2] - yhi, ylo - ob.aabb[3]),
+                )
+                running = take(obst, part)
+                near = gap < running
+                if not ob.tall:
+                    near &= dz < running
+                loc = np.flatnonzero(near)  # rows of the scene's part
+                if loc.size == 0:
+                    continue
+                if part is None and loc.size == n:
+                    loc = None
+                idx = loc if part is None else part[loc]
+                cur = take(obst, idx)
+                m, u = pair_clearance(body, idx, ob, dl, take(dz, loc), cur)
+                _lower(raw, idx, u)
+                if track:
+                    better = m < cur
+                    rows = np.flatnonzero(better) if idx is None else idx[better]
+                    ob_idx[rows], ob_body[rows] = o, b
+                _lower(obst, idx, m)
     return obst, ob_idx, ob_body
 
 
@@ -518,13 +607,14 @@ def _rows(
     cap: float,
     track: bool,
     chain: ArmChain | None = None,
+    scenes=None,
 ) -> _Rows:
     """Clearances of n configurations ``qT`` (3 + na, n).
 
     ``delta`` (1 + na, n) growth of each body (platform, links) or None; ``delta_rel`` (na, n)
     growth of each link relative to the platform (self-collision) or None; ``track``: also
     return which obstacle and bodies are closest; ``chain``: the arm chain of these rows if
-    already computed.
+    already computed; ``scenes`` the obstacles of each group of rows (:func:`_obstacle_rows`).
     """
     if chain is None:
         chain = arm_chain(model.robot, qT[3:])
@@ -532,7 +622,7 @@ def _rows(
     grow = [0.0 if delta is None else delta[b] for b in range(len(bodies))]
     raw = np.full(qT.shape[1], np.inf)
     floor, floor_body = _floor_rows(model, bodies, grow, raw, track)
-    obst, ob_idx, ob_body = _obstacle_rows(model, bodies, grow, cap, raw, track)
+    obst, ob_idx, ob_body = _obstacle_rows(model, bodies, grow, cap, raw, track, scenes)
     slf = _self_rows(model, chain, delta_rel, cap, raw)
     return _Rows(obst, floor, slf, raw, ob_idx, ob_body, floor_body)
 

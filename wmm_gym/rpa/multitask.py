@@ -148,15 +148,7 @@ class MultiTaskEvaluator:
         knots = self.reference.parametrisation.at_knots(cp, prof)
 
         def collide(q: np.ndarray) -> collision.CollisionReport:
-            parts = {}
-            for u, rows in groups:
-                rep = self.evaluators[u].collision_model.margins(q[rows])
-                for f in _REPORT_FIELDS:
-                    v = getattr(rep, f)
-                    if f not in parts:
-                        parts[f] = np.empty((len(q),) + v.shape[1:], dtype=v.dtype)
-                    parts[f][rows] = v
-            return collision.CollisionReport(**parts)
+            return self._collide(q, groups)
 
         ev = self.reference._evaluate_profiles(prof, knots, collide=collide)
         if not certify:
@@ -168,6 +160,31 @@ class MultiTaskEvaluator:
             return certifier.controls(_certify.take_rows(cp, rows), rows_prof)
 
         return _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
+
+    def _collide(self, q: np.ndarray, groups) -> collision.CollisionReport:
+        """Collision margins of paths ``q``, the rows of each task by its collision model:
+        the tasks sharing the first one's robot and floor in one
+        :func:`~wmm_gym.geometry.collision.group_margins` call, any other on its own (the
+        same numbers either way)."""
+        models = [self.evaluators[u].collision_model for u, _ in groups]
+        together = [k for k, m in enumerate(models) if collision.same_robot_and_floor(models[0], m)]
+        if len(together) == len(groups):
+            return collision.group_margins(models, [(k, r) for k, (_, r) in enumerate(groups)], q)
+        rows = np.concatenate([groups[k][1] for k in together])
+        local = np.cumsum([0] + [len(groups[k][1]) for k in together])
+        parts = [(collision.group_margins(
+            models, [(k, np.arange(local[i], local[i + 1])) for i, k in enumerate(together)],
+            q[rows]), rows)]
+        alone = sorted(set(range(len(groups))) - set(together))
+        parts += [(models[k].margins(q[groups[k][1]]), groups[k][1]) for k in alone]
+        out = {}
+        for rep, r in parts:
+            for f in _REPORT_FIELDS:
+                v = getattr(rep, f)
+                if f not in out:
+                    out[f] = np.empty((len(q),) + v.shape[1:], dtype=v.dtype)
+                out[f][r] = v
+        return collision.CollisionReport(**out)
 
     def _check(self, X, tasks) -> tuple[np.ndarray, np.ndarray]:
         X = self.reference._check(X)
