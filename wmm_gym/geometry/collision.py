@@ -379,8 +379,8 @@ def _report(kinds, step, max_step) -> CollisionReport:
 
 
 def same_robot_and_floor(a: CollisionModel, b: CollisionModel) -> bool:
-    """Whether ``a`` and ``b`` check the same robot (object) on the same floor with the same
-    tolerance (they may differ in their obstacles): :func:`group_margins` can serve both in one batch."""
+    """Whether ``a`` and ``b`` check the same robot on the same floor with the same tolerance
+    (they may differ in their obstacles): :func:`group_margins` can serve both in one batch."""
     return a is b or (
         a.floor == b.floor
         and a.problem.collision_tolerance == b.problem.collision_tolerance
@@ -409,7 +409,7 @@ def _equal_values(a, b) -> bool:
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return bool(np.array_equal(a, b))
     if isinstance(a, (tuple, list)) and type(a) is type(b):
-        return len(a) == len(b) and all(_equal_values(x, y) for x, y in zip(a, b))
+        return len(a) == len(b) and all(_equal_values(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(_equal_values(a[k], b[k]) for k in a)
     return bool(a == b)
