@@ -71,8 +71,8 @@ expected reward); PPO collects 4 steps of every copy per rollout and makes 5 pas
 
 NUM_ENVS = 64
 SIGMA0 = 0.15
-#: evaluation worker processes of train-policy's vector env (``workers`` of ``RPA-WMM-v0``):
-#: the cores beyond one, at most 2
+#: the cores train-policy's vector env evaluates on (``workers`` of ``RPA-WMM-v0``: one part of
+#: each batch here, the others in worker processes), at most 2
 WORKERS = 2 if (os.cpu_count() or 1) > 1 else 0
 
 
@@ -194,8 +194,8 @@ def train_policy(
     workers: int = WORKERS,
 ) -> dict[str, Any]:
     """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring),
-    the environment's evaluations in ``workers`` processes (0: in this one); returns the config
-    written to ``out/config.json``."""
+    the environment's evaluations on ``workers`` cores (0 or 1: all in this process); returns
+    the config written to ``out/config.json``."""
     if algo not in ALGO_DEFAULTS:
         raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
     if not (minutes > 0):
@@ -568,7 +568,9 @@ def add_parsers(sub) -> None:
         "--workers",
         type=_workers,
         default=WORKERS,
-        help=f"evaluation processes besides the trainer's (0: none; default {WORKERS})",
+        help=f"cores of the evaluations: each batch cut into this many parts, one in the "
+        f"trainer's process, the others in worker processes (0 or 1: all in the trainer's; "
+        f"default {WORKERS})",
     )
     p.add_argument(
         "--sb3",

@@ -79,10 +79,26 @@ def test_vector_env_with_workers_steps_as_without():
             np.testing.assert_array_equal(ra[4]["final_info"]["T"], rb[4]["final_info"]["T"])
             np.testing.assert_array_equal(ra[0], rb[0])
         procs = list(b.unwrapped._workers._procs)
-        assert all(p.is_alive() for p in procs)
+        assert len(procs) == 1 and all(p.is_alive() for p in procs)  # and a part here
     finally:
         a.close()
         b.close()
     assert not any(p.is_alive() for p in procs)
     with pytest.raises(ValueError, match="workers must be an integer >= 0"):
         gym.make_vec("RPA-WMM-v0", num_envs=2, workers=-1)
+
+
+def test_workers_with_a_part_here_give_the_same_numbers_and_raise_its_errors():
+    pool, tasks, X = _batch(4, 11, seed=2)
+    evs = [pool[i].evaluator for i in range(len(pool))]
+    here = certified_batch(evs, tasks, X)
+    problems = [pool[int(t)].evaluator for t in tasks]
+    w = Workers(1, here=True)
+    try:
+        _assert_equal(w.certified(X, problems), here)
+        _assert_equal(w.certified(X[:1], problems[:1]), certified_batch(evs[:1], tasks[:1], X[:1]))
+        with pytest.raises(ValueError, match="candidates must have shape"):
+            w.certified(X[:, :-1], problems)  # this process's part fails: raised here
+        _assert_equal(w.certified(X, problems), here)  # the worker's pipe still in step
+    finally:
+        w.close()

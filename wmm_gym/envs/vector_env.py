@@ -28,8 +28,7 @@ from wmm_gym.envs.env import (
 from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio
 from wmm_gym.rpa.constraints import NAMES as CONSTRAINTS
 from wmm_gym.rpa.evaluator import Evaluation
-from wmm_gym.rpa.multitask import certified_batch
-from wmm_gym.rpa.workers import Workers
+from wmm_gym.rpa.workers import Workers, certified_here
 from wmm_gym.tasks import Problem
 
 
@@ -44,9 +43,10 @@ class WMMVectorEnv(VectorEnv):
     their own evaluators (one call per distinct task).
 
     Parameters are those of :class:`wmm_gym.envs.env.WMMEnv`, plus ``num_envs``, ``task_group``
-    (copies i // task_group share a task) and ``workers``: 0 evaluates in this process, k > 0
-    splits every step's batch between k worker processes (:class:`wmm_gym.rpa.workers.Workers`:
-    the same numbers, on k cores; ``close()`` stops them). ``render_mode``
+    (copies i // task_group share a task) and ``workers``: 0 or 1 evaluates in this process,
+    k > 1 cuts every step's batch into k parts, one evaluated here and k - 1 in worker
+    processes (:class:`wmm_gym.rpa.workers.Workers`: the same numbers, on k cores; ``close()``
+    stops them). ``render_mode``
     ``"rgb_array"``: ``render()`` returns a tuple of N images of the last candidates.
 
     ``step`` returns ``info["final_info"]`` with arrays (N,) ``cost``, ``T``, ``J`` (inf when
@@ -99,8 +99,8 @@ class WMMVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._last_x: np.ndarray | None = None
-        if workers:  # last: a bad keyword above fails before any process starts
-            self._workers = Workers(int(workers))
+        if workers > 1:  # last: a bad keyword above fails before any process starts
+            self._workers = Workers(int(workers) - 1, here=True)
 
     # -- Gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
@@ -232,12 +232,10 @@ class WMMVectorEnv(VectorEnv):
         """The batch's evaluation with T, J and cost of its feasible rows certified between
         samples (:func:`wmm_gym.rpa.multitask.certified_batch`), in this process or split
         between the ``workers`` processes."""
+        evaluators = [t.evaluator for t in self.tasks]
         if self._workers is not None:
-            return self._workers.certified(X, [t.evaluator for t in self.tasks])
-        distinct: dict[int, int] = {}
-        index = np.array([distinct.setdefault(id(t), len(distinct)) for t in self.tasks])
-        evaluators = list({id(t): t.evaluator for t in self.tasks}.values())
-        return certified_batch(evaluators, index, X)
+            return self._workers.certified(X, evaluators)
+        return certified_here(X, evaluators)
 
     def _observations(self) -> np.ndarray:
         return np.stack([task.observation for task in self.tasks]).astype(np.float32)

@@ -50,17 +50,28 @@ def _serve(conn) -> None:
         conn.send(reply)
 
 
+def certified_here(X: np.ndarray, evaluators: Sequence[Evaluator]) -> Evaluation:
+    """:func:`certified_batch` of row i by ``evaluators[i]``, the distinct evaluators found."""
+    distinct: dict[int, int] = {}
+    index = np.array([distinct.setdefault(id(e), len(distinct)) for e in evaluators])
+    unique = list({id(e): e for e in evaluators}.values())
+    return certified_batch(unique, index, X)
+
+
 class Workers:
     """``n`` worker processes certifying multi-task batches.
 
     ``certified(X, evaluators)`` evaluates and certifies row i of ``X`` (B, d) by
     ``evaluators[i]``, exactly as :func:`~wmm_gym.rpa.multitask.certified_batch` in this
-    process would. ``close()`` stops the workers (also at exit: they are daemons).
+    process would. With ``here`` the batch is cut into ``n + 1`` parts, the first evaluated in
+    this process while the workers evaluate theirs (this process would otherwise wait): n + 1
+    cores. ``close()`` stops the workers (also at exit: they are daemons).
     """
 
-    def __init__(self, n: int):
+    def __init__(self, n: int, here: bool = False):
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"workers must be an integer >= 1, got {n!r}")
+        self.here = bool(here)
         # fork where there is one: no re-import of the caller's script (spawn would need its
         # ``if __name__ == "__main__"`` guard) and the workers start in milliseconds
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
@@ -88,16 +99,28 @@ class Workers:
         B = len(X)
         if len(evaluators) != B:
             raise ValueError(f"{len(evaluators)} evaluators for {B} candidates")
-        n = min(len(self._conns), B)
+        h = int(self.here)
+        n = min(len(self._conns) + h, B)  # parts: this process's first (with ``here``)
         cuts = np.linspace(0, B, n + 1).astype(int)
-        for w in range(n):
-            self._send(w, X[cuts[w] : cuts[w + 1]], evaluators[cuts[w] : cuts[w + 1]])
-        replies = [self._receive(w) for w in range(n)]  # every reply read: the pipes stay in step
+        for w in range(n - h):
+            a, b = cuts[w + h], cuts[w + h + 1]
+            self._send(w, X[a:b], evaluators[a:b])
+        parts, error = [], None
+        if h:
+            try:
+                parts.append((certified_here(X[: cuts[1]], evaluators[: cuts[1]]),
+                              np.arange(cuts[1])))
+            except Exception as e:  # noqa: BLE001 - raised once the workers' replies are read
+                error = e
+        replies = [self._receive(w) for w in range(n - h)]  # every reply read: pipes in step
+        if error is not None:
+            raise error
         for w, reply in enumerate(replies):
             if reply[0] != "ok":
                 _, kind, message, trace = reply
                 raise RuntimeError(f"evaluation worker {w}: {kind}: {message}\n{trace}")
-        parts = [(reply[1], np.arange(cuts[w], cuts[w + 1])) for w, reply in enumerate(replies)]
+        parts += [(reply[1], np.arange(cuts[w + h], cuts[w + h + 1]))
+                  for w, reply in enumerate(replies)]
         return merge_evaluations(parts, B)
 
     def _send(self, w: int, X: np.ndarray, evaluators: Sequence[Evaluator]) -> None:
