@@ -197,18 +197,20 @@ class Certifier:
         cp = self.par.decode(X)
         return self.controls(cp, self.par.sample(cp))
 
-    def controls(self, cp: ControlPoints, prof: Profiles) -> Certificate:
+    def controls(self, cp: ControlPoints, prof: Profiles, knots: Profiles | None = None,
+                 base=None) -> Certificate:
         """Certify candidates given by their control points ``cp`` and their profiles ``prof``
         on the default grid (what :meth:`__call__` decodes and samples). Nothing here depends
         on the task but through ``cp`` and ``prof``, so candidates of several tasks of one
-        family are certified in one batch (:mod:`wmm_gym.rpa.multitask`)."""
+        family are certified in one batch (:mod:`wmm_gym.rpa.multitask`). ``knots``
+        (``par.at_knots(cp, prof)``) and ``base`` (the dynamics coefficients of the grid then
+        the knots, :func:`base_coefficients`) when the caller has them already."""
         par = self.par
-        knots = par.at_knots(cp, prof)
+        if knots is None:
+            knots = par.at_knots(cp, prof)
         B, S = prof.q.shape[0], prof.xi.size
-        base = dynamics.coefficients(
-            self.robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi),
-            _cat(prof.q_xixi, knots.q_xixi),
-        )  # fmt: skip
+        if base is None:
+            base = base_coefficients(self.robot, prof, knots)
         base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
         clip = self._clip(base, None)
         T_grid, J_grid = clip.T.copy(), clip.J.copy()
@@ -260,6 +262,19 @@ class Certifier:
         return self._clipper(checks)(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self.H_scale
         )
+
+
+def base_coefficients(robot, prof: Profiles, knots: Profiles) -> dynamics.DynamicsCoefficients:
+    """The dynamics coefficients of the grid samples then the knots (what the evaluation
+    clips)."""
+    return dynamics.coefficients(
+        robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi), _cat(prof.q_xixi, knots.q_xixi)
+    )
+
+
+def coefficient_rows(coef, rows: np.ndarray) -> _Joined:
+    """Rows ``rows`` of dynamics coefficients (what clipping and the excess read)."""
+    return _Joined(**{k: getattr(coef, k)[rows] for k in _COEFFICIENTS})
 
 
 def _scatter(rows: np.ndarray, values: np.ndarray, B: int) -> np.ndarray:

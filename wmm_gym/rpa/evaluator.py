@@ -254,18 +254,17 @@ class Evaluator:
             raise ValueError("candidates contain NaN or inf")
         return np.clip(X, -1.0, 1.0)
 
-    def _evaluate_profiles(self, prof, knots, collide=None) -> Evaluation:
+    def _evaluate_profiles(self, prof, knots, collide=None, coef=None) -> Evaluation:
         """The chain after the profiles (``prof`` on the grid, ``knots`` at the knot crossings):
         collision, dynamics and clipping, then every constraint of the registry in order.
         ``collide(q)`` (default: this problem's collision model) maps the checked samples
-        (B, S', 3 + na) to a ``CollisionReport`` (the multi-task evaluator's hook)."""
+        (B, S', 3 + na) to a ``CollisionReport``; ``coef`` the dynamics coefficients of the
+        grid then the knots if already computed (the multi-task evaluator's hooks)."""
         p, q = self.problem, prof.q
         q_checked = q[:, self._collision_rows]
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
-        cat = lambda a, b: np.concatenate([a, b], axis=1)  # noqa: E731
-        coef = dynamics.coefficients(
-            self.robot, cat(q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
-        )
+        if coef is None:
+            coef = _certify.base_coefficients(self.robot, prof, knots)
         H = (coef.H0, coef.H2, coef.H4) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale

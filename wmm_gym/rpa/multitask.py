@@ -150,14 +150,21 @@ class MultiTaskEvaluator:
         def collide(q: np.ndarray) -> collision.CollisionReport:
             return self._collide(q, groups)
 
-        ev = self.reference._evaluate_profiles(prof, knots, collide=collide)
+        ref = self.reference
+        coef = _certify.base_coefficients(ref.robot, prof, knots)
+        ev = ref._evaluate_profiles(prof, knots, collide=collide, coef=coef)
         if not certify:
             return ev
-        certifier = self.reference.certifier
+        certifier = ref.certifier
 
         def certificate(rows: np.ndarray) -> _certify.Certificate:
+            # the evaluation's knots and coefficients of these rows: the values the
+            # certification would compute (row by row), computed once
             rows_prof = _certify.take_rows(prof, rows, shared=("xi",))
-            return certifier.controls(_certify.take_rows(cp, rows), rows_prof)
+            return certifier.controls(
+                _certify.take_rows(cp, rows), rows_prof, _certify.take_rows(knots, rows),
+                _certify.coefficient_rows(coef, rows),
+            )  # fmt: skip
 
         return _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
 
