@@ -71,6 +71,8 @@ expected reward); PPO collects 4 steps of every copy per rollout and makes 5 pas
 
 NUM_ENVS = 64
 SIGMA0 = 0.15
+#: the learning rate at the end of a training, relative to its start (linear in wall time)
+LR_FINAL = 1.0
 #: the cores train-policy's vector env evaluates on (``workers`` of ``RPA-WMM-v0``: one part of
 #: each batch here, the others in worker processes), at most 2
 WORKERS = 2 if (os.cpu_count() or 1) > 1 else 0
@@ -111,6 +113,7 @@ def _callback(out: Path, deadline: float, checkpoint_every: float):
             self.feasible: list[bool] = []
             self.ratios: list[float] = []
             self.t0 = time.monotonic()
+            self.deadline = deadline
             self.last_checkpoint = self.t0
 
         def _on_step(self) -> bool:
@@ -141,6 +144,20 @@ def _callback(out: Path, deadline: float, checkpoint_every: float):
             _write_log(out / "log.csv", self.rows)
 
     return Progress()
+
+
+class WallClockSchedule:
+    """A learning rate falling linearly with the training's wall time: ``lr0`` at ``start``,
+    ``final * lr0`` at ``deadline`` (``time.monotonic`` seconds) and after. SB3's own schedules
+    follow the progress through the step budget, which a training stopped by the clock never
+    has."""
+
+    def __init__(self, lr0: float, start: float, deadline: float, final: float):
+        self.lr0, self.start, self.deadline, self.final = lr0, start, deadline, final
+
+    def __call__(self, _progress_remaining: float) -> float:
+        left = (self.deadline - time.monotonic()) / max(self.deadline - self.start, 1e-9)
+        return self.lr0 * (self.final + (1.0 - self.final) * min(max(left, 0.0), 1.0))
 
 
 def _write_log(path: Path, rows: list[dict[str, float]]) -> None:
@@ -192,6 +209,7 @@ def train_policy(
     sb3: dict | None = None,
     sigma0: float = SIGMA0,
     workers: int = WORKERS,
+    lr_final: float = LR_FINAL,
 ) -> dict[str, Any]:
     """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring),
     the environment's evaluations on ``workers`` cores (0 or 1: all in this process); returns
@@ -220,6 +238,7 @@ def train_policy(
         "sb3": {**ALGO_DEFAULTS[algo], **(sb3 or {})},
         "sigma0": sigma0,
         "workers": workers,
+        "lr_final": lr_final,
     }
     write_json(out / "config.json", config)
     t_build = time.monotonic()
@@ -230,6 +249,9 @@ def train_policy(
     config["pool_build_s"] = round(time.monotonic() - t_build, 1)
     model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **config["sb3"])
     cb = _callback(out, time.monotonic() + 60.0 * minutes, 60.0 * checkpoint_minutes)
+    if lr_final != 1.0:
+        lr0 = float(config["sb3"].get("learning_rate", 3e-4))
+        model.lr_schedule = WallClockSchedule(lr0, cb.t0, cb.deadline, lr_final)
     interrupted = False
     try:
         model.learn(total_timesteps=10**12, callback=cb)
@@ -542,6 +564,16 @@ def _positive(kind):
     return parse
 
 
+def _fraction(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not 0.0 <= v <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
+    return v
+
+
 def _workers(text: str) -> int:
     try:
         v = int(text)
@@ -564,6 +596,13 @@ def add_parsers(sub) -> None:
     p.add_argument("--pool-size", type=_positive(int), default=TRAIN_ENV["pool_size"])
     p.add_argument("--residual-scale", type=_positive(float), default=TRAIN_ENV["residual_scale"])
     p.add_argument("--sigma0", type=_positive(float), default=SIGMA0, help="initial action std")
+    p.add_argument(
+        "--lr-final",
+        type=_fraction,
+        default=LR_FINAL,
+        help=f"learning rate at the end relative to the start, falling linearly with the wall "
+        f"time (1: constant; default {LR_FINAL:g})",
+    )
     p.add_argument(
         "--workers",
         type=_workers,
@@ -632,6 +671,7 @@ def cmd_train_policy(args) -> int:
         sb3=sb3,
         sigma0=args.sigma0,
         workers=args.workers,
+        lr_final=args.lr_final,
     )
     state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
     print(

@@ -17,7 +17,7 @@ import pytest
 import optimisers
 from experiments.pinocchio_models import build
 from wmm_gym.model import dynamics
-from wmm_gym.rpa.certify import PHI_TOLERANCE, TOLERANCE, Certifier
+from wmm_gym.rpa.certify import PHI_TOLERANCE, TOLERANCE, Certifier, coefficient_rows
 from wmm_gym.rpa.evaluator import Evaluator
 from wmm_gym.tasks import available_problems, load_problem
 
@@ -279,3 +279,23 @@ def _batches_of_random(toy, budget, seed):
         opt.tell(X, toy.evaluate(X).cost)
         done += len(X)
         yield X
+
+
+@pytest.mark.parametrize("pid", ["p2", "p4-zmp"])
+def test_channel_excess_equals_the_full_excess_of_that_channel(pid):
+    """The zoom's one-channel excess gives the full table's numbers bit for bit (every kind of
+    channel, stability included), so the located peaks do not change."""
+    ev = evaluator(pid)
+    cert = ev.certifier
+    rng = np.random.default_rng(4)
+    X = np.clip(ev.initial_guess() + rng.normal(0, 0.2, (6, ev.dim)), -1, 1)
+    prof = ev.parametrisation.profiles(X)
+    coef = dynamics.coefficients(ev.robot, prof.q, prof.q_xi, prof.q_xixi)
+    u = rng.uniform(0.01, 0.5, 6)
+    full = cert.excess(coef, u)  # (6, S, C)
+    C = full.shape[2]
+    assert C == 3 * cert.n + int(ev.problem.stability)
+    rows = np.repeat(np.arange(6), C)
+    channels = np.tile(np.arange(C), 6)
+    got = cert.channel_excess(coefficient_rows(coef, rows), u[rows], channels)
+    np.testing.assert_array_equal(got, full[rows, :, channels])

@@ -156,6 +156,34 @@ class Certifier:
             e = np.concatenate([e, (-H / self.H_scale)[..., None]], axis=2)
         return e
 
+    def channel_excess(self, coef, u: np.ndarray, channels: np.ndarray) -> np.ndarray:
+        """:meth:`excess` (M, P) of one channel per row (``channels`` (M,), ``u`` (M,)): the
+        same numbers, only the channels asked for computed."""
+        M, P = coef.nu_xi.shape[:2]
+        out = np.full((M, P), -np.inf)
+        block, j = np.divmod(channels, self.n)
+        uu = u[:, None]
+        for k in range(3):
+            r = np.flatnonzero(block == k)
+            if r.size == 0:
+                continue
+            jr, ur = j[r], uu[r]
+            if k == 0:
+                v = coef.nu_xi[r, :, jr] * np.sqrt(ur)
+            elif k == 1:
+                v = coef.nu_xixi[r, :, jr] * ur
+            else:
+                v = coef.D_tau[r, :, jr] * ur + coef.Q_tau[r, :, jr]
+            c = channels[r, None]
+            with np.errstate(invalid="ignore"):
+                e = np.maximum(v - self._hi[c], self._lo[c] - v) * self._inv_ref[c]
+            out[r] = np.where(self._inv_ref[c] > 0, e, -np.inf)
+        r = np.flatnonzero(block == 3)
+        if r.size:
+            H = coef.H0[r] + (coef.H2[r] + coef.H4[r] * uu[r]) * uu[r]
+            out[r] = -H / self.H_scale
+        return out
+
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
         """Near-active discrete local maxima of the excess ``E`` (B, N, C) over the samples at
         ``xs`` (B, N): (rows, lo, hi, channels), each (M,), the brackets between neighbours.
@@ -183,7 +211,7 @@ class Certifier:
         for _ in range(ZOOM_LEVELS):
             pts = lo[:, None] + (hi - lo)[:, None] * t
             coef = self._coefficients(self.par.at_xi(sub, pts))
-            e = self.excess(coef, u[rows])[m, :, channels]  # (M, ZOOM_POINTS)
+            e = self.channel_excess(coef, u[rows], channels)  # (M, ZOOM_POINTS)
             j = np.argmax(e, axis=1)
             best_x, best_e = pts[m, j], e[m, j]
             lo = pts[m, np.maximum(j - 1, 0)]
