@@ -37,6 +37,21 @@ def test_command_errors_are_one_line_exit_2(capsys, tmp_path):
         ["train-policy", "--out", str(tmp_path / "o"), "--sb3", "learning_rate"],
     )
     assert "KEY=VALUE" in err
+    with pytest.raises(SystemExit) as exit_info:  # argparse: usage and one error line, exit 2
+        cli.main(["train-policy", "--out", str(tmp_path / "o"), "--lr-final", "2"])
+    assert exit_info.value.code == 2
+    assert "--lr-final: expected a number in [0, 1], got '2'" in capsys.readouterr().err
+
+
+def test_wall_clock_schedule_falls_linearly_to_its_final_fraction(monkeypatch):
+    import experiments.policy as policy
+
+    now = [100.0]
+    monkeypatch.setattr(policy.time, "monotonic", lambda: now[0])
+    sched = policy.WallClockSchedule(1e-3, 100.0, 200.0, 0.1)
+    for t, want in [(100.0, 1e-3), (150.0, 0.55e-3), (200.0, 1e-4), (260.0, 1e-4)]:
+        now[0] = t
+        assert sched(1.0) == pytest.approx(want, rel=1e-12), t
 
 
 class ZeroPolicy:
