@@ -57,6 +57,9 @@ as ``cap``. For each (body, obstacle) pair, bounding boxes first drop the rows w
 cannot lower the running minimum of that row; the separating-axis gap then settles the
 overlapping rows exactly, and the exact separated distance is computed only on the rows where
 it can still matter. Axis-aligned rectangles (footprints, most obstacles) take closed forms.
+Paths of several tasks of one robot and floor (a task family) are checked in one pass by
+:func:`group_margins`: the bodies, their motion bounds, the floor and self margins once for all
+paths, each task's obstacles against its own paths only, the same numbers as one call per task.
 
 Modules
 -------
