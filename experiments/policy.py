@@ -50,7 +50,7 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
         "n_steps": 4,
         "batch_size": 128,
         "n_epochs": 5,
-        "learning_rate": 3e-4,
+        "learning_rate": 6e-4,
         "gamma": 0.0,
         "gae_lambda": 0.0,
         "ent_coef": 0.0,
@@ -67,12 +67,15 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
 }
 """SB3 options of each algorithm: episodes last one step, so ``gamma = 0`` (the value is the
 expected reward); PPO collects 4 steps of every copy per rollout and makes 5 passes over them
-(the README's policy table compares 5 passes with 10)."""
+(the README's policy table compares 5 passes with 10), its learning rate starting at 6e-4 and
+falling with the wall time to 5 % of that (:data:`LR_FINAL`; the table compares it with a
+constant 3e-4 and with 1e-3)."""
 
 NUM_ENVS = 64
 SIGMA0 = 0.15
-#: the learning rate at the end of a training, relative to its start (linear in wall time)
-LR_FINAL = 1.0
+#: per algorithm, the learning rate at the end of a training relative to its start (falling
+#: linearly with the wall time; 1: constant)
+LR_FINAL = {"ppo": 0.05, "sac": 1.0}
 #: the cores train-policy's vector env evaluates on (``workers`` of ``RPA-WMM-v0``: one part of
 #: each batch here, the others in worker processes), at most 2
 WORKERS = 2 if (os.cpu_count() or 1) > 1 else 0
@@ -209,7 +212,7 @@ def train_policy(
     sb3: dict | None = None,
     sigma0: float = SIGMA0,
     workers: int = WORKERS,
-    lr_final: float = LR_FINAL,
+    lr_final: float | None = None,
 ) -> dict[str, Any]:
     """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring),
     the environment's evaluations on ``workers`` cores (0 or 1: all in this process); returns
@@ -219,6 +222,8 @@ def train_policy(
     if not (minutes > 0):
         raise ValueError(f"--minutes must be > 0, got {minutes}")
     family_id = _family_id(family)
+    if lr_final is None:
+        lr_final = LR_FINAL[algo]
     import torch
 
     from optimisers.rl import SB3VecEnv, make_model
@@ -599,9 +604,11 @@ def add_parsers(sub) -> None:
     p.add_argument(
         "--lr-final",
         type=_fraction,
-        default=LR_FINAL,
-        help=f"learning rate at the end relative to the start, falling linearly with the wall "
-        f"time (1: constant; default {LR_FINAL:g})",
+        default=None,
+        help="learning rate at the end relative to the start, falling linearly with the wall "
+        "time (1: constant; default "
+        + ", ".join(f"{a} {v:g}" for a, v in LR_FINAL.items())
+        + ")",
     )
     p.add_argument(
         "--workers",
