@@ -6,7 +6,8 @@ cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start 
 
 1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
    residual actions, random actions), once the pool is built: in this process and with
-   ``workers=2``, one copy per task and 4 copies per task;
+   ``workers=2`` (half of each batch here, half in a worker process: 2 cores), one copy per
+   task and 4 copies per task (``--throughput-only`` stops there);
 2. ``wmm-rpa train-policy`` per algorithm (``--minutes``, ``--workers``), one after the other,
    then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
@@ -76,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", type=Path, default=None, help="eval-policy --reference")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
+    ap.add_argument("--throughput-only", action="store_true", help="stop after the throughput")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     algos = args.algos.split(",")
@@ -84,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             for group in (1, 4):
                 r = throughput(args.family, task_group=group, workers=workers)
                 print(f"throughput, {args.family} family: {json.dumps(r)}", flush=True)
+    if args.throughput_only:
+        return 0
     if not args.skip_training:
         for a in algos:  # one after the other: each has the workers' cores
             argv = ["train-policy", "--family", args.family, "--algo", a, "--minutes",
