@@ -212,11 +212,13 @@ def _retime_stage(evaluator, x, *, grid, verify_opts, refinements: int = 4):
 
 
 def densify(problem, m: Motion, factor: int) -> Motion:
-    """``m`` at ``factor`` times its samples, q by quintic Hermite interpolation of (q, qd, qdd)
-    in t, torques recomputed by the project's dynamics."""
+    """``m`` at ``factor`` times its samples (every sample step split in ``factor`` equal
+    ones: its own samples are kept), q by quintic Hermite interpolation of (q, qd, qdd) in t,
+    torques recomputed by the project's dynamics."""
     from scipy.interpolate import BPoly
 
-    t = np.linspace(0.0, m.T, factor * (len(m) - 1) + 1)
+    sub = np.arange(factor) / factor
+    t = np.r_[(m.t[:-1, None] + np.diff(m.t)[:, None] * sub).ravel(), m.T]
     y = np.stack([m.q, m.qd, m.qdd], axis=1)  # (N, 3, n)
     poly = BPoly.from_derivatives(m.t, y)
     q, qd, qdd = poly(t), poly.derivative(1)(t), poly.derivative(2)(t)

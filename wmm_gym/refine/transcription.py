@@ -1,8 +1,8 @@
 """The transcription of a whole motion for direct collocation (Hermite-Simpson): the NLP that
 :mod:`wmm_gym.refine.collocation` solves with IPOPT.
 
-The motion is transcribed on a uniform mesh of N intervals of the free travel time T
-(h = T / N). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
+The motion is transcribed on a mesh of N intervals of the free travel time T, interval k of
+length h = T w_k (the fractions w_k fixed per mesh: uniform, w_k = 1 / N, or refined locally). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
 (2 + na), with ``x_dot = v cos(theta)``, ``y_dot = v sin(theta)``, ``theta_dot = w``: the
 platform cannot slip sideways by construction (the nonholonomic constraint of eq. (1) is not a
 constraint of the NLP but a property of the state). The controls are linear between the nodes,
@@ -94,6 +94,11 @@ def _bernstein_from_values() -> np.ndarray:
 _BERN = _bernstein_from_values()
 _GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
 _GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
+
+
+def uniform_mesh(N: int) -> np.ndarray:
+    """The nodes of N equal intervals as fractions of T (N + 1,)."""
+    return np.linspace(0.0, 1.0, int(N) + 1)
 
 
 def _bounded(rows: list) -> list:
@@ -228,7 +233,7 @@ class _Model:
             rows.append(
                 (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
             )
-        rows = [(*r, _ALWAYS) for r in _bounded(rows)]
+        rows = [(*r, _ALWAYS, "") for r in _bounded(rows)]
         n_bern = sum(r[0].numel() for r in rows)
         self.bernstein_rows = list(range(n_bern))
         rows += _bounded(self._geometry_rows(q, lines))
@@ -237,6 +242,11 @@ class _Model:
         hi = np.concatenate([r[2] for r in rows])
         # per row: -1 always kept, else the group it may be dropped with (_Model.groups)
         self.row_group = np.concatenate([np.full(r[0].numel(), r[3]) for r in rows])
+        # per row: 1 where its lower (upper) bound holds + (-) the clearance
+        self.clear_lo, self.clear_hi = (
+            np.concatenate([np.full(r[0].numel(), float(side in r[4])) for r in rows])
+            for side in ("lo", "hi")
+        )
         lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
         wt = np.asarray(p.cost.w, float)
         wt = np.zeros(r.ntau) if wt.size == 0 else wt
@@ -253,34 +263,35 @@ class _Model:
         return out, caps
 
     def _geometry_rows(self, q, lines):
-        """Rows (expression, lo, hi, group): group b + 1 the floor rows of body b (b = -1 the
-        platform, j link j), 2 + na + i those of obstacle pair i, -1 the others."""
+        """Rows (expression, lo, hi, group, clear): group b + 1 the floor rows of body b (b = -1
+        the platform, j link j), 2 + na + i those of obstacle pair i, -1 the others; ``clear``
+        names the bounds that hold the clearance ("lo", "hi", "lohi" or "")."""
         W, H = self.problem.floor
         bodies, caps = self.body_points(q)
         rows = []
         for body, (pts, rad) in bodies.items():
             r = rad + self.clearance
-            rows.append((ca.vec(pts[0, :]), r, W - r, body + 1))
-            rows.append((ca.vec(pts[1, :]), r, H - r, body + 1))
+            rows.append((ca.vec(pts[0, :]), r, W - r, body + 1, "lohi"))
+            rows.append((ca.vec(pts[1, :]), r, H - r, body + 1, "lohi"))
         if not self.robot.is_planar:  # links above the ground
             rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
-            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS))
+            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS, ""))
         g0 = 1 + self.na
         for i, pair in enumerate(self.pairs):
             phi, beta = lines[2 * i], lines[2 * i + 1]
             n = ca.vertcat(ca.cos(phi), ca.sin(phi))
             pts, rad = bodies[pair.body]
             body_side = ca.mtimes(n.T, pts).T - beta
-            rows.append((body_side, rad + self.clearance, np.inf, g0 + i))
+            rows.append((body_side, rad + self.clearance, np.inf, g0 + i, "lo"))
             obs_side = pair.points @ n - beta
-            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i))
+            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i, ""))
         o = 2 * len(self.pairs)
         for i, (ba, bb) in enumerate(self.self_pairs):
             phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
             n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
             (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
-            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS))
-            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS))
+            rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS, "lo"))
+            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS, ""))
         return rows
 
     def points_3d(self, q, body: int, caps):
@@ -302,15 +313,23 @@ class _Model:
 class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
-    def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None):
+    def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None,
+                 mesh: np.ndarray | None = None, clearance: np.ndarray | None = None):
         """``drop`` (groups, K) bool: the row groups (:meth:`_Model._geometry_rows`: floor rows
-        of a body, an obstacle pair's rows) left out at each point (None: none)."""
+        of a body, an obstacle pair's rows) left out at each point (None: none). ``mesh``
+        (N + 1,) the nodes as fractions of T, 0 to 1 increasing (None: uniform), so interval k
+        lasts ``h_k = T (mesh[k+1] - mesh[k])``. ``clearance`` (K,) the clearance (m) of the
+        geometry rows at each point (None: the model's)."""
         self.m, self.N = m, N = model, N
+        self.mesh = uniform_mesh(N) if mesh is None else np.asarray(mesh, dtype=float)
+        frac = np.diff(self.mesh)
+        if self.mesh.shape != (N + 1,) or not np.all(frac > 0):
+            raise ValueError(f"mesh must be N + 1 = {N + 1} increasing fractions of T")
         K = _POINTS * N + 1
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
         w = ca.MX.sym("w", sum(self.sizes))
         T, Z, A, L = self.unpack(w)
-        h = T / N
+        h = T * ca.DM(np.tile(frac, (m.nz, 1)))  # (nz, N): every interval's length, per row
         F = m.f.map(N + 1)(Z, A)
         Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
         Ak, Ak1 = A[:, :-1], A[:, 1:]
@@ -324,7 +343,7 @@ class _Transcription:
         # x and y: the exact rates v cos(theta), v sin(theta) (v quadratic, theta cubic on the
         # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
         # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal)
-        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h),
+        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h[:1, :]),
                             defect[2:, :])
         G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
         # inner Bernstein coefficients of the quartic through each interval's five values: with
@@ -337,9 +356,10 @@ class _Transcription:
             Gb[:, 1 : N + 1],
         ]
         bern = [sum(_BERN[j, i] * vals[i] for i in range(5)) for j in (1, 2, 3)]
-        boole = np.r_[np.full(N + 1, 14.0), np.full(N, 32.0), np.full(N, 12.0), np.full(N, 32.0)]
-        boole[0] = boole[N] = 7.0  # Boole's rule on the quarter points
-        quad = ca.mtimes(integ, boole) * (h / 90)
+        # Boole's rule on the quarter points of every interval
+        ends = 7.0 * (np.r_[frac, 0.0] + np.r_[0.0, frac])
+        boole = np.r_[ends, 32.0 * frac, 12.0 * frac, 32.0 * frac]
+        quad = ca.mtimes(integ, boole) * (T / 90)
         E, P = quad[0], quad[1]
         nb = len(rows) * N
         # path rows at the points, but those of the groups ``drop`` leaves out there
@@ -350,8 +370,13 @@ class _Transcription:
         self.drop = drop
         kept = np.flatnonzero(keep.ravel(order="F"))
         g = [ca.vec(defect), ca.vec(G)[kept.tolist()], *(ca.vec(x) for x in bern)]
-        lo = [np.zeros(m.nz * N), np.tile(m.g_lo, K)[kept], *[np.tile(m.g_lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), np.tile(m.g_hi, K)[kept], *[np.tile(m.g_hi[rows], N)] * 3]
+        g_lo, g_hi = np.tile(m.g_lo, K), np.tile(m.g_hi, K)
+        if clearance is not None:  # the geometry rows' bounds moved by the change of clearance
+            more = np.repeat(np.asarray(clearance, float) - m.clearance, m.g_lo.size)
+            g_lo += np.tile(m.clear_lo, K) * more
+            g_hi -= np.tile(m.clear_hi, K) * more
+        lo = [np.zeros(m.nz * N), g_lo[kept], *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), g_hi[kept], *[np.tile(m.g_hi[rows], N)] * 3]
         assert all(x.size == nb for x in lo[2:])
         cost = m.problem.cost
         if cost.et_max is not None:
@@ -367,16 +392,18 @@ class _Transcription:
         J = (1 - al) * T + al * ((1 - be) * E + be * P)
         # a small penalty on the controls' jumps between nodes damps the chattering of singular
         # arcs that slows IPOPT on fine meshes; J itself is reported without it
-        dA = A[:, 1:] - A[:, :-1]
-        smooth = _SMOOTH * ca.sumsqr(dA) / N
+        # (per interval, weighed by its fraction of T: 1 / N on a uniform mesh)
+        dA = (A[:, 1:] - A[:, :-1]) * ca.DM(np.tile(np.sqrt(frac), (m.nu, 1)))
+        smooth = _SMOOTH * ca.sumsqr(dA)
         self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
         self.goal_theta = goal_theta
         self.J_fun = ca.Function("J", [w], [J])
 
     def _xy_increment(self, Zk, Ak, Ak1, h):
-        """(2, N) increments of x and y over each interval: 5-point Gauss-Legendre quadrature of
-        the rates on the interval's polynomial v and theta (controls linear)."""
+        """(2, N) increments of x and y over each interval (lengths ``h`` (1, N)): 5-point
+        Gauss-Legendre quadrature of the rates on the interval's polynomial v and theta
+        (controls linear)."""
         m = self.m
         nq = m.nq
         th0, v0, w0 = Zk[2, :], Zk[nq, :], Zk[nq + 1, :]
@@ -387,7 +414,7 @@ class _Transcription:
             th = th0 + h * w0 * sg + h**2 * (a0[1, :] * (sg**2 / 2) + da[1, :] * (sg**3 / 6))
             dx = dx + wt * v * ca.cos(th)
             dy = dy + wt * v * ca.sin(th)
-        return ca.vertcat(dx, dy) * h
+        return ca.vertcat(dx * h, dy * h)
 
     def unpack(self, w):
         m, N = self.m, self.N
@@ -578,17 +605,21 @@ def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
         out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
 
 
-def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int) -> Motion:
-    """The collocated motion on ``per`` uniform samples per interval: controls linear, rates
-    quadratic and angles cubic on each interval (exact), x and y integrated by 3-point
-    Gauss-Legendre quadrature per sample step."""
+def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int,
+                  mesh: np.ndarray | None = None) -> Motion:
+    """The collocated motion on ``per`` uniform samples per interval of the mesh (node
+    fractions ``mesh``, None: uniform): controls linear, rates quadratic and angles cubic on
+    each interval (exact), x and y integrated by 3-point Gauss-Legendre quadrature per sample
+    step."""
     N = Z.shape[1] - 1
-    h = T / N
+    tn = T * (uniform_mesh(N) if mesh is None else np.asarray(mesh, dtype=float))
+    tn[-1] = T
+    hk = np.diff(tn)
     nq = model.nq
 
-    def state(tt):
-        k = np.minimum((tt / h).astype(int), N - 1)
-        sg = tt / h - k
+    def state(tt, k):
+        h = hk[k]
+        sg = (tt - tn[k]) / h
         a0, da = A[:, k], A[:, k + 1] - A[:, k]
         rate0 = Z[nq:, k]  # v, w, qad at node k
         acc = a0 + da * sg
@@ -596,13 +627,15 @@ def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: in
         ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * (a0[1:] * sg**2 / 2 + da[1:] * sg**3 / 6)
         return ang, rate, acc
 
-    t = np.linspace(0.0, T, N * per + 1)
-    ang, rate, acc = state(t)
+    sub = np.arange(per) / per
+    t = np.r_[(tn[:-1, None] + hk[:, None] * sub).ravel(), T]
+    k = np.r_[np.repeat(np.arange(N), per), N - 1]
+    ang, rate, acc = state(t, k)
     gl = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
     wgl = np.array([5.0, 8.0, 5.0]) / 18.0
-    dt = t[1] - t[0]
-    tq = (t[:-1, None] + dt * (gl + 1.0) / 2).ravel()
-    angq, rateq, _ = state(tq)
+    dt = np.diff(t)
+    tq = (t[:-1, None] + dt[:, None] * (gl + 1.0) / 2).ravel()
+    angq, rateq, _ = state(tq, np.repeat(k[:-1], 3))
     vx = (rateq[0] * np.cos(angq[0])).reshape(-1, 3) @ wgl * dt
     vy = (rateq[0] * np.sin(angq[0])).reshape(-1, 3) @ wgl * dt
     x = Z[0, 0] + np.r_[0.0, np.cumsum(vx)]
