@@ -119,5 +119,97 @@ def test_left_out_rows_do_not_change_the_optimum():
     assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
     # the far pair is left out of the refined mesh: the optimum's clearances say so
     model = Tr._Model(problem, 0.02)
-    _, _, _, gaps = C._points_guess(model, 48, res.motion)
+    _, _, _, gaps = C._points_guess(model, Tr.uniform_mesh(48), res.motion)
     assert np.all(gaps[1 + model.na :] > C._DROP_REFINE)
+
+
+def test_a_mesh_refined_at_the_switch_reaches_the_closed_form_with_fewer_intervals():
+    """The transcription on a non-uniform mesh (h_k = T w_k): the bang-bang straight drive
+    (see test_collocation) with only the intervals at its switch (t = T / 2) split, again and
+    again, is within 0.1 % of T = 2 sqrt(d / a_max) on 20 intervals; a uniform mesh needs 48
+    (24: 0.12 % above). The switch is where the linear controls lose."""
+    problem, warm, T_star = straight_drive()
+    model = Tr._Model(problem, 0.02)
+
+    def solve(mesh):
+        run = C._Run(model, C._goal_heading(problem, warm), 500, False, 20, 0.0, None, [])
+        out, status = run.solve(mesh, warm, C._MU_WARM)
+        assert out is not None, status
+        return out
+
+    assert solve(Tr.uniform_mesh(24))[0] > (1 + 1e-3) * T_star
+    mesh = Tr.uniform_mesh(12)
+    for _ in range(2):  # split the two intervals on each side of the switch
+        mid = 0.5 * (mesh[1:] + mesh[:-1])
+        mesh = C._split(mesh, np.abs(mid - 0.5) < 2.0 * np.diff(mesh))
+    assert len(mesh) - 1 == 20 and np.isclose(mesh, 0.5).any()
+    T, _, motion, used, _, _ = solve(mesh)
+    np.testing.assert_array_equal(used, mesh)
+    assert T_star <= T <= (1 + 1e-3) * T_star, (T, T_star)
+    # the dense motion: 20 samples per interval of the mesh, its nodes among them
+    assert len(motion) == 20 * 20 + 1
+    np.testing.assert_allclose(motion.t[::20], T * mesh, atol=1e-12)
+    np.testing.assert_allclose(motion.q[-1], problem.goal.q, atol=1e-6)
+
+
+def _translation(T=2.0, v=1.0, n=2001) -> tuple:
+    """wmm1 (p1's problem without obstacles) driving straight along x at speed v, arm still."""
+    problem = dataclasses.replace(load_problem("p1"), obstacles=())
+    t = np.linspace(0.0, T, n)
+    q = np.zeros((n, 4))
+    q[:, 0], q[:, 1] = 1.0 + v * t, 1.5
+    qd = np.zeros_like(q)
+    qd[:, 0] = v
+    return problem, Motion(t=t, q=q, qd=qd, qdd=np.zeros_like(q), tau=np.zeros((n, 3)), T=T)
+
+
+def test_point_clearance_follows_the_motion_between_points():
+    """A pure translation at 1 m/s: a body point moves v dt between neighbouring points, so
+    the clearance is 1 mm + 0.75 v dt there (the points at 1/4, 1/2, 3/4 of each interval),
+    at a node the larger of its two intervals', and never above the model's (2 cm)."""
+    problem, motion = _translation()
+    model = Tr._Model(problem, 0.02)
+    mesh = np.r_[np.linspace(0.0, 0.5, 51), np.linspace(0.5, 1.0, 11)[1:]]  # fine, then coarse
+    N = len(mesh) - 1
+    c = C.point_clearance(model, mesh, motion)
+    assert c.shape == (4 * N + 1,)
+    gap = 2.0 * np.diff(mesh) / 4  # s between neighbouring points of each interval
+    want = np.minimum(C._CLEAR_MIN + C._CLEAR_STEP * gap, 0.02)
+    for j in range(3):  # inner points, interval by interval
+        np.testing.assert_allclose(c[N + 1 + j * N : N + 1 + (j + 1) * N], want, rtol=1e-9)
+    nodes = c[: N + 1]
+    np.testing.assert_allclose(nodes[1:-1], np.maximum(want[:-1], want[1:]), rtol=1e-9)
+    assert nodes[50] == pytest.approx(1e-3 + 0.75 * 0.025)  # the coarse side's
+    assert nodes[10] == pytest.approx(1e-3 + 0.75 * 0.005)
+    fast = _translation(v=2.0)[1]  # 50 mm between the coarse points: the model's 2 cm
+    assert C.point_clearance(model, mesh, fast)[50] == pytest.approx(0.02)
+
+
+def test_contact_mesh_splits_the_intervals_near_an_obstacle():
+    """The straight drive past a circle 3 cm from the platform's side at mid-course (not
+    active: the clearance is 2 cm): the intervals split are those with a point where the exact
+    square-circle distance is under twice the point's clearance, and only those."""
+    base, _, _ = straight_drive()
+    half = float(np.abs(base.robot.footprint).max())
+    u = np.array([1.0, -1.0]) / np.sqrt(2.0)  # perpendicular to the diagonal
+    r = 0.2
+    centre = np.array([3.0, 3.0]) + (half + r + 0.03) * u
+    circle = Obstacle(kind="circle", vertices=None, center=centre, radius=r)
+    problem, warm, _ = straight_drive([circle])
+    res = C.collocate(problem, warm, nodes=12, max_nodes=12)
+    assert res.motion is not None, res.message
+    model = Tr._Model(problem, 0.02)
+    mesh = Tr.uniform_mesh(12)
+    split = C.contact_mesh(mesh, res.motion, model)
+    added = np.setdiff1d(split, mesh)
+    # the exact distance of the (heading pi/4) square to the circle at every point
+    Z, _, _, _ = C._points_guess(model, mesh, res.motion)
+    pts = np.hstack([Z, *[C._states_of_motion(res.motion, res.motion.T * (
+        mesh[:-1] + sg * np.diff(mesh)))[0] for sg in Tr._INNER]])
+    along = (pts[:2].T - centre) @ u  # the square's side faces the circle
+    across = (pts[:2].T - centre) @ np.array([1.0, 1.0]) / np.sqrt(2.0)
+    dist = np.hypot(np.maximum(np.abs(along) - half, 0.0),
+                    np.maximum(np.abs(across) - half, 0.0)) - r
+    near = C._interval_min(dist - 2.0 * C.point_clearance(model, mesh, res.motion), 12) < 0
+    assert 0 < near.sum() < 12
+    np.testing.assert_allclose(added, 0.5 * (mesh[:-1] + mesh[1:])[near], atol=1e-12)

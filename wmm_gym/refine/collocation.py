@@ -1,11 +1,15 @@
 """Local optimal control of a whole motion: direct collocation (Hermite-Simpson) with IPOPT.
 
-:func:`collocate` transcribes the motion on a uniform mesh of N intervals of the free travel
-time (:mod:`wmm_gym.refine.transcription`: states, controls, defects, path constraints at five
+:func:`collocate` transcribes the motion on a mesh of N intervals of the free travel time
+(:mod:`wmm_gym.refine.transcription`: states, controls, defects, path constraints at five
 points per interval, separating lines and planes for the geometry, boundary conditions, the cost
-of eq. (7)), solves it from the warm start given and from the same with its arm moved straight,
-and doubles the mesh of the better optimum, each solve warm-started from the previous one,
-until T changes by less than ``mesh_tol`` (relative) or the time budget ends.
+of eq. (7)), solves it from the warm start given and from the same with its arm moved straight
+on a uniform mesh, and doubles the mesh of the better optimum, each solve warm-started from the
+previous one, until T changes by less than ``mesh_tol`` (relative) or the time budget ends.
+When the budget (or ``max_nodes``) leaves no room for a doubling, the intervals near a contact
+are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes the clearance
+kept at a point follows from how far the bodies move to the neighbouring points
+(:func:`point_clearance`), not the fixed ``collision_tolerance`` of the first mesh.
 """
 
 from __future__ import annotations
@@ -20,11 +24,13 @@ import numpy as np
 from wmm_gym.geometry import collision
 from wmm_gym.refine.transcription import (
     _INNER,
+    _POINTS,
     _dense_motion,
     _line_guess,
     _Model,
     _states_of_motion,
     _Transcription,
+    uniform_mesh,
 )
 from wmm_gym.refine.types import Motion
 from wmm_gym.tasks.problem import Problem
@@ -136,14 +142,39 @@ def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
     return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
 
 
-def _points_guess(model: _Model, N: int, guess: Motion):
-    """States Z, controls A at the nodes of mesh N from a motion, and the separating lines L
-    and row-group clearances (:func:`_line_guess`) at its points."""
-    tk = np.linspace(0.0, guess.T, N + 1)
+def _points_guess(model: _Model, mesh: np.ndarray, guess: Motion):
+    """States Z, controls A at the nodes of a mesh (node fractions of T) from a motion, and the
+    separating lines L and row-group clearances (:func:`_line_guess`) at its points."""
+    tk = guess.T * np.asarray(mesh, dtype=float)
     Z, A = _states_of_motion(guess, tk)
-    inner = [_states_of_motion(guess, tk[:-1] + sg * (tk[1] - tk[0]))[0] for sg in _INNER]
+    inner = [_states_of_motion(guess, tk[:-1] + sg * np.diff(tk))[0] for sg in _INNER]
     L, gaps = _line_guess(model, np.hstack([Z, *inner]))
     return Z, A, L, gaps
+
+
+#: on refined meshes, the clearance at a point is this (m) plus ``_CLEAR_STEP`` times the
+#: largest motion of a body point to a neighbouring point (from the guess): each point's bodies
+#: grown by half the motion to their neighbours cover the motion between them (MODEL.md's
+#: sampling argument), the rest is room for the verification's own growth and for the optimum
+#: moving faster than its guess
+_CLEAR_MIN = 1e-3
+_CLEAR_STEP = 0.75
+
+
+def point_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarray:
+    """(K,) the clearance at every point of the mesh, in the transcription's order (nodes,
+    then the points at 1/4, 1/2, 3/4 of every interval), from the guess's motion between the
+    points in time order; never above the model's clearance."""
+    tk = guess.T * np.asarray(mesh, dtype=float)
+    N = len(tk) - 1
+    t = np.r_[(tk[:-1, None] + np.diff(tk)[:, None] * np.r_[0.0, _INNER]).ravel(), tk[-1]]
+    q = np.stack([np.interp(t, guess.t, guess.q[:, i]) for i in range(guess.q.shape[1])], 1)
+    step, step_rel = collision.motion_bounds(model.problem, q[None])
+    L = np.max(np.concatenate([step[0], step_rel[0]], axis=1), axis=1)  # (4N,)
+    near = np.maximum(np.r_[L, 0.0], np.r_[0.0, L])  # (4N + 1,) time order
+    c = np.minimum(_CLEAR_MIN + _CLEAR_STEP * near, model.clearance)
+    inner = c[:-1].reshape(N, _POINTS)
+    return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
 
 
 @dataclass
@@ -161,15 +192,17 @@ class _Run:
     best: tuple | None = None  # (T, J, dense motion)
     seconds: float = 0.0  # the last solve's wall time
     next_cost: float = 0.0  # the time the next mesh is expected to take (s)
+    derived: bool = False  # clearances from the guess's motion (refined meshes), else fixed
 
     def left(self) -> float | None:
         if self.max_seconds is None:
             return None
         return self.max_seconds - (time.perf_counter() - self.t0)
 
-    def solve(self, N: int, guess: Motion, mu_init: float, name: str = "", margin=None,
-              share: float = 1.0):
-        """Solve mesh N from ``guess``: (T, J, motion) or None, and IPOPT's status.
+    def solve(self, mesh: np.ndarray, guess: Motion, mu_init: float, name: str = "",
+              margin=None, share: float = 1.0):
+        """Solve the mesh (node fractions of T) from ``guess``: (T, J, motion, mesh, Z, A) or
+        None, and IPOPT's status.
 
         With a ``margin`` (m), the floor rows of a body and the rows of an obstacle pair are
         left out at the points where the guess keeps them farther apart than that; if the
@@ -179,11 +212,13 @@ class _Run:
         t0 = time.perf_counter()
         left = self.left()
         stop = None if left is None else t0 + share * left
+        N = len(mesh) - 1
         for attempt in range(_DROP_RETRIES + 2):
-            Z, A, L, gaps = _points_guess(self.model, N, guess)
+            Z, A, L, gaps = _points_guess(self.model, mesh, guess)
             use = margin is not None and attempt <= _DROP_RETRIES
             drop = gaps > margin if use else None
-            tr = _Transcription(self.model, N, self.goal_theta, drop)
+            clear = point_clearance(self.model, mesh, guess) if self.derived else None
+            tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear)
             lbx, ubx = tr.bounds(guess.T, L)
             x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, L), lbx, ubx, self.max_iter,
                                    self.verbose, mu_init,
@@ -197,12 +232,12 @@ class _Run:
                       f"({took:.1f} s)")
             if not ok:
                 return None, status
-            motion = _dense_motion(self.model, T, Zs, As, self.per)
-            if drop is not None and np.any(drop & (_points_guess(self.model, N, motion)[3]
+            motion = _dense_motion(self.model, T, Zs, As, self.per, mesh)
+            if drop is not None and np.any(drop & (_points_guess(self.model, mesh, motion)[3]
                                                     < 0.5 * margin)):
                 guess, mu_init = motion, _MU_REFINE
                 continue
-            return (T, float(tr.J_fun(x)), motion), status
+            return (T, float(tr.J_fun(x)), motion, mesh, Zs, As), status
         raise AssertionError("unreachable")
 
 
@@ -215,7 +250,7 @@ def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
         if left is not None and left <= 1.0 and run.best is not None:
             break
         share = 1.0 if run.best is None else _OTHER_START_SHARE
-        out, status = run.solve(N, start, mu, name, None, share)  # every row
+        out, status = run.solve(uniform_mesh(N), start, mu, name, None, share)  # every row
         if out is None:
             msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
         elif run.best is None or out[1] < run.best[1]:
@@ -240,6 +275,8 @@ def collocate(
     clearance: float | None = None,
     samples_per_interval: int = 20,
     max_seconds: float | None = None,
+    local: bool = True,
+    derived_clearance: bool = True,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
@@ -257,11 +294,16 @@ def collocate(
     nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, >= 24).
     max_nodes : the mesh is not refined beyond this many intervals.
     clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
-        collocation points; default ``problem.collision_tolerance``, which leaves room for the
-        motion between the points and for the collision module's certified (grown) margins.
+        collocation points of the first mesh (and the most kept on refined ones); default
+        ``problem.collision_tolerance``, which leaves room for the motion between the points and
+        for the collision module's certified (grown) margins.
     samples_per_interval : uniform samples per mesh interval of the returned motion.
     max_seconds : wall-time budget of the whole call (None: unbounded); a mesh whose solve runs
         out of it ends the refinement, the last converged mesh (if any) is returned unsettled.
+    local : split the intervals near a contact (:func:`contact_mesh`) when a doubling does not
+        fit the budget or ``max_nodes``.
+    derived_clearance : on refined meshes, the clearance at each point from the motion to its
+        neighbours (:func:`point_clearance`); else ``clearance`` everywhere.
 
     Returns
     -------
@@ -279,29 +321,65 @@ def collocate(
     N = int(nodes) if nodes else max(24, int(round(6 * warm.T)))
     msg = _first_mesh(run, N, warm)
     ok = not msg
+    run.derived = derived_clearance
+    doubled = False  # the last mesh doubled the one before (T's change measures the error)
     while ok:
-        if len(run.mesh) > 1 and _settled(run.mesh, mesh_tol):
+        if doubled and _settled(run.mesh, mesh_tol):
             msg = f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to {N}"
             break
-        if 2 * N > max_nodes:
+        mesh, doubling = _split(run.best[3], np.ones(N, bool)), True
+        left = run.left()
+        fits = left is None or left > max(1.0, run.next_cost)
+        if local and (not fits or 2 * N > max_nodes):
+            # no time (or room) for the doubling: the intervals near a contact split instead,
+            # a few intervals that lower the clearance there (a cheaper mesh)
+            split = contact_mesh(run.best[3], run.best[2], model)
+            if len(split) - 1 > N:  # (else: no contact, the doubling stays the candidate)
+                mesh, doubling = split, False
+                grow = (len(mesh) - 1) / N
+                fits = left is None or left > max(1.0, run.next_cost * grow / 2)
+        if len(mesh) - 1 > max_nodes:
             ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
             break
-        left = run.left()
-        if left is not None and left <= max(1.0, run.next_cost):
-            ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {2 * N}"
+        if not fits:
+            ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {len(mesh) - 1}"
             break
-        N *= 2
-        out, status = run.solve(N, run.best[2], _MU_REFINE, margin=_DROP_REFINE)
+        N = len(mesh) - 1
+        out, status = run.solve(mesh, run.best[2], _MU_REFINE, margin=_DROP_REFINE)
         if out is None:
             ok, msg = False, f"IPOPT: {status} on N = {N}"
             break
-        run.best = out
+        run.best, doubled = out, doubling
         run.mesh.append((N, out[0]))
         run.next_cost = _NEXT_MESH_COST * run.seconds
     history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)
     if run.best is None:
         return CollocationResult(False, msg, None, math.nan, run.mesh)
     return CollocationResult(ok, f"{msg} [{history}]", run.best[2], run.best[1], run.mesh)
+
+
+def _split(mesh: np.ndarray, which: np.ndarray) -> np.ndarray:
+    """The mesh (node fractions) with the intervals ``which`` (N,) bool split in two."""
+    mid = 0.5 * (mesh[:-1] + mesh[1:])
+    return np.sort(np.r_[mesh, mid[which]])
+
+
+def _interval_min(values: np.ndarray, N: int) -> np.ndarray:
+    """(N,) the least of per-point ``values`` (K,) (transcription order) on every interval."""
+    nodes, inner = values[: N + 1], values[N + 1 :].reshape(len(_INNER), N)
+    return np.minimum(np.minimum(nodes[:-1], nodes[1:]), inner.min(axis=0))
+
+
+def contact_mesh(mesh: np.ndarray, motion: Motion, model: _Model) -> np.ndarray:
+    """The mesh with the intervals split where the optimum ``motion`` comes within twice its
+    clearance (:func:`point_clearance`) of an obstacle, a wall or itself, unless that
+    clearance is already within twice ``_CLEAR_MIN``: the clearance there halves with the
+    motion between the points."""
+    N = len(mesh) - 1
+    gap = _points_guess(model, mesh, motion)[3].min(axis=0)
+    clear = point_clearance(model, mesh, motion)
+    near = np.where(clear > 2 * _CLEAR_MIN, gap - 2.0 * clear, np.inf)
+    return _split(mesh, _interval_min(near, N) < 0.0)
 
 
 def _settled(mesh: list, tol: float) -> bool:
