@@ -119,15 +119,16 @@ def test_left_out_rows_do_not_change_the_optimum():
     assert abs(res.J - T_star) <= 5e-3 * T_star, (res.J, T_star)
     # the far pair is left out of the refined mesh: the optimum's clearances say so
     model = Tr._Model(problem, 0.02)
-    _, _, _, gaps = C._points_guess(model, Tr.uniform_mesh(48), res.motion)
+    gaps = C._points_guess(model, Tr.uniform_mesh(48), res.motion)[-1]
     assert np.all(gaps[1 + model.na :] > C._DROP_REFINE)
 
 
 def test_a_mesh_refined_at_the_switch_reaches_the_closed_form_with_fewer_intervals():
     """The transcription on a non-uniform mesh (h_k = T w_k): the bang-bang straight drive
-    (see test_collocation) with only the intervals at its switch (t = T / 2) split, again and
-    again, is within 0.1 % of T = 2 sqrt(d / a_max) on 20 intervals; a uniform mesh needs 48
-    (24: 0.12 % above). The switch is where the linear controls lose."""
+    (see test_collocation) from 12 uniform intervals (0.24 % above T = 2 sqrt(d / a_max)) with
+    only the intervals next to its switch (t = T / 2) split: 16 intervals are within 0.1 %
+    (uniform doubling: 24), 20 within 0.025 % (uniform: 48; 24 are 0.063 % above). The switch
+    is where the controls, continuous, lose."""
     problem, warm, T_star = straight_drive()
     model = Tr._Model(problem, 0.02)
 
@@ -137,15 +138,16 @@ def test_a_mesh_refined_at_the_switch_reaches_the_closed_form_with_fewer_interva
         assert out is not None, status
         return out
 
-    assert solve(Tr.uniform_mesh(24))[0] > (1 + 1e-3) * T_star
+    assert solve(Tr.uniform_mesh(12))[0] > (1 + 1e-3) * T_star
+    assert solve(Tr.uniform_mesh(24))[0] > (1 + 2.5e-4) * T_star
     mesh = Tr.uniform_mesh(12)
-    for _ in range(2):  # split the two intervals on each side of the switch
+    for tol in (1e-3, 2.5e-4):  # split the two intervals on each side of the switch
         mid = 0.5 * (mesh[1:] + mesh[:-1])
         mesh = C._split(mesh, np.abs(mid - 0.5) < 2.0 * np.diff(mesh))
+        T, _, motion, used, _, _ = solve(mesh)
+        assert T_star <= T <= (1 + tol) * T_star, (len(mesh) - 1, T, T_star)
     assert len(mesh) - 1 == 20 and np.isclose(mesh, 0.5).any()
-    T, _, motion, used, _, _ = solve(mesh)
     np.testing.assert_array_equal(used, mesh)
-    assert T_star <= T <= (1 + 1e-3) * T_star, (T, T_star)
     # the dense motion: 20 samples per interval of the mesh, its nodes among them
     assert len(motion) == 20 * 20 + 1
     np.testing.assert_allclose(motion.t[::20], T * mesh, atol=1e-12)
@@ -203,7 +205,7 @@ def test_contact_mesh_splits_the_intervals_near_an_obstacle():
     split = C.contact_mesh(mesh, res.motion, model)
     added = np.setdiff1d(split, mesh)
     # the exact distance of the (heading pi/4) square to the circle at every point
-    Z, _, _, _ = C._points_guess(model, mesh, res.motion)
+    Z = C._points_guess(model, mesh, res.motion)[0]
     pts = np.hstack([Z, *[C._states_of_motion(res.motion, res.motion.T * (
         mesh[:-1] + sg * np.diff(mesh)))[0] for sg in Tr._INNER]])
     along = (pts[:2].T - centre) @ u  # the square's side faces the circle

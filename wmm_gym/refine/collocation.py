@@ -143,13 +143,14 @@ def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
 
 
 def _points_guess(model: _Model, mesh: np.ndarray, guess: Motion):
-    """States Z, controls A at the nodes of a mesh (node fractions of T) from a motion, and the
-    separating lines L and row-group clearances (:func:`_line_guess`) at its points."""
+    """States Z, controls A at the nodes of a mesh (node fractions of T) from a motion, the
+    controls Am at the intervals' midpoints, and the separating lines L and row-group
+    clearances (:func:`_line_guess`) at its points."""
     tk = guess.T * np.asarray(mesh, dtype=float)
     Z, A = _states_of_motion(guess, tk)
-    inner = [_states_of_motion(guess, tk[:-1] + sg * np.diff(tk))[0] for sg in _INNER]
-    L, gaps = _line_guess(model, np.hstack([Z, *inner]))
-    return Z, A, L, gaps
+    inner = [_states_of_motion(guess, tk[:-1] + sg * np.diff(tk)) for sg in _INNER]
+    L, gaps = _line_guess(model, np.hstack([Z, *(z for z, _ in inner)]))
+    return Z, A, inner[1][1], L, gaps
 
 
 #: on refined meshes, the clearance at a point is this (m) plus ``_CLEAR_STEP`` times the
@@ -214,17 +215,17 @@ class _Run:
         stop = None if left is None else t0 + share * left
         N = len(mesh) - 1
         for attempt in range(_DROP_RETRIES + 2):
-            Z, A, L, gaps = _points_guess(self.model, mesh, guess)
+            Z, A, Am, L, gaps = _points_guess(self.model, mesh, guess)
             use = margin is not None and attempt <= _DROP_RETRIES
             drop = gaps > margin if use else None
             clear = point_clearance(self.model, mesh, guess) if self.derived else None
             tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear)
             lbx, ubx = tr.bounds(guess.T, L)
-            x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, L), lbx, ubx, self.max_iter,
+            x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx, self.max_iter,
                                    self.verbose, mu_init,
                                    None if stop is None else stop - time.perf_counter())
             self.seconds = time.perf_counter() - t0
-            T, Zs, As = tr.values(x)
+            T, Zs, As, Ams = tr.values(x)
             if self.verbose:
                 took = time.perf_counter() - self.t0
                 kept = "all rows" if drop is None else f"{1 - drop.mean():.0%} of the groups"
@@ -232,8 +233,8 @@ class _Run:
                       f"({took:.1f} s)")
             if not ok:
                 return None, status
-            motion = _dense_motion(self.model, T, Zs, As, self.per, mesh)
-            if drop is not None and np.any(drop & (_points_guess(self.model, mesh, motion)[3]
+            motion = _dense_motion(self.model, T, Zs, As, self.per, mesh, Ams)
+            if drop is not None and np.any(drop & (_points_guess(self.model, mesh, motion)[4]
                                                     < 0.5 * margin)):
                 guess, mu_init = motion, _MU_REFINE
                 continue
@@ -376,7 +377,7 @@ def contact_mesh(mesh: np.ndarray, motion: Motion, model: _Model) -> np.ndarray:
     clearance is already within twice ``_CLEAR_MIN``: the clearance there halves with the
     motion between the points."""
     N = len(mesh) - 1
-    gap = _points_guess(model, mesh, motion)[3].min(axis=0)
+    gap = _points_guess(model, mesh, motion)[4].min(axis=0)
     clear = point_clearance(model, mesh, motion)
     near = np.where(clear > 2 * _CLEAR_MIN, gap - 2.0 * clear, np.inf)
     return _split(mesh, _interval_min(near, N) < 0.0)

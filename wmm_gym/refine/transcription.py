@@ -2,21 +2,22 @@
 :mod:`wmm_gym.refine.collocation` solves with IPOPT.
 
 The motion is transcribed on a mesh of N intervals of the free travel time T, interval k of
-length h = T w_k (the fractions w_k fixed per mesh: uniform, w_k = 1 / N, or refined locally). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
+length h = T w_k (the fractions w_k fixed per mesh: uniform, w_k = 1 / N, or refined
+locally). State z = (x, y, theta, qa, v, w, qa_dot) and control a = (v_dot, w_dot, qa_ddot)
 (2 + na), with ``x_dot = v cos(theta)``, ``y_dot = v sin(theta)``, ``theta_dot = w``: the
 platform cannot slip sideways by construction (the nonholonomic constraint of eq. (1) is not a
-constraint of the NLP but a property of the state). The controls are linear between the nodes,
-so the Hermite-Simpson defects
+constraint of the NLP but a property of the state). The controls are quadratic on every
+interval, through their values at its two nodes (shared with the neighbours: continuous) and
+at its midpoint (free per interval), so the rates are cubic and the angles quartic in t, and
+the defects integrate them exactly (``r_k+1 = r_k + h (a_k + 4 a_m + a_k+1) / 6``, ``q_k+1 =
+q_k + h qdot_k + h^2 (a_k + 2 a_m) / 6``); x and y are advanced by 5-point Gauss-Legendre
+quadrature of ``v cos(theta)``, ``v sin(theta)`` on those polynomials (accurate to round-off on
+the meshes used). :func:`_dense_motion` reproduces that motion, integrating x and y by
+quadrature. (Linear controls, the Hermite-Simpson midpoint's, left the torques of a bang arc
+below their bound inside every interval: p4 needed 256 intervals for what 64 reach now.)
 
-    z_m = (z_k + z_k+1) / 2 + h / 8 (f_k - f_k+1),   z_k+1 - z_k = h / 6 (f_k + 4 f_m + f_k+1)
-
-are exact for every component but x and y (the rates are quadratic and the angles cubic in t
-on each interval); x and y are advanced instead by 5-point Gauss-Legendre quadrature of
-``v cos(theta)``, ``v sin(theta)`` on those polynomials (accurate to round-off on the meshes
-used). :func:`_dense_motion` reproduces that motion, integrating x and y by quadrature.
-
-Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states by cubic Hermite
-interpolation, exact but for x and y): joint bounds, actuated rates and accelerations (wheel
+Path constraints hold at s = 0, 1/4, 1/2, 3/4, 1 of every interval (states exact, but x and
+y by cubic Hermite interpolation): joint bounds, actuated rates and accelerations (wheel
 rates ``(v +- Lw w) / rw`` and arm rates, tau order), torques from the project's own dynamics
 run on CasADi symbols (:mod:`wmm_gym.refine.symbolic`) with the bounds tightened by 1e-4
 (relative), and the ZMP inside the stable ellipse when ``problem.stability`` (``a^2 b^2 Fz^2 -
@@ -94,6 +95,29 @@ def _bernstein_from_values() -> np.ndarray:
 _BERN = _bernstein_from_values()
 _GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
 _GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
+
+
+def _lagrange(sg):
+    """The quadratic controls' basis on an interval (node k, midpoint, node k + 1) at s, with
+    its first and second integrals from 0: (l, I1, I2), three values each."""
+    l_ = ((1 - sg) * (1 - 2 * sg), 4 * sg * (1 - sg), sg * (2 * sg - 1))
+    i1 = (sg - 1.5 * sg**2 + 2 * sg**3 / 3, 2 * sg**2 - 4 * sg**3 / 3, -(sg**2) / 2 + 2 * sg**3 / 3)
+    i2 = (sg**2 / 2 - sg**3 / 2 + sg**4 / 6, 2 * sg**3 / 3 - sg**4 / 3, -(sg**3) / 6 + sg**4 / 6)
+    return l_, i1, i2
+
+
+def _quadratic_states(Zk, Ak, Am, Ak1, h, sg, nq, rows=None):
+    """Rates (v, w, qa_dot) and angles (theta, qa) at s of every interval, exact for controls
+    quadratic through (Ak, Am, Ak1); ``h`` the intervals' lengths broadcast to the controls'
+    rows. ``rows``: only the first so many controls (v_dot, w_dot: 2)."""
+    n = Ak.shape[0] if rows is None else rows
+    _, i1, i2 = _lagrange(sg)
+    r0 = Zk[nq : nq + n, :]
+    rates = r0 + h[:n, :] * sum(c * a[:n, :] for c, a in zip(i1, (Ak, Am, Ak1), strict=True))
+    ang0 = Zk[2 : 2 + n - 1, :]
+    acc2 = sum(c * a[1:n, :] for c, a in zip(i2, (Ak, Am, Ak1), strict=True))
+    angles = ang0 + h[1:n, :] * r0[1:, :] * sg + h[1:n, :] ** 2 * acc2
+    return rates, angles
 
 
 def uniform_mesh(N: int) -> np.ndarray:
@@ -326,25 +350,30 @@ class _Transcription:
         if self.mesh.shape != (N + 1,) or not np.all(frac > 0):
             raise ValueError(f"mesh must be N + 1 = {N + 1} increasing fractions of T")
         K = _POINTS * N + 1
-        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nl * K)
+        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nu * N, m.nl * K)
         w = ca.MX.sym("w", sum(self.sizes))
-        T, Z, A, L = self.unpack(w)
+        T, Z, A, Am, L = self.unpack(w)
         h = T * ca.DM(np.tile(frac, (m.nz, 1)))  # (nz, N): every interval's length, per row
         F = m.f.map(N + 1)(Z, A)
         Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
         Ak, Ak1 = A[:, :-1], A[:, 1:]
+        nq, nu = m.nq, m.nu
+        hu = h[:nu, :]
         Zs, As = [], []  # states and controls at s = 1/4, 1/2, 3/4 of every interval
         for sg in _INNER:
             c = _hermite(sg)
-            Zs.append(c[0] * Zk + (c[1] * h) * Fk + c[2] * Zk1 + (c[3] * h) * Fk1)
-            As.append((1.0 - sg) * Ak + sg * Ak1)
-        Fm = m.f.map(N)(Zs[1], As[1])
-        defect = Zk1 - Zk - (h / 6) * (Fk + 4 * Fm + Fk1)  # Hermite-Simpson
-        # x and y: the exact rates v cos(theta), v sin(theta) (v quadratic, theta cubic on the
+            xy = c[0] * Zk[:2, :] + (c[1] * h[:2, :]) * Fk[:2, :] + c[2] * Zk1[:2, :] + (
+                c[3] * h[:2, :]) * Fk1[:2, :]
+            rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, sg, nq)
+            Zs.append(ca.vertcat(xy, angles, rates))
+            As.append(sum(b * a for b, a in zip(_lagrange(sg)[0], (Ak, Am, Ak1), strict=True)))
+        rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, 1.0, nq)
+        # x and y: the exact rates v cos(theta), v sin(theta) (v cubic, theta quartic on the
         # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
-        # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal)
-        defect = ca.vertcat(Zk1[:2, :] - Zk[:2, :] - self._xy_increment(Zk, Ak, Ak1, h[:1, :]),
-                            defect[2:, :])
+        # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal); the
+        # angles and rates exactly
+        xy = self._xy_increment(Zk, Ak, Am, Ak1, h[:1, :])
+        defect = Zk1 - ca.vertcat(Zk[:2, :] + xy, angles, rates)
         G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
         # inner Bernstein coefficients of the quartic through each interval's five values: with
         # them and the end values within the bounds, the quartic is (convex hull property)
@@ -393,25 +422,23 @@ class _Transcription:
         # a small penalty on the controls' jumps between nodes damps the chattering of singular
         # arcs that slows IPOPT on fine meshes; J itself is reported without it
         # (per interval, weighed by its fraction of T: 1 / N on a uniform mesh)
-        dA = (A[:, 1:] - A[:, :-1]) * ca.DM(np.tile(np.sqrt(frac), (m.nu, 1)))
-        smooth = _SMOOTH * ca.sumsqr(dA)
+        wt = ca.DM(np.tile(np.sqrt(2.0 * frac), (m.nu, 1)))
+        smooth = _SMOOTH * (ca.sumsqr((Am - Ak) * wt) + ca.sumsqr((Ak1 - Am) * wt))
         self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
         self.goal_theta = goal_theta
         self.J_fun = ca.Function("J", [w], [J])
 
-    def _xy_increment(self, Zk, Ak, Ak1, h):
+    def _xy_increment(self, Zk, Ak, Am, Ak1, h):
         """(2, N) increments of x and y over each interval (lengths ``h`` (1, N)): 5-point
         Gauss-Legendre quadrature of the rates on the interval's polynomial v and theta
-        (controls linear)."""
-        m = self.m
-        nq = m.nq
-        th0, v0, w0 = Zk[2, :], Zk[nq, :], Zk[nq + 1, :]
-        a0, da = Ak[:2, :], Ak1[:2, :] - Ak[:2, :]
+        (controls quadratic)."""
+        nq = self.m.nq
+        h2 = ca.repmat(h, 2, 1)
         dx = dy = 0
         for sg, wt in zip(*_GL5, strict=True):
-            v = v0 + h * (a0[0, :] * sg + da[0, :] * (sg**2 / 2))
-            th = th0 + h * w0 * sg + h**2 * (a0[1, :] * (sg**2 / 2) + da[1, :] * (sg**3 / 6))
+            rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, h2, sg, nq, rows=2)
+            v, th = rates[0, :], angles[0, :]
             dx = dx + wt * v * ca.cos(th)
             dy = dy + wt * v * ca.sin(th)
         return ca.vertcat(dx * h, dy * h)
@@ -423,8 +450,9 @@ class _Transcription:
         Z = ca.reshape(w[o[1] : o[2]], m.nz, N + 1)
         A = ca.reshape(w[o[2] : o[3]], m.nu, N + 1)
         K = _POINTS * N + 1
-        L = ca.reshape(w[o[3] : o[4]], m.nl, K) if m.nl else ca.MX(0, K)
-        return T, Z, A, L
+        Am = ca.reshape(w[o[3] : o[4]], m.nu, N)
+        L = ca.reshape(w[o[4] : o[5]], m.nl, K) if m.nl else ca.MX(0, K)
+        return T, Z, A, Am, L
 
     def _goal_rows(self, zN):
         m = self.m
@@ -462,7 +490,7 @@ class _Transcription:
         kind = np.r_[np.tile([0, 1], len(m.pairs)), np.tile([0, 2, 1], len(m.self_pairs))]
         width = np.where(kind == 0, np.pi, np.where(kind == 2, 0.5 * np.pi, reach))
         centre = np.where(kind[:, None] == 1, 0.0, L_guess)
-        o3 = sum(self.sizes[:3])
+        o3 = sum(self.sizes[:4])
         if m.nl:
             lbx[o3:] = (centre - width[:, None]).ravel(order="F")
             ubx[o3:] = (centre + width[:, None]).ravel(order="F")
@@ -491,8 +519,8 @@ class _Transcription:
             lbx[last : last + m.nq] = ubx[last : last + m.nq] = gq
         return lbx, ubx
 
-    def pack(self, T, Z, A, L) -> np.ndarray:
-        return np.concatenate([[T], Z.ravel(order="F"), A.ravel(order="F"), L.ravel(order="F")])
+    def pack(self, T, Z, A, Am, L) -> np.ndarray:
+        return np.concatenate([[T], *(x.ravel(order="F") for x in (Z, A, Am, L))])
 
     def values(self, x):
         m, N = self.m, self.N
@@ -500,7 +528,8 @@ class _Transcription:
         T = float(x[0])
         Z = np.reshape(x[o[1] : o[2]], (m.nz, N + 1), order="F")
         A = np.reshape(x[o[2] : o[3]], (m.nu, N + 1), order="F")
-        return T, Z, A
+        Am = np.reshape(x[o[3] : o[4]], (m.nu, N), order="F")
+        return T, Z, A, Am
 
 
 # ---------------------------------------------------------------------------------------------
@@ -606,25 +635,30 @@ def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
 
 
 def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int,
-                  mesh: np.ndarray | None = None) -> Motion:
+                  mesh: np.ndarray | None = None, Am: np.ndarray | None = None) -> Motion:
     """The collocated motion on ``per`` uniform samples per interval of the mesh (node
-    fractions ``mesh``, None: uniform): controls linear, rates quadratic and angles cubic on
-    each interval (exact), x and y integrated by 3-point Gauss-Legendre quadrature per sample
-    step."""
+    fractions ``mesh``, None: uniform): controls quadratic through the nodes' ``A`` and the
+    midpoints' ``Am`` (None: linear), rates cubic and angles quartic on each interval (exact),
+    x and y integrated by 3-point Gauss-Legendre quadrature per sample step."""
     N = Z.shape[1] - 1
     tn = T * (uniform_mesh(N) if mesh is None else np.asarray(mesh, dtype=float))
     tn[-1] = T
     hk = np.diff(tn)
     nq = model.nq
 
+    if Am is None:
+        Am = 0.5 * (A[:, :-1] + A[:, 1:])
+
     def state(tt, k):
         h = hk[k]
         sg = (tt - tn[k]) / h
-        a0, da = A[:, k], A[:, k + 1] - A[:, k]
+        l_, i1, i2 = _lagrange(sg)
+        ctl = (A[:, k], Am[:, k], A[:, k + 1])
         rate0 = Z[nq:, k]  # v, w, qad at node k
-        acc = a0 + da * sg
-        rate = rate0 + h * (a0 * sg + da * sg**2 / 2)
-        ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * (a0[1:] * sg**2 / 2 + da[1:] * sg**3 / 6)
+        acc = sum(c * a for c, a in zip(l_, ctl, strict=True))
+        rate = rate0 + h * sum(c * a for c, a in zip(i1, ctl, strict=True))
+        ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * sum(
+            c * a[1:] for c, a in zip(i2, ctl, strict=True))
         return ang, rate, acc
 
     sub = np.arange(per) / per
