@@ -167,7 +167,7 @@ def _translation(T=2.0, v=1.0, n=2001) -> tuple:
 
 def test_point_clearance_follows_the_motion_between_points():
     """A pure translation at 1 m/s: a body point moves v dt between neighbouring points, so
-    the clearance is 1 mm + 0.75 v dt there (the points at 1/4, 1/2, 3/4 of each interval),
+    the clearance is 1 mm + v dt / 2 there (the points at 1/4, 1/2, 3/4 of each interval),
     at a node the larger of its two intervals', and never above the model's (2 cm)."""
     problem, motion = _translation()
     model = Tr._Model(problem, 0.02)
@@ -181,8 +181,8 @@ def test_point_clearance_follows_the_motion_between_points():
         np.testing.assert_allclose(c[N + 1 + j * N : N + 1 + (j + 1) * N], want, rtol=1e-9)
     nodes = c[: N + 1]
     np.testing.assert_allclose(nodes[1:-1], np.maximum(want[:-1], want[1:]), rtol=1e-9)
-    assert nodes[50] == pytest.approx(1e-3 + 0.75 * 0.025)  # the coarse side's
-    assert nodes[10] == pytest.approx(1e-3 + 0.75 * 0.005)
+    assert nodes[50] == pytest.approx(1e-3 + C._CLEAR_STEP * 0.025)  # the coarse side's
+    assert nodes[10] == pytest.approx(1e-3 + C._CLEAR_STEP * 0.005)
     fast = _translation(v=2.0)[1]  # 50 mm between the coarse points: the model's 2 cm
     assert C.point_clearance(model, mesh, fast)[50] == pytest.approx(0.02)
 
@@ -215,3 +215,20 @@ def test_contact_mesh_splits_the_intervals_near_an_obstacle():
     near = C._interval_min(dist - 2.0 * C.point_clearance(model, mesh, res.motion), 12) < 0
     assert 0 < near.sum() < 12
     np.testing.assert_allclose(added, 0.5 * (mesh[:-1] + mesh[1:])[near], atol=1e-12)
+
+
+def test_violations_between_the_points_name_their_intervals():
+    """A torque 1e-4 (relative) above its bound at one sample flags the interval holding it
+    (both at a node); 3e-5 above is forgiven (the verification allows 1e-4)."""
+    problem, motion = _translation()  # 2,001 samples: 100 intervals of 20
+    model = Tr._Model(problem, 0.02)
+    bound = float(problem.limits.tau_max[0])
+    assert not C._violations(model, motion, 20).any()
+    for sample, want in ((505, [25]), (500, [24, 25])):
+        tau = motion.tau.copy()
+        tau[sample, 0] = bound * (1 + 1e-4)
+        bad = C._violations(model, dataclasses.replace(motion, tau=tau), 20)
+        np.testing.assert_array_equal(np.flatnonzero(bad), want)
+    tau = motion.tau.copy()
+    tau[505, 0] = bound * (1 + 3e-5)
+    assert not C._violations(model, dataclasses.replace(motion, tau=tau), 20).any()

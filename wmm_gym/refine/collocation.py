@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from wmm_gym.geometry import collision
+from wmm_gym.model import dynamics
 from wmm_gym.refine.transcription import (
     _INNER,
     _POINTS,
@@ -86,9 +87,10 @@ _MU_REFINE = 1e-4
 #: start); re-solves allowed when the optimum comes close to a point left out
 _DROP_REFINE = 0.3
 _DROP_RETRIES = 2
-#: a refined mesh is not started unless the time left is this many times the last refined
-#: mesh's solve (after the first mesh: one of its cold solves)
-_NEXT_MESH_COST = 1.5
+#: a doubled mesh is not started unless the time left is this many times the last refined
+#: mesh's solve (after the first mesh: one of its cold solves; a solve took 2-2.2 times its
+#: half's on p4), a mesh split near a contact only unless it is half that times its growth
+_NEXT_MESH_COST = 2.2
 #: the part of the time left that a first-mesh start after one that converged may take
 _OTHER_START_SHARE = 0.2
 
@@ -155,11 +157,12 @@ def _points_guess(model: _Model, mesh: np.ndarray, guess: Motion):
 
 #: on refined meshes, the clearance at a point is this (m) plus ``_CLEAR_STEP`` times the
 #: largest motion of a body point to a neighbouring point (from the guess): each point's bodies
-#: grown by half the motion to their neighbours cover the motion between them (MODEL.md's
-#: sampling argument), the rest is room for the verification's own growth and for the optimum
-#: moving faster than its guess
+#: grown by half the motion to the farther neighbour cover the motion between them (the
+#: collision module's growth, MODEL.md's sampling argument); the millimetre is room for the
+#: verification's own growth and for the optimum moving faster than its guess (p4 verified
+#: with 4-5 mm of margin where the clearance kept was smallest)
 _CLEAR_MIN = 1e-3
-_CLEAR_STEP = 0.75
+_CLEAR_STEP = 0.5
 
 
 def point_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarray:
@@ -242,6 +245,52 @@ class _Run:
         raise AssertionError("unreachable")
 
 
+#: a mesh's optimum is re-solved with the intervals split where its dense motion exceeds a
+#: torque, rate or acceleration bound by more than this (relative), or Phi < -this / 10 (half
+#: the verification's tolerances), at most ``_REPAIRS`` times
+_EXCESS = 5e-5
+_REPAIRS = 2
+
+
+def _violations(model: _Model, motion: Motion, per: int) -> np.ndarray:
+    """(N,) bool: the intervals (``per`` samples each) where the dense motion exceeds a bound
+    between the points by more than the verification would forgive (:data:`_EXCESS`)."""
+    lim = model.problem.limits
+    coef = dynamics.coefficients(model.robot, motion.q[None], motion.qd[None],
+                                 motion.qdd[None])
+    bad = np.zeros(len(motion), bool)
+    for v, lo, hi in ((motion.tau, lim.tau_min, lim.tau_max),
+                      (coef.nu_xi[0], lim.v_min, lim.v_max),
+                      (coef.nu_xixi[0], lim.a_min, lim.a_max)):
+        ref = np.maximum(np.abs(lo), np.abs(hi))
+        ref = np.where(np.isfinite(ref) & (ref > 0), ref, 1.0)
+        with np.errstate(invalid="ignore"):
+            over = np.maximum(v - hi, lo - v) / ref
+        bad |= np.nan_to_num(over, nan=-1.0).max(axis=1) > _EXCESS
+    if model.problem.stability:
+        bad |= coef.phi(1.0)[0] < -0.1 * _EXCESS
+    N = (len(motion) - 1) // per
+    idx = np.arange(N)[:, None] * per + np.arange(per + 1)
+    return bad[idx].any(axis=1)
+
+
+def _repaired(run: _Run, out: tuple) -> tuple:
+    """The optimum ``out`` re-solved with the intervals split where it exceeds a bound between
+    the points (:func:`_violations`), while time is left; the last that converged."""
+    for _ in range(_REPAIRS):
+        bad = _violations(run.model, out[2], run.per)
+        if not bad.any():
+            break
+        left = run.left()
+        if left is not None and left <= 1.0:
+            break
+        fixed, _ = run.solve(_split(out[3], bad), out[2], _MU_REFINE, "repair", _DROP_REFINE)
+        if fixed is None:
+            break
+        out = fixed
+    return out
+
+
 def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
     """Solve the first mesh from every start while time is left; ``run.best`` the best
     converged (least J). Returns the message of a failure (empty when one converged)."""
@@ -258,7 +307,8 @@ def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
             run.best, seconds = out, run.seconds
     if run.best is None:
         return "; ".join(msgs)
-    run.mesh.append((N, run.best[0]))
+    run.best = _repaired(run, run.best)
+    run.mesh.append((len(run.best[3]) - 1, run.best[0]))
     # the first refinement, warm from this optimum, takes about as long as one cold solve here
     run.next_cost = seconds
     return ""
@@ -322,16 +372,20 @@ def collocate(
     N = int(nodes) if nodes else max(24, int(round(6 * warm.T)))
     msg = _first_mesh(run, N, warm)
     ok = not msg
+    if ok:
+        N = len(run.best[3]) - 1
     run.derived = derived_clearance
     doubled = False  # the last mesh doubled the one before (T's change measures the error)
     while ok:
         if doubled and _settled(run.mesh, mesh_tol):
             msg = f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to {N}"
             break
-        mesh, doubling = _split(run.best[3], np.ones(N, bool)), True
+        mesh, doubling = _split(run.best[3], np.ones(len(run.best[3]) - 1, bool)), True
+        if local:  # and the intervals near a contact split once more
+            mesh = contact_mesh(mesh, run.best[2], model)
         left = run.left()
         fits = left is None or left > max(1.0, run.next_cost)
-        if local and (not fits or 2 * N > max_nodes):
+        if local and (not fits or len(mesh) - 1 > max_nodes):
             # no time (or room) for the doubling: the intervals near a contact split instead,
             # a few intervals that lower the clearance there (a cheaper mesh)
             split = contact_mesh(run.best[3], run.best[2], model)
@@ -350,7 +404,8 @@ def collocate(
         if out is None:
             ok, msg = False, f"IPOPT: {status} on N = {N}"
             break
-        run.best, doubled = out, doubling
+        out = _repaired(run, out)
+        run.best, doubled, N = out, doubling, len(out[3]) - 1
         run.mesh.append((N, out[0]))
         run.next_cost = _NEXT_MESH_COST * run.seconds
     history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)

@@ -69,6 +69,11 @@ _BIG = 1e6  # stands in for an infinite bound in scaled rows
 _ET_MARGIN = 1e-3  # relative tightening of E/T <= et_max: Boole's rule on the points is not
 # the verification's trapezoid on the dense motion (they differed by 2e-4 on p3-et, N = 45)
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
+#: weight (s^5 / rad^2) of the penalty on the midpoint controls' departure from the line
+#: through the nodes' (without it the optimum wiggled between the points: p7-carry's Phi fell
+#: to -5e-4 inside intervals where the ZMP bound held at all five points, -1.2e-4 with it;
+#: 1e-3 left -5e-5 but led p5a's first mesh to a worse optimum, 5.21 s against 4.83 s)
+_BEND = 1e-4
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
 _POINTS = 1 + len(_INNER)
 _ALWAYS = -1  # row group of the path rows never dropped
@@ -424,6 +429,7 @@ class _Transcription:
         # (per interval, weighed by its fraction of T: 1 / N on a uniform mesh)
         wt = ca.DM(np.tile(np.sqrt(2.0 * frac), (m.nu, 1)))
         smooth = _SMOOTH * (ca.sumsqr((Am - Ak) * wt) + ca.sumsqr((Ak1 - Am) * wt))
+        smooth = smooth + _BEND * ca.sumsqr((Am - 0.5 * (Ak + Ak1)) * wt)  # (J: without them)
         self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
         self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
         self.goal_theta = goal_theta
