@@ -114,14 +114,16 @@ def test_straight_drive_is_bang_bang():
 
 
 def _motion_checks(problem, m: Motion):
-    """Dense resampling of the returned motion (10 x its own density, linear in q's second
-    derivative) checked by the numpy dynamics; consistency of q, qd, qdd."""
-    robot = problem.robot
+    """Dense resampling of the returned motion (10 x its own density, quintic Hermite in
+    (q, qd, qdd): the controls are quadratic between the nodes, so a linear interpolation of
+    qdd would err by more than the tolerance) checked by the numpy dynamics; consistency of q,
+    qd, qdd."""
+    from scipy.interpolate import BPoly
+
     t = np.linspace(0.0, m.T, 10 * len(m.t))
-    # re-integrate from the accelerations (piecewise linear): an independent resampling
-    q = np.stack([np.interp(t, m.t, m.q[:, i]) for i in range(robot.nq)], 1)
-    qd = np.stack([np.interp(t, m.t, m.qd[:, i]) for i in range(robot.nq)], 1)
-    qdd = np.stack([np.interp(t, m.t, m.qdd[:, i]) for i in range(robot.nq)], 1)
+    poly = BPoly.from_derivatives(m.t, np.stack([m.q, m.qd, m.qdd], axis=1))
+    q, qd, qdd = poly(t), poly.derivative(1)(t), poly.derivative(2)(t)
+    robot = problem.robot
     tau = dynamics.coefficients(robot, q[None], qd[None], qdd[None]).tau(1.0)[0]
     lim = problem.limits
     ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
@@ -169,7 +171,8 @@ def test_p5a_mpp_with_stability_and_obstacles():
     p = ev.problem
     res = collocate(p, warm, nodes=60, max_nodes=60)  # one mesh: the check, not the optimum
     m = res.motion
-    assert m is not None and res.mesh[0][0] == 60, res.message
+    # (its intervals split where the motion exceeded a bound between the points)
+    assert m is not None and len(res.mesh) == 1 and res.mesh[0][0] >= 60, res.message
     assert m.T < tr.T
     assert _motion_checks(p, m) <= 1e-4
     coef = dynamics.coefficients(p.robot, m.q[None], m.qd[None], m.qdd[None])
