@@ -249,7 +249,7 @@ class _Run:
 #: torque, rate or acceleration bound by more than this (relative), or Phi < -this / 10 (half
 #: the verification's tolerances), at most ``_REPAIRS`` times
 _EXCESS = 5e-5
-_REPAIRS = 2
+_REPAIRS = 4
 
 
 def _violations(model: _Model, motion: Motion, per: int) -> np.ndarray:
