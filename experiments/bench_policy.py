@@ -34,18 +34,17 @@ import numpy as np
 
 def throughput(family: str = "p2", num_envs: int = 64, seconds: float = 10.0, **env) -> dict:
     """Steps per second (wall clock) of a ``randomize=True`` vector env over ``family``'s pool
-    (built first and every task seen once by the workers, not timed), with random residual
-    actions of std 0.3."""
+    (built first and sent to the workers, not timed), with random residual actions of std
+    0.3."""
     from experiments.policy import make_env
 
     kw = {"pool_size": 256, **env}
     venv = make_env(family, num_envs, 0, **kw)
     try:
-        for i in range(len(venv.pool)):
-            venv.pool[i]
+        venv.hold_pool()  # built, and held by the workers
         d = venv.single_action_space.shape[0]
         rng = np.random.default_rng(0)
-        for _ in range(4 * len(venv.pool) // num_envs):  # warm: the workers hold the tasks
+        for _ in range(8):  # warm
             venv.step(np.zeros((num_envs, d), dtype=np.float32))
         n, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:

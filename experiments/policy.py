@@ -248,9 +248,8 @@ def train_policy(
     write_json(out / "config.json", config)
     t_build = time.monotonic()
     venv = make_env(family, num_envs, seed, workers=workers, **env_kwargs)
-    pool = venv.unwrapped.pool if hasattr(venv, "unwrapped") else venv.pool
-    for i in range(len(pool)):  # build the train pool before the clock starts
-        pool[i]
+    # build the train pool and send it to the evaluation workers before the clock starts
+    (venv.unwrapped if hasattr(venv, "unwrapped") else venv).hold_pool()
     config["pool_build_s"] = round(time.monotonic() - t_build, 1)
     model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **config["sb3"])
     cb = _callback(out, time.monotonic() + 60.0 * minutes, 60.0 * checkpoint_minutes)

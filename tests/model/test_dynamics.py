@@ -357,3 +357,28 @@ def test_traced_program_equals_eager_physics(name):
         want = getattr(coef, field)
         got = np.stack([np.broadcast_to(c, q.shape[:2]) for c in comps], -1)
         close(got if want.ndim == 3 else got[..., 0], want, rtol=1e-12)
+
+
+def test_equal_robots_share_one_traced_program_and_give_equal_numbers():
+    """A robot unpickled in a worker process is another object with the same values: it reuses
+    the program traced for the original (no new trace) and gives the same numbers bit for bit;
+    a robot with other values gets its own."""
+    import pickle
+
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    ev = Evaluator("p2")
+    robot = ev.robot
+    copy = pickle.loads(pickle.dumps(robot))
+    assert copy is not robot
+    prof = ev.parametrisation.profiles(ev.initial_guess()[None])
+    a = dyn.coefficients(robot, prof.q, prof.q_xi, prof.q_xixi)
+    n = len(dyn._PROGRAMS)
+    b = dyn.coefficients(copy, prof.q, prof.q_xi, prof.q_xixi)
+    assert len(dyn._PROGRAMS) == n
+    for f in ("D_tau", "Q_tau", "H0", "nu_xi"):
+        np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
+    heavier = dataclasses.replace(robot, platform_mass=robot.platform_mass + 1.0)
+    assert dyn._content_key(heavier) != dyn._content_key(robot)
+    c = dyn.coefficients(heavier, prof.q, prof.q_xi, prof.q_xixi)
+    assert not np.array_equal(c.D_tau, a.D_tau)

@@ -102,3 +102,20 @@ def test_workers_with_a_part_here_give_the_same_numbers_and_raise_its_errors():
         _assert_equal(w.certified(X, problems), here)  # the worker's pipe still in step
     finally:
         w.close()
+
+
+def test_held_evaluators_are_not_sent_again_and_give_the_same_numbers(monkeypatch):
+    pool, tasks, X = _batch(3, 7, seed=4)
+    evs = [pool[i].evaluator for i in range(len(pool))]
+    here = certified_batch(evs, tasks, X)
+    problems = [pool[int(t)].evaluator for t in tasks]
+    w = Workers(1, here=True)
+    try:
+        w.hold(evs)
+        sent = []
+        post = w._post
+        monkeypatch.setattr(w, "_post", lambda k, msg: (sent.append(msg), post(k, msg))[1])
+        _assert_equal(w.certified(X, problems), here)
+        assert sent and all(not msg[1] for msg in sent)  # no evaluator in the batches
+    finally:
+        w.close()

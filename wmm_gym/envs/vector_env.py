@@ -210,8 +210,18 @@ class WMMVectorEnv(VectorEnv):
             )
         return tuple(frames)
 
+    def hold_pool(self) -> None:
+        """Build every task of the pool (if any) and, with ``workers`` > 1, send their
+        evaluators to the worker processes now, so that no step waits on sending one (about
+        5 ms each): call it before timing or training."""
+        if self.pool is None:
+            return
+        evaluators = [self.pool[i].evaluator for i in range(len(self.pool))]
+        if self._workers is not None:
+            self._workers.hold(evaluators)
+
     def close_extras(self, **kwargs: Any) -> None:
-        """Stops the evaluation workers (``workers`` > 0)."""
+        """Stops the evaluation workers (``workers`` > 1)."""
         if self._workers is not None:
             self._workers.close()
             self._workers = None

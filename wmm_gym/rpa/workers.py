@@ -37,6 +37,10 @@ def _serve(conn) -> None:
         if msg == "ping":
             conn.send(("ok", None))
             continue
+        if msg[0] == "hold":  # evaluators sent ahead of their batches
+            evaluators.update(msg[1])
+            conn.send(("ok", None))
+            continue
         clear, new, keys, X = msg
         try:
             if clear:
@@ -122,6 +126,22 @@ class Workers:
         parts += [(reply[1], np.arange(cuts[w + h], cuts[w + h + 1]))
                   for w, reply in enumerate(replies)]
         return merge_evaluations(parts, B)
+
+    def hold(self, evaluators: Sequence[Evaluator]) -> None:
+        """Send ``evaluators`` to every worker ahead of their batches (e.g. a task pool, once it
+        is built): a batch then carries only its candidates. At most ``CACHE`` are kept."""
+        if self._conns is None:
+            raise RuntimeError("the evaluation workers are closed")
+        for w, known in enumerate(self._known):
+            new = {}
+            for e in evaluators:
+                if id(e) not in known and len(known) < CACHE:
+                    known[id(e)] = new[id(e)] = e
+            self._post(w, ("hold", new))
+        for w in range(len(self._conns)):
+            reply = self._receive(w)
+            if reply[0] != "ok":
+                raise RuntimeError(f"evaluation worker {w}: {reply[1]}: {reply[2]}")
 
     def _send(self, w: int, X: np.ndarray, evaluators: Sequence[Evaluator]) -> None:
         known = self._known[w]
