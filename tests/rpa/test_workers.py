@@ -88,11 +88,15 @@ def test_vector_env_with_workers_steps_as_without():
         gym.make_vec("RPA-WMM-v0", num_envs=2, workers=-1)
 
 
-def test_workers_with_a_part_here_give_the_same_numbers_and_raise_its_errors():
-    pool, tasks, X = _batch(4, 11, seed=2)
+def _here_case(n_tasks, rows, seed):
+    """(distinct evaluators, row evaluators, X, the in-process result) of a batch."""
+    pool, tasks, X = _batch(n_tasks, rows, seed=seed)
     evs = [pool[i].evaluator for i in range(len(pool))]
-    here = certified_batch(evs, tasks, X)
-    problems = [pool[int(t)].evaluator for t in tasks]
+    return evs, [pool[int(t)].evaluator for t in tasks], tasks, X, certified_batch(evs, tasks, X)
+
+
+def test_workers_with_a_part_here_give_the_same_numbers_and_raise_its_errors():
+    evs, problems, tasks, X, here = _here_case(4, 11, 2)
     w = Workers(1, here=True)
     try:
         _assert_equal(w.certified(X, problems), here)
@@ -105,10 +109,7 @@ def test_workers_with_a_part_here_give_the_same_numbers_and_raise_its_errors():
 
 
 def test_held_evaluators_are_not_sent_again_and_give_the_same_numbers(monkeypatch):
-    pool, tasks, X = _batch(3, 7, seed=4)
-    evs = [pool[i].evaluator for i in range(len(pool))]
-    here = certified_batch(evs, tasks, X)
-    problems = [pool[int(t)].evaluator for t in tasks]
+    evs, problems, _, X, here = _here_case(3, 7, 4)
     w = Workers(1, here=True)
     try:
         w.hold(evs)
