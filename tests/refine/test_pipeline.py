@@ -108,3 +108,23 @@ def test_an_infeasible_candidate_keeps_its_rpa_motion_at_the_least_violating_T(e
     assert out.stage == "rpa" and "infeasible" in out.reason
     tr = ev.trajectory(x)
     assert np.isfinite(out.motion.T) and out.motion.T == pytest.approx(float(tr.t[-1]))
+
+
+def test_a_motion_a_little_too_fast_is_slowed_until_it_verifies(ev):
+    """A verified time-optimal motion made 0.1 % faster breaks a torque bound; slowed
+    uniformly (the same path) it verifies again, at a T between the two; 5 % too fast is
+    beyond the slow-downs tried."""
+    R = pipeline.refine(ev, ev.initial_guess(), collocation=False, forward=False)
+    assert R.stage == "retimed"
+    m, problem, opts = R.motion, ev.problem, {"forward": False}
+    K = (len(m) - 1) // 10
+    fast = pipeline.slow_motion(problem, m, 0.999)
+    rep = pipeline.verify(problem, fast, mesh_points=K, **opts)
+    assert not rep.ok and "torque" in rep.reason
+    (slow, srep), k = pipeline.slowed_to_verify(problem, fast, K, opts, rep)
+    assert srep.ok and k > 1.0 and slow.T == pytest.approx(fast.T * k)
+    assert fast.T < slow.T <= m.T * 1.02
+    np.testing.assert_array_equal(slow.q, fast.q)  # the same path
+    faster = pipeline.slow_motion(problem, m, 0.95)
+    rep = pipeline.verify(problem, faster, mesh_points=K, **opts)
+    assert pipeline.slowed_to_verify(problem, faster, K, opts, rep) is None

@@ -260,11 +260,46 @@ def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_o
         return StageReport("collocation", dense.T, float("nan"), False, why, mesh=mesh), None
     # the collocation chooses its own final arm configuration for an MPP goal
     rep = verify(problem, dense, mesh_points=N, **verify_opts)
+    if not rep.ok:  # a bound of the dynamics broken by a little: the motion a little slower
+        slow = slowed_to_verify(problem, dense, N, verify_opts, rep)
+        if slow is not None:
+            (dense, rep), k = slow
+            note = "; ".join(filter(None, [note, f"slowed by {k:g} to verify"]))
     J, _ = motion_cost(problem, dense)
     if not rep.ok:
         return StageReport("collocation", dense.T, J, False, f"collocation {rep.reason}",
                            verify=rep, mesh=mesh), None
     return StageReport("collocation", dense.T, J, True, note, verify=rep, mesh=mesh), dense
+
+
+#: uniform slow-downs (T times k) tried on a motion that fails only bounds of the dynamics
+SLOWDOWNS = (1.0005, 1.001, 1.002, 1.005, 1.01, 1.02)
+_DYNAMIC_CHECKS = frozenset({"torque", "velocity", "acceleration", "stability", "et"})
+
+
+def slow_motion(problem, m: Motion, k: float) -> Motion:
+    """``m`` uniformly slowed: times x k, rates / k, accelerations / k^2, torques recomputed by
+    the project's dynamics (the same path, so the geometry is unchanged)."""
+    qd, qdd = m.qd / k, m.qdd / (k * k)
+    c = dynamics.coefficients(problem.robot, m.q[None], qd[None], qdd[None])
+    return Motion(t=m.t * k, q=m.q, qd=qd, qdd=qdd, tau=c.D_tau[0] + c.Q_tau[0], T=m.T * k)
+
+
+def slowed_to_verify(problem, m: Motion, mesh_points: int, verify_opts, rep):
+    """((motion, its report), k) of the least slow-down in :data:`SLOWDOWNS` that verifies
+    ``m``, when ``rep`` (its failed verification) names only bounds of the dynamics; else
+    None."""
+    failed = {k for k, v in rep.margins.items() if not v >= 0}
+    if not failed or not failed <= _DYNAMIC_CHECKS:
+        return None
+    for k in SLOWDOWNS:
+        cand = slow_motion(problem, m, k)
+        r = verify(problem, cand, mesh_points=mesh_points, **verify_opts)
+        if r.ok:
+            return (cand, r), k
+        if not {n for n, v in r.margins.items() if not v >= 0} <= _DYNAMIC_CHECKS:
+            return None
+    return None
 
 
 def _resample(problem, m: Motion, samples: int, retiming: Retiming | None) -> Motion:
