@@ -359,26 +359,25 @@ def test_traced_program_equals_eager_physics(name):
         close(got if want.ndim == 3 else got[..., 0], want, rtol=1e-12)
 
 
-def test_equal_robots_share_one_traced_program_and_give_equal_numbers():
-    """A robot unpickled in a worker process is another object with the same values: it reuses
-    the program traced for the original (no new trace) and gives the same numbers bit for bit;
-    a robot with other values gets its own."""
+def test_equal_robots_unpickled_are_one_object_sharing_one_traced_program():
+    """Robots unpickled in a process (e.g. with each evaluator sent to a worker) are one object
+    when equal: they reuse one traced program and give the original's numbers bit for bit; a
+    robot with other values stays another object."""
     import pickle
 
     from wmm_gym.rpa.evaluator import Evaluator
 
     ev = Evaluator("p2")
     robot = ev.robot
-    copy = pickle.loads(pickle.dumps(robot))
-    assert copy is not robot
+    a_copy, b_copy = pickle.loads(pickle.dumps(robot)), pickle.loads(pickle.dumps(robot))
+    assert a_copy is b_copy and a_copy is not robot
     prof = ev.parametrisation.profiles(ev.initial_guess()[None])
     a = dyn.coefficients(robot, prof.q, prof.q_xi, prof.q_xixi)
+    b = dyn.coefficients(a_copy, prof.q, prof.q_xi, prof.q_xixi)
     n = len(dyn._PROGRAMS)
-    b = dyn.coefficients(copy, prof.q, prof.q_xi, prof.q_xixi)
+    dyn.coefficients(b_copy, prof.q, prof.q_xi, prof.q_xixi)
     assert len(dyn._PROGRAMS) == n
     for f in ("D_tau", "Q_tau", "H0", "nu_xi"):
         np.testing.assert_array_equal(getattr(a, f), getattr(b, f))
     heavier = dataclasses.replace(robot, platform_mass=robot.platform_mass + 1.0)
-    assert dyn._content_key(heavier) != dyn._content_key(robot)
-    c = dyn.coefficients(heavier, prof.q, prof.q_xi, prof.q_xixi)
-    assert not np.array_equal(c.D_tau, a.D_tau)
+    assert pickle.loads(pickle.dumps(heavier)) is not a_copy

@@ -74,7 +74,7 @@ one per call. A caller checking many batches of one problem (the evaluator) hold
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -382,40 +382,14 @@ def _report(kinds, step, max_step) -> CollisionReport:
 
 
 def same_robot_and_floor(a: CollisionModel, b: CollisionModel) -> bool:
-    """Whether ``a`` and ``b`` check the same robot on the same floor with the same tolerance
-    (they may differ in their obstacles): :func:`group_margins` can serve both in one batch."""
+    """Whether ``a`` and ``b`` check the same robot (object: equal robots unpickled in one
+    process are one) on the same floor with the same tolerance (they may differ in their
+    obstacles): :func:`group_margins` can serve both in one batch."""
     return a is b or (
         a.floor == b.floor
         and a.problem.collision_tolerance == b.problem.collision_tolerance
-        and (a.robot is b.robot or _same_robot(a.robot, b.robot))
+        and a.robot is b.robot
     )
-
-
-_SAME_ROBOT: dict[tuple[int, int], tuple] = {}
-
-
-def _same_robot(a, b) -> bool:
-    """Whether robots ``a`` and ``b`` (frozen) hold equal values, remembered per pair."""
-    hit = _SAME_ROBOT.get((id(a), id(b)))
-    if hit is None or hit[0] is not a or hit[1] is not b:
-        if len(_SAME_ROBOT) > 10_000:
-            _SAME_ROBOT.clear()
-        hit = _SAME_ROBOT[(id(a), id(b))] = (a, b, _equal_values(a, b))
-    return hit[2]
-
-
-def _equal_values(a, b) -> bool:
-    if a is b:
-        return True
-    if is_dataclass(a) and type(a) is type(b):
-        return all(_equal_values(getattr(a, f.name), getattr(b, f.name)) for f in fields(a))
-    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
-        return bool(np.array_equal(a, b))
-    if isinstance(a, (tuple, list)) and type(a) is type(b):
-        return len(a) == len(b) and all(_equal_values(x, y) for x, y in zip(a, b, strict=True))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_equal_values(a[k], b[k]) for k in a)
-    return bool(a == b)
 
 
 def group_margins(models, groups, q: np.ndarray, *, cap: float = CLEARANCE_CAP) -> CollisionReport:

@@ -36,9 +36,8 @@ whole (B, S) arrays (experiments/bench_dynamics.py compares it with Pinocchio).
 from __future__ import annotations
 
 import functools
-import hashlib
 import operator
-from dataclasses import dataclass, fields, is_dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -686,53 +685,17 @@ def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
 
 
 _PROGRAMS: dict[tuple, tuple] = {}
-_CONTENT_KEYS: dict[int, tuple] = {}
-
-
-def _content_key(robot: RobotModel) -> bytes:
-    """A digest of the robot's content (robots are frozen), remembered per robot object."""
-    hit = _CONTENT_KEYS.get(id(robot))
-    if hit is None or hit[0] is not robot:
-        if len(_CONTENT_KEYS) > 4096:
-            _CONTENT_KEYS.clear()
-        h = hashlib.sha256()
-        _digest(robot, h)
-        hit = _CONTENT_KEYS[id(robot)] = (robot, h.digest())
-    return hit[1]
-
-
-def _digest(obj, h) -> None:
-    """Feed the values of ``obj`` (dataclasses, arrays, sequences, mappings, scalars) to ``h``."""
-    if is_dataclass(obj):
-        h.update(type(obj).__qualname__.encode())
-        for f in fields(obj):
-            h.update(f.name.encode())
-            _digest(getattr(obj, f.name), h)
-    elif isinstance(obj, np.ndarray):
-        h.update(f"{obj.dtype.str}{obj.shape}".encode())
-        h.update(np.ascontiguousarray(obj).tobytes())
-    elif isinstance(obj, (tuple, list)):
-        h.update(f"{type(obj).__name__}{len(obj)}".encode())
-        for v in obj:
-            _digest(v, h)
-    elif isinstance(obj, dict):
-        h.update(f"dict{len(obj)}".encode())
-        for k in sorted(obj, key=repr):
-            h.update(repr(k).encode())
-            _digest(obj[k], h)
-    else:
-        h.update(repr(obj).encode())
 _BLOCK = 4096  # samples per block: keeps the program's buffers in cache (measured: 2048-8192)
 
 
 def _program(robot: RobotModel, equations) -> tuple[_Program, tuple[str, ...], tuple[int, ...]]:
     """The traced program of ``equations(robot, q, q_xi, q_xixi) -> {field: components}``, with
-    its field names and their numbers of components; cached per robot (by its content: equal
-    robots, e.g. copies unpickled in a worker process, share one program). Inputs: the
-    3 (3 + na) columns of q, q_xi, q_xixi."""
-    key = (_content_key(robot), equations)
+    its field names and their numbers of components; cached per robot object (equal robots
+    unpickled in one process are one object: :class:`RobotModel`'s ``__reduce__``). Inputs:
+    the 3 (3 + na) columns of q, q_xi, q_xixi."""
+    key = (id(robot), equations)
     hit = _PROGRAMS.get(key)
-    if hit is not None:
+    if hit is not None and hit[0] is robot:
         return hit[1:]
     n = robot.nq
     tape = _Tape(3 * n)

@@ -23,8 +23,10 @@ only yaws (the platform, and links behind vertical joints only); a wheel needs
 
 from __future__ import annotations
 
+import pickle
 import re
-from dataclasses import dataclass, field
+import weakref
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +68,16 @@ class Link:
     capsule_radius: float
 
 
+_INTERNED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def _interned(values: tuple) -> RobotModel:
+    """The robot of these field values: the one already in this process if an equal one is."""
+    robot = RobotModel(*values)
+    key = pickle.dumps(values[:-1], protocol=5)  # the values but ``source``
+    return _INTERNED.setdefault(key, robot)
+
+
 @dataclass(frozen=True)
 class RobotModel:
     """A wheeled mobile manipulator (platform + wheels + serial arm). Immutable.
@@ -98,6 +110,12 @@ class RobotModel:
     links: tuple[Link, ...]
     ee_offset: np.ndarray
     source: str = field(default="", compare=False)
+
+    def __reduce__(self):
+        # unpickled (e.g. in a worker process), equal robots become one object, so that what
+        # is cached per robot object (the dynamics' traced programs) and the checks that
+        # tasks share a robot (``is``) hold across the evaluators sent one by one
+        return _interned, (tuple(getattr(self, f.name) for f in fields(self)),)
 
     @property
     def na(self) -> int:
