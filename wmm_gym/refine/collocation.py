@@ -7,9 +7,11 @@ of eq. (7)), solves it from the warm start given and from the same with its arm 
 on a uniform mesh, and doubles the mesh of the better optimum, each solve warm-started from the
 previous one, until T changes by less than ``mesh_tol`` (relative) or the time budget ends.
 When the budget (or ``max_nodes``) leaves no room for a doubling, the intervals near a contact
-are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes the clearance
-kept at a point follows from how far the bodies move to the neighbouring points
-(:func:`point_clearance`), not the fixed ``collision_tolerance`` of the first mesh.
+are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes each point's
+separating lines also hold the bodies at the next point (sweep rows), and the clearance kept at
+a point is 1 mm plus twice the bend of the motion away from its chords there
+(:func:`sweep_clearance`), not the fixed ``collision_tolerance`` of the first mesh (nor half the
+motion to the neighbouring points, :func:`point_clearance`, the scheme without sweep rows).
 """
 
 from __future__ import annotations
@@ -181,6 +183,40 @@ def point_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarra
     return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
 
 
+#: with sweep rows (:class:`_Transcription`'s ``sweep``), the clearance at a point is
+#: ``_CLEAR_MIN`` plus this times the largest bend of a body point's path away from its chord
+#: between the point and the next (from the guess: the optimum moves faster than its guess)
+_BEND_FACTOR = 2.0
+
+
+def sweep_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarray:
+    """(K,) the clearance at every point of the mesh, in the transcription's order, when each
+    point's separating lines also hold the bodies at the next point: 1 mm plus twice the
+    guess's largest distance, at the middle of the step to the next point, of a body point
+    (footprint corner, capsule end) from the chord between its places at the two points (the
+    bend that the chord argument leaves uncovered); never above the model's clearance."""
+    tk = guess.T * np.asarray(mesh, dtype=float)
+    N = len(tk) - 1
+    t = np.r_[(tk[:-1, None] + np.diff(tk)[:, None] * np.r_[0.0, _INNER]).ravel(), tk[-1]]
+    tm = 0.5 * (t[:-1] + t[1:])
+
+    def points(tt):
+        q = np.stack([np.interp(tt, guess.t, guess.q[:, i]) for i in range(guess.q.shape[1])], 1)
+        a, b = collision.capsule_endpoints(model.robot, q)
+        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
+        fp = np.asarray(model.robot.footprint, float)
+        corners = np.stack([q[:, :1] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
+                            q[:, 1:2] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1],
+                            np.zeros((len(q), len(fp)))], -1)
+        return np.concatenate([corners, a, b], axis=1)  # (len, k, 3)
+
+    P, Pm = points(t), points(tm)
+    bend = np.linalg.norm(Pm - 0.5 * (P[:-1] + P[1:]), axis=-1).max(axis=1)  # (4N,)
+    c = np.minimum(_CLEAR_MIN + _BEND_FACTOR * np.r_[bend, bend[-1]], model.clearance)
+    inner = c[:-1].reshape(N, _POINTS)
+    return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
+
+
 @dataclass
 class _Run:
     """Working state of one :func:`collocate` call."""
@@ -197,6 +233,7 @@ class _Run:
     seconds: float = 0.0  # the last solve's wall time
     next_cost: float = 0.0  # the time the next mesh is expected to take (s)
     derived: bool = False  # clearances from the guess's motion (refined meshes), else fixed
+    sweep: bool = False  # on derived meshes: sweep rows and their clearance (sweep_clearance)
 
     def left(self) -> float | None:
         if self.max_seconds is None:
@@ -221,8 +258,11 @@ class _Run:
             Z, A, Am, L, gaps = _points_guess(self.model, mesh, guess)
             use = margin is not None and attempt <= _DROP_RETRIES
             drop = gaps > margin if use else None
-            clear = point_clearance(self.model, mesh, guess) if self.derived else None
-            tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear)
+            sweep = self.derived and self.sweep
+            clear = None
+            if self.derived:
+                clear = (sweep_clearance if sweep else point_clearance)(self.model, mesh, guess)
+            tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear, sweep)
             lbx, ubx = tr.bounds(guess.T, L)
             x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx, self.max_iter,
                                    self.verbose, mu_init,
@@ -328,6 +368,7 @@ def collocate(
     max_seconds: float | None = None,
     local: bool = True,
     derived_clearance: bool = True,
+    sweep: bool = True,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
@@ -354,7 +395,11 @@ def collocate(
     local : split the intervals near a contact (:func:`contact_mesh`) when a doubling does not
         fit the budget or ``max_nodes``.
     derived_clearance : on refined meshes, the clearance at each point from the motion to its
-        neighbours (:func:`point_clearance`); else ``clearance`` everywhere.
+        neighbours; else ``clearance`` everywhere.
+    sweep : with ``derived_clearance``, every point's separating lines also hold the bodies
+        at the next point, and the clearance covers only the bend of the motion between them
+        (:func:`sweep_clearance`); else the clearance covers half the motion to the farther
+        neighbouring point (:func:`point_clearance`).
 
     Returns
     -------
@@ -374,7 +419,7 @@ def collocate(
     ok = not msg
     if ok:
         N = len(run.best[3]) - 1
-    run.derived = derived_clearance
+    run.derived, run.sweep = derived_clearance, sweep
     doubled = False  # the last mesh doubled the one before (T's change measures the error)
     while ok:
         if doubled and _settled(run.mesh, mesh_tol):

@@ -35,7 +35,11 @@ body's points and ``n . o <= beta - r_obstacle`` for the obstacle's, exact for c
 Pairs whose height ranges never meet are left out (planar arms; the spatial arm's links are
 treated as tall, which is conservative). Self-collision (the pairs the collision module checks:
 links 2.. against the platform prism, links two apart or more) by separating planes (phi, psi,
-beta) in 3-D.
+beta) in 3-D. With ``sweep`` (refined meshes), each point's lines and planes also hold the
+bodies at the next point in time: each body point's chord between the two points is then on the
+right side, so the motion between the points is clear up to how far it bends away from its
+chords (second order in the step), which the clearance covers. The rows of a group (a body's
+floor rows, an obstacle pair's rows) are evaluated only at the points that keep them.
 
 Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
 configuration (GPP, heading shifted by 2 pi k to the warm start's) or the end-effector's
@@ -130,6 +134,57 @@ def uniform_mesh(N: int) -> np.ndarray:
     return np.linspace(0.0, 1.0, int(N) + 1)
 
 
+def next_points(N: int) -> tuple[np.ndarray, np.ndarray]:
+    """(cur, nxt): the index of every point of a mesh of N intervals in the transcription's
+    order (nodes 0..N, then the points at 1/4, 1/2, 3/4 of every interval) but the last node,
+    and of the point after it in time."""
+    k = np.arange(N)
+    inner = [N + 1 + i * N + k for i in range(len(_INNER))]
+    cur = np.concatenate([k, *inner])
+    nxt = np.concatenate([inner[0], *inner[1:], k + 1])
+    return cur, nxt
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Bounds of a list of rows, per component: lo and hi (an infinite one as -+ _BIG), the
+    group, and 1 where lo (hi) holds the clearance."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    group: np.ndarray
+    clear_lo: np.ndarray
+    clear_hi: np.ndarray
+
+    def __iter__(self):
+        return iter((self.lo, self.hi, self.group, self.clear_lo, self.clear_hi))
+
+    def bounds(self, n: int, clearance=None, base: float = 0.0):
+        """The bounds tiled over ``n`` points, moved by ``clearance`` (n,) - ``base`` where
+        they hold the clearance (None: not moved)."""
+        lo, hi = np.tile(self.lo, n), np.tile(self.hi, n)
+        if clearance is not None:
+            more = np.repeat(np.asarray(clearance, float) - base, self.lo.size)
+            lo += np.tile(self.clear_lo, n) * more
+            hi -= np.tile(self.clear_hi, n) * more
+        return lo, hi
+
+
+def _row_arrays(rows: list) -> _Rows:
+    if not rows:
+        e = np.zeros(0)
+        return _Rows(e, e, e.astype(int), e, e)
+    lo = np.concatenate([r[1] for r in rows]).astype(float)
+    hi = np.concatenate([r[2] for r in rows]).astype(float)
+    return _Rows(
+        np.where(np.isfinite(lo), lo, -_BIG),
+        np.where(np.isfinite(hi), hi, _BIG),
+        np.concatenate([np.full(r[0].numel(), r[3]) for r in rows]).astype(int),
+        *(np.concatenate([np.full(r[0].numel(), float(side in r[4])) for r in rows])
+          for side in ("lo", "hi")),
+    )
+
+
 def _bounded(rows: list) -> list:
     """The rows (expression, lo, hi) with their bounds broadcast to arrays, keeping only the
     components with a finite bound (an unbounded rate or acceleration is no constraint: as a
@@ -218,9 +273,45 @@ class _Model:
         z, a = ca.SX.sym("z", self.nz), ca.SX.sym("a", self.nu)
         self.f = ca.Function("f", [z, a], [self._rhs(z, a)])
         lines = ca.SX.sym("l", self.nl)
-        g, lo, hi, integrand = self._path(z, a, lines)
-        self.path = ca.Function("path", [z, a, lines], [g, integrand])
-        self.g_lo, self.g_hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+        rows, integrand = self._path(z, a, lines)
+        # every row in order, its bounds, group (-1 always kept, else the group it may be
+        # dropped with: the floor rows of a body, an obstacle pair's rows) and clearance sides
+        self.g_lo, self.g_hi, self.row_group, self.clear_lo, self.clear_hi = _row_arrays(rows)
+        always = [r for r in rows if r[3] == _ALWAYS]
+        # every row at every point (a mesh that keeps all: one function is the cheapest), or the
+        # rows always kept with the groups' rows apart
+        self.path_all = ca.Function("path_all", [z, a, lines],
+                                    [ca.vertcat(*(r[0] for r in rows)), integrand])
+        self.all_rows = _row_arrays(rows)
+        self.path = ca.Function("path", [z, a, lines],
+                                [ca.vertcat(*(r[0] for r in always)), integrand])
+        self.always = _row_arrays(always)
+        # a group's rows as a function of their own: evaluated only at the points that keep
+        # them (so the derivatives of the rows left out cost nothing)
+        self.groups = {}
+        for grp in sorted({int(r[3]) for r in rows} - {_ALWAYS}):
+            mine = [r for r in rows if r[3] == grp]
+            fun = ca.Function(f"group{grp}", [z, lines], [ca.vertcat(*(r[0] for r in mine))])
+            self.groups[grp] = (fun, _row_arrays(mine))
+        # the lines (planes) of one point with the bodies at the next point (sweep rows)
+        zn = ca.SX.sym("zn", self.nz)
+        srows = _bounded(self._separation_rows(zn[: self.nq], lines, obstacle_side=False))
+        self.sweep_always, self.sweep_groups, self.sweep_all = None, {}, None
+        if srows:
+            self.sweep_all = (
+                ca.Function("sweep_all", [zn, lines], [ca.vertcat(*(r[0] for r in srows))]),
+                _row_arrays(srows),
+            )
+        s_always = [r for r in srows if r[3] == _ALWAYS]
+        if s_always:
+            self.sweep_always = (
+                ca.Function("sweep", [zn, lines], [ca.vertcat(*(r[0] for r in s_always))]),
+                _row_arrays(s_always),
+            )
+        for grp in sorted({int(r[3]) for r in srows} - {_ALWAYS}):
+            mine = [r for r in srows if r[3] == grp]
+            fun = ca.Function(f"sweep{grp}", [zn, lines], [ca.vertcat(*(r[0] for r in mine))])
+            self.sweep_groups[grp] = (fun, _row_arrays(mine))
 
     def split(self, z):
         n, na = self.nq, self.na
@@ -238,7 +329,9 @@ class _Model:
         return qd, qdd
 
     def _path(self, z, a, lines):
-        """Scaled path constraints at one point, their bounds, and the cost integrand."""
+        """Scaled path constraints at one point as rows (expression, lo, hi, group, clear):
+        the Bernstein-bounded ones first (:attr:`bernstein_rows`), then the geometry's
+        (:meth:`_geometry_rows`); and the cost integrand."""
         p, r = self.problem, self.robot
         lim = p.limits
         q, v, w, qad = self.split(z)
@@ -266,22 +359,11 @@ class _Model:
         n_bern = sum(r[0].numel() for r in rows)
         self.bernstein_rows = list(range(n_bern))
         rows += _bounded(self._geometry_rows(q, lines))
-        exprs = [r[0] for r in rows]
-        lo = np.concatenate([r[1] for r in rows])
-        hi = np.concatenate([r[2] for r in rows])
-        # per row: -1 always kept, else the group it may be dropped with (_Model.groups)
-        self.row_group = np.concatenate([np.full(r[0].numel(), r[3]) for r in rows])
-        # per row: 1 where its lower (upper) bound holds + (-) the clearance
-        self.clear_lo, self.clear_hi = (
-            np.concatenate([np.full(r[0].numel(), float(side in r[4])) for r in rows])
-            for side in ("lo", "hi")
-        )
-        lo, hi = np.where(np.isfinite(lo), lo, -_BIG), np.where(np.isfinite(hi), hi, _BIG)
         wt = np.asarray(p.cost.w, float)
         wt = np.zeros(r.ntau) if wt.size == 0 else wt
         e_int = ca.sum1(wt * (tau / self.t_ref) ** 2)
         p_int = ca.sum1(wt * (nu * tau / (self.t_ref * self.v_ref)) ** 2)
-        return ca.vertcat(*exprs), lo, hi, ca.vertcat(e_int, p_int)
+        return rows, ca.vertcat(e_int, p_int)
 
     def body_points(self, q):
         """Per body (-1 platform, j link j): (2, k) world points and their radius."""
@@ -305,6 +387,15 @@ class _Model:
         if not self.robot.is_planar:  # links above the ground
             rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
             rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS, ""))
+        return rows + self._separation_rows(q, lines, bodies, caps, obstacle_side=True)
+
+    def _separation_rows(self, q, lines, bodies=None, caps=None, *, obstacle_side: bool):
+        """Rows of the separating lines (planes) ``lines`` with the bodies at ``q``: every
+        obstacle pair's body side (and with ``obstacle_side`` its obstacle's), both sides of
+        every self pair; (expression, lo, hi, group, clear) as :meth:`_geometry_rows`."""
+        if bodies is None:
+            bodies, caps = self.body_points(q)
+        rows = []
         g0 = 1 + self.na
         for i, pair in enumerate(self.pairs):
             phi, beta = lines[2 * i], lines[2 * i + 1]
@@ -312,8 +403,9 @@ class _Model:
             pts, rad = bodies[pair.body]
             body_side = ca.mtimes(n.T, pts).T - beta
             rows.append((body_side, rad + self.clearance, np.inf, g0 + i, "lo"))
-            obs_side = pair.points @ n - beta
-            rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i, ""))
+            if obstacle_side:
+                obs_side = pair.points @ n - beta
+                rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i, ""))
         o = 2 * len(self.pairs)
         for i, (ba, bb) in enumerate(self.self_pairs):
             phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
@@ -343,12 +435,18 @@ class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
     def __init__(self, model: _Model, N: int, goal_theta: float, drop: np.ndarray | None = None,
-                 mesh: np.ndarray | None = None, clearance: np.ndarray | None = None):
+                 mesh: np.ndarray | None = None, clearance: np.ndarray | None = None,
+                 sweep: bool = False):
         """``drop`` (groups, K) bool: the row groups (:meth:`_Model._geometry_rows`: floor rows
         of a body, an obstacle pair's rows) left out at each point (None: none). ``mesh``
         (N + 1,) the nodes as fractions of T, 0 to 1 increasing (None: uniform), so interval k
         lasts ``h_k = T (mesh[k+1] - mesh[k])``. ``clearance`` (K,) the clearance (m) of the
-        geometry rows at each point (None: the model's)."""
+        geometry rows at each point (None: the model's). ``sweep``: every point's separating
+        lines (planes) also hold the bodies at the next point in time (:func:`next_points`),
+        so that each body point's chord between the two points is on its side: the motion
+        between them is then clear up to its bend away from the chord (which ``clearance``
+        must cover), and a group is left out at a point only where ``drop`` leaves it out at
+        the next point too."""
         self.m, self.N = m, N = model, N
         self.mesh = uniform_mesh(N) if mesh is None else np.asarray(mesh, dtype=float)
         frac = np.diff(self.mesh)
@@ -379,7 +477,14 @@ class _Transcription:
         # angles and rates exactly
         xy = self._xy_increment(Zk, Ak, Am, Ak1, h[:1, :])
         defect = Zk1 - ca.vertcat(Zk[:2, :] + xy, angles, rates)
-        G, integ = m.path.map(K)(ca.horzcat(Z, *Zs), ca.horzcat(A, *As), L)
+        Zall = ca.horzcat(Z, *Zs)
+        grouped = drop is not None  # else every row everywhere, by one function
+        G, integ = (m.path if grouped else m.path_all).map(K)(Zall, ca.horzcat(A, *As), L)
+        sweep = sweep and m.sweep_all is not None
+        cur, nxt = next_points(N)
+        if sweep and drop is not None:
+            drop = drop.copy()
+            drop[:, cur] &= drop[:, nxt]
         # inner Bernstein coefficients of the quartic through each interval's five values: with
         # them and the end values within the bounds, the quartic is (convex hull property)
         rows = m.bernstein_rows
@@ -396,22 +501,38 @@ class _Transcription:
         quad = ca.mtimes(integ, boole) * (T / 90)
         E, P = quad[0], quad[1]
         nb = len(rows) * N
-        # path rows at the points, but those of the groups ``drop`` leaves out there
-        keep = np.ones((m.g_lo.size, K), bool)
-        if drop is not None:
-            grouped = m.row_group >= 0
-            keep[grouped] = ~drop[m.row_group[grouped]]
         self.drop = drop
-        kept = np.flatnonzero(keep.ravel(order="F"))
-        g = [ca.vec(defect), ca.vec(G)[kept.tolist()], *(ca.vec(x) for x in bern)]
-        g_lo, g_hi = np.tile(m.g_lo, K), np.tile(m.g_hi, K)
-        if clearance is not None:  # the geometry rows' bounds moved by the change of clearance
-            more = np.repeat(np.asarray(clearance, float) - m.clearance, m.g_lo.size)
-            g_lo += np.tile(m.clear_lo, K) * more
-            g_hi -= np.tile(m.clear_hi, K) * more
-        lo = [np.zeros(m.nz * N), g_lo[kept], *[np.tile(m.g_lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), g_hi[kept], *[np.tile(m.g_hi[rows], N)] * 3]
+        base = m.clearance
+        lo_a, hi_a = (m.always if grouped else m.all_rows).bounds(K, clearance, base)
+        g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
+        lo = [np.zeros(m.nz * N), lo_a, *[np.tile(m.g_lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), hi_a, *[np.tile(m.g_hi[rows], N)] * 3]
         assert all(x.size == nb for x in lo[2:])
+
+        def add(fun, arrays, points, at, lines_at):
+            """Rows of ``fun`` at the points ``at`` (of Zall) with the lines of ``lines_at``;
+            ``points`` (their indices) give the clearances."""
+            if len(at) == 0:
+                return
+            out = fun.map(len(at))(Zall[:, list(map(int, at))], L[:, list(map(int, lines_at))])
+            c = None if clearance is None else np.asarray(clearance, float)[points]
+            lo_, hi_ = arrays.bounds(len(at), c, base)
+            g.append(ca.vec(out))
+            lo.append(lo_)
+            hi.append(hi_)
+
+        # the groups' rows at the points that keep them (``drop`` leaves them out elsewhere)
+        for grp, (fun, arrays) in (m.groups.items() if grouped else ()):
+            pts = np.flatnonzero(~drop[grp])
+            add(fun, arrays, pts, pts, pts)
+        if sweep and not grouped:  # the lines of every point with the bodies at the next one
+            add(*m.sweep_all, cur, nxt, cur)
+        elif sweep:
+            if m.sweep_always is not None:
+                add(*m.sweep_always, cur, nxt, cur)
+            for grp, (fun, arrays) in m.sweep_groups.items():
+                keep = ~drop[grp][cur]
+                add(fun, arrays, cur[keep], nxt[keep], cur[keep])
         cost = m.problem.cost
         if cost.et_max is not None:
             g.append(E / T)

@@ -23,7 +23,7 @@ refinement's own numbers:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.integrate import trapezoid as _trapezoid
@@ -41,6 +41,11 @@ FORWARD_TOL = 0.02
 FEEDBACK = 10.0  # rad/s, natural frequency of the rollout's joint PD
 FEEDBACK_SHARE = 0.025  # largest feedback torque / largest planned torque accepted
 DENSITY = 10
+#: the collision check resolves the steps it doubts down to this motion (m) at most (finer
+#: than a problem's ``collision_tolerance``): its margins, lower bounds, err by at most half
+#: of it where the motion passes close to an obstacle, so a motion planned with a millimetre
+#: of clearance between its points is not rejected for the check's own growth
+COLLISION_RESOLUTION = 2e-4
 
 
 @dataclass(frozen=True)
@@ -172,7 +177,8 @@ def verify(
     lateral = -m.qd[:, 0] * np.sin(m.q[:, 2]) + m.qd[:, 1] * np.cos(m.q[:, 2])
     marg["nonholonomic"] = 1e-4 - float(np.max(np.abs(lateral)))
     marg["consistency"] = 1e-3 - _consistency(m)
-    rep = collision.collision_margins(problem, q)
+    fine = min(float(problem.collision_tolerance), COLLISION_RESOLUTION)
+    rep = collision.collision_margins(replace(problem, collision_tolerance=fine), q)
     marg["collision"] = float(min(rep.obstacle_margin[0], rep.self_margin[0]))
     marg["floor"] = float(rep.floor_margin[0])
     d0 = m.q[0] - np.asarray(problem.start, dtype=float)
