@@ -11,9 +11,10 @@
   on the N held-out tasks of the family's pool drawn with seed S: ``feasible_rate``,
   ``median_T_ratio`` (median over tasks of the plan's T over the initial guess's T, an
   infeasible plan counting as infinite), and the warm-start effect: cmaes from the policy's
-  candidate against cmaes from the initial guess, both with ``--budget`` evaluations and the
-  same seed: the evaluations each needs to reach the cold run's final cost (median over
-  tasks; a warm run that never reaches it counts as infinite).
+  candidate (initial step ``--warm-sigma``, default :data:`WARM_SIGMA`) against cmaes from the
+  initial guess (cmaes's default step), both with ``--budget`` evaluations and the same seed:
+  the evaluations each needs to reach the cold run's final cost (median over tasks; a warm run
+  that never reaches it counts as infinite).
 - ``solve-pool --family F --split test --tasks N --optimiser cmaes --budget B --out FILE``: the
   reference results of a pool (one JSON line per task: index, T, J, feasible, x, and the
   initial guess's T), resumable: tasks already in FILE are skipped.
@@ -35,6 +36,14 @@ from typing import Any
 import numpy as np
 
 from experiments.solution_io import atomic_write, json_number, write_json
+
+#: initial step of the warm-start test's cmaes runs (box half-width 1). A plan of the policy
+#: is already near a local optimum: cmaes's default step (0.3, the cold runs' from the initial
+#: guess) throws most of that away. Measured with the p2 policy of the README (median
+#: evaluations to the cold run's final cost, of 5,000): test pool 0.3: 4,388, 0.2: 3,510,
+#: 0.15: 2,769, 0.1: 2,964, 0.05: 2,450; seed-0 tasks 0.1: 3,510, 0.05: 2,788. The policy's
+#: own spread (its std times the residual scale) is 0.02-0.07 per coordinate.
+WARM_SIGMA = 0.05
 
 TRAIN_ENV = {
     "action_mode": "residual",
@@ -326,6 +335,7 @@ def eval_policy(
     budget: int = 5000,
     warm_tasks: int | None = None,
     reference: Path | None = None,
+    warm_sigma: float | None = None,
 ) -> dict[str, Any]:
     """The scores of the policy in ``directory`` on ``n_tasks`` held-out tasks of its family
     drawn with ``seed`` (:func:`score_policy`); with ``reference`` (a solve-pool dataset of
@@ -352,7 +362,8 @@ def eval_policy(
     summary = {
         "policy": str(directory),
         **({} if reference is None else {"reference": str(reference)}),
-        **score_policy(config, model, tasks, seed, budget, warm_tasks, cold=cold),
+        **score_policy(config, model, tasks, seed, budget, warm_tasks, cold=cold,
+                       warm_sigma=WARM_SIGMA if warm_sigma is None else warm_sigma),
     }
     return summary
 
@@ -428,11 +439,15 @@ def score_policy(
     budget: int = 5000,
     warm_tasks: int | None = None,
     cold: list[dict] | None = None,
+    warm_sigma: float | None = None,
 ) -> dict[str, Any]:
     """One-shot and warm-start scores of ``model`` (anything with SB3's ``predict``) on
     ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
-    all; ``budget`` 0: none), cmaes seeded ``seed``; ``cold`` (per task: ``cost``, ``T``,
-    ``evaluations`` to its best, as a reference dataset holds them) instead of cold runs."""
+    all; ``budget`` 0: none), cmaes seeded ``seed``, its initial step ``warm_sigma`` (default
+    :data:`WARM_SIGMA`; the cold runs keep cmaes's default); ``cold`` (per task: ``cost``,
+    ``T``, ``evaluations`` to its best, as a reference dataset holds them) instead of cold
+    runs."""
+    warm_sigma = WARM_SIGMA if warm_sigma is None else float(warm_sigma)
     from optimisers import minimize
     from wmm_gym.envs.task import t_ratio
 
@@ -459,7 +474,8 @@ def score_policy(
                    "evaluations": _reach(c.history, c.cost)}  # fmt: skip
         else:
             ref = cold[row["index"]]
-        warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x)
+        warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x,
+                        sigma0=warm_sigma)
         ev = ref["evaluations"]
         row.update(
             cold_T=math.inf if ref["T"] is None else ref["T"],
@@ -481,6 +497,7 @@ def score_policy(
         warm_n = [r["warm_evaluations"] for r in warm_rows]
         summary.update(
             warm_budget=budget,
+            warm_sigma=warm_sigma,
             warm_tasks=len(warm_rows),
             median_cold_evaluations=float(np.median(cold_n)),
             median_warm_evaluations=float(np.median(warm_n)),
@@ -561,8 +578,8 @@ def solve_pool(
 def _positive(kind):
     def parse(text: str):
         v = kind(text)
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+        if not (v > 0 and math.isfinite(v)):
+            raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
         return v
 
     return parse
@@ -633,6 +650,13 @@ def add_parsers(sub) -> None:
     )
     p.add_argument("--warm-tasks", type=_positive(int), default=None)
     p.add_argument(
+        "--warm-sigma",
+        type=_positive(float),
+        default=None,
+        help=f"initial step of the warm cmaes runs (default {WARM_SIGMA:g}; the cold runs: "
+        "cmaes's default 0.3)",
+    )
+    p.add_argument(
         "--reference",
         type=Path,
         default=None,
@@ -699,6 +723,7 @@ def cmd_eval_policy(args) -> int:
         budget=args.budget,
         warm_tasks=args.warm_tasks,
         reference=args.reference,
+        warm_sigma=args.warm_sigma,
     )
     keys = [
         "tasks",

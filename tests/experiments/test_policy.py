@@ -27,6 +27,11 @@ def test_command_errors_are_one_line_exit_2(capsys, tmp_path):
     assert "unknown family 'nope'" in err
     err = _error_line(capsys, ["eval-policy", str(tmp_path), "--tasks", "2"])
     assert "no config.json" in err
+    for bad in ("0", "-0.1", "inf", "nan", "x"):  # argparse's usage, then its error line
+        with pytest.raises(SystemExit) as e:
+            cli.main(["eval-policy", str(tmp_path), "--warm-sigma", bad])
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert e.value.code == 2 and "--warm-sigma" in last and repr(bad) in last, last
     err = _error_line(
         capsys,
         ["solve-pool", "--optimiser", "nope", "--tasks", "1", "--out", str(tmp_path / "r.jsonl")],
@@ -68,7 +73,10 @@ def test_scores_of_the_zero_residual_policy_are_those_of_the_initial_guesses():
         "algo": "ppo",
         "env": {"action_mode": "residual", "residual_scale": 0.5},
     }
-    s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=60, warm_tasks=1)
+    # with the cold runs' step (cmaes's default, 0.3), a warm start from the initial guess is
+    # the cold run itself
+    s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=60, warm_tasks=1,
+                     warm_sigma=0.3)
     feas = [t.evaluator.certify(t.evaluator.initial_guess()[None]).feasible[0] for t in tasks]
     assert s["feasible_rate"] == pytest.approx(np.mean(feas))
     ratios = [1.0 if f else math.inf for f in feas]
@@ -78,6 +86,27 @@ def test_scores_of_the_zero_residual_policy_are_those_of_the_initial_guesses():
         assert row["warm_evaluations"] == row["cold_evaluations"] <= 60
         assert row["warm_T"] == row["cold_T"]
     assert "warm_evaluations" not in s["per_task"][1] and s["warm_tasks"] == 1
+
+
+def test_warm_runs_take_the_warm_step_and_cold_runs_cmaes_default(monkeypatch):
+    import optimisers
+    from experiments import policy
+
+    seen = []
+    real = optimisers.minimize
+
+    def spy(name, ev, **kw):
+        seen.append(kw.get("sigma0"))
+        return real(name, ev, **kw)
+
+    monkeypatch.setattr(optimisers, "minimize", spy)
+    tasks = list(TaskPool("p2", seed=31, size=1))
+    config = {"family": "p2", "algo": "ppo", "env": {"action_mode": "residual"}}
+    s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=40)
+    assert seen == [None, policy.WARM_SIGMA] and s["warm_sigma"] == policy.WARM_SIGMA
+    seen.clear()
+    s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=40, warm_sigma=0.02)
+    assert seen == [None, 0.02] and s["warm_sigma"] == 0.02
 
 
 def test_reach_counts_evaluations_until_the_target():
