@@ -120,14 +120,16 @@ def main(argv=None) -> int:
     p.add_argument("--from", dest="source", type=Path,
                    help="take each problem's x from DIR/<problem>/solution.json or from a "
                    "bench_refine.json file (no search)")
-    p.add_argument("--collocation-seconds", type=float, default=47.0,
-                   help="the collocation's wall-time budget (s; 0: unbounded)")
+    p.add_argument("--collocation-seconds", type=float, default=None,
+                   help="the collocation's wall-time budget (s; 0: unbounded; default: refine's "
+                   "'auto', 47 s up to an 8 s motion, proportionally more beyond)")
     p.add_argument("--max-nodes", type=int, default=320,
                    help="the collocation's largest mesh (intervals)")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
     args = p.parse_args(argv)
     _pin_one_core()
-    opts = {"collocation_seconds": args.collocation_seconds or None, "max_nodes": args.max_nodes}
+    seconds = "auto" if args.collocation_seconds is None else args.collocation_seconds or None
+    opts = {"collocation_seconds": seconds, "max_nodes": args.max_nodes}
     lines = []
     saved = {}
     if args.source is not None and args.source.is_file():

@@ -21,7 +21,7 @@ def refine(
     collocation: bool = True,
     grid: int = 1000,
     max_iter: int = 500,
-    collocation_seconds: float | None = 47.0,  # pipeline.COLLOCATION_SECONDS
+    collocation_seconds: float | str | None = "auto",
     samples: int = 1000,
     forward: bool = True,
     max_nodes: int = 320,
@@ -35,8 +35,9 @@ def refine(
     result : the search's :class:`~optimisers.base.Result` (its ``x``) or a candidate x (d,).
     collocation : also run the direct collocation stage (when its module is present).
     grid : re-timing grid points; ``max_iter`` the collocation's iteration budget per mesh;
-    collocation_seconds : its wall-time budget (None: unbounded; its last converged mesh is
-        verified like any candidate when the budget runs out);
+    collocation_seconds : its wall-time budget in seconds (None: unbounded; "auto": 47 s for a
+        motion of up to 8 s, proportionally more for longer ones); its last converged mesh is
+        verified like any candidate when the budget runs out;
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
         simulation in the verification; ``max_nodes`` the collocation's largest mesh.
 

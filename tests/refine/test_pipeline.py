@@ -128,3 +128,14 @@ def test_a_motion_a_little_too_fast_is_slowed_until_it_verifies(ev):
     faster = pipeline.slow_motion(problem, m, 0.95)
     rep = pipeline.verify(problem, faster, mesh_points=K, **opts)
     assert pipeline.slowed_to_verify(problem, faster, K, opts, rep) is None
+
+
+def test_the_automatic_collocation_budget_grows_with_long_motions():
+    from wmm_gym.refine.pipeline import COLLOCATION_SECONDS, LONG_MOTION, collocation_budget
+
+    assert collocation_budget("auto", 3.0) == COLLOCATION_SECONDS
+    assert collocation_budget("auto", LONG_MOTION) == COLLOCATION_SECONDS
+    assert collocation_budget("auto", 2.5 * LONG_MOTION) == pytest.approx(2.5 * COLLOCATION_SECONDS)
+    assert collocation_budget(30.0, 100.0) == 30.0 and collocation_budget(None, 100.0) is None
+    with pytest.raises(ValueError, match="collocation_seconds"):
+        collocation_budget("fast", 1.0)

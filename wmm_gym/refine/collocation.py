@@ -93,6 +93,9 @@ _DROP_RETRIES = 2
 #: mesh's solve (after the first mesh: one of its cold solves; a solve took 2-2.2 times its
 #: half's on p4), a mesh split near a contact only unless it is half that times its growth
 _NEXT_MESH_COST = 2.2
+#: the first mesh's intervals at most (by default): p6's 129 (6 per second of its 21.6 s)
+#: did not converge in 60 s from either start, 64 converged in 83 s (T 21.56 -> 9.24 s)
+_FIRST_MAX = 64
 #: the part of the time left that a first-mesh start after one that converged may take
 _OTHER_START_SHARE = 0.2
 
@@ -383,7 +386,7 @@ def collocate(
     max_iter : IPOPT iterations per mesh.
     mesh_tol : stop refining the mesh when T changes by less than this (relative).
     verbose : print IPOPT's log and the mesh history.
-    nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, >= 24).
+    nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, 24 to 64).
     max_nodes : the mesh is not refined beyond this many intervals.
     clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
         collocation points of the first mesh (and the most kept on refined ones); default
@@ -414,7 +417,7 @@ def collocate(
     model = _Model(problem, _feasible_clearance(problem, warm, clearance))
     run = _Run(model, _goal_heading(problem, warm), max_iter, verbose, samples_per_interval,
                time.perf_counter(), max_seconds, [])
-    N = int(nodes) if nodes else max(24, int(round(6 * warm.T)))
+    N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))
     msg = _first_mesh(run, N, warm)
     ok = not msg
     if ok:

@@ -37,8 +37,22 @@ GRID = 1000
 RETRY_SHRINK = 3e-4
 #: samples of the motions kept in results (>= 1,000, uniform in t)
 OUTPUT_SAMPLES = 1000
-#: wall-time budget (s) of the collocation stage by default: one refinement takes about a minute
+#: wall-time budget (s) of the collocation stage by default (``collocation_seconds="auto"``):
+#: this for a warm start of up to ``LONG_MOTION`` seconds (one refinement then takes about a
+#: minute), proportionally more for longer ones (their first mesh has more intervals: p6's, a
+#: 21.6 s motion of 64 intervals, took 83 s to converge from its better start)
 COLLOCATION_SECONDS = 47.0
+LONG_MOTION = 8.0
+
+
+def collocation_budget(seconds, warm_T: float) -> float | None:
+    """The collocation's wall-time budget (s; None: unbounded) for ``seconds`` ("auto", a
+    number or None) and a warm start of ``warm_T`` seconds."""
+    if seconds is None or not isinstance(seconds, str):
+        return seconds
+    if seconds != "auto":
+        raise ValueError(f"collocation_seconds must be 'auto', a number or None, got {seconds!r}")
+    return COLLOCATION_SECONDS * max(1.0, float(warm_T) / LONG_MOTION)
 
 
 @dataclass(frozen=True)
@@ -323,7 +337,7 @@ def refine(
     collocation: bool = True,
     grid: int = GRID,
     max_iter: int = 500,
-    collocation_seconds: float | None = COLLOCATION_SECONDS,
+    collocation_seconds: float | str | None = "auto",
     samples: int = OUTPUT_SAMPLES,
     forward: bool = True,
     max_nodes: int = 320,
@@ -336,8 +350,9 @@ def refine(
     x : (d,) the RPA candidate (feasible: else nothing is refined and the reason says so).
     collocation : run the collocation stage.
     grid : re-timing grid points.  max_iter : the collocation's iteration budget per mesh.
-    collocation_seconds : the collocation's wall-time budget (None: unbounded); when it runs
-        out, its last converged mesh is verified like any other candidate.
+    collocation_seconds : the collocation's wall-time budget (s; None: unbounded; "auto":
+        :func:`collocation_budget`, 47 s up to an 8 s warm start, proportionally more beyond);
+        when it runs out, its last converged mesh is verified like any other candidate.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
     max_nodes : the collocation's mesh is not refined beyond this many intervals.
@@ -369,7 +384,8 @@ def refine(
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
         crep, cdense = _collocation_stage(
-            problem, warm, max_iter=max_iter, max_seconds=collocation_seconds, verify_opts=opts,
+            problem, warm, max_iter=max_iter,
+            max_seconds=collocation_budget(collocation_seconds, warm.T), verify_opts=opts,
             max_nodes=max_nodes,
         )
         crep = _timed(crep, t0)
