@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tasks", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0, help="held-out tasks and cmaes seed")
     ap.add_argument("--budget", type=int, default=5000)
-    ap.add_argument("--warm-sigma", type=float, default=None, help="eval-policy --warm-sigma")
+    ap.add_argument("--warm-sigma", default=None, help="eval-policy --warm-sigma (default: policy)")
     ap.add_argument("--out", type=Path, default=Path("runs/bench_policy"))
     ap.add_argument("--workers", type=int, default=2, help="train-policy --workers")
     ap.add_argument("--reference", type=Path, default=None, help="eval-policy --reference")

@@ -11,8 +11,8 @@
   on the N held-out tasks of the family's pool drawn with seed S: ``feasible_rate``,
   ``median_T_ratio`` (median over tasks of the plan's T over the initial guess's T, an
   infeasible plan counting as infinite), and the warm-start effect: cmaes from the policy's
-  candidate (initial step ``--warm-sigma``, default :data:`WARM_SIGMA`) against cmaes from the
-  initial guess (cmaes's default step), both with ``--budget`` evaluations and the same seed:
+  candidate (its initial step the policy's own spread, or ``--warm-sigma``) against cmaes from
+  the initial guess (cmaes's default step), both with ``--budget`` evaluations and the same seed:
   the evaluations each needs to reach the cold run's final cost (median over tasks; a warm run
   that never reaches it counts as infinite).
 - ``solve-pool --family F --split test --tasks N --optimiser cmaes --budget B --out FILE``: the
@@ -37,13 +37,18 @@ import numpy as np
 
 from experiments.solution_io import atomic_write, json_number, write_json
 
-#: initial step of the warm-start test's cmaes runs (box half-width 1). A plan of the policy
-#: is already near a local optimum: cmaes's default step (0.3, the cold runs' from the initial
-#: guess) throws most of that away. Measured with the p2 policy of the README (median
+#: initial step of the warm-start test's cmaes runs (box half-width 1) when the policy gives no
+#: spread of its own (``warm_sigma="policy"``) or by ``--warm-sigma 0.05``. A plan of the
+#: policy is already near a local optimum: cmaes's default step (0.3, the cold runs' from the
+#: initial guess) throws most of that away. Measured with the p2 policy of the README (median
 #: evaluations to the cold run's final cost, of 5,000): test pool 0.3: 4,388, 0.2: 3,510,
-#: 0.15: 2,769, 0.1: 2,964, 0.05: 2,450; seed-0 tasks 0.1: 3,510, 0.05: 2,788. The policy's
-#: own spread (its std times the residual scale) is 0.02-0.07 per coordinate.
+#: 0.15: 2,769, 0.1: 2,964, 0.05: 2,450; seed-0 tasks 0.3: 3,802, 0.15: 3,022, 0.1: 3,510,
+#: 0.05: 2,788, 0.03: 3,094.
 WARM_SIGMA = 0.05
+#: the warm run's step from the policy's spread is kept within these (a collapsed or a wild
+#: policy std), and each coordinate's within these times the step
+WARM_SIGMA_RANGE = (0.005, 0.3)
+WARM_STDS_RANGE = (0.1, 10.0)
 
 TRAIN_ENV = {
     "action_mode": "residual",
@@ -327,6 +332,49 @@ def one_shot(config: dict, model, tasks) -> np.ndarray:
     return np.clip(x0 + float(env.get("residual_scale", 1.0)) * a, -1.0, 1.0)
 
 
+def policy_spread(model, obs: np.ndarray) -> np.ndarray | None:
+    """(N, d) the standard deviation of ``model``'s action distribution at the observations
+    ``obs`` (N, ...), in action units, or None when it has none (not an SB3 PPO/A2C or SAC
+    policy). SAC's squashed Gaussian: its std times the squashing's slope at the mean."""
+    pol = getattr(model, "policy", None)
+    if pol is None or not hasattr(pol, "obs_to_tensor"):
+        return None
+    import torch
+
+    obs_t, _ = pol.obs_to_tensor(np.asarray(obs))
+    with torch.no_grad():
+        if hasattr(pol, "get_distribution"):  # on-policy (PPO, A2C): a diagonal Gaussian
+            std = pol.get_distribution(obs_t).distribution.stddev
+        elif hasattr(getattr(pol, "actor", None), "get_action_dist_params"):  # SAC
+            mean, log_std, _ = pol.actor.get_action_dist_params(obs_t)
+            std = torch.exp(log_std) * (1.0 - torch.tanh(mean) ** 2)
+        else:
+            return None
+    return np.asarray(std.cpu().numpy(), dtype=float).reshape(len(obs), -1)
+
+
+def warm_steps(config: dict, model, tasks, warm_sigma="policy") -> list[dict[str, Any]]:
+    """Per task, the warm cmaes run's step options: ``{"sigma0": s}`` for a number
+    ``warm_sigma``; for ``"policy"``, the policy's own spread mapped to x as the training
+    environment maps actions (times the residual scale): ``sigma0`` its mean (within
+    :data:`WARM_SIGMA_RANGE`) and pycma's ``CMA_stds`` the coordinates' ratios to it (within
+    :data:`WARM_STDS_RANGE`), or :data:`WARM_SIGMA` when the policy has no spread."""
+    if warm_sigma != "policy":
+        return [{"sigma0": float(warm_sigma)} for _ in tasks]
+    std = policy_spread(model, np.stack([t.observation for t in tasks]))
+    if std is None:
+        return [{"sigma0": WARM_SIGMA} for _ in tasks]
+    env = config["env"]
+    if env.get("action_mode", "absolute") != "absolute":
+        std = std * float(env.get("residual_scale", 1.0))
+    out = []
+    for sd in std:
+        s0 = float(np.clip(np.mean(sd), *WARM_SIGMA_RANGE))
+        rel = np.clip(sd / s0, *WARM_STDS_RANGE)
+        out.append({"sigma0": s0, "cma_options": {"CMA_stds": [float(v) for v in rel]}})
+    return out
+
+
 def eval_policy(
     directory: Path,
     n_tasks: int,
@@ -335,7 +383,7 @@ def eval_policy(
     budget: int = 5000,
     warm_tasks: int | None = None,
     reference: Path | None = None,
-    warm_sigma: float | None = None,
+    warm_sigma: float | str = "policy",
 ) -> dict[str, Any]:
     """The scores of the policy in ``directory`` on ``n_tasks`` held-out tasks of its family
     drawn with ``seed`` (:func:`score_policy`); with ``reference`` (a solve-pool dataset of
@@ -363,7 +411,7 @@ def eval_policy(
         "policy": str(directory),
         **({} if reference is None else {"reference": str(reference)}),
         **score_policy(config, model, tasks, seed, budget, warm_tasks, cold=cold,
-                       warm_sigma=WARM_SIGMA if warm_sigma is None else warm_sigma),
+                       warm_sigma=warm_sigma),
     }
     return summary
 
@@ -439,15 +487,14 @@ def score_policy(
     budget: int = 5000,
     warm_tasks: int | None = None,
     cold: list[dict] | None = None,
-    warm_sigma: float | None = None,
+    warm_sigma: float | str = "policy",
 ) -> dict[str, Any]:
     """One-shot and warm-start scores of ``model`` (anything with SB3's ``predict``) on
     ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
-    all; ``budget`` 0: none), cmaes seeded ``seed``, its initial step ``warm_sigma`` (default
-    :data:`WARM_SIGMA`; the cold runs keep cmaes's default); ``cold`` (per task: ``cost``,
-    ``T``, ``evaluations`` to its best, as a reference dataset holds them) instead of cold
-    runs."""
-    warm_sigma = WARM_SIGMA if warm_sigma is None else float(warm_sigma)
+    all; ``budget`` 0: none), cmaes seeded ``seed``, its initial step from ``warm_sigma``
+    (:func:`warm_steps`: the policy's own spread, or a number; the cold runs keep cmaes's
+    default); ``cold`` (per task: ``cost``, ``T``, ``evaluations`` to its best, as a
+    reference dataset holds them) instead of cold runs."""
     from optimisers import minimize
     from wmm_gym.envs.task import t_ratio
 
@@ -467,21 +514,24 @@ def score_policy(
             }
         )
     n_warm = len(tasks) if warm_tasks is None else min(warm_tasks, len(tasks))
-    for row, task, x in list(zip(rows, tasks, X, strict=True))[: n_warm if budget > 0 else 0]:
+    steps = warm_steps(config, model, tasks, warm_sigma)
+    for row, task, x, step in list(zip(rows, tasks, X, steps, strict=True))[
+        : n_warm if budget > 0 else 0
+    ]:
         if cold is None:
             c = minimize("cmaes", task.evaluator, budget=budget, seed=seed)
             ref = {"cost": c.cost, "T": c.T if c.feasible else math.inf,
                    "evaluations": _reach(c.history, c.cost)}  # fmt: skip
         else:
             ref = cold[row["index"]]
-        warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x,
-                        sigma0=warm_sigma)
+        warm = minimize("cmaes", task.evaluator, budget=budget, seed=seed, x0=x, **step)
         ev = ref["evaluations"]
         row.update(
             cold_T=math.inf if ref["T"] is None else ref["T"],
             warm_T=warm.T if warm.feasible else math.inf,
             cold_evaluations=math.inf if ev is None else ev,
             warm_evaluations=_reach(warm.history, ref["cost"]),
+            warm_sigma0=step["sigma0"],
         )
     summary: dict[str, Any] = {
         "family": config.get("family_id", config["family"]),
@@ -497,7 +547,8 @@ def score_policy(
         warm_n = [r["warm_evaluations"] for r in warm_rows]
         summary.update(
             warm_budget=budget,
-            warm_sigma=warm_sigma,
+            warm_sigma=warm_sigma if isinstance(warm_sigma, str) else float(warm_sigma),
+            median_warm_sigma0=float(np.median([r["warm_sigma0"] for r in warm_rows])),
             warm_tasks=len(warm_rows),
             median_cold_evaluations=float(np.median(cold_n)),
             median_warm_evaluations=float(np.median(warm_n)),
@@ -585,6 +636,10 @@ def _positive(kind):
     return parse
 
 
+def _warm_sigma(text: str):
+    return "policy" if text == "policy" else _positive(float)(text)
+
+
 def _fraction(text: str) -> float:
     try:
         v = float(text)
@@ -651,10 +706,11 @@ def add_parsers(sub) -> None:
     p.add_argument("--warm-tasks", type=_positive(int), default=None)
     p.add_argument(
         "--warm-sigma",
-        type=_positive(float),
-        default=None,
-        help=f"initial step of the warm cmaes runs (default {WARM_SIGMA:g}; the cold runs: "
-        "cmaes's default 0.3)",
+        type=_warm_sigma,
+        default="policy",
+        help="initial step of the warm cmaes runs: 'policy' (default: the policy's own spread "
+        f"per coordinate; {WARM_SIGMA:g} for a policy without one) or a number; the cold runs "
+        "keep cmaes's default 0.3",
     )
     p.add_argument(
         "--reference",

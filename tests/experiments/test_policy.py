@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments import cli
+from experiments import cli, policy
 from experiments.policy import _reach, score_policy
 from wmm_gym.envs.task import TaskPool
 
@@ -102,11 +102,45 @@ def test_warm_runs_take_the_warm_step_and_cold_runs_cmaes_default(monkeypatch):
     monkeypatch.setattr(optimisers, "minimize", spy)
     tasks = list(TaskPool("p2", seed=31, size=1))
     config = {"family": "p2", "algo": "ppo", "env": {"action_mode": "residual"}}
+    # a policy without a spread of its own: the fixed step
     s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=40)
-    assert seen == [None, policy.WARM_SIGMA] and s["warm_sigma"] == policy.WARM_SIGMA
+    assert seen == [None, policy.WARM_SIGMA] and s["warm_sigma"] == "policy"
+    assert s["median_warm_sigma0"] == policy.WARM_SIGMA
     seen.clear()
     s = score_policy(config, ZeroPolicy(), tasks, seed=0, budget=40, warm_sigma=0.02)
     assert seen == [None, 0.02] and s["warm_sigma"] == 0.02
+
+
+def test_the_warm_step_is_the_policys_own_spread_in_x():
+    """A PPO policy with a known log std per coordinate: policy_spread gives exp(log std) at
+    every observation, and warm_steps the step in x (times the residual scale 0.5): sigma0 its
+    mean, CMA_stds each coordinate's ratio to it (clipped to WARM_STDS_RANGE)."""
+    import gymnasium as gym
+    import torch
+
+    from experiments.policy import policy_spread, warm_steps
+    from optimisers.rl import SB3VecEnv, make_model
+
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=2, family="p2", action_mode="residual")
+    model = make_model("ppo", SB3VecEnv(venv), seed=0, sigma0=0.05)
+    d = venv.single_action_space.shape[0]
+    log_std = np.log(np.linspace(0.02, 0.3, d))
+    log_std[0] = np.log(1e-6)  # a collapsed coordinate: clipped to a tenth of the step
+    with torch.no_grad():
+        model.policy.log_std.copy_(torch.as_tensor(log_std, dtype=torch.float32))
+    tasks = list(TaskPool("p2", seed=31, size=3))
+    std = policy_spread(model, np.stack([t.observation for t in tasks]))
+    np.testing.assert_allclose(std, np.tile(np.exp(log_std), (3, 1)), rtol=1e-5)
+    config = {"family": "p2", "env": {"action_mode": "residual", "residual_scale": 0.5}}
+    steps = warm_steps(config, model, tasks)
+    sx = 0.5 * np.exp(log_std)
+    for st in steps:
+        assert st["sigma0"] == pytest.approx(sx.mean(), rel=1e-5)
+        want = np.clip(sx / sx.mean(), *policy.WARM_STDS_RANGE)
+        np.testing.assert_allclose(st["cma_options"]["CMA_stds"], want, rtol=1e-5)
+    assert steps[0]["cma_options"]["CMA_stds"][0] == policy.WARM_STDS_RANGE[0]
+    assert warm_steps(config, model, tasks, 0.07) == [{"sigma0": 0.07}] * 3
+    assert policy_spread(ZeroPolicy(), np.zeros((2, 5))) is None
 
 
 def test_reach_counts_evaluations_until_the_target():
