@@ -382,9 +382,14 @@ def reproduce(
     outputs = {}
     if figures:
         if progress:
-            print(f"writing the figures of {len(rows)} runs ...", file=sys.stderr, flush=True)
-        for result in _map(write_run_outputs, rows, out, workers=workers):
+            print(f"refining and writing the figures of {len(rows)} runs ...", file=sys.stderr,
+                  flush=True)
+        t_fig = time.perf_counter()
+        for k, result in enumerate(_map(write_run_outputs, rows, out, workers=workers), 1):
             outputs[result.label] = result
+            if progress:
+                line = _refined_line(k, len(rows), result, time.perf_counter() - t_fig)
+                print(line, file=sys.stderr, flush=True)
     from experiments import plots
 
     written = plots.plot_runs(list(rows), out, curves=("evaluations",)) if rows else []
@@ -401,12 +406,27 @@ def reproduce(
     return Reproduction(report, table_md, table_path, summary, rows)
 
 
-def _map(function: Any, rows: Sequence[Any], out: Path, *, workers: int) -> list[Any]:
-    """``[function(row, out) for row in rows]``, in ``workers`` local processes when > 1."""
+def _map(function: Any, rows: Sequence[Any], out: Path, *, workers: int):
+    """``function(row, out)`` of every row, in ``workers`` local processes when > 1, yielded
+    as each finishes (in ``rows``' order in one process)."""
     if workers <= 1 or len(rows) <= 1:
-        return [function(row, out) for row in rows]
+        for row in rows:
+            yield function(row, out)
+        return
+    from concurrent.futures import as_completed
+
     with sweep.single_threaded_children(), sweep.spawn_pool(min(workers, len(rows))) as pool:
-        return list(pool.map(function, rows, [out] * len(rows)))
+        for done in as_completed([pool.submit(function, row, out) for row in rows]):
+            yield done.result()
+
+
+def _refined_line(k: int, n: int, result: RunOutputs, seconds: float) -> str:
+    """The progress line of a run whose solution and figures are written."""
+    r = result.refined or {}
+    T = r.get("T")
+    score = "not refined" if T is None or r.get("stage") in (None, "rpa") else (
+        f"refined T = {T:.3f} s ({r['stage']})")
+    return f"[{k}/{n}] {result.label}: {score} (elapsed {seconds:.0f} s)"
 
 
 def _planned_seconds(spec: sweep.RunSpec) -> float:

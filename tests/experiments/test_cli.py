@@ -261,3 +261,14 @@ def test_fixed_blocks_evaluator_matches_the_full_evaluator():
     with pytest.raises(ValueError, match="distinct"):
         two_step.FixedBlocks(evaluator, np.array([1, 1]), x_fixed)
     assert os.path.basename(sweep.canonical_problem("p2")) == "p2"
+
+
+def test_the_refinement_phase_reports_each_run_as_it_is_written(tmp_path):
+    done = reproduce.RunOutputs("p4", tmp_path, (), "", {"T": 4.44891, "stage": "collocation"})
+    kept = reproduce.RunOutputs("p7", tmp_path, (), "", {"T": None, "stage": "rpa"})
+    assert reproduce._refined_line(3, 12, done, 61.4) == (
+        "[3/12] p4: refined T = 4.449 s (collocation) (elapsed 61 s)"
+    )
+    assert reproduce._refined_line(4, 12, kept, 70.0) == "[4/12] p7: not refined (elapsed 70 s)"
+    got = list(reproduce._map(lambda row, out: (row, out), [1, 2, 3], tmp_path, workers=1))
+    assert got == [(1, tmp_path), (2, tmp_path), (3, tmp_path)]
