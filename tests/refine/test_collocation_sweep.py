@@ -149,3 +149,39 @@ def test_grouped_rows_are_the_rows_of_one_function():
     plain = Tr._Transcription(model, N, 0.0, None, None, clear, sweep=False)
     n_body = sum(int(np.sum(arr.clear_lo)) for _, arr in model.sweep_groups.values())
     assert one.lbg.size - plain.lbg.size == n_body * 4 * N
+
+
+def test_the_energy_bound_is_a_chain_of_local_rows_equal_to_booles_rule():
+    """p3-et's E / T <= et_max: accumulated interval by interval (the chain rows hold at the
+    packed guess), its last value times T equals E as the cost computes it (Boole's rule, the
+    same problem with J = E), and no constraint row is dense (the Jacobian's densest row has
+    the nonzeros of one interval, not of every point)."""
+    from wmm_gym.refine.pipeline import rpa_motion
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    ev = Evaluator("p3-et")
+    warm = rpa_motion(ev, ev.initial_guess(), 400)
+    energy = dataclasses.replace(
+        ev.problem, cost=dataclasses.replace(ev.problem.cost, alpha=1.0, et_max=None)
+    )
+    N = 6
+    mesh = Tr.uniform_mesh(N)
+    out = []
+    for problem in (ev.problem, energy):
+        model = Tr._Model(problem, 0.02)
+        tr = Tr._Transcription(model, N, float(warm.q[-1, 2]), None, mesh)
+        Z, A, Am, L, _ = C._points_guess(model, mesh, warm)
+        x = tr.pack(warm.T, Z, A, Am, L)
+        g = np.array(ca.Function("g", [tr.nlp["x"]], [tr.nlp["g"]])(x)).ravel()
+        out.append((tr, x, g))
+    (tr, x, g), (tr_e, x_e, _) = out
+    assert tr.chain and not tr_e.chain and tr.sizes[5] == N + 1
+    e = x[-(N + 1):]
+    assert e[0] == 0.0 and np.all(np.diff(e) > 0)
+    E = float(tr_e.J_fun(x_e))
+    assert e[-1] * warm.T == pytest.approx(E, rel=1e-12)
+    assert g[-1] == pytest.approx(e[-1], rel=1e-12)  # the bound's row is the chain's end
+    np.testing.assert_allclose(g[-(N + 1):-1], 0.0, atol=1e-12)  # the chain rows hold
+    jac = ca.Function("j", [tr.nlp["x"]], [ca.jacobian(tr.nlp["g"], tr.nlp["x"])])
+    nnz_per_row = np.diff(jac.sparsity_out(0).get_crs()[0])
+    assert nnz_per_row.max() < 0.2 * x.size

@@ -47,7 +47,8 @@ non-free components (MPP: position, and yaw by ``sin(yaw - yaw*) = 0, cos(yaw - 
 pitch and roll for a spatial arm; final platform pose and arm configuration free). Cost: eq.
 (7), ``J = (1 - alpha) T + alpha ((1 - beta) E + beta P)`` with ``E = int sum_i w_i (tau_i /
 tau_ref_i)^2 dt`` and ``P = int sum_i w_i (nu_i tau_i / (tau_ref_i nu_ref_i))^2 dt`` (the
-clipping's normalisation) by Boole's rule on the same points, and ``E / T <= et_max`` when set.
+clipping's normalisation) by Boole's rule on the same points, and ``E / T <= et_max`` when set
+(accumulated interval by interval in extra variables: local rows, not one dense row).
 """
 
 from __future__ import annotations
@@ -453,7 +454,13 @@ class _Transcription:
         if self.mesh.shape != (N + 1,) or not np.all(frac > 0):
             raise ValueError(f"mesh must be N + 1 = {N + 1} increasing fractions of T")
         K = _POINTS * N + 1
-        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nu * N, m.nl * K)
+        # the last block: E / T accumulated over the intervals when E / T is bounded (a chain
+        # of local rows: one row summing every point would be a dense row of the constraint
+        # Jacobian, whose colouring then needs a direction per variable: p3-et's Jacobian took
+        # 450 ms an evaluation, 27 of a first mesh's 37 s)
+        self.chain = m.problem.cost.et_max is not None
+        self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nu * N, m.nl * K,
+                      (N + 1) if self.chain else 0)
         w = ca.MX.sym("w", sum(self.sizes))
         T, Z, A, Am, L = self.unpack(w)
         h = T * ca.DM(np.tile(frac, (m.nz, 1)))  # (nz, N): every interval's length, per row
@@ -534,10 +541,21 @@ class _Transcription:
                 keep = ~drop[grp][cur]
                 add(fun, arrays, cur[keep], nxt[keep], cur[keep])
         cost = m.problem.cost
-        if cost.et_max is not None:
-            g.append(E / T)
+        if self.chain:  # E / T = (1 / 90) sum of Boole's weights times the points' integrands
+            e_pt = integ[0, :]
+            f = ca.DM(frac).T
+            nodes, inner = e_pt[:, : N + 1], [e_pt[:, (1 + i) * N + 1 : (2 + i) * N + 1]
+                                              for i in range(3)]
+            per = (7.0 * f * (nodes[:, :N] + nodes[:, 1:]) + 32.0 * f * inner[0]
+                   + 12.0 * f * inner[1] + 32.0 * f * inner[2]) / 90.0  # (1, N)
+            e = self._e
+            g.append(e[1 : N + 1] - e[0:N] - per.T)
+            lo.append(np.zeros(N))
+            hi.append(np.zeros(N))
+            g.append(e[N])
             lo.append([-_BIG])
             hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
+            self._per = ca.Function("per", [w], [per])
         goal_rows = self._goal_rows(Z[:, N])
         for e, l_, h_ in goal_rows:
             g.append(e)
@@ -579,6 +597,7 @@ class _Transcription:
         K = _POINTS * N + 1
         Am = ca.reshape(w[o[3] : o[4]], m.nu, N)
         L = ca.reshape(w[o[4] : o[5]], m.nl, K) if m.nl else ca.MX(0, K)
+        self._e = w[o[5] : o[6]]
         return T, Z, A, Am, L
 
     def _goal_rows(self, zN):
@@ -618,21 +637,24 @@ class _Transcription:
         width = np.where(kind == 0, np.pi, np.where(kind == 2, 0.5 * np.pi, reach))
         centre = np.where(kind[:, None] == 1, 0.0, L_guess)
         o3 = sum(self.sizes[:4])
+        o4 = o3 + self.sizes[4]
         if m.nl:
-            lbx[o3:] = (centre - width[:, None]).ravel(order="F")
-            ubx[o3:] = (centre + width[:, None]).ravel(order="F")
+            lbx[o3:o4] = (centre - width[:, None]).ravel(order="F")
+            ubx[o3:o4] = (centre + width[:, None]).ravel(order="F")
             psi = kind == 2
             if psi.any():  # the plane normal's elevation stays in [-pi/2, pi/2]
-                lo = lbx[o3:].reshape(m.nl, -1, order="F")
-                hi = ubx[o3:].reshape(m.nl, -1, order="F")
+                lo = lbx[o3:o4].reshape(m.nl, -1, order="F")
+                hi = ubx[o3:o4].reshape(m.nl, -1, order="F")
                 lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
-                lbx[o3:], ubx[o3:] = lo.ravel(order="F"), hi.ravel(order="F")
+                lbx[o3:o4], ubx[o3:o4] = lo.ravel(order="F"), hi.ravel(order="F")
             if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
                 P, g0 = len(m.pairs), 1 + m.na
                 fixed = np.zeros(L_guess.shape, bool)
                 fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
                 flat = fixed.ravel(order="F")
-                lbx[o3:][flat] = ubx[o3:][flat] = L_guess.ravel(order="F")[flat]
+                lbx[o3:o4][flat] = ubx[o3:o4][flat] = L_guess.ravel(order="F")[flat]
+        if self.chain:  # E / T accumulated from 0
+            lbx[o4] = ubx[o4] = 0.0
         o = 1
         nz = m.nz
         start = np.r_[np.asarray(m.problem.start, float), np.zeros(nz - m.nq)]
@@ -647,7 +669,12 @@ class _Transcription:
         return lbx, ubx
 
     def pack(self, T, Z, A, Am, L) -> np.ndarray:
-        return np.concatenate([[T], *(x.ravel(order="F") for x in (Z, A, Am, L))])
+        x = np.concatenate([[T], *(x.ravel(order="F") for x in (Z, A, Am, L)),
+                            np.zeros(self.sizes[5])])
+        if self.chain:  # the accumulated E / T of the guess: its chain rows hold
+            per = np.array(self._per(x)).ravel()
+            x[-self.sizes[5]:] = np.r_[0.0, np.cumsum(per)]
+        return x
 
     def values(self, x):
         m, N = self.m, self.N
