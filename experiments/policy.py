@@ -37,8 +37,8 @@ import numpy as np
 
 from experiments.solution_io import atomic_write, json_number, write_json
 
-#: initial step of the warm-start test's cmaes runs (box half-width 1) when the policy gives no
-#: spread of its own (``warm_sigma="policy"``) or by ``--warm-sigma 0.05``. A plan of the
+#: initial step of the warm-start test's cmaes runs (box half-width 1) for a policy without a
+#: spread of its own (with the default ``warm_sigma="policy"``). A plan of the
 #: policy is already near a local optimum: cmaes's default step (0.3, the cold runs' from the
 #: initial guess) throws most of that away. Measured with the p2 policy of the README (median
 #: evaluations to the cold run's final cost, of 5,000): test pool 0.3: 4,388, 0.2: 3,510,

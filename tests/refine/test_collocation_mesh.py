@@ -104,7 +104,7 @@ def test_clearances_of_the_row_groups():
     drop = np.zeros((gaps.shape[0], K), bool)
     drop[1 + model.na] = True
     part = Tr._Transcription(model, N, 0.0, drop)
-    per_point = int(np.sum(model.row_group == 1 + model.na))
+    per_point = int(np.sum(model.all_rows.group == 1 + model.na))
     assert per_point == 4 + 1  # the footprint's 4 corners, the circle's centre
     assert full.lbg.size - part.lbg.size == per_point * K
 

@@ -28,6 +28,7 @@ from wmm_gym.model import dynamics
 from wmm_gym.refine.transcription import (
     _INNER,
     _POINTS,
+    _body_points_np,
     _dense_motion,
     _line_guess,
     _Model,
@@ -170,20 +171,33 @@ _CLEAR_MIN = 1e-3
 _CLEAR_STEP = 0.5
 
 
+def _time_ordered(mesh: np.ndarray, guess: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """Times (4N + 1,) of a mesh's points in time order, and the guess's q (4N + 1, nq) there."""
+    tk = guess.T * np.asarray(mesh, dtype=float)
+    t = np.r_[(tk[:-1, None] + np.diff(tk)[:, None] * np.r_[0.0, _INNER]).ravel(), tk[-1]]
+    return t, _q_at(guess, t)
+
+
+def _q_at(guess: Motion, t: np.ndarray) -> np.ndarray:
+    return np.stack([np.interp(t, guess.t, guess.q[:, i]) for i in range(guess.q.shape[1])], 1)
+
+
+def _transcription_order(c: np.ndarray) -> np.ndarray:
+    """Per-point values in time order (4N + 1,) in the transcription's order (nodes, then
+    the points at 1/4, 1/2, 3/4 of every interval)."""
+    inner = c[:-1].reshape(-1, _POINTS)
+    return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
+
+
 def point_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarray:
     """(K,) the clearance at every point of the mesh, in the transcription's order (nodes,
     then the points at 1/4, 1/2, 3/4 of every interval), from the guess's motion between the
     points in time order; never above the model's clearance."""
-    tk = guess.T * np.asarray(mesh, dtype=float)
-    N = len(tk) - 1
-    t = np.r_[(tk[:-1, None] + np.diff(tk)[:, None] * np.r_[0.0, _INNER]).ravel(), tk[-1]]
-    q = np.stack([np.interp(t, guess.t, guess.q[:, i]) for i in range(guess.q.shape[1])], 1)
+    _, q = _time_ordered(mesh, guess)
     step, step_rel = collision.motion_bounds(model.problem, q[None])
     L = np.max(np.concatenate([step[0], step_rel[0]], axis=1), axis=1)  # (4N,)
     near = np.maximum(np.r_[L, 0.0], np.r_[0.0, L])  # (4N + 1,) time order
-    c = np.minimum(_CLEAR_MIN + _CLEAR_STEP * near, model.clearance)
-    inner = c[:-1].reshape(N, _POINTS)
-    return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
+    return _transcription_order(np.minimum(_CLEAR_MIN + _CLEAR_STEP * near, model.clearance))
 
 
 #: with sweep rows (:class:`_Transcription`'s ``sweep``), the clearance at a point is
@@ -198,26 +212,18 @@ def sweep_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarra
     guess's largest distance, at the middle of the step to the next point, of a body point
     (footprint corner, capsule end) from the chord between its places at the two points (the
     bend that the chord argument leaves uncovered); never above the model's clearance."""
-    tk = guess.T * np.asarray(mesh, dtype=float)
-    N = len(tk) - 1
-    t = np.r_[(tk[:-1, None] + np.diff(tk)[:, None] * np.r_[0.0, _INNER]).ravel(), tk[-1]]
-    tm = 0.5 * (t[:-1] + t[1:])
+    t, q = _time_ordered(mesh, guess)
 
-    def points(tt):
-        q = np.stack([np.interp(tt, guess.t, guess.q[:, i]) for i in range(guess.q.shape[1])], 1)
+    def points(q):  # (len, k, 3): the footprint's corners (at z = 0), the capsules' ends
+        corners = _body_points_np(model, q)[-1][0]
         a, b = collision.capsule_endpoints(model.robot, q)
-        c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-        fp = np.asarray(model.robot.footprint, float)
-        corners = np.stack([q[:, :1] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
-                            q[:, 1:2] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1],
-                            np.zeros((len(q), len(fp)))], -1)
-        return np.concatenate([corners, a, b], axis=1)  # (len, k, 3)
+        flat = np.concatenate([corners, np.zeros(corners.shape[:2] + (1,))], axis=-1)
+        return np.concatenate([flat, a, b], axis=1)
 
-    P, Pm = points(t), points(tm)
+    P, Pm = points(q), points(_q_at(guess, 0.5 * (t[:-1] + t[1:])))
     bend = np.linalg.norm(Pm - 0.5 * (P[:-1] + P[1:]), axis=-1).max(axis=1)  # (4N,)
-    c = np.minimum(_CLEAR_MIN + _BEND_FACTOR * np.r_[bend, bend[-1]], model.clearance)
-    inner = c[:-1].reshape(N, _POINTS)
-    return np.r_[c[::_POINTS], inner[:, 1], inner[:, 2], inner[:, 3]]
+    c = _CLEAR_MIN + _BEND_FACTOR * np.r_[bend, bend[-1]]
+    return _transcription_order(np.minimum(c, model.clearance))
 
 
 @dataclass

@@ -157,9 +157,6 @@ class _Rows:
     clear_lo: np.ndarray
     clear_hi: np.ndarray
 
-    def __iter__(self):
-        return iter((self.lo, self.hi, self.group, self.clear_lo, self.clear_hi))
-
     def bounds(self, n: int, clearance=None, base: float = 0.0):
         """The bounds tiled over ``n`` points, moved by ``clearance`` (n,) - ``base`` where
         they hold the clearance (None: not moved)."""
@@ -184,6 +181,20 @@ def _row_arrays(rows: list) -> _Rows:
         *(np.concatenate([np.full(r[0].numel(), float(side in r[4])) for r in rows])
           for side in ("lo", "hi")),
     )
+
+
+def _function(name: str, inputs: list, rows: list):
+    """(CasADi function of ``inputs`` giving the rows' expressions, their :class:`_Rows`), or
+    None without rows."""
+    if not rows:
+        return None
+    return ca.Function(name, inputs, [ca.vertcat(*(r[0] for r in rows))]), _row_arrays(rows)
+
+
+def _group_functions(name: str, inputs: list, rows: list) -> dict:
+    """{group: :func:`_function` of its rows} for every group of ``rows`` but ``_ALWAYS``."""
+    groups = sorted({int(r[3]) for r in rows} - {_ALWAYS})
+    return {g: _function(f"{name}{g}", inputs, [r for r in rows if r[3] == g]) for g in groups}
 
 
 def _bounded(rows: list) -> list:
@@ -275,44 +286,27 @@ class _Model:
         self.f = ca.Function("f", [z, a], [self._rhs(z, a)])
         lines = ca.SX.sym("l", self.nl)
         rows, integrand = self._path(z, a, lines)
-        # every row in order, its bounds, group (-1 always kept, else the group it may be
+        # every row in order, with its bounds, group (-1 always kept, else the group it may be
         # dropped with: the floor rows of a body, an obstacle pair's rows) and clearance sides
-        self.g_lo, self.g_hi, self.row_group, self.clear_lo, self.clear_hi = _row_arrays(rows)
+        self.all_rows = _row_arrays(rows)
         always = [r for r in rows if r[3] == _ALWAYS]
         # every row at every point (a mesh that keeps all: one function is the cheapest), or the
-        # rows always kept with the groups' rows apart
+        # rows always kept, and each group's rows by a function of their own, evaluated only at
+        # the points that keep them (so the derivatives of the rows left out cost nothing)
         self.path_all = ca.Function("path_all", [z, a, lines],
                                     [ca.vertcat(*(r[0] for r in rows)), integrand])
-        self.all_rows = _row_arrays(rows)
         self.path = ca.Function("path", [z, a, lines],
                                 [ca.vertcat(*(r[0] for r in always)), integrand])
         self.always = _row_arrays(always)
-        # a group's rows as a function of their own: evaluated only at the points that keep
-        # them (so the derivatives of the rows left out cost nothing)
-        self.groups = {}
-        for grp in sorted({int(r[3]) for r in rows} - {_ALWAYS}):
-            mine = [r for r in rows if r[3] == grp]
-            fun = ca.Function(f"group{grp}", [z, lines], [ca.vertcat(*(r[0] for r in mine))])
-            self.groups[grp] = (fun, _row_arrays(mine))
-        # the lines (planes) of one point with the bodies at the next point (sweep rows)
+        self.groups = _group_functions("group", [z, lines], rows)
+        # the lines (planes) of one point with the bodies at the next point (sweep rows): all
+        # of them, those always kept, and each group's
         zn = ca.SX.sym("zn", self.nz)
         srows = _bounded(self._separation_rows(zn[: self.nq], lines, obstacle_side=False))
-        self.sweep_always, self.sweep_groups, self.sweep_all = None, {}, None
-        if srows:
-            self.sweep_all = (
-                ca.Function("sweep_all", [zn, lines], [ca.vertcat(*(r[0] for r in srows))]),
-                _row_arrays(srows),
-            )
-        s_always = [r for r in srows if r[3] == _ALWAYS]
-        if s_always:
-            self.sweep_always = (
-                ca.Function("sweep", [zn, lines], [ca.vertcat(*(r[0] for r in s_always))]),
-                _row_arrays(s_always),
-            )
-        for grp in sorted({int(r[3]) for r in srows} - {_ALWAYS}):
-            mine = [r for r in srows if r[3] == grp]
-            fun = ca.Function(f"sweep{grp}", [zn, lines], [ca.vertcat(*(r[0] for r in mine))])
-            self.sweep_groups[grp] = (fun, _row_arrays(mine))
+        self.sweep_all = _function("sweep_all", [zn, lines], srows)
+        self.sweep_always = _function("sweep", [zn, lines],
+                                      [r for r in srows if r[3] == _ALWAYS])
+        self.sweep_groups = _group_functions("sweep", [zn, lines], srows)
 
     def split(self, z):
         n, na = self.nq, self.na
@@ -462,7 +456,7 @@ class _Transcription:
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nu * N, m.nl * K,
                       (N + 1) if self.chain else 0)
         w = ca.MX.sym("w", sum(self.sizes))
-        T, Z, A, Am, L = self.unpack(w)
+        T, Z, A, Am, L, acc = self.unpack(w)  # acc: E / T accumulated (chain)
         h = T * ca.DM(np.tile(frac, (m.nz, 1)))  # (nz, N): every interval's length, per row
         F = m.f.map(N + 1)(Z, A)
         Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
@@ -502,9 +496,14 @@ class _Transcription:
             Gb[:, 1 : N + 1],
         ]
         bern = [sum(_BERN[j, i] * vals[i] for i in range(5)) for j in (1, 2, 3)]
-        # Boole's rule on the quarter points of every interval
-        ends = 7.0 * (np.r_[frac, 0.0] + np.r_[0.0, frac])
-        boole = np.r_[ends, 32.0 * frac, 12.0 * frac, 32.0 * frac]
+        # Boole's rule on the quarter points of every interval: (K, N) each point's weight in
+        # each interval (times T / 90)
+        per_interval = np.zeros((K, N))
+        k = np.arange(N)
+        per_interval[k, k] = per_interval[k + 1, k] = 7.0 * frac
+        for i, c in enumerate((32.0, 12.0, 32.0)):
+            per_interval[(1 + i) * N + 1 + k, k] = c * frac
+        boole = per_interval.sum(axis=1)
         quad = ca.mtimes(integ, boole) * (T / 90)
         E, P = quad[0], quad[1]
         nb = len(rows) * N
@@ -512,8 +511,8 @@ class _Transcription:
         base = m.clearance
         lo_a, hi_a = (m.always if grouped else m.all_rows).bounds(K, clearance, base)
         g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
-        lo = [np.zeros(m.nz * N), lo_a, *[np.tile(m.g_lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), hi_a, *[np.tile(m.g_hi[rows], N)] * 3]
+        lo = [np.zeros(m.nz * N), lo_a, *[np.tile(m.all_rows.lo[rows], N)] * 3]
+        hi = [np.zeros(m.nz * N), hi_a, *[np.tile(m.all_rows.hi[rows], N)] * 3]
         assert all(x.size == nb for x in lo[2:])
 
         def add(fun, arrays, points, at, lines_at):
@@ -542,17 +541,11 @@ class _Transcription:
                 add(fun, arrays, cur[keep], nxt[keep], cur[keep])
         cost = m.problem.cost
         if self.chain:  # E / T = (1 / 90) sum of Boole's weights times the points' integrands
-            e_pt = integ[0, :]
-            f = ca.DM(frac).T
-            nodes, inner = e_pt[:, : N + 1], [e_pt[:, (1 + i) * N + 1 : (2 + i) * N + 1]
-                                              for i in range(3)]
-            per = (7.0 * f * (nodes[:, :N] + nodes[:, 1:]) + 32.0 * f * inner[0]
-                   + 12.0 * f * inner[1] + 32.0 * f * inner[2]) / 90.0  # (1, N)
-            e = self._e
-            g.append(e[1 : N + 1] - e[0:N] - per.T)
+            per = ca.mtimes(integ[0, :], ca.sparsify(ca.DM(per_interval))) / 90.0  # (1, N)
+            g.append(acc[1 : N + 1] - acc[0:N] - per.T)
             lo.append(np.zeros(N))
             hi.append(np.zeros(N))
-            g.append(e[N])
+            g.append(acc[N])
             lo.append([-_BIG])
             hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
             self._per = ca.Function("per", [w], [per])
@@ -597,8 +590,7 @@ class _Transcription:
         K = _POINTS * N + 1
         Am = ca.reshape(w[o[3] : o[4]], m.nu, N)
         L = ca.reshape(w[o[4] : o[5]], m.nl, K) if m.nl else ca.MX(0, K)
-        self._e = w[o[5] : o[6]]
-        return T, Z, A, Am, L
+        return T, Z, A, Am, L, w[o[5] : o[6]]
 
     def _goal_rows(self, zN):
         m = self.m

@@ -148,13 +148,22 @@ class Certifier:
         uu = u[:, None, None]
         vals = np.concatenate([coef.nu_xi * np.sqrt(uu), coef.nu_xixi * uu,
                                coef.D_tau * uu + coef.Q_tau], axis=2)  # fmt: skip
-        with np.errstate(invalid="ignore"):
-            e = np.maximum(vals - self._hi, self._lo - vals) * self._inv_ref
-        e = np.where(self._inv_ref > 0, e, -np.inf)
+        e = self._over(vals, slice(None))
         if self.stability:
-            H = coef.H0 + (coef.H2 + coef.H4 * u[:, None]) * u[:, None]
-            e = np.concatenate([e, (-H / self.H_scale)[..., None]], axis=2)
+            H = self._stability(coef.H0, coef.H2, coef.H4, u[:, None])
+            e = np.concatenate([e, H[..., None]], axis=2)
         return e
+
+    def _over(self, vals: np.ndarray, c) -> np.ndarray:
+        """Normalised excess of the values ``vals`` of the bounded channels ``c`` (an index
+        broadcasting against ``vals``); -inf for a channel without finite bounds."""
+        with np.errstate(invalid="ignore"):
+            e = np.maximum(vals - self._hi[c], self._lo[c] - vals) * self._inv_ref[c]
+        return np.where(self._inv_ref[c] > 0, e, -np.inf)
+
+    def _stability(self, H0, H2, H4, u) -> np.ndarray:
+        """The stability channel's excess -H / H_scale at u (broadcasting)."""
+        return -(H0 + (H2 + H4 * u) * u) / self.H_scale
 
     def channel_excess(self, coef, u: np.ndarray, channels: np.ndarray) -> np.ndarray:
         """:meth:`excess` (M, P) of one channel per row (``channels`` (M,), ``u`` (M,)): the
@@ -174,14 +183,10 @@ class Certifier:
                 v = coef.nu_xixi[r, :, jr] * ur
             else:
                 v = coef.D_tau[r, :, jr] * ur + coef.Q_tau[r, :, jr]
-            c = channels[r, None]
-            with np.errstate(invalid="ignore"):
-                e = np.maximum(v - self._hi[c], self._lo[c] - v) * self._inv_ref[c]
-            out[r] = np.where(self._inv_ref[c] > 0, e, -np.inf)
+            out[r] = self._over(v, channels[r, None])
         r = np.flatnonzero(block == 3)
         if r.size:
-            H = coef.H0[r] + (coef.H2[r] + coef.H4[r] * uu[r]) * uu[r]
-            out[r] = -H / self.H_scale
+            out[r] = self._stability(coef.H0[r], coef.H2[r], coef.H4[r], uu[r])
         return out
 
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
