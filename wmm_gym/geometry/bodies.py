@@ -17,7 +17,7 @@ from wmm_gym.geometry.distances import (
     segment_axis_gap,
     vertices_to_segment_d2,
 )
-from wmm_gym.geometry.shapes import ConvexPolygon, Prism
+from wmm_gym.geometry.shapes import ConvexPolygon, Prism, rows_of
 
 
 def take(v, idx):
@@ -66,8 +66,11 @@ class Platform:
     def _in_p(self, idx, ob: ConvexPolygon) -> tuple[np.ndarray, np.ndarray]:
         """The obstacle's vertices in P for rows idx: (m, n)."""
         x, y, c, s = (take(v, idx) for v in (self.x, self.y, self.c, self.s))
-        ox = np.asarray(ob.vx)[:, None] - x
-        oy = np.asarray(ob.vy)[:, None] - y
+        ox, oy = np.asarray(ob.vx), np.asarray(ob.vy)  # (m,), or (m, n) of a stack
+        if ox.ndim == 1:
+            ox, oy = ox[:, None], oy[:, None]
+        ox = ox - x
+        oy = oy - y
         oxp = c * ox
         oxp += s * oy
         oy *= c
@@ -153,7 +156,8 @@ class Capsule:
 
 
 def pair_clearance(body, idx, ob: Prism, delta, dz, cur) -> tuple[np.ndarray, np.ndarray]:
-    """Clearances (len(idx),) of a body and an obstacle on rows idx (None: all rows).
+    """Clearances (len(idx),) of a body and an obstacle on rows idx (None: all rows); ``ob``
+    a prism, or a stack (:func:`~wmm_gym.geometry.shapes.stack`) of one per row of ``idx``.
 
     ``delta`` is per row of the body (or a scalar), ``dz`` per row of ``idx`` (or a scalar).
     Returns ``m``: grown by ``delta`` (heights' gap ``dz`` already grown), exact where it can be
@@ -177,7 +181,7 @@ def pair_clearance(body, idx, ob: Prism, delta, dz, cur) -> tuple[np.ndarray, np
     sd[separated] = np.inf
     if need.size:
         rows = need if idx is None else idx[need]
-        sd[need] = body.dist(rows, ob.poly) - body.r
+        sd[need] = body.dist(rows, rows_of(ob, need).poly) - body.r
         m[need] = prism_clearance(sd[need] - take(delta, rows), take(dz, need))
     return m, prism_clearance(sd, dz_raw)
 

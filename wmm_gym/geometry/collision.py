@@ -60,6 +60,10 @@ it can still matter. Axis-aligned rectangles (footprints, most obstacles) take c
 Paths of several tasks of one robot and floor (a task family) are checked in one pass by
 :func:`group_margins`: the bodies, their motion bounds, the floor and self margins once for all
 paths, each task's obstacles against its own paths only, the same numbers as one call per task.
+There the loop runs over the places in the tasks' obstacle lists, not over tasks: the k-th
+obstacles of all tasks that share a layout (circle, or polygon of so many vertices; box or not;
+tall or not) are one stack with one obstacle per row (:func:`~.shapes.stack`), and the doubtful
+steps of all tasks are refined together, each task within its own budget.
 
 Modules
 -------
@@ -82,7 +86,7 @@ from wmm_gym.geometry.bodies import Capsule, Platform, pair_clearance, take
 from wmm_gym.geometry.chain import ArmChain, arm_chain, capsule_endpoints, planar_link_z_ranges
 from wmm_gym.geometry.distances import segment_segment_3d
 from wmm_gym.geometry.motion import growth, reach_coefficients, steps
-from wmm_gym.geometry.shapes import ConvexPolygon, Prism
+from wmm_gym.geometry.shapes import ConvexPolygon, Prism, rows_of, stack
 from wmm_gym.geometry.shapes import Scene as Problem
 
 __all__ = [
@@ -297,15 +301,24 @@ class CollisionModel:
             kinds = [np.minimum(m[:, 1:], m[:, :-1]) for m in kinds]
         return kinds, rows.raw.reshape(B, S), step, max_step
 
-    def _refine(self, q, kinds, raw, step, cap: float) -> None:
+    def _refine(self, q, kinds, raw, step, cap: float, groups=None) -> None:
         """Raise the step margins ``kinds`` (obstacle, floor, self; (B, S - 1) each, in place) of
         the paths in doubt by checking their doubtful steps in sub-steps, recursively.
 
         A step's refined margin is the minimum over the pieces it ends up split into, each piece's
         margin covering its motion (grown by half its own motion bound): a lower bound still.
+
+        ``groups`` ``((model, paths), ...)`` as in :meth:`_path_margins` (default: this model,
+        every path): each group's pieces are checked against its own obstacles and kept within
+        its own budget, in its own order, so a group's margins are those it would get alone.
         """
         B, S, _ = q.shape
         tol = self.problem.collision_tolerance
+        if groups is None:
+            groups = ((self, np.arange(B)),)
+        gid = np.zeros(B, dtype=int)  # each path's group
+        for g, (_, paths) in enumerate(groups):
+            gid[paths] = g
         sure = np.any(raw < 0.0, axis=1)  # (B,) some sample surely collides: no doubt left
         total = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
         b_idx, k_idx = np.nonzero(~sure[:, None] & (total < 0.0))
@@ -317,7 +330,8 @@ class CollisionModel:
         t0, t1, bound = np.zeros(b_idx.size), np.ones(b_idx.size), step[b_idx, k_idx]
         margins = [m[b_idx, k_idx] for m in kinds]
         best = [np.full(b_idx.size, np.inf) for _ in kinds]  # over the pieces that are final
-        budget = max(B * S, 4096)  # extra configurations at most
+        # extra configurations at most, per group
+        budget = np.array([_refine_budget(len(paths), S) for _, paths in groups])
         for level in range(_REFINE_LEVELS):
             last = level + 1 == _REFINE_LEVELS
             # as many pieces as the deficit suggests: a piece's margin is about its clearance
@@ -326,9 +340,12 @@ class CollisionModel:
             want = np.where(slack > 0, 0.625 * bound / np.maximum(slack, 1e-12), np.inf)
             n_split = np.clip(np.minimum(np.ceil(want), np.ceil(bound / tol)), 2, _REFINE_SPLIT)
             n_split = (2 ** np.ceil(np.log2(n_split))).astype(int)  # a few sizes: 2, 4, 8
-            cost = np.cumsum(n_split + 1)
-            go = cost <= budget
-            budget -= int(cost[go][-1]) if go.any() else 0
+            g = gid[b_idx[owner]]
+            cost = _group_cumsum(n_split + 1, g)
+            go = cost <= budget[g]
+            spent = np.zeros_like(budget)
+            np.maximum.at(spent, g[go], cost[go])  # each group's go is a prefix of its pieces
+            budget -= spent
             for bst, m in zip(best, margins, strict=True):  # left as they are: final
                 np.minimum.at(bst, owner[~go], m[~go])
             nxt = [[] for _ in range(7)]
@@ -338,7 +355,9 @@ class CollisionModel:
                 t = t0[sel, None] + (t1 - t0)[sel, None] * np.linspace(0.0, 1.0, ns + 1)
                 qa, qb = q[b_idx[o], k_idx[o]], q[b_idx[o], k_idx[o] + 1]
                 sub = qa[:, None] + (qb - qa)[:, None] * t[..., None]
-                sub_kinds, sub_raw, sub_step, _ = self._path_margins(sub, True, cap)
+                sub_kinds, sub_raw, sub_step, _ = self._path_margins(
+                    sub, True, cap, _pieces_groups(self, groups, g[sel])
+                )
                 sure[b_idx[o][np.any(sub_raw < 0.0, axis=1)]] = True
                 sub_total = np.minimum(np.minimum(sub_kinds[0], sub_kinds[1]), sub_kinds[2])
                 again = (sub_total < 0.0) & (sub_step > tol) & ~sure[b_idx[o]][:, None] & (not last)
@@ -358,6 +377,25 @@ class CollisionModel:
         for m, bst in zip(kinds, best, strict=True):
             m[b_idx, k_idx] = np.maximum(m[b_idx, k_idx], bst)
 
+
+def _group_cumsum(values: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """Running sums of ``values`` within each group ``g`` (both (k,)), in their order."""
+    order = np.argsort(g, kind="stable")
+    v, gs = values[order], g[order]
+    cs = np.cumsum(v)
+    start = np.r_[True, gs[1:] != gs[:-1]]
+    before = np.maximum.accumulate(np.where(start, cs - v, 0))  # the sum before each group
+    out = np.empty_like(cs)
+    out[order] = cs - before
+    return out
+
+
+def _pieces_groups(model: CollisionModel, groups, g: np.ndarray):
+    """The groups ``((model, pieces), ...)`` of pieces whose groups (indices into ``groups``)
+    are ``g``; None when there is one group, of ``model`` itself (its own obstacles)."""
+    if len(groups) == 1 and groups[0][0] is model:
+        return None
+    return [(groups[k][0], np.flatnonzero(g == k)) for k in np.unique(g)]
 
 
 def _report(kinds, step, max_step) -> CollisionReport:
@@ -414,13 +452,8 @@ def group_margins(models, groups, q: np.ndarray, *, cap: float = CLEARANCE_CAP) 
         # return from _refine at once)
         total = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
         doubt = ~np.any(raw < 0.0, axis=1) & np.any(total < 0.0, axis=1)
-        for model, paths in groups:
-            if not doubt[paths].any():
-                continue
-            part = [m[paths] for m in kinds]
-            model._refine(q[paths], part, raw[paths], step[paths], float(cap))
-            for m, p in zip(kinds, part, strict=True):
-                m[paths] = p
+        if doubt.any():
+            ref._refine(q, kinds, raw, step, float(cap), groups)
     return _report(kinds, step, max_step)
 
 
@@ -429,6 +462,11 @@ def group_margins(models, groups, q: np.ndarray, *, cap: float = CLEARANCE_CAP) 
 # -------------------------------------------------------------------------------------------
 _REFINE_SPLIT = 8  # at most this many sub-steps per step and level of refinement
 _REFINE_LEVELS = 4
+
+
+def _refine_budget(B: int, S: int) -> int:
+    """Extra configurations :meth:`CollisionModel._refine` may check for B paths of S samples."""
+    return max(B * S, 4096)
 
 
 @dataclass(frozen=True)
@@ -508,6 +546,8 @@ def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndar
 
     ``scenes``: ``((obstacles, rows), ...)``, each row checked against the obstacles of the
     scene it belongs to (rows: indices, None for all); default ``model.obstacles`` for all rows.
+    Every row meets its scene's obstacles in their order, those of several scenes at one place
+    in their lists stacked into one (:func:`_slots`), so the loop runs over places, not scenes.
     Bounding boxes cull the rows where a (body, obstacle) pair cannot lower the running minimum.
     With ``track`` also the closest obstacle (-1: none) and body per row.
     """
@@ -515,38 +555,55 @@ def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndar
     obst = np.full(n, cap)
     ob_idx = np.full(n, -1, dtype=int) if track else None
     ob_body = np.zeros(n, dtype=int) if track else None
-    if scenes is None:
-        scenes = ((model.obstacles, None),)
+    slots = _slots(((model.obstacles, None),) if scenes is None else scenes)
     for b, body in enumerate(bodies):
         dl = grow[b]
         box = _grown_box(body, dl)
-        for obstacles, part in scenes:
+        for o, ob, part in slots:
             xlo, xhi, ylo, yhi, zlo, zhi = (take(v, part) for v in box)
-            for o, ob in enumerate(obstacles):
-                dz = -np.inf if ob.tall else np.maximum(ob.zlo - zhi, zlo - ob.zhi)
-                gap = np.maximum(
-                    np.maximum(ob.aabb[0] - xhi, xlo - ob.aabb[1]),
-                    np.maximum(ob.aabb[2] - yhi, ylo - ob.aabb[3]),
-                )
-                running = take(obst, part)
-                near = gap < running
-                if not ob.tall:
-                    near &= dz < running
-                loc = np.flatnonzero(near)  # rows of the scene's part
-                if loc.size == 0:
-                    continue
-                if part is None and loc.size == n:
-                    loc = None
-                idx = loc if part is None else part[loc]
-                cur = take(obst, idx)
-                m, u = pair_clearance(body, idx, ob, dl, take(dz, loc), cur)
-                _lower(raw, idx, u)
-                if track:
-                    better = m < cur
-                    rows = np.flatnonzero(better) if idx is None else idx[better]
-                    ob_idx[rows], ob_body[rows] = o, b
-                _lower(obst, idx, m)
+            dz = -np.inf if ob.tall else np.maximum(ob.zlo - zhi, zlo - ob.zhi)
+            gap = np.maximum(
+                np.maximum(ob.aabb[0] - xhi, xlo - ob.aabb[1]),
+                np.maximum(ob.aabb[2] - yhi, ylo - ob.aabb[3]),
+            )
+            running = take(obst, part)
+            near = gap < running
+            if not ob.tall:
+                near &= dz < running
+            loc = np.flatnonzero(near)  # rows of the slot's part
+            if loc.size == 0:
+                continue
+            if part is None and loc.size == n:
+                loc = None
+            idx = loc if part is None else part[loc]
+            cur = take(obst, idx)
+            m, u = pair_clearance(body, idx, rows_of(ob, loc), dl, take(dz, loc), cur)
+            _lower(raw, idx, u)
+            if track:
+                better = m < cur
+                rows = np.flatnonzero(better) if idx is None else idx[better]
+                ob_idx[rows], ob_body[rows] = o, b
+            _lower(obst, idx, m)
     return obst, ob_idx, ob_body
+
+
+def _slots(scenes) -> list[tuple[int, Prism, np.ndarray | None]]:
+    """``(o, obstacle, rows)`` in the order the rows meet them: for each place o in the
+    scenes' obstacle lists, the o-th obstacles of the scenes, those of one layout stacked
+    (:func:`~wmm_gym.geometry.shapes.stack`, its rows the scenes' rows one after the other).
+    A row meets the obstacles of its own scene in their order, as a scene alone would."""
+    if len(scenes) == 1:
+        obstacles, rows = scenes[0]
+        return [(o, ob, rows) for o, ob in enumerate(obstacles)]
+    groups: dict[tuple, list] = {}
+    for obstacles, rows in scenes:
+        for o, ob in enumerate(obstacles):
+            groups.setdefault((o, ob.layout), []).append((ob, rows))
+    out = []
+    for (o, _), members in sorted(groups.items(), key=lambda kv: kv[0][0]):  # stable in o
+        obs, rows = zip(*members, strict=True)
+        out.append((o, stack(obs, [len(r) for r in rows]), np.concatenate(rows)))
+    return out
 
 
 def _self_rows(model: CollisionModel, chain: ArmChain, delta_rel, cap: float, raw: np.ndarray):

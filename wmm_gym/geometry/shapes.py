@@ -7,6 +7,7 @@ prepared here, so each polygon's edges, normals and bounding box are computed on
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -99,6 +100,24 @@ class Prism:
     zlo: float
     zhi: float
     tall: bool
+    #: of a stack (:func:`stack`): its numbers, one column per row (fields, n); None otherwise
+    columns: np.ndarray | None = None
+
+    @property
+    def layout(self) -> tuple:
+        """What obstacles must share to be stacked: the kind, the vertex count, whether an
+        axis-aligned box, whether tall."""
+        k = None if self.poly is None else (len(self.poly.vx), self.poly.box)
+        return (k, self.tall)
+
+    @functools.cached_property
+    def numbers(self) -> np.ndarray:
+        """Every number the collision test reads, in :func:`_from_numbers` order."""
+        out = [self.cx, self.cy, self.r, *self.aabb, self.zlo, self.zhi]
+        if self.poly is not None:
+            p = self.poly
+            out += [*p.vx, *p.vy, *(v for e in p.edges for v in e), *p.aabb]
+        return np.array(out, dtype=float)
 
     @staticmethod
     def from_obstacle(ob: Obstacle) -> Prism:
@@ -111,3 +130,39 @@ class Prism:
             return Prism(None, cx, cy, r, (cx - r, cx + r, cy - r, cy + r), zlo, zhi, tall)
         poly = ConvexPolygon.make(ob.vertices)
         return Prism(poly, 0.0, 0.0, 0.0, poly.aabb, zlo, zhi, tall)
+
+
+# -------------------------------------------------------------------------------------------
+# Stacks: one obstacle per row
+# -------------------------------------------------------------------------------------------
+def stack(prisms: Sequence[Prism], counts: Sequence[int]) -> Prism:
+    """One obstacle per row: ``prisms[i]`` (all of one :attr:`Prism.layout`) repeated for
+    ``counts[i]`` rows. Its numbers are (n,) arrays where a prism's are floats, so the
+    collision kernels, which only broadcast them against the rows, compute for each row what
+    they compute with that row's own prism, bit for bit (the tasks of a batch of several
+    scenes, :func:`wmm_gym.geometry.collision.group_margins`)."""
+    if len(prisms) == 1:
+        return prisms[0]
+    table = np.stack([ob.numbers for ob in prisms], axis=1)  # (fields, k)
+    return _from_numbers(prisms[0], np.repeat(table, counts, axis=1))
+
+
+def rows_of(ob: Prism, idx) -> Prism:
+    """The obstacle of rows ``idx`` (None: all) of a stack; a single prism as it is."""
+    if ob.columns is None or idx is None:
+        return ob
+    return _from_numbers(ob, ob.columns[:, idx])
+
+
+def _from_numbers(like: Prism, cols: np.ndarray) -> Prism:
+    """A prism of ``like``'s layout whose numbers are the rows of ``cols`` (fields, n)."""
+    r = list(cols)  # one view per number
+    poly = None
+    if like.poly is not None:
+        m = len(like.poly.vx)
+        e = 9 + 2 * m  # where the edges start
+        edges = tuple(tuple(r[e + 9 * i : e + 9 * i + 9]) for i in range(m))
+        poly = ConvexPolygon(
+            tuple(r[9 : 9 + m]), tuple(r[9 + m : e]), edges, tuple(r[e + 9 * m :]), like.poly.box
+        )
+    return Prism(poly, r[0], r[1], r[2], tuple(r[3:7]), r[7], r[8], like.tall, cols)
