@@ -105,3 +105,29 @@ def test_certified_batch_splits_incompatible_tasks():
             for key in ("cost", "T", "feasible"):
                 x, y = getattr(out, key)[i], getattr(own, key)[0]
                 assert x == y or (np.isnan(x) and np.isnan(y)), (key, i, x, y)
+
+
+@pytest.mark.parametrize("pid", ["p5a", "p5b"])
+def test_multitask_batch_of_mpp_tasks_equals_each_tasks_own(pid):
+    """MPP tasks (the final configuration decoded from x, p5b with a free yaw) of one robot
+    and floor, differing by their start (so by their corridors): each row of a mixed batch,
+    certified or not, is its own task's single-row evaluation, bit for bit."""
+    import dataclasses
+
+    from wmm_gym.tasks.loader import load_problem
+
+    p = load_problem(pid)
+    starts = [np.asarray(p.start, float) + d for d in ([0, 0, 0, 0, 0], [0.3, -0.2, 0.2, 0, 0],
+                                                      [-0.2, 0.4, -0.3, 0.1, 0])]  # fmt: skip
+    evs = [Evaluator(dataclasses.replace(p, start=s)) for s in starts]
+    rng = np.random.default_rng(4)
+    tasks = np.array([0, 1, 2, 2, 0, 1, 1])
+    X0 = np.stack([evs[t].initial_guess() for t in tasks])
+    X = np.clip(X0 + rng.normal(0, 0.05, X0.shape), -1, 1)
+    m = MultiTaskEvaluator(evs)
+    for certify in (False, True):
+        batch = m.evaluate(X, tasks, certify=certify)
+        assert batch.feasible.any()
+        for i, t in enumerate(tasks):
+            own = evs[t].certify(X[i : i + 1]) if certify else evs[t].evaluate(X[i : i + 1])
+            _assert_rows_equal(batch, i, own)

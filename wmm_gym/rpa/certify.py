@@ -14,7 +14,7 @@ xi, so each peak is found by local search:
    neighbouring samples and zoom into it: ``ZOOM_POINTS`` points across the bracket, keep the best
    and its neighbours, ``ZOOM_LEVELS`` times, on the continuous profile
    (:meth:`Parametrisation.at_xi` and :func:`wmm_gym.model.dynamics.coefficients`); the located
-   point is within about 1e-5 of the peak in xi;
+   point is within about 5e-6 of the peak in xi (two grid steps of 0.01 shrunk by 8^4);
 3. stop when every located excess is at most ``CONVERGED``; else add the located points to the
    checked samples (no weight in the cost integrals) and clip again (section 5.5), which gives the
    smallest admissible T (for min-time; for alpha > 0 the cost's optimum within the new windows),
@@ -55,8 +55,10 @@ PHI_TOLERANCE = 1e-5
 NEAR = 0.02
 #: the located excess at which the rounds stop (the peaks then move less than this with T)
 CONVERGED = 1e-8
-ZOOM_POINTS = 9  # points per bracket and zoom level
-ZOOM_LEVELS = 5  # zoom levels: each keeps 2 / (ZOOM_POINTS - 1) of the bracket
+ZOOM_POINTS = 17  # points per bracket and zoom level
+ZOOM_LEVELS = 4  # zoom levels: each keeps 2 / (ZOOM_POINTS - 1) of the bracket
+# (17 x 4 locates a peak 4 times closer than 9 x 5 did, in 4 dynamics calls per round rather
+# than 5: 8 % less time per step of a p2-family vector env, measured interleaved)
 MAX_ROUNDS = 4  # clipping rounds at most
 
 

@@ -204,20 +204,32 @@ class MultiTaskEvaluator:
 
     def _profiles(self, X: np.ndarray, tasks: np.ndarray, groups) -> tuple[ControlPoints, Profiles]:
         """Control points (decoded by each row's task) and profiles on the default grid."""
-        cp = self._decode(X, groups)
+        cp = self._decode(X, tasks, groups)
         starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
         return cp, _sample(self.reference.parametrisation, cp, starts)
 
-    def _decode(self, X: np.ndarray, groups) -> ControlPoints:
-        out: dict[str, np.ndarray] = {}
-        for u, rows in groups:
-            cp = self.evaluators[u].parametrisation.decode(X[rows])
-            for f in _CP_FIELDS:
-                v = getattr(cp, f)
-                if f not in out:
-                    out[f] = np.empty((len(X),) + v.shape[1:])
-                out[f][rows] = v
-        return ControlPoints(**out)
+    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups) -> ControlPoints:
+        """Control points of the rows, each by its task: the goals per task (fixed ones
+        gathered, MPP ones decoded on the task's rows), everything else in one
+        :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
+        boxes, starts and goals gathered per row."""
+        pars = [ev.parametrisation for ev in self.evaluators]
+        ref = self.reference.parametrisation
+        L = ref.layout
+        if ref.is_mpp:
+            goal: list[np.ndarray] = [np.empty((len(X), ref.nq)), np.empty((len(X), 6)),
+                                      np.empty((len(X), 3))]  # fmt: skip
+            for u, rows in groups:
+                part = pars[u].goal.decode(X[rows][:, L.goal_arm], X[rows][:, L.goal_ee])
+                for whole, v in zip(goal, part, strict=True):
+                    whole[rows] = v
+        else:
+            goal = [np.stack([pars[t].nominal_goal_q for t in tasks]),
+                    np.stack([pars[t].nominal_ee for t in tasks]), np.zeros((len(X), 3))]  # fmt: skip
+        per = [np.stack([getattr(p, f) for p in pars])[tasks]
+               for f in ("box_lo", "box_hi", "start", "p1")]  # fmt: skip
+        d1 = np.array([p.d1 for p in pars])[tasks, None]
+        return ref.controls(X, *per, d1, *goal)
 
 
 def _groups(tasks: np.ndarray) -> list[tuple[int, np.ndarray]]:

@@ -44,6 +44,8 @@ only]``. Values of x outside [-1, 1] are clipped to the box; NaN or inf raise Va
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -429,27 +431,42 @@ class Parametrisation:
         ``trusted``: X is already a finite (B, d) float array in [-1, 1] (the evaluator checked
         it at its boundary), so it is not checked again."""
         X = X if trusted else self._check(X)
+        L = self.layout
+        goal = self.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
+        return self.controls(X, self.box_lo, self.box_hi, self.start, self.p1, self.d1, *goal)
+
+    @functools.cached_property
+    def p1(self) -> np.ndarray:
+        """(2,) the second platform control point, d0 ahead of the start (eq. (6a))."""
+        s = self.start
+        return s[:2] + self.d0 * np.array([np.cos(s[2]), np.sin(s[2])])
+
+    def controls(self, X, box_lo, box_hi, start, p1, d1, goal_q, ee_goal, residual) -> ControlPoints:
+        """The control points of candidates ``X`` (B, d) in [-1, 1] of tasks that share this
+        one's bases and joint ranges and have the corridor boxes ``box_lo, box_hi`` (Np, 2),
+        the ``start`` (3 + na,), ``p1`` (2,) (:attr:`p1`), ``d1`` and the decoded goal
+        (``goal_q`` (B, 3 + na), ``ee_goal``, ``residual``): each its task's own, or one per
+        row ((B, Np, 2), (B, 3 + na), (B, 2), (B, 1)) for the rows of several tasks. Row for
+        row the same numbers either way (:mod:`wmm_gym.rpa.multitask`)."""
         B, L, na = len(X), self.layout, self.robot.na
         motion = np.zeros((B, self.nm + 2))
         motion[:, 1:-1] = np.exp(MOTION_LOG_RANGE * X[:, L.motion])
         nodes = X[:, L.platform].reshape(B, self.np_, 2)
-        nodes = self.box_lo + 0.5 * (nodes + 1.0) * (self.box_hi - self.box_lo)
+        nodes = box_lo + 0.5 * (nodes + 1.0) * (box_hi - box_lo)
         arm_free = X[:, L.arm].reshape(B, self.na_nodes, na)
         arm_free = self.qa_lo + 0.5 * (arm_free + 1.0) * (self.qa_hi - self.qa_lo)
 
-        goal_q, ee_goal, residual = self.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
-
         platform = np.empty((B, self.np_ + 4, 2))  # eq. (6a): four fixed control points
-        s = self.start
-        platform[:, 0] = s[:2]
-        platform[:, 1] = s[:2] + self.d0 * np.array([np.cos(s[2]), np.sin(s[2])])
+        start = np.asarray(start)
+        platform[:, 0] = start[..., :2]
+        platform[:, 1] = p1
         platform[:, 2:-2] = nodes
         g_dir = np.stack([np.cos(goal_q[:, 2]), np.sin(goal_q[:, 2])], axis=1)
-        platform[:, -2] = goal_q[:, :2] - self.d1 * g_dir
+        platform[:, -2] = goal_q[:, :2] - d1 * g_dir
         platform[:, -1] = goal_q[:, :2]
 
         arm = np.empty((B, self.na_nodes + 2, na))
-        arm[:, 0] = s[3:]
+        arm[:, 0] = start[..., 3:]
         arm[:, 1:-1] = arm_free
         arm[:, -1] = goal_q[:, 3:]
         return ControlPoints(motion, platform, arm, goal_q, ee_goal, residual)
