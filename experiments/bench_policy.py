@@ -7,7 +7,8 @@ cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start 
 1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
    residual actions, random actions), once the pool is built: in this process and with
    ``workers=2`` (half of each batch here, half in a worker process: 2 cores), one copy per
-   task and 4 copies per task (``--throughput-only`` stops there);
+   task and 4 copies per task, ``--repeats`` times each (default 3; the settings interleaved),
+   then a table of the runs' min, median and max (``--throughput-only`` stops there);
 2. ``wmm-rpa train-policy`` per algorithm (``--minutes``, ``--workers``), one after the other,
    then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
@@ -78,14 +79,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
     ap.add_argument("--throughput-only", action="store_true", help="stop after the throughput")
+    ap.add_argument("--repeats", type=int, default=3, help="throughput runs per setting")
     args = ap.parse_args(argv)
+    if args.repeats < 1:
+        ap.error(f"--repeats must be at least 1, got {args.repeats}")
     args.out.mkdir(parents=True, exist_ok=True)
     algos = args.algos.split(",")
     if not args.skip_throughput:
-        for workers in (0, 2):
-            for group in (1, 4):
-                r = throughput(args.family, task_group=group, workers=workers)
-                print(f"throughput, {args.family} family: {json.dumps(r)}", flush=True)
+        runs: dict[tuple[int, int], list[float]] = {}
+        for _ in range(args.repeats):  # the settings interleaved: slow drifts of the host shared
+            for workers in (0, 2):
+                for group in (1, 4):
+                    r = throughput(args.family, task_group=group, workers=workers)
+                    runs.setdefault((workers, group), []).append(r["steps_per_s"])
+                    print(f"throughput, {args.family} family: {json.dumps(r)}", flush=True)
+        print("| workers | copies per task | steps/s: min | median | max |")
+        print("|---|---|---|---|---|")
+        for (workers, group), v in runs.items():
+            print(f"| {workers} | {group} | {min(v):,.0f} | {np.median(v):,.0f} | {max(v):,.0f} |")
     if args.throughput_only:
         return 0
     if not args.skip_training:
