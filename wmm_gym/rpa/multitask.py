@@ -5,9 +5,10 @@ stability setting and the node counts; they differ by their start, goal, obstacl
 corridor boxes. So of the evaluator's stages (:mod:`wmm_gym.rpa.evaluator`) only two depend on
 the task:
 
-- decoding x into control points (the corridor boxes, the start and goal): done per task on
-  its rows (a few affine maps, cheap);
-- the collision test (the obstacles): done per task on its rows.
+- decoding x into control points (the corridor boxes, the start and goal): one call with each
+  row's task's boxes, start and goal gathered (MPP goals decoded per task on its rows);
+- the collision test (the obstacles): one pass, each task's obstacles against its own rows
+  (:func:`wmm_gym.geometry.collision.group_margins`).
 
 Everything else (the sampled profiles from the control points, the profiles at the knot
 crossings, the batched dynamics, the clipping and the graded cost) runs once on the whole
