@@ -185,3 +185,67 @@ def test_the_energy_bound_is_a_chain_of_local_rows_equal_to_booles_rule():
     jac = ca.Function("j", [tr.nlp["x"]], [ca.jacobian(tr.nlp["g"], tr.nlp["x"])])
     nnz_per_row = np.diff(jac.sparsity_out(0).get_crs()[0])
     assert nnz_per_row.max() < 0.2 * x.size
+
+
+def _record_transcriptions(monkeypatch):
+    """The (N, sweep) of every transcription collocate builds, in order."""
+    seen = []
+    orig = C._Transcription
+
+    def spy(model, N, goal_theta, drop, mesh, clear, sweep):
+        seen.append((N, bool(sweep), clear is not None))
+        return orig(model, N, goal_theta, drop, mesh, clear, sweep)
+
+    monkeypatch.setattr(C, "_Transcription", spy)
+    return seen
+
+
+@pytest.mark.parametrize("outruns", [False, True])
+def test_a_first_mesh_outrun_between_its_points_is_solved_again_with_sweep_rows(
+    monkeypatch, outruns
+):
+    """A first-mesh optimum that passes deep into an obstacle between its points (by the
+    verification's collision check) is solved again on the same mesh with sweep rows, from
+    itself, and so are its repairs; one that does not is not. The bang-bang straight drive,
+    whose check is made to say so: the optimum is the same either way."""
+    from tests.refine.test_collocation import straight_drive
+
+    problem, warm, T_star = straight_drive()
+    seen = _record_transcriptions(monkeypatch)
+    checked = []
+
+    def check(model, motion):
+        checked.append(motion.T)
+        return outruns
+
+    monkeypatch.setattr(C, "_outruns", check)
+    res = C.collocate(problem, warm, nodes=12, max_nodes=12)
+    assert res.motion is not None and len(checked) == 1  # the best of the two starts, once
+    first = [s for s in seen if s[0] == 12]
+    assert first[:2] == [(12, False, False)] * 2  # the two starts as before
+    if outruns:
+        assert first[2] == (12, True, True) and res.mesh[0][0] == 12
+    else:
+        assert not any(s[1] for s in first)
+    assert abs(res.J - T_star) <= 5e-3 * T_star
+
+
+@pytest.mark.slow
+def test_p7_carry_first_mesh_with_sweep_rows_verifies():
+    """p7-carry's arm outruns the first mesh's fixed 2 cm clearance between the points (its
+    optimum collides, by the collision module's certified check); solved again with sweep rows
+    it is clear, and the pipeline verifies the collocation (at 10 times its density, by the
+    collision module and a forward simulation)."""
+    import json
+    from pathlib import Path
+
+    from optimisers.refine import refine
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    ev = Evaluator("p7-carry")
+    # the best candidate of the default reproduction's p7-carry search (cmaes, seed 0)
+    sol = Path(__file__).parent / "data" / "p7-carry-x.json"
+    x = np.array(json.loads(sol.read_text()))
+    res = refine(ev, x, collocation_seconds=None, max_nodes=30)  # the first mesh, about 40 s
+    assert res.stage == "collocation", res.reason
+    assert res.T < res.stages["retimed"].T

@@ -11,7 +11,9 @@ are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes 
 separating lines also hold the bodies at the next point (sweep rows), and the clearance kept at
 a point is 1 mm plus twice the bend of the motion away from its chords there
 (:func:`sweep_clearance`), not the fixed ``collision_tolerance`` of the first mesh (nor half the
-motion to the neighbouring points, :func:`point_clearance`, the scheme without sweep rows).
+motion to the neighbouring points, :func:`point_clearance`, the scheme without sweep rows). A
+first-mesh optimum that passes deep into an obstacle between its points (a fast arm) is solved
+once more from itself with sweep rows (:func:`_first_mesh`).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from wmm_gym.refine.transcription import (
     uniform_mesh,
 )
 from wmm_gym.refine.types import Motion
+from wmm_gym.refine.verify import contact_margins
 from wmm_gym.tasks.problem import Problem
 
 __all__ = ["CollocationResult", "collocate"]
@@ -340,9 +343,14 @@ def _repaired(run: _Run, out: tuple) -> tuple:
     return out
 
 
-def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
+def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
     """Solve the first mesh from every start while time is left; ``run.best`` the best
-    converged (least J). Returns the message of a failure (empty when one converged)."""
+    converged (least J). Returns the message of a failure (empty when one converged).
+
+    ``swept``: a best optimum that passes deep into an obstacle between its points
+    (:func:`_outruns`: the fixed clearance at the points is less than a fast arm moves between
+    them) is solved again from itself with sweep rows and the clearance of its own bend
+    (:func:`sweep_clearance`), and so are its repairs."""
     msgs, seconds = [], 0.0
     for name, start, mu in _starts(warm):
         left = run.left()
@@ -356,11 +364,33 @@ def _first_mesh(run: _Run, N: int, warm: Motion) -> str:
             run.best, seconds = out, run.seconds
     if run.best is None:
         return "; ".join(msgs)
+    if swept and _outruns(run.model, run.best[2]):
+        run.derived = run.sweep = True  # the repairs too
+        out, status = run.solve(run.best[3], run.best[2], _MU_REFINE, "swept")
+        if out is not None:
+            run.best = out
+        elif run.verbose:
+            print(f"collocation: the first mesh with sweep rows: {status}")
     run.best = _repaired(run, run.best)
     run.mesh.append((len(run.best[3]) - 1, run.best[0]))
     # the first refinement, warm from this optimum, takes about as long as one cold solve here
     run.next_cost = seconds
     return ""
+
+
+#: a first-mesh optimum whose bodies pass deeper than this part of the clearance into an
+#: obstacle (or each other) between its points is solved again with sweep rows
+_OUTRUN = 0.5
+
+
+def _outruns(model: _Model, motion: Motion) -> bool:
+    """Whether the dense ``motion`` passes deeper than ``_OUTRUN`` times the clearance kept at
+    the points into an obstacle or itself, by the verification's certified check
+    (:func:`~wmm_gym.refine.verify.contact_margins`) at the motion's own density: its bodies
+    outrun the clearance between the points (a fast arm), and the refined meshes would have
+    to move it far. Shallower contacts are left to the refined meshes' sweep rows."""
+    rep = contact_margins(model.problem, motion)
+    return bool(min(rep.obstacle_margin[0], rep.self_margin[0]) < -_OUTRUN * model.clearance)
 
 
 def collocate(
@@ -378,6 +408,7 @@ def collocate(
     local: bool = True,
     derived_clearance: bool = True,
     sweep: bool = True,
+    sweep_first: bool = True,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
@@ -409,6 +440,11 @@ def collocate(
         at the next point, and the clearance covers only the bend of the motion between them
         (:func:`sweep_clearance`); else the clearance covers half the motion to the farther
         neighbouring point (:func:`point_clearance`).
+    sweep_first : with ``derived_clearance`` and ``sweep``, a first-mesh optimum that passes
+        deeper than half the clearance into an obstacle between its points (:func:`_outruns`:
+        the fixed ``clearance`` is less than a fast arm moves between them; p7-carry's by 21
+        mm) is solved again from itself with sweep rows, and so are its repairs
+        (:func:`_first_mesh`).
 
     Returns
     -------
@@ -424,7 +460,7 @@ def collocate(
     run = _Run(model, _goal_heading(problem, warm), max_iter, verbose, samples_per_interval,
                time.perf_counter(), max_seconds, [])
     N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))
-    msg = _first_mesh(run, N, warm)
+    msg = _first_mesh(run, N, warm, sweep_first and derived_clearance and sweep)
     ok = not msg
     if ok:
         N = len(run.best[3]) - 1

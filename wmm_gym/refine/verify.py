@@ -134,6 +134,13 @@ def _consistency(m: Motion) -> float:
     return out
 
 
+def contact_margins(problem: Problem, m: Motion) -> collision.CollisionReport:
+    """Certified clearances of the motion's samples (one path), their doubtful steps resolved
+    down to :data:`COLLISION_RESOLUTION` of motion: what :func:`verify` checks."""
+    fine = min(float(problem.collision_tolerance), COLLISION_RESOLUTION)
+    return collision.collision_margins(replace(problem, collision_tolerance=fine), m.q[None])
+
+
 def verify(
     problem: Problem,
     motion: Motion,
@@ -177,8 +184,7 @@ def verify(
     lateral = -m.qd[:, 0] * np.sin(m.q[:, 2]) + m.qd[:, 1] * np.cos(m.q[:, 2])
     marg["nonholonomic"] = 1e-4 - float(np.max(np.abs(lateral)))
     marg["consistency"] = 1e-3 - _consistency(m)
-    fine = min(float(problem.collision_tolerance), COLLISION_RESOLUTION)
-    rep = collision.collision_margins(replace(problem, collision_tolerance=fine), q)
+    rep = contact_margins(problem, m)
     marg["collision"] = float(min(rep.obstacle_margin[0], rep.self_margin[0]))
     marg["floor"] = float(rep.floor_margin[0])
     d0 = m.q[0] - np.asarray(problem.start, dtype=float)
