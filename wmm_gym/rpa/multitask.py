@@ -29,7 +29,6 @@ from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
 from wmm_gym.rpa.profiles import ControlPoints, Profiles, assemble
 
-_CP_FIELDS = ("motion", "platform", "arm", "goal_q", "ee_goal", "residual")
 _REPORT_FIELDS = (
     "obstacle_margin",
     "floor_margin",
@@ -205,15 +204,15 @@ class MultiTaskEvaluator:
 
     def _profiles(self, X: np.ndarray, tasks: np.ndarray, groups) -> tuple[ControlPoints, Profiles]:
         """Control points (decoded by each row's task) and profiles on the default grid."""
-        cp = self._decode(X, tasks, groups)
         starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
+        cp = self._decode(X, tasks, groups, starts)
         return cp, _sample(self.reference.parametrisation, cp, starts)
 
-    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups) -> ControlPoints:
+    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups, starts) -> ControlPoints:
         """Control points of the rows, each by its task: the goals per task (fixed ones
         gathered, MPP ones decoded on the task's rows), everything else in one
         :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
-        boxes, starts and goals gathered per row."""
+        boxes, ``starts`` (one per row) and goals gathered per row."""
         pars = [ev.parametrisation for ev in self.evaluators]
         ref = self.reference.parametrisation
         L = ref.layout
@@ -227,10 +226,10 @@ class MultiTaskEvaluator:
         else:
             goal = [np.stack([pars[t].nominal_goal_q for t in tasks]),
                     np.stack([pars[t].nominal_ee for t in tasks]), np.zeros((len(X), 3))]  # fmt: skip
-        per = [np.stack([getattr(p, f) for p in pars])[tasks]
-               for f in ("box_lo", "box_hi", "start", "p1")]  # fmt: skip
+        lo, hi, p1 = (np.stack([getattr(p, f) for p in pars])[tasks]
+                      for f in ("box_lo", "box_hi", "p1"))  # fmt: skip
         d1 = np.array([p.d1 for p in pars])[tasks, None]
-        return ref.controls(X, *per, d1, *goal)
+        return ref.controls(X, lo, hi, starts, p1, d1, *goal)
 
 
 def _groups(tasks: np.ndarray) -> list[tuple[int, np.ndarray]]:

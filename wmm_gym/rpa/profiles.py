@@ -45,7 +45,6 @@ only]``. Values of x outside [-1, 1] are clipped to the box; NaN or inf raise Va
 from __future__ import annotations
 
 import functools
-
 from dataclasses import dataclass
 
 import numpy as np
