@@ -1,1 +1,0 @@
-"""Independent oracles for the tests (Pinocchio models built from a RobotModel)."""
