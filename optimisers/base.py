@@ -19,12 +19,14 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, Protocol, cast
 
 import numpy as np
 
 from optimisers.registry import get as _get_factory
-from optimisers.results import History, Progress, Result
+from optimisers.results import History as History  # re-exported: optimisers.base.History
+from optimisers.results import Progress as Progress
+from optimisers.results import Result as Result
 
 BOX_TOLERANCE = 1e-9
 """Points at most this far outside ``[-1, 1]`` are clipped; farther ones are an error."""
@@ -44,8 +46,11 @@ RESERVED_OPTIONS = ("budget", "seed", "x0", "callback")
 class EvaluatorLike(Protocol):
     """What the optimisers rely on from ``wmm_gym.rpa.evaluator.Evaluator``."""
 
-    dim: int
-    problem: Any
+    @property
+    def dim(self) -> int: ...
+
+    @property
+    def problem(self) -> Any: ...
 
     def initial_guess(self) -> np.ndarray: ...
 
@@ -90,7 +95,7 @@ def check_box(what: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
             f"{what} must lie in [-1, 1], got values {X[tuple(where.T)]} at indices "
             f"{where.tolist()}"
         )
-    return np.clip(X, -1.0, 1.0)
+    return np.asarray(np.clip(X, -1.0, 1.0))
 
 
 class Optimiser:
@@ -184,7 +189,7 @@ class Optimiser:
             raise RuntimeError(f"{self.name}._ask({n}) returned a bad array of shape {X.shape}")
         if np.abs(X).max(initial=0.0) > 1.0 + BOX_TOLERANCE:
             raise RuntimeError(f"{self.name}._ask({n}) returned points outside [-1, 1]")
-        X = np.clip(X, -1.0, 1.0)
+        X = np.asarray(np.clip(X, -1.0, 1.0))
         X.setflags(write=False)
         self._pending = X
         return X.copy()
@@ -218,6 +223,8 @@ class Optimiser:
         :func:`minimize` calls this directly with the costs its :class:`Recorder` checked
         (validated once, where the evaluator's result enters)."""
         pending = self._pending
+        if pending is None:
+            raise RuntimeError(f"{self.name}: tell() without a pending ask()")
         self._tell(pending, costs)
         self._pending = None
         self.evaluations += len(costs)
@@ -379,7 +386,8 @@ class Recorder:
         # rows kept now, queued rows X); and the state before them
         self._log: list[tuple[int, tuple[np.ndarray, ...], np.ndarray]] = []
         self._queued = 0
-        self._before = (self._best_cost, self._best)
+        self._before: tuple[float, tuple[np.ndarray, float, float, float, bool] | None] = (
+            self._best_cost, self._best)
         self._grid_best = math.inf  # least grid cost of a feasible row so far
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
@@ -403,7 +411,8 @@ class Recorder:
             self._flush()
         return cost
 
-    def _consider(self, X, cost, T, J, feasible) -> None:
+    def _consider(self, X: np.ndarray, cost: np.ndarray, T: np.ndarray, J: np.ndarray,
+                  feasible: np.ndarray) -> None:
         """Update the incumbent and the least cost with rows ``(X, cost, T, J, feasible)``."""
         if len(X) == 0:
             return
@@ -415,7 +424,7 @@ class Recorder:
 
     def _flush(self) -> None:
         """Certify the queued rows in one call and replay the calls since the last flush."""
-        if self._queued:
+        if self._queued and self._certify is not None:
             queued = np.concatenate([q for _, _, q in self._log])
             out = _evaluation_fields(self._certify(queued), len(queued))
             self._best_cost, self._best = self._before
@@ -462,7 +471,7 @@ class Recorder:
             feasible=feasible,
             evaluations=self.evaluations,
             wall_time=time.perf_counter() - self._start,
-            history=History(*columns),
+            history=History(*(np.asarray(c) for c in columns)),
             optimiser=optimiser,
             seed=seed,
             problem_id=problem_id,
@@ -474,7 +483,7 @@ def as_evaluator(problem: Any) -> EvaluatorLike:
     """``problem`` itself if it is an evaluator (has ``dim``, ``initial_guess``, ``evaluate``),
     else ``wmm_gym.rpa.evaluator.Evaluator`` built on it (a ``Problem``, a problem id or a path)."""
     if all(hasattr(problem, a) for a in ("dim", "initial_guess", "evaluate")):
-        return problem
+        return cast(EvaluatorLike, problem)
     if isinstance(problem, (str, os.PathLike)) or hasattr(problem, "robot"):
         from wmm_gym.rpa.evaluator import Evaluator  # lazy: the optimisers need only the protocol
 
@@ -502,7 +511,7 @@ def candidate_bytes(evaluator: Any) -> int:
     evaluator without a problem counts ``64 d``.
     """
     dim = int(getattr(evaluator, "dim", 1))
-    problem = getattr(evaluator, "problem", None)
+    problem: Any = getattr(evaluator, "problem", None)
     try:
         from wmm_gym.tasks.loader import evaluation_bytes  # the loader's own estimate, if any
 
@@ -535,12 +544,12 @@ def check_options(method: str, evaluator: Any, options: Mapping[str, Any]) -> No
             f"{name!r} is not an option of optimiser {method!r}: the run sets it "
             f"(minimize's {name} argument{flag})"
         )
-    defaults = getattr(factory, "defaults", None)
+    defaults: Mapping[str, Any] | None = getattr(factory, "defaults", None)
     unknown = sorted(set(options) - set(defaults)) if defaults is not None else []
     if unknown:
         raise ValueError(
             f"unknown option {', '.join(map(repr, unknown))} for optimiser {method!r}; "
-            f"valid options: {', '.join(sorted(defaults)) or '(none)'}"
+            f"valid options: {', '.join(sorted(defaults or {})) or '(none)'}"
         )
     per_ask = getattr(factory, "candidates_per_ask", None)
     if per_ask is None:
@@ -549,7 +558,7 @@ def check_options(method: str, evaluator: Any, options: Mapping[str, Any]) -> No
     per_candidate = candidate_bytes(evaluator)
     limit = max(1, MEMORY_LIMIT // per_candidate)
     if batch > limit:
-        names = [k for k in BATCH_OPTIONS if k in {**defaults, **options}]
+        names = [k for k in BATCH_OPTIONS if k in {**(defaults or {}), **options}]
         raise ValueError(
             f"option {'/'.join(names) or 'batch'} of optimiser {method!r} asks for {batch} "
             f"candidates per evaluation; at most {limit} fit the memory limit of "
@@ -575,7 +584,8 @@ def prepare(
     factory = _get_factory(method)
     if x0 is None:
         x0 = evaluator.initial_guess()
-    return factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
+    optimiser: Optimiser = factory(int(evaluator.dim), x0=x0, seed=seed, budget=budget, **options)
+    return optimiser
 
 
 def minimize(

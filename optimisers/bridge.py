@@ -44,8 +44,8 @@ class Bridge:
         self.name = name
         self._get_state = get_state
         self._set_state = set_state
-        self._to_main: queue.Queue = queue.Queue()
-        self._to_worker: queue.Queue = queue.Queue()
+        self._to_main: queue.Queue[tuple[str, Any]] = queue.Queue()
+        self._to_worker: queue.Queue[Any] = queue.Queue()
         self._main_state: Any = None
         self._worker_state: Any = None
         self.thread: threading.Thread | None = None
@@ -66,7 +66,7 @@ class Bridge:
         if message is _STOP:
             raise Stopped
         self._restore(self._worker_state)
-        return message
+        return np.asarray(message)
 
     def _run(self, search: Callable[[Bridge], None]) -> None:
         try:
@@ -86,7 +86,7 @@ class Bridge:
             raise RuntimeError(f"the {self.name} thread failed: {payload!r}") from payload
         if kind == "done":
             raise RuntimeError(f"{self.name} returned before the budget was spent")
-        return payload
+        return np.asarray(payload)
 
     def start(self, search: Callable[[Bridge], None]) -> np.ndarray:
         """Start the worker running ``search(bridge)``; return its first batch of points.

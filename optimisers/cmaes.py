@@ -162,7 +162,7 @@ class CMAES(Optimiser):
     # -- core -------------------------------------------------------------------------------
 
     def _batch_size(self) -> int:
-        return self.runs[-1]["popsize"] - self._served
+        return int(self.runs[-1]["popsize"]) - self._served
 
     def _max_ask(self) -> int:
         return self._batch_size()
@@ -180,6 +180,8 @@ class CMAES(Optimiser):
     def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
         self._costs.append(costs)
         self.runs[-1]["evaluations"] += len(costs)
+        if self._generation is None:
+            raise RuntimeError(f"{self.name}: tell() without a generation asked")
         if self._served < len(self._generation):
             return
         self._es.tell(list(self._generation), np.concatenate(self._costs).tolist())
@@ -226,7 +228,7 @@ class CMAES(Optimiser):
         i = int(np.argmin(costs))
         if self.best_x is not None and self.best_cost <= costs[i]:
             return self.best_x
-        return X[i]
+        return np.asarray(X[i])
 
 
 def _plain(value: Any) -> Any:

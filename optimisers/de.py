@@ -154,7 +154,7 @@ class DifferentialEvolution(Optimiser):
             trial = np.where(rotated[:, None], in_basis, trial)
         outside = np.abs(trial) > 1.0
         trial[outside] = self.rng.uniform(-1.0, 1.0, int(outside.sum()))
-        return trial
+        return np.asarray(trial)
 
     def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
         order = np.arange(self._told, self._told + len(costs))

@@ -59,7 +59,7 @@ class History:
     def __len__(self) -> int:
         return int(self.evaluations.shape[0])
 
-    def to_dict(self) -> dict[str, list]:
+    def to_dict(self) -> dict[str, list[float | int | None]]:
         """JSON-serialisable lists (``nan`` -> ``None``)."""
         return {
             "evaluations": [int(v) for v in self.evaluations],
@@ -69,13 +69,13 @@ class History:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, list]) -> History:
+    def from_dict(cls, data: Mapping[str, list[Any]]) -> History:
         """Inverse of :meth:`to_dict`."""
         return cls(
-            evaluations=data["evaluations"],
-            wall_time=data["wall_time"],
-            best_cost=[_float_or_nan(v) for v in data["best_cost"]],
-            best_T=[_float_or_nan(v) for v in data["best_T"]],
+            evaluations=np.asarray(data["evaluations"]),
+            wall_time=np.asarray(data["wall_time"], dtype=float),
+            best_cost=np.array([_float_or_nan(v) for v in data["best_cost"]]),
+            best_T=np.array([_float_or_nan(v) for v in data["best_T"]]),
         )
 
 

@@ -257,7 +257,7 @@ class SimulatedAnnealing(Optimiser):
             self.current, self.current_cost = x, cost
         if self._p_adaptive > 0.0:  # the chain's states, with exponential forgetting
             w = 1.0 / self._memory
-            delta = self.current - self.state_mean
+            delta = np.asarray(self.current) - self.state_mean
             self.state_mean = self.state_mean + w * delta
             self.state_cov = (1.0 - w) * self.state_cov + w * np.outer(delta, delta)
         if cost < self._chain_best[1]:

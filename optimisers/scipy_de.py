@@ -32,7 +32,7 @@ class _Search:
     dim: int
     x0: np.ndarray
     seed: int | None
-    kwargs: dict
+    kwargs: dict[str, Any]
     restarts: int = 0
     _bridge: Bridge | None = None
     _start: np.ndarray | None = None  # x0 of the scipy run, until its first call
@@ -62,6 +62,8 @@ class _Search:
             if np.allclose(X[0], self._start, rtol=0.0, atol=1e-12):
                 X[0] = self._start  # so x0 itself is evaluated
             self._start = None
+        if self._bridge is None:
+            raise RuntimeError("scipy-de: the objective was called outside a run")
         return self._bridge.exchange(X)
 
 
@@ -155,6 +157,11 @@ class ScipyDifferentialEvolution(Optimiser):
         if self._bridge is not None:
             self._bridge.stop()
 
+    def _started(self) -> Bridge:
+        if self._bridge is None:
+            raise RuntimeError(f"{self.name}: the scipy run was not started")
+        return self._bridge
+
     def _current(self) -> np.ndarray:
         if self._batch is None:  # the first ask starts scipy
             self._bridge = Bridge(f"{self.name}-worker")
@@ -176,10 +183,10 @@ class ScipyDifferentialEvolution(Optimiser):
     def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
         self._costs.append(costs)
         if self.budget is not None and self.evaluations + len(costs) >= self.budget:
-            self._bridge.stop()  # the run is over: scipy unwinds
+            self._started().stop()  # the run is over: scipy unwinds
             return
-        if self._served == len(self._batch):
-            self._batch = self._bridge.reply(np.concatenate(self._costs))
+        if self._served == len(self._current()):
+            self._batch = self._started().reply(np.concatenate(self._costs))
             self._served, self._costs = 0, []
 
 

@@ -62,7 +62,7 @@ def stationary_u(A: np.ndarray, cubic: bool) -> np.ndarray:
     return out
 
 
-def optimum(win_u: np.ndarray, A: np.ndarray, cubic: bool):
+def optimum(win_u: np.ndarray, A: np.ndarray, cubic: bool) -> tuple[np.ndarray, np.ndarray]:
     """Least J over the u windows (B, K, 2): (u*, J*) (B,), nan where no window."""
     roots = stationary_u(A, cubic)  # (B, 3)
     lo = win_u[..., 0:1]
@@ -96,7 +96,8 @@ class CostPolynomial:
         reference bounds (finite and > 0 where w > 0, checked by the caller).
     """
 
-    def __init__(self, wx, alpha, beta, w, t_mag, v_mag, et_max=None):
+    def __init__(self, wx: np.ndarray, alpha: float, beta: float, w: np.ndarray,
+                 t_mag: np.ndarray, v_mag: np.ndarray, et_max: float | None = None) -> None:
         self.alpha, self.beta, self.w, self.et_max = alpha, beta, w, et_max
         self.need_E = (alpha > 0.0 and beta < 1.0) or et_max is not None
         self.need_P = alpha > 0.0 and beta > 0.0
@@ -121,7 +122,7 @@ class CostPolynomial:
         e0 = (Q2 * Q2) @ self._cE
         return np.stack([e0, e2, e4], axis=1)
 
-    def power(self, nu_xi, D_tau, Q_tau) -> np.ndarray:
+    def power(self, nu_xi: np.ndarray, D_tau: np.ndarray, Q_tau: np.ndarray) -> np.ndarray:
         """(B, 3) [p2, p4, p6] with P / T = p2 u + p4 u^2 + p6 u^3."""
         B = D_tau.shape[0]
         V2 = nu_xi.reshape(B, -1)
@@ -132,7 +133,8 @@ class CostPolynomial:
         p2 = (N * N) @ self._cP
         return np.stack([p2, p4, p6], axis=1)
 
-    def __call__(self, nu_xi, D_tau, Q_tau, E=None) -> np.ndarray:
+    def __call__(self, nu_xi: np.ndarray, D_tau: np.ndarray, Q_tau: np.ndarray,
+                 E: np.ndarray | None = None) -> np.ndarray:
         """(B, 4) [A0, A2, A4, A6] with J(T) = T (A0 + A2 u + A4 u^2 + A6 u^3), u = 1 / T^2."""
         B = D_tau.shape[0]
         a, b = self.alpha, self.beta

@@ -97,4 +97,4 @@ class UniformBSpline:
             out += G[p]
             out *= r
         out += G[0]
-        return out.reshape(self.n_der + 1, D, B, S)
+        return np.asarray(out).reshape(self.n_der + 1, D, B, S)
