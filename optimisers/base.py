@@ -27,6 +27,7 @@ from optimisers.registry import get as _get_factory
 from optimisers.results import History as History  # re-exported: optimisers.base.History
 from optimisers.results import Progress as Progress
 from optimisers.results import Result as Result
+from wmm_gym.rpa.candidates import candidates
 
 BOX_TOLERANCE = 1e-9
 """Points at most this far outside ``[-1, 1]`` are clipped; farther ones are an error."""
@@ -76,28 +77,6 @@ def _check_seed(seed: Any) -> int | None:
     return _check_count("seed", seed, minimum=0)
 
 
-def check_box(what: str, X: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``X`` as a float array of ``shape``, finite and inside ``[-1, 1]`` (clipped within
-    :data:`BOX_TOLERANCE`); ``ValueError`` naming ``what`` otherwise."""
-    try:
-        X = np.array(X, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{what} must be a numeric array of shape {shape}: {exc}") from None
-    if X.shape != shape:
-        raise ValueError(f"{what} must have shape {shape}, got {X.shape}")
-    bad = ~np.isfinite(X)
-    if bad.any():
-        raise ValueError(f"{what} must be finite, got {X[bad][:5]} at {np.argwhere(bad)[:5]}")
-    excess = np.abs(X) - 1.0
-    if excess.max(initial=-1.0) > BOX_TOLERANCE:
-        where = np.argwhere(excess > BOX_TOLERANCE)[:5]
-        raise ValueError(
-            f"{what} must lie in [-1, 1], got values {X[tuple(where.T)]} at indices "
-            f"{where.tolist()}"
-        )
-    return np.asarray(np.clip(X, -1.0, 1.0))
-
-
 class Optimiser:
     """Base class of every search method over ``[-1, 1]^dim``.
 
@@ -142,7 +121,8 @@ class Optimiser:
         **options: Any,
     ) -> None:
         self.dim = _check_count("dim", dim)
-        self.x0 = np.zeros(self.dim) if x0 is None else check_box("x0", x0, (self.dim,))
+        self.x0 = (np.zeros(self.dim) if x0 is None else
+                   candidates(x0, self.dim, what="x0", tolerance=BOX_TOLERANCE, single=True))
         self.x0.setflags(write=False)
         self.seed = _check_seed(seed)
         self.budget = None if budget is None else _check_count("budget", budget)

@@ -3,7 +3,7 @@
 Oracles (none of them the certification code): a dense grid 20 times finer than the evaluator's
 plus every knot of the time law (path-knot crossings and motion knots), on which the torques,
 velocities, accelerations and the stability index are recomputed from the profiles; Pinocchio's
-inverse dynamics and centroidal momentum rate (tests/oracles/pinocchio_models.py) for the torques
+inverse dynamics and centroidal momentum rate (experiments/pinocchio_models.py) for the torques
 and the ZMP on 4,001 samples. "Tight": at 0.999 T the dense grid breaks a bound.
 """
 

@@ -173,7 +173,7 @@ def test_x_outside_the_box_is_clipped_and_non_finite_raises():
     for bad in (np.nan, np.inf, -np.inf):
         Y = np.zeros((2, par.dim))
         Y[1, 4] = bad
-        with pytest.raises(ValueError, match=r"x\[1, 4\]"):
+        with pytest.raises(ValueError, match=r"x must be finite: NaN or inf at indices \[\[1, 4"):
             par.profiles(Y)
     with pytest.raises(ValueError, match="shape"):
         par.decode(np.zeros((2, par.dim + 1)))
@@ -469,3 +469,36 @@ def test_at_xi_gives_each_row_its_own_points(name):
                 getattr(got, f)[b, order], getattr(ref, f)[0], rtol=1e-10, atol=1e-10
             )
         np.testing.assert_allclose(wrap(got.q[b, order] - ref.q[0]), 0.0, atol=1e-10)
+
+
+@pytest.mark.parametrize(
+    "bad, why",
+    [
+        (np.zeros(4, dtype=complex), "real numbers"),
+        (np.array(["0.5"] * 4), "real numbers"),
+        (np.array([np.datetime64("2026-01-01")] * 4), "real numbers"),
+        (np.ones(4, dtype=bool), "real numbers"),
+        ([0.0, None, 0.0, 0.0], "real numbers"),
+        (np.zeros((2, 2, 4)), "shape"),
+        (np.zeros(5), "shape"),
+    ],
+)
+def test_one_candidate_check_refuses_what_is_not_a_real_array(bad, why):
+    from wmm_gym.rpa.candidates import candidates
+
+    with pytest.raises(ValueError, match=why):
+        candidates(bad, 4)
+    with pytest.raises(ValueError, match=why):
+        candidates(bad, 4, single=True)
+
+
+def test_one_candidate_check_clips_or_refuses_by_tolerance():
+    from wmm_gym.rpa.candidates import candidates
+
+    X = np.array([[0.5, -1.0 - 1e-12, 1.0 + 1e-12, 2.0]])
+    np.testing.assert_array_equal(candidates(X, 4), [[0.5, -1.0, 1.0, 1.0]])
+    with pytest.raises(ValueError, match=r"must lie in \[-1, 1\].*\[\[0, 3\]\]"):
+        candidates(X, 4, tolerance=1e-9)
+    assert candidates(X[0], 4, single=True).shape == (4,)
+    assert candidates(X[0], 4).shape == (1, 4)
+    assert candidates(X, 4) is not X  # a new array: the caller's is not clipped in place

@@ -16,7 +16,9 @@ approaches feasibility.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +27,9 @@ from wmm_gym.model import dynamics
 from wmm_gym.model.kinematics import ee_state
 from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa import clipping, constraints, corridor
+from wmm_gym.rpa.candidates import candidates
 from wmm_gym.rpa.constraints import INFEASIBLE_COST
+from wmm_gym.rpa.profiles import Profiles
 from wmm_gym.tasks import Problem, load_problem
 
 __all__ = ["CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
@@ -63,7 +67,7 @@ class Evaluation:
         """Names of the constraints candidate ``i`` breaks."""
         return [k for k, v in self.violations.items() if v[i] > 0]
 
-    def row(self, i: int) -> dict:
+    def row(self, i: int) -> dict[str, Any]:
         """Candidate ``i`` as plain Python values (for ``info`` dicts and JSON)."""
         return {
             "cost": float(self.cost[i]),
@@ -96,7 +100,7 @@ class Trajectory:
     zmp: np.ndarray
     phi: np.ndarray
     ee: np.ndarray
-    evaluation: dict = field(default_factory=dict)
+    evaluation: dict[str, Any] = field(default_factory=dict)
 
 
 def _checked_rows(S: int, stride: int) -> np.ndarray:
@@ -179,7 +183,8 @@ class Evaluator:
         certified between samples (see :mod:`wmm_gym.rpa.certify`)."""
         X = self._check(X)
         ev = self.evaluate(X) if evaluation is None else evaluation
-        return _certify.certified(self.certifier, X, ev, INFEASIBLE_COST)
+        out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST)
+        return out
 
     @property
     def certifier(self) -> _certify.Certifier:
@@ -241,20 +246,17 @@ class Evaluator:
         return float(1.0 / np.sqrt(u[0, near.max()])) if near.size else 1.0
 
     # -- internals --------------------------------------------------------------------------
-    def _check(self, X) -> np.ndarray:
-        """X as a (B, d) float array clipped to the box (ValueError on a bad shape or NaN/inf)."""
-        X = np.asarray(X, dtype=float)
-        if X.ndim == 1:
-            X = X[None, :]
-        if X.ndim != 2 or X.shape[1] != self.dim:
-            raise ValueError(
-                f"candidates must have shape (B, {self.dim}) or ({self.dim},); got {X.shape}"
-            )
-        if not np.all(np.isfinite(X)):
-            raise ValueError("candidates contain NaN or inf")
-        return np.clip(X, -1.0, 1.0)
+    def _check(self, X: Any) -> np.ndarray:
+        """X as a (B, d) float array clipped to the box (:func:`candidates`)."""
+        return candidates(X, self.dim)
 
-    def _evaluate_profiles(self, prof, knots, collide=None, coef=None) -> Evaluation:
+    def _evaluate_profiles(
+        self,
+        prof: Profiles,
+        knots: Profiles,
+        collide: Callable[[np.ndarray], collision.CollisionReport] | None = None,
+        coef: dynamics.DynamicsCoefficients | None = None,
+    ) -> Evaluation:
         """The chain after the profiles (``prof`` on the grid, ``knots`` at the knot crossings):
         collision, dynamics and clipping, then every constraint of the registry in order.
         ``collide(q)`` (default: this problem's collision model) maps the checked samples
@@ -291,7 +293,8 @@ class Evaluator:
         )
 
 
-def _name_conflicts(clip, marg: dict, viol: dict) -> None:
+def _name_conflicts(clip: clipping.ClipResult, marg: dict[str, np.ndarray],
+                    viol: dict[str, np.ndarray]) -> None:
     """Time-scaling kinds that each admit some T but not a common one: name those that fail at
     T_eval (their margins there), in place."""
     joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)

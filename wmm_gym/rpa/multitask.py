@@ -21,13 +21,16 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from wmm_gym.geometry import collision
 from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
-from wmm_gym.rpa.profiles import ControlPoints, Profiles, assemble
+from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles, assemble
+
+Groups = list[tuple[int, np.ndarray]]  # (task, its rows) for every task of a batch
 
 _REPORT_FIELDS = (
     "obstacle_margin",
@@ -40,7 +43,7 @@ _REPORT_FIELDS = (
 )
 
 
-def _signature(ev: Evaluator) -> tuple:
+def _signature(ev: Evaluator) -> tuple[Any, ...]:
     """What must agree between the evaluators of one multi-task batch."""
     par, p = ev.parametrisation, ev.problem
     return (
@@ -66,7 +69,7 @@ def compatible(a: Evaluator, b: Evaluator) -> bool:
     key = (id(a), id(b))
     hit = _COMPATIBLE.get(key)
     if hit is not None and hit[0] is a and hit[1] is b:
-        return hit[2]
+        return bool(hit[2])
     sa, sb = _signature(a), _signature(b)
     ok = all(_equal(x, y) for x, y in zip(sa, sb, strict=True))
     if len(_COMPATIBLE) > 100_000:
@@ -75,13 +78,13 @@ def compatible(a: Evaluator, b: Evaluator) -> bool:
     return ok
 
 
-_COMPATIBLE: dict[tuple[int, int], tuple] = {}
+_COMPATIBLE: dict[tuple[int, int], tuple[Evaluator, Evaluator, bool]] = {}
 
 
-def merge_evaluations(parts, n: int) -> Evaluation:
+def merge_evaluations(parts: Sequence[tuple[Evaluation, np.ndarray]], n: int) -> Evaluation:
     """One :class:`Evaluation` of ``n`` rows from ``(evaluation, rows)`` parts (rows (k,)
     indices into the result)."""
-    out: dict = {"margins": {}, "violations": {}}
+    out: dict[str, Any] = {"margins": {}, "violations": {}}
     fields = ["cost", "T", "J", "feasible"]
     if all(ev.T_eval is not None for ev, _ in parts):
         fields.append("T_eval")
@@ -95,7 +98,7 @@ def merge_evaluations(parts, n: int) -> Evaluation:
     return Evaluation(**out)
 
 
-def _equal(x, y) -> bool:
+def _equal(x: Any, y: Any) -> bool:
     try:
         return bool(x == y)
     except ValueError:  # dataclasses holding arrays
@@ -166,9 +169,10 @@ class MultiTaskEvaluator:
                 _certify.coefficient_rows(coef, rows),
             )  # fmt: skip
 
-        return _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
+        out: Evaluation = _certify.certified(certifier, X, ev, INFEASIBLE_COST, certificate)
+        return out
 
-    def _collide(self, q: np.ndarray, groups) -> collision.CollisionReport:
+    def _collide(self, q: np.ndarray, groups: Groups) -> collision.CollisionReport:
         """Collision margins of paths ``q``, the rows of each task by its collision model:
         the tasks sharing the first one's robot and floor in one
         :func:`~wmm_gym.geometry.collision.group_margins` call, any other on its own (the
@@ -184,7 +188,7 @@ class MultiTaskEvaluator:
             q[rows]), rows)]
         alone = sorted(set(range(len(groups))) - set(together))
         parts += [(models[k].margins(q[groups[k][1]]), groups[k][1]) for k in alone]
-        out = {}
+        out: dict[str, np.ndarray] = {}
         for rep, r in parts:
             for f in _REPORT_FIELDS:
                 v = getattr(rep, f)
@@ -193,7 +197,7 @@ class MultiTaskEvaluator:
                 out[f][r] = v
         return collision.CollisionReport(**out)
 
-    def _check(self, X, tasks) -> tuple[np.ndarray, np.ndarray]:
+    def _check(self, X: Any, tasks: Any) -> tuple[np.ndarray, np.ndarray]:
         X = self.reference._check(X)
         tasks = np.asarray(tasks, dtype=int).reshape(-1)
         if tasks.shape != (len(X),):
@@ -202,13 +206,15 @@ class MultiTaskEvaluator:
             raise ValueError(f"task indices must be in [0, {len(self.evaluators)}), got {tasks}")
         return X, tasks
 
-    def _profiles(self, X: np.ndarray, tasks: np.ndarray, groups) -> tuple[ControlPoints, Profiles]:
+    def _profiles(self, X: np.ndarray, tasks: np.ndarray,
+                  groups: Groups) -> tuple[ControlPoints, Profiles]:
         """Control points (decoded by each row's task) and profiles on the default grid."""
         starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
         cp = self._decode(X, tasks, groups, starts)
         return cp, _sample(self.reference.parametrisation, cp, starts)
 
-    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups, starts) -> ControlPoints:
+    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups: Groups,
+                starts: np.ndarray) -> ControlPoints:
         """Control points of the rows, each by its task: the goals per task (fixed ones
         gathered, MPP ones decoded on the task's rows), everything else in one
         :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
@@ -225,19 +231,20 @@ class MultiTaskEvaluator:
                     whole[rows] = v
         else:
             goal = [np.stack([pars[t].nominal_goal_q for t in tasks]),
-                    np.stack([pars[t].nominal_ee for t in tasks]), np.zeros((len(X), 3))]  # fmt: skip
+                    np.stack([pars[t].nominal_ee for t in tasks]),
+                    np.zeros((len(X), 3))]  # fmt: skip
         lo, hi, p1 = (np.stack([getattr(p, f) for p in pars])[tasks]
                       for f in ("box_lo", "box_hi", "p1"))  # fmt: skip
         d1 = np.array([p.d1 for p in pars])[tasks, None]
         return ref.controls(X, lo, hi, starts, p1, d1, *goal)
 
 
-def _groups(tasks: np.ndarray) -> list[tuple[int, np.ndarray]]:
+def _groups(tasks: np.ndarray) -> Groups:
     """(task, its rows) for every task of ``tasks``."""
     return [(int(u), np.flatnonzero(tasks == u)) for u in np.unique(tasks)]
 
 
-def _sample(par, cp: ControlPoints, starts: np.ndarray) -> Profiles:
+def _sample(par: Parametrisation, cp: ControlPoints, starts: np.ndarray) -> Profiles:
     """``par.sample(cp)`` on the default grid with a start configuration per row
     (``starts`` (B, 3 + na)): the only task-dependent step of sampling is the heading's branch,
     made continuous from each row's start heading exactly as

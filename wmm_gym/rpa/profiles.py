@@ -52,9 +52,10 @@ from scipy.interpolate import BSpline
 
 from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
 from wmm_gym.rpa import roadmap
+from wmm_gym.rpa.candidates import candidates
 from wmm_gym.rpa.roadmap import arm_bounds, default_goal_arm
 from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
-from wmm_gym.tasks.problem import Problem
+from wmm_gym.tasks.problem import Discretisation, Problem
 
 #: motion coefficients are exp(MOTION_LOG_RANGE * x): their ratio spans exp(2 * 2) ~ 55
 MOTION_LOG_RANGE = 2.0
@@ -166,7 +167,7 @@ def mpp_free_variables(problem: Problem) -> tuple[int, ...]:
     return tuple(i for i in _EE_PLATFORM_COMPONENTS if free[i])
 
 
-def check_discretisation(disc) -> None:
+def check_discretisation(disc: Discretisation) -> None:
     """ValueError naming the field unless the discretisation can build a parametrisation."""
     if disc.platform_order < 3:
         raise ValueError(
@@ -211,7 +212,8 @@ class GoalMap:
     and end-effector state (``goal_arm``, ``goal_ee`` or their defaults for MPP tasks).
     """
 
-    def __init__(self, problem: Problem, qa_lo, qa_hi, goal_arm=None, goal_ee=None):
+    def __init__(self, problem: Problem, qa_lo: np.ndarray, qa_hi: np.ndarray,
+                 goal_arm: np.ndarray | None = None, goal_ee: np.ndarray | None = None) -> None:
         robot, na = problem.robot, problem.robot.na
         self.robot, self.qa_lo, self.qa_hi = robot, qa_lo, qa_hi
         self.is_mpp = problem.is_mpp
@@ -262,7 +264,8 @@ class GoalMap:
 
 
 def assemble(
-    arm: UniformBSpline, cp: ControlPoints, xi, lam, lam_xi, lam_xixi, P, theta
+    arm: UniformBSpline, cp: ControlPoints, xi: np.ndarray, lam: np.ndarray, lam_xi: np.ndarray,
+    lam_xixi: np.ndarray, P: np.ndarray, theta: np.ndarray
 ) -> Profiles:
     """Profiles from lambda and its xi-derivatives (B, S), the platform path P (4, 2, B, S) and
     its heading there, and the arm path (basis ``arm``, control points ``cp.arm``): the chain
@@ -412,24 +415,12 @@ class Parametrisation:
         self._grid = self._motion_grid(self.xi)
 
     # -- x <-> control points ---------------------------------------------------------------
-    def _check(self, X: np.ndarray) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
-        if X.ndim == 1:
-            X = X[None]
-        if X.ndim != 2 or X.shape[1] != self.dim:
-            raise ValueError(f"x has shape {X.shape}; expected (B, {self.dim}) or ({self.dim},)")
-        bad = ~np.isfinite(X)
-        if bad.any():
-            b, j = np.argwhere(bad)[0]
-            raise ValueError(f"x[{b}, {j}] is {X[b, j]}; expected finite values in [-1, 1]")
-        return np.clip(X, -1.0, 1.0)
-
     def decode(self, X: np.ndarray, *, trusted: bool = False) -> ControlPoints:
         """Control points of the candidates ``X`` (B, d) (or (d,), as B = 1), clipped to the box.
 
         ``trusted``: X is already a finite (B, d) float array in [-1, 1] (the evaluator checked
         it at its boundary), so it is not checked again."""
-        X = X if trusted else self._check(X)
+        X = X if trusted else candidates(X, self.dim, what="x")
         L = self.layout
         goal = self.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
         return self.controls(X, self.box_lo, self.box_hi, self.start, self.p1, self.d1, *goal)
@@ -438,9 +429,11 @@ class Parametrisation:
     def p1(self) -> np.ndarray:
         """(2,) the second platform control point, d0 ahead of the start (eq. (6a))."""
         s = self.start
-        return s[:2] + self.d0 * np.array([np.cos(s[2]), np.sin(s[2])])
+        return np.asarray(s[:2] + self.d0 * np.array([np.cos(s[2]), np.sin(s[2])]))
 
-    def controls(self, X, box_lo, box_hi, start, p1, d1, goal_q, ee_goal, residual) -> ControlPoints:
+    def controls(self, X: np.ndarray, box_lo: np.ndarray, box_hi: np.ndarray, start: np.ndarray,
+                 p1: np.ndarray, d1: np.ndarray | float, goal_q: np.ndarray,
+                 ee_goal: np.ndarray, residual: np.ndarray) -> ControlPoints:
         """The control points of candidates ``X`` (B, d) in [-1, 1] of tasks that share this
         one's bases and joint ranges and have the corridor boxes ``box_lo, box_hi`` (Np, 2),
         the ``start`` (3 + na,), ``p1`` (2,) (:attr:`p1`), ``d1`` and the decoded goal
@@ -502,15 +495,11 @@ class Parametrisation:
     def _motion_grid(self, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         return xi, self.motion.matrices(xi), (xi == 0.0), (xi == 1.0)
 
-    def _lambda(self, c, A, at0, at1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _lambda(self, c: np.ndarray, A: np.ndarray, at0: np.ndarray,
+                at1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """lambda, lambda', lambda'' (B, S) of the interior motion coefficients c (B, Nm)."""
         # eqs. (10a)-(10c): lambda = S(xi) / S(1), lambda' = s / S(1), lambda'' = s' / S(1)
-        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
-        # explicit sums over the few coefficients: the same bits whatever the batch size
-        # (a matrix product's rounding may depend on it)
-        lam, lam_xi, lam_xixi = (
-            sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv for r in range(3)
-        )
+        lam, lam_xi, lam_xixi = self._motion_values(c, A)
         lam[:, at0] = 0.0
         lam[:, at1] = 1.0
         np.clip(lam, 0.0, 1.0, out=lam)
@@ -545,13 +534,26 @@ class Parametrisation:
     def _motion_rows(self, cp: ControlPoints, xs: np.ndarray) -> tuple[np.ndarray, ...]:
         """lambda, lambda', lambda'' (B, K) of the candidates at per-row points ``xs`` (B, K)."""
         B, K = xs.shape
-        c = cp.motion[:, 1:-1]
-        inv = 1.0 / sum(c[:, j, None] * t for j, t in enumerate(self.motion.total))
         A = self.motion.matrices(xs.ravel()).reshape(3, -1, B, K)
-        # sums over the few coefficients: the same bits for any batch size
-        return tuple(
-            sum(c[:, j, None] * A[r, j] for j in range(c.shape[1])) * inv for r in range(3)
-        )
+        return self._motion_values(cp.motion[:, 1:-1], A)
+
+    def _motion_values(self, c: np.ndarray,
+                       A: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """S / S(1), s / S(1), s' / S(1) of the interior coefficients ``c`` (B, Nm) from the
+        basis rows ``A`` (3, Nm, B or 1, K): lambda and its xi-derivatives."""
+        # explicit sums over the few coefficients: the same bits whatever the batch size (a
+        # matrix product's rounding may depend on it)
+        total = c[:, 0, None] * self.motion.total[0]
+        for j in range(1, c.shape[1]):
+            total = total + c[:, j, None] * self.motion.total[j]
+        inv = 1.0 / total
+        out = []
+        for r in range(3):
+            acc = c[:, 0, None] * A[r, 0]
+            for j in range(1, c.shape[1]):
+                acc = acc + c[:, j, None] * A[r, j]
+            out.append(acc * inv)
+        return out[0], out[1], out[2]
 
     def _crossings(self, cp: ControlPoints, prof: Profiles, kappa: np.ndarray) -> np.ndarray:
         """xi (B, K) where lambda crosses each ``kappa`` (K,): bracketed on ``prof``'s grid,
@@ -566,7 +568,7 @@ class Parametrisation:
         for _ in range(4):
             lam, lam_xi, _ = self._motion_rows(cp, xs)
             xs = np.clip(xs - (lam - kappa) / np.maximum(lam_xi, 1e-300), x0, x1)
-        return xs
+        return np.asarray(xs)
 
     def at_xi(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray | None = None) -> Profiles:
         """Profiles of the candidates at their own points ``xs`` (B, K) of [0, 1] (row b at

@@ -14,6 +14,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import traceback
 from collections.abc import Sequence
+from multiprocessing.connection import Connection
+from typing import Any
 
 import numpy as np
 
@@ -23,7 +25,7 @@ from wmm_gym.rpa.multitask import certified_batch, merge_evaluations
 CACHE = 4096  # evaluators a worker keeps
 
 
-def _serve(conn) -> None:
+def _serve(conn: Connection) -> None:
     """A worker's loop: ``(clear, new, keys, X)`` in, ``("ok", evaluation)`` or
     ``("error", kind, message, traceback)`` out; ``None`` stops it."""
     evaluators: dict[int, Evaluator] = {}
@@ -48,7 +50,8 @@ def _serve(conn) -> None:
             evaluators.update(new)
             distinct: dict[int, int] = {}
             index = np.array([distinct.setdefault(k, len(distinct)) for k in keys])
-            reply = ("ok", certified_batch([evaluators[k] for k in distinct], index, X))
+            reply: tuple[Any, ...] = (
+                "ok", certified_batch([evaluators[k] for k in distinct], index, X))
         except Exception as e:  # noqa: BLE001 - sent back and raised in the caller
             reply = ("error", type(e).__name__, str(e), traceback.format_exc())
         conn.send(reply)
@@ -72,30 +75,31 @@ class Workers:
     cores. ``close()`` stops the workers (also at exit: they are daemons).
     """
 
-    def __init__(self, n: int, here: bool = False):
+    def __init__(self, n: int, here: bool = False) -> None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"workers must be an integer >= 1, got {n!r}")
         self.here = bool(here)
         # fork where there is one: no re-import of the caller's script (spawn would need its
         # ``if __name__ == "__main__"`` guard) and the workers start in milliseconds
         method = "fork" if "fork" in mp.get_all_start_methods() else "spawn"
-        ctx = mp.get_context(method)
-        self._conns, self._procs = [], []
+        ctx: Any = mp.get_context(method)  # typeshed gives no Process on the base context
+        self._conns: list[Connection] | None = []
+        self._procs: list[Any] = []
         for _ in range(int(n)):
-            here, there = ctx.Pipe()
+            mine, there = ctx.Pipe()
             proc = ctx.Process(target=_serve, args=(there,), daemon=True)
             proc.start()
             there.close()
-            self._conns.append(here)
+            self._live().append(mine)
             self._procs.append(proc)
         # per worker, the evaluators it holds, kept alive here so that their ids stay unique
         self._known: list[dict[int, Evaluator]] = [{} for _ in range(int(n))]
-        for w in range(len(self._conns)):  # each answers before the first batch is sent
+        for w in range(len(self._live())):  # each answers before the first batch is sent
             self._post(w, "ping")
             self._receive(w)
 
     def __len__(self) -> int:
-        return len(self._conns)
+        return len(self._live())
 
     def certified(self, X: np.ndarray, evaluators: Sequence[Evaluator]) -> Evaluation:
         if self._conns is None:
@@ -156,19 +160,25 @@ class Workers:
             keys.append(k)
         self._post(w, (clear, new, keys, np.ascontiguousarray(X)))
 
-    def _post(self, w: int, msg) -> None:
+    def _post(self, w: int, msg: Any) -> None:
         try:
-            self._conns[w].send(msg)
+            self._live()[w].send(msg)
         except (BrokenPipeError, OSError):
             self.close()
             raise RuntimeError(f"evaluation worker {w} stopped unexpectedly") from None
 
-    def _receive(self, w: int) -> tuple:
+    def _receive(self, w: int) -> tuple[Any, ...]:
         try:
-            return self._conns[w].recv()
+            reply: tuple[Any, ...] = self._live()[w].recv()
+            return reply
         except (EOFError, OSError):
             self.close()
             raise RuntimeError(f"evaluation worker {w} stopped unexpectedly") from None
+
+    def _live(self) -> list[Connection]:
+        if self._conns is None:
+            raise RuntimeError("the evaluation workers are closed")
+        return self._conns
 
     def close(self) -> None:
         if self._conns is None:
