@@ -41,6 +41,7 @@ import time  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from experiments import bench_report  # noqa: E402
 from experiments.bench_dynamics import _pin_one_core  # noqa: E402
 
 STAGES = ("profiles", "collision", "dynamics", "clipping")
@@ -176,24 +177,31 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=7, help="timed passes (best of)")
     p.add_argument("--profile", metavar="PROBLEM", help="cProfile the batched path of PROBLEM")
     p.add_argument("--profile-batch", type=int, default=256)
+    bench_report.add_argument(p)
     args = p.parse_args(argv)
     if any(b < 1 for b in args.batches) or args.repeats < 1:
         p.error(f"batches {args.batches} and repeats {args.repeats} must be >= 1")
     where = _pin_one_core()
-    print(f"default sampling, best of {args.repeats} passes; {where}; 1 BLAS thread\n")
+    intro = f"default sampling, best of {args.repeats} passes; {where}; 1 BLAS thread\n"
+    print(intro)
     head = " | ".join(f"{k} %" for k in (*STAGES, "rest"))
     cert = "certify ms per call | certify ms per feasible row | evaluations/s if all certified"
-    print(f"| problem | B | evaluations/s | ms per call | feasible | {head} | {cert} |")
-    print("|---|---|---|---|---|" + "---|" * (len(STAGES) + 4))
+    lines = [f"| problem | B | evaluations/s | ms per call | feasible | {head} | {cert} |",
+             "|---|---|---|---|---|" + "---|" * (len(STAGES) + 4)]
+    print("\n".join(lines))
     for pid in args.problems:
         for batch in args.batches:
             r = bench(pid, batch, args.repeats)
             shares = " | ".join(f"{100 * v:.0f}" for v in r["shares"].values())
-            print(
+            lines.append(
                 f"| {pid} | {batch} | {r['rate']:.0f} | {r['ms_per_call']:.2f} | "
                 f"{100 * r['feasible']:.0f} % | {shares} | {r['certify_ms_per_call']:.2f} | "
                 f"{r['certify_ms_per_row']:.3f} | {r['certified_rate']:.0f} |".replace("nan", "-")
             )
+            print(lines[-1])
+    if args.markdown:
+        bench_report.write_section("bench_evaluator", "The evaluator (one core)",
+                                   intro + "\n" + "\n".join(lines), args.markdown)
     if args.profile:
         print(f"\ncProfile of {args.profile}, B = {args.profile_batch}:\n")
         print(profile(args.profile, args.profile_batch))

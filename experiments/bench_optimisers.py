@@ -66,6 +66,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from experiments import bench_report
+
 DEFAULT_PROBLEMS = ("p1", "p2", "p4-zmp", "p7", "p7-carry")
 DEFAULT_METHODS = ("cmaes", "sa", "de", "scipy-de", "random", "ppo", "sac")
 #: evaluations per run (RL methods: a quarter of it). p1: what cmaes runs in under 60 s on one
@@ -240,6 +242,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", default="runs/bench_optimisers.jsonl")
+    bench_report.add_argument(ap)
     a = ap.parse_args(argv)
     problems = [p for p in a.problems.split(",") if p]
     methods = [m for m in a.methods.split(",") if m]
@@ -288,7 +291,11 @@ def main(argv: list[str] | None = None) -> int:
                 f"feasible={row['feasible']} {row['wall_time']:.1f}s",
                 file=sys.stderr,
             )
-    print(table(rows, keys))
+    text = table(rows, keys)
+    print(text)
+    if a.markdown:
+        bench_report.write_section("bench_optimisers", "Optimisers (certified T per problem, "
+                                   "method and budget)", text, a.markdown)
     return 0
 
 

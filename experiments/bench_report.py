@@ -48,7 +48,10 @@ def commit() -> str:
 
 def header(command: str | None = None) -> str:
     """The lines that head a table: command, date (UTC), commit, machine."""
-    command = command or "python -m " + Path(sys.argv[0]).stem + " " + " ".join(sys.argv[1:])
+    if command is None:
+        spec = getattr(sys.modules.get("__main__"), "__spec__", None)
+        module = spec.name if spec is not None else Path(sys.argv[0]).stem
+        command = f"python -m {module} " + " ".join(sys.argv[1:])
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     machine = f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     return (f"- command: `{command.strip()}`\n- date: {now}\n- commit: `{commit()}`\n"
