@@ -16,6 +16,7 @@ from experiments.pinocchio_models import build, random_states
 from wmm_gym.model import dynamics as dyn
 from wmm_gym.model import load_robot
 from wmm_gym.model.kinematics import world_frames
+from wmm_gym.model.robot import rot_z
 
 ROBOTS = ["wmm1", "wmm2", "wmm3"]
 RTOL = 1e-9
@@ -33,7 +34,7 @@ def variant(robot):
     links = tuple(
         dataclasses.replace(
             lk,
-            theta_offset=0.3 * (k + 1),
+            origin_R=lk.origin_R @ rot_z(0.3 * (k + 1)),  # a joint angle offset
             com=lk.com + [0.01, -0.02, 0.015],
             inertia=lk.inertia
             + np.array([[0.01, 0.002, -0.001], [0.002, 0.012, 0.003], [-0.001, 0.003, 0.005]]),

@@ -129,3 +129,81 @@ def test_modified_copy_of_a_shipped_file_loads(tmp_path: Path):
     path.write_text(WMM2_TEXT.replace("mass = 45.0", "mass = 60.0"))
     r = load_robot(path)
     assert r.platform_mass == 60.0 and r.source == str(path)
+
+
+WMM3_TEXT = (ROBOTS_DIR / "wmm3.toml").read_text()
+WMM3_LINK2_MDH = "alpha_deg = -90.0\nd = 0.0\nr = 0.0\n"
+GENERAL_LINK2 = (
+    "origin_xyz = [0.0, 0.0, 0.0]\norigin_rpy_deg = [-90.0, 0.0, 0.0]\naxis = [0, 0, 2]\n"
+)
+
+
+def test_general_joint_placement_equals_modified_dh(tmp_path: Path):
+    """wmm3's second joint written as URDF's origin and axis loads to the same link."""
+    assert WMM3_LINK2_MDH in WMM3_TEXT
+    path = tmp_path / "general.toml"
+    path.write_text(WMM3_TEXT.replace(WMM3_LINK2_MDH, GENERAL_LINK2 + 'name = "shoulder"\n'))
+    mdh, general = load_robot("wmm3"), load_robot(path)
+    a, b = mdh.links[1], general.links[1]
+    np.testing.assert_allclose(b.origin_R, a.origin_R, rtol=0, atol=1e-16)
+    np.testing.assert_array_equal(b.origin_p, a.origin_p)
+    np.testing.assert_array_equal(b.axis, [0.0, 0.0, 1.0])  # normalised
+    assert general.joint_names == ("joint_1", "shoulder", "joint_3")
+    np.testing.assert_allclose(a.origin_R, [[1, 0, 0], [0, 0, 1], [0, -1, 0]], atol=1e-16)
+
+
+def test_prismatic_link_and_several_bodies_load(tmp_path: Path):
+    lift = """
+[[arm.links]]
+name = "lift"
+type = "prismatic"
+origin_xyz = [0.1, 0.0, 0.3]
+q_limit = [0.0, 0.5]
+qd_max = 0.2
+mass = 10.0
+com = [0.0, 0.0, 0.1]
+inertia = { ixx = 0.1, iyy = 0.1, izz = 0.05 }
+tau_max = 300.0
+[[arm.links.bodies]]
+start = [0.0, 0.0, 0.0]
+end = [0.0, 0.0, 0.2]
+radius = 0.05
+[[arm.links.bodies]]
+start = [0.1, 0.0, 0.0]
+end = [0.1, 0.0, 0.0]
+radius = 0.03
+"""
+    head = WMM3_TEXT[: WMM3_TEXT.index("[[arm.links]]")]
+    path = tmp_path / "lift.toml"
+    path.write_text(head + lift + WMM3_TEXT[WMM3_TEXT.index("[[arm.links]]"):])
+    r = load_robot(path)
+    lk = r.links[0]
+    assert (lk.kind, lk.q_min, lk.q_max, lk.qd_max) == ("prismatic", 0.0, 0.5, 0.2)
+    assert lk.tau_max == 300.0
+    assert len(lk.bodies) == 2 and lk.bodies[1].radius == 0.03
+    np.testing.assert_array_equal(lk.origin_p, [0.1, 0.0, 0.3])
+    assert r.na == 4 and not r.is_planar and r.links[1].qd_max == np.inf
+    with pytest.raises(ValueError, match=r"q_limit_deg.*bounds of a prismatic joint in metres"):
+        path.write_text(path.read_text().replace("q_limit = [0.0, 0.5]", "q_limit_deg = [0, 5]"))
+        load_robot(path)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        (WMM3_LINK2_MDH, GENERAL_LINK2 + "d = 0.1\n", r"either modified DH keys .* not both"),
+        (WMM3_LINK2_MDH, "axis = [0.0, 0.0, 0.0]\n", r"'arm\.links\[1\]\.axis' .* non-zero"),
+        (WMM3_LINK2_MDH, 'type = "spherical"\n', r"'arm\.links\[1\]\.type' .* 'prismatic'"),
+        (WMM3_LINK2_MDH, 'name = "joint_1"\n', r"'arm\.links\[1\]\.name' .* not used by another"),
+        (WMM3_LINK2_MDH, "q_limit = [0, 1]\n", r"bounds of a revolute joint in degrees"),
+        (WMM3_LINK2_MDH, "type = \"prismatic\"\n", r"'arm\.links\[1\]\.q_limit' is missing"),
+    ],
+)
+def test_bad_general_links_are_refused(old, new, message, tmp_path: Path):
+    path = tmp_path / "bad.toml"
+    text = WMM3_TEXT.replace(old, new, 1)
+    if "q_limit = [0, 1]" in new or "prismatic" in new:
+        text = text.replace("q_limit_deg = [-80.0, 80.0]\n", "", 1)
+    path.write_text(text)
+    with pytest.raises(ValueError, match=message):
+        load_robot(path)

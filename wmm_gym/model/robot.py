@@ -1,9 +1,12 @@
 """Immutable robot models, loaded from TOML descriptions (docs/model.md).
 
 A robot is a differential-drive platform (two driven wheels on one axle, massless casters)
-carrying a serial arm of revolute joints in modified Denavit-Hartenberg parameters
-(Khalil-Kleinfinger): frame j = frame j-1 * Rot(x, alpha_j) Trans(x, d_j)
-Rot(z, theta_offset_j + qa_j) Trans(z, r_j), frame 0 = the platform frame P.
+carrying a serial arm of revolute and prismatic joints. Each :class:`Link` places its joint
+frame in the previous link's frame (the platform frame P for the first) and turns or moves the
+link about or along a fixed axis. A robot file gives each placement either in modified
+Denavit-Hartenberg parameters (Khalil-Kleinfinger: frame j = frame j-1 * Rot(x, alpha_j)
+Trans(x, d_j) Rot(z, theta_offset_j + qa_j) Trans(z, r_j)) or as ``origin_xyz``,
+``origin_rpy_deg`` and ``axis`` as in URDF (docs/model.md).
 
 Orders used everywhere:
 - generalized coordinates q = (x, y, theta, qa_1 .. qa_na)  (3 + na columns);
@@ -43,29 +46,176 @@ def _frozen(a) -> np.ndarray:
     return a
 
 
+def _freeze_fields(obj, names: tuple[str, ...]) -> None:
+    """Store the named fields of a frozen dataclass as read-only float arrays."""
+    for name in names:
+        object.__setattr__(obj, name, _frozen(getattr(obj, name)))
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rpy_matrix(rpy) -> np.ndarray:
+    """URDF's roll-pitch-yaw (rad): R = Rz(yaw) Ry(pitch) Rx(roll), fixed axes x, y, z."""
+    roll, pitch, yaw = (float(v) for v in rpy)
+    return rot_z(yaw) @ rot_y(pitch) @ rot_x(roll)
+
+
+JOINT_KINDS = ("revolute", "prismatic")
+
+
+@dataclass(frozen=True)
+class Body:
+    """A collision capsule fixed in a link's frame: the segment ``start`` - ``end`` (3,) (m)
+    swept by a sphere of ``radius`` (m); a sphere when start == end."""
+
+    start: np.ndarray
+    end: np.ndarray
+    radius: float
+
+    def __post_init__(self):
+        _freeze_fields(self, ("start", "end"))
+        object.__setattr__(self, "radius", float(self.radius))
+
+
 @dataclass(frozen=True)
 class Link:
-    """One revolute joint and the link it moves, in modified DH parameters.
+    """One movable joint and the rigid body (link) it moves.
 
-    Attributes: ``alpha, d, r, theta_offset`` (rad, m); ``mass`` (kg); ``com`` (3,) centre of
-    mass in frame j; ``inertia`` (3, 3) about the centre of mass in frame j's axes;
-    ``q_min, q_max`` joint bounds (rad); ``tau_max`` (N m); collision capsule
-    ``capsule_start, capsule_end`` (3,) in frame j and ``capsule_radius`` (m).
+    The joint frame is ``origin_R, origin_p`` in the previous link's frame (P for the first
+    link) at q = 0; the link frame is the joint frame turned by q about ``axis`` (revolute,
+    rad) or moved by q along it (prismatic, m); ``axis`` is a unit vector in the joint frame
+    (equal in the link frame). ``mass`` (kg), ``com`` (3,) and ``inertia`` (3, 3) about the
+    centre of mass, both in the link frame. Bounds ``q_min, q_max`` (rad or m), ``tau_max``
+    (N m or N: a prismatic joint's generalized force is the axial force), ``qd_max`` (rad/s or
+    m/s, inf when not given). ``bodies``: the link's collision capsules. ``name`` the joint's
+    name, ``link_name`` the moved link's.
+
+    A modified Denavit-Hartenberg link (:meth:`from_mdh`) is the revolute joint about z with
+    ``origin_R = Rx(alpha) Rz(theta_offset)`` and ``origin_p = d e_x + r Rx(alpha) e_z``.
     """
 
-    alpha: float
-    d: float
-    r: float
-    theta_offset: float
+    name: str
+    kind: str
+    origin_R: np.ndarray
+    origin_p: np.ndarray
+    axis: np.ndarray
     mass: float
     com: np.ndarray
     inertia: np.ndarray
     q_min: float
     q_max: float
     tau_max: float
-    capsule_start: np.ndarray
-    capsule_end: np.ndarray
-    capsule_radius: float
+    qd_max: float
+    bodies: tuple[Body, ...]
+    link_name: str = ""
+
+    def __post_init__(self):
+        if self.kind not in JOINT_KINDS:
+            raise ValueError(f"joint {self.name!r}: kind {self.kind!r}; expected {JOINT_KINDS}")
+        _freeze_fields(self, ("origin_R", "origin_p", "axis", "com", "inertia"))
+        norm = float(np.linalg.norm(self.axis))
+        if not abs(norm - 1.0) < 1e-9:
+            raise ValueError(
+                f"joint {self.name!r}: axis {self.axis.tolist()}; expected a unit vector"
+            )
+        object.__setattr__(self, "bodies", tuple(self.bodies))
+        for k in ("mass", "q_min", "q_max", "tau_max", "qd_max"):
+            object.__setattr__(self, k, float(getattr(self, k)))
+
+    @classmethod
+    def from_mdh(
+        cls,
+        alpha: float,
+        d: float,
+        r: float,
+        theta_offset: float = 0.0,
+        *,
+        kind: str = "revolute",
+        **rest,
+    ) -> Link:
+        """The link of modified DH parameters (Khalil-Kleinfinger; rad, m): frame j = frame
+        j-1 Rot(x, alpha) Trans(x, d) Rot(z, theta_offset + q) Trans(z, r) (revolute; a
+        prismatic joint moves along z instead). ``rest``: the other fields of :class:`Link`."""
+        Rx = rot_x(alpha)
+        origin_p = np.array([d, 0.0, 0.0]) + r * Rx[:, 2]
+        return cls(
+            kind=kind,
+            origin_R=Rx @ rot_z(theta_offset),
+            origin_p=origin_p,
+            axis=np.array([0.0, 0.0, 1.0]),
+            **rest,
+        )
+
+    @property
+    def is_revolute(self) -> bool:
+        return self.kind == "revolute"
+
+    @property
+    def capsule_start(self) -> np.ndarray:
+        """The first body's start (for code that knows one capsule per link)."""
+        return self._first_body().start
+
+    @property
+    def capsule_end(self) -> np.ndarray:
+        return self._first_body().end
+
+    @property
+    def capsule_radius(self) -> float:
+        return self._first_body().radius
+
+    def _first_body(self) -> Body:
+        if not self.bodies:
+            raise ValueError(f"joint {self.name!r} moves a link without collision bodies")
+        return self.bodies[0]
+
+    # the modified DH parameters of an MDH-representable link (revolute about z, origin_R
+    # a rotation about x then z): for code written for MDH chains
+    @property
+    def alpha(self) -> float:
+        return self._mdh()[0]
+
+    @property
+    def d(self) -> float:
+        return self._mdh()[1]
+
+    @property
+    def r(self) -> float:
+        return self._mdh()[2]
+
+    @property
+    def theta_offset(self) -> float:
+        return self._mdh()[3]
+
+    def _mdh(self) -> tuple[float, float, float, float]:
+        R, p = self.origin_R, self.origin_p
+        alpha = float(np.arctan2(-R[1, 2], R[2, 2]))
+        theta = float(np.arctan2(-R[0, 1], R[0, 0]))
+        Rx = rot_x(alpha)
+        d, r = float(p[0]), float(p @ Rx[:, 2])
+        ok = (
+            self.is_revolute
+            and np.array_equal(self.axis, [0.0, 0.0, 1.0])
+            and np.allclose(R, Rx @ rot_z(theta), rtol=0, atol=1e-12)
+            and np.allclose(p, [d, 0.0, 0.0] + r * Rx[:, 2], rtol=0, atol=1e-12)
+        )
+        if not ok:
+            raise ValueError(
+                f"joint {self.name!r} is not a modified-DH revolute joint; this code needs one"
+            )
+        return alpha, d, r, theta
 
 
 _INTERNED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
@@ -88,7 +238,12 @@ class RobotModel:
     Wheels: ``wheel_radius`` rw, ``half_track`` Lw, ``wheel_mass`` (each),
     ``wheel_spin_inertia`` Iyw, ``wheel_diameter_inertia`` Ixw = Izw, ``wheel_tau_max``.
     Stability: ellipse half-axes ``zmp_a``, ``zmp_b`` about ``msp`` (2,) in P.
-    Arm: ``links`` (na Link), end-effector ``ee_offset`` (3,) in the last link's frame.
+    Arm: ``links`` (na Link), the end-effector frame fixed in the last link's frame (in P when
+    there is no arm): origin ``ee_offset`` (3,), rotation ``ee_rotation`` (3, 3).
+    ``platform_bodies``: collision capsules fixed in P besides the footprint prism.
+    ``stability_polygon``: (k, 2) convex counter-clockwise polygon in P the ZMP must stay in;
+    None for the ellipse of half-axes ``zmp_a``, ``zmp_b`` about ``msp``.
+    ``disabled_pairs``: pairs (frozensets) of body names whose self-collision is not checked.
     """
 
     name: str
@@ -109,6 +264,10 @@ class RobotModel:
     msp: np.ndarray
     links: tuple[Link, ...]
     ee_offset: np.ndarray
+    ee_rotation: np.ndarray = field(default_factory=lambda: _frozen(np.eye(3)))
+    platform_bodies: tuple[Body, ...] = ()
+    stability_polygon: np.ndarray | None = None
+    disabled_pairs: frozenset = frozenset()
     source: str = field(default="", compare=False)
 
     def __reduce__(self):
@@ -148,13 +307,33 @@ class RobotModel:
         return np.array([lk.q_max for lk in self.links])
 
     @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The arm joints' names, in q's order."""
+        return tuple(lk.name for lk in self.links)
+
+    @property
     def is_planar(self) -> bool:
-        """True when every joint axis is vertical (alpha = 0 mod pi): gravity does no work."""
-        return all(abs(np.sin(lk.alpha)) < 1e-12 for lk in self.links)
+        """True when no joint changes any height: every revolute axis vertical, every prismatic
+        axis horizontal (so gravity does no work and the links' heights are constant)."""
+        return all(_planar_steps(self.links))
 
     @property
     def total_mass(self) -> float:
         return self.platform_mass + 2 * self.wheel_mass + sum(lk.mass for lk in self.links)
+
+
+def _planar_steps(links) -> list[bool]:
+    """Per link: whether it and every link before it keep all heights constant (revolute axes
+    vertical, prismatic axes horizontal in P). Evaluated at q = 0, which suffices: turns about
+    vertical axes and translations keep vertical and horizontal directions so."""
+    R = np.eye(3)
+    ok, out = True, []
+    for lk in links:
+        R = R @ lk.origin_R
+        z = (R @ lk.axis)[2]
+        ok = ok and (abs(abs(z) - 1.0) < 1e-12 if lk.is_revolute else abs(z) < 1e-12)
+        out.append(ok)
+    return out
 
 
 # Physically sensible ranges: a value outside is a typo or a unit mistake, and would make the
@@ -167,6 +346,7 @@ INERTIA_MAX = 1e5  # kg m^2
 TAU_MAX = (1e-3, 1e6)  # N m
 ZMP_AXIS = (1e-3, 10.0)  # m
 CAPSULE_RADIUS_MAX = 5.0  # m
+QD_MAX = 1e4  # rad/s, deg/s or m/s: a joint speed bound
 MAX_LINKS = 12
 MAX_FOOTPRINT_VERTICES = 64
 
@@ -231,38 +411,115 @@ def _check_lengths(t: Fields, keys: tuple[str, ...]) -> None:
             raise t.error(key, value, f"coordinates within +-{LENGTH_MAX:g} m")
 
 
-def _link(t: Fields, planar_ok: bool) -> Link:
-    q_lim = t.vector("q_limit_deg", 2, default=[-180.0, 180.0], lo=-360.0, hi=360.0)
+MDH_KEYS = ("alpha_deg", "d", "r", "theta_offset_deg")
+GENERAL_KEYS = ("origin_xyz", "origin_rpy_deg", "axis")
+MAX_BODIES = 16  # collision bodies per link
+
+
+def _placement(t: Fields) -> dict:
+    """The joint frame in the previous link's and the axis: from modified DH keys (the default,
+    all zero) or from the general keys ``origin_xyz``, ``origin_rpy_deg`` (URDF's roll, pitch,
+    yaw about fixed x, y, z) and ``axis`` (normalised; e_z by default)."""
+    mdh = [k for k in MDH_KEYS if t.has(k)]
+    general = [k for k in GENERAL_KEYS if t.has(k)]
+    length = _range(-LENGTH_MAX, LENGTH_MAX)
+    if mdh and general:
+        raise t.error(
+            general[0],
+            t.data[general[0]],
+            f"either modified DH keys ({', '.join(MDH_KEYS)}) or general ones "
+            f"({', '.join(GENERAL_KEYS)}), not both; '{t.name(mdh[0])}' is given too",
+        )
+    if general:
+        xyz = t.vector("origin_xyz", 3, default=[0.0, 0.0, 0.0], **length)
+        rpy = t.vector("origin_rpy_deg", 3, default=[0.0, 0.0, 0.0], lo=-360.0, hi=360.0)
+        axis = t.vector("axis", 3, default=[0.0, 0.0, 1.0], **length)
+        norm = float(np.linalg.norm(axis))
+        if norm < 1e-9:
+            raise t.error("axis", axis.tolist(), "a non-zero direction vector")
+        return dict(origin_R=rpy_matrix(np.deg2rad(rpy)), origin_p=xyz, axis=axis / norm)
+    alpha = np.deg2rad(t.number("alpha_deg", 0.0, lo=-180.0, hi=180.0))
+    d, r = t.number("d", 0.0, **length), t.number("r", 0.0, **length)
+    theta = np.deg2rad(t.number("theta_offset_deg", 0.0, lo=-180.0, hi=180.0))
+    Rx = rot_x(alpha)
+    return dict(
+        origin_R=Rx @ rot_z(theta),
+        origin_p=np.array([d, 0.0, 0.0]) + r * Rx[:, 2],
+        axis=np.array([0.0, 0.0, 1.0]),
+    )
+
+
+def _limits(t: Fields, kind: str) -> dict:
+    """Joint bounds by kind: a revolute joint's in degrees (``q_limit_deg``, default +-180;
+    ``qd_max_deg`` deg/s), a prismatic joint's in metres (``q_limit`` required; ``qd_max``
+    m/s). Speed bounds are optional (inf)."""
+    revolute = kind == "revolute"
+    for key in ("q_limit", "qd_max") if revolute else ("q_limit_deg", "qd_max_deg"):
+        if t.has(key):
+            unit = "degrees (q_limit_deg, qd_max_deg)" if revolute else "metres (q_limit, qd_max)"
+            raise t.error(key, t.data[key], f"the bounds of a {kind} joint in {unit}")
+    if revolute:
+        q_key, q_lim = "q_limit_deg", t.vector(
+            "q_limit_deg", 2, default=[-180.0, 180.0], lo=-360.0, hi=360.0
+        )
+        qd_key, to_si = "qd_max_deg", np.deg2rad
+    else:
+        q_key, q_lim = "q_limit", t.vector("q_limit", 2, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+        qd_key, to_si = "qd_max", float
+    qd = t.number(qd_key, lo=0.0, hi=QD_MAX, lo_open=True) if t.has(qd_key) else np.inf
     if q_lim[0] >= q_lim[1]:
-        raise t.error("q_limit_deg", q_lim.tolist(), "[min, max] with min < max")
-    cap = t.table("capsule")
-    start = cap.vector("start", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
-    end = cap.vector("end", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
-    radius = cap.number("radius", lo=0.0, hi=CAPSULE_RADIUS_MAX)
-    cap.done()
-    length = {"lo": -LENGTH_MAX, "hi": LENGTH_MAX}
+        raise t.error(q_key, q_lim.tolist(), "[min, max] with min < max")
+    return dict(
+        q_min=float(to_si(q_lim[0])), q_max=float(to_si(q_lim[1])), qd_max=float(to_si(qd))
+    )
+
+
+def _body(t: Fields) -> Body:
+    start = t.vector("start", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    end = t.vector("end", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    radius = t.number("radius", lo=0.0, hi=CAPSULE_RADIUS_MAX)
+    t.done()
+    return Body(start, end, radius)
+
+
+def _bodies(t: Fields) -> tuple[Body, ...]:
+    """One ``capsule = {...}`` or several ``[[arm.links.bodies]]`` (``bodies = []``: none)."""
+    if t.has("capsule") and t.has("bodies"):
+        raise t.error("bodies", t.data["bodies"], "either 'capsule' or 'bodies', not both")
+    if t.has("bodies"):
+        return tuple(_body(b) for b in t.tables("bodies", max_len=MAX_BODIES))
+    return (_body(t.table("capsule")),)
+
+
+def _link(t: Fields, index: int, R_before: np.ndarray, yaw_only: bool) -> Link:
+    """Link ``index`` of the arm; ``R_before`` the previous link frame's rotation in P at
+    q = 0 and ``yaw_only`` whether every joint before turns about a vertical axis (or slides):
+    an izz-only inertia is accepted when this link too can only yaw."""
+    kind = t.string("type", "revolute", choices=JOINT_KINDS)
+    place = _placement(t)
+    R = R_before @ place["origin_R"]
+    if kind == "revolute":
+        yaw_only = yaw_only and abs(abs((R @ place["axis"])[2]) - 1.0) < 1e-12
+    yaw_only = yaw_only and abs(abs(R[2, 2]) - 1.0) < 1e-12
+    length = _range(-LENGTH_MAX, LENGTH_MAX)
     link = Link(
-        alpha=np.deg2rad(t.number("alpha_deg", 0.0, lo=-180.0, hi=180.0)),
-        d=t.number("d", 0.0, **length),
-        r=t.number("r", 0.0, **length),
-        theta_offset=np.deg2rad(t.number("theta_offset_deg", 0.0, lo=-180.0, hi=180.0)),
+        name=t.string("name", f"joint_{index + 1}", max_len=64),
+        kind=kind,
         mass=t.number("mass", **_range(*MASS)),
-        com=_frozen(t.vector("com", 3, **length)),
-        inertia=_frozen(_inertia(t, "inertia", planar_ok)),
-        q_min=float(np.deg2rad(q_lim[0])),
-        q_max=float(np.deg2rad(q_lim[1])),
+        com=t.vector("com", 3, **length),
+        inertia=_inertia(t, "inertia", yaw_only),
         tau_max=t.number("tau_max", **_range(*TAU_MAX)),
-        capsule_start=_frozen(start),
-        capsule_end=_frozen(end),
-        capsule_radius=radius,
+        bodies=_bodies(t),
+        link_name=t.string("link_name", "", max_len=64),
+        **place,
+        **_limits(t, kind),
     )
     t.done()
     return link
 
 
 def _links(arm: Fields, source) -> tuple[Link, ...]:
-    """The arm's links; a link's izz-only inertia is accepted while every joint so far is
-    vertical (alpha = 0 mod 180 deg), i.e. while the link can only yaw."""
+    """The arm's links, in order from the platform; joint names must be unique."""
     tables = arm.tables("links", max_len=MAX_LINKS)
     if not tables:
         raise FileFormatError(
@@ -270,14 +527,14 @@ def _links(arm: Fields, source) -> tuple[Link, ...]:
             "[[arm.links]]"
         )
     links: list[Link] = []
-    yaw_only = True
-    for tab in tables:
-        alpha = tab.data.get("alpha_deg", 0.0)
-        if isinstance(alpha, (int, float)) and not isinstance(alpha, bool):
-            yaw_only = yaw_only and float(alpha) % 180.0 == 0.0
-        else:
-            yaw_only = False  # the link's own check reports the bad alpha_deg
-        links.append(_link(tab, yaw_only))
+    R, yaw_only = np.eye(3), True
+    for i, tab in enumerate(tables):
+        lk = _link(tab, i, R, yaw_only)
+        R = R @ lk.origin_R
+        yaw_only = yaw_only and (not lk.is_revolute or abs(abs((R @ lk.axis)[2]) - 1.0) < 1e-12)
+        if lk.name in (other.name for other in links):
+            raise tab.error("name", lk.name, "a joint name not used by another link")
+        links.append(lk)
     return tuple(links)
 
 
@@ -337,6 +594,7 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
     arm = top.table("arm")
     links = _links(arm, source)
     ee = arm.vector("ee", 3, lo=-LENGTH_MAX, hi=LENGTH_MAX)
+    ee_rpy = arm.vector("ee_rpy_deg", 3, default=[0.0, 0.0, 0.0], lo=-360.0, hi=360.0)
     arm.done()
     top.done()
 
@@ -353,6 +611,7 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
         msp=_frozen(msp),
         links=links,
         ee_offset=_frozen(ee),
+        ee_rotation=_frozen(rpy_matrix(np.deg2rad(ee_rpy))),
         source=str(source),
         **wheels,
     )
