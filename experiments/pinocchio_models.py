@@ -4,8 +4,10 @@ The oracle shares nothing with ``wmm_gym.model.dynamics`` but the robot descript
 
 - the platform is a planar root joint (x, y, theta) carrying the platform's inertia;
 - the two wheels are revolute-Y joints, children of the platform, at (0, -+Lw, rw) in P;
-- the arm is a chain of revolute-Z joints whose placements are the modified DH transforms
-  ``Rot(x, alpha) Trans(x, d) Rot(z, theta_offset) Trans(z, r)`` (frame 0 = P).
+- the arm is a chain of Pinocchio's revolute or prismatic joints about or along each link's
+  axis (Pinocchio's aligned joints for a coordinate axis, its unaligned ones otherwise), each
+  placed at the link's joint origin (origin_R, origin_p) in its parent's frame, and carrying
+  the link's inertia (mass, centre of mass, full tensor) in the link frame.
 
 Pinocchio's planar joint velocity is (v_x, v_y, omega) in the platform's own axes, so with the
 rolling constraints v_x = v, v_y = 0, omega = thetadot, and the map S from the independent speeds
@@ -23,11 +25,6 @@ import pinocchio as pin
 from wmm_gym.model.robot import RobotModel
 
 GRAVITY = 9.81
-
-
-def _rot_x(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _rot_z(a: float) -> np.ndarray:
@@ -88,18 +85,39 @@ class PinRobot:
         return R.T @ F, R.T @ N
 
     def arm_placements(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """World rotations (na, 3, 3) and origins (na, 3) of the arm joint frames."""
+        """World rotations (na, 3, 3) and origins (na, 3) of the arm's link frames."""
         pin.forwardKinematics(self.model, self.data, self.q_pin(q))
         Rs = np.array([self.data.oMi[j].rotation for j in self.arm])
         ps = np.array([self.data.oMi[j].translation for j in self.arm])
         return Rs, ps
 
+    def ee_placement(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World rotation (3, 3) and position (3,) of the end-effector frame."""
+        pin.forwardKinematics(self.model, self.data, self.q_pin(q))
+        last = self.data.oMi[self.arm[-1] if self.arm else self.base]
+        ee = last * pin.SE3(np.array(self.robot.ee_rotation), np.array(self.robot.ee_offset))
+        return np.array(ee.rotation), np.array(ee.translation)
+
     def com(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(pin.centerOfMass(self.model, self.data, self.q_pin(q)))
 
 
+def _joint_model(lk):
+    """Pinocchio's joint model of a link's joint: aligned for +-e_x, e_y, e_z (the axis sign
+    of an aligned joint folded into an unaligned one), unaligned otherwise."""
+    revolute = lk.kind == "revolute"
+    for k, name in enumerate("XYZ"):
+        if np.array_equal(lk.axis, np.eye(3)[k]):
+            return getattr(pin, f"JointModel{'R' if revolute else 'P'}{name}")()
+    axis = np.array(lk.axis, dtype=float)
+    if revolute:
+        return pin.JointModelRevoluteUnaligned(axis)
+    return pin.JointModelPrismaticUnaligned(axis)
+
+
 def build(robot: RobotModel) -> PinRobot:
-    """The Pinocchio model of ``robot`` (generic: any platform, wheels and modified-DH arm)."""
+    """The Pinocchio model of ``robot`` (generic: any platform, wheels and arm of revolute and
+    prismatic joints)."""
     model = pin.Model()
     model.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
     base = model.addJoint(0, pin.JointModelPlanar(), pin.SE3.Identity(), "platform")
@@ -124,12 +142,9 @@ def build(robot: RobotModel) -> PinRobot:
         )
         wheels.append(jid)
     arm, parent = [], base
-    for k, lk in enumerate(robot.links):
-        Rx = _rot_x(lk.alpha)
-        placement = pin.SE3(
-            Rx @ _rot_z(lk.theta_offset), np.array([lk.d, 0.0, 0.0]) + Rx @ [0.0, 0.0, lk.r]
-        )
-        jid = model.addJoint(parent, pin.JointModelRZ(), placement, f"arm_{k + 1}")
+    for lk in robot.links:
+        placement = pin.SE3(np.array(lk.origin_R), np.array(lk.origin_p))
+        jid = model.addJoint(parent, _joint_model(lk), placement, lk.name)
         model.appendBodyToJoint(
             jid, pin.Inertia(lk.mass, np.array(lk.com), np.array(lk.inertia)), pin.SE3.Identity()
         )

@@ -3,7 +3,8 @@
 Eqs. (3), (14), (19), (20) of the paper.
 
 Pure functions of arrays and a :class:`RobotModel`, generic over any robot description
-(differential-drive platform + two wheels + serial modified-DH revolute arm), vectorised over
+(differential-drive platform + two wheels + serial arm of revolute and prismatic joints of any
+origin and axis, full inertia tensors), vectorised over
 candidates and samples (B, S) with a Python loop over the arm links only.
 
 Method (MODEL.md, "Inverse dynamics"): Kane's equations with the independent speeds
@@ -15,7 +16,9 @@ inertia-and-gravity forces are then projected on the partial velocities:
   total moment about P's vertical axis, and map to the wheels by
   ``v = rw (phidot_R + phidot_L) / 2``, ``thetadot = rw (phidot_R - phidot_L) / (2 Lw)``;
 - each wheel also sees its own spin term ``e_y . dH_wheel/dt = Iyw phiddot``;
-- arm joint j sees ``z_j . (moment about joint j of all outboard bodies)``.
+- a revolute arm joint j sees ``z_j . (moment about joint j of all outboard bodies)``, a
+  prismatic one ``z_j . (force on all outboard bodies)`` (its partial velocity is its axis z_j,
+  and it adds no angular velocity).
 
 The constraint forces of rolling without slip do no work on these speeds, so the result is the
 actuator torque vector tau of eq. (3). Everything is computed in the platform frame's axes (the
@@ -41,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmm_gym.model.kinematics import joint_steps
 from wmm_gym.model.robot import RobotModel
 
 G = 9.81
@@ -562,68 +566,77 @@ def _platform_terms(robot: RobotModel, c, s, q1, q2) -> dict:
 
 
 def _arm_forward(robot: RobotModel, q, q1, q2, w0, wd0, a0, trig) -> list[tuple]:
-    """Forward recursion of the arm's frames, velocities and accelerations (modified DH, P's
-    axes). Returns per link (joint axis z, joint origin o, mass m, centre of mass r, inertial
-    force f, moment about P's origin r x f + dH/dt)."""
+    """Forward recursion of the arm's frames, velocities and accelerations in the z-aligned
+    frames of :func:`~wmm_gym.model.kinematics.joint_steps` (P's axes). Returns per link
+    (revolute?, joint axis z, joint origin o, mass m, centre of mass r, inertial force f,
+    moment about P's origin r x f + dH/dt)."""
     cos, sin = trig
-    cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of R_{j-1}
+    cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of F_{j-1}
     o, w, wd, a_o = (0.0, 0.0, 0.0), w0, wd0, a0
     links = []
-    for j, lk in enumerate(robot.links):
-        ca, sa = _const(np.cos(lk.alpha)), _const(np.sin(lk.alpha))
-        # A = R_{j-1} Rot(x, alpha); joint j turns about A's z axis at o_{j-1} + d x + r z
-        A = (
-            cols[0],
-            _vadd(_vscale(ca, cols[1]), _vscale(sa, cols[2])),
-            _vsub(_vscale(ca, cols[2]), _vscale(sa, cols[1])),
-        )
+    for j, st in enumerate(joint_steps(robot)):
+        # A = F_{j-1} R: the joint frame, its z axis the joint axis, at o_{j-1} + F_{j-1} p
+        A = tuple(_combine(cols, col) for col in _consts(st.R.T))
         z = A[2]
-        step = _vadd(_vscale(_const(lk.d), A[0]), _vscale(_const(lk.r), z))
-        a_o = _point_acc(a_o, w, wd, step)  # o_j is fixed on link j - 1
-        o = _vadd(o, step)
-        qj = q[3 + j] + lk.theta_offset if lk.theta_offset else q[3 + j]
-        cq, sq = cos(qj), sin(qj)
-        cols = (
-            _vadd(_vscale(cq, A[0]), _vscale(sq, A[1])),
-            _vsub(_vscale(cq, A[1]), _vscale(sq, A[0])),
-            z,
-        )  # R_j = A Rot(z, q_j)
+        step = _combine(cols, _consts(st.p))
         qd, qdd = q1[3 + j], q2[3 + j]
-        wd = _vadd(wd, _vscale(qdd, z), _vscale(qd, _cross(w, z)))
-        w = _vadd(w, _vscale(qd, z))
-        links.append(_link_terms(lk, cols, z, o, w, wd, a_o))
+        if st.revolute:
+            a_o = _point_acc(a_o, w, wd, step)  # o_j is fixed on link j - 1
+            o = _vadd(o, step)
+            cq, sq = cos(q[3 + j]), sin(q[3 + j])
+            cols = (
+                _vadd(_vscale(cq, A[0]), _vscale(sq, A[1])),
+                _vsub(_vscale(cq, A[1]), _vscale(sq, A[0])),
+                z,
+            )  # F_j = A Rot(z, q_j)
+            wd = _vadd(wd, _vscale(qdd, z), _vscale(qd, _cross(w, z)))
+            w = _vadd(w, _vscale(qd, z))
+        else:  # o_j slides along z, fixed on link j - 1: relative and Coriolis accelerations
+            step = _vadd(step, _vscale(q[3 + j], z))
+            a_o = _vadd(
+                _point_acc(a_o, w, wd, step), _vscale(qdd, z), _vscale(2.0 * qd, _cross(w, z))
+            )
+            o = _vadd(o, step)
+            cols = A
+        links.append((st.revolute, *_link_terms(st, cols, z, o, w, wd, a_o)))
     return links
 
 
-def _link_terms(lk, cols, z, o, w, wd, a_o) -> tuple:
-    """One link's entry of :func:`_arm_forward` from its frame ``cols`` (R_j's columns)."""
-    rc = _combine(cols, _consts(lk.com))  # centre of mass relative to o_j
+def _link_terms(st, cols, z, o, w, wd, a_o) -> tuple:
+    """One link's entry of :func:`_arm_forward` from its aligned frame ``cols`` (F_j's
+    columns); ``st`` its :class:`~wmm_gym.model.kinematics.JointStep`."""
+    rc = _combine(cols, _consts(st.com))  # centre of mass relative to o_j
     # Euler's equation in the link's axes, rotated back to P's
     wl, wdl = tuple(_dot(k, w) for k in cols), tuple(_dot(k, wd) for k in cols)
-    dh = _combine(cols, _euler_moment(_consts(lk.inertia), wl, wdl))
-    m = _const(lk.mass)
+    dh = _combine(cols, _euler_moment(_consts(st.inertia), wl, wdl))
+    m = _const(st.mass)
     r = _vadd(o, rc)
     f = _vscale(m, _point_acc(a_o, w, wd, rc))
     return (z, o, m, r, f, _vadd(_cross(r, f), dh))
 
 
 def _arm_backward(links: list[tuple]):
-    """Backward pass: tau_j = z_j . sum_{k >= j} [(r_k - o_j) x F_k + dH_k/dt] (inertial) and
-    its gravity part. Returns tau_D, tau_Q (lists), and the arm's total inertial force, moment
-    about P's origin and first moment sum m_k r_k."""
+    """Backward pass: the generalized inertial force of joint j over the outboard bodies
+    k >= j, z_j . sum_k [(r_k - o_j) x F_k + dH_k/dt] (revolute) or z_j . sum_k F_k
+    (prismatic), and its gravity part. Returns tau_D, tau_Q (lists), and the arm's total
+    inertial force, moment about P's origin and first moment sum m_k r_k."""
     na = len(links)
     tau_D, tau_Q = [0.0] * na, [0.0] * na
     f_out = n_out = mr_out = (0.0, 0.0, 0.0)
     m_out = 0.0
     for j in range(na - 1, -1, -1):
-        z, o, m, r, f, n = links[j]
+        revolute, z, o, m, r, f, n = links[j]
         f_out = _vadd(f_out, f)
         n_out = _vadd(n_out, n)
-        tau_D[j] = _dot(z, _vsub(n_out, _cross(o, f_out)))
         m_out += m
         mr_out = _vadd(mr_out, _vscale(m, r))
-        u = _vsub(mr_out, _vscale(m_out, o))  # sum m_k (r_k - o_j); gravity z_j . u x g e_z
-        tau_Q[j] = G * (z[0] * u[1] - z[1] * u[0])
+        if revolute:
+            tau_D[j] = _dot(z, _vsub(n_out, _cross(o, f_out)))
+            u = _vsub(mr_out, _vscale(m_out, o))  # sum m_k (r_k - o_j); gravity z_j . u x g e_z
+            tau_Q[j] = G * (z[0] * u[1] - z[1] * u[0])
+        else:
+            tau_D[j] = _dot(z, f_out)
+            tau_Q[j] = (G * m_out) * z[2]
     return tau_D, tau_Q, f_out, n_out, mr_out
 
 

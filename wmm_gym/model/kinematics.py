@@ -6,6 +6,8 @@ All functions broadcast over leading dimensions ``...`` (typically (B, S)).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from wmm_gym.model.robot import RobotModel
@@ -20,9 +22,71 @@ def rot_z(theta: np.ndarray) -> np.ndarray:
     )
 
 
-def _rot_x_const(alpha: float) -> np.ndarray:
-    c, s = np.cos(alpha), np.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+@dataclass(frozen=True)
+class JointStep:
+    """One joint of the chain in z-aligned frames, the form every chain in the project uses.
+
+    The aligned frame F_j = R_j C_j of link j (R_j its link frame) has the joint axis as its z
+    axis: F_j = F_{j-1} R Rz(q_j), o_j = o_{j-1} + F_{j-1} p (revolute), F_j = F_{j-1} R,
+    o_j = o_{j-1} + F_{j-1} p + q_j F_j e_z (prismatic), with F_0 = P. ``com`` and ``inertia``
+    are the link's in F_j. For a joint about e_z (every modified-DH joint) C_j = I, so that
+    R = origin_R and nothing is added: the constants of the description stay as they are.
+    """
+
+    revolute: bool
+    R: np.ndarray  # (3, 3) C_{j-1}^T origin_R C_j
+    p: np.ndarray  # (3,) C_{j-1}^T origin_p
+    C: np.ndarray  # (3, 3) the link frame's axes in F_j's: R_j = F_j C^T
+    mass: float
+    com: np.ndarray  # (3,) C^T com
+    inertia: np.ndarray  # (3, 3) C^T inertia C
+    identity: bool  # C = I: the link frame is F_j
+
+    def to_aligned(self, v) -> np.ndarray:
+        """A vector given in the link frame, in F_j's axes (C^T v)."""
+        v = np.asarray(v, dtype=float)
+        return v if self.identity else self.C.T @ v
+
+
+def _z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation C with C e_z = axis (unit): the smallest one; exactly I for e_z and a signed
+    permutation for the other coordinate axes."""
+    a = np.asarray(axis, dtype=float)
+    if a[2] < 0:  # turn by pi about x first, then the small rotation to a from -e_z's side
+        return _z_to(-a) @ np.diag([1.0, -1.0, -1.0])
+    v = np.array([-a[1], a[0], 0.0])  # e_z x a
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + a[2])
+
+
+_STEPS: dict[int, tuple] = {}
+
+
+def joint_steps(robot: RobotModel) -> tuple[JointStep, ...]:
+    """The arm's :class:`JointStep` s, one per link (cached per robot object)."""
+    hit = _STEPS.get(id(robot))
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    steps, C_prev = [], np.eye(3)
+    for lk in robot.links:
+        C = _z_to(lk.axis)
+        steps.append(
+            JointStep(
+                revolute=lk.is_revolute,
+                R=C_prev.T @ lk.origin_R @ C,
+                p=C_prev.T @ lk.origin_p,
+                C=C,
+                mass=lk.mass,
+                com=C.T @ lk.com,
+                inertia=C.T @ lk.inertia @ C,
+                identity=bool(np.array_equal(C, np.eye(3))),
+            )
+        )
+        C_prev = C
+    if len(_STEPS) > 64:
+        _STEPS.clear()
+    _STEPS[id(robot)] = (robot, tuple(steps))
+    return _STEPS[id(robot)][1]
 
 
 def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -30,26 +94,27 @@ def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
     Parameters
     ----------
-    qa : (..., na) joint angles (rad).
+    qa : (..., na) joint coordinates (rad for revolute joints, m for prismatic ones).
 
     Returns
     -------
-    P_R_j : (..., na, 3, 3) rotation of frame j in P.
-    P_p_j : (..., na, 3) origin of frame j in P (joint j's position; its axis is P_R_j[..., :, 2]).
+    P_R_j : (..., na, 3, 3) rotation of link frame j in P.
+    P_p_j : (..., na, 3) origin of link frame j in P (on joint j's axis, which is
+        ``P_R_j @ links[j].axis``).
     """
     qa = np.asarray(qa, dtype=float)
     lead = qa.shape[:-1]
-    R = np.broadcast_to(np.eye(3), lead + (3, 3))
+    F = np.broadcast_to(np.eye(3), lead + (3, 3))
     p = np.zeros(lead + (3,))
     Rs, ps = [], []
-    for j, lk in enumerate(robot.links):
-        # Rot(x, alpha) Trans(x, d): a constant step in the parent frame
-        p = p + R @ np.array([lk.d, 0.0, 0.0])
-        R = R @ _rot_x_const(lk.alpha)
-        # Rot(z, theta) Trans(z, r)
-        R = R @ rot_z(qa[..., j] + lk.theta_offset)
-        p = p + R[..., :, 2] * lk.r
-        Rs.append(R)
+    for j, st in enumerate(joint_steps(robot)):
+        p = p + F @ st.p
+        F = F @ st.R
+        if st.revolute:
+            F = F @ rot_z(qa[..., j])
+        else:
+            p = p + F[..., :, 2] * qa[..., j, None]
+        Rs.append(F if st.identity else F @ st.C.T)
         ps.append(p)
     if not Rs:  # a robot without arm joints
         return np.zeros(lead + (0, 3, 3)), np.zeros(lead + (0, 3))
@@ -81,7 +146,8 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 
 
 def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
-    """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6)."""
+    """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6):
+    the frame ``ee_offset``, ``ee_rotation`` fixed in the last link."""
     P_R, P_p = arm_frames(robot, qa)
     if robot.na == 0:  # no arm: the end-effector is fixed on the platform (ee_offset in P)
         lead = np.shape(qa)[:-1]
@@ -89,7 +155,8 @@ def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
     else:
         R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
     pos = p_n + R_n @ robot.ee_offset
-    return np.concatenate([pos, euler_zyx(R_n)], -1)
+    R_e = R_n if np.array_equal(robot.ee_rotation, np.eye(3)) else R_n @ robot.ee_rotation
+    return np.concatenate([pos, euler_zyx(R_e)], -1)
 
 
 def ee_state(robot: RobotModel, q: np.ndarray) -> np.ndarray:
