@@ -16,6 +16,7 @@ import pytest
 from experiments.pinocchio_models import build, random_states
 from tests.model.general_robots import panda_on_lift, random_robot, random_rotation
 from tests.model.test_dynamics import close, pinocchio_reference
+from wmm_gym.geometry.chain import capsule_endpoints
 from wmm_gym.model import dynamics as dyn
 from wmm_gym.model import load_robot
 from wmm_gym.model.kinematics import (
@@ -205,3 +206,17 @@ def test_traced_program_folds_axis_aligned_constants():
     assert len(dyn._program(permuted, dyn._physics)[0].steps) == base
     arbitrary = reaxed(robot, np.random.default_rng(0))
     assert len(dyn._program(arbitrary, dyn._physics)[0].steps) > base
+
+
+@pytest.mark.parametrize(
+    "robot", [ROBOTS[3], ROBOTS[6], panda_on_lift()], ids=["r4", "r7", "panda"]
+)
+def test_collision_chain_follows_general_joints(robot):
+    """geometry.chain's lean per-component chain: the capsule ends are the link frames' points."""
+    q, _, _, _ = random_states(robot, np.random.default_rng(16), (3, 4))
+    a, b = capsule_endpoints(robot, q)
+    W_R, W_p = world_frames(robot, q)
+    starts = np.array([lk.bodies[0].start for lk in robot.links])
+    ends = np.array([lk.bodies[0].end for lk in robot.links])
+    np.testing.assert_allclose(a, W_p + np.einsum("...jik,jk->...ji", W_R, starts), atol=1e-12)
+    np.testing.assert_allclose(b, W_p + np.einsum("...jik,jk->...ji", W_R, ends), atol=1e-12)

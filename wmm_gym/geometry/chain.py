@@ -1,4 +1,4 @@
-"""The capsules' kinematics: a lean modified-DH chain of the arm in the platform frame P.
+"""The capsules' kinematics: a lean chain of the arm (general joints) in the platform frame P.
 
 The same chain as :func:`wmm_gym.model.kinematics.arm_frames` (and tested against
 :func:`wmm_gym.model.kinematics.world_frames`), written per component so that the constants of
@@ -52,26 +52,29 @@ class ArmChain:
 
 
 def arm_chain(robot: RobotModel, qa_cols) -> ArmChain:
-    """Modified DH chain (docs/model.md) in P; ``qa_cols`` (na, n) joint angles (rad)."""
-    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # columns of P_R_j
+    """The chain in P, in the z-aligned frames of the robot's ``joint_steps``;
+    ``qa_cols`` (na, n) joint coordinates (rad or m)."""
+    cols = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]  # columns of F_j
     p = [0.0, 0.0, 0.0]
     a_out, b_out, o_out, z_out = [], [], [], []
-    for j, lk in enumerate(robot.links):
-        if lk.alpha != 0.0:
-            ca, sa = float(np.cos(lk.alpha)), float(np.sin(lk.alpha))
-            c1, c2 = cols[1], cols[2]
-            cols[1] = [_sum(_scale(ca, c1[i]), _scale(sa, c2[i])) for i in range(3)]
-            cols[2] = [_sum(_scale(-sa, c1[i]), _scale(ca, c2[i])) for i in range(3)]
-        p = [_sum(p[i], _scale(lk.d, cols[0][i])) for i in range(3)]
-        ang = qa_cols[j] + lk.theta_offset if lk.theta_offset else qa_cols[j]
-        cq, sq = np.cos(ang), np.sin(ang)
-        c0, c1 = cols[0], cols[1]
-        cols[0] = [_sum(_times(cq, c0[i]), _times(sq, c1[i])) for i in range(3)]
-        cols[1] = [_sum(_times(-sq, c0[i]), _times(cq, c1[i])) for i in range(3)]
-        p = [_sum(p[i], _scale(lk.r, cols[2][i])) for i in range(3)]
+    for j, (lk, st) in enumerate(zip(robot.links, robot.joint_steps, strict=True)):
+        p = [_sum(p[i], *(_scale(float(st.p[k]), cols[k][i]) for k in range(3))) for i in range(3)]
+        cols = [
+            [_sum(*(_scale(col[m], cols[m][i]) for m in range(3))) for i in range(3)]
+            for col in st.R_cols
+        ]
+        if st.revolute:
+            cq, sq = np.cos(qa_cols[j]), np.sin(qa_cols[j])
+            c0, c1 = cols[0], cols[1]
+            cols[0] = [_sum(_times(cq, c0[i]), _times(sq, c1[i])) for i in range(3)]
+            cols[1] = [_sum(_times(-sq, c0[i]), _times(cq, c1[i])) for i in range(3)]
+        else:
+            qj = np.asarray(qa_cols[j], dtype=float)
+            p = [_sum(p[i], _times(qj, cols[2][i])) for i in range(3)]
         o_out.append(tuple(p))
         z_out.append(tuple(cols[2]))
         for pt, out in ((lk.capsule_start, a_out), (lk.capsule_end, b_out)):
+            pt = st.to_aligned(pt)
             out.append(
                 tuple(
                     _sum(p[i], *(_scale(float(pt[k]), cols[k][i]) for k in range(3)))

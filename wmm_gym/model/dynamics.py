@@ -44,8 +44,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wmm_gym.model.kinematics import joint_steps
 from wmm_gym.model.robot import RobotModel
+from wmm_gym.model.robot import snap as _const
 
 G = 9.81
 """Gravity (m/s^2), along -z of the world frame (MODEL.md)."""
@@ -315,15 +315,6 @@ def _euler_moment(inertia, w, wd):
     return _vadd(_apply(inertia, wd), _cross(w, _apply(inertia, w)))
 
 
-def _const(x: float) -> float:
-    """A model constant as a float, with round-off around 0 and +-1 snapped (cos(pi/2) -> 0)."""
-    x = float(x)
-    for ref in (0.0, 1.0, -1.0):
-        if abs(x - ref) < 1e-14:
-            return ref
-    return x
-
-
 def _consts(a) -> tuple:
     a = np.asarray(a, dtype=float)
     return tuple(_consts(r) for r in a) if a.ndim > 1 else tuple(_const(x) for x in a)
@@ -567,16 +558,16 @@ def _platform_terms(robot: RobotModel, c, s, q1, q2) -> dict:
 
 def _arm_forward(robot: RobotModel, q, q1, q2, w0, wd0, a0, trig) -> list[tuple]:
     """Forward recursion of the arm's frames, velocities and accelerations in the z-aligned
-    frames of :func:`~wmm_gym.model.kinematics.joint_steps` (P's axes). Returns per link
+    frames of :attr:`~wmm_gym.model.robot.RobotModel.joint_steps` (P's axes). Returns per link
     (revolute?, joint axis z, joint origin o, mass m, centre of mass r, inertial force f,
     moment about P's origin r x f + dH/dt)."""
     cos, sin = trig
     cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of F_{j-1}
     o, w, wd, a_o = (0.0, 0.0, 0.0), w0, wd0, a0
     links = []
-    for j, st in enumerate(joint_steps(robot)):
+    for j, st in enumerate(robot.joint_steps):
         # A = F_{j-1} R: the joint frame, its z axis the joint axis, at o_{j-1} + F_{j-1} p
-        A = tuple(_combine(cols, col) for col in _consts(st.R.T))
+        A = tuple(_combine(cols, col) for col in st.R_cols)
         z = A[2]
         step = _combine(cols, _consts(st.p))
         qd, qdd = q1[3 + j], q2[3 + j]
@@ -604,7 +595,7 @@ def _arm_forward(robot: RobotModel, q, q1, q2, w0, wd0, a0, trig) -> list[tuple]
 
 def _link_terms(st, cols, z, o, w, wd, a_o) -> tuple:
     """One link's entry of :func:`_arm_forward` from its aligned frame ``cols`` (F_j's
-    columns); ``st`` its :class:`~wmm_gym.model.kinematics.JointStep`."""
+    columns); ``st`` its :class:`~wmm_gym.model.robot.JointStep`."""
     rc = _combine(cols, _consts(st.com))  # centre of mass relative to o_j
     # Euler's equation in the link's axes, rotated back to P's
     wl, wdl = tuple(_dot(k, w) for k in cols), tuple(_dot(k, wd) for k in cols)

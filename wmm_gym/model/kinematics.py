@@ -6,8 +6,6 @@ All functions broadcast over leading dimensions ``...`` (typically (B, S)).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from wmm_gym.model.robot import RobotModel
@@ -20,73 +18,6 @@ def rot_z(theta: np.ndarray) -> np.ndarray:
     return np.stack(
         [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
     )
-
-
-@dataclass(frozen=True)
-class JointStep:
-    """One joint of the chain in z-aligned frames, the form every chain in the project uses.
-
-    The aligned frame F_j = R_j C_j of link j (R_j its link frame) has the joint axis as its z
-    axis: F_j = F_{j-1} R Rz(q_j), o_j = o_{j-1} + F_{j-1} p (revolute), F_j = F_{j-1} R,
-    o_j = o_{j-1} + F_{j-1} p + q_j F_j e_z (prismatic), with F_0 = P. ``com`` and ``inertia``
-    are the link's in F_j. For a joint about e_z (every modified-DH joint) C_j = I, so that
-    R = origin_R and nothing is added: the constants of the description stay as they are.
-    """
-
-    revolute: bool
-    R: np.ndarray  # (3, 3) C_{j-1}^T origin_R C_j
-    p: np.ndarray  # (3,) C_{j-1}^T origin_p
-    C: np.ndarray  # (3, 3) the link frame's axes in F_j's: R_j = F_j C^T
-    mass: float
-    com: np.ndarray  # (3,) C^T com
-    inertia: np.ndarray  # (3, 3) C^T inertia C
-    identity: bool  # C = I: the link frame is F_j
-
-    def to_aligned(self, v) -> np.ndarray:
-        """A vector given in the link frame, in F_j's axes (C^T v)."""
-        v = np.asarray(v, dtype=float)
-        return v if self.identity else self.C.T @ v
-
-
-def _z_to(axis: np.ndarray) -> np.ndarray:
-    """A rotation C with C e_z = axis (unit): the smallest one; exactly I for e_z and a signed
-    permutation for the other coordinate axes."""
-    a = np.asarray(axis, dtype=float)
-    if a[2] < 0:  # turn by pi about x first, then the small rotation to a from -e_z's side
-        return _z_to(-a) @ np.diag([1.0, -1.0, -1.0])
-    v = np.array([-a[1], a[0], 0.0])  # e_z x a
-    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + a[2])
-
-
-_STEPS: dict[int, tuple] = {}
-
-
-def joint_steps(robot: RobotModel) -> tuple[JointStep, ...]:
-    """The arm's :class:`JointStep` s, one per link (cached per robot object)."""
-    hit = _STEPS.get(id(robot))
-    if hit is not None and hit[0] is robot:
-        return hit[1]
-    steps, C_prev = [], np.eye(3)
-    for lk in robot.links:
-        C = _z_to(lk.axis)
-        steps.append(
-            JointStep(
-                revolute=lk.is_revolute,
-                R=C_prev.T @ lk.origin_R @ C,
-                p=C_prev.T @ lk.origin_p,
-                C=C,
-                mass=lk.mass,
-                com=C.T @ lk.com,
-                inertia=C.T @ lk.inertia @ C,
-                identity=bool(np.array_equal(C, np.eye(3))),
-            )
-        )
-        C_prev = C
-    if len(_STEPS) > 64:
-        _STEPS.clear()
-    _STEPS[id(robot)] = (robot, tuple(steps))
-    return _STEPS[id(robot)][1]
 
 
 def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -107,7 +38,7 @@ def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarra
     F = np.broadcast_to(np.eye(3), lead + (3, 3))
     p = np.zeros(lead + (3,))
     Rs, ps = [], []
-    for j, st in enumerate(joint_steps(robot)):
+    for j, st in enumerate(robot.joint_steps):
         p = p + F @ st.p
         F = F @ st.R
         if st.revolute:

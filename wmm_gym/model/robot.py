@@ -26,6 +26,7 @@ only yaws (the platform, and links behind vertical joints only); a wheel needs
 
 from __future__ import annotations
 
+import functools
 import pickle
 import re
 import weakref
@@ -218,6 +219,78 @@ class Link:
         return alpha, d, r, theta
 
 
+def snap(x) -> float:
+    """A model constant as a float, round-off about 0 and +-1 snapped (cos(pi/2) -> 0), so
+    that the chains written per component drop it."""
+    x = float(x)
+    for ref in (0.0, 1.0, -1.0):
+        if abs(x - ref) < 1e-14:
+            return ref
+    return x
+
+
+@dataclass(frozen=True)
+class JointStep:
+    """One joint of the chain in z-aligned frames, the form every chain in the project uses.
+
+    The aligned frame F_j = R_j C_j of link j (R_j its link frame) has the joint axis as its z
+    axis: F_j = F_{j-1} R Rz(q_j), o_j = o_{j-1} + F_{j-1} p (revolute), F_j = F_{j-1} R,
+    o_j = o_{j-1} + F_{j-1} p + q_j F_j e_z (prismatic), with F_0 = P. ``com`` and ``inertia``
+    are the link's in F_j. For a joint about e_z (every modified-DH joint) C_j = I, so that
+    R = origin_R and nothing is added: the constants of the description stay as they are.
+    """
+
+    revolute: bool
+    R: np.ndarray  # (3, 3) C_{j-1}^T origin_R C_j
+    p: np.ndarray  # (3,) C_{j-1}^T origin_p
+    C: np.ndarray  # (3, 3) the link frame's axes in F_j's: R_j = F_j C^T
+    mass: float
+    com: np.ndarray  # (3,) C^T com
+    inertia: np.ndarray  # (3, 3) C^T inertia C
+    identity: bool  # C = I: the link frame is F_j
+
+    @property
+    def R_cols(self) -> tuple[tuple[float, ...], ...]:
+        """R's columns as constants (:func:`snap` ped), for the chains written per component."""
+        return tuple(tuple(snap(x) for x in col) for col in self.R.T)
+
+    def to_aligned(self, v) -> np.ndarray:
+        """A vector given in the link frame, in F_j's axes (C^T v)."""
+        v = np.asarray(v, dtype=float)
+        return v if self.identity else self.C.T @ v
+
+
+def _z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation C with C e_z = axis (unit): the smallest one; exactly I for e_z and a signed
+    permutation for the other coordinate axes."""
+    a = np.asarray(axis, dtype=float)
+    if a[2] < 0:  # turn by pi about x first, then the small rotation to a from -e_z's side
+        return _z_to(-a) @ np.diag([1.0, -1.0, -1.0])
+    v = np.array([-a[1], a[0], 0.0])  # e_z x a
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + a[2])
+
+
+def _joint_steps(links) -> tuple[JointStep, ...]:
+    steps, C_prev = [], np.eye(3)
+    for lk in links:
+        C = _z_to(lk.axis)
+        steps.append(
+            JointStep(
+                revolute=lk.is_revolute,
+                R=C_prev.T @ lk.origin_R @ C,
+                p=C_prev.T @ lk.origin_p,
+                C=C,
+                mass=lk.mass,
+                com=C.T @ lk.com,
+                inertia=C.T @ lk.inertia @ C,
+                identity=bool(np.array_equal(C, np.eye(3))),
+            )
+        )
+        C_prev = C
+    return tuple(steps)
+
+
 _INTERNED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
@@ -305,6 +378,11 @@ class RobotModel:
     @property
     def qa_max(self) -> np.ndarray:
         return np.array([lk.q_max for lk in self.links])
+
+    @functools.cached_property
+    def joint_steps(self) -> tuple[JointStep, ...]:
+        """The arm's chain in z-aligned frames, one :class:`JointStep` per link."""
+        return _joint_steps(self.links)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
@@ -459,13 +537,11 @@ def _limits(t: Fields, kind: str) -> dict:
             unit = "degrees (q_limit_deg, qd_max_deg)" if revolute else "metres (q_limit, qd_max)"
             raise t.error(key, t.data[key], f"the bounds of a {kind} joint in {unit}")
     if revolute:
-        q_key, q_lim = "q_limit_deg", t.vector(
-            "q_limit_deg", 2, default=[-180.0, 180.0], lo=-360.0, hi=360.0
-        )
-        qd_key, to_si = "qd_max_deg", np.deg2rad
+        q_key, qd_key, to_si = "q_limit_deg", "qd_max_deg", np.deg2rad
+        q_lim = t.vector(q_key, 2, default=[-180.0, 180.0], lo=-360.0, hi=360.0)
     else:
-        q_key, q_lim = "q_limit", t.vector("q_limit", 2, lo=-LENGTH_MAX, hi=LENGTH_MAX)
-        qd_key, to_si = "qd_max", float
+        q_key, qd_key, to_si = "q_limit", "qd_max", float
+        q_lim = t.vector(q_key, 2, lo=-LENGTH_MAX, hi=LENGTH_MAX)
     qd = t.number(qd_key, lo=0.0, hi=QD_MAX, lo_open=True) if t.has(qd_key) else np.inf
     if q_lim[0] >= q_lim[1]:
         raise t.error(q_key, q_lim.tolist(), "[min, max] with min < max")

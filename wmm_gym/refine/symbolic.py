@@ -3,7 +3,7 @@
 The dynamics are not written a second time: :func:`wmm_gym.model.dynamics._physics` (the same
 equations the numpy code traces) runs here on CasADi SX scalars with casadi's cos and sin, at
 unit time scaling (``u = 1``: the xi-derivatives are the time derivatives), so that
-``tau = D_tau + Q_tau`` etc. The kinematics (modified DH chain, MODEL.md) give the world
+``tau = D_tau + Q_tau`` etc. The kinematics (the chain of general joints, MODEL.md) give the world
 positions of the capsules' end points, of the footprint's corners and of the end-effector, and
 the end-effector's rotation, for the collision, floor and goal constraints of the collocation.
 """
@@ -54,10 +54,14 @@ def dynamics_function(robot: RobotModel) -> ca.Function:
     )
 
 
-def _rot(axis: str, c, s) -> list[list]:
-    if axis == "x":
-        return [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+def _rot_z(c, s) -> list[list]:
     return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _const_matrix(a: np.ndarray) -> list[list]:
+    """A constant matrix as nested floats, round-off about 0 and +-1 snapped (SX then drops
+    the zero products)."""
+    return [list(row) for row in dynamics._consts(a)]
 
 
 def _matmul(A, B) -> list[list]:
@@ -69,18 +73,20 @@ def _apply(R, p, v) -> list:
 
 
 def arm_chain(robot: RobotModel, qa) -> tuple[list, list]:
-    """Frames of the arm links in P (modified DH): rotations R_j (3x3 nested lists) and origins
-    o_j (3-lists), for joint angles ``qa`` (na symbols or floats)."""
-    R = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    """Frames of the arm links in P: rotations R_j (3x3 nested lists) and origins o_j
+    (3-lists), for joint coordinates ``qa`` (na symbols or floats), walked in the z-aligned
+    frames of :attr:`~wmm_gym.model.robot.RobotModel.joint_steps` as the numpy chains are."""
+    F = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     p = [0.0, 0.0, 0.0]
     Rs, ps = [], []
-    for j, lk in enumerate(robot.links):
-        p = _apply(R, p, (lk.d, 0.0, 0.0))
-        R = _matmul(R, _rot("x", float(np.cos(lk.alpha)), float(np.sin(lk.alpha))))
-        ang = qa[j] + lk.theta_offset
-        R = _matmul(R, _rot("z", ca.cos(ang), ca.sin(ang)))
-        p = _apply(R, p, (0.0, 0.0, lk.r))
-        Rs.append(R)
+    for j, st in enumerate(robot.joint_steps):
+        p = _apply(F, p, dynamics._consts(st.p))
+        F = _matmul(F, _const_matrix(st.R))
+        if st.revolute:
+            F = _matmul(F, _rot_z(ca.cos(qa[j]), ca.sin(qa[j])))
+        else:
+            p = [p[i] + F[i][2] * qa[j] for i in range(3)]
+        Rs.append(F if st.identity else _matmul(F, _const_matrix(st.C.T)))
         ps.append(p)
     return Rs, ps
 
@@ -94,26 +100,28 @@ def _to_world(q, p) -> ca.SX:
 def kinematics_function(robot: RobotModel) -> ca.Function:
     """``k(q) -> (caps, corners, ee_pos, ee_rot)`` as a CasADi function of q (3 + na,).
 
-    ``caps`` (3, 2 na): world end points of each link's capsule segment (start, end per link);
-    ``corners`` (2, k): world corners of the platform footprint; ``ee_pos`` (3,) and ``ee_rot``
-    (3, 3) the end-effector's position and rotation in W (MODEL.md).
+    ``caps`` (3, 2 nb): world end points (start, end) of every collision body of the arm, link
+    by link and in each link's ``bodies`` order (columns 2 j, 2 j + 1 are link j's capsule when
+    every link has one); ``corners`` (2, k): world corners of the platform footprint; ``ee_pos``
+    (3,) and ``ee_rot`` (3, 3) the end-effector frame's position and rotation in W (MODEL.md).
     """
     q = ca.SX.sym("q", robot.nq)
     Rs, ps = arm_chain(robot, [q[3 + j] for j in range(robot.na)])
     caps = []
     for R, p, lk in zip(Rs, ps, robot.links, strict=True):
-        caps += [
-            _to_world(q, _apply(R, p, lk.capsule_start)),
-            _to_world(q, _apply(R, p, lk.capsule_end)),
-        ]
+        for body in lk.bodies:
+            caps += [_to_world(q, _apply(R, p, body.start)), _to_world(q, _apply(R, p, body.end))]
     c, s = ca.cos(q[2]), ca.sin(q[2])
     corners = [
         ca.vertcat(q[0] + c * u - s * v, q[1] + s * u + c * v)
         for u, v in np.asarray(robot.footprint, dtype=float)
     ]
-    ee = _to_world(q, _apply(Rs[-1], ps[-1], robot.ee_offset))
-    Rz = _rot("z", c, s)
-    R = _matmul(Rz, Rs[-1])
+    eye = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    R_n, p_n = (Rs[-1], ps[-1]) if robot.na else (eye, [0.0, 0.0, 0.0])
+    ee = _to_world(q, _apply(R_n, p_n, robot.ee_offset))
+    if not np.array_equal(robot.ee_rotation, np.eye(3)):
+        R_n = _matmul(R_n, _const_matrix(robot.ee_rotation))
+    R = _matmul(_rot_z(c, s), R_n)
     ee_rot = ca.vertcat(*[ca.horzcat(*row) for row in R])
     return ca.Function(
         "wmm_kinematics",
