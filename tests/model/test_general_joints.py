@@ -16,7 +16,8 @@ import pytest
 from experiments.pinocchio_models import build, random_states
 from tests.model.general_robots import panda_on_lift, random_robot, random_rotation
 from tests.model.test_dynamics import close, pinocchio_reference
-from wmm_gym.geometry.chain import capsule_endpoints
+from wmm_gym.geometry.chain import arm_chain, capsule_endpoints
+from wmm_gym.geometry.motion import reach_coefficients, steps
 from wmm_gym.model import dynamics as dyn
 from wmm_gym.model import load_robot
 from wmm_gym.model.kinematics import (
@@ -95,17 +96,35 @@ def test_platform_pose_for_ee_inverts_ee_state_on_general_robots():
         np.testing.assert_allclose(residual, 0.0, atol=1e-12)
 
 
-def mdh_by_hand(robot):
-    """The robot's modified-DH links rebuilt from general fields typed from the parameters."""
-    out = []
-    for lk in robot.links:
-        a, d, r, th = lk.alpha, lk.d, lk.r, lk.theta_offset
+MDH = {  # alpha (deg), d, r, theta_offset (deg) per link, as the robot files give them
+    "wmm1": [(0.0, 0.0, 0.65, 0.0)],
+    "wmm2": [(0.0, 0.1, 0.65, 0.0), (0.0, 0.5, 0.0, 0.0)],
+    "wmm3": [(0.0, 0.1, 1.0, 0.0), (-90.0, 0.0, 0.0, 0.0), (0.0, 0.5, 0.0, 0.0)],
+}
+
+
+def mdh_by_hand(robot, offsets):
+    """The robot's links typed as general fields from its MDH parameters, with joint angle
+    offsets ``offsets`` (rad) added; and the same links from :meth:`Link.from_mdh`."""
+    hand, from_mdh = [], []
+    for lk, (al, d, r, th), off in zip(robot.links, MDH[robot.name], offsets, strict=True):
+        a, th = np.deg2rad(al), np.deg2rad(th) + off
         ca, sa = np.cos(a), np.sin(a)
         Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
         fields = {f.name: getattr(lk, f.name) for f in dataclasses.fields(Link)}
-        fields.update(origin_R=Rx @ rot_z(th), origin_p=np.array([d, -r * sa, r * ca]))
-        out.append(Link(**fields))
-    return dataclasses.replace(robot, links=tuple(out))
+        for k in ("kind", "origin_R", "origin_p", "axis"):
+            del fields[k]
+        from_mdh.append(Link.from_mdh(a, d, r, th, **fields))
+        hand.append(
+            Link(
+                kind="revolute",
+                origin_R=Rx @ rot_z(th),
+                origin_p=np.array([d, -r * sa, r * ca]),
+                axis=np.array([0.0, 0.0, 1.0]),
+                **fields,
+            )
+        )
+    return tuple(dataclasses.replace(robot, links=tuple(x)) for x in (hand, from_mdh))
 
 
 def reaxed(robot, rotations):
@@ -152,13 +171,24 @@ def test_modified_dh_robots_in_general_form_give_the_same_numbers(name):
     robot = load_robot(name)
     q, q1, q2, _ = random_states(robot, np.random.default_rng(11), (3, 7))
     ref = coefficient_arrays(robot, q, q1, q2)
-    by_hand = coefficient_arrays(mdh_by_hand(robot), q, q1, q2)
+    hand_robot, mdh_robot = mdh_by_hand(robot, np.zeros(robot.na))
+    by_hand = coefficient_arrays(hand_robot, q, q1, q2)
+    for k, v in coefficient_arrays(mdh_robot, q, q1, q2).items():
+        np.testing.assert_array_equal(by_hand[k], v)  # typed by hand = Link.from_mdh
+    # joint angle offsets in the placement equal offsets added to the joint angles
+    offsets = 0.2 * np.arange(1, robot.na + 1)
+    hand_off, _ = mdh_by_hand(robot, offsets)
+    shifted = q.copy()
+    shifted[..., 3:] += offsets
+    ref_shifted = coefficient_arrays(robot, shifted, q1, q2)
+    for k, v in coefficient_arrays(hand_off, q, q1, q2).items():
+        np.testing.assert_allclose(v, ref_shifted[k], rtol=0, atol=1e-12 * np.abs(v).max())
     turned_robot = reaxed(robot, np.random.default_rng(12))
     assert not any(np.array_equal(lk.axis, [0, 0, 1]) for lk in turned_robot.links)
     turned = coefficient_arrays(turned_robot, q, q1, q2)
     for k, v in ref.items():
         scale = np.abs(v).max() + 1e-300
-        np.testing.assert_allclose(by_hand[k], v, rtol=0, atol=1e-15 * scale)
+        np.testing.assert_array_equal(by_hand[k], v)  # bit for bit
         np.testing.assert_allclose(turned[k], v, rtol=0, atol=1e-12 * scale)
     R_ref, _ = world_frames(robot, q)
     R_turned, _ = world_frames(turned_robot, q)
@@ -220,3 +250,30 @@ def test_collision_chain_follows_general_joints(robot):
     ends = np.array([lk.bodies[0].end for lk in robot.links])
     np.testing.assert_allclose(a, W_p + np.einsum("...jik,jk->...ji", W_R, starts), atol=1e-12)
     np.testing.assert_allclose(b, W_p + np.einsum("...jik,jk->...ji", W_R, ends), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "robot", [ROBOTS[2], ROBOTS[4], ROBOTS[6], panda_on_lift()], ids=["r3", "r5", "r7", "panda"]
+)
+def test_collision_motion_bounds_cover_dense_motion_of_general_joints(robot):
+    """geometry.motion's step bounds: no capsule end or mid point travels farther between two
+    samples (q moving linearly) than the bound, in W and relative to the platform."""
+    rng = np.random.default_rng(17)
+    n = 40
+    q0, _, _, _ = random_states(robot, rng, (n,))
+    q1 = q0 + np.column_stack([rng.normal(0, 0.3, (n, 2)), rng.normal(0, 0.5, (n, 1 + robot.na))])
+    q = np.stack([q0, q1], 1)
+    q3 = np.ascontiguousarray(np.moveaxis(q, 2, 0))
+    chain = arm_chain(robot, q3.reshape(q3.shape[0], -1)[3:])
+    step, step_rel = steps(reach_coefficients(robot), q3, chain)  # (1 + na, n, 1), (na, n, 1)
+    t = np.linspace(0, 1, 301)[None, :, None]
+    dense = q0[:, None] + (q1 - q0)[:, None] * t
+    fixed = dense.copy()
+    fixed[..., :3] = 0.0  # the same arm motion on a fixed platform
+    a, b = capsule_endpoints(robot, dense)
+    a0, b0 = capsule_endpoints(robot, fixed)
+    for f in (0.0, 0.5, 1.0):
+        moving = ((a + (b - a) * f, step[1:, :, 0]), (a0 + (b0 - a0) * f, step_rel[:, :, 0]))
+        for pts, bound in moving:
+            length = np.linalg.norm(np.diff(pts, axis=1), axis=-1).sum(axis=1)  # (n, na)
+            assert np.all(length <= bound.T + 1e-9)

@@ -24,7 +24,10 @@ def test_wmm1_values():
     assert (r.wheel_radius, r.half_track, r.wheel_mass) == (0.15, 0.25, 0.0)
     assert r.na == 1
     lk = r.links[0]
-    assert (lk.d, lk.r, lk.mass, lk.inertia[2, 2]) == (0.0, 0.65, 15.0, 0.30)
+    assert (lk.kind, lk.mass, lk.inertia[2, 2]) == ("revolute", 15.0, 0.30)
+    np.testing.assert_array_equal(lk.origin_p, [0.0, 0.0, 0.65])  # d = 0, r = 0.65
+    np.testing.assert_array_equal(lk.origin_R, np.eye(3))
+    np.testing.assert_array_equal(lk.axis, [0.0, 0.0, 1.0])
     np.testing.assert_array_equal(lk.com, [0.5, 0.0, 0.0])
     np.testing.assert_array_equal(r.tau_max, [12.0, 12.0, 8.0])
     assert (r.zmp_a, r.zmp_b) == (0.25, 0.25)
@@ -38,7 +41,7 @@ def test_wmm2_values():
     np.testing.assert_array_equal(r.platform_com, [0.10, 0.0, 0.20])
     assert (r.wheel_radius, r.half_track, r.wheel_mass) == (0.15, 0.25, 3.0)
     assert (r.wheel_spin_inertia, r.wheel_diameter_inertia) == (0.10, 0.05)
-    assert [(lk.d, lk.r) for lk in r.links] == [(0.10, 0.65), (0.50, 0.0)]
+    np.testing.assert_array_equal([lk.origin_p for lk in r.links], [[0.1, 0, 0.65], [0.5, 0, 0]])
     assert all(lk.mass == 15.0 and lk.inertia[2, 2] == 0.30 for lk in r.links)
     np.testing.assert_allclose(np.rad2deg(r.qa_max), [135.0, 135.0])
     np.testing.assert_allclose(np.rad2deg(r.qa_min), [-135.0, -135.0])
@@ -57,8 +60,11 @@ def test_wmm3_values():
         (0.0, 0.5, 0.0, 5.0, [0.25, 0, 0], (0.002, 0.010, 0.010), 120.0, 20.0),
     ]
     for lk, (al, d, rr, m, com, inertia, qmax, tmax) in zip(r.links, table, strict=True):
-        assert np.rad2deg(lk.alpha) == pytest.approx(al)
-        assert (lk.d, lk.r, lk.mass, lk.tau_max) == (d, rr, m, tmax)
+        a = np.deg2rad(al)  # origin_p = d e_x + r Rx(alpha) e_z, origin_R = Rx(alpha)
+        np.testing.assert_array_equal(lk.origin_p, [d, -rr * np.sin(a), rr * np.cos(a)])
+        ca, sa = np.cos(a), np.sin(a)
+        np.testing.assert_array_equal(lk.origin_R, [[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+        assert (lk.mass, lk.tau_max) == (m, tmax)
         np.testing.assert_array_equal(lk.com, com)
         for k, val in enumerate(inertia):
             if val is not None:

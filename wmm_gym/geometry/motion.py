@@ -45,11 +45,13 @@ def reach_coefficients(robot: RobotModel) -> Reach:
     parallel axes i_1 < ... < i_k (Abel summation, W_m = w_i1 + ... + w_im with signs for
     anti-parallel axes) that part is ``z x (sum_{m<k} W_m (o_{i_m+1} - o_{i_m}) + W_k (p -
     o_{i_k}))``. So ``|p'| <= |v_P| + sum_m |W_m| c_m``, with c_m the distance between the
-    consecutive parallel axes (exactly |d| of the joint between them) or, for the group's last
-    axis moving b, a bound on the distance of b's points to that axis: the chain of frame
-    offsets from its origin, each offset's part across the axis (exact ``hypot(d, r sin(alpha))``
-    while the previous axis is parallel to it, ``hypot(d, r)`` otherwise), plus the capsule's
-    farthest endpoint (its part across the axis when link b's axis is parallel to it).
+    consecutive parallel axes (the part of the joint origin's offset across them) or, for the
+    group's last axis moving b, a bound on the distance of b's points to that axis: the chain
+    of joint-origin offsets from its origin, each offset's part across the axis (exact while
+    the previous axis is parallel to it, the offset's length otherwise, plus the travel of a
+    prismatic joint), plus the capsule's farthest endpoint (its part across the axis when link
+    b's axis is parallel to it). A prismatic joint is a group of its own that turns nothing:
+    it moves every point after it by its own increment (c = 1).
 
     Where joints that are not parallel to that last axis follow it (a spatial arm) the
     distance changes with the configuration and the static bound can be loose: those pairs are
@@ -57,16 +59,32 @@ def reach_coefficients(robot: RobotModel) -> Reach:
     """
     na = robot.na
     links = (None,) + robot.links  # 1-based; axis j is joint j's, axis 0 the platform's
-    par = [True] + [abs(np.sin(links[j].alpha)) < 1e-12 for j in range(1, na + 1)]
+    e_z = np.array([0.0, 0.0, 1.0])
+    axis = [e_z] + [np.asarray(lk.axis, dtype=float) for lk in robot.links]  # in link j's frame
+    slides = [False] + [not lk.is_revolute for lk in robot.links]
+    # joint j's axis and origin in link j - 1's frame, where axis j - 1 is axis[j - 1]
+    z_in_prev = [e_z] + [lk.origin_R @ lk.axis for lk in robot.links]
+    par = [True] + [
+        not slides[j] and not slides[j - 1] and _across(z_in_prev[j], axis[j - 1]) < 1e-12
+        for j in range(1, na + 1)
+    ]
     sign = [1.0]
     for j in range(1, na + 1):  # direction of z_j along z_{j-1} when parallel
-        sign.append(sign[-1] * (np.sign(np.cos(links[j].alpha)) if par[j] else 1.0))
+        sign.append(sign[-1] * (np.sign(z_in_prev[j] @ axis[j - 1]) if par[j] else 1.0))
     group = [0]
     for j in range(1, na + 1):
         group.append(group[-1] if par[j] else group[-1] + 1)
 
     def parallel(i: int, j: int) -> bool:  # z_j parallel to z_i (i <= j)
         return all(par[m] for m in range(i + 1, j + 1))
+
+    def offset(m: int, i: int) -> float:
+        """Bound on the part across axis i of the step from joint m - 1's origin to joint m's
+        (exact while axis m - 1 is parallel to axis i; a slide adds its travel)."""
+        p = np.asarray(links[m].origin_p, dtype=float)
+        if slides[m]:
+            return float(np.linalg.norm(p)) + max(abs(links[m].q_min), abs(links[m].q_max))
+        return _across(p, axis[m - 1]) if parallel(i, m - 1) else float(np.linalg.norm(p))
 
     groups = np.zeros((1 + na, 1 + na))
     for i in range(1 + na):
@@ -78,17 +96,15 @@ def reach_coefficients(robot: RobotModel) -> Reach:
     for b in range(1, na + 1):
         s, e = links[b].capsule_start, links[b].capsule_end
         for i in range(b + 1):  # the axes that move link b
-            if i < b and group[i + 1] == group[i]:
-                coef[i, b] = abs(links[i + 1].d)  # to the next parallel axis
+            if slides[i]:  # a slide moves every point of b by its own travel
+                coef[i, b] = 1.0
                 continue
-            chain = sum(
-                np.hypot(links[m].d, links[m].r * np.sin(links[m].alpha))
-                if parallel(i, m - 1)
-                else np.hypot(links[m].d, links[m].r)
-                for m in range(i + 1, b + 1)
-            )
+            if i < b and group[i + 1] == group[i]:
+                coef[i, b] = _across(links[i + 1].origin_p, axis[i])  # to the next parallel axis
+                continue
+            chain = sum(offset(m, i) for m in range(i + 1, b + 1))
             if parallel(i, b):
-                cap = max(np.hypot(s[0], s[1]), np.hypot(e[0], e[1]))
+                cap = max(_across(s, axis[b]), _across(e, axis[b]))
             else:
                 cap = max(np.linalg.norm(s), np.linalg.norm(e))
             coef[i, b] = chain + cap
@@ -96,9 +112,15 @@ def reach_coefficients(robot: RobotModel) -> Reach:
         (i, b)
         for b in range(1, na + 1)
         for i in range(b)
-        if group[i + 1] != group[i] and group[b] != group[i]
+        if group[i + 1] != group[i] and group[b] != group[i] and not slides[i]
     )
     return Reach(groups, coef, dynamic)
+
+
+def _across(v, a) -> float:
+    """Length of the part of v across the unit direction a."""
+    v = np.asarray(v, dtype=float)
+    return float(np.linalg.norm(v - (v @ a) * a))
 
 
 

@@ -182,42 +182,6 @@ class Link:
             raise ValueError(f"joint {self.name!r} moves a link without collision bodies")
         return self.bodies[0]
 
-    # the modified DH parameters of an MDH-representable link (revolute about z, origin_R
-    # a rotation about x then z): for code written for MDH chains
-    @property
-    def alpha(self) -> float:
-        return self._mdh()[0]
-
-    @property
-    def d(self) -> float:
-        return self._mdh()[1]
-
-    @property
-    def r(self) -> float:
-        return self._mdh()[2]
-
-    @property
-    def theta_offset(self) -> float:
-        return self._mdh()[3]
-
-    def _mdh(self) -> tuple[float, float, float, float]:
-        R, p = self.origin_R, self.origin_p
-        alpha = float(np.arctan2(-R[1, 2], R[2, 2]))
-        theta = float(np.arctan2(-R[0, 1], R[0, 0]))
-        Rx = rot_x(alpha)
-        d, r = float(p[0]), float(p @ Rx[:, 2])
-        ok = (
-            self.is_revolute
-            and np.array_equal(self.axis, [0.0, 0.0, 1.0])
-            and np.allclose(R, Rx @ rot_z(theta), rtol=0, atol=1e-12)
-            and np.allclose(p, [d, 0.0, 0.0] + r * Rx[:, 2], rtol=0, atol=1e-12)
-        )
-        if not ok:
-            raise ValueError(
-                f"joint {self.name!r} is not a modified-DH revolute joint; this code needs one"
-            )
-        return alpha, d, r, theta
-
 
 def snap(x) -> float:
     """A model constant as a float, round-off about 0 and +-1 snapped (cos(pi/2) -> 0), so
