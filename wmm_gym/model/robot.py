@@ -132,6 +132,11 @@ class Link:
             raise ValueError(
                 f"joint {self.name!r}: axis {self.axis.tolist()}; expected a unit vector"
             )
+        R = self.origin_R
+        if not (np.allclose(R.T @ R, np.eye(3), rtol=0, atol=1e-9) and np.linalg.det(R) > 0):
+            raise ValueError(
+                f"joint {self.name!r}: origin_R {R.tolist()}; expected a rotation matrix"
+            )
         object.__setattr__(self, "bodies", tuple(self.bodies))
         for k in ("mass", "q_min", "q_max", "tau_max", "qd_max"):
             object.__setattr__(self, k, float(getattr(self, k)))
