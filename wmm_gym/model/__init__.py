@@ -2,6 +2,6 @@
 load into (:mod:`.robot`), placements and end-effector state (:mod:`.kinematics`), batched
 inverse dynamics and ZMP coefficients under time scaling (:mod:`.dynamics`)."""
 
-from wmm_gym.model.robot import Link, RobotModel, available_robots, load_robot
+from wmm_gym.model.robot import Body, Link, RobotModel, available_robots, load_robot
 
-__all__ = ["Link", "RobotModel", "available_robots", "load_robot"]
+__all__ = ["Body", "Link", "RobotModel", "available_robots", "load_robot"]
