@@ -16,8 +16,11 @@ escaped) and long values shortened, so no message carries raw terminal codes or 
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import re
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -127,30 +130,63 @@ def _check_structure(text: str, path: Path | str) -> None:
         scan.step(m.group())
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file within the limits above.
+def read_regular(path: Path | str, limit: int, kind: str = "file") -> bytes:
+    """The bytes of the regular file ``path``, at most ``limit`` of them.
+
+    The file is opened without blocking (``O_NONBLOCK``: a FIFO opens at once) and checked
+    on the open descriptor (``fstat``, so without a race with a swap of the name): a folder,
+    FIFO, device or socket is refused before anything is read. ``kind`` names the file in
+    messages ("problem file", "runs file").
 
     Raises
     ------
-    FileFormatError : a directory, too large, not UTF-8, too deeply nested, or not valid TOML;
-        the message names the file (and the line or the limit).
+    FileFormatError : not a regular file, larger than ``limit`` bytes, or unreadable.
     FileNotFoundError : the file does not exist.
     """
     name = shown_path(path)
-    path = Path(path)
-    if path.is_dir():
-        raise FileFormatError(f"{name}: is a directory; expected a TOML file")
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0)
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
+        fd = os.open(path, flags)
     except FileNotFoundError:
-        raise FileNotFoundError(f"file {name} does not exist") from None
+        raise FileNotFoundError(f"{kind} {name} does not exist") from None
+    except IsADirectoryError:
+        raise FileFormatError(f"{name}: is a directory; expected a {kind}") from None
     except OSError as exc:
-        raise FileFormatError(f"{name}: cannot be read: {exc.strerror}") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise FileFormatError(
-            f"{name}: larger than {MAX_FILE_BYTES} bytes (1 MiB); expected a smaller TOML file"
-        )
+        raise FileFormatError(f"{name}: cannot be read: {exc.strerror or exc}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise FileFormatError(f"{name}: is a directory; expected a {kind}")
+        if not stat.S_ISREG(mode):
+            what = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+            raise FileFormatError(f"{name}: is {what}, not a regular file; expected a {kind}")
+        chunks, size = [], 0
+        while size <= limit:
+            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+    except OSError as exc:
+        raise FileFormatError(f"{name}: cannot be read: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)
+    if size > limit:
+        raise FileFormatError(f"{name}: larger than {limit} bytes; expected a smaller {kind}")
+    return b"".join(chunks)
+
+
+def read_toml(path: Path) -> dict[str, Any]:
+    """Parse a TOML file within the limits above (only a regular file: :func:`read_regular`).
+
+    Raises
+    ------
+    FileFormatError : not a regular file, too large, not UTF-8, too deeply nested, or not
+        valid TOML; the message names the file (and the line or the limit).
+    FileNotFoundError : the file does not exist.
+    """
+    name = shown_path(path)
+    raw = read_regular(path, MAX_FILE_BYTES, "TOML file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -167,7 +203,79 @@ def read_toml(path: Path) -> dict[str, Any]:
         raise FileFormatError(f"{name}: nested too deeply for the TOML parser") from None
 
 
+MAX_INT_DIGITS = 19
+"""Most digits of an integer in a JSON file (a 64-bit integer has at most 19): longer ones are
+refused before Python converts them (quadratic in the digits, and beyond float's range)."""
+
+
+class _JSONNumberError(ValueError):
+    pass
+
+
+def _json_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise _JSONNumberError(
+            f"an integer of {len(text.lstrip('-'))} digits ({shown(text)}); expected at most "
+            f"{MAX_INT_DIGITS} digits"
+        )
+    return int(text)
+
+
+def _json_float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise _JSONNumberError(f"the number {shown(text)} is beyond float's range")
+    return value
+
+
+def _json_constant(text: str) -> float:
+    raise _JSONNumberError(f"{text} is not a JSON number; expected a finite number")
+
+
+def parse_json(text: str | bytes, name: str) -> Any:
+    """Strict JSON within limits: no NaN or Infinity, no number beyond float's range, no integer
+    of more than :data:`MAX_INT_DIGITS` digits, bytes that are UTF-8.
+
+    Raises ``FileFormatError`` naming ``name`` (and, for malformed JSON, the line and column).
+    """
+    try:
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        return json.loads(
+            text, parse_int=_json_int, parse_float=_json_float, parse_constant=_json_constant
+        )
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(
+            f"{name}: not UTF-8 text ({exc.reason} at byte {exc.start}); expected UTF-8 JSON"
+        ) from None
+    except _JSONNumberError as exc:
+        raise FileFormatError(f"{name}: {exc}") from None
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"{name}: not valid JSON: {exc}") from None
+    except RecursionError:
+        raise FileFormatError(f"{name}: nested too deeply for a JSON file") from None
+    except ValueError as exc:  # Python's own limit on integer digits, and the like
+        raise FileFormatError(f"{name}: not valid JSON: {exc}") from None
+
+
+def read_json(path: Path | str, limit: int, kind: str = "JSON file") -> Any:
+    """The JSON document in the regular file ``path`` (:func:`read_regular`,
+    :func:`parse_json`): at most ``limit`` bytes."""
+    return parse_json(read_regular(path, limit, kind), shown_path(path))
+
+
 _MISSING = object()
+
+
+def finite_number(value: Any) -> bool:
+    """Whether ``value`` is an int or float (not a bool) with a finite float value: an integer
+    beyond float's range (``10**400`` in a TOML file) is not one."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
 
 
 class Fields:
@@ -278,11 +386,7 @@ class Fields:
         return self._check_number(key, value, value, lo, hi, lo_open)
 
     def _check_number(self, key, value, shown, lo, hi, lo_open) -> float:
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or not math.isfinite(value)
-        ):
+        if not finite_number(value):
             raise self.error(key, shown, "a finite number")
         below = value <= lo if lo_open else value < lo
         if below or value > hi:
@@ -330,10 +434,7 @@ class Fields:
             and all(
                 isinstance(r, list)
                 and len(r) == cols
-                and all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    for v in r
-                )
+                and all(finite_number(v) for v in r)
                 for r in value
             )
         )

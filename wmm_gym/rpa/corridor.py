@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wmm_gym.fields import FileFormatError
 from wmm_gym.model.kinematics import platform_pose_for_ee
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, mpp_free_variables
@@ -289,7 +290,7 @@ def initial_guess(
         ok = np.asarray(is_free(par.profiles(Xr).q), dtype=bool)
         if ok.any():
             return Xr[int(np.argmax(ok))]
-    raise ValueError(
+    raise FileFormatError(  # the problem file's fault: the message says what to change
         f"{_where(problem)}: no collision-free initial guess in "
         f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file, "
         "widen discretisation.corridor_half_width or lower discretisation.collision_stride"
@@ -322,8 +323,8 @@ def plan(
     goal_xy = goal_position(problem, nominal)
     try:
         ms = roadmap.milestones(problem, goal_xy=goal_xy)
-    except ValueError as exc:
-        raise ValueError(f"{_where(problem)}: {exc}") from None
+    except ValueError as exc:  # no path on the floor: the problem file's fault
+        raise FileFormatError(f"{_where(problem)}: {exc}") from None
     centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
     par = Parametrisation(problem, centres, **kw)
     x0 = initial_guess(problem, par, is_free, rng, milestones=ms)

@@ -36,14 +36,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import tomllib
 
-from wmm_gym.fields import FileFormatError
-from wmm_gym.tasks.loader import load_problem
+from wmm_gym.fields import Fields, FileFormatError, read_toml, shown, shown_path
+from wmm_gym.tasks.loader import MAX_FLOOR, MAX_OBSTACLES, load_problem
 from wmm_gym.tasks.problem import Obstacle, Problem
 from wmm_gym.tasks.sampler import TaskSampler
 
 FAMILIES_DIR = Path(__file__).with_name("families")
+MAX_ATTEMPTS = 10_000
+"""Most draws of a configuration, obstacle or task a family file may ask for."""
+MAX_SEED = 2**63 - 1
+"""Largest pool seed (numpy seeds are unsigned 64-bit; a pool seeds ``[seed, index]``)."""
 
 
 def available_families() -> list[str]:
@@ -151,7 +154,13 @@ class Family:
 
 def load_family(family: str | Path | Family) -> Family:
     """The :class:`Family` of a shipped id (``"p2"``), a family file path, or ``family``
-    itself. Mistakes raise ``FileFormatError`` / ``ValueError`` naming the file and field."""
+    itself. Mistakes raise ``FileFormatError`` / ``ValueError`` naming the file and field.
+
+    A family file is read as a problem file is (:func:`wmm_gym.fields.read_toml`: a regular
+    file of at most 1 MiB of UTF-8, bounded nesting and dotted keys), and every value is
+    checked against the ranges of :data:`_PAIRS` and :data:`_SCALARS` before a sampler is
+    built: at most :data:`~wmm_gym.tasks.loader.MAX_OBSTACLES` obstacles per task.
+    """
     if isinstance(family, Family):
         return family
     text = str(family)
@@ -160,110 +169,95 @@ def load_family(family: str | Path | Family) -> Family:
         path = FAMILIES_DIR / f"{text}.toml"
         if not path.exists():
             raise ValueError(
-                f"unknown family {text!r}; expected one of {available_families()} or a path "
-                "to a family file"
+                f"unknown family {shown(text)}; expected one of {available_families()} or a "
+                "path to a family file"
             )
     try:
-        data = tomllib.loads(path.read_text())
+        data = read_toml(path)
     except FileNotFoundError:
-        raise FileNotFoundError(f"family file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise FileFormatError(f"{path}: not valid TOML: {exc}") from None
+        raise FileNotFoundError(f"family file {shown_path(path)} does not exist") from None
     return _family_from_dict(data, str(path))
 
 
-_PAIRS = {
-    "n_obstacles": (int, 2),
-    "obstacle_radius": (float, 2),
-    "polygon_vertices": (int, 2),
-    "start_region": (float, 4),
-    "goal_region": (float, 4),
-    "start_heading": (float, 2),
-    "goal_heading": (float, 2),
+_PAIRS = {  # key: (integers?, entries, lowest, highest)
+    "n_obstacles": (True, 2, 0, MAX_OBSTACLES),
+    "obstacle_radius": (False, 2, 0.0, MAX_FLOOR),
+    "polygon_vertices": (True, 2, 3, 8),
+    "start_region": (False, 4, 0.0, MAX_FLOOR),
+    "goal_region": (False, 4, 0.0, MAX_FLOOR),
+    "start_heading": (False, 2, -360.0, 360.0),
+    "goal_heading": (False, 2, -360.0, 360.0),
 }
-_SCALARS = {
-    "clearance": float,
-    "min_distance": float,
-    "arm_range": float,
-    "max_obstacles": int,
-    "attempts": int,
+"""The pairs (and boxes) of ``[sampler]`` and their ranges (m, degrees, counts)."""
+_SCALARS = {  # key: (integer?, lowest, highest)
+    "clearance": (False, 0.0, MAX_FLOOR),
+    "min_distance": (False, 0.0, 2 * MAX_FLOOR),
+    "arm_range": (False, 0.0, 1.0),
+    "max_obstacles": (True, 1, MAX_OBSTACLES),
+    "attempts": (True, 1, MAX_ATTEMPTS),
 }
+"""The numbers of ``[sampler]`` and their ranges."""
 
 
-def _sampler_kwargs(section: dict, bad) -> dict:
+def _sampler_kwargs(t: Fields) -> dict:
     """FamilySampler keywords of the ``[sampler]`` table (headings converted to rad)."""
     kw: dict = {}
-    for key, value in section.items():
-        field = f"sampler.{key}"
+    known = sorted([*_PAIRS, *_SCALARS, "shapes"])
+    for key in t.data:
         if key in _PAIRS:
-            kind, n = _PAIRS[key]
-            try:
-                v = tuple(kind(x) for x in value)
-            except (TypeError, ValueError):
-                v = ()
-            if len(v) != n or (kind is int and any(not isinstance(x, int) for x in value)):
-                raise bad(field, value, f"a list of {n} {'integers' if kind is int else 'numbers'}")
-            if key.endswith("heading"):
-                v = tuple(float(a) for a in np.deg2rad(v))
-            kw[key] = v
+            integers, n, lo, hi = _PAIRS[key]
+            v = t.vector(key, n, lo=lo, hi=hi)
+            if integers:
+                if any(isinstance(x, float) for x in t.data[key]):
+                    raise t.error(key, t.data[key], f"a list of {n} integers")
+                kw[key] = tuple(int(x) for x in v)
+            elif key.endswith("heading"):
+                kw[key] = tuple(float(a) for a in np.deg2rad(v))
+            else:
+                kw[key] = tuple(float(x) for x in v)
         elif key in _SCALARS:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise bad(field, value, "a number")
-            kw[key] = _SCALARS[key](value)
+            integer, lo, hi = _SCALARS[key]
+            kw[key] = t.integer(key, lo=lo, hi=hi) if integer else t.number(key, lo=lo, hi=hi)
         elif key == "shapes":
+            value = t.raw(key)
             if (
                 not isinstance(value, list)
-                or not value
+                or not 0 < len(value) <= 2
                 or any(x not in ("circle", "polygon") for x in value)
             ):
-                raise bad(field, value, "a non-empty list of 'circle' and 'polygon'")
+                raise t.error(key, value, "a non-empty list of 'circle' and 'polygon'")
             kw[key] = tuple(value)
         else:
-            raise bad(field, value, f"one of {sorted([*_PAIRS, *_SCALARS, 'shapes'])}")
+            raise t.error(key, t.data[key], f"one of {known}")
     return kw
 
 
-def _pool_seeds(section: dict, bad) -> dict:
-    pools, seeds = dict(section), {}
-    for key in ("train_seed", "test_seed"):
-        v = pools.pop(key, 1000 if key == "train_seed" else 2000)
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise bad(f"pools.{key}", v, "an integer >= 0")
-        seeds[key] = v
-    if pools:
-        k = next(iter(pools))
-        raise bad(f"pools.{k}", pools[k], "only train_seed and test_seed")
+def _pool_seeds(t: Fields) -> dict:
+    seeds = {
+        "train_seed": t.integer("train_seed", 1000, lo=0, hi=MAX_SEED),
+        "test_seed": t.integer("test_seed", 2000, lo=0, hi=MAX_SEED),
+    }
+    t.done()
     if seeds["train_seed"] == seeds["test_seed"]:
-        raise bad("pools.test_seed", seeds["test_seed"], "a seed different from train_seed")
+        raise t.error("test_seed", seeds["test_seed"], "a seed different from train_seed")
     return seeds
 
 
 def _family_from_dict(data: dict, source: str) -> Family:
-    def bad(field: str, value, expected: str) -> FileFormatError:
-        return FileFormatError(f"{source}: field {field!r} is {value!r}; expected {expected}")
-
-    known = {"id", "description", "problem", "sampler", "pools"}
-    for k in data:
-        if k not in known:
-            raise bad(k, data[k], f"one of the keys {sorted(known)}")
-    if not isinstance(data.get("id"), str):
-        raise bad("id", data.get("id"), "a string")
-    if not isinstance(data.get("problem"), str):
-        raise bad("problem", data.get("problem"), "a shipped problem id or a path")
-    problem_ref = data["problem"]
+    top = Fields(data, source)
+    fid = top.string("id", max_len=64)
+    description = top.string("description", "")
+    problem_ref = top.string("problem")
     if problem_ref.endswith(".toml") and not Path(problem_ref).is_absolute():
         problem_ref = str(Path(source).parent / problem_ref)
+    sampler_table = top.table("sampler", {})
+    pools = top.table("pools", {})
+    top.done()
     problem = load_problem(problem_ref)
-    kw = _sampler_kwargs(dict(data.get("sampler", {})), bad)
-    seeds = _pool_seeds(dict(data.get("pools", {})), bad)
+    kw = _sampler_kwargs(sampler_table)
+    seeds = _pool_seeds(pools)
     try:
         sampler = FamilySampler(problem, **kw)
     except ValueError as exc:
-        raise FileFormatError(f"{source}: [sampler]: {exc}") from None
-    return Family(
-        id=data["id"],
-        description=str(data.get("description", "")),
-        sampler=sampler,
-        source=source,
-        **seeds,
-    )
+        raise FileFormatError(f"{shown_path(source)}: [sampler]: {exc}") from None
+    return Family(id=fid, description=description, sampler=sampler, source=source, **seeds)

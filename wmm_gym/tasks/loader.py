@@ -47,7 +47,8 @@ Top level (before any table)
     each with min <= 0 <= max (default: unbounded);
     ``acceleration_deg_s2``: 2 + na pairs likewise (deg/s^2);
     ``torque``: 2 + na pairs in tau order (N m) within the robot's +-tau_max (default: those);
-    ``curvature_max``: bound on the platform path's curvature (1/m, default: none).
+    ``curvature_max``: bound on the platform path's curvature (1/m, in [0.001, 1000]: turning
+    radii from 1 mm to 1 km; default: none).
 
 ``[cost]`` (optional; eq. 7: J = (1 - alpha) T + alpha ((1 - beta) E + beta P))
     ``alpha`` in [0, 1) (default 0: minimum time), ``beta`` in [0, 1] (default 0; beta > 0
@@ -75,7 +76,9 @@ most 32 deep, keys of at most 32 dotted parts (:mod:`wmm_gym.fields`); floor sid
 (:func:`evaluation_bytes`) at most 1 GiB.
 
 Checks beyond the types and ranges: start and goal have 3 + na entries, lie inside the floor
-with every body, within the joint bounds, collision-free (obstacles and self); an MPP goal must
+with every body, within the joint bounds, collision-free (obstacles and self) and at least
+1 cm from every obstacle (a touching start cannot move away); a goal configuration differs
+from the start (equal ones are refused: the answer would be T = 0, no motion); an MPP goal must
 be reachable: some arm configuration within the joint bounds attains the target's z, pitch and
 roll (random samples, refined by least squares) with a platform pose that is collision-free and
 inside the floor (:func:`goal_configurations`).
@@ -116,6 +119,15 @@ ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
 MAX_FLOOR = 30.0
 """Longest side (m) of a floor: the roadmap's fallback grid has a node every 0.1 m."""
 MAX_OBSTACLES = 256
+MIN_CLEARANCE = 0.01
+"""Least distance (m) from the start and goal configurations to an obstacle: a path cannot
+leave a configuration that touches an obstacle (the collision check between samples grows each
+body by its motion), so a touching start would leave no collision-free initial guess."""
+CURVATURE_RANGE = (1e-3, 1e3)
+"""Accepted ``limits.curvature_max`` (1/m): turning radii from 1 mm to 1 km. Beyond it the
+curvature margin ``(kmax - kappa) / kmax`` overflows to infinite costs."""
+SAME_CONFIGURATION = 1e-6
+"""Start and goal configurations closer than this in every coordinate (m, rad) are the same."""
 MAX_POLYGON_VERTICES = 64
 MAX_MILESTONES = 1000
 MAX_SAMPLES = 20_000
@@ -312,7 +324,7 @@ def _limits(t: Fields, robot: RobotModel) -> Limits:
         )
     curvature = math.inf
     if t.has("curvature_max"):
-        curvature = t.number("curvature_max", lo=0.0, lo_open=True)
+        curvature = t.number("curvature_max", lo=CURVATURE_RANGE[0], hi=CURVATURE_RANGE[1])
     t.done()
     qa_r, v_r, a_r = np.deg2rad(qa), np.deg2rad(v), np.deg2rad(a)
     return Limits(
@@ -463,6 +475,13 @@ def _goal(t: Fields, robot: RobotModel, floor, limits: Limits, start: np.ndarray
             raise t.error("free", t.data["free"], "no 'free' with a goal configuration")
         q = _configuration(t, "config", robot, floor, limits.qa_min, limits.qa_max)
         t.done()
+        if np.max(np.abs(q - start)) < SAME_CONFIGURATION:
+            raise t.error(
+                "config",
+                t.data["config"],
+                "a goal other than the start (they are the same configuration: the answer is "
+                "T = 0 with no motion, nothing to plan)",
+            )
         return Goal("config", q=q)
     ee = t.vector("ee", 6)
     free_names = t.raw("free", [])
@@ -604,6 +623,11 @@ def _why_not_free(problem: Problem, q: np.ndarray) -> str | None:
         return (
             f"{names[int(m.body)]} penetrates obstacles[{int(m.obstacle_index)}] by "
             f"{-float(m.obstacle):.3g} m"
+        )
+    if m.obstacle < MIN_CLEARANCE:
+        return (
+            f"{names[int(m.body)]} touches obstacles[{int(m.obstacle_index)}] (clearance "
+            f"{float(m.obstacle):.3g} m, at least {MIN_CLEARANCE:g} m needed to move away)"
         )
     if m.self < 0:
         return f"the arm collides with the robot itself (by {-float(m.self):.3g} m)"
