@@ -8,6 +8,9 @@ row is in ``runs.jsonl``, writes ``<hash>.done`` and releases the lock. A sweep 
 a claim leaves the run to the sweep holding it; one that takes a claim whose ``.done`` marker
 exists (the run finished after this sweep read ``runs.jsonl``) skips it.
 
+Markers are written atomically (:func:`wmm_gym.files.atomic_write`): a link planted in
+``claims/`` is replaced, never written through.
+
 A claim cannot go stale: the operating system releases the lock of a process that dies (killed,
 crashed, its machine rebooted), so the next sweep takes the run over. ``<hash>.owner`` records
 who holds a claim (host, process id, start time), for the messages only.
@@ -28,6 +31,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from filelock import FileLock, Timeout
+
+from wmm_gym.files import atomic_write
 
 CLAIMS_DIR = "claims"
 """Folder of the claim files inside a sweep folder."""
@@ -58,7 +63,7 @@ class Claim:
 
     def finish(self) -> None:
         """Mark the run done (``<hash>.done``), then release the claim."""
-        (self._folder / f"{self._stem}.done").touch()
+        atomic_write(self._folder / f"{self._stem}.done", b"")
         self.release()
 
     def release(self) -> None:
@@ -87,7 +92,7 @@ class Claims:
         except Timeout:
             return None
         owner = f"{socket.gethostname()} {os.getpid()} {time.time():.0f}\n"
-        (self.folder / f"{stem}.owner").write_text(owner)
+        atomic_write(self.folder / f"{stem}.owner", owner.encode())
         return Claim(self.folder, stem, lock)
 
     def done(self, key: str) -> bool:

@@ -37,6 +37,7 @@ from experiments.errors import UserError, one_line, user_input
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 def default_budget(problem_id: str) -> int:
@@ -343,7 +344,10 @@ def solve(
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
-    far is saved with ``"interrupted": true``. Returns the run directory and the record.
+    far is saved with ``"interrupted": true``. Returns the folder written and the record: ``out``,
+    or ``out/interrupted`` for an interrupted run when ``out`` holds a complete solution
+    (:func:`experiments.solution_io.write_run`: a rerun never replaces a complete solution by
+    an interrupted one, and a complete rerun moves the earlier run's files to ``out/previous``).
     """
     from tqdm.auto import tqdm
 
@@ -388,19 +392,20 @@ def solve(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
     record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
-    solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
     import numpy as np
 
     from wmm_gym.refine.types import Motion
 
     motion = Motion(**{k: np.asarray(v) for k, v in record["trajectory"].items()},
                     T=record["trajectory"]["t"][-1])
-    solution_io.write_trajectory_csv(out / solution_io.TRAJECTORY_CSV, motion, problem.robot.na)
-    if figures:
-        trajectory = evaluator.trajectory(result.x)
-        solution_io.render_figures(problem, trajectory, out)
+
+    def draw(folder: Path) -> None:
+        solution_io.render_figures(problem, evaluator.trajectory(result.x), folder)
         if record["refined"]["stage"] != "rpa":
-            solution_io.render_refined_figure(evaluator.problem, record, out)
+            solution_io.render_refined_figure(evaluator.problem, record, folder)
+
+    csv = solution_io.trajectory_csv(motion, problem.robot.na)
+    out = solution_io.write_run(out, record, csv, draw if figures else None)
     return out, record
 
 
@@ -438,6 +443,8 @@ def _describe(record: dict[str, Any]) -> str:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
+    from experiments import solution_io
+
     with _StopFlag() as flag:
         out, record = solve(
             args.problem,
@@ -453,9 +460,13 @@ def cmd_solve(args: argparse.Namespace) -> int:
         )
     print(one_line(f"{record['problem']} with {record['optimiser']}: {_describe(record)}"))
     if record["interrupted"]:
+        kept = (
+            f" (the complete earlier solution in {out.parent} is kept)"
+            if out.name == solution_io.INTERRUPTED_DIR and out != args.out else ""
+        )
         print(
             f"interrupted after {record['evaluations']} of {record['budget']} evaluations: "
-            f"saved the best solution so far to {out}"
+            f"saved the best solution so far to {out}{kept}"
         )
         return EXIT_INTERRUPTED
     figures = "" if args.no_figures else f" and the figures in {out}"
@@ -478,8 +489,13 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
             "was edited)",
             file=sys.stderr,
         )
+    there = out is not None and (Path(out).exists() or Path(out).is_symlink())
+    if there and not Path(out).is_dir():
+        raise UserError(
+            one_line(f"--out {str(out)!r} is a file, not a folder; expected the folder to draw in")
+        )
     target = Path(out) if out is not None else Path(directory)
-    if target.is_file():
+    if target.is_file():  # DIR given as the solution file itself: draw in its folder
         target = target.parent
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
     return solution_io.render_figures(problem, trajectory, target)
@@ -491,7 +507,8 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupted(directory: Path) -> int:
+def _interrupted(directory: Path, exc: KeyboardInterrupt) -> int:
+    from experiments.errors import Terminated
     from experiments.sweep import RUNS_FILE
 
     print(
@@ -499,7 +516,7 @@ def _interrupted(directory: Path) -> int:
         "rerun the same command to resume",
         file=sys.stderr,
     )
-    return EXIT_INTERRUPTED
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
 
 
 def _summary_line(summary: Any) -> str:
@@ -530,8 +547,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     solution_io.check_writable(args.out)
     try:
         summary = sweep.run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(_summary_line(summary))
     return 1 if summary.failed else 0
 
@@ -558,8 +575,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             figures=not args.no_figures,
         )
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(_summary_line(result.summary))
     print(result.table_md.read_text(), end="")
     print(f"report: {result.report} ({time.perf_counter() - start:.0f} s)")
@@ -605,16 +622,24 @@ COMMANDS = {
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``wmm-rpa``; returns the exit code: 0, 2 for a mistake of the user
     (:class:`~experiments.errors.UserError`, or ``FileFormatError``: a malformed file of the
-    user's), 1 for an internal error (its traceback with ``--debug``), 130 when interrupted."""
+    user's) or a write refused for want of room (a full disk, a file-size limit), 1 for an
+    internal error (its traceback with ``--debug``), 130 when interrupted (Ctrl-C), 143 on
+    ``SIGTERM`` (worker processes stopped first)."""
+    from experiments.errors import Terminated, disk_full_message, signals_handled
     from wmm_gym.fields import FileFormatError
+    from wmm_gym.files import is_disk_full
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
+        with signals_handled():
+            return COMMANDS[args.command](args)
     except (UserError, FileFormatError) as exc:
         print(f"wmm-rpa {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except Terminated:
+        print(f"\nwmm-rpa {args.command}: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print(f"\nwmm-rpa {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -622,6 +647,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (no flush error at exit)
         return 0
     except Exception as exc:  # noqa: BLE001  (an internal error: short message, exit 1)
+        if isinstance(exc, OSError) and is_disk_full(exc):
+            print(f"wmm-rpa {args.command}: error: {disk_full_message(exc)}", file=sys.stderr)
+            return EXIT_USAGE
         if args.debug:
             import traceback
 

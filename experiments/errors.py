@@ -26,6 +26,47 @@ class UserError(ValueError):
     expected. A ``ValueError``, so library callers that catch those keep working."""
 
 
+class Terminated(KeyboardInterrupt):
+    """``SIGTERM`` arrived. A ``KeyboardInterrupt``, so every clean-up written for Ctrl-C (a
+    sweep stopping its worker processes, a search saving its best point) runs for it too."""
+
+
+@contextlib.contextmanager
+def signals_handled() -> Iterator[None]:
+    """While the body runs: ``SIGTERM`` raises :class:`Terminated` in the main thread, and
+    ``SIGXFSZ`` is ignored, so a write beyond a file-size limit (``ulimit -f``) fails with
+    ``EFBIG``, which is reported, instead of killing the process. The previous handlers come
+    back afterwards. Outside the main thread (where handlers cannot be set) nothing changes."""
+    import signal
+
+    def terminate(signum: int, frame: object) -> None:
+        raise Terminated()
+
+    wanted = {signal.SIGTERM: terminate}
+    if hasattr(signal, "SIGXFSZ"):
+        wanted[signal.SIGXFSZ] = signal.SIG_IGN
+    previous = {}
+    try:
+        for signum, handler in wanted.items():
+            previous[signum] = signal.signal(signum, handler)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def disk_full_message(exc: OSError) -> str:
+    """One line for a write refused for want of room (``ENOSPC``, ``EFBIG``, ``EDQUOT``)."""
+    where = f" writing {exc.filename!r}" if exc.filename else ""
+    return one_line(
+        f"no room{where}: {exc.strerror or exc} (the disk is full or a file-size limit was "
+        "reached); files written before are kept: free some space and run the command again"
+    )
+
+
 def one_line(message: object, limit: int = MESSAGE_LIMIT) -> str:
     """``message`` on one line, control characters shown escaped, at most ``limit`` chars."""
     text = " ".join(str(message).split())

@@ -70,24 +70,44 @@ def row_key(row: Mapping[str, Any]) -> str:
     )
 
 
+MAX_SEEDS = 10_000
+"""Most seeds of one sweep (``--seeds``), checked before the list is built."""
+MAX_SEED = 2**32 - 1
+"""Largest seed of a sweep (the optimisers seed 32-bit generators)."""
+MAX_RUNS = 100_000
+"""Most runs of one grid (problems x optimisers x seeds), checked before the grid is built."""
+
+
 def parse_seeds(text: str | int) -> tuple[int, ...]:
-    """Seeds from ``"5"`` (0..4), ``"3,7,11"`` (a list) or ``"10-14"`` (a range, inclusive)."""
+    """Seeds from ``"5"`` (0..4), ``"3,7,11"`` (a list) or ``"10-14"`` (a range, inclusive):
+    at most :data:`MAX_SEEDS` distinct seeds in [0, :data:`MAX_SEED`], counted before any
+    list is built."""
     text = str(text).strip()
+    expected = (
+        f"expected a count N in [1, {MAX_SEEDS}] (seeds 0..N-1), a list '3,7,11' or a range "
+        f"'10-14' of at most {MAX_SEEDS} distinct integers in [0, {MAX_SEED}]"
+    )
+    shown = text if len(text) <= 60 else text[:57] + "..."
     try:
         if "," in text:
-            seeds = tuple(int(s) for s in text.split(",") if s.strip())
+            parts = [s for s in text.split(",") if s.strip()]
+            if len(parts) > MAX_SEEDS:
+                raise ValueError
+            seeds = tuple(int(s) for s in parts)
         elif "-" in text.lstrip("-"):
             low, high = (int(s) for s in text.split("-", 1))
+            if not 0 <= low <= high <= MAX_SEED or high - low + 1 > MAX_SEEDS:
+                raise ValueError
             seeds = tuple(range(low, high + 1))
         else:
-            seeds = tuple(range(int(text)))
-    except ValueError:
+            count = int(text)
+            if not 1 <= count <= MAX_SEEDS:
+                raise ValueError
+            seeds = tuple(range(count))
+    except ValueError:  # not integers, too many digits, or beyond the bounds
         seeds = ()
-    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-        raise ValueError(
-            f"seeds {text!r}: expected a count N >= 1 (seeds 0..N-1), a list '3,7,11' or a "
-            "range '10-14' of distinct integers >= 0"
-        )
+    if not seeds or min(seeds) < 0 or max(seeds) > MAX_SEED or len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds {shown!r}: {expected}")
     return seeds
 
 
@@ -120,7 +140,15 @@ def grid(
     variant: str = "joint",
     options: Mapping[str, Any] | None = None,
 ) -> list[RunSpec]:
-    """Every ``(problem, optimiser, seed)`` combination, problems outermost, as specs."""
+    """Every ``(problem, optimiser, seed)`` combination, problems outermost, as specs; at
+    most :data:`MAX_RUNS` of them (``ValueError`` otherwise, before any is built)."""
+    problems, optimisers, seeds = list(problems), list(optimisers), list(seeds)
+    count = len(problems) * len(optimisers) * len(seeds)
+    if count > MAX_RUNS:
+        raise ValueError(
+            f"a grid of {len(problems)} problems x {len(optimisers)} optimisers x {len(seeds)} "
+            f"seeds = {count} runs; expected at most {MAX_RUNS}"
+        )
     pairs = tuple(sorted((options or {}).items()))
     return [
         RunSpec(canonical_problem(p), o, int(s), int(budget), variant, pairs)

@@ -17,8 +17,9 @@ import json
 import math
 import os
 import re
+import shutil
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -48,23 +49,11 @@ def number(value: float | None) -> float:
 
 
 def atomic_write(path: Path | str, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically: a temporary file in the same folder, flushed and
-    fsynced, then renamed over ``path``. An interruption leaves the old file or the new one,
-    never half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a result file is for sharing
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    """Write ``data`` to ``path`` atomically, replacing (never writing through) a link there:
+    :func:`wmm_gym.files.atomic_write`. An interruption leaves the old file or the new one."""
+    from wmm_gym.files import atomic_write as write
+
+    return write(path, data)
 
 
 def write_json(path: Path | str, data: Mapping[str, Any]) -> Path:
@@ -294,20 +283,29 @@ def _shown(value: Any) -> str:
     return text if len(text) <= 40 else text[:37] + "..."
 
 
-def _check_fields(path: Path, data: dict, schema: dict, prefix: str = "") -> None:
-    from experiments.errors import UserError, one_line
-
+def field_problem(data: Mapping[str, Any], schema: Mapping[str, tuple[str, bool]],
+                  prefix: str = "") -> str | None:
+    """What is wrong with the first field of ``data`` that breaks ``schema`` (``name ->
+    (kind of _CHECKS, required)``), e.g. ``"field 'T' = \"3\": expected a finite number or
+    null"``; ``None`` when every field fits."""
     for name, (kind, required) in schema.items():
         field = f"{prefix}{name}"
         if name not in data:
             if required:
-                raise UserError(one_line(f"{path}: field {field!r} is missing"))
+                return f"field {field!r} is missing"
             continue
         test, expected = _CHECKS[kind]
         if not test(data[name]):
-            raise UserError(
-                one_line(f"{path}: field {field!r} = {_shown(data[name])}: expected {expected}")
-            )
+            return f"field {field!r} = {_shown(data[name])}: expected {expected}"
+    return None
+
+
+def _check_fields(path: Path, data: dict, schema: dict, prefix: str = "") -> None:
+    from experiments.errors import UserError, one_line
+
+    problem = field_problem(data, schema, prefix)
+    if problem is not None:
+        raise UserError(one_line(f"{path}: {problem}"))
 
 
 def check_solution(path: Path | str, data: Any) -> dict[str, Any]:
@@ -356,27 +354,17 @@ def read_solution(directory: Path | str) -> dict[str, Any]:
     (the field named).
     """
     from experiments.errors import UserError, one_line
+    from wmm_gym.fields import FileFormatError, read_json
 
     path = Path(directory)
     if path.is_dir():
         path = path / SOLUTION_FILE
-    if not path.is_file():
+    if not path.exists():
         raise UserError(f"no solution file {str(path)!r} (run 'wmm-rpa solve' first)")
-    size = path.stat().st_size
-    if size > MAX_SOLUTION_BYTES:
-        raise UserError(
-            f"{path}: {size} bytes, more than a solution file may have ({MAX_SOLUTION_BYTES})"
-        )
     try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise UserError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    except json.JSONDecodeError as exc:
-        raise UserError(one_line(f"{path}: not a valid JSON solution file: {exc}")) from None
-    except RecursionError:
-        raise UserError(f"{path}: nested too deeply for a solution file") from None
-    except OSError as exc:
-        raise UserError(f"{path}: cannot be read ({exc.strerror})") from None
+        data = read_json(path, MAX_SOLUTION_BYTES, "solution file", non_finite=True)
+    except (FileFormatError, OSError) as exc:
+        raise UserError(one_line(exc)) from None
     return check_solution(path, data)
 
 
@@ -417,14 +405,21 @@ def use_agg() -> None:
 
 def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[Path]:
     """Draw the solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.envs.render``),
-    named after the problem's id made safe (:func:`safe_name`); return their paths."""
+    named after the problem's id made safe (:func:`safe_name`); return their paths.
+
+    The figures are drawn in a private folder and moved into ``out_dir`` when all are done
+    (:func:`wmm_gym.files.staged`): a link planted in ``out_dir`` under a figure's name is
+    replaced, not written through, and a failed drawing changes nothing there."""
     use_agg()
     from wmm_gym.envs import render
+    from wmm_gym.files import staged
 
-    figures = render.plot_solution_figures(
-        problem, trajectory, Path(out_dir), prefix=safe_name(problem.id)
-    )
-    return [Path(p) for p in figures]
+    out_dir = Path(out_dir)
+    with staged(out_dir) as private:
+        figures = render.plot_solution_figures(
+            problem, trajectory, private, prefix=safe_name(problem.id)
+        )
+    return [out_dir / Path(p).name for p in figures]
 
 
 TRAJECTORY_CSV = "trajectory.csv"
@@ -474,6 +469,11 @@ def unrefined_record(motion: Any, T: float, J: float, reason: str) -> dict[str, 
 
 
 def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
+    """Write :func:`trajectory_csv` of the motion to ``path`` (atomically)."""
+    return atomic_write(path, trajectory_csv(motion, na))
+
+
+def trajectory_csv(motion: Any, na: int) -> bytes:
     """The motion as CSV with a header: ``t``, then q, qd, qdd (x, y, theta, qa1..) and tau
     (tau_R, tau_L, tau_a1..) columns, one row per sample (SI units, radians)."""
     import numpy as np
@@ -483,7 +483,7 @@ def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
     head += ["tau_R", "tau_L"] + [f"tau_a{j + 1}" for j in range(na)]
     data = np.column_stack([motion.t, motion.q, motion.qd, motion.qdd, motion.tau])
     lines = [",".join(head)] + [",".join(f"{v:.10g}" for v in row) for row in data]
-    return atomic_write(path, ("\n".join(lines) + "\n").encode())
+    return ("\n".join(lines) + "\n").encode()
 
 
 def render_refined_figure(problem: Any, record: Mapping[str, Any], out_dir: Path | str) -> Path:
@@ -528,8 +528,110 @@ def render_refined_figure(problem: Any, record: Mapping[str, Any], out_dir: Path
     ax1.set_title(f"{problem.id}: torques (refined solid, RPA faint)")
     ax1.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    path = Path(out_dir) / "refined.png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    from wmm_gym.files import atomic_save
+
+    try:
+        return atomic_save(Path(out_dir) / "refined.png",
+                           lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    finally:
+        plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# A run's folder: what a rerun keeps
+# --------------------------------------------------------------------------------------------
+
+PREVIOUS_DIR = "previous"
+"""Where a complete rerun moves the files of the run it replaces (``DIR/previous/``)."""
+
+INTERRUPTED_DIR = "interrupted"
+"""Where an interrupted rerun writes its best solution when ``DIR`` holds a complete one."""
+
+RUN_PATTERNS = (SOLUTION_FILE, TRAJECTORY_CSV, "*.png", "*.gif", "*.mp4")
+"""The files of a run folder that belong to its run: a rerun moves them aside together, so no
+figure of an earlier run stays beside a new solution."""
+
+
+def run_files(folder: Path | str) -> list[Path]:
+    """The files of the run in ``folder`` (:data:`RUN_PATTERNS`; links included, not followed)."""
+    folder = Path(folder)
+    found = {p for pattern in RUN_PATTERNS for p in folder.glob(pattern)}
+    return sorted(p for p in found if p.is_symlink() or p.is_file())
+
+
+def holds_complete_solution(folder: Path | str) -> bool:
+    """Whether ``folder/solution.json`` is a valid solution of a run that was not interrupted."""
+    from experiments.errors import UserError
+
+    try:
+        return not read_solution(folder).get("interrupted", False)
+    except UserError:
+        return False
+
+
+def _empty_folder(folder: Path) -> None:
+    """``folder`` as an empty folder (a link or file in its place is removed, not followed)."""
+    if folder.is_symlink() or folder.is_file():
+        folder.unlink()
+    elif folder.is_dir():
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True)
+
+
+def write_run(
+    out: Path | str,
+    record: Mapping[str, Any],
+    trajectory_csv: bytes,
+    draw: Callable[[Path], object] | None = None,
+) -> Path:
+    """Write a solve's ``solution.json`` and ``trajectory.csv``, then its figures (``draw(folder)``
+    draws them into the folder it is given), so that no rerun loses a complete solution.
+
+    - a complete run (``record["interrupted"]`` false), or one in a folder without a complete
+      solution: its files replace the earlier run's, which move to ``out/previous/`` (replacing
+      what was there) at the moment the new solution arrives;
+    - an interrupted run in a folder that holds a complete solution: that one stays, and the
+      new files go to ``out/interrupted/``.
+
+    Every file is written in a private folder and moved into place (:func:`wmm_gym.files.staged`):
+    links planted in ``out`` are replaced, never written through. The solution is in place
+    before the figures are drawn, so a full disk while drawing keeps it: the error
+    (:class:`~experiments.errors.UserError`) says so. Returns the folder written.
+    """
+    from experiments.errors import UserError, one_line
+    from wmm_gym.files import is_disk_full, staged
+
+    out = Path(out)
+    keep = bool(record.get("interrupted")) and holds_complete_solution(out)
+    target = out / INTERRUPTED_DIR if keep else out
+    try:
+        if keep:
+            _empty_folder(target)
+        with staged(target) as private:
+            write_json(private / SOLUTION_FILE, record)
+            atomic_write(private / TRAJECTORY_CSV, trajectory_csv)
+            earlier = [] if keep else run_files(out)
+            if earlier:
+                aside = out / PREVIOUS_DIR
+                _empty_folder(aside)
+                for path in earlier:
+                    os.replace(path, aside / path.name)
+    except OSError as exc:
+        if not is_disk_full(exc):
+            raise
+        raise UserError(one_line(
+            f"{target}: no room to write the solution ({exc.strerror}: the disk is full or a "
+            "file-size limit was reached); the folder's earlier files are unchanged"
+        )) from None
+    if draw is not None:
+        try:
+            draw(target)
+        except OSError as exc:
+            if not is_disk_full(exc):
+                raise
+            raise UserError(one_line(
+                f"{target}: no room for the figures ({exc.strerror}: the disk is full or a "
+                f"file-size limit was reached); {SOLUTION_FILE} and {TRAJECTORY_CSV} are "
+                f"written; 'wmm-rpa show {target}' draws the figures later"
+            )) from None
+    return target

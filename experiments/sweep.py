@@ -22,6 +22,7 @@ evaluator call), the optimiser's full ``options``, ``problem_id`` and the librar
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import sys
@@ -59,8 +60,38 @@ THREAD_VARIABLES = (
 )
 """Environment variables that cap the threads of the numerical libraries of a worker."""
 
-ROW_KEYS = ("problem", "optimiser", "seed", "budget", "T", "J", "feasible", "cost", "history")
-"""Keys every valid row has (rows without them are dropped as corrupt)."""
+ROW_SCHEMA: dict[str, tuple[str, bool]] = {
+    "problem": ("string", True),
+    "optimiser": ("string", True),
+    "seed": ("count", True),
+    "budget": ("count", True),
+    "variant": ("string", False),
+    "requested_options": ("object", False),
+    "T": ("number?", True),
+    "J": ("number?", True),
+    "cost": ("number?", True),
+    "feasible": ("bool", True),
+    "evaluations": ("count", False),
+    "wall_time": ("number", False),
+    "cpu_time": ("number", False),
+    "x": ("numbers", False),
+    "history": ("object", True),
+}
+"""The fields of a row (``name -> (kind, required)``, kinds of
+:data:`experiments.solution_io.SCHEMA`); a row breaking it is dropped and reported."""
+
+ROW_KEYS = tuple(name for name, (_, required) in ROW_SCHEMA.items() if required)
+"""Keys every valid row has."""
+
+MAX_RUNS_BYTES = 256 << 20
+"""Largest ``runs.jsonl`` read (256 MiB: thousands of runs with their histories), so that a
+hostile file cannot take the machine's memory."""
+
+MAX_ROW_BYTES = 16 << 20
+"""Longest line of ``runs.jsonl`` read as a row; a longer one is dropped unparsed."""
+
+REJECTED_FILE = "runs.rejected.jsonl"
+"""Where a repair of ``runs.jsonl`` keeps the lines it drops (appended, for the record)."""
 
 
 VARIANTS: dict[str, Callable[[RunSpec], dict[str, Any]]] = {
@@ -137,8 +168,9 @@ class RunsFile:
     """The valid rows of a ``runs.jsonl`` and what was dropped reading it.
 
     ``rows`` in file order, one per key (the first kept); ``dropped_partial``: a last line
-    without its newline; ``dropped_invalid``: lines that are not JSON objects with
-    :data:`ROW_KEYS`; ``dropped_duplicates``: rows whose key came earlier.
+    without its newline; ``dropped_invalid``: lines that are not JSON objects fitting
+    :data:`ROW_SCHEMA`; ``dropped_duplicates``: rows whose key came earlier; ``problems``:
+    ``"line N: why"`` of the first few invalid lines.
     """
 
     path: Path
@@ -146,6 +178,7 @@ class RunsFile:
     dropped_partial: int = 0
     dropped_invalid: int = 0
     dropped_duplicates: int = 0
+    problems: tuple[str, ...] = ()
 
     @property
     def dropped(self) -> int:
@@ -160,48 +193,132 @@ class RunsFile:
         return {row_key(row) for row in self.rows}
 
 
-def _parse_line(line: bytes) -> dict[str, Any] | None:
+def row_problem(row: Any) -> str | None:
+    """Why ``row`` (a parsed line) is not a valid row of ``runs.jsonl``, or ``None``."""
+    from experiments.solution_io import HISTORY_SCHEMA, MAX_DIMENSION, field_problem
+
+    if not isinstance(row, dict):
+        return "not a JSON object"
+    problem = field_problem(row, ROW_SCHEMA)
+    if problem is None:
+        problem = field_problem(row["history"], HISTORY_SCHEMA, "history.")
+    if problem is None and len(row.get("x", ())) > MAX_DIMENSION:
+        problem = f"field 'x' has more than {MAX_DIMENSION} entries"
+    if problem is None and len({len(row["history"][k]) for k in HISTORY_SCHEMA}) != 1:
+        problem = "the arrays of field 'history' differ in length"
+    return problem
+
+
+def _parse_line(line: bytes) -> tuple[dict[str, Any] | None, str]:
+    """The row of one line and ``""``, or ``None`` and why it is not one."""
+    from wmm_gym.fields import FileFormatError, parse_json
+
+    if len(line) > MAX_ROW_BYTES:
+        return None, f"longer than {MAX_ROW_BYTES} bytes"
     try:
-        row = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        return None
-    if not isinstance(row, dict) or any(k not in row for k in ROW_KEYS):
-        return None
-    try:
-        row_key(row)
-    except (TypeError, ValueError):
-        return None
-    return row
+        row = parse_json(line, "row", non_finite=True)  # the schema names a non-finite field
+    except FileFormatError as exc:
+        return None, str(exc).removeprefix("row: ")
+    problem = row_problem(row)
+    return (None, problem) if problem is not None else (row, "")
+
+
+def check_runs_path(path: Path | str) -> Path:
+    """``path`` (a sweep folder's ``runs.jsonl``), refused when it is a link leading outside
+    its folder: the sweep would read and append to a file elsewhere.
+
+    Raises :class:`~experiments.errors.UserError` naming the link and its target.
+    """
+    from experiments.errors import UserError, one_line
+
+    path = Path(path)
+    if path.is_symlink():
+        target = path.resolve()
+        folder = path.parent.resolve()
+        if folder not in target.parents:
+            raise UserError(one_line(
+                f"{path} is a link to {str(target)!r}, outside its folder; expected the "
+                "sweep's own file (remove the link)"
+            ))
+    return path
 
 
 def read_runs(path: Path | str, *, repair: bool = True) -> RunsFile:
     """Read ``path`` (a ``runs.jsonl``; a missing file has no rows).
 
+    Only a regular file inside its folder is read (:func:`check_runs_path`,
+    :func:`wmm_gym.fields.open_regular`), at most :data:`MAX_RUNS_BYTES`; each line is strict
+    JSON within limits (:func:`wmm_gym.fields.parse_json`) checked against :data:`ROW_SCHEMA`,
+    and a line that fails is dropped and counted, never fatal.
+
     With ``repair``, a file with dropped lines is rewritten (atomically) with the valid rows
-    only, so that appending after it gives well-formed lines again; the file's lock
+    only, so that appending after it gives well-formed lines again; the dropped lines are
+    appended to :data:`REJECTED_FILE` beside it. The file's lock
     (:func:`experiments.claims.file_lock`) is held meanwhile, so no concurrent append is lost.
+
+    Raises :class:`~experiments.errors.UserError`: the file is a folder, FIFO or device, a
+    link outside its folder, or larger than :data:`MAX_RUNS_BYTES`.
     """
-    path = Path(path)
+    path = check_runs_path(path)
     if repair and path.exists():
         with file_lock(path):
             return _read_runs(path, repair=True)
     return _read_runs(path, repair=False)
 
 
+def _lines(path: Path) -> Iterator[tuple[bytes, bool]]:
+    """``(line, ended)`` of each line of the regular file ``path`` (``ended``: it had its
+    newline); a line beyond :data:`MAX_ROW_BYTES` is yielded cut (it is dropped anyway)."""
+    from experiments.errors import UserError, one_line
+    from wmm_gym.fields import FileFormatError, open_regular
+
+    try:
+        fh = open_regular(path, "runs file (JSON lines)")
+    except FileNotFoundError:
+        return
+    except FileFormatError as exc:
+        raise UserError(one_line(exc)) from None
+    with fh:
+        if os.fstat(fh.fileno()).st_size > MAX_RUNS_BYTES:
+            raise UserError(one_line(
+                f"{path}: larger than {MAX_RUNS_BYTES} bytes; expected a smaller runs file "
+                "(split the sweep into several folders)"
+            ))
+        while True:
+            line = fh.readline(MAX_ROW_BYTES + 1)
+            if not line:
+                return
+            if len(line) > MAX_ROW_BYTES and not line.endswith(b"\n"):
+                while (rest := fh.readline(1 << 20)) and not rest.endswith(b"\n"):
+                    pass
+                yield line, True
+                continue
+            yield line.removesuffix(b"\n"), line.endswith(b"\n")
+
+
 def _read_runs(path: Path, repair: bool) -> RunsFile:
-    data = path.read_bytes() if path.exists() else b""
-    lines = data.split(b"\n")
-    tail = lines.pop()  # b"" when the file ends with a newline
     rows: list[dict[str, Any]] = []
     raw: list[bytes] = []
+    rejected: list[bytes] = []
+    problems: list[str] = []
     seen: set[str] = set()
-    invalid = duplicates = 0
-    for line in lines:
+    invalid = duplicates = partial = 0
+    blank_tail = False
+    for number, (line, ended) in enumerate(_lines(path), start=1):
+        if not ended:  # a torn last line (a writer killed mid-line)
+            partial += int(bool(line.strip()))
+            blank_tail = not line.strip()
+            if line.strip():
+                rejected.append(line)
+            continue
         if not line.strip():
             continue
-        row = _parse_line(line)
+        row, why = _parse_line(line)
         if row is None:
             invalid += 1
+            rejected.append(line[:MAX_ROW_BYTES])
+            if len(problems) < 3:
+                problems.append(f"line {number}: {why}")
             continue
         key = row_key(row)
         if key in seen:
@@ -210,9 +327,10 @@ def _read_runs(path: Path, repair: bool) -> RunsFile:
         seen.add(key)
         rows.append(row)
         raw.append(line)
-    partial = int(bool(tail.strip()))
-    runs = RunsFile(path, rows, partial, invalid, duplicates)
-    if repair and (runs.dropped or (tail and not tail.strip())):
+    runs = RunsFile(path, rows, partial, invalid, duplicates, tuple(problems))
+    if repair and (runs.dropped or blank_tail):
+        if rejected:
+            _append(path.with_name(REJECTED_FILE), b"".join(line + b"\n" for line in rejected))
         atomic_write(path, b"".join(line + b"\n" for line in raw))
     return runs
 
@@ -222,12 +340,29 @@ def append_row(path: Path | str, row: Mapping[str, Any]) -> None:
     holding the file's lock (:func:`experiments.claims.file_lock`). After a torn last line
     (a writer killed mid-line) a newline comes first, so the new row stays a line of its own."""
     line = (json.dumps(row, allow_nan=False, separators=(",", ":")) + "\n").encode()
+    path = check_runs_path(path)
     with file_lock(path):
-        _append(Path(path), line)
+        _append(path, line)
 
 
 def _append(path: Path, line: bytes) -> None:
-    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
+    """Append ``line`` to the regular file ``path`` (created; a link at ``path`` is refused by
+    the caller or here, a FIFO or folder there is an error naming it)."""
+    import stat
+
+    from experiments.errors import UserError
+
+    flags = os.O_RDWR | os.O_APPEND | os.O_CREAT | os.O_NONBLOCK
+    try:
+        fd = os.open(path, flags | (os.O_NOFOLLOW if path.name == REJECTED_FILE else 0), 0o644)
+    except OSError as exc:
+        if exc.errno in (errno.EISDIR, errno.ELOOP):
+            raise UserError(f"{path}: {exc.strerror}; expected a regular file to append to"
+                            ) from None
+        raise
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise UserError(f"{path}: not a regular file; expected a regular file to append to")
     try:
         size = os.fstat(fd).st_size
         if size and os.pread(fd, 1, size - 1) != b"\n":
@@ -282,10 +417,23 @@ def single_threaded_children() -> Iterator[None]:
 
 
 def ignore_interrupts() -> None:
-    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each worker)."""
+    """Workers leave Ctrl-C to the parent, which stops them (no traceback from each worker).
+
+    On Linux a worker also asks to be sent ``SIGTERM`` when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``), so no worker outlives a sweep killed outright (``kill -9``);
+    a sweep stopped by ``SIGTERM`` or Ctrl-C terminates its workers itself."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        except (OSError, AttributeError):  # no prctl: the parent's clean-up still applies
+            pass
 
 
 def spawn_pool(workers: int) -> Any:

@@ -22,7 +22,7 @@ import os
 import re
 import stat
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import tomllib
@@ -130,8 +130,8 @@ def _check_structure(text: str, path: Path | str) -> None:
         scan.step(m.group())
 
 
-def read_regular(path: Path | str, limit: int, kind: str = "file") -> bytes:
-    """The bytes of the regular file ``path``, at most ``limit`` of them.
+def open_regular(path: Path | str, kind: str = "file") -> BinaryIO:
+    """``path`` opened for binary reading, only if it is a regular file.
 
     The file is opened without blocking (``O_NONBLOCK``: a FIFO opens at once) and checked
     on the open descriptor (``fstat``, so without a race with a swap of the name): a folder,
@@ -140,7 +140,7 @@ def read_regular(path: Path | str, limit: int, kind: str = "file") -> bytes:
 
     Raises
     ------
-    FileFormatError : not a regular file, larger than ``limit`` bytes, or unreadable.
+    FileFormatError : not a regular file, or it cannot be opened.
     FileNotFoundError : the file does not exist.
     """
     name = shown_path(path)
@@ -160,20 +160,31 @@ def read_regular(path: Path | str, limit: int, kind: str = "file") -> bytes:
         if not stat.S_ISREG(mode):
             what = "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
             raise FileFormatError(f"{name}: is {what}, not a regular file; expected a {kind}")
-        chunks, size = [], 0
-        while size <= limit:
-            chunk = os.read(fd, min(1 << 20, limit + 1 - size))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            size += len(chunk)
-    except OSError as exc:
-        raise FileFormatError(f"{name}: cannot be read: {exc.strerror or exc}") from None
-    finally:
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
         os.close(fd)
-    if size > limit:
-        raise FileFormatError(f"{name}: larger than {limit} bytes; expected a smaller {kind}")
-    return b"".join(chunks)
+        raise
+
+
+def read_regular(path: Path | str, limit: int, kind: str = "file") -> bytes:
+    """The bytes of the regular file ``path`` (:func:`open_regular`), at most ``limit``.
+
+    Raises ``FileFormatError`` (not a regular file, larger than ``limit`` bytes, unreadable)
+    or ``FileNotFoundError``.
+    """
+    with open_regular(path, kind) as fh:
+        try:
+            raw = fh.read(limit + 1)
+        except OSError as exc:
+            raise FileFormatError(
+                f"{shown_path(path)}: cannot be read: {exc.strerror or exc}"
+            ) from None
+    if len(raw) > limit:
+        raise FileFormatError(
+            f"{shown_path(path)}: larger than {limit} bytes; expected a smaller {kind}"
+        )
+    return raw
 
 
 def read_toml(path: Path) -> dict[str, Any]:
@@ -232,18 +243,21 @@ def _json_constant(text: str) -> float:
     raise _JSONNumberError(f"{text} is not a JSON number; expected a finite number")
 
 
-def parse_json(text: str | bytes, name: str) -> Any:
-    """Strict JSON within limits: no NaN or Infinity, no number beyond float's range, no integer
-    of more than :data:`MAX_INT_DIGITS` digits, bytes that are UTF-8.
+def parse_json(text: str | bytes, name: str, non_finite: bool = False) -> Any:
+    """Strict JSON within limits: no integer of more than :data:`MAX_INT_DIGITS` digits, bytes
+    that are UTF-8, and (unless ``non_finite``) no NaN, Infinity or number beyond float's
+    range. With ``non_finite`` those become float ``inf`` / ``nan``, for a caller whose schema
+    check then names the field that holds one.
 
     Raises ``FileFormatError`` naming ``name`` (and, for malformed JSON, the line and column).
     """
+    hooks: dict[str, Any] = {"parse_int": _json_int}
+    if not non_finite:
+        hooks.update(parse_float=_json_float, parse_constant=_json_constant)
     try:
         if isinstance(text, bytes):
             text = text.decode("utf-8")
-        return json.loads(
-            text, parse_int=_json_int, parse_float=_json_float, parse_constant=_json_constant
-        )
+        return json.loads(text, **hooks)
     except UnicodeDecodeError as exc:
         raise FileFormatError(
             f"{name}: not UTF-8 text ({exc.reason} at byte {exc.start}); expected UTF-8 JSON"
@@ -251,17 +265,19 @@ def parse_json(text: str | bytes, name: str) -> Any:
     except _JSONNumberError as exc:
         raise FileFormatError(f"{name}: {exc}") from None
     except json.JSONDecodeError as exc:
-        raise FileFormatError(f"{name}: not valid JSON: {exc}") from None
+        raise FileFormatError(f"{name}: not a valid JSON file: {exc}") from None
     except RecursionError:
         raise FileFormatError(f"{name}: nested too deeply for a JSON file") from None
     except ValueError as exc:  # Python's own limit on integer digits, and the like
-        raise FileFormatError(f"{name}: not valid JSON: {exc}") from None
+        raise FileFormatError(f"{name}: not a valid JSON file: {exc}") from None
 
 
-def read_json(path: Path | str, limit: int, kind: str = "JSON file") -> Any:
+def read_json(
+    path: Path | str, limit: int, kind: str = "JSON file", non_finite: bool = False
+) -> Any:
     """The JSON document in the regular file ``path`` (:func:`read_regular`,
     :func:`parse_json`): at most ``limit`` bytes."""
-    return parse_json(read_regular(path, limit, kind), shown_path(path))
+    return parse_json(read_regular(path, limit, kind), shown_path(path), non_finite)
 
 
 _MISSING = object()
