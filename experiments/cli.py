@@ -74,16 +74,24 @@ _positive_float = _bounded(float, "a finite number > 0", lambda v: 0 < v < float
 
 
 def _option(text: str) -> tuple[str, Any]:
-    """``NAME=VALUE`` with VALUE read as JSON when it parses (numbers, true, null, lists)."""
+    """``NAME=VALUE`` with VALUE read as JSON when it parses (numbers, true, null, lists),
+    within :func:`wmm_gym.fields.parse_json`'s limits (no NaN or Infinity, no integer of
+    more than 19 digits, no deep nesting); otherwise VALUE is the string itself."""
     import json
+
+    from wmm_gym.fields import FileFormatError, parse_json
 
     name, sep, value = text.partition("=")
     if not sep or not name.strip():
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {one_line(text, 80)!r}")
     try:
-        parsed = json.loads(value)
-    except json.JSONDecodeError:
-        parsed = value
+        json.loads(value, parse_int=str, parse_float=str, parse_constant=str)
+    except (json.JSONDecodeError, RecursionError):
+        return name.strip(), value  # not JSON: the text itself (the optimiser checks it)
+    try:
+        parsed = parse_json(value, f"--option {name.strip()}")
+    except FileFormatError as exc:
+        raise argparse.ArgumentTypeError(one_line(exc, 200)) from None
     return name.strip(), parsed
 
 
@@ -524,12 +532,20 @@ def _summary_line(summary: Any) -> str:
     if getattr(summary, "elsewhere", ()):
         parts.append(f"{len(summary.elsewhere)} being run by another sweep")
     if summary.dropped:
-        parts.append(f"{summary.dropped} corrupt lines dropped")
+        problems = getattr(summary, "problems", ())
+        why = f" ({'; '.join(problems)})" if problems else ""
+        parts.append(f"{summary.dropped} corrupt lines dropped{why}, kept in runs.rejected.jsonl")
     if getattr(summary, "duplicates", 0):
         parts.append(f"{summary.duplicates} duplicate rows dropped")
     if summary.failed:
         parts.append(f"{len(summary.failed)} failed")
     return f"{', '.join(parts)}; results in {summary.path}"
+
+
+def _dropped_line(found: Any) -> str:
+    """What reading a runs file skipped: the count and the first problems."""
+    why = f": {'; '.join(found.problems)}" if found.problems else ""
+    return one_line(f"{found.path}: skipped {found.corrupt} malformed lines{why}")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -589,7 +605,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     runs = Path(args.directory) / sweep.RUNS_FILE
     if not runs.is_file():
         raise UserError(f"no sweep results {str(runs)!r} (run 'wmm-rpa sweep' first)")
-    if not sweep.read_runs(runs, repair=False).rows:
+    found = sweep.read_runs(runs, repair=False)
+    if found.corrupt:
+        print(f"wmm-rpa plot: warning: {_dropped_line(found)}", file=sys.stderr)
+    if not found.rows:
         raise UserError(f"{runs}: no finished runs to plot")
     for path in plots.plot_sweep(args.directory):
         print(path)

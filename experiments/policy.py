@@ -37,6 +37,9 @@ import numpy as np
 
 from experiments.solution_io import atomic_write, json_number, write_json
 
+MAX_REFERENCE_BYTES = 64 << 20
+"""Largest solve-pool dataset read (``--reference``, ``solve-pool --out``): 64 MiB."""
+
 #: initial step of the warm-start test's cmaes runs (box half-width 1) for a policy without a
 #: spread of its own (with the default ``warm_sigma="policy"``). A plan of the
 #: policy is already near a local optimum: cmaes's default step (0.3, the cold runs' from the
@@ -431,22 +434,23 @@ def read_references(path: Path, family_id: str) -> list[dict[str, Any]]:
     """The records of a solve-pool dataset, by task index; ``UserError`` naming the file, line
     and field for anything else (and unless every record is cmaes's on one pool of
     ``family_id`` with one budget and seed, what the warm-start test compares with)."""
-    from experiments.errors import UserError
+    from experiments.errors import UserError, one_line
+    from wmm_gym.fields import FileFormatError, parse_json, read_regular
 
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except (OSError, UnicodeDecodeError) as e:
-        raise UserError(f"--reference {str(path)!r}: cannot read it ({e})") from None
+    try:  # a regular file only (a FIFO would block), within the bound of a solution file
+        lines = read_regular(path, MAX_REFERENCE_BYTES, "solve-pool dataset").decode()
+    except (OSError, UnicodeDecodeError, FileFormatError) as e:
+        raise UserError(one_line(f"--reference {str(path)!r}: cannot read it ({e})")) from None
     recs = []
-    for k, line in enumerate(lines, start=1):
+    for k, line in enumerate(lines.splitlines(), start=1):
         if not line.strip():
             continue
         where = f"{path}: line {k}"
         try:
-            rec = json.loads(line)
-        except json.JSONDecodeError as e:
-            raise UserError(f"{where}: not JSON ({e.msg}); expected a solve-pool record") from None
+            rec = parse_json(line, where)
+        except FileFormatError as e:
+            raise UserError(one_line(f"{e}; expected a solve-pool record")) from None
         if not isinstance(rec, dict):
             raise UserError(f"{where}: expected a JSON object (a solve-pool record)")
         for key, kind in _REFERENCE_FIELDS.items():
@@ -586,11 +590,16 @@ def solve_pool(
     out = Path(out)
     done = set()
     if out.exists():
-        for line in out.read_text().splitlines():
+        from wmm_gym.fields import FileFormatError, parse_json, read_regular
+
+        text = read_regular(out, MAX_REFERENCE_BYTES, "solve-pool dataset (--out)")
+        for line in text.decode("utf-8", "replace").splitlines():
             try:
-                rec = json.loads(line)
-            except json.JSONDecodeError:
-                continue  # a line cut by a crash: solved again
+                rec = parse_json(line, str(out))
+            except FileFormatError:
+                continue  # a line cut by a crash (or not a record): solved again
+            if not isinstance(rec, dict):
+                continue
             if rec.get("optimiser") == optimiser and rec.get("budget") == budget:
                 done.add(rec.get("index"))
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -746,6 +755,9 @@ def cmd_train_policy(args) -> int:
         _family_id(args.family)
     with user_input("--sb3"):
         sb3 = dict(_sb3_option(o) for o in args.sb3)
+    from experiments.solution_io import check_writable
+
+    check_writable(args.out)  # a file there, or an unwritable folder: before the pool is built
     cfg = train_policy(
         args.family,
         args.algo,
@@ -796,6 +808,28 @@ def cmd_eval_policy(args) -> int:
     return 0
 
 
+def _check_pool_arguments(args) -> None:
+    """solve-pool's numbers within bounds and its --out a regular file (or none yet), before
+    the pool is built; ``UserError`` naming the argument."""
+    from experiments.errors import UserError, one_line
+    from experiments.runs import MAX_SEED
+
+    if args.split.isdigit() and (len(args.split) > 19 or int(args.split) > MAX_SEED):
+        raise UserError(one_line(f"--split {args.split[:40]!r}: a pool seed in [0, {MAX_SEED}]"))
+    if not 0 <= args.seed <= MAX_SEED:
+        raise UserError(f"--seed {args.seed}: expected an integer in [0, {MAX_SEED}]")
+    if args.tasks > MAX_POOL_TASKS:
+        raise UserError(f"--tasks {args.tasks}: expected at most {MAX_POOL_TASKS} tasks")
+    out = Path(args.out)
+    if (out.exists() or out.is_symlink()) and not out.is_file():
+        raise UserError(one_line(f"--out {str(out)!r}: not a regular file; expected the "
+                                 "JSON-lines file to append the records to"))
+
+
+MAX_POOL_TASKS = 100_000
+"""Most tasks of one ``solve-pool`` run."""
+
+
 def cmd_solve_pool(args) -> int:
     from experiments.errors import UserError, user_input
     from optimisers import available
@@ -808,6 +842,7 @@ def cmd_solve_pool(args) -> int:
         raise UserError(f"--split must be train, test or a pool seed, got {args.split!r}")
     with user_input(f"--family {args.family!r}"):
         _family_id(args.family)
+    _check_pool_arguments(args)
     solve_pool(
         args.family, args.split, args.tasks, args.optimiser, args.budget, args.seed, args.out
     )

@@ -81,6 +81,10 @@ def check_writable(directory: Path | str, what: str = "--out") -> Path:
     from experiments.errors import UserError, one_line
 
     path = Path(directory)
+    if (path.exists() or path.is_symlink()) and not path.is_dir():
+        raise UserError(
+            one_line(f"{what} {str(path)!r} is a file, not a folder; expected an output folder")
+        )
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".wmm-rpa-probe.", dir=path)

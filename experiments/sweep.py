@@ -386,7 +386,7 @@ class SweepSummary:
     finished meanwhile by a concurrent sweep), ``dropped`` corrupt lines removed,
     ``duplicates``: rows of a run already in the file, removed; ``elsewhere``: labels of runs
     left to a concurrent sweep that holds their claim; ``failed``: ``(label, message)`` of runs
-    that raised."""
+    that raised; ``problems``: ``"line N: why"`` of the first corrupt lines dropped."""
 
     path: Path
     ran: int
@@ -395,6 +395,7 @@ class SweepSummary:
     failed: tuple[tuple[str, str], ...] = ()
     duplicates: int = 0
     elsewhere: tuple[str, ...] = ()
+    problems: tuple[str, ...] = ()
 
 
 @contextlib.contextmanager
@@ -683,4 +684,5 @@ def run_sweep(
         tuple(state.failed),
         runs.dropped_duplicates,
         tuple(state.elsewhere),
+        runs.problems,
     )

@@ -367,3 +367,174 @@ def test_a_pentagram_robot_footprint_is_refused(tmp_path):
         load_problem(path)
     msg = str(info.value)
     assert msg.startswith(f"{rpath}: ") and "'platform.footprint'" in msg and "cross" in msg
+
+
+# -- only regular files, integers beyond float, degenerate tasks ----------------------------------
+
+
+def test_a_fifo_or_device_is_refused_without_blocking(tmp_path):
+    """A FIFO opened for reading blocks until a writer comes; the loaders open without blocking
+    and look at the descriptor first. Run in a subprocess with a timeout, so a regression fails
+    instead of hanging the suite."""
+    import os
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "problem.toml"
+    os.mkfifo(fifo)
+    family_fifo = tmp_path / "family.toml"
+    os.mkfifo(family_fifo)
+    code = (
+        "import sys\n"
+        "from wmm_gym.fields import FileFormatError\n"
+        "from wmm_gym.tasks import load_problem\n"
+        "from wmm_gym.tasks.families import load_family\n"
+        "for load, path in ((load_problem, sys.argv[1]), (load_family, sys.argv[2]),"
+        " (load_problem, '/dev/zero')):\n"
+        "    try:\n"
+        "        load(path)\n"
+        "    except FileFormatError as exc:\n"
+        "        print(exc)\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code, str(fifo), str(family_fifo)],
+        capture_output=True, text=True, timeout=120, cwd=Path(__file__).parents[2],
+    )
+    lines = result.stdout.strip().splitlines()
+    assert result.returncode == 0 and len(lines) == 3, (result.stdout, result.stderr)
+    for line, path in zip(lines, (fifo, family_fifo, "/dev/zero"), strict=True):
+        assert str(path) in line and "not a regular file" in line, line
+
+
+HUGE = "1" + "0" * 400  # an integer beyond float's range (1e400)
+
+
+@pytest.mark.parametrize(
+    "old, new, field",
+    [
+        ("floor = [6.0, 6.0]", f"floor = [6.0, {HUGE}]", "field 'floor'"),
+        ("start = [1.0, 1.0, 45.0, -20.0]", f"start = [1.0, {HUGE}, 45.0, -20.0]", "'start'"),
+        ("alpha = 0.0", f"alpha = {HUGE}", "field 'cost.alpha'"),
+        ("nm = 3", f"nm = {HUGE}", "field 'discretisation.nm'"),
+        ("T = 3.16", f"T = -{HUGE}", "field 'reference.T'"),
+    ],
+)
+def test_integers_beyond_float_range_are_refused_naming_the_field(old, new, field, tmp_path):
+    msg = refused(write(tmp_path, edit(P1, old, new)), field)
+    assert "OverflowError" not in msg and len(msg) < 600
+
+
+def test_an_integer_beyond_float_range_in_a_robot_file_names_the_field(tmp_path):
+    from wmm_gym.model.robot import ROBOTS_DIR, load_robot
+
+    text = (ROBOTS_DIR / "wmm1.toml").read_text()
+    line = next(ln for ln in text.splitlines() if ln.startswith("mass") or " mass" in ln)
+    key = line.split("=")[0].strip()
+    path = write(tmp_path, text.replace(line, f"{key} = {HUGE}", 1), "robot.toml")
+    with pytest.raises(FileFormatError) as info:
+        load_robot(path)
+    assert str(path) in str(info.value) and key in str(info.value)
+
+
+def test_a_tiny_curvature_bound_is_refused(tmp_path):
+    """5e-324 (the least float) once turned every cost infinite: the bound is a turning
+    radius between 1 mm and 1 km."""
+    for value in (5e-324, 1e-9, 1e9):
+        text = P1 + f"\n[limits]\ncurvature_max = {value!r}\n"
+        field = "field 'limits.curvature_max'"
+        refused(write(tmp_path, text), field, repr(value), "[0.001, 1000.0]")
+    problem = load_problem(write(tmp_path, P1 + "\n[limits]\ncurvature_max = 0.5\n"))
+    assert problem.limits.curvature_max == 0.5
+
+
+def test_a_goal_equal_to_the_start_is_refused(tmp_path):
+    text = edit(P1, "config = [5.0, 5.0, 45.0, 20.0]", "config = [1.0, 1.0, 45.0, -20.0]")
+    refused(write(tmp_path, text), "field 'goal.config'", "T = 0", "the same configuration")
+    moved = edit(P1, "config = [5.0, 5.0, 45.0, 20.0]", "config = [1.0, 1.0, 45.0, -19.0]")
+    assert load_problem(write(tmp_path, moved)).goal.q[3] == pytest.approx(np.deg2rad(-19.0))
+
+
+@pytest.mark.parametrize("gap", [0.0, 2e-4, 0.005])
+def test_an_obstacle_touching_the_start_footprint_is_refused(gap, tmp_path):
+    """Oracle: the platform's exact clearance to the circle (shapely distance between the
+    footprint placed at the start and the disc). A start that close to an obstacle has no
+    collision-free initial guess (the check between samples grows the bodies), so the file,
+    not the evaluator, is refused."""
+    from shapely.affinity import rotate, translate
+    from shapely.geometry import Point
+
+    from wmm_gym.tasks.loader import MIN_CLEARANCE
+
+    problem = load_problem("p1")
+    x, y, theta = problem.start[:3]
+    turned = rotate(Polygon(problem.robot.footprint), theta, (0, 0), use_radians=True)
+    foot = translate(turned, x, y)
+    r = 0.2
+    # the centre on the line y = 1 at distance r + gap from the footprint (bisection on shapely)
+    lo, hi = 1.0, 3.0
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        lo, hi = (mid, hi) if foot.distance(Point(mid, 1.0)) < r + gap else (lo, mid)
+    assert foot.distance(Point(hi, 1.0).buffer(r, 256)) == pytest.approx(gap, abs=1e-4)
+    text = edit(P1, NO_OBSTACLES, f"\n[[obstacles]]\ncircle = {{center = [{hi:.9f}, 1.0], "
+                                  f"radius = {r}}}\n")
+    msg = refused(write(tmp_path, text), "field 'start'", "obstacles[0]", f"{MIN_CLEARANCE:g} m")
+    assert "touches" in msg or "penetrates" in msg
+
+
+def test_an_obstacle_a_little_further_than_the_clearance_loads(tmp_path):
+    circle = "\n[[obstacles]]\ncircle = {center = [1.70, 1.0], radius = 0.2}\n"
+    text = edit(P1, NO_OBSTACLES, circle)
+    assert len(load_problem(write(tmp_path, text)).obstacles) == 1
+
+
+# -- family files: the same limits as problem files ------------------------------------------------
+
+FAMILY = 'id = "f"\nproblem = "p2"\n[sampler]\nn_obstacles = [0, 2]\n'
+
+
+def family_refused(path: Path, *needles: str) -> str:
+    from wmm_gym.tasks.families import load_family
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(FileFormatError) as info:
+            load_family(path)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: ") and "\n" not in msg, msg
+    for needle in needles:
+        assert needle in msg, (needle, msg)
+    assert peak < 64 << 20, peak  # far below the 1 GiB bound: refused before anything is built
+    return msg
+
+
+@pytest.mark.parametrize(
+    "text, needles",
+    [
+        (FAMILY + "# " + "x" * MAX_FILE_BYTES + "\n", ["larger than 1048576 bytes"]),
+        (FAMILY + "foo = " + "[" * 100_000 + "]" * 100_000 + "\n", ["nested deeper than"]),
+        (FAMILY + ".".join(["a"] * 20_000) + " = 1\n", ["more parts than"]),
+        (FAMILY.replace("[0, 2]", "[0, 1000000000]"), ["sampler.n_obstacles", "256"]),
+        (FAMILY.replace("[0, 2]", f"[0, {HUGE}]"), ["sampler.n_obstacles"]),
+        (FAMILY + "max_obstacles = 100000000\n", ["sampler.max_obstacles"]),
+        (FAMILY + "attempts = 1000000000\n", ["sampler.attempts", "10000"]),
+        (FAMILY + "clearance = nan\n", ["sampler.clearance", "nan"]),
+        (FAMILY + "start_heading = [0, 1e400]\n", ["sampler.start_heading"]),
+        (FAMILY + "shapes = ['circle', 'circle', 'polygon']\n", ["sampler.shapes"]),
+        ('id = "f"\nproblem = "p2"\n[pools]\ntrain_seed = ' + HUGE + "\n", ["pools.train_seed"]),
+        ('id = "f"\nproblem = "p2"\n[pools]\nseed = 3\n', ["unknown field", "pools.seed"]),
+        ('id = "f\\u001b[31m"\nproblem = "p2"\n', ["field 'id'"]),
+    ],
+    ids=["size", "nesting", "dotted-key", "obstacles", "huge-int", "slots", "attempts", "nan",
+         "heading", "shapes", "seed", "unknown", "control"],
+)
+def test_hostile_family_files_are_refused_naming_the_field(text, needles, tmp_path):
+    msg = family_refused(write(tmp_path, text, "family.toml"), *needles)
+    assert "\x1b" not in msg
+
+
+def test_a_non_utf8_family_file_is_refused(tmp_path):
+    family_refused(write(tmp_path, FAMILY.encode() + b"# \xff\n", "family.toml"), "UTF-8")
