@@ -417,12 +417,13 @@ def single_threaded_children() -> Iterator[None]:
                 os.environ[name] = value
 
 
-def ignore_interrupts() -> None:
+def ignore_interrupts(parent: int | None = None) -> None:
     """Workers leave Ctrl-C to the parent, which stops them (no traceback from each worker).
 
     On Linux a worker also asks to be sent ``SIGTERM`` when its parent dies
     (``prctl(PR_SET_PDEATHSIG)``), so no worker outlives a sweep killed outright (``kill -9``);
-    a sweep stopped by ``SIGTERM`` or Ctrl-C terminates its workers itself."""
+    one whose parent (pid ``parent``) died before the request took effect exits at once. A
+    sweep stopped by ``SIGTERM`` or Ctrl-C terminates its workers itself."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -435,6 +436,8 @@ def ignore_interrupts() -> None:
             libc.prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
         except (OSError, AttributeError):  # no prctl: the parent's clean-up still applies
             pass
+    if parent is not None and os.getppid() != parent:
+        os._exit(1)
 
 
 def spawn_pool(workers: int) -> Any:
@@ -447,6 +450,7 @@ def spawn_pool(workers: int) -> Any:
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=ignore_interrupts,
+        initargs=(os.getpid(),),
     )
 
 

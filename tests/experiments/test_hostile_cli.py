@@ -321,3 +321,223 @@ def test_a_reproduction_folder_is_one_component_whatever_runs_jsonl_says(problem
         label = run_label({"problem": problem, "variant": variant})
         assert (tmp_path / label).resolve().parent == tmp_path.resolve(), label
         assert not label.startswith(".")
+
+
+# --------------------------------------------------------------------------------------------
+# Safe outputs: planted links, reruns, a full disk
+# --------------------------------------------------------------------------------------------
+
+REPO = Path(__file__).resolve().parents[2]
+QUICK_SOLVE = ["--budget", "5", "--optimiser", "random", "--no-refine"]
+
+
+def _copy_run(source: Path, target: Path) -> Path:
+    import shutil
+
+    shutil.copytree(source, target, symlinks=True)
+    return target
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+
+
+def test_show_replaces_links_planted_in_the_folder_and_writes_nothing_through_them(
+    p1_solution, tmp_path, capsys
+):
+    run = _copy_run(p1_solution, tmp_path / "run")
+    victim = tmp_path / "victim.txt"
+    victim.write_text("not yours")
+    planted = sorted(p for p in run.glob("p1_*.png"))
+    assert planted  # the figures show redraws
+    for path in planted:
+        path.unlink()
+        path.symlink_to(victim)
+    assert cli.main(["show", str(run)]) == 0
+    assert victim.read_text() == "not yours"
+    for path in planted:
+        assert path.is_file() and not path.is_symlink()
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(run.glob(".wmm-rpa-staging.*")) and not list(run.glob(".*.tmp"))
+
+
+def test_show_out_a_file_is_refused_and_nothing_is_drawn_beside_it(p1_solution, tmp_path, capsys):
+    run = _copy_run(p1_solution, tmp_path / "run")
+    target = tmp_path / "figs" / "picture.png"
+    target.parent.mkdir()
+    target.write_bytes(b"mine")
+    before = _files(tmp_path)
+    assert cli.main(["show", str(run), "--out", str(target)]) == 2
+    _user_error(capsys, "--out", "picture.png", "is a file, not a folder")
+    assert _files(tmp_path) == before and target.read_bytes() == b"mine"
+
+
+def test_a_solve_rerun_replaces_a_planted_solution_link(p1_solution, tmp_path, capsys):
+    run = tmp_path / "run"
+    run.mkdir()
+    victim = tmp_path / "victim.json"
+    victim.write_text('{"precious": true}')
+    (run / SOLUTION_FILE).symlink_to(victim)
+    (run / "trajectory.csv").symlink_to(victim)
+    assert cli.main(["solve", "p1", *QUICK_SOLVE, "--no-figures", "--out", str(run)]) == 0
+    assert victim.read_text() == '{"precious": true}'
+    record = json.loads((run / SOLUTION_FILE).read_text())
+    assert not (run / SOLUTION_FILE).is_symlink() and record["problem"] == "p1"
+    assert not (run / "trajectory.csv").is_symlink()
+    assert (run / "previous" / SOLUTION_FILE).is_symlink()  # moved aside, not followed
+
+
+def test_a_no_figures_rerun_moves_the_earlier_run_aside(p1_solution, tmp_path, capsys):
+    run = _copy_run(p1_solution, tmp_path / "run")
+    earlier = _snapshot(run)
+    assert any(name.endswith(".png") for name in earlier)
+    assert cli.main(["solve", "p1", *QUICK_SOLVE, "--no-figures", "--out", str(run)]) == 0
+    assert not list(run.glob("*.png"))  # no figure of the earlier run beside the new solution
+    assert _snapshot(run / "previous") == earlier  # every earlier file, byte for byte
+    record = json.loads((run / SOLUTION_FILE).read_text())
+    assert record["optimiser"] == "random" and record["budget"] == 5
+
+
+def test_a_full_disk_while_drawing_keeps_the_solution_and_says_so(
+    p1_solution, tmp_path, monkeypatch, capsys
+):
+    import errno
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", "p1_scene.png")
+
+    monkeypatch.setattr(solution_io, "render_figures", full)
+    run = tmp_path / "run"
+    assert cli.main(["solve", "p1", *QUICK_SOLVE, "--out", str(run)]) == 2
+    err = _user_error(capsys, "no room for the figures", SOLUTION_FILE, "wmm-rpa show")
+    assert "No space left" in err
+    record = solution_io.read_solution(run)  # the search's result is kept, whole
+    assert record["evaluations"] == 5 and not record["interrupted"]
+
+
+def _preexec_file_size_limit(limit: int):
+    def apply() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    return apply
+
+
+@pytest.mark.slow
+def test_a_file_size_limit_is_exit_2_and_the_earlier_solution_stays(p1_solution, tmp_path):
+    """RLIMIT_FSIZE below the size of a solution file: without SIGXFSZ ignored the process
+    would be killed; the write must fail with EFBIG, reported in one line, the complete earlier
+    solution and its figures left as they were, and no temporary file left behind."""
+    run = _copy_run(p1_solution, tmp_path / "run")
+    earlier = _snapshot(run)
+    limit = len(earlier[SOLUTION_FILE]) // 4
+    command = [sys.executable, "-m", "experiments.cli", "solve", "p1", *QUICK_SOLVE,
+               "--out", str(run)]
+    result = subprocess.run(command, capture_output=True, text=True, cwd=REPO, timeout=600,
+                            preexec_fn=_preexec_file_size_limit(limit))
+    assert result.returncode == 2, result.stderr
+    err = result.stderr.strip().splitlines()
+    assert len(err) == 1 and "no room" in err[0] and "File too large" in err[0], err
+    assert _snapshot(run) == earlier
+    assert sorted(p.name for p in run.iterdir()) == sorted(earlier)  # no temporary file left
+
+
+_MARK_SEARCH = """
+import sys
+from pathlib import Path
+from wmm_gym.rpa.evaluator import Evaluator
+real = Evaluator.evaluate
+def evaluate(self, X):
+    Path(sys.argv[1]).touch()
+    return real(self, X)
+Evaluator.evaluate = evaluate
+from experiments import cli
+sys.exit(cli.main(sys.argv[2:]))
+"""
+"""Runs ``wmm-rpa`` with a marker file touched at each evaluator call: the test signals the
+process once the search has begun (no timing involved)."""
+
+
+def _wait_for(predicate, what: str, guard: float = 300.0) -> None:
+    """Poll ``predicate`` until it holds; ``guard`` seconds only bound a hang (no timing)."""
+    deadline = time.monotonic() + guard
+    while not predicate():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+@pytest.mark.slow
+def test_an_interrupted_rerun_keeps_the_complete_earlier_solution(p1_solution, tmp_path):
+    import signal
+
+    run = _copy_run(p1_solution, tmp_path / "run")
+    earlier = _snapshot(run)
+    marker = tmp_path / "searching"
+    command = [sys.executable, "-c", _MARK_SEARCH, str(marker), "solve", "p1", "--budget",
+               "100000000", "--optimiser", "random", "--no-figures", "--out", str(run)]
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        _wait_for(marker.exists, "the search to start")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=300)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert _snapshot(run) == earlier  # the complete solution and its figures, untouched
+    partial = solution_io.read_solution(run / "interrupted")
+    assert partial["interrupted"] and partial["evaluations"] < 100000000
+    assert "kept" in out and "interrupted" in out
+
+
+def _children(pid: int) -> set[int]:
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state not in ("Z", "X")
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc (Linux)")
+@pytest.mark.parametrize("how", ["SIGTERM", "SIGKILL"])
+def test_a_stopped_sweep_leaves_no_worker_running(how, tmp_path):
+    """SIGTERM: the sweep terminates its workers and exits 143; SIGKILL (no clean-up at all):
+    the workers asked the kernel for SIGTERM when their parent dies."""
+    import signal
+
+    command = [sys.executable, "-m", "experiments.cli", "sweep", "--problems", "p1",
+               "--optimisers", "random", "--seeds", "2", "--budget", "100000000",
+               "--workers", "2", "--out", str(tmp_path / "sweep")]
+    log = (tmp_path / "stderr").open("w")  # a file, not a pipe: a survivor cannot hold it open
+    proc = subprocess.Popen(command, cwd=REPO, stdout=subprocess.DEVNULL, stderr=log)
+    try:
+        workers: set[int] = set()
+
+        def two_workers() -> bool:
+            workers.update(p for p in _children(proc.pid) if _alive(p)
+                           and b"spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes())
+            return len(workers) >= 2
+
+        _wait_for(two_workers, "two workers")
+        proc.send_signal(getattr(signal, how))
+        proc.wait(timeout=300)
+    finally:
+        proc.kill()
+        log.close()
+    err = (tmp_path / "stderr").read_text()
+    assert proc.returncode == (143 if how == "SIGTERM" else -signal.SIGKILL), err
+    _wait_for(lambda: not any(_alive(p) for p in workers), "the workers to stop", guard=60)
