@@ -86,8 +86,10 @@ def _option(text: str) -> tuple[str, Any]:
         raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {one_line(text, 80)!r}")
     try:
         json.loads(value, parse_int=str, parse_float=str, parse_constant=str)
-    except (json.JSONDecodeError, RecursionError):
+    except json.JSONDecodeError:
         return name.strip(), value  # not JSON: the text itself (the optimiser checks it)
+    except RecursionError:
+        raise argparse.ArgumentTypeError(f"--option {name.strip()}: nested too deeply") from None
     try:
         parsed = parse_json(value, f"--option {name.strip()}")
     except FileFormatError as exc:

@@ -107,7 +107,7 @@ def parse_seeds(text: str | int) -> tuple[int, ...]:
     except ValueError:  # not integers, too many digits, or beyond the bounds
         seeds = ()
     if not seeds or min(seeds) < 0 or max(seeds) > MAX_SEED or len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds {shown!r}: {expected}")
+        raise ValueError(f"--seeds {shown!r}: {expected}")
     return seeds
 
 

@@ -541,3 +541,198 @@ def test_a_stopped_sweep_leaves_no_worker_running(how, tmp_path):
     err = (tmp_path / "stderr").read_text()
     assert proc.returncode == (143 if how == "SIGTERM" else -signal.SIGKILL), err
     _wait_for(lambda: not any(_alive(p) for p in workers), "the workers to stop", guard=60)
+
+
+# --------------------------------------------------------------------------------------------
+# Sweep folders: hostile runs.jsonl, links, FIFOs, grids beyond bounds
+# --------------------------------------------------------------------------------------------
+
+SWEEP = ["sweep", "--problems", "p1", "--optimisers", "random", "--budget", "5", "--workers", "1"]
+
+
+@pytest.fixture(scope="module")
+def sweep_folder(tmp_path_factory) -> Path:
+    """A sweep folder of one real run (p1, random, seed 0, 5 evaluations)."""
+    out = tmp_path_factory.mktemp("sweep") / "s"
+    assert cli.main([*SWEEP, "--seeds", "1", "--out", str(out)]) == 0
+    return out
+
+
+def _alarm_guard(seconds: int = 120):
+    """Fail instead of hanging if a FIFO blocks (SIGALRM raises in the main thread)."""
+    import signal
+
+    def expired(signum, frame):
+        raise AssertionError("blocked reading a FIFO")
+
+    signal.signal(signal.SIGALRM, expired)
+    signal.alarm(seconds)
+
+
+MALFORMED_ROWS = {
+    # name: (a line of runs.jsonl built from a valid row, a needle of the reason reported)
+    "5000-digit integer": (lambda r: json.dumps(r).replace('"seed": 0', '"seed": ' + "9" * 5000),
+                           "digits"),
+    "Infinity": (lambda r: json.dumps({**r, "T": float("inf")}), "field 'T'"),
+    "T a string": (lambda r: json.dumps({**r, "T": "fast"}), "field 'T'"),
+    "seed a list": (lambda r: json.dumps({**r, "seed": [0]}), "field 'seed'"),
+    "history of strings": (
+        lambda r: json.dumps({**r, "history": {**r["history"], "best_T": ["x"]}}),
+        "history.best_T",
+    ),
+    "history lengths": (
+        lambda r: json.dumps({**r, "history": {**r["history"], "best_T": []}}), "length"
+    ),
+    "deep nesting": (lambda r: "[" * 100_000 + "]" * 100_000, "nested too deeply"),
+    "not an object": (lambda r: "[1, 2]", "not a JSON object"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(MALFORMED_ROWS))
+def test_a_malformed_row_is_skipped_and_reported_not_fatal(name, sweep_folder, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "s"
+    shutil.copytree(sweep_folder, out)
+    runs = out / "runs.jsonl"
+    good = runs.read_text()
+    make, needle = MALFORMED_ROWS[name]
+    bad = make(json.loads(good.splitlines()[0]))
+    runs.write_text(bad + "\n" + good)
+    capsys.readouterr()
+    assert cli.main(["plot", str(out)]) == 0  # the good row is still plotted
+    err = capsys.readouterr().err
+    assert "skipped 1 malformed lines" in err and "line 1" in err and needle in err, err
+    assert runs.read_text() == bad + "\n" + good  # plot only reads
+    assert cli.main([*SWEEP, "--seeds", "1", "--out", str(out)]) == 0  # no rerun needed
+    printed = capsys.readouterr().out
+    assert "0 runs done, 1 already there, 1 corrupt lines dropped" in printed, printed
+    assert runs.read_text() == good  # repaired: the valid row kept as it was
+    assert (out / "runs.rejected.jsonl").read_text() == bad + "\n"  # the dropped line kept
+
+
+def test_a_runs_file_linked_outside_its_folder_is_refused(sweep_folder, tmp_path, capsys):
+    import shutil
+
+    out = tmp_path / "s"
+    shutil.copytree(sweep_folder, out)
+    outside = tmp_path / "elsewhere.jsonl"
+    shutil.move(out / "runs.jsonl", outside)
+    (out / "runs.jsonl").symlink_to(outside)
+    before = outside.read_bytes()
+    assert cli.main([*SWEEP, "--seeds", "2", "--out", str(out)]) == 2
+    _user_error(capsys, "runs.jsonl", "outside its folder")
+    assert cli.main(["plot", str(out)]) == 2
+    _user_error(capsys, "outside its folder")
+    assert outside.read_bytes() == before
+
+
+@pytest.mark.parametrize("kind", ["folder", "fifo"])
+def test_a_folder_or_fifo_in_place_of_runs_jsonl_is_refused(kind, tmp_path, capsys):
+    out = tmp_path / "s"
+    out.mkdir()
+    runs = out / "runs.jsonl"
+    runs.mkdir() if kind == "folder" else os.mkfifo(runs)
+    _alarm_guard()
+    try:
+        assert cli.main(["plot", str(out)]) == 2
+        _user_error(capsys, "runs.jsonl")
+        assert cli.main([*SWEEP, "--seeds", "1", "--out", str(out)]) == 2
+        err = _user_error(capsys, "runs.jsonl")
+    finally:
+        import signal
+
+        signal.alarm(0)
+    assert ("directory" in err) if kind == "folder" else ("FIFO" in err)
+
+
+@pytest.mark.parametrize(
+    "seeds, needle",
+    [("0-1000000000", "at most 10000"), ("1000000000", "[1, 10000]"),
+     ("4294967296-4294967297", "4294967295"), ("9" * 5000, "--seeds")],
+    ids=["range", "count", "beyond", "digits"],
+)
+def test_seeds_beyond_the_bounds_are_refused_before_anything_is_built(seeds, needle, tmp_path,
+                                                                      capsys):
+    tracemalloc.start()
+    code = cli.main([*SWEEP, "--seeds", seeds, "--out", str(tmp_path / "s")])
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert code == 2 and peak < 32 << 20, peak
+    _user_error(capsys, needle)
+    assert not (tmp_path / "s").exists()
+
+
+def test_a_grid_beyond_the_bound_is_refused(tmp_path, capsys):
+    from wmm_gym.tasks import available_problems
+
+    methods, problems = optimisers.available(), available_problems()
+    assert len(problems) * len(methods) * 10_000 > 100_000  # the grid below exceeds the bound
+    args = ["sweep", "--problems", ",".join(problems), "--optimisers", ",".join(methods),
+            "--budget", "5",
+            "--seeds", "0-9999", "--out", str(tmp_path / "s")]
+    assert cli.main(args) == 2
+    _user_error(capsys, "runs; expected at most 100000")
+
+
+@pytest.mark.parametrize(
+    "value, needle",
+    [("1e999", "beyond float"), ("Infinity", "Infinity"),
+     ("[" * 100_000 + "]" * 100_000, "nested too deeply"),
+     ("9" * 30, "digits")],
+    ids=["overflow", "infinity", "deep", "digits"],
+)
+def test_option_values_beyond_the_json_limits_are_refused(value, needle, tmp_path, capsys):
+    args = ["solve", "p1", *QUICK_SOLVE, "--no-figures", "--out", str(tmp_path / "o")]
+    with pytest.raises(SystemExit) as exit_info:  # argparse's own exit: usage, then the error
+        cli.main([*args, "--option", f"sigma={value}"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and "Traceback" not in err, err
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("wmm-rpa solve: error: argument --option: --option sigma")
+    assert needle in last and len(last) < 400, last
+    assert not (tmp_path / "o").exists()
+
+
+def test_train_policy_out_a_file_is_refused(tmp_path, capsys):
+    target = tmp_path / "policy"
+    target.write_text("mine")
+    assert cli.main(["train-policy", "--out", str(target), "--minutes", "0.01"]) == 2
+    _user_error(capsys, "--out", "is a file, not a folder")
+    assert target.read_text() == "mine"
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [(["--split", "9" * 5000], "--split"), (["--seed", "-3"], "--seed"),
+     (["--tasks", "1000000000"], "--tasks"), (["--out", "DIR"], "not a regular file")],
+    ids=["split", "seed", "tasks", "out-folder"],
+)
+def test_solve_pool_arguments_are_checked_before_the_pool_is_built(extra, needle, tmp_path,
+                                                                    capsys, monkeypatch):
+    from wmm_gym.envs import task
+
+    monkeypatch.setattr(task, "TaskPool", lambda *a, **k: pytest.fail("the pool was built"))
+    out = ["--out", str(tmp_path / "pool.jsonl")]
+    extra = [str(tmp_path) if v == "DIR" else v for v in extra]
+    assert cli.main(["solve-pool", "--tasks", "2", "--budget", "5", *out, *extra]) == 2
+    _user_error(capsys, needle)
+
+
+def test_a_reference_that_is_a_fifo_is_refused_without_blocking(tmp_path):
+    from experiments.errors import UserError
+    from experiments.policy import read_references
+
+    fifo = tmp_path / "reference.jsonl"
+    os.mkfifo(fifo)
+    _alarm_guard()
+    try:
+        with pytest.raises(UserError, match="FIFO"):
+            read_references(fifo, "p2")
+    finally:
+        import signal
+
+        signal.alarm(0)
+    (tmp_path / "r.jsonl").write_text('{"index": ' + "9" * 5000 + "}\n")
+    with pytest.raises(UserError, match="line 1.*digits"):
+        read_references(tmp_path / "r.jsonl", "p2")
