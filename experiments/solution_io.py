@@ -26,9 +26,10 @@ from typing import Any
 SOLUTION_FILE = "solution.json"
 """Name of the solution file inside a run directory."""
 
-MAX_SOLUTION_BYTES = 64 << 20
-"""Largest solution file read (64 MiB; a run's history is a few bytes per evaluator call), so
-that a hostile file cannot make the parser take the machine's memory."""
+MAX_SOLUTION_BYTES = 32 << 20
+"""Largest solution file read (32 MiB; a run's history is a few bytes per evaluator call, its
+trajectory a few MiB), so that a hostile file cannot make the parser take the machine's memory
+(with :data:`wmm_gym.fields.MAX_JSON_CONTAINERS`: well under 1 GiB)."""
 
 MAX_DIMENSION = 100_000
 """Longest decision vector ``x`` a solution file may hold."""

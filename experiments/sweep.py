@@ -83,8 +83,8 @@ ROW_SCHEMA: dict[str, tuple[str, bool]] = {
 ROW_KEYS = tuple(name for name, (_, required) in ROW_SCHEMA.items() if required)
 """Keys every valid row has."""
 
-MAX_RUNS_BYTES = 256 << 20
-"""Largest ``runs.jsonl`` read (256 MiB: thousands of runs with their histories), so that a
+MAX_RUNS_BYTES = 128 << 20
+"""Largest ``runs.jsonl`` read (128 MiB: about a thousand runs of long histories), so that a
 hostile file cannot take the machine's memory."""
 
 MAX_ROW_BYTES = 16 << 20

@@ -219,6 +219,12 @@ MAX_INT_DIGITS = 19
 refused before Python converts them (quadratic in the digits, and beyond float's range)."""
 
 
+MAX_JSON_CONTAINERS = 1_000_000
+"""Most arrays and objects in one JSON document (counted as ``[`` and ``{`` bytes before
+parsing): each costs Python about 60 bytes, so a small file of ``[[],[],...`` cannot take
+gigabytes."""
+
+
 class _JSONNumberError(ValueError):
     pass
 
@@ -244,13 +250,19 @@ def _json_constant(text: str) -> float:
 
 
 def parse_json(text: str | bytes, name: str, non_finite: bool = False) -> Any:
-    """Strict JSON within limits: no integer of more than :data:`MAX_INT_DIGITS` digits, bytes
-    that are UTF-8, and (unless ``non_finite``) no NaN, Infinity or number beyond float's
-    range. With ``non_finite`` those become float ``inf`` / ``nan``, for a caller whose schema
-    check then names the field that holds one.
+    """Strict JSON within limits: at most :data:`MAX_JSON_CONTAINERS` arrays and objects, no
+    integer of more than :data:`MAX_INT_DIGITS` digits, bytes that are UTF-8, and (unless
+    ``non_finite``) no NaN, Infinity or number beyond float's range. With ``non_finite`` those
+    become float ``inf`` / ``nan``, for a caller whose schema check then names the field.
 
     Raises ``FileFormatError`` naming ``name`` (and, for malformed JSON, the line and column).
     """
+    raw = text.encode() if isinstance(text, str) else text
+    if raw.count(b"[") + raw.count(b"{") > MAX_JSON_CONTAINERS:
+        raise FileFormatError(
+            f"{name}: more than {MAX_JSON_CONTAINERS} arrays and objects; expected a smaller "
+            "JSON document"
+        )
     hooks: dict[str, Any] = {"parse_int": _json_int}
     if not non_finite:
         hooks.update(parse_float=_json_float, parse_constant=_json_constant)

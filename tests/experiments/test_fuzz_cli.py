@@ -288,3 +288,64 @@ def test_hostile_argument_lists_end_in_exit_2_or_reach_the_search(
         assert all(tmp_path in p.parents for p in new), (args, new)
     assert os.getcwd() == str(cwd)
     assert min(outcomes.values()) >= 10, outcomes  # both kinds of input were tried
+
+
+ROW = {
+    "problem": "p1", "optimiser": "random", "seed": 0, "budget": 5, "variant": "joint",
+    "requested_options": {}, "T": 4.6, "J": 4.6, "cost": 4.6, "feasible": True,
+    "evaluations": 5, "wall_time": 0.5, "x": [0.1, -0.2],
+    "history": {"evaluations": [1, 5], "wall_time": [0.1, 0.5], "best_cost": [5.0, 4.6],
+                "best_T": [5.0, 4.6]},
+}
+ROW_VALUES = [None, True, -1, 0, 2.5, 1e308, "x", [], [None], ["a"], {}, {"a": 1}, [[1]],
+              float("inf"), 10**30]
+
+
+def _mutated_line(rng: np.random.Generator) -> bytes:
+    """A row of runs.jsonl with one to three fields replaced, removed or nested, or its bytes
+    cut, or non-JSON tokens (NaN, huge integers, deep nesting) spliced in."""
+    row = json.loads(json.dumps(ROW))
+    for _ in range(int(rng.integers(1, 4))):
+        key = str(rng.choice(sorted(row)))
+        kind = int(rng.integers(4))
+        if kind == 0:
+            row[key] = ROW_VALUES[int(rng.integers(len(ROW_VALUES)))]
+        elif kind == 1:
+            row.pop(key, None)
+        elif kind == 2 and isinstance(row.get("history"), dict) and row["history"]:
+            name = str(rng.choice(sorted(row["history"])))
+            row["history"][name] = ROW_VALUES[int(rng.integers(len(ROW_VALUES)))]
+        else:
+            row[key] = {"nested": row.get(key)}
+    line = json.dumps(row).encode()
+    splice = int(rng.integers(5))
+    if splice == 0:
+        line = line[: int(rng.integers(len(line)))]
+    elif splice == 1:
+        line = line.replace(b'"T": 4.6', b'"T": NaN')
+    elif splice == 2:
+        line = line.replace(b'"seed": 0', b'"seed": ' + b"9" * int(rng.integers(18, 6000)))
+    elif splice == 3:
+        line = b"[" * 50_000 + b"]" * 50_000
+    return line
+
+
+def test_random_runs_files_never_break_reading(tmp_path):
+    """Whatever the lines, read_runs returns: every kept row fits the schema, every line is a
+    kept row or counted as dropped, and the repair rewrites exactly the kept rows."""
+    rng = np.random.default_rng(11)
+    good = json.dumps(ROW).encode()
+    for case in range(CASES):
+        lines = [good if rng.random() < 0.3 else _mutated_line(rng) for _ in range(4)]
+        path = tmp_path / f"case{case}" / sweep.RUNS_FILE
+        path.parent.mkdir()
+        path.write_bytes(b"\n".join(lines) + b"\n")
+        runs = sweep.read_runs(path)
+        assert all(sweep.row_problem(r) is None for r in runs.rows)
+        nonblank = sum(1 for line in lines if line.strip())
+        assert len(runs.rows) + runs.dropped == nonblank, (case, runs)
+        kept = [json.loads(line) for line in path.read_bytes().splitlines()]
+        assert kept == runs.rows
+        if good in lines:  # the valid row survives whatever came before it
+            assert ROW in runs.rows or any(sweep.row_key(r) == sweep.row_key(ROW)
+                                           for r in runs.rows)

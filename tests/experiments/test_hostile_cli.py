@@ -736,3 +736,17 @@ def test_a_reference_that_is_a_fifo_is_refused_without_blocking(tmp_path):
     (tmp_path / "r.jsonl").write_text('{"index": ' + "9" * 5000 + "}\n")
     with pytest.raises(UserError, match="line 1.*digits"):
         read_references(tmp_path / "r.jsonl", "p2")
+
+
+def test_a_solution_of_millions_of_empty_arrays_is_refused_before_parsing(tmp_path, capsys):
+    """Six MB of ``[],`` would be two million Python lists (over 100 MB) once parsed; the
+    containers are counted first."""
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / SOLUTION_FILE).write_text('{"x": [' + "[]," * 2_000_000 + "[]]}")
+    tracemalloc.start()
+    code = cli.main(["show", str(run)])
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert code == 2 and peak < 64 << 20, peak
+    _user_error(capsys, SOLUTION_FILE, "more than 1000000 arrays and objects")

@@ -16,11 +16,14 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from wmm_gym.fields import FileFormatError, parse_json
 from wmm_gym.model.robot import ROBOTS_DIR, load_robot
 from wmm_gym.tasks import load_problem
+from wmm_gym.tasks.families import FAMILIES_DIR, load_family
 from wmm_gym.tasks.loader import PROBLEMS_DIR
 
 P2 = (PROBLEMS_DIR / "p2.toml").read_text()
+FAMILY_P2 = (FAMILIES_DIR / "p2.toml").read_text()
 WMM2 = (ROBOTS_DIR / "wmm2.toml").read_text()
 HOSTILE = [
     "-1",
@@ -33,6 +36,8 @@ HOSTILE = [
     "inf",
     "-inf",
     "99999999999999999999",
+    "1" + "0" * 400,  # an integer beyond float's range
+    "-" + "9" * 4000,
     '"x"',
     '""',
     '"\\u001b[31m\\n"',
@@ -123,3 +128,55 @@ def test_the_unmutated_files_load(text, tmp_path):
     path = tmp_path / "f.toml"
     path.write_text(text)
     (load_problem if text is P2 else load_robot)(path)
+
+
+@SETTINGS
+@given(data=mutated(FAMILY_P2))
+def test_mutated_family_files(data, tmp_path):
+    """Family files pass the same reading and checks as problem files: any mutation loads or
+    raises a ValueError naming the family file (or the problem file it names)."""
+    path = tmp_path / "family.toml"
+    path.write_bytes(data)
+    _check(lambda: load_family(path), path, PROBLEMS_DIR / "p2.toml")
+
+
+JSON_ATOMS = st.one_of(
+    st.none(), st.booleans(), st.integers(-(10**30), 10**30),
+    st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=8),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    doc=st.recursive(JSON_ATOMS, lambda c: st.lists(c, max_size=4)
+                     | st.dictionaries(st.text(max_size=4), c, max_size=4), max_leaves=20),
+    noise=st.binary(max_size=4),
+)
+def test_parse_json_accepts_exactly_strict_bounded_json(doc, noise):
+    """Oracle: the standard library's parser. A document parses exactly when its text has no
+    non-finite number and no integer of more than 19 digits; whatever the bytes, the only
+    error is a FileFormatError naming the document."""
+    import json
+    import math
+
+    text = json.dumps(doc)
+
+    def bounded(v):
+        if isinstance(v, bool) or v is None or isinstance(v, str):
+            return True
+        if isinstance(v, int):
+            return len(str(abs(v))) <= 19
+        if isinstance(v, float):
+            return math.isfinite(v)
+        items = v.values() if isinstance(v, dict) else v
+        return all(bounded(x) for x in items)
+
+    if bounded(doc):
+        assert parse_json(text, "doc") == json.loads(text)
+    else:
+        with pytest.raises(FileFormatError, match="^doc: "):
+            parse_json(text, "doc")
+    try:
+        parse_json(text.encode()[:-1] + noise, "doc")
+    except FileFormatError as exc:
+        assert str(exc).startswith("doc: ")
