@@ -776,7 +776,7 @@ def cmd_train_policy(args) -> int:
         f"{cfg['algo']} on {cfg['family_id']}: {cfg['steps']} steps in {cfg['train_s']} s "
         f"({state}); {args.out}"
     )
-    return 0
+    return 130 if cfg["interrupted"] else 0  # Ctrl-C: the exit code of every command
 
 
 def cmd_eval_policy(args) -> int:

@@ -594,7 +594,8 @@ def write_run(
 
     - a complete run (``record["interrupted"]`` false), or one in a folder without a complete
       solution: its files replace the earlier run's, which move to ``out/previous/`` (replacing
-      what was there) at the moment the new solution arrives;
+      what was there; an ``out/interrupted/`` of an earlier rerun goes there too) at the moment
+      the new solution arrives;
     - an interrupted run in a folder that holds a complete solution: that one stays, and the
       new files go to ``out/interrupted/``.
 
@@ -616,6 +617,9 @@ def write_run(
             write_json(private / SOLUTION_FILE, record)
             atomic_write(private / TRAJECTORY_CSV, trajectory_csv)
             earlier = [] if keep else run_files(out)
+            stale = out / INTERRUPTED_DIR  # an interrupted rerun's, superseded by this run
+            if not keep and (stale.is_dir() or stale.is_symlink()):
+                earlier.append(stale)
             if earlier:
                 aside = out / PREVIOUS_DIR
                 _empty_folder(aside)

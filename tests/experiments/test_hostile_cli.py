@@ -750,3 +750,23 @@ def test_a_solution_of_millions_of_empty_arrays_is_refused_before_parsing(tmp_pa
     tracemalloc.stop()
     assert code == 2 and peak < 64 << 20, peak
     _user_error(capsys, SOLUTION_FILE, "more than 1000000 arrays and objects")
+
+
+def test_an_interrupted_rerun_goes_beside_a_complete_solution_until_a_complete_one(
+    p1_solution, tmp_path
+):
+    """In process (``stop`` does what Ctrl-C does): the interrupted result goes to
+    DIR/interrupted, the complete one stays; a later complete run moves both aside."""
+    run = _copy_run(p1_solution, tmp_path / "run")
+    earlier = _snapshot(run)
+    written, record = cli.solve("p1", optimiser="random", budget=50, out=run, figures=False,
+                                progress=False, stop=lambda: True)
+    assert record["interrupted"] and written == run / "interrupted"
+    assert _snapshot(run) == earlier
+    assert solution_io.read_solution(written)["evaluations"] < 50
+    written, record = cli.solve("p1", optimiser="random", budget=5, out=run, figures=False,
+                                progress=False, refine=False)
+    assert written == run and not record["interrupted"]
+    assert _snapshot(run / "previous") == earlier
+    assert (run / "previous" / "interrupted" / SOLUTION_FILE).is_file()
+    assert not (run / "interrupted").exists() and not list(run.glob("*.png"))
