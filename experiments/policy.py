@@ -450,7 +450,9 @@ def read_references(path: Path, family_id: str) -> list[dict[str, Any]]:
         try:
             rec = parse_json(line, where)
         except FileFormatError as e:
-            raise UserError(one_line(f"{e}; expected a solve-pool record")) from None
+            why = str(e).removeprefix(f"{where}: ")
+            raise UserError(one_line(f"{where}: not JSON ({why}); expected a solve-pool record")
+                            ) from None
         if not isinstance(rec, dict):
             raise UserError(f"{where}: expected a JSON object (a solve-pool record)")
         for key, kind in _REFERENCE_FIELDS.items():
