@@ -38,6 +38,8 @@ EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+MAX_POOL_TASKS = 100_000
+"""Most tasks of one ``solve-pool`` run."""
 
 
 def default_budget(problem_id: str) -> int:
@@ -615,6 +617,23 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for path in plots.plot_sweep(args.directory):
         print(path)
     return 0
+
+
+def check_pool_arguments(args: argparse.Namespace) -> None:
+    """solve-pool's numbers within bounds and its --out a regular file (or none yet), before
+    the pool is built; ``UserError`` naming the argument."""
+    from experiments.runs import MAX_SEED
+
+    if args.split.isdigit() and (len(args.split) > 19 or int(args.split) > MAX_SEED):
+        raise UserError(one_line(f"--split {args.split[:40]!r}: a pool seed in [0, {MAX_SEED}]"))
+    if not 0 <= args.seed <= MAX_SEED:
+        raise UserError(f"--seed {args.seed}: expected an integer in [0, {MAX_SEED}]")
+    if args.tasks > MAX_POOL_TASKS:
+        raise UserError(f"--tasks {args.tasks}: expected at most {MAX_POOL_TASKS} tasks")
+    out = Path(args.out)
+    if (out.exists() or out.is_symlink()) and not out.is_file():
+        raise UserError(one_line(f"--out {str(out)!r}: not a regular file; expected the "
+                                 "JSON-lines file to append the records to"))
 
 
 def cmd_list(args: argparse.Namespace) -> int:

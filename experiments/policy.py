@@ -810,28 +810,6 @@ def cmd_eval_policy(args) -> int:
     return 0
 
 
-def _check_pool_arguments(args) -> None:
-    """solve-pool's numbers within bounds and its --out a regular file (or none yet), before
-    the pool is built; ``UserError`` naming the argument."""
-    from experiments.errors import UserError, one_line
-    from experiments.runs import MAX_SEED
-
-    if args.split.isdigit() and (len(args.split) > 19 or int(args.split) > MAX_SEED):
-        raise UserError(one_line(f"--split {args.split[:40]!r}: a pool seed in [0, {MAX_SEED}]"))
-    if not 0 <= args.seed <= MAX_SEED:
-        raise UserError(f"--seed {args.seed}: expected an integer in [0, {MAX_SEED}]")
-    if args.tasks > MAX_POOL_TASKS:
-        raise UserError(f"--tasks {args.tasks}: expected at most {MAX_POOL_TASKS} tasks")
-    out = Path(args.out)
-    if (out.exists() or out.is_symlink()) and not out.is_file():
-        raise UserError(one_line(f"--out {str(out)!r}: not a regular file; expected the "
-                                 "JSON-lines file to append the records to"))
-
-
-MAX_POOL_TASKS = 100_000
-"""Most tasks of one ``solve-pool`` run."""
-
-
 def cmd_solve_pool(args) -> int:
     from experiments.errors import UserError, user_input
     from optimisers import available
@@ -844,7 +822,9 @@ def cmd_solve_pool(args) -> int:
         raise UserError(f"--split must be train, test or a pool seed, got {args.split!r}")
     with user_input(f"--family {args.family!r}"):
         _family_id(args.family)
-    _check_pool_arguments(args)
+    from experiments.cli import check_pool_arguments
+
+    check_pool_arguments(args)
     solve_pool(
         args.family, args.split, args.tasks, args.optimiser, args.budget, args.seed, args.out
     )
