@@ -68,7 +68,9 @@ def atomic_save(path: Path | str, write: Callable[[Path], object]) -> Path:
     fresh temporary file beside ``path``); then fsync it and rename it over ``path``.
 
     A link at ``path`` is replaced, never written through; when ``write`` fails (a full disk,
-    Ctrl-C) the temporary file is removed and ``path`` is left as it was.
+    Ctrl-C) the temporary file is removed and ``path`` is left as it was. The temporary name
+    ends in ``.tmp``: a writer that infers the format from the name must be told it
+    (``fig.savefig(tmp, format="png")``).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
