@@ -538,3 +538,46 @@ def test_hostile_family_files_are_refused_naming_the_field(text, needles, tmp_pa
 
 def test_a_non_utf8_family_file_is_refused(tmp_path):
     family_refused(write(tmp_path, FAMILY.encode() + b"# \xff\n", "family.toml"), "UTF-8")
+
+
+# -- safe writes (wmm_gym.files) ------------------------------------------------------------------
+
+
+def test_atomic_writes_replace_a_planted_link_and_a_failed_write_changes_nothing(tmp_path):
+    from wmm_gym import files
+
+    victim = tmp_path / "victim"
+    victim.write_text("theirs")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "result.json").symlink_to(victim)
+    files.atomic_write(out / "result.json", b"ours")
+    assert victim.read_text() == "theirs" and (out / "result.json").read_bytes() == b"ours"
+    assert not (out / "result.json").is_symlink()
+
+    def full(tmp: Path) -> None:
+        tmp.write_bytes(b"half")
+        raise OSError(28, "No space left on device")
+
+    with pytest.raises(OSError) as info:
+        files.atomic_save(out / "result.json", full)
+    assert files.is_disk_full(info.value)
+    assert (out / "result.json").read_bytes() == b"ours"
+    assert sorted(p.name for p in out.iterdir()) == ["result.json"]  # no temporary file left
+
+
+def test_a_failed_drawing_in_a_staging_folder_publishes_nothing(tmp_path):
+    from wmm_gym import files
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "a.png").write_bytes(b"earlier")
+    with pytest.raises(KeyboardInterrupt), files.staged(out) as private:
+        (private / "a.png").write_bytes(b"new")
+        raise KeyboardInterrupt
+    assert sorted(p.name for p in out.iterdir()) == ["a.png"]
+    assert (out / "a.png").read_bytes() == b"earlier"
+    with files.staged(out) as private:
+        (private / "a.png").write_bytes(b"new")
+        (private / "b.png").write_bytes(b"b")
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == {"a.png": b"new", "b.png": b"b"}
