@@ -5,9 +5,10 @@ Shapes (docs/model.md, "Obstacles and workspace" and each robot's collision shap
 Every body and obstacle is a *vertical prism*: a convex floor footprint times a height interval.
 
 - the platform: ``robot.footprint`` (convex polygon in P) x ``robot.platform_height``;
-- arm link j: the capsule of radius ``capsule_radius`` around the segment ``capsule_start`` ..
-  ``capsule_end`` of link frame j, taken as its 2-D projection (a stadium) times the segment's
-  z range +- the radius (exact for the planar arms, conservative for tilted links);
+- each capsule (:class:`~wmm_gym.model.robot.Body`: a segment swept by a sphere) of every arm
+  link (a link may have several) and of the platform (``platform_bodies``, fixed in P), taken
+  as its 2-D projection (a stadium) times the segment's z range +- the radius (exact for the
+  planar arms, conservative for tilted links);
 - an obstacle: a convex polygon or a circle times ``z_min .. z_max``. A floor-standing obstacle
   (``z_min <= 0``) reaches down for ever: a body can only leave it sideways or over the top.
 
@@ -24,17 +25,21 @@ penetration depth of convex polygons and segments, vertex-edge distances when se
 point-segment distances for circles and capsules.
 
 The floor [0, W] x [0, H]: ``floor_margin`` is the smallest distance of any body to the walls
-(negative: that far outside), and for arm links also to the ground plane z = 0 (the platform
-stands on it). Self-collision: each link not attached to the platform (links 2..na) against the
-platform prism, and non-adjacent links against each other as true 3-D capsules; pairs that can
-never meet (the planar arms at z = 0.65 above a platform 0.45 m tall) are left out once.
+(negative: that far outside), and for the links' capsules also to the ground plane z = 0 (the
+platform stands on it). Self-collision: every body of every pair of rigid parts (the platform,
+each link) that are neither adjacent (one joint between them) nor disabled
+(``robot.disabled_pairs``, by :func:`~.self_pairs.link_names`;
+:func:`~.self_pairs.find_disabled_pairs` finds those always in contact): capsules against the
+platform prism, and against each other as true 3-D capsules; pairs whose heights never change
+and never meet (the planar arms at z = 0.65 above a platform 0.45 m tall) are left out once.
 
 Between samples: growth, then sub-steps where in doubt
 ------------------------------------------------------
 Between two consecutive samples ``q_k``, ``q_k+1`` the configuration is taken to move linearly.
-Then every point of body b moves at most ``L_b = |dxy| + sum_i |dW_i| c_i,b``: ``dW_i`` the
-increments of the angles of groups of parallel axes accumulated along the chain (for the planar
-arms the world headings theta, theta + qa_1, ...), ``c_i,b`` static lengths (the distances
+Then every point of body b moves at most ``L_b = |dxy| + sum_i |dW_i| c_i,b + sum_j |dqa_j|``:
+``dW_i`` the increments of the angles of groups of parallel revolute axes accumulated along the
+chain (for the planar arms the world headings theta, theta + qa_1, ...), ``dqa_j`` the slides of
+the prismatic joints before b, ``c_i,b`` static lengths (the distances
 between parallel axes, bounds on body points' distances to an axis;
 :func:`.motion.reach_coefficients`), refined per step for a spatial arm. Each point is within
 ``L_b / 2`` of where it is at the nearer sample, so the motion is collision-free if both
@@ -83,9 +88,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from wmm_gym.geometry.bodies import Capsule, Platform, pair_clearance, take
-from wmm_gym.geometry.chain import ArmChain, arm_chain, capsule_endpoints, planar_link_z_ranges
+from wmm_gym.geometry.chain import ArmChain, arm_chain, capsule_endpoints, capsule_layout
 from wmm_gym.geometry.distances import segment_segment_3d
 from wmm_gym.geometry.motion import growth, reach_coefficients, steps
+from wmm_gym.geometry.self_pairs import body_names, self_checks
 from wmm_gym.geometry.shapes import ConvexPolygon, Prism, rows_of, stack
 from wmm_gym.geometry.shapes import Scene as Problem
 
@@ -116,8 +122,8 @@ class CollisionReport:
     Attributes
     ----------
     obstacle_margin : (B,) smallest clearance over samples, bodies and obstacles, at most ``cap``.
-    floor_margin : (B,) smallest distance of any body to the floor's walls (and of the links to
-        the ground plane); negative: outside by that much.
+    floor_margin : (B,) smallest distance of any body to the floor's walls (and of the links'
+        capsules to the ground plane); negative: outside by that much.
     self_margin : (B,) smallest clearance between bodies of the robot, at most ``cap``.
     margin : (B,) the smallest of the three.
     collides : (B,) bool, ``margin < 0`` (NaN inputs count as colliding).
@@ -159,28 +165,6 @@ class ConfigurationMargin:
 # -------------------------------------------------------------------------------------------
 # The prepared geometry of one problem
 # -------------------------------------------------------------------------------------------
-def _self_checks(robot) -> tuple[tuple[int, ...], tuple[tuple[int, int], ...]]:
-    """Links (0-based) checked against the platform, and non-adjacent link pairs checked
-    against each other; for a planar robot those whose height ranges never meet are left out."""
-    na = robot.na
-    fp_h = (float(robot.platform_height[0]), float(robot.platform_height[1]))
-    z_planar = planar_link_z_ranges(robot) if robot.is_planar else None
-    self_platform = []
-    for j in range(1, na):  # link 1 (index 0) is attached to the platform
-        if z_planar is not None and (z_planar[j][0] > fp_h[1] or z_planar[j][1] < fp_h[0]):
-            continue  # never at the platform's heights
-        self_platform.append(j)
-    self_pairs = []
-    for i in range(na):
-        for j in range(i + 2, na):
-            if z_planar is not None and (
-                z_planar[i][0] > z_planar[j][1] or z_planar[j][0] > z_planar[i][1]
-            ):
-                continue
-            self_pairs.append((i, j))
-    return tuple(self_platform), tuple(self_pairs)
-
-
 class CollisionModel:
     """The collision test of one problem, its geometry prepared once.
 
@@ -198,15 +182,18 @@ class CollisionModel:
     Attributes
     ----------
     problem : the problem.
-    body_names : ``("platform", "link 1", ...)``, the bodies' order in every result.
+    body_names : ``("platform", "link 1", ...)``, the bodies' order in every result: the
+        footprint prism, then the capsules (:func:`~.self_pairs.body_names`).
     floor : (W, H) of the floor [0, W] x [0, H] (m).
     obstacles : tuple of :class:`~.shapes.Prism`, in the order of ``problem.obstacles``.
     footprint, fp_height, platform_prism : the platform's footprint in P
         (:class:`~.shapes.ConvexPolygon`), its height range (m) and both as a prism (the
         obstacle the links are checked against for self-collision).
+    capsules : ``(owner, body)`` of every capsule (:func:`~.chain.capsule_layout`: the links'
+        bodies, then the platform's), ``radii`` theirs.
     reach : :class:`~.motion.Reach`, the motion-bound coefficients.
-    self_platform, self_pairs : links (0-based) checked against the platform, and link pairs
-        checked against each other.
+    self_platform, self_pairs : capsules (indices into ``capsules``) checked against the
+        platform prism, and capsule pairs checked against each other.
     """
 
     def __init__(self, problem: Problem):
@@ -220,10 +207,11 @@ class CollisionModel:
         h0, h1 = self.fp_height
         self.platform_prism = Prism(self.footprint, 0.0, 0.0, 0.0, self.footprint.aabb, h0, h1,
                                     False)
-        self.links = robot.links
+        self.capsules = capsule_layout(robot)
+        self.radii = tuple(body.radius for _, body in self.capsules)
         self.reach = reach_coefficients(robot)
-        self.self_platform, self.self_pairs = _self_checks(robot)
-        self.body_names = ("platform",) + tuple(f"link {j + 1}" for j in range(robot.na))
+        self.self_platform, self.self_pairs = self_checks(robot)
+        self.body_names = body_names(robot)
 
     # -- public --------------------------------------------------------------------------------
     def margins(
@@ -496,29 +484,29 @@ def _lower(running: np.ndarray, idx, values: np.ndarray) -> None:
 
 
 def _place(model: CollisionModel, qT: np.ndarray, chain: ArmChain) -> list:
-    """The platform and each link's capsule placed at the configurations ``qT`` (3 + na, n)."""
+    """The platform and each capsule placed at the configurations ``qT`` (3 + na, n)."""
     x, y = qT[0], qT[1]
     c, s = np.cos(qT[2]), np.sin(qT[2])
     bodies = [Platform.make(x, y, c, s, model.footprint, model.fp_height)]
-    for j, lk in enumerate(model.links):
-        (apx, apy, az), (bpx, bpy, bz) = chain.a[j], chain.b[j]
+    for k, r in enumerate(model.radii):
+        (apx, apy, az), (bpx, bpy, bz) = chain.a[k], chain.b[k]
         ax, ay = x + c * apx - s * apy, y + s * apx + c * apy
         bx, by = x + c * bpx - s * bpy, y + s * bpx + c * bpy
-        bodies.append(Capsule.make(ax, ay, bx, by, az, bz, lk.capsule_radius))
+        bodies.append(Capsule.make(ax, ay, bx, by, az, bz, r))
     return bodies
 
 
 def _floor_rows(model: CollisionModel, bodies, grow, raw: np.ndarray, track: bool):
     """Floor margins (n,) of the grown bodies: the walls (exact from the bounding boxes of
-    convex bodies), the ground for links; lowers ``raw`` in place. With ``track`` also the
-    closest body per row."""
+    convex bodies), the ground for the links' capsules; lowers ``raw`` in place. With ``track``
+    also the closest body per row."""
     W, H = model.floor
     n = raw.shape[0]
     floor, floor_body = None, (np.zeros(n, dtype=int) if track else None)
     for b, body in enumerate(bodies):
         xlo, xhi, ylo, yhi = body.aabb
         m = np.minimum(np.minimum(xlo, W - xhi), np.minimum(ylo, H - yhi))
-        if b > 0:
+        if b > 0 and model.capsules[b - 1][0] > 0:  # a link's, not fixed on the platform
             m = np.minimum(m, body.z[0])
         np.minimum(raw, m, out=raw)
         m -= grow[b]
@@ -607,17 +595,15 @@ def _slots(scenes) -> list[tuple[int, Prism, np.ndarray | None]]:
 
 
 def _self_rows(model: CollisionModel, chain: ArmChain, delta_rel, cap: float, raw: np.ndarray):
-    """Self-collision margins (n,), in P, at most ``cap``: links against the platform prism and
-    non-adjacent links against each other (3-D capsules), grown by ``delta_rel`` (na, n) or
-    not (None); lowers ``raw`` in place."""
+    """Self-collision margins (n,), in P, at most ``cap``: capsules against the platform prism
+    and against each other (3-D capsules), as :func:`_self_checks` pairs them, grown by
+    ``delta_rel`` (nc, n) or not (None); lowers ``raw`` in place."""
     n = raw.shape[0]
     slf = np.full(n, cap)
     h0, h1 = model.fp_height
     for j in model.self_platform:
         (apx, apy, az), (bpx, bpy, bz) = chain.a[j], chain.b[j]
-        link = Capsule.make(
-            *(_full(v, n) for v in (apx, apy, bpx, bpy)), az, bz, model.links[j].capsule_radius
-        )
+        link = Capsule.make(*(_full(v, n) for v in (apx, apy, bpx, bpy)), az, bz, model.radii[j])
         dr = 0.0 if delta_rel is None else delta_rel[j]
         dz = np.maximum(h0 - (link.z[1] + dr), (link.z[0] - dr) - h1)
         m, u = pair_clearance(link, None, model.platform_prism, dr, dz, slf)
@@ -625,7 +611,7 @@ def _self_rows(model: CollisionModel, chain: ArmChain, delta_rel, cap: float, ra
         np.minimum(raw, u, out=raw)
     for i, j in model.self_pairs:
         d = segment_segment_3d(chain.a[i], chain.b[i], chain.a[j], chain.b[j])
-        d = np.broadcast_to(d, (n,)) - model.links[i].capsule_radius - model.links[j].capsule_radius
+        d = np.broadcast_to(d, (n,)) - model.radii[i] - model.radii[j]
         np.minimum(raw, d, out=raw)
         if delta_rel is not None:
             d = d - delta_rel[i] - delta_rel[j]
@@ -645,8 +631,8 @@ def _rows(
 ) -> _Rows:
     """Clearances of n configurations ``qT`` (3 + na, n).
 
-    ``delta`` (1 + na, n) growth of each body (platform, links) or None; ``delta_rel`` (na, n)
-    growth of each link relative to the platform (self-collision) or None; ``track``: also
+    ``delta`` (nb, n) growth of each body (footprint, capsules) or None; ``delta_rel`` (nb - 1,
+    n) growth of each capsule relative to the platform (self-collision) or None; ``track``: also
     return which obstacle and bodies are closest; ``chain``: the arm chain of these rows if
     already computed; ``scenes`` the obstacles of each group of rows (:func:`_obstacle_rows`).
     """
@@ -730,7 +716,8 @@ def motion_bounds(problem: Problem, q: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
     Returns
     -------
-    step : (B, S - 1, 1 + na) bound ``L`` for each body (platform, link 1..na), in W (m).
-    step_rel : (B, S - 1, na) the same for each link relative to the platform (m).
+    step : (B, S - 1, nb) bound ``L`` for each body (``body_names``: the footprint, then the
+        capsules), in W (m).
+    step_rel : (B, S - 1, nb - 1) the same for each capsule relative to the platform (m).
     """
     return CollisionModel(problem).motion_bounds(q)
