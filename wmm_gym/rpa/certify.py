@@ -44,6 +44,7 @@ import numpy as np
 
 from wmm_gym.model import dynamics
 from wmm_gym.rpa import clipping
+from wmm_gym.rpa.constraints import stability_terms
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles
 from wmm_gym.tasks.problem import Problem
 
@@ -107,8 +108,8 @@ class Certifier:
     problem : the problem as the evaluator evaluates it (after decimation): its robot, limits,
         cost and stability flag.
     parametrisation : the evaluator's :class:`Parametrisation`.
-    H_scale : normaliser of the stability excess (the evaluator's ``a^2 b^2 (M g)^2``, so that it
-        reads as -Phi).
+    H_scale : normaliser of the stability excess (the evaluator's,
+        :func:`~wmm_gym.rpa.constraints.stability_scale`, so that it reads as -Phi).
     """
 
     def __init__(self, problem: Problem, parametrisation: Parametrisation, H_scale: float):
@@ -152,7 +153,7 @@ class Certifier:
                                coef.D_tau * uu + coef.Q_tau], axis=2)  # fmt: skip
         e = self._over(vals, slice(None))
         if self.stability:
-            H = self._stability(coef.H0, coef.H2, coef.H4, u[:, None])
+            H = self._stability(*stability_terms(coef), u[:, None])
             e = np.concatenate([e, H[..., None]], axis=2)
         return e
 
@@ -164,7 +165,11 @@ class Certifier:
         return np.where(self._inv_ref[c] > 0, e, -np.inf)
 
     def _stability(self, H0, H2, H4, u) -> np.ndarray:
-        """The stability channel's excess -H / H_scale at u (broadcasting)."""
+        """The stability channel's excess -H / H_scale at u (broadcasting against (M, P)); a
+        polygon region's terms (M, P, k) give the largest over the edges."""
+        if H0.ndim == 3:
+            u = u[..., None]
+            return (-(H0 + (H2 + H4 * u) * u) / self.H_scale).max(axis=2)
         return -(H0 + (H2 + H4 * u) * u) / self.H_scale
 
     def channel_excess(self, coef, u: np.ndarray, channels: np.ndarray) -> np.ndarray:
@@ -188,7 +193,7 @@ class Certifier:
             out[r] = self._over(v, channels[r, None])
         r = np.flatnonzero(block == 3)
         if r.size:
-            out[r] = self._stability(coef.H0[r], coef.H2[r], coef.H4[r], uu[r])
+            out[r] = self._stability(*(h[r] for h in stability_terms(coef)), uu[r])
         return out
 
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
@@ -293,7 +298,7 @@ class Certifier:
     def _clip(self, base, extra) -> clipping.ClipResult:
         coef = base if extra is None else _join(base, extra)
         checks = coef.D_tau.shape[1] - self.par.xi.size
-        H = (coef.H0, coef.H2, coef.H4) if self.stability else None
+        H = stability_terms(coef) if self.stability else None
         return self._clipper(checks)(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self.H_scale
         )
@@ -309,7 +314,7 @@ def base_coefficients(robot, prof: Profiles, knots: Profiles) -> dynamics.Dynami
 
 def coefficient_rows(coef, rows: np.ndarray) -> _Joined:
     """Rows ``rows`` of dynamics coefficients (what clipping and the excess read)."""
-    return _Joined(**{k: getattr(coef, k)[rows] for k in _COEFFICIENTS})
+    return _Joined(**{k: getattr(coef, k)[rows] for k in _fields(coef)})
 
 
 def _scatter(rows: np.ndarray, values: np.ndarray, B: int) -> np.ndarray:
@@ -329,21 +334,24 @@ def _padded(extra, real: np.ndarray, base) -> _Joined:
     rows with fewer located points) exact copies of each row's first grid sample: a repeated
     sample changes no window, so a row's T does not depend on the other rows of the batch."""
     out = {}
-    for k in _COEFFICIENTS:
+    for k in _fields(extra):
         e, b0 = getattr(extra, k), getattr(base, k)[:, :1]
         mask = real.reshape(real.shape + (1,) * (e.ndim - 2))
         out[k] = np.where(mask, e, b0)
     return _Joined(**out)
 
 
-_COEFFICIENTS = ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4")
+_COEFFICIENTS = ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4", "G0", "G2")
+
+
+def _fields(coef) -> tuple[str, ...]:
+    """The fields of ``coef`` that clipping and excess read (G0, G2 of a polygon region)."""
+    return tuple(k for k in _COEFFICIENTS if getattr(coef, k, None) is not None)
 
 
 def _join(a: dynamics.DynamicsCoefficients, b: dynamics.DynamicsCoefficients):
     """The coefficients of two sample sets side by side (only what clipping and excess read)."""
-    return _Joined(
-        **{k: _cat(getattr(a, k), getattr(b, k)) for k in _COEFFICIENTS}
-    )  # fmt: skip
+    return _Joined(**{k: _cat(getattr(a, k), getattr(b, k)) for k in _fields(a)})
 
 
 @dataclass(frozen=True)
@@ -355,6 +363,8 @@ class _Joined:
     H0: np.ndarray
     H2: np.ndarray
     H4: np.ndarray
+    G0: np.ndarray | None = None
+    G2: np.ndarray | None = None
 
 
 #: the kind of bound of each channel block, in :meth:`Certifier.excess` order

@@ -216,7 +216,12 @@ def _check_arrays(S: int, n: int, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=
         if len(H) != 3:
             raise ValueError(f"H must be (H0, H2, H4) or None, got {len(H)} arrays")
         names = ("H0", "H2", "H4")
-        H = tuple(_batch(k, h, shape[:2], "(B, S)") for k, h in zip(names, H, strict=True))
+        hshape = np.shape(H[0])
+        if len(hshape) == 3 and hshape[:2] == shape[:2]:  # a polygon region: (B, S, k)
+            what, hshape = "(B, S, k)", tuple(hshape)
+        else:
+            what, hshape = "(B, S)", shape[:2]
+        H = tuple(_batch(k, h, hshape, what) for k, h in zip(names, H, strict=True))
         if H_scale is not None:
             hs = _stability_scale(H, H_scale)
             if not (np.isfinite(hs).all() and np.all(hs > 0.0)):
@@ -225,15 +230,17 @@ def _check_arrays(S: int, n: int, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=
 
 
 def _stability_scale(H, H_scale) -> np.ndarray:
-    """(B, S) normaliser of the stability excess: H_scale (scalar, (B,) or (B, S)) broadcast, or
-    by default each candidate's largest |H0| (1 where H0 = 0)."""
+    """(B, S) (or (B, S, k) for a polygon region) normaliser of the stability excess: H_scale
+    (scalar, (B,) or (B, S)) broadcast, or by default each candidate's largest |H0| (1 where
+    H0 = 0)."""
     shape = H[0].shape
     if H_scale is None:
-        m = np.abs(H[0]).max(axis=1, keepdims=True)
+        m = np.abs(H[0]).reshape(shape[0], -1).max(axis=1)
+        m = m.reshape((-1,) + (1,) * (len(shape) - 1))
         return np.broadcast_to(np.where(m > 0.0, m, 1.0), shape)
     hs = np.asarray(H_scale, dtype=float)
-    if hs.ndim == 1:
-        hs = hs[:, None]
+    if hs.ndim >= 1:
+        hs = hs.reshape(hs.shape + (1,) * (len(shape) - hs.ndim))
     try:
         return np.broadcast_to(hs, shape)
     except ValueError:
@@ -357,10 +364,12 @@ class Clipper:
         nu_xi, nu_xixi : (B, S, n) xi-derivatives of the actuated joint positions (rad), so that
             velocities are nu_xi / T and accelerations nu_xixi / T^2.
         D_tau, Q_tau : (B, S, n) torque coefficients (N m), tau = D_tau / T^2 + Q_tau, eq. (14).
-        H : (H0, H2, H4), each (B, S), stability H0 + H2 / T^2 + H4 / T^4 >= 0, eq. (20); None
-            when stability is off.
+        H : (H0, H2, H4), each (B, S), stability H0 + H2 / T^2 + H4 / T^4 >= 0, eq. (20); for
+            a polygon region (G0, G2, 0), each (B, S, k), one term per sample and edge
+            (:func:`wmm_gym.rpa.constraints.stability_terms`); None when stability is off.
         H_scale : scalar, (B,) or (B, S) > 0, normaliser of the stability excess and margin
-            (e.g. a^2 b^2 Q_Fz^2, so that they read as Phi); default the candidate's max |H0|.
+            (e.g. a^2 b^2 Q_Fz^2, so that they read as Phi:
+            :func:`wmm_gym.rpa.constraints.stability_scale`); default the candidate's max |H0|.
 
         Returns
         -------

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from wmm_gym.model import dynamics
 from wmm_gym.rpa import excess as ex
 from wmm_gym.rpa.windows import (
     extremes,
@@ -50,7 +51,6 @@ from wmm_gym.rpa.windows import (
 
 if TYPE_CHECKING:  # for annotations only: these modules import this one or sit above it
     from wmm_gym.geometry.collision import CollisionReport
-    from wmm_gym.model.dynamics import DynamicsCoefficients
     from wmm_gym.rpa.profiles import Profiles
     from wmm_gym.tasks.problem import Problem
 
@@ -124,8 +124,11 @@ class Coefficients:
         return self.D2[rows] * b.t_iref_f, (Q - b.t_hi_f) * b.t_iref_f, (b.t_lo_f - Q) * b.t_iref_f
 
     def stability_terms(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(H0, H2, H4) / H_scale (R, S): sample s's stability excess is -(H0 + H2 u + H4 u^2)."""
-        return tuple(h[rows] / self.H_scale[rows] for h in self.H)
+        """(H0, H2, H4) / H_scale (R, S'): term s's stability excess is -(H0 + H2 u + H4 u^2);
+        S' = S for the ellipse, S k for a polygon of k edges (one linear term per sample and
+        edge, H4 = 0; :func:`stability_terms`)."""
+        out = tuple(h[rows] / self.H_scale[rows] for h in self.H)
+        return out if out[0].ndim == 2 else tuple(h.reshape(h.shape[0], -1) for h in out)
 
 
 @dataclass
@@ -141,7 +144,7 @@ class Stages:
     problem: Problem
     profiles: Profiles
     collision: CollisionReport
-    dynamics: DynamicsCoefficients
+    dynamics: dynamics.DynamicsCoefficients
     clip: Any  # the clipping.ClipResult (clipping builds on this module: not imported here)
 
 
@@ -376,7 +379,10 @@ class Torque(TimeScaling):
 
 class Stability(TimeScaling):
     """Eqs. (20), (21): H0 + H2 u + H4 u^2 >= 0 per sample, normalised by H_scale: a union of at
-    most two intervals per sample, of k windows over the samples."""
+    most two intervals per sample, of k windows over the samples. For a convex polygon region
+    (``robot.stability_polygon``) the terms are per sample and edge, G0 + G2 u >= 0 (H4 = 0,
+    arrays (B, S, k); :func:`wmm_gym.model.dynamics.polygon_edges`): half-lines in u, whose
+    intersection is one window."""
 
     search: ClassVar[str] = "quadratics"
     single: ClassVar[bool] = False
@@ -385,14 +391,35 @@ class Stability(TimeScaling):
         return c.H is not None
 
     def windows(self, c):
-        """(u windows (B, K, 2), the per-sample sets of :func:`quadratic_sets`)."""
-        sets = quadratic_sets(c.H[2], c.H[1], c.H[0])
+        """(u windows (B, K, 2), the per-term sets of :func:`quadratic_sets`): for a polygon
+        region each sample's edges give half-lines in u, so one window."""
+        H0, H2, H4 = (h.reshape(h.shape[0], -1) for h in c.H)
+        sets = quadratic_sets(H4, H2, H0)
         return stability_windows(*sets)[0], sets
 
     def excess(self, c, u):
-        H0, H2, H4 = c.stability_terms(slice(None))
-        uu = u[:, None]
-        return -(H0 + uu * (H2 + uu * H4))
+        """(B, S) the largest excess of each sample (over the edges of a polygon region)."""
+        H0, H2, H4 = c.H
+        uu = u.reshape((-1,) + (1,) * (H0.ndim - 1))
+        e = -(H0 + uu * (H2 + uu * H4)) / c.H_scale
+        return e if e.ndim == 2 else e.max(axis=2)
+
+    def collocation_rows(self, robot, F, N) -> tuple[list, list[float], list[float]]:
+        """The condition at one point of the collocation as rows (expressions, lo, hi), on the
+        total force F and moment N about the MSP (3-vectors of numbers or CasADi symbols, P's
+        axes, at the point's own speeds): the ellipse's H form of eq. (20) scaled by
+        (a b M g)^2 and F_z / (M g) >= 0; for a polygon region each edge's G_i scaled by
+        M g times the region's size (F_z >= 0 follows)."""
+        mg = robot.total_mass * dynamics.G
+        edges = dynamics.polygon_edges(robot)
+        if edges is None:
+            a2, b2 = robot.zmp_a**2, robot.zmp_b**2
+            H = (a2 * b2 * F[2] ** 2 - a2 * N[1] ** 2 - b2 * N[0] ** 2) / stability_scale(robot)
+            return [H, F[2] / mg], [0.0, 0.0], [np.inf, np.inf]
+        scale = stability_scale(robot)
+        rows = [(float(h) * F[2] + float(nx) * N[1] - float(ny) * N[0]) / scale
+                for nx, ny, h in zip(edges.nx, edges.ny, edges.h, strict=True)]  # fmt: skip
+        return rows, [0.0] * len(rows), [np.inf] * len(rows)
 
     def excess_fn(self, c, rows):
         r = slice(None) if rows is None else rows
@@ -428,6 +455,28 @@ class EnergyPerTime(TimeScaling):
         e0, e2, e4 = c.E[rows].T
         fl, cp, _, _ = quadratic_sets(-e4, -e2, c.bounds.et_max * (1.0 + v0) - e0)
         return np.minimum(fl, u0), np.maximum(cp, u0)
+
+
+def stability_terms(coef) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The stability terms of dynamics coefficients (a
+    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` or anything with its fields): the
+    ellipse's (H0, H2, H4) (B, S), or a polygon region's (G0, G2, 0) (B, S, k)."""
+    G0 = getattr(coef, "G0", None)
+    if G0 is None:
+        return coef.H0, coef.H2, coef.H4
+    return G0, coef.G2, np.broadcast_to(0.0, G0.shape)
+
+
+def stability_scale(robot) -> float:
+    """The normaliser of the stability terms, so that their excess reads as -Phi: the ellipse's
+    (a b M g)^2, a polygon region's M g times its size
+    (:class:`~wmm_gym.model.dynamics.PolygonEdges`: the excess is then how far the ZMP is out
+    over that size)."""
+    mg = robot.total_mass * dynamics.G
+    edges = dynamics.polygon_edges(robot)
+    if edges is None:
+        return float((robot.zmp_a * robot.zmp_b * mg) ** 2)
+    return float(mg * edges.scale)
 
 
 _NORM = "normalised"

@@ -132,9 +132,8 @@ class Evaluator:
         self._clipper = clipping.Clipper(
             self.parametrisation.xi, self.problem.limits, self.problem.cost, checks=self._n_knots
         )
-        # normaliser of the stability excess: a^2 b^2 (M g)^2, so that it reads as -Phi
-        r = self.robot
-        self._H_scale = (r.zmp_a * r.zmp_b * r.total_mass * dynamics.G) ** 2
+        # normaliser of the stability excess, so that it reads as -Phi
+        self._H_scale = constraints.stability_scale(self.robot)
 
     # -- public API ------------------------------------------------------------------------
     @property
@@ -227,7 +226,7 @@ class Evaluator:
         largest excess is within 0.1 % of the scan's least."""
         prof = self.parametrisation.profiles(X)
         coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
-        H = (coef.H0, coef.H2, coef.H4) if self.problem.stability else None
+        H = constraints.stability_terms(coef) if self.problem.stability else None
         c = self._clipper.coefficients(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
         )
@@ -265,7 +264,7 @@ class Evaluator:
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         if coef is None:
             coef = _certify.base_coefficients(self.robot, prof, knots)
-        H = (coef.H0, coef.H2, coef.H4) if p.stability else None
+        H = constraints.stability_terms(coef) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
         )
