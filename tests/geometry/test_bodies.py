@@ -318,3 +318,31 @@ def test_certified_clearance_of_multi_body_robots_holds_on_a_dense_replay():
         assert not fine.collides.any()
         assert np.all(fine.sample_margin.min(axis=1) >= rep.margin[passed] - 1e-12)
     assert passed_total > 100
+
+
+def test_the_collocation_sees_every_capsule():
+    """The collocation's symbolic body points are the collision test's capsules (the links'
+    several and the platform's), with their radii, and it pairs what the collision test pairs."""
+    import casadi as ca
+
+    from wmm_gym.geometry.collision import CollisionModel
+    from wmm_gym.refine.transcription import _Model
+
+    rng = np.random.default_rng(26)
+    robot = random_robot(rng, na=3, platform_bodies=2)
+    ob = Obstacle("circle", center=np.array([5.0, 5.0]), radius=0.3)
+    p = problem_of(robot, [ob], floor=(10.0, 10.0))
+    m = _Model(p, clearance=0.01)
+    qs = ca.SX.sym("q", robot.nq)
+    bodies, caps = m.body_points(qs)
+    f = ca.Function("caps", [qs], [caps])
+    geom = CollisionModel(p)
+    assert m.radii == geom.radii and len(bodies) == 1 + len(geom.radii)
+    for q in random_q(rng, robot, 5):
+        a, b = capsule_endpoints(robot, q)
+        got = np.asarray(f(q))
+        np.testing.assert_allclose(got[:, 0::2].T, a, atol=1e-12)
+        np.testing.assert_allclose(got[:, 1::2].T, b, atol=1e-12)
+    assert sorted(m.self_pairs) == sorted([(-1, k) for k in geom.self_platform]
+                                          + list(geom.self_pairs))  # fmt: skip
+    assert {pair.body for pair in m.pairs} == set(range(-1, len(geom.radii)))

@@ -189,3 +189,45 @@ def test_collocation_rows_equal_the_edge_terms():
         else:
             np.testing.assert_allclose(rows, (c.G0 + c.G2)[0] / scale, rtol=1e-9, atol=1e-12)
         assert lo == [0.0] * len(lo) and hi == [np.inf] * len(hi)
+
+
+def test_a_robot_file_states_its_polygon(tmp_path):
+    """``[stability] polygon`` in a robot TOML: loaded counter-clockwise, a and b optional; a
+    polygon that is not convex is refused naming the file and field."""
+    from wmm_gym.fields import FileFormatError
+    from wmm_gym.model.robot import ROBOTS_DIR, load_robot
+
+    text = (ROBOTS_DIR / "wmm2.toml").read_text()
+    start = text.index("[stability]")
+    end = text.index("\n[", start + 1)
+    square = "[[0.3, -0.25], [0.3, 0.25], [-0.2, 0.25], [-0.2, -0.25]]"
+    path = tmp_path / "square.toml"
+    path.write_text(text[:start] + f"[stability]\npolygon = {square}\n"
+                    + text[end:])  # fmt: skip
+    robot = load_robot(path)
+    assert robot.stability_polygon is not None and robot.stability_polygon.shape == (4, 2)
+    edges = dynamics.polygon_edges(robot)
+    np.testing.assert_allclose(sorted(edges.h), [0.2, 0.25, 0.25, 0.3])
+    assert robot.zmp_a == pytest.approx(edges.scale)
+    path.write_text(text[:start] + "[stability]\npolygon = [[0, 0], [1, 0], [0.2, 0.2], [0, 1]]\n"
+                    + text[end:])  # fmt: skip
+    with pytest.raises(FileFormatError, match=r"square.toml.*polygon"):
+        load_robot(path)
+
+
+def test_retiming_keeps_the_zmp_in_the_polygon():
+    """TOPP-RA's re-timing with a polygon region: its edges bound the ZMP (the index >= 0 on a
+    dense sampling, and some edge active)."""
+    from wmm_gym.refine.retime import GeometricPath, retime
+
+    p = load_problem("p7-carry")
+    poly = regular_polygon(6, 0.28, p.robot.msp, turn=0.2)
+    ev = Evaluator(replace(p, robot=with_polygon(p.robot, poly)))
+    path = GeometricPath(ev.parametrisation, ev.initial_guess())
+    m = retime(ev.problem, path, grid=300).motion(3001)
+    c = dynamics.coefficients(ev.robot, m.q[None], m.qd[None], m.qdd[None])
+    phi = c.phi(1.0)
+    assert phi.min() >= -1e-5
+    z = c.zmp(1.0)[0] + np.asarray(ev.robot.msp, float)
+    assert edge_sides(poly, z).min() >= -1e-5 * c.edges.scale
+    assert phi.min() < 0.05  # the region binds somewhere

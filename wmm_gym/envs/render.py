@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from wmm_gym.geometry.chain import capsule_layout
 from wmm_gym.geometry.collision import capsule_endpoints
 from wmm_gym.tasks import Problem
 
@@ -133,10 +134,10 @@ def draw_configuration(
         )
     nose = _world(q, np.array([[0.0, 0.0], [np.max(robot.footprint[:, 0]), 0.0]]))
     ax.plot(nose[:, 0], nose[:, 1], color=color, lw=1.0, alpha=alpha, zorder=zorder)
-    if robot.na:
+    if robot.na or robot.platform_bodies:
         a, b = capsule_endpoints(robot, q)
-        for j, link in enumerate(robot.links):
-            out = _stadium(a[j, :2], b[j, :2], max(link.capsule_radius, 1e-3))
+        for j, (_, body) in enumerate(capsule_layout(robot)):  # every capsule, several a link
+            out = _stadium(a[j, :2], b[j, :2], max(body.radius, 1e-3))
             ax.add_patch(
                 Polygon(
                     out,
@@ -204,6 +205,7 @@ def draw_scene(
     ellipse a x b about the MSP) at each drawn instant are added.
     """
     from matplotlib.patches import Ellipse
+    from matplotlib.patches import Polygon as MplPolygon
 
     draw_floor(ax, problem)
     draw_start_goal(ax, problem)
@@ -229,17 +231,17 @@ def draw_scene(
         _ends(ax, zw, zorder=9)
         for i in idx:
             centre = _world(q[i], np.asarray(robot.msp)[None, :])[0]
+            style = dict(fill=False, ec=ZMP_COLOR, lw=0.8, ls=":", zorder=8)
+            if robot.stability_polygon is not None:  # the polygon region, placed in W
+                ax.add_patch(MplPolygon(_world(q[i], robot.stability_polygon), **style))
+                continue
             ax.add_patch(
                 Ellipse(
                     tuple(centre),
                     2 * robot.zmp_a,
                     2 * robot.zmp_b,
                     angle=float(np.rad2deg(q[i, 2])),
-                    fill=False,
-                    ec=ZMP_COLOR,
-                    lw=0.8,
-                    ls=":",
-                    zorder=8,
+                    **style,
                 )
             )
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
@@ -406,20 +408,19 @@ def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
 
     robot = problem.robot
     z = np.asarray(trajectory.zmp)
-    ax.add_patch(
-        Ellipse(
-            (0.0, 0.0),
-            2 * robot.zmp_a,
-            2 * robot.zmp_b,
-            fc="#dfefff",
-            ec=PATH_COLOR,
-            lw=1.0,
-            label="stable region",
-        )
-    )
+    style = dict(fc="#dfefff", ec=PATH_COLOR, lw=1.0, label="stable region")
+    reach = max(robot.zmp_a, robot.zmp_b)
+    if robot.stability_polygon is not None:  # the polygon region, relative to the MSP
+        from matplotlib.patches import Polygon as MplPolygon
+
+        region = np.asarray(robot.stability_polygon) - np.asarray(robot.msp)
+        ax.add_patch(MplPolygon(region, **style))
+        reach = float(np.max(np.abs(region)))
+    else:
+        ax.add_patch(Ellipse((0.0, 0.0), 2 * robot.zmp_a, 2 * robot.zmp_b, **style))
     ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.2, label="ZMP")
     _ends(ax, z)
-    r = max(robot.zmp_a, robot.zmp_b, float(np.max(np.abs(z), initial=0.0))) * 1.15
+    r = max(reach, float(np.max(np.abs(z), initial=0.0))) * 1.15
     ax.set_xlim(-r, r)
     ax.set_ylim(-r, r)
     ax.set_aspect("equal")

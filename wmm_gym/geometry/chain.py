@@ -225,13 +225,3 @@ def height_fixed(robot: RobotModel) -> list[bool]:
             ok = ok and abs(abs(a[2]) - 1.0) < 1e-12
         out.append(ok)
     return out
-
-
-def planar_link_z_ranges(robot: RobotModel) -> list[tuple[float, float]]:
-    """Constant height ranges (m) of the links' first capsules of a planar robot."""
-    rng = constant_z_ranges(robot)
-    first, k = [], 0
-    for lk in robot.links:
-        first.append(rng[k])
-        k += len(lk.bodies)
-    return first

@@ -626,8 +626,18 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
     wheels = _wheels(top.table("wheels"))
 
     st = top.table("stability")
-    zmp_a = st.number("a", **_range(*ZMP_AXIS))
-    zmp_b = st.number("b", **_range(*ZMP_AXIS))
+    polygon, size = None, {}
+    if "polygon" in st.data:  # a convex stability region in P; a, b then optional
+        polygon = convex_polygon(
+            st.matrix("polygon", 2, min_rows=3, max_rows=MAX_FOOTPRINT_VERTICES), st, "polygon"
+        )
+        _check_lengths(st, ("polygon",))
+        e = np.roll(polygon, -1, axis=0) - polygon
+        area2 = float(np.sum(polygon[:, 0] * e[:, 1] - polygon[:, 1] * e[:, 0]))
+        size = {"default": float(np.clip(area2 / np.sum(np.hypot(e[:, 0], e[:, 1])),
+                                         *ZMP_AXIS))}  # fmt: skip
+    zmp_a = st.number("a", **size, **_range(*ZMP_AXIS))
+    zmp_b = st.number("b", **size, **_range(*ZMP_AXIS))
     msp = st.vector("msp", 2, default=[0.0, 0.0], lo=-LENGTH_MAX, hi=LENGTH_MAX)
     st.done()
 
@@ -649,6 +659,7 @@ def parse_robot(data: dict, source: str | Path) -> RobotModel:
         zmp_a=zmp_a,
         zmp_b=zmp_b,
         msp=_frozen(msp),
+        stability_polygon=None if polygon is None else _frozen(polygon),
         links=links,
         ee_offset=_frozen(ee),
         ee_rotation=_frozen(rpy_matrix(np.deg2rad(ee_rpy))),

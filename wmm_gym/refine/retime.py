@@ -17,7 +17,8 @@ bounds allow. With the path velocity sd = ds/dt, x = sd^2 and u = sdd, every bou
 - zero-moment point (when ``problem.stability``): the ZMP inside a regular polygon of ``zmp_sides``
   sides inscribed in the stable ellipse, each side multiplied by the normal force F_z (linear in
   (u, x) like the torques) so that it reads ``n . (-N_y / a, N_x / b) <= cos(pi / K) F_z``, plus
-  ``F_z >= 0``; the polygon is inside the ellipse, so Phi >= 0 follows.
+  ``F_z >= 0``; the polygon is inside the ellipse, so Phi >= 0 follows. A polygon stability
+  region gives its own edges (``h_i F_z + n_x N_y - n_y N_x >= 0``, h_i shrunk alike).
 
 The reachability analysis (backward controllable sets, then a greedy forward pass) is toppra's, with
 the constraints handed to it as one canonical linear constraint ``a u + b x + c = v, F v <= g`` in
@@ -170,7 +171,15 @@ def path_constraints(
         F += part[0]
         g += part[1]
         rows += part[2]
-    if problem.stability:
+    edges = dynamics.polygon_edges(robot) if problem.stability else None
+    if edges is not None:  # a polygon region: h_i Fz + n_x Ny - n_y Nx >= 0, h_i shrunk
+        for k, (nx, ny, h) in enumerate(zip(edges.nx, edges.ny, edges.h, strict=True)):
+            r = np.zeros(m)
+            r[2 * n : 2 * n + 3] = [-h * keep, ny, -nx]
+            F.append(r)
+            g.append(0.0)
+            rows.append(f"zmp[{k}]")
+    elif problem.stability:
         za, zb = robot.zmp_a, robot.zmp_b
         half = np.pi / zmp_sides
         for k in range(zmp_sides):

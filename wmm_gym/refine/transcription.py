@@ -60,10 +60,12 @@ import casadi as ca
 import numpy as np
 
 from wmm_gym.geometry import collision
+from wmm_gym.geometry.chain import capsule_layout, constant_z_ranges
 from wmm_gym.geometry.collision import capsule_endpoints
 from wmm_gym.model import dynamics
 from wmm_gym.refine import symbolic
 from wmm_gym.refine.types import Motion
+from wmm_gym.rpa import constraints
 from wmm_gym.tasks.problem import Problem
 
 __all__: list[str] = []  # the transcription is internal to the collocation
@@ -219,7 +221,8 @@ def _bounded(rows: list) -> list:
 
 @dataclass(frozen=True)
 class _Pair:
-    """A body (-1: the platform footprint, j >= 0: link j's capsule) against an obstacle."""
+    """A body (-1: the platform footprint, k >= 0: capsule k of the collision model's
+    ``capsules``, the links' then the platform's) against an obstacle."""
 
     body: int
     points: np.ndarray  # obstacle's points (k, 2)
@@ -230,17 +233,13 @@ def _z_range(problem: Problem, body: int) -> tuple[float, float]:
     robot = problem.robot
     if body < 0:
         return float(robot.platform_height[0]), float(robot.platform_height[1])
-    if not robot.is_planar:
-        return -math.inf, math.inf
-    a, b = capsule_endpoints(robot, np.zeros(robot.nq))
-    lk = robot.links[body]
-    lo, hi = sorted((float(a[body, 2]), float(b[body, 2])))
-    return lo - lk.capsule_radius, hi + lk.capsule_radius
+    rng = constant_z_ranges(robot)[body]  # None: heights that joints change
+    return (-math.inf, math.inf) if rng is None else rng
 
 
 def _self_pairs(problem: Problem) -> list[tuple[int, int]]:
-    """Bodies that may collide with each other (-1 the platform prism, j link j's capsule): as
-    the collision module pairs them, links 2.. with the platform, links two apart or more."""
+    """Bodies that may collide with each other (-1 the platform prism, k capsule k): as the
+    collision module pairs them (the bodies of parts neither adjacent nor disabled)."""
     geom = collision.CollisionModel(problem)
     return [(-1, j) for j in geom.self_platform] + [tuple(p) for p in geom.self_pairs]
 
@@ -252,7 +251,7 @@ def _pairs(problem: Problem) -> list[_Pair]:
             pts, rad = np.asarray(ob.center, dtype=float).reshape(1, 2), float(ob.radius)
         else:
             pts, rad = np.asarray(ob.vertices, dtype=float), 0.0
-        for body in range(-1, problem.robot.na):
+        for body in range(-1, len(capsule_layout(problem.robot))):
             lo, hi = _z_range(problem, body)
             if hi < ob.z_min or lo > ob.z_max:
                 continue  # never at the obstacle's heights
@@ -271,6 +270,8 @@ class _Model:
         self.problem = p = problem
         self.robot = r = problem.robot
         self.na, self.nq = r.na, r.nq
+        self.radii = tuple(float(b.radius) for _, b in capsule_layout(r))
+        self.n_arm = sum(len(lk.bodies) for lk in r.links)  # the capsules that joints move
         self.nz, self.nu = 5 + 2 * r.na, 2 + r.na
         self.pairs = _pairs(problem)
         self.self_pairs = _self_pairs(problem)
@@ -343,13 +344,9 @@ class _Model:
         rows.append(
             (tau / self.t_ref, shrink * lim.tau_min / self.t_ref, shrink * lim.tau_max / self.t_ref)
         )
-        if p.stability:
-            a2, b2 = r.zmp_a**2, r.zmp_b**2
-            scale = (r.zmp_a * r.zmp_b * r.total_mass * dynamics.G) ** 2
-            H = (a2 * b2 * F[2] ** 2 - a2 * N[1] ** 2 - b2 * N[0] ** 2) / scale
-            rows.append(
-                (ca.vertcat(H, F[2] / (r.total_mass * dynamics.G)), [0.0, 0.0], [np.inf, np.inf])
-            )
+        if p.stability:  # the ellipse's H form and Fz >= 0, or a polygon's edges
+            st, lo, hi = constraints.get("stability").collocation_rows(r, F, N)
+            rows.append((ca.vertcat(*st), lo, hi))
         rows = [(*r, _ALWAYS, "") for r in _bounded(rows)]
         n_bern = sum(r[0].numel() for r in rows)
         self.bernstein_rows = list(range(n_bern))
@@ -361,16 +358,23 @@ class _Model:
         return rows, ca.vertcat(e_int, p_int)
 
     def body_points(self, q):
-        """Per body (-1 platform, j link j): (2, k) world points and their radius."""
+        """Per body (-1 platform, k capsule k): (2, k) world points and their radius; and
+        every capsule's world end points (3, 2 nc)."""
         caps, corners, _, _ = self.kin(q)
+        plat = [p for _, b in capsule_layout(self.robot)[self.n_arm :] for p in (b.start, b.end)]
+        if plat:  # the platform's own capsules, fixed in P
+            c, s = ca.cos(q[2]), ca.sin(q[2])
+            caps = ca.horzcat(caps, *(ca.vertcat(q[0] + c * float(p[0]) - s * float(p[1]),
+                                                 q[1] + s * float(p[0]) + c * float(p[1]),
+                                                 float(p[2])) for p in plat))  # fmt: skip
         out = {-1: (corners, 0.0)}
-        for j, lk in enumerate(self.robot.links):
-            out[j] = (caps[:2, 2 * j : 2 * j + 2], float(lk.capsule_radius))
+        for k, rad in enumerate(self.radii):
+            out[k] = (caps[:2, 2 * k : 2 * k + 2], rad)
         return out, caps
 
     def _geometry_rows(self, q, lines):
         """Rows (expression, lo, hi, group, clear): group b + 1 the floor rows of body b (b = -1
-        the platform, j link j), 2 + na + i those of obstacle pair i, -1 the others; ``clear``
+        the platform, k capsule k), 2 + nc + i those of obstacle pair i, -1 the others; ``clear``
         names the bounds that hold the clearance ("lo", "hi", "lohi" or "")."""
         W, H = self.problem.floor
         bodies, caps = self.body_points(q)
@@ -379,9 +383,9 @@ class _Model:
             r = rad + self.clearance
             rows.append((ca.vec(pts[0, :]), r, W - r, body + 1, "lohi"))
             rows.append((ca.vec(pts[1, :]), r, H - r, body + 1, "lohi"))
-        if not self.robot.is_planar:  # links above the ground
-            rad = np.repeat([lk.capsule_radius for lk in self.robot.links], 2)
-            rows.append((ca.vec(caps[2, :]), rad, np.inf, _ALWAYS, ""))
+        if not self.robot.is_planar and self.n_arm:  # the links' capsules above the ground
+            rad = np.repeat(self.radii[: self.n_arm], 2)
+            rows.append((ca.vec(caps[2, : 2 * self.n_arm]), rad, np.inf, _ALWAYS, ""))
         return rows + self._separation_rows(q, lines, bodies, caps, obstacle_side=True)
 
     def _separation_rows(self, q, lines, bodies=None, caps=None, *, obstacle_side: bool):
@@ -391,7 +395,7 @@ class _Model:
         if bodies is None:
             bodies, caps = self.body_points(q)
         rows = []
-        g0 = 1 + self.na
+        g0 = 1 + len(self.radii)
         for i, pair in enumerate(self.pairs):
             phi, beta = lines[2 * i], lines[2 * i + 1]
             n = ca.vertcat(ca.cos(phi), ca.sin(phi))
@@ -414,7 +418,7 @@ class _Model:
         """(3, k) world points of a body (the platform prism's corners, a capsule's segment)
         and its radius."""
         if body >= 0:
-            return caps[:, 2 * body : 2 * body + 2], float(self.robot.links[body].capsule_radius)
+            return caps[:, 2 * body : 2 * body + 2], self.radii[body]
         _, corners, _, _ = self.kin(q)
         z0, z1 = (float(z) for z in self.robot.platform_height)
         k = corners.shape[1]
@@ -640,7 +644,7 @@ class _Transcription:
                 lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
                 lbx[o3:o4], ubx[o3:o4] = lo.ravel(order="F"), hi.ravel(order="F")
             if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
-                P, g0 = len(m.pairs), 1 + m.na
+                P, g0 = len(m.pairs), 1 + len(m.radii)
                 fixed = np.zeros(L_guess.shape, bool)
                 fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
                 flat = fixed.ravel(order="F")
@@ -698,7 +702,7 @@ def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 def _body_points_np(model: _Model, q: np.ndarray) -> dict:
-    """Per body (-1 platform, j link j): (K, k, 2) world points at the K configurations
+    """Per body (-1 platform, k capsule k): (K, k, 2) world points at the K configurations
     ``q`` (K, nq) and the body's radius."""
     a, b = capsule_endpoints(model.robot, q)
     c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
@@ -711,8 +715,8 @@ def _body_points_np(model: _Model, q: np.ndarray) -> dict:
         -1,
     )
     out = {-1: (corners, 0.0)}
-    for j, lk in enumerate(model.robot.links):
-        out[j] = (np.stack([a[:, j, :2], b[:, j, :2]], 1), float(lk.capsule_radius))
+    for k, rad in enumerate(model.radii):
+        out[k] = (np.stack([a[:, k, :2], b[:, k, :2]], 1), rad)
     return out
 
 
@@ -725,7 +729,7 @@ def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     K = q.shape[0]
     bodies = _body_points_np(model, q)
     W, H = model.problem.floor
-    gaps = np.full((1 + model.na + len(model.pairs), K), np.inf)
+    gaps = np.full((1 + len(model.radii) + len(model.pairs), K), np.inf)
     for body, (pts, rad) in bodies.items():
         walls = np.minimum(np.minimum(pts[..., 0], W - pts[..., 0]),
                            np.minimum(pts[..., 1], H - pts[..., 1]))
@@ -743,7 +747,7 @@ def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         best = np.argmax(lo_body - hi_obs, axis=1)
         out[2 * i] = ang[best]
         out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
-        gaps[1 + model.na + i] = lo_body[k, best] - hi_obs[best]
+        gaps[1 + len(model.radii) + i] = lo_body[k, best] - hi_obs[best]
     a, b = capsule_endpoints(model.robot, q)
     _plane_guess(model, q, a, b, bodies[-1][0], out[2 * len(model.pairs) :])
     return out, gaps
@@ -768,7 +772,7 @@ def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
     def pts(body):
         if body < 0:
             return prism, 0.0
-        return np.stack([a[:, body], b[:, body]], 1), model.robot.links[body].capsule_radius
+        return np.stack([a[:, body], b[:, body]], 1), model.radii[body]
 
     rows = np.arange(len(q))
     for i, (ba, bb) in enumerate(model.self_pairs):
