@@ -133,6 +133,11 @@ def arm_chain(robot: RobotModel, qa_cols) -> ArmChain:
                   for i in range(3))  # fmt: skip
         if lk.kind == "prismatic":
             p = tuple(_sum(p[i], _mul(z[i], qa_cols[j])) for i in range(3))
+        elif np.array_equal(lk.axis, (0.0, 0.0, 1.0)):  # about z (every MDH joint): 2 columns
+            cq, sq = np.cos(qa_cols[j]), np.sin(qa_cols[j])
+            msq = -sq
+            R = [[_sum(_times(cq, r[0]), _times(sq, r[1])), _sum(_times(msq, r[0]),
+                  _times(cq, r[1])), r[2]] for r in R]  # fmt: skip
         else:
             R = _rotate(R, _rotation(lk.axis, np.cos(qa_cols[j]), np.sin(qa_cols[j])))
         o_out.append(p)
