@@ -32,14 +32,16 @@ its radius; the spatial arm's capsules above the ground) and every obstacle agai
 footprint and each capsule, by one separating line (angle phi, offset beta) per (body,
 obstacle, point) as extra decision variables, ``n . p >= beta + r_body + clearance`` for the
 body's points and ``n . o <= beta - r_obstacle`` for the obstacle's, exact for convex shapes.
-Pairs whose height ranges never meet are left out (planar arms; the spatial arm's links are
-treated as tall, which is conservative). Self-collision (the pairs the collision module checks:
-links 2.. against the platform prism, links two apart or more) by separating planes (phi, psi,
-beta) in 3-D. With ``sweep`` (refined meshes), each point's lines and planes also hold the
-bodies at the next point in time: each body point's chord between the two points is then on the
-right side, so the motion between the points is clear up to how far it bends away from its
-chords (second order in the step), which the clearance covers. The rows of a group (a body's
-floor rows, an obstacle pair's rows) are evaluated only at the points that keep them.
+Pairs whose height ranges never meet are left out (capsules whose heights no joint changes;
+the others are treated as tall, which is conservative). The bodies are the collision module's:
+the footprint and every capsule (several per link, and the platform's own). Self-collision (the
+pairs the collision module checks: the bodies of rigid parts neither adjacent nor disabled) by
+separating planes (phi, psi, beta) in 3-D. With ``sweep`` (refined meshes), each point's lines
+and planes also hold the bodies at the next point in time: each body point's chord between the
+two points is then on the right side, so the motion between the points is clear up to how far
+it bends away from its chords (second order in the step), which the clearance covers. The rows
+of a group (a body's floor rows, an obstacle pair's rows) are evaluated only at the points that
+keep them.
 
 Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
 configuration (GPP, heading shifted by 2 pi k to the warm start's) or the end-effector's
