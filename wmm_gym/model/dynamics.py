@@ -46,6 +46,7 @@ import numpy as np
 
 from wmm_gym.model.robot import RobotModel
 from wmm_gym.model.robot import snap as _const
+from wmm_gym.model.stability_region import PolygonEdges, polygon_edges, polygon_index, polygon_terms
 
 G = 9.81
 """Gravity (m/s^2), along -z of the world frame (MODEL.md)."""
@@ -391,9 +392,6 @@ class DynamicsCoefficients:
     - ``N = D_N u + Q_N`` (N m), the moment sum (r_i - MSP) x m_i (a_i + g e_z) + dH_i/dt about
       the most stable point MSP (on the floor), in P's axes, eq. (19);
     - ``Phi a^2 b^2 F_z^2 = H0 + H2 u + H4 u^2``, eq. (20), so ``Phi >= 0`` iff that is >= 0;
-    - for a polygon stability region, ``G = G0 + G2 u`` (B, S, k), edge i's
-      ``h_i F_z + n_x,i N_y - n_y,i N_x``, >= 0 for every edge iff the ZMP is inside
-      (:func:`polygon_edges`, ``edges``); None for the ellipse;
     - the actuated rates of :func:`actuated_rates`, ``nu_xi / T`` (rad/s) and
       ``nu_xixi / T^2`` (rad/s^2), computed on the way.
 
@@ -419,7 +417,7 @@ class DynamicsCoefficients:
     nu_xixi: np.ndarray
     zmp_a: float
     zmp_b: float
-    G0: np.ndarray | None = None
+    G0: np.ndarray | None = None  # (B, S, k) of a polygon region (None: the ellipse)
     G2: np.ndarray | None = None
     edges: PolygonEdges | None = None
 
@@ -449,15 +447,10 @@ class DynamicsCoefficients:
         return np.stack([-ny / fz, nx / fz], -1)
 
     def phi(self, T) -> np.ndarray:
-        """Stability index Phi (B, S), eq. (5): 1 - (x0/a)^2 - (y0/b)^2, stable when >= 0; for
-        a polygon region min_i (h_i - n_i . p) / scale (:class:`PolygonEdges`), the ZMP's
-        distance inside the nearest edge over the region's size (-inf where F_z <= 0)."""
-        if self.edges is not None:
+        """Stability index Phi (B, S), eq. (5): 1 - (x0/a)^2 - (y0/b)^2, stable when >= 0."""
+        if self.edges is not None:  # a polygon region's (stability_region.polygon_index)
             fz = self.D_F[..., 2] * _u_of(T, self.shape, 0) + self.Q_F[..., 2]
-            G = np.min(self.G2 * _u_of(T, self.shape, 1) + self.G0, axis=-1)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                return np.where(fz > 0.0, G / (np.where(fz > 0.0, fz, 1.0) * self.edges.scale),
-                                -np.inf)  # fmt: skip
+            return polygon_index(self.edges, fz, self.G2 * _u_of(T, self.shape, 1) + self.G0)
         p = self.zmp(T)
         return 1.0 - (p[..., 0] / self.zmp_a) ** 2 - (p[..., 1] / self.zmp_b) ** 2
 
@@ -689,63 +682,18 @@ def _physics(robot: RobotModel, q, q1, q2, trig=_NUMPY_TRIG) -> dict[str, list]:
 
 
 def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
-    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP); for a polygon
-    region also, per edge i, G_i = h_i Fz + n_x,i Ny - n_y,i Nx = G0_i + G2_i u
-    (:func:`polygon_edges`)."""
+    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP); a polygon's G0, G2."""
     a2, b2 = robot.zmp_a**2, robot.zmp_b**2
 
     def h(f1, n1, f2, n2):
         return a2 * b2 * (f1[2] * f2[2]) - a2 * (n1[0] * n2[0]) - b2 * (n1[1] * n2[1])
 
-    out = {
+    return {
         "H0": [h(F_Q, N_Q, F_Q, N_Q)],
         "H2": [2.0 * h(F_D, N_D, F_Q, N_Q)],
         "H4": [h(F_D, N_D, F_D, N_D)],
+        **polygon_terms(robot, F_D, N_D, F_Q, N_Q, _const),
     }
-    edges = polygon_edges(robot)
-    if edges is not None:
-        def g(f, n):
-            return [_const(hi) * f[2] + _const(nx) * n[1] - _const(ny) * n[0]
-                    for nx, ny, hi in zip(edges.nx, edges.ny, edges.h, strict=True)]  # fmt: skip
-
-        out["G0"], out["G2"] = g(F_Q, N_Q), g(F_D, N_D)
-    return out
-
-
-@dataclass(frozen=True)
-class PolygonEdges:
-    """The edges of a convex polygon stability region: outward unit normals ``nx``, ``ny``
-    (k,) and offsets ``h`` (k,) from the MSP (the ZMP p relative to the MSP is inside when
-    n_i . p <= h_i for every edge), and ``scale`` (m), the region's size 2 area / perimeter
-    (its inradius when it has one) that normalises the index."""
-
-    nx: np.ndarray
-    ny: np.ndarray
-    h: np.ndarray
-    scale: float
-
-
-def polygon_edges(robot: RobotModel) -> PolygonEdges | None:
-    """The edges of ``robot.stability_polygon`` about the MSP, or None for the ellipse.
-
-    With p the ZMP relative to the MSP and F_z > 0, n_i . p <= h_i is
-    ``G_i = h_i F_z + n_x,i N_y - n_y,i N_x >= 0`` (p = (-N_y, N_x) / F_z, eq. (4)): linear in
-    u. Every G_i >= 0 also implies F_z >= 0 (sum_i l_i G_i = 2 area F_z, l_i the edge lengths).
-    """
-    poly = getattr(robot, "stability_polygon", None)
-    if poly is None:
-        return None
-    v = np.asarray(poly, dtype=float) - np.asarray(robot.msp, dtype=float)
-    if np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]) < 0:
-        v = v[::-1]  # counter-clockwise, so that the normals point out
-    e = np.roll(v, -1, axis=0) - v
-    length = np.hypot(e[:, 0], e[:, 1])
-    keep = length > 1e-12
-    v, e, length = v[keep], e[keep], length[keep]
-    nx, ny = e[:, 1] / length, -e[:, 0] / length
-    h = nx * v[:, 0] + ny * v[:, 1]
-    area2 = float(np.sum(h * length))  # twice the area, from any reference point
-    return PolygonEdges(nx, ny, h, area2 / float(np.sum(length)))
 
 
 _PROGRAMS: dict[tuple, tuple] = {}
@@ -826,8 +774,8 @@ def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> DynamicsCoefficients:
     ValueError : inputs not of one shape (B, S, 3 + na), or containing NaN or inf.
     """
     out = _evaluate(robot, _physics, q, q_xi, q_xixi)
-    return DynamicsCoefficients(**out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b),
-                                edges=polygon_edges(robot))  # fmt: skip
+    ab = {"zmp_a": float(robot.zmp_a), "zmp_b": float(robot.zmp_b), "edges": polygon_edges(robot)}
+    return DynamicsCoefficients(**out, **ab)
 
 
 def static_torques(robot: RobotModel, q) -> np.ndarray:

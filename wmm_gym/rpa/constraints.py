@@ -381,7 +381,7 @@ class Stability(TimeScaling):
     """Eqs. (20), (21): H0 + H2 u + H4 u^2 >= 0 per sample, normalised by H_scale: a union of at
     most two intervals per sample, of k windows over the samples. For a convex polygon region
     (``robot.stability_polygon``) the terms are per sample and edge, G0 + G2 u >= 0 (H4 = 0,
-    arrays (B, S, k); :func:`wmm_gym.model.dynamics.polygon_edges`): half-lines in u, whose
+    arrays (B, S, k); :func:`wmm_gym.model.stability_region.polygon_edges`): half-lines in u, whose
     intersection is one window."""
 
     search: ClassVar[str] = "quadratics"
@@ -470,8 +470,8 @@ def stability_terms(coef) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def stability_scale(robot) -> float:
     """The normaliser of the stability terms, so that their excess reads as -Phi: the ellipse's
     (a b M g)^2, a polygon region's M g times its size
-    (:class:`~wmm_gym.model.dynamics.PolygonEdges`: the excess is then how far the ZMP is out
-    over that size)."""
+    (:class:`~wmm_gym.model.stability_region.PolygonEdges`: the excess is then how far the ZMP
+    is out over that size)."""
     mg = robot.total_mass * dynamics.G
     edges = dynamics.polygon_edges(robot)
     if edges is None:
