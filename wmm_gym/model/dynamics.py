@@ -46,6 +46,7 @@ import numpy as np
 
 from wmm_gym.model.robot import RobotModel
 from wmm_gym.model.robot import snap as _const
+from wmm_gym.model.stability_region import PolygonEdges, polygon_edges, polygon_index, polygon_terms
 
 G = 9.81
 """Gravity (m/s^2), along -z of the world frame (MODEL.md)."""
@@ -416,6 +417,9 @@ class DynamicsCoefficients:
     nu_xixi: np.ndarray
     zmp_a: float
     zmp_b: float
+    G0: np.ndarray | None = None  # (B, S, k) of a polygon region (None: the ellipse)
+    G2: np.ndarray | None = None
+    edges: PolygonEdges | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -444,6 +448,9 @@ class DynamicsCoefficients:
 
     def phi(self, T) -> np.ndarray:
         """Stability index Phi (B, S), eq. (5): 1 - (x0/a)^2 - (y0/b)^2, stable when >= 0."""
+        if self.edges is not None:  # a polygon region's (stability_region.polygon_index)
+            fz = self.D_F[..., 2] * _u_of(T, self.shape, 0) + self.Q_F[..., 2]
+            return polygon_index(self.edges, fz, self.G2 * _u_of(T, self.shape, 1) + self.G0)
         p = self.zmp(T)
         return 1.0 - (p[..., 0] / self.zmp_a) ** 2 - (p[..., 1] / self.zmp_b) ** 2
 
@@ -675,7 +682,7 @@ def _physics(robot: RobotModel, q, q1, q2, trig=_NUMPY_TRIG) -> dict[str, list]:
 
 
 def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
-    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP)."""
+    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP); a polygon's G0, G2."""
     a2, b2 = robot.zmp_a**2, robot.zmp_b**2
 
     def h(f1, n1, f2, n2):
@@ -685,6 +692,7 @@ def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
         "H0": [h(F_Q, N_Q, F_Q, N_Q)],
         "H2": [2.0 * h(F_D, N_D, F_Q, N_Q)],
         "H4": [h(F_D, N_D, F_D, N_D)],
+        **polygon_terms(robot, F_D, N_D, F_Q, N_Q, _const),
     }
 
 
@@ -766,7 +774,8 @@ def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> DynamicsCoefficients:
     ValueError : inputs not of one shape (B, S, 3 + na), or containing NaN or inf.
     """
     out = _evaluate(robot, _physics, q, q_xi, q_xixi)
-    return DynamicsCoefficients(**out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b))
+    ab = {"zmp_a": float(robot.zmp_a), "zmp_b": float(robot.zmp_b), "edges": polygon_edges(robot)}
+    return DynamicsCoefficients(**out, **ab)
 
 
 def static_torques(robot: RobotModel, q) -> np.ndarray:
