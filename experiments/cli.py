@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments import policy
+from experiments import policy_cli
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
 from experiments.errors import UserError, one_line, user_input
 
@@ -135,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for add in (_add_reproduce, _add_solve, _add_show, _add_sweep, _add_plot, _add_list):
         add(sub)
-    policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
+    policy_cli.add_parsers(sub)  # train-policy, eval-policy, solve-pool
     return parser
 
 
@@ -598,7 +598,7 @@ COMMANDS = {
     "sweep": cmd_sweep,
     "plot": cmd_plot,
     "list": cmd_list,
-    **policy.COMMANDS,
+    **policy_cli.COMMANDS,
 }
 
 

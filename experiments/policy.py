@@ -1,12 +1,15 @@
 """Policies over a task family: ``wmm-rpa train-policy``, ``eval-policy`` and ``solve-pool``.
 
-- ``train-policy --family F --algo ppo|sac --minutes M --seed S --out D``: trains an SB3 policy
+- ``train-policy --family F --algo ppo|sac --steps N --seed S --out D``: trains an SB3 policy
   on ``RPA-WMM-v0`` over the family's train pool (residual actions, shaped reward, see
-  :data:`TRAIN_ENV`) for M minutes of wall time. ``D/model.zip`` (the final policy),
-  ``D/checkpoint.zip`` (rewritten every ``--checkpoint-minutes``, and on Ctrl-C, which stops
-  the training and keeps it), ``D/config.json`` (what eval-policy needs to rebuild the
-  environment), ``D/log.csv`` (one row per rollout: wall time, steps, mean reward, feasible
-  fraction, median T ratio of the rollout's episodes) and ``D/reward_curve.png``.
+  :data:`TRAIN_ENV`) for N environment steps (the budget: the same command gives the same
+  weights on any machine; ``--minutes M`` stops it earlier on the wall clock, off by default).
+  ``D/policy.pt`` (the final weights, tensors only), ``D/checkpoint.pt`` (rewritten every
+  ``--checkpoint-minutes``, and on Ctrl-C, which stops the training and keeps it),
+  ``D/config.json`` (what eval-policy needs: the environment and the policy's architecture),
+  ``D/log.csv`` (one row per rollout: wall time, steps, mean reward, feasible fraction, median
+  T ratio of the rollout's episodes) and ``D/reward_curve.png``. It reports the pool's
+  building and the training as it goes (:class:`Progress`).
 - ``eval-policy D --tasks N --seed S --json FILE``: one-shot plans (the deterministic action)
   on the N held-out tasks of the family's pool drawn with seed S: ``feasible_rate``,
   ``median_T_ratio`` (median over tasks of the plan's T over the initial guess's T, an
@@ -14,17 +17,18 @@
   candidate (its initial step the policy's own spread, or ``--warm-sigma``) against cmaes from
   the initial guess (cmaes's default step), both with ``--budget`` evaluations and the same seed:
   the evaluations each needs to reach the cold run's final cost (median over tasks; a warm run
-  that never reaches it counts as infinite).
+  that never reaches it counts as infinite). A policy directory is read without running code
+  from it (:mod:`experiments.policy_io`).
 - ``solve-pool --family F --split test --tasks N --optimiser cmaes --budget B --out FILE``: the
   reference results of a pool (one JSON line per task: index, T, J, feasible, x, and the
   initial guess's T), resumable: tasks already in FILE are skipped.
 
-torch and stable-baselines3 are imported only by the commands that train or load a policy.
+The command line is :mod:`experiments.policy_cli`. torch and stable-baselines3 are imported
+only by the commands that train or load a policy.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import math
@@ -82,13 +86,15 @@ ALGO_DEFAULTS: dict[str, dict[str, Any]] = {
 """SB3 options of each algorithm: episodes last one step, so ``gamma = 0`` (the value is the
 expected reward); PPO collects 4 steps of every copy per rollout and makes 5 passes over them
 (the README's policy table compares 5 passes with 10), its learning rate starting at 6e-4 and
-falling with the wall time to 5 % of that (:data:`LR_FINAL`; the table compares it with a
+falling with the steps to 5 % of that (:data:`LR_FINAL`; the table compares it with a
 constant 3e-4 and with 1e-3)."""
 
 NUM_ENVS = 64
+#: environment steps of train-policy by default: the budget of the README's policies
+DEFAULT_STEPS = 600_000
 SIGMA0 = 0.15
 #: per algorithm, the learning rate at the end of a training relative to its start (falling
-#: linearly with the wall time; 1: constant)
+#: linearly with the steps; 1: constant)
 LR_FINAL = {"ppo": 0.05, "sac": 1.0}
 #: the cores train-policy's vector env evaluates on (``workers`` of ``RPA-WMM-v0``: one part of
 #: each batch here, the others in worker processes), at most 2
@@ -117,11 +123,37 @@ def make_env(family: str, num_envs: int = NUM_ENVS, seed: int = 0, **env: Any):
 # --------------------------------------------------------------------------------------------
 # train-policy
 # --------------------------------------------------------------------------------------------
-def _callback(out: Path, deadline: float, checkpoint_every: float):
+class Progress:
+    """What train-policy says as it goes: a line at most every :data:`REPORT_EVERY` seconds
+    (and the last one), on stdout and flushed, so a piped run is not silent either. Timing
+    only decides when to speak, never what is computed."""
+
+    def __init__(self, every: float = None, stream: Any = None):
+        import sys
+
+        self.every = REPORT_EVERY if every is None else every
+        self.stream = sys.stdout if stream is None else stream
+        self.last, self.said = -math.inf, ""
+
+    def __call__(self, text: str, final: bool = False) -> None:
+        now = time.monotonic()
+        if (final and text != self.said) or now - self.last >= self.every:
+            self.last, self.said = now, text
+            print(text, file=self.stream, flush=True)
+
+
+#: seconds between two progress lines of train-policy and eval-policy
+REPORT_EVERY = 2.0
+
+
+def _callback(out: Path, budget: int, deadline: float, checkpoint_every: float, say: Progress):
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class Progress(BaseCallback):
-        """Stops at the deadline, logs one CSV row per rollout, checkpoints periodically."""
+    from optimisers.rl import weights_bytes
+
+    class Training(BaseCallback):
+        """Stops at the step budget (SB3's own) or the optional deadline, logs one CSV row per
+        rollout, reports, checkpoints the weights periodically."""
 
         def __init__(self) -> None:
             super().__init__()
@@ -132,6 +164,7 @@ def _callback(out: Path, deadline: float, checkpoint_every: float):
             self.t0 = time.monotonic()
             self.deadline = deadline
             self.last_checkpoint = self.t0
+            self.stopped_by_clock = False
 
         def _on_step(self) -> bool:
             for info, r in zip(self.locals["infos"], self.locals["rewards"], strict=False):
@@ -141,39 +174,51 @@ def _callback(out: Path, deadline: float, checkpoint_every: float):
                     self.ratios.append(float(info.get("T_ratio", math.inf)))
             now = time.monotonic()
             if now - self.last_checkpoint >= checkpoint_every:
-                self.model.save(out / "checkpoint.zip")
+                atomic_write(out / "checkpoint.pt", weights_bytes(self.model))
                 self.last_checkpoint = now
-            return now < deadline
+            self.stopped_by_clock = now >= self.deadline
+            return not self.stopped_by_clock
 
         def _on_rollout_end(self) -> None:
             if not self.rewards:
                 return
-            self.rows.append(
-                {
-                    "wall_time_s": round(time.monotonic() - self.t0, 3),
-                    "steps": int(self.num_timesteps),
-                    "mean_reward": float(np.mean(self.rewards)),
-                    "feasible_rate": float(np.mean(self.feasible)),
-                    "median_T_ratio": float(np.median(self.ratios)),
-                }
-            )
+            row = {
+                "wall_time_s": round(time.monotonic() - self.t0, 3),
+                "steps": int(self.num_timesteps),
+                "mean_reward": float(np.mean(self.rewards)),
+                "feasible_rate": float(np.mean(self.feasible)),
+                "median_T_ratio": float(np.median(self.ratios)),
+            }
+            self.rows.append(row)
             self.rewards, self.feasible, self.ratios = [], [], []
             _write_log(out / "log.csv", self.rows)
+            say(_training_line(row, budget))
 
-    return Progress()
+    return Training()
 
 
-class WallClockSchedule:
-    """A learning rate falling linearly with the training's wall time: ``lr0`` at ``start``,
-    ``final * lr0`` at ``deadline`` (``time.monotonic`` seconds) and after. SB3's own schedules
-    follow the progress through the step budget, which a training stopped by the clock never
-    has."""
+def _training_line(row: dict[str, float], budget: int) -> str:
+    return (
+        f"training: {row['steps']:,} of {budget:,} steps, mean reward {row['mean_reward']:.3f}, "
+        f"feasible {row['feasible_rate']:.0%}, median T ratio {row['median_T_ratio']:.3f} "
+        f"({row['wall_time_s']:.0f} s)"
+    )
 
-    def __init__(self, lr0: float, start: float, deadline: float, final: float):
-        self.lr0, self.start, self.deadline, self.final = lr0, start, deadline, final
 
-    def __call__(self, _progress_remaining: float) -> float:
-        left = (self.deadline - time.monotonic()) / max(self.deadline - self.start, 1e-9)
+class StepSchedule:
+    """A learning rate falling linearly with the training's progress: ``lr0`` at the start,
+    ``final * lr0`` at the end. The progress is SB3's through the step budget (so the same
+    steps give the same rates on any machine) or, with a ``deadline`` (``time.monotonic``
+    seconds) that comes first, the time's."""
+
+    def __init__(self, lr0: float, final: float, start: float = 0.0, deadline: float = math.inf):
+        self.lr0, self.final, self.start, self.deadline = lr0, final, start, deadline
+
+    def __call__(self, progress_remaining: float) -> float:
+        left = progress_remaining
+        if math.isfinite(self.deadline):
+            span = max(self.deadline - self.start, 1e-9)
+            left = min(left, (self.deadline - time.monotonic()) / span)
         return self.lr0 * (self.final + (1.0 - self.final) * min(max(left, 0.0), 1.0))
 
 
@@ -197,14 +242,14 @@ def _plot(out: Path, rows: list[dict[str, float]], title: str) -> Path | None:
     use_agg()
     import matplotlib.pyplot as plt
 
-    t = [r["wall_time_s"] / 60 for r in rows]
+    steps = [r["steps"] for r in rows]
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
-    ax[0].plot(t, [r["mean_reward"] for r in rows])
-    ax[0].set(xlabel="minutes", ylabel="mean reward of the rollout", title=title)
-    ax[1].plot(t, [r["feasible_rate"] for r in rows], label="feasible rate")
+    ax[0].plot(steps, [r["mean_reward"] for r in rows])
+    ax[0].set(xlabel="environment steps", ylabel="mean reward of the rollout", title=title)
+    ax[1].plot(steps, [r["feasible_rate"] for r in rows], label="feasible rate")
     ratio = [min(r["median_T_ratio"], 3.0) for r in rows]
-    ax[1].plot(t, ratio, label="median T / T(initial guess)")
-    ax[1].set(xlabel="minutes", ylim=(0, 1.6))
+    ax[1].plot(steps, ratio, label="median T / T(initial guess)")
+    ax[1].set(xlabel="environment steps", ylim=(0, 1.6))
     ax[1].legend()
     fig.tight_layout()
     path = out / "reward_curve.png"
@@ -213,13 +258,43 @@ def _plot(out: Path, rows: list[dict[str, float]], title: str) -> Path | None:
     return path
 
 
+def check_training(algo: str, steps: int, minutes: float | None, num_envs: int,
+                   env: dict, sb3: dict | None) -> dict[str, Any]:  # fmt: skip
+    """The SB3 options of a training (:data:`ALGO_DEFAULTS` and ``sb3``), every argument
+    checked before anything is built: ``ValueError`` naming the option."""
+    from optimisers.rl_options import sb3_options
+
+    if algo not in ALGO_DEFAULTS:
+        raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
+    if isinstance(steps, bool) or not isinstance(steps, int) or not 1 <= steps <= MAX_STEPS:
+        raise ValueError(f"--steps must be an integer in [1, {MAX_STEPS:g}], got {steps!r}")
+    if minutes is not None and not (0 < minutes < math.inf):
+        raise ValueError(f"--minutes must be a finite number > 0, got {minutes}")
+    from wmm_gym.envs.env import MAX_POOL_SIZE
+
+    pool = env.get("pool_size", TRAIN_ENV["pool_size"])
+    if isinstance(pool, bool) or not isinstance(pool, int) or not 1 <= pool <= MAX_POOL_SIZE:
+        raise ValueError(f"--pool-size must be an integer in [1, {MAX_POOL_SIZE}], got {pool!r}")
+    dims = {"observation_dim": OBSERVATION_DIM_BOUND, "action_dim": ACTION_DIM_BOUND}
+    return sb3_options(algo, {**ALGO_DEFAULTS[algo], **(sb3 or {})}, num_envs=num_envs, **dims)
+
+
+#: the most environment steps of a training (a few days on two cores)
+MAX_STEPS = 10**9
+#: bounds of a policy's observation and action sizes used to size the buffers an option asks
+#: for before the environment exists (the shipped families' are 301 and 27)
+OBSERVATION_DIM_BOUND = 1024
+ACTION_DIM_BOUND = 256
+
+
 def train_policy(
     family: str,
     algo: str,
-    minutes: float,
-    seed: int,
-    out: Path,
+    steps: int = DEFAULT_STEPS,
+    seed: int = 0,
+    out: Path = Path("runs/policy"),
     *,
+    minutes: float | None = None,
     num_envs: int = NUM_ENVS,
     checkpoint_minutes: float = 1.0,
     env: dict | None = None,
@@ -227,34 +302,35 @@ def train_policy(
     sigma0: float = SIGMA0,
     workers: int = WORKERS,
     lr_final: float | None = None,
+    say: Progress | None = None,
 ) -> dict[str, Any]:
-    """Train an ``algo`` policy over ``family`` for ``minutes`` (see the module docstring),
-    the environment's evaluations on ``workers`` cores (0 or 1: all in this process); returns
-    the config written to ``out/config.json``."""
-    if algo not in ALGO_DEFAULTS:
-        raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
-    if not (minutes > 0):
-        raise ValueError(f"--minutes must be > 0, got {minutes}")
+    """Train an ``algo`` policy over ``family`` for ``steps`` environment steps (the budget:
+    the same arguments give the same weights) or until ``minutes`` of wall time if that comes
+    first (see the module docstring), the environment's evaluations on ``workers`` cores (0 or
+    1: all in this process); returns the config written to ``out/config.json``."""
+    env_kwargs = {**TRAIN_ENV, **(env or {})}
+    sb3_all = check_training(algo, steps, minutes, num_envs, env_kwargs, sb3)
+    say = Progress() if say is None else say
     family_id = _family_id(family)
     if lr_final is None:
         lr_final = LR_FINAL[algo]
     import torch
 
-    from optimisers.rl import SB3VecEnv, make_model
+    from optimisers.rl import SB3VecEnv, architecture, make_model, weights_bytes
 
-    torch.set_num_threads(1)
-    env_kwargs = {**TRAIN_ENV, **(env or {})}
+    torch.set_num_threads(1)  # the results depend on it (reductions' order); small networks
+    torch.use_deterministic_algorithms(True)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     config = {
         "family": family,
         "family_id": family_id,
         "algo": algo,
         "seed": seed,
+        "steps_budget": steps,
         "minutes": minutes,
         "num_envs": num_envs,
         "env": env_kwargs,
-        "sb3": {**ALGO_DEFAULTS[algo], **(sb3 or {})},
+        "sb3": sb3_all,
         "sigma0": sigma0,
         "workers": workers,
         "lr_final": lr_final,
@@ -262,31 +338,48 @@ def train_policy(
     write_json(out / "config.json", config)
     t_build = time.monotonic()
     venv = make_env(family, num_envs, seed, workers=workers, **env_kwargs)
-    # build the train pool and send it to the evaluation workers before the clock starts
-    (venv.unwrapped if hasattr(venv, "unwrapped") else venv).hold_pool()
-    config["pool_build_s"] = round(time.monotonic() - t_build, 1)
-    model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **config["sb3"])
-    cb = _callback(out, time.monotonic() + 60.0 * minutes, 60.0 * checkpoint_minutes)
-    if lr_final != 1.0:
-        lr0 = float(config["sb3"].get("learning_rate", 3e-4))
-        model.lr_schedule = WallClockSchedule(lr0, cb.t0, cb.deadline, lr_final)
-    interrupted = False
     try:
-        model.learn(total_timesteps=10**12, callback=cb)
-    except KeyboardInterrupt:
-        interrupted = True
+        # build the train pool and send it to the evaluation workers before training
+        (venv.unwrapped if hasattr(venv, "unwrapped") else venv).hold_pool(
+            progress=lambda done, total: say(
+                f"building the train pool: {done} of {total} tasks "
+                f"({time.monotonic() - t_build:.0f} s)", final=done == total
+            )
+        )
+        config["pool_build_s"] = round(time.monotonic() - t_build, 1)
+        sb3_kw = dict(sb3_all)
+        model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **sb3_kw)
+        config["policy"] = architecture(model)
+        unit = num_envs * (sb3_all.get("n_steps", 1) if algo == "ppo" else 1)
+        steps = -(-steps // unit) * unit  # SB3 stops after whole rollouts (PPO) or vector steps
+        config["steps_budget"] = steps
+        deadline = math.inf if minutes is None else time.monotonic() + 60.0 * minutes
+        cb = _callback(out, steps, deadline, 60.0 * checkpoint_minutes, say)
+        if lr_final != 1.0:
+            lr0 = float(sb3_all.get("learning_rate", 3e-4))
+            model.lr_schedule = StepSchedule(lr0, lr_final, cb.t0, deadline)
+        interrupted = False
+        try:
+            model.learn(total_timesteps=steps, callback=cb)
+        except KeyboardInterrupt:
+            interrupted = True
     finally:
         venv.close()  # stops the workers
-    model.save(out / "checkpoint.zip")
+    train_s = round(time.monotonic() - cb.t0, 1)
+    atomic_write(out / "checkpoint.pt", weights_bytes(model))
     if not interrupted:
-        model.save(out / "model.zip")
+        atomic_write(out / "policy.pt", weights_bytes(model))
     _write_log(out / "log.csv", cb.rows)
     _plot(out, cb.rows, f"{algo} on family {family_id}")
     config.update(
         steps=int(model.num_timesteps),
-        train_s=round(time.monotonic() - cb.t0, 1),
+        train_s=train_s,
         interrupted=interrupted,
+        stopped_by=("interrupt" if interrupted else "minutes" if cb.stopped_by_clock
+                    else "steps"),  # fmt: skip
     )
+    if cb.rows:
+        say(_training_line(cb.rows[-1], steps), final=True)
     write_json(out / "config.json", config)
     return config
 
@@ -294,23 +387,17 @@ def train_policy(
 # --------------------------------------------------------------------------------------------
 # eval-policy
 # --------------------------------------------------------------------------------------------
-def load_policy(directory: Path):
-    """(config, model) of a train-policy directory (``model.zip``, else ``checkpoint.zip``)."""
-    directory = Path(directory)
-    cfg_path = directory / "config.json"
-    if not cfg_path.is_file():
-        raise FileNotFoundError(f"{directory} is not a train-policy directory (no config.json)")
-    config = json.loads(cfg_path.read_text())
-    zips = [p for p in (directory / "model.zip", directory / "checkpoint.zip") if p.is_file()]
-    if not zips:
-        raise FileNotFoundError(f"{directory} has no model.zip or checkpoint.zip")
+def load_policy(directory: Path, trust: bool = False):
+    """(config, model) of a train-policy directory: its weights as tensors into the
+    architecture of its config (:func:`experiments.policy_io.load_policy`; a stable-baselines3
+    archive only with ``trust=True``)."""
+    from experiments import policy_io
+
+    config, model = policy_io.load_policy(directory, trust=trust)
     import torch
 
-    from optimisers.rl import PPO, SAC
-
     torch.set_num_threads(1)
-    cls = {"ppo": PPO, "sac": SAC}[config["algo"]]
-    return config, cls.load(zips[0], device="cpu")
+    return config, model
 
 
 def _reach(history, target: float) -> float:
@@ -384,23 +471,32 @@ def eval_policy(
     warm_tasks: int | None = None,
     reference: Path | None = None,
     warm_sigma: float | str = "policy",
+    trust: bool = False,
+    say: Progress | None = None,
 ) -> dict[str, Any]:
     """The scores of the policy in ``directory`` on ``n_tasks`` held-out tasks of its family
     drawn with ``seed`` (:func:`score_policy`); with ``reference`` (a solve-pool dataset of
     cmaes), on the dataset's first ``n_tasks`` tasks, the warm starts measured against its
-    results (its budget and seed; ``seed`` and ``budget`` are then the dataset's)."""
+    results (its budget and seed; ``seed`` and ``budget`` are then the dataset's). ``trust``:
+    see :func:`load_policy`; ``say``: where progress goes (default: nowhere)."""
     from wmm_gym.envs.task import TaskPool
 
     if n_tasks < 1:
         raise ValueError(f"--tasks must be >= 1, got {n_tasks}")
-    config, model = load_policy(directory)
+    config, model = load_policy(directory, trust=trust)
     cold = None
     if reference is None:
-        tasks = list(TaskPool(config["family"], seed=seed, size=n_tasks))
+        pool, indices = TaskPool(config["family"], seed=seed, size=n_tasks), range(n_tasks)
     else:
         refs = read_references(reference, _family_id(config["family"]))[:n_tasks]
         pool = TaskPool(config["family"], seed=refs[0]["pool_seed"], size=refs[-1]["index"] + 1)
-        tasks = [pool[r["index"]] for r in refs]
+        indices = [r["index"] for r in refs]
+    tasks = []
+    for i in indices:
+        tasks.append(pool[i])
+        if say is not None:
+            say(f"building the held-out tasks: {len(tasks)} of {len(indices)}")
+    if reference is not None:
         seed = refs[0]["seed"]
         budget = refs[0]["budget"] if budget > 0 else 0  # 0 still skips the warm starts
         cold = [
@@ -411,10 +507,13 @@ def eval_policy(
         "policy": str(directory),
         **({} if reference is None else {"reference": str(reference)}),
         **score_policy(config, model, tasks, seed, budget, warm_tasks, cold=cold,
-                       warm_sigma=warm_sigma),
+                       warm_sigma=warm_sigma, say=say),
     }
     return summary
 
+
+MAX_REFERENCE_BYTES = 64 << 20
+"""Largest solve-pool dataset read by eval-policy --reference."""
 
 _REFERENCE_FIELDS = {
     "family": str,
@@ -432,8 +531,10 @@ def read_references(path: Path, family_id: str) -> list[dict[str, Any]]:
     and field for anything else (and unless every record is cmaes's on one pool of
     ``family_id`` with one budget and seed, what the warm-start test compares with)."""
     from experiments.errors import UserError
+    from experiments.policy_io import regular_file
 
     path = Path(path)
+    regular_file(path, MAX_REFERENCE_BYTES, "--reference")
     try:
         lines = path.read_text().splitlines()
     except (OSError, UnicodeDecodeError) as e:
@@ -488,15 +589,21 @@ def score_policy(
     warm_tasks: int | None = None,
     cold: list[dict] | None = None,
     warm_sigma: float | str = "policy",
+    say: Progress | None = None,
 ) -> dict[str, Any]:
     """One-shot and warm-start scores of ``model`` (anything with SB3's ``predict``) on
     ``tasks`` (see the module docstring); warm starts on the first ``warm_tasks`` (default
     all; ``budget`` 0: none), cmaes seeded ``seed``, its initial step from ``warm_sigma``
     (:func:`warm_steps`: the policy's own spread, or a number; the cold runs keep cmaes's
     default); ``cold`` (per task: ``cost``, ``T``, ``evaluations`` to its best, as a
-    reference dataset holds them) instead of cold runs."""
+    reference dataset holds them) instead of cold runs; ``say``: a :class:`Progress` told
+    each task's one-shot plan and warm start as they are done."""
     from optimisers import minimize
     from wmm_gym.envs.task import t_ratio
+
+    def tell(text: str) -> None:
+        if say is not None:
+            say(text)
 
     X = one_shot(config, model, tasks)
     rows = []
@@ -513,6 +620,7 @@ def score_policy(
                 "T_ratio": float(t_ratio(T, task.reference["T"])),
             }
         )
+        tell(f"one-shot plans: {i + 1} of {len(tasks)} tasks certified")
     n_warm = len(tasks) if warm_tasks is None else min(warm_tasks, len(tasks))
     steps = warm_steps(config, model, tasks, warm_sigma)
     for row, task, x, step in list(zip(rows, tasks, X, steps, strict=True))[
@@ -533,6 +641,8 @@ def score_policy(
             warm_evaluations=_reach(warm.history, ref["cost"]),
             warm_sigma0=step["sigma0"],
         )
+        tell(f"warm starts: {row['index'] + 1} of {n_warm} tasks (cold runs and warm runs of "
+             f"cmaes, {budget} evaluations each)")  # fmt: skip
     summary: dict[str, Any] = {
         "family": config.get("family_id", config["family"]),
         "algo": config.get("algo"),
@@ -558,11 +668,11 @@ def score_policy(
     return summary
 
 
-def _jsonable(value: Any) -> Any:
+def jsonable(value: Any) -> Any:
     if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
+        return {k: jsonable(v) for k, v in value.items()}
     if isinstance(value, list):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, (float, np.floating)):
         return json_number(value)
     if isinstance(value, np.integer):
@@ -621,201 +731,3 @@ def solve_pool(
         n += 1
         print(f"task {i}: T = {res.T:.3f} s (initial guess {task.reference['T']:.3f} s)")
     return n
-
-
-# --------------------------------------------------------------------------------------------
-# command line (registered by experiments.cli)
-# --------------------------------------------------------------------------------------------
-def _positive(kind):
-    def parse(text: str):
-        v = kind(text)
-        if not (v > 0 and math.isfinite(v)):
-            raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text!r}")
-        return v
-
-    return parse
-
-
-def _warm_sigma(text: str):
-    return "policy" if text == "policy" else _positive(float)(text)
-
-
-def _fraction(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        v = math.nan
-    if not 0.0 <= v <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text!r}")
-    return v
-
-
-def _workers(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        v = -1
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return v
-
-
-def add_parsers(sub) -> None:
-    """Add train-policy, eval-policy and solve-pool to ``wmm-rpa``'s subparsers."""
-    p = sub.add_parser("train-policy", help="train an RL policy over a task family")
-    p.add_argument("--family", default="p2", help="family id or file (default p2)")
-    p.add_argument("--algo", choices=sorted(ALGO_DEFAULTS), default="ppo")
-    p.add_argument("--minutes", type=_positive(float), default=10.0)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--checkpoint-minutes", type=_positive(float), default=1.0)
-    p.add_argument("--pool-size", type=_positive(int), default=TRAIN_ENV["pool_size"])
-    p.add_argument("--residual-scale", type=_positive(float), default=TRAIN_ENV["residual_scale"])
-    p.add_argument("--sigma0", type=_positive(float), default=SIGMA0, help="initial action std")
-    p.add_argument(
-        "--lr-final",
-        type=_fraction,
-        default=None,
-        help="learning rate at the end relative to the start, falling linearly with the wall "
-        "time (1: constant; default "
-        + ", ".join(f"{a} {v:g}" for a, v in LR_FINAL.items())
-        + ")",
-    )
-    p.add_argument(
-        "--workers",
-        type=_workers,
-        default=WORKERS,
-        help=f"cores of the evaluations: each batch cut into this many parts, one in the "
-        f"trainer's process, the others in worker processes (0 or 1: all in the trainer's; "
-        f"default {WORKERS})",
-    )
-    p.add_argument(
-        "--sb3",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="an SB3 option (JSON value), e.g. learning_rate=1e-3; repeatable",
-    )
-    p = sub.add_parser("eval-policy", help="score a trained policy on held-out tasks")
-    p.add_argument("policy", type=Path, metavar="DIR", help="a train-policy directory")
-    p.add_argument("--tasks", type=_positive(int), default=40)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--budget", type=int, default=5000, help="cmaes budget of the warm-start test (0: skip)"
-    )
-    p.add_argument("--warm-tasks", type=_positive(int), default=None)
-    p.add_argument(
-        "--warm-sigma",
-        type=_warm_sigma,
-        default="policy",
-        help="initial step of the warm cmaes runs: 'policy' (default: the policy's own spread "
-        f"per coordinate; {WARM_SIGMA:g} for a policy without one) or a number; the cold runs "
-        "keep cmaes's default 0.3",
-    )
-    p.add_argument(
-        "--reference",
-        type=Path,
-        default=None,
-        help="a solve-pool dataset of cmaes: score on its tasks, warm starts against its runs",
-    )
-    p.add_argument("--json", type=Path, default=None, help="write the scores to this file")
-    p = sub.add_parser("solve-pool", help="reference results of a family's task pool")
-    p.add_argument("--family", default="p2")
-    p.add_argument("--split", default="test", help="train, test or a pool seed")
-    p.add_argument("--tasks", type=_positive(int), default=40)
-    p.add_argument("--optimiser", default="cmaes")
-    p.add_argument("--budget", type=_positive(int), default=5000)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, required=True, help="JSONL file (appended)")
-
-
-def _sb3_option(text: str) -> tuple[str, Any]:
-    key, sep, value = text.partition("=")
-    if not sep or not key:
-        raise ValueError(f"--sb3 expects KEY=VALUE, got {text!r}")
-    try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        raise ValueError(f"--sb3 {key}: {value!r} is not a JSON value") from None
-
-
-def cmd_train_policy(args) -> int:
-    from experiments.errors import user_input
-
-    with user_input(f"--family {args.family!r}"):
-        _family_id(args.family)
-    with user_input("--sb3"):
-        sb3 = dict(_sb3_option(o) for o in args.sb3)
-    cfg = train_policy(
-        args.family,
-        args.algo,
-        args.minutes,
-        args.seed,
-        args.out,
-        checkpoint_minutes=args.checkpoint_minutes,
-        env={"pool_size": args.pool_size, "residual_scale": args.residual_scale},
-        sb3=sb3,
-        sigma0=args.sigma0,
-        workers=args.workers,
-        lr_final=args.lr_final,
-    )
-    state = "interrupted, checkpoint kept" if cfg["interrupted"] else "done"
-    print(
-        f"{cfg['algo']} on {cfg['family_id']}: {cfg['steps']} steps in {cfg['train_s']} s "
-        f"({state}); {args.out}"
-    )
-    return 0
-
-
-def cmd_eval_policy(args) -> int:
-    from experiments.errors import user_input
-
-    with user_input(f"policy directory {str(args.policy)!r}"):
-        load_policy(args.policy)  # a directory of train-policy's, before the tasks are built
-    s = eval_policy(
-        args.policy,
-        args.tasks,
-        args.seed,
-        budget=args.budget,
-        warm_tasks=args.warm_tasks,
-        reference=args.reference,
-        warm_sigma=args.warm_sigma,
-    )
-    keys = [
-        "tasks",
-        "feasible_rate",
-        "median_T_ratio",
-        "median_cold_evaluations",
-        "median_warm_evaluations",
-    ]
-    for k in keys:
-        if k in s:
-            print(f"{k}: {s[k]:.4g}" if isinstance(s[k], float) else f"{k}: {s[k]}")
-    if args.json is not None:
-        write_json(args.json, _jsonable(s))
-    return 0
-
-
-def cmd_solve_pool(args) -> int:
-    from experiments.errors import UserError, user_input
-    from optimisers import available
-
-    if args.optimiser not in available():
-        raise UserError(
-            f"unknown optimiser {args.optimiser!r}; available: {', '.join(available())}"
-        )
-    if not (args.split.isdigit() or args.split in ("train", "test")):
-        raise UserError(f"--split must be train, test or a pool seed, got {args.split!r}")
-    with user_input(f"--family {args.family!r}"):
-        _family_id(args.family)
-    solve_pool(
-        args.family, args.split, args.tasks, args.optimiser, args.budget, args.seed, args.out
-    )
-    return 0
-
-
-COMMANDS = {
-    "train-policy": cmd_train_policy,
-    "eval-policy": cmd_eval_policy,
-    "solve-pool": cmd_solve_pool,
-}

@@ -42,6 +42,7 @@ Requires the ``rl`` extra: ``pip install -e ".[rl]"``.
 from __future__ import annotations
 
 import math
+import pickle
 import random
 import time
 import weakref
@@ -54,11 +55,15 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from optimisers import rl_options
 from optimisers.base import Optimiser
 from optimisers.bridge import Bridge
 from optimisers.registry import register
 
 RL_INSTALL = 'pip install -e ".[rl]"'
+#: where pip finds torch's CPU build (PyPI's default torch is the multi-GB CUDA one)
+TORCH_CPU_INDEX = "https://download.pytorch.org/whl/cpu"
+RL_INSTALL_HINT = f"pip install torch --index-url {TORCH_CPU_INDEX} && {RL_INSTALL}"
 
 try:
     import torch
@@ -68,7 +73,7 @@ try:
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError(
         f"optimisers.rl (methods 'ppo', 'sac') needs stable-baselines3 and torch: {exc}; "
-        f"install them with: {RL_INSTALL}"
+        f"install them with: {RL_INSTALL_HINT}"
     ) from exc
 
 REWARDS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
@@ -206,6 +211,17 @@ def _check_x0(x0: Any, dim: int) -> np.ndarray:
     return x0
 
 
+def _torch_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``policy_kwargs`` of plain values (:func:`optimisers.rl_options.policy_kwargs`) as SB3
+    takes them: the activation's name replaced by its torch.nn class."""
+    classes = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU, "elu": torch.nn.ELU,
+               "leaky_relu": torch.nn.LeakyReLU, "silu": torch.nn.SiLU}  # fmt: skip
+    out = dict(policy_kwargs)
+    if "activation_fn" in out:
+        out["activation_fn"] = classes[out["activation_fn"]]
+    return out
+
+
 def make_model(
     method: str,
     env: VecEnv,
@@ -214,13 +230,16 @@ def make_model(
     x0: Any = None,
     sigma0: float = 0.05,
     net_arch: tuple[int, ...] = (64, 64),
+    policy_kwargs: dict[str, Any] | None = None,
     **sb3_options: Any,
 ) -> BaseAlgorithm:
     """An SB3 ``PPO`` or ``SAC`` model on ``env`` (an SB3 ``VecEnv`` of Box spaces), with the
     policy centred on ``x0`` (d,) (default 0) and spread ``sigma0`` (see the module docstring).
 
-    ``sb3_options`` go to the SB3 constructor (``learning_rate``, ``n_steps``, ...). Runs on the
-    CPU; ``seed`` seeds SB3.
+    ``sb3_options`` go to the SB3 constructor (``learning_rate``, ``n_steps``, ...);
+    ``policy_kwargs``: plain values checked by :func:`optimisers.rl_options.policy_kwargs`
+    (its ``net_arch`` replaces ``net_arch``). Runs on the CPU; ``seed`` seeds SB3. The
+    model's :func:`architecture` rebuilds its policy without it (:func:`build_policy`).
     """
     if method not in ("ppo", "sac"):
         raise ValueError(f"method must be 'ppo' or 'sac', got {method!r}")
@@ -228,26 +247,85 @@ def make_model(
         raise ValueError(f"sigma0 must be a number in (0, 2], got {sigma0!r}")
     dim = int(np.prod(env.action_space.shape))
     x0 = _check_x0(x0, dim)
-    arch = [int(n) for n in net_arch]
+    kw = {"net_arch": [int(n) for n in net_arch],
+          **rl_options.policy_kwargs(method, dict(policy_kwargs or {}))}  # fmt: skip
     if method == "ppo":
-        kwargs = {"net_arch": arch, "log_std_init": math.log(sigma0)}
-        model = PPO("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=kwargs, **sb3_options)
+        kw["log_std_init"] = math.log(sigma0)
+        model = PPO("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=_torch_kwargs(kw),
+                    **sb3_options)  # fmt: skip
         with torch.no_grad():
             model.policy.action_net.bias.copy_(torch.as_tensor(x0, dtype=torch.float32))
-        return model
-    sb3_options.setdefault("learning_starts", 0)
-    model = SAC(
-        "MlpPolicy", env, seed=seed, device="cpu", policy_kwargs={"net_arch": arch}, **sb3_options
-    )
-    actor = model.policy.actor
-    with torch.no_grad():
-        actor.mu.weight.mul_(0.01)
-        actor.mu.bias.copy_(
-            torch.as_tensor(np.arctanh(np.clip(x0, -0.999, 0.999)), dtype=torch.float32)
-        )
-        actor.log_std.weight.mul_(0.01)
-        actor.log_std.bias.fill_(math.log(sigma0))
+    else:
+        sb3_options.setdefault("learning_starts", 0)
+        model = SAC("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=_torch_kwargs(kw),
+                    **sb3_options)  # fmt: skip
+        actor = model.policy.actor
+        with torch.no_grad():
+            actor.mu.weight.mul_(0.01)
+            actor.mu.bias.copy_(
+                torch.as_tensor(np.arctanh(np.clip(x0, -0.999, 0.999)), dtype=torch.float32)
+            )
+            actor.log_std.weight.mul_(0.01)
+            actor.log_std.bias.fill_(math.log(sigma0))
+    model._wmm_policy_kwargs = kw  # the plain values, for architecture()
     return model
+
+
+# --------------------------------------------------------------------------------------------
+# Policies saved as tensors: weights without pickles
+# --------------------------------------------------------------------------------------------
+def architecture(model: BaseAlgorithm) -> dict[str, Any]:
+    """What rebuilds ``model``'s policy (a model of :func:`make_model`), as plain values: the
+    ``policy`` block of a policy's ``config.json`` (:func:`optimisers.rl_options.architecture`)."""
+    return {
+        "algo": "ppo" if isinstance(model, PPO) else "sac",
+        "observation_dim": int(np.prod(model.observation_space.shape)),
+        "action_dim": int(np.prod(model.action_space.shape)),
+        "policy_kwargs": dict(model._wmm_policy_kwargs),
+    }
+
+
+def build_policy(arch: dict[str, Any]):
+    """A fresh SB3 policy (``ActorCriticPolicy`` or ``SACPolicy``, on the CPU, in eval mode) of
+    a checked architecture; its weights are then loaded by :func:`load_weights`."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+
+    obs = spaces.Box(-1.0, 1.0, (arch["observation_dim"],), dtype=np.float32)
+    act = spaces.Box(-1.0, 1.0, (arch["action_dim"],), dtype=np.float32)
+    cls = ActorCriticPolicy if arch["algo"] == "ppo" else SACPolicy
+    policy = cls(obs, act, lambda _: 0.0, **_torch_kwargs(arch["policy_kwargs"]))
+    return policy.to("cpu").eval()
+
+
+def weights_bytes(model: BaseAlgorithm) -> bytes:
+    """``model``'s policy weights as a torch file of tensors only (read back by
+    :func:`load_weights` with ``weights_only=True``)."""
+    import io
+
+    buf = io.BytesIO()
+    torch.save({k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}, buf)
+    return buf.getvalue()
+
+
+def load_weights(policy, path: Any) -> None:
+    """Load the tensors of ``path`` into ``policy`` (:func:`build_policy`): ``torch.load`` with
+    ``weights_only=True`` (no pickled objects, so no code runs); ``ValueError`` when the file
+    is not such a file or its tensors do not fit the architecture."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:  # weights_only met something else than tensors
+        raise ValueError(f"{path}: holds more than tensors, refused ({exc})") from None
+    except (RuntimeError, EOFError, OSError, ValueError) as exc:
+        raise ValueError(f"{path}: not a file of policy weights ({exc})") from None
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ValueError(f"{path}: expected a mapping of names to tensors")
+    try:
+        policy.load_state_dict(state, strict=True)
+    except RuntimeError as exc:
+        raise ValueError(
+            f"{path}: its tensors do not fit the architecture of config.json ({exc})"
+        ) from None
 
 
 # --------------------------------------------------------------------------------------------

@@ -48,15 +48,19 @@ def test_command_errors_are_one_line_exit_2(capsys, tmp_path):
     assert "--lr-final: expected a number in [0, 1], got '2'" in capsys.readouterr().err
 
 
-def test_wall_clock_schedule_falls_linearly_to_its_final_fraction(monkeypatch):
+def test_step_schedule_falls_linearly_with_the_steps_or_the_deadline_first(monkeypatch):
     import experiments.policy as policy
 
+    sched = policy.StepSchedule(1e-3, 0.1)  # SB3's progress remaining: 1 at the start, 0 at the end
+    for left, want in [(1.0, 1e-3), (0.5, 0.55e-3), (0.0, 1e-4), (-0.2, 1e-4)]:
+        assert sched(left) == pytest.approx(want, rel=1e-12), left
     now = [100.0]
     monkeypatch.setattr(policy.time, "monotonic", lambda: now[0])
-    sched = policy.WallClockSchedule(1e-3, 100.0, 200.0, 0.1)
-    for t, want in [(100.0, 1e-3), (150.0, 0.55e-3), (200.0, 1e-4), (260.0, 1e-4)]:
-        now[0] = t
-        assert sched(1.0) == pytest.approx(want, rel=1e-12), t
+    timed = policy.StepSchedule(1e-3, 0.1, start=100.0, deadline=200.0)
+    now[0] = 150.0  # half the time gone, a tenth of the steps: the time's progress counts
+    assert timed(0.9) == pytest.approx(0.55e-3, rel=1e-12)
+    now[0] = 110.0  # a tenth of the time, half the steps: the steps' progress counts
+    assert timed(0.5) == pytest.approx(0.55e-3, rel=1e-12)
 
 
 class ZeroPolicy:

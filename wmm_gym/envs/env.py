@@ -24,13 +24,22 @@ from wmm_gym.tasks.sampler import TaskSampler
 def check_actions(actions: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Validate actions: ``(clipped float64 array of shape, clipped flags (shape[:-1]))``.
 
-    NaN or inf entries and a wrong shape raise ``ValueError``; entries outside [-1, 1] are
-    clipped to the box and flagged.
+    Actions are real numbers: an array (or nested sequence) of floats or integers. Anything
+    else (complex numbers, whose imaginary part a conversion would drop, dates, strings even
+    when they read as numbers, booleans, objects) raises ``ValueError`` rather than being
+    coerced, as do NaN or inf entries and a wrong shape; entries outside [-1, 1] are clipped
+    to the box and flagged.
     """
     try:
-        a = np.asarray(actions, dtype=float)
+        raw = np.asarray(actions)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"action must be a numeric array of shape {shape}: {exc}") from None
+    if raw.dtype.kind not in "fiu":
+        raise ValueError(
+            f"action must be an array of real numbers (floats or integers) of shape {shape}, "
+            f"got dtype {raw.dtype} ({_DTYPE_KINDS.get(raw.dtype.kind, 'not a real number')})"
+        )
+    a = raw.astype(float)
     if a.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {a.shape}")
     bad = ~np.isfinite(a)
@@ -41,6 +50,37 @@ def check_actions(actions: Any, shape: tuple[int, ...]) -> tuple[np.ndarray, np.
         )
     clipped = np.clip(a, -1.0, 1.0)
     return clipped, np.any(clipped != a, axis=-1)
+
+
+_DTYPE_KINDS = {
+    "c": "complex numbers",
+    "M": "dates",
+    "m": "time spans",
+    "U": "strings",
+    "S": "bytes",
+    "O": "Python objects",
+    "b": "booleans",
+    "V": "structured records",
+}
+
+
+def bounded_int(name: str, value: Any, lo: int, hi: int, why: str = "") -> int:
+    """``value`` as an int in [lo, hi], else ``ValueError`` naming the keyword (and why the
+    bound)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]{why}, got {value!r}")
+    return int(value)
+
+
+def _render_size(value: Any) -> tuple[int, int]:
+    try:
+        w, h = value
+    except (TypeError, ValueError):
+        raise ValueError(f"render_size must be (width, height) in pixels, got {value!r}") from None
+    return (
+        bounded_int("render_size width", w, 16, MAX_RENDER_SIDE),
+        bounded_int("render_size height", h, 16, MAX_RENDER_SIDE),
+    )
 
 
 def evaluation_info(ev: Evaluation, i: int, action_clipped: bool) -> dict[str, Any]:
@@ -66,6 +106,12 @@ def single_spaces(task: Task) -> tuple[spaces.Box, spaces.Box]:
 
 
 ACTION_MODES = ("absolute", "residual")
+MAX_POOL_SIZE = 4096
+"""Most tasks of a pool: as many as an evaluation worker keeps (each task holds an evaluator)."""
+MAX_RENDER_SIDE = 4096
+"""Largest width or height (pixels) of a rendered image."""
+MAX_RENDER_INSTANTS = 100
+"""Most robot postures drawn along a rendered path."""
 REWARD_MODES = ("cost", "shaped")
 DEFAULT_POOL_SIZE = 1024
 """Tasks in a family's pool when ``family`` is given without ``pool_size``."""
@@ -101,10 +147,16 @@ def init_tasks(
         raise ValueError(f"reward must be one of {REWARD_MODES}, got {reward!r}")
     if not (isinstance(residual_scale, (int, float)) and 0 < residual_scale <= 2):
         raise ValueError(f"residual_scale must be a number in (0, 2], got {residual_scale!r}")
+    from wmm_gym.tasks.loader import MAX_OBSTACLES as MOST_OBSTACLES
+
     env.render_mode = render_mode
-    env.render_size = (int(render_size[0]), int(render_size[1]))
-    env.render_instants = int(render_instants)
-    env.max_obstacles = int(max_obstacles)
+    env.render_size = _render_size(render_size)
+    env.render_instants = bounded_int("render_instants", render_instants, 0, MAX_RENDER_INSTANTS)
+    env.max_obstacles = bounded_int(
+        "max_obstacles", max_obstacles, 0, MOST_OBSTACLES, " (a problem's most obstacles)"
+    )
+    if pool_size is not None:
+        bounded_int("pool_size", pool_size, 0, MAX_POOL_SIZE, " (an evaluation worker's cache)")
     env.action_mode, env.residual_scale, env.reward_mode = (
         action_mode,
         float(residual_scale),

@@ -18,6 +18,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from wmm_gym.envs.env import (
+    bounded_int,
     check_actions,
     init_tasks,
     resolve_task,
@@ -30,6 +31,11 @@ from wmm_gym.rpa.constraints import NAMES as CONSTRAINTS
 from wmm_gym.rpa.evaluator import Evaluation
 from wmm_gym.rpa.workers import Workers, certified_here
 from wmm_gym.tasks import Problem
+
+MAX_NUM_ENVS = 4096
+"""Most copies of a vector environment (each step evaluates them all at once)."""
+MAX_WORKERS = 64
+"""Most evaluation processes of a vector environment."""
 
 
 class WMMVectorEnv(VectorEnv):
@@ -72,20 +78,13 @@ class WMMVectorEnv(VectorEnv):
         workers: int = 0,
         **kwargs: Any,
     ):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        self.num_envs = int(num_envs)
-        if isinstance(task_group, bool) or not isinstance(task_group, (int, np.integer)):
-            raise ValueError(f"task_group must be an integer >= 1, got {task_group!r}")
-        if not 1 <= task_group <= num_envs or num_envs % task_group:
+        self.num_envs = bounded_int("num_envs", num_envs, 1, MAX_NUM_ENVS, " (copies)")
+        self.task_group = bounded_int("task_group", task_group, 1, self.num_envs)
+        if self.num_envs % self.task_group:
             raise ValueError(
                 f"task_group must divide num_envs={num_envs} (1 <= task_group), got {task_group}"
             )
-        self.task_group = int(task_group)
-        if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 0:
-            raise ValueError(f"workers must be an integer >= 0, got {workers!r}")
+        bounded_int("workers", workers, 0, MAX_WORKERS, " (processes)")
         self._workers: Workers | None = None
         # gym.make_vec passes the spec's max_episode_steps (1): episodes last one step anyway
         steps = kwargs.pop("max_episode_steps", None)
@@ -210,13 +209,18 @@ class WMMVectorEnv(VectorEnv):
             )
         return tuple(frames)
 
-    def hold_pool(self) -> None:
+    def hold_pool(self, progress: Any = None) -> None:
         """Build every task of the pool (if any) and, with ``workers`` > 1, send their
-        evaluators to the worker processes now, so that no step waits on sending one (about
-        5 ms each): call it before timing or training."""
+        evaluators to the worker processes now, so that no step waits on sending one: call it
+        before timing or training. ``progress(done, total)`` is called after each task built
+        (building a large pool takes minutes)."""
         if self.pool is None:
             return
-        evaluators = [self.pool[i].evaluator for i in range(len(self.pool))]
+        evaluators = []
+        for i in range(len(self.pool)):
+            evaluators.append(self.pool[i].evaluator)
+            if progress is not None:
+                progress(i + 1, len(self.pool))
         if self._workers is not None:
             self._workers.hold(evaluators)
 
