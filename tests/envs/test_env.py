@@ -221,6 +221,64 @@ def test_non_finite_actions_raise(bad):
         env.step(a)
 
 
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        (lambda a: a.astype(complex) + 0.5j, "complex numbers"),
+        (lambda a: np.array(["0.25"] * len(a)), "strings"),
+        (lambda a: a.astype("datetime64[s]"), "dates"),
+        (lambda a: np.array([0.0] * (len(a) - 1) + [None], dtype=object), "Python objects"),
+        (lambda a: a.astype(object), "Python objects"),
+        (lambda a: a > 0, "booleans"),
+    ],
+)
+def test_actions_that_are_not_real_numbers_are_refused_not_coerced(bad, words):
+    """A complex action would lose its imaginary part, a string or date be read as a number:
+    each is refused by name, by the single and the vector env alike."""
+    env = env_of("p2")
+    env.reset(seed=0)
+    a = np.zeros(env.action_space.shape)
+    with pytest.raises(ValueError, match=f"real numbers.*{words}"):
+        env.step(bad(a))
+    venv = WMMVectorEnv(2, "p1")
+    venv.reset(seed=0)
+    A = np.zeros(venv.action_space.shape)
+    with pytest.raises(ValueError, match=f"real numbers.*{words}"):
+        venv.step(np.stack([bad(r) for r in A]))
+    env.step([0.0] * a.shape[0])  # a list of floats (or of ints) is a real action
+    env.step(np.zeros(a.shape, dtype=np.int64))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"max_obstacles": 10**9}, r"max_obstacles must be an integer in \[0, 256\]"),
+        ({"max_obstacles": 2.5}, "max_obstacles must be an integer"),
+        ({"render_size": (10**6, 10**6)}, r"render_size width must be an integer in \[16, 4096\]"),
+        ({"render_size": 640}, r"render_size must be \(width, height\)"),
+        ({"render_instants": 10**9}, r"render_instants must be an integer in \[0, 100\]"),
+        ({"family": "p2", "pool_size": 10**9}, r"pool_size must be an integer in \[0, 4096\]"),
+    ],
+)
+def test_keywords_that_would_reach_gigabytes_are_refused_before_anything_is_built(
+    kwargs, message
+):
+    for make in (lambda: gym.make("RPA-WMM-v0", **kwargs),
+                 lambda: gym.make_vec("RPA-WMM-v0", num_envs=2, **kwargs)):  # fmt: skip
+        with pytest.raises(ValueError, match=message):
+            make()
+
+
+def test_vector_keywords_are_bounded():
+    for kwargs, message in [
+        ({"num_envs": 10**9}, r"num_envs must be an integer in \[1, 4096\]"),
+        ({"num_envs": 4, "task_group": 10**9}, r"task_group must be an integer in \[1, 4\]"),
+        ({"num_envs": 2, "workers": 10**6}, r"workers must be an integer in \[0, 64\]"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            gym.make_vec("RPA-WMM-v0", problem="p1", **kwargs)
+
+
 def test_wrong_action_shape_raises():
     env = env_of("p2")
     env.reset(seed=0)
@@ -315,6 +373,28 @@ def test_sampler_rejects_bad_settings():
         TaskSampler("p2", n_obstacles=(3, 9))
     with pytest.raises(ValueError, match="obstacle_radius"):
         TaskSampler("p2", obstacle_radius=(0.5, 4.0))
+    with pytest.raises(ValueError, match=r"attempts must be an integer in \[1, 1000\]"):
+        TaskSampler("p2", attempts=10**9, min_distance=1e6)
+    with pytest.raises(ValueError, match=r"max_obstacles must be in \[0, 256\]"):
+        TaskSampler("p2", max_obstacles=10**6)
+
+
+def test_an_impossible_start_goal_distance_fails_at_once_naming_the_farthest():
+    """min_distance beyond the farthest corners of the start and goal regions: every draw would
+    be rejected, so the sampler refuses at construction; the farthest distance it names is the
+    regions' diagonal, which a distance just inside accepts."""
+    from wmm_gym.tasks.families import FamilySampler
+
+    W, H = load_problem("p2").floor
+    r = float(np.max(np.linalg.norm(load_problem("p2").robot.footprint, axis=1)))
+    diagonal = np.hypot(W - 2 * r, H - 2 * r)  # whole floor kept r from the walls
+    with pytest.raises(ValueError, match=f"at most {diagonal:.3g} m") as e:
+        TaskSampler("p2", min_distance=1e6, attempts=1000)
+    assert "min_distance 1e+06 m" in str(e.value) and "on the" in str(e.value)
+    TaskSampler("p2", min_distance=0.99 * diagonal)
+    with pytest.raises(ValueError, match=r"at most 1.41 m"):
+        FamilySampler("p2", start_region=(1, 1, 2, 2), goal_region=(1, 1, 2, 2), min_distance=2)
+    FamilySampler("p2", start_region=(1, 1, 2, 2), goal_region=(1, 1, 2, 2), min_distance=1.4)
 
 
 # -- vector environment ------------------------------------------------------------------------

@@ -101,15 +101,17 @@ class FamilySampler(TaskSampler):
                 "polygon_vertices must be (lo, hi) with 3 <= lo <= hi <= 8, got "
                 f"{self.polygon_vertices}"
             )
+        self.check_reach()
 
     def _region(self, near: np.ndarray | None):
         """The family's start or goal region and heading range (the whole floor and every
         heading where the file gives none)."""
-        whole, turn, _ = super()._region(near)
+        whole, turn, floor = super()._region(near)
         region = self.start_region if near is None else self.goal_region
         heading = self.start_heading if near is None else self.goal_heading
         box = whole if region is None else (region[:2], region[2:])
-        return box, turn if heading is None else heading, f"in the region {region}"
+        where = floor if region is None else f"in the region {region}"
+        return box, turn if heading is None else heading, where
 
     def _obstacle(self, rng: np.random.Generator, z_max: float) -> Obstacle:
         W, H = self.base.floor

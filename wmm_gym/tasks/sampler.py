@@ -34,6 +34,12 @@ from wmm_gym.geometry.collision import configuration_margin
 from wmm_gym.model.kinematics import ee_state
 from wmm_gym.tasks import Goal, Obstacle, Problem, Reference, goal_configurations, load_problem
 
+MAX_ATTEMPTS = 1000  # the literal in __post_init__
+"""Most ``attempts`` of a sampler: its loops nest (tasks, configurations, obstacles), so the
+draws of a hopeless family grow with its square."""
+MAX_SAMPLED_OBSTACLES = 256
+"""Most obstacles of a drawn task (the most a problem file may hold)."""
+
 
 @dataclass(frozen=True)
 class TaskSampler:
@@ -86,8 +92,30 @@ class TaskSampler:
                 f"clearance and min_distance must be >= 0, got {self.clearance}, "
                 f"{self.min_distance}"
             )
-        if self.attempts < 1:
-            raise ValueError(f"attempts must be >= 1, got {self.attempts}")
+        a = self.attempts
+        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 1 <= a <= 1000:
+            raise ValueError(f"attempts must be an integer in [1, {MAX_ATTEMPTS}], got "
+                             f"{self.attempts}")  # fmt: skip
+        if not 0 <= self.max_obstacles <= MAX_SAMPLED_OBSTACLES:
+            raise ValueError(f"max_obstacles must be in [0, {MAX_SAMPLED_OBSTACLES}], got "
+                             f"{self.max_obstacles}")  # fmt: skip
+        if type(self) is TaskSampler:  # a subclass checks once its regions are checked
+            self.check_reach()
+
+    def check_reach(self) -> None:
+        """Refuse a ``min_distance`` no start and goal of their regions can have (the farthest
+        corners of the two regions are nearer): every draw would be rejected."""
+        (s_lo, s_hi), _, s_where = self._region(None)
+        (g_lo, g_hi), _, g_where = self._region(np.zeros(2))
+        W, H = self.base.floor
+        far = 0.25 * np.hypot(W, H) if self.min_distance is None else self.min_distance
+        dx = max(abs(g_hi[0] - s_lo[0]), abs(s_hi[0] - g_lo[0]))
+        dy = max(abs(g_hi[1] - s_lo[1]), abs(s_hi[1] - g_lo[1]))
+        if np.hypot(dx, dy) < far:
+            raise ValueError(
+                f"min_distance {far:g} m: no start {s_where} and goal {g_where} are that far "
+                f"apart (at most {np.hypot(dx, dy):.3g} m); expected a smaller min_distance"
+            )
 
     # -- configurations -------------------------------------------------------------------------
     def _region(self, near: np.ndarray | None):
