@@ -34,7 +34,7 @@ from wmm_gym.geometry.collision import configuration_margin
 from wmm_gym.model.kinematics import ee_state
 from wmm_gym.tasks import Goal, Obstacle, Problem, Reference, goal_configurations, load_problem
 
-MAX_ATTEMPTS = 1000  # the literal in __post_init__
+MAX_ATTEMPTS = 1000
 """Most ``attempts`` of a sampler: its loops nest (tasks, configurations, obstacles), so the
 draws of a hopeless family grow with its square."""
 MAX_SAMPLED_OBSTACLES = 256
@@ -93,7 +93,8 @@ class TaskSampler:
                 f"{self.min_distance}"
             )
         a = self.attempts
-        if isinstance(a, bool) or not isinstance(a, (int, np.integer)) or not 1 <= a <= 1000:
+        whole = isinstance(a, (int, np.integer)) and not isinstance(a, bool)
+        if not (whole and 1 <= a <= MAX_ATTEMPTS):
             raise ValueError(f"attempts must be an integer in [1, {MAX_ATTEMPTS}], got "
                              f"{self.attempts}")  # fmt: skip
         if not 0 <= self.max_obstacles <= MAX_SAMPLED_OBSTACLES:
