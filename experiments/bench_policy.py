@@ -1,20 +1,20 @@
 """Benchmark of policies over a task family: throughput, one-shot plans and warm starts.
 
-``python -m experiments.bench_policy`` (defaults: family p2, PPO then SAC, each trained 10
-minutes with its environment's evaluations in 2 worker processes, i.e. on the machine's two
-cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start budget 5,000):
+``python -m experiments.bench_policy`` (defaults: family p2, PPO then SAC, each trained
+train-policy's default steps with its environment's evaluations in 2 worker processes, i.e. on
+the machine's two cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start budget 5,000):
 
 1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
    residual actions, random actions), once the pool is built: in this process and with
    ``workers=2`` (half of each batch here, half in a worker process: 2 cores), one copy per
    task and 4 copies per task, ``--repeats`` times each (default 3; the settings interleaved),
    then a table of the runs' min, median and max (``--throughput-only`` stops there);
-2. ``wmm-rpa train-policy`` per algorithm (``--minutes``, ``--workers``), one after the other,
+2. ``wmm-rpa train-policy`` per algorithm (``--steps``, ``--workers``), one after the other,
    then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
    warm cmaes runs to reach the cold run's final cost.
 
-``--minutes 1 --tasks 10 --budget 1000`` gives a quick look. The targets of the RL issue:
+``--steps 60000 --tasks 10 --budget 1000`` gives a quick look. The targets of the RL issue:
 PPO feasible on >= 90 % of the 40 tasks with median T ratio <= 0.60; warm cmaes reaching the
 cold run's final T in at most half the budget (median); >= 1,000 steps/s of a ``randomize=True``
 vector env over p2's family on 2 cores.
@@ -68,7 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m experiments.bench_policy")
     ap.add_argument("--family", default="p2")
     ap.add_argument("--algos", default="ppo,sac")
-    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--steps", type=int, default=None, help="train-policy --steps")
     ap.add_argument("--tasks", type=int, default=40)
     ap.add_argument("--seed", type=int, default=0, help="held-out tasks and cmaes seed")
     ap.add_argument("--budget", type=int, default=5000)
@@ -101,9 +101,9 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if not args.skip_training:
         for a in algos:  # one after the other: each has the workers' cores
-            argv = ["train-policy", "--family", args.family, "--algo", a, "--minutes",
-                    str(args.minutes), "--seed", "0", "--workers", str(args.workers),
-                    "--out", str(args.out / a)]  # fmt: skip
+            argv = ["train-policy", "--family", args.family, "--algo", a, "--seed", "0",
+                    "--workers", str(args.workers), "--out", str(args.out / a),
+                    *([] if args.steps is None else ["--steps", str(args.steps)])]  # fmt: skip
             if _run(argv, args.out / f"train-{a}.log").wait():
                 print(f"training {a} failed: see {args.out}/train-{a}.log", file=sys.stderr)
                 return 1
@@ -131,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"an evaluation failed: see {args.out}/eval-*.log", file=sys.stderr)
         return 1
     print(
-        "| algo | train minutes | steps | tasks | feasible | median T ratio | "
+        "| algo | train seconds | steps | tasks | feasible | median T ratio | "
         "median cold evals | median warm evals | warm / budget |"
     )
     print("|---|---|---|---|---|---|---|---|---|")
@@ -140,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         c = json.loads((args.out / a / "config.json").read_text())
         cell = lambda k, s=s: "-" if s.get(k) is None else f"{s[k]:.3g}"  # noqa: E731
         print(
-            f"| {a} | {c['minutes']:g} | {c['steps']} | {s['tasks']} | "
+            f"| {a} | {c['train_s']:g} | {c['steps']} | {s['tasks']} | "
             f"{s['feasible_rate']:.0%} | {cell('median_T_ratio')} | "
             f"{cell('median_cold_evaluations')} | {cell('median_warm_evaluations')} | "
             f"{cell('median_warm_fraction')} |"

@@ -303,24 +303,19 @@ def train_policy(
     workers: int = WORKERS,
     lr_final: float | None = None,
     say: Progress | None = None,
+    figures: bool = True,
 ) -> dict[str, Any]:
     """Train an ``algo`` policy over ``family`` for ``steps`` environment steps (the budget:
     the same arguments give the same weights) or until ``minutes`` of wall time if that comes
     first (see the module docstring), the environment's evaluations on ``workers`` cores (0 or
-    1: all in this process); returns the config written to ``out/config.json``."""
+    1: all in this process), its progress told to ``say`` (default: printed); ``figures``:
+    draw ``reward_curve.png``. Returns the config written to ``out/config.json``."""
     env_kwargs = {**TRAIN_ENV, **(env or {})}
     sb3_all = check_training(algo, steps, minutes, num_envs, env_kwargs, sb3)
     say = Progress() if say is None else say
     family_id = _family_id(family)
     if lr_final is None:
         lr_final = LR_FINAL[algo]
-    import torch
-
-    from optimisers.rl import SB3VecEnv, architecture, make_model, weights_bytes
-
-    torch.set_num_threads(1)  # the results depend on it (reductions' order); small networks
-    torch.use_deterministic_algorithms(True)
-    out = Path(out)
     config = {
         "family": family,
         "family_id": family_id,
@@ -335,29 +330,57 @@ def train_policy(
         "workers": workers,
         "lr_final": lr_final,
     }
-    write_json(out / "config.json", config)
-    t_build = time.monotonic()
-    venv = make_env(family, num_envs, seed, workers=workers, **env_kwargs)
+    import torch
+
+    threads, deterministic = torch.get_num_threads(), torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(1)  # the results depend on it (reductions' order); small networks
+    torch.use_deterministic_algorithms(True)
     try:
-        # build the train pool and send it to the evaluation workers before training
-        (venv.unwrapped if hasattr(venv, "unwrapped") else venv).hold_pool(
-            progress=lambda done, total: say(
-                f"building the train pool: {done} of {total} tasks "
-                f"({time.monotonic() - t_build:.0f} s)", final=done == total
-            )
-        )
-        config["pool_build_s"] = round(time.monotonic() - t_build, 1)
-        sb3_kw = dict(sb3_all)
-        model = make_model(algo, SB3VecEnv(venv), seed=seed, sigma0=sigma0, **sb3_kw)
+        return _train(config, Path(out), 60.0 * checkpoint_minutes, say, figures)
+    finally:
+        torch.set_num_threads(threads)
+        torch.use_deterministic_algorithms(deterministic)
+
+
+def _held_env(config: dict, say: Progress):
+    """The training's vector env, its pool built and sent to the evaluation workers (before
+    training: no step waits on it), the building reported as it goes."""
+    t0 = time.monotonic()
+    venv = make_env(config["family"], config["num_envs"], config["seed"],
+                    workers=config["workers"], **config["env"])  # fmt: skip
+
+    def report(done: int, total: int) -> None:
+        say(f"building the train pool: {done} of {total} tasks ({time.monotonic() - t0:.0f} s)",
+            final=done == total)  # fmt: skip
+
+    try:
+        (venv.unwrapped if hasattr(venv, "unwrapped") else venv).hold_pool(progress=report)
+    except BaseException:
+        venv.close()
+        raise
+    config["pool_build_s"] = round(time.monotonic() - t0, 1)
+    return venv
+
+
+def _train(config: dict, out: Path, checkpoint_s: float, say: Progress, figures: bool) -> dict:
+    """train_policy's work once its arguments are checked and torch is set up."""
+    from optimisers.rl import SB3VecEnv, architecture, make_model, weights_bytes
+
+    algo, sb3, minutes = config["algo"], config["sb3"], config["minutes"]
+    write_json(out / "config.json", config)
+    venv = _held_env(config, say)
+    try:
+        model = make_model(algo, SB3VecEnv(venv), seed=config["seed"], sigma0=config["sigma0"],
+                           **sb3)  # fmt: skip
         config["policy"] = architecture(model)
-        unit = num_envs * (sb3_all.get("n_steps", 1) if algo == "ppo" else 1)
-        steps = -(-steps // unit) * unit  # SB3 stops after whole rollouts (PPO) or vector steps
-        config["steps_budget"] = steps
+        unit = config["num_envs"] * (sb3.get("n_steps", 1) if algo == "ppo" else 1)
+        # SB3 stops after whole rollouts (PPO) or vector steps (SAC)
+        steps = config["steps_budget"] = -(-config["steps_budget"] // unit) * unit
         deadline = math.inf if minutes is None else time.monotonic() + 60.0 * minutes
-        cb = _callback(out, steps, deadline, 60.0 * checkpoint_minutes, say)
-        if lr_final != 1.0:
-            lr0 = float(sb3_all.get("learning_rate", 3e-4))
-            model.lr_schedule = StepSchedule(lr0, lr_final, cb.t0, deadline)
+        cb = _callback(out, steps, deadline, checkpoint_s, say)
+        if config["lr_final"] != 1.0:
+            lr0 = float(sb3.get("learning_rate", 3e-4))
+            model.lr_schedule = StepSchedule(lr0, config["lr_final"], cb.t0, deadline)
         interrupted = False
         try:
             model.learn(total_timesteps=steps, callback=cb)
@@ -370,14 +393,11 @@ def train_policy(
     if not interrupted:
         atomic_write(out / "policy.pt", weights_bytes(model))
     _write_log(out / "log.csv", cb.rows)
-    _plot(out, cb.rows, f"{algo} on family {family_id}")
-    config.update(
-        steps=int(model.num_timesteps),
-        train_s=train_s,
-        interrupted=interrupted,
-        stopped_by=("interrupt" if interrupted else "minutes" if cb.stopped_by_clock
-                    else "steps"),  # fmt: skip
-    )
+    if figures:
+        _plot(out, cb.rows, f"{algo} on family {config['family_id']}")
+    stopped = "interrupt" if interrupted else "minutes" if cb.stopped_by_clock else "steps"
+    config.update(steps=int(model.num_timesteps), train_s=train_s, interrupted=interrupted,
+                  stopped_by=stopped)  # fmt: skip
     if cb.rows:
         say(_training_line(cb.rows[-1], steps), final=True)
     write_json(out / "config.json", config)

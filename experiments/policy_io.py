@@ -134,9 +134,11 @@ def read_config(directory: Path) -> dict[str, Any]:
     return data
 
 
-def check_archive(path: Path, limit: int = MAX_WEIGHTS_BYTES) -> None:
-    """Refuse a zip archive whose members would inflate beyond ``limit`` bytes in total (read
-    from its directory, before any member is decompressed), or that is not a zip archive."""
+def check_archive(path: Path, limit: int | None = None) -> None:
+    """Refuse a zip archive whose members would inflate beyond ``limit`` bytes in total
+    (default :data:`MAX_WEIGHTS_BYTES`; read from its directory, before any member is
+    decompressed), or that is not a zip archive."""
+    limit = MAX_WEIGHTS_BYTES if limit is None else limit
     regular_file(path, limit, "policy archive")
     try:
         with zipfile.ZipFile(path) as zf:

@@ -193,8 +193,8 @@ def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
                 "p2",
                 "--algo",
                 "ppo",
-                "--minutes",
-                "0.05",
+                "--steps",
+                "512",
                 "--pool-size",
                 "8",
                 "--out",
@@ -203,7 +203,7 @@ def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
         )
         == 0
     )
-    for name in ("model.zip", "checkpoint.zip", "config.json", "log.csv", "reward_curve.png"):
+    for name in ("policy.pt", "checkpoint.pt", "config.json", "log.csv", "reward_curve.png"):
         assert (d / name).is_file(), name
     j = tmp_path / "s.json"
     assert (
@@ -211,7 +211,10 @@ def test_train_then_eval_policy_end_to_end(tmp_path, capsys):
     )
     s = json.loads(j.read_text())
     assert s["tasks"] == 2 and 0 <= s["feasible_rate"] <= 1 and len(s["per_task"]) == 2
-    assert "feasible_rate" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "building the train pool: 8 of 8 tasks" in out and "training: 512 of 512 steps" in out
+    assert "what the numbers mean:" in out and "  median_T_ratio: median over tasks" in out
+    assert f"feasible_rate: {s['feasible_rate']:.4g}" in out
 
 
 def test_solve_pool_rejects_a_bad_split(capsys, tmp_path):
@@ -286,3 +289,225 @@ def test_the_shipped_reference_dataset_replays_on_its_tasks():
         assert r["feasible"] and bool(e.feasible[0])
         assert r["cost"] == pytest.approx(float(e.cost[0]), rel=1e-9)
         assert r["T_initial_guess"] == pytest.approx(task.reference["T"], rel=1e-9)
+
+
+# -- policy directories: read without running code ---------------------------------------------
+def _evil_pickle(marker):
+    """Pickled bytes that create ``marker`` when unpickled (what a crafted file can do)."""
+    import pickle
+
+    class Touch:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    return pickle.dumps(Touch())
+
+
+def _policy_dir(path, **config):
+    path.mkdir(parents=True, exist_ok=True)
+    base = {"family": "p2", "algo": "ppo", "env": {"action_mode": "residual"}}
+    (path / "config.json").write_text(json.dumps({**base, **config}))
+    return path
+
+
+def test_a_crafted_sb3_archive_runs_nothing_without_trust(tmp_path, capsys):
+    """model.zip's 'data' holds a pickle that creates a file: eval-policy without --trust
+    refuses it and nothing is created; with --trust the pickle does run (so the test's archive
+    really is dangerous)."""
+    import base64
+    import zipfile
+
+    marker = tmp_path / "created-by-the-pickle"
+    d = _policy_dir(tmp_path / "pol")
+    payload = base64.b64encode(_evil_pickle(marker)).decode()
+    with zipfile.ZipFile(d / "model.zip", "w") as zf:
+        zf.writestr("data", json.dumps({"policy_class": {":type:": "x", ":serialized:": payload}}))
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+    assert "model.zip is a stable-baselines3 archive" in err and "--trust" in err
+    assert "can run any code" in err and not marker.exists()
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1", "--trust"])
+    assert marker.exists() and "cannot be loaded as a ppo model" in err
+
+
+def test_an_archive_inflating_past_the_limit_is_refused_before_decompressing(
+    tmp_path, capsys, monkeypatch
+):
+    """Members of 3 MiB of zeros (a few KB compressed) against a limit of 1 MiB: refused from
+    the zip's directory, SB3's loader never called, with or without --trust; the same check
+    guards policy.pt (torch's format is a zip)."""
+    import zipfile
+
+    from experiments import policy_io
+    from optimisers import rl
+
+    monkeypatch.setattr(policy_io, "MAX_WEIGHTS_BYTES", 1 << 20)
+    monkeypatch.setattr(rl.PPO, "load", lambda *a, **k: pytest.fail("the archive was read"))
+    d = _policy_dir(tmp_path / "pol")
+    with zipfile.ZipFile(d / "model.zip", "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr("data", b"\0" * (3 << 20))
+    assert (d / "model.zip").stat().st_size < 20_000
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1", "--trust"])
+    assert f"inflate to {3 << 20} bytes; expected at most {1 << 20}" in err
+    (d / "model.zip").rename(d / "policy.pt")
+    _policy_dir(d, policy={"algo": "ppo", "observation_dim": 4, "action_dim": 2,
+                           "policy_kwargs": {}})  # fmt: skip
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+    assert "policy.pt: its members inflate" in err
+
+
+def test_weights_holding_more_than_tensors_are_refused_and_run_nothing(tmp_path, capsys):
+    import torch
+
+    marker = tmp_path / "created-by-the-pickle"
+    d = _policy_dir(tmp_path / "pol", policy={"algo": "ppo", "observation_dim": 4,
+                                              "action_dim": 2, "policy_kwargs": {}})  # fmt: skip
+
+    class Touch:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    torch.save({"log_std": Touch()}, d / "policy.pt")
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+    assert "policy.pt: holds more than tensors, refused" in err and not marker.exists()
+    torch.save({"log_std": torch.zeros(3)}, d / "policy.pt")  # tensors, of another network
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+    assert "do not fit the architecture of config.json" in err
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_saved_weights_reload_into_a_policy_acting_exactly_as_the_model(tmp_path, algo):
+    """A model of make_model (its weights perturbed: not the initial ones), saved as
+    train-policy saves it, and reloaded without unpickling: the same deterministic actions and
+    the same spread, bit for bit, as the live model."""
+    import gymnasium as gym
+    import torch
+
+    from experiments import policy_io
+    from experiments.policy import policy_spread
+    from experiments.solution_io import atomic_write
+    from optimisers.rl import SB3VecEnv, architecture, make_model, weights_bytes
+
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=2, problem="p1")
+    kw = {"net_arch": [32, 16], "activation_fn": "relu"}
+    sb3 = {"buffer_size": 100} if algo == "sac" else {"n_steps": 4, "batch_size": 8}
+    model = make_model(algo, SB3VecEnv(venv), seed=3, sigma0=0.1, policy_kwargs=kw, **sb3)
+    gen = torch.Generator().manual_seed(0)
+    with torch.no_grad():
+        for p in model.policy.parameters():
+            p.add_(0.1 * torch.randn(p.shape, generator=gen))
+    d = _policy_dir(tmp_path / "pol", algo=algo, policy=architecture(model))
+    atomic_write(d / "policy.pt", weights_bytes(model))
+    config, loaded = policy_io.load_policy(d)
+    obs = np.random.default_rng(1).uniform(-1, 1, (5, venv.single_observation_space.shape[0]))
+    obs = obs.astype(np.float32)
+    np.testing.assert_array_equal(loaded.predict(obs)[0], model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(policy_spread(loaded, obs), policy_spread(model, obs))
+    assert config["policy"]["policy_kwargs"]["activation_fn"] == "relu"
+
+
+def test_a_malformed_policy_config_is_one_line_exit_2_naming_file_and_field(tmp_path, capsys):
+    import os
+
+    arch = {"algo": "ppo", "observation_dim": 4, "action_dim": 2, "policy_kwargs": {}}
+    cases = {
+        "not JSON": ("{", "not a valid JSON policy config"),
+        "array": ("[1]", "expected a JSON object"),
+        "no family": ({"algo": "ppo", "env": {}}, "field 'family' is 'missing'"),
+        "algo": ({"algo": "dqn"}, "field 'algo' is 'dqn'; expected 'ppo' or 'sac'"),
+        "env key": ({"env": {"render_size": [9, 9]}}, "field 'env.render_size' is not"),
+        "env value": ({"env": {"residual_scale": 1e9}}, "'env.residual_scale' is 1000000000.0"),
+        "huge int": ('{"family": "p2", "algo": "ppo", "env": {}, "seed": ' + "9" * 5000 + "}",
+                     "not a valid JSON policy config"),  # fmt: skip
+        "deep": ("[" * 100_000 + "]" * 100_000, "policy config"),
+        "width": ({"policy": {**arch, "policy_kwargs": {"net_arch": [10**6]}}},
+                  "net_arch'][0] is 1000000; expected an integer in [1, 4096]"),  # fmt: skip
+        "object": ({"policy": {**arch, "policy_kwargs": {"activation_fn": "os.system"}}},
+                   "activation_fn'] is 'os.system'; expected one of"),  # fmt: skip
+        "class": ({"policy": {**arch, "policy_kwargs": {"features_extractor_class": "x"}}},
+                  "key 'features_extractor_class' is not accepted"),  # fmt: skip
+        "dimension": ({"policy": {**arch, "observation_dim": 10**9}},
+                      "observation_dim is 1000000000; expected an integer in [1, 100000]"),
+        "size": (" " * (2 << 20), "bytes; expected at most 1048576"),
+    }
+    for name, (content, message) in cases.items():
+        d = tmp_path / name.replace(" ", "_")
+        if isinstance(content, dict):
+            _policy_dir(d, **content)
+            if "no family" == name:
+                (d / "config.json").write_text(json.dumps(content))
+        else:
+            d.mkdir()
+            (d / "config.json").write_text(content)
+        (d / "policy.pt").write_bytes(b"")
+        err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+        assert message in err and "config.json" in err, (name, err)
+    d = tmp_path / "fifo"
+    d.mkdir()
+    os.mkfifo(d / "config.json")  # a FIFO would block its reader for ever
+    err = _error_line(capsys, ["eval-policy", str(d), "--tasks", "1"])
+    assert "config.json': not a regular file" in err
+
+
+def test_train_policy_refuses_bad_options_before_building_anything(tmp_path, capsys, monkeypatch):
+    from wmm_gym.envs import task
+
+    monkeypatch.setattr(task.TaskPool, "__init__", lambda *a, **k: pytest.fail("pool built"))
+    out = str(tmp_path / "o")
+    cases = [
+        (["--sb3", "n_steps=0"], "--sb3 n_steps is 0; expected an integer in [1, 100000]"),
+        (["--sb3", "gamma=2"], "--sb3 gamma is 2; expected a number in [0, 1]"),
+        (["--sb3", "n_steps=1e999"], "--sb3 n_steps is inf"),
+        (["--sb3", "n_steps=100000"], "n_steps x 64 copies = 6400000 steps would need"),
+        (["--algo", "sac", "--sb3", "buffer_size=100000000"], "GiB buffer"),
+        (["--sb3", "device=\"cuda\""], "--sb3 device: not an option of ppo accepted here"),
+        (["--sb3", 'policy_kwargs={"features_extractor_class": "os.system"}'],
+         "key 'features_extractor_class' is not accepted"),  # fmt: skip
+        (["--sb3", 'policy_kwargs={"activation_fn": "builtins.eval"}'],
+         "activation_fn'] is 'builtins.eval'; expected one of"),  # fmt: skip
+        (["--sb3", 'policy_kwargs={"net_arch": [64, 99999]}'], "net_arch'][1] is 99999"),
+        (["--sb3", "policy_kwargs=[1]"], "expected an object with keys"),
+        (["--pool-size", "1000000000"], "--pool-size must be an integer in [1, 4096]"),
+        (["--steps", "10000000000"], "--steps must be an integer in [1, 1e+09]"),
+    ]
+    for extra, message in cases:
+        err = _error_line(capsys, ["train-policy", "--out", out, *extra])
+        assert message in err, (extra, err)
+    (tmp_path / "file").write_text("x")
+    err = _error_line(capsys, ["train-policy", "--out", str(tmp_path / "file")])
+    assert "--out" in err and "an existing file; expected a directory" in err
+
+
+def test_train_policy_without_the_rl_extra_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.delitem(sys.modules, "optimisers.rl", raising=False)
+    monkeypatch.setitem(sys.modules, "torch", None)  # as if torch were not installed
+    err = _error_line(capsys, ["train-policy", "--out", str(tmp_path / "o")])
+    assert 'pip install -e ".[rl]"' in err and "download.pytorch.org/whl/cpu" in err
+
+
+def test_the_same_training_twice_gives_the_same_weights_bit_for_bit(tmp_path):
+    """Two PPO trainings of 64 steps with the same seed (tiny: 8 copies over a pool of 2 tasks):
+    the same policy.pt tensors, bit for bit; they report the pool and the training as they
+    go, and the run says it stopped at its step budget."""
+    import io
+
+    import torch
+
+    from experiments.policy import Progress, train_policy
+
+    runs = []
+    for k in range(2):
+        said = io.StringIO()
+        cfg = train_policy("p2", "ppo", 64, 0, tmp_path / f"run{k}", num_envs=8, workers=0,
+                           env={"pool_size": 2, "task_group": 4},
+                           sb3={"batch_size": 16}, say=Progress(stream=said),
+                           figures=False)  # fmt: skip
+        assert cfg["steps"] == 64 and cfg["stopped_by"] == "steps"
+        lines = said.getvalue().splitlines()
+        assert lines[0].startswith("building the train pool: ") and "2 of 2 tasks" in lines[1]
+        assert lines[-1].startswith("training: 64 of 64 steps, mean reward ")
+        runs.append(torch.load(tmp_path / f"run{k}" / "policy.pt", weights_only=True))
+    assert runs[0].keys() == runs[1].keys() and len(runs[0]) > 4
+    for key in runs[0]:
+        assert torch.equal(runs[0][key], runs[1][key]), key
