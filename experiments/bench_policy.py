@@ -1,8 +1,9 @@
 """Benchmark of policies over a task family: throughput, one-shot plans and warm starts.
 
 ``python -m experiments.bench_policy`` (defaults: family p2, PPO then SAC, each trained
-train-policy's default steps with its environment's evaluations in 2 worker processes, i.e. on
-the machine's two cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``; warm-start budget 5,000):
+train-policy's default steps with its environment's evaluations in 2 worker processes, i.e.
+on the machine's two cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``;
+warm-start budget 5,000):
 
 1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
    residual actions, random actions), once the pool is built: in this process and with
