@@ -299,3 +299,85 @@ def test_milestones_from_a_start_inside_the_inflated_region():
     first = pts[1] - pts[0]
     pts[0] += r * first / np.linalg.norm(first)  # the first radius is exempt
     _assert_clears(p, pts, r)
+
+
+# -- the visibility search against the all-pairs graph ---------------------------------------
+def _all_pairs_path(problem, free, start, goal):
+    """The reference: every pair of nodes tested, the graph built, networkx's shortest path."""
+    import itertools
+
+    import networkx as nx
+
+    pts, trim = roadmap._visibility_nodes(problem, free, start, goal)
+    i, j = np.array(list(itertools.combinations(range(len(pts)), 2))).T
+    ok = free.segments_ok(pts[i], pts[j], trim[i], trim[j])  # every pair, in one call
+    g = nx.Graph()
+    g.add_nodes_from(range(len(pts)))
+    for a, b in zip(i[ok], j[ok], strict=True):
+        g.add_edge(a, b, weight=float(np.linalg.norm(pts[a] - pts[b])))
+    try:
+        return [pts[i] for i in nx.shortest_path(g, 0, 1, weight="weight")]
+    except nx.NetworkXNoPath:
+        return None
+
+
+def _random_scene(seed: int, n: int = 6, floor: float = 6.0):
+    """p2's robot on a floor of n random convex polygons (3 to 8 vertices) or circles, start
+    and goal in opposite corners."""
+    import dataclasses
+
+    from wmm_gym.tasks.problem import Obstacle
+
+    base = PROBLEMS["p2"]
+    rng = np.random.default_rng(seed)
+    start = np.array(base.start, float)
+    start[:2] = 1.2, 1.2
+    goal = np.array(base.goal.q, float)
+    goal[:2] = floor - 1.2, floor - 1.2
+    obstacles = []
+    while len(obstacles) < n:
+        r = rng.uniform(0.2, 0.8)
+        c = rng.uniform(r, floor - r, 2)
+        if min(np.hypot(*(c - start[:2])), np.hypot(*(c - goal[:2]))) < r + 1.2:
+            continue
+        if rng.random() < 0.25:
+            obstacles.append(Obstacle(kind="circle", center=c, radius=float(r), z_max=2.0))
+            continue
+        k = int(rng.integers(3, 9))
+        ang = (np.arange(k) + rng.uniform(0.15, 0.85, k)) * 2 * np.pi / k
+        v = c + r * np.stack([np.cos(ang), np.sin(ang)], 1)
+        obstacles.append(Obstacle(kind="polygon", vertices=v, z_max=2.0))
+    return dataclasses.replace(base, floor=(floor, floor), obstacles=tuple(obstacles),
+                               start=start, goal=Goal("config", q=goal),
+                               milestones=None)  # fmt: skip
+
+
+def test_the_visibility_search_finds_the_all_pairs_graphs_shortest_path():
+    """On random scenes (routes of 1 to 8 milestones, and none), the lazy search returns the
+    very path of the all-pairs graph: the same nodes, bit for bit, having tested far fewer
+    edges than all pairs."""
+    routes = []
+    for seed in range(8):
+        p = _random_scene(seed)
+        free = roadmap._Free(p, roadmap.platform_radius(p) + roadmap.MARGIN)
+        start, goal = p.start[:2], roadmap.goal_position(p)
+        got = roadmap._visibility_path(p, free, start, goal)
+        want = _all_pairs_path(p, free, start, goal)
+        assert (got is None) == (want is None), seed
+        if want is not None:
+            np.testing.assert_array_equal(np.array(got), np.array(want), err_msg=str(seed))
+            routes.append(len(want) - 2)
+    assert max(routes) >= 3 and min(routes) == 0  # detours and straight lines both met
+
+
+def test_a_search_past_its_edge_budget_gives_way_to_the_grid_path():
+    p = _random_scene(3)
+    free = roadmap._Free(p, roadmap.platform_radius(p) + roadmap.MARGIN)
+    start, goal = p.start[:2], roadmap.goal_position(p)
+    assert roadmap._visibility_path(p, free, start, goal) is not None
+    assert roadmap._visibility_path(p, free, start, goal, max_tests=10) is None
+    grid = roadmap._grid_path(p, free, start, goal)
+    _assert_clears(p, np.array(grid), free.radius)
+    # the string pulling keeps, from each kept point, the farthest point of the path it sees
+    for a, b in zip(grid[:-1], grid[1:], strict=True):
+        assert free.segment_ok(a, b, False, False)

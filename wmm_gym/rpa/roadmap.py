@@ -10,13 +10,13 @@ problem: no profile, no collision code.
 
 from __future__ import annotations
 
-import itertools
+import heapq
 from dataclasses import dataclass
 
 import networkx as nx
 import numpy as np
 import shapely
-from shapely.geometry import LineString, Point, Polygon, box
+from shapely.geometry import Point, Polygon, box
 from shapely.ops import unary_union
 
 from wmm_gym.model.kinematics import platform_pose_for_ee
@@ -27,6 +27,10 @@ from wmm_gym.tasks.problem import Problem
 MARGIN = 0.05
 #: segments per quarter circle of the inflated obstacles' vertices (the roadmap's nodes)
 _QUAD_SEGS = 3
+#: most edges the visibility search tests before it gives way to the grid path: its work
+#: grows with the vertices near the shortest path, which a floor crowded with many-sided
+#: obstacles makes tens of thousands
+MAX_EDGE_TESTS = 50_000
 
 
 @dataclass(frozen=True)
@@ -108,21 +112,35 @@ class _Free:
         shapely.prepare(self.blocked)
 
     def point_ok(self, p: np.ndarray) -> bool:
-        return bool(self.inner.covers(Point(p)) and not self.blocked.intersects(Point(p)))
+        return bool(self.points_ok(np.asarray(p, dtype=float)[None])[0])
+
+    def points_ok(self, P: np.ndarray) -> np.ndarray:
+        """(m,) bool: the points P (m, 2) are free (one vectorised shapely call per test)."""
+        pts = shapely.points(P)
+        return shapely.covers(self.inner, pts) & ~shapely.intersects(self.blocked, pts)
 
     def segment_ok(self, a: np.ndarray, b: np.ndarray, trim_a: bool, trim_b: bool) -> bool:
         """The segment a-b is free; ``trim_*``: ignore its first ``radius`` from that end (for a
         start or goal inside the inflated region: the robot is known to be free there)."""
-        a, b = np.asarray(a, float), np.asarray(b, float)
-        length = float(np.linalg.norm(b - a))
-        cut = self.radius * (trim_a + trim_b)
-        if length <= cut:
-            return True
-        u = (b - a) / length if length > 0 else np.zeros(2)
-        a2 = a + u * self.radius if trim_a else a
-        b2 = b - u * self.radius if trim_b else b
-        seg = LineString([a2, b2]) if length > 0 else Point(a)
-        return bool(self.inner.covers(seg) and not self.blocked.intersects(seg))
+        a, b = np.asarray(a, float)[None], np.asarray(b, float)[None]
+        return bool(self.segments_ok(a, b, np.array([trim_a]), np.array([trim_b]))[0])
+
+    def segments_ok(self, A: np.ndarray, B: np.ndarray, trim_a: np.ndarray,
+                    trim_b: np.ndarray) -> np.ndarray:  # fmt: skip
+        """(m,) bool: :meth:`segment_ok` of the rows of A, B (m, 2) and the flags (m,)."""
+        length = np.sqrt(np.sum((B - A) ** 2, axis=1))
+        cut = self.radius * (trim_a.astype(float) + trim_b.astype(float))
+        short = length <= cut
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(length[:, None] > 0, (B - A) / length[:, None], 0.0)
+        A2 = np.where(trim_a[:, None], A + u * self.radius, A)
+        B2 = np.where(trim_b[:, None], B - u * self.radius, B)
+        geoms = shapely.linestrings(np.stack([A2, B2], axis=1))
+        point = length <= 0
+        if point.any():
+            geoms[point] = shapely.points(A[point])
+        ok = shapely.covers(self.inner, geoms) & ~shapely.intersects(self.blocked, geoms)
+        return short | ok
 
 
 def _shortest(graph: nx.Graph) -> list[int] | None:
@@ -132,21 +150,106 @@ def _shortest(graph: nx.Graph) -> list[int] | None:
         return None
 
 
-def _visibility_path(problem, free: _Free, start, goal) -> list[np.ndarray] | None:
-    """Shortest path over the visibility graph of the inflated obstacles' vertices."""
-    # vertices of polygons circumscribing the inflated region (slightly grown): chords between
-    # neighbours clear it, and vertices are not on the blocked region's boundary
+def _visibility_nodes(problem, free: _Free, start, goal) -> tuple[np.ndarray, np.ndarray]:
+    """The visibility graph's nodes (n, 2) (start, goal, then the free vertices of polygons
+    circumscribing the inflated region, slightly grown: chords between neighbours clear it,
+    and vertices are not on the blocked region's boundary) and their trim flags (n,)."""
     grown = _platform_obstacles(problem, free.radius + 0.01, _QUAD_SEGS)
-    verts = [np.asarray(c) for s in grown for c in s.exterior.coords[:-1]]
-    pts = [start, goal] + [v for v in verts if free.point_ok(v)]
-    trim = [not free.point_ok(start), not free.point_ok(goal)] + [False] * (len(pts) - 2)
-    g = nx.Graph()
-    g.add_nodes_from(range(len(pts)))
-    for i, j in itertools.combinations(range(len(pts)), 2):
-        if free.segment_ok(pts[i], pts[j], trim[i], trim[j]):
-            g.add_edge(i, j, weight=float(np.linalg.norm(pts[i] - pts[j])))
-    path = _shortest(g)
-    return None if path is None else [pts[i] for i in path]
+    verts = np.array([c for s in grown for c in s.exterior.coords[:-1]], dtype=float)
+    verts = verts.reshape(-1, 2)
+    ends = np.array([start, goal], dtype=float)
+    pts = np.concatenate([ends, verts[free.points_ok(verts)]]) if len(verts) else ends
+    trim = np.zeros(len(pts), dtype=bool)
+    trim[:2] = ~free.points_ok(ends)
+    return pts, trim
+
+
+class _Edges:
+    """The candidate edges of one settled node ``u``, in increasing A* key ``g(u) + |u v| +
+    h(v)``, their visibility tested in growing vectorised chunks as the search reaches them."""
+
+    def __init__(self, u: int, key: np.ndarray, dist: np.ndarray):
+        self.u, self.dist = u, dist
+        self.order = np.argsort(key, kind="stable")
+        self.key = key[self.order]
+        self.seen = np.zeros(0, dtype=bool)
+        self.next = 0
+
+    def visible(self, free: _Free, pts: np.ndarray, trim: np.ndarray, k: int,
+                tested: list[int]) -> bool:  # fmt: skip
+        """Whether the ``k``-th candidate's edge is free (tested with the ones after it; the
+        tests counted in ``tested[0]``)."""
+        if k >= len(self.seen):
+            stop = min(len(self.order), max(2 * len(self.seen), k + 32))
+            tested[0] += stop - len(self.seen)
+            v = self.order[len(self.seen) : stop]
+            u = np.full(len(v), self.u)
+            self.seen = np.concatenate(
+                [self.seen, free.segments_ok(pts[u], pts[v], trim[u], trim[v])]
+            )
+        return bool(self.seen[k])
+
+
+def _visibility_path(
+    problem, free: _Free, start, goal, max_tests: int | None = None
+) -> list[np.ndarray] | None:
+    """Shortest path over the visibility graph of the inflated obstacles' vertices: every pair
+    of nodes whose segment is free is an edge (:func:`_visibility_nodes`); None when there is
+    none, or when finding it would test more than ``max_tests`` edges (default
+    :data:`MAX_EDGE_TESTS`).
+
+    The graph is searched by lazy A* (Euclidean distance to the goal: a consistent heuristic)
+    rather than built: an edge is tested only when it is the cheapest way on, so the work is
+    the edges near the shortest path, not all pairs, and the path found is the graph's
+    shortest one.
+    """
+    max_tests = MAX_EDGE_TESTS if max_tests is None else max_tests
+    tested = [0]
+    pts, trim = _visibility_nodes(problem, free, start, goal)
+    n = len(pts)
+    h = np.sqrt(np.sum((pts - pts[1]) ** 2, axis=1))
+    g = np.full(n, np.inf)
+    parent = np.full(n, -1)
+    closed = np.zeros(n, dtype=bool)
+    edges: dict[int, _Edges] = {}
+    heap: list[tuple[float, int]] = []
+
+    def settle(v: int, cost: float, via: int) -> None:
+        g[v], parent[v], closed[v] = cost, via, True
+        dist = np.sqrt(np.sum((pts - pts[v]) ** 2, axis=1))
+        e = edges[v] = _Edges(v, cost + dist + h, dist)
+        _advance(e)
+        if e.next < n:
+            heapq.heappush(heap, (float(e.key[e.next]), v))
+
+    def _advance(e: _Edges) -> None:
+        while e.next < n and closed[e.order[e.next]]:
+            e.next += 1
+
+    settle(0, 0.0, -1)
+    while heap and not closed[1] and tested[0] <= max_tests:
+        key, u = heapq.heappop(heap)
+        e = edges[u]
+        _advance(e)  # candidates settled since the entry was pushed are skipped
+        if e.next >= n:
+            continue
+        if e.key[e.next] > key:  # so its key grew: back in its place in the queue
+            heapq.heappush(heap, (float(e.key[e.next]), u))
+            continue
+        k = e.next
+        v = int(e.order[k])
+        e.next += 1
+        _advance(e)
+        if e.next < n:
+            heapq.heappush(heap, (float(e.key[e.next]), u))
+        if e.visible(free, pts, trim, k, tested):
+            settle(v, float(g[u] + e.dist[v]), u)
+    if not closed[1]:
+        return None
+    path = [1]
+    while path[-1] != 0:
+        path.append(int(parent[path[-1]]))
+    return [pts[i] for i in reversed(path)]
 
 
 def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.ndarray] | None:
@@ -177,15 +280,17 @@ def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.
     if path is None:
         return None
     # string pulling: from each kept point jump to the farthest visible point of the path
-    flags = [trim[0]] + [False] * (len(path) - 2) + [trim[1]]
+    flags = np.array([trim[0]] + [False] * (len(path) - 2) + [trim[1]])
+    P = np.array([pts[k] for k in path])
     out, i = [0], 0
     while i < len(path) - 1:
-        j = len(path) - 1
-        while j > i + 1 and not free.segment_ok(pts[path[i]], pts[path[j]], flags[i], flags[j]):
-            j -= 1
+        later = np.arange(i + 2, len(path))  # i + 1 is the grid neighbour: always kept
+        ok = free.segments_ok(np.repeat(P[i : i + 1], len(later), 0), P[later],
+                              np.repeat(flags[i : i + 1], len(later)), flags[later])  # fmt: skip
+        j = int(later[ok][-1]) if ok.any() else i + 1
         out.append(j)
         i = j
-    return [pts[path[k]] for k in out]
+    return [P[k] for k in out]
 
 
 def milestones(
@@ -196,7 +301,8 @@ def milestones(
     The problem's ``milestones`` if given; otherwise the shortest path from start to goal over a
     visibility graph whose nodes are the vertices of the obstacles inflated by the platform's
     circumscribed radius plus ``margin`` (m) (edges must stay in that free region and the floor
-    shrunk by the same radius), with an 8-connected grid graph as fallback; both are retried
+    shrunk by the same radius), with an 8-connected grid graph as fallback (also taken when
+    the visibility search would test more than :data:`MAX_EDGE_TESTS` edges); both are retried
     with the inscribed radius before giving up. A start or goal inside the inflated region is
     connected by ignoring the segment's first radius. ``goal_xy`` (2,): the platform's final
     position (default :func:`goal_position`).
