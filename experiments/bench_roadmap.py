@@ -5,7 +5,9 @@ to build the evaluator (which finds them) at the problem files' limits.
 of radius 0.2 to 0.6 m at random on a 30 m square floor, p2's robot from one corner to the
 opposite one, seed 0): one table row per obstacle count, with the visibility graph's nodes,
 the edges its search tested and whether it gave way to the grid path
-(:data:`wmm_gym.rpa.roadmap.MAX_EDGE_TESTS`). ``--evaluator`` also times ``Evaluator(problem)``.
+(:data:`wmm_gym.rpa.roadmap.MAX_EDGE_TESTS`). ``--evaluator`` also times ``Evaluator(problem)``
+to its end (built, or refused for want of a free initial guess: p2's few platform nodes across
+a crowded 30 m floor).
 """
 
 from __future__ import annotations
@@ -72,7 +74,11 @@ def measure(problem, evaluator: bool = False) -> dict:
         from wmm_gym.rpa.evaluator import Evaluator
 
         t0 = time.perf_counter()
-        Evaluator(problem)
+        try:
+            Evaluator(problem)
+            row["evaluator"] = "built"
+        except ValueError:  # p2's few nodes find no free initial guess across such a floor
+            row["evaluator"] = "no initial guess"
         row["evaluator_s"] = time.perf_counter() - t0
     return row
 
@@ -85,11 +91,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evaluator", action="store_true", help="also time Evaluator(problem)")
     args = ap.parse_args(argv)
     print("| obstacles | nodes | edges tested | grid path | milestones | milestones s |"
-          + (" evaluator s |" if args.evaluator else ""))  # fmt: skip
-    print("|---|---|---|---|---|---|" + ("---|" if args.evaluator else ""))
+          + (" evaluator | evaluator s |" if args.evaluator else ""))  # fmt: skip
+    print("|---|---|---|---|---|---|" + ("---|---|" if args.evaluator else ""))
     for n in (int(k) for k in args.obstacles.split(",")):
         r = measure(crowded_floor(n, args.vertices, seed=args.seed), args.evaluator)
-        extra = f" {r['evaluator_s']:.1f} |" if args.evaluator else ""
+        extra = f" {r['evaluator']} | {r['evaluator_s']:.1f} |" if args.evaluator else ""
         print(f"| {n} | {r['nodes']} | {r['edges_tested']} | {'yes' if r['grid'] else 'no'} | "
               f"{r['milestones']} | {r['milestones_s']:.1f} |{extra}", flush=True)  # fmt: skip
     return 0

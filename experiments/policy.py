@@ -42,12 +42,9 @@ import numpy as np
 from experiments.solution_io import atomic_write, json_number, write_json
 
 #: initial step of the warm-start test's cmaes runs (box half-width 1) for a policy without a
-#: spread of its own (with the default ``warm_sigma="policy"``). A plan of the
-#: policy is already near a local optimum: cmaes's default step (0.3, the cold runs' from the
-#: initial guess) throws most of that away. Measured with the p2 policy of the README (median
-#: evaluations to the cold run's final cost, of 5,000): test pool 0.3: 4,388, 0.2: 3,510,
-#: 0.15: 2,769, 0.1: 2,964, 0.05: 2,450; seed-0 tasks 0.3: 3,802, 0.15: 3,022, 0.1: 3,510,
-#: 0.05: 2,788, 0.03: 3,094.
+#: spread of its own (with the default ``warm_sigma="policy"``). A plan of the policy is
+#: already near a local optimum: cmaes's default step (0.3, the cold runs' from the initial
+#: guess) throws most of that away; bench_policy's ``--warm-sigma`` compares steps.
 WARM_SIGMA = 0.05
 #: the warm run's step from the policy's spread is kept within these (a collapsed or a wild
 #: policy std), and each coordinate's within these times the step

@@ -36,7 +36,14 @@ Seeds: ``seed`` seeds SB3 (``random``, numpy, torch), the policy runs on the CPU
 networks are small: on two busy cores, two threads made SAC 15 times slower). With
 :func:`make_model`, call ``torch.set_num_threads(1)`` yourself.
 
-Requires the ``rl`` extra: ``pip install -e ".[rl]"``.
+Saving without pickles: :func:`architecture` (plain values: algorithm, sizes, ``policy_kwargs``
+with activations by name) and :func:`weights_bytes` (a torch file of tensors) are all a
+policy needs; :func:`build_policy` and :func:`load_weights` (``weights_only=True``) rebuild it
+without unpickling anything (SB3's own ``model.zip`` pickles objects, so loading one can run
+code). User options are checked by :mod:`optimisers.rl_options` before anything is built.
+
+Requires the ``rl`` extra: ``pip install -e ".[rl]"`` (torch's CPU build first, from
+:data:`TORCH_CPU_INDEX`).
 """
 
 from __future__ import annotations

@@ -3,6 +3,7 @@ ask/tell hand-over) and the SB3 VecEnv adapter over the batched environment."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -218,3 +219,48 @@ def test_sb3_vec_env_records_episode_statistics_and_success_like_vec_monitor():
         assert info["episode"]["l"] == 1 and info["episode"]["r"] == pytest.approx(rewards[i])
         assert info["is_success"] == bool(ref.feasible[i])
     assert "episode" not in SB3VecEnv(venv, monitor=False).step(A)[3][0]
+
+
+def test_policy_kwargs_are_plain_values_made_into_the_network_they_name():
+    """activation_fn by name becomes that torch class in the built network; net_arch the
+    layer widths; the architecture of the model rebuilds a policy of the same weight shapes."""
+    import torch
+
+    from optimisers.rl import architecture, build_policy
+
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=2, problem="p1")
+    model = make_model("ppo", SB3VecEnv(venv), seed=0, n_steps=4, batch_size=8,
+                       policy_kwargs={"net_arch": [16, 8], "activation_fn": "elu"})  # fmt: skip
+    acts = {type(m) for m in model.policy.mlp_extractor.modules()}
+    assert torch.nn.ELU in acts and torch.nn.Tanh not in acts
+    widths = [m.out_features for m in model.policy.mlp_extractor.policy_net
+              if isinstance(m, torch.nn.Linear)]  # fmt: skip
+    assert widths == [16, 8]
+    rebuilt = build_policy(architecture(model))
+    assert {k: v.shape for k, v in rebuilt.state_dict().items()} == {
+        k: v.shape for k, v in model.policy.state_dict().items()
+    }
+
+
+def test_sb3_options_are_checked_against_their_ranges_and_the_buffer_memory():
+    from optimisers.rl_options import MAX_BUFFER_BYTES, OptionError, sb3_options
+
+    dims = {"observation_dim": 301, "action_dim": 27, "num_envs": 64}
+    assert sb3_options("sac", {"buffer_size": 200_000, "ent_coef": "auto_0.1"}, **dims) == {
+        "buffer_size": 200_000, "ent_coef": "auto_0.1"}  # fmt: skip
+    row = 4 * (2 * 301 + 27 + 4)
+    sb3_options("sac", {"buffer_size": MAX_BUFFER_BYTES // row}, **dims)  # just fits
+    bad = [
+        ("sac", {"buffer_size": MAX_BUFFER_BYTES // row + 1}, "GiB buffer"),
+        ("ppo", {"n_steps": 0}, "n_steps is 0"),
+        ("ppo", {"n_steps": True}, "n_steps is True"),
+        ("ppo", {"learning_rate": 0}, "learning_rate is 0; expected a number in (0, 1]"),
+        ("ppo", {"batch_size": 512, "n_steps": 4}, "more than a rollout's 256 steps"),
+        ("sac", {"ent_coef": "auto_x"}, "'auto_<initial value"),
+        ("ppo", {"policy_kwargs": {"net_arch": {"pi": [8]}}}, "expected a list of widths"),
+        ("ppo", {"policy_kwargs": {"n_critics": 2}}, "key 'n_critics' is not accepted"),
+        ("sac", {"policy_kwargs": {"n_critics": 50}}, "n_critics'] is 50"),
+    ]
+    for algo, options, message in bad:
+        with pytest.raises(OptionError, match=re.escape(message)):
+            sb3_options(algo, options, **dims)
