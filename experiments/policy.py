@@ -710,9 +710,12 @@ def solve_pool(
 
     pool_seed: int | str = int(split) if split.isdigit() else split
     pool = TaskPool(family, seed=pool_seed, size=n_tasks)
+    from experiments.policy_io import regular_file
+
     out = Path(out)
     done = set()
     if out.exists():
+        regular_file(out, MAX_REFERENCE_BYTES, "solve-pool --out")
         for line in out.read_text().splitlines():
             try:
                 rec = json.loads(line)
