@@ -30,7 +30,7 @@ _QUAD_SEGS = 3
 #: most edges the visibility search tests before it gives way to the grid path: its work
 #: grows with the vertices near the shortest path, which a floor crowded with many-sided
 #: obstacles makes tens of thousands
-MAX_EDGE_TESTS = 50_000
+MAX_EDGE_TESTS = 20_000
 
 
 @dataclass(frozen=True)
@@ -258,24 +258,37 @@ def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.
     xs, ys = np.arange(step / 2, W, step), np.arange(step / 2, H, step)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     ok = shapely.contains_xy(free.inner, gx, gy) & ~shapely.intersects_xy(free.blocked, gx, gy)
+    ii, jj = np.nonzero(ok)
+    ends = np.array([start, goal], dtype=float)
+    pts = np.concatenate([ends, np.stack([gx[ii, jj], gy[ii, jj]], axis=1)])
+    number = np.full(ok.shape, -1)
+    number[ii, jj] = np.arange(len(ii)) + 2
+    cells, ks, ends = [], [], []
+    for k, (di, dj) in enumerate(((1, 0), (0, 1), (1, 1), (1, -1))):
+        i2, j2 = ii + di, jj + dj
+        inside = (i2 < ok.shape[0]) & (j2 >= 0) & (j2 < ok.shape[1])
+        m = np.full(len(ii), -1)
+        m[inside] = number[i2[inside], j2[inside]]
+        cells.append(np.flatnonzero(m >= 0))
+        ks.append(np.full(len(cells[-1]), k))
+        ends.append(m[m >= 0])
+    c, k, m = np.concatenate(cells), np.concatenate(ks), np.concatenate(ends)
+    order = np.lexsort((k, c))  # cell by cell, four directions each: networkx's order matters
+    weights = [step * np.hypot(di, dj) for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1))]
     g = nx.Graph()
-    idx = {}
-    pts: list[np.ndarray] = [start, goal]
-    for i, j in zip(*np.nonzero(ok), strict=True):
-        idx[i, j] = len(pts)
-        pts.append(np.array([gx[i, j], gy[i, j]]))
-    for (i, j), n in idx.items():
-        for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1)):
-            m = idx.get((i + di, j + dj))
-            if m is not None:
-                g.add_edge(n, m, weight=step * np.hypot(di, dj))
+    g.add_weighted_edges_from(
+        (int(a) + 2, int(b), weights[int(kk)]) for a, b, kk in zip(c[order], m[order], k[order],
+                                                                     strict=True)
+    )
     trim = [not free.point_ok(start), not free.point_ok(goal)]
-    grid = np.array(pts[2:]) if len(pts) > 2 else np.zeros((0, 2))
+    grid = pts[2:]
     for end in (0, 1):
         near = np.argsort(np.linalg.norm(grid - pts[end], axis=1))[:64] + 2
-        for n in near:
-            if free.segment_ok(pts[end], pts[n], trim[end], False):
-                g.add_edge(end, int(n), weight=float(np.linalg.norm(pts[n] - pts[end])))
+        seen = free.segments_ok(np.repeat(pts[end : end + 1], len(near), 0), pts[near],
+                                np.full(len(near), trim[end]),
+                                np.zeros(len(near), bool))  # fmt: skip
+        for n in near[seen]:
+            g.add_edge(end, int(n), weight=float(np.linalg.norm(pts[n] - pts[end])))
     path = _shortest(g)
     if path is None:
         return None
