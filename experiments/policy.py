@@ -256,10 +256,13 @@ def _plot(out: Path, rows: list[dict[str, float]], title: str) -> Path | None:
 
 
 def check_training(algo: str, steps: int, minutes: float | None, num_envs: int,
-                   env: dict, sb3: dict | None) -> dict[str, Any]:  # fmt: skip
+                   env: dict, sb3: dict | None, family: str) -> dict[str, Any]:  # fmt: skip
     """The SB3 options of a training (:data:`ALGO_DEFAULTS` and ``sb3``), every argument
-    checked before anything is built: ``ValueError`` naming the option."""
+    checked before the pool is built: ``ValueError`` naming the option. The buffers the
+    options ask for are sized with the observations and actions of ``family``'s problem
+    (:func:`family_dims`)."""
     from optimisers.rl_options import sb3_options
+    from wmm_gym.envs.env import MAX_POOL_SIZE
 
     if algo not in ALGO_DEFAULTS:
         raise ValueError(f"--algo must be one of {sorted(ALGO_DEFAULTS)}, got {algo!r}")
@@ -267,21 +270,27 @@ def check_training(algo: str, steps: int, minutes: float | None, num_envs: int,
         raise ValueError(f"--steps must be an integer in [1, {MAX_STEPS:g}], got {steps!r}")
     if minutes is not None and not (0 < minutes < math.inf):
         raise ValueError(f"--minutes must be a finite number > 0, got {minutes}")
-    from wmm_gym.envs.env import MAX_POOL_SIZE
-
     pool = env.get("pool_size", TRAIN_ENV["pool_size"])
     if isinstance(pool, bool) or not isinstance(pool, int) or not 1 <= pool <= MAX_POOL_SIZE:
         raise ValueError(f"--pool-size must be an integer in [1, {MAX_POOL_SIZE}], got {pool!r}")
-    dims = {"observation_dim": OBSERVATION_DIM_BOUND, "action_dim": ACTION_DIM_BOUND}
-    return sb3_options(algo, {**ALGO_DEFAULTS[algo], **(sb3 or {})}, num_envs=num_envs, **dims)
+    options = {**ALGO_DEFAULTS[algo], **(sb3 or {})}
+    sb3_options(algo, options, observation_dim=1, action_dim=1, num_envs=num_envs)  # values
+    obs, act = family_dims(family)
+    return sb3_options(algo, options, observation_dim=obs, action_dim=act, num_envs=num_envs)
+
+
+def family_dims(family: str) -> tuple[int, int]:
+    """The observation and action sizes of a family's policies (its problem's task)."""
+    from wmm_gym.envs.task import Task
+    from wmm_gym.tasks.families import load_family
+
+    fam = load_family(family)
+    task = Task.make(fam.problem, fam.sampler.max_obstacles)
+    return int(task.observation.shape[0]), int(task.evaluator.dim)
 
 
 #: the most environment steps of a training (a few days on two cores)
 MAX_STEPS = 10**9
-#: bounds of a policy's observation and action sizes used to size the buffers an option asks
-#: for before the environment exists (the shipped families' are 301 and 27)
-OBSERVATION_DIM_BOUND = 1024
-ACTION_DIM_BOUND = 256
 
 
 def train_policy(
@@ -308,7 +317,7 @@ def train_policy(
     1: all in this process), its progress told to ``say`` (default: printed); ``figures``:
     draw ``reward_curve.png``. Returns the config written to ``out/config.json``."""
     env_kwargs = {**TRAIN_ENV, **(env or {})}
-    sb3_all = check_training(algo, steps, minutes, num_envs, env_kwargs, sb3)
+    sb3_all = check_training(algo, steps, minutes, num_envs, env_kwargs, sb3, family)
     say = Progress() if say is None else say
     family_id = _family_id(family)
     if lr_final is None:

@@ -159,12 +159,12 @@ def cmd_train_policy(args: Any) -> int:
     with user_input("--sb3"):
         sb3 = dict(_sb3_option(o) for o in args.sb3)
     env = {"pool_size": args.pool_size, "residual_scale": args.residual_scale}
-    with user_input("train-policy"):  # options, then the rl extra, before the pool is built
-        policy.check_training(args.algo, args.steps, args.minutes, policy.NUM_ENVS,
-                              {**policy.TRAIN_ENV, **env}, sb3)  # fmt: skip
-        import optimisers.rl  # noqa: F401  (ImportError: how to install the extra)
     with user_input(f"--family {args.family!r}"):
         policy._family_id(args.family)
+    with user_input("train-policy"):  # options, then the rl extra, before the pool is built
+        policy.check_training(args.algo, args.steps, args.minutes, policy.NUM_ENVS,
+                              {**policy.TRAIN_ENV, **env}, sb3, args.family)  # fmt: skip
+        import optimisers.rl  # noqa: F401  (ImportError: how to install the extra)
     _output_directory(args.out)
     cfg = policy.train_policy(
         args.family,

@@ -472,6 +472,10 @@ def test_train_policy_refuses_bad_options_before_building_anything(tmp_path, cap
     for extra, message in cases:
         err = _error_line(capsys, ["train-policy", "--out", out, *extra])
         assert message in err, (extra, err)
+    # the defaults fit: SAC's buffer sized with p2's own observations (301) and actions (27)
+    from experiments.policy import NUM_ENVS, TRAIN_ENV, check_training
+
+    assert check_training("sac", 10, None, NUM_ENVS, TRAIN_ENV, None, "p2")["buffer_size"] > 0
     (tmp_path / "file").write_text("x")
     err = _error_line(capsys, ["train-policy", "--out", str(tmp_path / "file")])
     assert "--out" in err and "an existing file; expected a directory" in err
