@@ -125,7 +125,7 @@ class Progress:
     (and the last one), on stdout and flushed, so a piped run is not silent either. Timing
     only decides when to speak, never what is computed."""
 
-    def __init__(self, every: float = None, stream: Any = None):
+    def __init__(self, every: float | None = None, stream: Any = None):
         import sys
 
         self.every = REPORT_EVERY if every is None else every

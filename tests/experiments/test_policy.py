@@ -515,3 +515,25 @@ def test_the_same_training_twice_gives_the_same_weights_bit_for_bit(tmp_path):
     assert runs[0].keys() == runs[1].keys() and len(runs[0]) > 4
     for key in runs[0]:
         assert torch.equal(runs[0][key], runs[1][key]), key
+
+
+def test_a_genuine_sb3_archive_still_loads_with_trust(tmp_path):
+    """A directory of an earlier train-policy (SB3's model.zip, a config without the
+    architecture) loads with trust=True and acts as the saved model; without, it is refused."""
+    import gymnasium as gym
+
+    from experiments import policy_io
+    from experiments.errors import UserError
+    from optimisers.rl import SB3VecEnv, make_model
+
+    venv = gym.make_vec("RPA-WMM-v0", num_envs=2, problem="p1")
+    model = make_model("ppo", SB3VecEnv(venv), seed=0, n_steps=4, batch_size=8)
+    d = _policy_dir(tmp_path / "old", minutes=10.0, steps=599_808)
+    model.save(d / "model.zip")
+    with pytest.raises(UserError, match="pass --trust"):
+        policy_io.load_policy(d)
+    _, loaded = policy_io.load_policy(d, trust=True)
+    obs = np.random.default_rng(0).uniform(-1, 1, (3, venv.single_observation_space.shape[0]))
+    obs = obs.astype(np.float32)
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0],
+                                  model.predict(obs, deterministic=True)[0])  # fmt: skip
