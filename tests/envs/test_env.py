@@ -252,12 +252,12 @@ def test_actions_that_are_not_real_numbers_are_refused_not_coerced(bad, words):
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"max_obstacles": 10**9}, r"max_obstacles must be an integer in \[0, 256\]"),
+        ({"max_obstacles": 10**9}, r"max_obstacles must be an integer >= 0 and <= 256"),
         ({"max_obstacles": 2.5}, "max_obstacles must be an integer"),
-        ({"render_size": (10**6, 10**6)}, r"render_size width must be an integer in \[16, 4096\]"),
+        ({"render_size": (10**6, 9)}, r"render_size width must be an integer >= 16 and <= 4096"),
         ({"render_size": 640}, r"render_size must be \(width, height\)"),
-        ({"render_instants": 10**9}, r"render_instants must be an integer in \[0, 100\]"),
-        ({"family": "p2", "pool_size": 10**9}, r"pool_size must be an integer in \[0, 4096\]"),
+        ({"render_instants": 10**9}, r"render_instants must be an integer >= 0 and <= 100"),
+        ({"family": "p2", "pool_size": 10**9}, r"pool_size must be an integer >= 0 and <= 4096"),
     ],
 )
 def test_keywords_that_would_reach_gigabytes_are_refused_before_anything_is_built(
@@ -271,9 +271,9 @@ def test_keywords_that_would_reach_gigabytes_are_refused_before_anything_is_buil
 
 def test_vector_keywords_are_bounded():
     for kwargs, message in [
-        ({"num_envs": 10**9}, r"num_envs must be an integer in \[1, 4096\]"),
-        ({"num_envs": 4, "task_group": 10**9}, r"task_group must be an integer in \[1, 4\]"),
-        ({"num_envs": 2, "workers": 10**6}, r"workers must be an integer in \[0, 64\]"),
+        ({"num_envs": 10**9}, r"num_envs must be an integer >= 1 and <= 4096"),
+        ({"num_envs": 4, "task_group": 10**9}, r"task_group must be an integer >= 1 and <= 4"),
+        ({"num_envs": 2, "workers": 10**6}, r"workers must be an integer >= 0 and <= 64"),
     ]:
         with pytest.raises(ValueError, match=message):
             gym.make_vec("RPA-WMM-v0", problem="p1", **kwargs)

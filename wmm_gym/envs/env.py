@@ -68,7 +68,7 @@ def bounded_int(name: str, value: Any, lo: int, hi: int, why: str = "") -> int:
     """``value`` as an int in [lo, hi], else ``ValueError`` naming the keyword (and why the
     bound)."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
-        raise ValueError(f"{name} must be an integer in [{lo}, {hi}]{why}, got {value!r}")
+        raise ValueError(f"{name} must be an integer >= {lo} and <= {hi}{why}, got {value!r}")
     return int(value)
 
 
