@@ -698,7 +698,7 @@ def test_train_policy_out_a_file_is_refused(tmp_path, capsys):
     target = tmp_path / "policy"
     target.write_text("mine")
     assert cli.main(["train-policy", "--out", str(target), "--minutes", "0.01"]) == 2
-    _user_error(capsys, "--out", "is a file, not a folder")
+    _user_error(capsys, "--out", "an existing file; expected a directory")
     assert target.read_text() == "mine"
 
 
@@ -715,8 +715,12 @@ def test_solve_pool_arguments_are_checked_before_the_pool_is_built(extra, needle
     monkeypatch.setattr(task, "TaskPool", lambda *a, **k: pytest.fail("the pool was built"))
     out = ["--out", str(tmp_path / "pool.jsonl")]
     extra = [str(tmp_path) if v == "DIR" else v for v in extra]
-    assert cli.main(["solve-pool", "--tasks", "2", "--budget", "5", *out, *extra]) == 2
-    _user_error(capsys, needle)
+    try:  # refused by the parser (SystemExit 2) or by the command's own checks (return 2)
+        code = cli.main(["solve-pool", "--tasks", "2", "--budget", "5", *out, *extra])
+    except SystemExit as exc:
+        code = exc.code
+    assert code == 2
+    assert needle in capsys.readouterr().err
 
 
 def test_a_reference_that_is_a_fifo_is_refused_without_blocking(tmp_path):
