@@ -214,6 +214,7 @@ def _add_solve(sub: Any) -> None:
     )
     _add_option_argument(p, "an option of the optimiser (repeatable), e.g. --option sigma0=0.2")
     p.add_argument("--no-figures", action="store_true", help="write solution.json only")
+    _add_animation_argument(p)
     p.add_argument(
         "--no-refine",
         action="store_true",
@@ -238,6 +239,15 @@ def _add_show(sub: Any) -> None:
         "directory", type=Path, metavar="DIR", help="a directory written by 'wmm-rpa solve'"
     )
     p.add_argument("--out", type=Path, metavar="OUT", help="where to draw (default DIR)")
+    _add_animation_argument(p)
+
+
+def _add_animation_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="skip motion.gif, the animation of the delivered motion (and motion.mp4)",
+    )
 
 
 def _add_sweep(sub: Any) -> None:
@@ -330,6 +340,7 @@ def solve(
     out: Path | None = None,
     options: dict[str, Any] | None = None,
     figures: bool = True,
+    animation: bool = True,
     progress: bool = True,
     stop: Any = None,
     refine: bool = True,
@@ -339,7 +350,8 @@ def solve(
 
     ``refine``: refine the best feasible candidate (``optimisers.refine``: time-optimal
     re-timing, collocation unless ``collocation`` is False, verification); the record keeps
-    both scores (``rpa``, ``refined``) and the accepted ``trajectory``.
+    both scores (``rpa``, ``refined``) and the accepted ``trajectory``. ``figures`` draw the
+    delivered motion; ``animation`` adds ``motion.gif``.
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
@@ -397,10 +409,7 @@ def solve(
                     T=record["trajectory"]["t"][-1])
     solution_io.write_trajectory_csv(out / solution_io.TRAJECTORY_CSV, motion, problem.robot.na)
     if figures:
-        trajectory = evaluator.trajectory(result.x)
-        solution_io.render_figures(problem, trajectory, out)
-        if record["refined"]["stage"] != "rpa":
-            solution_io.render_refined_figure(evaluator.problem, record, out)
+        solution_io.render_solution(problem, evaluator, record, out, animation=animation)
     return out, record
 
 
@@ -447,6 +456,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             out=args.out,
             options=dict(args.option),
             figures=not args.no_figures,
+            animation=not args.no_animation,
             stop=lambda: flag.stopped,
             refine=not args.no_refine,
             collocation=not args.no_collocation,
@@ -463,12 +473,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
     return 0
 
 
-def show(directory: Path, out: Path | None = None) -> list[Path]:
-    """Re-render the figures of ``directory/solution.json`` into ``out`` (default: there)."""
+def show(directory: Path, out: Path | None = None, *, animation: bool = True) -> list[Path]:
+    """Re-render every figure of ``directory/solution.json`` into ``out`` (default: there), of
+    the delivered motion (``solution_io.render_solution``); ``animation``: ``motion.gif``
+    too."""
     from experiments import solution_io
 
     record = solution_io.read_solution(directory)
-    problem, evaluator, trajectory = solution_io.replay(record)
+    problem, evaluator, _ = solution_io.replay(record, samples=2)
     note = solution_io.replay_mismatch(
         record, solution_io.evaluation_record(evaluator, record["x"])
     )
@@ -482,11 +494,11 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
     if target.is_file():
         target = target.parent
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
-    return solution_io.render_figures(problem, trajectory, target)
+    return solution_io.render_solution(problem, evaluator, record, target, animation=animation)
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    paths = show(args.directory, args.out)
+    paths = show(args.directory, args.out, animation=not args.no_animation)
     print("\n".join(str(p) for p in paths))
     return 0
 

@@ -415,16 +415,93 @@ def use_agg() -> None:
         matplotlib.use("Agg")
 
 
-def render_figures(problem: Any, trajectory: Any, out_dir: Path | str) -> list[Path]:
+def render_figures(
+    problem: Any, trajectory: Any, out_dir: Path | str, *, search: Any = None,
+    stage: str | None = None,
+) -> list[Path]:
     """Draw the solution figures of ``trajectory`` in ``out_dir`` (``wmm_gym.envs.render``),
-    named after the problem's id made safe (:func:`safe_name`); return their paths."""
+    named after the problem's id made safe (:func:`safe_name`); ``search``: the search's
+    candidate drawn faint beside it; ``stage``: what produced ``trajectory``. Returns the
+    paths."""
     use_agg()
     from wmm_gym.envs import render
 
     figures = render.plot_solution_figures(
-        problem, trajectory, Path(out_dir), prefix=safe_name(problem.id)
+        problem, trajectory, Path(out_dir), prefix=safe_name(problem.id), search=search,
+        stage=stage,
     )
     return [Path(p) for p in figures]
+
+
+ANIMATION_FILE = "motion.gif"
+"""Name of the delivered motion's animation inside a run directory (``motion.mp4`` beside it
+where ffmpeg is installed)."""
+
+OVERVIEW_FILE = "refined.png"
+"""Name of the overview of a refined run (the delivered motion against the search's)."""
+
+
+def delivered(problem: Any, evaluator: Any, record: Mapping[str, Any]) -> tuple[Any, Any, str]:
+    """``(drawn, search, stage)`` of a solution record: the delivered motion as a trajectory
+    (``record["trajectory"]`` when a refinement was accepted, else the search's candidate
+    replayed), the search's candidate when it differs (else None) and the delivered stage."""
+    import numpy as np
+
+    from wmm_gym.envs import render
+
+    search = evaluator.trajectory(np.asarray(record["x"], dtype=float))
+    refined = record.get("refined") or {}
+    stage = str(refined.get("stage", "rpa"))
+    if stage == "rpa" or "trajectory" not in record:
+        return search, None, "rpa"
+    drawn = render.motion_trajectory(problem, delivered_motion(problem, record),
+                                     J=number(refined.get("J")))
+    return drawn, search, stage
+
+
+def delivered_motion(problem: Any, record: Mapping[str, Any]) -> Any:
+    """The record's ``trajectory`` as a :class:`wmm_gym.refine.types.Motion`, checked: a
+    :class:`~experiments.errors.UserError` naming the field when it is not one of ``problem``'s
+    robot (arrays t, q, qd, qdd, tau of matching lengths, 3 + na and 2 + na columns, finite,
+    t increasing from 0)."""
+    import numpy as np
+
+    from experiments.errors import UserError, one_line
+    from wmm_gym.refine.types import Motion
+
+    data = record.get("trajectory")
+    nq = 3 + problem.robot.na
+    try:
+        if not isinstance(data, Mapping):
+            raise ValueError("expected an object of arrays t, q, qd, qdd, tau")
+        arrays = {k: np.asarray(data[k], dtype=float) for k in ("t", "q", "qd", "qdd", "tau")}
+        if arrays["q"].ndim != 2 or arrays["q"].shape[1] != nq:
+            raise ValueError(f"q has shape {arrays['q'].shape}; the robot needs {nq} columns")
+        return Motion(**arrays, T=float(arrays["t"][-1]) if arrays["t"].size else 0.0)
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError) as exc:
+        raise UserError(one_line(f"the solution's field 'trajectory': {exc}")) from None
+
+
+def render_solution(
+    problem: Any, evaluator: Any, record: Mapping[str, Any], out_dir: Path | str, *,
+    animation: bool = True,
+) -> list[Path]:
+    """Every figure of a solution record in ``out_dir``, all of the delivered motion
+    (:func:`delivered`): :func:`render_figures`, the overview ``refined.png`` of a refined run,
+    and (``animation``) ``motion.gif`` (and ``motion.mp4`` where ffmpeg is installed).
+    Returns the paths written."""
+    use_agg()
+    from wmm_gym.envs import motion_figures
+
+    drawn, search, stage = delivered(problem, evaluator, record)
+    paths = render_figures(problem, drawn, out_dir, search=search, stage=stage)
+    if search is not None:
+        paths.append(motion_figures.plot_overview(
+            problem, drawn, Path(out_dir) / OVERVIEW_FILE, search=search, stage=stage))
+    if animation:
+        paths += motion_figures.animate(problem, drawn, Path(out_dir) / ANIMATION_FILE,
+                                        stage=stage)
+    return paths
 
 
 TRAJECTORY_CSV = "trajectory.csv"
@@ -487,49 +564,13 @@ def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
 
 
 def render_refined_figure(problem: Any, record: Mapping[str, Any], out_dir: Path | str) -> Path:
-    """``out_dir/refined.png``: the refined trajectory's platform path and torques (solid) with
-    the RPA one faintly beside them, from a record's ``trajectory`` and its ``x``'s replay."""
-    import numpy as np
-
+    """``out_dir/refined.png``: the delivered (refined) motion's scene, torques and rates over
+    their bounds and ZMP, the search's candidate faint beside them (:func:`delivered`)."""
     use_agg()
-    import matplotlib.pyplot as plt
-
+    from wmm_gym.envs import motion_figures
     from wmm_gym.rpa.evaluator import Evaluator
 
-    ev = Evaluator(problem)
-    rpa = ev.trajectory(np.asarray(record["x"], dtype=float), samples=1000)
-    tr = {k: np.asarray(v, dtype=float) for k, v in record["trajectory"].items()}
-    ref = record.get("refined", {})
-    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 5))
-    for ob in problem.obstacles:
-        if ob.kind == "polygon":
-            ax0.fill(*np.asarray(ob.vertices).T, color="0.6")
-        else:
-            ax0.add_patch(plt.Circle(ob.center, ob.radius, color="0.6"))
-    W, H = problem.floor
-    ax0.plot([0, W, W, 0, 0], [0, 0, H, H, 0], "k-", lw=0.8)
-    ax0.plot(rpa.q[:, 0], rpa.q[:, 1], color="C0", alpha=0.3, label=f"RPA, T = {rpa.T:.3f} s")
-    ax0.plot(tr["q"][:, 0], tr["q"][:, 1], color="C1",
-             label=f"{ref.get('stage', 'refined')}, T = {tr['t'][-1]:.3f} s")
-    ax0.set_aspect("equal")
-    ax0.set_xlabel("x (m)")
-    ax0.set_ylabel("y (m)")
-    ax0.set_title(f"{problem.id}: platform path")
-    ax0.legend(loc="best", fontsize=8)
-    lim = problem.limits
-    for j in range(tr["tau"].shape[1]):
-        ax1.plot(rpa.t, rpa.tau[:, j], color=f"C{j}", alpha=0.25)
-        ax1.plot(tr["t"], tr["tau"][:, j], color=f"C{j}", label=f"tau {j + 1}")
-        for b in (lim.tau_min[j], lim.tau_max[j]):
-            if np.isfinite(b):
-                ax1.axhline(b, color=f"C{j}", ls=":", lw=0.8)
-    ax1.set_xlabel("t (s)")
-    ax1.set_ylabel("torque (N m)")
-    ax1.set_title(f"{problem.id}: torques (refined solid, RPA faint)")
-    ax1.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    path = Path(out_dir) / "refined.png"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    drawn, search, stage = delivered(problem, Evaluator(problem), record)
+    return motion_figures.plot_overview(
+        problem, drawn, Path(out_dir) / OVERVIEW_FILE, search=search, stage=stage
+    )

@@ -1,17 +1,24 @@
-"""Drawing a task and a candidate's trajectory with matplotlib (imported lazily, in functions).
+"""Drawing a task and a trajectory with matplotlib (imported lazily, in functions).
 
 Reusable ``draw_*(ax, problem, trajectory, ...)`` functions draw on a given matplotlib axes, so
-the environment's ``render()`` and the command line's paper-like figures share them:
+the environment's ``render()`` and the command line's figures share them. ``trajectory`` is a
+:class:`wmm_gym.rpa.evaluator.Trajectory`: a candidate replayed by the evaluator, or a delivered
+(refined) motion turned into one by :func:`motion_trajectory`. Every figure of a solution draws
+the delivered motion, its title naming the stage that produced it and its T, and the search's
+candidate (``search``) faint beside it when the two differ.
 
 - :func:`draw_scene`: the floor, obstacles, start and goal, the platform path, footprints and
   arm capsules at several instants, the end-effector path, and (stability on) the world ZMP
   trace ``MSP + R(theta) zmp`` with the stable regions;
-- :func:`draw_joint_velocities`, :func:`draw_torques`: actuated joint rates and torques
-  against time with their bounds; :func:`draw_zmp`: the ZMP in the platform frame with the
-  stable ellipse.
+- :func:`draw_side_view`: the arm's capsules projected on the vertical x-z plane (spatial arms);
+- :func:`draw_joint_panels`: one panel per actuated joint (torque or rate, its own unit and
+  scale, its bounds); :func:`draw_usage`: every joint's |value| / bound on one axis;
+- :func:`draw_joint_velocities`, :func:`draw_torques`: all joints on one axis in their units;
+- :func:`draw_zmp`: the ZMP in the platform frame with the stable ellipse.
 
 :func:`render_rgb` rasterises a scene with the Agg canvas (no pyplot, no window);
-:func:`show` draws it in a pyplot window; :func:`plot_solution_figures` writes the four figures.
+:func:`show` draws it in a pyplot window; :func:`plot_solution_figures` writes the figures of a
+solution, :func:`plot_overview` one figure of the delivered motion against the search's.
 Conventions: docs/model.md (q = (x, y, theta, qa...), tau order (right wheel, left wheel, qa...)).
 """
 
@@ -36,6 +43,67 @@ ZMP_COLOR = "#ff7f0e"
 def joint_names(problem: Problem) -> list[str]:
     """Names of the actuated joints in tau order: right wheel, left wheel, arm joints."""
     return ["right wheel", "left wheel"] + [f"arm {j + 1}" for j in range(problem.robot.na)]
+
+
+def joint_kinds(problem: Problem) -> list[str]:
+    """``"wheel"``, then each arm joint's kind (``"revolute"`` unless the link says
+    ``"prismatic"``), in tau order: what its torque and rate are measured in."""
+    links = problem.robot.links
+    return ["wheel", "wheel"] + [str(getattr(lk, "kind", "revolute")) for lk in links]
+
+
+UNITS = {
+    "torque": {"prismatic": "N", "revolute": "N m", "wheel": "N m"},
+    "velocity": {"prismatic": "m/s", "revolute": "rad/s", "wheel": "rad/s"},
+}
+"""Units of an actuated joint's effort and rate by joint kind (:func:`joint_kinds`)."""
+
+STAGES = {
+    "collocation": "refined by collocation",
+    "retimed": "re-timed by TOPP-RA",
+    "rpa": "RPA search",
+}
+"""How a title names the stage that produced the drawn motion (``Refined.stage``)."""
+
+
+def describe(trajectory: Any, stage: str | None = None) -> str:
+    """``"<stage>, T = 5.158 s"`` (``"T = ... s"`` without a stage; ``"infeasible candidate"``
+    for one)."""
+    if not trajectory.feasible:
+        return "infeasible candidate"
+    text = f"T = {float(trajectory.t[-1]):.3f} s"
+    return f"{STAGES.get(stage, stage)}, {text}" if stage else text
+
+
+def heading(problem: Problem, what: str, trajectory: Any, stage: str | None, search: Any) -> str:
+    """A figure's title: problem, what is drawn, the drawn motion's stage and T, and the faint
+    search candidate's T when one is drawn beside it."""
+    text = f"{problem.id}: {what}\n{describe(trajectory, stage)}"
+    if search is not None:
+        text += f"; faint: {describe(search, 'rpa')}"
+    return text
+
+
+def motion_trajectory(
+    problem: Problem, motion: Any, *, J: float = float("nan"), feasible: bool = True
+) -> Any:
+    """A :class:`~wmm_gym.rpa.evaluator.Trajectory` of a sampled motion (anything with ``t, q,
+    qd, qdd, tau`` arrays in docs/model.md's orders: a ``refine.types.Motion``, a solution's
+    ``trajectory`` record): its actuated rates, ZMP, stability index and end-effector state
+    computed from the samples (time derivatives, so at T = 1 in the evaluator's scaling); the
+    torques are the motion's own."""
+    from wmm_gym.model import dynamics
+    from wmm_gym.model.kinematics import ee_state
+    from wmm_gym.rpa.evaluator import Trajectory
+
+    get = motion.get if isinstance(motion, dict) else lambda k: getattr(motion, k)
+    t, q, qd, qdd, tau = (np.asarray(get(k), dtype=float) for k in ("t", "q", "qd", "qdd", "tau"))
+    coef = dynamics.coefficients(problem.robot, q[None], qd[None], qdd[None])
+    return Trajectory(
+        T=float(t[-1]), J=float(J), feasible=bool(feasible), t=t, q=q, qd=qd, qdd=qdd, tau=tau,
+        nu=coef.nu_xi[0], zmp=coef.zmp(1.0)[0], phi=coef.phi(1.0)[0],
+        ee=ee_state(problem.robot, q), evaluation={},
+    )
 
 
 def instant_indices(n_samples: int, instants: int) -> np.ndarray:
@@ -195,13 +263,16 @@ def draw_scene(
     *,
     title: str | None = None,
     zmp: bool | None = None,
+    search: Any = None,
+    stage: str | None = None,
 ) -> None:
     """The task and, if given, the trajectory (a :class:`wmm_gym.rpa.evaluator.Trajectory`).
 
     The robot is drawn at ``instants`` times evenly spread over [0, T] (colours from dark to
     light with time), over the platform path and the end-effector path (dashed). With the
     stability constraint on (or ``zmp=True``) the ZMP trace in W and the stable region (the
-    ellipse a x b about the MSP) at each drawn instant are added.
+    ellipse a x b about the MSP) at each drawn instant are added. ``search``: the search's
+    candidate, its platform path drawn faint; ``stage`` names the drawn motion in the title.
     """
     from matplotlib.patches import Ellipse
 
@@ -211,6 +282,10 @@ def draw_scene(
         ax.set_title(title if title is not None else f"{problem.id}: task")
         ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
         return
+    if search is not None:
+        sq = np.asarray(search.q)
+        ax.plot(sq[:, 0], sq[:, 1], color=PATH_COLOR, lw=2.5, alpha=0.25, zorder=3,
+                label=f"platform path, {describe(search, 'rpa')}")
     q = np.asarray(trajectory.q)
     ax.plot(q[:, 0], q[:, 1], color=PATH_COLOR, lw=1.5, zorder=3, label="platform path")
     if problem.robot.na:
@@ -225,7 +300,8 @@ def draw_scene(
     if problem.stability if zmp is None else zmp:
         robot = problem.robot
         zw = world_zmp(problem, trajectory)
-        ax.plot(zw[:, 0], zw[:, 1], color=ZMP_COLOR, lw=1.2, zorder=8, label="ZMP")
+        ax.plot(zw[:, 0], zw[:, 1], color=ZMP_COLOR, lw=1.2, zorder=8, label=ZMP_LABEL)
+        ax.plot([], [], color=ZMP_COLOR, lw=0.8, ls=":", label="stable region about the MSP")
         _ends(ax, zw, zorder=9)
         for i in idx:
             centre = _world(q[i], np.asarray(robot.msp)[None, :])[0]
@@ -244,8 +320,9 @@ def draw_scene(
             )
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
     if title is None:
-        title = f"{problem.id}: " + (
-            f"T = {trajectory.T:.3f} s" if trajectory.feasible else "infeasible candidate"
+        title = (
+            f"{problem.id}: {describe(trajectory)}" if stage is None and search is None
+            else heading(problem, "scene", trajectory, stage, search)
         )
     ax.set_title(title, fontsize=10)
     infeasible_banner(ax, trajectory)
@@ -348,59 +425,65 @@ def _draw_joint_series(
     ax: Any,
     problem: Problem,
     trajectory: Any,
-    values: np.ndarray,
+    key: str,
     lo: np.ndarray,
     hi: np.ndarray,
     ylabel: str,
     title: str,
+    search: Any = None,
+    stage: str | None = None,
 ) -> None:
-    """One line per actuated joint (tau order) against time, with its bounds dashed."""
+    """One line per actuated joint (tau order) of ``trajectory.<key>`` against time, with its
+    bounds dashed; the search's candidate faint in the same colours."""
     t = np.asarray(trajectory.t)
-    lines = ax.plot(t, np.asarray(values))
+    lines = ax.plot(t, np.asarray(getattr(trajectory, key)))
     names = joint_names(problem)
     for line, name in zip(lines, names, strict=True):
         line.set_label(name)
+    if search is not None:
+        for j, line in enumerate(lines):
+            ax.plot(search.t, np.asarray(getattr(search, key))[:, j], color=line.get_color(),
+                    lw=2.5, alpha=0.2)
     _bounds(ax, t, lo, hi, [ln.get_color() for ln in lines], names)
     ax.set_xlabel("t (s)")
     ax.set_ylabel(ylabel)
-    ax.set_title(f"{problem.id}: {title}", fontsize=10)
+    ax.set_title(heading(problem, title, trajectory, stage, search), fontsize=10)
     ax.legend(fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     _plain_ticks(ax)
     infeasible_banner(ax, trajectory)
 
 
-def draw_joint_velocities(ax: Any, problem: Problem, trajectory: Any) -> None:
+def draw_joint_velocities(
+    ax: Any, problem: Problem, trajectory: Any, *, search: Any = None, stage: str | None = None
+) -> None:
     """Actuated joint rates nu (rad/s; wheels, arm joints) against time, bounds dashed."""
     lim = problem.limits
-    _draw_joint_series(
-        ax,
-        problem,
-        trajectory,
-        trajectory.nu,
-        lim.v_min,
-        lim.v_max,
-        "joint rate (rad/s)",
-        "actuated joint velocities",
-    )
+    _draw_joint_series(ax, problem, trajectory, "nu", lim.v_min, lim.v_max,
+                       "joint rate (rad/s; m/s for a prismatic joint)",
+                       "actuated joint velocities", search, stage)
 
 
-def draw_torques(ax: Any, problem: Problem, trajectory: Any) -> None:
+def draw_torques(
+    ax: Any, problem: Problem, trajectory: Any, *, search: Any = None, stage: str | None = None
+) -> None:
     """Torques tau (N m, tau order) against time with the bounds tau_min, tau_max dashed."""
     lim = problem.limits
-    _draw_joint_series(
-        ax,
-        problem,
-        trajectory,
-        trajectory.tau,
-        lim.tau_min,
-        lim.tau_max,
-        "torque (N m)",
-        "torques and their bounds",
-    )
+    _draw_joint_series(ax, problem, trajectory, "tau", lim.tau_min, lim.tau_max,
+                       "torque (N m; N for a prismatic joint)", "torques and their bounds",
+                       search, stage)
 
 
-def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
+ZMP_LABEL = "ZMP: zero-moment point"
+"""Legend entry of a ZMP trace (the term defined where it is drawn)."""
+
+MSP_NOTE = "MSP: most stable point, the stable region's centre"
+"""Where the ZMP is measured from, defined in the ZMP figure."""
+
+
+def draw_zmp(
+    ax: Any, problem: Problem, trajectory: Any, *, search: Any = None, stage: str | None = None
+) -> None:
     """The ZMP path (x0, y0) relative to the MSP in P's axes (m) and the stable ellipse."""
     from matplotlib.patches import Ellipse
 
@@ -414,23 +497,27 @@ def draw_zmp(ax: Any, problem: Problem, trajectory: Any) -> None:
             fc="#dfefff",
             ec=PATH_COLOR,
             lw=1.0,
-            label="stable region",
+            label="stable region (ZMP inside: no tip-over)",
         )
     )
-    ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.2, label="ZMP")
+    reach = np.abs(z)
+    if search is not None:
+        sz = np.asarray(search.zmp)
+        ax.plot(sz[:, 0], sz[:, 1], color=ZMP_COLOR, lw=2.5, alpha=0.25,
+                label=f"ZMP, {describe(search, 'rpa')}")
+        reach = np.vstack([reach, np.abs(sz)])
+    ax.plot(z[:, 0], z[:, 1], color=ZMP_COLOR, lw=1.2, label=ZMP_LABEL)
     _ends(ax, z)
-    r = max(robot.zmp_a, robot.zmp_b, float(np.max(np.abs(z), initial=0.0))) * 1.15
+    r = max(robot.zmp_a, robot.zmp_b, float(np.max(reach, initial=0.0))) * 1.15
     ax.set_xlim(-r, r)
     ax.set_ylim(-r, r)
     ax.set_aspect("equal")
-    ax.set_xlabel("x0 (m, along P's x)")
-    ax.set_ylabel("y0 (m, along P's y)")
-    ax.set_title(
-        f"{problem.id}: ZMP relative to the MSP"
-        + ("" if problem.stability else " (stability not imposed)"),
-        fontsize=10,
-    )
-    ax.legend(fontsize=7)
+    ax.set_xlabel("x0 (m, forward along the platform) from the MSP")
+    ax.set_ylabel("y0 (m, to the platform's left) from the MSP")
+    what = "ZMP relative to the MSP" + ("" if problem.stability else " (stability not imposed)")
+    ax.set_title(heading(problem, what, trajectory, stage, search), fontsize=10)
+    ax.text(0.01, 0.01, MSP_NOTE, transform=ax.transAxes, fontsize=7, color="0.3")
+    ax.legend(fontsize=7, loc="upper right")
     ax.grid(alpha=0.3)
     _plain_ticks(ax)
     infeasible_banner(ax, trajectory)
@@ -490,31 +577,16 @@ def plot_solution_figures(
     prefix: str | None = None,
     instants: int = 8,
     dpi: int = 150,
+    search: Any = None,
+    stage: str | None = None,
 ) -> list[Path]:
-    """Write the four figures of a solution as PNG files in ``out_dir`` (created if needed).
+    """Write the figures of a solution as PNG files in ``out_dir`` (created if needed):
+    ``<prefix>_scene.png``, ``_velocities.png``, ``_torques.png``, ``_zmp.png`` and, for a
+    spatial arm, ``_side.png`` (:func:`wmm_gym.envs.motion_figures.plot_solution_figures`).
+    Returns the paths, in that order."""
+    from wmm_gym.envs import motion_figures
 
-    ``<prefix>_scene.png`` (floor, obstacles, path, footprints and arm postures),
-    ``<prefix>_velocities.png`` (joint rates against time), ``<prefix>_torques.png`` (torques
-    against their bounds), ``<prefix>_zmp.png`` (ZMP path and stable region); ``prefix``
-    defaults to the problem id. Returns the paths, in that order.
-    """
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    prefix = problem.id if prefix is None else prefix
-    W, H = problem.floor
-    scene_size = (900, int(900 * min(max(H / W, 0.5), 1.6)) + 60)
-    jobs = [
-        ("scene", scene_size, lambda ax: draw_scene(ax, problem, trajectory, instants)),
-        ("velocities", (900, 520), lambda ax: draw_joint_velocities(ax, problem, trajectory)),
-        ("torques", (900, 520), lambda ax: draw_torques(ax, problem, trajectory)),
-        ("zmp", (640, 600), lambda ax: draw_zmp(ax, problem, trajectory)),
-    ]
-    paths = []
-    for name, size, draw in jobs:
-        fig = _agg_figure(size)
-        draw(fig.add_subplot(1, 1, 1))
-        fig.tight_layout()
-        path = out_dir / f"{prefix}_{name}.png"
-        fig.savefig(path, dpi=dpi)
-        paths.append(path)
-    return paths
+    return motion_figures.plot_solution_figures(
+        problem, trajectory, out_dir, prefix=prefix, instants=instants, dpi=dpi, search=search,
+        stage=stage,
+    )

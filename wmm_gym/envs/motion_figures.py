@@ -1,0 +1,371 @@
+"""The figures of a solution's delivered motion, the overview beside the search's, the side view of
+a spatial arm and the animation (matplotlib, imported lazily; the Agg canvas, no pyplot).
+
+- :func:`draw_joint_panels`: one panel per actuated joint, each in its own unit (N m or N,
+  rad/s or m/s) and scale with its own bounds, so that a joint with small bounds is not
+  flattened by another's and every bound is told apart by its panel;
+- :func:`draw_usage`: every joint's value over its bound (1 is the bound) on one axis;
+- :func:`draw_side_view`: the arm's collision capsules and the platform projected on the
+  vertical x-z plane, with the obstacles' height ranges;
+- :func:`plot_solution_figures` writes them, :func:`plot_overview` one overview figure and
+  :func:`animate` ``motion.gif`` (Pillow, no external encoder) and ``motion.mp4`` where ffmpeg
+  is installed.
+
+Files are written to a temporary name in the target folder then renamed over the target: a
+link planted there is replaced, never written through, and an interruption leaves no half file.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wmm_gym.envs import render
+from wmm_gym.tasks import Problem
+
+QUANTITIES = {
+    "torque": ("tau", "tau_min", "tau_max", "torque"),
+    "velocity": ("nu", "v_min", "v_max", "rate"),
+}
+"""A joint quantity: (Trajectory field, Limits lower and upper bound fields, word for it)."""
+
+DELIVERED_COLOR = "#1f77b4"
+BOUND_COLOR = "#d62728"
+
+ANIMATION_FRAMES = 60
+"""Frames of ``motion.gif``: enough to follow the motion, few enough to draw in seconds."""
+
+
+def replace_file(path: Path | str, write: Callable[[str], None], suffix: str = "") -> Path:
+    """Run ``write(tmp)`` on a temporary file beside ``path`` (ending in ``suffix``, for writers
+    that pick the format by name), then rename it over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def save_png(fig: Any, path: Path | str, dpi: int) -> Path:
+    """``fig`` as a PNG at ``path`` (see :func:`replace_file`)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return replace_file(path, lambda tmp: Path(tmp).write_bytes(buf.getvalue()))
+
+
+def usage(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(S, n) each value over the bound on its side: ``v / hi`` for ``v >= 0``, ``v / lo`` below
+    (1 on a bound, above 1 beyond it, 0 where the side is unbounded)."""
+    v = np.asarray(values, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.where(v >= 0, v / np.asarray(hi), v / np.asarray(lo))
+    return np.where(np.isnan(out), 0.0, np.abs(out))
+
+
+def _limits(problem: Problem, quantity: str) -> tuple[str, np.ndarray, np.ndarray, str]:
+    key, lo, hi, word = QUANTITIES[quantity]
+    lim = problem.limits
+    return key, np.asarray(getattr(lim, lo)), np.asarray(getattr(lim, hi)), word
+
+
+def _panel_limits(ax: Any, values: np.ndarray, lo: float, hi: float, use: float, unit: str):
+    """The panel's y range: the data and its finite bounds when the peak is at least a quarter
+    of the bound; the data alone otherwise (the bounds then named in the panel)."""
+    vmin, vmax = float(np.min(values)), float(np.max(values))
+    bounds = [b for b in (lo, hi) if np.isfinite(b)]
+    if bounds and use >= 0.25:
+        vmin, vmax = min([vmin, *bounds]), max([vmax, *bounds])
+    elif bounds:
+        ax.text(0.98, 0.04, "bounds " + " / ".join(f"{b:g}" for b in bounds) + f" {unit} off scale",
+                transform=ax.transAxes, ha="right", fontsize=7, color=BOUND_COLOR)
+    pad = 0.08 * max(vmax - vmin, 1e-9)
+    ax.set_ylim(vmin - pad, vmax + pad)
+
+
+def draw_joint_panels(
+    fig: Any, problem: Problem, trajectory: Any, quantity: str, *, search: Any = None,
+    stage: str | None = None,
+) -> list[Any]:
+    """One panel per actuated joint (tau order) of ``quantity`` (``"torque"`` or
+    ``"velocity"``) against time: the drawn motion solid, the search's faint, the joint's bounds
+    dashed red; each panel titled with the joint, its peak share of its bound. Returns the axes
+    of the joints, in tau order."""
+    key, lo, hi, word = _limits(problem, quantity)
+    names, kinds = render.joint_names(problem), render.joint_kinds(problem)
+    n = len(names)
+    cols = 2 if n <= 4 else 3
+    rows = -(-n // cols)
+    grid = fig.subplots(rows, cols, squeeze=False, sharex=True)
+    t, values = np.asarray(trajectory.t), np.asarray(getattr(trajectory, key))
+    axes = list(grid.flat)
+    for j, ax in enumerate(axes[:n]):
+        unit = render.UNITS[quantity][kinds[j]]
+        shown = values[:, j]
+        if search is not None:
+            faint = np.asarray(getattr(search, key))[:, j]
+            ax.plot(search.t, faint, color=DELIVERED_COLOR, lw=2.5, alpha=0.25,
+                    label=f"faint: {render.describe(search, 'rpa')}")
+            shown = np.r_[shown, faint]
+        ax.plot(t, values[:, j], color=DELIVERED_COLOR, lw=1.3,
+                label=render.describe(trajectory, stage))
+        for b in (lo[j], hi[j]):
+            if np.isfinite(b):
+                ax.axhline(b, color=BOUND_COLOR, ls="--", lw=1.0, label="bound")
+        use = float(np.max(usage(values[:, j : j + 1], lo[j : j + 1], hi[j : j + 1]),
+                           initial=0.0))
+        bounded = np.isfinite(lo[j]) or np.isfinite(hi[j])
+        _panel_limits(ax, shown, float(lo[j]), float(hi[j]), use, unit)
+        tail = f"peak {100 * use:.0f} % of its bound" if bounded else "no bound"
+        ax.set_title(f"{names[j]}: {tail}", fontsize=8)
+        ax.set_ylabel(f"{word} ({unit})", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in axes[n:]:
+        ax.set_visible(False)
+    for ax in axes[max(n - cols, 0) : n]:
+        ax.set_xlabel("t (s)", fontsize=8)
+        ax.xaxis.set_tick_params(labelbottom=True)
+    handles, labels = axes[0].get_legend_handles_labels()
+    unique = dict(zip(labels, handles, strict=True))
+    fig.legend(list(unique.values()), list(unique), loc="lower center", ncol=3, fontsize=8,
+               frameon=False)
+    what = "joint torques" if quantity == "torque" else "actuated joint rates"
+    fig.suptitle(render.heading(problem, what, trajectory, stage, search), fontsize=10)
+    render.infeasible_banner(axes[0], trajectory)
+    return axes[:n]
+
+
+def draw_usage(
+    ax: Any, problem: Problem, trajectory: Any, quantity: str, *, search: Any = None,
+    stage: str | None = None,
+) -> None:
+    """Every bounded joint's |value| / bound (:func:`usage`) against time on one axis, the
+    bound at 1; the search's faint in the same colours."""
+    key, lo, hi, word = _limits(problem, quantity)
+    names = render.joint_names(problem)
+    bounded = [j for j in range(len(names)) if np.isfinite(lo[j]) or np.isfinite(hi[j])]
+    if not bounded:  # nothing to divide by: the values in their units
+        draw = render.draw_torques if quantity == "torque" else render.draw_joint_velocities
+        draw(ax, problem, trajectory, search=search, stage=stage)
+        ax.set_title(ax.get_title().replace("\n", " (no bounds)\n", 1), fontsize=9)
+        return
+    u = usage(getattr(trajectory, key), lo, hi)
+    for k, j in enumerate(bounded):
+        colour = f"C{k % 10}"
+        if search is not None:
+            su = usage(getattr(search, key), lo, hi)
+            ax.plot(search.t, su[:, j], color=colour, lw=2.5, alpha=0.2)
+        ax.plot(trajectory.t, u[:, j], color=colour, lw=1.2, label=names[j])
+    ax.axhline(1.0, color=BOUND_COLOR, ls="--", lw=1.0, label="bound (each joint's own)")
+    ax.set_ylim(0.0, max(1.1, float(np.max(u, initial=0.0)) * 1.05))
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(f"|{word}| / bound")
+    free = [names[j] for j in range(len(names)) if j not in bounded]
+    what = f"{word}s over their bounds" + (f" (unbounded: {', '.join(free)})" if free else "")
+    ax.set_title(render.heading(problem, what, trajectory, stage, search), fontsize=9)
+    ax.legend(fontsize=7, ncol=2, loc="upper right")
+    ax.grid(alpha=0.3)
+
+
+def is_spatial(robot: Any) -> bool:
+    """Whether the arm moves out of the horizontal plane (a joint axis not vertical, or a
+    prismatic joint): then a side view shows what the top view cannot."""
+    return robot.na > 0 and any(
+        abs(np.sin(lk.alpha)) > 1e-9 or getattr(lk, "kind", "revolute") == "prismatic"
+        for lk in robot.links
+    )
+
+
+def _x_range(ob: Any) -> tuple[float, float]:
+    if ob.kind == "circle":
+        return float(ob.center[0] - ob.radius), float(ob.center[0] + ob.radius)
+    xs = np.asarray(ob.vertices)[:, 0]
+    return float(xs.min()), float(xs.max())
+
+
+def draw_side_view(
+    ax: Any, problem: Problem, trajectory: Any, instants: int = 8, *, search: Any = None,
+    stage: str | None = None,
+) -> None:
+    """The robot seen from the side (looking along +y): at ``instants`` times, the platform
+    (its footprint's x extent over its height range) and every arm link's collision capsule
+    projected on the x-z plane, coloured by time; the end-effector's path; the obstacles as
+    their x extent over their height range (an obstacle at any y is drawn)."""
+    from matplotlib.patches import Polygon, Rectangle
+
+    from wmm_gym.geometry.collision import capsule_endpoints
+
+    robot = problem.robot
+    q, t = np.asarray(trajectory.q), np.asarray(trajectory.t)
+    idx = render.instant_indices(len(q), instants)
+    a, b = capsule_endpoints(robot, q[idx])
+    top = max(float(np.max(np.r_[a[..., 2].ravel(), b[..., 2].ravel()], initial=0.0)),
+              robot.platform_height[1]) * 1.3 + 0.1
+    for k, ob in enumerate(problem.obstacles):
+        x0, x1 = _x_range(ob)
+        z1 = min(ob.z_max, top)
+        ax.add_patch(Rectangle((x0, ob.z_min), x1 - x0, z1 - ob.z_min, fc=render.OBSTACLE_COLOR,
+                               ec="k", lw=0.6, alpha=0.35, zorder=1,
+                               label="obstacle (x extent, height range)" if k == 0 else None))
+    cmap, norm = render._time_colours(float(t[-1]) if len(t) else 1.0)
+    z0, z1 = robot.platform_height
+    for n, i in enumerate(idx):
+        colour = cmap(norm(t[i]))
+        foot = render._world(q[i], np.asarray(robot.footprint))
+        ax.add_patch(Rectangle((foot[:, 0].min(), z0), np.ptp(foot[:, 0]), z1 - z0, fc=colour,
+                               ec=colour, alpha=0.25, zorder=3))
+        for j, link in enumerate(robot.links):
+            out = render._stadium(a[n, j, [0, 2]], b[n, j, [0, 2]],
+                                  max(link.capsule_radius, 1e-3))
+            ax.add_patch(Polygon(out, closed=True, fc=colour, ec=colour, alpha=0.55, lw=0.8,
+                                 zorder=4))
+    if search is not None:
+        ax.plot(search.ee[:, 0], search.ee[:, 2], color="k", lw=2.5, alpha=0.2,
+                label=f"end-effector, {render.describe(search, 'rpa')}")
+    ee = np.asarray(trajectory.ee)
+    ax.plot(ee[:, 0], ee[:, 2], "--", color="k", lw=0.8, zorder=5, label="end-effector path")
+    ax.axhline(0.0, color="k", lw=1.0)
+    W = problem.floor[0]
+    ax.set_xlim(-0.03 * W, 1.03 * W)
+    ax.set_ylim(-0.05, top)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("height z (m)")
+    render._time_colour_bar(ax, cmap, norm)
+    ax.set_title(render.heading(problem, "side view (x-z, looking along +y; arm capsules)",
+                                trajectory, stage, search), fontsize=10)
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    render.infeasible_banner(ax, trajectory)
+
+
+def _scene_size(problem: Problem) -> tuple[int, int]:
+    W, H = problem.floor
+    return 900, int(900 * min(max(H / W, 0.5), 1.6)) + 80
+
+
+def plot_solution_figures(
+    problem: Problem, trajectory: Any, out_dir: str | Path, *, prefix: str | None = None,
+    instants: int = 8, dpi: int = 150, search: Any = None, stage: str | None = None,
+) -> list[Path]:
+    """Write the figures of ``trajectory`` (the delivered motion; ``search`` the search's
+    candidate drawn faint, ``stage`` naming the drawn motion) as PNG files in ``out_dir``:
+    ``<prefix>_scene.png``, ``_velocities.png`` and ``_torques.png`` (a panel per joint),
+    ``_zmp.png``, and ``_side.png`` for a spatial arm (:func:`is_spatial`); ``prefix`` defaults
+    to the problem id. Returns the paths, in that order."""
+    out_dir = Path(out_dir)
+    prefix = problem.id if prefix is None else prefix
+    kw = {"search": search, "stage": stage}
+    n = 2 + problem.robot.na
+    panels = (900, 190 * -(-n // (2 if n <= 4 else 3)) + 170)
+    jobs: list[tuple[str, tuple[int, int], Callable[[Any], None]]] = [
+        ("scene", _scene_size(problem),
+         lambda fig: render.draw_scene(fig.add_subplot(1, 1, 1), problem, trajectory, instants,
+                                       **kw)),
+        ("velocities", panels,
+         lambda fig: draw_joint_panels(fig, problem, trajectory, "velocity", **kw)),
+        ("torques", panels,
+         lambda fig: draw_joint_panels(fig, problem, trajectory, "torque", **kw)),
+        ("zmp", (680, 640), lambda fig: render.draw_zmp(fig.add_subplot(1, 1, 1), problem,
+                                                        trajectory, **kw)),
+    ]
+    if is_spatial(problem.robot):
+        jobs.append(("side", (900, 560), lambda fig: draw_side_view(
+            fig.add_subplot(1, 1, 1), problem, trajectory, instants, **kw)))
+    paths = []
+    for name, size, draw in jobs:
+        fig = render._agg_figure(size)
+        draw(fig)
+        fig.tight_layout(rect=(0, 0.04, 1, 1) if name in ("velocities", "torques") else None)
+        paths.append(save_png(fig, out_dir / f"{prefix}_{name}.png", dpi))
+    return paths
+
+
+def plot_overview(
+    problem: Problem, trajectory: Any, path: Path | str, *, search: Any = None,
+    stage: str | None = None, dpi: int = 110,
+) -> Path:
+    """One figure of the delivered motion against the search's (faint): the scene, torques and
+    rates over their bounds, and the ZMP (or the side view of a spatial arm without the
+    stability constraint)."""
+    kw = {"search": search, "stage": stage}
+    fig = render._agg_figure((1500, 1150))
+    grid = fig.subplots(2, 2)
+    fig.delaxes(grid[0, 0])
+    render.draw_scene(fig.add_subplot(2, 2, 1), problem, trajectory, 6, **kw)
+    draw_usage(grid[0, 1], problem, trajectory, "torque", **kw)
+    draw_usage(grid[1, 1], problem, trajectory, "velocity", **kw)
+    fig.delaxes(grid[1, 0])
+    low = fig.add_subplot(2, 2, 3)
+    if is_spatial(problem.robot) and not problem.stability:
+        draw_side_view(low, problem, trajectory, 6, **kw)
+    else:
+        render.draw_zmp(low, problem, trajectory, **kw)
+    fig.tight_layout()
+    return save_png(fig, path, dpi)
+
+
+def animate(
+    problem: Problem, trajectory: Any, path: Path | str, *, frames: int = ANIMATION_FRAMES,
+    fps: int = 12, size: tuple[int, int] = (560, 500), dpi: int = 80, stage: str | None = None,
+    mp4: bool | None = None,
+) -> list[Path]:
+    """Animate ``trajectory``: the robot (footprint, wheels, arm capsules) at ``frames`` instants
+    evenly spread over [0, T] over the floor, its path so far, the time in the title. Writes
+    ``path`` (a GIF, Pillow) and, where ffmpeg is installed (or ``mp4`` True), the same frames
+    as ``path`` with the suffix ``.mp4``. Returns the paths written."""
+    from matplotlib import animation
+
+    path = Path(path)
+    fig = render._agg_figure(size, dpi)
+    ax = fig.add_subplot(1, 1, 1)
+    render.draw_floor(ax, problem)
+    render.draw_start_goal(ax, problem)
+    q, t = np.asarray(trajectory.q), np.asarray(trajectory.t)
+    ax.plot(q[:, 0], q[:, 1], color=render.PATH_COLOR, lw=1.0, alpha=0.3, zorder=3)
+    (trail,) = ax.plot([], [], color=render.PATH_COLOR, lw=1.6, zorder=3)
+    ax.legend(loc="upper left", fontsize=6, framealpha=0.8)
+    ax.set_title("two\nlines", fontsize=9)  # room for the frames' titles
+    fig.tight_layout()
+    targets: list[tuple[Any, Path, str]] = [(animation.PillowWriter(fps=fps), path, ".gif")]
+    if mp4 or (mp4 is None and shutil.which("ffmpeg") and animation.writers.is_available("ffmpeg")):
+        targets.append((animation.FFMpegWriter(fps=fps), path.with_suffix(".mp4"), ".mp4"))
+    label = render.describe(trajectory, stage)
+
+    def frames_into(writers: list[Any]) -> None:
+        for i in render.instant_indices(len(t), frames):
+            before = (len(ax.patches), len(ax.lines))
+            render.draw_configuration(ax, problem, q[i], color="k", zorder=6)
+            trail.set_data(q[: i + 1, 0], q[: i + 1, 1])
+            ax.set_title(f"{problem.id}: {label}\nt = {t[i]:.2f} s", fontsize=9)
+            for w in writers:
+                w.grab_frame()
+            for artist in list(ax.patches)[before[0]:] + list(ax.lines)[before[1]:]:
+                artist.remove()
+
+    def write(writer: Any, suffix: str) -> Callable[[str], None]:
+        def run(tmp: str) -> None:
+            with writer.saving(fig, tmp, dpi):
+                frames_into([writer])
+        return run
+
+    return [replace_file(target, write(w, sfx), sfx) for w, target, sfx in targets]
+
+
+def animate_candidate(evaluator: Any, x: Any, path: Path | str, **kwargs: Any) -> list[Path]:
+    """:func:`animate` the candidate ``x`` (d,) of ``evaluator`` replayed at its T."""
+    return animate(evaluator.problem, evaluator.trajectory(np.asarray(x, dtype=float)), path,
+                   **kwargs)
