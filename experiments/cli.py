@@ -400,6 +400,7 @@ def solve(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
     record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
+    record["replay"] = solution_io.replay_record(problem, record)
     solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
     import numpy as np
 
@@ -469,6 +470,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         )
         return EXIT_INTERRUPTED
     figures = "" if args.no_figures else f" and the figures in {out}"
+    print(record["replay"]["summary"])
     print(f"wrote {out / 'solution.json'}{figures}")
     return 0
 
@@ -494,6 +496,8 @@ def show(directory: Path, out: Path | None = None, *, animation: bool = True) ->
     if target.is_file():
         target = target.parent
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
+    # stdout lists the files written; the replay's verdict goes beside the warnings
+    print(solution_io.replay_record(problem, record, evaluator)["summary"], file=sys.stderr)
     return solution_io.render_solution(problem, evaluator, record, target, animation=animation)
 
 

@@ -482,6 +482,24 @@ def delivered_motion(problem: Any, record: Mapping[str, Any]) -> Any:
         raise UserError(one_line(f"the solution's field 'trajectory': {exc}")) from None
 
 
+def replay_record(problem: Any, record: Mapping[str, Any], evaluator: Any = None) -> dict:
+    """The ``replay`` entry of a solution record: the delivered motion (its ``trajectory``, or
+    ``x`` replayed by ``evaluator`` in an older record without one) driven through the pymunk
+    scene of ``problem`` (:func:`wmm_gym.refine.replay.replay`): contacts (body, obstacle, first
+    time, depth), the least separation from the obstacles and where, the step used, and
+    ``summary``, one line for a person."""
+    from wmm_gym.refine.replay import replay
+
+    if "trajectory" in record:
+        motion = delivered_motion(problem, record)
+    else:
+        from wmm_gym.refine.pipeline import rpa_motion
+
+        motion = rpa_motion(evaluator, record["x"])
+    report = replay(problem, motion)
+    return {**report.to_dict(), "summary": report.summary()}
+
+
 def render_solution(
     problem: Any, evaluator: Any, record: Mapping[str, Any], out_dir: Path | str, *,
     animation: bool = True,

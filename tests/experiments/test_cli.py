@@ -81,8 +81,10 @@ def test_show_replays_the_solution_into_identical_figures(solved, tmp_path, caps
     printed, err = capsys.readouterr()
     assert "warning" not in err
     printed = printed.split()
-    assert sorted(Path(p).name for p in printed) == sorted(FIGURES)
-    for name in FIGURES:  # the same x replays to the same trajectory, pixel for pixel
+    drawn = sorted(p.name for p in solved.iterdir() if p.suffix in (".png", ".gif"))
+    assert set(FIGURES) | {"motion.gif"} <= set(drawn)  # every figure and the animation
+    assert sorted(Path(p).name for p in printed) == drawn
+    for name in drawn:  # the same record replays to the same figures, pixel for pixel
         assert (tmp_path / name).read_bytes() == (solved / name).read_bytes(), name
 
 
