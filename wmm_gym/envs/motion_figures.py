@@ -190,21 +190,32 @@ def is_spatial(robot: Any) -> bool:
     )
 
 
-def _x_range(ob: Any) -> tuple[float, float]:
-    if ob.kind == "circle":
-        return float(ob.center[0] - ob.radius), float(ob.center[0] + ob.radius)
-    xs = np.asarray(ob.vertices)[:, 0]
-    return float(xs.min()), float(xs.max())
+def _along(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(S,) distance travelled by the platform's origin and (S, 2) its heading's unit vector."""
+    s = np.r_[0.0, np.cumsum(np.hypot(*np.diff(q[:, :2], axis=0).T))]
+    return s, np.stack([np.cos(q[:, 2]), np.sin(q[:, 2])], axis=1)
+
+
+def side_coordinates(q: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(S, ..., 2) world points (S, ..., 3) of the robot at configurations q (S, 3 + na) in the
+    side view: the distance travelled plus the point's offset along the heading, and its
+    height."""
+    s, h = _along(q)
+    extra = (1,) * (points.ndim - 2)
+    rel = points[..., :2] - q[:, :2].reshape((len(q), *extra, 2))
+    u = s.reshape((len(q), *extra)) + np.sum(rel * h.reshape((len(q), *extra, 2)), axis=-1)
+    return np.stack([u, points[..., 2]], axis=-1)
 
 
 def draw_side_view(
     ax: Any, problem: Problem, trajectory: Any, instants: int = 8, *, search: Any = None,
     stage: str | None = None,
 ) -> None:
-    """The robot seen from the side (looking along +y): at ``instants`` times, the platform
-    (its footprint's x extent over its height range) and every arm link's collision capsule
-    projected on the x-z plane, coloured by time; the end-effector's path; the obstacles as
-    their x extent over their height range (an obstacle at any y is drawn)."""
+    """The robot seen from its side along its path: the horizontal axis is the distance the
+    platform has travelled (each body point placed by its offset along the heading), the
+    vertical the height. At ``instants`` times, the platform (its footprint's length over its
+    height range) and every arm link's collision capsule, coloured by time, and the
+    end-effector's path (the search's faint)."""
     from matplotlib.patches import Polygon, Rectangle
 
     from wmm_gym.geometry.collision import capsule_endpoints
@@ -212,41 +223,36 @@ def draw_side_view(
     robot = problem.robot
     q, t = np.asarray(trajectory.q), np.asarray(trajectory.t)
     idx = render.instant_indices(len(q), instants)
-    a, b = capsule_endpoints(robot, q[idx])
-    top = max(float(np.max(np.r_[a[..., 2].ravel(), b[..., 2].ravel()], initial=0.0)),
-              robot.platform_height[1]) * 1.3 + 0.1
-    for k, ob in enumerate(problem.obstacles):
-        x0, x1 = _x_range(ob)
-        z1 = min(ob.z_max, top)
-        ax.add_patch(Rectangle((x0, ob.z_min), x1 - x0, z1 - ob.z_min, fc=render.OBSTACLE_COLOR,
-                               ec="k", lw=0.6, alpha=0.35, zorder=1,
-                               label="obstacle (x extent, height range)" if k == 0 else None))
+    a, b = capsule_endpoints(robot, q)
+    sa, sb = side_coordinates(q, a)[idx], side_coordinates(q, b)[idx]
+    dist, _ = _along(q)
     cmap, norm = render._time_colours(float(t[-1]) if len(t) else 1.0)
     z0, z1 = robot.platform_height
+    foot = np.asarray(robot.footprint)[:, 0]
     for n, i in enumerate(idx):
         colour = cmap(norm(t[i]))
-        foot = render._world(q[i], np.asarray(robot.footprint))
-        ax.add_patch(Rectangle((foot[:, 0].min(), z0), np.ptp(foot[:, 0]), z1 - z0, fc=colour,
+        ax.add_patch(Rectangle((dist[i] + foot.min(), z0), np.ptp(foot), z1 - z0, fc=colour,
                                ec=colour, alpha=0.25, zorder=3))
         for j, link in enumerate(robot.links):
-            out = render._stadium(a[n, j, [0, 2]], b[n, j, [0, 2]],
-                                  max(link.capsule_radius, 1e-3))
+            out = render._stadium(sa[n, j], sb[n, j], max(link.capsule_radius, 1e-3))
             ax.add_patch(Polygon(out, closed=True, fc=colour, ec=colour, alpha=0.55, lw=0.8,
                                  zorder=4))
     if search is not None:
-        ax.plot(search.ee[:, 0], search.ee[:, 2], color="k", lw=2.5, alpha=0.2,
+        faint = side_coordinates(np.asarray(search.q), np.asarray(search.ee)[:, :3])
+        ax.plot(*faint.T, color="k", lw=2.5, alpha=0.2,
                 label=f"end-effector, {render.describe(search, 'rpa')}")
-    ee = np.asarray(trajectory.ee)
-    ax.plot(ee[:, 0], ee[:, 2], "--", color="k", lw=0.8, zorder=5, label="end-effector path")
+    ee = side_coordinates(q, np.asarray(trajectory.ee)[:, :3])
+    ax.plot(*ee.T, "--", color="k", lw=0.8, zorder=5, label="end-effector path")
     ax.axhline(0.0, color="k", lw=1.0)
-    W = problem.floor[0]
-    ax.set_xlim(-0.03 * W, 1.03 * W)
-    ax.set_ylim(-0.05, top)
+    top = max(float(np.max(np.r_[sa[..., 1].ravel(), sb[..., 1].ravel(), ee[:, 1]])), z1)
+    ax.set_ylim(-0.05, top * 1.25 + 0.1)
     ax.set_aspect("equal")
-    ax.set_xlabel("x (m)")
+    ax.autoscale_view(scalex=True, scaley=False)
+    ax.set_xlabel("distance travelled by the platform (m); each body point by its offset along "
+                  "the heading (sideways offsets not shown)", fontsize=8)
     ax.set_ylabel("height z (m)")
-    render._time_colour_bar(ax, cmap, norm)
-    ax.set_title(render.heading(problem, "side view (x-z, looking along +y; arm capsules)",
+    render._time_colour_bar(ax, cmap, norm, shrink=0.6)
+    ax.set_title(render.heading(problem, "side view along the path (arm capsules)",
                                 trajectory, stage, search), fontsize=10)
     ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
     render.infeasible_banner(ax, trajectory)
@@ -283,7 +289,10 @@ def plot_solution_figures(
                                                         trajectory, **kw)),
     ]
     if is_spatial(problem.robot):
-        jobs.append(("side", (900, 560), lambda fig: draw_side_view(
+        length = float(_along(np.asarray(trajectory.q))[0][-1]) + 1.0
+        high = 1.25 * float(np.max(np.asarray(trajectory.ee)[:, 2], initial=1.0)) + 0.3
+        side = (900, int(np.clip(780 * high / length, 150, 600)) + 200)
+        jobs.append(("side", side, lambda fig: draw_side_view(
             fig.add_subplot(1, 1, 1), problem, trajectory, instants, **kw)))
     paths = []
     for name, size, draw in jobs:

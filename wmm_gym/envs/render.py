@@ -337,11 +337,12 @@ def _time_colours(T: float):
     return cmap, Normalize(0.0, T if T > 0 else 1.0)
 
 
-def _time_colour_bar(ax: Any, cmap: Any, norm: Any) -> None:
+def _time_colour_bar(ax: Any, cmap: Any, norm: Any, shrink: float = 1.0) -> None:
     """A colour bar beside ``ax`` giving the time (s) of each drawn posture."""
     from matplotlib.cm import ScalarMappable
 
-    bar = ax.figure.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.035, pad=0.02)
+    bar = ax.figure.colorbar(ScalarMappable(norm=norm, cmap=cmap), ax=ax, fraction=0.035,
+                             pad=0.02, shrink=shrink)
     bar.set_label("time of the drawn posture (s)", fontsize=8)
     bar.ax.tick_params(labelsize=7)
 
