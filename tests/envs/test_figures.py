@@ -33,7 +33,7 @@ def test_scene_legend_and_time_colour_bar(p4zmp):
     problem, traj = p4zmp
     fig, ax = _axes(lambda ax: render.draw_scene(ax, problem, traj))
     names = _legend(ax)
-    for name in ("start", "goal", "platform path", "ZMP", "ZMP start", "ZMP end"):
+    for name in ("start", "goal", "platform path", render.ZMP_LABEL, "ZMP start", "ZMP end"):
         assert name in names
     bars = [a for a in fig.axes if a is not ax]
     assert len(bars) == 1 and "time" in bars[0].get_ylabel()

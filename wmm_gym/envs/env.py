@@ -407,6 +407,14 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         return None
 
+    def animate(self, x, path, **kwargs):
+        """Animate candidate ``x`` (d,) of the current task (a step's ``info["x"]``) replayed at
+        its T into the GIF ``path`` (and an mp4 beside it where ffmpeg is installed); keywords
+        of :func:`wmm_gym.envs.motion_figures.animate`. Returns the paths written."""
+        from wmm_gym.envs import motion_figures
+
+        return motion_figures.animate_candidate(self.task.evaluator, x, path, **kwargs)
+
     def close(self):
         if self._figure is not None:
             from wmm_gym.envs import render
