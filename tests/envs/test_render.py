@@ -275,13 +275,17 @@ def test_the_side_view_places_points_by_distance_travelled_and_height():
     np.testing.assert_array_equal(got[..., 1], pts3[..., 2])
 
 
-def test_spatial_arms_get_a_side_view(tmp_path, p7carry):
+def test_spatial_arms_are_told_from_planar_ones(p7carry):
     from wmm_gym.envs import motion_figures
     from wmm_gym.tasks import load_problem
 
-    problem, drawn, search = p7carry
-    assert motion_figures.is_spatial(problem.robot)
+    assert motion_figures.is_spatial(p7carry[0].robot)
     assert not motion_figures.is_spatial(load_problem("p2").robot)
+
+
+@pytest.mark.slow
+def test_spatial_arms_get_a_side_view(tmp_path, p7carry):
+    problem, drawn, search = p7carry
     paths = render.plot_solution_figures(problem, drawn, tmp_path, dpi=40, search=search,
                                          stage="retimed")
     assert [p.name for p in paths][-1] == "p7-carry_side.png"

@@ -161,3 +161,52 @@ def test_plot_of_a_directory_without_runs_is_a_clear_error(tmp_path, capsys):
     (tmp_path / RUNS_FILE).write_text(json.dumps({"not": "a row"}) + "\n")
     assert cli.main(["plot", str(tmp_path)]) == 2
     assert re.search(r"no finished runs", capsys.readouterr().err)
+
+
+# -- the figures of a solution: the delivered motion ---------------------------------------------
+
+
+def test_show_redraws_every_figure_of_the_delivered_motion(p1_solution, tmp_path, capsys):
+    from experiments import solution_io
+
+    record = json.loads((p1_solution / solution_io.SOLUTION_FILE).read_text())
+    assert record["refined"]["stage"] != "rpa"  # the shared run is refined
+    (tmp_path / solution_io.SOLUTION_FILE).write_text(json.dumps(record))
+    assert cli.main(["show", str(tmp_path), "--no-animation"]) == 0
+    out, err = capsys.readouterr()
+    names = sorted(p.split("/")[-1] for p in out.split())
+    assert names == sorted(["p1_scene.png", "p1_velocities.png", "p1_torques.png",
+                            "p1_zmp.png", "refined.png"])
+    assert record["replay"]["summary"] in err  # the pymunk replay, as solve recorded it
+    problem, evaluator, _ = solution_io.replay(record)
+    drawn, search, stage = solution_io.delivered(problem, evaluator, record)
+    assert stage == record["refined"]["stage"]
+    np.testing.assert_array_equal(drawn.t, record["trajectory"]["t"])
+    np.testing.assert_array_equal(drawn.q, record["trajectory"]["q"])
+    assert drawn.t[-1] == pytest.approx(record["refined"]["T"], rel=1e-9)
+    assert search.T == pytest.approx(record["T"], rel=1e-12)
+
+
+def test_a_record_that_was_not_refined_draws_the_search_alone(p1_solution):
+    from experiments import solution_io
+
+    record = json.loads((p1_solution / solution_io.SOLUTION_FILE).read_text())
+    record["refined"]["stage"] = "rpa"
+    problem, evaluator, _ = solution_io.replay(record)
+    drawn, search, stage = solution_io.delivered(problem, evaluator, record)
+    assert search is None and stage == "rpa" and drawn.T == pytest.approx(record["T"])
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [lambda tr: tr.update(t=tr["t"][::-1]), lambda tr: tr.update(q=[row[:3] for row in tr["q"]])],
+)
+def test_a_malformed_trajectory_is_a_clear_error(p1_solution, tmp_path, capsys, damage):
+    from experiments import solution_io
+
+    record = json.loads((p1_solution / solution_io.SOLUTION_FILE).read_text())
+    damage(record["trajectory"])
+    (tmp_path / solution_io.SOLUTION_FILE).write_text(json.dumps(record))
+    assert cli.main(["show", str(tmp_path), "--no-animation"]) == 2
+    err = capsys.readouterr().err
+    assert "'trajectory'" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
