@@ -42,8 +42,7 @@ from experiments.solution_io import (
     load_problem,
     read_solution,
     reference_record,
-    render_figures,
-    render_refined_figure,
+    render_solution,
     replay_mismatch,
     safe_name,
     solution_record,
@@ -134,10 +133,7 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
     record = solution_record(problem, evaluator, row, budget=row["budget"], **extra)
     record.update(_refinement(evaluator, row))
     write_json(directory / SOLUTION_FILE, record)
-    trajectory = evaluator.trajectory(np.asarray(row["x"]))
-    figures = tuple(render_figures(problem, trajectory, directory))
-    if record["refined"]["stage"] != "rpa":
-        figures += (render_refined_figure(evaluator.problem, record, directory),)
+    figures = tuple(render_solution(problem, evaluator, record, directory, animation=False))
     index.write_text("\n".join(str(f.relative_to(directory)) for f in figures) + "\n")
     return RunOutputs(label, directory, figures, replay_mismatch(record), record["refined"])
 

@@ -579,16 +579,3 @@ def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
     data = np.column_stack([motion.t, motion.q, motion.qd, motion.qdd, motion.tau])
     lines = [",".join(head)] + [",".join(f"{v:.10g}" for v in row) for row in data]
     return atomic_write(path, ("\n".join(lines) + "\n").encode())
-
-
-def render_refined_figure(problem: Any, record: Mapping[str, Any], out_dir: Path | str) -> Path:
-    """``out_dir/refined.png``: the delivered (refined) motion's scene, torques and rates over
-    their bounds and ZMP, the search's candidate faint beside them (:func:`delivered`)."""
-    use_agg()
-    from wmm_gym.envs import motion_figures
-    from wmm_gym.rpa.evaluator import Evaluator
-
-    drawn, search, stage = delivered(problem, Evaluator(problem), record)
-    return motion_figures.plot_overview(
-        problem, drawn, Path(out_dir) / OVERVIEW_FILE, search=search, stage=stage
-    )
