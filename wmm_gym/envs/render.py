@@ -301,7 +301,8 @@ def draw_scene(
         robot = problem.robot
         zw = world_zmp(problem, trajectory)
         ax.plot(zw[:, 0], zw[:, 1], color=ZMP_COLOR, lw=1.2, zorder=8, label=ZMP_LABEL)
-        ax.plot([], [], color=ZMP_COLOR, lw=0.8, ls=":", label="stable region about the MSP")
+        ax.plot([], [], color=ZMP_COLOR, lw=0.8, ls=":",
+                label="stable region about the MSP (most stable point)")
         _ends(ax, zw, zorder=9)
         for i in idx:
             centre = _world(q[i], np.asarray(robot.msp)[None, :])[0]
@@ -318,7 +319,7 @@ def draw_scene(
                     zorder=8,
                 )
             )
-    ax.legend(loc="upper left", fontsize=7, framealpha=0.8)
+    ax.legend(loc="best", fontsize=7, framealpha=0.8)
     if title is None:
         title = (
             f"{problem.id}: {describe(trajectory)}" if stage is None and search is None
