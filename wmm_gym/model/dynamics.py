@@ -3,7 +3,8 @@
 Eqs. (3), (14), (19), (20) of the paper.
 
 Pure functions of arrays and a :class:`RobotModel`, generic over any robot description
-(differential-drive platform + two wheels + serial modified-DH revolute arm), vectorised over
+(differential-drive platform + two wheels + serial arm of revolute and prismatic joints of any
+origin and axis, full inertia tensors), vectorised over
 candidates and samples (B, S) with a Python loop over the arm links only.
 
 Method (MODEL.md, "Inverse dynamics"): Kane's equations with the independent speeds
@@ -15,7 +16,9 @@ inertia-and-gravity forces are then projected on the partial velocities:
   total moment about P's vertical axis, and map to the wheels by
   ``v = rw (phidot_R + phidot_L) / 2``, ``thetadot = rw (phidot_R - phidot_L) / (2 Lw)``;
 - each wheel also sees its own spin term ``e_y . dH_wheel/dt = Iyw phiddot``;
-- arm joint j sees ``z_j . (moment about joint j of all outboard bodies)``.
+- a revolute arm joint j sees ``z_j . (moment about joint j of all outboard bodies)``, a
+  prismatic one ``z_j . (force on all outboard bodies)`` (its partial velocity is its axis z_j,
+  and it adds no angular velocity).
 
 The constraint forces of rolling without slip do no work on these speeds, so the result is the
 actuator torque vector tau of eq. (3). Everything is computed in the platform frame's axes (the
@@ -42,6 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wmm_gym.model.robot import RobotModel
+from wmm_gym.model.robot import snap as _const
 
 G = 9.81
 """Gravity (m/s^2), along -z of the world frame (MODEL.md)."""
@@ -311,15 +315,6 @@ def _euler_moment(inertia, w, wd):
     return _vadd(_apply(inertia, wd), _cross(w, _apply(inertia, w)))
 
 
-def _const(x: float) -> float:
-    """A model constant as a float, with round-off around 0 and +-1 snapped (cos(pi/2) -> 0)."""
-    x = float(x)
-    for ref in (0.0, 1.0, -1.0):
-        if abs(x - ref) < 1e-14:
-            return ref
-    return x
-
-
 def _consts(a) -> tuple:
     a = np.asarray(a, dtype=float)
     return tuple(_consts(r) for r in a) if a.ndim > 1 else tuple(_const(x) for x in a)
@@ -396,6 +391,9 @@ class DynamicsCoefficients:
     - ``N = D_N u + Q_N`` (N m), the moment sum (r_i - MSP) x m_i (a_i + g e_z) + dH_i/dt about
       the most stable point MSP (on the floor), in P's axes, eq. (19);
     - ``Phi a^2 b^2 F_z^2 = H0 + H2 u + H4 u^2``, eq. (20), so ``Phi >= 0`` iff that is >= 0;
+    - for a polygon stability region, ``G = G0 + G2 u`` (B, S, k), edge i's
+      ``h_i F_z + n_x,i N_y - n_y,i N_x``, >= 0 for every edge iff the ZMP is inside
+      (:func:`polygon_edges`, ``edges``); None for the ellipse;
     - the actuated rates of :func:`actuated_rates`, ``nu_xi / T`` (rad/s) and
       ``nu_xixi / T^2`` (rad/s^2), computed on the way.
 
@@ -421,6 +419,9 @@ class DynamicsCoefficients:
     nu_xixi: np.ndarray
     zmp_a: float
     zmp_b: float
+    G0: np.ndarray | None = None
+    G2: np.ndarray | None = None
+    edges: PolygonEdges | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -448,7 +449,15 @@ class DynamicsCoefficients:
         return np.stack([-ny / fz, nx / fz], -1)
 
     def phi(self, T) -> np.ndarray:
-        """Stability index Phi (B, S), eq. (5): 1 - (x0/a)^2 - (y0/b)^2, stable when >= 0."""
+        """Stability index Phi (B, S), eq. (5): 1 - (x0/a)^2 - (y0/b)^2, stable when >= 0; for
+        a polygon region min_i (h_i - n_i . p) / scale (:class:`PolygonEdges`), the ZMP's
+        distance inside the nearest edge over the region's size (-inf where F_z <= 0)."""
+        if self.edges is not None:
+            fz = self.D_F[..., 2] * _u_of(T, self.shape, 0) + self.Q_F[..., 2]
+            G = np.min(self.G2 * _u_of(T, self.shape, 1) + self.G0, axis=-1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.where(fz > 0.0, G / (np.where(fz > 0.0, fz, 1.0) * self.edges.scale),
+                                -np.inf)  # fmt: skip
         p = self.zmp(T)
         return 1.0 - (p[..., 0] / self.zmp_a) ** 2 - (p[..., 1] / self.zmp_b) ** 2
 
@@ -562,68 +571,77 @@ def _platform_terms(robot: RobotModel, c, s, q1, q2) -> dict:
 
 
 def _arm_forward(robot: RobotModel, q, q1, q2, w0, wd0, a0, trig) -> list[tuple]:
-    """Forward recursion of the arm's frames, velocities and accelerations (modified DH, P's
-    axes). Returns per link (joint axis z, joint origin o, mass m, centre of mass r, inertial
-    force f, moment about P's origin r x f + dH/dt)."""
+    """Forward recursion of the arm's frames, velocities and accelerations in the z-aligned
+    frames of :attr:`~wmm_gym.model.robot.RobotModel.joint_steps` (P's axes). Returns per link
+    (revolute?, joint axis z, joint origin o, mass m, centre of mass r, inertial force f,
+    moment about P's origin r x f + dH/dt)."""
     cos, sin = trig
-    cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of R_{j-1}
+    cols = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # columns of F_{j-1}
     o, w, wd, a_o = (0.0, 0.0, 0.0), w0, wd0, a0
     links = []
-    for j, lk in enumerate(robot.links):
-        ca, sa = _const(np.cos(lk.alpha)), _const(np.sin(lk.alpha))
-        # A = R_{j-1} Rot(x, alpha); joint j turns about A's z axis at o_{j-1} + d x + r z
-        A = (
-            cols[0],
-            _vadd(_vscale(ca, cols[1]), _vscale(sa, cols[2])),
-            _vsub(_vscale(ca, cols[2]), _vscale(sa, cols[1])),
-        )
+    for j, st in enumerate(robot.joint_steps):
+        # A = F_{j-1} R: the joint frame, its z axis the joint axis, at o_{j-1} + F_{j-1} p
+        A = tuple(_combine(cols, col) for col in st.R_cols)
         z = A[2]
-        step = _vadd(_vscale(_const(lk.d), A[0]), _vscale(_const(lk.r), z))
-        a_o = _point_acc(a_o, w, wd, step)  # o_j is fixed on link j - 1
-        o = _vadd(o, step)
-        qj = q[3 + j] + lk.theta_offset if lk.theta_offset else q[3 + j]
-        cq, sq = cos(qj), sin(qj)
-        cols = (
-            _vadd(_vscale(cq, A[0]), _vscale(sq, A[1])),
-            _vsub(_vscale(cq, A[1]), _vscale(sq, A[0])),
-            z,
-        )  # R_j = A Rot(z, q_j)
+        step = _combine(cols, _consts(st.p))
         qd, qdd = q1[3 + j], q2[3 + j]
-        wd = _vadd(wd, _vscale(qdd, z), _vscale(qd, _cross(w, z)))
-        w = _vadd(w, _vscale(qd, z))
-        links.append(_link_terms(lk, cols, z, o, w, wd, a_o))
+        if st.revolute:
+            a_o = _point_acc(a_o, w, wd, step)  # o_j is fixed on link j - 1
+            o = _vadd(o, step)
+            cq, sq = cos(q[3 + j]), sin(q[3 + j])
+            cols = (
+                _vadd(_vscale(cq, A[0]), _vscale(sq, A[1])),
+                _vsub(_vscale(cq, A[1]), _vscale(sq, A[0])),
+                z,
+            )  # F_j = A Rot(z, q_j)
+            wd = _vadd(wd, _vscale(qdd, z), _vscale(qd, _cross(w, z)))
+            w = _vadd(w, _vscale(qd, z))
+        else:  # o_j slides along z, fixed on link j - 1: relative and Coriolis accelerations
+            step = _vadd(step, _vscale(q[3 + j], z))
+            a_o = _vadd(
+                _point_acc(a_o, w, wd, step), _vscale(qdd, z), _vscale(2.0 * qd, _cross(w, z))
+            )
+            o = _vadd(o, step)
+            cols = A
+        links.append((st.revolute, *_link_terms(st, cols, z, o, w, wd, a_o)))
     return links
 
 
-def _link_terms(lk, cols, z, o, w, wd, a_o) -> tuple:
-    """One link's entry of :func:`_arm_forward` from its frame ``cols`` (R_j's columns)."""
-    rc = _combine(cols, _consts(lk.com))  # centre of mass relative to o_j
+def _link_terms(st, cols, z, o, w, wd, a_o) -> tuple:
+    """One link's entry of :func:`_arm_forward` from its aligned frame ``cols`` (F_j's
+    columns); ``st`` its :class:`~wmm_gym.model.robot.JointStep`."""
+    rc = _combine(cols, _consts(st.com))  # centre of mass relative to o_j
     # Euler's equation in the link's axes, rotated back to P's
     wl, wdl = tuple(_dot(k, w) for k in cols), tuple(_dot(k, wd) for k in cols)
-    dh = _combine(cols, _euler_moment(_consts(lk.inertia), wl, wdl))
-    m = _const(lk.mass)
+    dh = _combine(cols, _euler_moment(_consts(st.inertia), wl, wdl))
+    m = _const(st.mass)
     r = _vadd(o, rc)
     f = _vscale(m, _point_acc(a_o, w, wd, rc))
     return (z, o, m, r, f, _vadd(_cross(r, f), dh))
 
 
 def _arm_backward(links: list[tuple]):
-    """Backward pass: tau_j = z_j . sum_{k >= j} [(r_k - o_j) x F_k + dH_k/dt] (inertial) and
-    its gravity part. Returns tau_D, tau_Q (lists), and the arm's total inertial force, moment
-    about P's origin and first moment sum m_k r_k."""
+    """Backward pass: the generalized inertial force of joint j over the outboard bodies
+    k >= j, z_j . sum_k [(r_k - o_j) x F_k + dH_k/dt] (revolute) or z_j . sum_k F_k
+    (prismatic), and its gravity part. Returns tau_D, tau_Q (lists), and the arm's total
+    inertial force, moment about P's origin and first moment sum m_k r_k."""
     na = len(links)
     tau_D, tau_Q = [0.0] * na, [0.0] * na
     f_out = n_out = mr_out = (0.0, 0.0, 0.0)
     m_out = 0.0
     for j in range(na - 1, -1, -1):
-        z, o, m, r, f, n = links[j]
+        revolute, z, o, m, r, f, n = links[j]
         f_out = _vadd(f_out, f)
         n_out = _vadd(n_out, n)
-        tau_D[j] = _dot(z, _vsub(n_out, _cross(o, f_out)))
         m_out += m
         mr_out = _vadd(mr_out, _vscale(m, r))
-        u = _vsub(mr_out, _vscale(m_out, o))  # sum m_k (r_k - o_j); gravity z_j . u x g e_z
-        tau_Q[j] = G * (z[0] * u[1] - z[1] * u[0])
+        if revolute:
+            tau_D[j] = _dot(z, _vsub(n_out, _cross(o, f_out)))
+            u = _vsub(mr_out, _vscale(m_out, o))  # sum m_k (r_k - o_j); gravity z_j . u x g e_z
+            tau_Q[j] = G * (z[0] * u[1] - z[1] * u[0])
+        else:
+            tau_D[j] = _dot(z, f_out)
+            tau_Q[j] = (G * m_out) * z[2]
     return tau_D, tau_Q, f_out, n_out, mr_out
 
 
@@ -671,17 +689,63 @@ def _physics(robot: RobotModel, q, q1, q2, trig=_NUMPY_TRIG) -> dict[str, list]:
 
 
 def _stability_terms(robot: RobotModel, F_D, N_D, F_Q, N_Q) -> dict[str, list]:
-    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP)."""
+    """Eq. (20): Phi a^2 b^2 Fz^2 = H0 + H2 u + H4 u^2 (N about the MSP); for a polygon
+    region also, per edge i, G_i = h_i Fz + n_x,i Ny - n_y,i Nx = G0_i + G2_i u
+    (:func:`polygon_edges`)."""
     a2, b2 = robot.zmp_a**2, robot.zmp_b**2
 
     def h(f1, n1, f2, n2):
         return a2 * b2 * (f1[2] * f2[2]) - a2 * (n1[0] * n2[0]) - b2 * (n1[1] * n2[1])
 
-    return {
+    out = {
         "H0": [h(F_Q, N_Q, F_Q, N_Q)],
         "H2": [2.0 * h(F_D, N_D, F_Q, N_Q)],
         "H4": [h(F_D, N_D, F_D, N_D)],
     }
+    edges = polygon_edges(robot)
+    if edges is not None:
+        def g(f, n):
+            return [_const(hi) * f[2] + _const(nx) * n[1] - _const(ny) * n[0]
+                    for nx, ny, hi in zip(edges.nx, edges.ny, edges.h, strict=True)]  # fmt: skip
+
+        out["G0"], out["G2"] = g(F_Q, N_Q), g(F_D, N_D)
+    return out
+
+
+@dataclass(frozen=True)
+class PolygonEdges:
+    """The edges of a convex polygon stability region: outward unit normals ``nx``, ``ny``
+    (k,) and offsets ``h`` (k,) from the MSP (the ZMP p relative to the MSP is inside when
+    n_i . p <= h_i for every edge), and ``scale`` (m), the region's size 2 area / perimeter
+    (its inradius when it has one) that normalises the index."""
+
+    nx: np.ndarray
+    ny: np.ndarray
+    h: np.ndarray
+    scale: float
+
+
+def polygon_edges(robot: RobotModel) -> PolygonEdges | None:
+    """The edges of ``robot.stability_polygon`` about the MSP, or None for the ellipse.
+
+    With p the ZMP relative to the MSP and F_z > 0, n_i . p <= h_i is
+    ``G_i = h_i F_z + n_x,i N_y - n_y,i N_x >= 0`` (p = (-N_y, N_x) / F_z, eq. (4)): linear in
+    u. Every G_i >= 0 also implies F_z >= 0 (sum_i l_i G_i = 2 area F_z, l_i the edge lengths).
+    """
+    poly = getattr(robot, "stability_polygon", None)
+    if poly is None:
+        return None
+    v = np.asarray(poly, dtype=float) - np.asarray(robot.msp, dtype=float)
+    if np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1]) < 0:
+        v = v[::-1]  # counter-clockwise, so that the normals point out
+    e = np.roll(v, -1, axis=0) - v
+    length = np.hypot(e[:, 0], e[:, 1])
+    keep = length > 1e-12
+    v, e, length = v[keep], e[keep], length[keep]
+    nx, ny = e[:, 1] / length, -e[:, 0] / length
+    h = nx * v[:, 0] + ny * v[:, 1]
+    area2 = float(np.sum(h * length))  # twice the area, from any reference point
+    return PolygonEdges(nx, ny, h, area2 / float(np.sum(length)))
 
 
 _PROGRAMS: dict[tuple, tuple] = {}
@@ -762,7 +826,8 @@ def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> DynamicsCoefficients:
     ValueError : inputs not of one shape (B, S, 3 + na), or containing NaN or inf.
     """
     out = _evaluate(robot, _physics, q, q_xi, q_xixi)
-    return DynamicsCoefficients(**out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b))
+    return DynamicsCoefficients(**out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b),
+                                edges=polygon_edges(robot))  # fmt: skip
 
 
 def static_torques(robot: RobotModel, q) -> np.ndarray:
