@@ -15,7 +15,7 @@ import pytest
 import shapely
 from shapely.geometry import LineString, Polygon
 
-from wmm_gym.geometry.chain import capsule_endpoints
+from wmm_gym.geometry.chain import capsule_endpoints, capsule_layout
 from wmm_gym.geometry.collision import configuration_margin
 from wmm_gym.refine import replay
 from wmm_gym.tasks import load_problem
@@ -35,8 +35,8 @@ def _robot_shape(problem, q):
     foot = np.asarray(robot.footprint) @ np.array([[c, s], [-s, c]]) + q[:2]
     parts = [Polygon(foot)]
     a, b = capsule_endpoints(robot, q)
-    for j, lk in enumerate(robot.links):
-        parts.append(LineString([a[j, :2], b[j, :2]]).buffer(lk.capsule_radius, quad_segs=256))
+    for j, (_, body) in enumerate(capsule_layout(robot)):
+        parts.append(LineString([a[j, :2], b[j, :2]]).buffer(body.radius, quad_segs=256))
     return shapely.union_all(parts)
 
 
@@ -61,7 +61,7 @@ def test_a_motion_pushed_into_an_obstacle_is_caught_at_its_contact_time():
         c, s = np.cos(q[2]), np.sin(q[2])
         foot = q[0] + np.asarray(problem.robot.footprint) @ np.array([c, -s])
         a, b = capsule_endpoints(problem.robot, q)
-        r = np.array([lk.capsule_radius for lk in problem.robot.links])
+        r = np.array([body.radius for _, body in capsule_layout(problem.robot)])
         return max(foot.max(), (np.maximum(a[:, 0], b[:, 0]) + r).max())
 
     end = 3.0 + depth

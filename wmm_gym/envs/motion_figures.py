@@ -182,12 +182,9 @@ def draw_usage(
 
 
 def is_spatial(robot: Any) -> bool:
-    """Whether the arm moves out of the horizontal plane (a joint axis not vertical, or a
-    prismatic joint): then a side view shows what the top view cannot."""
-    return robot.na > 0 and any(
-        abs(np.sin(lk.alpha)) > 1e-9 or getattr(lk, "kind", "revolute") == "prismatic"
-        for lk in robot.links
-    )
+    """Whether a joint changes a height (a revolute axis not vertical, a prismatic one not
+    horizontal: not ``robot.is_planar``): then a side view shows what the top view cannot."""
+    return robot.na > 0 and not robot.is_planar
 
 
 def _along(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -218,6 +215,7 @@ def draw_side_view(
     end-effector's path (the search's faint)."""
     from matplotlib.patches import Polygon, Rectangle
 
+    from wmm_gym.geometry.chain import capsule_layout
     from wmm_gym.geometry.collision import capsule_endpoints
 
     robot = problem.robot
@@ -233,8 +231,8 @@ def draw_side_view(
         colour = cmap(norm(t[i]))
         ax.add_patch(Rectangle((dist[i] + foot.min(), z0), np.ptp(foot), z1 - z0, fc=colour,
                                ec=colour, alpha=0.25, zorder=3))
-        for j, link in enumerate(robot.links):
-            out = render._stadium(sa[n, j], sb[n, j], max(link.capsule_radius, 1e-3))
+        for k, (_, body) in enumerate(capsule_layout(robot)):  # every capsule of the robot
+            out = render._stadium(sa[n, k], sb[n, k], max(body.radius, 1e-3))
             ax.add_patch(Polygon(out, closed=True, fc=colour, ec=colour, alpha=0.55, lw=0.8,
                                  zorder=4))
     if search is not None:

@@ -42,8 +42,14 @@ ZMP_COLOR = "#ff7f0e"
 
 
 def joint_names(problem: Problem) -> list[str]:
-    """Names of the actuated joints in tau order: right wheel, left wheel, arm joints."""
-    return ["right wheel", "left wheel"] + [f"arm {j + 1}" for j in range(problem.robot.na)]
+    """Names of the actuated joints in tau order: right wheel, left wheel, ``arm j`` (with the
+    robot file's name of the joint when it gives one other than ``joint_j``)."""
+    names = getattr(problem.robot, "joint_names", ()) or ()
+    out = []
+    for j in range(problem.robot.na):
+        given = names[j] if j < len(names) else ""
+        out.append(f"arm {j + 1}" + (f" ({given})" if given and given != f"joint_{j + 1}" else ""))
+    return ["right wheel", "left wheel"] + out
 
 
 def joint_kinds(problem: Problem) -> list[str]:

@@ -8,10 +8,11 @@ The pymunk scene
 - every obstacle is a static shape (a ``Poly`` of its vertices, or a ``Circle``) with its height
   range ``z_min .. z_max``;
 - the platform is a kinematic body carrying its footprint (a ``Poly``), height range
-  ``robot.platform_height``; each arm link a kinematic body carrying its collision capsule
-  projected on the floor: a ``Segment`` between the projected capsule ends with the capsule's
-  radius, height range the ends' heights +- the radius (exact for the planar arms, conservative
-  for tilted links, as the project's own model);
+  ``robot.platform_height``; each collision capsule (a link's, several a link, and the
+  platform's own) a kinematic body carrying the capsule projected on the floor: a ``Segment``
+  between the projected capsule ends with the capsule's radius, height range the ends' heights
+  +- the radius (exact for the planar arms, conservative for tilted links, as the project's
+  own model);
 - the bodies are driven along the motion: the configuration is interpolated linearly between
   the motion's samples at a fine time step, such that no body point moves more than
   ``resolution`` (default a quarter of ``problem.collision_tolerance``) from one step to the
@@ -41,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from wmm_gym.geometry.chain import capsule_endpoints
+from wmm_gym.geometry.chain import capsule_endpoints, capsule_layout
 from wmm_gym.tasks import Problem
 
 NEAR = 0.5
@@ -119,8 +120,22 @@ class ReplayReport:
 
 
 def body_names(problem: Problem) -> list[str]:
-    """The replayed bodies: ``"platform"``, ``"link 1"`` .. ``"link na"``."""
-    return ["platform"] + [f"link {j + 1}" for j in range(problem.robot.na)]
+    """The replayed bodies: ``"platform"`` (its footprint), then each capsule
+    (:func:`~wmm_gym.geometry.chain.capsule_layout`): ``"link j"`` (``"link j, capsule k"``
+    when the link has several), ``"platform capsule k"``."""
+    layout = capsule_layout(problem.robot)
+    count: dict[int, int] = {}
+    for owner, _ in layout:
+        count[owner] = count.get(owner, 0) + 1
+    seen: dict[int, int] = {}
+    out = ["platform"]
+    for owner, _ in layout:
+        seen[owner] = seen.get(owner, 0) + 1
+        if owner == 0:
+            out.append(f"platform capsule {seen[0]}")
+        else:
+            out.append(f"link {owner}" + (f", capsule {seen[owner]}" if count[owner] > 1 else ""))
+    return out
 
 
 class _Scene:
@@ -153,9 +168,9 @@ class _Scene:
         self.space.add(self.platform, foot)
         self.shapes: list[Any] = [foot]
         self.radii = [0.0]
-        for lk in robot.links:
+        for _, capsule in capsule_layout(robot):
             body = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
-            r = float(lk.capsule_radius)
+            r = float(capsule.radius)
             seg = pymunk.Segment(body, (0.0, 0.0), (1e-9, 0.0), r)
             seg.filter = self.filter
             self.space.add(body, seg)
@@ -164,13 +179,13 @@ class _Scene:
 
     def place(self, q: np.ndarray, a: np.ndarray, b: np.ndarray) -> list[tuple[float, float]]:
         """Move the robot to ``q`` (3 + na,) whose capsules' world ends are ``a``, ``b``
-        (na, 3); return each body's height range."""
+        (nc, 3); return each body's height range."""
         robot = self.problem.robot
         self.platform.position = (float(q[0]), float(q[1]))
         self.platform.angle = float(q[2])
         self.space.reindex_shapes_for_body(self.platform)
         heights = [tuple(map(float, robot.platform_height))]
-        if robot.na:
+        if len(self.shapes) > 1:
             for j, seg in enumerate(self.shapes[1:]):
                 seg.unsafe_set_endpoints(tuple(a[j, :2]), tuple(b[j, :2]))
                 self.space.reindex_shapes_for_body(seg.body)
@@ -254,11 +269,12 @@ def _point_speeds(problem: Problem, t: np.ndarray, q: np.ndarray) -> float:
     xs = q[:, :1] + c[:, None] * foot[None, :, 0] - s[:, None] * foot[None, :, 1]
     ys = q[:, 1:2] + s[:, None] * foot[None, :, 0] + c[:, None] * foot[None, :, 1]
     pts = [np.stack([xs, ys], -1)]
-    if robot.na:
+    layout = capsule_layout(robot)
+    if layout:
         a, b = capsule_endpoints(robot, q)
         pts += [a[..., :2], b[..., :2]]
     moves = np.concatenate([np.linalg.norm(np.diff(p, axis=0), axis=-1) for p in pts], axis=1)
-    r = max((lk.capsule_radius for lk in robot.links), default=0.0)
+    r = max((body.radius for _, body in layout), default=0.0)
     turn = np.abs(np.diff(q[:, 2])) * r
     dt = np.diff(t)
     return float(np.max((moves.max(axis=1) + turn) / dt, initial=0.0))
