@@ -11,16 +11,15 @@ a spatial arm and the animation (matplotlib, imported lazily; the Agg canvas, no
   :func:`animate` ``motion.gif`` (Pillow, no external encoder) and ``motion.mp4`` where ffmpeg
   is installed.
 
-Files are written to a temporary name in the target folder then renamed over the target: a
-link planted there is replaced, never written through, and an interruption leaves no half file.
+Files are written to a temporary name in the target folder then renamed over the target
+(:func:`wmm_gym.files.atomic_save`): a link planted there is replaced, never written through,
+and an interruption leaves no half file.
 """
 
 from __future__ import annotations
 
-import io
 import os
 import shutil
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from wmm_gym.envs import render
+from wmm_gym.files import atomic_save
 from wmm_gym.tasks import Problem
 
 QUANTITIES = {
@@ -43,28 +43,24 @@ ANIMATION_FRAMES = 60
 """Frames of ``motion.gif``: enough to follow the motion, few enough to draw in seconds."""
 
 
-def replace_file(path: Path | str, write: Callable[[str], None], suffix: str = "") -> Path:
-    """Run ``write(tmp)`` on a temporary file beside ``path`` (ending in ``suffix``, for writers
-    that pick the format by name), then rename it over ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def save_png(fig: Any, path: Path | str, dpi: int) -> Path:
-    """``fig`` as a PNG at ``path`` (see :func:`replace_file`)."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    return replace_file(path, lambda tmp: Path(tmp).write_bytes(buf.getvalue()))
+    """``fig`` as a PNG at ``path`` (:func:`wmm_gym.files.atomic_save`)."""
+    return atomic_save(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi))
+
+
+def _named(write: Callable[[Path], None], suffix: str) -> Callable[[Path], None]:
+    """``write`` for writers that pick the format by the file's name: it writes a sibling of
+    the temporary file ending in ``suffix``, then renames it over the temporary file."""
+
+    def run(tmp: Path) -> None:
+        named = tmp.with_name(tmp.name + suffix)
+        try:
+            write(named)
+            os.replace(named, tmp)
+        finally:
+            named.unlink(missing_ok=True)
+
+    return run
 
 
 def usage(values: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -363,13 +359,13 @@ def animate(
             for artist in list(ax.patches)[before[0]:] + list(ax.lines)[before[1]:]:
                 artist.remove()
 
-    def write(writer: Any, suffix: str) -> Callable[[str], None]:
-        def run(tmp: str) -> None:
-            with writer.saving(fig, tmp, dpi):
+    def write(writer: Any) -> Callable[[Path], None]:
+        def run(named: Path) -> None:
+            with writer.saving(fig, str(named), dpi):
                 frames_into([writer])
         return run
 
-    return [replace_file(target, write(w, sfx), sfx) for w, target, sfx in targets]
+    return [atomic_save(target, _named(write(w), sfx)) for w, target, sfx in targets]
 
 
 def animate_candidate(evaluator: Any, x: Any, path: Path | str, **kwargs: Any) -> list[Path]:
