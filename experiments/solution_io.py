@@ -446,15 +446,22 @@ def delivered(problem: Any, evaluator: Any, record: Mapping[str, Any]) -> tuple[
     replayed), the search's candidate when it differs (else None) and the delivered stage."""
     import numpy as np
 
+    from experiments.errors import UserError, one_line
     from wmm_gym.envs import render
 
     search = evaluator.trajectory(np.asarray(record["x"], dtype=float))
-    refined = record.get("refined") or {}
-    stage = str(refined.get("stage", "rpa"))
+    refined = record.get("refined", {})
+    stage = refined.get("stage", "rpa") if isinstance(refined, Mapping) else None
+    if stage not in ("rpa", "retimed", "collocation"):
+        raise UserError(one_line(
+            f"the solution's field 'refined' = {_shown(refined)}: expected an object whose "
+            "'stage' is 'rpa', 'retimed' or 'collocation'"
+        ))
     if stage == "rpa" or "trajectory" not in record:
         return search, None, "rpa"
+    J = refined.get("J")
     drawn = render.motion_trajectory(problem, delivered_motion(problem, record),
-                                     J=number(refined.get("J")))
+                                     J=float(J) if _finite(J) else math.nan)
     return drawn, search, stage
 
 

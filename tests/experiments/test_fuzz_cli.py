@@ -48,12 +48,17 @@ def no_search(monkeypatch):
     monkeypatch.setattr(sweep, "run_sweep", sentinel)
     monkeypatch.setattr(reproduce, "reproduce", sentinel)
 
-    def draw(problem, trajectory, out_dir):
+    def draw(problem, trajectory, out_dir, **kwargs):
         path = Path(out_dir) / "figure.png"
         path.write_bytes(b"stub")
         return [path]
 
+    def draw_solution(problem, evaluator, record, out_dir, **kwargs):
+        solution_io.delivered(problem, evaluator, record)  # what the figures read of the record
+        return draw(problem, None, out_dir)
+
     monkeypatch.setattr(solution_io, "render_figures", draw)
+    monkeypatch.setattr(solution_io, "render_solution", draw_solution)
 
 
 VALUES = [

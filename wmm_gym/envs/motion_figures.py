@@ -307,16 +307,13 @@ def plot_overview(
     kw = {"search": search, "stage": stage}
     fig = render._agg_figure((1500, 1150))
     grid = fig.subplots(2, 2)
-    fig.delaxes(grid[0, 0])
-    render.draw_scene(fig.add_subplot(2, 2, 1), problem, trajectory, 6, **kw)
+    render.draw_scene(grid[0, 0], problem, trajectory, 6, **kw)
     draw_usage(grid[0, 1], problem, trajectory, "torque", **kw)
     draw_usage(grid[1, 1], problem, trajectory, "velocity", **kw)
-    fig.delaxes(grid[1, 0])
-    low = fig.add_subplot(2, 2, 3)
     if is_spatial(problem.robot) and not problem.stability:
-        draw_side_view(low, problem, trajectory, 6, **kw)
+        draw_side_view(grid[1, 0], problem, trajectory, 6, **kw)
     else:
-        render.draw_zmp(low, problem, trajectory, **kw)
+        render.draw_zmp(grid[1, 0], problem, trajectory, **kw)
     fig.tight_layout()
     return save_png(fig, path, dpi)
 

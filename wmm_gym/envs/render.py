@@ -106,9 +106,11 @@ def motion_trajectory(
     get = motion.get if isinstance(motion, dict) else lambda k: getattr(motion, k)
     t, q, qd, qdd, tau = (np.asarray(get(k), dtype=float) for k in ("t", "q", "qd", "qdd", "tau"))
     coef = dynamics.coefficients(problem.robot, q[None], qd[None], qdd[None])
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):  # a wild motion's ZMP
+        zmp, phi = coef.zmp(1.0)[0], coef.phi(1.0)[0]
     return Trajectory(
         T=float(t[-1]), J=float(J), feasible=bool(feasible), t=t, q=q, qd=qd, qdd=qdd, tau=tau,
-        nu=coef.nu_xi[0], zmp=coef.zmp(1.0)[0], phi=coef.phi(1.0)[0],
+        nu=coef.nu_xi[0], zmp=zmp, phi=phi,
         ee=ee_state(problem.robot, q), evaluation={},
     )
 

@@ -49,9 +49,9 @@ NEAR = 0.5
 """Distance (m) within which separated pairs are measured: a least separation above it is
 reported as ``NEAR`` (as the project caps its clearances)."""
 
-MAX_STEPS = 200_000
-"""Most replay steps: a motion that would need more is replayed at the coarser step this allows
-(the report's ``resolution`` says how fine it was)."""
+MAX_STEPS = 20_000
+"""Most replay steps, so that any motion is replayed in bounded time: one that would need more
+is replayed at the coarser step this allows (the report's ``resolution`` says how fine)."""
 
 
 @dataclass
