@@ -319,3 +319,17 @@ def test_the_environment_animates_a_candidate(tmp_path):
                                     mp4=False)
     with Image.open(path) as gif:
         assert gif.n_frames == 5
+
+
+def test_a_joint_that_hardly_moves_is_drawn_at_its_bounds_scale_not_its_noise():
+    from matplotlib.figure import Figure
+
+    from wmm_gym.envs import motion_figures
+
+    problem, traj = _fake_problem(["revolute", "revolute"], [12, 12, 8, 8], [2, 2, 2, 2])
+    traj.nu[:, 3] = 1e-11 * np.sin(traj.t)  # rounding noise of a joint at rest
+    fig = Figure()
+    axes = motion_figures.draw_joint_panels(fig, problem, traj, "velocity")
+    fig.canvas.draw()
+    lo, hi = axes[3].get_ylim()
+    assert hi - lo >= 0.05 * 2 and axes[3].yaxis.get_major_formatter().get_offset() == ""

@@ -88,8 +88,14 @@ def _panel_limits(ax: Any, values: np.ndarray, lo: float, hi: float, use: float,
     elif bounds:
         ax.text(0.98, 0.04, "bounds " + " / ".join(f"{b:g}" for b in bounds) + f" {unit} off scale",
                 transform=ax.transAxes, ha="right", fontsize=7, color=BOUND_COLOR)
-    pad = 0.08 * max(vmax - vmin, 1e-9)
+    # a joint that hardly moves is drawn flat at its scale, not its rounding noise magnified
+    least = 0.05 * max(abs(b) for b in bounds) if bounds else 1e-3 * max(1.0, abs(vmax), abs(vmin))
+    if vmax - vmin < least:
+        mid = 0.5 * (vmax + vmin)
+        vmin, vmax = mid - 0.5 * least, mid + 0.5 * least
+    pad = 0.08 * (vmax - vmin)
     ax.set_ylim(vmin - pad, vmax + pad)
+    render._plain_ticks(ax)
 
 
 def draw_joint_panels(
