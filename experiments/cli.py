@@ -227,6 +227,7 @@ def _add_solve(sub: Any) -> None:
     )
     _add_option_argument(p, "an option of the optimiser (repeatable), e.g. --option sigma0=0.2")
     p.add_argument("--no-figures", action="store_true", help="write solution.json only")
+    _add_animation_argument(p)
     p.add_argument(
         "--no-refine",
         action="store_true",
@@ -251,6 +252,15 @@ def _add_show(sub: Any) -> None:
         "directory", type=Path, metavar="DIR", help="a directory written by 'wmm-rpa solve'"
     )
     p.add_argument("--out", type=Path, metavar="OUT", help="where to draw (default DIR)")
+    _add_animation_argument(p)
+
+
+def _add_animation_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-animation",
+        action="store_true",
+        help="skip motion.gif, the animation of the delivered motion (and motion.mp4)",
+    )
 
 
 def _add_sweep(sub: Any) -> None:
@@ -343,6 +353,7 @@ def solve(
     out: Path | None = None,
     options: dict[str, Any] | None = None,
     figures: bool = True,
+    animation: bool = True,
     progress: bool = True,
     stop: Any = None,
     refine: bool = True,
@@ -352,7 +363,8 @@ def solve(
 
     ``refine``: refine the best feasible candidate (``optimisers.refine``: time-optimal
     re-timing, collocation unless ``collocation`` is False, verification); the record keeps
-    both scores (``rpa``, ``refined``) and the accepted ``trajectory``.
+    both scores (``rpa``, ``refined``) and the accepted ``trajectory``. ``figures`` draw the
+    delivered motion; ``animation`` adds ``motion.gif``.
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
@@ -404,6 +416,7 @@ def solve(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
     record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
+    record["replay"] = solution_io.replay_record(problem, record)
     import numpy as np
 
     from wmm_gym.refine.types import Motion
@@ -412,9 +425,7 @@ def solve(
                     T=record["trajectory"]["t"][-1])
 
     def draw(folder: Path) -> None:
-        solution_io.render_figures(problem, evaluator.trajectory(result.x), folder)
-        if record["refined"]["stage"] != "rpa":
-            solution_io.render_refined_figure(evaluator.problem, record, folder)
+        solution_io.render_solution(problem, evaluator, record, folder, animation=animation)
 
     csv = solution_io.trajectory_csv(motion, problem.robot.na)
     out = solution_io.write_run(out, record, csv, draw if figures else None)
@@ -466,6 +477,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             out=args.out,
             options=dict(args.option),
             figures=not args.no_figures,
+            animation=not args.no_animation,
             stop=lambda: flag.stopped,
             refine=not args.no_refine,
             collocation=not args.no_collocation,
@@ -482,16 +494,19 @@ def cmd_solve(args: argparse.Namespace) -> int:
         )
         return EXIT_INTERRUPTED
     figures = "" if args.no_figures else f" and the figures in {out}"
+    print(record["replay"]["summary"])
     print(f"wrote {out / 'solution.json'}{figures}")
     return 0
 
 
-def show(directory: Path, out: Path | None = None) -> list[Path]:
-    """Re-render the figures of ``directory/solution.json`` into ``out`` (default: there)."""
+def show(directory: Path, out: Path | None = None, *, animation: bool = True) -> list[Path]:
+    """Re-render every figure of ``directory/solution.json`` into ``out`` (default: there), of
+    the delivered motion (``solution_io.render_solution``); ``animation``: ``motion.gif``
+    too."""
     from experiments import solution_io
 
     record = solution_io.read_solution(directory)
-    problem, evaluator, trajectory = solution_io.replay(record)
+    problem, evaluator, _ = solution_io.replay(record, samples=2)
     note = solution_io.replay_mismatch(
         record, solution_io.evaluation_record(evaluator, record["x"])
     )
@@ -510,11 +525,13 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
     if target.is_file():  # DIR given as the solution file itself: draw in its folder
         target = target.parent
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
-    return solution_io.render_figures(problem, trajectory, target)
+    # stdout lists the files written; the replay's verdict goes beside the warnings
+    print(solution_io.replay_record(problem, record, evaluator)["summary"], file=sys.stderr)
+    return solution_io.render_solution(problem, evaluator, record, target, animation=animation)
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    paths = show(args.directory, args.out)
+    paths = show(args.directory, args.out, animation=not args.no_animation)
     print("\n".join(str(p) for p in paths))
     return 0
 
