@@ -102,12 +102,18 @@ def reach_coefficients(robot: RobotModel) -> Reach:
     distance changes with the configuration and the static bound can be loose: those pairs are
     listed in ``dynamic`` and refined per step by :func:`steps`.
     """
-    na, links = robot.na, robot.links
     layout = capsule_layout(robot)
     owner = (0,) + tuple(o for o, _ in layout)
-    nb = len(owner)
+    rev, group, sign = _axis_groups(robot)
+    coef, dynamic = _coefficients(robot, layout, owner, rev, group)
+    return Reach(_group_matrix(rev, group, sign), coef, tuple(dynamic), owner)
+
+
+def _axis_groups(robot: RobotModel) -> tuple[list[bool], list[int], list[float]]:
+    """Per axis (0: the platform's, j: joint j's): revolute or not, its group of parallel
+    revolute axes (-1 for a slide) and its sign against the group's first axis."""
+    na, links = robot.na, robot.links
     rev = [True] + [lk.kind != "prismatic" for lk in links]
-    # groups of parallel revolute axes: d the group's direction in the current frame
     group, sign = [0] * (1 + na), [1.0] * (1 + na)
     d, g = np.array([0.0, 0.0, 1.0]), 0  # the current group's direction in the current frame
     for j in range(1, na + 1):
@@ -123,33 +129,48 @@ def reach_coefficients(robot: RobotModel) -> Reach:
             group[j] = -1
             if s == 0.0:
                 d = None  # a slide across the direction: the next revolute axis starts a group
-    groups = np.zeros((1 + na, 1 + na))
-    for i in range(1 + na):
+    return rev, group, sign
+
+
+def _group_matrix(rev: list[bool], group: list[int], sign: list[float]) -> np.ndarray:
+    """(1 + na, 1 + na): row i sums the signed increments of axis i's group up to i (a slide's
+    row is its own increment)."""
+    n = len(rev)
+    groups = np.zeros((n, n))
+    for i in range(n):
         if not rev[i]:
             groups[i, i] = 1.0
             continue
         for m in range(i + 1):
             if rev[m] and group[m] == group[i]:
                 groups[i, m] = sign[m] * sign[i]
+    return groups
 
-    def next_member(i: int, last: int) -> int | None:
-        for k in range(i + 1, last + 1):
-            if rev[k] and group[k] == group[i]:
-                return k
-            if rev[k]:
-                return None
-        return None
 
-    coef = np.zeros((1 + na, nb))
+def _next_member(rev: list[bool], group: list[int], i: int, last: int) -> int | None:
+    """The next axis of axis i's group up to ``last``, unless another revolute axis comes first."""
+    for k in range(i + 1, last + 1):
+        if rev[k] and group[k] == group[i]:
+            return k
+        if rev[k]:
+            return None
+    return None
+
+
+def _coefficients(robot: RobotModel, layout, owner: tuple[int, ...], rev: list[bool],
+                  group: list[int]) -> tuple[np.ndarray, list[tuple[int, int]]]:
+    """The distances c (1 + na, nb) of :func:`reach_coefficients` and its ``dynamic`` pairs."""
+    links = robot.links
+    coef = np.zeros((1 + robot.na, len(owner)))
     coef[0, 0] = np.max(np.hypot(robot.footprint[:, 0], robot.footprint[:, 1]))
     dynamic = []
-    for b in range(1, nb):
+    for b in range(1, len(owner)):
         m, body = owner[b], layout[b - 1][1]
         for i in range(m + 1):
             if not rev[i]:
                 coef[i, b] = 1.0
                 continue
-            nxt = next_member(i, m)
+            nxt = _next_member(rev, group, i, m)
             if nxt is not None:  # the distance to the group's next axis
                 start = np.array([0.0, 0.0, 1.0]) if i == 0 else np.asarray(links[i - 1].axis)
                 vec, Rc = np.zeros(3), np.eye(3)
@@ -161,7 +182,7 @@ def reach_coefficients(robot: RobotModel) -> Reach:
             coef[i, b], exact = _walk(robot, i, m, (body.start, body.end))
             if not exact:
                 dynamic.append((i, b))
-    return Reach(groups, coef, tuple(dynamic), owner)
+    return coef, dynamic
 
 
 def combine(matrix: np.ndarray, arrays: np.ndarray) -> np.ndarray:
