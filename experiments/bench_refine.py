@@ -1,19 +1,23 @@
-"""Benchmark: the refinement of the best RPA trajectory per problem (issue 12 targets).
+"""Benchmark: search and refinement per problem and seed, and the spread of the refined T.
 
 Run from the repository root::
 
-    python -m experiments.bench_refine [--problems p1,p2,p4] [--budget-scale 0.25]
-        [--optimiser cmaes] [--seed 0] [--no-collocation] [--out runs/bench_refine]
+    python -m experiments.bench_refine [--problems p2,p4,p5a] [--seeds 0-4]
+        [--budget-scale 0.5] [--optimiser cmaes] [--no-collocation] [--starts N]
+        [--max-seconds S] [--out runs/bench_refine] [--markdown FILE]
 
-For each problem: an RPA search (``--optimiser``, seed ``--seed``, the reproduction's budget
-times ``--budget-scale``; or the candidate ``x`` of ``--from DIR/<problem>/solution.json``),
-then :func:`optimisers.refine` on its best candidate. One line per problem: the RPA T and J,
-the re-timed T, the collocation T, the accepted stage and T, J, whether it verified (and the
-forward rollout's largest deviation from the plan), the seconds of the search and of each
-refinement stage (wall clock, one process pinned to one core with single-threaded BLAS), and
-the reasons of stages not accepted. Writes ``OUT/bench_refine.md`` and ``OUT/bench_refine.json``.
-Targets (issue 12): refined T on p1 <= 3.112 s, p2 <= 5.18 s, p4 <= 4.45 s; every other problem
-feasible, verified and better than its RPA result; one refinement within 60 s for p1-p5.
+For each problem and seed: an RPA search (``--optimiser``, the reproduction's budget times
+``--budget-scale``, by default half of it: ``wmm-rpa solve``'s budget; or the candidate ``x``
+of ``--from DIR/<problem>/solution.json``), then :func:`optimisers.refine` with its default
+budgets (counts of work: the same numbers on any machine, only the seconds depend on it). One
+line per run: the RPA T and J, the re-timed T, the collocation T, the accepted stage and T,
+J, whether it verified, the seconds of the search and of each refinement stage (wall clock,
+one single-threaded process; ``--pin`` pins it to one core), the meshes and the reasons of
+stages not accepted. Then one line per problem: the best and worst refined T over the seeds,
+their spread (target: within 0.3 % of the best), the target T where one is set, and the median
+seconds of a whole solve. Writes ``OUT/bench_refine.md`` and ``OUT/bench_refine.json`` after
+every run (a long run keeps what it measured), and with ``--markdown FILE`` the tables headed
+by the command, the date, the commit and the machine.
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -34,7 +41,11 @@ import numpy as np  # noqa: E402
 from experiments.bench_dynamics import _pin_one_core  # noqa: E402
 
 PROBLEMS = ("p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7-carry")
-TARGETS = {"p1": 3.112, "p2": 5.18, "p4": 4.45}
+#: refined T (s) every seed should reach (an independent collocation from hand-made routes
+#: found p4 at 4.400 s and p2 at 5.127 s)
+TARGETS = {"p2": 5.14, "p4": 4.42, "p5a": 4.75}
+#: every seed's refined T within this (relative) of the best over the seeds
+SPREAD = 3e-3
 
 
 def _f(v, d=3):
@@ -49,18 +60,20 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
 
     ev = Evaluator(problem)
     t0 = time.perf_counter()
+    result = x
     if x is None:
-        res = optimisers.minimize(optimiser, ev, budget=budget, seed=seed)
-        x = res.x
+        result = optimisers.minimize(optimiser, ev, budget=budget, seed=seed)
+        x = result.x
     search_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    R = optimisers.refine(ev, x, collocation=collocation, **(refine_opts or {}))
+    R = optimisers.refine(ev, result, collocation=collocation, **(refine_opts or {}))
     refine_s = time.perf_counter() - t0
     st = R.stages
     get = lambda k, a: getattr(st[k], a) if k in st else float("nan")  # noqa: E731
     ver = st[R.stage].verify if R.stage in st else None
     return {
         "problem": problem,
+        "seed": seed,
         "rpa_T": R.rpa_T,
         "rpa_J": R.rpa_J,
         "retimed_T": get("retimed", "T"),
@@ -76,17 +89,19 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
         "collocation_s": get("collocation", "seconds"),
         "mesh": [list(m) for m in st["collocation"].mesh] if "collocation" in st else [],
         "refine_s": refine_s,
+        "starts": [dict(s) for s in R.starts],
         "target": TARGETS.get(problem),
         "reason": R.reason,
-        "x": [float(v) for v in x],
+        "x": [float(v) for v in np.asarray(x)],
     }
 
 
 def table(lines: list[dict]) -> str:
     head = (
-        "| problem | RPA T (s) | RPA J | re-timed T (s) | collocation T (s) | accepted | T (s) "
-        "| J | verified (rollout dev. mm, feedback %) | target T | search (s) | re-time (s) "
-        "| collocation (s) | refinement (s) | meshes N: T (s) | reasons |\n" + "|---" * 16 + "|\n"
+        "| problem | seed | RPA T (s) | RPA J | re-timed T (s) | collocation T (s) | accepted "
+        "| T (s) | J | verified (rollout dev. mm, feedback %) | search (s) | re-time (s) "
+        "| collocation (s) | refinement (s) | starts | meshes N: T (s) | reasons |\n"
+        + "|---" * 17 + "|\n"
     )
     body = ""
     for r in lines:
@@ -97,63 +112,129 @@ def table(lines: list[dict]) -> str:
             if r["verified"] and dev is not None and math.isfinite(dev) else ""
         )
         body += (
-            f"| {r['problem']} | {_f(r['rpa_T'])} | {_f(r['rpa_J'])} | {_f(r['retimed_T'])} "
-            f"| {_f(r['collocation_T'])} | {r['stage']} | {_f(r['T'])} | {_f(r['J'])} | {ver} "
-            f"| {_f(r['target'], 3)} | {_f(r['search_s'], 1)} | {_f(r['retime_s'], 1)} "
+            f"| {r['problem']} | {r.get('seed', '-')} | {_f(r['rpa_T'])} | {_f(r['rpa_J'])} "
+            f"| {_f(r['retimed_T'])} | {_f(r['collocation_T'])} | {r['stage']} | {_f(r['T'], 4)} "
+            f"| {_f(r['J'], 4)} | {ver} | {_f(r['search_s'], 1)} | {_f(r['retime_s'], 1)} "
             f"| {_f(r['collocation_s'], 1)} | {_f(r['refine_s'], 1)} "
+            f"| {len(r.get('starts') or []) or 1} "
             f"| {', '.join(f'{n}: {t:.4f}' for n, t in r.get('mesh', [])) or '-'} "
             f"| {r['reason'] or '-'} |\n"
         )
     return head + body
 
 
+def summary(lines: list[dict]) -> str:
+    """One line per problem: best and worst refined T over its seeds, the spread, the target,
+    the median seconds of a whole solve (search + refinement)."""
+    head = ("| problem | seeds | best T (s) | worst T (s) | spread (%) | within 0.3 % "
+            "| target T (s) | every seed on target | median solve (s) |\n" + "|---" * 9 + "|\n")
+    body = ""
+    for prob in dict.fromkeys(r["problem"] for r in lines):
+        rows = [r for r in lines if r["problem"] == prob]
+        T = np.array([r["T"] for r in rows], dtype=float)
+        best, worst = float(np.nanmin(T)), float(np.nanmax(T))
+        spread = (worst - best) / best
+        target = TARGETS.get(prob)
+        on = "-" if target is None else ("yes" if worst <= target else "no")
+        solve = float(np.median([r["search_s"] + r["refine_s"] for r in rows]))
+        body += (f"| {prob} | {', '.join(str(r.get('seed', '-')) for r in rows)} "
+                 f"| {_f(best, 4)} | {_f(worst, 4)} | {100 * spread:.2f} "
+                 f"| {'yes' if spread <= SPREAD else 'no'} | {_f(target, 2)} | {on} "
+                 f"| {solve:.0f} |\n")
+    return head + body
+
+
+def machine() -> str:
+    """The CPU model and the cores (logical) of this machine."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{model}, {os.cpu_count()} cores"
+
+
+def heading(argv: list[str]) -> str:
+    """The markdown file's head: the command, the date (UTC), the commit and the machine."""
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                                text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        commit += " (with uncommitted changes)" if dirty else ""
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
+    return (
+        "# bench_refine\n\n"
+        f"- command: `python -m experiments.bench_refine {' '.join(argv)}`\n"
+        f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
+        f"- commit: {commit}\n"
+        f"- machine: {machine()}; load average {os.getloadavg()[0]:.1f} at the end\n\n"
+    )
+
+
 def main(argv=None) -> int:
     from experiments.reproduce import DEFAULT_BUDGETS
+    from experiments.runs import parse_seeds
 
+    argv = sys.argv[1:] if argv is None else list(argv)
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--problems", default=",".join(PROBLEMS))
-    p.add_argument("--budget-scale", type=float, default=0.25,
-                   help="factor on the reproduction's budgets (default 0.25)")
+    p.add_argument("--seeds", default="0", help="a count N (0..N-1), a list or a range 0-4")
+    p.add_argument("--budget-scale", type=float, default=0.5,
+                   help="factor on the reproduction's budgets (default 0.5: wmm-rpa solve's)")
     p.add_argument("--optimiser", default="cmaes")
-    p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-collocation", action="store_true")
     p.add_argument("--from", dest="source", type=Path,
                    help="take each problem's x from DIR/<problem>/solution.json or from a "
                    "bench_refine.json file (no search)")
-    p.add_argument("--collocation-seconds", type=float, default=None,
-                   help="the collocation's wall-time budget (s; 0: unbounded; default: refine's "
-                   "'auto', 47 s up to an 8 s motion, proportionally more beyond)")
+    p.add_argument("--starts", type=int, default=None, help="candidates refined at most")
+    p.add_argument("--max-seconds", type=float, default=None,
+                   help="a wall-clock cap on each refinement (default none)")
     p.add_argument("--max-nodes", type=int, default=320,
                    help="the collocation's largest mesh (intervals)")
+    p.add_argument("--pin", action="store_true", help="pin the process to one core")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
+    p.add_argument("--markdown", type=Path, help="also write the tables here, with a heading")
     args = p.parse_args(argv)
-    _pin_one_core()
-    seconds = "auto" if args.collocation_seconds is None else args.collocation_seconds or None
-    opts = {"collocation_seconds": seconds, "max_nodes": args.max_nodes}
+    if args.pin:
+        _pin_one_core()
+    seeds = parse_seeds(args.seeds)
+    opts = {"max_seconds": args.max_seconds, "max_nodes": args.max_nodes, "starts": args.starts}
     lines = []
     saved = {}
     if args.source is not None and args.source.is_file():
-        saved = {r["problem"]: r["x"] for r in json.loads(args.source.read_text())}
+        saved = {(r["problem"], r.get("seed", 0)): r["x"]
+                 for r in json.loads(args.source.read_text())}
     for prob in [s for s in args.problems.split(",") if s]:
-        x = None
-        if prob in saved:
-            x = np.asarray(saved[prob], dtype=float)
-        elif args.source is not None:
-            x = np.asarray(json.loads((args.source / prob / "solution.json").read_text())["x"])
-        budget = max(1, int(DEFAULT_BUDGETS.get(prob, 20000) * args.budget_scale))
-        line = bench_one(prob, budget=budget, optimiser=args.optimiser, seed=args.seed,
-                         collocation=not args.no_collocation, x=x, refine_opts=opts)
-        line["budget"] = budget if x is None else None
-        lines.append(line)
-        print(table([line]).splitlines()[-1], flush=True)
-        _write(args.out, lines)  # after every problem: a long run keeps what it measured
+        for seed in seeds:
+            x = None
+            if (prob, seed) in saved:
+                x = np.asarray(saved[(prob, seed)], dtype=float)
+            elif args.source is not None and not args.source.is_file():
+                path = args.source / prob / "solution.json"
+                x = np.asarray(json.loads(path.read_text())["x"])
+            budget = max(1, int(DEFAULT_BUDGETS.get(prob, 20000) * args.budget_scale))
+            line = bench_one(prob, budget=budget, optimiser=args.optimiser, seed=seed,
+                             collocation=not args.no_collocation, x=x, refine_opts=opts)
+            line["budget"] = budget if x is None else None
+            lines.append(line)
+            print(table([line]).splitlines()[-1], flush=True)
+            _write(args.out, lines)
     print(table(lines))
+    print(summary(lines))
+    if args.markdown is not None:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(heading(argv) + summary(lines) + "\n" + table(lines))
     return 0
 
 
 def _write(out: Path, lines: list[dict]) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_refine.md").write_text(table(lines))
+    (out / "bench_refine.md").write_text(summary(lines) + "\n" + table(lines))
     clean = json.loads(json.dumps(lines, default=float).replace("NaN", "null"))
     (out / "bench_refine.json").write_text(json.dumps(clean, indent=1))
 

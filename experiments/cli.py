@@ -21,18 +21,25 @@ Any other error is an internal one: exit code 1, a short message, and the traceb
 
 from __future__ import annotations
 
-import argparse
 import os
-import signal
-import sys
-import time
-from collections.abc import Sequence
-from pathlib import Path
-from typing import Any
 
-from experiments import policy
-from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
-from experiments.errors import UserError, one_line, user_input
+# one thread for the numerical libraries, set before numpy loads: a result must not depend on
+# the thread count (a reduction split differently rounds differently); a user's setting stays
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS",
+             "VECLIB_MAXIMUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Sequence  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+from experiments import policy  # noqa: E402
+from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET  # noqa: E402
+from experiments.errors import UserError, one_line, user_input  # noqa: E402
 
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
@@ -174,6 +181,7 @@ def _add_reproduce(sub: Any) -> None:
     )
     p.add_argument("--seed", type=_seed, default=0, help="seed of every run (default 0)")
     p.add_argument("--no-figures", action="store_true", help="skip the solution figures")
+    _add_max_seconds_argument(p, "each problem's refinement")
 
 
 def _add_solve(sub: Any) -> None:
@@ -223,6 +231,18 @@ def _add_solve(sub: Any) -> None:
         "--no-collocation",
         action="store_true",
         help="refine by time-optimal re-timing only (seconds), not by collocation (minutes)",
+    )
+    _add_max_seconds_argument(p, "the refinement")
+
+
+def _add_max_seconds_argument(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument(
+        "--max-seconds",
+        type=_positive_float,
+        metavar="S",
+        help=f"a wall-clock cap on {what} (default: none; the budgets count IPOPT iterations, "
+        "mesh levels and starts, so the same command gives the same result on any machine; "
+        "with a cap the result depends on the machine's load)",
     )
 
 
@@ -334,12 +354,15 @@ def solve(
     stop: Any = None,
     refine: bool = True,
     collocation: bool = True,
+    max_seconds: float | None = None,
 ) -> tuple[Path, dict[str, Any]]:
     """Solve one problem; write ``out/solution.json``, ``out/trajectory.csv`` and the figures.
 
     ``refine``: refine the best feasible candidate (``optimisers.refine``: time-optimal
     re-timing, collocation unless ``collocation`` is False, verification); the record keeps
-    both scores (``rpa``, ``refined``) and the accepted ``trajectory``.
+    both scores (``rpa``, ``refined``) and the accepted ``trajectory``; ``max_seconds`` a
+    wall-clock cap on the refinement (None: its work budgets alone). With ``progress``, a
+    line per refinement step goes to stderr.
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
@@ -387,7 +410,8 @@ def solve(
     record = solution_io.solution_record(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
-    record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
+    record.update(_refinement(evaluator, result, refine and not interrupted, collocation,
+                              max_seconds=max_seconds, progress=progress))
     solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
     import numpy as np
 
@@ -404,14 +428,18 @@ def solve(
     return out, record
 
 
-def _refinement(evaluator: Any, result: Any, refine: bool, collocation: bool) -> dict[str, Any]:
+def _refinement(evaluator: Any, result: Any, refine: bool, collocation: bool, *,
+                max_seconds: float | None = None, progress: bool = True) -> dict[str, Any]:
     """The ``rpa``, ``refined`` and ``trajectory`` keys of a solve's record."""
     import optimisers
     from experiments import solution_io
+    from experiments.progress import step_printer
     from wmm_gym.refine.pipeline import rpa_motion
 
     if refine and result.feasible:
-        refined = optimisers.refine(evaluator, result, collocation=collocation)
+        refined = optimisers.refine(evaluator, result, collocation=collocation,
+                                    max_seconds=max_seconds,
+                                    report=step_printer("refine") if progress else None)
         return solution_io.refinement_record(refined)
     why = "not refined (--no-refine)" if not refine and result.feasible else (
         "not refined: no feasible candidate" if not result.feasible else "not refined"
@@ -450,6 +478,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             stop=lambda: flag.stopped,
             refine=not args.no_refine,
             collocation=not args.no_collocation,
+            max_seconds=args.max_seconds,
         )
     print(one_line(f"{record['problem']} with {record['optimiser']}: {_describe(record)}"))
     if record["interrupted"]:
@@ -557,6 +586,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             figures=not args.no_figures,
+            max_seconds=args.max_seconds,
         )
     except KeyboardInterrupt:
         return _interrupted(args.out)

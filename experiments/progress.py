@@ -1,6 +1,6 @@
 """Progress of long jobs (sweeps, the reproduction): a bar on a terminal, a line per finished
 run otherwise (a log file, CI), both with the overall count, the elapsed time and an estimate
-of the time left."""
+of the time left; and a line per step of a refinement (:func:`step_printer`)."""
 
 from __future__ import annotations
 
@@ -73,3 +73,13 @@ def _is_terminal(stream: TextIO) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):
         return False
+
+
+def step_printer(prefix: str, stream: TextIO | None = None):
+    """A ``report(text)`` for :func:`optimisers.refine`: one flushed line per step,
+    ``prefix: text``, on a terminal and in a pipe alike (default stream: stderr)."""
+
+    def report(text: str) -> None:
+        print(f"{prefix}: {text}", file=sys.stderr if stream is None else stream, flush=True)
+
+    return report

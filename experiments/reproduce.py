@@ -16,6 +16,7 @@ locked payload), step 2 the arms along that platform path.
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import os
@@ -108,9 +109,12 @@ class RunOutputs:
     refined: dict[str, Any] | None = None  # the record's "refined" scores (T, J, stage, reason)
 
 
-def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
+def write_run_outputs(row: Mapping[str, Any], out_dir: Path, *,
+                      max_seconds: float | None = None, progress: bool = False) -> RunOutputs:
     """``out_dir/<label>/solution.json`` and the solution figures of one row (skipped when the
-    folder already holds the solution of the same x and its figures)."""
+    folder already holds the solution of the same x and its figures). ``max_seconds``: a
+    wall-clock cap on the refinement (default none); ``progress``: a line per refinement step
+    on stderr."""
     label = run_label(row)
     directory = out_dir / label
     index = directory / "figures.txt"
@@ -132,7 +136,12 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
     if "steps" in row:
         extra["steps"] = row["steps"]
     record = solution_record(problem, evaluator, row, budget=row["budget"], **extra)
-    record.update(_refinement(evaluator, row))
+    report = None
+    if progress:
+        from experiments.progress import step_printer
+
+        report = step_printer(f"{label} refine")
+    record.update(_refinement(evaluator, row, max_seconds=max_seconds, report=report))
     write_json(directory / SOLUTION_FILE, record)
     trajectory = evaluator.trajectory(np.asarray(row["x"]))
     figures = tuple(render_figures(problem, trajectory, directory))
@@ -142,7 +151,8 @@ def write_run_outputs(row: Mapping[str, Any], out_dir: Path) -> RunOutputs:
     return RunOutputs(label, directory, figures, replay_mismatch(record), record["refined"])
 
 
-def _refinement(evaluator: Any, row: Mapping[str, Any]) -> dict[str, Any]:
+def _refinement(evaluator: Any, row: Mapping[str, Any], *, max_seconds: float | None = None,
+                report: Any = None) -> dict[str, Any]:
     """The ``rpa``, ``refined`` and ``trajectory`` keys of a row's record: the joint runs'
     feasible candidates refined (``optimisers.refine``), the others kept as they are."""
     import optimisers
@@ -151,7 +161,8 @@ def _refinement(evaluator: Any, row: Mapping[str, Any]) -> dict[str, Any]:
 
     x = np.asarray(row["x"], dtype=float)
     if row["feasible"] and row.get("variant", "joint") == "joint":
-        return refinement_record(optimisers.refine(evaluator, x))
+        return refinement_record(optimisers.refine(evaluator, x, max_seconds=max_seconds,
+                                                   report=report))
     why = "not refined: infeasible" if not row["feasible"] else "not refined: two-step variant"
     return unrefined_record(rpa_motion(evaluator, x), row["T"] or math.nan,
                             row["J"] or math.nan, why)
@@ -330,6 +341,7 @@ def report_markdown(
                 "since this run (the figures show the replay). Rerun into a fresh directory.",
                 "",
             ]
+        lines += refinement_lines(outputs[label].refined)
         lines += [
             f"![{f.stem}]({f.relative_to(out_dir).as_posix()})" for f in outputs[label].figures
         ]
@@ -359,6 +371,7 @@ def reproduce(
     scheduler: str | None = None,
     progress: bool = True,
     figures: bool = True,
+    max_seconds: float | None = None,
 ) -> Reproduction:
     """Run the paper's problems (those not yet in ``out_dir/runs.jsonl``) and write the report.
 
@@ -371,6 +384,8 @@ def reproduce(
     workers, scheduler : as :func:`experiments.sweep.run_sweep`.
     progress : show a progress bar.
     figures : render every run's figures (the report links them).
+    max_seconds : a wall-clock cap on each refinement (default none: the refinement's work
+        budgets alone, so the report is the same on any machine).
     """
     start = time.perf_counter()
     out = Path(out_dir)
@@ -385,7 +400,9 @@ def reproduce(
             print(f"refining and writing the figures of {len(rows)} runs ...", file=sys.stderr,
                   flush=True)
         t_fig = time.perf_counter()
-        for k, result in enumerate(_map(write_run_outputs, rows, out, workers=workers), 1):
+        write = functools.partial(write_run_outputs, max_seconds=max_seconds,
+                                  progress=progress)
+        for k, result in enumerate(_map(write, rows, out, workers=workers), 1):
             outputs[result.label] = result
             if progress:
                 line = _refined_line(k, len(rows), result, time.perf_counter() - t_fig)
@@ -418,6 +435,41 @@ def _map(function: Any, rows: Sequence[Any], out: Path, *, workers: int):
     with sweep.single_threaded_children(), sweep.spawn_pool(min(workers, len(rows))) as pool:
         for done in as_completed([pool.submit(function, row, out) for row in rows]):
             yield done.result()
+
+
+_STAGE_NAMES = {"rpa": "the RPA candidate", "retimed": "the re-timed motion",
+                "collocation": "the collocation"}
+
+
+def refinement_lines(refined: Mapping[str, Any] | None) -> list[str]:
+    """report.md's lines on a run's refinement: the stage accepted and its T, why each later
+    stage was not accepted, and the starts refined (route, T per stage, accepted or why not)."""
+    if not refined:
+        return []
+    stage = refined.get("stage", "rpa")
+    T = refined.get("T")
+    text = f"Refinement: {_STAGE_NAMES.get(stage, stage)} accepted"
+    text += f" (T = {T:.4f} s)." if isinstance(T, (int, float)) else "."
+    order = list(_STAGE_NAMES)
+    later = order[order.index(stage) + 1:] if stage in order else []
+    stages = refined.get("stages") or {}
+    for name in later:
+        why = (stages.get(name) or {}).get("reason")
+        if name in stages:
+            text += f" {_STAGE_NAMES[name].capitalize()} not accepted: {why or 'no reason given'}."
+    if not stages and refined.get("reason"):
+        text += f" {refined['reason']}."
+    lines = [text, ""]
+    starts = refined.get("starts") or []
+    if len(starts) > 1:
+        lines += ["| start | RPA T (s) | re-timed T (s) | collocation T (s) | accepted |",
+                  "|---|---|---|---|---|"]
+        for st in starts:
+            cells = [_fmt(st.get(f"T_{k}"), 4) for k in ("rpa", "retimed", "collocation")]
+            yes = "yes" if st.get("accepted") else f"no: {st.get('reason') or '-'}"
+            lines.append(f"| {st.get('start')} | {' | '.join(cells)} | {yes} |")
+        lines.append("")
+    return lines
 
 
 def _refined_line(k: int, n: int, result: RunOutputs, seconds: float) -> str:

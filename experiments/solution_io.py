@@ -458,6 +458,10 @@ def refinement_record(refined: Any) -> dict[str, Any]:
             "stage": refined.stage,
             "reason": refined.reason,
             "stages": stages,
+            # the candidates refined (route, T per stage, accepted or why not), and the x of
+            # the accepted one (the search's own x unless another start was better)
+            "starts": summary.get("starts", []),
+            "x": [float(v) for v in refined.x],
         },
         "trajectory": trajectory_record(refined.motion),
     }

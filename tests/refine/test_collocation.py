@@ -186,15 +186,19 @@ def test_p5a_mpp_with_stability_and_obstacles():
     np.testing.assert_allclose(m.qd[[0, -1]], 0.0, atol=1e-7)
 
 
-def test_a_time_budget_stops_the_mesh_refinement():
-    """With ``max_seconds`` the refinement stops when the budget is spent (the clock is the
-    oracle): the bang-bang case again, from a 12-interval mesh with room to refine, once with no
-    budget left after the first mesh (unsettled, the first mesh's motion returned)."""
+def test_a_work_budget_stops_the_mesh_refinement():
+    """The budget counts IPOPT iterations and mesh levels, never seconds: the bang-bang case
+    again, from a 12-interval mesh with room to refine, with no refined level allowed, then
+    with only the first mesh's iterations: both stop after the first mesh (unsettled, its
+    motion returned; the first, bit for bit the unbounded run's first mesh)."""
     problem, warm, _ = straight_drive()
     free = collocate(problem, warm, nodes=12, max_nodes=96)
     assert len(free.mesh) >= 2 and free.success
-    # 1 s: the first mesh (a fraction of a second) is solved, then no mesh is started
-    res = collocate(problem, warm, nodes=12, max_nodes=96, max_seconds=1.0)
+    lines = []
+    res = collocate(problem, warm, nodes=12, max_nodes=96, mesh_levels=0, report=lines.append)
     assert res.motion is not None and not res.success
-    assert len(res.mesh) == 1 and "time budget" in res.message
-    assert res.mesh[0] == pytest.approx(free.mesh[0], rel=1e-9)
+    assert len(res.mesh) == 1 and "after 0 refined levels" in res.message
+    assert res.mesh[0] == free.mesh[0]
+    first = sum(int(line.split(" iterations")[0].rsplit(" ", 1)[1]) for line in lines)
+    res = collocate(problem, warm, nodes=12, max_nodes=96, total_iter=first)
+    assert len(res.mesh) == 1 and f"budget of {first} IPOPT iterations" in res.message

@@ -246,6 +246,6 @@ def test_p7_carry_first_mesh_with_sweep_rows_verifies():
     # the best candidate of the default reproduction's p7-carry search (cmaes, seed 0)
     sol = Path(__file__).parent / "data" / "p7-carry-x.json"
     x = np.array(json.loads(sol.read_text()))
-    res = refine(ev, x, collocation_seconds=None, max_nodes=30)  # the first mesh, about 40 s
+    res = refine(ev, x, max_nodes=30)  # the first mesh (and its repairs) alone
     assert res.stage == "collocation", res.reason
     assert res.T < res.stages["retimed"].T

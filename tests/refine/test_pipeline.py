@@ -130,12 +130,44 @@ def test_a_motion_a_little_too_fast_is_slowed_until_it_verifies(ev):
     assert pipeline.slowed_to_verify(problem, faster, K, opts, rep) is None
 
 
-def test_the_automatic_collocation_budget_grows_with_long_motions():
-    from wmm_gym.refine.pipeline import COLLOCATION_SECONDS, LONG_MOTION, collocation_budget
+def test_the_collocation_gets_a_budget_of_counts_and_a_clock_cap_only_when_asked(ev,
+                                                                               monkeypatch):
+    seen = []
 
-    assert collocation_budget("auto", 3.0) == COLLOCATION_SECONDS
-    assert collocation_budget("auto", LONG_MOTION) == COLLOCATION_SECONDS
-    assert collocation_budget("auto", 2.5 * LONG_MOTION) == pytest.approx(2.5 * COLLOCATION_SECONDS)
-    assert collocation_budget(30.0, 100.0) == 30.0 and collocation_budget(None, 100.0) is None
-    with pytest.raises(ValueError, match="collocation_seconds"):
-        collocation_budget("fast", 1.0)
+    def record(problem, warm, **kw):
+        seen.append(kw)
+        return _Result(False, "off", None, 0, [])
+
+    _fake(monkeypatch, record)
+    budget = pipeline.Budget(max_iter=33, total_iter=77, mesh_levels=2, max_nodes=40)
+    pipeline.refine(ev, ev.initial_guess(), budget=budget, forward=False)
+    kw = seen[-1]
+    assert (kw["max_iter"], kw["total_iter"], kw["mesh_levels"], kw["max_nodes"]) == (
+        33, 77, 2, 40)
+    assert "max_seconds" not in kw  # the default: no clock at all
+    pipeline.refine(ev, ev.initial_guess(), budget=pipeline.Budget(max_seconds=500.0),
+                    forward=False)
+    assert 1.0 <= seen[-1]["max_seconds"] <= 500.0
+    assert "total_iter" not in seen[-1]  # the collocation's own default
+
+
+def test_the_best_verified_of_several_starts_is_kept(ev, monkeypatch):
+    """Two starts (the initial guess and a random search's best), the collocation off: the
+    result is the one of least verified J of the two refined alone (the oracle), its records
+    say which was accepted and why the other was not, and every step was reported."""
+    _fake(monkeypatch, lambda problem, warm, **kw: _Result(False, "off", None, 0, []))
+    x0 = ev.initial_guess()
+    x1 = optimisers.minimize("random", ev, budget=64, seed=1).x
+    alone = [pipeline.refine_one(ev, x, forward=False) for x in (x0, x1)]
+    lines = []
+    R = pipeline.refine(ev, x0, starts=[("random", x1)], forward=False, report=lines.append)
+    best = int(np.argmin([a.J for a in alone]))
+    assert R.J == alone[best].J and np.array_equal(R.x, (x0, x1)[best])
+    assert R.rpa_T == alone[0].rpa_T  # the search's answer stays the reference
+    assert [r["accepted"] for r in R.starts] == [best == 0, best == 1]
+    assert [r["start"] for r in R.starts] == ["search best", "random"]
+    loser = R.starts[1 - best]
+    assert "not below the accepted" in loser["reason"] and loser["T_retimed"] == pytest.approx(
+        alone[1 - best].stages["retimed"].T)
+    assert any(t.startswith("start 1/2 (search best): re-timed T =") for t in lines)
+    assert any(t.startswith("start 2/2 (random): re-timed T =") for t in lines)

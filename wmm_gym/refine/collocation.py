@@ -5,7 +5,9 @@
 points per interval, separating lines and planes for the geometry, boundary conditions, the cost
 of eq. (7)), solves it from the warm start given and from the same with its arm moved straight
 on a uniform mesh, and doubles the mesh of the better optimum, each solve warm-started from the
-previous one, until T changes by less than ``mesh_tol`` (relative) or the time budget ends.
+previous one, until T changes by less than ``mesh_tol`` (relative) or the work budget ends
+(IPOPT iterations per solve and in total, refined mesh levels: counts, so that the answer does
+not depend on the machine's speed or load; a wall-clock cap is an option, off by default).
 When the budget (or ``max_nodes``) leaves no room for a doubling, the intervals near a contact
 are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes each point's
 separating lines also hold the bodies at the next point (sweep rows), and the clearance kept at
@@ -20,7 +22,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
@@ -93,14 +96,20 @@ _MU_REFINE = 1e-4
 #: start); re-solves allowed when the optimum comes close to a point left out
 _DROP_REFINE = 0.3
 _DROP_RETRIES = 2
-#: a doubled mesh is not started unless the time left is this many times the last refined
-#: mesh's solve (after the first mesh: one of its cold solves; a solve took 2-2.2 times its
-#: half's on p4), a mesh split near a contact only unless it is half that times its growth
-_NEXT_MESH_COST = 2.2
+#: the default work budget of a :func:`collocate` call: IPOPT iterations in all (every start,
+#: mesh, repair and re-solve), and refined mesh levels after the first mesh
+TOTAL_ITER = 1500
+MESH_LEVELS = 4
+#: a solve is not started with fewer iterations left than this (it could not converge)
+_MIN_ITER = 15
+#: a refined mesh is not started unless the iterations left are this many times the last
+#: solve's (a warm-started refinement takes about as many as the mesh before it), a mesh split
+#: near a contact only unless they are half that (most of its intervals are unchanged)
+_NEXT_MESH_COST = 1.0
 #: the first mesh's intervals at most (by default): p6's 129 (6 per second of its 21.6 s)
 #: did not converge in 60 s from either start, 64 converged in 83 s (T 21.56 -> 9.24 s)
 _FIRST_MAX = 64
-#: the part of the time left that a first-mesh start after one that converged may take
+#: the part of the iterations left that a first-mesh start after one that converged may take
 _OTHER_START_SHARE = 0.2
 
 
@@ -128,7 +137,8 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_in
     solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
-    return np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])
+    return (np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"]),
+            int(stats.get("iter_count", max_iter)))
 
 
 def arm_blended(warm: Motion) -> Motion:
@@ -231,26 +241,50 @@ def sweep_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarra
 
 @dataclass
 class _Run:
-    """Working state of one :func:`collocate` call."""
+    """Working state of one :func:`collocate` call: the model, the budget and what it used.
+
+    Every decision (another start, another mesh, a repair) is taken on counts: IPOPT
+    iterations left of ``total_iter`` and refined mesh levels; ``max_seconds`` (None by
+    default) adds a wall-clock cap, the one thing that makes the answer depend on the load."""
 
     model: _Model
     goal_theta: float
     max_iter: int
     verbose: bool
     per: int
-    t0: float
-    max_seconds: float | None
-    mesh: list = None
-    best: tuple | None = None  # (T, J, dense motion)
-    seconds: float = 0.0  # the last solve's wall time
-    next_cost: float = 0.0  # the time the next mesh is expected to take (s)
+    total_iter: int
+    max_seconds: float | None = None
+    report: Callable[[str], None] | None = None
+    mesh: list = field(default_factory=list)
+    best: tuple | None = None  # (T, J, dense motion, mesh, Z, A)
+    iterations: int = 0  # IPOPT iterations used so far
+    last_iter: int = 0  # the last solve's
+    next_cost: float = 0.0  # the iterations the next mesh is expected to take
     derived: bool = False  # clearances from the guess's motion (refined meshes), else fixed
     sweep: bool = False  # on derived meshes: sweep rows and their clearance (sweep_clearance)
+    t0: float = field(default_factory=time.perf_counter)
 
-    def left(self) -> float | None:
+    def left(self) -> int:
+        """IPOPT iterations left of the budget."""
+        return self.total_iter - self.iterations
+
+    def affords(self, iterations: float) -> bool:
+        """Whether a solve expected to take ``iterations`` fits the budget (and the clock cap,
+        when one is set: a second at least)."""
+        if self.max_seconds is not None and self.seconds_left() <= 1.0:
+            return False
+        return self.left() >= max(_MIN_ITER, iterations)
+
+    def seconds_left(self) -> float | None:
         if self.max_seconds is None:
             return None
         return self.max_seconds - (time.perf_counter() - self.t0)
+
+    def _say(self, text: str) -> None:
+        if self.report is not None:
+            self.report(text)
+        if self.verbose:
+            print(f"collocation: {text} ({time.perf_counter() - self.t0:.1f} s)")
 
     def solve(self, mesh: np.ndarray, guess: Motion, mu_init: float, name: str = "",
               margin=None, share: float = 1.0):
@@ -261,11 +295,11 @@ class _Run:
         left out at the points where the guess keeps them farther apart than that; if the
         optimum comes within half of it at a point left out, the mesh is solved again from
         there with the groups chosen anew (twice at most, then with every row). ``share``:
-        of the time left, the part this solve may take. ``self.seconds`` its duration."""
-        t0 = time.perf_counter()
-        left = self.left()
-        stop = None if left is None else t0 + share * left
+        of the iterations left, the part this solve may take (never more than ``max_iter``,
+        re-solves included). ``self.last_iter`` its iterations."""
         N = len(mesh) - 1
+        cap = min(self.max_iter, max(_MIN_ITER, int(share * self.left())))
+        used = 0
         for attempt in range(_DROP_RETRIES + 2):
             Z, A, Am, L, gaps = _points_guess(self.model, mesh, guess)
             use = margin is not None and attempt <= _DROP_RETRIES
@@ -276,21 +310,23 @@ class _Run:
                 clear = (sweep_clearance if sweep else point_clearance)(self.model, mesh, guess)
             tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear, sweep)
             lbx, ubx = tr.bounds(guess.T, L)
-            x, ok, status = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx, self.max_iter,
-                                   self.verbose, mu_init,
-                                   None if stop is None else stop - time.perf_counter())
-            self.seconds = time.perf_counter() - t0
+            budget = max(1, min(cap - used, self.left()))
+            x, ok, status, its = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx, budget,
+                                        self.verbose, mu_init, self.seconds_left())
+            used += its
+            self.iterations += its
+            self.last_iter = used
             T, Zs, As, Ams = tr.values(x)
-            if self.verbose:
-                took = time.perf_counter() - self.t0
-                kept = "all rows" if drop is None else f"{1 - drop.mean():.0%} of the groups"
-                print(f"collocation: N = {N} {name} ({kept}): {status}, T = {T:.5f} s "
-                      f"({took:.1f} s)")
+            kept = "all rows" if drop is None else f"{1 - drop.mean():.0%} of the groups"
+            self._say(f"N = {N} {name} ({kept}): {status}, T = {T:.5f} s, {its} iterations "
+                      f"({self.iterations} of {self.total_iter})")
             if not ok:
                 return None, status
             motion = _dense_motion(self.model, T, Zs, As, self.per, mesh, Ams)
             if drop is not None and np.any(drop & (_points_guess(self.model, mesh, motion)[4]
                                                     < 0.5 * margin)):
+                if used >= cap or self.left() < _MIN_ITER:
+                    return None, "iteration budget spent re-solving with the rows near"
                 guess, mu_init = motion, _MU_REFINE
                 continue
             return (T, float(tr.J_fun(x)), motion, mesh, Zs, As), status
@@ -328,13 +364,12 @@ def _violations(model: _Model, motion: Motion, per: int) -> np.ndarray:
 
 def _repaired(run: _Run, out: tuple) -> tuple:
     """The optimum ``out`` re-solved with the intervals split where it exceeds a bound between
-    the points (:func:`_violations`), while time is left; the last that converged."""
+    the points (:func:`_violations`), while iterations are left; the last that converged."""
     for _ in range(_REPAIRS):
         bad = _violations(run.model, out[2], run.per)
         if not bad.any():
             break
-        left = run.left()
-        if left is not None and left <= 1.0:
+        if not run.affords(_MIN_ITER):
             break
         fixed, _ = run.solve(_split(out[3], bad), out[2], _MU_REFINE, "repair", _DROP_REFINE)
         if fixed is None:
@@ -344,24 +379,24 @@ def _repaired(run: _Run, out: tuple) -> tuple:
 
 
 def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
-    """Solve the first mesh from every start while time is left; ``run.best`` the best
+    """Solve the first mesh from every start while iterations are left; ``run.best`` the best
     converged (least J). Returns the message of a failure (empty when one converged).
 
     ``swept``: a best optimum that passes deep into an obstacle between its points
     (:func:`_outruns`: the fixed clearance at the points is less than a fast arm moves between
     them) is solved again from itself with sweep rows and the clearance of its own bend
     (:func:`sweep_clearance`), and so are its repairs."""
-    msgs, seconds = [], 0.0
+    msgs, cost = [], 0
     for name, start, mu in _starts(warm):
-        left = run.left()
-        if left is not None and left <= 1.0 and run.best is not None:
+        if not run.affords(_MIN_ITER):
+            msgs.append(f"iteration budget spent before the {name} start")
             break
         share = 1.0 if run.best is None else _OTHER_START_SHARE
         out, status = run.solve(uniform_mesh(N), start, mu, name, None, share)  # every row
         if out is None:
             msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
         elif run.best is None or out[1] < run.best[1]:
-            run.best, seconds = out, run.seconds
+            run.best, cost = out, run.last_iter
     if run.best is None:
         return "; ".join(msgs)
     if swept and _outruns(run.model, run.best[2]):
@@ -369,12 +404,12 @@ def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
         out, status = run.solve(run.best[3], run.best[2], _MU_REFINE, "swept")
         if out is not None:
             run.best = out
-        elif run.verbose:
-            print(f"collocation: the first mesh with sweep rows: {status}")
+        else:
+            run._say(f"the first mesh with sweep rows: {status}")
     run.best = _repaired(run, run.best)
     run.mesh.append((len(run.best[3]) - 1, run.best[0]))
-    # the first refinement, warm from this optimum, takes about as long as one cold solve here
-    run.next_cost = seconds
+    # the first refinement, warm from this optimum, takes about as many as a cold solve here
+    run.next_cost = _NEXT_MESH_COST * cost
     return ""
 
 
@@ -398,6 +433,8 @@ def collocate(
     warm: Motion,
     *,
     max_iter: int = 1000,
+    total_iter: int = TOTAL_ITER,
+    mesh_levels: int = MESH_LEVELS,
     mesh_tol: float = 1e-3,
     verbose: bool = False,
     nodes: int | None = None,
@@ -409,6 +446,7 @@ def collocate(
     derived_clearance: bool = True,
     sweep: bool = True,
     sweep_first: bool = True,
+    report: Callable[[str], None] | None = None,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
@@ -420,7 +458,10 @@ def collocate(
     problem : the problem as evaluated (``Evaluator(p).problem``).
     warm : a feasible or nearly feasible motion from the start to the goal (e.g. the RPA
         result, re-timed).
-    max_iter : IPOPT iterations per mesh.
+    max_iter : IPOPT iterations per solve (a start, a mesh, a repair).
+    total_iter : IPOPT iterations of the whole call; a solve is started only while the
+        iterations left cover it (:meth:`_Run.affords`), and is capped at them.
+    mesh_levels : refined meshes (doublings or contact splits) after the first mesh at most.
     mesh_tol : stop refining the mesh when T changes by less than this (relative).
     verbose : print IPOPT's log and the mesh history.
     nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, 24 to 64).
@@ -430,8 +471,9 @@ def collocate(
         ``problem.collision_tolerance``, which leaves room for the motion between the points and
         for the collision module's certified (grown) margins.
     samples_per_interval : uniform samples per mesh interval of the returned motion.
-    max_seconds : wall-time budget of the whole call (None: unbounded); a mesh whose solve runs
-        out of it ends the refinement, the last converged mesh (if any) is returned unsettled.
+    max_seconds : a wall-clock cap of the whole call (None, the default: none, so that the
+        result depends on the counts alone); a mesh whose solve runs out of it ends the
+        refinement, the last converged mesh (if any) is returned unsettled.
     local : split the intervals near a contact (:func:`contact_mesh`) when a doubling does not
         fit the budget or ``max_nodes``.
     derived_clearance : on refined meshes, the clearance at each point from the motion to its
@@ -446,19 +488,24 @@ def collocate(
         mm) is solved again from itself with sweep rows, and so are its repairs
         (:func:`_first_mesh`).
 
+    report : called with one line after every solve (mesh size, T, IPOPT's status and
+        iterations).
+
     Returns
     -------
     CollocationResult; ``motion`` is the last converged mesh's solution (None if none did).
     """
     if not isinstance(warm, Motion):
         raise ValueError(f"warm must be a wmm_gym.refine.types.Motion, got {type(warm).__name__}")
-    if mesh_tol <= 0 or max_iter < 1:
-        raise ValueError(f"mesh_tol must be > 0 and max_iter >= 1, got {mesh_tol}, {max_iter}")
+    if mesh_tol <= 0 or max_iter < 1 or total_iter < 1 or mesh_levels < 0:
+        raise ValueError(
+            "mesh_tol must be > 0, max_iter and total_iter >= 1, mesh_levels >= 0; got "
+            f"{mesh_tol}, {max_iter}, {total_iter}, {mesh_levels}")
     if clearance is None:
         clearance = float(problem.collision_tolerance)
     model = _Model(problem, _feasible_clearance(problem, warm, clearance))
-    run = _Run(model, _goal_heading(problem, warm), max_iter, verbose, samples_per_interval,
-               time.perf_counter(), max_seconds, [])
+    run = _Run(model, _goal_heading(problem, warm), int(max_iter), verbose,
+               samples_per_interval, int(total_iter), max_seconds, report)
     N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))
     msg = _first_mesh(run, N, warm, sweep_first and derived_clearance and sweep)
     ok = not msg
@@ -473,21 +520,24 @@ def collocate(
         mesh, doubling = _split(run.best[3], np.ones(len(run.best[3]) - 1, bool)), True
         if local:  # and the intervals near a contact split once more
             mesh = contact_mesh(mesh, run.best[2], model)
-        left = run.left()
-        fits = left is None or left > max(1.0, run.next_cost)
+        if len(run.mesh) - 1 >= mesh_levels:
+            ok, msg = False, f"mesh not settled at N = {N} after {mesh_levels} refined levels"
+            break
+        fits = run.affords(run.next_cost)
         if local and (not fits or len(mesh) - 1 > max_nodes):
-            # no time (or room) for the doubling: the intervals near a contact split instead,
+            # no budget (or room) for the doubling: the intervals near a contact split instead,
             # a few intervals that lower the clearance there (a cheaper mesh)
             split = contact_mesh(run.best[3], run.best[2], model)
             if len(split) - 1 > N:  # (else: no contact, the doubling stays the candidate)
                 mesh, doubling = split, False
-                grow = (len(mesh) - 1) / N
-                fits = left is None or left > max(1.0, run.next_cost * grow / 2)
+                fits = run.affords(0.5 * run.next_cost)
         if len(mesh) - 1 > max_nodes:
             ok, msg = False, f"mesh not settled at N = {N} (max_nodes = {max_nodes})"
             break
         if not fits:
-            ok, msg = False, f"time budget of {max_seconds:g} s too short for N = {len(mesh) - 1}"
+            cap = "" if max_seconds is None else f" or of {max_seconds:g} s"
+            ok, msg = False, (f"budget of {total_iter} IPOPT iterations{cap} too short for "
+                              f"N = {len(mesh) - 1} ({run.left()} left)")
             break
         N = len(mesh) - 1
         out, status = run.solve(mesh, run.best[2], _MU_REFINE, margin=_DROP_REFINE)
@@ -497,7 +547,7 @@ def collocate(
         out = _repaired(run, out)
         run.best, doubled, N = out, doubling, len(out[3]) - 1
         run.mesh.append((N, out[0]))
-        run.next_cost = _NEXT_MESH_COST * run.seconds
+        run.next_cost = _NEXT_MESH_COST * run.last_iter
     history = ", ".join(f"N={n}: T={t:.5f}" for n, t in run.mesh)
     if run.best is None:
         return CollocationResult(False, msg, None, math.nan, run.mesh)

@@ -37,22 +37,9 @@ GRID = 1000
 RETRY_SHRINK = 3e-4
 #: samples of the motions kept in results (>= 1,000, uniform in t)
 OUTPUT_SAMPLES = 1000
-#: wall-time budget (s) of the collocation stage by default (``collocation_seconds="auto"``):
-#: this for a warm start of up to ``LONG_MOTION`` seconds (one refinement then takes about a
-#: minute), proportionally more for longer ones (their first mesh has more intervals: p6's, a
-#: 21.6 s motion of 64 intervals, took 83 s to converge from its better start)
-COLLOCATION_SECONDS = 47.0
-LONG_MOTION = 8.0
-
-
-def collocation_budget(seconds, warm_T: float) -> float | None:
-    """The collocation's wall-time budget (s; None: unbounded) for ``seconds`` ("auto", a
-    number or None) and a warm start of ``warm_T`` seconds."""
-    if seconds is None or not isinstance(seconds, str):
-        return seconds
-    if seconds != "auto":
-        raise ValueError(f"collocation_seconds must be 'auto', a number or None, got {seconds!r}")
-    return COLLOCATION_SECONDS * max(1.0, float(warm_T) / LONG_MOTION)
+#: the collocation's IPOPT iterations per solve by default (its total and mesh levels:
+#: :data:`~wmm_gym.refine.collocation.TOTAL_ITER`, ``MESH_LEVELS``)
+MAX_ITER = 500
 
 
 @dataclass(frozen=True)
@@ -79,7 +66,8 @@ class Refined:
     time (s) and cost of eq. (7); ``reason`` one line: why the later stages were not accepted
     (empty when the last stage was); ``motion`` the accepted :class:`Motion` (uniform in t,
     ``OUTPUT_SAMPLES`` samples); ``rpa`` the RPA candidate's :class:`Motion`; ``rpa_T``,
-    ``rpa_J``; ``x`` the RPA candidate; ``stages`` {name: :class:`StageReport`}.
+    ``rpa_J``; ``x`` the RPA candidate; ``stages`` {name: :class:`StageReport`}; ``starts``
+    one record per start refined (label, T per stage, accepted or why not).
     """
 
     stage: str
@@ -92,6 +80,7 @@ class Refined:
     rpa_J: float
     x: np.ndarray
     stages: dict[str, StageReport] = field(default_factory=dict)
+    starts: tuple = ()  # one record (dict) per start refined: see :func:`refine`
 
     def summary(self) -> dict:
         """Plain values for JSON: the accepted stage, T, J, reason, and per-stage T, ok, seconds."""
@@ -107,6 +96,7 @@ class Refined:
                     "mesh": [[int(n), float(t)] for n, t in s.mesh]}
                 for k, s in self.stages.items()
             },
+            "starts": [dict(r) for r in self.starts],
         }
 
 
@@ -240,18 +230,15 @@ def densify(problem, m: Motion, factor: int) -> Motion:
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.D_tau[0] + coef.Q_tau[0], T=m.T)
 
 
-def _collocation_stage(problem, warm: Motion, *, max_iter, max_seconds, verify_opts,
-                       max_nodes=320):
-    """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``."""
+def _collocation_stage(problem, warm: Motion, *, verify_opts, budget):
+    """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``;
+    ``budget`` the keywords of :func:`~wmm_gym.refine.collocation.collocate`'s budget."""
     try:
         from wmm_gym.refine.collocation import collocate
     except ImportError as e:
         return StageReport("collocation", reason=f"collocation unavailable ({e})"), None
     try:
-        res = collocate(
-            problem, warm, max_iter=max_iter, mesh_tol=1e-3, max_seconds=max_seconds,
-            max_nodes=max_nodes,
-        )
+        res = collocate(problem, warm, mesh_tol=1e-3, **budget)
     except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
         why = f"collocation raised {type(e).__name__}: {e}"
         return StageReport("collocation", reason=why), None
@@ -330,33 +317,48 @@ def _resample(problem, m: Motion, samples: int, retiming: Retiming | None) -> Mo
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=tau, T=m.T)
 
 
-def refine(
+@dataclass(frozen=True)
+class Budget:
+    """The refinement's work budget: counts, so that the result does not depend on the
+    machine's speed or load. ``max_iter`` IPOPT iterations per solve; ``total_iter`` and
+    ``mesh_levels`` of each start's collocation (None: the collocation's defaults);
+    ``max_nodes`` its largest mesh; ``max_seconds`` an optional wall-clock cap on the whole
+    refinement (None, the default: none; with one the result depends on the load)."""
+
+    max_iter: int = MAX_ITER
+    total_iter: int | None = None
+    mesh_levels: int | None = None
+    max_nodes: int = 320
+    max_seconds: float | None = None
+
+    def collocation(self, seconds_left: float | None, report) -> dict:
+        """The keywords of :func:`~wmm_gym.refine.collocation.collocate`."""
+        kw = {"max_iter": self.max_iter, "max_nodes": self.max_nodes, "report": report}
+        if self.total_iter is not None:
+            kw["total_iter"] = self.total_iter
+        if self.mesh_levels is not None:
+            kw["mesh_levels"] = self.mesh_levels
+        if seconds_left is not None:
+            kw["max_seconds"] = max(seconds_left, 1.0)
+        return kw
+
+
+def refine_one(
     evaluator,
     x: np.ndarray,
     *,
     collocation: bool = True,
     grid: int = GRID,
-    max_iter: int = 500,
-    collocation_seconds: float | str | None = "auto",
+    budget: Budget = Budget(),
     samples: int = OUTPUT_SAMPLES,
     forward: bool = True,
-    max_nodes: int = 320,
+    report=None,
+    deadline: float | None = None,
 ) -> Refined:
-    """Refine the RPA candidate ``x`` of ``evaluator`` (see the module).
-
-    Parameters
-    ----------
-    evaluator : :class:`wmm_gym.rpa.evaluator.Evaluator` of the problem.
-    x : (d,) the RPA candidate (feasible: else nothing is refined and the reason says so).
-    collocation : run the collocation stage.
-    grid : re-timing grid points.  max_iter : the collocation's iteration budget per mesh.
-    collocation_seconds : the collocation's wall-time budget (s; None: unbounded; "auto":
-        :func:`collocation_budget`, 47 s up to an 8 s warm start, proportionally more beyond);
-        when it runs out, its last converged mesh is verified like any other candidate.
-    samples : samples of the returned motions (uniform in t, at least 1,000 for output).
-    forward : run the forward simulation in the verification.
-    max_nodes : the collocation's mesh is not refined beyond this many intervals.
-    """
+    """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
+    verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
+    cap's end, if any."""
+    say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
     e = evaluator.certify(x)  # the RPA score as reported everywhere: certified
@@ -365,8 +367,10 @@ def refine(
     stages = {"rpa": StageReport("rpa", rpa_T, rpa_J, bool(e.feasible[0]),
                                  "" if e.feasible[0] else "RPA candidate infeasible")}
     if not e.feasible[0]:
+        say("RPA candidate infeasible: nothing to refine")
         return Refined("rpa", rpa_T, rpa_J, "the RPA candidate is infeasible: nothing to refine",
                        rpa, rpa, rpa_T, rpa_J, x, stages)
+    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}; re-timing")
     opts = {"forward": forward}
     best = ("rpa", rpa_J, rpa, None)
     reasons = []
@@ -376,6 +380,7 @@ def refine(
     if rep.ok and not rep.J < rpa_J:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
     stages["retimed"] = rep
+    say(f"re-timed T = {rep.T:.4f} s" + (" (verified)" if rep.ok else f": {rep.reason}"))
     if rep.ok:
         best = ("retimed", rep.J, dense, r)
     else:
@@ -383,16 +388,18 @@ def refine(
     if collocation:
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
+        left = None if deadline is None else deadline - t0
         crep, cdense = _collocation_stage(
-            problem, warm, max_iter=max_iter,
-            max_seconds=collocation_budget(collocation_seconds, warm.T), verify_opts=opts,
-            max_nodes=max_nodes,
+            problem, warm, verify_opts=opts,
+            budget=budget.collocation(left, lambda text: say(f"collocation {text}")),
         )
         crep = _timed(crep, t0)
         if crep.ok and not crep.J < best[1]:
             why = f"collocation J {crep.J:.4f} not below {best[0]}'s {best[1]:.4f}"
             crep = _replace(crep, ok=False, reason=why)
         stages["collocation"] = crep
+        say(f"collocation T = {crep.T:.4f} s" + (" (verified)" if crep.ok else
+                                                  f": {crep.reason}"))
         if crep.ok:
             best = ("collocation", crep.J, cdense, None)
         else:
@@ -401,6 +408,82 @@ def refine(
     motion = rpa if name == "rpa" else _resample(problem, m, samples, r_best)
     return Refined(name, float(motion.T), float(J), "; ".join(reasons), motion, rpa, rpa_T,
                    rpa_J, x, stages)
+
+
+def refine(
+    evaluator,
+    x: np.ndarray,
+    *,
+    collocation: bool = True,
+    grid: int = GRID,
+    budget: Budget = Budget(),
+    samples: int = OUTPUT_SAMPLES,
+    forward: bool = True,
+    starts=(),
+    report=None,
+) -> Refined:
+    """Refine the RPA candidate ``x`` of ``evaluator`` and the other ``starts`` (see the
+    module); the best verified result.
+
+    Parameters
+    ----------
+    evaluator : :class:`wmm_gym.rpa.evaluator.Evaluator` of the problem.
+    x : (d,) the RPA candidate (feasible: else nothing is refined and the reason says so).
+    collocation : run the collocation stage.
+    grid : re-timing grid points.
+    budget : :class:`Budget`, the work (and optional clock) budget; every start gets the
+        collocation's budget in full.
+    samples : samples of the returned motions (uniform in t, at least 1,000 for output).
+    forward : run the forward simulation in the verification.
+    starts : (label, x) of other candidates to refine the same way (other routes, arm
+        branches, members of the search's archive, :mod:`wmm_gym.refine.starts`); the one
+        of least verified J is returned, ``x`` the first on ties.
+    report : called with one line per refinement step (start, stage, mesh size, T).
+
+    The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
+    ``x`` the accepted start's, its ``starts`` one record per start (:meth:`Refined.summary`).
+    """
+    all_starts = [("search best", np.asarray(x, dtype=float))] + [
+        (str(label), np.asarray(xs, dtype=float)) for label, xs in starts]
+    deadline = None if budget.max_seconds is None else time.perf_counter() + budget.max_seconds
+    t_start = time.perf_counter()
+    results = []
+    for k, (label, xs) in enumerate(all_starts):
+        tag = f"start {k + 1}/{len(all_starts)} ({label})"
+        if deadline is not None and time.perf_counter() >= deadline and results:
+            results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
+            continue
+
+        def say(text, tag=tag):
+            if report is not None:
+                report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
+
+        R = refine_one(evaluator, xs, collocation=collocation, grid=grid, budget=budget,
+                       samples=samples, forward=forward, report=say, deadline=deadline)
+        results.append((label, R, ""))
+    first = results[0][1]
+    chosen = first
+    for _, R, _ in results[1:]:
+        if R is not None and R.stage != "rpa" and R.J < chosen.J:
+            chosen = R
+    records = []
+    for label, R, why in results:
+        rec = {"start": label, "accepted": R is chosen}
+        if R is not None:
+            rec.update({f"T_{k}": _finite(st.T) for k, st in R.stages.items()})
+            rec.update({"stage": R.stage, "T": _finite(R.T), "J": _finite(R.J)})
+            if R is not chosen:
+                why = (f"nothing verified beyond its RPA candidate ({R.reason})"
+                       if R.stage == "rpa" else
+                       f"J {R.J:.4f} not below the accepted {chosen.J:.4f}")
+        rec["reason"] = why
+        records.append(rec)
+    return _replace(chosen, rpa=first.rpa, rpa_T=first.rpa_T, rpa_J=first.rpa_J,
+                    starts=tuple(records))
+
+
+def _finite(v: float) -> float | None:
+    return float(v) if np.isfinite(v) else None
 
 
 def _replace(rep: StageReport, **kw) -> StageReport:

@@ -1,0 +1,29 @@
+"""report.md says for each problem which refinement stage was accepted and why a later one
+was not, and lists the starts refined when there were several."""
+
+from experiments.reproduce import refinement_lines
+
+
+def test_the_accepted_stage_and_the_reason_of_the_later_one():
+    refined = {"stage": "retimed", "T": 5.2, "reason": "x", "stages": {
+        "rpa": {"reason": ""}, "retimed": {"reason": ""},
+        "collocation": {"reason": "collocation did not converge: IPOPT: Infeasible"}}}
+    text = refinement_lines(refined)[0]
+    assert text == ("Refinement: the re-timed motion accepted (T = 5.2000 s). The collocation "
+                    "not accepted: collocation did not converge: IPOPT: Infeasible.")
+    assert refinement_lines({"stage": "rpa", "T": 7.0, "stages": {},
+                             "reason": "not refined: infeasible"})[0].endswith(
+        "not refined: infeasible.")
+
+
+def test_several_starts_are_listed_with_why_the_others_lost():
+    starts = [
+        {"start": "search best", "accepted": False, "T_rpa": 7.2, "T_retimed": 6.7,
+         "T_collocation": 5.19, "reason": "J 5.1900 not below the accepted 5.1300"},
+        {"start": "archive 1", "accepted": True, "T_rpa": 7.4, "T_retimed": 6.9,
+         "T_collocation": 5.13, "reason": ""},
+    ]
+    lines = refinement_lines({"stage": "collocation", "T": 5.13, "stages": {}, "starts": starts})
+    assert "| search best | 7.2000 | 6.7000 | 5.1900 | no: J 5.1900 not below the accepted " \
+           "5.1300 |" in lines
+    assert "| archive 1 | 7.4000 | 6.9000 | 5.1300 | yes |" in lines
