@@ -366,6 +366,8 @@ class Recorder:
     """
 
     CERTIFY_BATCH = 64
+    #: feasible incumbents kept in the result's ``archive`` at most (the first ones)
+    ARCHIVE = 512
 
     def __init__(self, budget: int, certify: Callable[[np.ndarray], Any] | None = None) -> None:
         self.budget = budget  # an int >= 1, validated where it entered (minimize, a driver)
@@ -379,7 +381,9 @@ class Recorder:
         # rows kept now, queued rows X); and the state before them
         self._log: list[tuple[int, tuple[np.ndarray, ...], np.ndarray]] = []
         self._queued = 0
-        self._before = (self._best_cost, self._best)
+        # the feasible incumbents in order, (x, T, J): distinct candidates to refine
+        self._archive: list[tuple[np.ndarray, float, float]] = []
+        self._before = (self._best_cost, self._best, 0)
         self._grid_best = math.inf  # least grid cost of a feasible row so far
 
     def record(self, X: np.ndarray, evaluation: Any) -> np.ndarray:
@@ -412,13 +416,16 @@ class Recorder:
         i = int(candidates[np.argmin(cost[candidates])])
         if self._best is None or (bool(feasible[i]), -cost[i]) > (self._best[4], -self._best[1]):
             self._best = (X[i].copy(), float(cost[i]), float(T[i]), float(J[i]), bool(feasible[i]))
+            if self._best[4] and len(self._archive) < self.ARCHIVE:
+                self._archive.append((self._best[0], self._best[2], self._best[3]))
 
     def _flush(self) -> None:
         """Certify the queued rows in one call and replay the calls since the last flush."""
         if self._queued:
             queued = np.concatenate([q for _, _, q in self._log])
             out = _evaluation_fields(self._certify(queued), len(queued))
-            self._best_cost, self._best = self._before
+            self._best_cost, self._best, kept = self._before
+            del self._archive[kept:]
             start = 0
             for k, now, q in self._log:
                 rows = slice(start, start + len(q))
@@ -428,7 +435,7 @@ class Recorder:
                 _, wall, _, _ = self._rows[k]
                 self._rows[k] = (self._rows[k][0], wall, self._best_cost, self.best_T)
         self._log, self._queued = [], 0
-        self._before = (self._best_cost, self._best)
+        self._before = (self._best_cost, self._best, len(self._archive))
 
     @property
     def best_T(self) -> float:
@@ -467,6 +474,7 @@ class Recorder:
             seed=seed,
             problem_id=problem_id,
             options=dict(options),
+            archive=tuple(self._archive),
         )
 
 

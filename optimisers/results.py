@@ -90,7 +90,9 @@ class Result:
     callback stopped the run); ``wall_time`` (s): duration of the search loop; ``history``: the
     anytime curve; ``optimiser``: the method's name; ``seed``: the seed that reproduces the run;
     ``problem_id``: ``evaluator.problem.id`` (None if the evaluator has none); ``options``:
-    every option of the method, defaults included.
+    every option of the method, defaults included; ``archive``: the feasible incumbents in
+    the order found, (x, T, J) each (distinct candidates for the refinement; not saved by
+    :meth:`to_dict`).
     """
 
     x: np.ndarray
@@ -105,6 +107,7 @@ class Result:
     seed: int | None
     problem_id: str | None
     options: dict[str, Any] = field(default_factory=dict)
+    archive: tuple = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x", _frozen(self.x, float))

@@ -171,3 +171,30 @@ def test_the_best_verified_of_several_starts_is_kept(ev, monkeypatch):
         alone[1 - best].stages["retimed"].T)
     assert any(t.startswith("start 1/2 (search best): re-timed T =") for t in lines)
     assert any(t.startswith("start 2/2 (random): re-timed T =") for t in lines)
+
+
+def test_the_archive_holds_the_feasible_incumbents_in_order(evaluator):
+    ev = evaluator("p2")
+    res = optimisers.minimize("cmaes", ev, budget=500, seed=0)
+    assert res.feasible and len(res.archive) >= 2
+    J = np.array([a[2] for a in res.archive])
+    assert np.all(np.diff(J) < 0) and J[-1] == res.J and np.array_equal(res.archive[-1][0], res.x)
+    X = np.array([a[0] for a in res.archive])
+    cert = ev.certify(X)  # the oracle: the recorded values are the certified ones
+    assert cert.feasible.all() and np.allclose(cert.J, J, rtol=0, atol=1e-12)
+
+
+def test_candidates_are_the_farthest_archive_members_within_the_cost_window():
+    from wmm_gym.refine import starts
+
+    x = np.zeros(4)
+    pts = [np.full(4, 0.3), np.full(4, 0.31), np.full(4, -0.2), np.full(4, 0.01), np.full(4, 0.9)]
+    Js = [1.02, 1.01, 1.03, 1.001, 1.2]  # the last outside the 5 % window
+    archive = [(p, J, J) for p, J in zip(pts, Js, strict=True)] + [(x, 1.0, 1.0)]
+    got = starts.candidates(None, x, archive, 3)
+    # brute force: greedy farthest-point order from x over the members in the window, the
+    # ones nearer than DISTINCT to a start chosen left out
+    assert [g[1][0] for g in got] == [0.31, -0.2]  # 0.3 and 0.01: too near a start chosen
+    assert got[0][0] == "archive (RPA J 1.0100)"
+    assert [g[0] for g in starts.candidates(None, x, archive, 1)] == [got[0][0]]
+    assert starts.candidates(None, x, archive, 0) == []

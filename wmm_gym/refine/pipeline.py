@@ -185,16 +185,20 @@ def _retime_once(evaluator, path, grid, shrink):
     return effort_aware(problem, path, grid, shrink)
 
 
-def _retime_stage(evaluator, x, *, grid, verify_opts, refinements: int = 4):
+def _retime_stage(evaluator, x, *, grid, verify_opts, refinements: int = 4, say=None):
     """(StageReport, Retiming or None, dense Motion or None).
 
     The grid is refined (midpoints) where the dense motion exceeds a bound, up to
-    ``refinements`` times, then once more with the bounds shrunk by ``RETRY_SHRINK``."""
+    ``refinements`` times, then once more with the bounds shrunk by ``RETRY_SHRINK``.
+    ``say(text)`` is told every step."""
+    say = say or (lambda text: None)
     problem = evaluator.problem
     path = GeometricPath(evaluator.parametrisation, x)
     s_grid, last = grid, ""
     plan = [0.0] * refinements + [RETRY_SHRINK]
     for k, shrink in enumerate(plan):
+        size = s_grid if np.isscalar(s_grid) else len(s_grid)
+        say(f"re-timing on a grid of {size} points" + (" (bounds shrunk)" if shrink else ""))
         try:
             r = _retime_once(evaluator, path, s_grid, shrink)
         except RetimingError as e:
@@ -206,6 +210,7 @@ def _retime_stage(evaluator, x, *, grid, verify_opts, refinements: int = 4):
             s_grid = _refined_grid(r.s, bad)
             last = f"re-timed motion (grid {K}) exceeds a bound between grid points"
             continue
+        say(f"verifying the re-timed motion (T = {r.T:.4f} s, grid {K})")
         rep = verify(problem, dense, mesh_points=K, goal_q=path.goal_q, **verify_opts)
         J, _ = motion_cost(problem, dense)
         if rep.ok:
@@ -232,7 +237,9 @@ def densify(problem, m: Motion, factor: int) -> Motion:
 
 def _collocation_stage(problem, warm: Motion, *, verify_opts, budget):
     """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``;
-    ``budget`` the keywords of :func:`~wmm_gym.refine.collocation.collocate`'s budget."""
+    ``budget`` the keywords of :func:`~wmm_gym.refine.collocation.collocate`'s budget (its
+    ``report`` is told the verification too)."""
+    say = budget.get("report") or (lambda text: None)
     try:
         from wmm_gym.refine.collocation import collocate
     except ImportError as e:
@@ -260,6 +267,7 @@ def _collocation_stage(problem, warm: Motion, *, verify_opts, budget):
         why = f"collocation torques differ from the project's dynamics by {gap:.3g} (relative)"
         return StageReport("collocation", dense.T, float("nan"), False, why, mesh=mesh), None
     # the collocation chooses its own final arm configuration for an MPP goal
+    say(f"verifying its motion (T = {dense.T:.4f} s, N = {N})")
     rep = verify(problem, dense, mesh_points=N, **verify_opts)
     if not rep.ok:  # a bound of the dynamics broken by a little: the motion a little slower
         slow = slowed_to_verify(problem, dense, N, verify_opts, rep)
@@ -370,12 +378,12 @@ def refine_one(
         say("RPA candidate infeasible: nothing to refine")
         return Refined("rpa", rpa_T, rpa_J, "the RPA candidate is infeasible: nothing to refine",
                        rpa, rpa, rpa_T, rpa_J, x, stages)
-    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}; re-timing")
+    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}")
     opts = {"forward": forward}
     best = ("rpa", rpa_J, rpa, None)
     reasons = []
     t0 = time.perf_counter()
-    rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts)
+    rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts, say=say)
     rep = _timed(rep, t0)
     if rep.ok and not rep.J < rpa_J:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
