@@ -27,3 +27,31 @@ def test_several_starts_are_listed_with_why_the_others_lost():
     assert "| search best | 7.2000 | 6.7000 | 5.1900 | no: J 5.1900 not below the accepted " \
            "5.1300 |" in lines
     assert "| archive 1 | 7.4000 | 6.9000 | 5.1300 | yes |" in lines
+
+
+def test_max_seconds_is_off_by_default_and_reaches_the_refinement(monkeypatch, capsys):
+    import types
+
+    import optimisers
+    from experiments import cli, solution_io
+
+    parse = cli.build_parser().parse_args
+    assert parse(["solve", "p1"]).max_seconds is None
+    assert parse(["reproduce"]).max_seconds is None
+    assert parse(["solve", "p1", "--max-seconds", "30"]).max_seconds == 30.0
+    assert parse(["reproduce", "--max-seconds", "2.5"]).max_seconds == 2.5
+    seen = {}
+
+    def fake_refine(evaluator, result, **kw):
+        seen.update(kw)
+        kw["report"]("start 1/1 (search best): re-timed T = 3.2 s (4 s)")
+        return "refined"
+
+    monkeypatch.setattr(optimisers, "refine", fake_refine)
+    monkeypatch.setattr(solution_io, "refinement_record", lambda refined: {"r": refined})
+    result = types.SimpleNamespace(feasible=True)
+    out = cli._refinement(None, result, True, True, max_seconds=12.0, progress=True)
+    assert out == {"r": "refined"} and seen["max_seconds"] == 12.0
+    assert capsys.readouterr().err == "refine: start 1/1 (search best): re-timed T = 3.2 s (4 s)\n"
+    cli._refinement(None, result, True, True)
+    assert seen["max_seconds"] is None and seen["report"] is not None

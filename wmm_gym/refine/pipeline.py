@@ -18,6 +18,12 @@ The result is the verified stage of least J that is better than the RPA candidat
 stage that fails to converge, to verify or to improve leaves a one-line reason, and the result
 falls back to the best verified one before it (re-timed, else RPA): never a worse or an
 unverified motion.
+
+:func:`refine` does this for the search's best and for other starts (distinct candidates,
+:mod:`~wmm_gym.refine.starts`) and keeps the best verified: the collocation polishes
+whichever basin it is handed. Every budget counts work (:class:`Budget`: IPOPT iterations,
+mesh levels, starts), so the same input gives the same motion on any machine and under any
+load; a wall-clock cap is an option, off by default.
 """
 
 from __future__ import annotations
