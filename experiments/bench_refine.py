@@ -66,7 +66,10 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
         x = result.x
     search_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    R = optimisers.refine(ev, result, collocation=collocation, **(refine_opts or {}))
+    from experiments.progress import step_printer
+
+    R = optimisers.refine(ev, result, collocation=collocation,
+                          report=step_printer(f"{problem} seed {seed}"), **(refine_opts or {}))
     refine_s = time.perf_counter() - t0
     st = R.stages
     get = lambda k, a: getattr(st[k], a) if k in st else float("nan")  # noqa: E731
@@ -183,7 +186,8 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--problems", default=",".join(PROBLEMS))
-    p.add_argument("--seeds", default="0", help="a count N (0..N-1), a list or a range 0-4")
+    p.add_argument("--seeds", default="1",
+                   help="a count N (seeds 0..N-1, default 1), a list 3,7 or a range 0-4")
     p.add_argument("--budget-scale", type=float, default=0.5,
                    help="factor on the reproduction's budgets (default 0.5: wmm-rpa solve's)")
     p.add_argument("--optimiser", default="cmaes")
