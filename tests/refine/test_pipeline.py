@@ -198,3 +198,25 @@ def test_candidates_are_the_farthest_archive_members_within_the_cost_window():
     assert got[0][0] == "archive (RPA J 1.0100)"
     assert [g[0] for g in starts.candidates(None, x, archive, 1)] == [got[0][0]]
     assert starts.candidates(None, x, archive, 0) == []
+
+
+def test_another_start_is_refined_in_full_only_when_its_first_mesh_wins(ev, monkeypatch):
+    """A collocation that returns its warm start (first mesh T = the re-timed T): the second
+    start is screened on its first mesh alone (mesh_levels 0), then refined in full exactly
+    when its re-timed T is below the first start's (the oracle: each refined alone)."""
+    calls = []
+
+    def echo(problem, warm, **kw):
+        calls.append(kw.get("mesh_levels"))
+        return _Result(False, "echo", warm, warm.T, [(len(warm) // 10, warm.T)])
+
+    _fake(monkeypatch, echo)
+    x0 = ev.initial_guess()
+    x1 = optimisers.minimize("random", ev, budget=64, seed=1).x
+    T = [pipeline.refine_one(ev, x, forward=False).stages["retimed"].T for x in (x0, x1)]
+    for first, second in ((x0, x1), (x1, x0)):
+        calls.clear()
+        R = pipeline.refine(ev, first, starts=[("other", second)], forward=False)
+        wins = T[second is x1] < T[second is not x1]
+        assert calls == [None, 0] + ([None] if wins else [])
+        assert ("not refined further" in R.starts[1]["reason"]) == (not wins)

@@ -29,7 +29,7 @@ load; a wall-clock cap is an option, off by default.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -449,9 +449,11 @@ def refine(
         collocation's budget in full.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
-    starts : (label, x) of other candidates to refine the same way (other routes, arm
-        branches, members of the search's archive, :mod:`wmm_gym.refine.starts`); the one
-        of least verified J is returned, ``x`` the first on ties.
+    starts : (label, x) of other candidates to refine the same way (members of the search's
+        archive, :mod:`wmm_gym.refine.starts`); each is first collocated on its first mesh
+        alone and refined in full only when that mesh's T is below ``x``'s first mesh's (the
+        refined meshes cost most). The one of least verified J is returned, ``x`` first on
+        ties.
     report : called with one line per refinement step (start, stage, mesh size, T).
 
     The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
@@ -472,9 +474,24 @@ def refine(
             if report is not None:
                 report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
 
-        R = refine_one(evaluator, xs, collocation=collocation, grid=grid, budget=budget,
-                       samples=samples, forward=forward, report=say, deadline=deadline)
-        results.append((label, R, ""))
+        kw = {"collocation": collocation, "grid": grid, "samples": samples,
+              "forward": forward, "report": say, "deadline": deadline}
+        if k == 0 or not collocation:
+            results.append((label, refine_one(evaluator, xs, budget=budget, **kw), ""))
+            continue
+        # another start is screened on its first mesh: refined further only when that beats
+        # the search best's first mesh (the basin shows there; the refined meshes cost most)
+        R = refine_one(evaluator, xs, budget=replace(budget, mesh_levels=0), **kw)
+        lead, mine = _first_mesh_T(results[0][1]), _first_mesh_T(R)
+        why = ""
+        if mine < lead or lead == float("inf"):
+            say(f"its first mesh (T = {mine:.4f} s) beats the search best's ({lead:.4f} s): "
+                "refined in full")
+            R = refine_one(evaluator, xs, budget=budget, **kw)
+        else:
+            why = (f"first mesh T {mine:.4f} s not below the search best's {lead:.4f} s: "
+                   "not refined further")
+        results.append((label, R, why))
     first = results[0][1]
     chosen = first
     for _, R, _ in results[1:]:
@@ -486,14 +503,20 @@ def refine(
         if R is not None:
             rec.update({f"T_{k}": _finite(st.T) for k, st in R.stages.items()})
             rec.update({"stage": R.stage, "T": _finite(R.T), "J": _finite(R.J)})
-            if R is not chosen:
+            if R is not chosen and not why:
                 why = (f"nothing verified beyond its RPA candidate ({R.reason})"
                        if R.stage == "rpa" else
                        f"J {R.J:.4f} not below the accepted {chosen.J:.4f}")
-        rec["reason"] = why
+        rec["reason"] = "" if R is chosen else why
         records.append(rec)
     return _replace(chosen, rpa=first.rpa, rpa_T=first.rpa_T, rpa_J=first.rpa_J,
                     starts=tuple(records))
+
+
+def _first_mesh_T(R: Refined) -> float:
+    """T of the first mesh the collocation solved for ``R`` (inf when none)."""
+    st = R.stages.get("collocation")
+    return float(st.mesh[0][1]) if st is not None and st.mesh else float("inf")
 
 
 def _finite(v: float) -> float | None:
@@ -501,8 +524,6 @@ def _finite(v: float) -> float | None:
 
 
 def _replace(rep: StageReport, **kw) -> StageReport:
-    from dataclasses import replace
-
     return replace(rep, **kw)
 
 
