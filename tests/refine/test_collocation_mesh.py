@@ -133,7 +133,7 @@ def test_a_mesh_refined_at_the_switch_reaches_the_closed_form_with_fewer_interva
     model = Tr._Model(problem, 0.02)
 
     def solve(mesh):
-        run = C._Run(model, C._goal_heading(problem, warm), 500, False, 20, 0.0, None, [])
+        run = C._Run(model, C._goal_heading(problem, warm), 500, False, 20, C.TOTAL_ITER)
         out, status = run.solve(mesh, warm, C._MU_WARM)
         assert out is not None, status
         return out
