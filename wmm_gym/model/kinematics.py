@@ -20,36 +20,32 @@ def rot_z(theta: np.ndarray) -> np.ndarray:
     )
 
 
-def _rot_x_const(alpha: float) -> np.ndarray:
-    c, s = np.cos(alpha), np.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def arm_frames(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Frames of the arm links in the platform frame P.
 
     Parameters
     ----------
-    qa : (..., na) joint angles (rad).
+    qa : (..., na) joint coordinates (rad for revolute joints, m for prismatic ones).
 
     Returns
     -------
-    P_R_j : (..., na, 3, 3) rotation of frame j in P.
-    P_p_j : (..., na, 3) origin of frame j in P (joint j's position; its axis is P_R_j[..., :, 2]).
+    P_R_j : (..., na, 3, 3) rotation of link frame j in P.
+    P_p_j : (..., na, 3) origin of link frame j in P (on joint j's axis, which is
+        ``P_R_j @ links[j].axis``).
     """
     qa = np.asarray(qa, dtype=float)
     lead = qa.shape[:-1]
-    R = np.broadcast_to(np.eye(3), lead + (3, 3))
+    F = np.broadcast_to(np.eye(3), lead + (3, 3))
     p = np.zeros(lead + (3,))
     Rs, ps = [], []
-    for j, lk in enumerate(robot.links):
-        # Rot(x, alpha) Trans(x, d): a constant step in the parent frame
-        p = p + R @ np.array([lk.d, 0.0, 0.0])
-        R = R @ _rot_x_const(lk.alpha)
-        # Rot(z, theta) Trans(z, r)
-        R = R @ rot_z(qa[..., j] + lk.theta_offset)
-        p = p + R[..., :, 2] * lk.r
-        Rs.append(R)
+    for j, st in enumerate(robot.joint_steps):
+        p = p + F @ st.p
+        F = F @ st.R
+        if st.revolute:
+            F = F @ rot_z(qa[..., j])
+        else:
+            p = p + F[..., :, 2] * qa[..., j, None]
+        Rs.append(F if st.identity else F @ st.C.T)
         ps.append(p)
     if not Rs:  # a robot without arm joints
         return np.zeros(lead + (0, 3, 3)), np.zeros(lead + (0, 3))
@@ -81,7 +77,8 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 
 
 def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
-    """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6)."""
+    """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6):
+    the frame ``ee_offset``, ``ee_rotation`` fixed in the last link."""
     P_R, P_p = arm_frames(robot, qa)
     if robot.na == 0:  # no arm: the end-effector is fixed on the platform (ee_offset in P)
         lead = np.shape(qa)[:-1]
@@ -89,7 +86,8 @@ def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
     else:
         R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
     pos = p_n + R_n @ robot.ee_offset
-    return np.concatenate([pos, euler_zyx(R_n)], -1)
+    R_e = R_n if np.array_equal(robot.ee_rotation, np.eye(3)) else R_n @ robot.ee_rotation
+    return np.concatenate([pos, euler_zyx(R_e)], -1)
 
 
 def ee_state(robot: RobotModel, q: np.ndarray) -> np.ndarray:
