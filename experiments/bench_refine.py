@@ -161,7 +161,8 @@ def machine() -> str:
 
 
 def heading(argv: list[str]) -> str:
-    """The markdown file's head: the command, the date (UTC), the commit and the machine."""
+    """The markdown file's head: the command, the date (UTC), the commit and the machine, as
+    they are when the benchmark starts."""
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                                 text=True, check=True).stdout.strip()
@@ -175,7 +176,7 @@ def heading(argv: list[str]) -> str:
         f"- command: `python -m experiments.bench_refine {' '.join(argv)}`\n"
         f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
         f"- commit: {commit}\n"
-        f"- machine: {machine()}; load average {os.getloadavg()[0]:.1f} at the end\n\n"
+        f"- machine: {machine()}; load average {os.getloadavg()[0]:.1f} at the start\n\n"
     )
 
 
@@ -204,6 +205,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
     p.add_argument("--markdown", type=Path, help="also write the tables here, with a heading")
     args = p.parse_args(argv)
+    head = heading(argv)
     if args.pin:
         _pin_one_core()
     seeds = parse_seeds(args.seeds)
@@ -232,7 +234,7 @@ def main(argv=None) -> int:
     print(summary(lines))
     if args.markdown is not None:
         args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        args.markdown.write_text(heading(argv) + summary(lines) + "\n" + table(lines))
+        args.markdown.write_text(head + summary(lines) + "\n" + table(lines))
     return 0
 
 
