@@ -30,7 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments import policy
+from experiments import policy, robot_cmd
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET
 from experiments.errors import UserError, one_line, user_input
 
@@ -136,6 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_reproduce, _add_solve, _add_show, _add_sweep, _add_plot, _add_list):
         add(sub)
     policy.add_parsers(sub)  # train-policy, eval-policy, solve-pool
+    robot_cmd.add_parsers(sub)  # robot
     return parser
 
 
@@ -599,6 +600,7 @@ COMMANDS = {
     "plot": cmd_plot,
     "list": cmd_list,
     **policy.COMMANDS,
+    **robot_cmd.COMMANDS,
 }
 
 

@@ -630,4 +630,9 @@ def load_robot(name_or_path: str | Path | RobotModel) -> RobotModel:
     if isinstance(name_or_path, RobotModel):
         return name_or_path
     path = resolve_named_file(name_or_path, ROBOTS_DIR, "robot")
-    return parse_robot(read_toml(path), path)
+    data = read_toml(path)
+    if "urdf" in data:  # a robot file naming a URDF (wmm_gym.model.urdf)
+        from wmm_gym.model.urdf import robot_from_table
+
+        return robot_from_table(Fields(data, path), path.parent)
+    return parse_robot(data, path)

@@ -40,6 +40,7 @@ Reading (the tree, :mod:`.urdf_xml`; the shapes, :mod:`.urdf_shapes`):
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -225,10 +226,11 @@ class _Builder:
                                    f"base; {w!r} is not")
 
     # -- mass ---------------------------------------------------------------------------------
-    def lumped(self, seg: str, planar_ok: bool, R_P=np.eye(3)):
+    def lumped(self, seg: str, planar_ok: bool, R_P=None):
         """Mass, centre of mass (3,) and inertia (3, 3) about it of a segment, in its frame;
         each link's tensor is checked as robot files' are (``R_P``: the segment's rotation
         in P, for the izz-only exemption of bodies that only yaw)."""
+        R_P = np.eye(3) if R_P is None else R_P
         m_tot, first, second, moved = 0.0, np.zeros(3), np.zeros((3, 3)), []
         for name, T in self.seg[seg].links:
             ine = self.u.links[name].inertial
@@ -274,7 +276,7 @@ class _Builder:
     def arm_links(self) -> list[Link]:
         links, R_P, yaw_only = [], np.eye(3), True
         T_prev = self.P_inv  # P from the base: origins of the first joint are in the base frame
-        for k, j in enumerate(self.arm):
+        for j in self.arm:
             origin = T_prev @ self.origins[j.name]
             R_P = R_P @ origin[:3, :3]
             if j.type != "prismatic":
@@ -402,6 +404,16 @@ class _Builder:
         wheel, z the base's z."""
         right, left = self.wheel(0), self.wheel(1)
         self.wheel_data = (right, left)
+        span = left["centre"] - right["centre"]
+        y = span / np.linalg.norm(span)
+        z = np.array([0.0, 0.0, 1.0])
+        if abs(y @ z) > 1e-6:
+            raise self.t.error("wheels", list(self.opt.wheels), "wheel centres at one height "
+                               f"in the base frame (z up); they differ by {span[2]:.3g} m")
+        for w in (right, left):
+            if np.linalg.norm(np.cross(w["axis"], y)) > 1e-6:
+                raise self.error(w["where"], f"axis {w['axis'].tolist()} in the base frame; "
+                                 "expected it along the axle (the line through both wheels)")
         radii = []
         for w in (right, left):
             if w["cyl"] is not None:
@@ -415,16 +427,6 @@ class _Builder:
                 raise self.t.error("wheels", list(self.opt.wheels), f"wheels of one radius "
                                    f"(their cylinders': {radii}), or wheel_radius")
             rw = radii[0]
-        span = left["centre"] - right["centre"]
-        y = span / np.linalg.norm(span)
-        z = np.array([0.0, 0.0, 1.0])
-        for w in (right, left):
-            if np.linalg.norm(np.cross(w["axis"], y)) > 1e-6:
-                raise self.error(w["where"], f"axis {w['axis'].tolist()} in the base frame; "
-                                 "expected it along the axle (the line through both wheels)")
-        if abs(y @ z) > 1e-6:
-            raise self.t.error("wheels", list(self.opt.wheels), "wheel centres at one height "
-                               f"in the base frame (z up); they differ by {span[2]:.3g} m")
         x = np.cross(y, z)
         origin = (left["centre"] + right["centre"]) / 2 - rw * z
         self.P = transform(np.column_stack([x, y, z]), origin)  # P in the base frame
@@ -492,12 +494,10 @@ class _Builder:
         R, p = self.P_inv[:3, :3], self.P_inv[:3, 3]
         foot, height = self.footprint()
         foot = rb.convex_polygon(np.asarray(foot, dtype=float), self.t, "footprint")
-        wheels = {self.opt.base}
         plat_bodies = tuple(
             Body(R @ b.start + p, R @ b.end + p, b.radius)
-            for b in self.bodies_of("platform", skip=wheels)
+            for b in self.bodies_of("platform", skip={self.opt.base})
         )
-        last = self.arm[-1].name
         ee = dict(self.where)[self.opt.end_effector][1]
         stab = self.opt.stability or {"polygon": self.support_polygon()}
         right, left = self.wheel_data
@@ -513,7 +513,6 @@ class _Builder:
             a, b, msp = float(half[0]), float(half[1]), np.zeros(2)
         else:
             a, b, msp = stab["a"], stab["b"], np.asarray(stab["msp"], dtype=float)
-        del last
         return RobotModel(
             name=self.opt.name or _safe_name(self.u.name),
             description=self.opt.description or f"from {Path(self.u.path).name}",
@@ -543,7 +542,8 @@ class _Builder:
     def disabled(self, links) -> frozenset:
         names = {}
         for name, (seg, _) in self.where.items():
-            names[name] = PLATFORM_BODY if seg in ("platform", *self.opt.wheels) else seg
+            platform = seg in ("platform", *self.opt.wheels)
+            names[name] = PLATFORM_BODY if platform else self.u.joints[seg].child
         out = set()
         for a, b in self.opt.disabled_pairs:
             for n in (a, b):
@@ -557,7 +557,8 @@ class _Builder:
 
 
 PLATFORM_BODY = "platform"
-"""The body name of the platform in ``disabled_pairs`` (arm links go by their joint's name)."""
+"""The platform's name in ``RobotModel.disabled_pairs`` (an arm link goes by its
+``link_name``, the URDF link its joint moves; wmm_gym.geometry.self_pairs.link_names)."""
 
 
 def _listing(names) -> str:
@@ -654,8 +655,10 @@ def _options(t: Fields, urdf: Urdf) -> _Options:
                                             all(isinstance(n, str) for n in p) for p in pairs)):
         raise t.error("disabled_pairs", pairs, "a list of pairs of link names [[a, b], ...]")
     name = t.string("name", "") or None
-    if name is not None:
-        rb.check_name(t, name)
+    if name is not None and (not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}", name)
+                             or ".." in name):
+        raise t.error("name", name, "1 to 64 letters, digits, '.', '_' or '-', starting with a "
+                      "letter or digit, without '..'")
     return _Options(
         base=base,
         wheels=(wheels[0], wheels[1]),

@@ -27,32 +27,13 @@ import defusedxml.ElementTree as DET
 import numpy as np
 
 from wmm_gym.fields import MAX_FILE_BYTES, FileFormatError, shown, shown_path
+from wmm_gym.model.robot import rpy_matrix
 
 MAX_ELEMENTS = 2000
 """Most ``<link>`` plus ``<joint>`` elements accepted in one URDF."""
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 MOVABLE = ("revolute", "continuous", "prismatic")
 _REQUIRED = object()
-
-
-def rpy_matrix(rpy) -> np.ndarray:
-    """URDF's fixed-axis roll, pitch, yaw: R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = (
-        math.cos(r),
-        math.sin(r),
-        math.cos(p),
-        math.sin(p),
-        math.cos(y),
-        math.sin(y),
-    )
-    return np.array(
-        [
-            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-            [-sp, cp * sr, cp * cr],
-        ]
-    )
 
 
 def matrix_rpy(R: np.ndarray) -> np.ndarray:

@@ -10,16 +10,19 @@ value and what was expected.
 File format
 -----------
 Units: metres, seconds, newton-metres; **angles in degrees** (converted on load).
-A configuration is ``[x, y, theta, qa_1, ..., qa_na]`` (m, m, deg, deg...), 3 + na numbers
-for the file's robot. Vectors "in tau order" have 2 + na entries: (right wheel, left wheel,
-arm joint 1, ..., arm joint na). Keys not listed here are rejected (typos).
+A configuration is ``[x, y, theta, qa_1, ..., qa_na]`` (m, m, deg, then deg for each revolute
+joint and m for each prismatic one), 3 + na numbers for the file's robot, the arm joints in
+the chain's order from the platform. Vectors "in tau order" have 2 + na entries: (right wheel,
+left wheel, arm joint 1, ..., arm joint na). Keys not listed here are rejected (typos).
 
 Top level (before any table)
     ``id`` (string, default: the file name without ``.toml``; 1 to 64 letters, digits, ``.``,
     ``_``, ``-``, starting with a letter or digit, no ``..``: it names output folders),
     ``description`` (string),
-    ``robot``: a shipped robot (``"wmm1"``, ``"wmm2"``, ``"wmm3"``) or the path of a robot
-    file, relative to this file's folder; ``floor = [W, H]``: the workspace [0, W] x [0, H];
+    ``robot``: a shipped robot (``"wmm1"``, ``"wmm2"``, ``"wmm3"``, ``"mm7"``) or the path of
+    a robot file, relative to this file's folder, or a ``[robot]`` table describing a URDF
+    robot (``urdf``, ``base``, ``wheels``, ``end_effector`` and overrides:
+    :mod:`wmm_gym.model.urdf`, docs/robots.md); ``floor = [W, H]``: the workspace [0, W] x [0, H];
     ``stability``: true to keep the zero-moment point in the stable region (eq. 6h);
     ``start``: the start configuration; ``collision_tolerance`` (m, default 0.02): the most
     any body point may move between two checked configurations; ``milestones`` (optional)
@@ -42,11 +45,13 @@ Top level (before any table)
     without either the obstacle is taller than any robot. Obstacles lie inside the floor.
 
 ``[limits]`` (optional; bounds are ``[min, max]`` pairs, ``inf`` allowed where it makes sense)
-    ``qa_deg``: na pairs, arm joint positions within the robot's joint range (default: it);
-    ``velocity_deg_s``: 2 + na pairs in tau order (wheel rates, arm joint rates; deg/s),
-    each with min <= 0 <= max (default: unbounded);
-    ``acceleration_deg_s2``: 2 + na pairs likewise (deg/s^2);
-    ``torque``: 2 + na pairs in tau order (N m) within the robot's +-tau_max (default: those);
+    ``qa`` (or ``qa_deg``): na pairs, arm joint positions within the robot's joint range
+    (default: it), deg (m for a prismatic joint);
+    ``velocity`` (or ``velocity_deg_s``): 2 + na pairs in tau order (wheel rates, arm joint
+    rates; deg/s, m/s for a prismatic joint), each with min <= 0 <= max (default: unbounded);
+    ``acceleration`` (or ``acceleration_deg_s2``): 2 + na pairs likewise (deg/s^2, m/s^2);
+    ``torque``: 2 + na pairs in tau order (N m; N for a prismatic joint) within the robot's
+    +-tau_max (default: those);
     ``curvature_max``: bound on the platform path's curvature (1/m, default: none).
 
 ``[cost]`` (optional; eq. 7: J = (1 - alpha) T + alpha ((1 - beta) E + beta P))
@@ -95,6 +100,7 @@ from wmm_gym.fields import Fields, FileFormatError, read_toml, resolve_named_fil
 from wmm_gym.geometry.collision import configuration_margin
 from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
 from wmm_gym.model.robot import ROBOTS_DIR, RobotModel, convex_polygon, load_robot
+from wmm_gym.model.urdf import robot_from_table
 from wmm_gym.tasks.problem import (
     Cost,
     Discretisation,
@@ -154,20 +160,41 @@ def _fmt(v: float) -> str:
 
 
 def _robot(t: Fields, file: Path | str) -> RobotModel:
+    """``robot = "wmm2"`` (a shipped robot or a robot file's path) or a ``[robot]`` table
+    describing a URDF robot (:mod:`wmm_gym.model.urdf`), paths relative to ``file``."""
+    folder = file.parent if isinstance(file, Path) else None
+    if isinstance(t.data.get("robot"), dict):
+        return robot_from_table(t.table("robot"), folder)
     name = t.string("robot")
     try:
         if (ROBOTS_DIR / f"{name}.toml").is_file():
             return load_robot(name)
         path = Path(name).expanduser()
-        if not path.is_absolute() and isinstance(file, Path):
-            path = file.parent / path
+        if not path.is_absolute() and folder is not None:
+            path = folder / path
         return load_robot(path)
     except FileFormatError:
         raise
     except (ValueError, OSError) as exc:
         raise t.error(
-            "robot", name, f"a shipped robot or the path of a robot file ({exc})"
+            "robot", name, f"a shipped robot, the path of a robot file or a [robot] table ({exc})"
         ) from None
+
+
+def _units(robot: RobotModel) -> list[str]:
+    """Per arm joint, the unit of its positions in problem files: deg, or m (prismatic)."""
+    return ["m" if lk.kind == "prismatic" else "deg" for lk in robot.links]
+
+
+def _to_si(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
+    """Arm joint values (..., na) in the file's units (deg, or m) -> rad, or m."""
+    scale = np.array([1.0 if u == "m" else np.pi / 180 for u in _units(robot)])
+    return np.asarray(qa, dtype=float) * scale
+
+
+def _from_si(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
+    scale = np.array([1.0 if u == "m" else 180 / np.pi for u in _units(robot)])
+    return np.asarray(qa, dtype=float) * scale
 
 
 def _floor(t: Fields) -> tuple[float, float]:
@@ -180,9 +207,13 @@ def _floor(t: Fields) -> tuple[float, float]:
 
 
 def _configuration(t: Fields, key: str, robot: RobotModel, floor, qa_lo, qa_hi) -> np.ndarray:
-    """A configuration in the file's units (m, m, deg, deg...) -> (3 + na,) in radians."""
+    """A configuration in the file's units (m, m, deg, then deg per revolute joint and m per
+    prismatic one) -> (3 + na,) in radians and metres."""
     value = t.raw(key)
-    layout = "[x m, y m, theta deg" + "".join(f", qa_{j + 1} deg" for j in range(robot.na)) + "]"
+    units = _units(robot)
+    layout = "[x m, y m, theta deg" + "".join(
+        f", {n} {u}" for n, u in zip(_joint_labels(robot), units, strict=True)
+    ) + "]"
     if not isinstance(value, list) or len(value) != robot.nq:
         n = len(value) if isinstance(value, list) else "not an array"
         raise t.error(key, value, f"{robot.nq} numbers {layout} for robot {robot.name!r} (got {n})")
@@ -196,18 +227,27 @@ def _configuration(t: Fields, key: str, robot: RobotModel, floor, qa_lo, qa_hi) 
         )
     if abs(q[2]) > 360.0:
         raise t.error(key, value, "a heading theta in [-360, 360] deg")
-    for j in range(robot.na):
-        v = q[3 + j]
-        lo, hi = np.rad2deg(qa_lo[j]), np.rad2deg(qa_hi[j])
+    lo_f, hi_f = _from_si(robot, qa_lo), _from_si(robot, qa_hi)
+    for j, name in enumerate(_joint_labels(robot)):
+        v, lo, hi, u = q[3 + j], lo_f[j], hi_f[j], units[j]
         if not (lo - 1e-9 <= v <= hi + 1e-9):
             raise t.error(
                 key,
                 value,
-                f"qa_{j + 1} = {_fmt(v)} deg within the joint bounds [{_fmt(lo)}, {_fmt(hi)}] deg",
+                f"{name} = {_fmt(v)} {u} within the joint bounds [{_fmt(lo)}, {_fmt(hi)}] {u}",
             )
     out = q.copy()
-    out[2:] = np.deg2rad(q[2:])
+    out[2] = np.deg2rad(q[2])
+    out[3:] = _to_si(robot, q[3:])
     return out
+
+
+def _joint_labels(robot: RobotModel) -> list[str]:
+    """How messages name the arm joints: qa_j, and the joint's name when it has its own."""
+    return [
+        f"qa_{j + 1}" + (f" ({n})" if n and n != f"joint_{j + 1}" else "")
+        for j, n in enumerate(robot.joint_names)
+    ]
 
 
 def _obstacle(t: Fields, floor) -> Obstacle:
@@ -285,25 +325,50 @@ def _pairs(t: Fields, key: str, n: int, default: np.ndarray, what: str) -> np.nd
     return out
 
 
+def _alias(t: Fields, keys: tuple[str, str]) -> str:
+    """Which of two names of one field the file uses (the short one, or the old ``_deg`` one
+    kept for existing files); both is an error."""
+    if t.has(keys[0]) and t.has(keys[1]):
+        raise t.error(keys[1], t.data[keys[1]], f"either '{keys[0]}' or '{keys[1]}', not both")
+    return keys[0] if t.has(keys[0]) else keys[1]
+
+
 def _limits(t: Fields, robot: RobotModel) -> Limits:
+    """Bounds in the file's units: arm joints in deg (rates deg/s, deg/s^2) or, prismatic, in m
+    (m/s, m/s^2); wheel rates in deg/s. Each field has a short name (``qa``, ``velocity``,
+    ``acceleration``) and the ``_deg`` one of the revolute-only robots."""
     na, nt = robot.na, robot.ntau
-    robot_qa = np.rad2deg(np.column_stack([robot.qa_min, robot.qa_max]))
-    qa = _pairs(t, "qa_deg", na, robot_qa, f"{na} arm joints, deg")
+    units = _units(robot)
+    robot_qa = np.column_stack([_from_si(robot, robot.qa_min), _from_si(robot, robot.qa_max)])
+    qa_key = _alias(t, ("qa", "qa_deg"))
+    qa = _pairs(t, qa_key, na, robot_qa, f"{na} arm joints, {', '.join(units)}")
+    if qa_key != "qa":
+        t.raw("qa", None)
     if np.any(qa[:, 0] < robot_qa[:, 0] - 1e-9) or np.any(qa[:, 1] > robot_qa[:, 1] + 1e-9):
         raise t.error(
-            "qa_deg", qa.tolist(), f"bounds within the robot's joint range {robot_qa.tolist()} deg"
+            qa_key, qa.tolist(), f"bounds within the robot's joint range {robot_qa.tolist()} "
+            f"({', '.join(units)})"
         )
     free = np.column_stack([np.full(nt, -np.inf), np.full(nt, np.inf)])
     tau_order = "tau order: right wheel, left wheel, arm joints"
-    v = _pairs(t, "velocity_deg_s", nt, free, f"{tau_order}; deg/s")
-    a = _pairs(t, "acceleration_deg_s2", nt, free, f"{tau_order}; deg/s^2")
-    for key, arr in (("velocity_deg_s", v), ("acceleration_deg_s2", a)):
+    rates = []
+    for keys, unit in ((("velocity", "velocity_deg_s"), "/s"), (("acceleration",
+                                                                  "acceleration_deg_s2"), "/s^2")):
+        key = _alias(t, keys)
+        shown_units = ", ".join(u + unit for u in ["deg", "deg", *units])
+        arr = _pairs(t, key, nt, free, f"{tau_order}; {shown_units}")
+        t.raw(keys[0] if key != keys[0] else keys[1], None)
         if np.any(arr[:, 0] > 0) or np.any(arr[:, 1] < 0):
             raise t.error(
                 key, arr.tolist(), "pairs with min <= 0 <= max (the motion starts and ends at rest)"
             )
+        arr = arr.copy()
+        arr[:2] = np.deg2rad(arr[:2])
+        arr[2:] = _to_si(robot, arr[2:].T).T
+        rates.append(arr)
+    v_r, a_r = rates
     robot_tau = np.column_stack([-robot.tau_max, robot.tau_max])
-    tau = _pairs(t, "torque", nt, robot_tau, f"{tau_order}; N m")
+    tau = _pairs(t, "torque", nt, robot_tau, f"{tau_order}; N m, or N for a prismatic joint")
     if np.any(tau[:, 0] < robot_tau[:, 0] - 1e-9) or np.any(tau[:, 1] > robot_tau[:, 1] + 1e-9):
         raise t.error(
             "torque",
@@ -314,7 +379,7 @@ def _limits(t: Fields, robot: RobotModel) -> Limits:
     if t.has("curvature_max"):
         curvature = t.number("curvature_max", lo=0.0, lo_open=True)
     t.done()
-    qa_r, v_r, a_r = np.deg2rad(qa), np.deg2rad(v), np.deg2rad(a)
+    qa_r = _to_si(robot, qa.T).T
     return Limits(
         qa_min=qa_r[:, 0],
         qa_max=qa_r[:, 1],
@@ -503,9 +568,10 @@ def _reference(t: Fields) -> Reference:
 
 def _warn_radians(file, start: np.ndarray, goal: Goal, robot: RobotModel) -> None:
     """Angles in a file are degrees; warn when they all look like radians."""
-    angles = list(start[2:])
+    revolute = [True] + [u == "deg" for u in _units(robot)]  # theta, then the arm joints
+    angles = list(start[2:][revolute])
     if goal.kind == "config":
-        angles += list(goal.q[2:])
+        angles += list(goal.q[2:][revolute])
     else:
         angles += [a for a, f in zip(goal.ee[3:], goal.free[3:], strict=True) if not f]
     angles = np.rad2deg(angles)  # back to the file's numbers
