@@ -396,7 +396,9 @@ def solve(
 
     motion = Motion(**{k: np.asarray(v) for k, v in record["trajectory"].items()},
                     T=record["trajectory"]["t"][-1])
-    solution_io.write_trajectory_csv(out / solution_io.TRAJECTORY_CSV, motion, problem.robot.na)
+    solution_io.write_trajectory_csv(
+        out / solution_io.TRAJECTORY_CSV, motion, problem.robot.joint_names
+    )
     if figures:
         trajectory = evaluator.trajectory(result.x)
         solution_io.render_figures(problem, trajectory, out)

@@ -18,7 +18,7 @@ import math
 import os
 import re
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -473,16 +473,24 @@ def unrefined_record(motion: Any, T: float, J: float, reason: str) -> dict[str, 
     }
 
 
-def write_trajectory_csv(path: Path | str, motion: Any, na: int) -> Path:
-    """The motion as CSV with a header: ``t``, then q, qd, qdd (x, y, theta, qa1..) and tau
-    (tau_R, tau_L, tau_a1..) columns, one row per sample (SI units, radians)."""
+def write_trajectory_csv(path: Path | str, motion: Any, joints: int | Sequence[str]) -> Path:
+    """The motion as CSV with a header: ``t``, then q, qd, qdd (x, y, theta, then the arm
+    joints by name: ``robot.joint_names``, or qa1.. when ``joints`` is their number) and tau
+    (tau_R, tau_L, then tau_ and each joint's name), one row per sample (SI units, radians)."""
+    import csv
+    import io
+
     import numpy as np
 
-    qn = ["x", "y", "theta"] + [f"qa{j + 1}" for j in range(na)]
+    names = [f"qa{j + 1}" for j in range(joints)] if isinstance(joints, int) else list(joints)
+    qn = ["x", "y", "theta"] + names
     head = ["t"] + qn + [f"d_{c}" for c in qn] + [f"dd_{c}" for c in qn]
-    head += ["tau_R", "tau_L"] + [f"tau_a{j + 1}" for j in range(na)]
+    head += ["tau_R", "tau_L"] + [f"tau_{n}" for n in names]
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(head)  # quotes a name holding a comma
     data = np.column_stack([motion.t, motion.q, motion.qd, motion.qdd, motion.tau])
-    lines = [",".join(head)] + [",".join(f"{v:.10g}" for v in row) for row in data]
+    lines = [buf.getvalue().rstrip("\n")]
+    lines += [",".join(f"{v:.10g}" for v in row) for row in data]
     return atomic_write(path, ("\n".join(lines) + "\n").encode())
 
 

@@ -70,8 +70,8 @@ def test_a_kinematic_loop(tmp_path):
 
 def test_a_moving_link_without_inertial(tmp_path):
     arm = PARTS["arm"].replace(
-        '<link name="slider"><inertial><mass value="1"/><inertia ixx="0.002" iyy="0.002" '
-        'izz="0.001"/></inertial>', '<link name="slider">'
+        '<link name="slider"><inertial><mass value="1"/><inertia ixx="0.002" ixy="0" ixz="0" '
+        'iyy="0.002" iyz="0" izz="0.001"/></inertial>', '<link name="slider">'
     )
     fails(tmp_path, urdf_text(arm=arm), "<link name='slider'>", "moved by joint 'slide'",
           "without <inertial>")
@@ -80,16 +80,23 @@ def test_a_moving_link_without_inertial(tmp_path):
 @pytest.mark.parametrize(
     "inertial, pattern",
     [
-        ('<mass value="-1"/><inertia ixx="1" iyy="1" izz="1"/>', "expected a mass >= 0"),
-        ('<mass value="1e9"/><inertia ixx="1" iyy="1" izz="1"/>', "expected at most"),
-        ('<mass value="1"/><inertia ixx="1" iyy="1" izz="3"/>', "triangle inequality"),
-        ('<mass value="1"/><inertia ixx="1" ixy="2" iyy="1" izz="1"/>', "positive semi-definite"),
-        ('<mass value="1"/><inertia ixx="nan" iyy="1" izz="1"/>', "expected 1 finite number"),
+        ('<mass value="-1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>',
+         "expected a mass >= 0"),
+        ('<mass value="1e9"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>',
+         "expected at most"),
+        ('<mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="3"/>',
+         "triangle inequality"),
+        ('<mass value="1"/><inertia ixx="1" ixy="2" ixz="0" iyy="1" iyz="0" izz="1"/>',
+         "positive semi-definite"),
+        ('<mass value="1"/><inertia ixx="nan" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>',
+         "expected 1 finite number"),
+        ('<mass value="1"/><inertia ixx="1" iyy="1" izz="1"/>', "attribute 'ixy' is missing"),
     ],
 )
 def test_non_physical_mass_or_inertia(tmp_path, inertial, pattern):
     arm = PARTS["arm"].replace(
-        '<mass value="1"/><inertia ixx="0.002" iyy="0.002" izz="0.001"/>', inertial
+        '<mass value="1"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.001"/>',
+        inertial,
     )
     fails(tmp_path, urdf_text(arm=arm), "slider", pattern)
 
@@ -131,7 +138,7 @@ def test_unknown_joint_type(tmp_path):
 
 def test_movable_joint_off_the_chain_must_be_locked(tmp_path):
     head = """<link name="head"><inertial><origin xyz="0.02 0 0"/><mass value="0.5"/>
-      <inertia ixx="0.001" iyy="0.001" izz="0.001"/></inertial></link>
+      <inertia ixx="0.001" ixy="0" ixz="0" iyy="0.001" iyz="0" izz="0.001"/></inertial></link>
     <joint name="pan" type="revolute"><parent link="base_link"/><child link="head"/>
       <origin xyz="-0.1 0 0.3"/><axis xyz="0 0 1"/>
       <limit lower="-1" upper="1" effort="1" velocity="1"/>
@@ -155,8 +162,9 @@ def test_more_joints_than_supported(tmp_path):
     parent = "slider"
     for k in range(12):
         links.append(
-            f"""<link name="l{k}"><inertial><mass value="0.1"/><inertia ixx="1e-4" iyy="1e-4"
-            izz="1e-4"/></inertial></link><joint name="j{k}" type="continuous"><parent
+            f"""<link name="l{k}"><inertial><mass value="0.1"/><inertia ixx="1e-4" ixy="0"
+            ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+            <joint name="j{k}" type="continuous"><parent
             link="{parent}"/><child link="l{k}"/><axis xyz="0 0 1"/><limit effort="1"
             velocity="1"/></joint>"""
         )
@@ -188,7 +196,8 @@ def test_wheels_not_on_one_axle(tmp_path):
     wheels = (
         PARTS["wheels"]
         .replace('<axis xyz="0 1 0"/>', '<axis xyz="1 0 0"/>', 1)
-        .replace('ixx="0.002" iyy="0.004"', 'ixx="0.004" iyy="0.002"', 1)
+        .replace('ixx="0.002" ixy="0" ixz="0" iyy="0.004"',
+                 'ixx="0.004" ixy="0" ixz="0" iyy="0.002"', 1)
     )
     fails(tmp_path, urdf_text(wheels=wheels), "right_wheel_joint", "along the axle")
 

@@ -17,7 +17,7 @@ PARTS = {
 """,
     "wheels": "".join(
         f"""  <link name="{s}_wheel">
-    <inertial><mass value="1"/><inertia ixx="0.002" iyy="0.004" izz="0.002"/></inertial>
+    <inertial><mass value="1"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.004" iyz="0" izz="0.002"/></inertial>
     <collision><origin rpy="{HALF_PI} 0 0"/><geometry><cylinder radius="0.08" length="0.04"/></geometry></collision>
   </link>
   <joint name="{s}_wheel_joint" type="continuous"><parent link="base_link"/><child link="{s}_wheel"/>
@@ -37,7 +37,7 @@ PARTS = {
     <collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.03" length="0.2"/></geometry></collision></link>
   <joint name="shoulder" type="revolute"><parent link="base_link"/><child link="upper"/>
     <origin xyz="0.1 0 0.15"/><axis xyz="0 0 1"/><limit lower="-2" upper="2" effort="30" velocity="2"/></joint>
-  <link name="slider"><inertial><mass value="1"/><inertia ixx="0.002" iyy="0.002" izz="0.001"/></inertial>
+  <link name="slider"><inertial><mass value="1"/><inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.001"/></inertial>
     <collision><geometry><capsule radius="0.02" length="0.1"/></geometry></collision></link>
   <joint name="slide" type="prismatic"><parent link="upper"/><child link="slider"/>
     <origin xyz="0 0 0.2" rpy="0 0.3 0"/><axis xyz="1 0 0"/><limit lower="0" upper="0.2" effort="100" velocity="0.5"/></joint>

@@ -24,8 +24,8 @@ def test_solve_writes_refined_trajectory(tmp_path):
     assert tr["q"].shape == (tr["t"].size, 4) and tr["tau"].shape == (tr["t"].size, 3)
     assert tr["t"][-1] == ref["T"] if ref["stage"] != "rpa" else True
     rows = list(csv.reader((out / "trajectory.csv").open()))
-    assert rows[0][:5] == ["t", "x", "y", "theta", "qa1"] and rows[0][-3:] == ["tau_R", "tau_L",
-                                                                               "tau_a1"]
+    assert rows[0][:5] == ["t", "x", "y", "theta", "joint_1"]  # robot.joint_names
+    assert rows[0][-3:] == ["tau_R", "tau_L", "tau_joint_1"]
     np.testing.assert_allclose(np.array(rows[1:], dtype=float)[:, 1:5], tr["q"], atol=1e-8)
 
 

@@ -32,7 +32,8 @@ Reading (the tree, :mod:`.urdf_xml`; the shapes, :mod:`.urdf_shapes`):
   ``effort`` (torque bound), ``velocity``;
 - the footprint prism is the convex hull of the floor projections of the base link's and the
   wheels' collision shapes, from the floor to their top; shapes of the other links fixed to
-  the base become platform bodies; the stability region defaults to the support polygon, the
+  the base become platform bodies (but those inside the prism, which covers them); the
+  stability region defaults to the support polygon, the
   convex hull of the floor contacts of the wheels and of the shapes touching the floor
   (casters).
 """
@@ -495,8 +496,12 @@ class _Builder:
         foot, height = self.footprint()
         foot = rb.convex_polygon(np.asarray(foot, dtype=float), self.t, "footprint")
         plat_bodies = tuple(
-            Body(R @ b.start + p, R @ b.end + p, b.radius)
-            for b in self.bodies_of("platform", skip={self.opt.base})
+            b
+            for b in (
+                Body(R @ b.start + p, R @ b.end + p, b.radius)
+                for b in self.bodies_of("platform", skip={self.opt.base})
+            )
+            if not _inside_prism(b, foot, height)
         )
         ee = dict(self.where)[self.opt.end_effector][1]
         stab = self.opt.stability or {"polygon": self.support_polygon()}
@@ -556,6 +561,20 @@ class _Builder:
         return frozenset(out)
 
 
+def _inside_prism(body: Body, foot: np.ndarray, height) -> bool:
+    """Whether a capsule lies inside the footprint prism (so the prism already covers it):
+    both end spheres within the height range and their discs within the (convex,
+    counter-clockwise) footprint."""
+    edges = np.roll(foot, -1, axis=0) - foot
+    for e in (body.start, body.end):
+        if e[2] - body.radius < height[0] or e[2] + body.radius > height[1]:
+            return False
+        inward = (edges[:, 0] * (e[1] - foot[:, 1]) - edges[:, 1] * (e[0] - foot[:, 0]))
+        if np.any(inward / np.linalg.norm(edges, axis=1) < body.radius):
+            return False
+    return True
+
+
 PLATFORM_BODY = "platform"
 """The platform's name in ``RobotModel.disabled_pairs`` (an arm link goes by its
 ``link_name``, the URDF link its joint moves; wmm_gym.geometry.self_pairs.link_names)."""
@@ -585,16 +604,17 @@ def _names(t: Fields, key: str, known, what: str) -> None:
                           f"not one{_listing(known)}")
 
 
-def _per_joint(t: Fields, key: str, urdf: Urdf, kinds=MOVABLE) -> dict[str, float]:
-    """``key = {joint = value}`` -> SI (revolute: deg -> rad)."""
+def _per_joint(t: Fields, key: str, urdf: Urdf, angular=True) -> dict[str, float]:
+    """``key = {joint = value}`` of movable joints -> SI (``angular``: a revolute joint's
+    value in degrees, turned into radians)."""
     tab = t.table(key, {})
-    joints = {n: j for n, j in urdf.joints.items() if j.type in kinds}
-    _names(t, key, joints, f"the {'/'.join(kinds)} joints")
+    joints = {n: j for n, j in urdf.joints.items() if j.type in MOVABLE}
+    _names(t, key, joints, "the movable joints")
     out = {}
     for name, j in joints.items():
         if tab.has(name):
             v = tab.number(name)
-            out[name] = v if j.type == "prismatic" else math.radians(v)
+            out[name] = v if j.type == "prismatic" or not angular else math.radians(v)
     tab.done()
     return out
 
@@ -665,7 +685,7 @@ def _options(t: Fields, urdf: Urdf) -> _Options:
         end_effector=ee,
         locked=_per_joint(t, "locked", urdf),
         joint_limits=limits,
-        tau_max=_per_joint(t, "tau_max", urdf),
+        tau_max=_per_joint(t, "tau_max", urdf, angular=False),
         velocity_max=_per_joint(t, "velocity_max", urdf),
         wheel_radius=t.number("wheel_radius", None, lo=rb.WHEEL_RADIUS[0], hi=rb.WHEEL_RADIUS[1])
         if t.has("wheel_radius") else t.raw("wheel_radius", None),

@@ -159,7 +159,7 @@ class UrdfReader:
         keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
         if i is None:
             raise self.error(where, "no <inertia>; expected <inertia ixx=... izz=...>")
-        g = {k: self.number(i, k, f"{where} <inertia>", default=0.0) for k in keys}
+        g = {k: self.number(i, k, f"{where} <inertia>") for k in keys}  # all six, as urdfdom
         local = np.array(
             [
                 [g["ixx"], g["ixy"], g["ixz"]],

@@ -48,7 +48,8 @@ Top level (before any table)
     ``qa`` (or ``qa_deg``): na pairs, arm joint positions within the robot's joint range
     (default: it), deg (m for a prismatic joint);
     ``velocity`` (or ``velocity_deg_s``): 2 + na pairs in tau order (wheel rates, arm joint
-    rates; deg/s, m/s for a prismatic joint), each with min <= 0 <= max (default: unbounded);
+    rates; deg/s, m/s for a prismatic joint), each with min <= 0 <= max (default: the robot's
+    joint speed bounds, unbounded where it has none, as for the paper's robots);
     ``acceleration`` (or ``acceleration_deg_s2``): 2 + na pairs likewise (deg/s^2, m/s^2);
     ``torque``: 2 + na pairs in tau order (N m; N for a prismatic joint) within the robot's
     +-tau_max (default: those);
@@ -350,13 +351,15 @@ def _limits(t: Fields, robot: RobotModel) -> Limits:
             f"({', '.join(units)})"
         )
     free = np.column_stack([np.full(nt, -np.inf), np.full(nt, np.inf)])
+    qd = np.r_[np.inf, np.inf, _from_si(robot, np.array([lk.qd_max for lk in robot.links]))]
+    speeds = np.column_stack([-qd, qd])  # the robot's joint speed bounds (URDF <limit velocity>)
     tau_order = "tau order: right wheel, left wheel, arm joints"
     rates = []
-    for keys, unit in ((("velocity", "velocity_deg_s"), "/s"), (("acceleration",
-                                                                  "acceleration_deg_s2"), "/s^2")):
+    for keys, unit, default in ((("velocity", "velocity_deg_s"), "/s", speeds),
+                                (("acceleration", "acceleration_deg_s2"), "/s^2", free)):
         key = _alias(t, keys)
         shown_units = ", ".join(u + unit for u in ["deg", "deg", *units])
-        arr = _pairs(t, key, nt, free, f"{tau_order}; {shown_units}")
+        arr = _pairs(t, key, nt, default, f"{tau_order}; {shown_units}")
         t.raw(keys[0] if key != keys[0] else keys[1], None)
         if np.any(arr[:, 0] > 0) or np.any(arr[:, 1] < 0):
             raise t.error(
