@@ -154,8 +154,8 @@
       <inertia ixx="0.1348" ixy="0.0" ixz="0.0" iyy="0.1348" iyz="0.0" izz="0.0196"/>
     </inertial>
     <collision>
-      <origin xyz="0 0 -0.05" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.07" length="0.5"/></geometry>
+      <origin xyz="0 0 -0.025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.45"/></geometry>
     </collision>
   </link>
   <joint name="lift_joint" type="prismatic">
@@ -246,8 +246,8 @@
       <inertia ixx="0.025853" ixy="0.007796" ixz="-0.001332" iyy="0.019552" iyz="0.008641" izz="0.028323"/>
     </inertial>
     <collision>
-      <origin xyz="-0.0825 0.2 0" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.055" length="0.2"/></geometry>
+      <origin xyz="-0.0825 0.16 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.055" length="0.16"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint4" type="revolute">
