@@ -14,7 +14,7 @@ WMM2_TEXT = (ROBOTS_DIR / "wmm2.toml").read_text()
 
 
 def test_available_robots():
-    assert available_robots() == ["wmm1", "wmm2", "wmm3"]
+    assert available_robots() == ["mm7", "wmm1", "wmm2", "wmm3"]  # mm7: a URDF robot
 
 
 def test_wmm1_values():
@@ -77,7 +77,7 @@ def test_robots_are_immutable():
 
 
 def test_unknown_robot_lists_available():
-    with pytest.raises(ValueError, match=r"unknown robot 'nope'; available: wmm1, wmm2, wmm3"):
+    with pytest.raises(ValueError, match=r"unknown robot 'nope'; available: mm7, wmm1, wmm2, wmm3"):
         load_robot("nope")
 
 

@@ -176,7 +176,7 @@ def test_p5b_yaw_is_really_free():
 def test_load_problem_accepts_a_problem_and_rejects_unknown_ids():
     p = load_problem("p2")
     assert load_problem(p) is p
-    with pytest.raises(ValueError, match="unknown problem 'p9'; available: p1, p2"):
+    with pytest.raises(ValueError, match="unknown problem 'p9'; available: mm7-reach, mm7-shelf, p1, p2"):
         load_problem("p9")
 
 
