@@ -146,3 +146,16 @@ def test_platform_frame_and_support_polygon(tmp_path):
     assert poly == {(0.2, 0.0), (-0.2, 0.0), (0.0, 0.2), (0.0, -0.2)}
     assert robot.platform_height == (0.0, pytest.approx(0.23))
     assert robot.platform_bodies == ()  # the casters lie inside the footprint prism
+
+
+def test_a_chain_joint_locked_becomes_fixed(tmp_path):
+    """The slider locked at 0.1 m: one arm joint left, the tool 0.1 m further along the
+    slide's tilted axis, the slider's mass on the upper link."""
+    path = write(tmp_path, urdf_text())
+    free = load_urdf(path, **TABLE)
+    locked = load_urdf(path, **TABLE, locked={"slide": 0.1})
+    assert locked.joint_names == ("shoulder",)
+    assert locked.links[0].mass == pytest.approx(free.links[0].mass + free.links[1].mass)
+    R = free.links[1].origin_R
+    expected = free.links[1].origin_p + R @ (free.links[1].axis * 0.1 + free.ee_offset)
+    np.testing.assert_allclose(locked.ee_offset, expected, atol=1e-15)

@@ -201,7 +201,7 @@ def mesh_vertices(filename: str, scale, urdf_path: Path, where: str) -> np.ndarr
     except Exception as exc:  # noqa: BLE001  (any reader failure is the file's fault)
         raise FileFormatError(
             f"{shown_path(urdf_path)}: {where}: mesh {filename!r} cannot be read by trimesh "
-            f"({type(exc).__name__}: {exc}); expected an STL, OBJ, PLY or DAE mesh"
+            f"({type(exc).__name__}: {exc}); expected a mesh trimesh reads (STL, OBJ, PLY, ...)"
         ) from None
     if len(verts) == 0 or not np.all(np.isfinite(verts)):
         raise FileFormatError(
