@@ -37,6 +37,7 @@ from experiments.errors import UserError, one_line, user_input
 EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 
 
 def default_budget(problem_id: str) -> int:
@@ -73,16 +74,24 @@ _positive_float = _bounded(float, "a finite number > 0", lambda v: 0 < v < float
 
 
 def _option(text: str) -> tuple[str, Any]:
-    """``NAME=VALUE`` with VALUE read as JSON when it parses (numbers, true, null, lists)."""
+    """``NAME=VALUE`` with VALUE read as JSON when it parses (numbers, true, null, lists),
+    within :func:`wmm_gym.fields.parse_json`'s limits (no NaN or Infinity, no integer of
+    more than 19 digits, no deep nesting); otherwise VALUE is the string itself."""
     import json
+
+    from wmm_gym.fields import FileFormatError, parse_json
 
     name, sep, value = text.partition("=")
     if not sep or not name.strip():
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE, got {one_line(text, 80)!r}")
     try:
-        parsed = json.loads(value)
-    except json.JSONDecodeError:
-        parsed = value
+        json.loads(value, parse_int=str, parse_float=str, parse_constant=str)
+    except (json.JSONDecodeError, RecursionError):
+        return name.strip(), value  # not JSON: the text itself (the optimiser checks it)
+    try:
+        parsed = parse_json(value, f"--option {name.strip()}")
+    except FileFormatError as exc:
+        raise argparse.ArgumentTypeError(one_line(exc, 200)) from None
     return name.strip(), parsed
 
 
@@ -344,7 +353,10 @@ def solve(
 
     ``budget``: evaluations (default :func:`default_budget`). ``stop``: a callable polled
     after every evaluator call; True stops the search (as Ctrl-C does) and the best point so
-    far is saved with ``"interrupted": true``. Returns the run directory and the record.
+    far is saved with ``"interrupted": true``. Returns the folder written and the record: ``out``,
+    or ``out/interrupted`` for an interrupted run when ``out`` holds a complete solution
+    (:func:`experiments.solution_io.write_run`: a rerun never replaces a complete solution by
+    an interrupted one, and a complete rerun moves the earlier run's files to ``out/previous``).
     """
     from tqdm.auto import tqdm
 
@@ -389,21 +401,20 @@ def solve(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
     record.update(_refinement(evaluator, result, refine and not interrupted, collocation))
-    solution_io.write_json(out / solution_io.SOLUTION_FILE, record)
     import numpy as np
 
     from wmm_gym.refine.types import Motion
 
     motion = Motion(**{k: np.asarray(v) for k, v in record["trajectory"].items()},
                     T=record["trajectory"]["t"][-1])
-    solution_io.write_trajectory_csv(
-        out / solution_io.TRAJECTORY_CSV, motion, problem.robot.joint_names
-    )
-    if figures:
-        trajectory = evaluator.trajectory(result.x)
-        solution_io.render_figures(problem, trajectory, out)
+
+    def draw(folder: Path) -> None:
+        solution_io.render_figures(problem, evaluator.trajectory(result.x), folder)
         if record["refined"]["stage"] != "rpa":
-            solution_io.render_refined_figure(evaluator.problem, record, out)
+            solution_io.render_refined_figure(evaluator.problem, record, folder)
+
+    csv = solution_io.trajectory_csv(motion, problem.robot.joint_names)
+    out = solution_io.write_run(out, record, csv, draw if figures else None)
     return out, record
 
 
@@ -441,6 +452,8 @@ def _describe(record: dict[str, Any]) -> str:
 
 
 def cmd_solve(args: argparse.Namespace) -> int:
+    from experiments import solution_io
+
     with _StopFlag() as flag:
         out, record = solve(
             args.problem,
@@ -456,9 +469,13 @@ def cmd_solve(args: argparse.Namespace) -> int:
         )
     print(one_line(f"{record['problem']} with {record['optimiser']}: {_describe(record)}"))
     if record["interrupted"]:
+        kept = (
+            f" (the complete earlier solution in {out.parent} is kept)"
+            if out.name == solution_io.INTERRUPTED_DIR and out != args.out else ""
+        )
         print(
             f"interrupted after {record['evaluations']} of {record['budget']} evaluations: "
-            f"saved the best solution so far to {out}"
+            f"saved the best solution so far to {out}{kept}"
         )
         return EXIT_INTERRUPTED
     figures = "" if args.no_figures else f" and the figures in {out}"
@@ -481,8 +498,13 @@ def show(directory: Path, out: Path | None = None) -> list[Path]:
             "was edited)",
             file=sys.stderr,
         )
+    there = out is not None and (Path(out).exists() or Path(out).is_symlink())
+    if there and not Path(out).is_dir():
+        raise UserError(
+            one_line(f"--out {str(out)!r} is a file, not a folder; expected the folder to draw in")
+        )
     target = Path(out) if out is not None else Path(directory)
-    if target.is_file():
+    if target.is_file():  # DIR given as the solution file itself: draw in its folder
         target = target.parent
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
     return solution_io.render_figures(problem, trajectory, target)
@@ -494,7 +516,8 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _interrupted(directory: Path) -> int:
+def _interrupted(directory: Path, exc: KeyboardInterrupt) -> int:
+    from experiments.errors import Terminated
     from experiments.sweep import RUNS_FILE
 
     print(
@@ -502,7 +525,7 @@ def _interrupted(directory: Path) -> int:
         "rerun the same command to resume",
         file=sys.stderr,
     )
-    return EXIT_INTERRUPTED
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
 
 
 def _summary_line(summary: Any) -> str:
@@ -510,12 +533,20 @@ def _summary_line(summary: Any) -> str:
     if getattr(summary, "elsewhere", ()):
         parts.append(f"{len(summary.elsewhere)} being run by another sweep")
     if summary.dropped:
-        parts.append(f"{summary.dropped} corrupt lines dropped")
+        problems = getattr(summary, "problems", ())
+        why = f" ({'; '.join(problems)})" if problems else ""
+        parts.append(f"{summary.dropped} corrupt lines dropped{why}, kept in runs.rejected.jsonl")
     if getattr(summary, "duplicates", 0):
         parts.append(f"{summary.duplicates} duplicate rows dropped")
     if summary.failed:
         parts.append(f"{len(summary.failed)} failed")
     return f"{', '.join(parts)}; results in {summary.path}"
+
+
+def _dropped_line(found: Any) -> str:
+    """What reading a runs file skipped: the count and the first problems."""
+    why = f": {'; '.join(found.problems)}" if found.problems else ""
+    return one_line(f"{found.path}: skipped {found.corrupt} malformed lines{why}")
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
@@ -533,8 +564,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     solution_io.check_writable(args.out)
     try:
         summary = sweep.run_sweep(specs, args.out, workers=args.workers, scheduler=args.scheduler)
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(_summary_line(summary))
     return 1 if summary.failed else 0
 
@@ -561,8 +592,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             figures=not args.no_figures,
         )
-    except KeyboardInterrupt:
-        return _interrupted(args.out)
+    except KeyboardInterrupt as exc:
+        return _interrupted(args.out, exc)
     print(_summary_line(result.summary))
     print(result.table_md.read_text(), end="")
     print(f"report: {result.report} ({time.perf_counter() - start:.0f} s)")
@@ -575,7 +606,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
     runs = Path(args.directory) / sweep.RUNS_FILE
     if not runs.is_file():
         raise UserError(f"no sweep results {str(runs)!r} (run 'wmm-rpa sweep' first)")
-    if not sweep.read_runs(runs, repair=False).rows:
+    found = sweep.read_runs(runs, repair=False)
+    if found.corrupt:
+        print(f"wmm-rpa plot: warning: {_dropped_line(found)}", file=sys.stderr)
+    if not found.rows:
         raise UserError(f"{runs}: no finished runs to plot")
     for path in plots.plot_sweep(args.directory):
         print(path)
@@ -609,16 +643,24 @@ COMMANDS = {
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``wmm-rpa``; returns the exit code: 0, 2 for a mistake of the user
     (:class:`~experiments.errors.UserError`, or ``FileFormatError``: a malformed file of the
-    user's), 1 for an internal error (its traceback with ``--debug``), 130 when interrupted."""
+    user's) or a write refused for want of room (a full disk, a file-size limit), 1 for an
+    internal error (its traceback with ``--debug``), 130 when interrupted (Ctrl-C), 143 on
+    ``SIGTERM`` (worker processes stopped first)."""
+    from experiments.errors import Terminated, disk_full_message, signals_handled
     from wmm_gym.fields import FileFormatError
+    from wmm_gym.files import is_disk_full
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
+        with signals_handled():
+            return COMMANDS[args.command](args)
     except (UserError, FileFormatError) as exc:
         print(f"wmm-rpa {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
+    except Terminated:
+        print(f"\nwmm-rpa {args.command}: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
     except KeyboardInterrupt:
         print(f"\nwmm-rpa {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -626,6 +668,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115  (no flush error at exit)
         return 0
     except Exception as exc:  # noqa: BLE001  (an internal error: short message, exit 1)
+        if isinstance(exc, OSError) and is_disk_full(exc):
+            print(f"wmm-rpa {args.command}: error: {disk_full_message(exc)}", file=sys.stderr)
+            return EXIT_USAGE
         if args.debug:
             import traceback
 

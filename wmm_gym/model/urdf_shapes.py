@@ -10,12 +10,13 @@ its middle side, a capsule each, when that encloses less volume than one capsule
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
-from wmm_gym.fields import FileFormatError, shown_path
+from wmm_gym.fields import FileFormatError, read_regular, shown_path
 from wmm_gym.model.urdf_xml import Shape
 
 CIRCLE_POINTS = 32
@@ -190,13 +191,10 @@ def mesh_vertices(filename: str, scale, urdf_path: Path, where: str) -> np.ndarr
     import trimesh
 
     path = resolve_mesh(filename, urdf_path)
-    if path.stat().st_size > MAX_MESH_BYTES:
-        raise FileFormatError(
-            f"{shown_path(urdf_path)}: {where}: mesh {filename!r} is larger than "
-            f"{MAX_MESH_BYTES >> 20} MiB; expected a smaller mesh or stated collision bodies"
-        )
-    try:
-        mesh = trimesh.load(path, force="mesh")
+    raw = read_regular(path, MAX_MESH_BYTES, "mesh file (or stated collision bodies)")
+    try:  # from the bytes: no resolver, so nothing but this file is read
+        mesh = trimesh.load(io.BytesIO(raw), file_type=path.suffix.lstrip(".").lower(),
+                            force="mesh")
         verts = np.asarray(mesh.vertices, dtype=float)
     except Exception as exc:  # noqa: BLE001  (any reader failure is the file's fault)
         raise FileFormatError(

@@ -26,7 +26,7 @@ import defusedxml
 import defusedxml.ElementTree as DET
 import numpy as np
 
-from wmm_gym.fields import MAX_FILE_BYTES, FileFormatError, shown, shown_path
+from wmm_gym.fields import MAX_FILE_BYTES, FileFormatError, read_regular, shown, shown_path
 from wmm_gym.model.robot import rpy_matrix
 
 MAX_ELEMENTS = 2000
@@ -280,15 +280,7 @@ def read_urdf(path: Path | str) -> Urdf:
     """Parse a URDF file into :class:`Urdf` records; duplicate names and joints naming links
     that do not exist are errors. Raises :class:`FileFormatError` or ``FileNotFoundError``."""
     path = Path(path)
-    if path.is_dir():
-        raise FileFormatError(f"{shown_path(path)}: is a directory; expected a URDF file")
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except FileNotFoundError:
-        raise FileNotFoundError(f"file {shown_path(path)} does not exist") from None
-    except OSError as exc:
-        raise FileFormatError(f"{shown_path(path)}: cannot be read: {exc.strerror}") from None
+    raw = read_regular(path, MAX_FILE_BYTES, "URDF file")  # only a regular file, at most 1 MiB
     root = parse_xml(raw, path)
     rd = UrdfReader(path)
     els = root.findall("link") + root.findall("joint")
