@@ -41,8 +41,6 @@ def load(args: argparse.Namespace):
     """The robot that ``args.file`` names."""
     from wmm_gym.model import load_robot
     from wmm_gym.model.urdf import load_urdf
-    from wmm_gym.tasks import load_problem
-
     text = args.file
     with user_input(f"robot {text!r}"):
         if text.lower().endswith(".urdf") or Path(text).suffix == ".xml":
@@ -52,17 +50,13 @@ def load(args: argparse.Namespace):
                 raise UserError(f"a URDF file needs {', '.join(missing)}")
             return load_urdf(text, args.base, args.wheels, args.end_effector)
         path = Path(text)
-        if path.suffix == ".toml" and path.is_file():
-            import tomllib
+        if path.suffix == ".toml" and path.exists():
+            from wmm_gym.fields import read_toml
+            from wmm_gym.tasks.loader import parse_problem
 
-            with open(path, "rb") as fh:
-                head = fh.read(1 << 20)
-            try:
-                is_problem = "start" in tomllib.loads(head.decode("utf-8", "replace"))
-            except tomllib.TOMLDecodeError:
-                is_problem = False
-            if is_problem:
-                return load_problem(path).robot
+            data = read_toml(path)
+            if "start" in data:  # a problem file: its robot
+                return parse_problem(data, path).robot
         return load_robot(text)
 
 

@@ -159,3 +159,16 @@ def test_a_chain_joint_locked_becomes_fixed(tmp_path):
     R = free.links[1].origin_R
     expected = free.links[1].origin_p + R @ (free.links[1].axis * 0.1 + free.ee_offset)
     np.testing.assert_allclose(locked.ee_offset, expected, atol=1e-15)
+
+
+def test_disabled_pairs_from_an_srdf(tmp_path):
+    path = write(tmp_path, urdf_text())
+    srdf = tmp_path / "tiny.srdf"
+    srdf.write_text('<?xml version="1.0"?>\n<robot name="tiny">\n'
+                    '  <disable_collisions link1="caster_rear" link2="slider" reason="Never"/>\n'
+                    "</robot>\n")
+    robot = load_urdf(path, **TABLE, srdf=str(srdf))
+    assert robot.disabled_pairs == frozenset({frozenset({"platform", "slider"})})
+    srdf.write_text('<!DOCTYPE r [<!ENTITY e "x">]><robot>&e;</robot>')
+    with pytest.raises(ValueError, match="tiny.srdf: declares the entity 'e'"):
+        load_urdf(path, **TABLE, srdf=str(srdf))

@@ -15,7 +15,8 @@ required for every movable joint off the arm's chain); ``joint_limits = {joint =
 ``stability = {polygon = [[x, y], ...]}`` or ``{a = .., b = .., msp = [x, y]}`` (in P);
 ``footprint = [[x, y], ...]`` and ``platform_height = [z_min, z_max]`` (in P);
 ``bodies = {link = [{start, end, radius}, ...]}`` (a link's collision capsules in its frame,
-replacing those computed from its shapes); ``disabled_pairs = [[link, link], ...]``.
+replacing those computed from its shapes); ``disabled_pairs = [[link, link], ...]`` and
+``srdf = "my_robot.srdf"`` (its ``<disable_collisions>`` pairs).
 
 Reading (the tree, :mod:`.urdf_xml`; the shapes, :mod:`.urdf_shapes`):
 
@@ -48,11 +49,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from wmm_gym.fields import Fields, FileFormatError, shown_path
+from wmm_gym.fields import MAX_FILE_BYTES, Fields, FileFormatError, read_regular, shown_path
 from wmm_gym.model import robot as rb
 from wmm_gym.model.robot import Body, Link, RobotModel
 from wmm_gym.model.urdf_shapes import capsules, lowest_points, mesh_vertices, prism_points
-from wmm_gym.model.urdf_xml import MOVABLE, Urdf, UrdfJoint, read_urdf, transform
+from wmm_gym.model.urdf_xml import MOVABLE, Urdf, UrdfJoint, parse_xml, read_urdf, transform
 
 CONTACT_HEIGHT = 5e-3
 """m: a platform shape whose lowest point is this close to the floor touches it (a caster)."""
@@ -619,7 +620,29 @@ def _per_joint(t: Fields, key: str, urdf: Urdf, angular=True) -> dict[str, float
     return out
 
 
-def _options(t: Fields, urdf: Urdf) -> _Options:
+def _srdf_pairs(t: Fields, folder: Path | None) -> list[list[str]]:
+    """The ``<disable_collisions link1=.. link2=..>`` pairs of the SRDF file ``t["srdf"]``
+    (MoveIt's semantic description, read as safely as a URDF)."""
+    rel = t.string("srdf")
+    path = Path(rel).expanduser()
+    if not path.is_absolute() and folder is not None:
+        path = Path(folder) / path
+    try:
+        root = parse_xml(read_regular(path, MAX_FILE_BYTES, "SRDF file"), path, "robot")
+    except FileNotFoundError:
+        raise t.error("srdf", rel, f"the path of an SRDF file ({shown_path(path)} does not "
+                      "exist)") from None
+    out = []
+    for el in root.iter("disable_collisions"):
+        a, b = el.get("link1"), el.get("link2")
+        if not a or not b:
+            raise FileFormatError(f"{shown_path(path)}: <disable_collisions>: expected "
+                                  "attributes link1 and link2")
+        out.append([a, b])
+    return out
+
+
+def _options(t: Fields, urdf: Urdf, folder: Path | None = None) -> _Options:
     links, joints = urdf.links, urdf.joints
     base = t.string("base")
     if base not in links:
@@ -674,6 +697,8 @@ def _options(t: Fields, urdf: Urdf) -> _Options:
     if not (isinstance(pairs, list) and all(isinstance(p, list) and len(p) == 2 and
                                             all(isinstance(n, str) for n in p) for p in pairs)):
         raise t.error("disabled_pairs", pairs, "a list of pairs of link names [[a, b], ...]")
+    if t.has("srdf"):
+        pairs = pairs + _srdf_pairs(t, folder)
     name = t.string("name", "") or None
     if name is not None and (not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}", name)
                              or ".." in name):
@@ -715,7 +740,7 @@ def robot_from_table(t: Fields, folder: Path | None = None) -> RobotModel:
     except FileNotFoundError:
         raise t.error("urdf", rel, f"the path of a URDF file ({shown_path(path)} does not "
                       "exist)") from None
-    opt = _options(t, urdf)
+    opt = _options(t, urdf, folder)
     t.done()
     return _Builder(urdf, opt, t).model()
 

@@ -250,12 +250,13 @@ class UrdfReader:
         )
 
 
-def parse_xml(raw: bytes, path: Path | str) -> ET.Element:
-    """The root ``<robot>`` element of a URDF text; entities and external references refused."""
+def parse_xml(raw: bytes, path: Path | str, root_tag: str = "robot") -> ET.Element:
+    """The root element (``<robot>``) of a URDF or SRDF text; entities and external references
+    refused."""
     name = shown_path(path)
     if len(raw) > MAX_FILE_BYTES:
         raise FileFormatError(
-            f"{name}: larger than {MAX_FILE_BYTES} bytes (1 MiB); expected a smaller URDF file"
+            f"{name}: larger than {MAX_FILE_BYTES} bytes (1 MiB); expected a smaller file"
         )
     try:
         root = DET.fromstring(raw)
@@ -271,8 +272,8 @@ def parse_xml(raw: bytes, path: Path | str) -> ET.Element:
         ) from None
     except ET.ParseError as exc:
         raise FileFormatError(f"{name}: not well-formed XML ({exc})") from None
-    if root.tag != "robot":
-        raise FileFormatError(f"{name}: the root element is <{root.tag}>; expected <robot>")
+    if root.tag != root_tag:
+        raise FileFormatError(f"{name}: the root element is <{root.tag}>; expected <{root_tag}>")
     return root
 
 
