@@ -302,7 +302,7 @@ def read_urdf(path: Path | str) -> Urdf:
             raise rd.error(where, "a second joint of this name")
         for end in (j.parent, j.child):
             if end not in links:
-                raise rd.error(where, f"link {end!r} does not exist{_listing(links)}")
+                raise rd.error(where, f"link {end!r} does not exist{listing(links)}")
         if j.child in parent_of:
             raise rd.error(
                 where,
@@ -315,10 +315,11 @@ def read_urdf(path: Path | str) -> Urdf:
     return Urdf(root.get("name") or path.stem, links, joints, path)
 
 
-def _listing(names) -> str:
+def listing(names) -> str:
+    """" (those there are: a, b, ...)": the names a wrong one could have meant, for messages."""
     names = sorted(names)
     more = f" and {len(names) - 30} more" if len(names) > 30 else ""
-    return f" (the file's: {', '.join(names[:30])}{more})" if names else " (the file has none)"
+    return f" (those there are: {', '.join(names[:30])}{more})" if names else " (there are none)"
 
 
 def _check_tree(rd: UrdfReader, links: dict, joints: dict) -> None:
