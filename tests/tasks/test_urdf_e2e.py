@@ -76,6 +76,19 @@ def test_env_and_vector_env_on_mm7():
     A = np.stack([x0, np.clip(x0 + 0.05, -1, 1)]).astype(np.float32)
     _, rewards, _, _, _ = venv.step(A)
     np.testing.assert_allclose(-rewards, ev.evaluate(A).cost, rtol=1e-12)
+    # tasks of the mm7-shelf family: each env as the single env of the same seed
+    from wmm_gym.envs.env import WMMEnv
+
+    venv = WMMVectorEnv(2, "mm7-shelf", randomize=True)
+    obs, _ = venv.reset(seed=3)
+    A = np.zeros((2, venv.action_space.shape[1]), dtype=np.float32)
+    _, rewards, _, _, _ = venv.step(A)
+    for i in range(2):
+        single = WMMEnv("mm7-shelf", randomize=True)
+        o, _ = single.reset(seed=3 + i)
+        np.testing.assert_array_equal(obs[i], o)
+        assert single.step(A[i])[1] == rewards[i]
+    assert venv.tasks[0].problem.start.tolist() != venv.tasks[1].problem.start.tolist()
 
 
 @pytest.mark.slow
