@@ -182,8 +182,12 @@ def draw(robot, q: np.ndarray, out: Path) -> Path:
     top.add_patch(Polygon((foot @ W.T + o)[:, :2], closed=True, color="0.8"))
     if robot.stability_polygon is not None:
         st = np.column_stack([robot.stability_polygon, np.zeros(len(robot.stability_polygon))])
-        top.add_patch(Polygon((st @ W.T + o)[:, :2], closed=True, fill=False, ls="--",
-                              color="C2", label="stability region"))
+    else:  # the ellipse about the MSP
+        a = np.linspace(0.0, 2 * np.pi, 73)
+        st = np.column_stack([robot.msp[0] + robot.zmp_a * np.cos(a),
+                              robot.msp[1] + robot.zmp_b * np.sin(a), np.zeros(73)])
+    top.add_patch(Polygon((st @ W.T + o)[:, :2], closed=True, fill=False, ls="--", color="C2",
+                          label="stability region"))
     for k, y in enumerate((-robot.half_track, robot.half_track)):
         c = o + W @ np.array([0.0, y, robot.wheel_radius])
         side.add_patch(plt.Circle((0.0, robot.wheel_radius), robot.wheel_radius, fill=False,

@@ -73,3 +73,12 @@ def test_writes_a_shipped_robot_as_urdf_that_loads_back(tmp_path, capsys):
 def test_mistakes_exit_2_with_one_line(capsys, argv, message):
     code, _, err = run(capsys, *argv)
     assert code == 2 and message in err and err.count("\n") == 1
+
+
+def test_a_hostile_urdf_exits_2_with_one_line(tmp_path, capsys):
+    bomb = tmp_path / "bomb.urdf"
+    bomb.write_text('<?xml version="1.0"?>\n<!DOCTYPE robot [<!ENTITY a "aaaa">'
+                    '<!ENTITY b "&a;&a;&a;&a;">]>\n<robot name="&b;"/>')
+    code, _, err = run(capsys, str(bomb), "--base", "b", "--wheels", "r", "l",
+                       "--end-effector", "e")
+    assert code == 2 and "bomb.urdf: declares the entity 'a'" in err and err.count("\n") == 1
