@@ -60,7 +60,9 @@ def with_nodes(problem: Problem, np_: int, na: int) -> Problem:
 def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) -> NominalGoal:
     """Deterministic nominal end of an MPP task (section 5.3).
 
-    Candidates: a grid of ``levels`` values per joint over the joint ranges, and for a free yaw
+    Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
+    least 3, when the grid would exceed 5^6 points: an arm of more than 6 joints), and for a
+    free yaw
     the target's yaw followed by 8 headings; the free x, y keep the target's values. They are
     ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
     configuration from the start's; the first whose eq. (13) configuration ``config_free``
@@ -69,6 +71,8 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     if not problem.is_mpp:
         raise ValueError(f"problem {problem.id!r} is not an MPP task (goal kind 'ee')")
     lo, hi = arm_bounds(problem)
+    if levels ** len(lo) > _GOAL_GRID:  # a long arm: fewer levels, at least 3 (ends, middle)
+        levels = max(3, int(_GOAL_GRID ** (1.0 / len(lo))))
     axes = [np.linspace(a, b, levels) for a, b in zip(lo, hi, strict=True)]
     qa = np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(lo))
     ee0 = np.asarray(problem.goal.ee, dtype=float)
@@ -84,9 +88,19 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     dist = np.linalg.norm(qa_all - problem.start[3:], axis=1)
     order = np.lexsort((np.arange(len(dist)), dist, res))
     q = np.concatenate([pose, qa_all], axis=1)[order]
-    ok = np.asarray(config_free(q), dtype=bool)
-    k = int(np.argmax(ok)) if ok.any() else 0
+    k = 0
+    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the first free one ends the checks
+        ok = np.asarray(config_free(q[s : s + _GOAL_CHUNK]), dtype=bool)
+        if ok.any():
+            k = s + int(np.argmax(ok))
+            break
     return NominalGoal(qa=qa_all[order][k], ee=ee[order][k], q=q[k])
+
+
+_GOAL_GRID = 5**6
+"""Most grid points of :func:`nominal_goal` (the paper's 5 levels for up to 6 joints)."""
+_GOAL_CHUNK = 4096
+"""Candidates checked for collisions at once by :func:`nominal_goal`."""
 
 
 # -- decimation and initial guess -------------------------------------------------------------
