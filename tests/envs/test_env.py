@@ -85,7 +85,10 @@ def test_problem_keyword_takes_an_id_a_path_and_a_problem():
     assert default.problem.id == "p2"
 
 
-@pytest.mark.parametrize("env_id", wmm_gym.ENV_IDS)
+@pytest.mark.parametrize(
+    "env_id",  # the 8-joint robot's problems are slow: tests/tasks/test_urdf_e2e.py covers them
+    [e if "mm7" not in e else pytest.param(e, marks=pytest.mark.slow) for e in wmm_gym.ENV_IDS],
+)
 def test_gymnasium_and_sb3_env_checkers_pass(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 

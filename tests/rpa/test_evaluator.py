@@ -538,7 +538,11 @@ def test_graded_cost_falls_towards_feasibility(pid, start):
 # Initial guess, determinism, input errors, batches
 
 
-@pytest.mark.parametrize("pid", available_problems())
+@pytest.mark.parametrize(
+    "pid",  # the 8-joint robot's problems are slow: tests/tasks/test_urdf_e2e.py covers them
+    [p if not p.startswith("mm7") else pytest.param(p, marks=pytest.mark.slow)
+     for p in available_problems()],
+)  # fmt: skip
 def test_initial_guess_is_collision_free_and_deterministic(pid):
     ev1, ev2 = Evaluator(pid), Evaluator(pid)
     x1, x2 = ev1.initial_guess(), ev2.initial_guess()
