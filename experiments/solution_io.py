@@ -26,9 +26,10 @@ from typing import Any
 SOLUTION_FILE = "solution.json"
 """Name of the solution file inside a run directory."""
 
-MAX_SOLUTION_BYTES = 64 << 20
-"""Largest solution file read (64 MiB; a run's history is a few bytes per evaluator call), so
-that a hostile file cannot make the parser take the machine's memory."""
+MAX_SOLUTION_BYTES = 32 << 20
+"""Largest solution file read (32 MiB; a run's history is a few bytes per evaluator call, its
+trajectory a few MiB), so that a hostile file cannot make the parser take the machine's memory
+(with :data:`wmm_gym.fields.MAX_JSON_CONTAINERS`: well under 1 GiB)."""
 
 MAX_DIMENSION = 100_000
 """Longest decision vector ``x`` a solution file may hold."""
@@ -601,7 +602,8 @@ def write_run(
 
     - a complete run (``record["interrupted"]`` false), or one in a folder without a complete
       solution: its files replace the earlier run's, which move to ``out/previous/`` (replacing
-      what was there) at the moment the new solution arrives;
+      what was there; an ``out/interrupted/`` of an earlier rerun goes there too) at the moment
+      the new solution arrives;
     - an interrupted run in a folder that holds a complete solution: that one stays, and the
       new files go to ``out/interrupted/``.
 
@@ -623,6 +625,9 @@ def write_run(
             write_json(private / SOLUTION_FILE, record)
             atomic_write(private / TRAJECTORY_CSV, trajectory_csv)
             earlier = [] if keep else run_files(out)
+            stale = out / INTERRUPTED_DIR  # an interrupted rerun's, superseded by this run
+            if not keep and (stale.is_dir() or stale.is_symlink()):
+                earlier.append(stale)
             if earlier:
                 aside = out / PREVIOUS_DIR
                 _empty_folder(aside)
