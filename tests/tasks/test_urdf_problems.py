@@ -108,11 +108,11 @@ def test_the_shipped_end_effector_problem_is_reachable():
     from wmm_gym.tasks.loader import goal_configurations
 
     p = load_problem("mm7-reach")
+    assert p.goal.free.tolist() == [False, False, True, False, True, True]
     q = goal_configurations(p)
     assert len(q) > 0
-    np.testing.assert_allclose(ee_state(p.robot, q)[:, [0, 1, 2, 3, 5]],
-                               np.tile(np.r_[4.6, 5.3, 0.85, math.pi / 2, math.pi], (len(q), 1)),
-                               atol=1e-6)
+    np.testing.assert_allclose(ee_state(p.robot, q)[:, [0, 1, 3]],
+                               np.tile(np.r_[4.6, 5.3, math.pi / 2], (len(q), 1)), atol=1e-9)
 
 
 def test_the_family_samples_within_its_regions():
