@@ -37,7 +37,7 @@ from collections.abc import Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
-from experiments import policy_cli  # noqa: E402
+from experiments import policy_cli, robot_cmd  # noqa: E402
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET  # noqa: E402
 from experiments.errors import UserError, one_line, user_input  # noqa: E402
 
@@ -156,6 +156,7 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_reproduce, _add_solve, _add_show, _add_sweep, _add_plot, _add_list):
         add(sub)
     policy_cli.add_parsers(sub)  # train-policy, eval-policy, solve-pool
+    robot_cmd.add_parsers(sub)  # robot
     return parser
 
 
@@ -451,7 +452,7 @@ def solve(
     def draw(folder: Path) -> None:
         solution_io.render_solution(problem, evaluator, record, folder, animation=animation)
 
-    csv = solution_io.trajectory_csv(motion, problem.robot.na)
+    csv = solution_io.trajectory_csv(motion, problem.robot.joint_names)
     out = solution_io.write_run(out, record, csv, draw if figures else None)
     return out, record
 
@@ -703,6 +704,7 @@ COMMANDS = {
     "plot": cmd_plot,
     "list": cmd_list,
     **policy_cli.COMMANDS,
+    **robot_cmd.COMMANDS,
 }
 
 
