@@ -24,12 +24,19 @@ class Obstacle(Protocol):
     is one): ``kind`` ("polygon" or "circle"), ``vertices`` (k, 2) or ``center`` (2,) and
     ``radius`` (m), the height range ``z_min``, ``z_max`` (m)."""
 
-    kind: str
-    vertices: np.ndarray | None
-    center: np.ndarray | None
-    radius: float
-    z_min: float
-    z_max: float
+    # Read-only properties: a frozen dataclass satisfies them, settable members it would not.
+    @property
+    def kind(self) -> str: ...
+    @property
+    def vertices(self) -> np.ndarray | None: ...
+    @property
+    def center(self) -> np.ndarray | None: ...
+    @property
+    def radius(self) -> float: ...
+    @property
+    def z_min(self) -> float: ...
+    @property
+    def z_max(self) -> float: ...
 
 
 class Scene(Protocol):
@@ -37,10 +44,15 @@ class Scene(Protocol):
     one): the ``robot``, the ``floor`` (W, H), the ``obstacles`` and the
     ``collision_tolerance`` (m). Geometry sits below the tasks, so it names no task type."""
 
-    robot: RobotModel
-    floor: tuple[float, float]
-    obstacles: Sequence[Obstacle]
-    collision_tolerance: float
+    # Read-only properties, as for Obstacle.
+    @property
+    def robot(self) -> RobotModel: ...
+    @property
+    def floor(self) -> tuple[float, float]: ...
+    @property
+    def obstacles(self) -> Sequence[Obstacle]: ...
+    @property
+    def collision_tolerance(self) -> float: ...
 
 
 @dataclass(frozen=True)

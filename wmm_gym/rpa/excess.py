@@ -9,43 +9,66 @@ lines, stability samples) that cannot be the largest on a range of u. Inputs are
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from wmm_gym.rpa.windows import ratio_interval
 
+ExcessFn = Callable[[np.ndarray], np.ndarray]
+"""f(u (R, m)) -> (R, m): a largest excess as a function of u."""
+
 _SHORT = 8  # up to this many terms, excess functions loop over them
 
 
-def joint_excess(x, cmax, cmin, lo, hi, ref):
+def joint_excess(
+    x: np.ndarray,
+    cmax: np.ndarray,
+    cmin: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    ref: np.ndarray,
+) -> np.ndarray:
     """(R, m) largest excess max((cmax x - hi) / ref, (lo - cmin x) / ref) over the joints, at
     x (R, m), from the per-joint extremes cmax, cmin (R, n) of the coefficient (a loop over the
     few joints keeps the arrays' last axis long: broadcasting over a short one is slow)."""
-    out = None
+    out: np.ndarray | None = None
     for i in range(cmax.shape[1]):
         e = np.maximum(cmax[:, i, None] * x - hi[i], lo[i] - cmin[:, i, None] * x) / ref[i]
         out = e if out is None else np.maximum(out, e)
+    if out is None:
+        raise ValueError("joint_excess: no joints (cmax has no columns)")
     return out
 
 
-def stability_fn(H0: np.ndarray, H2: np.ndarray, H4: np.ndarray):
+def stability_fn(H0: np.ndarray, H2: np.ndarray, H4: np.ndarray) -> ExcessFn:
     """f(u (R, m)) -> (R, m) largest stability excess -(H0 + H2 u + H4 u^2) over (R, S)
     (padding: H0 = inf)."""
 
-    def few(h0, h2, h4, u):  # a loop over the few samples (see joint_excess)
-        out = None
+    def few(h0: np.ndarray, h2: np.ndarray, h4: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out: np.ndarray | None = None  # a loop over the few samples (see joint_excess)
         for k in range(h0.shape[1]):
             p = h0[:, k, None] + u * (h2[:, k, None] + u * h4[:, k, None])
             out = p if out is None else np.minimum(out, p)
+        if out is None:
+            raise ValueError("stability_fn: no samples (H0 has no columns)")
         return -out
 
-    def many(h0, h2, h4, u):
+    def many(h0: np.ndarray, h2: np.ndarray, h4: np.ndarray, u: np.ndarray) -> np.ndarray:
         uu = u[..., None]
-        return -(h0[:, None, :] + uu * (h2[:, None, :] + uu * h4[:, None, :])).min(axis=-1)
+        return np.asarray(
+            -(h0[:, None, :] + uu * (h2[:, None, :] + uu * h4[:, None, :])).min(axis=-1)
+        )
 
     return by_count(few, many, np.isfinite(H0), H0, H2, H4)
 
 
-def by_count(few, many, real, *arrays):
+def by_count(
+    few: Callable[..., np.ndarray],
+    many: Callable[..., np.ndarray],
+    real: np.ndarray,
+    *arrays: np.ndarray,
+) -> ExcessFn:
     """f(u (R, m)) -> (R, m): few(*arrays, u) on the rows with at most _SHORT real columns
     (left-justified; only those columns), many(*arrays, u) on the others."""
     K = real.shape[1]
@@ -61,7 +84,7 @@ def by_count(few, many, real, *arrays):
     a_few = [x[i_few, :_SHORT] for x in arrays]
     a_many = [x[i_many] for x in arrays]
 
-    def fun(u):
+    def fun(u: np.ndarray) -> np.ndarray:
         out = np.empty(u.shape)
         out[i_few] = few(*a_few, u[i_few])
         out[i_many] = many(*a_many, u[i_many])
@@ -70,7 +93,9 @@ def by_count(few, many, real, *arrays):
     return fun
 
 
-def prune_quadratics(H0, H2, H4, a, b):
+def prune_quadratics(
+    H0: np.ndarray, H2: np.ndarray, H4: np.ndarray, a: np.ndarray, b: np.ndarray
+) -> list[np.ndarray]:
     """The samples (R, S') whose excess -(H0 + H2 u + H4 u^2) can be the largest somewhere in
     [a, b] (R,), as in :func:`prune_lines` (the extremes of a quadratic on an interval are at
     its ends or at its vertex); padded with samples that never are (H0 = inf)."""
@@ -88,7 +113,7 @@ def prune_quadratics(H0, H2, H4, a, b):
     return gather(keep, (H0, np.inf), (H2, 0.0), (H4, 0.0))
 
 
-def gather(keep: np.ndarray, *arrays):
+def gather(keep: np.ndarray, *arrays: tuple[np.ndarray, float]) -> list[np.ndarray]:
     """Left-justify the kept columns of each (array, pad value) (R, M) -> (R, K), K >= 1."""
     R = keep.shape[0]
     K = max(int(keep.sum(axis=1).max(initial=0)), 1)
@@ -102,34 +127,43 @@ def gather(keep: np.ndarray, *arrays):
     return out
 
 
-def torque_fn(Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray):
+def torque_fn(Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray) -> ExcessFn:
     """f(u (R, m)) -> (R, m) largest torque excess over the lines (R, K) (padding: -inf)."""
 
-    def few(dn, qh, ql, u):  # a loop over the few lines (see joint_excess)
-        out = None
+    def few(dn: np.ndarray, qh: np.ndarray, ql: np.ndarray, u: np.ndarray) -> np.ndarray:
+        out: np.ndarray | None = None  # a loop over the few lines (see joint_excess)
         for k in range(dn.shape[1]):
             t = dn[:, k, None] * u
             e = np.maximum(t + qh[:, k, None], ql[:, k, None] - t)
             out = e if out is None else np.maximum(out, e)
+        if out is None:
+            raise ValueError("torque_fn: no torque lines (Dn has no columns)")
         return out
 
-    def many(dn, qh, ql, u):
+    def many(dn: np.ndarray, qh: np.ndarray, ql: np.ndarray, u: np.ndarray) -> np.ndarray:
         t = dn[:, None, :] * u[:, :, None]
-        return np.maximum(t + qh[:, None, :], ql[:, None, :] - t).max(axis=2)
+        return np.asarray(np.maximum(t + qh[:, None, :], ql[:, None, :] - t).max(axis=2))
 
     return by_count(few, many, np.isfinite(Qh) | np.isfinite(Ql), Dn, Qh, Ql)
 
 
-def torque_at(Dn, Qh, Ql, u):
+def torque_at(Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray, u: np.ndarray) -> np.ndarray:
     """(R,) largest torque excess over the lines (R, M) at u (R,) (in-place (R, M) passes)."""
     t = np.multiply(Dn, u[:, None])
     e = np.add(t, Qh)
     np.subtract(Ql, t, out=t)
     np.maximum(e, t, out=e)
-    return e.max(axis=1)
+    return np.asarray(e.max(axis=1))
 
 
-def lines_min(Dn, Qh, Ql, a, b, iters=30):
+def lines_min(
+    Dn: np.ndarray,
+    Qh: np.ndarray,
+    Ql: np.ndarray,
+    a: np.ndarray,
+    b: np.ndarray,
+    iters: int = 30,
+) -> np.ndarray:
     """(R,) least on [a, b] (R,) of the largest excess over the torque lines (R, K): the
     function is convex and piecewise linear in u, so bisection on the sign of its slope brackets
     the least, and the crossing of the lines active at the bracket's ends gives it."""
@@ -147,17 +181,26 @@ def lines_min(Dn, Qh, Ql, a, b, iters=30):
         x = (B2[r, ka] - B2[r, kb]) / (S2[r, kb] - S2[r, ka])
     x = np.where(np.isfinite(x), np.clip(x, a, b), a)
     pts = np.stack([a, b, x], axis=1)
-    return np.maximum(torque_fn(Dn, Qh, Ql)(pts).min(axis=1), 0.0)
+    return np.asarray(np.maximum(torque_fn(Dn, Qh, Ql)(pts).min(axis=1), 0.0))
 
 
-def torque_range(Dn, Qh, Ql, v0, u0, cap):
+def torque_range(
+    Dn: np.ndarray,
+    Qh: np.ndarray,
+    Ql: np.ndarray,
+    v0: np.ndarray,
+    u0: np.ndarray,
+    cap: np.ndarray | float,
+) -> tuple[np.ndarray, np.ndarray]:
     """(a, b) (R,): the u in [0, cap] where the torque excess over the lines (R, M) is <= v0
     (R,) (an interval), widened to hold u0 (where v0 is attained)."""
     a, b = ratio_interval(Ql - v0[:, None], v0[:, None] - Qh, None, Dn)
     return np.minimum(np.maximum(a, 0.0), u0), np.maximum(np.minimum(b, cap), u0)
 
 
-def prune_lines(Dn, Qh, Ql, ua, ub):
+def prune_lines(
+    Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray, ua: np.ndarray, ub: np.ndarray
+) -> list[np.ndarray]:
     """The torque lines (R, K') that can be the largest excess somewhere in [ua, ub] (R,).
 
     A line whose largest value on the range is below LB, the largest over all lines of their

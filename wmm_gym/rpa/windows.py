@@ -13,7 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def ratio_interval(lo, hi, Q: np.ndarray | None, c: np.ndarray):
+def ratio_interval(
+    lo: np.ndarray, hi: np.ndarray, Q: np.ndarray | None, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Interval of x with lo <= c x + Q <= hi for every column: raw (B,) ends (low, high).
 
     lo, hi (M,) bounds (lo <= hi), Q (B, M) offsets or None (zero), c (B, M) coefficients. Empty
@@ -42,7 +44,9 @@ def ratio_interval(lo, hi, Q: np.ndarray | None, c: np.ndarray):
     return low.max(axis=1), high.min(axis=1)
 
 
-def rest_interval(cmax: np.ndarray, cmin: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+def rest_interval(
+    cmax: np.ndarray, cmin: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Interval of x >= 0 with lo <= c x <= hi for bounds lo <= 0 <= hi constant per joint, from
     the per-joint extremes cmax, cmin (B, n) of c over the samples: bounded above only."""
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -65,7 +69,9 @@ def clean(xl: np.ndarray, xh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.where(ok, xl, np.nan), np.where(ok, xh, np.nan)
 
 
-def quadratic_sets(a: np.ndarray, b: np.ndarray, c: np.ndarray):
+def quadratic_sets(
+    a: np.ndarray, b: np.ndarray, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
     """{u >= 0 : a u^2 + b u + c >= 0} per element as [floor, cap] minus the open band (lo, hi).
 
     Returns (floor, cap, band_lo, band_hi) of a's shape: floor = inf or cap < floor when empty;
@@ -108,12 +114,16 @@ def quadratic_sets(a: np.ndarray, b: np.ndarray, c: np.ndarray):
     return floor, cap, band_lo, band_hi
 
 
-def stability_windows(floor, cap, band_lo, band_hi) -> tuple[np.ndarray, np.ndarray]:
+def stability_windows(
+    floor: np.ndarray, cap: np.ndarray, band_lo: np.ndarray | None, band_hi: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
     """Admissible u windows (B, K, 2) of all samples together, eq. (21), and the (B,) interval
     [floor, cap] (nan when empty) before the bands are taken out."""
     fl, cp = clean(floor.max(axis=1), cap.min(axis=1))
     if band_lo is None:
         return np.stack([fl, cp], -1)[:, None, :], np.stack([fl, cp], -1)
+    if band_hi is None:
+        raise ValueError("stability_windows: band_lo given without band_hi")
     has = ~np.isnan(band_lo)
     bands = compact(band_lo, band_hi, has)  # (B, Kb, 2)
     free = gaps(bands[..., 0], bands[..., 1])
