@@ -38,7 +38,9 @@ Where it runs: the searches see the grid's values (certifying every feasible row
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields, replace
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
@@ -47,6 +49,14 @@ from wmm_gym.rpa import clipping
 from wmm_gym.rpa.constraints import stability_terms
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles
 from wmm_gym.tasks.problem import Problem
+
+if TYPE_CHECKING:  # the evaluator imports this module
+    from _typeshed import DataclassInstance
+
+    from wmm_gym.model.robot import RobotModel
+    from wmm_gym.rpa.evaluator import Evaluation
+
+_Batch = TypeVar("_Batch", bound="DataclassInstance")
 
 #: largest normalised excess of a velocity, acceleration or torque bound a certified T allows
 TOLERANCE = 1e-4
@@ -88,7 +98,7 @@ class Certificate:
     rounds: int
 
 
-def take_rows(batch, rows: np.ndarray, shared: tuple[str, ...] = ()):
+def take_rows(batch: _Batch, rows: np.ndarray, shared: tuple[str, ...] = ()) -> _Batch:
     """The candidates ``rows`` (M,) (repeats allowed) of a dataclass of per-candidate arrays
     (:class:`ControlPoints`, :class:`Profiles`); the fields named in ``shared`` (a grid every
     candidate shares, as ``Profiles.xi``) are kept whole."""
@@ -144,7 +154,7 @@ class Certifier:
     def _coefficients(self, prof: Profiles) -> dynamics.DynamicsCoefficients:
         return dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
 
-    def excess(self, coef: dynamics.DynamicsCoefficients, u: np.ndarray) -> np.ndarray:
+    def excess(self, coef: Coefficients, u: np.ndarray) -> np.ndarray:
         """Normalised excess (B, S, C) of every channel at u (B,): velocity, acceleration and
         torque of each joint (over the bound), then stability (-H / H_scale) when it is on;
         <= 0 where met, -inf for a channel without finite bounds."""
@@ -157,22 +167,24 @@ class Certifier:
             e = np.concatenate([e, H[..., None]], axis=2)
         return e
 
-    def _over(self, vals: np.ndarray, c) -> np.ndarray:
+    def _over(self, vals: np.ndarray, c: slice | np.ndarray) -> np.ndarray:
         """Normalised excess of the values ``vals`` of the bounded channels ``c`` (an index
         broadcasting against ``vals``); -inf for a channel without finite bounds."""
         with np.errstate(invalid="ignore"):
             e = np.maximum(vals - self._hi[c], self._lo[c] - vals) * self._inv_ref[c]
         return np.where(self._inv_ref[c] > 0, e, -np.inf)
 
-    def _stability(self, H0, H2, H4, u) -> np.ndarray:
+    def _stability(
+        self, H0: np.ndarray, H2: np.ndarray, H4: np.ndarray, u: np.ndarray
+    ) -> np.ndarray:
         """The stability channel's excess -H / H_scale at u (broadcasting against (M, P)); a
         polygon region's terms (M, P, k) give the largest over the edges."""
         if H0.ndim == 3:
             u = u[..., None]
-            return (-(H0 + (H2 + H4 * u) * u) / self.H_scale).max(axis=2)
-        return -(H0 + (H2 + H4 * u) * u) / self.H_scale
+            return np.asarray((-(H0 + (H2 + H4 * u) * u) / self.H_scale).max(axis=2))
+        return np.asarray(-(H0 + (H2 + H4 * u) * u) / self.H_scale)
 
-    def channel_excess(self, coef, u: np.ndarray, channels: np.ndarray) -> np.ndarray:
+    def channel_excess(self, coef: Coefficients, u: np.ndarray, channels: np.ndarray) -> np.ndarray:
         """:meth:`excess` (M, P) of one channel per row (``channels`` (M,), ``u`` (M,)): the
         same numbers, only the channels asked for computed."""
         M, P = coef.nu_xi.shape[:2]
@@ -193,7 +205,8 @@ class Certifier:
             out[r] = self._over(v, channels[r, None])
         r = np.flatnonzero(block == 3)
         if r.size:
-            out[r] = self._stability(*(h[r] for h in stability_terms(coef)), uu[r])
+            H0, H2, H4 = stability_terms(coef)
+            out[r] = self._stability(H0[r], H2[r], H4[r], uu[r])
         return out
 
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
@@ -213,7 +226,15 @@ class Certifier:
         hi = np.minimum(xs[b, np.minimum(i + 1, last)], 1.0)
         return b, lo, hi, c
 
-    def _zoom(self, cp, u, rows, lo, hi, channels) -> tuple[np.ndarray, np.ndarray]:
+    def _zoom(
+        self,
+        cp: ControlPoints,
+        u: np.ndarray,
+        rows: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        channels: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Located peaks (xi (M,), excess (M,)) of each bracket, on the continuous profile."""
         if rows.size == 0:
             return np.zeros(0), np.zeros(0)
@@ -237,8 +258,13 @@ class Certifier:
         cp = self.par.decode(X)
         return self.controls(cp, self.par.sample(cp))
 
-    def controls(self, cp: ControlPoints, prof: Profiles, knots: Profiles | None = None,
-                 base=None) -> Certificate:
+    def controls(
+        self,
+        cp: ControlPoints,
+        prof: Profiles,
+        knots: Profiles | None = None,
+        base: Coefficients | None = None,
+    ) -> Certificate:
         """Certify candidates given by their control points ``cp`` and their profiles ``prof``
         on the default grid (what :meth:`__call__` decodes and samples). Nothing here depends
         on the task but through ``cp`` and ``prof``, so candidates of several tasks of one
@@ -256,7 +282,7 @@ class Certifier:
         T_grid, J_grid = clip.T.copy(), clip.J.copy()
         T, J, ok = clip.T, clip.J, clip.feasible.copy()
         pts = np.zeros((B, 0))
-        extra = None
+        extra: _Joined | None = None
         excess = np.full(B, -np.inf)
         over = np.zeros(B, dtype=bool)
         worst = np.zeros(B, dtype=int)
@@ -295,7 +321,7 @@ class Certifier:
             T_grid=T_grid, J_grid=J_grid, excess=excess, worst=worst, peaks=peaks, rounds=rounds,
         )  # fmt: skip
 
-    def _clip(self, base, extra) -> clipping.ClipResult:
+    def _clip(self, base: Coefficients, extra: _Joined | None) -> clipping.ClipResult:
         coef = base if extra is None else _join(base, extra)
         checks = coef.D_tau.shape[1] - self.par.xi.size
         H = stability_terms(coef) if self.stability else None
@@ -304,7 +330,9 @@ class Certifier:
         )
 
 
-def base_coefficients(robot, prof: Profiles, knots: Profiles) -> dynamics.DynamicsCoefficients:
+def base_coefficients(
+    robot: RobotModel, prof: Profiles, knots: Profiles
+) -> dynamics.DynamicsCoefficients:
     """The dynamics coefficients of the grid samples then the knots (what the evaluation
     clips)."""
     return dynamics.coefficients(
@@ -312,7 +340,7 @@ def base_coefficients(robot, prof: Profiles, knots: Profiles) -> dynamics.Dynami
     )
 
 
-def coefficient_rows(coef, rows: np.ndarray) -> _Joined:
+def coefficient_rows(coef: Coefficients, rows: np.ndarray) -> _Joined:
     """Rows ``rows`` of dynamics coefficients (what clipping and the excess read)."""
     return _Joined(**{k: getattr(coef, k)[rows] for k in _fields(coef)})
 
@@ -329,11 +357,11 @@ def _scatter(rows: np.ndarray, values: np.ndarray, B: int) -> np.ndarray:
     return out
 
 
-def _padded(extra, real: np.ndarray, base) -> _Joined:
+def _padded(extra: Coefficients, real: np.ndarray, base: Coefficients) -> _Joined:
     """``extra``'s coefficients (B, R, ...) where ``real`` (B, R), elsewhere (the padding of
     rows with fewer located points) exact copies of each row's first grid sample: a repeated
     sample changes no window, so a row's T does not depend on the other rows of the batch."""
-    out = {}
+    out: dict[str, np.ndarray] = {}
     for k in _fields(extra):
         e, b0 = getattr(extra, k), getattr(base, k)[:, :1]
         mask = real.reshape(real.shape + (1,) * (e.ndim - 2))
@@ -344,12 +372,12 @@ def _padded(extra, real: np.ndarray, base) -> _Joined:
 _COEFFICIENTS = ("nu_xi", "nu_xixi", "D_tau", "Q_tau", "H0", "H2", "H4", "G0", "G2")
 
 
-def _fields(coef) -> tuple[str, ...]:
+def _fields(coef: Coefficients) -> tuple[str, ...]:
     """The fields of ``coef`` that clipping and excess read (G0, G2 of a polygon region)."""
     return tuple(k for k in _COEFFICIENTS if getattr(coef, k, None) is not None)
 
 
-def _join(a: dynamics.DynamicsCoefficients, b: dynamics.DynamicsCoefficients):
+def _join(a: Coefficients, b: Coefficients) -> _Joined:
     """The coefficients of two sample sets side by side (only what clipping and excess read)."""
     return _Joined(**{k: _cat(getattr(a, k), getattr(b, k)) for k in _fields(a)})
 
@@ -367,11 +395,21 @@ class _Joined:
     G2: np.ndarray | None = None
 
 
+Coefficients = dynamics.DynamicsCoefficients | _Joined
+"""Dynamics coefficients as computed, or rows of them joined (what clipping and excess read)."""
+
+
 #: the kind of bound of each channel block, in :meth:`Certifier.excess` order
 CHANNEL_KINDS = ("velocity", "acceleration", "torque", "stability")
 
 
-def certified(certifier: Certifier, X: np.ndarray, ev, infeasible_cost: float, certify=None):
+def certified(
+    certifier: Certifier,
+    X: np.ndarray,
+    ev: Evaluation,
+    infeasible_cost: float,
+    certify: Callable[[np.ndarray], Certificate] | None = None,
+) -> Evaluation:
     """The evaluation ``ev`` of ``X`` (B, d) with ``T``, ``J`` and ``cost`` of its feasible rows
     replaced by the certified ones; rows the certification refutes (a peak between samples that
     no travel time can meet) become infeasible, cost ``infeasible_cost`` plus their excess, and
