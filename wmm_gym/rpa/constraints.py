@@ -34,13 +34,15 @@ condition on the geometry, a :class:`TimeScaling` kind for a bound on T) and its
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from wmm_gym.model import dynamics
+from wmm_gym.model.stability_region import polygon_edges
 from wmm_gym.rpa import excess as ex
+from wmm_gym.rpa.excess import ExcessFn
 from wmm_gym.rpa.windows import (
     extremes,
     quadratic_sets,
@@ -51,6 +53,7 @@ from wmm_gym.rpa.windows import (
 
 if TYPE_CHECKING:  # for annotations only: these modules import this one or sit above it
     from wmm_gym.geometry.collision import CollisionReport
+    from wmm_gym.model.robot import RobotModel
     from wmm_gym.rpa.profiles import Profiles
     from wmm_gym.tasks.problem import Problem
 
@@ -85,18 +88,30 @@ class Bounds:
     t_ref: np.ndarray
     et_max: float | None
     S: int
+    # derived in __post_init__
+    v_rest: bool = field(init=False, repr=False)
+    a_rest: bool = field(init=False, repr=False)
+    t_lo_f: np.ndarray = field(init=False, repr=False)
+    t_hi_f: np.ndarray = field(init=False, repr=False)
+    t_iref_f: np.ndarray = field(init=False, repr=False)
 
     def resampled(self, S: int) -> Bounds:
         """The same bounds for arrays of S samples."""
         return self if S == self.S else replace(self, S=S)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         S, put = self.S, object.__setattr__
         put(self, "v_rest", bool(np.all(self.v_lo <= 0.0) and np.all(self.v_hi >= 0.0)))
         put(self, "a_rest", bool(np.all(self.a_lo <= 0.0) and np.all(self.a_hi >= 0.0)))
         put(self, "t_lo_f", np.tile(self.t_lo, S))
         put(self, "t_hi_f", np.tile(self.t_hi, S))
         put(self, "t_iref_f", np.tile(1.0 / self.t_ref, S))
+
+
+Terms = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Three arrays of one shape: (H0, H2, H4), or torque lines (Dn, Qh, Ql)."""
+Rows = slice | np.ndarray
+"""Rows of a batch: an index array, or ``slice(None)`` for all."""
 
 
 class Coefficients:
@@ -109,7 +124,17 @@ class Coefficients:
     ``H_scale`` (B, S) > 0 its normaliser; ``bounds`` the :class:`Bounds`.
     """
 
-    def __init__(self, bounds: Bounds, nu_xi, nu_xixi, D2, Q2, E=None, H=None, H_scale=None):
+    def __init__(
+        self,
+        bounds: Bounds,
+        nu_xi: np.ndarray,
+        nu_xixi: np.ndarray,
+        D2: np.ndarray,
+        Q2: np.ndarray,
+        E: np.ndarray | None = None,
+        H: Terms | None = None,
+        H_scale: np.ndarray | None = None,
+    ):
         self.bounds = bounds
         self.nu_xi, self.nu_xixi = nu_xi, nu_xixi
         self.vmax, self.vmin = extremes(nu_xi)
@@ -117,18 +142,23 @@ class Coefficients:
         self.D2, self.Q2 = D2, Q2
         self.E, self.H, self.H_scale = E, H, H_scale
 
-    def torque_lines(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def torque_lines(self, rows: Rows) -> Terms:
         """(Dn, Qh, Ql) (R, M): the torque excess of column k is max(Dn u + Qh, Ql - Dn u)."""
         b = self.bounds
         Q = self.Q2[rows]
         return self.D2[rows] * b.t_iref_f, (Q - b.t_hi_f) * b.t_iref_f, (b.t_lo_f - Q) * b.t_iref_f
 
-    def stability_terms(self, rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def stability_terms(self, rows: Rows) -> Terms:
         """(H0, H2, H4) / H_scale (R, S'): term s's stability excess is -(H0 + H2 u + H4 u^2);
         S' = S for the ellipse, S k for a polygon of k edges (one linear term per sample and
         edge, H4 = 0; :func:`stability_terms`)."""
-        out = tuple(h[rows] / self.H_scale[rows] for h in self.H)
-        return out if out[0].ndim == 2 else tuple(h.reshape(h.shape[0], -1) for h in out)
+        if self.H is None or self.H_scale is None:
+            raise ValueError("stability terms asked of coefficients without H (stability off)")
+        hs = self.H_scale
+        H0, H2, H4 = (h[rows] / hs[rows] for h in self.H)
+        if H0.ndim == 2:
+            return H0, H2, H4
+        return H0.reshape(H0.shape[0], -1), H2.reshape(H2.shape[0], -1), H4.reshape(H4.shape[0], -1)
 
 
 @dataclass
@@ -176,7 +206,7 @@ def _from_margin(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 class Joint(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """Least slack of the arm joints to their bounds (6d), over the samples, / the range."""
         lim, qa = st.problem.limits, st.profiles.q[..., 3:]
         span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
@@ -186,7 +216,7 @@ class Joint(Check):
 
 
 class Curvature(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """(kappa_max - max |kappa|) / kappa_max of the platform path (inf when unbounded)."""
         kmax, kappa = st.problem.limits.curvature_max, st.profiles.curvature
         if np.isfinite(kmax):
@@ -195,26 +225,26 @@ class Curvature(Check):
 
 
 class Collision(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """Least clearance to the obstacles and between the robot's own bodies (6c), m."""
         return _from_margin(np.minimum(st.collision.obstacle_margin, st.collision.self_margin))
 
 
 class Floor(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """Least distance of the footprint inside the floor, m."""
         return _from_margin(st.collision.floor_margin)
 
 
 class Reach(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """What eq. (13) cannot reach of an MPP target, m (zero for GPP tasks)."""
         r = np.max(np.abs(st.profiles.residual), axis=-1)
         return -r, np.where(r > 1e-9, r, 0.0)
 
 
 class Rest(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """Gravity's torques at the start and the goal within the bounds, normalised: else the
         robot stays at rest there only for an instant (like p7's goal posture)."""
         lim, S = st.problem.limits, st.profiles.xi.size
@@ -225,7 +255,7 @@ class Rest(Check):
 
 
 class Duration(Check):
-    def measure(self, st):
+    def measure(self, st: Stages) -> tuple[np.ndarray, np.ndarray]:
         """A travel time whose cost reaches INFEASIBLE_COST is no trajectory (and would cost more
         than the infeasible candidates): margin 1 - J / INFEASIBLE_COST, violation
         1 - INFEASIBLE_COST / J in (0, 1), so that such candidates grade towards shorter T."""
@@ -258,7 +288,7 @@ class TimeScaling(Constraint):
     def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
-    def excess_fn(self, c: Coefficients, rows):
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         """f(u (R, m)) -> (R, m): the largest excess of the rows (R,) (None: all) at u."""
         raise NotImplementedError
 
@@ -267,24 +297,28 @@ class TimeScaling(Constraint):
         if not self.enabled(c):
             return np.full(u.shape[0], np.inf)
         with np.errstate(invalid="ignore", over="ignore"):
-            return -self.excess_fn(c, None)(u[:, None])[:, 0]
+            return np.asarray(-self.excess_fn(c, None)(u[:, None])[:, 0])
 
-    def level_range(self, c: Coefficients, rows, v0: np.ndarray, u0: np.ndarray):
+    def level_range(
+        self, c: Coefficients, rows: np.ndarray, v0: np.ndarray, u0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         """(a, b) (R,): an interval of u holding every u where the excess of the rows (R,) is
         <= v0 (R,), widened to hold u0 (R,) (where v0 is attained); None: no useful one."""
         return None
 
 
-def _per_joint(coef, x, lo, hi, ref) -> np.ndarray:
+def _per_joint(
+    coef: np.ndarray, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, ref: np.ndarray
+) -> np.ndarray:
     """(B, S) largest over the joints of max(c x - hi, lo - c x) / ref, c (B, S, n), x (B,)."""
     t = coef * x[:, None, None]
-    return (np.maximum(t - hi, lo - t) / ref).max(axis=2)
+    return np.asarray((np.maximum(t - hi, lo - t) / ref).max(axis=2))
 
 
 class Velocity(TimeScaling):
     """Eq. (18a): v_min <= nu_xi s <= v_max, s = 1 / T = sqrt(u): one interval."""
 
-    def interval(self, c):
+    def interval(self, c: Coefficients) -> tuple[np.ndarray, np.ndarray]:
         b = c.bounds
         if b.v_rest:
             sh = rest_interval(c.vmax, c.vmin, b.v_lo, b.v_hi)[1]
@@ -295,16 +329,18 @@ class Velocity(TimeScaling):
         )
         return np.maximum(sl, 0.0) ** 2, sh * np.abs(sh)
 
-    def excess(self, c, u):
+    def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         b = c.bounds
         return _per_joint(c.nu_xi, np.sqrt(u), b.v_lo, b.v_hi, b.v_ref)
 
-    def excess_fn(self, c, rows):
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         b, r = c.bounds, slice(None) if rows is None else rows
         vmax, vmin = c.vmax[r], c.vmin[r]
         return lambda u: ex.joint_excess(np.sqrt(u), vmax, vmin, b.v_lo, b.v_hi, b.v_ref)
 
-    def level_range(self, c, rows, v0, u0):
+    def level_range(
+        self, c: Coefficients, rows: np.ndarray, v0: np.ndarray, u0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         b = c.bounds
         if not b.v_rest:
             return None
@@ -317,7 +353,7 @@ class Velocity(TimeScaling):
 class Acceleration(TimeScaling):
     """Eq. (18b): a_min <= nu_xixi u <= a_max: one interval."""
 
-    def interval(self, c):
+    def interval(self, c: Coefficients) -> tuple[np.ndarray, np.ndarray]:
         b = c.bounds
         if b.a_rest:
             return rest_interval(c.amax, c.amin, b.a_lo, b.a_hi)
@@ -325,16 +361,18 @@ class Acceleration(TimeScaling):
         lo, hi = np.tile(b.a_lo, b.S), np.tile(b.a_hi, b.S)
         return ratio_interval(lo, hi, None, c.nu_xixi.reshape(B, -1))
 
-    def excess(self, c, u):
+    def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         b = c.bounds
         return _per_joint(c.nu_xixi, u, b.a_lo, b.a_hi, b.a_ref)
 
-    def excess_fn(self, c, rows):
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         b, r = c.bounds, slice(None) if rows is None else rows
         amax, amin = c.amax[r], c.amin[r]
         return lambda u: ex.joint_excess(u, amax, amin, b.a_lo, b.a_hi, b.a_ref)
 
-    def level_range(self, c, rows, v0, u0):
+    def level_range(
+        self, c: Coefficients, rows: np.ndarray, v0: np.ndarray, u0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         b = c.bounds
         if not b.a_rest:
             return None
@@ -350,22 +388,22 @@ class Torque(TimeScaling):
 
     search: ClassVar[str] = "lines"
 
-    def interval(self, c):
+    def interval(self, c: Coefficients) -> tuple[np.ndarray, np.ndarray]:
         b = c.bounds
         return ratio_interval(b.t_lo_f, b.t_hi_f, c.Q2, c.D2)
 
-    def excess(self, c, u):
+    def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         b = c.bounds
         B = c.D2.shape[0]
         t = c.D2 * u[:, None] + c.Q2
         e = np.maximum(t - b.t_hi_f, b.t_lo_f - t) * b.t_iref_f
-        return e.reshape(B, -1, b.t_lo.size).max(axis=2)
+        return np.asarray(e.reshape(B, -1, b.t_lo.size).max(axis=2))
 
-    def excess_fn(self, c, rows):
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         r = slice(None) if rows is None else rows
         return ex.torque_fn(*c.torque_lines(r))
 
-    def margin(self, c, u):
+    def margin(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         b = c.bounds
         with np.errstate(invalid="ignore", over="ignore"):
             t = np.multiply(c.D2, u[:, None])  # (B, M) passes, in place
@@ -374,7 +412,7 @@ class Torque(TimeScaling):
             np.subtract(b.t_lo_f, t, out=t)
             np.fmax(e, t, out=e)
             e *= b.t_iref_f
-            return -e.max(axis=1)
+            return np.asarray(-e.max(axis=1))
 
 
 class Stability(TimeScaling):
@@ -387,31 +425,39 @@ class Stability(TimeScaling):
     search: ClassVar[str] = "quadratics"
     single: ClassVar[bool] = False
 
-    def enabled(self, c):
+    def enabled(self, c: Coefficients) -> bool:
         return c.H is not None
 
-    def windows(self, c):
+    def windows(
+        self, c: Coefficients
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]]:
         """(u windows (B, K, 2), the per-term sets of :func:`quadratic_sets`): for a polygon
         region each sample's edges give half-lines in u, so one window."""
+        if c.H is None:
+            raise ValueError("stability windows asked of coefficients without H (stability off)")
         H0, H2, H4 = (h.reshape(h.shape[0], -1) for h in c.H)
         sets = quadratic_sets(H4, H2, H0)
         return stability_windows(*sets)[0], sets
 
-    def excess(self, c, u):
+    def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         """(B, S) the largest excess of each sample (over the edges of a polygon region)."""
+        if c.H is None or c.H_scale is None:
+            raise ValueError("stability excess asked of coefficients without H (stability off)")
         H0, H2, H4 = c.H
         uu = u.reshape((-1,) + (1,) * (H0.ndim - 1))
         e = -(H0 + uu * (H2 + uu * H4)) / c.H_scale
-        return e if e.ndim == 2 else e.max(axis=2)
+        return e if e.ndim == 2 else np.asarray(e.max(axis=2))
 
-    def collocation_rows(self, robot, F, N) -> tuple[list, list[float], list[float]]:
+    def collocation_rows(
+        self, robot: RobotModel, F: Any, N: Any
+    ) -> tuple[list[Any], list[float], list[float]]:
         """The condition at one point of the collocation as rows (expressions, lo, hi), on the
         total force F and moment N about the MSP (3-vectors of numbers or CasADi symbols, P's
         axes, at the point's own speeds): the ellipse's H form of eq. (20) scaled by
         (a b M g)^2 and F_z / (M g) >= 0; for a polygon region each edge's G_i scaled by
         M g times the region's size (F_z >= 0 follows)."""
         mg = robot.total_mass * dynamics.G
-        edges = dynamics.polygon_edges(robot)
+        edges = polygon_edges(robot)
         if edges is None:
             a2, b2 = robot.zmp_a**2, robot.zmp_b**2
             H = (a2 * b2 * F[2] ** 2 - a2 * N[1] ** 2 - b2 * N[0] ** 2) / stability_scale(robot)
@@ -421,7 +467,7 @@ class Stability(TimeScaling):
                 for nx, ny, h in zip(edges.nx, edges.ny, edges.h, strict=True)]  # fmt: skip
         return rows, [0.0] * len(rows), [np.inf] * len(rows)
 
-    def excess_fn(self, c, rows):
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         r = slice(None) if rows is None else rows
         return ex.stability_fn(*c.stability_terms(r))
 
@@ -429,35 +475,43 @@ class Stability(TimeScaling):
 class EnergyPerTime(TimeScaling):
     """Problem 3's variant: E/T = e0 + e2 u + e4 u^2 <= et_max with e4 >= 0: one interval."""
 
-    def enabled(self, c):
+    def enabled(self, c: Coefficients) -> bool:
         return c.bounds.et_max is not None
 
-    def interval(self, c):
+    def interval(self, c: Coefficients) -> tuple[np.ndarray, np.ndarray]:
         et_max, E = c.bounds.et_max, c.E
         if et_max is None:
             B = c.D2.shape[0]
             return np.zeros(B), np.full(B, np.inf)
+        if E is None:
+            raise ValueError("E/T bounded (et_max) but no E coefficients given")
         fl, cp, _, _ = quadratic_sets(-E[:, 2], -E[:, 1], et_max - E[:, 0])
         return fl, cp
 
-    def excess(self, c, u):
+    def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         return self.excess_fn(c, None)(u[:, None])
 
-    def excess_fn(self, c, rows):
-        et_max = c.bounds.et_max
+    def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
+        et_max, E = c.bounds.et_max, c.E
+        if et_max is None or E is None:
+            raise ValueError("E/T excess asked without et_max or E coefficients (kind off)")
         r = slice(None) if rows is None else rows
-        e0, e2, e4 = (c.E[r][:, k, None] for k in range(3))
+        e0, e2, e4 = (E[r][:, k, None] for k in range(3))
         return lambda u: (e0 + u * (e2 + u * e4) - et_max) / et_max
 
-    def level_range(self, c, rows, v0, u0):
+    def level_range(
+        self, c: Coefficients, rows: np.ndarray, v0: np.ndarray, u0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray] | None:
         if c.bounds.et_max is None:
             return None
+        if c.E is None:
+            raise ValueError("E/T bounded (et_max) but no E coefficients given")
         e0, e2, e4 = c.E[rows].T
         fl, cp, _, _ = quadratic_sets(-e4, -e2, c.bounds.et_max * (1.0 + v0) - e0)
         return np.minimum(fl, u0), np.maximum(cp, u0)
 
 
-def stability_terms(coef) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def stability_terms(coef: Any) -> Terms:
     """The stability terms of dynamics coefficients (a
     :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` or anything with its fields): the
     ellipse's (H0, H2, H4) (B, S), or a polygon region's (G0, G2, 0) (B, S, k)."""
@@ -467,13 +521,13 @@ def stability_terms(coef) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return G0, coef.G2, np.broadcast_to(0.0, G0.shape)
 
 
-def stability_scale(robot) -> float:
+def stability_scale(robot: RobotModel) -> float:
     """The normaliser of the stability terms, so that their excess reads as -Phi: the ellipse's
     (a b M g)^2, a polygon region's M g times its size
     (:class:`~wmm_gym.model.stability_region.PolygonEdges`: the excess is then how far the ZMP
     is out over that size)."""
     mg = robot.total_mass * dynamics.G
-    edges = dynamics.polygon_edges(robot)
+    edges = polygon_edges(robot)
     if edges is None:
         return float((robot.zmp_a * robot.zmp_b * mg) ** 2)
     return float(mg * edges.scale)
@@ -525,4 +579,4 @@ def graded_cost(violations: dict[str, np.ndarray], time_violation: np.ndarray) -
     violations + the time-scaling kinds' joint violation + the duration violations."""
     geometric = sum(violations[k.name] for k in REGISTRY if k.grading == "geometric")
     duration = sum(violations[k.name] for k in REGISTRY if k.grading == "duration")
-    return INFEASIBLE_COST + GEOMETRIC_WEIGHT * geometric + time_violation + duration
+    return np.asarray(INFEASIBLE_COST + GEOMETRIC_WEIGHT * geometric + time_violation + duration)
