@@ -26,11 +26,14 @@ dynamics coefficients). The module-level functions (:func:`clip`, :func:`cost_po
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from wmm_gym.rpa.constraints import KINDS, TIME_SCALING, Bounds, Coefficients
+from wmm_gym.rpa.constraints import KINDS, TIME_SCALING, Bounds, Coefficients, Terms
 from wmm_gym.rpa.cost import CostPolynomial, j_of_u, optimum
 from wmm_gym.rpa.grading import LeastExcess, breakpoints
 from wmm_gym.rpa.windows import T_windows, clean, compact, interval_T
@@ -111,7 +114,8 @@ class ClipResult:
     def __getattr__(self, name: str) -> BoundReport:
         reports = self.__dict__.get("reports")
         if reports is not None and name in reports:
-            return reports[name]
+            report: BoundReport = reports[name]  # __dict__ holds the field as declared
+            return report
         raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def bound(self, kind: str) -> BoundReport:
@@ -135,7 +139,7 @@ class ClipResult:
 # Validation (the boundaries: Clipper's construction and the module-level functions)
 
 
-def _vector(name: str, value, n: int) -> np.ndarray:
+def _vector(name: str, value: ArrayLike, n: int) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != (n,):
         raise ValueError(f"{name} must have shape ({n},) (one per actuated joint), got {a.shape}")
@@ -144,10 +148,12 @@ def _vector(name: str, value, n: int) -> np.ndarray:
     return a
 
 
-def _bound_pair(name: str, lo, hi, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _bound_pair(
+    name: str, lo_in: ArrayLike, hi_in: ArrayLike, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Checked (lo, hi, ref) of one kind: ref = max(|lo|, |hi|) over finite ends, else 1."""
-    lo = _vector(f"limits.{name}_min", lo, n)
-    hi = _vector(f"limits.{name}_max", hi, n)
+    lo = _vector(f"limits.{name}_min", lo_in, n)
+    hi = _vector(f"limits.{name}_max", hi_in, n)
     bad = lo > hi
     if bad.any():
         i = int(np.argmax(bad))
@@ -161,8 +167,8 @@ def _bound_pair(name: str, lo, hi, n: int) -> tuple[np.ndarray, np.ndarray, np.n
     return lo, hi, ref
 
 
-def _grid(xi) -> np.ndarray:
-    xi = np.asarray(xi, dtype=float)
+def _grid(xi_in: ArrayLike) -> np.ndarray:
+    xi = np.asarray(xi_in, dtype=float)
     if xi.ndim != 1 or xi.size < 2:
         raise ValueError(f"xi must have shape (S,) with S >= 2, got {xi.shape}")
     if not np.isfinite(xi).all():
@@ -183,7 +189,7 @@ def _trapezoid_weights(xi: np.ndarray) -> np.ndarray:
     return w
 
 
-def _batch(name: str, value, shape: tuple[int, ...], what: str) -> np.ndarray:
+def _batch(name: str, value: ArrayLike, shape: tuple[int, ...], what: str) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     if a.shape != shape:
         raise ValueError(f"{name} must have shape {what} = {shape}, got {a.shape}")
@@ -198,7 +204,16 @@ def _batch(name: str, value, shape: tuple[int, ...], what: str) -> np.ndarray:
     return a
 
 
-def _check_arrays(S: int, n: int, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=None):
+def _check_arrays(
+    S: int,
+    n: int,
+    nu_xi: ArrayLike,
+    nu_xixi: ArrayLike,
+    D_tau: ArrayLike,
+    Q_tau: ArrayLike,
+    H: Sequence[ArrayLike] | None = None,
+    H_scale: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, Terms | None, ArrayLike | None]:
     """The arrays of a :class:`Clipper` call as checked floats (ValueError naming the array,
     its expected shape and the first bad index otherwise); H_scale as given (checked)."""
     D_tau = np.asarray(D_tau, dtype=float)
@@ -212,6 +227,7 @@ def _check_arrays(S: int, n: int, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=
     Q_tau = _batch("Q_tau", Q_tau, shape, what)
     nu_xi = _batch("nu_xi", nu_xi, shape, what)
     nu_xixi = _batch("nu_xixi", nu_xixi, shape, what)
+    checked: Terms | None = None
     if H is not None:
         if len(H) != 3:
             raise ValueError(f"H must be (H0, H2, H4) or None, got {len(H)} arrays")
@@ -221,15 +237,16 @@ def _check_arrays(S: int, n: int, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=
             what, hshape = "(B, S, k)", tuple(hshape)
         else:
             what, hshape = "(B, S)", shape[:2]
-        H = tuple(_batch(k, h, hshape, what) for k, h in zip(names, H, strict=True))
+        H0, H2, H4 = (_batch(k, h, hshape, what) for k, h in zip(names, H, strict=True))
+        checked = (H0, H2, H4)
         if H_scale is not None:
-            hs = _stability_scale(H, H_scale)
+            hs = _stability_scale(checked, H_scale)
             if not (np.isfinite(hs).all() and np.all(hs > 0.0)):
                 raise ValueError("H_scale must be finite and > 0")
-    return nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale
+    return nu_xi, nu_xixi, D_tau, Q_tau, checked, H_scale
 
 
-def _stability_scale(H, H_scale) -> np.ndarray:
+def _stability_scale(H: Terms, H_scale: ArrayLike | None) -> np.ndarray:
     """(B, S) (or (B, S, k) for a polygon region) normaliser of the stability excess: H_scale
     (scalar, (B,) or (B, S)) broadcast, or by default each candidate's largest |H0| (1 where
     H0 = 0)."""
@@ -310,7 +327,7 @@ class Clipper:
         kinks).
     """
 
-    def __init__(self, xi, limits: Limits, cost: Cost, checks: int = 0):
+    def __init__(self, xi: ArrayLike, limits: Limits, cost: Cost, checks: int = 0) -> None:
         self.xi = _grid(xi)
         if isinstance(checks, bool) or not isinstance(checks, (int, np.integer)) or checks < 0:
             raise ValueError(f"checks must be an integer >= 0, got {checks!r}")
@@ -332,17 +349,33 @@ class Clipper:
         """(B, 3) [e0, e2, e4] with E / T = e0 + e2 u + e4 u^2 (see :class:`CostPolynomial`)."""
         return self.cost.effort(D_tau, Q_tau)
 
-    def power_coefficients(self, nu_xi, D_tau, Q_tau) -> np.ndarray:
+    def power_coefficients(
+        self, nu_xi: np.ndarray, D_tau: np.ndarray, Q_tau: np.ndarray
+    ) -> np.ndarray:
         """(B, 3) [p2, p4, p6] with P / T = p2 u + p4 u^2 + p6 u^3."""
         return self.cost.power(nu_xi, D_tau, Q_tau)
 
-    def polynomial(self, nu_xi, D_tau, Q_tau, E=None) -> np.ndarray:
+    def polynomial(
+        self,
+        nu_xi: np.ndarray,
+        D_tau: np.ndarray,
+        Q_tau: np.ndarray,
+        E: np.ndarray | None = None,
+    ) -> np.ndarray:
         """(B, 4) [A0, A2, A4, A6] with J(T) = T (A0 + A2 u + A4 u^2 + A6 u^3), u = 1 / T^2."""
         return self.cost(nu_xi, D_tau, Q_tau, E=E)
 
     # -- clipping ------------------------------------------------------------------------------
 
-    def coefficients(self, nu_xi, nu_xixi, D_tau, Q_tau, H=None, H_scale=None) -> Coefficients:
+    def coefficients(
+        self,
+        nu_xi: np.ndarray,
+        nu_xixi: np.ndarray,
+        D_tau: np.ndarray,
+        Q_tau: np.ndarray,
+        H: Terms | None = None,
+        H_scale: ArrayLike | None = None,
+    ) -> Coefficients:
         """The batch's :class:`Coefficients` (arrays as for :meth:`__call__`, trusted), for the
         kinds of :data:`wmm_gym.rpa.constraints.TIME_SCALING`. Arrays of another number of
         samples than the clipper's S are accepted (e.g. a finer grid): the bounds are tiled to
@@ -356,7 +389,16 @@ class Clipper:
         hs = None if H is None else _stability_scale(H, H_scale)
         return Coefficients(bounds, nu_xi, nu_xixi, D2, Q2, E, H, hs)
 
-    def __call__(self, nu_xi, nu_xixi, D_tau, Q_tau, H=None, *, H_scale=None) -> ClipResult:
+    def __call__(
+        self,
+        nu_xi: np.ndarray,
+        nu_xixi: np.ndarray,
+        D_tau: np.ndarray,
+        Q_tau: np.ndarray,
+        H: Terms | None = None,
+        *,
+        H_scale: ArrayLike | None = None,
+    ) -> ClipResult:
         """Clip a batch of B candidates. The arrays are trusted (see the module docstring).
 
         Parameters
@@ -397,18 +439,23 @@ class Clipper:
             reports=reports,
         )
 
-    def _windows(self, c: Coefficients):
+    def _windows(
+        self, c: Coefficients
+    ) -> tuple[
+        dict[str, tuple[np.ndarray, np.ndarray]], dict[str, Any], dict[str, Any], np.ndarray
+    ]:
         """The kinds' admissible u: (raw {single kind: (lo, hi)} (B,) as the kind gives it, own
         {kind: cleaned (lo, hi) or windows (B, K, 2)}, sets {windowed kind: its per-sample sets,
         None when off}, the common windows (B, K, 2))."""
         B = c.D2.shape[0]
         raw = {k.name: k.interval(c) for k in TIME_SCALING if k.single}
-        own: dict = {k: clean(*v) for k, v in raw.items()}  # u intervals, nan where empty
+        # u intervals (lo, hi) nan where empty; windows (B, K, 2) for the windowed kinds
+        own: dict[str, Any] = {k: clean(*v) for k, v in raw.items()}
         uL = np.maximum.reduce([v[0] for v in own.values()])
         uU = np.minimum.reduce([v[1] for v in own.values()])
         uL, uU = clean(uL, uU)
         win_u = np.stack([uL, uU], axis=-1)[:, None, :]
-        sets = {}
+        sets: dict[str, Any] = {}  # a windowed kind's per-sample sets, or None
         for kind in TIME_SCALING:
             if kind.single:
                 continue
@@ -422,7 +469,15 @@ class Clipper:
                 sets[kind.name] = None
         return raw, own, sets, win_u
 
-    def _grade(self, c: Coefficients, raw, own, sets, feasible, u_opt):
+    def _grade(
+        self,
+        c: Coefficients,
+        raw: dict[str, tuple[np.ndarray, np.ndarray]],
+        own: dict[str, Any],
+        sets: dict[str, Any],
+        feasible: np.ndarray,
+        u_opt: np.ndarray,
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
         """({kind: (B,) violation}, (B,) total violation, (B,) u of the margins)."""
         B = feasible.shape[0]
         alone = {
@@ -449,7 +504,16 @@ class Clipper:
 
 
 def clip(
-    xi, nu_xi, nu_xixi, D_tau, Q_tau, limits: Limits, cost: Cost, H=None, *, H_scale=None
+    xi: ArrayLike,
+    nu_xi: ArrayLike,
+    nu_xixi: ArrayLike,
+    D_tau: ArrayLike,
+    Q_tau: ArrayLike,
+    limits: Limits,
+    cost: Cost,
+    H: Sequence[ArrayLike] | None = None,
+    *,
+    H_scale: ArrayLike | None = None,
 ) -> ClipResult:
     """Clip a batch of candidates: admissible T windows, optimal T and J (section 5.5).
 
@@ -458,13 +522,13 @@ def clip(
     (ValueError naming the array, its expected shape or its first NaN/inf index).
     """
     c = Clipper(xi, limits, cost)
-    nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale = _check_arrays(
-        c.S, c.n, nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale
-    )
-    return c(nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale=H_scale)
+    nx, nxx, Dt, Qt, Hc, hs = _check_arrays(c.S, c.n, nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale)
+    return c(nx, nxx, Dt, Qt, Hc, H_scale=hs)
 
 
-def cost_coefficients(xi, D_tau, Q_tau, cost: Cost, limits: Limits):
+def cost_coefficients(
+    xi: ArrayLike, D_tau: ArrayLike, Q_tau: ArrayLike, cost: Cost, limits: Limits
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Coefficients (C0, C2, C4), each (B,), of eq. (15): J = T (C0 + C2 / T^2 + C4 / T^4).
 
     Valid for beta = 0 only (ValueError otherwise; see :func:`cost_polynomial`). D_tau, Q_tau
@@ -478,7 +542,9 @@ def cost_coefficients(xi, D_tau, Q_tau, cost: Cost, limits: Limits):
     return A[:, 0], A[:, 1], A[:, 2]
 
 
-def cost_polynomial(xi, nu_xi, D_tau, Q_tau, cost: Cost, limits: Limits) -> np.ndarray:
+def cost_polynomial(
+    xi: ArrayLike, nu_xi: ArrayLike, D_tau: ArrayLike, Q_tau: ArrayLike, cost: Cost, limits: Limits
+) -> np.ndarray:
     """(B, 4) [A0, A2, A4, A6] with J(T) = A0 T + A2 / T + A4 / T^3 + A6 / T^5, eq. (7)."""
     c = Clipper(xi, limits, cost)
     D_tau = np.asarray(D_tau, dtype=float)
@@ -491,7 +557,15 @@ def cost_polynomial(xi, nu_xi, D_tau, Q_tau, cost: Cost, limits: Limits) -> np.n
     return c.polynomial(nu_xi, D_tau, Q_tau)
 
 
-def j_of_T(T, xi, nu_xi, D_tau, Q_tau, cost: Cost, limits: Limits) -> np.ndarray:
+def j_of_T(
+    T: ArrayLike,
+    xi: ArrayLike,
+    nu_xi: ArrayLike,
+    D_tau: ArrayLike,
+    Q_tau: ArrayLike,
+    cost: Cost,
+    limits: Limits,
+) -> np.ndarray:
     """Cost J, eq. (7), at travel times T ((B,) or (B, m), s) of the B candidates; same shape."""
     A = cost_polynomial(xi, nu_xi, D_tau, Q_tau, cost, limits)
     T = np.asarray(T, dtype=float)

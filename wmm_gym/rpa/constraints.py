@@ -111,6 +111,8 @@ class Bounds:
 Terms = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Three arrays of one shape: (H0, H2, H4), or torque lines (Dn, Qh, Ql)."""
 Rows = slice | np.ndarray
+QuadraticSets = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
+"""(floor, cap, band_lo, band_hi) of :func:`~wmm_gym.rpa.windows.quadratic_sets`."""
 """Rows of a batch: an index array, or ``slice(None)`` for all."""
 
 
@@ -288,6 +290,10 @@ class TimeScaling(Constraint):
     def excess(self, c: Coefficients, u: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
+    def windows(self, c: Coefficients) -> tuple[np.ndarray, QuadraticSets]:
+        """(u windows (B, K, 2), the per-term sets): the kinds with ``single = False``."""
+        raise NotImplementedError
+
     def excess_fn(self, c: Coefficients, rows: np.ndarray | None) -> ExcessFn:
         """f(u (R, m)) -> (R, m): the largest excess of the rows (R,) (None: all) at u."""
         raise NotImplementedError
@@ -428,9 +434,7 @@ class Stability(TimeScaling):
     def enabled(self, c: Coefficients) -> bool:
         return c.H is not None
 
-    def windows(
-        self, c: Coefficients
-    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]]:
+    def windows(self, c: Coefficients) -> tuple[np.ndarray, QuadraticSets]:
         """(u windows (B, K, 2), the per-term sets of :func:`quadratic_sets`): for a polygon
         region each sample's edges give half-lines in u, so one window."""
         if c.H is None:
