@@ -33,8 +33,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from wmm_gym.rpa.constraints import KINDS, TIME_SCALING, Bounds, Coefficients, Terms
+from wmm_gym.rpa.constraints import KINDS, TIME_SCALING, Bounds, Coefficients
 from wmm_gym.rpa.cost import CostPolynomial, j_of_u, optimum
+from wmm_gym.rpa.excess import Terms
 from wmm_gym.rpa.grading import LeastExcess, breakpoints
 from wmm_gym.rpa.windows import T_windows, clean, compact, interval_T
 from wmm_gym.tasks.problem import Cost, Limits

@@ -42,7 +42,7 @@ import numpy as np
 from wmm_gym.model import dynamics
 from wmm_gym.model.stability_region import polygon_edges
 from wmm_gym.rpa import excess as ex
-from wmm_gym.rpa.excess import ExcessFn
+from wmm_gym.rpa.excess import ExcessFn, Terms
 from wmm_gym.rpa.windows import (
     extremes,
     quadratic_sets,
@@ -108,8 +108,6 @@ class Bounds:
         put(self, "t_iref_f", np.tile(1.0 / self.t_ref, S))
 
 
-Terms = tuple[np.ndarray, np.ndarray, np.ndarray]
-"""Three arrays of one shape: (H0, H2, H4), or torque lines (Dn, Qh, Ql)."""
 Rows = slice | np.ndarray
 QuadraticSets = tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]
 """(floor, cap, band_lo, band_hi) of :func:`~wmm_gym.rpa.windows.quadratic_sets`."""

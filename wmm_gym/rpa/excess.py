@@ -17,6 +17,8 @@ from wmm_gym.rpa.windows import ratio_interval
 
 ExcessFn = Callable[[np.ndarray], np.ndarray]
 """f(u (R, m)) -> (R, m): a largest excess as a function of u."""
+Terms = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Three arrays of one shape: stability terms (H0, H2, H4) or torque lines (Dn, Qh, Ql)."""
 
 _SHORT = 8  # up to this many terms, excess functions loop over them
 
@@ -95,7 +97,7 @@ def by_count(
 
 def prune_quadratics(
     H0: np.ndarray, H2: np.ndarray, H4: np.ndarray, a: np.ndarray, b: np.ndarray
-) -> list[np.ndarray]:
+) -> Terms:
     """The samples (R, S') whose excess -(H0 + H2 u + H4 u^2) can be the largest somewhere in
     [a, b] (R,), as in :func:`prune_lines` (the extremes of a quadratic on an interval are at
     its ends or at its vertex); padded with samples that never are (H0 = inf)."""
@@ -110,7 +112,8 @@ def prune_quadratics(
     hi = np.maximum(np.maximum(fa, fb), fv)
     LB = np.maximum(lo.max(axis=1, keepdims=True), 0.0)
     keep = hi >= LB
-    return gather(keep, (H0, np.inf), (H2, 0.0), (H4, 0.0))
+    h0, h2, h4 = gather(keep, (H0, np.inf), (H2, 0.0), (H4, 0.0))
+    return h0, h2, h4
 
 
 def gather(keep: np.ndarray, *arrays: tuple[np.ndarray, float]) -> list[np.ndarray]:
@@ -200,7 +203,7 @@ def torque_range(
 
 def prune_lines(
     Dn: np.ndarray, Qh: np.ndarray, Ql: np.ndarray, ua: np.ndarray, ub: np.ndarray
-) -> list[np.ndarray]:
+) -> Terms:
     """The torque lines (R, K') that can be the largest excess somewhere in [ua, ub] (R,).
 
     A line whose largest value on the range is below LB, the largest over all lines of their
@@ -214,4 +217,5 @@ def prune_lines(
     np.add(Qh, mx, out=least)
     np.subtract(Ql, mn, out=mn)
     keep = np.maximum(least, mn, out=least) >= LB  # each column's largest vs LB
-    return gather(keep, (Dn, 0.0), (Qh, -np.inf), (Ql, -np.inf))
+    dn, qh, ql = gather(keep, (Dn, 0.0), (Qh, -np.inf), (Ql, -np.inf))
+    return dn, qh, ql

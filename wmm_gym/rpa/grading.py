@@ -21,26 +21,33 @@ The search handles the kinds by their ``search`` attribute: any number of ``"gri
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import numpy as np
 
 from wmm_gym.rpa import excess as ex
-from wmm_gym.rpa.constraints import Coefficients, TimeScaling
+from wmm_gym.rpa.constraints import Coefficients, QuadraticSets, TimeScaling
+from wmm_gym.rpa.excess import ExcessFn, Terms
 from wmm_gym.rpa.windows import quadratic_sets, stability_windows
 
 _GRID = 17  # log-spaced grid points of the violation search
 _DENSE = 33  # points of each zoom level of the violation search
 _ZOOM_LEVELS = 6  # zoom levels (each divides the range by 16)
-_ERRS = dict(invalid="ignore", over="ignore", divide="ignore")
 
 
-def _clipped(fns: dict, u: np.ndarray) -> dict[str, np.ndarray]:
+def _quiet() -> np.errstate:
+    """Floating-point errors ignored: inf and nan are the searches' sentinels."""
+    return np.errstate(invalid="ignore", over="ignore", divide="ignore")
+
+
+def _clipped(fns: dict[str, ExcessFn], u: np.ndarray) -> dict[str, np.ndarray]:
     """{kind: max(f(u), 0)} for the functions of fns at u (R, m)."""
-    with np.errstate(**_ERRS):
+    with _quiet():
         return {k: np.maximum(f(u), 0.0) for k, f in fns.items()}
 
 
 def _largest(values: dict[str, np.ndarray]) -> np.ndarray:
-    return np.max(np.stack(list(values.values())), axis=0)
+    return np.asarray(np.max(np.stack(list(values.values())), axis=0))
 
 
 class Restricted:
@@ -52,10 +59,12 @@ class Restricted:
     so each call prunes further. Calling it with (a, b) (R,) gives the function of :func:`zoom`.
     """
 
-    def __init__(self, fixed: dict, terms=None, lines=None):
+    def __init__(
+        self, fixed: dict[str, ExcessFn], terms: Terms | None = None, lines: Terms | None = None
+    ):
         self.fixed, self.terms, self.lines = fixed, terms, lines
 
-    def functions(self, a: np.ndarray, b: np.ndarray) -> dict:
+    def functions(self, a: np.ndarray, b: np.ndarray) -> dict[str, ExcessFn]:
         """{kind: f(u (R, m)) -> (R, m)} valid on [a, b] (R,)."""
         out = dict(self.fixed)
         if self.terms is not None:
@@ -66,18 +75,23 @@ class Restricted:
             out["torque"] = ex.torque_fn(*self.lines)
         return out
 
-    def __call__(self, a: np.ndarray, b: np.ndarray):
+    def __call__(self, a: np.ndarray, b: np.ndarray) -> ExcessFn:
         fns = list(self.functions(a, b).values())
 
-        def largest(u):
-            with np.errstate(**_ERRS):
-                return np.max([np.maximum(f(u), 0.0) for f in fns], axis=0)
+        def largest(u: np.ndarray) -> np.ndarray:
+            with _quiet():
+                return np.asarray(np.max([np.maximum(f(u), 0.0) for f in fns], axis=0))
 
         return largest
 
 
-def _subset(arrays, rows):
-    return None if arrays is None else [x[rows] for x in arrays]
+def _rows_of(arrays: Terms, rows: np.ndarray) -> Terms:
+    a, b, c = (x[rows] for x in arrays)
+    return a, b, c
+
+
+def _subset(arrays: Terms | None, rows: np.ndarray) -> Terms | None:
+    return None if arrays is None else _rows_of(arrays, rows)
 
 
 class LeastExcess:
@@ -102,7 +116,15 @@ class LeastExcess:
     (the torque's, convex in u, by bisection).
     """
 
-    def __init__(self, coefs: Coefficients, kinds, rows, pts, lin_lo, lin_hi):
+    def __init__(
+        self,
+        coefs: Coefficients,
+        kinds: Sequence[TimeScaling],
+        rows: np.ndarray,
+        pts: np.ndarray,
+        lin_lo: np.ndarray,
+        lin_hi: np.ndarray,
+    ):
         on = [k for k in kinds if k.enabled(coefs)]
         self.kinds: tuple[TimeScaling, ...] = tuple(kinds)
         self.grid_kinds = [k for k in on if k.search == "grid"]
@@ -116,19 +138,27 @@ class LeastExcess:
         self.hi = np.where(none, 1e6, hi) * 10.0
         self.extra = np.where(good, pts, 0.0)
         self.lin_lo, self.lin_hi = lin_lo, lin_hi
+        self.terms: Terms | None = None  # the stability terms of the rows, when it is on
 
-    def _fixed(self, rows) -> dict:
+    def _stability_terms(self) -> Terms:
+        if self.terms is None:
+            raise ValueError("LeastExcess: stability terms used with stability off")
+        return self.terms
+
+    def _fixed(self, rows: np.ndarray) -> dict[str, ExcessFn]:
         """{kind: f(u)} of the grid kinds on the batch rows ``rows``."""
         return {k.name: k.excess_fn(self.c, rows) for k in self.grid_kinds}
 
-    def __call__(self, alone: dict[str, np.ndarray]):
+    def __call__(
+        self, alone: dict[str, np.ndarray]
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, tuple[np.ndarray, np.ndarray]]]:
         """(violation (R,), its u (R,), {kind: (rows infeasible for that kind alone, violation)})
         given ``alone`` {kind: (B,) bool, the kind admits some T alone}."""
         firsts = self._wide()
         self._first_level(firsts)
         self._level_set()
         v, u = self._total()
-        per_kind = {}
+        per_kind: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for kind in self.kinds:
             sub = np.nonzero(~alone[kind.name][self.rows])[0]
             if sub.size:
@@ -144,18 +174,18 @@ class LeastExcess:
         firsts = [np.zeros(R), self.grid0[ar, np.argmin(_largest(self.ex0), axis=1)]]
         self.terms = None
         if self.stable:
-            self.terms = self.c.stability_terms(self.rows)
-            v_s = np.maximum(-self.terms[0].min(axis=1), 0.0)  # the excess at u = 0
+            self.terms = terms = self.c.stability_terms(self.rows)
+            v_s = np.maximum(-terms[0].min(axis=1), 0.0)  # the excess at u = 0
             self.grid_s, self.ex_s, _ = stability_grid(
-                self.terms, v_s, np.zeros(R), self.lo, self.hi, self.extra
+                terms, v_s, np.zeros(R), self.lo, self.hi, self.extra
             )
             firsts.append(self.grid_s[ar, np.argmin(self.ex_s, axis=1)])
         return firsts
 
-    def _first_level(self, firsts) -> None:
+    def _first_level(self, firsts: list[np.ndarray]) -> None:
         """Step (2): v0, u0 (R,), with the torque excess at the first points."""
         lo, hi, lin_lo, lin_hi = self.lo, self.hi, self.lin_lo, self.lin_hi
-        with np.errstate(**_ERRS):
+        with _quiet():
             gap = np.sqrt(lin_lo * lin_hi)
         u_mid = np.where(np.isfinite(gap) & (gap > 0.0), gap, np.sqrt(lo * hi))
         u_mid = np.where(np.isfinite(lin_hi) & (lin_hi > 0.0) & (lin_lo <= lin_hi), lin_hi, u_mid)
@@ -165,7 +195,7 @@ class LeastExcess:
         self.t_first = np.stack([ex.torque_at(*self.lines, first[:, j]) for j in cols], 1)
         fixed = self._fixed(self.rows)
         if self.stable:
-            fixed["stability"] = ex.stability_fn(*self.terms)
+            fixed["stability"] = ex.stability_fn(*self._stability_terms())
         v_first = np.maximum(_largest(_clipped(fixed, first)), np.maximum(self.t_first, 0.0))
         ar, k0 = np.arange(self.R), np.argmin(v_first, axis=1)
         self.v0, self.u0 = v_first[ar, k0], first[ar, k0]
@@ -179,13 +209,13 @@ class LeastExcess:
             if rng is not None:
                 ua, ub = np.maximum(ua, rng[0]), np.minimum(ub, rng[1])
         if self.stable:
-            sa, sb = stability_range(self.terms, v0, u0)
+            sa, sb = stability_range(self._stability_terms(), v0, u0)
             ua, ub = np.maximum(ua, sa), np.minimum(ub, sb)
         self.ua = ua
         self.ub = ub = np.maximum(ub, ua + 1e-12 * self.hi)  # the level set may be u0 alone
         self.kept_lines = ex.prune_lines(*self.lines, ua, ub)
 
-    def _total(self):
+    def _total(self) -> tuple[np.ndarray, np.ndarray]:
         """Step (4): the least of the largest excess of all kinds, and where: (v, u) (R,)."""
         ar = np.arange(self.R)
         grid = range_grid(
@@ -198,10 +228,10 @@ class LeastExcess:
         v_tot = _largest(ex_all)
         lines, rows = self.kept_lines, self.rows
 
-        def make(sub):
-            return Restricted(self._fixed(rows[sub]), _subset(kept, sub), _subset(lines, sub))
+        def make(sub: np.ndarray) -> Restricted:
+            return Restricted(self._fixed(rows[sub]), _subset(kept, sub), _rows_of(lines, sub))
 
-        binding = None
+        binding: np.ndarray | None = None
         if self.stable:  # two starts where stability binds at the best grid point
             kb = np.argmin(v_tot, axis=1)
             binding = ex_all["stability"][ar, kb] >= v_tot[ar, kb]
@@ -213,34 +243,44 @@ class LeastExcess:
         if kind.search == "lines":  # convex in u: bisection on its level set
             j = np.argmin(self.t_first[sub], axis=1)
             v0t, u0t = np.maximum(self.t_first[sub][i, j], 0.0), self.first[sub][i, j]
-            sub_lines = [x[sub] for x in self.lines]
+            sub_lines = _rows_of(self.lines, sub)
             ta, tb = ex.torque_range(*sub_lines, v0t, u0t, self.hi[sub])
             if np.all((ta >= self.ua[sub]) & (tb <= self.ub[sub])):
                 # lines pruned on [ua, ub] serve on any sub-range
-                return ex.lines_min(*_subset(self.kept_lines, sub), ta, tb)
+                return ex.lines_min(*_rows_of(self.kept_lines, sub), ta, tb)
             return ex.lines_min(*ex.prune_lines(*sub_lines, ta, tb), ta, tb)
         if kind.search == "quadratics":  # on its level set at its best so far
             j = np.argmin(self.ex_s[sub], axis=1)
             v0s, u0s = self.ex_s[sub][i, j], self.grid_s[sub][i, j]
             g_sub, ex_sub, kept = stability_grid(
-                _subset(self.terms, sub), v0s, u0s, self.lo[sub], self.hi[sub], self.extra[sub]
+                _rows_of(self._stability_terms(), sub),
+                v0s,
+                u0s,
+                self.lo[sub],
+                self.hi[sub],
+                self.extra[sub],
             )
 
-            def make(s):
-                return Restricted({}, _subset(kept, s))
+            def make(s: np.ndarray) -> Restricted:
+                return Restricted({}, _rows_of(kept, s))
 
             vk, _ = refine(g_sub, ex_sub, make, np.ones(sub.size, dtype=bool))
             return vk
         g_sub, ex_sub = self.grid0[sub], self.ex0[kind.name][sub]
 
-        def make_grid(s):
+        def make_grid(s: np.ndarray) -> Restricted:
             return Restricted({kind.name: kind.excess_fn(self.c, rows[s])})
 
         vk, _ = refine(g_sub, ex_sub, make_grid, np.zeros(sub.size, dtype=bool))
         return vk
 
 
-def breakpoints(raw: dict, stab_u, st_sets, bad):
+def breakpoints(
+    raw: dict[str, tuple[np.ndarray, np.ndarray]],
+    stab_u: np.ndarray,
+    st_sets: QuadraticSets | None,
+    bad: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For the rows bad: (pts (R, m), lin_lo, lin_hi (R,)) of :class:`LeastExcess` from the
     one-interval kinds' raw u intervals {kind: (lo, hi)}, the stability windows (B, K, 2) and
     per-sample sets (or None)."""
@@ -270,7 +310,12 @@ def log_grid(lo: np.ndarray, hi: np.ndarray, extra: np.ndarray) -> np.ndarray:
     return grid
 
 
-def refine(grid, values, make_fun, second=None):
+def refine(
+    grid: np.ndarray,
+    values: np.ndarray,
+    make_fun: Callable[[np.ndarray], Restricted],
+    second: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Refine the least of values (R, G) on grid (R, G): zoom (:func:`zoom`) on the two cells on
     each side of the best grid point, and, for the rows where second (R,) is True, of the best
     other local minimum three cells or more away. make_fun(rows) gives, for those rows, the
@@ -305,7 +350,14 @@ def refine(grid, values, make_fun, second=None):
     return best_v, best_u
 
 
-def stability_grid(terms, v0, u0, lo, hi, extra):
+def stability_grid(
+    terms: Terms,
+    v0: np.ndarray,
+    u0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    extra: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, Terms]:
     """(grid (R, G), stability excess on it (R, G), the samples that matter there (R, S'))
     on the hull of the u where the stability excess is <= v0 (R,) (attained at u0), capped at
     hi."""
@@ -319,7 +371,7 @@ def stability_grid(terms, v0, u0, lo, hi, extra):
     return grid, values, kept
 
 
-def range_grid(lo, ua, ub, extra):
+def range_grid(lo: np.ndarray, ua: np.ndarray, ub: np.ndarray, extra: np.ndarray) -> np.ndarray:
     """(R, G) grid on [ua, ub] (R,): log_grid from max(lo, ua) up, its u = 0 moved to ua, and
     the extra points clipped into the range."""
     pts = np.clip(np.concatenate([extra, ua[:, None]], axis=1), ua[:, None], ub[:, None])
@@ -328,7 +380,7 @@ def range_grid(lo, ua, ub, extra):
     return grid
 
 
-def stability_range(terms, v0, u0):
+def stability_range(terms: Terms, v0: np.ndarray, u0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(a, b) (R,): the hull of the u where the stability excess (terms (H0, H2, H4) (R, S),
     normalised) is <= v0 (R,), i.e. the windows of H0 + v0 + H2 u + H4 u^2 >= 0; it holds u0."""
     H0, H2, H4 = terms
@@ -339,7 +391,9 @@ def stability_range(terms, v0, u0):
     return np.minimum(a, u0), np.maximum(b, u0)
 
 
-def zoom(specialise, a: np.ndarray, b: np.ndarray):
+def zoom(
+    specialise: Callable[[np.ndarray, np.ndarray], ExcessFn], a: np.ndarray, b: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Least on [a, b] (R,) of a function of u: _ZOOM_LEVELS times, a uniform grid of _DENSE
     points and the two cells around its best point as the next range (each level divides the
     range by (_DENSE - 1) / 2). specialise(a, b) gives the function ((R, m) -> (R, m)) valid on
@@ -347,16 +401,19 @@ def zoom(specialise, a: np.ndarray, b: np.ndarray):
     Returns (u, value) (R,) of the best point seen."""
     t = np.linspace(0.0, 1.0, _DENSE)
     i = np.arange(a.size)
-    best_u = best_v = None
+    best_u: np.ndarray | None = None
+    best_v: np.ndarray | None = None
     for _ in range(_ZOOM_LEVELS):
         g = a[:, None] + (b - a)[:, None] * t
         v = specialise(a, b)(g)
         j = np.argmin(v, axis=1)
         u_j, v_j = g[i, j], v[i, j]
-        if best_v is None:
+        if best_u is None or best_v is None:
             best_u, best_v = u_j, v_j
         else:
             better = v_j < best_v
             best_u, best_v = np.where(better, u_j, best_u), np.where(better, v_j, best_v)
         a, b = g[i, np.maximum(j - 1, 0)], g[i, np.minimum(j + 1, _DENSE - 1)]
+    if best_u is None or best_v is None:
+        raise ValueError("zoom: no zoom level (_ZOOM_LEVELS < 1)")
     return best_u, best_v
