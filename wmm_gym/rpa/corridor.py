@@ -90,7 +90,13 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
 
 
 # -- decimation and initial guess -------------------------------------------------------------
-def _control_points(par: Parametrisation, platform_nodes, arm_nodes, goal_q, ee) -> ControlPoints:
+def _control_points(
+    par: Parametrisation,
+    platform_nodes: np.ndarray,
+    arm_nodes: np.ndarray,
+    goal_q: np.ndarray,
+    ee: np.ndarray,
+) -> ControlPoints:
     """Control points (B = len(arm_nodes)) with the default motion, to encode."""
     B = len(arm_nodes)
     plat = np.zeros((B, par.np_ + 4, 2))
@@ -130,7 +136,9 @@ def _reference_x(
     if arm_path is None:
         arm_path = np.stack([par.start[3:], goal_q[3:]])
     nodes = _along(np.asarray(arm_path, dtype=float), par.arm.greville[1:-1])
-    return par.encode(_control_points(par, par.centres[None], nodes[None], goal_q, ee))[0]
+    return np.asarray(
+        par.encode(_control_points(par, par.centres[None], nodes[None], goal_q, ee))[0]
+    )
 
 
 def decimate(
@@ -222,7 +230,7 @@ def _fitted_nodes(par: Parametrisation, ms: np.ndarray, goal_q: np.ndarray) -> n
     ])  # fmt: skip
     rhs = target - N[:, [0, 1, n - 2, n - 1]] @ fixed
     nodes = np.linalg.lstsq(N[:, 2:-2], rhs, rcond=None)[0]
-    return np.clip(nodes, par.box_lo, par.box_hi)
+    return np.asarray(np.clip(nodes, par.box_lo, par.box_hi))
 
 
 def _along_arclength(points: np.ndarray, fractions: np.ndarray) -> np.ndarray:
@@ -278,7 +286,7 @@ def initial_guess(
     X = np.clip(X, -1.0, 1.0)
     ok = np.asarray(is_free(par.profiles(X).q), dtype=bool)
     if ok.any():
-        return X[int(np.argmax(ok))]
+        return np.asarray(X[int(np.argmax(ok))])
     L = par.layout
     for k in range(random_batches):
         Xr = np.repeat(X[:1], batch, axis=0)
@@ -289,7 +297,7 @@ def initial_guess(
         Xr = np.clip(Xr, -1.0, 1.0)
         ok = np.asarray(is_free(par.profiles(Xr).q), dtype=bool)
         if ok.any():
-            return Xr[int(np.argmax(ok))]
+            return np.asarray(Xr[int(np.argmax(ok))])
     raise FileFormatError(  # the problem file's fault: the message says what to change
         f"{_where(problem)}: no collision-free initial guess in "
         f"{len(X) + random_batches * batch} candidates; give 'milestones' in the problem file, "
