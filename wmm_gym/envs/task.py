@@ -89,13 +89,6 @@ def observation_fields(
     return out
 
 
-def observation_size(
-    robot: RobotModel, max_obstacles: int = MAX_OBSTACLES, nodes: int = 0, dim: int = 0
-) -> int:
-    """Length of the observation vector for ``robot`` (and a plan of ``nodes``, ``dim``)."""
-    return observation_fields(robot, max_obstacles, nodes, dim)["initial_guess"].stop
-
-
 def _obstacle_vertices(ob) -> np.ndarray:
     """(MAX_VERTICES, 2) vertices (m, world) describing an obstacle's footprint: a polygon's own
     (padded by repeating the last), its bounding box if it has more than MAX_VERTICES, or the

@@ -76,12 +76,6 @@ def mass_matrix_and_bias(robot: RobotModel, q: np.ndarray, nu: np.ndarray):
     return (tau[1:] - h).T, h
 
 
-def forward_dynamics(robot: RobotModel, q: np.ndarray, nu: np.ndarray, tau: np.ndarray):
-    """nudot (n,) under torques tau (n,) at state (q, nu)."""
-    M, h = mass_matrix_and_bias(robot, q, nu)
-    return np.linalg.solve(M, tau - h)
-
-
 @dataclass(frozen=True)
 class Rollout:
     """A rollout: ``t`` (M,), ``q`` (M, 3 + na) simulated, ``deviation`` (M,) the largest

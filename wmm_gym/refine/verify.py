@@ -13,7 +13,9 @@ refinement's own numbers:
   samples) and the platform's lateral velocity zero (rolling without slip);
 - no contact: :func:`wmm_gym.geometry.collision.collision_margins` on the samples (obstacles,
   floor, self; rigorous between samples);
-- start and goal reached, at rest at both ends, and gravity's torques there within the bounds;
+- start and goal reached, at rest at both ends ("end_speed"), and gravity's torques there within the
+  bounds ("rest", as in the constraint registry); "joint" is the slack to the joint bounds over
+  their span, as in the registry;
 - a forward simulation of the torques (:func:`~wmm_gym.refine.forward.rollout`), stabilised by
   a joint-space PD of ``FEEDBACK`` rad/s (an open-loop platform drifts with the distance
   travelled, whatever the torques' accuracy), stays within ``forward_tol`` (m or rad) of the
@@ -180,7 +182,10 @@ def verify(
     if problem.stability:
         marg["stability"] = float(np.min(coef.phi(1.0)[0])) - phi_tol
     qa = m.q[:, 3:]
-    marg["joint"] = float(np.min(np.minimum(qa - lim.qa_min, lim.qa_max - qa))) + 1e-9
+    # the registry's meaning: the least slack to the joint bounds over the range's span
+    span = np.maximum(lim.qa_max - lim.qa_min, 1e-9)
+    slack = np.minimum(qa - lim.qa_min, lim.qa_max - qa) / span
+    marg["joint"] = float(np.min(slack, initial=np.inf)) + 1e-9
     lateral = -m.qd[:, 0] * np.sin(m.q[:, 2]) + m.qd[:, 1] * np.cos(m.q[:, 2])
     marg["nonholonomic"] = 1e-4 - float(np.max(np.abs(lateral)))
     marg["consistency"] = 1e-3 - _consistency(m)
@@ -191,9 +196,9 @@ def verify(
     d0[2] = _wrap(d0[2])
     marg["start"] = 1e-6 - float(np.max(np.abs(d0)))
     marg["goal"] = 1e-6 - _goal_error(problem, m.q[-1], goal_q)
-    marg["rest"] = 1e-6 - float(max(np.max(np.abs(m.qd[0])), np.max(np.abs(m.qd[-1]))))
+    marg["end_speed"] = 1e-6 - float(max(np.max(np.abs(m.qd[0])), np.max(np.abs(m.qd[-1]))))
     grav = dynamics.static_torques(robot, m.q[[0, -1]])
-    marg["rest_torque"] = _rel_margin(grav, lim.tau_min, lim.tau_max, 0.0)
+    marg["rest"] = _rel_margin(grav, lim.tau_min, lim.tau_max, 0.0)  # as the registry's "rest"
     if problem.cost.et_max is not None:
         marg["et"] = 1.0 - motion_cost(problem, m)[1] / problem.cost.et_max
     dev = share = float("nan")

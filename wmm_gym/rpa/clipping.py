@@ -350,12 +350,6 @@ class Clipper:
         """(B, 3) [e0, e2, e4] with E / T = e0 + e2 u + e4 u^2 (see :class:`CostPolynomial`)."""
         return self.cost.effort(D_tau, Q_tau)
 
-    def power_coefficients(
-        self, nu_xi: np.ndarray, D_tau: np.ndarray, Q_tau: np.ndarray
-    ) -> np.ndarray:
-        """(B, 3) [p2, p4, p6] with P / T = p2 u + p4 u^2 + p6 u^3."""
-        return self.cost.power(nu_xi, D_tau, Q_tau)
-
     def polynomial(
         self,
         nu_xi: np.ndarray,
