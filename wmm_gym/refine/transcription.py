@@ -63,7 +63,19 @@ from wmm_gym.geometry import collision
 from wmm_gym.geometry.collision import capsule_endpoints
 from wmm_gym.model import dynamics
 from wmm_gym.refine import symbolic
-from wmm_gym.refine.types import Motion
+from wmm_gym.refine.intervals import (  # noqa: F401 - the mesh's names, used with the NLP's
+    _BERN,
+    _GL5,
+    _INNER,
+    _POINTS,
+    _dense_motion,
+    _hermite,
+    _lagrange,
+    _quadratic_states,
+    _states_of_motion,
+    next_points,
+    uniform_mesh,
+)
 from wmm_gym.tasks.problem import Problem
 
 __all__: list[str] = []  # the transcription is internal to the collocation
@@ -79,71 +91,8 @@ _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 #: to -5e-4 inside intervals where the ZMP bound held at all five points, -1.2e-4 with it;
 #: 1e-3 left -5e-5 but led p5a's first mesh to a worse optimum, 5.21 s against 4.83 s)
 _BEND = 1e-4
-_INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
-_POINTS = 1 + len(_INNER)
 _ALWAYS = -1  # row group of the path rows never dropped
 
-
-def _hermite(sg: float) -> tuple[float, float, float, float]:
-    """Cubic Hermite basis (h00, h10, h01, h11) at s in [0, 1]."""
-    return (
-        2 * sg**3 - 3 * sg**2 + 1,
-        sg**3 - 2 * sg**2 + sg,
-        -2 * sg**3 + 3 * sg**2,
-        sg**3 - sg**2,
-    )
-
-
-def _bernstein_from_values() -> np.ndarray:
-    """(5, 5) matrix taking a quartic's values at s = 0, 1/4, 1/2, 3/4, 1 to its Bernstein
-    coefficients."""
-    sg = np.linspace(0.0, 1.0, 5)
-    B = np.stack([math.comb(4, j) * sg**j * (1 - sg) ** (4 - j) for j in range(5)], 1)
-    return np.linalg.inv(B)
-
-
-_BERN = _bernstein_from_values()
-_GL5 = tuple(np.asarray(a) / 2 for a in np.polynomial.legendre.leggauss(5))
-_GL5 = (_GL5[0] + 0.5, _GL5[1])  # nodes on [0, 1], weights summing to 1
-
-
-def _lagrange(sg):
-    """The quadratic controls' basis on an interval (node k, midpoint, node k + 1) at s, with
-    its first and second integrals from 0: (l, I1, I2), three values each."""
-    l_ = ((1 - sg) * (1 - 2 * sg), 4 * sg * (1 - sg), sg * (2 * sg - 1))
-    i1 = (sg - 1.5 * sg**2 + 2 * sg**3 / 3, 2 * sg**2 - 4 * sg**3 / 3, -(sg**2) / 2 + 2 * sg**3 / 3)
-    i2 = (sg**2 / 2 - sg**3 / 2 + sg**4 / 6, 2 * sg**3 / 3 - sg**4 / 3, -(sg**3) / 6 + sg**4 / 6)
-    return l_, i1, i2
-
-
-def _quadratic_states(Zk, Ak, Am, Ak1, h, sg, nq, rows=None):
-    """Rates (v, w, qa_dot) and angles (theta, qa) at s of every interval, exact for controls
-    quadratic through (Ak, Am, Ak1); ``h`` the intervals' lengths broadcast to the controls'
-    rows. ``rows``: only the first so many controls (v_dot, w_dot: 2)."""
-    n = Ak.shape[0] if rows is None else rows
-    _, i1, i2 = _lagrange(sg)
-    r0 = Zk[nq : nq + n, :]
-    rates = r0 + h[:n, :] * sum(c * a[:n, :] for c, a in zip(i1, (Ak, Am, Ak1), strict=True))
-    ang0 = Zk[2 : 2 + n - 1, :]
-    acc2 = sum(c * a[1:n, :] for c, a in zip(i2, (Ak, Am, Ak1), strict=True))
-    angles = ang0 + h[1:n, :] * r0[1:, :] * sg + h[1:n, :] ** 2 * acc2
-    return rates, angles
-
-
-def uniform_mesh(N: int) -> np.ndarray:
-    """The nodes of N equal intervals as fractions of T (N + 1,)."""
-    return np.linspace(0.0, 1.0, int(N) + 1)
-
-
-def next_points(N: int) -> tuple[np.ndarray, np.ndarray]:
-    """(cur, nxt): the index of every point of a mesh of N intervals in the transcription's
-    order (nodes 0..N, then the points at 1/4, 1/2, 3/4 of every interval) but the last node,
-    and of the point after it in time."""
-    k = np.arange(N)
-    inner = [N + 1 + i * N + k for i in range(len(_INNER))]
-    cur = np.concatenate([k, *inner])
-    nxt = np.concatenate([inner[0], *inner[1:], k + 1])
-    return cur, nxt
 
 
 @dataclass(frozen=True)
@@ -426,6 +375,47 @@ class _Model:
 # Transcription
 
 
+class _Constraints:
+    """The NLP's rows in order, with their bounds; every part checked to match its bounds."""
+
+    def __init__(self):
+        self.g: list = []
+        self.lo: list = []
+        self.hi: list = []
+
+    def add(self, expr, lo, hi) -> None:
+        lo, hi = np.asarray(lo, float).ravel(), np.asarray(hi, float).ravel()
+        if not expr.numel() == lo.size == hi.size:
+            raise ValueError(f"{expr.numel()} rows against {lo.size} lower and {hi.size} upper "
+                             "bounds")
+        self.g.append(expr)
+        self.lo.append(lo)
+        self.hi.append(hi)
+
+
+def _boole_weights(frac: np.ndarray) -> np.ndarray:
+    """(K, N) Boole's rule on the quarter points of every interval (fractions ``frac`` of T):
+    each point's weight in each interval, times T / 90."""
+    N = len(frac)
+    per_interval = np.zeros((_POINTS * N + 1, N))
+    k = np.arange(N)
+    per_interval[k, k] = per_interval[k + 1, k] = 7.0 * frac
+    for i, c in enumerate((32.0, 12.0, 32.0)):
+        per_interval[(1 + i) * N + 1 + k, k] = c * frac
+    return per_interval
+
+
+def _smoothing(m: _Model, frac: np.ndarray, A, Am):
+    """A small penalty on the controls' jumps between nodes, which damps the chattering of
+    singular arcs that slows IPOPT on fine meshes, and on the midpoint controls' departure
+    from the line through the nodes' (per interval, weighed by its fraction of T). J is
+    reported without it."""
+    Ak, Ak1 = A[:, :-1], A[:, 1:]
+    wt = ca.DM(np.tile(np.sqrt(2.0 * frac), (m.nu, 1)))
+    smooth = _SMOOTH * (ca.sumsqr((Am - Ak) * wt) + ca.sumsqr((Ak1 - Am) * wt))
+    return smooth + _BEND * ca.sumsqr((Am - 0.5 * (Ak + Ak1)) * wt)
+
+
 class _Transcription:
     """The NLP of one mesh of N intervals; decision vector [T, Z (nz, N+1), A (nu, N+1), L]."""
 
@@ -450,70 +440,93 @@ class _Transcription:
         K = _POINTS * N + 1
         # the last block: E / T accumulated over the intervals when E / T is bounded (a chain
         # of local rows: one row summing every point would be a dense row of the constraint
-        # Jacobian, whose colouring then needs a direction per variable: p3-et's Jacobian took
-        # 450 ms an evaluation, 27 of a first mesh's 37 s)
+        # Jacobian, whose colouring then needs a direction per variable)
         self.chain = m.problem.cost.et_max is not None
         self.sizes = (1, m.nz * (N + 1), m.nu * (N + 1), m.nu * N, m.nl * K,
                       (N + 1) if self.chain else 0)
         w = ca.MX.sym("w", sum(self.sizes))
         T, Z, A, Am, L, acc = self.unpack(w)  # acc: E / T accumulated (chain)
+        rows = _Constraints()
+        Zall, Aall = self._defects(rows, T, Z, A, Am, frac)
+        grouped = drop is not None  # else every row everywhere, by one function
+        G, integ = (m.path if grouped else m.path_all).map(K)(Zall, Aall, L)
+        sweep = sweep and m.sweep_all is not None
+        if sweep and drop is not None:
+            cur, nxt = next_points(N)
+            drop = drop.copy()
+            drop[:, cur] &= drop[:, nxt]
+        self.drop = drop
+        lo, hi = (m.always if grouped else m.all_rows).bounds(K, clearance, m.clearance)
+        rows.add(ca.vec(G), lo, hi)
+        self._bernstein(rows, G)
+        self._geometry(rows, Zall, L, clearance, sweep)
+        per_interval = _boole_weights(frac)
+        quad = ca.mtimes(integ, per_interval.sum(axis=1)) * (T / 90)
+        E, P = quad[0], quad[1]
+        if self.chain:  # E / T = (1 / 90) sum of Boole's weights times the points' integrands
+            per = ca.mtimes(integ[0, :], ca.sparsify(ca.DM(per_interval))) / 90.0  # (1, N)
+            rows.add(acc[1 : N + 1] - acc[0:N] - per.T, np.zeros(N), np.zeros(N))
+            rows.add(acc[N], [-_BIG], [float(m.problem.cost.et_max) * (1.0 - _ET_MARGIN)])
+            self._per = ca.Function("per", [w], [per])
+        for e, l_, h_ in self._goal_rows(Z[:, N]):
+            rows.add(e, l_, h_)
+        al, be = float(m.problem.cost.alpha), float(m.problem.cost.beta)
+        J = (1 - al) * T + al * ((1 - be) * E + be * P)
+        self.nlp = {"x": w, "f": J + _smoothing(m, frac, A, Am), "g": ca.vertcat(*rows.g)}
+        self.lbg, self.ubg = np.concatenate(rows.lo), np.concatenate(rows.hi)
+        self.goal_theta = goal_theta
+        self.J_fun = ca.Function("J", [w], [J])
+
+    def _defects(self, rows: _Constraints, T, Z, A, Am, frac):
+        """The defect rows (zero) of every interval, added to ``rows``; the states and controls
+        at every point (K columns: the nodes, then the points at 1/4, 1/2, 3/4 of every
+        interval)."""
+        m = self.m
         h = T * ca.DM(np.tile(frac, (m.nz, 1)))  # (nz, N): every interval's length, per row
-        F = m.f.map(N + 1)(Z, A)
+        F = m.f.map(self.N + 1)(Z, A)
         Zk, Zk1, Fk, Fk1 = Z[:, :-1], Z[:, 1:], F[:, :-1], F[:, 1:]
         Ak, Ak1 = A[:, :-1], A[:, 1:]
-        nq, nu = m.nq, m.nu
-        hu = h[:nu, :]
+        hu = h[: m.nu, :]
         Zs, As = [], []  # states and controls at s = 1/4, 1/2, 3/4 of every interval
         for sg in _INNER:
             c = _hermite(sg)
             xy = c[0] * Zk[:2, :] + (c[1] * h[:2, :]) * Fk[:2, :] + c[2] * Zk1[:2, :] + (
                 c[3] * h[:2, :]) * Fk1[:2, :]
-            rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, sg, nq)
+            rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, sg, m.nq)
             Zs.append(ca.vertcat(xy, angles, rates))
             As.append(sum(b * a for b, a in zip(_lagrange(sg)[0], (Ak, Am, Ak1), strict=True)))
-        rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, 1.0, nq)
+        rates, angles = _quadratic_states(Zk, Ak, Am, Ak1, hu, 1.0, m.nq)
         # x and y: the exact rates v cos(theta), v sin(theta) (v cubic, theta quartic on the
         # interval) by 5-point Gauss-Legendre, so that the nodes agree with the motion
         # :func:`_dense_motion` integrates (Simpson's rule leaves ~1e-6 m at the goal); the
         # angles and rates exactly
         xy = self._xy_increment(Zk, Ak, Am, Ak1, h[:1, :])
         defect = Zk1 - ca.vertcat(Zk[:2, :] + xy, angles, rates)
-        Zall = ca.horzcat(Z, *Zs)
-        grouped = drop is not None  # else every row everywhere, by one function
-        G, integ = (m.path if grouped else m.path_all).map(K)(Zall, ca.horzcat(A, *As), L)
-        sweep = sweep and m.sweep_all is not None
-        cur, nxt = next_points(N)
-        if sweep and drop is not None:
-            drop = drop.copy()
-            drop[:, cur] &= drop[:, nxt]
-        # inner Bernstein coefficients of the quartic through each interval's five values: with
-        # them and the end values within the bounds, the quartic is (convex hull property)
-        rows = m.bernstein_rows
-        Gb = G[rows, :]
+        rows.add(ca.vec(defect), np.zeros(defect.numel()), np.zeros(defect.numel()))
+        return ca.horzcat(Z, *Zs), ca.horzcat(A, *As)
+
+    def _bernstein(self, rows: _Constraints, G) -> None:
+        """Rows of the inner Bernstein coefficients of the quartic through each interval's five
+        values of the bounded path rows: with them and the end values within the bounds, the
+        quartic is (convex hull property)."""
+        N, sel = self.N, self.m.bernstein_rows
+        Gb = G[sel, :]
         vals = [
             Gb[:, :N],
             *(Gb[:, (1 + i) * N + 1 : (2 + i) * N + 1] for i in range(3)),
             Gb[:, 1 : N + 1],
         ]
-        bern = [sum(_BERN[j, i] * vals[i] for i in range(5)) for j in (1, 2, 3)]
-        # Boole's rule on the quarter points of every interval: (K, N) each point's weight in
-        # each interval (times T / 90)
-        per_interval = np.zeros((K, N))
-        k = np.arange(N)
-        per_interval[k, k] = per_interval[k + 1, k] = 7.0 * frac
-        for i, c in enumerate((32.0, 12.0, 32.0)):
-            per_interval[(1 + i) * N + 1 + k, k] = c * frac
-        boole = per_interval.sum(axis=1)
-        quad = ca.mtimes(integ, boole) * (T / 90)
-        E, P = quad[0], quad[1]
-        nb = len(rows) * N
-        self.drop = drop
-        base = m.clearance
-        lo_a, hi_a = (m.always if grouped else m.all_rows).bounds(K, clearance, base)
-        g = [ca.vec(defect), ca.vec(G), *(ca.vec(x) for x in bern)]
-        lo = [np.zeros(m.nz * N), lo_a, *[np.tile(m.all_rows.lo[rows], N)] * 3]
-        hi = [np.zeros(m.nz * N), hi_a, *[np.tile(m.all_rows.hi[rows], N)] * 3]
-        assert all(x.size == nb for x in lo[2:])
+        for j in (1, 2, 3):
+            coef = sum(_BERN[j, i] * vals[i] for i in range(5))
+            rows.add(ca.vec(coef), np.tile(self.m.all_rows.lo[sel], N),
+                     np.tile(self.m.all_rows.hi[sel], N))
+
+    def _geometry(self, rows: _Constraints, Zall, L, clearance, sweep: bool) -> None:
+        """The row groups at the points that keep them (``self.drop`` leaves them out
+        elsewhere), and with ``sweep`` the lines of every point with the bodies at the next."""
+        m, drop = self.m, self.drop
+        grouped = drop is not None
+        cur, nxt = next_points(self.N)
 
         def add(fun, arrays, points, at, lines_at):
             """Rows of ``fun`` at the points ``at`` (of Zall) with the lines of ``lines_at``;
@@ -522,16 +535,12 @@ class _Transcription:
                 return
             out = fun.map(len(at))(Zall[:, list(map(int, at))], L[:, list(map(int, lines_at))])
             c = None if clearance is None else np.asarray(clearance, float)[points]
-            lo_, hi_ = arrays.bounds(len(at), c, base)
-            g.append(ca.vec(out))
-            lo.append(lo_)
-            hi.append(hi_)
+            rows.add(ca.vec(out), *arrays.bounds(len(at), c, m.clearance))
 
-        # the groups' rows at the points that keep them (``drop`` leaves them out elsewhere)
         for grp, (fun, arrays) in (m.groups.items() if grouped else ()):
             pts = np.flatnonzero(~drop[grp])
             add(fun, arrays, pts, pts, pts)
-        if sweep and not grouped:  # the lines of every point with the bodies at the next one
+        if sweep and not grouped:
             add(*m.sweep_all, cur, nxt, cur)
         elif sweep:
             if m.sweep_always is not None:
@@ -539,33 +548,6 @@ class _Transcription:
             for grp, (fun, arrays) in m.sweep_groups.items():
                 keep = ~drop[grp][cur]
                 add(fun, arrays, cur[keep], nxt[keep], cur[keep])
-        cost = m.problem.cost
-        if self.chain:  # E / T = (1 / 90) sum of Boole's weights times the points' integrands
-            per = ca.mtimes(integ[0, :], ca.sparsify(ca.DM(per_interval))) / 90.0  # (1, N)
-            g.append(acc[1 : N + 1] - acc[0:N] - per.T)
-            lo.append(np.zeros(N))
-            hi.append(np.zeros(N))
-            g.append(acc[N])
-            lo.append([-_BIG])
-            hi.append([float(cost.et_max) * (1.0 - _ET_MARGIN)])
-            self._per = ca.Function("per", [w], [per])
-        goal_rows = self._goal_rows(Z[:, N])
-        for e, l_, h_ in goal_rows:
-            g.append(e)
-            lo.append(l_)
-            hi.append(h_)
-        al, be = float(cost.alpha), float(cost.beta)
-        J = (1 - al) * T + al * ((1 - be) * E + be * P)
-        # a small penalty on the controls' jumps between nodes damps the chattering of singular
-        # arcs that slows IPOPT on fine meshes; J itself is reported without it
-        # (per interval, weighed by its fraction of T: 1 / N on a uniform mesh)
-        wt = ca.DM(np.tile(np.sqrt(2.0 * frac), (m.nu, 1)))
-        smooth = _SMOOTH * (ca.sumsqr((Am - Ak) * wt) + ca.sumsqr((Ak1 - Am) * wt))
-        smooth = smooth + _BEND * ca.sumsqr((Am - 0.5 * (Ak + Ak1)) * wt)  # (J: without them)
-        self.nlp = {"x": w, "f": J + smooth, "g": ca.vertcat(*g)}
-        self.lbg, self.ubg = np.concatenate(lo), np.concatenate(hi)
-        self.goal_theta = goal_theta
-        self.J_fun = ca.Function("J", [w], [J])
 
     def _xy_increment(self, Zk, Ak, Am, Ak1, h):
         """(2, N) increments of x and y over each interval (lengths ``h`` (1, N)): 5-point
@@ -679,22 +661,8 @@ class _Transcription:
 
 
 # ---------------------------------------------------------------------------------------------
-# Warm start and dense output
+# Warm start of the separating lines
 
-
-def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """State z (nz, len(t)) and control a (nu, len(t)) of a motion, linearly interpolated."""
-
-    def at(arr):
-        return np.stack([np.interp(t, motion.t, arr[:, i]) for i in range(arr.shape[1])])
-
-    q, qd, qdd = at(motion.q), at(motion.qd), at(motion.qdd)
-    c, s = np.cos(q[2]), np.sin(q[2])
-    v = qd[0] * c + qd[1] * s
-    vd = qdd[0] * c + qdd[1] * s
-    Z = np.vstack([q, v, qd[2], qd[3:]])
-    A = np.vstack([vd, qdd[2], qdd[3:]])
-    return Z, A
 
 
 def _body_points_np(model: _Model, q: np.ndarray) -> dict:
@@ -778,52 +746,3 @@ def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
         best = np.argmax(lo_a - hi_b, axis=1)
         out[3 * i], out[3 * i + 1] = phi[best], psi[best]
         out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
-
-
-def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int,
-                  mesh: np.ndarray | None = None, Am: np.ndarray | None = None) -> Motion:
-    """The collocated motion on ``per`` uniform samples per interval of the mesh (node
-    fractions ``mesh``, None: uniform): controls quadratic through the nodes' ``A`` and the
-    midpoints' ``Am`` (None: linear), rates cubic and angles quartic on each interval (exact),
-    x and y integrated by 3-point Gauss-Legendre quadrature per sample step."""
-    N = Z.shape[1] - 1
-    tn = T * (uniform_mesh(N) if mesh is None else np.asarray(mesh, dtype=float))
-    tn[-1] = T
-    hk = np.diff(tn)
-    nq = model.nq
-
-    if Am is None:
-        Am = 0.5 * (A[:, :-1] + A[:, 1:])
-
-    def state(tt, k):
-        h = hk[k]
-        sg = (tt - tn[k]) / h
-        l_, i1, i2 = _lagrange(sg)
-        ctl = (A[:, k], Am[:, k], A[:, k + 1])
-        rate0 = Z[nq:, k]  # v, w, qad at node k
-        acc = sum(c * a for c, a in zip(l_, ctl, strict=True))
-        rate = rate0 + h * sum(c * a for c, a in zip(i1, ctl, strict=True))
-        ang = Z[2:nq, k] + h * rate0[1:] * sg + h**2 * sum(
-            c * a[1:] for c, a in zip(i2, ctl, strict=True))
-        return ang, rate, acc
-
-    sub = np.arange(per) / per
-    t = np.r_[(tn[:-1, None] + hk[:, None] * sub).ravel(), T]
-    k = np.r_[np.repeat(np.arange(N), per), N - 1]
-    ang, rate, acc = state(t, k)
-    gl = np.array([-math.sqrt(0.6), 0.0, math.sqrt(0.6)])
-    wgl = np.array([5.0, 8.0, 5.0]) / 18.0
-    dt = np.diff(t)
-    tq = (t[:-1, None] + dt[:, None] * (gl + 1.0) / 2).ravel()
-    angq, rateq, _ = state(tq, np.repeat(k[:-1], 3))
-    vx = (rateq[0] * np.cos(angq[0])).reshape(-1, 3) @ wgl * dt
-    vy = (rateq[0] * np.sin(angq[0])).reshape(-1, 3) @ wgl * dt
-    x = Z[0, 0] + np.r_[0.0, np.cumsum(vx)]
-    y = Z[1, 0] + np.r_[0.0, np.cumsum(vy)]
-    c, s = np.cos(ang[0]), np.sin(ang[0])
-    v, w = rate[0], rate[1]
-    q = np.vstack([x, y, ang]).T
-    qd = np.vstack([v * c, v * s, w, rate[2:]]).T
-    qdd = np.vstack([acc[0] * c - v * w * s, acc[0] * s + v * w * c, acc[1], acc[2:]]).T
-    coef = dynamics.coefficients(model.robot, q[None], qd[None], qdd[None])
-    return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.tau(1.0)[0], T=T)
