@@ -18,15 +18,16 @@ once more from itself with sweep rows (:func:`_first_mesh`).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
+from wmm_gym.refine import nlp
 from wmm_gym.refine.transcription import (
     _INNER,
     _POINTS,
@@ -42,7 +43,11 @@ from wmm_gym.refine.types import Motion
 from wmm_gym.refine.verify import contact_margins
 from wmm_gym.tasks.problem import Problem
 
-__all__ = ["CollocationResult", "collocate"]
+__all__ = ["CollocationInterrupted", "CollocationResult", "collocate", "interrupt"]
+
+#: IPOPT's status of a solve stopped by :func:`interrupt`
+_STOPPED = "User_Requested_Stop"
+interrupt = nlp.interrupt
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,34 @@ class CollocationResult:
     motion: Motion | None
     J: float
     mesh: list[tuple[int, float]]
+
+
+class CollocationInterrupted(KeyboardInterrupt):
+    """:func:`collocate` stopped by :func:`interrupt` (or Ctrl-C, see
+    :func:`~wmm_gym.refine.nlp.sigint_interrupts`): ``result`` is the
+    :class:`CollocationResult` of the meshes that converged before (its ``motion`` None when
+    none did). A ``KeyboardInterrupt``, so a caller that does not look for it stops as on
+    Ctrl-C."""
+
+    def __init__(self, result: CollocationResult):
+        super().__init__("collocation interrupted")
+        self.result = result
+
+
+def _interruptible(fun):
+    """Run the collocation with Ctrl-C stopping IPOPT at its next iteration, and raise
+    :class:`CollocationInterrupted` with the result when it was stopped."""
+
+    @functools.wraps(fun)
+    def run(*args, **kwargs):
+        with nlp.sigint_interrupts():
+            result = fun(*args, **kwargs)
+        if nlp.interrupted():
+            nlp.clear_interrupt()
+            raise CollocationInterrupted(result)
+        return result
+
+    return run
 
 
 # ---------------------------------------------------------------------------------------------
@@ -125,7 +158,9 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_in
     }
     if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
         opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
-    solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
+    if nlp.interrupted():  # asked to stop: no solve (building one would take seconds)
+        return np.asarray(x0, float), False, _STOPPED
+    solver = nlp.solver(tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
     return np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"])
@@ -393,6 +428,7 @@ def _outruns(model: _Model, motion: Motion) -> bool:
     return bool(min(rep.obstacle_margin[0], rep.self_margin[0]) < -_OUTRUN * model.clearance)
 
 
+@_interruptible
 def collocate(
     problem: Problem,
     warm: Motion,
