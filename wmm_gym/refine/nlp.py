@@ -1,4 +1,4 @@
-"""IPOPT for the collocation's NLP: the solver, its stop on request, and compiled functions.
+"""IPOPT for the collocation's NLP: the solver and its stop on request.
 
 Stop on request. IPOPT runs in C, where Python's Ctrl-C (SIGINT) is only noted, never acted
 on: a solve would run to its end. :func:`interrupt` sets a flag that an iteration callback
@@ -7,33 +7,17 @@ checks at every IPOPT iteration, so the solve returns within one iteration (stat
 (:class:`~wmm_gym.refine.collocation.CollocationInterrupted`). :func:`sigint_interrupts`
 makes the first Ctrl-C call :func:`interrupt` (a second one raises ``KeyboardInterrupt`` at
 once, as Python's default handler would).
-
-Compiled functions. The NLP's functions (the constraints, their Jacobian, the Lagrangian's
-Hessian) run on CasADi's virtual machine by default. With ``compiled=True`` and a C compiler
-(``$CC`` or ``gcc``/``cc`` on the PATH), they are generated as C, compiled once into a shared
-library kept under the cache folder (``$WMM_GYM_CACHE`` or ``~/.cache/wmm_gym``, file named
-by a hash of the generated source and the compiler's flags, so an identical NLP is never
-compiled twice), and loaded from there; without a compiler (or when compiling fails) the
-virtual machine serves, with the same values. The choice depends on the machine's tools only,
-never on time.
 """
 
 from __future__ import annotations
 
 import contextlib
-import hashlib
-import os
-import shutil
 import signal
-import subprocess
-import tempfile
 import threading
-from pathlib import Path
 
 import casadi as ca
-import numpy as np
 
-__all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts", "compiler"]
+__all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts"]
 
 _FLAG = threading.Event()
 
@@ -113,87 +97,10 @@ def _stop_callback() -> _StopCallback:
     return _STOP
 
 
-# ---------------------------------------------------------------------------------------------
-# Compiled NLP functions
-
-_FLAGS = ("-O1", "-fPIC", "-shared")
-
-
-def compiler() -> str | None:
-    """The C compiler used for compiled NLP functions (``$CC``, else gcc or cc on the PATH),
-    or None."""
-    for name in (os.environ.get("CC"), "gcc", "cc"):
-        if name and shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
-def _cache_dir() -> Path:
-    root = os.environ.get("WMM_GYM_CACHE") or Path.home() / ".cache" / "wmm_gym"
-    return Path(root) / "nlp"
-
-
-def _compiled(solver, cc: str) -> str | None:
-    """The shared library of ``solver``'s NLP functions (from the cache, or compiled now), or
-    None when compiling fails."""
-    with tempfile.TemporaryDirectory(prefix="wmm_nlp_") as tmp:
-        cwd = os.getcwd()
-        os.chdir(tmp)  # CasADi writes the generated file beside the process
-        try:
-            solver.generate_dependencies("nlp.c")
-        finally:
-            os.chdir(cwd)
-        src = Path(tmp, "nlp.c").read_bytes()
-        key = hashlib.sha256(src + " ".join(_FLAGS).encode() + cc.encode()).hexdigest()[:32]
-        lib = _cache_dir() / f"nlp_{key}.so"
-        if lib.is_file():
-            return str(lib)
-        out = Path(tmp, "nlp.so")
-        try:
-            subprocess.run([cc, *_FLAGS, "nlp.c", "-o", str(out), "-lm"], cwd=tmp, check=True,
-                           capture_output=True)
-        except (OSError, subprocess.CalledProcessError):
-            return None
-        try:  # into the cache atomically: a concurrent run compiles the same bytes
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            fd, part = tempfile.mkstemp(dir=lib.parent, suffix=".so.part")
-            os.close(fd)
-            shutil.copyfile(out, part)
-            os.replace(part, lib)
-        except OSError:  # no cache: load from here, once
-            keep = Path(tempfile.mkdtemp(prefix="wmm_nlp_lib_")) / "nlp.so"
-            shutil.copyfile(out, keep)
-            return str(keep)
-        return str(lib)
-
-
-def solver(nlp: dict, opts: dict, *, compiled: bool = False, stop: bool = True):
+def solver(nlp: dict, opts: dict, *, stop: bool = True):
     """IPOPT (through CasADi's nlpsol) of the NLP ``nlp`` with the options ``opts``; with
-    ``compiled``, its functions compiled to C when a compiler exists; with ``stop``, an
-    iteration callback that ends the solve after :func:`interrupt`."""
+    ``stop``, an iteration callback that ends the solve after :func:`interrupt`."""
     opts = dict(opts)
     if stop:
         opts["iteration_callback"] = _stop_callback()
-    cc = compiler() if compiled else None
-    if cc is None:
-        return ca.nlpsol("collocation", "ipopt", nlp, opts)
-    plain = ca.nlpsol("collocation", "ipopt", nlp, {"expand": opts.get("expand", False)})
-    lib = _compiled(plain, cc)
-    if lib is None:
-        return ca.nlpsol("collocation", "ipopt", nlp, opts)
-    opts.pop("expand", None)
-    return ca.nlpsol("collocation", "ipopt", lib, opts)
-
-
-def same_values(a, b, x: np.ndarray, lam_g: np.ndarray) -> float:
-    """The largest difference between two solvers' NLP functions (f, g, their derivatives, the
-    Lagrangian's Hessian) at ``x`` with multipliers ``lam_g``: compiled against virtual."""
-    worst = 0.0
-    for name in ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l"):
-        fa, fb = a.get_function(name), b.get_function(name)
-        args = {"x": x, "p": np.zeros(0), "lam_f": 1.0, "lam_g": lam_g}
-        vals = [args[fa.name_in(i)] for i in range(fa.n_in())]
-        for u, v in zip(fa.call(vals), fb.call(vals), strict=True):
-            d = np.abs(np.asarray(ca.DM(u)) - np.asarray(ca.DM(v)))
-            worst = max(worst, float(d.max()) if d.size else 0.0)
-    return worst
+    return ca.nlpsol("collocation", "ipopt", nlp, opts)
