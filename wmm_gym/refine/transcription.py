@@ -88,9 +88,9 @@ _ET_MARGIN = 1e-3  # relative tightening of E/T <= et_max: Boole's rule on the p
 # the verification's trapezoid on the dense motion (they differed by 2e-4 on p3-et, N = 45)
 _SMOOTH = 1e-5  # weight (s^5 / rad^2) of the control-jump penalty
 #: weight (s^5 / rad^2) of the penalty on the midpoint controls' departure from the line
-#: through the nodes' (without it the optimum wiggled between the points: p7-carry's Phi fell
-#: to -5e-4 inside intervals where the ZMP bound held at all five points, -1.2e-4 with it;
-#: 1e-3 left -5e-5 but led p5a's first mesh to a worse optimum, 5.21 s against 4.83 s)
+#: through the nodes' (without it the optimum wiggles between the points, and the ZMP leaves
+#: its region inside intervals where the bound holds at all five points; a weight ten times
+#: larger holds it closer but leads some first meshes to worse optima)
 _BEND = 1e-4
 _ALWAYS = -1  # row group of the path rows never dropped
 
