@@ -137,12 +137,24 @@ _FIRST_MAX = 64
 _OTHER_START_SHARE = 0.2
 
 
+#: arms of this many joints or more are solved on the SX graph when cold (see _expands)
+_EXPAND_JOINTS = 5
+
+
+def _expands(model: _Model, mu_init: float) -> bool:
+    """Whether a solve runs on the NLP expanded to SX: a first-mesh (cold) solve of an arm of
+    ``_EXPAND_JOINTS`` joints or more. The SX graph's derivatives cost a fraction of the MX
+    graph's per iteration but take long to set up: a cold solve of a long chain takes enough
+    iterations to repay that, a short chain's (whose MX derivatives are cheap) or a warm
+    refined mesh's do not."""
+    return model.na >= _EXPAND_JOINTS and mu_init >= _MU_WARM
+
+
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
            seconds=None):
     opts = {
-        # the MX graph, never expanded to SX: the SX Hessian's set-up took 4-11 s per mesh on p2
-        # (N = 40-80) against 1.5-3 s for MX, more than its faster evaluations saved
-        "expand": False,
+        # the MX graph, expanded to SX only for a cold solve of a long chain (_expands)
+        "expand": _expands(tr.m, mu_init),
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,

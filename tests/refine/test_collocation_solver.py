@@ -1,7 +1,8 @@
-"""Stopping the collocation on request (wmm_gym.refine.nlp, CollocationInterrupted).
+"""The collocation's IPOPT solves: stopping on request (wmm_gym.refine.nlp,
+CollocationInterrupted) and the graph each solve runs on.
 
-Oracles: IPOPT's own iteration count and status, the mesh history of an uninterrupted run, and
-for Ctrl-C a child process's exit code and its kept result.
+Oracles: IPOPT's own iteration count and status, the first solve's own result, for Ctrl-C a
+child process's exit code and its kept result, and the options each solve is given.
 """
 
 from __future__ import annotations
@@ -150,3 +151,31 @@ def test_ctrl_c_during_a_collocation_stops_it_and_keeps_the_result():
     assert len(kept["mesh"]) >= 1 and kept["T"] == pytest.approx(kept["mesh"][-1][1])
     assert took < 5.0  # one IPOPT iteration, not the rest of the mesh refinement
     print(f"stopped {took:.2f} s after SIGINT")
+
+
+def test_only_cold_solves_of_long_chains_run_on_the_sx_graph(monkeypatch):
+    from wmm_gym.refine import transcription as Tr
+    from wmm_gym.tasks import load_problem
+
+    seen = []
+
+    class Stub:
+        def __call__(self, **kw):
+            return {"x": kw["x0"]}
+
+        def stats(self):
+            return {"success": True, "return_status": "Solve_Succeeded"}
+
+    def record(problem, opts, **kw):
+        seen.append(opts["expand"])
+        return Stub()
+
+    monkeypatch.setattr(nlp, "solver", record)
+    data = Path(__file__).parent / "data"
+    for name, na in (("p2", 2), (str(data / "ur5m-obstacles.toml"), 6)):
+        model = Tr._Model(load_problem(name), 0.02)
+        assert model.na == na
+        tr = Tr._Transcription(model, 2, 0.0)
+        for mu in (C._MU_ARM_BLENDED, C._MU_WARM, C._MU_REFINE):
+            C._solve(tr, np.zeros(sum(tr.sizes)), None, None, 10, False, mu)
+    assert seen == [False, False, False, True, True, False]
