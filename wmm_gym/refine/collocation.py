@@ -20,16 +20,17 @@ once more from itself with sweep rows (:func:`_first_mesh`).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
+from wmm_gym.refine import nlp
 from wmm_gym.refine.transcription import (
     _INNER,
     _POINTS,
@@ -45,7 +46,11 @@ from wmm_gym.refine.types import Motion
 from wmm_gym.refine.verify import contact_margins
 from wmm_gym.tasks.problem import Problem
 
-__all__ = ["CollocationResult", "collocate"]
+__all__ = ["CollocationInterrupted", "CollocationResult", "collocate", "interrupt"]
+
+#: IPOPT's status of a solve stopped by :func:`interrupt`
+_STOPPED = "User_Requested_Stop"
+interrupt = nlp.interrupt
 
 
 @dataclass(frozen=True)
@@ -63,6 +68,34 @@ class CollocationResult:
     motion: Motion | None
     J: float
     mesh: list[tuple[int, float]]
+
+
+class CollocationInterrupted(KeyboardInterrupt):
+    """:func:`collocate` stopped by :func:`interrupt` (or Ctrl-C, see
+    :func:`~wmm_gym.refine.nlp.sigint_interrupts`): ``result`` is the
+    :class:`CollocationResult` of the meshes that converged before (its ``motion`` None when
+    none did). A ``KeyboardInterrupt``, so a caller that does not look for it stops as on
+    Ctrl-C."""
+
+    def __init__(self, result: CollocationResult):
+        super().__init__("collocation interrupted")
+        self.result = result
+
+
+def _interruptible(fun):
+    """Run the collocation with Ctrl-C stopping IPOPT at its next iteration, and raise
+    :class:`CollocationInterrupted` with the result when it was stopped."""
+
+    @functools.wraps(fun)
+    def run(*args, **kwargs):
+        with nlp.sigint_interrupts():
+            result = fun(*args, **kwargs)
+        if nlp.interrupted():
+            nlp.clear_interrupt()
+            raise CollocationInterrupted(result)
+        return result
+
+    return run
 
 
 # ---------------------------------------------------------------------------------------------
@@ -113,12 +146,24 @@ _FIRST_MAX = 64
 _OTHER_START_SHARE = 0.2
 
 
+#: arms of this many joints or more are solved on the SX graph when cold (see _expands)
+_EXPAND_JOINTS = 5
+
+
+def _expands(model: _Model, mu_init: float) -> bool:
+    """Whether a solve runs on the NLP expanded to SX: a first-mesh (cold) solve of an arm of
+    ``_EXPAND_JOINTS`` joints or more. The SX graph's derivatives cost a fraction of the MX
+    graph's per iteration but take long to set up: a cold solve of a long chain takes enough
+    iterations to repay that, a short chain's (whose MX derivatives are cheap) or a warm
+    refined mesh's do not."""
+    return model.na >= _EXPAND_JOINTS and mu_init >= _MU_WARM
+
+
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
            seconds=None):
     opts = {
-        # the MX graph, never expanded to SX: the SX Hessian's set-up took 4-11 s per mesh on p2
-        # (N = 40-80) against 1.5-3 s for MX, more than its faster evaluations saved
-        "expand": False,
+        # the MX graph, expanded to SX only for a cold solve of a long chain (_expands)
+        "expand": _expands(tr.m, mu_init),
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,
@@ -134,7 +179,9 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_in
     }
     if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
         opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
-    solver = ca.nlpsol("collocation", "ipopt", tr.nlp, opts)
+    if nlp.interrupted():  # asked to stop: no solve (building one would take seconds)
+        return np.asarray(x0, float), False, _STOPPED
+    solver = nlp.solver(tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
     return (np.array(sol["x"]).ravel(), bool(stats["success"]), str(stats["return_status"]),
@@ -428,6 +475,7 @@ def _outruns(model: _Model, motion: Motion) -> bool:
     return bool(min(rep.obstacle_margin[0], rep.self_margin[0]) < -_OUTRUN * model.clearance)
 
 
+@_interruptible
 def collocate(
     problem: Problem,
     warm: Motion,

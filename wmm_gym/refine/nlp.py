@@ -1,0 +1,106 @@
+"""IPOPT for the collocation's NLP: the solver and its stop on request.
+
+Stop on request. IPOPT runs in C, where Python's Ctrl-C (SIGINT) is only noted, never acted
+on: a solve would run to its end. :func:`interrupt` sets a flag that an iteration callback
+checks at every IPOPT iteration, so the solve returns within one iteration (status
+``User_Requested_Stop``) and the collocation keeps its best converged mesh
+(:class:`~wmm_gym.refine.collocation.CollocationInterrupted`). :func:`sigint_interrupts`
+makes the first Ctrl-C call :func:`interrupt` (a second one raises ``KeyboardInterrupt`` at
+once, as Python's default handler would).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+import casadi as ca
+
+__all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts"]
+
+_FLAG = threading.Event()
+
+
+def interrupt() -> None:
+    """Ask the running (and any later) IPOPT solve of the collocation to stop at its next
+    iteration. Safe from a signal handler or another thread."""
+    _FLAG.set()
+
+
+def interrupted() -> bool:
+    """Whether :func:`interrupt` was called since the last :func:`clear_interrupt`."""
+    return _FLAG.is_set()
+
+
+def clear_interrupt() -> None:
+    _FLAG.clear()
+
+
+@contextlib.contextmanager
+def sigint_interrupts():
+    """Within: the first SIGINT calls :func:`interrupt` (the collocation stops at the next
+    IPOPT iteration); another raises ``KeyboardInterrupt``. Outside the main thread, or when
+    the caller installed its own SIGINT handler, nothing is changed (the caller's handler may
+    call :func:`interrupt` itself)."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+
+    def handle(signum, frame):
+        if _FLAG.is_set():
+            raise KeyboardInterrupt
+        interrupt()
+
+    previous = signal.signal(signal.SIGINT, handle)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class _StopCallback(ca.Callback):
+    """IPOPT's iteration callback: a non-zero return stops the solve. It reads none of the
+    iterate (empty inputs: nothing is copied per iteration), so one serves every NLP."""
+
+    def __init__(self):
+        ca.Callback.__init__(self)
+        self.construct("collocation_stop", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "stop"
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        return [1 if _FLAG.is_set() else 0]
+
+
+_STOP: _StopCallback | None = None  # created on first use, kept alive (CasADi holds no ref)
+
+
+def _stop_callback() -> _StopCallback:
+    global _STOP
+    if _STOP is None:
+        _STOP = _StopCallback()
+    return _STOP
+
+
+def solver(nlp: dict, opts: dict, *, stop: bool = True):
+    """IPOPT (through CasADi's nlpsol) of the NLP ``nlp`` with the options ``opts``; with
+    ``stop``, an iteration callback that ends the solve after :func:`interrupt`."""
+    opts = dict(opts)
+    if stop:
+        opts["iteration_callback"] = _stop_callback()
+    return ca.nlpsol("collocation", "ipopt", nlp, opts)
