@@ -30,14 +30,13 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
-import platform  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from experiments import bench_report  # noqa: E402
 from experiments.bench_dynamics import _pin_one_core  # noqa: E402
 
 PROBLEMS = ("p1", "p2", "p3", "p3-et", "p4", "p4-zmp", "p5a", "p5b", "p6", "p7-carry")
@@ -147,39 +146,6 @@ def summary(lines: list[dict]) -> str:
     return head + body
 
 
-def machine() -> str:
-    """The CPU model and the cores (logical) of this machine."""
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {os.cpu_count()} cores"
-
-
-def heading(argv: list[str]) -> str:
-    """The markdown file's head: the command, the date (UTC), the commit and the machine, as
-    they are when the benchmark starts."""
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                                text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
-        commit += " (with uncommitted changes)" if dirty else ""
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
-    return (
-        "# bench_refine\n\n"
-        f"- command: `python -m experiments.bench_refine {' '.join(argv)}`\n"
-        f"- date: {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n"
-        f"- commit: {commit}\n"
-        f"- machine: {machine()}; load average {os.getloadavg()[0]:.1f} at the start\n\n"
-    )
-
-
 def main(argv=None) -> int:
     from experiments.reproduce import DEFAULT_BUDGETS
     from experiments.runs import parse_seeds
@@ -203,9 +169,10 @@ def main(argv=None) -> int:
                    help="the collocation's largest mesh (intervals)")
     p.add_argument("--pin", action="store_true", help="pin the process to one core")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
-    p.add_argument("--markdown", type=Path, help="also write the tables here, with a heading")
+    bench_report.add_argument(p)
     args = p.parse_args(argv)
-    head = heading(argv)
+    command = "python -m experiments.bench_refine " + " ".join(argv)
+    load = f"load average {os.getloadavg()[0]:.1f} at the start\n\n"
     if args.pin:
         _pin_one_core()
     seeds = parse_seeds(args.seeds)
@@ -233,8 +200,10 @@ def main(argv=None) -> int:
     print(table(lines))
     print(summary(lines))
     if args.markdown is not None:
-        args.markdown.parent.mkdir(parents=True, exist_ok=True)
-        args.markdown.write_text(head + summary(lines) + "\n" + table(lines))
+        bench_report.write_section("bench_refine", "The refinement (search, then re-timing and "
+                                   "collocation, per problem and seed)",
+                                   load + summary(lines) + "\n\n" + table(lines), args.markdown,
+                                   command=command)
     return 0
 
 

@@ -58,13 +58,15 @@ def test_max_seconds_is_off_by_default_and_reaches_the_refinement(monkeypatch, c
 
 
 def test_the_benchmark_summary_gives_the_spread_over_seeds_and_the_target():
-    from experiments.bench_refine import heading, summary
+    from experiments.bench_refine import summary
 
     lines = [{"problem": "p2", "seed": s, "T": T, "search_s": 10.0, "refine_s": r}
              for s, T, r in ((0, 5.130, 50.0), (1, 5.150, 70.0), (2, 5.139, 90.0))]
     row = summary(lines).splitlines()[2]
     # spread (5.150 - 5.130) / 5.130 = 0.39 % > 0.3 %; the worst seed misses 5.14; median 80 s
     assert row == "| p2 | 0, 1, 2 | 5.1300 | 5.1500 | 0.39 | no | 5.14 | no | 80 |"
-    head = heading(["--problems", "p2"])
+    from experiments.bench_report import header
+
+    head = header("python -m experiments.bench_refine --problems p2")
     assert "`python -m experiments.bench_refine --problems p2`" in head
     assert "- commit: " in head and "cores" in head and "- date: " in head
