@@ -75,6 +75,7 @@ def test_solve_writes_non_blank_figures(solved):
         assert _non_blank_png(solved / name), name
 
 
+@pytest.mark.slow
 def test_show_replays_the_solution_into_identical_figures(solved, tmp_path, capsys):
     shutil.copy(solved / SOLUTION_FILE, tmp_path / SOLUTION_FILE)
     assert cli.main(["show", str(tmp_path)]) == 0
@@ -88,6 +89,7 @@ def test_show_replays_the_solution_into_identical_figures(solved, tmp_path, caps
         assert (tmp_path / name).read_bytes() == (solved / name).read_bytes(), name
 
 
+@pytest.mark.slow
 def test_show_warns_when_the_replay_disagrees_with_the_saved_run(solved, tmp_path, capsys):
     record = json.loads((solved / SOLUTION_FILE).read_text())
     record["T"] += 0.5  # as if an older library had scored this x differently

@@ -146,6 +146,7 @@ def _check_exit(code: int, err: str) -> None:
         assert len(err.strip().splitlines()) == 1, err
 
 
+@pytest.mark.slow
 def test_show_survives_tampered_solution_files(record, no_search, tmp_path, capsys):
     rng = np.random.default_rng(20261215)
     rejected = 0

@@ -342,6 +342,7 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
     return {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
 
 
+@pytest.mark.slow
 def test_show_replaces_links_planted_in_the_folder_and_writes_nothing_through_them(
     p1_solution, tmp_path, capsys
 ):

@@ -135,6 +135,7 @@ def _png_is_drawn(path):
     return len(colours) > 20
 
 
+@pytest.mark.slow
 def test_plot_command_writes_curves_and_scores_from_runs_file(rows, tmp_path, capsys):
     for row in rows:
         append_row(tmp_path / RUNS_FILE, row)
@@ -166,6 +167,7 @@ def test_plot_of_a_directory_without_runs_is_a_clear_error(tmp_path, capsys):
 # -- the figures of a solution: the delivered motion ---------------------------------------------
 
 
+@pytest.mark.slow
 def test_show_redraws_every_figure_of_the_delivered_motion(p1_solution, tmp_path, capsys):
     from experiments import solution_io
 

@@ -222,6 +222,7 @@ def test_solve_pool_rejects_a_bad_split(capsys, tmp_path):
     assert "--split" in err
 
 
+@pytest.mark.slow
 def test_scores_against_a_reference_dataset_equal_those_of_fresh_cold_runs(tmp_path):
     """eval-policy --reference: the dataset's cmaes runs stand for the cold runs, so the
     warm-start scores equal those of score_policy running them afresh (same seed, budget)."""

@@ -112,6 +112,7 @@ def test_duplicate_rows_are_dropped_on_read(tmp_path):
     assert len(_lines(path)) == 1
 
 
+@pytest.mark.slow
 def test_local_processes_give_the_rows_of_a_serial_run(tmp_path):
     specs = sweep.grid(["p1"], ["random", "cmaes"], [3], BUDGET)
     sweep.run_sweep(specs, tmp_path / "serial", workers=1, progress=False)
@@ -222,6 +223,7 @@ def _sweep_command(out, seeds, budget=20):
     ]
 
 
+@pytest.mark.slow
 def test_two_concurrent_sweeps_share_the_grid_and_never_duplicate_a_run(tmp_path):
     import re
     import subprocess

@@ -58,6 +58,7 @@ def _rosenbrock(n: int = 200, on_eval=None):
     return {"x": x, "f": f(x), "g": x[0]}, f
 
 
+@pytest.mark.slow
 def test_interrupt_stops_ipopt_at_its_next_iteration():
     opts = {"ipopt.max_iter": 500, "ipopt.print_level": 0, "print_time": False,
             "ipopt.hessian_approximation": "limited-memory"}

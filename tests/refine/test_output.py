@@ -5,10 +5,12 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from experiments import cli
 
 
+@pytest.mark.slow
 def test_solve_writes_refined_trajectory(tmp_path):
     out, rec = cli.solve("p1", optimiser="cmaes", budget=1500, out=tmp_path / "r",
                          figures=False, progress=False)

@@ -200,6 +200,7 @@ def test_candidates_are_the_farthest_archive_members_within_the_cost_window():
     assert starts.candidates(None, x, archive, 0) == []
 
 
+@pytest.mark.slow
 def test_another_start_is_refined_in_full_only_when_its_first_mesh_wins(ev, monkeypatch):
     """A collocation that returns its warm start (first mesh T = the re-timed T): the second
     start is screened on its first mesh alone (mesh_levels 0), then refined in full exactly

@@ -22,6 +22,7 @@ def p1():
     return ev, path, r
 
 
+@pytest.mark.slow
 def test_good_motion_passes_and_rollout_follows(p1):
     ev, path, r = p1
     m = r.motion(2001)

@@ -180,7 +180,7 @@ def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_in
     if seconds is not None:  # IPOPT stops (not converged) when the wall time is spent
         opts["ipopt.max_wall_time"] = max(float(seconds), 1.0)
     if nlp.interrupted():  # asked to stop: no solve (building one would take seconds)
-        return np.asarray(x0, float), False, _STOPPED
+        return np.asarray(x0, float), False, _STOPPED, 0
     solver = nlp.solver(tr.nlp, opts)
     sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=tr.lbg, ubg=tr.ubg)
     stats = solver.stats()
