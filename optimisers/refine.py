@@ -10,11 +10,14 @@ cap, off by default.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from optimisers.base import Result, as_evaluator
+
+if TYPE_CHECKING:
+    from wmm_gym.refine.pipeline import Refined
 
 
 def refine(
@@ -32,7 +35,7 @@ def refine(
     samples: int = 1000,
     forward: bool = True,
     report: Any = None,
-):
+) -> Refined:
     """Refine the best candidate of ``result``; returns :class:`wmm_gym.refine.pipeline.Refined`.
 
     Parameters

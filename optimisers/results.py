@@ -107,7 +107,7 @@ class Result:
     seed: int | None
     problem_id: str | None
     options: dict[str, Any] = field(default_factory=dict)
-    archive: tuple = field(default=(), repr=False, compare=False)
+    archive: tuple[Any, ...] = field(default=(), repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "x", _frozen(self.x, float))

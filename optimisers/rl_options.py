@@ -12,6 +12,7 @@ Nothing here imports torch, so the checks work (and fail fast) without the ``rl`
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 MAX_BUFFER_BYTES = 1 << 30
@@ -43,11 +44,11 @@ def _number(where: str, v: Any, lo: float, hi: float, *, integer: bool = False,
     return int(v) if integer else float(v)
 
 
-def _int(lo: int, hi: int):
+def _int(lo: int, hi: int) -> Callable[[str, Any], int | float]:
     return lambda where, v: _number(where, v, lo, hi, integer=True)
 
 
-def _real(lo: float, hi: float, open_low: bool = False):
+def _real(lo: float, hi: float, open_low: bool = False) -> Callable[[str, Any], int | float]:
     return lambda where, v: _number(where, v, lo, hi, open_low=open_low)
 
 
@@ -195,7 +196,8 @@ def parameters(arch: dict[str, Any]) -> int:
     copies = 1 if arch["algo"] == "ppo" else 2 * arch["policy_kwargs"].get("n_critics", 2)
     head = 2 * act  # mean and log std
     critic_in = obs if arch["algo"] == "ppo" else obs + act
-    return mlp([obs, *pi]) + (pi[-1] if pi else obs) * head + copies * mlp([critic_in, *other, 1])
+    actor = mlp([obs, *pi]) + (pi[-1] if pi else obs) * head
+    return int(actor + copies * mlp([critic_in, *other, 1]))
 
 
 def architecture(data: Any, where: str) -> dict[str, Any]:

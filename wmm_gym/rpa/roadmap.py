@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import heapq
 from dataclasses import dataclass
+from typing import Any
 
 import networkx as nx
 import numpy as np
@@ -47,7 +48,7 @@ class NominalGoal:
 def default_goal_arm(problem: Problem) -> np.ndarray:
     """Nominal final arm configuration of an MPP task without a collision oracle: mid-range."""
     lo, hi = arm_bounds(problem)
-    return 0.5 * (lo + hi)
+    return np.asarray(0.5 * (lo + hi), dtype=float)
 
 
 def arm_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -64,7 +65,7 @@ def platform_radius(problem: Problem) -> float:
     return float(np.max(np.linalg.norm(problem.robot.footprint, axis=1)))
 
 
-def _platform_obstacles(problem: Problem, radius: float, quad_segs: int = 16) -> list:
+def _platform_obstacles(problem: Problem, radius: float, quad_segs: int = 16) -> list[Any]:
     """Footprints of the obstacles the platform body can hit, inflated by ``radius`` (shapely).
 
     The polygons circumscribe the exact inflated shapes: each rounded arc of radius R is
@@ -84,7 +85,7 @@ def _platform_obstacles(problem: Problem, radius: float, quad_segs: int = 16) ->
     return shapes
 
 
-def inflated_obstacles(problem: Problem, radius: float):
+def inflated_obstacles(problem: Problem, radius: float) -> Any:
     """Union (shapely geometry) of the platform obstacles inflated by ``radius`` (m)."""
     return unary_union(_platform_obstacles(problem, radius))
 
@@ -93,11 +94,15 @@ def goal_position(problem: Problem, nominal: NominalGoal | None = None) -> np.nd
     """(2,) the platform's final position: the goal's, or eq. (13)'s for an MPP task (with the
     ``nominal`` goal, default the mid-range arm configuration)."""
     if not problem.is_mpp:
+        if problem.goal.q is None:
+            raise ValueError(f"problem {problem.id!r}: the goal has no configuration 'q'")
         return np.asarray(problem.goal.q[:2], dtype=float)
     if nominal is not None:
         return np.asarray(nominal.q[:2], dtype=float)
+    if problem.goal.ee is None:
+        raise ValueError(f"problem {problem.id!r}: the MPP goal has no end-effector target 'ee'")
     pose, _ = platform_pose_for_ee(problem.robot, problem.goal.ee, default_goal_arm(problem))
-    return pose[:2]
+    return np.asarray(pose[:2], dtype=float)
 
 
 class _Free:
@@ -117,7 +122,7 @@ class _Free:
     def points_ok(self, P: np.ndarray) -> np.ndarray:
         """(m,) bool: the points P (m, 2) are free (one vectorised shapely call per test)."""
         pts = shapely.points(P)
-        return shapely.covers(self.inner, pts) & ~shapely.intersects(self.blocked, pts)
+        return np.asarray(shapely.covers(self.inner, pts) & ~shapely.intersects(self.blocked, pts))
 
     def segment_ok(self, a: np.ndarray, b: np.ndarray, trim_a: bool, trim_b: bool) -> bool:
         """The segment a-b is free; ``trim_*``: ignore its first ``radius`` from that end (for a
@@ -140,17 +145,19 @@ class _Free:
         if point.any():
             geoms[point] = shapely.points(A[point])
         ok = shapely.covers(self.inner, geoms) & ~shapely.intersects(self.blocked, geoms)
-        return short | ok
+        return np.asarray(short | ok)
 
 
 def _shortest(graph: nx.Graph) -> list[int] | None:
     try:
-        return nx.shortest_path(graph, 0, 1, weight="weight")
+        return list(nx.shortest_path(graph, 0, 1, weight="weight"))
     except (nx.NetworkXNoPath, nx.NodeNotFound):
         return None
 
 
-def _visibility_nodes(problem, free: _Free, start, goal) -> tuple[np.ndarray, np.ndarray]:
+def _visibility_nodes(
+    problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The visibility graph's nodes (n, 2) (start, goal, then the free vertices of polygons
     circumscribing the inflated region, slightly grown: chords between neighbours clear it,
     and vertices are not on the blocked region's boundary) and their trim flags (n,)."""
@@ -191,7 +198,8 @@ class _Edges:
 
 
 def _visibility_path(
-    problem, free: _Free, start, goal, max_tests: int | None = None
+    problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray,
+    max_tests: int | None = None,
 ) -> list[np.ndarray] | None:
     """Shortest path over the visibility graph of the inflated obstacles' vertices: every pair
     of nodes whose segment is free is an edge (:func:`_visibility_nodes`); None when there is
@@ -252,7 +260,9 @@ def _visibility_path(
     return [pts[i] for i in reversed(path)]
 
 
-def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.ndarray] | None:
+def _grid_path(
+    problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray, step: float = 0.1
+) -> list[np.ndarray] | None:
     """Shortest 8-connected path over a grid of free points, then shortcut by visibility."""
     W, H = problem.floor
     xs, ys = np.arange(step / 2, W, step), np.arange(step / 2, H, step)
@@ -263,7 +273,9 @@ def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.
     pts = np.concatenate([ends, np.stack([gx[ii, jj], gy[ii, jj]], axis=1)])
     number = np.full(ok.shape, -1)
     number[ii, jj] = np.arange(len(ii)) + 2
-    cells, ks, ends = [], [], []
+    cells: list[np.ndarray] = []
+    ks: list[np.ndarray] = []
+    heads: list[np.ndarray] = []
     for k, (di, dj) in enumerate(((1, 0), (0, 1), (1, 1), (1, -1))):
         i2, j2 = ii + di, jj + dj
         inside = (i2 < ok.shape[0]) & (j2 >= 0) & (j2 < ok.shape[1])
@@ -271,13 +283,13 @@ def _grid_path(problem, free: _Free, start, goal, step: float = 0.1) -> list[np.
         m[inside] = number[i2[inside], j2[inside]]
         cells.append(np.flatnonzero(m >= 0))
         ks.append(np.full(len(cells[-1]), k))
-        ends.append(m[m >= 0])
-    c, k, m = np.concatenate(cells), np.concatenate(ks), np.concatenate(ends)
-    order = np.lexsort((k, c))  # cell by cell, four directions each: networkx's order matters
+        heads.append(m[m >= 0])
+    c, dirs, to = np.concatenate(cells), np.concatenate(ks), np.concatenate(heads)
+    order = np.lexsort((dirs, c))  # cell by cell, four directions each: networkx's order matters
     weights = [step * np.hypot(di, dj) for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1))]
     g = nx.Graph()
     g.add_weighted_edges_from(
-        (int(a) + 2, int(b), weights[int(kk)]) for a, b, kk in zip(c[order], m[order], k[order],
+        (int(a) + 2, int(b), weights[int(kk)]) for a, b, kk in zip(c[order], to[order], dirs[order],
                                                                      strict=True)
     )
     trim = [not free.point_ok(start), not free.point_ok(goal)]
