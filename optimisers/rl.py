@@ -53,10 +53,11 @@ import pickle
 import random
 import time
 import weakref
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, cast
 
+import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -77,6 +78,7 @@ try:
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.base_class import BaseAlgorithm
     from stable_baselines3.common.vec_env import VecEnv
+    from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
     raise ImportError(
         f"optimisers.rl (methods 'ppo', 'sac') needs stable-baselines3 and torch: {exc}; "
@@ -93,6 +95,13 @@ REWARDS: dict[str, Callable[[np.ndarray], np.ndarray]] = {
 # --------------------------------------------------------------------------------------------
 # SB3's VecEnv over a Gymnasium vector environment
 # --------------------------------------------------------------------------------------------
+def _flat_dim(space: spaces.Space[Any]) -> int:
+    """Number of components of a Box space (the product of its shape)."""
+    if space.shape is None:
+        raise ValueError(f"expected a Box space with a shape, got {space!r}")
+    return int(np.prod(space.shape))
+
+
 def _item(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
@@ -152,16 +161,18 @@ class SB3VecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
-        obs, info = self.env.reset(seed=seeds)
+        # VectorEnv.reset is annotated with one int seed, but the vector environments
+        # (SyncVectorEnv, AsyncVectorEnv, WMMVectorEnv) take one seed per copy
+        obs, info = cast(Any, self.env).reset(seed=seeds)
         self.reset_infos = [_unbatch(info, i) for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        return obs
+        return np.asarray(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
 
-    def step_wait(self):
+    def step_wait(self) -> VecEnvStepReturn:
         obs, reward, terminated, truncated, info = self.env.step(self._actions)
         dones = np.logical_or(terminated, truncated)
         final_info = info.get("final_info", {})
@@ -170,6 +181,9 @@ class SB3VecEnv(VecEnv):
         for i in range(self.num_envs):
             row = _unbatch(final_info, i) if dones[i] else {}
             if dones[i]:
+                if final_obs is None:
+                    raise ValueError("the vector environment ended an episode without "
+                                     "info['final_obs']")  # fmt: skip
                 row["terminal_observation"] = final_obs[i]
                 row["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
             infos.append(row)
@@ -178,32 +192,34 @@ class SB3VecEnv(VecEnv):
             reward = self.reward(-reward)
         if self.monitor:  # one-step episodes: the episode's return is the step's reward
             t = round(time.monotonic() - self._t0, 6)
-            for i in np.flatnonzero(dones):
+            for i in map(int, np.flatnonzero(dones)):
                 infos[i]["episode"] = {"r": float(reward[i]), "l": 1, "t": t}
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:
         self.env.close()
 
-    def _indices(self, indices) -> list[int]:
+    def _indices(self, indices: VecEnvIndices) -> list[int]:
         if indices is None:
             return list(range(self.num_envs))
         return [indices] if isinstance(indices, int) else list(indices)
 
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         return [getattr(self.env, attr_name)] * len(self._indices(indices))
 
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         setattr(self.env, attr_name, value)
 
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:  # fmt: skip
         result = getattr(self.env, method_name)(*method_args, **method_kwargs)
         return [result] * len(self._indices(indices))
 
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper[Any, Any, Any, Any]],
+                       indices: VecEnvIndices = None) -> list[bool]:  # fmt: skip
         return [False] * len(self._indices(indices))
 
-    def get_images(self):
+    def get_images(self) -> Sequence[Any]:
         frames = self.env.render()
         return list(frames) if frames is not None else [None] * self.num_envs
 
@@ -212,10 +228,10 @@ class SB3VecEnv(VecEnv):
 # Policies centred on x0
 # --------------------------------------------------------------------------------------------
 def _check_x0(x0: Any, dim: int) -> np.ndarray:
-    x0 = np.zeros(dim) if x0 is None else np.asarray(x0, dtype=float)
-    if x0.shape != (dim,) or not np.all(np.isfinite(x0)) or np.abs(x0).max(initial=0) > 1:
-        raise ValueError(f"x0 must be a finite (d,) = ({dim},) array in [-1, 1], got {x0!r}")
-    return x0
+    x = np.zeros(dim) if x0 is None else np.asarray(x0, dtype=float)
+    if x.shape != (dim,) or not np.all(np.isfinite(x)) or np.abs(x).max(initial=0) > 1:
+        raise ValueError(f"x0 must be a finite (d,) = ({dim},) array in [-1, 1], got {x!r}")
+    return x
 
 
 def _torch_kwargs(policy_kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -252,21 +268,26 @@ def make_model(
         raise ValueError(f"method must be 'ppo' or 'sac', got {method!r}")
     if not (isinstance(sigma0, (int, float)) and 0 < sigma0 <= 2):
         raise ValueError(f"sigma0 must be a number in (0, 2], got {sigma0!r}")
-    dim = int(np.prod(env.action_space.shape))
+    dim = _flat_dim(env.action_space)
     x0 = _check_x0(x0, dim)
     kw = {"net_arch": [int(n) for n in net_arch],
           **rl_options.policy_kwargs(method, dict(policy_kwargs or {}))}  # fmt: skip
+    # the policies' layers are torch modules reached by attribute: Any to mypy
+    model: BaseAlgorithm
+    policy: Any
     if method == "ppo":
         kw["log_std_init"] = math.log(sigma0)
         model = PPO("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=_torch_kwargs(kw),
                     **sb3_options)  # fmt: skip
+        policy = model.policy
         with torch.no_grad():
-            model.policy.action_net.bias.copy_(torch.as_tensor(x0, dtype=torch.float32))
+            policy.action_net.bias.copy_(torch.as_tensor(x0, dtype=torch.float32))
     else:
         sb3_options.setdefault("learning_starts", 0)
         model = SAC("MlpPolicy", env, seed=seed, device="cpu", policy_kwargs=_torch_kwargs(kw),
                     **sb3_options)  # fmt: skip
-        actor = model.policy.actor
+        policy = model.policy
+        actor = policy.actor
         with torch.no_grad():
             actor.mu.weight.mul_(0.01)
             actor.mu.bias.copy_(
@@ -274,7 +295,7 @@ def make_model(
             )
             actor.log_std.weight.mul_(0.01)
             actor.log_std.bias.fill_(math.log(sigma0))
-    model._wmm_policy_kwargs = kw  # the plain values, for architecture()
+    vars(model)["_wmm_policy_kwargs"] = kw  # the plain values, for architecture()
     return model
 
 
@@ -286,13 +307,21 @@ def architecture(model: BaseAlgorithm) -> dict[str, Any]:
     ``policy`` block of a policy's ``config.json`` (:func:`optimisers.rl_options.architecture`)."""
     return {
         "algo": "ppo" if isinstance(model, PPO) else "sac",
-        "observation_dim": int(np.prod(model.observation_space.shape)),
-        "action_dim": int(np.prod(model.action_space.shape)),
-        "policy_kwargs": dict(model._wmm_policy_kwargs),
+        "observation_dim": _flat_dim(model.observation_space),
+        "action_dim": _flat_dim(model.action_space),
+        "policy_kwargs": dict(_policy_kwargs(model)),
     }
 
 
-def build_policy(arch: dict[str, Any]):
+def _policy_kwargs(model: Any) -> dict[str, Any]:
+    """The plain ``policy_kwargs`` :func:`make_model` kept on ``model``."""
+    kw = getattr(model, "_wmm_policy_kwargs", None)
+    if not isinstance(kw, dict):
+        raise ValueError("the model was not made by optimisers.rl.make_model")
+    return kw
+
+
+def build_policy(arch: dict[str, Any]) -> Any:
     """A fresh SB3 policy (``ActorCriticPolicy`` or ``SACPolicy``, on the CPU, in eval mode) of
     a checked architecture; its weights are then loaded by :func:`load_weights`."""
     from stable_baselines3.common.policies import ActorCriticPolicy
@@ -315,7 +344,7 @@ def weights_bytes(model: BaseAlgorithm) -> bytes:
     return buf.getvalue()
 
 
-def load_weights(policy, path: Any) -> None:
+def load_weights(policy: Any, path: Any) -> None:
     """Load the tensors of ``path`` into ``policy`` (:func:`build_policy`): ``torch.load`` with
     ``weights_only=True`` (no pickled objects, so no code runs); ``ValueError`` when the file
     is not such a file or its tensors do not fit the architecture."""
@@ -338,12 +367,12 @@ def load_weights(policy, path: Any) -> None:
 # --------------------------------------------------------------------------------------------
 # ask/tell over SB3's learn(): a worker thread and a hand-over
 # --------------------------------------------------------------------------------------------
-def _rng_state() -> tuple:
+def _rng_state() -> tuple[Any, ...]:
     # SB3 draws from the legacy global numpy state, so that is the state to save
     return torch.get_rng_state(), np.random.get_state(), random.getstate()  # noqa: NPY002
 
 
-def _set_rng_state(state: tuple) -> None:
+def _set_rng_state(state: tuple[Any, ...]) -> None:
     torch.set_rng_state(state[0])
     np.random.set_state(state[1])  # noqa: NPY002
     random.setstate(state[2])
@@ -368,10 +397,14 @@ class _AskTellVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._obs = np.zeros((num_envs, 1), dtype=np.float32)
 
-    def reset(self, *, seed=None, options=None):
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         return self._obs.copy(), {}
 
-    def step(self, actions):
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         X = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
         cost = self.bridge.exchange(X)
         final_obs = np.empty(self.num_envs, dtype=object)
@@ -393,7 +426,7 @@ class _TrainSpec:
     seed: int | None
     x0: np.ndarray
     reward: str
-    model_options: dict
+    model_options: dict[str, Any]
 
     def __call__(self, bridge: Bridge) -> None:
         deterministic = torch.are_deterministic_algorithms_enabled()
@@ -474,6 +507,8 @@ class _SB3Method(Optimiser):
             self._bridge = Bridge("sb3-learn", _rng_state, _set_rng_state)
             weakref.finalize(self, self._bridge.stop)
             self._batch = self._bridge.start(self._spec())
+        if self._batch is None:
+            raise RuntimeError(f"optimiser {self.name!r}: the training thread gave no actions")
         return self._batch[self._cursor : self._cursor + n]
 
     def _tell(self, X: np.ndarray, costs: np.ndarray) -> None:
@@ -481,6 +516,8 @@ class _SB3Method(Optimiser):
         if self._x0_pending:
             self._x0_pending = False
             return
+        if self._bridge is None:
+            raise RuntimeError(f"optimiser {self.name!r}: tell before any ask of the policy")
         self._costs[self._cursor : self._cursor + n] = costs
         self._cursor += n
         if self.budget is not None and self.evaluations + n >= self.budget:
