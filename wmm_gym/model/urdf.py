@@ -116,10 +116,15 @@ class _Builder:
     def segments(self) -> None:
         """Assign every link to a segment: walk from the base through fixed and locked joints
         (both ways), the chain's joints and the wheel joints (downwards only)."""
-        chain = self.chain()
-        locked = self.opt.locked
-        self.arm = [j for j in chain if j.type != "fixed" and j.name not in locked]
-        for j in self.arm:
+        self.arm = self._arm(self.chain())
+        self._walk()
+        self._check_connected()
+
+    def _arm(self, chain: list[UrdfJoint]) -> list[UrdfJoint]:
+        """The chain's joints that move (not fixed, not locked), checked: movable, independent,
+        no wheel, at least one and at most :data:`rb.MAX_LINKS`."""
+        arm = [j for j in chain if j.type != "fixed" and j.name not in self.opt.locked]
+        for j in arm:
             where = f"<joint name={j.name!r}>"
             if j.type not in MOVABLE:
                 raise self.error(
@@ -132,16 +137,22 @@ class _Builder:
                                  "joints (lock it: locked = {name = value})")
             if j.name in self.opt.wheels:
                 raise self.error(where, "a wheel joint on the arm's chain")
-        if not self.arm:
+        if not arm:
             raise self.t.error("end_effector", self.opt.end_effector,
                                "a link moved by at least one joint from the base")
-        if len(self.arm) > rb.MAX_LINKS:
+        if len(arm) > rb.MAX_LINKS:
             raise self.error(
                 "<robot>",
-                f"{len(self.arm)} movable joints from {self.opt.base!r} to "
+                f"{len(arm)} movable joints from {self.opt.base!r} to "
                 f"{self.opt.end_effector!r}; expected at most {rb.MAX_LINKS} (lock some)",
             )
-        arm_index = {j.name: k for k, j in enumerate(self.arm)}
+        return arm
+
+    def _walk(self) -> None:
+        """Depth-first from the base: every reached link gets its segment and pose in it
+        (``where``), every segment its links (``seg``), every arm or wheel joint its frame in
+        the segment before it (``origins``)."""
+        arm = {j.name for j in self.arm}
         children: dict[str, list[UrdfJoint]] = {}
         for j in self.u.joints.values():
             children.setdefault(j.parent, []).append(j)
@@ -158,44 +169,60 @@ class _Builder:
             self.seg.setdefault(seg, _Segment()).links.append((name, T))
             up = parent.get(name)
             if up is not None and up.parent not in self.where:
-                if seg != "platform" or not (up.type == "fixed" or up.name in locked):
-                    raise self.error(
-                        f"<joint name={up.name!r}>",
-                        f"a {up.type} joint above the base {self.opt.base!r}; expected the "
-                        "base to be the root or fixed to it",
-                    )
-                step = up.T @ motion(up, locked.get(up.name, 0.0)) if up.type != "fixed" else up.T
-                stack.append((up.parent, seg, T @ _inv(step)))
+                stack.append(self._up(up, seg, T))
             for j in children.get(name, []):
-                if j.child in self.where:
-                    continue
-                if j.type == "fixed" or j.name in locked:
-                    if j.type in ("floating", "planar"):
-                        raise self.error(f"<joint name={j.name!r}>",
-                                         f"a {j.type} joint cannot be locked; expected fixed")
-                    step = j.T if j.type == "fixed" else j.T @ motion(j, locked[j.name])
-                    stack.append((j.child, seg, T @ step))
-                elif j.name in arm_index:
-                    self.origins[j.name] = T @ j.T
-                    stack.append((j.child, j.name, np.eye(4)))
-                elif j.name in self.opt.wheels:
-                    if seg != "platform" or j.type not in ("continuous", "revolute"):
-                        raise self.error(
-                            f"<joint name={j.name!r}>",
-                            "a wheel joint must be a continuous or revolute joint whose "
-                            f"parent link is fixed to the base (its parent moves with {seg!r})"
-                            if seg != "platform" else f"a wheel joint of type {j.type}; "
-                            "expected continuous or revolute",
-                        )
-                    self.origins[j.name] = T @ j.T
-                    stack.append((j.child, j.name, np.eye(4)))
-                else:
-                    raise self.error(
-                        f"<joint name={j.name!r}>",
-                        f"a {j.type} joint off the arm's chain from {self.opt.base!r} to "
-                        f"{self.opt.end_effector!r}; expected it locked at a value: "
-                        f"locked = {{ {j.name} = ... }} (deg, or m for a prismatic joint)",
-                    )
+                if j.child not in self.where:
+                    stack.append(self._down(j, seg, T, arm))
+
+    def _up(self, up: UrdfJoint, seg: str, T: np.ndarray) -> tuple[str, str, np.ndarray]:
+        """The parent link of a link at pose ``T`` in ``seg`` through its joint ``up``: only
+        the base's segment may go up, through a fixed or locked joint."""
+        locked = self.opt.locked
+        if seg != "platform" or not (up.type == "fixed" or up.name in locked):
+            raise self.error(
+                f"<joint name={up.name!r}>",
+                f"a {up.type} joint above the base {self.opt.base!r}; expected the "
+                "base to be the root or fixed to it",
+            )
+        step = up.T @ motion(up, locked.get(up.name, 0.0)) if up.type != "fixed" else up.T
+        return up.parent, seg, T @ _inv(step)
+
+    def _down(
+        self, j: UrdfJoint, seg: str, T: np.ndarray, arm: set[str]
+    ) -> tuple[str, str, np.ndarray]:
+        """The child link of a link at pose ``T`` in ``seg`` through its joint ``j``: in the
+        same segment through a fixed or locked joint, else the first of the joint's own
+        segment (an arm or wheel joint; any other is an error)."""
+        locked = self.opt.locked
+        if j.type == "fixed" or j.name in locked:
+            if j.type in ("floating", "planar"):
+                raise self.error(f"<joint name={j.name!r}>",
+                                 f"a {j.type} joint cannot be locked; expected fixed")
+            step = j.T if j.type == "fixed" else j.T @ motion(j, locked[j.name])
+            return j.child, seg, T @ step
+        if j.name in arm:
+            self.origins[j.name] = T @ j.T
+            return j.child, j.name, np.eye(4)
+        if j.name in self.opt.wheels:
+            if seg != "platform" or j.type not in ("continuous", "revolute"):
+                raise self.error(
+                    f"<joint name={j.name!r}>",
+                    "a wheel joint must be a continuous or revolute joint whose "
+                    f"parent link is fixed to the base (its parent moves with {seg!r})"
+                    if seg != "platform" else f"a wheel joint of type {j.type}; "
+                    "expected continuous or revolute",
+                )
+            self.origins[j.name] = T @ j.T
+            return j.child, j.name, np.eye(4)
+        raise self.error(
+            f"<joint name={j.name!r}>",
+            f"a {j.type} joint off the arm's chain from {self.opt.base!r} to "
+            f"{self.opt.end_effector!r}; expected it locked at a value: "
+            f"locked = {{ {j.name} = ... }} (deg, or m for a prismatic joint)",
+        )
+
+    def _check_connected(self) -> None:
+        """Every link reached from the base, and every wheel joint below it."""
         missing = sorted(set(self.u.links) - set(self.where))
         if missing:
             raise self.error(

@@ -8,6 +8,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -89,11 +90,9 @@ def _srdf_pairs(t: Fields, folder: Path | None) -> list[list[str]]:
     return out
 
 
-def read_options(t: Fields, urdf: Urdf, folder: Path | None = None) -> Options:
-    links, joints = urdf.links, urdf.joints
-    base = t.string("base")
-    if base not in links:
-        raise t.error("base", base, f"a link of {shown_path(urdf.path)}{listing(links)}")
+def _wheels(t: Fields, urdf: Urdf) -> list[str]:
+    """``wheels``: the names of two different wheel joints of the URDF [right, left]."""
+    joints = urdf.joints
     wheels = t.raw("wheels")
     if not (isinstance(wheels, list) and len(wheels) == 2 and all(isinstance(w, str) for w in
                                                                   wheels)):
@@ -104,9 +103,12 @@ def read_options(t: Fields, urdf: Urdf, folder: Path | None = None) -> Options:
                           f"one{listing(joints)}")
     if wheels[0] == wheels[1]:
         raise t.error("wheels", wheels, "two different joints [right, left]")
-    ee = t.string("end_effector")
-    if ee not in links:
-        raise t.error("end_effector", ee, f"a link of {shown_path(urdf.path)}{listing(links)}")
+    return wheels
+
+
+def _joint_limits(t: Fields, urdf: Urdf) -> dict[str, tuple[float, ...]]:
+    """``joint_limits``: [lo, hi] per movable joint (deg, or m for a prismatic one), in SI."""
+    joints = urdf.joints
     limits = {}
     tab = t.table("joint_limits", {})
     _names(t, "joint_limits", {n for n, j in joints.items() if j.type in MOVABLE},
@@ -118,39 +120,76 @@ def read_options(t: Fields, urdf: Urdf, folder: Path | None = None) -> Options:
                 raise tab.error(name, v.tolist(), "[lo, hi] with lo < hi")
             limits[name] = tuple(v if j.type == "prismatic" else np.deg2rad(v))
     tab.done()
+    return limits
+
+
+def _stability(t: Fields) -> dict[str, Any] | None:
+    """``stability``: a support polygon, or the ZMP ellipse's axes ``a``, ``b`` and centre."""
+    if not t.has("stability"):
+        return None
     length = dict(lo=-rb.LENGTH_MAX, hi=rb.LENGTH_MAX)
-    stability = None
-    if t.has("stability"):
-        st = t.table("stability")
-        if st.has("polygon"):
-            stability = {"polygon": st.matrix("polygon", 2, min_rows=3,
-                                              max_rows=rb.MAX_FOOTPRINT_VERTICES)}
-        else:
-            stability = {"a": st.number("a", lo=rb.ZMP_AXIS[0], hi=rb.ZMP_AXIS[1]),
-                         "b": st.number("b", lo=rb.ZMP_AXIS[0], hi=rb.ZMP_AXIS[1]),
-                         "msp": st.vector("msp", 2, default=[0.0, 0.0], **length)}
-        st.done()
-    height = t.vector("platform_height", 2, default=None, lo=0.0, hi=rb.LENGTH_MAX)
-    if height is not None and height[0] >= height[1]:
-        raise t.error("platform_height", height.tolist(), "[z_min, z_max] with z_min < z_max")
+    st = t.table("stability")
+    if st.has("polygon"):
+        stability = {"polygon": st.matrix("polygon", 2, min_rows=3,
+                                          max_rows=rb.MAX_FOOTPRINT_VERTICES)}
+    else:
+        stability = {"a": st.number("a", lo=rb.ZMP_AXIS[0], hi=rb.ZMP_AXIS[1]),
+                     "b": st.number("b", lo=rb.ZMP_AXIS[0], hi=rb.ZMP_AXIS[1]),
+                     "msp": st.vector("msp", 2, default=[0.0, 0.0], **length)}
+    st.done()
+    return stability
+
+
+def _bodies(t: Fields, urdf: Urdf) -> dict[str, tuple[Body, ...]]:
+    """``bodies``: collision bodies per link."""
     bodies = {}
     btab = t.table("bodies", {})
-    _names(t, "bodies", links, "the links")
-    for name in links:
+    _names(t, "bodies", urdf.links, "the links")
+    for name in urdf.links:
         if btab.has(name):
             bodies[name] = tuple(rb._body(b) for b in btab.tables(name, max_len=rb.MAX_BODIES))
     btab.done()
+    return bodies
+
+
+def _disabled_pairs(t: Fields, folder: Path | None) -> list[Any]:
+    """``disabled_pairs`` [[a, b], ...], then those of the ``srdf`` file if given."""
     pairs = t.raw("disabled_pairs", [])
     if not (isinstance(pairs, list) and all(isinstance(p, list) and len(p) == 2 and
                                             all(isinstance(n, str) for n in p) for p in pairs)):
         raise t.error("disabled_pairs", pairs, "a list of pairs of link names [[a, b], ...]")
     if t.has("srdf"):
         pairs = pairs + _srdf_pairs(t, folder)
+    return pairs
+
+
+def _robot_name(t: Fields) -> str | None:
+    """``name``: the robot's name (used in file names), None when not given."""
     name = t.string("name", "") or None
     if name is not None and (not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}", name)
                              or ".." in name):
         raise t.error("name", name, "1 to 64 letters, digits, '.', '_' or '-', starting with a "
                       "letter or digit, without '..'")
+    return name
+
+
+def read_options(t: Fields, urdf: Urdf, folder: Path | None = None) -> Options:
+    links = urdf.links
+    base = t.string("base")
+    if base not in links:
+        raise t.error("base", base, f"a link of {shown_path(urdf.path)}{listing(links)}")
+    wheels = _wheels(t, urdf)
+    ee = t.string("end_effector")
+    if ee not in links:
+        raise t.error("end_effector", ee, f"a link of {shown_path(urdf.path)}{listing(links)}")
+    limits = _joint_limits(t, urdf)
+    stability = _stability(t)
+    height = t.vector("platform_height", 2, default=None, lo=0.0, hi=rb.LENGTH_MAX)
+    if height is not None and height[0] >= height[1]:
+        raise t.error("platform_height", height.tolist(), "[z_min, z_max] with z_min < z_max")
+    bodies = _bodies(t, urdf)
+    pairs = _disabled_pairs(t, folder)
+    name = _robot_name(t)
     return Options(
         base=base,
         wheels=(wheels[0], wheels[1]),
