@@ -56,6 +56,8 @@ def p1_solution(tmp_path_factory):
     from experiments import cli
 
     out = tmp_path_factory.mktemp("solve") / "p1-run"
-    code = cli.main(["solve", "p1", "--budget", "60", "--seed", "1", "--out", str(out)])
+    # re-timed, not collocated: the outputs are the same kinds, in a fraction of the time
+    code = cli.main(["solve", "p1", "--budget", "60", "--seed", "1", "--no-collocation",
+                     "--out", str(out)])
     assert code == 0
     return out

@@ -111,6 +111,7 @@ def test_instants_are_evenly_spread_and_include_both_ends():
     assert render.instant_indices(3, 8).tolist() == [0, 1, 2]
 
 
+@pytest.mark.slow
 def test_plot_solution_figures_writes_four_readable_pngs_for_a_planar_arm(tmp_path, p4zmp):
     import matplotlib.image as mpimg
 
@@ -124,6 +125,7 @@ def test_plot_solution_figures_writes_four_readable_pngs_for_a_planar_arm(tmp_pa
         assert img[..., :3].var() > 1e-3
 
 
+@pytest.mark.slow
 def test_render_module_imports_matplotlib_only_when_drawing():
     code = (
         "import sys\n"

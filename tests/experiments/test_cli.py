@@ -119,6 +119,7 @@ def test_a_stopped_solve_saves_the_best_point_so_far(tmp_path, evaluator):
     assert min(saved["history"]["best_cost"]) == pytest.approx(saved["cost"], rel=1e-12)
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_search_and_writes_the_best_solution(tmp_path, evaluator):
     out = tmp_path / "interrupted"
     process = subprocess.Popen(
@@ -178,6 +179,7 @@ def test_every_command_has_help(command, capsys):
     assert f"usage: wmm-rpa {command or ''}".strip() in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_reproduce_writes_the_table_beside_the_papers_and_resumes(tmp_path, capsys):
     scale = 40 / reproduce.DEFAULT_BUDGETS["p1"]
     args = [

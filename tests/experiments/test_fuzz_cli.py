@@ -272,6 +272,7 @@ def _outcome(args: list[str], capsys) -> tuple[int, str, str]:
     return code, captured.out, captured.err
 
 
+@pytest.mark.slow
 def test_hostile_argument_lists_end_in_exit_2_or_reach_the_search(
     no_search, tmp_path, monkeypatch, capsys
 ):

@@ -115,6 +115,7 @@ def test_warm_runs_take_the_warm_step_and_cold_runs_cmaes_default(monkeypatch):
     assert seen == [None, 0.02] and s["warm_sigma"] == 0.02
 
 
+@pytest.mark.slow
 def test_the_warm_step_is_the_policys_own_spread_in_x():
     """A PPO policy with a known log std per coordinate: policy_spread gives exp(log std) at
     every observation, and warm_steps the step in x (times the residual scale 0.5): sigma0 its

@@ -95,6 +95,7 @@ def test_capsule_endpoints_match_world_frames(robot):
         np.testing.assert_allclose(b[:, j], W_p[:, j] + W_R[:, j] @ lk.capsule_end, atol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["polygon", "box", "circle"])
 def test_clearance_matches_shapely(kind):
     """Sign agrees with shapely's intersects; the clearance equals shapely's distance when free."""

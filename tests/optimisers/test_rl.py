@@ -173,6 +173,7 @@ def test_sb3_vec_env_needs_same_step_autoreset():
         SB3VecEnv(sync)
 
 
+@pytest.mark.slow
 def test_make_model_learns_across_randomized_tasks_on_the_batched_env():
     import torch
 
@@ -189,6 +190,7 @@ def test_make_model_learns_across_randomized_tasks_on_the_batched_env():
     assert len({tuple(o) for o in obs}) == 4  # four different tasks observed
 
 
+@pytest.mark.slow
 def test_importing_optimisers_does_not_import_torch_and_missing_sb3_says_how_to_install():
     code = (
         "import sys\n"

@@ -95,6 +95,7 @@ def straight_drive(obstacles=()):
     return problem, _straight_motion(robot, start, goal, 4.5), T_star
 
 
+@pytest.mark.slow
 def test_straight_drive_is_bang_bang():
     """Both wheels at their torque bound, T the closed form (:func:`straight_drive`)."""
     problem, warm, T_star = straight_drive()
@@ -186,6 +187,7 @@ def test_p5a_mpp_with_stability_and_obstacles():
     np.testing.assert_allclose(m.qd[[0, -1]], 0.0, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_a_work_budget_stops_the_mesh_refinement():
     """The budget counts IPOPT iterations and mesh levels, never seconds: the bang-bang case
     again, from a 12-interval mesh with room to refine, with no refined level allowed, then

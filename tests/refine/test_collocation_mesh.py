@@ -109,6 +109,7 @@ def test_clearances_of_the_row_groups():
     assert full.lbg.size - part.lbg.size == per_point * K
 
 
+@pytest.mark.slow
 def test_left_out_rows_do_not_change_the_optimum():
     """The bang-bang straight drive (see test_collocation) with a circle far off the line: the
     refined meshes leave the pair's rows out, and T stays the closed-form 2 sqrt(d / a_max)."""
@@ -123,6 +124,7 @@ def test_left_out_rows_do_not_change_the_optimum():
     assert np.all(gaps[1 + model.na :] > C._DROP_REFINE)
 
 
+@pytest.mark.slow
 def test_a_mesh_refined_at_the_switch_reaches_the_closed_form_with_fewer_intervals():
     """The transcription on a non-uniform mesh (h_k = T w_k): the bang-bang straight drive
     (see test_collocation) from 12 uniform intervals (0.24 % above T = 2 sqrt(d / a_max)) with

@@ -77,6 +77,7 @@ def test_sweep_clearance_is_a_millimetre_plus_twice_the_sagitta():
     np.testing.assert_allclose(C.sweep_clearance(model, mesh, still), 1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where, blocked", [("inside", True), ("outside", False)])
 def test_sweep_rows_admit_a_line_exactly_when_the_hull_of_both_poses_misses(where, blocked):
     """The arm at two angles 0.4 rad apart, a 2 cm circle on the bisector: at 0.5 m (inside

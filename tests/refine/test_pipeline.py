@@ -46,6 +46,7 @@ def test_collocation_not_converged_falls_back_to_retimed(ev, monkeypatch):
     assert len(R.motion) == 1000 and np.allclose(np.diff(R.motion.t), R.T / 999)
 
 
+@pytest.mark.slow
 def test_collocation_breaking_a_bound_is_rejected(ev, monkeypatch):
     def too_fast(problem, warm, **kw):  # the warm start, 5 % faster: the torques exceed bounds
         k = 0.95
@@ -77,6 +78,7 @@ def test_collocation_raising_and_retiming_failing_fall_back_to_rpa(ev, monkeypat
     assert R.T == R.rpa_T == pytest.approx(float(ev.evaluate(x).T[0]))
 
 
+@pytest.mark.slow
 def test_refine_result_of_an_optimiser(ev, monkeypatch):
     _fake(monkeypatch, lambda problem, warm, **kw: _Result(False, "off", None, 0, []))
     res = optimisers.minimize("random", ev, budget=64, seed=0)
@@ -87,6 +89,7 @@ def test_refine_result_of_an_optimiser(ev, monkeypatch):
         assert R.stages["retimed"].verify.forward_deviation < 0.02
 
 
+@pytest.mark.slow
 def test_unsettled_collocation_is_verified_not_trusted(ev, monkeypatch):
     """A collocation whose mesh did not settle but returns a motion: the verification decides;
     the warm start itself comes back, so it is verified but not better, and rejected."""

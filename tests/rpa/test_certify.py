@@ -205,6 +205,7 @@ def pinocchio_worst(ev: Evaluator, x: np.ndarray, T: float, samples: int = 4001)
     return worst, phi
 
 
+@pytest.mark.slow
 def test_pinocchio_torques_and_zmp_at_the_certified_time():
     """p4-zmp (wmm2, stability on): an optimised candidate, whose grid T breaks a bound between
     samples per Pinocchio, meets every torque bound and Phi >= 0 at its certified T."""

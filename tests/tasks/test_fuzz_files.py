@@ -130,6 +130,7 @@ def test_the_unmutated_files_load(text, tmp_path):
     (load_problem if text is P2 else load_robot)(path)
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(data=mutated(FAMILY_P2))
 def test_mutated_family_files(data, tmp_path):

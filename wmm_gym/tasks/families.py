@@ -255,7 +255,14 @@ def _family_from_dict(data: dict, source: str) -> Family:
     sampler_table = top.table("sampler", {})
     pools = top.table("pools", {})
     top.done()
-    problem = load_problem(problem_ref)
+    try:
+        problem = load_problem(problem_ref)
+    except (ValueError, OSError) as exc:
+        if isinstance(exc, FileFormatError) and Path(problem_ref).is_file():
+            raise  # a malformed problem file: its own message names that file and field
+        # a missing, unknown or unreadable problem: the family's field is at fault
+        raise top.error("problem", problem_ref, f"a shipped problem or a problem file ({exc})"
+                        ) from None
     kw = _sampler_kwargs(sampler_table)
     seeds = _pool_seeds(pools)
     try:
