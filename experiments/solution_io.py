@@ -421,12 +421,12 @@ def render_figures(
     (:func:`wmm_gym.files.staged`): a link planted in ``out_dir`` under a figure's name is
     replaced, not written through, and a failed drawing changes nothing there."""
     use_agg()
-    from wmm_gym.envs import render
+    from wmm_gym.envs import motion_figures
     from wmm_gym.files import staged
 
     out_dir = Path(out_dir)
     with staged(out_dir) as private:
-        figures = render.plot_solution_figures(
+        figures = motion_figures.plot_solution_figures(
             problem, trajectory, private, prefix=safe_name(problem.id), search=search,
             stage=stage,
         )

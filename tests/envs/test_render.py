@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from wmm_gym.envs import render
+from wmm_gym.envs import motion_figures, render
 from wmm_gym.envs.env import WMMEnv
 from wmm_gym.envs.vector_env import WMMVectorEnv
 from wmm_gym.model.kinematics import rot_z
@@ -116,7 +116,7 @@ def test_plot_solution_figures_writes_four_readable_pngs_for_a_planar_arm(tmp_pa
     import matplotlib.image as mpimg
 
     problem, traj = p4zmp
-    paths = render.plot_solution_figures(problem, traj, tmp_path / "figs", dpi=60)
+    paths = motion_figures.plot_solution_figures(problem, traj, tmp_path / "figs", dpi=60)
     names = [p.name for p in paths]
     assert names == [f"p4-zmp_{k}.png" for k in ("scene", "velocities", "torques", "zmp")]
     for p in paths:
@@ -288,7 +288,7 @@ def test_spatial_arms_are_told_from_planar_ones(p7carry):
 @pytest.mark.slow
 def test_spatial_arms_get_a_side_view(tmp_path, p7carry):
     problem, drawn, search = p7carry
-    paths = render.plot_solution_figures(problem, drawn, tmp_path, dpi=40, search=search,
+    paths = motion_figures.plot_solution_figures(problem, drawn, tmp_path, dpi=40, search=search,
                                          stage="retimed")
     assert [p.name for p in paths][-1] == "p7-carry_side.png"
 

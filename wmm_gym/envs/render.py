@@ -17,14 +17,14 @@ candidate (``search``) faint beside it when the two differ.
 - :func:`draw_zmp`: the ZMP in the platform frame with the stable ellipse.
 
 :func:`render_rgb` rasterises a scene with the Agg canvas (no pyplot, no window);
-:func:`show` draws it in a pyplot window; :func:`plot_solution_figures` writes the figures of a
-solution, :func:`plot_overview` one figure of the delivered motion against the search's.
+:func:`show` draws it in a pyplot window;
+:func:`wmm_gym.envs.motion_figures.plot_solution_figures` writes the figures of a solution,
+:func:`plot_overview` one figure of the delivered motion against the search's.
 Conventions: docs/model.md (q = (x, y, theta, qa...), tau order (right wheel, left wheel, qa...)).
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -579,26 +579,3 @@ def close(figure: Any) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(figure)
-
-
-def plot_solution_figures(
-    problem: Problem,
-    trajectory: Any,
-    out_dir: str | Path,
-    *,
-    prefix: str | None = None,
-    instants: int = 8,
-    dpi: int = 150,
-    search: Any = None,
-    stage: str | None = None,
-) -> list[Path]:
-    """Write the figures of a solution as PNG files in ``out_dir`` (created if needed):
-    ``<prefix>_scene.png``, ``_velocities.png``, ``_torques.png``, ``_zmp.png`` and, for a
-    spatial arm, ``_side.png`` (:func:`wmm_gym.envs.motion_figures.plot_solution_figures`).
-    Returns the paths, in that order."""
-    from wmm_gym.envs import motion_figures
-
-    return motion_figures.plot_solution_figures(
-        problem, trajectory, out_dir, prefix=prefix, instants=instants, dpi=dpi, search=search,
-        stage=stage,
-    )
