@@ -14,8 +14,9 @@ import platform
 import re
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
+
+from wmm_gym.files import atomic_write
 
 DEFAULT_FILE = Path("docs/benchmarks.md")
 _TITLE = "# Benchmarks\n\nWritten by the benchmark scripts under `experiments/` (`--markdown`).\n"
@@ -70,16 +71,7 @@ def write_section(key: str, title: str, body: str, path: str | Path = DEFAULT_FI
     sections[key] = f"<!-- bench:{key} -->\n## {title}\n\n{header(command)}\n{body.strip()}\n"
     text = _TITLE + "".join("\n" + s for _, s in sorted(sections.items()))
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)  # replaces a link at the target rather than writing through it
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic_write(path, text.encode("utf-8"))  # a link at the target is replaced, not followed
     return path
 
 

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from experiments.cli import build_parser
+from wmm_gym.files import atomic_write
 
 PAGE = Path("docs/cli.md")
 
@@ -75,9 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 1
         return 0
-    tmp = PAGE.with_name(PAGE.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, PAGE)
+    atomic_write(PAGE, text.encode("utf-8"))
     print(f"wrote {PAGE}")
     return 0
 
