@@ -32,11 +32,14 @@ from wmm_gym.rpa.constraints import INFEASIBLE_COST
 from wmm_gym.rpa.profiles import Profiles
 from wmm_gym.tasks import Problem, load_problem
 
-__all__ = ["CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
+__all__ = ["BACKENDS", "CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
 
 #: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``
 #: (the registry's, :data:`wmm_gym.rpa.constraints.NAMES`).
 CONSTRAINTS = constraints.NAMES
+
+#: The implementations of the evaluator's stages: the numpy reference and the compiled kernels.
+BACKENDS = ("numpy", "compiled")
 
 
 @dataclass(frozen=True)
@@ -114,9 +117,15 @@ class Evaluator:
     Parameters
     ----------
     problem : a Problem, a shipped problem id (``"p2"``) or the path of a problem file.
+    backend : ``"numpy"`` (the reference) or ``"compiled"`` (:mod:`wmm_gym.compiled`: the same
+        numbers from numba kernels).
     """
 
-    def __init__(self, problem: Problem | str):
+    def __init__(self, problem: Problem | str, *, backend: str = "numpy"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
+        #: which implementation of the hot stages runs (:data:`BACKENDS`)
+        self.backend = backend
         problem = load_problem(problem)
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
