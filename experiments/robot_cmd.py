@@ -38,7 +38,14 @@ def add_parsers(sub: Any) -> None:
 
 
 def load(args: argparse.Namespace):
-    """The robot that ``args.file`` names."""
+    """The robot that ``args.file`` names, with its disabled pairs found if none are stated
+    (as a problem gets it)."""
+    from wmm_gym.tasks.self_collision import with_found_pairs
+
+    return with_found_pairs(_load(args))
+
+
+def _load(args: argparse.Namespace):
     from wmm_gym.model import load_robot
     from wmm_gym.model.urdf import load_urdf
     text = args.file
@@ -108,10 +115,21 @@ def describe(robot) -> str:
     else:
         out.append(f"stability: ZMP within the ellipse a = {robot.zmp_a:.4g} m, b = "
                    f"{robot.zmp_b:.4g} m about {_fmt(robot.msp)} m in P")
-    if robot.disabled_pairs:
-        pairs = sorted(" - ".join(sorted(p)) for p in robot.disabled_pairs)
-        out.append(f"self-collision not checked between: {'; '.join(pairs)}")
+    out.append(_pairs_line(robot))
     return "\n".join(out)
+
+
+def _pairs_line(robot) -> str:
+    """Which parts are left out of the self-collision check, and whether the file said so."""
+    from wmm_gym.geometry.self_pairs import link_names
+
+    names = link_names(robot)
+    adjacent = {frozenset(names[j:j + 2]) for j in range(robot.na)}
+    pairs = sorted(" - ".join(sorted(p)) for p in robot.disabled_pairs - adjacent)
+    how = ("stated" if robot.disabled_pairs_stated else
+           "found: in contact over the whole joint range")
+    return (f"self-collision: checked between parts neither adjacent nor disabled; disabled "
+            f"({how}): {'; '.join(pairs) if pairs else 'none besides the adjacent'}")
 
 
 def _centre_of_mass(robot, qa: np.ndarray) -> np.ndarray:

@@ -286,6 +286,9 @@ class RobotModel:
     ``stability_polygon``: (k, 2) convex counter-clockwise polygon in P the ZMP must stay in;
     None for the ellipse of half-axes ``zmp_a``, ``zmp_b`` about ``msp``.
     ``disabled_pairs``: pairs (frozensets) of body names whose self-collision is not checked.
+    ``disabled_pairs_stated``: False when the robot's file lists none (a URDF without
+    ``disabled_pairs`` or an SRDF): the problem loader then finds those always in contact
+    (wmm_gym.tasks.self_collision), which this layer cannot, not knowing the geometry.
     """
 
     name: str
@@ -310,6 +313,7 @@ class RobotModel:
     platform_bodies: tuple[Body, ...] = ()
     stability_polygon: np.ndarray | None = None
     disabled_pairs: frozenset = frozenset()
+    disabled_pairs_stated: bool = True
     source: str = field(default="", compare=False)
 
     def __reduce__(self):

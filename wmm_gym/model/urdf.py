@@ -16,7 +16,9 @@ required for every movable joint off the arm's chain); ``joint_limits = {joint =
 ``footprint = [[x, y], ...]`` and ``platform_height = [z_min, z_max]`` (in P);
 ``bodies = {link = [{start, end, radius}, ...]}`` (a link's collision capsules in its frame,
 replacing those computed from its shapes); ``disabled_pairs = [[link, link], ...]`` and
-``srdf = "my_robot.srdf"`` (its ``<disable_collisions>`` pairs).
+``srdf = "my_robot.srdf"`` (its ``<disable_collisions>`` pairs); with neither, the robot's
+``disabled_pairs_stated`` is False and the problem loader finds the pairs always in contact
+(wmm_gym.tasks.self_collision).
 
 Reading (the tree, :mod:`.urdf_xml`; the shapes, :mod:`.urdf_shapes`):
 
@@ -548,6 +550,7 @@ class _Builder:
             platform_bodies=plat_bodies,
             stability_polygon=polygon,
             disabled_pairs=self.disabled(links),
+            disabled_pairs_stated=self.opt.disabled_pairs is not None,
             source=str(self.u.path),
         )
 
@@ -557,7 +560,7 @@ class _Builder:
             platform = seg in ("platform", *self.opt.wheels)
             names[name] = PLATFORM_BODY if platform else self.u.joints[seg].child
         out = set()
-        for a, b in self.opt.disabled_pairs:
+        for a, b in self.opt.disabled_pairs or ():
             for n in (a, b):
                 if n not in names:
                     raise self.t.error("disabled_pairs", [a, b],

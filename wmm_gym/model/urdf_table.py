@@ -35,7 +35,7 @@ class Options:
     footprint: np.ndarray | None
     platform_height: tuple[float, float] | None
     bodies: dict[str, tuple[Body, ...]]
-    disabled_pairs: list[tuple[str, str]]
+    disabled_pairs: list[tuple[str, str]] | None  # None: neither listed nor an SRDF's
     name: str | None
     description: str
 
@@ -152,8 +152,11 @@ def _bodies(t: Fields, urdf: Urdf) -> dict[str, tuple[Body, ...]]:
     return bodies
 
 
-def _disabled_pairs(t: Fields, folder: Path | None) -> list[Any]:
-    """``disabled_pairs`` [[a, b], ...], then those of the ``srdf`` file if given."""
+def _disabled_pairs(t: Fields, folder: Path | None) -> list[Any] | None:
+    """``disabled_pairs`` [[a, b], ...], then those of the ``srdf`` file if given; None when
+    the table has neither (the pairs are then found from the geometry)."""
+    if not (t.has("disabled_pairs") or t.has("srdf")):
+        return None
     pairs = t.raw("disabled_pairs", [])
     if not (isinstance(pairs, list) and all(isinstance(p, list) and len(p) == 2 and
                                             all(isinstance(n, str) for n in p) for p in pairs)):
@@ -207,7 +210,7 @@ def read_options(t: Fields, urdf: Urdf, folder: Path | None = None) -> Options:
         if t.has("footprint") else t.raw("footprint", None),
         platform_height=tuple(height) if height is not None else None,
         bodies=bodies,
-        disabled_pairs=[tuple(p) for p in pairs],
+        disabled_pairs=None if pairs is None else [tuple(p) for p in pairs],
         name=name,
         description=t.string("description", ""),
     )

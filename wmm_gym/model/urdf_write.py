@@ -165,7 +165,7 @@ def robot_urdf(robot: RobotModel, urdf_name: str) -> tuple[str, dict]:
                               "msp": np.asarray(robot.msp, dtype=float).tolist()}
     part = {"platform": "base_link", **{lk.link_name or f"link {k + 1}": names[k]
                                         for k, lk in enumerate(robot.links)}}
-    if robot.disabled_pairs:
+    if robot.disabled_pairs_stated or robot.disabled_pairs:  # [] too: nothing to find on load
         table["disabled_pairs"] = sorted(sorted(part[n] for n in pair)
                                          for pair in robot.disabled_pairs)
     ET.indent(root)

@@ -114,6 +114,7 @@ from wmm_gym.tasks.problem import (
     Problem,
     Reference,
 )
+from wmm_gym.tasks.self_collision import with_found_pairs
 
 PROBLEMS_DIR = Path(__file__).resolve().parent / "problems"
 EE_NAMES = ("x", "y", "z", "yaw", "pitch", "roll")
@@ -621,7 +622,7 @@ def parse_problem(data: dict[str, Any], source: str | Path) -> Problem:
                                                    and not top.has("id") else ""),
         )
     description = top.string("description", "")
-    robot = _robot(top, source)
+    robot = with_found_pairs(_robot(top, source))
     floor = _floor(top)
     stability = top.boolean("stability")
     tolerance = top.number("collision_tolerance", 0.02, lo=0.0, lo_open=True)
