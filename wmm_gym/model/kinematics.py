@@ -79,9 +79,11 @@ def euler_zyx(R: np.ndarray) -> np.ndarray:
 def arm_ee_state(robot: RobotModel, qa: np.ndarray) -> np.ndarray:
     """F(qa) of eq. (12): end-effector state (x, y, z, yaw, pitch, roll) in P, shape (..., 6):
     the frame ``ee_offset``, ``ee_rotation`` fixed in the last link."""
-    P_R, P_p = arm_frames(robot, qa)
+    return _ee_of_frames(robot, *arm_frames(robot, qa), np.shape(qa)[:-1])
+
+
+def _ee_of_frames(robot: RobotModel, P_R, P_p, lead) -> np.ndarray:
     if robot.na == 0:  # no arm: the end-effector is fixed on the platform (ee_offset in P)
-        lead = np.shape(qa)[:-1]
         R_n, p_n = np.broadcast_to(np.eye(3), lead + (3, 3)), np.zeros(lead + (3,))
     else:
         R_n, p_n = P_R[..., -1, :, :], P_p[..., -1, :]
@@ -138,3 +140,73 @@ def platform_pose_for_ee(
         -1,
     )
     return pose, residual
+
+
+REACH_ITERATIONS = 12
+"""Gauss-Newton steps of :func:`reach_target`: from a fair start it meets the target to
+round-off in a handful; those still short are left to the search's residual check."""
+_REACH_DONE = 1e-13  # m, rad: a residual this small needs no further step
+_REACH_STEP = 0.5  # rad or m: the longest step, so that a singular Jacobian cannot fling qa
+
+
+def height_pitch_roll_jacobian(robot: RobotModel, qa: np.ndarray) -> tuple[np.ndarray, ...]:
+    """F(qa) (..., 6) of :func:`arm_ee_state` and the Jacobian (..., 3, na) of its z, pitch
+    and roll: the geometric Jacobian (a revolute joint turns about its axis through its frame's
+    origin, a prismatic one slides along it), its angular rows mapped to Z-Y-X Euler rates
+    (pitch' = -sin(yaw) w_x + cos(yaw) w_y, roll' = (cos(yaw) w_x + sin(yaw) w_y) / cos(pitch);
+    singular at pitch = +-90 deg, like the angles themselves)."""
+    qa = np.asarray(qa, dtype=float)
+    P_R, P_p = arm_frames(robot, qa)
+    F = _ee_of_frames(robot, P_R, P_p, qa.shape[:-1])
+    pos = F[..., None, :3]
+    axes = np.stack([P_R[..., j, :, :] @ lk.axis for j, lk in enumerate(robot.links)], -2)
+    revolute = np.array([lk.is_revolute for lk in robot.links])[:, None]
+    w = np.where(revolute, axes, 0.0)  # (..., na, 3)
+    v = np.where(revolute, np.cross(axes, pos - P_p), axes)
+    yaw, pitch = F[..., 3, None], F[..., 4, None]
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    d_pitch = -sy * w[..., 0] + cy * w[..., 1]
+    d_roll = (cy * w[..., 0] + sy * w[..., 1]) / np.cos(pitch)
+    return F, np.stack([v[..., 2], d_pitch, d_roll], -2)
+
+
+def reach_target(
+    robot: RobotModel,
+    ee_goal: np.ndarray,
+    qa: np.ndarray,
+    fixed: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    iters: int = REACH_ITERATIONS,
+) -> np.ndarray:
+    """Arm configurations near ``qa`` (B, na) that meet the target's fixed (z, pitch, roll)
+    (``fixed`` (3,) booleans), which the platform pose of eq. (13) cannot: batched
+    Gauss-Newton (:func:`height_pitch_roll_jacobian`), minimum-norm steps of at most
+    ``_REACH_STEP`` within [lo, hi], a joint at a bound that the step would push out left out
+    of that step. A row already on the target is returned unchanged (exactly); ``ee_goal`` is
+    (6,) or (B, 6)."""
+    qa = np.array(qa, dtype=float, copy=True)
+    fixed = np.asarray(fixed, dtype=bool)
+    if not fixed.any() or robot.na == 0 or len(qa) == 0:
+        return qa
+    ee_goal = np.broadcast_to(np.asarray(ee_goal, dtype=float), qa.shape[:-1] + (6,))
+    rows = np.arange(len(qa))
+    for _ in range(iters):
+        q = qa[rows]
+        F, J = height_pitch_roll_jacobian(robot, q)
+        r = ee_goal[rows][:, [2, 4, 5]] - F[:, [2, 4, 5]]
+        r[:, 1:] = np.angle(np.exp(1j * r[:, 1:]))
+        r, J = r[:, fixed], J[:, fixed]
+        todo = np.max(np.abs(r), axis=1) > _REACH_DONE
+        if not todo.any():
+            break
+        rows, q, r, J = rows[todo], q[todo], r[todo], J[todo]
+        step = np.einsum("knm,km->kn", np.linalg.pinv(J, rcond=1e-10), r)
+        out = ((q <= lo) & (step < 0)) | ((q >= hi) & (step > 0))
+        if out.any():  # those joints stay at their bounds this step
+            step = np.einsum("knm,km->kn", np.linalg.pinv(np.where(out[:, None], 0.0, J),
+                                                           rcond=1e-10), r)
+        norm = np.max(np.abs(step), axis=1, keepdims=True)
+        step *= np.minimum(1.0, _REACH_STEP / np.maximum(norm, 1e-300))
+        qa[rows] = np.clip(q + step, lo, hi)
+    return qa

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wmm_gym.fields import FileFormatError
-from wmm_gym.model.kinematics import platform_pose_for_ee
+from wmm_gym.model.kinematics import platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, mpp_free_variables
 from wmm_gym.rpa.roadmap import NominalGoal, arm_bounds, goal_position, node_centres
@@ -62,9 +62,10 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
 
     Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
     least 3, when the grid would exceed 5^6 points: an arm of more than 6 joints), and for a
-    free yaw
-    the target's yaw followed by 8 headings; the free x, y keep the target's values. They are
-    ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
+    free yaw the target's yaw followed by 8 headings; the free x, y keep the target's values;
+    each moved onto the target's fixed z, pitch and roll
+    (:func:`~wmm_gym.model.kinematics.reach_target`, as the parametrisation decodes it). They
+    are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
     configuration from the start's; the first whose eq. (13) configuration ``config_free``
     accepts is taken (if none, the first of the order).
     """
@@ -82,8 +83,9 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     qa_all = np.repeat(qa, len(yaws), axis=0)
     ee = np.repeat(ee0[None], len(qa_all), axis=0)
     ee[:, 3] = np.tile(yaws, len(qa))
-    pose, residual = platform_pose_for_ee(problem.robot, ee, qa_all)
     free = np.asarray(problem.goal.free, dtype=bool)[[2, 4, 5]]
+    qa_all = reach_target(problem.robot, ee, qa_all, ~free, lo, hi)  # as decoded: on the target
+    pose, residual = platform_pose_for_ee(problem.robot, ee, qa_all)
     res = np.round(np.linalg.norm(np.where(free, 0.0, residual), axis=1), 6)
     dist = np.linalg.norm(qa_all - problem.start[3:], axis=1)
     order = np.lexsort((np.arange(len(dist)), dist, res))

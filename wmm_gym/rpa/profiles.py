@@ -35,7 +35,10 @@ Models (choices of this project, where the paper leaves room):
 - MPP tasks (section 5.3): extra variables for the final arm configuration (joint ranges) and for
   the free end-effector components that move the platform: x in [0, W], y in [0, H], yaw in
   [-pi, pi]. The final platform pose follows from eq. (13); free z, pitch or roll need no variable
-  (only their residual is zeroed).
+  (only their residual is zeroed); fixed ones are met by moving the final arm configuration onto
+  them (:func:`~wmm_gym.model.kinematics.reach_target`, a few Gauss-Newton steps from the
+  decoded one), since a random search over a spatial arm would not drive that residual to zero
+  by itself; what remains (a target out of reach from there) is the Reach check's.
 
 Layout of x (see :class:`Layout`): ``[motion (Nm) | platform (Np, 2) node-major, x then y |
 arm (Na, na) node-major | goal_arm (na), MPP only | goal_ee (free ones among x, y, yaw), MPP
@@ -50,7 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 
-from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
+from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.candidates import candidates
 from wmm_gym.rpa.roadmap import arm_bounds, default_goal_arm
@@ -204,8 +207,9 @@ class GoalMap:
 
     For an MPP task (section 5.3) the final arm configuration is searched over the joint ranges
     ``qa_lo, qa_hi`` and the free end-effector components among (x, y, yaw) over the floor and
-    [-pi, pi]; the final platform pose follows from eq. (13), and ``residual`` is what it cannot
-    reach of the fixed (z, pitch, roll) components.
+    [-pi, pi]; the decoded arm configuration is moved onto the fixed (z, pitch, roll)
+    components (:func:`~wmm_gym.model.kinematics.reach_target`), the final platform pose
+    follows from eq. (13), and ``residual`` is what is still missed of those.
 
     Attributes: ``is_mpp``; ``free_vars`` (indices of the free end-effector components, in x
     order); ``nominal_goal_q`` (3 + na,) and ``nominal_ee`` (6,) the nominal final configuration
@@ -236,6 +240,7 @@ class GoalMap:
             )
         ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
         ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
+        qa_g = reach_target(robot, ee_n, qa_g[None], ~self._free_residual, qa_lo, qa_hi)[0]
         pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
         self.nominal_goal_q = np.concatenate([pose, qa_g])
         self.nominal_ee = ee_n
@@ -251,12 +256,15 @@ class GoalMap:
         ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (x_ee + 1.0) * (
             self._ee_hi - self._ee_lo
         )
+        qa_g = reach_target(self.robot, ee_goal, qa_g, ~self._free_residual, self.qa_lo,
+                            self.qa_hi)
         pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
         residual = np.where(self._free_residual, 0.0, residual)
         return np.concatenate([pose, qa_g], axis=1), ee_goal, residual
 
     def encode(self, goal_q: np.ndarray, ee_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee``."""
+        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee`` (exact for a goal
+        configuration on the target, which the decode's projection leaves as it is)."""
         span = self.qa_hi - self.qa_lo
         x_arm = 2.0 * (np.asarray(goal_q)[:, 3:] - self.qa_lo) / span - 1.0
         ee = np.asarray(ee_goal, dtype=float)[:, list(self.free_vars)]
