@@ -124,7 +124,19 @@ def wrap(a):
 def test_round_trip_x_control_points_x(name):
     par = par_of(name)
     X = np.vstack([random_x(par, 50), np.ones(par.dim), -np.ones(par.dim), np.zeros(par.dim)])
-    np.testing.assert_allclose(par.encode(par.decode(X)), X, atol=1e-12)
+    cp = par.decode(X)
+    back = par.encode(cp)
+    L = par.layout
+    moved = np.zeros(par.dim, dtype=bool)
+    moved[L.goal_arm] = np.asarray(PROBLEMS[name].goal.free)[[2, 4, 5]].sum() < 3 if (
+        PROBLEMS[name].is_mpp) else False
+    # the final arm configuration is moved onto a fixed z, pitch or roll: there the round trip
+    # is from control points to x and back (a configuration on the target stays as it is)
+    np.testing.assert_allclose(back[:, ~moved], X[:, ~moved], atol=1e-12)
+    on = np.max(np.abs(cp.residual), axis=1) <= 1e-13
+    again = par.decode(back[on])
+    np.testing.assert_allclose(again.goal_q, cp.goal_q[on], atol=1e-12)
+    assert on.all() or name == "w3mpp"  # w3mpp's pitch is out of the arm's reach
 
 
 @pytest.mark.parametrize("name", NAMES)

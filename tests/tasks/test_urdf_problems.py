@@ -108,11 +108,13 @@ def test_the_shipped_end_effector_problem_is_reachable():
     from wmm_gym.tasks.loader import goal_configurations
 
     p = load_problem("mm7-reach")
-    assert p.goal.free.tolist() == [False, False, True, False, True, True]
+    assert not p.goal.free.any()  # the end-effector's whole final state, as p5a's
     q = goal_configurations(p)
     assert len(q) > 0
-    np.testing.assert_allclose(ee_state(p.robot, q)[:, [0, 1, 3]],
-                               np.tile(np.r_[4.6, 5.3, math.pi / 2], (len(q), 1)), atol=1e-9)
+    target = np.r_[4.6, 5.3, 0.85, math.pi / 2, 0.0, math.pi]
+    err = ee_state(p.robot, q) - target
+    err[:, 3:] = np.angle(np.exp(1j * err[:, 3:]))
+    np.testing.assert_allclose(err, 0.0, atol=1e-6)
 
 
 def test_the_family_samples_within_its_regions():
