@@ -109,3 +109,20 @@ def test_cli_solve_without_refinement_writes_joint_names(tmp_path):
     from wmm_gym.tasks import load_problem
 
     np.testing.assert_allclose(last[1:12], load_problem("mm7-shelf").goal.q, atol=1e-8)
+
+
+@pytest.mark.slow
+def test_the_end_effector_problem_ends_on_its_target_by_pinocchio():
+    """mm7-reach's initial guess (the nominal goal moved onto the target's z, pitch and roll):
+    feasible, certified, and Pinocchio's tool pose at its last sample is the target's."""
+    from wmm_gym.model.kinematics import euler_zyx
+
+    ev = Evaluator("mm7-reach")
+    x0 = ev.initial_guess()
+    tr = ev.trajectory(x0)
+    assert tr.feasible and ev.certify(x0[None]).feasible[0]
+    R, p = UrdfOracle(ev.problem.robot, "tool_link", WHEELS).ee_pose(tr.q[-1])
+    target = ev.problem.goal.ee
+    np.testing.assert_allclose(p, target[:3], atol=1e-9)
+    err = np.angle(np.exp(1j * (euler_zyx(R) - target[3:])))
+    np.testing.assert_allclose(err, 0.0, atol=1e-9)
