@@ -332,9 +332,11 @@ def animate(
     """Animate ``trajectory``: the robot (footprint, wheels, arm capsules) at ``frames`` instants
     evenly spread over [0, T] over the floor, its path so far, the time in the title. Writes
     ``path`` (a GIF, Pillow) and, where ffmpeg is installed (or ``mp4`` True), the same frames
-    as ``path`` with the suffix ``.mp4``. Returns the paths written."""
-    from matplotlib import animation
+    as ``path`` with the suffix ``.mp4``. Returns the paths written.
 
+    The floor, obstacles and legend are drawn once; each frame restores that picture and draws
+    only what moves (the robot, the trail, the title), so a frame costs a few artists rather
+    than a whole figure."""
     path = Path(path)
     fig = render._agg_figure(size, dpi)
     ax = fig.add_subplot(1, 1, 1)
@@ -346,29 +348,56 @@ def animate(
     ax.legend(loc="upper left", fontsize=6, framealpha=0.8)
     ax.set_title("two\nlines", fontsize=9)  # room for the frames' titles
     fig.tight_layout()
-    targets: list[tuple[Any, Path, str]] = [(animation.PillowWriter(fps=fps), path, ".gif")]
-    if mp4 or (mp4 is None and shutil.which("ffmpeg") and animation.writers.is_available("ffmpeg")):
-        targets.append((animation.FFMpegWriter(fps=fps), path.with_suffix(".mp4"), ".mp4"))
+    ax.set_autoscale_on(False)  # the robot drawn per frame must not move the view
+    ax.title.set_visible(False)
+    canvas = fig.canvas
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+    ax.title.set_visible(True)
     label = render.describe(trajectory, stage)
+    images = []
+    for i in render.instant_indices(len(t), frames):
+        canvas.restore_region(background)
+        before = (len(ax.patches), len(ax.lines))
+        render.draw_configuration(ax, problem, q[i], color="k", zorder=6)
+        trail.set_data(q[: i + 1, 0], q[: i + 1, 1])
+        ax.set_title(f"{problem.id}: {label}\nt = {t[i]:.2f} s", fontsize=9)
+        moving = list(ax.patches)[before[0]:] + list(ax.lines)[before[1]:]
+        for artist in [trail, *sorted(moving, key=lambda a: a.get_zorder()), ax.title]:
+            ax.draw_artist(artist)
+        images.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+        for artist in moving:
+            artist.remove()
+    written = [atomic_save(path, lambda tmp: _write_gif(images, tmp, fps))]
+    if mp4 or (mp4 is None and shutil.which("ffmpeg")):
+        written.append(atomic_save(path.with_suffix(".mp4"),
+                                   _named(lambda named: _write_mp4(images, named, fps), ".mp4")))
+    return written
 
-    def frames_into(writers: list[Any]) -> None:
-        for i in render.instant_indices(len(t), frames):
-            before = (len(ax.patches), len(ax.lines))
-            render.draw_configuration(ax, problem, q[i], color="k", zorder=6)
-            trail.set_data(q[: i + 1, 0], q[: i + 1, 1])
-            ax.set_title(f"{problem.id}: {label}\nt = {t[i]:.2f} s", fontsize=9)
-            for w in writers:
-                w.grab_frame()
-            for artist in list(ax.patches)[before[0]:] + list(ax.lines)[before[1]:]:
-                artist.remove()
 
-    def write(writer: Any) -> Callable[[Path], None]:
-        def run(named: Path) -> None:
-            with writer.saving(fig, str(named), dpi):
-                frames_into([writer])
-        return run
+def _write_gif(images: list[np.ndarray], path: Path, fps: int) -> None:
+    """The (H, W, 3) frames as a looping GIF (Pillow; one palette per frame, by the fast octree:
+    the figures are a few flat colours, which it keeps exactly)."""
+    from PIL import Image
 
-    return [atomic_save(target, _named(write(w), sfx)) for w, target, sfx in targets]
+    octree = Image.Quantize.FASTOCTREE
+    first, *rest = [Image.fromarray(im).quantize(colors=255, method=octree) for im in images]
+    first.save(path, format="GIF", save_all=True, append_images=rest,
+               duration=int(round(1000 / fps)), loop=0)
+
+
+def _write_mp4(images: list[np.ndarray], path: Path, fps: int) -> None:
+    """The (H, W, 3) frames as an H.264 MP4, piped raw to ffmpeg."""
+    import subprocess
+
+    ffmpeg = shutil.which("ffmpeg")
+    if ffmpeg is None:
+        raise RuntimeError("writing an mp4 needs ffmpeg on the PATH")
+    h, w = images[0].shape[:2]
+    cmd = [ffmpeg, "-loglevel", "error", "-y", "-f", "rawvideo", "-pix_fmt", "rgb24",
+           "-s", f"{w}x{h}", "-r", str(fps), "-i", "-", "-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2",
+           "-pix_fmt", "yuv420p", str(path)]
+    subprocess.run(cmd, input=b"".join(im.tobytes() for im in images), check=True)
 
 
 def animate_candidate(evaluator: Any, x: Any, path: Path | str, **kwargs: Any) -> list[Path]:
