@@ -85,9 +85,14 @@ def test_problem_keyword_takes_an_id_a_path_and_a_problem():
     assert default.problem.id == "p2"
 
 
+QUICK_ENVS = {"RPA-WMM-v0", "RPA-WMM-p3-et-v0", "RPA-WMM-p5a-v0", "RPA-WMM-p7-carry-v0"}
+"""Environments the default run checks: the default task, a weighted cost, an end-effector goal
+and a payload; the others (the 8-joint robot's too) run with ``-m slow``."""
+
+
 @pytest.mark.parametrize(
-    "env_id",  # the 8-joint robot's problems are slow: tests/tasks/test_urdf_e2e.py covers them
-    [e if "mm7" not in e else pytest.param(e, marks=pytest.mark.slow) for e in wmm_gym.ENV_IDS],
+    "env_id",
+    [e if e in QUICK_ENVS else pytest.param(e, marks=pytest.mark.slow) for e in wmm_gym.ENV_IDS],
 )
 def test_gymnasium_and_sb3_env_checkers_pass(env_id):
     from stable_baselines3.common.env_checker import check_env as sb3_check_env

@@ -126,11 +126,17 @@ WEIGHTED = ["p3", "p3-interior"]
 MIN_TIME = [p for p in FEASIBLE if p not in WEIGHTED]
 
 
+QUICK = {"p1", "p2", "p3", "p3-et", "p4-zmp", "p5b"}
+"""Problems whose first candidate the default run checks: one of each kind (minimum time, weighted
+cost, effort bound, stability, end-effector goal); the others run with ``-m slow``."""
+
+
 def cases(pids):
-    """``(pid, i)`` for the 4 feasible candidates of each problem: the first (shortest T) in
-    the default run, the other three marked slow (the same checks on more candidates)."""
+    """``(pid, i)`` for the 4 feasible candidates of each problem: the first (shortest T) of the
+    :data:`QUICK` problems in the default run, the rest marked slow (the same checks on more
+    problems and candidates)."""
     return [
-        pytest.param(p, i, marks=() if i == 0 else pytest.mark.slow)
+        pytest.param(p, i, marks=() if i == 0 and p in QUICK else pytest.mark.slow)
         for p in pids
         for i in range(4)
     ]
