@@ -72,10 +72,10 @@ def test_collocation_gives_the_same_motion_under_load():
         assert np.array_equal(getattr(first.motion, name), getattr(second.motion, name)), name
 
 
-def _solve(out, *extra):
-    cmd = [sys.executable, "-m", "experiments.cli", "solve", "p1", "--budget", "120", "--seed",
-           "3", "--no-figures", "--out", str(out), *extra]
-    done = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+def _solve(out, problem="p1", *extra):
+    cmd = [sys.executable, "-m", "experiments.cli", "solve", problem, "--no-figures",
+           "--out", str(out), *extra]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     assert done.returncode == 0, done.stderr[-2000:]
     return json.loads((out / "solution.json").read_text()), done.stderr
 
@@ -85,10 +85,22 @@ def test_a_solve_gives_the_same_solution_json_under_load(tmp_path):
     """``wmm-rpa solve p1`` (search and refinement, the collocation included) twice, the
     second beside a spinning process: the same solution.json but for its timing fields; and
     a line per refinement step on stderr (a pipe)."""
-    first, log = _solve(tmp_path / "idle")
+    args = ("p1", "--budget", "120", "--seed", "3")
+    first, log = _solve(tmp_path / "idle", *args)
     with busy():
-        second, _ = _solve(tmp_path / "busy")
+        second, _ = _solve(tmp_path / "busy", *args)
     assert first["refined"]["stage"] == "collocation", first["refined"]["reason"]
     assert differences(first, second) == []
     steps = [line for line in log.splitlines() if line.startswith("refine: ")]
     assert any("re-timed T" in s for s in steps) and any("collocation N = " in s for s in steps)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("problem", ["p2", "p5a"])
+def test_a_default_solve_gives_the_same_solution_json_under_load(tmp_path, problem):
+    """``wmm-rpa solve P`` with its defaults (the search's budget, every refinement start),
+    twice, the second beside a spinning process: the same solution.json but for timing."""
+    first, _ = _solve(tmp_path / "idle", problem)
+    with busy():
+        second, _ = _solve(tmp_path / "busy", problem)
+    assert differences(first, second) == []
