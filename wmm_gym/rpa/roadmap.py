@@ -14,9 +14,10 @@ import heapq
 from dataclasses import dataclass
 from typing import Any
 
-import networkx as nx
 import numpy as np
 import shapely
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Point, Polygon, box
 from shapely.ops import unary_union
 
@@ -30,8 +31,9 @@ MARGIN = 0.05
 _QUAD_SEGS = 3
 #: most edges the visibility search tests before it gives way to the grid path: its work
 #: grows with the vertices near the shortest path, which a floor crowded with many-sided
-#: obstacles makes tens of thousands
-MAX_EDGE_TESTS = 20_000
+#: obstacles makes tens of thousands, while the shipped problems and families need at most
+#: a few hundred; the grid path's work is bounded by the floor's size (MAX_FLOOR)
+MAX_EDGE_TESTS = 5_000
 
 
 @dataclass(frozen=True)
@@ -148,13 +150,6 @@ class _Free:
         return np.asarray(short | ok)
 
 
-def _shortest(graph: nx.Graph) -> list[int] | None:
-    try:
-        return list(nx.shortest_path(graph, 0, 1, weight="weight"))
-    except (nx.NetworkXNoPath, nx.NodeNotFound):
-        return None
-
-
 def _visibility_nodes(
     problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -199,12 +194,13 @@ class _Edges:
 
 def _visibility_path(
     problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray,
-    max_tests: int | None = None,
+    max_tests: int | None = None, tested: list[int] | None = None,
 ) -> list[np.ndarray] | None:
     """Shortest path over the visibility graph of the inflated obstacles' vertices: every pair
     of nodes whose segment is free is an edge (:func:`_visibility_nodes`); None when there is
     none, or when finding it would test more than ``max_tests`` edges (default
-    :data:`MAX_EDGE_TESTS`).
+    :data:`MAX_EDGE_TESTS`); ``tested``: a one-item list the count of edges tested is added
+    to.
 
     The graph is searched by lazy A* (Euclidean distance to the goal: a consistent heuristic)
     rather than built: an edge is tested only when it is the cheapest way on, so the work is
@@ -212,7 +208,8 @@ def _visibility_path(
     shortest one.
     """
     max_tests = MAX_EDGE_TESTS if max_tests is None else max_tests
-    tested = [0]
+    tested = [0] if tested is None else tested
+    budget = tested[0] + max_tests
     pts, trim = _visibility_nodes(problem, free, start, goal)
     n = len(pts)
     h = np.sqrt(np.sum((pts - pts[1]) ** 2, axis=1))
@@ -235,7 +232,7 @@ def _visibility_path(
             e.next += 1
 
     settle(0, 0.0, -1)
-    while heap and not closed[1] and tested[0] <= max_tests:
+    while heap and not closed[1] and tested[0] <= budget:
         key, u = heapq.heappop(heap)
         e = edges[u]
         _advance(e)  # candidates settled since the entry was pushed are skipped
@@ -263,7 +260,9 @@ def _visibility_path(
 def _grid_path(
     problem: Problem, free: _Free, start: np.ndarray, goal: np.ndarray, step: float = 0.1
 ) -> list[np.ndarray] | None:
-    """Shortest 8-connected path over a grid of free points, then shortcut by visibility."""
+    """Shortest 8-connected path over a grid of free points (scipy's Dijkstra on a sparse
+    graph: a floor at the problem files' limits has about 90,000 points), then shortcut by
+    visibility."""
     W, H = problem.floor
     xs, ys = np.arange(step / 2, W, step), np.arange(step / 2, H, step)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
@@ -285,13 +284,8 @@ def _grid_path(
         ks.append(np.full(len(cells[-1]), k))
         heads.append(m[m >= 0])
     c, dirs, to = np.concatenate(cells), np.concatenate(ks), np.concatenate(heads)
-    order = np.lexsort((dirs, c))  # cell by cell, four directions each: networkx's order matters
-    weights = [step * np.hypot(di, dj) for di, dj in ((1, 0), (0, 1), (1, 1), (1, -1))]
-    g = nx.Graph()
-    g.add_weighted_edges_from(
-        (int(a) + 2, int(b), weights[int(kk)]) for a, b, kk in zip(c[order], to[order], dirs[order],
-                                                                     strict=True)
-    )
+    lengths = step * np.hypot(*np.array([(1, 0), (0, 1), (1, 1), (1, -1)]).T)
+    rows, cols, weights = [c + 2], [to], [lengths[dirs]]
     trim = [not free.point_ok(start), not free.point_ok(goal)]
     grid = pts[2:]
     for end in (0, 1):
@@ -299,11 +293,20 @@ def _grid_path(
         seen = free.segments_ok(np.repeat(pts[end : end + 1], len(near), 0), pts[near],
                                 np.full(len(near), trim[end]),
                                 np.zeros(len(near), bool))  # fmt: skip
-        for n in near[seen]:
-            g.add_edge(end, int(n), weight=float(np.linalg.norm(pts[n] - pts[end])))
-    path = _shortest(g)
-    if path is None:
+        rows.append(np.full(int(seen.sum()), end))
+        cols.append(near[seen])
+        weights.append(np.maximum(np.linalg.norm(pts[near[seen]] - pts[end], axis=1), 1e-12))
+    graph = csr_matrix(
+        (np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(len(pts), len(pts)),
+    )
+    _, parent = dijkstra(graph, directed=False, indices=0, return_predecessors=True)
+    if parent[1] < 0:
         return None
+    path = [1]
+    while path[-1] != 0:
+        path.append(int(parent[path[-1]]))
+    path.reverse()
     # string pulling: from each kept point jump to the farthest visible point of the path
     flags = np.array([trim[0]] + [False] * (len(path) - 2) + [trim[1]])
     P = np.array([pts[k] for k in path])
