@@ -4,6 +4,7 @@ Run from the repository root (the Pinocchio model, experiments/pinocchio_models.
 tests' oracle)::
 
     python -m experiments.bench_dynamics [--batch 256] [--samples 200] [--repeats 7]
+        [--markdown [FILE]]
 
 For each robot it times ``wmm_gym.model.dynamics.coefficients`` on a (B, S) batch (best of several
 repeats) and a Python loop that does the same job with Pinocchio for one sample at a time:
@@ -11,7 +12,8 @@ repeats) and a Python loop that does the same job with Pinocchio for one sample 
 ``computeCentroidalMomentumTimeVariation`` (force and moment for the ZMP). The loop is given every
 advantage: its inputs are prepared and its outputs projected outside the timed loop, and it runs
 on a subset of the samples (its cost per sample does not depend on the batch). Prints a markdown
-table of samples per second and the ratio, plus the largest difference between the two results.
+table of samples per second and the ratio, plus the largest difference between the two results;
+``--markdown`` also writes it into docs/benchmarks.md (:mod:`experiments.bench_report`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import argparse  # noqa: E402
 import time  # noqa: E402
 
 import numpy as np  # noqa: E402
+
+from experiments import bench_report  # noqa: E402
 
 
 def _pin_one_core() -> str:
@@ -106,23 +110,32 @@ def main(argv=None) -> None:
     p.add_argument("--repeats", type=int, default=7, help="timed repeats (best of)")
     p.add_argument("--pin-samples", type=int, default=10240, help="samples in the Pinocchio loop")
     p.add_argument("--robots", nargs="+", default=["wmm1", "wmm2", "wmm3"])
+    bench_report.add_argument(p)
     args = p.parse_args(argv)
     where = _pin_one_core()
     n_pin = min(args.pin_samples, args.batch * args.samples)
-    print(
+    head = (
         f"B = {args.batch}, S = {args.samples}, best of {args.repeats}; {where}; "
-        f"Pinocchio loop over {n_pin} samples\n"
+        f"Pinocchio loop over {n_pin} samples; load average {os.getloadavg()[0]:.1f} at the start"
     )
-    print(
+    print(head + "\n")
+    lines = [
         "| robot | batched (samples/s) | batched (ms per call) | Pinocchio loop (samples/s) "
-        "| ratio | max rel. difference |"
-    )
-    print("|---|---|---|---|---|---|")
+        "| ratio | max rel. difference |",
+        "|---|---|---|---|---|---|",
+    ]
+    print("\n".join(lines))
     for name in args.robots:
         r = bench_robot(name, args.batch, args.samples, args.repeats, n_pin)
-        print(
+        lines.append(
             f"| {r['robot']} | {r['batched']:.3g} | {r['ms_per_call']:.1f} | "
             f"{r['pinocchio']:.3g} | {r['ratio']:.1f}x | {r['max_rel_diff']:.1e} |"
+        )
+        print(lines[-1], flush=True)
+    if args.markdown is not None:
+        bench_report.write_section(
+            "bench_dynamics", "Batched dynamics coefficients against a per-sample Pinocchio loop",
+            head + "\n\n" + "\n".join(lines), args.markdown,
         )
 
 

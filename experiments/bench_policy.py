@@ -18,7 +18,8 @@ warm-start budget 5,000):
 ``--steps 60000 --tasks 10 --budget 1000`` gives a quick look. The targets of the RL issue:
 PPO feasible on >= 90 % of the 40 tasks with median T ratio <= 0.60; warm cmaes reaching the
 cold run's final T in at most half the budget (median); >= 1,000 steps/s of a ``randomize=True``
-vector env over p2's family on 2 cores.
+vector env over p2's family on 2 cores. ``--markdown [FILE]`` also writes the tables into
+docs/benchmarks.md (:mod:`experiments.bench_report`).
 """
 
 from __future__ import annotations
@@ -65,7 +66,69 @@ def _run(argv: list[str], log: Path) -> subprocess.Popen:
         )
 
 
+def _throughput_table(family: str, repeats: int) -> str:
+    runs: dict[tuple[int, int], list[float]] = {}
+    for _ in range(repeats):  # the settings interleaved: slow drifts of the host shared
+        for workers in (0, 2):
+            for group in (1, 4):
+                r = throughput(family, task_group=group, workers=workers)
+                runs.setdefault((workers, group), []).append(r["steps_per_s"])
+                print(f"throughput, {family} family: {json.dumps(r)}", flush=True)
+    lines = ["| workers | copies per task | steps/s: min | median | max |", "|---|---|---|---|---|"]
+    for (workers, group), v in runs.items():
+        lines.append(f"| {workers} | {group} | {min(v):,.0f} | {np.median(v):,.0f} | "
+                     f"{max(v):,.0f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def _policy_table(out: Path, algos: list[str]) -> str:
+    lines = [
+        "| algo | train seconds | steps | tasks | feasible | median T ratio | "
+        "median cold evals | median warm evals | warm / budget |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for a in algos:
+        s = json.loads((out / f"{a}.json").read_text())
+        c = json.loads((out / a / "config.json").read_text())
+        cell = lambda k, s=s: "-" if s.get(k) is None else f"{s[k]:.3g}"  # noqa: E731
+        lines.append(
+            f"| {a} | {c['train_s']:g} | {c['steps']} | {s['tasks']} | "
+            f"{s['feasible_rate']:.0%} | {cell('median_T_ratio')} | "
+            f"{cell('median_cold_evaluations')} | {cell('median_warm_evaluations')} | "
+            f"{cell('median_warm_fraction')} |"
+        )
+    return "\n".join(lines)
+
+
+def _evaluate(args: argparse.Namespace, algos: list[str]) -> bool:
+    """Trains (unless skipped) and evaluates each algorithm; False when a run failed."""
+    if not args.skip_training:
+        for a in algos:  # one after the other: each has the workers' cores
+            argv = ["train-policy", "--family", args.family, "--algo", a, "--seed", "0",
+                    "--workers", str(args.workers), "--out", str(args.out / a),
+                    *([] if args.steps is None else ["--steps", str(args.steps)])]  # fmt: skip
+            if _run(argv, args.out / f"train-{a}.log").wait():
+                print(f"training {a} failed: see {args.out}/train-{a}.log", file=sys.stderr)
+                return False
+    procs = [
+        _run(
+            ["eval-policy", str(args.out / a), "--tasks", str(args.tasks), "--seed",
+             str(args.seed), "--budget", str(args.budget), "--json", str(args.out / f"{a}.json"),
+             *([] if args.reference is None else ["--reference", str(args.reference)]),
+             *([] if args.warm_sigma is None else ["--warm-sigma", str(args.warm_sigma)])],
+            args.out / f"eval-{a}.log",
+        )  # fmt: skip
+        for a in algos
+    ]
+    if any(p.wait() for p in procs):
+        print(f"an evaluation failed: see {args.out}/eval-*.log", file=sys.stderr)
+        return False
+    return True
+
+
 def main(argv: list[str] | None = None) -> int:
+    from experiments import bench_report
+
     ap = argparse.ArgumentParser(prog="python -m experiments.bench_policy")
     ap.add_argument("--family", default="p2")
     ap.add_argument("--algos", default="ppo,sac")
@@ -81,71 +144,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
     ap.add_argument("--throughput-only", action="store_true", help="stop after the throughput")
     ap.add_argument("--repeats", type=int, default=3, help="throughput runs per setting")
+    bench_report.add_argument(ap)
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     args.out.mkdir(parents=True, exist_ok=True)
     algos = args.algos.split(",")
+    tables = [f"load average {os.getloadavg()[0]:.1f} at the start"]
     if not args.skip_throughput:
-        runs: dict[tuple[int, int], list[float]] = {}
-        for _ in range(args.repeats):  # the settings interleaved: slow drifts of the host shared
-            for workers in (0, 2):
-                for group in (1, 4):
-                    r = throughput(args.family, task_group=group, workers=workers)
-                    runs.setdefault((workers, group), []).append(r["steps_per_s"])
-                    print(f"throughput, {args.family} family: {json.dumps(r)}", flush=True)
-        print("| workers | copies per task | steps/s: min | median | max |")
-        print("|---|---|---|---|---|")
-        for (workers, group), v in runs.items():
-            print(f"| {workers} | {group} | {min(v):,.0f} | {np.median(v):,.0f} | {max(v):,.0f} |")
-    if args.throughput_only:
-        return 0
-    if not args.skip_training:
-        for a in algos:  # one after the other: each has the workers' cores
-            argv = ["train-policy", "--family", args.family, "--algo", a, "--seed", "0",
-                    "--workers", str(args.workers), "--out", str(args.out / a),
-                    *([] if args.steps is None else ["--steps", str(args.steps)])]  # fmt: skip
-            if _run(argv, args.out / f"train-{a}.log").wait():
-                print(f"training {a} failed: see {args.out}/train-{a}.log", file=sys.stderr)
-                return 1
-    procs = [
-        _run(
-            [
-                "eval-policy",
-                str(args.out / a),
-                "--tasks",
-                str(args.tasks),
-                "--seed",
-                str(args.seed),
-                "--budget",
-                str(args.budget),
-                "--json",
-                str(args.out / f"{a}.json"),
-                *([] if args.reference is None else ["--reference", str(args.reference)]),
-                *([] if args.warm_sigma is None else ["--warm-sigma", str(args.warm_sigma)]),
-            ],
-            args.out / f"eval-{a}.log",
-        )
-        for a in algos
-    ]
-    if any(p.wait() for p in procs):
-        print(f"an evaluation failed: see {args.out}/eval-*.log", file=sys.stderr)
-        return 1
-    print(
-        "| algo | train seconds | steps | tasks | feasible | median T ratio | "
-        "median cold evals | median warm evals | warm / budget |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for a in algos:
-        s = json.loads((args.out / f"{a}.json").read_text())
-        c = json.loads((args.out / a / "config.json").read_text())
-        cell = lambda k, s=s: "-" if s.get(k) is None else f"{s[k]:.3g}"  # noqa: E731
-        print(
-            f"| {a} | {c['train_s']:g} | {c['steps']} | {s['tasks']} | "
-            f"{s['feasible_rate']:.0%} | {cell('median_T_ratio')} | "
-            f"{cell('median_cold_evaluations')} | {cell('median_warm_evaluations')} | "
-            f"{cell('median_warm_fraction')} |"
-        )
+        tables.append(_throughput_table(args.family, args.repeats))
+        print(tables[-1])
+    if not args.throughput_only:
+        if not _evaluate(args, algos):
+            return 1
+        tables.append(_policy_table(args.out, algos))
+        print(tables[-1])
+    if args.markdown is not None:
+        bench_report.write_section(
+            "bench_policy", f"Policies over the {args.family} family: throughput, plans, warm "
+            "starts", "\n\n".join(tables), args.markdown,
+        )  # fmt: skip
     return 0
 
 
