@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 import os
-import stat
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -65,21 +64,6 @@ def _error(message: str):
     from experiments.errors import UserError, one_line
 
     return UserError(one_line(message))
-
-
-def regular_file(path: Path, limit: int, what: str) -> int:
-    """The size of ``path``, a regular file of at most ``limit`` bytes; ``UserError`` for a
-    missing file, anything else than a regular file (a FIFO blocks its reader), or a larger
-    one, before anything is read."""
-    try:
-        st = os.stat(path)
-    except OSError as exc:
-        raise _error(f"{what} {str(path)!r}: cannot read it ({exc.strerror})") from None
-    if not stat.S_ISREG(st.st_mode):
-        raise _error(f"{what} {str(path)!r}: not a regular file")
-    if st.st_size > limit:
-        raise _error(f"{what} {str(path)!r}: {st.st_size} bytes; expected at most {limit}")
-    return st.st_size
 
 
 def read_config(directory: Path) -> dict[str, Any]:
@@ -131,17 +115,27 @@ def read_config(directory: Path) -> dict[str, Any]:
     return data
 
 
-def check_archive(path: Path, limit: int | None = None) -> None:
-    """Refuse a zip archive whose members would inflate beyond ``limit`` bytes in total
-    (default :data:`MAX_WEIGHTS_BYTES`; read from its directory, before any member is
-    decompressed), or that is not a zip archive."""
+def check_archive(path: Path, limit: int | None = None, what: str = "policy archive") -> None:
+    """Refuse ``path`` unless it is a regular file (:func:`wmm_gym.fields.open_regular`: a
+    FIFO would block its reader) and a zip archive of at most ``limit`` bytes (default
+    :data:`MAX_WEIGHTS_BYTES`) whose members inflate to at most ``limit`` bytes in total (read
+    from its directory, before any member is decompressed)."""
+    from wmm_gym.fields import FileFormatError, open_regular
+
     limit = MAX_WEIGHTS_BYTES if limit is None else limit
-    regular_file(path, limit, "policy archive")
     try:
-        with zipfile.ZipFile(path) as zf:
-            total = sum(info.file_size for info in zf.infolist())
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise _error(f"{path}: not a readable zip archive ({exc})") from None
+        fh = open_regular(path, what)
+    except (FileFormatError, FileNotFoundError) as exc:
+        raise _error(f"{what} {str(path)!r}: {exc}") from None
+    with fh:
+        size = os.fstat(fh.fileno()).st_size
+        if size > limit:
+            raise _error(f"{what} {str(path)!r}: {size} bytes; expected at most {limit}")
+        try:
+            with zipfile.ZipFile(fh) as zf:
+                total = sum(info.file_size for info in zf.infolist())
+        except (zipfile.BadZipFile, OSError, ValueError) as exc:
+            raise _error(f"{path}: not a readable zip archive ({exc})") from None
     if total > limit:
         raise _error(f"{path}: its members inflate to {total} bytes; expected at most {limit} "
                      "(refused before decompressing)")  # fmt: skip
@@ -164,8 +158,7 @@ def load_policy(directory: Path | str, trust: bool = False) -> tuple[dict[str, A
         if "policy" not in config:
             raise _error(f"{directory / CONFIG}: no field 'policy' (the architecture of "
                          f"{weights.name}); expected the config train-policy writes")  # fmt: skip
-        regular_file(weights, MAX_WEIGHTS_BYTES, "policy weights")
-        check_archive(weights)  # torch's format is a zip: no member may inflate past the limit
+        check_archive(weights, what="policy weights")  # torch's format is a zip
         from optimisers import rl
 
         policy = rl.build_policy(config["policy"])
