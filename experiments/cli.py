@@ -38,6 +38,7 @@ from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 from experiments import policy_cli, robot_cmd  # noqa: E402
+from experiments.arguments import positive_float, positive_int, seed_number  # noqa: E402
 from experiments.defaults import DEFAULT_BUDGETS, DEFAULT_OPTIMISER, FALLBACK_BUDGET  # noqa: E402
 from experiments.errors import UserError, one_line, user_input  # noqa: E402
 
@@ -45,8 +46,6 @@ EXIT_INTERNAL = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
-MAX_POOL_TASKS = 100_000
-"""Most tasks of one ``solve-pool`` run."""
 
 
 def default_budget(problem_id: str) -> int:
@@ -60,26 +59,6 @@ def default_budget(problem_id: str) -> int:
 # --------------------------------------------------------------------------------------------
 # Arguments
 # --------------------------------------------------------------------------------------------
-
-
-def _bounded(convert: Any, what: str, ok: Any) -> Any:
-    """An argparse ``type``: ``convert(text)``, rejected unless ``ok(value)``."""
-
-    def parse(text: str) -> Any:
-        try:
-            value = convert(text)
-        except ValueError:
-            value = None
-        if value is None or not ok(value):
-            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-        return value
-
-    return parse
-
-
-_positive_int = _bounded(int, "an integer >= 1", lambda v: v >= 1)
-_seed = _bounded(int, "an integer >= 0", lambda v: v >= 0)
-_positive_float = _bounded(float, "a finite number > 0", lambda v: 0 < v < float("inf"))
 
 
 def _option(text: str) -> tuple[str, Any]:
@@ -109,7 +88,7 @@ def _option(text: str) -> tuple[str, Any]:
 def _add_parallel_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--workers",
-        type=_positive_int,
+        type=positive_int,
         default=2,
         metavar="W",
         help="parallel local processes (default 2; 1 runs in this process)",
@@ -175,7 +154,7 @@ def _add_reproduce(sub: Any) -> None:
     )
     p.add_argument(
         "--budget-scale",
-        type=_positive_float,
+        type=positive_float,
         default=1.0,
         metavar="F",
         help="multiply every problem's default budget by F (default 1)",
@@ -193,7 +172,7 @@ def _add_reproduce(sub: Any) -> None:
         metavar="NAME",
         help=f"search method (default {DEFAULT_OPTIMISER})",
     )
-    p.add_argument("--seed", type=_seed, default=0, help="seed of every run (default 0)")
+    p.add_argument("--seed", type=seed_number, default=0, help="seed of every run (default 0)")
     p.add_argument("--no-figures", action="store_true", help="skip the solution figures")
     _add_max_seconds_argument(p, "each problem's refinement")
 
@@ -221,12 +200,12 @@ def _add_solve(sub: Any) -> None:
     )
     p.add_argument(
         "--budget",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="evaluations (default: half the reproduction's budget of the problem, about a "
         f"minute with cmaes on p2; {FALLBACK_BUDGET} for other problem files)",
     )
-    p.add_argument("--seed", type=_seed, default=0, help="seed (default 0)")
+    p.add_argument("--seed", type=seed_number, default=0, help="seed (default 0)")
     p.add_argument(
         "--out",
         type=Path,
@@ -253,7 +232,7 @@ def _add_solve(sub: Any) -> None:
 def _add_max_seconds_argument(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument(
         "--max-seconds",
-        type=_positive_float,
+        type=positive_float,
         metavar="S",
         help=f"a wall-clock cap on {what} (default: none; the budgets count IPOPT iterations, "
         "mesh levels and starts, so the same command gives the same result on any machine; "
@@ -307,7 +286,7 @@ def _add_sweep(sub: Any) -> None:
         help="N (seeds 0..N-1), a list '3,7' or a range '10-14' (default 5)",
     )
     p.add_argument(
-        "--budget", type=_positive_int, required=True, metavar="N", help="evaluations per run"
+        "--budget", type=positive_int, required=True, metavar="N", help="evaluations per run"
     )
     _add_parallel_arguments(p)
     _add_out_argument(p, Path("runs/sweep"))
@@ -665,23 +644,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for path in plots.plot_sweep(args.directory):
         print(path)
     return 0
-
-
-def check_pool_arguments(args: argparse.Namespace) -> None:
-    """solve-pool's numbers within bounds and its --out a regular file (or none yet), before
-    the pool is built; ``UserError`` naming the argument."""
-    from experiments.runs import MAX_SEED
-
-    if args.split.isdigit() and (len(args.split) > 19 or int(args.split) > MAX_SEED):
-        raise UserError(one_line(f"--split {args.split[:40]!r}: a pool seed in [0, {MAX_SEED}]"))
-    if not 0 <= args.seed <= MAX_SEED:
-        raise UserError(f"--seed {args.seed}: expected an integer in [0, {MAX_SEED}]")
-    if args.tasks > MAX_POOL_TASKS:
-        raise UserError(f"--tasks {args.tasks}: expected at most {MAX_POOL_TASKS} tasks")
-    out = Path(args.out)
-    if (out.exists() or out.is_symlink()) and not out.is_file():
-        raise UserError(one_line(f"--out {str(out)!r}: not a regular file; expected the "
-                                 "JSON-lines file to append the records to"))
 
 
 def cmd_list(args: argparse.Namespace) -> int:

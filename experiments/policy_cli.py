@@ -1,5 +1,6 @@
 """The command line of :mod:`experiments.policy`: ``wmm-rpa train-policy``, ``eval-policy`` and
-``solve-pool`` (registered by :mod:`experiments.cli`, whose argument types they share).
+``solve-pool`` (registered by :mod:`experiments.cli`; the argument types both use are
+:mod:`experiments.arguments`).
 
 Every argument is checked before anything slow is built (a task pool takes minutes): the
 mistakes end with one line and exit code 2 (:mod:`experiments.errors`).
@@ -12,6 +13,13 @@ from pathlib import Path
 from typing import Any
 
 from experiments import policy
+from experiments.arguments import (
+    bounded,
+    check_pool_arguments,
+    positive_float,
+    positive_int,
+    seed_number,
+)
 from experiments.errors import UserError, user_input
 
 EVAL_COLUMNS = {
@@ -29,12 +37,10 @@ EVAL_COLUMNS = {
 
 def add_parsers(sub: Any) -> None:
     """Add train-policy, eval-policy and solve-pool to ``wmm-rpa``'s subparsers."""
-    from experiments.cli import _bounded, _positive_float, _positive_int, _seed
-
-    fraction = _bounded(float, "a number in [0, 1]", lambda v: 0.0 <= v <= 1.0)
-    workers = _bounded(int, "an integer >= 0", lambda v: v >= 0)
-    budget = _bounded(int, "an integer >= 0", lambda v: v >= 0)
-    warm_sigma = _bounded(
+    fraction = bounded(float, "a number in [0, 1]", lambda v: 0.0 <= v <= 1.0)
+    workers = bounded(int, "an integer >= 0", lambda v: v >= 0)
+    budget = bounded(int, "an integer >= 0", lambda v: v >= 0)
+    warm_sigma = bounded(
         lambda t: "policy" if t == "policy" else float(t),
         "'policy' or a finite number > 0",
         lambda v: v == "policy" or 0 < v < math.inf,
@@ -50,26 +56,26 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--algo", choices=sorted(policy.ALGO_DEFAULTS), default="ppo")
     p.add_argument(
         "--steps",
-        type=_positive_int,
+        type=positive_int,
         default=policy.DEFAULT_STEPS,
         help=f"environment steps of the training: its budget (default {policy.DEFAULT_STEPS:,})",
     )
     p.add_argument(
         "--minutes",
-        type=_positive_float,
+        type=positive_float,
         default=None,
         help="also stop after this wall time (off by default; the result then depends on the "
         "machine's speed)",
     )
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--seed", type=seed_number, default=0)
     p.add_argument("--out", type=Path, required=True, help="output directory")
-    p.add_argument("--checkpoint-minutes", type=_positive_float, default=1.0)
-    p.add_argument("--pool-size", type=_positive_int, default=policy.TRAIN_ENV["pool_size"])
+    p.add_argument("--checkpoint-minutes", type=positive_float, default=1.0)
+    p.add_argument("--pool-size", type=positive_int, default=policy.TRAIN_ENV["pool_size"])
     p.add_argument(
-        "--residual-scale", type=_positive_float, default=policy.TRAIN_ENV["residual_scale"]
+        "--residual-scale", type=positive_float, default=policy.TRAIN_ENV["residual_scale"]
     )
     p.add_argument(
-        "--sigma0", type=_positive_float, default=policy.SIGMA0, help="initial action std"
+        "--sigma0", type=positive_float, default=policy.SIGMA0, help="initial action std"
     )
     p.add_argument(
         "--lr-final",
@@ -97,12 +103,12 @@ def add_parsers(sub: Any) -> None:
     )
     p = sub.add_parser("eval-policy", help="score a trained policy on held-out tasks")
     p.add_argument("policy", type=Path, metavar="DIR", help="a train-policy directory")
-    p.add_argument("--tasks", type=_positive_int, default=40)
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--tasks", type=positive_int, default=40)
+    p.add_argument("--seed", type=seed_number, default=0)
     p.add_argument(
         "--budget", type=budget, default=5000, help="cmaes budget of the warm-start test (0: skip)"
     )
-    p.add_argument("--warm-tasks", type=_positive_int, default=None)
+    p.add_argument("--warm-tasks", type=positive_int, default=None)
     p.add_argument(
         "--warm-sigma",
         type=warm_sigma,
@@ -127,10 +133,10 @@ def add_parsers(sub: Any) -> None:
     p = sub.add_parser("solve-pool", help="reference results of a family's task pool")
     p.add_argument("--family", default="p2")
     p.add_argument("--split", default="test", help="train, test or a pool seed")
-    p.add_argument("--tasks", type=_positive_int, default=40)
+    p.add_argument("--tasks", type=positive_int, default=40)
     p.add_argument("--optimiser", default="cmaes")
-    p.add_argument("--budget", type=_positive_int, default=5000)
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--budget", type=positive_int, default=5000)
+    p.add_argument("--seed", type=seed_number, default=0)
     p.add_argument("--out", type=Path, required=True, help="JSONL file (appended)")
 
 
@@ -221,7 +227,6 @@ def cmd_eval_policy(args: Any) -> int:
 
 
 def cmd_solve_pool(args: Any) -> int:
-    from experiments.cli import check_pool_arguments
     from optimisers import available
 
     check_pool_arguments(args)
