@@ -30,6 +30,7 @@ import functools
 import pickle
 import re
 import weakref
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -677,6 +678,13 @@ def available_robots() -> list[str]:
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.toml"))
 
 
+TABLE_READERS: dict[str, Callable[[Fields, Path], RobotModel]] = {}
+"""Readers of robot files written in another form, by the key that marks it: ``"urdf"`` (a
+file naming a URDF) is :func:`wmm_gym.model.urdf.robot_from_table`, which registers itself
+(the package imports it), so that this module, which that reader builds on, need not import
+it."""
+
+
 def load_robot(name_or_path: str | Path | RobotModel) -> RobotModel:
     """Load a shipped robot by name (``"wmm1"``, ``"wmm2"``, ``"wmm3"``) or a TOML file by path.
 
@@ -687,8 +695,7 @@ def load_robot(name_or_path: str | Path | RobotModel) -> RobotModel:
         return name_or_path
     path = resolve_named_file(name_or_path, ROBOTS_DIR, "robot")
     data = read_toml(path)
-    if "urdf" in data:  # a robot file naming a URDF (wmm_gym.model.urdf)
-        from wmm_gym.model.urdf import robot_from_table
-
-        return robot_from_table(Fields(data, path), path.parent)
+    for key, reader in TABLE_READERS.items():
+        if key in data:  # a robot file naming a URDF, say
+            return reader(Fields(data, path), path.parent)
     return parse_robot(data, path)

@@ -615,3 +615,6 @@ def load_urdf(path: Path | str, base: str, wheels, end_effector: str, **override
     data = {"urdf": str(path), "base": base, "wheels": list(wheels),
             "end_effector": end_effector, **overrides}
     return robot_from_table(Fields(data, f"load_urdf({shown_path(path)})"))
+
+
+rb.TABLE_READERS["urdf"] = robot_from_table  # load_robot reads robot files naming a URDF
