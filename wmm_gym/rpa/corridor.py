@@ -178,16 +178,28 @@ def decimate(
     -------
     (np_, na) : the last collision-free counts (the starting ones when even those collide).
     """
+    if milestones is None:
+        derived = roadmap.derive(problem, nominal)
+    else:
+        lo, hi = arm_bounds(problem)
+        derived = roadmap.Derived(lo, hi, nominal, goal_position(problem, nominal, (lo, hi)),
+                                  np.asarray(milestones, dtype=float))  # fmt: skip
+    return _decimate(problem, is_free, derived, arm_path)
+
+
+def _decimate(
+    problem: Problem, is_free: PathFree, derived: roadmap.Derived, arm_path: np.ndarray | None
+) -> tuple[int, int]:
+    """:func:`decimate` with the problem's goal, joint ranges and milestones worked out."""
     disc = problem.discretisation
-    goal_xy = goal_position(problem, nominal)
-    ms = roadmap.milestones(problem, goal_xy=goal_xy) if milestones is None else milestones
-    kw = {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
+    ms, goal_xy, nominal = derived.milestones, derived.goal_xy, derived.nominal
+    kw = _goal_keywords(nominal)
 
     def free(counts: list[tuple[int, int]]) -> np.ndarray:
         out = []
         for np_, na in counts:
             p = with_nodes(problem, np_, na)
-            par = Parametrisation(p, node_centres(p, ms, np_, goal_xy), **kw)
+            par = Parametrisation(p, node_centres(p, ms, np_, goal_xy), **kw, derived=derived)
             x = _reference_x(par, arm_path, par.nominal_goal_q, par.nominal_ee)
             out.append(par.profiles(x).q[0])
         return np.asarray(is_free(np.stack(out)), dtype=bool)
@@ -206,6 +218,11 @@ def decimate(
         if not ok.any():
             return cur
         cur = trials[int(np.argmax(ok))]
+
+
+def _goal_keywords(nominal: NominalGoal | None) -> dict[str, np.ndarray]:
+    """Parametrisation's keywords for the MPP task's nominal end (none without one)."""
+    return {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
 
 
 def _fold_alternatives(par: Parametrisation, linear: np.ndarray) -> list[np.ndarray]:
@@ -341,21 +358,21 @@ def plan(
     nominal = None
     if problem.is_mpp and config_free is not None:
         nominal = nominal_goal(problem, config_free)
-    kw = {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
-    goal_xy = goal_position(problem, nominal)
-    try:
-        ms = roadmap.milestones(problem, goal_xy=goal_xy)
+    kw = _goal_keywords(nominal)
+    try:  # the goal, the joint ranges and the milestones, worked out once for every step
+        derived = roadmap.derive(problem, nominal)
     except ValueError as exc:  # no path on the floor: the problem file's fault
         raise FileFormatError(f"{_where(problem)}: {exc}") from None
+    ms, goal_xy = derived.milestones, derived.goal_xy
     centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
-    par = Parametrisation(problem, centres, **kw)
+    par = Parametrisation(problem, centres, **kw, derived=derived)
     x0 = initial_guess(problem, par, is_free, rng, milestones=ms)
     if problem.discretisation.decimate:
         arm_path = arm_path_of(par, x0)
-        counts = decimate(problem, is_free, ms, nominal, arm_path)
+        counts = _decimate(problem, is_free, derived, arm_path)
         if counts != (problem.discretisation.platform_nodes, problem.discretisation.arm_nodes):
             problem = with_nodes(problem, *counts)
             centres = node_centres(problem, ms, counts[0], goal_xy)
-            par = Parametrisation(problem, centres, **kw)
+            par = Parametrisation(problem, centres, **kw, derived=derived)
             x0 = _reference_x(par, arm_path, par.nominal_goal_q, par.nominal_ee)
     return Corridor(ms, centres, nominal, problem, par, x0)

@@ -53,7 +53,7 @@ from scipy.interpolate import BSpline
 from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.candidates import candidates
-from wmm_gym.rpa.roadmap import arm_bounds, default_goal_arm
+from wmm_gym.rpa.roadmap import Derived, arm_bounds
 from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
 from wmm_gym.tasks.problem import Discretisation, Problem
 
@@ -228,7 +228,7 @@ class GoalMap:
         ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
         self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
         self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
-        qa_g = default_goal_arm(problem) if goal_arm is None else np.asarray(goal_arm, float)
+        qa_g = 0.5 * (qa_lo + qa_hi) if goal_arm is None else np.asarray(goal_arm, float)
         ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
         if qa_g.shape != (na,) or ee_g.shape != (6,):
             raise ValueError(
@@ -325,6 +325,8 @@ class Parametrisation:
         the default centres and d0, d1). Default: the middle of the joint ranges.
     goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
         the problem's ``goal.ee``.
+    derived : the problem's joint ranges and milestones worked out already
+        (:func:`wmm_gym.rpa.roadmap.derive`; the corridor hands them down), else derived here.
 
     Attributes
     ----------
@@ -342,20 +344,22 @@ class Parametrisation:
         *,
         goal_arm: np.ndarray | None = None,
         goal_ee: np.ndarray | None = None,
+        derived: Derived | None = None,
     ):
         check_discretisation(problem.discretisation)
         self.problem = problem
         self.robot = problem.robot
         self.nq = problem.robot.nq
         self.start = np.asarray(problem.start, dtype=float)
-        self.qa_lo, self.qa_hi = arm_bounds(problem)
+        bounds = arm_bounds(problem) if derived is None else (derived.qa_lo, derived.qa_hi)
+        self.qa_lo, self.qa_hi = bounds
         if np.any(self.qa_hi <= self.qa_lo):
             raise ValueError(
                 f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "
                 "expected qa_min < qa_max"
             )
         self._init_goal(goal_arm, goal_ee)
-        self._init_corridor(centres)
+        self._init_corridor(centres, derived)
         self._init_bases()
         self.layout, self.dim = build_layout(
             self.nm, self.np_, self.na_nodes, self.robot.na, self.is_mpp, len(self.free_vars)
@@ -372,12 +376,16 @@ class Parametrisation:
                 f"expected ({self.nq},) for robot {self.robot.name}"
             )
 
-    def _init_corridor(self, centres: np.ndarray | None) -> None:
-        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a))."""
+    def _init_corridor(self, centres: np.ndarray | None, derived: Derived | None) -> None:
+        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a)); the
+        default centres on ``derived``'s milestones when they end where this goal does."""
         problem, disc = self.problem, self.problem.discretisation
         if centres is None:
             goal_xy = self.nominal_goal_q[:2]
-            ms = roadmap.milestones(problem, goal_xy=goal_xy)
+            if derived is not None and np.array_equal(derived.goal_xy, goal_xy):
+                ms = derived.milestones
+            else:
+                ms = roadmap.milestones(problem, goal_xy=goal_xy)
             centres = roadmap.node_centres(problem, ms, disc.platform_nodes, goal_xy=goal_xy)
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         W, H = problem.floor
