@@ -1,4 +1,4 @@
-"""Refinement after any optimiser: ``optimisers.refine(problem, result)`` (issue 12).
+"""Refinement after any optimiser: ``optimisers.refine(problem, result)``.
 
 The best RPA candidate of a search (any method: sa, cmaes, de, random, RL) is re-timed
 time-optimally along its path, then optimised locally by direct collocation when available,

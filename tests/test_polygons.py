@@ -3,7 +3,7 @@
 Random polygons on a small integer grid make repeated vertices, collinear vertices, touching
 and crossing edges frequent and decidable exactly (integer arithmetic), so the expected answer
 never depends on a tolerance; random float polygons away from degeneracy check the same in
-general position. Stars, bow-ties and the pentagram of issue 11 are checked by name.
+general position. Stars, bow-ties and a pentagram are checked by name.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Robot files with physically senseless values are refused at load (issue 11 item 4).
+"""Robot files with physically senseless values are refused at load.
 
 Oracles: the inertia of a random cloud of point masses (a real rigid body, so every such tensor
 must load) and diagonal tensors breaking the triangle inequality (none of which may load).

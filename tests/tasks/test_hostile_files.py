@@ -1,4 +1,4 @@
-"""Hostile and broken problem files (issue 14 items 1, 2, 3, 7; issue 11 item 4).
+"""Hostile and broken problem files.
 
 Every hostile input is generated here. Each must be refused with a FileFormatError / ValueError
 whose one line names the file and the field (or the limit), with no control character or

@@ -1,6 +1,6 @@
 """Refinement of RPA trajectories: time-optimal re-timing, collocation, verification.
 
-Stages (issue 12): :mod:`~wmm_gym.refine.retime` re-times the best RPA path time-optimally
+Stages: :mod:`~wmm_gym.refine.retime` re-times the best RPA path time-optimally
 (TOPP-RA), :mod:`~wmm_gym.refine.collocation` optimises the whole motion locally (direct
 collocation), :mod:`~wmm_gym.refine.verify` checks a refined motion with the project's own
 dynamics and collision code and a forward simulation, and :mod:`~wmm_gym.refine.pipeline`

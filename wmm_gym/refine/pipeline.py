@@ -1,6 +1,6 @@
 """The refinement pipeline: RPA best x -> re-time -> collocate -> verify -> the best verified.
 
-Stages (issue 12):
+Stages:
 
 1. the RPA candidate itself, feasible by the evaluator (the fallback of last resort);
 2. its path re-timed time-optimally (:mod:`~wmm_gym.refine.retime`); for a cost with an effort

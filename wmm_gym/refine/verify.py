@@ -1,4 +1,4 @@
-"""Verification of a refined motion before it is accepted (issue 12, item 1c).
+"""Verification of a refined motion before it is accepted.
 
 A :class:`~wmm_gym.refine.types.Motion` sampled densely (at least ``density`` times as many samples
 as the mesh or grid it was computed on) is checked with the project's own code, never with the
