@@ -58,7 +58,9 @@ def refused(tmp_path: Path, text: str, *needles: str) -> str:
 )
 def test_senseless_values_are_refused_with_the_accepted_range(old, new, field, accepted, tmp_path):
     msg = refused(tmp_path, edit(WMM2, old, new), f"field '{field}'", accepted)
-    assert new.split(" = ")[1] in msg or "e" in new  # the value is echoed
+    value = float(new.split(" = ")[1])
+    echoed = {f"is {value!r};", f"is {value:g};"}  # the value is echoed, as read
+    assert any(e in msg for e in echoed), msg
 
 
 def test_a_shipped_robot_with_the_tiny_half_track_used_to_break_the_dynamics(tmp_path):
