@@ -59,11 +59,14 @@ def refine(
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
         simulation in the verification; ``report(text)`` is told every refinement step.
 
-    The returned ``Refined`` has ``stage`` ("collocation", "retimed" or "rpa"), ``T``, ``J``,
-    ``reason`` (why later stages were not accepted), ``motion`` (the accepted motion), ``rpa``
-    (the RPA candidate's motion), ``rpa_T``, ``rpa_J``, per-stage reports in ``stages`` and
-    one record per start in ``starts``: never worse than, nor less verified than, the RPA
-    candidate.
+    Returns
+    -------
+    Refined
+        ``stage`` ("collocation", "retimed" or "rpa"), ``T``, ``J``, ``reason`` (why later
+        stages were not accepted), ``motion`` (the accepted motion), ``rpa`` (the RPA
+        candidate's motion), ``rpa_T``, ``rpa_J``, per-stage reports in ``stages`` and one
+        record per start in ``starts``: never worse than, nor less verified than, the RPA
+        candidate.
     """
     from wmm_gym.refine import starts as _starts
     from wmm_gym.refine.pipeline import MAX_ITER, Budget
