@@ -743,6 +743,11 @@ def _evaluate(robot: RobotModel, equations, q, q_xi, q_xixi) -> dict[str, np.nda
         cols = [a[i0:i1, c] for a in flat for c in range(n)]
         bufs = buffers if i1 - i0 == m else [b[: i1 - i0] for b in buffers]
         prog.run(cols, bufs, list(res[:, i0:i1]))
+    return _fields(res, names, widths, B, S)
+
+
+def _fields(res: np.ndarray, names, widths, B: int, S: int) -> dict[str, np.ndarray]:
+    """The program's outputs ``res`` (k, B S) as fields (see :func:`_evaluate`)."""
     out, k = {}, 0
     for name, w in zip(names, widths, strict=True):
         block = res[k : k + w].reshape(w, B, S)

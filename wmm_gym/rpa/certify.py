@@ -72,6 +72,10 @@ ZOOM_LEVELS = 4  # zoom levels: each keeps 2 / (ZOOM_POINTS - 1) of the bracket
 # than 5: 8 % less time per step of a p2-family vector env, measured interleaved)
 MAX_ROUNDS = 4  # clipping rounds at most
 
+Dynamics = Callable[..., dynamics.DynamicsCoefficients]
+"""``coefficients(robot, q, q_xi, q_xixi)``: :func:`wmm_gym.model.dynamics.coefficients` or a
+compiled backend's equal (:mod:`wmm_gym.compiled.dynamics`)."""
+
 
 @dataclass(frozen=True)
 class Certificate:
@@ -120,10 +124,19 @@ class Certifier:
     parametrisation : the evaluator's :class:`Parametrisation`.
     H_scale : normaliser of the stability excess (the evaluator's,
         :func:`~wmm_gym.rpa.constraints.stability_scale`, so that it reads as -Phi).
+    coefficients : the dynamics coefficients it computes with (:data:`Dynamics`: the
+        reference's by default, or the evaluator's backend's).
     """
 
-    def __init__(self, problem: Problem, parametrisation: Parametrisation, H_scale: float):
+    def __init__(
+        self,
+        problem: Problem,
+        parametrisation: Parametrisation,
+        H_scale: float,
+        coefficients: Dynamics = dynamics.coefficients,
+    ):
         self.problem = problem
+        self.dynamics = coefficients
         self.par = parametrisation
         self.robot = problem.robot
         self.H_scale = float(H_scale)
@@ -152,7 +165,7 @@ class Certifier:
         return self._clippers[checks]
 
     def _coefficients(self, prof: Profiles) -> dynamics.DynamicsCoefficients:
-        return dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        return self.dynamics(self.robot, prof.q, prof.q_xi, prof.q_xixi)
 
     def excess(self, coef: Coefficients, u: np.ndarray) -> np.ndarray:
         """Normalised excess (B, S, C) of every channel at u (B,): velocity, acceleration and
@@ -276,7 +289,7 @@ class Certifier:
             knots = par.at_knots(cp, prof)
         B, S = prof.q.shape[0], prof.xi.size
         if base is None:
-            base = base_coefficients(self.robot, prof, knots)
+            base = base_coefficients(self.robot, prof, knots, self.dynamics)
         base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
         clip = self._clip(base, None)
         T_grid, J_grid = clip.T.copy(), clip.J.copy()
@@ -331,11 +344,14 @@ class Certifier:
 
 
 def base_coefficients(
-    robot: RobotModel, prof: Profiles, knots: Profiles
+    robot: RobotModel,
+    prof: Profiles,
+    knots: Profiles,
+    coefficients: Dynamics = dynamics.coefficients,
 ) -> dynamics.DynamicsCoefficients:
     """The dynamics coefficients of the grid samples then the knots (what the evaluation
-    clips)."""
-    return dynamics.coefficients(
+    clips), by ``coefficients`` (the reference's, or a compiled backend's)."""
+    return coefficients(
         robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi), _cat(prof.q_xixi, knots.q_xixi)
     )
 

@@ -126,6 +126,12 @@ class Evaluator:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         #: which implementation of the hot stages runs (:data:`BACKENDS`)
         self.backend = backend
+        #: ``coefficients(robot, q, q_xi, q_xixi)``: the dynamics coefficients of the backend
+        self.coefficients: Callable[..., dynamics.DynamicsCoefficients] = dynamics.coefficients
+        if backend == "compiled":
+            from wmm_gym.compiled import dynamics as compiled_dynamics
+
+            self.coefficients = compiled_dynamics.coefficients
         problem = load_problem(problem)
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
@@ -198,7 +204,9 @@ class Evaluator:
     def certifier(self) -> _certify.Certifier:
         """The :class:`~wmm_gym.rpa.certify.Certifier` of this problem (built on first use)."""
         if getattr(self, "_certifier", None) is None:
-            self._certifier = _certify.Certifier(self.problem, self.parametrisation, self._H_scale)
+            self._certifier = _certify.Certifier(
+                self.problem, self.parametrisation, self._H_scale, coefficients=self.coefficients
+            )
         return self._certifier
 
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
@@ -213,7 +221,7 @@ class Evaluator:
         xi = None if samples is None else np.linspace(0.0, 1.0, int(samples))
         ev = self.certify(X)
         prof = self.parametrisation.profiles(X, xi=xi)
-        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        coef = self.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         T = float(ev.T[0])
         T_eval = float(ev.T_eval[0]) if ev.T_eval is not None else math.nan
         Tr = T if np.isfinite(T) else (T_eval if np.isfinite(T_eval) else self._drawing_T(X))
@@ -239,7 +247,7 @@ class Evaluator:
         p7's goal posture): the shortest T of a log scan (u = 1/T^2 in [1e-8, 100]) whose
         largest excess is within 0.1 % of the scan's least."""
         prof = self.parametrisation.profiles(X)
-        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        coef = self.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         H = constraints.stability_terms(coef) if self.problem.stability else None
         c = self._clipper.coefficients(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
@@ -274,7 +282,7 @@ class Evaluator:
         q_checked = q[:, self._collision_rows]
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         if coef is None:
-            coef = _certify.base_coefficients(self.robot, prof, knots)
+            coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
         H = constraints.stability_terms(coef) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale

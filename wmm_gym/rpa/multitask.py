@@ -154,7 +154,7 @@ class MultiTaskEvaluator:
             return self._collide(q, groups)
 
         ref = self.reference
-        coef = _certify.base_coefficients(ref.robot, prof, knots)
+        coef = _certify.base_coefficients(ref.robot, prof, knots, ref.coefficients)
         ev = ref._evaluate_profiles(prof, knots, collide=collide, coef=coef)
         if not certify:
             return ev

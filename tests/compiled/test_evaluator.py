@@ -1,0 +1,74 @@
+"""``Evaluator(p, backend="compiled")`` against ``backend="numpy"`` (the reference) on every
+shipped problem: the same margins, T, J and cost to 1e-12 relative, the same feasibility and
+certified T, whatever stages are compiled."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from wmm_gym.envs.task import TaskPool
+from wmm_gym.rpa.evaluator import Evaluation, Evaluator
+from wmm_gym.rpa.multitask import MultiTaskEvaluator
+from wmm_gym.tasks import available_problems
+
+RTOL = 1e-12
+
+
+def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    assert a.shape == b.shape, what
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=what)
+    np.testing.assert_array_equal(np.isinf(a), np.isinf(b), err_msg=what)
+    ok = np.isfinite(a)
+    np.testing.assert_allclose(b[ok], a[ok], rtol=RTOL, atol=0.0, err_msg=what)
+    np.testing.assert_array_equal(b[np.isinf(a)], a[np.isinf(a)], err_msg=what)
+
+
+def assert_same(ref: Evaluation, out: Evaluation) -> None:
+    np.testing.assert_array_equal(out.feasible, ref.feasible)
+    for name in ("cost", "T", "J", "T_eval"):
+        _close(getattr(ref, name), getattr(out, name), name)
+    assert list(out.margins) == list(ref.margins)
+    for name in ref.margins:
+        _close(ref.margins[name], out.margins[name], f"margin {name}")
+        _close(ref.violations[name], out.violations[name], f"violation {name}")
+
+
+def candidates(ev: Evaluator, n: int, seed: int) -> np.ndarray:
+    """The initial guess, then perturbations of it (feasible and infeasible ones) and uniform
+    random points of the box."""
+    rng = np.random.default_rng(seed)
+    x0 = ev.initial_guess()
+    near = np.clip(x0 + rng.normal(0.0, 0.15, (n, ev.dim)), -1.0, 1.0)
+    return np.vstack([x0, near, rng.uniform(-1.0, 1.0, (2, ev.dim))])
+
+
+@pytest.mark.parametrize("pid", available_problems())
+def test_compiled_backend_evaluates_and_certifies_as_the_reference(pid):
+    ref, out = Evaluator(pid), Evaluator(pid, backend="compiled")
+    X = candidates(ref, 6, seed=sum(map(ord, pid)))
+    e_ref, e_out = ref.evaluate(X), out.evaluate(X)
+    assert_same(e_ref, e_out)
+    c_ref, c_out = ref.certify(X, e_ref), out.certify(X, e_out)
+    assert_same(c_ref, c_out)
+    np.testing.assert_array_equal(c_out.T, c_ref.T)  # certified T: identical
+    assert_same(ref.certify(X[:1]), out.certify(X[0]))  # B = 1, one (d,) row
+
+
+def test_multitask_evaluator_uses_the_backend():
+    """The multi-task path (the vector env's) computes with its reference evaluator's backend."""
+    problems = [task.problem for task in TaskPool("p2", seed=5, size=3)]
+    refs = [Evaluator(p) for p in problems]
+    outs = [Evaluator(p, backend="compiled") for p in problems]
+    X = np.vstack([candidates(ev, 2, seed=k) for k, ev in enumerate(refs)])
+    tasks = np.repeat(np.arange(3), len(X) // 3)
+    a = MultiTaskEvaluator(refs).evaluate(X, tasks, certify=True)
+    b = MultiTaskEvaluator(outs).evaluate(X, tasks, certify=True)
+    assert a.feasible.any()
+    assert_same(a, b)
+
+
+def test_unknown_backend_is_refused():
+    with pytest.raises(ValueError, match="backend must be one of numpy, compiled; got 'cuda'"):
+        Evaluator("p2", backend="cuda")

@@ -1,0 +1,178 @@
+"""The dynamics and ZMP coefficients by one numba kernel: the reference's traced program, replayed.
+
+:func:`wmm_gym.model.dynamics.coefficients` traces the equations, per robot, into a flat program
+of ufunc calls with the robot's constants folded (``_Program``) and replays it with numpy on
+blocks of samples. Here the same program is encoded as an opcode array and interpreted by one
+robot-independent kernel: an outer loop over the program's steps and an inner loop over a block
+of samples, so that every step is one tight loop the compiler vectorises and no step costs a
+Python call. The kernel is compiled once for every robot (``cache=True``: a new process loads it
+from numba's cache), and a robot only costs the encoding of its program, once.
+
+The kernel performs the very operations of the reference, in its order, on the same operands
+(additions, subtractions and multiplications are correctly rounded either way; cosine and sine
+come from the C library instead of numpy's own loops), so the coefficients agree to rounding,
+in practice bit for bit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from wmm_gym.model import dynamics as _ref
+from wmm_gym.model.robot import RobotModel
+from wmm_gym.model.stability_region import polygon_edges
+
+__all__ = ["coefficients"]
+
+_ADD, _SUB, _MUL, _COS, _SIN = range(5)
+_OPCODES = {np.add: _ADD, np.subtract: _SUB, np.multiply: _MUL, np.cos: _COS, np.sin: _SIN}
+
+_BLOCK_BYTES = 160 * 1024
+"""Working set of one block (the program's rows times the block's samples): within a core's L2
+cache, so that every step's loop reads and writes cached rows."""
+
+
+@dataclass(frozen=True)
+class _Code:
+    """A traced program encoded for the kernel.
+
+    ``steps`` (n, 4) int64: opcode, operand a, operand b (-1 for a unary step), result; operands
+    index the rows [inputs, buffers] or, from ``rows`` on, ``consts``. ``outputs`` (k,) the row of
+    each output, -1 for a constant one (its value in ``out_consts``).
+    """
+
+    steps: np.ndarray
+    consts: np.ndarray
+    rows: int
+    outputs: np.ndarray
+    out_consts: np.ndarray
+    block: int
+
+
+def _encode(prog) -> _Code:
+    rows = prog.n_inputs + prog.n_buffers
+    steps = np.full((len(prog.steps), 4), -1, dtype=np.int64)
+    for k, (f, args, out) in enumerate(prog.steps):
+        if args[0] >= rows:  # the tape puts a constant second (_Tape._add, _multiply)
+            raise ValueError(f"step {k} of the traced program has a constant first operand")
+        steps[k, 0] = _OPCODES[f]
+        steps[k, 1 : 1 + len(args)] = args
+        steps[k, 3] = out
+    outputs = np.array([-1 if isinstance(o, float) else o for o in prog.outputs], dtype=np.int64)
+    out_consts = np.array([o if isinstance(o, float) else 0.0 for o in prog.outputs])
+    block = int(max(64, min(256, _BLOCK_BYTES // (8 * rows))))
+    return _Code(steps, np.asarray(prog.consts, dtype=float), rows, outputs, out_consts, block)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _step(op, d, x, y, m):  # pragma: no cover - compiled
+    """d = x (op) y over m samples (rows), or the cosine or sine of x."""
+    if op == _ADD:
+        for i in range(m):
+            d[i] = x[i] + y[i]
+    elif op == _SUB:
+        for i in range(m):
+            d[i] = x[i] - y[i]
+    elif op == _MUL:
+        for i in range(m):
+            d[i] = x[i] * y[i]
+    elif op == _COS:
+        for i in range(m):
+            d[i] = np.cos(x[i])
+    else:
+        for i in range(m):
+            d[i] = np.sin(x[i])
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _step_const(op, d, x, c, m):  # pragma: no cover - compiled
+    """d = x (op) c over m samples, c a constant."""
+    if op == _ADD:
+        for i in range(m):
+            d[i] = x[i] + c
+    elif op == _SUB:
+        for i in range(m):
+            d[i] = x[i] - c
+    else:
+        for i in range(m):
+            d[i] = x[i] * c
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _run(steps, consts, rows, outputs, out_consts, block, q, q1, q2, res):  # pragma: no cover
+    """Replay the program on every sample: ``q, q1, q2`` (N, n) the inputs' columns, ``res``
+    (k, N) the outputs; blocks of ``block`` samples in rows ``V`` (rows, block). Returns whether
+    every input is finite."""
+    N, n = q.shape
+    V = np.empty((rows, block))
+    nan_check = 0.0  # x * 0 is 0 for every finite x, nan for nan and inf
+    for k in range(outputs.size):
+        if outputs[k] < 0:
+            res[k, :] = out_consts[k]
+    for i0 in range(0, N, block):
+        m = min(block, N - i0)
+        for c in range(n):
+            for i in range(m):
+                V[c, i] = q[i0 + i, c]
+                V[n + c, i] = q1[i0 + i, c]
+                V[2 * n + c, i] = q2[i0 + i, c]
+                nan_check += (V[c, i] + V[n + c, i] + V[2 * n + c, i]) * 0.0
+        for s in range(steps.shape[0]):
+            b = steps[s, 2]
+            if b >= rows:  # a constant operand (always the second one, as traced)
+                _step_const(steps[s, 0], V[steps[s, 3]], V[steps[s, 1]], consts[b - rows], m)
+            else:  # b is -1 (the last row, unread) for a unary step
+                _step(steps[s, 0], V[steps[s, 3]], V[steps[s, 1]], V[b], m)
+        for k in range(outputs.size):
+            r = outputs[k]
+            if r >= 0:
+                res[k, i0 : i0 + m] = V[r, :m]
+    return nan_check == 0.0
+
+
+_CODES: dict[int, tuple] = {}
+
+
+def _code(robot: RobotModel):
+    """The encoded program of ``robot``'s dynamics, its field names and widths, and its polygon
+    edges (None for the ellipse); cached beside the reference's traced program."""
+    prog, names, widths = _ref._program(robot, _ref._physics)
+    hit = _CODES.get(id(prog))
+    if hit is None or hit[0] is not prog:
+        if len(_CODES) > 64:
+            _CODES.clear()
+        hit = (prog, _encode(prog), names, widths, polygon_edges(robot))
+        _CODES[id(prog)] = hit
+    return hit[1:]
+
+
+def _as_profile(robot: RobotModel, q, q_xi, q_xixi) -> list[np.ndarray]:
+    """The three (B, S, 3 + na) float arrays, C-contiguous; anything else goes through the
+    reference's checks (and its error messages)."""
+    arrays = [q, q_xi, q_xixi]
+    ok = all(type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 3 for a in arrays)
+    if not (ok and q.shape[-1] == robot.nq and q.shape == q_xi.shape == q_xixi.shape):
+        arrays = _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)
+    return [np.ascontiguousarray(a) for a in arrays]
+
+
+def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> _ref.DynamicsCoefficients:
+    """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
+    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
+    compiled kernel."""
+    q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
+    code, names, widths, edges = _code(robot)
+    B, S, n = q.shape
+    N = B * S
+    res = np.empty((code.outputs.size, N))
+    flat = [a.reshape(N, n) for a in (q, q_xi, q_xixi)]
+    args = (code.steps, code.consts, code.rows, code.outputs, code.out_consts, code.block)
+    if not _run(*args, *flat, res):
+        _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
+    out = _ref._fields(res, names, widths, B, S)
+    return _ref.DynamicsCoefficients(
+        **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=edges
+    )
