@@ -1,25 +1,33 @@
-"""Benchmark: evaluations per second of the RPA fitness on one core, with the share of each stage.
+"""Benchmark: evaluations per second of the RPA fitness on one core, with the share of each stage,
+for the reference (numpy) and the compiled backends side by side.
 
 Run from the repository root::
 
-    python -m experiments.bench_evaluator [--problems p2 p4-zmp p7] [--batches 1 256]
-        [--repeats 7] [--profile p2] [--profile-batch 256]
+    python -m experiments.bench_evaluator [--problems p2 p4-zmp p7 mm7-reach]
+        [--batches 1 16 64 256] [--repeats 7] [--clock wall|cpu]
+        [--cmaes-problems p1 p2 ...] [--cmaes-budget 3000] [--profile p2] [--profile-batch 256]
 
-For each problem and batch size B it times ``Evaluator.evaluate`` on a fixed workload (B = 1:
-64 candidates evaluated one at a time; larger B: one batch of B candidates): the corridor's
-initial guess perturbed by N(0, 0.2^2) per coordinate and clipped to the box, a mix of feasible
-and infeasible candidates like a search population. Each call is timed ``--repeats`` times and
-its best time kept (on a machine shared with other jobs the best is the least disturbed).
-Then the same calls are repeated with the evaluator's own stage calls wrapped in timers
-(:func:`timed_stages`): ``parametrisation.profiles``, ``collision_model.margins``,
-``dynamics.coefficients`` and the evaluator's clipper; "rest" is the rest of the call (input
-checks, joint and curvature bounds, the graded cost). Threads are limited to one (BLAS) and the
-process is pinned to one core where the OS allows.
+For each problem and batch size B it times ``Evaluator.evaluate`` of both backends on a fixed
+workload (B = 1: 64 candidates evaluated one at a time; larger B: one batch of B candidates):
+the corridor's initial guess perturbed by N(0, 0.2^2) per coordinate and clipped to the box, a
+mix of feasible and infeasible candidates like a search population. Each call is timed
+``--repeats`` times, the backends' passes interleaved so that both see the same load, and its
+best time kept (on a machine shared with other jobs the best is the least disturbed; ``--clock
+cpu`` counts this process's CPU time instead of the wall's). Then the same calls are repeated
+with the evaluator's own stage calls wrapped in timers (:func:`timed_stages`):
+``parametrisation.profiles``, ``collision_model.margins``, the backend's ``coefficients`` and
+the evaluator's clipper; "rest" is the rest of the call (input checks, joint and curvature
+bounds, the graded cost). Threads are limited to one (BLAS) and the process is pinned to one
+core where the OS allows.
 
 The certification columns time ``Evaluator.certify`` given each call's evaluation (so only the
 certification of its feasible rows between samples, :mod:`wmm_gym.rpa.certify`): per call, per
 feasible row, and the evaluation rate a search would have if every feasible row were certified
 inside the evaluation (the searches do not: only the rows that may beat the best so far are).
+
+The cmaes table gives the evaluations per second of a cmaes run (its defaults, seed 0, from the
+initial guess) on each problem with either backend: the rate the budgets of
+:mod:`experiments.defaults` are planned on.
 
 ``--profile P`` also runs cProfile on the batched path of problem P and prints the top entries by
 internal time.
@@ -43,8 +51,20 @@ import numpy as np  # noqa: E402
 
 from experiments import bench_report  # noqa: E402
 from experiments.bench_dynamics import _pin_one_core  # noqa: E402
+from experiments.defaults import REPRODUCED_PROBLEMS  # noqa: E402
 
 STAGES = ("profiles", "collision", "dynamics", "clipping")
+BACKENDS = ("numpy", "compiled")  # the reference first
+CLOCKS = {"wall": time.perf_counter, "cpu": time.process_time}
+
+
+def clock() -> float:
+    """Seconds of the clock ``--clock`` chose: wall time, or this process's CPU time (less
+    disturbed on a machine shared with other jobs, though they still share its caches)."""
+    return _CLOCK[0]()
+
+
+_CLOCK = [time.perf_counter]
 SINGLE_ROWS = 64  # candidates of the B = 1 workload
 
 
@@ -60,17 +80,15 @@ def workload(ev, batch: int, seed: int = 0) -> list[np.ndarray]:
 def timed_stages(ev):
     """Within the block, ``ev.evaluate`` adds the seconds of each stage call to the dict yielded:
     the evaluator's own calls of the parametrisation (``decode``, ``sample`` on the grid and
-    ``at_knots``), ``collision_model.margins``, ``dynamics.coefficients`` and its clipper
+    ``at_knots``), ``collision_model.margins``, its backend's ``coefficients`` and its clipper
     are wrapped in timers (a few microseconds each)."""
-    from wmm_gym.model import dynamics
-
     acc = dict.fromkeys(STAGES, 0.0)
 
     def timer(fn, key):
         def wrapped(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0 = clock()
             out = fn(*args, **kwargs)
-            acc[key] += time.perf_counter() - t0
+            acc[key] += clock() - t0
             return out
 
         return wrapped
@@ -80,7 +98,7 @@ def timed_stages(ev):
         (ev.parametrisation, "sample", "profiles"),
         (ev.parametrisation, "at_knots", "profiles"),
         (ev.collision_model, "margins", "collision"),
-        (dynamics, "coefficients", "dynamics"),
+        (ev, "coefficients", "dynamics"),
         (ev, "_clipper", "clipping"),
     ]
     saved = [(obj, name, getattr(obj, name), name in vars(obj)) for obj, name, _ in targets]
@@ -96,61 +114,89 @@ def timed_stages(ev):
                 delattr(obj, name)
 
 
-def bench(pid: str, batch: int, repeats: int) -> dict:
-    """Evaluations per second and stage shares of problem ``pid`` at batch size ``batch``."""
+def _best_calls(ev, batches: list[np.ndarray], fn) -> np.ndarray:
+    """Seconds of one pass of ``fn(ev, X, j)`` over the batches, per call."""
+    out = np.empty(len(batches))
+    for j, X in enumerate(batches):
+        t0 = clock()
+        fn(ev, X, j)
+        out[j] = clock() - t0
+    return out
+
+
+def bench(pid: str, batch: int, repeats: int, backends=BACKENDS) -> dict[str, dict]:
+    """Evaluations per second and stage shares of problem ``pid`` at batch size ``batch``, per
+    backend; the backends' passes interleaved, so that both see the same load."""
     from wmm_gym.rpa.evaluator import Evaluator
 
-    ev = Evaluator(pid)
-    batches = workload(ev, batch)
+    evs = {b: Evaluator(pid, backend=b) for b in backends}
+    batches = workload(evs[backends[0]], batch)
     n = sum(len(X) for X in batches)
-    feasible = np.mean(np.concatenate([ev.evaluate(X).feasible for X in batches]))
-    # plain evaluations: the throughput
-    totals = np.empty((repeats, len(batches)))
-    for r in range(repeats):
-        for j, X in enumerate(batches):
-            t0 = time.perf_counter()
-            ev.evaluate(X)
-            totals[r, j] = time.perf_counter() - t0
-    total = float(totals.min(axis=0).sum())  # each call at its least disturbed pass
-    # timed evaluations: the stages of each call, from its least disturbed pass
+    evals = {b: [ev.evaluate(X) for X in batches] for b, ev in evs.items()}  # warm, and kept
+    for b, ev in evs.items():
+        ev.certify(batches[0], evals[b][0])  # warm (builds the certifier)
+    # plain evaluations, then the certification of the feasible rows between samples given
+    # each call's evaluation: each call at its least disturbed pass
+    plain = {b: np.full(len(batches), np.inf) for b in backends}
+    cert = {b: np.full(len(batches), np.inf) for b in backends}
+    for _ in range(repeats):
+        for b, ev in evs.items():
+            plain[b] = np.minimum(plain[b], _best_calls(ev, batches, lambda e, X, j: e.evaluate(X)))
+            cert[b] = np.minimum(cert[b], _best_calls(
+                ev, batches, lambda e, X, j, b=b: e.certify(X, evals[b][j])))  # fmt: skip
+    out = {}
+    for b, ev in evs.items():
+        total, c = float(plain[b].sum()), float(cert[b].sum())
+        n_feasible = int(sum(e.feasible.sum() for e in evals[b]))
+        out[b] = {
+            "problem": pid,
+            "batch": batch,
+            "backend": b,
+            "rate": n / total,
+            "ms_per_call": 1e3 * total / len(batches),
+            "feasible": n_feasible / n,
+            "shares": _shares(ev, batches, repeats),
+            "certify_ms_per_call": 1e3 * c / len(batches),
+            "certify_ms_per_row": 1e3 * c / n_feasible if n_feasible else float("nan"),
+            "certified_rate": n / (total + c),
+        }
+    return out
+
+
+def _shares(ev, batches: list[np.ndarray], repeats: int) -> dict[str, float]:
+    """The share of each stage in the evaluations of the batches (timed calls, each from its
+    least disturbed pass)."""
     best = {k: 0.0 for k in (*STAGES, "rest")}
     with timed_stages(ev) as acc:
         for X in batches:
             runs = []
             for _ in range(repeats):
                 before = dict(acc)
-                t0 = time.perf_counter()
+                t0 = clock()
                 ev.evaluate(X)
-                runs.append((time.perf_counter() - t0, {k: acc[k] - before[k] for k in STAGES}))
+                runs.append((clock() - t0, {k: acc[k] - before[k] for k in STAGES}))
             t, parts = min(runs, key=lambda run: run[0])
             for k in STAGES:
                 best[k] += parts[k]
             best["rest"] += t - sum(parts.values())
     timed = sum(best.values())
-    # certification of the feasible rows between samples (Evaluator.certify, given the
-    # evaluation): its cost per call, and the rate if the search saw certified values
-    evals = [ev.evaluate(X) for X in batches]
-    ev.certify(batches[0], evals[0])  # warm (builds the certifier)
-    certs = np.empty((repeats, len(batches)))
-    for r in range(repeats):
-        for j, (X, e) in enumerate(zip(batches, evals, strict=True)):
-            t0 = time.perf_counter()
-            ev.certify(X, e)
-            certs[r, j] = time.perf_counter() - t0
-    cert = float(certs.min(axis=0).sum())
-    n_feasible = int(sum(e.feasible.sum() for e in evals))
+    return {k: v / timed for k, v in best.items()}
 
-    return {
-        "problem": pid,
-        "batch": batch,
-        "rate": n / total,
-        "ms_per_call": 1e3 * total / len(batches),
-        "feasible": feasible,
-        "shares": {k: v / timed for k, v in best.items()},
-        "certify_ms_per_call": 1e3 * cert / len(batches),
-        "certify_ms_per_row": 1e3 * cert / n_feasible if n_feasible else float("nan"),
-        "certified_rate": n / (total + cert),
-    }
+
+def cmaes_rates(pid: str, budget: int, backends=BACKENDS) -> dict[str, float]:
+    """Evaluations per second of cmaes (its defaults, seed 0) from the initial guess, per
+    backend (the runs alternate; the same evaluations, as the backends agree)."""
+    import optimisers
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    rates = {}
+    for b in backends:
+        ev = Evaluator(pid, backend=b)
+        ev.certify(ev.initial_guess()[None])  # warm: compiled kernels, certifier
+        t0 = clock()
+        result = optimisers.minimize("cmaes", ev, budget=budget, seed=0)
+        rates[b] = result.evaluations / (clock() - t0)
+    return rates
 
 
 def profile(pid: str, batch: int, calls: int = 20, top: int = 25) -> str:
@@ -170,35 +216,65 @@ def profile(pid: str, batch: int, calls: int = 20, top: int = 25) -> str:
     return out.getvalue()
 
 
+def _load() -> str:
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
+def _row(r: dict) -> str:
+    shares = " | ".join(f"{100 * v:.0f}" for v in r["shares"].values())
+    return (
+        f"| {r['problem']} | {r['batch']} | {r['backend']} | {r['rate']:.0f} | "
+        f"{r['ms_per_call']:.3f} | {100 * r['feasible']:.0f} % | {shares} | "
+        f"{r['certify_ms_per_call']:.3f} | {r['certify_ms_per_row']:.3f} | "
+        f"{r['certified_rate']:.0f} |".replace("nan", "-")
+    )
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--problems", nargs="+", default=["p2", "p4-zmp", "p7"])
-    p.add_argument("--batches", nargs="+", type=int, default=[1, 256])
+    p.add_argument("--problems", nargs="+", default=["p2", "p4-zmp", "p7", "mm7-reach"])
+    p.add_argument("--batches", nargs="+", type=int, default=[1, 16, 64, 256])
     p.add_argument("--repeats", type=int, default=7, help="timed passes (best of)")
+    p.add_argument("--cmaes-problems", nargs="*", default=list(REPRODUCED_PROBLEMS),
+                   help="problems of the cmaes rates (none: skip them)")
+    p.add_argument("--cmaes-budget", type=int, default=3000, help="evaluations per cmaes run")
+    p.add_argument("--clock", choices=tuple(CLOCKS), default="wall",
+                   help="time calls by the wall clock or by this process's CPU time")
     p.add_argument("--profile", metavar="PROBLEM", help="cProfile the batched path of PROBLEM")
     p.add_argument("--profile-batch", type=int, default=256)
     bench_report.add_argument(p)
     args = p.parse_args(argv)
-    if any(b < 1 for b in args.batches) or args.repeats < 1:
-        p.error(f"batches {args.batches} and repeats {args.repeats} must be >= 1")
+    if any(b < 1 for b in args.batches) or args.repeats < 1 or args.cmaes_budget < 1:
+        p.error(f"batches {args.batches}, repeats {args.repeats} and cmaes budget "
+                f"{args.cmaes_budget} must be >= 1")  # fmt: skip
     where = _pin_one_core()
-    intro = f"default sampling, best of {args.repeats} passes; {where}; 1 BLAS thread\n"
+    _CLOCK[0] = CLOCKS[args.clock]
+    load = _load()
+    intro = (f"default sampling, best of {args.repeats} passes ({args.clock} clock), the backends "
+             f"interleaved; {where}; 1 BLAS thread; {load} at the start\n")  # fmt: skip
     print(intro)
     head = " | ".join(f"{k} %" for k in (*STAGES, "rest"))
     cert = "certify ms per call | certify ms per feasible row | evaluations/s if all certified"
-    lines = [f"| problem | B | evaluations/s | ms per call | feasible | {head} | {cert} |",
-             "|---|---|---|---|---|" + "---|" * (len(STAGES) + 4)]
+    lines = [f"| problem | B | backend | evaluations/s | ms per call | feasible | {head} | "
+             f"{cert} |", "|---|---|---|---|---|---|" + "---|" * (len(STAGES) + 4)]  # fmt: skip
     print("\n".join(lines))
     for pid in args.problems:
         for batch in args.batches:
-            r = bench(pid, batch, args.repeats)
-            shares = " | ".join(f"{100 * v:.0f}" for v in r["shares"].values())
-            lines.append(
-                f"| {pid} | {batch} | {r['rate']:.0f} | {r['ms_per_call']:.2f} | "
-                f"{100 * r['feasible']:.0f} % | {shares} | {r['certify_ms_per_call']:.2f} | "
-                f"{r['certify_ms_per_row']:.3f} | {r['certified_rate']:.0f} |".replace("nan", "-")
-            )
-            print(lines[-1])
+            for r in bench(pid, batch, args.repeats).values():
+                lines.append(_row(r))
+                print(lines[-1], flush=True)
+    if args.cmaes_problems:
+        lines += ["", f"cmaes, {args.cmaes_budget} evaluations from the initial guess (seed 0), "
+                  "evaluations/s:", "", "| problem | numpy | compiled | ratio |",
+                  "|---|---|---|---|"]  # fmt: skip
+        print("\n".join(lines[-5:]))
+        for pid in args.cmaes_problems:
+            r = cmaes_rates(pid, args.cmaes_budget)
+            lines.append(f"| {pid} | {r['numpy']:.0f} | {r['compiled']:.0f} | "
+                         f"{r['compiled'] / r['numpy']:.2f} |")  # fmt: skip
+            print(lines[-1], flush=True)
+    lines.append(f"\n{_load()} at the end")
+    print(lines[-1])
     if args.markdown:
         bench_report.write_section("bench_evaluator", "The evaluator (one core)",
                                    intro + "\n" + "\n".join(lines), args.markdown)

@@ -751,7 +751,7 @@ def _fields(res: np.ndarray, names, widths, B: int, S: int) -> dict[str, np.ndar
     out, k = {}, 0
     for name, w in zip(names, widths, strict=True):
         block = res[k : k + w].reshape(w, B, S)
-        out[name] = block[0] if name in _PER_SAMPLE else np.moveaxis(block, 0, -1)
+        out[name] = block[0] if name in _PER_SAMPLE else block.transpose(1, 2, 0)
         k += w
     return out
 
