@@ -19,6 +19,16 @@ GENERAL = [random_robot(np.random.default_rng(200 + na), na) for na in (1, 3, 5,
 ROBOTS = [*SHIPPED, *GENERAL, panda_on_lift()]
 
 
+@pytest.fixture(autouse=True)
+def cache_home(tmp_path, monkeypatch):
+    """A private, empty cache folder for generated code, and generation not due: the
+    interpreter runs unless a test makes generation due."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(compiled, "GENERATE_AFTER", np.inf)
+    monkeypatch.setattr(compiled, "_ROBOTS", {})
+    return tmp_path
+
+
 def profile(robot: RobotModel, B: int, S: int, seed: int = 0) -> list[np.ndarray]:
     """Random (q, q_xi, q_xixi) (B, S, 3 + na): angles over several turns, rates of order 1."""
     rng = np.random.default_rng(seed)
@@ -85,3 +95,43 @@ def test_bad_inputs_raise_as_the_reference(where):
         compiled.coefficients(robot, q[..., :-1], q1[..., :-1], q2[..., :-1])
     with pytest.raises(ValueError, match="but q has"):
         compiled.coefficients(robot, q, q1[:, :5], q2)
+
+
+@pytest.mark.parametrize("robot", [SHIPPED[0], pytest.param(
+    random_robot(np.random.default_rng(7), 2), marks=pytest.mark.slow)], ids=lambda r: r.name)
+# (a general robot's program is larger and compiles for longer)  # fmt: skip
+def test_generated_code_gives_the_interpreters_bits(robot, cache_home, monkeypatch):
+    """Generated (compiled once per robot, then found in the cache folder) equals the
+    interpreter bit for bit."""
+    args = profile(robot, 2, 150, seed=4)
+    interpreted = compiled.coefficients(robot, *args)
+    assert compiled._compiled(robot).run is None  # no compilation cached: interpreted
+    monkeypatch.setattr(compiled, "GENERATE_AFTER", 0.0)  # due: generated and compiled now
+    generated = compiled.coefficients(robot, *args)
+    assert compiled._compiled(robot).run is not None
+    for f in dataclasses.fields(generated):
+        g, i = getattr(generated, f.name), getattr(interpreted, f.name)
+        if isinstance(g, np.ndarray):
+            np.testing.assert_array_equal(g, i, err_msg=f.name)
+    assert_same(dynamics.coefficients(robot, *args), generated)
+    assert list((cache_home / "wmm-gym" / "compiled").glob("wmm_gym_generated_*.py"))
+    with pytest.raises(ValueError, match="q_xi contains NaN"):
+        bad = [a.copy() for a in args]
+        bad[1][1, 3, 0] = np.inf
+        compiled.coefficients(robot, *bad)
+    monkeypatch.setattr(compiled, "GENERATE_AFTER", np.inf)
+    monkeypatch.setattr(compiled, "_ROBOTS", {})  # a new process, as it were
+    compiled.coefficients(robot, *args)
+    assert compiled._compiled(robot).run is not None  # cached: generated at once
+
+
+def test_unwritable_cache_folder_keeps_the_interpreter(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocker))  # cache_folder() under a file
+    monkeypatch.setattr(compiled, "GENERATE_AFTER", 0.0)
+    robot = SHIPPED[1]
+    args = profile(robot, 1, 20, seed=5)
+    for _ in range(2):
+        assert_same(dynamics.coefficients(robot, *args), compiled.coefficients(robot, *args))
+    assert compiled._compiled(robot).run is None and compiled._compiled(robot).source is None

@@ -7,8 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wmm_gym.compiled import dynamics as compiled
 from wmm_gym.envs.task import TaskPool
-from wmm_gym.rpa.evaluator import Evaluation, Evaluator
+from wmm_gym.model import dynamics
+from wmm_gym.rpa.evaluator import BACKEND_VARIABLE, Evaluation, Evaluator
 from wmm_gym.rpa.multitask import MultiTaskEvaluator
 from wmm_gym.tasks import available_problems
 
@@ -46,7 +48,7 @@ def candidates(ev: Evaluator, n: int, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("pid", available_problems())
 def test_compiled_backend_evaluates_and_certifies_as_the_reference(pid):
-    ref, out = Evaluator(pid), Evaluator(pid, backend="compiled")
+    ref, out = Evaluator(pid, backend="numpy"), Evaluator(pid, backend="compiled")
     X = candidates(ref, 6, seed=sum(map(ord, pid)))
     e_ref, e_out = ref.evaluate(X), out.evaluate(X)
     assert_same(e_ref, e_out)
@@ -59,7 +61,7 @@ def test_compiled_backend_evaluates_and_certifies_as_the_reference(pid):
 def test_multitask_evaluator_uses_the_backend():
     """The multi-task path (the vector env's) computes with its reference evaluator's backend."""
     problems = [task.problem for task in TaskPool("p2", seed=5, size=3)]
-    refs = [Evaluator(p) for p in problems]
+    refs = [Evaluator(p, backend="numpy") for p in problems]
     outs = [Evaluator(p, backend="compiled") for p in problems]
     X = np.vstack([candidates(ev, 2, seed=k) for k, ev in enumerate(refs)])
     tasks = np.repeat(np.arange(3), len(X) // 3)
@@ -69,6 +71,19 @@ def test_multitask_evaluator_uses_the_backend():
     assert_same(a, b)
 
 
-def test_unknown_backend_is_refused():
+def test_unknown_backend_is_refused(monkeypatch):
     with pytest.raises(ValueError, match="backend must be one of numpy, compiled; got 'cuda'"):
         Evaluator("p2", backend="cuda")
+    monkeypatch.setenv(BACKEND_VARIABLE, "cuda")
+    with pytest.raises(ValueError, match=r"WMM_GYM_BACKEND='cuda'; expected one of numpy"):
+        Evaluator("p2")
+
+
+def test_default_backend_follows_the_environment(monkeypatch):
+    monkeypatch.delenv(BACKEND_VARIABLE, raising=False)
+    assert Evaluator("p1").backend == "compiled"
+    monkeypatch.setenv(BACKEND_VARIABLE, "numpy")
+    ev = Evaluator("p1")
+    assert ev.backend == "numpy" and ev.coefficients is dynamics.coefficients
+    assert ev.certifier.dynamics is dynamics.coefficients
+    assert Evaluator("p1", backend="compiled").certifier.dynamics is compiled.coefficients

@@ -1,26 +1,35 @@
-"""The dynamics and ZMP coefficients by one numba kernel: the reference's traced program, replayed.
+"""The dynamics and ZMP coefficients by numba kernels: the reference's traced program, replayed.
 
 :func:`wmm_gym.model.dynamics.coefficients` traces the equations, per robot, into a flat program
 of ufunc calls with the robot's constants folded (``_Program``) and replays it with numpy on
-blocks of samples. Here the same program is encoded as an opcode array and interpreted by one
-robot-independent kernel: an outer loop over the program's steps and an inner loop over a block
-of samples, so that every step is one tight loop the compiler vectorises and no step costs a
-Python call. The kernel is compiled once for every robot (``cache=True``: a new process loads it
-from numba's cache), and a robot only costs the encoding of its program, once.
+blocks of samples. Here the same program runs compiled, in two tiers:
 
-The kernel performs the very operations of the reference, in its order, on the same operands
-(additions, subtractions and multiplications are correctly rounded either way; cosine and sine
-come from the C library instead of numpy's own loops), so the coefficients agree to rounding,
-in practice bit for bit.
+- an interpreter: the program encoded as an opcode array, one robot-independent kernel with an
+  outer loop over the steps and an inner loop over a block of samples (every step one tight loop
+  the compiler vectorises, no Python call per step). It is compiled once for every robot
+  (``cache=True``: a new process loads it from numba's cache); a new robot only costs the
+  encoding of its program.
+- generated code (:mod:`wmm_gym.compiled.codegen`): the program as straight-line source in a
+  loop over the samples, its values in registers, several times faster than the interpreter on
+  large programs, but compiled once per robot (seconds; then cached on disk). A robot switches
+  to it when a compilation is cached already or after :data:`GENERATE_AFTER` of interpreted
+  work.
+
+Both perform the reference's operations in its order on the same operands (additions,
+subtractions and multiplications are correctly rounded either way; cosine and sine come from the
+C library, as numpy's do on common builds), so the coefficients agree to rounding, in practice
+bit for bit, and both tiers give the same bits.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
+from wmm_gym.compiled import codegen
 from wmm_gym.model import dynamics as _ref
 from wmm_gym.model.robot import RobotModel
 from wmm_gym.model.stability_region import polygon_edges
@@ -133,20 +142,58 @@ def _run(steps, consts, rows, outputs, out_consts, block, q, q1, q2, res):  # pr
     return nan_check == 0.0
 
 
-_CODES: dict[int, tuple] = {}
+GENERATE_AFTER = 5e8
+"""Work (program steps times samples) the interpreter does for one robot before its generated
+code (:mod:`wmm_gym.compiled.codegen`) is compiled, when no compilation of it is cached yet:
+a search or a training run soon pays for the compilation, a short use never waits for it.
+Both give the same bits, so when the switch happens does not change a result."""
 
 
-def _code(robot: RobotModel):
-    """The encoded program of ``robot``'s dynamics, its field names and widths, and its polygon
-    edges (None for the ellipse); cached beside the reference's traced program."""
+class _Robot:
+    """One robot's compiled dynamics: the encoded program, its fields, its polygon edges, and
+    the generated kernel once compiled (``run``)."""
+
+    def __init__(self, prog, names, widths, edges, nq: int):
+        self.prog, self.code, self.names, self.widths = prog, _encode(prog), names, widths
+        self.edges = edges
+        self.nq = nq
+        self.work = 0.0
+        self.run: Callable | None = None
+        self.source: str | None | bool = False  # False: not generated yet; None: cannot be
+
+    def kernel(self, N: int) -> Callable | None:
+        """The generated kernel if compiled (compiling it now if cached or due), else None."""
+        if self.run is not None or self.source is None:
+            return self.run
+        self.work += N * len(self.prog.steps)
+        cached = False
+        if self.source is False:  # the first call: generate, and look for a cached compilation
+            c = self.code
+            self.source = codegen.source(
+                c.steps, c.consts, c.rows, c.outputs, c.out_consts, self.nq
+            )
+            cached = self.source is not None and codegen.is_cached(self.source)
+        if self.source is not None and (cached or self.work >= GENERATE_AFTER):
+            self.run = codegen.load(self.source)
+            if self.run is None:
+                self.source = None  # the cache folder is not writable: keep interpreting
+        return self.run
+
+
+_ROBOTS: dict[int, _Robot] = {}
+
+
+def _compiled(robot: RobotModel) -> _Robot:
+    """The :class:`_Robot` of ``robot``'s dynamics, kept beside the reference's traced
+    program."""
     prog, names, widths = _ref._program(robot, _ref._physics)
-    hit = _CODES.get(id(prog))
-    if hit is None or hit[0] is not prog:
-        if len(_CODES) > 64:
-            _CODES.clear()
-        hit = (prog, _encode(prog), names, widths, polygon_edges(robot))
-        _CODES[id(prog)] = hit
-    return hit[1:]
+    hit = _ROBOTS.get(id(prog))
+    if hit is None or hit.prog is not prog:
+        if len(_ROBOTS) > 64:
+            _ROBOTS.clear()
+        hit = _Robot(prog, names, widths, polygon_edges(robot), robot.nq)
+        _ROBOTS[id(prog)] = hit
+    return hit
 
 
 def _as_profile(robot: RobotModel, q, q_xi, q_xixi) -> list[np.ndarray]:
@@ -164,15 +211,21 @@ def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> _ref.DynamicsCoefficient
     :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
     compiled kernel."""
     q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
-    code, names, widths, edges = _code(robot)
+    rob = _compiled(robot)
+    code = rob.code
     B, S, n = q.shape
     N = B * S
     res = np.empty((code.outputs.size, N))
     flat = [a.reshape(N, n) for a in (q, q_xi, q_xixi)]
-    args = (code.steps, code.consts, code.rows, code.outputs, code.out_consts, code.block)
-    if not _run(*args, *flat, res):
+    run = rob.kernel(N)
+    if run is not None:
+        finite = run(*flat, res)
+    else:
+        args = (code.steps, code.consts, code.rows, code.outputs, code.out_consts, code.block)
+        finite = _run(*args, *flat, res)
+    if not finite:
         _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
-    out = _ref._fields(res, names, widths, B, S)
+    out = _ref._fields(res, rob.names, rob.widths, B, S)
     return _ref.DynamicsCoefficients(
-        **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=edges
+        **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=rob.edges
     )

@@ -16,6 +16,7 @@ approaches feasibility.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,16 @@ from wmm_gym.rpa.constraints import INFEASIBLE_COST
 from wmm_gym.rpa.profiles import Profiles
 from wmm_gym.tasks import Problem, load_problem
 
-__all__ = ["BACKENDS", "CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
+__all__ = [
+    "BACKENDS",
+    "BACKEND_VARIABLE",
+    "CONSTRAINTS",
+    "INFEASIBLE_COST",
+    "Evaluation",
+    "Evaluator",
+    "Trajectory",
+    "default_backend",
+]
 
 #: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``
 #: (the registry's, :data:`wmm_gym.rpa.constraints.NAMES`).
@@ -40,6 +50,22 @@ CONSTRAINTS = constraints.NAMES
 
 #: The implementations of the evaluator's stages: the numpy reference and the compiled kernels.
 BACKENDS = ("numpy", "compiled")
+
+#: The environment variable naming the backend of evaluators built without one (every
+#: evaluator of a process: the CLI's, the environments', the optimisers'); unset: "compiled".
+BACKEND_VARIABLE = "WMM_GYM_BACKEND"
+
+
+def default_backend() -> str:
+    """The backend of an evaluator built without one: :data:`BACKEND_VARIABLE`'s value, else
+    ``"compiled"`` (the same numbers as the reference, faster)."""
+    backend = os.environ.get(BACKEND_VARIABLE, "") or "compiled"
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"environment variable {BACKEND_VARIABLE}={backend!r}; expected one of "
+            f"{', '.join(BACKENDS)} (or unset: compiled)"
+        )
+    return backend
 
 
 @dataclass(frozen=True)
@@ -118,10 +144,12 @@ class Evaluator:
     ----------
     problem : a Problem, a shipped problem id (``"p2"``) or the path of a problem file.
     backend : ``"numpy"`` (the reference) or ``"compiled"`` (:mod:`wmm_gym.compiled`: the same
-        numbers from numba kernels).
+        numbers from numba kernels); None: :func:`default_backend`.
     """
 
-    def __init__(self, problem: Problem | str, *, backend: str = "numpy"):
+    def __init__(self, problem: Problem | str, *, backend: str | None = None):
+        if backend is None:
+            backend = default_backend()
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         #: which implementation of the hot stages runs (:data:`BACKENDS`)
