@@ -193,6 +193,7 @@ def cmaes_rates(pid: str, budget: int, backends=BACKENDS) -> dict[str, float]:
     for b in backends:
         ev = Evaluator(pid, backend=b)
         ev.certify(ev.initial_guess()[None])  # warm: compiled kernels, certifier
+        optimisers.minimize("cmaes", ev, budget=20, seed=0)  # warm: the method's imports
         t0 = clock()
         result = optimisers.minimize("cmaes", ev, budget=budget, seed=0)
         rates[b] = result.evaluations / (clock() - t0)
