@@ -16,6 +16,7 @@ approaches feasibility.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,7 +33,16 @@ from wmm_gym.rpa.constraints import INFEASIBLE_COST
 from wmm_gym.rpa.profiles import Profiles
 from wmm_gym.tasks import Problem, load_problem
 
-__all__ = ["BACKENDS", "CONSTRAINTS", "INFEASIBLE_COST", "Evaluation", "Evaluator", "Trajectory"]
+__all__ = [
+    "BACKENDS",
+    "BACKEND_VARIABLE",
+    "CONSTRAINTS",
+    "INFEASIBLE_COST",
+    "Evaluation",
+    "Evaluator",
+    "Trajectory",
+    "default_backend",
+]
 
 #: Names of the constraints reported in ``Evaluation.margins`` / ``Evaluation.violations``
 #: (the registry's, :data:`wmm_gym.rpa.constraints.NAMES`).
@@ -40,6 +50,22 @@ CONSTRAINTS = constraints.NAMES
 
 #: The implementations of the evaluator's stages: the numpy reference and the compiled kernels.
 BACKENDS = ("numpy", "compiled")
+
+#: The environment variable naming the backend of evaluators built without one (every
+#: evaluator of a process: the CLI's, the environments', the optimisers'); unset: "compiled".
+BACKEND_VARIABLE = "WMM_GYM_BACKEND"
+
+
+def default_backend() -> str:
+    """The backend of an evaluator built without one: :data:`BACKEND_VARIABLE`'s value, else
+    ``"compiled"`` (the same numbers as the reference, faster)."""
+    backend = os.environ.get(BACKEND_VARIABLE, "") or "compiled"
+    if backend not in BACKENDS:
+        raise ValueError(
+            f"environment variable {BACKEND_VARIABLE}={backend!r}; expected one of "
+            f"{', '.join(BACKENDS)} (or unset: compiled)"
+        )
+    return backend
 
 
 @dataclass(frozen=True)
@@ -118,14 +144,22 @@ class Evaluator:
     ----------
     problem : a Problem, a shipped problem id (``"p2"``) or the path of a problem file.
     backend : ``"numpy"`` (the reference) or ``"compiled"`` (:mod:`wmm_gym.compiled`: the same
-        numbers from numba kernels).
+        numbers from numba kernels); None: :func:`default_backend`.
     """
 
-    def __init__(self, problem: Problem | str, *, backend: str = "numpy"):
+    def __init__(self, problem: Problem | str, *, backend: str | None = None):
+        if backend is None:
+            backend = default_backend()
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         #: which implementation of the hot stages runs (:data:`BACKENDS`)
         self.backend = backend
+        #: ``coefficients(robot, q, q_xi, q_xixi)``: the dynamics coefficients of the backend
+        self.coefficients: Callable[..., dynamics.DynamicsCoefficients] = dynamics.coefficients
+        if backend == "compiled":
+            from wmm_gym.compiled import dynamics as compiled_dynamics
+
+            self.coefficients = compiled_dynamics.coefficients
         problem = load_problem(problem)
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
@@ -198,7 +232,9 @@ class Evaluator:
     def certifier(self) -> _certify.Certifier:
         """The :class:`~wmm_gym.rpa.certify.Certifier` of this problem (built on first use)."""
         if getattr(self, "_certifier", None) is None:
-            self._certifier = _certify.Certifier(self.problem, self.parametrisation, self._H_scale)
+            self._certifier = _certify.Certifier(
+                self.problem, self.parametrisation, self._H_scale, coefficients=self.coefficients
+            )
         return self._certifier
 
     def trajectory(self, x: np.ndarray, samples: int | None = None) -> Trajectory:
@@ -213,7 +249,7 @@ class Evaluator:
         xi = None if samples is None else np.linspace(0.0, 1.0, int(samples))
         ev = self.certify(X)
         prof = self.parametrisation.profiles(X, xi=xi)
-        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        coef = self.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         T = float(ev.T[0])
         T_eval = float(ev.T_eval[0]) if ev.T_eval is not None else math.nan
         Tr = T if np.isfinite(T) else (T_eval if np.isfinite(T_eval) else self._drawing_T(X))
@@ -239,7 +275,7 @@ class Evaluator:
         p7's goal posture): the shortest T of a log scan (u = 1/T^2 in [1e-8, 100]) whose
         largest excess is within 0.1 % of the scan's least."""
         prof = self.parametrisation.profiles(X)
-        coef = dynamics.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+        coef = self.coefficients(self.robot, prof.q, prof.q_xi, prof.q_xixi)
         H = constraints.stability_terms(coef) if self.problem.stability else None
         c = self._clipper.coefficients(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
@@ -274,7 +310,7 @@ class Evaluator:
         q_checked = q[:, self._collision_rows]
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         if coef is None:
-            coef = _certify.base_coefficients(self.robot, prof, knots)
+            coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
         H = constraints.stability_terms(coef) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
