@@ -106,6 +106,15 @@ class Trajectory:
     evaluation: dict[str, Any] = field(default_factory=dict)
 
 
+def _collision_model(backend: str, problem: Problem) -> collision.CollisionModel:
+    """The collision test of ``backend`` (the compiled one imports numba only when asked)."""
+    if backend == "compiled":
+        from wmm_gym.compiled.collision import CollisionModel
+
+        return CollisionModel(problem)
+    return collision.CollisionModel(problem)
+
+
 def _checked_rows(S: int, stride: int) -> np.ndarray:
     """Indices of the samples the collision test checks: every ``stride``-th and the last."""
     return np.unique(np.r_[np.arange(0, S, stride), S - 1])
@@ -130,7 +139,7 @@ class Evaluator:
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
         #: the collision test of the problem, its geometry prepared once
-        self.collision_model = collision.CollisionModel(problem)
+        self.collision_model = _collision_model(backend, problem)
         plan = corridor.plan(problem, self._path_free, self._config_free)
         #: the problem as evaluated (after adaptive decimation of Np, Na when enabled)
         self.problem = plan.problem

@@ -1,0 +1,131 @@
+"""The collision test with its hot loops compiled: a drop-in :class:`CollisionModel`.
+
+It is :class:`wmm_gym.geometry.collision.CollisionModel` with the margins of a batch of paths
+(``_path_margins``: the arm chain, the motion bounds between samples, the floor, obstacle and
+self clearances of every sample) computed by numba kernels one path at a time
+(:mod:`.collision_kernels`), so a small batch costs little more than its rows. Everything
+around it is the reference's own code: the refinement of doubtful steps
+(:meth:`~wmm_gym.geometry.collision.CollisionModel._refine`, whose sub-steps come back here),
+the report, :func:`~wmm_gym.geometry.collision.group_margins` for the tasks of a family, and
+the exact single-configuration test (``configuration``) and ``motion_bounds``.
+
+Same margins as the reference to rounding; the one difference is that bounding spheres skip
+the self pairs that can lower neither the margin nor the sign of the raw clearances (which
+only feed the refinement's "surely colliding" test), so raw values above zero may differ.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from wmm_gym.compiled import collision_kernels as kern
+from wmm_gym.geometry import collision as ref
+from wmm_gym.geometry.shapes import ConvexPolygon, Prism
+
+__all__ = ["CollisionModel"]
+
+
+def _edges(poly: ConvexPolygon) -> tuple[np.ndarray, np.ndarray]:
+    verts = np.column_stack([poly.vx, poly.vy]).astype(float).reshape(-1, 2)
+    return verts, np.asarray(poly.edges, dtype=float).reshape(-1, 9)
+
+
+def obstacle_tables(obstacles: tuple[Prism, ...]) -> tuple:
+    """The kernels' ``obs`` tables of prepared obstacles (:mod:`.collision_kernels`)."""
+    head = np.zeros((len(obstacles), 11))
+    first = np.zeros(len(obstacles), dtype=np.int64)
+    count = np.zeros(len(obstacles), dtype=np.int64)
+    verts, edges, at = [np.zeros((0, 2))], [np.zeros((0, 9))], 0
+    for o, ob in enumerate(obstacles):
+        head[o] = (ob.poly is None, ob.cx, ob.cy, ob.r, *ob.aabb, ob.zlo, ob.zhi, ob.tall)
+        if ob.poly is not None:
+            v, e = _edges(ob.poly)
+            verts.append(v)
+            edges.append(e)
+            first[o], count[o] = at, len(v)
+            at += len(v)
+    return head, first, count, np.concatenate(verts), np.concatenate(edges)
+
+
+def _robot_tables(model: ref.CollisionModel) -> tuple:
+    """The kernels' ``rob`` and ``reach`` tables of a model's robot."""
+    robot = model.robot
+    links = robot.links
+    na = len(links)
+    kind = np.array([lk.kind == "prismatic" for lk in links], dtype=np.int64)
+    origin_p = np.array([lk.origin_p for lk in links], dtype=float).reshape(na, 3)
+    origin_R = np.array([lk.origin_R for lk in links], dtype=float).reshape(na, 3, 3)
+    axis = np.array([lk.axis for lk in links], dtype=float).reshape(na, 3)
+    owner = np.array([o for o, _ in model.capsules], dtype=np.int64)
+    start = np.array([b.start for _, b in model.capsules], dtype=float).reshape(-1, 3)
+    end = np.array([b.end for _, b in model.capsules], dtype=float).reshape(-1, 3)
+    radius = np.array(model.radii, dtype=float)
+    fp_v, fp_e = _edges(model.footprint)
+    rob = (
+        kind, origin_p, origin_R, axis, owner, start, end, radius, fp_v, fp_e,
+        np.array(model.fp_height, dtype=float),
+        np.array(model.self_platform, dtype=np.int64),
+        np.array(model.self_pairs, dtype=np.int64).reshape(-1, 2),
+        np.array(model.floor, dtype=float),
+    )  # fmt: skip
+    r = model.reach
+    reach = (
+        np.ascontiguousarray(r.groups, dtype=float),
+        np.ascontiguousarray(r.coef, dtype=float),
+        np.array(r.dynamic, dtype=np.int64).reshape(-1, 2),
+        np.array(r.owner, dtype=np.int64),
+    )
+    return rob, reach
+
+
+class CollisionModel(ref.CollisionModel):
+    """:class:`wmm_gym.geometry.collision.CollisionModel` with compiled path margins (the
+    module docstring): same constructor, methods and results."""
+
+    def __init__(self, problem: ref.Problem):
+        super().__init__(problem)
+        self._rob, self._reach = _robot_tables(self)
+        self._obs = obstacle_tables(self.obstacles)
+        self._scenes: dict[int, tuple] = {}  # id(model) -> (model, its obstacle tables)
+
+    def _scene(self, model: ref.CollisionModel) -> tuple:
+        if model is self:
+            return self._obs
+        hit = self._scenes.get(id(model))
+        if hit is None or hit[0] is not model:
+            hit = (model, obstacle_tables(model.obstacles))
+            self._scenes[id(model)] = hit
+        return hit[1]
+
+    def _path_margins(self, q: np.ndarray, inflate: bool, cap: float, groups=None):
+        """As the reference's (same arguments and results), by :func:`.path_margins`."""
+        q = np.ascontiguousarray(q, dtype=float)
+        B, S, _ = q.shape
+        gid = np.zeros(B, dtype=np.int64)
+        if groups is None:
+            obs, glo, ghi = self._obs, np.array([0]), np.array([len(self.obstacles)])
+        else:
+            tables = [self._scene(m) for m, _ in groups]
+            counts = [len(t[0]) for t in tables]
+            ghi = np.cumsum(counts)
+            glo = ghi - np.asarray(counts)
+            shift = np.r_[0, np.cumsum([len(t[3]) for t in tables])[:-1]]
+            obs = (
+                np.concatenate([t[0] for t in tables]).reshape(-1, 11),
+                np.concatenate([t[1] + d for t, d in zip(tables, shift, strict=True)]),
+                np.concatenate([t[2] for t in tables]),
+                np.concatenate([t[3] for t in tables]),
+                np.concatenate([t[4] for t in tables]),
+            )
+            for g, (_, paths) in enumerate(groups):
+                gid[np.asarray(paths, dtype=int)] = g
+        covered = inflate and S > 1
+        kinds = np.empty((3, B, S - 1 if covered else S))
+        raw = np.empty((B, S))
+        step = np.empty((B, max(S - 1, 0)))
+        max_step = np.empty(B)
+        turn = q[..., 2:]
+        kern.path_margins(q, np.cos(turn), np.sin(turn), bool(inflate), float(cap), gid,
+                          glo.astype(np.int64), ghi.astype(np.int64), self._rob, self._reach, obs,
+                          kinds, raw, step, max_step)
+        return [kinds[0], kinds[1], kinds[2]], raw, (step if covered else None), max_step
