@@ -47,6 +47,14 @@ def obstacle_tables(obstacles: tuple[Prism, ...]) -> tuple:
     return head, first, count, np.concatenate(verts), np.concatenate(edges)
 
 
+def _entries(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The non-zero entries of a matrix in row then column order: (row, column) pairs and
+    their weights."""
+    rows, cols = np.nonzero(matrix)
+    rc = np.column_stack([rows, cols]).astype(np.int64).reshape(-1, 2)
+    return rc, np.asarray(matrix, dtype=float)[rows, cols]
+
+
 def _robot_tables(model: ref.CollisionModel) -> tuple:
     """The kernels' ``rob`` and ``reach`` tables of a model's robot."""
     robot = model.robot
@@ -69,12 +77,12 @@ def _robot_tables(model: ref.CollisionModel) -> tuple:
         np.array(model.floor, dtype=float),
     )  # fmt: skip
     r = model.reach
+    coef = np.ascontiguousarray(r.coef, dtype=float)
     reach = (
-        np.ascontiguousarray(r.groups, dtype=float),
-        np.ascontiguousarray(r.coef, dtype=float),
-        np.array(r.dynamic, dtype=np.int64).reshape(-1, 2),
+        *_entries(r.groups), *_entries(r.groups[1:, 1:]), *_entries(coef.T),
+        *_entries(coef[1:, 1:].T), coef, np.array(r.dynamic, dtype=np.int64).reshape(-1, 2),
         np.array(r.owner, dtype=np.int64),
-    )
+    )  # fmt: skip
     return rob, reach
 
 
