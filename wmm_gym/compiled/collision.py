@@ -47,6 +47,32 @@ def obstacle_tables(obstacles: tuple[Prism, ...]) -> tuple:
     return head, first, count, np.concatenate(verts), np.concatenate(edges)
 
 
+def _signed_permutations(mats) -> tuple[np.ndarray, np.ndarray]:
+    """Per matrix M, (perm, sign) with M[:, k] = sign[k] e_perm[k] when M is a signed
+    permutation up to 1e-15 (as the reference folds its constants), perm -1 otherwise."""
+    perm = -np.ones((len(mats), 3), dtype=np.int64)
+    sign = np.ones((len(mats), 3))
+    for j, M in enumerate(mats):
+        M = np.asarray(M, dtype=float)
+        big = np.abs(M) > 1e-15
+        if np.all(big.sum(axis=0) == 1) and np.all(np.abs(np.abs(M[big]) - 1.0) < 1e-15):
+            perm[j] = np.argmax(big, axis=0)
+            sign[j] = np.sign(M[perm[j], np.arange(3)])
+    return perm, sign
+
+
+def _coordinate_axes(axes) -> tuple[np.ndarray, np.ndarray]:
+    """Per unit axis a, (index, sign) with a = sign e_index when a is a coordinate axis up to
+    1e-15, index -1 otherwise."""
+    index = -np.ones(len(axes), dtype=np.int64)
+    sign = np.ones(len(axes))
+    for j, a in enumerate(axes):
+        perm, sgn = _signed_permutations([np.column_stack([a, a, a])])
+        if perm[0, 0] >= 0:
+            index[j], sign[j] = perm[0, 0], sgn[0, 0]
+    return index, sign
+
+
 def _entries(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The non-zero entries of a matrix in row then column order: (row, column) pairs and
     their weights."""
@@ -75,6 +101,8 @@ def _robot_tables(model: ref.CollisionModel) -> tuple:
         np.array(model.self_platform, dtype=np.int64),
         np.array(model.self_pairs, dtype=np.int64).reshape(-1, 2),
         np.array(model.floor, dtype=float),
+        *_signed_permutations([lk.origin_R for lk in links]),
+        *_coordinate_axes([lk.axis for lk in links]),
     )  # fmt: skip
     r = model.reach
     coef = np.ascontiguousarray(r.coef, dtype=float)

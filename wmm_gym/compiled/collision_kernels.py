@@ -13,8 +13,11 @@ reference's order with the same culling, so the margins are the same to rounding
 The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
 
 - ``rob``: ``(kind, origin_p, origin_R, axis, owner, start, end, radius, fp_v, fp_e, fp_h,
-  self_platform, self_pairs, floor)``: per link its joint kind (1 prismatic), fixed origin and
-  axis; per capsule its owner link (0 the platform), segment ends in its link frame, radius;
+  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign)``: per link its joint
+  kind (1 prismatic), fixed origin and axis, and where they are simple the origin's rotation
+  as a signed permutation of columns (``origin_R[:, k] = sign[k] e_perm[k]``; perm -1
+  otherwise) and the axis as ``axis_sign e_axis_index`` (index -1 otherwise); per capsule
+  its owner link (0 the platform), segment ends in its link frame, radius;
   the footprint's vertices (k, 2) and edges (k, 9, as :class:`~wmm_gym.geometry.shapes.
   ConvexPolygon`), its height range; the self-collision checks; the floor (W, H);
 - ``reach``: ``(groups, groups_rel, bodies, bodies_rel, coef, dynamic, owner)`` of
@@ -138,52 +141,85 @@ def _capsule_dist(px, py, V, E, v0, v1):
 
 
 # -- the arm chain and the motion bounds -------------------------------------------------------
+@Inline
+def _origin_turn(Rs, j, rob):
+    """Rs[j + 1] = Rs[j] origin_R[j]."""
+    oR, perm, sign = rob[2], rob[14], rob[15]
+    if perm[j, 0] >= 0:  # a signed permutation (the MDH twists, URDF quarter turns)
+        for i in range(3):
+            for k in range(3):
+                Rs[j + 1, i, k] = sign[j, k] * Rs[j, i, perm[j, k]]
+        return
+    for i in range(3):
+        for k in range(3):
+            Rs[j + 1, i, k] = (Rs[j, i, 0] * oR[j, 0, k] + Rs[j, i, 1] * oR[j, 1, k]
+                               + Rs[j, i, 2] * oR[j, 2, k])
+
+
+@Inline
+def _joint_turn(Rs, j, rob, c, sn):
+    """Rs[j + 1] = Rs[j + 1] Rot(axis_j, q) of cosine c and sine sn."""
+    axis, ai = rob[3], rob[16][j]
+    if ai >= 0:  # about a coordinate axis: two columns turn
+        sn = rob[17][j] * sn
+        ka, kb = (ai + 1) % 3, (ai + 2) % 3
+        for i in range(3):
+            ra, rb = Rs[j + 1, i, ka], Rs[j + 1, i, kb]
+            Rs[j + 1, i, ka] = ra * c + rb * sn
+            Rs[j + 1, i, kb] = (-sn) * ra + c * rb
+        return
+    a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]  # a a^T + (I - a a^T) cos + [a]x sin
+    k00, k11, k22 = a0 * a0 + (1.0 - a0 * a0) * c, a1 * a1 + (1.0 - a1 * a1) * c, \
+        a2 * a2 + (1.0 - a2 * a2) * c
+    k01, k02, k12 = a0 * a1 - a0 * a1 * c, a0 * a2 - a0 * a2 * c, a1 * a2 - a1 * a2 * c
+    k10, k20, k21 = k01 + a2 * sn, k02 - a1 * sn, k12 + a0 * sn
+    k01, k02, k12 = k01 - a2 * sn, k02 + a1 * sn, k12 - a0 * sn
+    for i in range(3):
+        r0, r1, r2 = Rs[j + 1, i, 0], Rs[j + 1, i, 1], Rs[j + 1, i, 2]
+        Rs[j + 1, i, 0] = r0 * k00 + r1 * k10 + r2 * k20
+        Rs[j + 1, i, 1] = r0 * k01 + r1 * k11 + r2 * k21
+        Rs[j + 1, i, 2] = r0 * k02 + r1 * k12 + r2 * k22
+
+
+@Inline
+def _ends(Rs, ps, o, v, out, s, k):
+    """out[s, k] = ps[o] + Rs[o] v."""
+    for i in range(3):
+        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v[0] + Rs[o, i, 1] * v[1] + Rs[o, i, 2] * v[2])
+
+
 @njit(cache=True)
 def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
     """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
     the capsules' ends A[s], Bq[s] (nc, 3) and per link its frame's origin O[s] and axis Z[s]
     (na, 3), in P; scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
-    kind, op, oR, axis, owner, start, end = rob[0], rob[1], rob[2], rob[3], rob[4], rob[5], rob[6]
-    na, nc = kind.shape[0], owner.shape[0]
+    kind, op, axis, owner, start, end = rob[0], rob[1], rob[3], rob[4], rob[5], rob[6]
+    ax_i, ax_s = rob[16], rob[17]
     for i in range(3):
         ps[0, i] = 0.0
         for k in range(3):
             Rs[0, i, k] = 1.0 if i == k else 0.0
     for s in range(qp.shape[0]):
-        for j in range(na):
+        for j in range(kind.shape[0]):
             for i in range(3):
                 ps[j + 1, i] = ps[j, i] + (Rs[j, i, 0] * op[j, 0] + Rs[j, i, 1] * op[j, 1]
                                            + Rs[j, i, 2] * op[j, 2])
-                for k in range(3):
-                    Rs[j + 1, i, k] = (Rs[j, i, 0] * oR[j, 0, k] + Rs[j, i, 1] * oR[j, 1, k]
-                                       + Rs[j, i, 2] * oR[j, 2, k])
-            a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]
+            _origin_turn(Rs, j, rob)
+            ai = ax_i[j]
             for i in range(3):
-                Z[s, j, i] = Rs[j + 1, i, 0] * a0 + Rs[j + 1, i, 1] * a1 + Rs[j + 1, i, 2] * a2
+                Z[s, j, i] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
+                    Rs[j + 1, i, 0] * axis[j, 0] + Rs[j + 1, i, 1] * axis[j, 1]
+                    + Rs[j + 1, i, 2] * axis[j, 2])
             if kind[j] == 1:
                 for i in range(3):
                     ps[j + 1, i] = ps[j + 1, i] + Z[s, j, i] * qp[s, 3 + j]
-            else:  # Rot(axis, q) = a a^T + (I - a a^T) cos q + [a]x sin q
-                c, sn = cq[s, 1 + j], sq[s, 1 + j]
-                k00, k11, k22 = a0 * a0 + (1.0 - a0 * a0) * c, a1 * a1 + (1.0 - a1 * a1) * c, \
-                    a2 * a2 + (1.0 - a2 * a2) * c
-                k01, k02, k12 = a0 * a1 - a0 * a1 * c, a0 * a2 - a0 * a2 * c, a1 * a2 - a1 * a2 * c
-                k10, k20, k21 = k01 + a2 * sn, k02 - a1 * sn, k12 + a0 * sn
-                k01, k02, k12 = k01 - a2 * sn, k02 + a1 * sn, k12 - a0 * sn
-                for i in range(3):
-                    r0, r1, r2 = Rs[j + 1, i, 0], Rs[j + 1, i, 1], Rs[j + 1, i, 2]
-                    Rs[j + 1, i, 0] = r0 * k00 + r1 * k10 + r2 * k20
-                    Rs[j + 1, i, 1] = r0 * k01 + r1 * k11 + r2 * k21
-                    Rs[j + 1, i, 2] = r0 * k02 + r1 * k12 + r2 * k22
+            else:
+                _joint_turn(Rs, j, rob, cq[s, 1 + j], sq[s, 1 + j])
             for i in range(3):
                 O[s, j, i] = ps[j + 1, i]
-        for k in range(nc):
-            o = owner[k]
-            for i in range(3):
-                A[s, k, i] = ps[o, i] + (Rs[o, i, 0] * start[k, 0] + Rs[o, i, 1] * start[k, 1]
-                                         + Rs[o, i, 2] * start[k, 2])
-                Bq[s, k, i] = ps[o, i] + (Rs[o, i, 0] * end[k, 0] + Rs[o, i, 1] * end[k, 1]
-                                          + Rs[o, i, 2] * end[k, 2])
+        for k in range(owner.shape[0]):
+            _ends(Rs, ps, owner[k], start[k], A, s, k)
+            _ends(Rs, ps, owner[k], end[k], Bq, s, k)
 
 
 @Inline
