@@ -5,6 +5,7 @@ one batch) and against shapely distances."""
 from __future__ import annotations
 
 import dataclasses
+import zlib
 from dataclasses import replace
 
 import numpy as np
@@ -37,7 +38,8 @@ def assert_same(got: CollisionReport, want: CollisionReport) -> None:
 
 def paths_of(problem, rng, B: int, S: int) -> np.ndarray:
     """B paths of S samples: straight lines between random configurations over the floor
-    (half of them short, so that the growth leaves steps in doubt and the refinement runs)."""
+    (half of them short, so that the growth leaves steps in doubt and the refinement runs),
+    the first two from the start."""
     robot = problem.robot
     W, H = problem.floor
     n = 2 * B
@@ -47,6 +49,8 @@ def paths_of(problem, rng, B: int, S: int) -> np.ndarray:
         rng.uniform(0.0, W, n), rng.uniform(0.0, H, n), rng.uniform(-np.pi, np.pi, n),
         rng.uniform(lo, hi, (n, robot.na)),
     ]).reshape(B, 2, -1)  # fmt: skip
+    ends[:2, 0] = problem.start  # from the start (free), held still, then leaving it
+    ends[0, 1] = problem.start
     short = np.arange(B) % 2 == 1
     ends[short, 1] = ends[short, 0] + 0.05 * (ends[short, 1] - ends[short, 0])
     t = np.linspace(0.0, 1.0, S)[None, :, None]
@@ -57,7 +61,7 @@ def paths_of(problem, rng, B: int, S: int) -> np.ndarray:
 def test_compiled_margins_equal_the_reference_on_every_shipped_problem(pid):
     problem = load_problem(pid)
     ref, comp = Reference(problem), Compiled(problem)
-    rng = np.random.default_rng(abs(hash(pid)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(pid.encode()))
     q = paths_of(problem, rng, 24, 9)
     hits = 0
     for kw in ({}, {"refine": False}, {"inflate": False}, {"cap": np.inf}):

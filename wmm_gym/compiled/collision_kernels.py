@@ -47,9 +47,12 @@ Inline = njit(cache=True, inline="always")
 
 @Inline
 def _pc(d, h):
-    """prism_clearance of scalars (h = -inf: d)."""
-    if d > 0.0 or h > 0.0:
-        return math.hypot(max(d, 0.0), max(h, 0.0))
+    """prism_clearance of scalars (h = -inf: d); hypot(d, 0) is d, so only a gap in both
+    directions needs the hypot."""
+    if d > 0.0:
+        return math.hypot(d, h) if h > 0.0 else d
+    if h > 0.0:
+        return h
     return max(d, h)
 
 
