@@ -1,0 +1,582 @@
+"""numba kernels of the compiled collision test, one path (B row) at a time, fused.
+
+Each function mirrors a piece of the numpy reference (:mod:`wmm_gym.geometry`), on scalars
+and by index into the tables (slices of arrays in the inner loops cost more than the sums):
+the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`), the motion bounds
+(:func:`wmm_gym.geometry.motion.steps` and :func:`~wmm_gym.geometry.motion.growth`), the
+bodies' clearances to the floor, the obstacles and each other
+(:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``, ``_obstacle_rows``, ``_self_rows`` and
+:func:`wmm_gym.geometry.bodies.pair_clearance`). A row meets the (body, obstacle) pairs in the
+reference's order with the same culling, so the margins are the same to rounding and the
+``raw`` bounds have the same signs.
+
+The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
+
+- ``rob``: ``(kind, origin_p, origin_R, axis, owner, start, end, radius, fp_v, fp_e, fp_h,
+  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign)``: per link its joint
+  kind (1 prismatic), fixed origin and axis, and where they are simple the origin's rotation
+  as a signed permutation of columns (``origin_R[:, k] = sign[k] e_perm[k]``; perm -1
+  otherwise) and the axis as ``axis_sign e_axis_index`` (index -1 otherwise); per capsule
+  its owner link (0 the platform), segment ends in its link frame, radius;
+  the footprint's vertices (k, 2) and edges (k, 9, as :class:`~wmm_gym.geometry.shapes.
+  ConvexPolygon`), its height range; the self-collision checks; the floor (W, H);
+- ``reach``: ``(groups, groups_rel, bodies, bodies_rel, coef, dynamic, owner)`` of
+  :class:`~wmm_gym.geometry.motion.Reach`: the group matrix, its part without the heading, the
+  coefficients' transposes and the relative ones, each as its non-zero entries (row, column,
+  weight) in row then column order (what :func:`wmm_gym.geometry.motion.combine` sums), then
+  ``coef``, ``dynamic`` and ``owner`` as they are;
+- ``obs``: ``(head, first, count, verts, edges)``: per obstacle ``head`` (circle, cx, cy, r,
+  xlo, xhi, ylo, yhi, zlo, zhi, tall) and the range of its vertices and edges in the tables.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+EPS = 1e-12  # as wmm_gym.geometry.distances.EPS
+INF = np.inf
+#: slack of the bounding-sphere test of self pairs, so rounding never drops a pair in contact
+SPHERE_SLACK = 1e-9
+
+
+Inline = njit(cache=True, inline="always")
+
+
+@Inline
+def _pc(d, h):
+    """prism_clearance of scalars (h = -inf: d); hypot(d, 0) is d, so only a gap in both
+    directions needs the hypot."""
+    if d > 0.0:
+        return math.hypot(d, h) if h > 0.0 else d
+    if h > 0.0:
+        return h
+    return max(d, h)
+
+
+# -- polygons: points (px, py)[:n] against the edges e0 .. e1 of a table ------------------------
+@Inline
+def _sat(px, py, n, E, e0, e1):
+    """Separating-axis gap of the points along the polygon's outward normals."""
+    gap = -INF
+    for e in range(e0, e1):
+        nx, ny = E[e, 4], E[e, 5]
+        lo = INF
+        for i in range(n):
+            v = px[i] * nx + py[i] * ny
+            if v < lo:
+                lo = v
+        v = lo - E[e, 7]
+        if v > gap:
+            gap = v
+    return gap
+
+
+@Inline
+def _outside_d2(px, py, n, E, e0, e1):
+    """Smallest squared distance of points outside a polygon to its edges."""
+    best = INF
+    for e in range(e0, e1):
+        dx, dy, nx, ny = E[e, 2], E[e, 3], E[e, 4], E[e, 5]
+        ln, c, s0 = E[e, 6], E[e, 7], E[e, 8]
+        for i in range(n):
+            line = px[i] * nx + py[i] * ny - c
+            s = px[i] * dx + py[i] * dy - s0
+            ex = min(s, 0.0) + max(s - ln, 0.0)
+            d2 = line * line + ex * ex
+            if d2 < best:
+                best = d2
+    return best
+
+
+@Inline
+def _seg_gap(V, v0, v1, ax, ay, bx, by):
+    """Separating-axis gap of a polygon's vertices and a segment along the segment's normal."""
+    ux, uy = bx - ax, by - ay
+    cmin, cmax = INF, -INF
+    for i in range(v0, v1):
+        cr = (V[i, 0] - ax) * uy - (V[i, 1] - ay) * ux
+        cmin = min(cmin, cr)
+        cmax = max(cmax, cr)
+    length = math.hypot(ux, uy)
+    if length < 1e-9:
+        return -INF  # a point: the polygon's axes decide alone
+    return max(cmin, -cmax) / max(length, EPS)
+
+
+@Inline
+def _verts_seg_d2(V, v0, v1, ax, ay, bx, by):
+    """Smallest squared distance of a polygon's vertices to a segment."""
+    ux, uy = bx - ax, by - ay
+    inv_uu = 1.0 / max(ux * ux + uy * uy, EPS)
+    best = INF
+    for i in range(v0, v1):
+        wx, wy = V[i, 0] - ax, V[i, 1] - ay
+        t = min(max((wx * ux + wy * uy) * inv_uu, 0.0), 1.0)
+        ex, ey = wx - t * ux, wy - t * uy
+        d2 = ex * ex + ey * ey
+        if d2 < best:
+            best = d2
+    return best
+
+
+@Inline
+def _point_seg(px, py, ax, ay, bx, by):
+    ux, uy = bx - ax, by - ay
+    wx, wy = px - ax, py - ay
+    t = min(max((wx * ux + wy * uy) / max(ux * ux + uy * uy, EPS), 0.0), 1.0)
+    return math.hypot(wx - t * ux, wy - t * uy)
+
+
+@Inline
+def _capsule_gap(px, py, V, E, v0, v1):
+    """A segment (its ends in px, py[:2]) against a polygon: the separating-axis gap."""
+    g = _sat(px, py, 2, E, v0, v1)
+    return max(g, _seg_gap(V, v0, v1, px[0], py[0], px[1], py[1]))
+
+
+@Inline
+def _capsule_dist(px, py, V, E, v0, v1):
+    d2 = _outside_d2(px, py, 2, E, v0, v1)
+    return math.sqrt(min(d2, _verts_seg_d2(V, v0, v1, px[0], py[0], px[1], py[1])))
+
+
+# -- the arm chain and the motion bounds -------------------------------------------------------
+@Inline
+def _origin_turn(Rs, j, rob):
+    """Rs[j + 1] = Rs[j] origin_R[j]."""
+    oR, perm, sign = rob[2], rob[14], rob[15]
+    if perm[j, 0] >= 0:  # a signed permutation (the MDH twists, URDF quarter turns)
+        for i in range(3):
+            for k in range(3):
+                Rs[j + 1, i, k] = sign[j, k] * Rs[j, i, perm[j, k]]
+        return
+    for i in range(3):
+        for k in range(3):
+            Rs[j + 1, i, k] = (Rs[j, i, 0] * oR[j, 0, k] + Rs[j, i, 1] * oR[j, 1, k]
+                               + Rs[j, i, 2] * oR[j, 2, k])
+
+
+@Inline
+def _joint_turn(Rs, j, rob, c, sn):
+    """Rs[j + 1] = Rs[j + 1] Rot(axis_j, q) of cosine c and sine sn."""
+    axis, ai = rob[3], rob[16][j]
+    if ai >= 0:  # about a coordinate axis: two columns turn
+        sn = rob[17][j] * sn
+        ka, kb = (ai + 1) % 3, (ai + 2) % 3
+        for i in range(3):
+            ra, rb = Rs[j + 1, i, ka], Rs[j + 1, i, kb]
+            Rs[j + 1, i, ka] = ra * c + rb * sn
+            Rs[j + 1, i, kb] = (-sn) * ra + c * rb
+        return
+    a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]  # a a^T + (I - a a^T) cos + [a]x sin
+    k00, k11, k22 = a0 * a0 + (1.0 - a0 * a0) * c, a1 * a1 + (1.0 - a1 * a1) * c, \
+        a2 * a2 + (1.0 - a2 * a2) * c
+    k01, k02, k12 = a0 * a1 - a0 * a1 * c, a0 * a2 - a0 * a2 * c, a1 * a2 - a1 * a2 * c
+    k10, k20, k21 = k01 + a2 * sn, k02 - a1 * sn, k12 + a0 * sn
+    k01, k02, k12 = k01 - a2 * sn, k02 + a1 * sn, k12 - a0 * sn
+    for i in range(3):
+        r0, r1, r2 = Rs[j + 1, i, 0], Rs[j + 1, i, 1], Rs[j + 1, i, 2]
+        Rs[j + 1, i, 0] = r0 * k00 + r1 * k10 + r2 * k20
+        Rs[j + 1, i, 1] = r0 * k01 + r1 * k11 + r2 * k21
+        Rs[j + 1, i, 2] = r0 * k02 + r1 * k12 + r2 * k22
+
+
+@Inline
+def _ends(Rs, ps, o, v, out, s, k):
+    """out[s, k] = ps[o] + Rs[o] v."""
+    for i in range(3):
+        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v[0] + Rs[o, i, 1] * v[1] + Rs[o, i, 2] * v[2])
+
+
+@njit(cache=True)
+def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
+    """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
+    the capsules' ends A[s], Bq[s] (nc, 3) and per link its frame's origin O[s] and axis Z[s]
+    (na, 3), in P; scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
+    kind, op, axis, owner, start, end = rob[0], rob[1], rob[3], rob[4], rob[5], rob[6]
+    ax_i, ax_s = rob[16], rob[17]
+    for i in range(3):
+        ps[0, i] = 0.0
+        for k in range(3):
+            Rs[0, i, k] = 1.0 if i == k else 0.0
+    for s in range(qp.shape[0]):
+        for j in range(kind.shape[0]):
+            for i in range(3):
+                ps[j + 1, i] = ps[j, i] + (Rs[j, i, 0] * op[j, 0] + Rs[j, i, 1] * op[j, 1]
+                                           + Rs[j, i, 2] * op[j, 2])
+            _origin_turn(Rs, j, rob)
+            ai = ax_i[j]
+            for i in range(3):
+                Z[s, j, i] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
+                    Rs[j + 1, i, 0] * axis[j, 0] + Rs[j + 1, i, 1] * axis[j, 1]
+                    + Rs[j + 1, i, 2] * axis[j, 2])
+            if kind[j] == 1:
+                for i in range(3):
+                    ps[j + 1, i] = ps[j + 1, i] + Z[s, j, i] * qp[s, 3 + j]
+            else:
+                _joint_turn(Rs, j, rob, cq[s, 1 + j], sq[s, 1 + j])
+            for i in range(3):
+                O[s, j, i] = ps[j + 1, i]
+        for k in range(owner.shape[0]):
+            _ends(Rs, ps, owner[k], start[k], A, s, k)
+            _ends(Rs, ps, owner[k], end[k], Bq, s, k)
+
+
+@Inline
+def _axis_distance(A, Bq, O, Z, s, i, k):
+    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis)."""
+    out = 0.0
+    for e in range(2):
+        P = A if e == 0 else Bq
+        if i == 0:
+            d = math.sqrt(P[s, k, 0] * P[s, k, 0] + P[s, k, 1] * P[s, k, 1])
+        else:
+            w0, w1, w2 = (P[s, k, 0] - O[s, i - 1, 0], P[s, k, 1] - O[s, i - 1, 1],
+                          P[s, k, 2] - O[s, i - 1, 2])
+            z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
+            along = w0 * z0 + w1 * z1 + w2 * z2
+            v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+            d = math.sqrt(max(v0 * v0 + v1 * v1 + v2 * v2, 0.0))
+        out = max(out, d)
+    return out
+
+
+@Inline
+def _combine(rc, w, v, off, out, col):
+    """out[row, col] = sum over the entries (row, c, weight) of weight * v[off + c], zeros
+    skipped and weights 1 not multiplied, in the entries' order (as motion.combine)."""
+    for t in range(rc.shape[0]):
+        out[rc[t, 0], col] = 0.0
+    for t in range(rc.shape[0]):
+        x = v[off + rc[t, 1]]
+        out[rc[t, 0], col] += x if w[t] == 1.0 else w[t] * x
+
+
+@njit(cache=True)
+def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
+    """Motion bounds (nb, S - 1) and relative to the platform (nb - 1, S - 1) of one path;
+    scratch r (n_dynamic, S), dq (3 + na,), turn (1 + na, 1), turn_rel (na, 1)."""
+    g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
+    S, nq = qp.shape
+    nd = dyn.shape[0]
+    for d in range(nd):
+        for s in range(S):
+            r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
+    for k in range(S - 1):
+        for c in range(nq):
+            dq[c] = qp[k + 1, c] - qp[k, c]
+        turn[:, 0] = 0.0
+        turn_rel[:, 0] = 0.0
+        _combine(g_rc, g_w, dq, 2, turn, 0)
+        _combine(gr_rc, gr_w, dq, 3, turn_rel, 0)
+        for i in range(turn.shape[0]):
+            turn[i, 0] = abs(turn[i, 0])
+        for i in range(turn_rel.shape[0]):
+            turn_rel[i, 0] = abs(turn_rel[i, 0])
+        step[:, k] = 0.0
+        step_rel[:, k] = 0.0
+        _combine(b_rc, b_w, turn[:, 0], 0, step, k)
+        _combine(br_rc, br_w, turn_rel[:, 0], 0, step_rel, k)
+        for d in range(nd):
+            i, b = dyn[d, 0], dyn[d, 1]
+            after = 0.0
+            for m in range(i + 1, owner[b] + 1):
+                w = coef[m, b]
+                if w != 0.0:
+                    after += turn[m, 0] if w == 1.0 else w * turn[m, 0]
+            c_dyn = min(0.5 * (r[d, k + 1] + r[d, k] + after), coef[i, b])
+            step[b, k] -= turn[i, 0] * (coef[i, b] - c_dyn)
+            if i > 0:
+                step_rel[b - 1, k] -= turn_rel[i - 1, 0] * (coef[i, b] - c_dyn)
+        dxy = math.hypot(dq[0], dq[1])
+        for b in range(step.shape[0]):
+            step[b, k] += dxy
+
+
+@Inline
+def _growth(step, S1, out):
+    """Half the larger step next to each sample: out[:, :S1 + 1] from step[:, :S1]."""
+    for b in range(step.shape[0]):
+        out[b, 0] = 0.5 * step[b, 0]
+        for s in range(1, S1):
+            out[b, s] = 0.5 * max(step[b, s], step[b, s - 1])
+        out[b, S1] = 0.5 * max(0.0, step[b, S1 - 1])
+
+
+# -- clearances of one sample ------------------------------------------------------------------
+@Inline
+def _seg3d(A, Bq, s, i, j):
+    """Distance of capsules i and j's segments at sample s, as
+    :func:`wmm_gym.geometry.distances.segment_segment_3d`."""
+    d10, d11, d12 = Bq[s, i, 0] - A[s, i, 0], Bq[s, i, 1] - A[s, i, 1], Bq[s, i, 2] - A[s, i, 2]
+    d20, d21, d22 = Bq[s, j, 0] - A[s, j, 0], Bq[s, j, 1] - A[s, j, 1], Bq[s, j, 2] - A[s, j, 2]
+    r0, r1, r2 = A[s, i, 0] - A[s, j, 0], A[s, i, 1] - A[s, j, 1], A[s, i, 2] - A[s, j, 2]
+    a = d10 * d10 + d11 * d11 + d12 * d12
+    e = d20 * d20 + d21 * d21 + d22 * d22
+    f = d20 * r0 + d21 * r1 + d22 * r2
+    c = d10 * r0 + d11 * r1 + d12 * r2
+    b = d10 * d20 + d11 * d21 + d12 * d22
+    a_ok, e_ok = a > EPS, e > EPS
+    a_s = a if a_ok else 1.0
+    e_s = e if e_ok else 1.0
+    denom = a * e - b * b
+    t = 0.0 if denom <= 1e-12 * a_s * e_s else min(max((b * f - c * e) / denom, 0.0), 1.0)
+    u = (b * t + f) / e_s
+    u_c = min(max(u, 0.0), 1.0)
+    if u != u_c:
+        t = min(max((b * u_c - c) / a_s, 0.0), 1.0)
+    u = u_c
+    if not e_ok:
+        t = min(max(-c / a_s, 0.0), 1.0)
+        u = 0.0
+    if not a_ok:
+        u = min(max(f / e_s, 0.0), 1.0) if e_ok else 0.0
+        t = 0.0
+    v0, v1, v2 = r0 + d10 * t - d20 * u, r1 + d11 * t - d21 * u, r2 + d12 * t - d22 * u
+    return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+
+
+@Inline
+def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
+    """The bodies at sample s: the footprint in W (wx, wy), every body's bounding box and
+    height range ``box`` (nb, 6), the capsules' segments in W ``seg`` (nc, 4)."""
+    radius, fp_v, fp_h = rob[7], rob[8], rob[10]
+    x, y, c, sn = qp[s, 0], qp[s, 1], cq[s, 0], sq[s, 0]
+    xlo, xhi, ylo, yhi = INF, -INF, INF, -INF
+    for i in range(fp_v.shape[0]):
+        wx[i] = c * fp_v[i, 0] - sn * fp_v[i, 1] + x
+        wy[i] = sn * fp_v[i, 0] + c * fp_v[i, 1] + y
+        xlo, xhi, ylo, yhi = min(xlo, wx[i]), max(xhi, wx[i]), min(ylo, wy[i]), max(yhi, wy[i])
+    box[0, 0], box[0, 1], box[0, 2], box[0, 3] = xlo, xhi, ylo, yhi
+    box[0, 4], box[0, 5] = fp_h[0], fp_h[1]
+    for j in range(radius.shape[0]):
+        r = radius[j]
+        ax, ay = x + c * A[s, j, 0] - sn * A[s, j, 1], y + sn * A[s, j, 0] + c * A[s, j, 1]
+        bx, by = x + c * Bq[s, j, 0] - sn * Bq[s, j, 1], y + sn * Bq[s, j, 0] + c * Bq[s, j, 1]
+        seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3] = ax, ay, bx, by
+        box[j + 1, 0], box[j + 1, 1] = min(ax, bx) - r, max(ax, bx) + r
+        box[j + 1, 2], box[j + 1, 3] = min(ay, by) - r, max(ay, by) + r
+        box[j + 1, 4] = min(A[s, j, 2], Bq[s, j, 2]) - r
+        box[j + 1, 5] = max(A[s, j, 2], Bq[s, j, 2]) + r
+
+
+@Inline
+def _floor(rob, box, dl, s, raw):
+    """Floor margin of the bodies grown by dl[:, s]; lowers raw[0]."""
+    owner, W, H = rob[4], rob[13][0], rob[13][1]
+    floor = INF
+    for b in range(box.shape[0]):
+        m = min(min(box[b, 0], W - box[b, 1]), min(box[b, 2], H - box[b, 3]))
+        if b > 0 and owner[b - 1] > 0:  # a link's capsule: also above the ground
+            m = min(m, box[b, 4])
+        raw[0] = min(raw[0], m)
+        floor = min(floor, m - dl[b, s])
+    return floor
+
+
+@Inline
+def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
+    """The footprint against obstacle o: its signed distance where exact (a circle, or an
+    overlap), else the separating-axis gap, and whether apart; ox, oy[:v1 - v0] the polygon's
+    vertices in P (for :func:`_platform_dist`)."""
+    k = fp_e.shape[0]
+    if H[o, 0] != 0.0:
+        dx, dy = H[o, 1] - x, H[o, 2] - y
+        ox[0], oy[0] = c * dx + sn * dy, c * dy - sn * dx
+        gap = _sat(ox, oy, 1, fp_e, 0, k)
+        if gap > 0.0:
+            gap = math.sqrt(_outside_d2(ox, oy, 1, fp_e, 0, k))
+        return gap - H[o, 3], False
+    for i in range(v0, v1):
+        dx, dy = V[i, 0] - x, V[i, 1] - y
+        ox[i - v0], oy[i - v0] = c * dx + sn * dy, c * dy - sn * dx
+    g = max(_sat(wx, wy, nk, E, v0, v1), _sat(ox, oy, v1 - v0, fp_e, 0, k))
+    return g, g > 0.0
+
+
+@njit(cache=True)
+def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
+               py):
+    """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
+    olo .. ohi; lowers raw[0]. The reference's order and culling: bodies, then obstacles."""
+    H, first, count, V, E = obs
+    radius, nk, fp_e = rob[7], rob[8].shape[0], rob[9]
+    x, y, c, sn = qp[s, 0], qp[s, 1], cq[s, 0], sq[s, 0]
+    obst = cap
+    for b in range(box.shape[0]):
+        d = dl[b, s]
+        xlo, xhi, ylo, yhi = box[b, 0] - d, box[b, 1] + d, box[b, 2] - d, box[b, 3] + d
+        zlo, zhi = box[b, 4] - d, box[b, 5] + d
+        if b > 0:
+            px[0], py[0], px[1], py[1] = seg[b - 1, 0], seg[b - 1, 1], seg[b - 1, 2], seg[b - 1, 3]
+        for o in range(olo, ohi):
+            tall = H[o, 10] != 0.0
+            dz = -INF if tall else max(H[o, 8] - zhi, zlo - H[o, 9])
+            gap = max(max(H[o, 4] - xhi, xlo - H[o, 5]), max(H[o, 6] - yhi, ylo - H[o, 7]))
+            if not (gap < obst) or not (tall or dz < obst):
+                continue
+            cur = obst
+            v0 = first[o]
+            v1 = v0 + count[o]
+            if b == 0:
+                sd, apart = _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox,
+                                         oy)
+            elif H[o, 0] != 0.0:
+                sd = _point_seg(H[o, 1], H[o, 2], px[0], py[0], px[1], py[1]) - H[o, 3]
+                sd, apart = sd - radius[b - 1], False
+            else:
+                g = _capsule_gap(px, py, V, E, v0, v1)
+                sd, apart = g - radius[b - 1], g > 0.0
+            m = _pc(sd - d, dz)
+            if apart:
+                if not (m < cur):
+                    sd = INF
+                elif b == 0:
+                    sd = math.sqrt(min(_outside_d2(wx, wy, nk, E, v0, v1),
+                                       _outside_d2(ox, oy, v1 - v0, fp_e, 0, fp_e.shape[0])))
+                    m = _pc(sd - d, dz)
+                else:
+                    sd = _capsule_dist(px, py, V, E, v0, v1) - radius[b - 1]
+                    m = _pc(sd - d, dz)
+            raw[0] = min(raw[0], _pc(sd, -INF if tall else dz + d))
+            obst = min(obst, m)
+    return obst
+
+
+@njit(cache=True)
+def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
+    """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
+    The pair ``lead[0]`` (the closest at the previous sample) comes first, so that bounding
+    spheres skip most others; ``lead[0]`` becomes the closest pair here."""
+    radius, fp_v, fp_e, fp_h, splat, spairs = rob[7], rob[8], rob[9], rob[10], rob[11], rob[12]
+    k = fp_v.shape[0]
+    slf = cap
+    for idx in range(splat.shape[0]):
+        j = splat[idx]
+        r, d = radius[j], dr[j, s]
+        px[0], py[0], px[1], py[1] = A[s, j, 0], A[s, j, 1], Bq[s, j, 0], Bq[s, j, 1]
+        zlo, zhi = min(A[s, j, 2], Bq[s, j, 2]) - r, max(A[s, j, 2], Bq[s, j, 2]) + r
+        dz = max(fp_h[0] - (zhi + d), (zlo - d) - fp_h[1])
+        cur = slf
+        g = _capsule_gap(px, py, fp_v, fp_e, 0, k)
+        sd = g - r
+        m = _pc(sd - d, dz)
+        if g > 0.0:
+            if m < cur:
+                sd = _capsule_dist(px, py, fp_v, fp_e, 0, k) - r
+                m = _pc(sd - d, dz)
+            else:
+                sd = INF
+        slf = min(slf, m)
+        raw[0] = min(raw[0], _pc(sd, dz + d))
+    n = spairs.shape[0]
+    if n == 0:
+        return slf
+    for j in range(radius.shape[0]):
+        h2 = 0.0
+        for c in range(3):
+            mid[j, c] = 0.5 * (A[s, j, c] + Bq[s, j, c])
+            h2 += (Bq[s, j, c] - A[s, j, c]) ** 2
+        half[j] = 0.5 * math.sqrt(h2)
+    first = lead[0] if lead[0] < n else 0
+    for t in range(n):
+        idx = first if t == 0 else (t - 1 if t <= first else t)
+        i, j = spairs[idx, 0], spairs[idx, 1]
+        rr = radius[i] + radius[j]
+        # bounding spheres: a pair surely apart by more than the running minimum and not in
+        # contact leaves both the margin and raw's sign as they are (compared squared)
+        reach = half[i] + half[j] + rr + SPHERE_SLACK + max(slf + dr[i, s] + dr[j, s], 0.0)
+        c2 = 0.0
+        for c in range(3):
+            c2 += (mid[i, c] - mid[j, c]) ** 2
+        if c2 >= reach * reach:
+            continue
+        dd = _seg3d(A, Bq, s, i, j) - rr
+        raw[0] = min(raw[0], dd)
+        dd = dd - dr[i, s] - dr[j, s]
+        if dd < slf:
+            slf = dd
+            lead[0] = idx
+    return slf
+
+
+# -- paths -------------------------------------------------------------------------------------
+@Inline
+def _finite(qp):
+    for s in range(qp.shape[0]):
+        for c in range(qp.shape[1]):
+            if not math.isfinite(qp[s, c]):
+                return False
+    return True
+
+
+@njit(cache=True)
+def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
+                 step, max_step):
+    """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each
+    path p against obstacles glo[gid[p]] .. ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the
+    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
+    (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
+    written in place; a path with a non-finite number gets NaN."""
+    B, S, nq = q.shape
+    na, nc = nq - 3, rob[7].shape[0]
+    nb = nc + 1
+    S1 = max(S - 1, 1)
+    A, Bq = np.empty((S, nc, 3)), np.empty((S, nc, 3))
+    O, Z = np.empty((S, na, 3)), np.empty((S, na, 3))
+    Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
+    st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
+    dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
+    r, dq = np.empty((reach[9].shape[0], S)), np.empty(nq)
+    turn, turn_rel = np.empty((na + 1, 1)), np.empty((max(na, 1), 1))
+    nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
+    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
+                              np.empty(2), np.empty(2))
+    box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
+    mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
+    mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
+    lead = np.zeros(1, dtype=np.int64)
+    for p in range(B):
+        qp, cq, sq = q[p], cos_q[p], sin_q[p]
+        if not _finite(qp):
+            kinds[:, p] = np.nan
+            raw[p] = np.nan
+            step[p] = np.nan
+            max_step[p] = np.nan
+            continue
+        chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
+        max_step[p] = 0.0
+        if S > 1:
+            steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel)
+            max_step[p] = st.max()
+            if inflate:
+                _growth(st, S - 1, dl)
+                if nc:
+                    _growth(st_rel, S - 1, dr)
+        g = gid[p]
+        for s in range(S):
+            rw[0] = INF
+            _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
+            mf[s] = _floor(rob, box, dl, s, rw)
+            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, glo[g], ghi[g], cap, wx, wy, box, seg,
+                               dl, rw, ox, oy, px, py)
+            ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
+            raw[p, s] = rw[0]
+        if covered_steps(inflate, S):
+            for k in range(S - 1):
+                kinds[0, p, k] = min(mo[k + 1], mo[k])
+                kinds[1, p, k] = min(mf[k + 1], mf[k])
+                kinds[2, p, k] = min(ms[k + 1], ms[k])
+                step[p, k] = st[:, k].max()
+        else:
+            for s in range(S):
+                kinds[0, p, s], kinds[1, p, s], kinds[2, p, s] = mo[s], mf[s], ms[s]
+
+
+@Inline
+def covered_steps(inflate, S):
+    """Whether the motion between samples is covered: the margins are per step."""
+    return inflate and S > 1
