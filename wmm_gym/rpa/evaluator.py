@@ -147,6 +147,10 @@ class Evaluator:
         )
         # normaliser of the stability excess, so that it reads as -Phi
         self._H_scale = constraints.stability_scale(self.robot)
+        if self.backend == "compiled":  # numba kernels of the profiles (wmm_gym.compiled)
+            from wmm_gym.compiled.profiles import CompiledProfiles
+
+            self._compiled_profiles = CompiledProfiles(self.parametrisation)
 
     # -- public API ------------------------------------------------------------------------
     @property
@@ -181,6 +185,9 @@ class Evaluator:
         return self._evaluate(self._check(X))
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
+        if self.backend == "compiled":
+            _, prof, knots = self._compiled_profiles(X)
+            return self._evaluate_profiles(prof, knots)
         cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
         prof = self.parametrisation.sample(cp)
         knots = self.parametrisation.at_knots(cp, prof)
