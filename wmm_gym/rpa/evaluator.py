@@ -147,10 +147,15 @@ class Evaluator:
         )
         # normaliser of the stability excess, so that it reads as -Phi
         self._H_scale = constraints.stability_scale(self.robot)
-        if self.backend == "compiled":  # numba kernels of the profiles (wmm_gym.compiled)
+        if self.backend == "compiled":  # numba kernels of the profiles and the clipping
+            from wmm_gym.compiled.clipping import Clipper as CompiledClipper
             from wmm_gym.compiled.profiles import CompiledProfiles
 
             self._compiled_profiles = CompiledProfiles(self.parametrisation)
+            self._clipper = CompiledClipper(
+                self.parametrisation.xi, self.problem.limits, self.problem.cost,
+                checks=self._n_knots,
+            )
 
     # -- public API ------------------------------------------------------------------------
     @property
