@@ -331,44 +331,62 @@ def _margins_row(u, ext, D2, Q2, E, H0, H2, H4, HS, stab, lims, lo_f, hi_f, iref
 
 
 @njit(cache=True, error_model="numpy")
+def _to_T(win_u, n, out):
+    """windows.T_windows of one row's n sorted disjoint u windows (win_u (>= n, 2)) into out
+    (>= n, 2): T = u^(-1/2), so the order reverses."""
+    for k in range(n):
+        lo, hi = win_u[n - 1 - k, 0], win_u[n - 1 - k, 1]
+        out[k, 0], out[k, 1] = 1.0 / math.sqrt(hi), 1.0 / math.sqrt(lo)
+
+
+@njit(cache=True, error_model="numpy")
 def _clip_rows(nu, nuu, D, Q, H0, H2, H4, HS, stab, lims, lo_f, hi_f, iref_f, cE, cP, flags,
                win, stab_win, single, counts, scalars):  # fmt: skip
-    """Every row's clipping: ``single`` (B, 4, 2) the one-interval kinds' cleaned u intervals,
-    ``stab_win`` (B, C, 2) the stability windows, ``win`` (B, C, 2) the admissible u windows,
-    ``counts`` (B, 2) their numbers (beyond C: not stored), ``scalars`` (B, 7): u*, J*, then the
-    margins of velocity, acceleration, torque, stability and E/T at u* (rows with a window)."""
+    """Every row's clipping, as T windows (windows.T_windows): ``single`` (B, 4, 1, 2) the
+    one-interval kinds', ``stab_win`` (B, C, 2) the stability windows, ``win`` (B, C, 2) the
+    admissible windows (nan-padded), ``counts`` (B, 2) the numbers of the last two (beyond C:
+    not stored), ``scalars`` (B, 8): u*, J*, the margins of velocity, acceleration, torque,
+    stability and E/T at u* (rows with a window), T* (nan where none)."""
     B, n, C = nu.shape[0], nu.shape[2], win.shape[1]
     ext = np.empty((4, n))
     A, E = np.empty(4), np.zeros(3)
     swin = np.empty((H0.shape[1] + 1, 2))
+    uwin = np.empty((4, 2))
     for b in range(B):
         nu2, nuu2 = nu[b].reshape(-1), nuu[b].reshape(-1)
         D2, Q2 = D[b].reshape(-1), Q[b].reshape(-1)
         _row_extremes(nu[b], ext[0], ext[1])
         _row_extremes(nuu[b], ext[2], ext[3])
         _cost_row(nu2, D2, Q2, cE, cP, flags, E, A)
-        _single_row(ext, nu2, nuu2, D2, Q2, E, lims, lo_f, hi_f, flags, single[b])
-        uL, uU = single[b, 0, 0], single[b, 0, 1]
+        _single_row(ext, nu2, nuu2, D2, Q2, E, lims, lo_f, hi_f, flags, uwin)
+        _to_T(uwin, 1, single[b, 0])
+        _to_T(uwin[1:], 1, single[b, 1])
+        _to_T(uwin[2:], 1, single[b, 2])
+        _to_T(uwin[3:], 1, single[b, 3])
+        uL, uU = uwin[0, 0], uwin[0, 1]
         for k in range(1, 4):
-            uL, uU = _nmax(uL, single[b, k, 0]), _nmin(uU, single[b, k, 1])
+            uL, uU = _nmax(uL, uwin[k, 0]), _nmin(uU, uwin[k, 1])
         uL, uU = _clean(uL, uU)
         # the stability windows, intersected with the common interval
         if stab:
             ns = _stability_windows(H0[b], H2[b], H4[b], swin)
-            stab_win[b, : min(ns, C)] = swin[: min(ns, C)]
-        else:
+        else:  # no bound: u >= 0, all T
             swin[0, 0], swin[0, 1], ns = 0.0, _INF, 1
+        if ns <= C:
+            _to_T(swin, ns, stab_win[b])
         nw = 0
         for k in range(ns):
             lo, hi = _nmax(swin[k, 0], uL), _nmin(swin[k, 1], uU)
             if lo <= hi and hi > 0.0:
                 swin[nw, 0], swin[nw, 1] = lo, hi  # in place: nw <= k
                 nw += 1
-        counts[b, 0], counts[b, 1] = nw, ns if stab else 0
-        win[b, : min(nw, C)] = swin[: min(nw, C)]
+        counts[b, 0], counts[b, 1] = nw, ns
+        if nw <= C:
+            _to_T(swin, nw, win[b])
         u, J = _optimum(swin, nw, A, flags[4])
         scalars[b, 0], scalars[b, 1] = u, J
         if nw > 0:
+            scalars[b, 7] = 1.0 / math.sqrt(u)
             _margins_row(u, ext, D2, Q2, E, H0[b], H2[b], H4[b], HS[b], stab, lims, lo_f, hi_f,
                          iref_f, flags, scalars[b, 2:])  # fmt: skip
 
@@ -418,9 +436,9 @@ class Clipper(clipping.Clipper):
         while True:
             C = self._capacity
             win, stab_win = np.full((B, C, 2), np.nan), np.full((B, C, 2), np.nan)
-            single = np.empty((B, 4, 2))
+            single = np.empty((B, 4, 1, 2))
             counts = np.zeros((B, 2), dtype=np.int64)
-            sc = np.full((B, 7), np.nan)
+            sc = np.full((B, 8), np.nan)
             _clip_rows(*arrays, H is not None, self._lims, self._lo_f, self._hi_f,
                        self._iref_f, self._cE, self._cP, self._flags, win, stab_win, single,
                        counts, sc)  # fmt: skip
@@ -428,49 +446,33 @@ class Clipper(clipping.Clipper):
             if need <= C:
                 break
             self._capacity = need
-        return self._result(counts, win, stab_win, single, sc, H is not None,
+        return self._result(counts, win, stab_win, single, sc,
                             (nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale))  # fmt: skip
 
     def _result(self, counts: np.ndarray, win: np.ndarray, stab_win: np.ndarray,
-                single: np.ndarray, sc: np.ndarray, stab: bool,
-                args: tuple[Any, ...]) -> ClipResult:  # fmt: skip
+                single: np.ndarray, sc: np.ndarray, args: tuple[Any, ...]) -> ClipResult:
         """The ClipResult of the kernel's arrays, the infeasible rows graded by the
         reference (``args``: the call's arrays)."""
         B = counts.shape[0]
         feasible = counts[:, 0] > 0
-        K = max(int(counts[:, 0].max(initial=0)), 1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            T = np.where(feasible, 1.0 / np.sqrt(sc[:, 0]), np.nan)
-        J = np.where(feasible, sc[:, 1], np.nan)
+        K, Ks = (max(int(k), 1) for k in counts.max(axis=0, initial=0))
+        T, J = sc[:, 7], sc[:, 1]
         margins = {k: sc[:, 2 + i] for i, k in enumerate(KINDS)}
         violation = {k: np.zeros(B) for k in KINDS}
         total = np.zeros(B)
         T_eval = T.copy()
         bad = np.nonzero(~feasible)[0]
         if bad.size:  # the grading search: the reference's, on the infeasible rows
-            ref = super().__call__(*_rows(args, bad, B), H_scale=_scale_rows(args[5], bad, B))
+            ref = super().__call__(*_rows(args, bad), H_scale=_scale_rows(args[5], bad))
             total[bad], T_eval[bad] = ref.violation, ref.T_eval
             for k in KINDS:
                 violation[k][bad] = ref.reports[k].violation
                 margins[k][bad] = ref.reports[k].margin
-        own = {k: _T_windows(single[:, i : i + 1], 1) for i, k in enumerate(_SINGLE)}
-        if stab:
-            own["stability"] = _T_windows(stab_win, max(int(counts[:, 1].max(initial=0)), 1))
-        else:
-            own["stability"] = np.broadcast_to(np.array([0.0, np.inf]), (B, 1, 2)).copy()
+        own = {k: single[:, i] for i, k in enumerate(_SINGLE)}
+        own["stability"] = stab_win[:, :Ks]
         reports = {k: BoundReport(own[k], violation[k], margins[k]) for k in KINDS}
-        return ClipResult(T=T, J=J, feasible=feasible, windows=_T_windows(win, K),
-                          violation=total, T_eval=T_eval, reports=reports)  # fmt: skip
-
-
-def _T_windows(win_u: np.ndarray, K: int) -> np.ndarray:
-    """The first K u windows (B, >= K, 2), ascending in u, as T windows (B, K, 2) sorted by T
-    (nan padding last): windows.T_windows of sorted disjoint windows."""
-    w = win_u[:, :K]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        T = np.stack([1.0 / np.sqrt(w[..., 1]), 1.0 / np.sqrt(w[..., 0])], axis=-1)
-    order = np.argsort(T[..., 0], axis=1)  # nan sorts last
-    return np.take_along_axis(T, order[..., None], axis=1)
+        return ClipResult(T=T, J=J, feasible=feasible, windows=win[:, :K], violation=total,
+                          T_eval=T_eval, reports=reports)  # fmt: skip
 
 
 def _stability_arrays(H: Terms | None, H_scale: ArrayLike | None,
@@ -483,14 +485,14 @@ def _stability_arrays(H: Terms | None, H_scale: ArrayLike | None,
     return tuple(np.ascontiguousarray(np.reshape(h, (B, -1)), dtype=float) for h in (*H, hs))
 
 
-def _rows(args: tuple[Any, ...], rows: np.ndarray, B: int) -> tuple[Any, ...]:
+def _rows(args: tuple[Any, ...], rows: np.ndarray) -> tuple[Any, ...]:
     """The call's arrays (nu_xi, nu_xixi, D_tau, Q_tau, H) of the batch rows ``rows``."""
     nu_xi, nu_xixi, D_tau, Q_tau, H, _ = args
     Hr = None if H is None else tuple(np.broadcast_to(h, np.shape(H[0]))[rows] for h in H)
     return nu_xi[rows], nu_xixi[rows], D_tau[rows], Q_tau[rows], Hr
 
 
-def _scale_rows(H_scale: ArrayLike | None, rows: np.ndarray, B: int) -> ArrayLike | None:
+def _scale_rows(H_scale: ArrayLike | None, rows: np.ndarray) -> ArrayLike | None:
     """H_scale of the rows ``rows``: a scalar as it is, a per-row array cut."""
     if H_scale is None or np.ndim(H_scale) == 0:
         return H_scale

@@ -96,33 +96,34 @@ def _decode_row(x, m0, m1, p0, pl1, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start,
 
 @njit(cache=True)
 def _span_coefficients(M, ctrl, out):
-    """out[j, p, m, d] = sum_i M[j, p, m, i] ctrl[i, d]: the spans' polynomials of one row."""
+    """out[j, p, m D + d] = sum_i M[j, p, m, i] ctrl[i, d]: the spans' polynomials of one row
+    (coordinates innermost, so that Horner's steps run over contiguous values)."""
     J, P, D1, n = M.shape
+    D = ctrl.shape[1]
     for j in range(J):
         for p in range(P):
             for m in range(D1):
-                for d in range(ctrl.shape[1]):
+                for d in range(D):
                     acc = 0.0
                     for i in range(n):
                         acc += M[j, p, m, i] * ctrl[i, d]
-                    out[j, p, m, d] = acc
+                    out[j, p, m * D + d] = acc
 
 
 @njit(cache=True)
 def _spline_at(coef, u, out):
-    """out[m, d]: m-th derivative of coordinate d at u (clipped to [0, 1]), as
+    """out[m D + d]: m-th derivative of coordinate d at u (clipped to [0, 1]), as
     ``UniformBSpline.derivatives`` computes it (span, local r, Horner's scheme)."""
-    J, P, D1, D = coef.shape
+    J, P, F = coef.shape
     scaled = min(max(u, 0.0), 1.0) * J
     span = min(int(scaled), J - 1)
     r = (scaled - span) / J
-    for m in range(D1):
-        for d in range(D):
-            v = coef[span, P - 1, m, d] * r
-            for p in range(P - 2, 0, -1):
-                v += coef[span, p, m, d]
-                v *= r
-            out[m, d] = v + coef[span, 0, m, d]
+    c = coef[span]
+    for f in range(F):
+        out[f] = c[P - 1, f]
+    for p in range(P - 2, -1, -1):
+        for f in range(F):
+            out[f] = out[f] * r + c[p, f]
 
 
 @njit(cache=True)
@@ -153,13 +154,11 @@ def _motion_at(c, total, breaks, C, x, out):
 
 @njit(cache=True)
 def _chain(b, s, l1, l2, P, Qa, q, q_xi, q_xixi, curvature):
-    """Sample s of row b from the platform path P (4, 2) and arm path Qa (3, na) at its lambda,
+    """Sample s of row b from the platform path P (4 x 2) and arm path Qa (3 x na), flat, at its
+    lambda,
     with lambda' = l1, lambda'' = l2: eq. (9)'s chain rule and the curvature (the heading
     q[b, s, 2] is the caller's)."""
-    x, y = P[0, 0], P[0, 1]
-    xl, yl = P[1, 0], P[1, 1]
-    xll, yll = P[2, 0], P[2, 1]
-    xlll, ylll = P[3, 0], P[3, 1]
+    x, y, xl, yl, xll, yll, xlll, ylll = P[0], P[1], P[2], P[3], P[4], P[5], P[6], P[7]
     n2 = max(xl * xl + yl * yl, 1e-300)
     th_l = (xl * yll - yl * xll) / n2
     th_ll = ((xl * ylll - yl * xlll) - 2.0 * th_l * (xl * xll + yl * yll)) / n2
@@ -170,10 +169,11 @@ def _chain(b, s, l1, l2, P, Qa, q, q_xi, q_xixi, curvature):
     q_xixi[b, s, 0] = xll * l1sq + xl * l2
     q_xixi[b, s, 1] = yll * l1sq + yl * l2
     q_xixi[b, s, 2] = th_ll * l1sq + th_l * l2
-    for k in range(Qa.shape[1]):
-        q[b, s, 3 + k] = Qa[0, k]
-        q_xi[b, s, 3 + k] = Qa[1, k] * l1
-        q_xixi[b, s, 3 + k] = Qa[2, k] * l1sq + Qa[1, k] * l2
+    na = q.shape[2] - 3
+    for k in range(na):
+        q[b, s, 3 + k] = Qa[k]
+        q_xi[b, s, 3 + k] = Qa[na + k] * l1
+        q_xixi[b, s, 3 + k] = Qa[2 * na + k] * l1sq + Qa[na + k] * l2
 
 
 @njit(cache=True)
@@ -185,8 +185,8 @@ def _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, la
     for j in range(1, c.size):
         tot = tot + c[j] * total[j]
     inv = 1.0 / tot
-    P = np.empty((4, 2))
-    Qa = np.empty((3, cp_arm.shape[3]))
+    P = np.empty(cp_plat.shape[2])
+    Qa = np.empty(cp_arm.shape[2])
     vals = np.empty(3)
     prev, corr = 0.0, 0.0
     for s in range(S):
@@ -201,7 +201,7 @@ def _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, la
         _spline_at(cp_plat, lm, P)
         _spline_at(cp_arm, lm, Qa)
         _chain(b, s, vals[1], vals[2], P, Qa, q, q_xi, q_xixi, curvature)
-        th = math.atan2(P[1, 1], P[1, 0])
+        th = math.atan2(P[3], P[2])
         if s > 0:  # np.unwrap: the correction of each step, accumulated
             dd = th - prev
             ddmod = np.remainder(dd + math.pi, 2.0 * math.pi) - math.pi
@@ -223,8 +223,8 @@ def _knot_row(b, c, total, breaks, C, kappa, km, lam_g, xi_g, cp_plat, cp_arm, x
     lambda lam_g), then at the motion knots km: Parametrisation.at_knots."""
     S = xi_g.size
     m = np.empty(3)
-    P = np.empty((4, 2))
-    Qa = np.empty((3, cp_arm.shape[3]))
+    P = np.empty(cp_plat.shape[2])
+    Qa = np.empty(cp_arm.shape[2])
     for k in range(kappa.size + km.size):
         if k < kappa.size:
             kap = kappa[k]
@@ -249,7 +249,7 @@ def _knot_row(b, c, total, breaks, C, kappa, km, lam_g, xi_g, cp_plat, cp_arm, x
         _spline_at(cp_plat, lm, P)
         _spline_at(cp_arm, lm, Qa)
         _chain(b, k, m[1], m[2], P, Qa, q, q_xi, q_xixi, curvature)
-        q[b, k, 2] = math.atan2(P[1, 1], P[1, 0])
+        q[b, k, 2] = math.atan2(P[3], P[2])
 
 
 @njit(cache=True)
@@ -259,8 +259,8 @@ def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, bre
     tuples (lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), plus xs first for the knots."""
     lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curv = grid
     xs, klam, klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv = knots
-    cp_plat = np.empty((Mp.shape[0], Mp.shape[1], Mp.shape[2], 2))
-    cp_arm = np.empty((Ma.shape[0], Ma.shape[1], Ma.shape[2], arm.shape[2]))
+    cp_plat = np.empty((Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
+    cp_arm = np.empty((Ma.shape[0], Ma.shape[1], Ma.shape[2] * arm.shape[2]))
     for b in range(motion.shape[0]):
         c = motion[b, 1:-1]
         _span_coefficients(Mp, platform[b], cp_plat)
