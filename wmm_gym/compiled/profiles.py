@@ -97,7 +97,8 @@ def _decode_row(x, m0, m1, p0, pl1, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start,
 @njit(cache=True)
 def _span_coefficients(M, ctrl, out):
     """out[j, p, m D + d] = sum_i M[j, p, m, i] ctrl[i, d]: the spans' polynomials of one row
-    (coordinates innermost, so that Horner's steps run over contiguous values)."""
+    (coordinates innermost, so that Horner's steps run over contiguous values). Span j of a
+    clamped uniform B-spline of order P depends on the control points j .. j + P - 1 only."""
     J, P, D1, n = M.shape
     D = ctrl.shape[1]
     for j in range(J):
@@ -105,7 +106,7 @@ def _span_coefficients(M, ctrl, out):
             for m in range(D1):
                 for d in range(D):
                     acc = 0.0
-                    for i in range(n):
+                    for i in range(j, min(j + P, n)):
                         acc += M[j, p, m, i] * ctrl[i, d]
                     out[j, p, m * D + d] = acc
 
@@ -204,10 +205,10 @@ def _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, la
         th = math.atan2(P[3], P[2])
         if s > 0:  # np.unwrap: the correction of each step, accumulated
             dd = th - prev
-            ddmod = np.remainder(dd + math.pi, 2.0 * math.pi) - math.pi
-            if ddmod == -math.pi and dd > 0.0:
-                ddmod = math.pi
             if abs(dd) >= math.pi:
+                ddmod = np.remainder(dd + math.pi, 2.0 * math.pi) - math.pi
+                if ddmod == -math.pi and dd > 0.0:
+                    ddmod = math.pi
                 corr += ddmod - dd
         prev = th
         q[b, s, 2] = th + corr
