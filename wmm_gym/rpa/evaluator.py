@@ -147,10 +147,12 @@ class Evaluator:
         )
         # normaliser of the stability excess, so that it reads as -Phi
         self._H_scale = constraints.stability_scale(self.robot)
-        if self.backend == "compiled":  # numba kernels of the profiles and the clipping
+        if self.backend == "compiled":  # numba kernels: profiles, clipping, checks
+            from wmm_gym.compiled import checks
             from wmm_gym.compiled.clipping import Clipper as CompiledClipper
             from wmm_gym.compiled.profiles import CompiledProfiles
 
+            self._compiled_checks = checks.measure
             self._compiled_profiles = CompiledProfiles(self.parametrisation)
             self._clipper = CompiledClipper(
                 self.parametrisation.xi, self.problem.limits, self.problem.cost,
@@ -294,9 +296,10 @@ class Evaluator:
         stages = constraints.Stages(p, prof, rep, coef, clip)
         marg: dict[str, np.ndarray] = {}
         viol: dict[str, np.ndarray] = {}
+        compiled = self._compiled_checks(stages) if self.backend == "compiled" else {}
         for kind in constraints.REGISTRY:
             if isinstance(kind, constraints.Check):
-                marg[kind.name], viol[kind.name] = kind.measure(stages)
+                marg[kind.name], viol[kind.name] = compiled.get(kind.name) or kind.measure(stages)
             else:  # a time-scaling kind: from the clipper
                 marg[kind.name] = clip.margins[kind.name]
                 viol[kind.name] = clip.violations[kind.name]
