@@ -289,7 +289,7 @@ class CompiledProfiles:
 
     ``decode(X)`` gives its ``decode(X, trusted=True)``'s :class:`ControlPoints`, ``profiles(cp)``
     its ``sample(cp)`` and ``at_knots(cp, prof)`` (the grid's :class:`Profiles` and the knots'),
-    within rounding; the arrays are C-contiguous (B, S, 3 + na).
+    within rounding, in the same memory layout.
     """
 
     def __init__(self, par: Parametrisation) -> None:
@@ -352,8 +352,8 @@ def _profiles(xi: np.ndarray, arrays: tuple[np.ndarray, ...], cp: ControlPoints)
 
 
 def _outputs(B: int, S: int, nq: int) -> tuple[np.ndarray, ...]:
-    """Empty (lam, lam_xi, lam_xixi (B, S), q, q_xi, q_xixi (B, S, nq), curvature (B, S))."""
-    return (
-        np.empty((B, S)), np.empty((B, S)), np.empty((B, S)), np.empty((B, S, nq)),
-        np.empty((B, S, nq)), np.empty((B, S, nq)), np.empty((B, S)),
-    )  # fmt: skip
+    """Empty (lam, lam_xi, lam_xixi (B, S), q, q_xi, q_xixi (B, S, nq), curvature (B, S)); the
+    configurations coordinate-major in memory, as the numpy path lays them out (its consumers
+    read one coordinate's (B, S) block at a time)."""
+    q, q_xi, q_xixi = (np.moveaxis(np.empty((nq, B, S)), 0, -1) for _ in range(3))
+    return np.empty((B, S)), np.empty((B, S)), np.empty((B, S)), q, q_xi, q_xixi, np.empty((B, S))
