@@ -35,7 +35,10 @@ Models (choices of this project, where the paper leaves room):
 - MPP tasks (section 5.3): extra variables for the final arm configuration (joint ranges) and for
   the free end-effector components that move the platform: x in [0, W], y in [0, H], yaw in
   [-pi, pi]. The final platform pose follows from eq. (13); free z, pitch or roll need no variable
-  (only their residual is zeroed).
+  (only their residual is zeroed); fixed ones are met by moving the final arm configuration onto
+  them (:func:`~wmm_gym.model.kinematics.reach_target`, a few Gauss-Newton steps from the
+  decoded one), since a random search over a spatial arm would not drive that residual to zero
+  by itself; what remains (a target out of reach from there) is the Reach check's.
 
 Layout of x (see :class:`Layout`): ``[motion (Nm) | platform (Np, 2) node-major, x then y |
 arm (Na, na) node-major | goal_arm (na), MPP only | goal_ee (free ones among x, y, yaw), MPP
@@ -50,10 +53,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 
-from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee
+from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.candidates import candidates
-from wmm_gym.rpa.roadmap import arm_bounds, default_goal_arm
+from wmm_gym.rpa.roadmap import Derived, arm_bounds
 from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
 from wmm_gym.tasks.problem import Discretisation, Problem
 
@@ -204,8 +207,9 @@ class GoalMap:
 
     For an MPP task (section 5.3) the final arm configuration is searched over the joint ranges
     ``qa_lo, qa_hi`` and the free end-effector components among (x, y, yaw) over the floor and
-    [-pi, pi]; the final platform pose follows from eq. (13), and ``residual`` is what it cannot
-    reach of the fixed (z, pitch, roll) components.
+    [-pi, pi]; the decoded arm configuration is moved onto the fixed (z, pitch, roll)
+    components (:func:`~wmm_gym.model.kinematics.reach_target`), the final platform pose
+    follows from eq. (13), and ``residual`` is what is still missed of those.
 
     Attributes: ``is_mpp``; ``free_vars`` (indices of the free end-effector components, in x
     order); ``nominal_goal_q`` (3 + na,) and ``nominal_ee`` (6,) the nominal final configuration
@@ -228,7 +232,7 @@ class GoalMap:
         ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
         self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
         self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
-        qa_g = default_goal_arm(problem) if goal_arm is None else np.asarray(goal_arm, float)
+        qa_g = 0.5 * (qa_lo + qa_hi) if goal_arm is None else np.asarray(goal_arm, float)
         ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
         if qa_g.shape != (na,) or ee_g.shape != (6,):
             raise ValueError(
@@ -236,6 +240,7 @@ class GoalMap:
             )
         ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
         ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
+        qa_g = reach_target(robot, ee_n, qa_g[None], ~self._free_residual, qa_lo, qa_hi)[0]
         pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
         self.nominal_goal_q = np.concatenate([pose, qa_g])
         self.nominal_ee = ee_n
@@ -251,12 +256,15 @@ class GoalMap:
         ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (x_ee + 1.0) * (
             self._ee_hi - self._ee_lo
         )
+        qa_g = reach_target(self.robot, ee_goal, qa_g, ~self._free_residual, self.qa_lo,
+                            self.qa_hi)
         pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
         residual = np.where(self._free_residual, 0.0, residual)
         return np.concatenate([pose, qa_g], axis=1), ee_goal, residual
 
     def encode(self, goal_q: np.ndarray, ee_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee``."""
+        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee`` (exact for a goal
+        configuration on the target, which the decode's projection leaves as it is)."""
         span = self.qa_hi - self.qa_lo
         x_arm = 2.0 * (np.asarray(goal_q)[:, 3:] - self.qa_lo) / span - 1.0
         ee = np.asarray(ee_goal, dtype=float)[:, list(self.free_vars)]
@@ -325,6 +333,8 @@ class Parametrisation:
         the default centres and d0, d1). Default: the middle of the joint ranges.
     goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
         the problem's ``goal.ee``.
+    derived : the problem's joint ranges and milestones worked out already
+        (:func:`wmm_gym.rpa.roadmap.derive`; the corridor hands them down), else derived here.
 
     Attributes
     ----------
@@ -342,20 +352,22 @@ class Parametrisation:
         *,
         goal_arm: np.ndarray | None = None,
         goal_ee: np.ndarray | None = None,
+        derived: Derived | None = None,
     ):
         check_discretisation(problem.discretisation)
         self.problem = problem
         self.robot = problem.robot
         self.nq = problem.robot.nq
         self.start = np.asarray(problem.start, dtype=float)
-        self.qa_lo, self.qa_hi = arm_bounds(problem)
+        bounds = arm_bounds(problem) if derived is None else (derived.qa_lo, derived.qa_hi)
+        self.qa_lo, self.qa_hi = bounds
         if np.any(self.qa_hi <= self.qa_lo):
             raise ValueError(
                 f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "
                 "expected qa_min < qa_max"
             )
         self._init_goal(goal_arm, goal_ee)
-        self._init_corridor(centres)
+        self._init_corridor(centres, derived)
         self._init_bases()
         self.layout, self.dim = build_layout(
             self.nm, self.np_, self.na_nodes, self.robot.na, self.is_mpp, len(self.free_vars)
@@ -372,12 +384,16 @@ class Parametrisation:
                 f"expected ({self.nq},) for robot {self.robot.name}"
             )
 
-    def _init_corridor(self, centres: np.ndarray | None) -> None:
-        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a))."""
+    def _init_corridor(self, centres: np.ndarray | None, derived: Derived | None) -> None:
+        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a)); the
+        default centres on ``derived``'s milestones when they end where this goal does."""
         problem, disc = self.problem, self.problem.discretisation
         if centres is None:
             goal_xy = self.nominal_goal_q[:2]
-            ms = roadmap.milestones(problem, goal_xy=goal_xy)
+            if derived is not None and np.array_equal(derived.goal_xy, goal_xy):
+                ms = derived.milestones
+            else:
+                ms = roadmap.milestones(problem, goal_xy=goal_xy)
             centres = roadmap.node_centres(problem, ms, disc.platform_nodes, goal_xy=goal_xy)
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         W, H = problem.floor
