@@ -449,8 +449,10 @@ def refine(
         collocation's budget in full.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
-    starts : (label, x) of other candidates to refine the same way (members of the search's
-        archive, :mod:`wmm_gym.refine.starts`); each is first collocated on its first mesh
+    starts : other candidates to refine the same way: (label, x) in ``evaluator``'s
+        parametrisation, or :class:`~wmm_gym.refine.starts.Start` (label, x, its own evaluator,
+        kind, route: other routes, arm branches, members of the search's archive,
+        :func:`~wmm_gym.refine.starts.candidates`); each is first collocated on its first mesh
         alone and refined in full only when that mesh's T is below ``x``'s first mesh's (the
         refined meshes cost most). The one of least verified J is returned, ``x`` first on
         ties.
@@ -459,12 +461,11 @@ def refine(
     The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
     ``x`` the accepted start's, its ``starts`` one record per start (:meth:`Refined.summary`).
     """
-    all_starts = [("search best", np.asarray(x, dtype=float))] + [
-        (str(label), np.asarray(xs, dtype=float)) for label, xs in starts]
+    all_starts = [_start(("search best", x), evaluator)] + [_start(s, evaluator) for s in starts]
     deadline = None if budget.max_seconds is None else time.perf_counter() + budget.max_seconds
     t_start = time.perf_counter()
     results = []
-    for k, (label, xs) in enumerate(all_starts):
+    for k, (label, xs, ev_k, _) in enumerate(all_starts):
         tag = f"start {k + 1}/{len(all_starts)} ({label})"
         if deadline is not None and time.perf_counter() >= deadline and results:
             results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
@@ -477,17 +478,17 @@ def refine(
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
               "forward": forward, "report": say, "deadline": deadline}
         if k == 0 or not collocation:
-            results.append((label, refine_one(evaluator, xs, budget=budget, **kw), ""))
+            results.append((label, refine_one(ev_k, xs, budget=budget, **kw), ""))
             continue
         # another start is screened on its first mesh: refined further only when that beats
         # the search best's first mesh (the basin shows there; the refined meshes cost most)
-        R = refine_one(evaluator, xs, budget=replace(budget, mesh_levels=0), **kw)
+        R = refine_one(ev_k, xs, budget=replace(budget, mesh_levels=0), **kw)
         lead, mine = _first_mesh_T(results[0][1]), _first_mesh_T(R)
         why = ""
         if mine < lead or lead == float("inf"):
             say(f"its first mesh (T = {mine:.4f} s) beats the search best's ({lead:.4f} s): "
                 "refined in full")
-            R = refine_one(evaluator, xs, budget=budget, **kw)
+            R = refine_one(ev_k, xs, budget=budget, **kw)
         else:
             why = (f"first mesh T {mine:.4f} s not below the search best's {lead:.4f} s: "
                    "not refined further")
@@ -498,8 +499,8 @@ def refine(
         if R is not None and R.stage != "rpa" and R.J < chosen.J:
             chosen = R
     records = []
-    for label, R, why in results:
-        rec = {"start": label, "accepted": R is chosen}
+    for (label, R, why), (*_, about) in zip(results, all_starts, strict=True):
+        rec = {"start": label, **about, "accepted": R is chosen}
         if R is not None:
             rec.update({f"T_{k}": _finite(st.T) for k, st in R.stages.items()})
             rec.update({"stage": R.stage, "T": _finite(R.T), "J": _finite(R.J)})
@@ -511,6 +512,18 @@ def refine(
         records.append(rec)
     return _replace(chosen, rpa=first.rpa, rpa_T=first.rpa_T, rpa_J=first.rpa_J,
                     starts=tuple(records))
+
+
+def _start(s, evaluator) -> tuple:
+    """(label, x, evaluator, record fields) of a start given as (label, x) or as a
+    :class:`~wmm_gym.refine.starts.Start` (its own evaluator, kind and route)."""
+    label, xs, *rest = s
+    own = rest[0] if rest and rest[0] is not None else evaluator
+    kind = rest[1] if len(rest) > 1 else ("search" if label == "search best" else "archive")
+    about: dict = {"kind": kind}
+    if len(rest) > 2 and rest[2] is not None:  # the route its x's corridor follows
+        about["milestones"] = np.asarray(rest[2], dtype=float).tolist()
+    return str(label), np.asarray(xs, dtype=float), own, about
 
 
 def _first_mesh_T(R: Refined) -> float:

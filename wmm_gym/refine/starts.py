@@ -2,26 +2,50 @@
 basin it is handed, so it is started from several distinct ones and keeps the best verified
 (:func:`wmm_gym.refine.pipeline.refine`).
 
-:func:`candidates` picks distinct members of the search's archive (the feasible incumbents it
-held on the way, ``optimisers.Result.archive``): those whose RPA cost is within
-:data:`WITHIN` of the best's, farthest first from the best and from each other (in x, the
-search's own coordinates).
+:func:`candidates` offers, in this order (each kind only where it exists):
+
+1. routes in other homotopy classes than the corridor's (:func:`wmm_gym.refine.routes.
+   homotopy_routes`: they pass some obstacle on another side), each followed by a candidate
+   built as the corridor builds its initial guess;
+2. for an end-effector goal, the search's best goal arm configuration with an elbow flipped
+   (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs;
+3. the corridor's route with a wider clearance (:func:`wmm_gym.refine.routes.wide_routes`);
+4. distinct members of the search's archive (the feasible incumbents it held on the way,
+   ``optimisers.Result.archive``): those whose RPA cost is within :data:`WITHIN` of the best's,
+   farthest first from the best and from each other (in x, the search's own coordinates).
+
+A start of kinds 1-3 has its own parametrisation (boxes about its route) and so its own
+evaluator (:func:`wmm_gym.refine.routes.with_parametrisation`): its x means something only there.
 """
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
 #: candidates refined by default, the search's best included
-STARTS = 2
+STARTS = 4
 #: an archive member is a candidate when its RPA J is within this (relative) of the best's
 WITHIN = 0.05
 #: and at least this far (RMS over the coordinates of x, in [-1, 1]) from every start chosen
 DISTINCT = 0.05
 
 
-def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1):
-    """Up to ``n`` (label, x) other starts than ``x`` (see the module), in the order chosen.
+class Start(NamedTuple):
+    """One start: ``label``; ``x`` the candidate; ``evaluator`` the evaluator whose
+    parametrisation ``x`` is in (None: the search's); ``kind`` "route", "branch", "wide" or
+    "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the search's)."""
+
+    label: str
+    x: np.ndarray
+    evaluator: Any = None
+    kind: str = "archive"
+    milestones: np.ndarray | None = None
+
+
+def archive_starts(x: np.ndarray, archive=(), n: int = STARTS - 1) -> list[Start]:
+    """Up to ``n`` distinct archive members (kind 4 of the module), in the order chosen.
 
     ``archive``: (x, T, J) of feasible candidates (the search's incumbents, ``x`` among them:
     the best's J is the least of theirs)."""
@@ -39,4 +63,65 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1):
         i = int(np.argmax(gap))
         chosen.append(i)
         gap = np.minimum(gap, np.sqrt(np.mean((X - X[i]) ** 2, axis=1)))
-    return [(f"archive (RPA J {J[i]:.4f})", X[i]) for i in chosen]
+    return [Start(f"archive (RPA J {J[i]:.4f})", X[i]) for i in chosen]
+
+
+def _route_starts(evaluator, routes) -> list[Start]:
+    from wmm_gym.refine.routes import route_start
+
+    out = []
+    for r in routes:
+        try:
+            ev, x = route_start(evaluator, r.milestones)
+        except ValueError:  # no collision-free candidate follows it
+            continue
+        kind = "route" if any(r.signature) else "wide"
+        out.append(Start(r.label, x, ev, kind, r.milestones))
+    return out
+
+
+def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
+    """For an end-effector goal: the search's best goal configuration with an elbow flipped
+    (kind 2 of the module), each on the roadmap's route to the platform pose it needs."""
+    from wmm_gym.refine.routes import branches, route_start
+    from wmm_gym.rpa import roadmap
+
+    par = evaluator.parametrisation
+    if not par.is_mpp:
+        return []
+    cp = par.decode(np.asarray(x, dtype=float))
+    qa, ee = cp.goal_q[0, 3:], cp.ee_goal[0]
+    out = []
+    for label, qa_b in branches(evaluator.robot, qa, par.qa_lo, par.qa_hi):
+        try:
+            from wmm_gym.rpa.profiles import Parametrisation
+
+            goal_xy = Parametrisation(evaluator.problem, par.centres, goal_arm=qa_b,
+                                      goal_ee=ee).nominal_goal_q[:2]
+            ms = roadmap.milestones(evaluator.problem, goal_xy=goal_xy)
+            ev, xb = route_start(evaluator, ms, goal_arm=qa_b, goal_ee=ee)
+        except ValueError:  # no route to that pose, or no collision-free candidate on it
+            continue
+        out.append(Start(f"goal arm branch: {label}", xb, ev, "branch", ms))
+    return out
+
+
+def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> list[Start]:
+    """Up to ``n`` other starts than ``x`` (see the module), in the order of the module's
+    kinds; ``evaluator`` None: archive members only."""
+    if n <= 0:
+        return []
+    out: list[Start] = []
+    if evaluator is not None:
+        from wmm_gym.refine import routes
+
+        problem = evaluator.problem
+        goal_xy = evaluator.parametrisation.nominal_goal_q[:2]
+        ref = evaluator.corridor.milestones
+        out += _route_starts(evaluator, routes.homotopy_routes(problem, goal_xy, ref, n))
+        if len(out) < n:
+            out += branch_starts(evaluator, x)
+        if len(out) < n:
+            out += _route_starts(evaluator, routes.wide_routes(problem, goal_xy, ref))
+    out = out[:n]
+    return out + archive_starts(x, archive, n - len(out))
