@@ -98,11 +98,24 @@ def bench_one(problem: str, *, budget: int, optimiser: str, seed: int, collocati
     }
 
 
+def _starts(records: list[dict]) -> str:
+    """The starts refined, one per entry: label, re-timed and collocation T, accepted or not."""
+    if not records:
+        return "1"
+    out = []
+    for r in records:
+        mark = "**accepted**" if r.get("accepted") else "not accepted"
+        out.append(f"{r['start']}: {_f(r.get('T_retimed'), 4)} / {_f(r.get('T_collocation'), 4)}"
+                   f" {mark}")
+    return "; ".join(out)
+
+
 def table(lines: list[dict]) -> str:
     head = (
         "| problem | seed | RPA T (s) | RPA J | re-timed T (s) | collocation T (s) | accepted "
         "| T (s) | J | verified (rollout dev. mm, feedback %) | search (s) | re-time (s) "
-        "| collocation (s) | refinement (s) | starts | meshes N: T (s) | reasons |\n"
+        "| collocation (s) | refinement (s) | starts (re-timed / collocation T) | meshes N: T (s) "
+        "| reasons |\n"
         + "|---" * 17 + "|\n"
     )
     body = ""
@@ -118,7 +131,7 @@ def table(lines: list[dict]) -> str:
             f"| {_f(r['retimed_T'])} | {_f(r['collocation_T'])} | {r['stage']} | {_f(r['T'], 4)} "
             f"| {_f(r['J'], 4)} | {ver} | {_f(r['search_s'], 1)} | {_f(r['retime_s'], 1)} "
             f"| {_f(r['collocation_s'], 1)} | {_f(r['refine_s'], 1)} "
-            f"| {len(r.get('starts') or []) or 1} "
+            f"| {_starts(r.get('starts') or [])} "
             f"| {', '.join(f'{n}: {t:.4f}' for n, t in r.get('mesh', [])) or '-'} "
             f"| {r['reason'] or '-'} |\n"
         )

@@ -204,10 +204,10 @@ def test_candidates_are_the_farthest_archive_members_within_the_cost_window():
 
 
 @pytest.mark.slow
-def test_another_start_is_refined_in_full_only_when_its_first_mesh_wins(ev, monkeypatch):
-    """A collocation that returns its warm start (first mesh T = the re-timed T): the second
-    start is screened on its first mesh alone (mesh_levels 0), then refined in full exactly
-    when its re-timed T is below the first start's (the oracle: each refined alone)."""
+def test_only_the_start_of_the_best_first_mesh_is_refined_in_full(ev, monkeypatch):
+    """A collocation that returns its warm start (first mesh T = the re-timed T): every start is
+    screened on its first mesh alone (mesh_levels 0), then the one of least re-timed T (the
+    oracle: each refined alone) is refined in full, once."""
     calls = []
 
     def echo(problem, warm, **kw):
@@ -222,5 +222,7 @@ def test_another_start_is_refined_in_full_only_when_its_first_mesh_wins(ev, monk
         calls.clear()
         R = pipeline.refine(ev, first, starts=[("other", second)], forward=False)
         wins = T[second is x1] < T[second is not x1]
-        assert calls == [None, 0] + ([None] if wins else [])
+        assert calls == [0, 0, None]
         assert ("not refined further" in R.starts[1]["reason"]) == (not wins)
+        assert ("not refined further" in R.starts[0]["reason"]) == (wins and not
+                                                                    R.starts[0]["accepted"])

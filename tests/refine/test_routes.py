@@ -122,3 +122,26 @@ def test_candidates_offer_the_other_route_first_then_a_wider_one_then_the_archiv
     assert LineString(wide).distance(Point(CENTRE)) > LineString(ref).distance(Point(CENTRE))
     assert [s.kind for s in starts.candidates(ev, x, archive, 1)] == ["route"]
     assert starts.candidates(None, x, archive, 2)[0].kind == "archive"
+
+
+@pytest.mark.slow
+def test_the_best_verified_start_is_kept_whatever_its_parametrisation(ev, other, monkeypatch):
+    """The search's best and the other route's candidate, the collocation off: the result is
+    the one of least verified J of the two refined alone (the oracle), in its own
+    parametrisation, and the records name each start's kind and route."""
+    from wmm_gym.refine import pipeline
+
+    monkeypatch.setattr(pipeline, "_collocation_stage", lambda *a, **kw: (
+        pipeline.StageReport("collocation", reason="off"), None))
+    ev2, x2 = routes.route_start(ev, other.milestones)
+    x0 = ev.initial_guess()
+    alone = [pipeline.refine_one(e, x, forward=False) for e, x in ((ev, x0), (ev2, x2))]
+    start = starts.Start(other.label, x2, ev2, "route", other.milestones)
+    R = pipeline.refine(ev, x0, starts=[start], forward=False)
+    best = int(np.argmin([a.J for a in alone]))
+    assert R.J == alone[best].J and np.array_equal(R.x, (x0, x2)[best])
+    assert [r["accepted"] for r in R.starts] == [best == 0, best == 1]
+    assert [r["kind"] for r in R.starts] == ["search", "route"]
+    assert np.allclose(R.starts[1]["milestones"], other.milestones)
+    assert R.starts[1]["T_retimed"] == pytest.approx(alone[1].stages["retimed"].T)
+    assert R.rpa_T == alone[0].rpa_T

@@ -452,10 +452,11 @@ def refine(
     starts : other candidates to refine the same way: (label, x) in ``evaluator``'s
         parametrisation, or :class:`~wmm_gym.refine.starts.Start` (label, x, its own evaluator,
         kind, route: other routes, arm branches, members of the search's archive,
-        :func:`~wmm_gym.refine.starts.candidates`); each is first collocated on its first mesh
-        alone and refined in full only when that mesh's T is below ``x``'s first mesh's (the
-        refined meshes cost most). The one of least verified J is returned, ``x`` first on
-        ties.
+        :func:`~wmm_gym.refine.starts.candidates`). With the collocation and several starts,
+        each (``x`` too) is first collocated on its first mesh alone, and the one of least
+        first-mesh T is refined in full (the basin shows on the first mesh; the refined meshes
+        cost most): one full refinement whatever the number of starts. The one of least
+        verified J is returned, ``x`` first on ties.
     report : called with one line per refinement step (start, stage, mesh size, T).
 
     The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
@@ -464,11 +465,14 @@ def refine(
     all_starts = [_start(("search best", x), evaluator)] + [_start(s, evaluator) for s in starts]
     deadline = None if budget.max_seconds is None else time.perf_counter() + budget.max_seconds
     t_start = time.perf_counter()
+    screen = collocation and len(all_starts) > 1
     results = []
+    runs = []
     for k, (label, xs, ev_k, _) in enumerate(all_starts):
         tag = f"start {k + 1}/{len(all_starts)} ({label})"
         if deadline is not None and time.perf_counter() >= deadline and results:
             results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
+            runs.append(None)
             continue
 
         def say(text, tag=tag):
@@ -477,22 +481,13 @@ def refine(
 
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
               "forward": forward, "report": say, "deadline": deadline}
-        if k == 0 or not collocation:
-            results.append((label, refine_one(ev_k, xs, budget=budget, **kw), ""))
-            continue
-        # another start is screened on its first mesh: refined further only when that beats
-        # the search best's first mesh (the basin shows there; the refined meshes cost most)
-        R = refine_one(ev_k, xs, budget=replace(budget, mesh_levels=0), **kw)
-        lead, mine = _first_mesh_T(results[0][1]), _first_mesh_T(R)
-        why = ""
-        if mine < lead or lead == float("inf"):
-            say(f"its first mesh (T = {mine:.4f} s) beats the search best's ({lead:.4f} s): "
-                "refined in full")
-            R = refine_one(ev_k, xs, budget=budget, **kw)
-        else:
-            why = (f"first mesh T {mine:.4f} s not below the search best's {lead:.4f} s: "
-                   "not refined further")
-        results.append((label, R, why))
+        runs.append((ev_k, xs, kw))
+        # with several starts each is screened on its first mesh (the basin shows there; the
+        # refined meshes cost most), and only the best of them is refined in full below
+        once = replace(budget, mesh_levels=0) if screen else budget
+        results.append((label, refine_one(ev_k, xs, budget=once, **kw), ""))
+    if screen:
+        results = _refine_best_screened(results, runs, budget)
     first = results[0][1]
     chosen = first
     for _, R, _ in results[1:]:
@@ -512,6 +507,22 @@ def refine(
         records.append(rec)
     return _replace(chosen, rpa=first.rpa, rpa_T=first.rpa_T, rpa_J=first.rpa_J,
                     starts=tuple(records))
+
+
+def _refine_best_screened(results, runs, budget: Budget) -> list:
+    """``results`` with the start of least first-mesh T (the first on ties; the search's best
+    when no first mesh converged) refined in full, the others' reasons saying why not."""
+    T = [_first_mesh_T(R) if R is not None else float("inf") for _, R, _ in results]
+    k = int(np.argmin(T)) if np.isfinite(min(T)) else 0
+    ev_k, xs, kw = runs[k]
+    kw["report"](f"its first mesh (T = {T[k]:.4f} s) is the best of the starts': refined in full")
+    out = list(results)
+    out[k] = (results[k][0], refine_one(ev_k, xs, budget=budget, **kw), "")
+    for i, (label, R, why) in enumerate(results):
+        if i != k and R is not None and not why:
+            out[i] = (label, R, f"first mesh T {T[i]:.4f} s not below {results[k][0]}'s "
+                                f"{T[k]:.4f} s: not refined further")
+    return out
 
 
 def _start(s, evaluator) -> tuple:

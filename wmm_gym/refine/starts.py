@@ -9,12 +9,14 @@ basin it is handed, so it is started from several distinct ones and keeps the be
    built as the corridor builds its initial guess;
 2. for an end-effector goal, the search's best goal arm configuration with an elbow flipped
    (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs;
-3. the corridor's route with a wider clearance (:func:`wmm_gym.refine.routes.wide_routes`);
-4. distinct members of the search's archive (the feasible incumbents it held on the way,
+3. the corridor's own initial guess (:func:`wmm_gym.rpa.corridor.initial_guess`: the same for
+   every seed of the search, so that a basin it reaches is reached from any seed);
+4. the corridor's route with a wider clearance (:func:`wmm_gym.refine.routes.wide_routes`);
+5. distinct members of the search's archive (the feasible incumbents it held on the way,
    ``optimisers.Result.archive``): those whose RPA cost is within :data:`WITHIN` of the best's,
    farthest first from the best and from each other (in x, the search's own coordinates).
 
-A start of kinds 1-3 has its own parametrisation (boxes about its route) and so its own
+A start of kinds 1, 2 and 4 has its own parametrisation (boxes about its route) and so its own
 evaluator (:func:`wmm_gym.refine.routes.with_parametrisation`): its x means something only there.
 """
 
@@ -34,8 +36,9 @@ DISTINCT = 0.05
 
 class Start(NamedTuple):
     """One start: ``label``; ``x`` the candidate; ``evaluator`` the evaluator whose
-    parametrisation ``x`` is in (None: the search's); ``kind`` "route", "branch", "wide" or
-    "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the search's)."""
+    parametrisation ``x`` is in (None: the search's); ``kind`` "route", "branch", "corridor",
+    "wide" or "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the
+    search's)."""
 
     label: str
     x: np.ndarray
@@ -45,7 +48,7 @@ class Start(NamedTuple):
 
 
 def archive_starts(x: np.ndarray, archive=(), n: int = STARTS - 1) -> list[Start]:
-    """Up to ``n`` distinct archive members (kind 4 of the module), in the order chosen.
+    """Up to ``n`` distinct archive members (kind 5 of the module), in the order chosen.
 
     ``archive``: (x, T, J) of feasible candidates (the search's incumbents, ``x`` among them:
     the best's J is the least of theirs)."""
@@ -121,6 +124,9 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         out += _route_starts(evaluator, routes.homotopy_routes(problem, goal_xy, ref, n))
         if len(out) < n:
             out += branch_starts(evaluator, x)
+        x0 = evaluator.initial_guess()
+        if len(out) < n and not np.array_equal(x0, x):
+            out.append(Start("the corridor's initial guess", x0, None, "corridor"))
         if len(out) < n:
             out += _route_starts(evaluator, routes.wide_routes(problem, goal_xy, ref))
     out = out[:n]
