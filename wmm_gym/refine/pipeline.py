@@ -368,10 +368,13 @@ def refine_one(
     forward: bool = True,
     report=None,
     deadline: float | None = None,
+    infeasible: bool = False,
 ) -> Refined:
     """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
     verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
-    cap's end, if any."""
+    cap's end, if any; ``infeasible``: refine an infeasible candidate too (its path re-timed:
+    a non-uniform timing may meet the bounds where no uniform scaling does; a start built from
+    a route rather than found by the search)."""
     say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -380,18 +383,19 @@ def refine_one(
     rpa_T, rpa_J = float(e.T[0]), float(e.J[0])
     stages = {"rpa": StageReport("rpa", rpa_T, rpa_J, bool(e.feasible[0]),
                                  "" if e.feasible[0] else "RPA candidate infeasible")}
-    if not e.feasible[0]:
+    if not e.feasible[0] and not infeasible:
         say("RPA candidate infeasible: nothing to refine")
         return Refined("rpa", rpa_T, rpa_J, "the RPA candidate is infeasible: nothing to refine",
                        rpa, rpa, rpa_T, rpa_J, x, stages)
-    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}")
+    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}" if e.feasible[0] else
+        "RPA candidate infeasible: its path re-timed")
     opts = {"forward": forward}
-    best = ("rpa", rpa_J, rpa, None)
+    best = ("rpa", rpa_J if e.feasible[0] else np.inf, rpa, None)
     reasons = []
     t0 = time.perf_counter()
     rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts, say=say)
     rep = _timed(rep, t0)
-    if rep.ok and not rep.J < rpa_J:
+    if rep.ok and not rep.J < best[1]:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
     stages["retimed"] = rep
     say(f"re-timed T = {rep.T:.4f} s" + (" (verified)" if rep.ok else f": {rep.reason}"))
@@ -399,7 +403,7 @@ def refine_one(
         best = ("retimed", rep.J, dense, r)
     else:
         reasons.append(rep.reason)
-    if collocation:
+    if collocation and not (best[0] == "rpa" and not e.feasible[0]):  # no motion to warm-start
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
         left = None if deadline is None else deadline - t0
@@ -480,7 +484,7 @@ def refine(
                 report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
 
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
-              "forward": forward, "report": say, "deadline": deadline}
+              "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0}
         runs.append((ev_k, xs, kw))
         # with several starts each is screened on its first mesh (the basin shows there; the
         # refined meshes cost most), and only the best of them is refined in full below
