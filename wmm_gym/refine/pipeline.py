@@ -514,10 +514,13 @@ def refine(
 
 
 def _refine_best_screened(results, runs, budget: Budget) -> list:
-    """``results`` with the start of least first-mesh T (the first on ties; the search's best
-    when no first mesh converged) refined in full, the others' reasons saying why not."""
+    """``results`` with the start of least first-mesh T (the first on ties) refined in full,
+    the others' reasons saying why not; unchanged when no first mesh converged (a full
+    refinement starts with the same first mesh)."""
     T = [_first_mesh_T(R) if R is not None else float("inf") for _, R, _ in results]
-    k = int(np.argmin(T)) if np.isfinite(min(T)) else 0
+    if not np.isfinite(min(T)):
+        return results
+    k = int(np.argmin(T))
     ev_k, xs, kw = runs[k]
     kw["report"](f"its first mesh (T = {T[k]:.4f} s) is the best of the starts': refined in full")
     out = list(results)
