@@ -463,8 +463,12 @@ def refine(
         verified J is returned, ``x`` first on ties.
     report : called with one line per refinement step (start, stage, mesh size, T).
 
-    The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
-    ``x`` the accepted start's, its ``starts`` one record per start (:meth:`Refined.summary`).
+    Returns
+    -------
+    Refined
+        Its ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its ``x`` the
+        accepted start's (in that start's parametrisation: its record gives the route), its
+        ``starts`` one record per start (:meth:`Refined.summary`).
     """
     all_starts = [_start(("search best", x), evaluator)] + [_start(s, evaluator) for s in starts]
     deadline = None if budget.max_seconds is None else time.perf_counter() + budget.max_seconds
