@@ -26,8 +26,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-#: candidates refined by default, the search's best included
-STARTS = 4
+#: candidates refined by default, the search's best included: each is screened on its first
+#: mesh and one refined in full, so every further start costs about a first mesh
+STARTS = 3
 #: an archive member is a candidate when its RPA J is within this (relative) of the best's
 WITHIN = 0.05
 #: and at least this far (RMS over the coordinates of x, in [-1, 1]) from every start chosen
