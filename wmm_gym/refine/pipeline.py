@@ -368,10 +368,13 @@ def refine_one(
     forward: bool = True,
     report=None,
     deadline: float | None = None,
+    infeasible: bool = False,
 ) -> Refined:
     """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
     verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
-    cap's end, if any."""
+    cap's end, if any; ``infeasible``: refine an infeasible candidate too (its path re-timed:
+    a non-uniform timing may meet the bounds where no uniform scaling does; a start built from
+    a route rather than found by the search)."""
     say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -380,18 +383,19 @@ def refine_one(
     rpa_T, rpa_J = float(e.T[0]), float(e.J[0])
     stages = {"rpa": StageReport("rpa", rpa_T, rpa_J, bool(e.feasible[0]),
                                  "" if e.feasible[0] else "RPA candidate infeasible")}
-    if not e.feasible[0]:
+    if not e.feasible[0] and not infeasible:
         say("RPA candidate infeasible: nothing to refine")
         return Refined("rpa", rpa_T, rpa_J, "the RPA candidate is infeasible: nothing to refine",
                        rpa, rpa, rpa_T, rpa_J, x, stages)
-    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}")
+    say(f"RPA T = {rpa_T:.4f} s, J = {rpa_J:.4f}" if e.feasible[0] else
+        "RPA candidate infeasible: its path re-timed")
     opts = {"forward": forward}
-    best = ("rpa", rpa_J, rpa, None)
+    best = ("rpa", rpa_J if e.feasible[0] else np.inf, rpa, None)
     reasons = []
     t0 = time.perf_counter()
     rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts, say=say)
     rep = _timed(rep, t0)
-    if rep.ok and not rep.J < rpa_J:
+    if rep.ok and not rep.J < best[1]:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
     stages["retimed"] = rep
     say(f"re-timed T = {rep.T:.4f} s" + (" (verified)" if rep.ok else f": {rep.reason}"))
@@ -399,7 +403,7 @@ def refine_one(
         best = ("retimed", rep.J, dense, r)
     else:
         reasons.append(rep.reason)
-    if collocation:
+    if collocation and not (best[0] == "rpa" and not e.feasible[0]):  # no motion to warm-start
         t0 = time.perf_counter()
         warm = best[2] if best[0] == "retimed" else rpa
         left = None if deadline is None else deadline - t0
@@ -449,25 +453,34 @@ def refine(
         collocation's budget in full.
     samples : samples of the returned motions (uniform in t, at least 1,000 for output).
     forward : run the forward simulation in the verification.
-    starts : (label, x) of other candidates to refine the same way (members of the search's
-        archive, :mod:`wmm_gym.refine.starts`); each is first collocated on its first mesh
-        alone and refined in full only when that mesh's T is below ``x``'s first mesh's (the
-        refined meshes cost most). The one of least verified J is returned, ``x`` first on
-        ties.
+    starts : other candidates to refine the same way: (label, x) in ``evaluator``'s
+        parametrisation, or :class:`~wmm_gym.refine.starts.Start` (label, x, its own evaluator,
+        kind, route: other routes, arm branches, members of the search's archive,
+        :func:`~wmm_gym.refine.starts.candidates`). With the collocation and several starts,
+        each (``x`` too) is first collocated on its first mesh alone, and the one of least
+        first-mesh T is refined in full (the basin shows on the first mesh; the refined meshes
+        cost most): one full refinement whatever the number of starts. The one of least
+        verified J is returned, ``x`` first on ties.
     report : called with one line per refinement step (start, stage, mesh size, T).
 
-    The result's ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its
-    ``x`` the accepted start's, its ``starts`` one record per start (:meth:`Refined.summary`).
+    Returns
+    -------
+    Refined
+        Its ``rpa``, ``rpa_T``, ``rpa_J`` are ``x``'s (the search's answer), its ``x`` the
+        accepted start's (in that start's parametrisation: its record gives the route), its
+        ``starts`` one record per start (:meth:`Refined.summary`).
     """
-    all_starts = [("search best", np.asarray(x, dtype=float))] + [
-        (str(label), np.asarray(xs, dtype=float)) for label, xs in starts]
+    all_starts = [_start(("search best", x), evaluator)] + [_start(s, evaluator) for s in starts]
     deadline = None if budget.max_seconds is None else time.perf_counter() + budget.max_seconds
     t_start = time.perf_counter()
+    screen = collocation and len(all_starts) > 1
     results = []
-    for k, (label, xs) in enumerate(all_starts):
+    runs = []
+    for k, (label, xs, ev_k, _) in enumerate(all_starts):
         tag = f"start {k + 1}/{len(all_starts)} ({label})"
         if deadline is not None and time.perf_counter() >= deadline and results:
             results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
+            runs.append(None)
             continue
 
         def say(text, tag=tag):
@@ -475,31 +488,22 @@ def refine(
                 report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
 
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
-              "forward": forward, "report": say, "deadline": deadline}
-        if k == 0 or not collocation:
-            results.append((label, refine_one(evaluator, xs, budget=budget, **kw), ""))
-            continue
-        # another start is screened on its first mesh: refined further only when that beats
-        # the search best's first mesh (the basin shows there; the refined meshes cost most)
-        R = refine_one(evaluator, xs, budget=replace(budget, mesh_levels=0), **kw)
-        lead, mine = _first_mesh_T(results[0][1]), _first_mesh_T(R)
-        why = ""
-        if mine < lead or lead == float("inf"):
-            say(f"its first mesh (T = {mine:.4f} s) beats the search best's ({lead:.4f} s): "
-                "refined in full")
-            R = refine_one(evaluator, xs, budget=budget, **kw)
-        else:
-            why = (f"first mesh T {mine:.4f} s not below the search best's {lead:.4f} s: "
-                   "not refined further")
-        results.append((label, R, why))
+              "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0}
+        runs.append((ev_k, xs, kw))
+        # with several starts each is screened on its first mesh (the basin shows there; the
+        # refined meshes cost most), and only the best of them is refined in full below
+        once = replace(budget, mesh_levels=0) if screen else budget
+        results.append((label, refine_one(ev_k, xs, budget=once, **kw), ""))
+    if screen:
+        results = _refine_best_screened(results, runs, budget)
     first = results[0][1]
     chosen = first
     for _, R, _ in results[1:]:
         if R is not None and R.stage != "rpa" and R.J < chosen.J:
             chosen = R
     records = []
-    for label, R, why in results:
-        rec = {"start": label, "accepted": R is chosen}
+    for (label, R, why), (*_, about) in zip(results, all_starts, strict=True):
+        rec = {"start": label, **about, "accepted": R is chosen}
         if R is not None:
             rec.update({f"T_{k}": _finite(st.T) for k, st in R.stages.items()})
             rec.update({"stage": R.stage, "T": _finite(R.T), "J": _finite(R.J)})
@@ -511,6 +515,37 @@ def refine(
         records.append(rec)
     return _replace(chosen, rpa=first.rpa, rpa_T=first.rpa_T, rpa_J=first.rpa_J,
                     starts=tuple(records))
+
+
+def _refine_best_screened(results, runs, budget: Budget) -> list:
+    """``results`` with the start of least first-mesh T (the first on ties) refined in full,
+    the others' reasons saying why not; unchanged when no first mesh converged (a full
+    refinement starts with the same first mesh)."""
+    T = [_first_mesh_T(R) if R is not None else float("inf") for _, R, _ in results]
+    if not np.isfinite(min(T)):
+        return results
+    k = int(np.argmin(T))
+    ev_k, xs, kw = runs[k]
+    kw["report"](f"its first mesh (T = {T[k]:.4f} s) is the best of the starts': refined in full")
+    out = list(results)
+    out[k] = (results[k][0], refine_one(ev_k, xs, budget=budget, **kw), "")
+    for i, (label, R, why) in enumerate(results):
+        if i != k and R is not None and not why:
+            out[i] = (label, R, f"first mesh T {T[i]:.4f} s not below {results[k][0]}'s "
+                                f"{T[k]:.4f} s: not refined further")
+    return out
+
+
+def _start(s, evaluator) -> tuple:
+    """(label, x, evaluator, record fields) of a start given as (label, x) or as a
+    :class:`~wmm_gym.refine.starts.Start` (its own evaluator, kind and route)."""
+    label, xs, *rest = s
+    own = rest[0] if rest and rest[0] is not None else evaluator
+    kind = rest[1] if len(rest) > 1 else ("search" if label == "search best" else "archive")
+    about: dict = {"kind": kind}
+    if len(rest) > 2 and rest[2] is not None:  # the route its x's corridor follows
+        about["milestones"] = np.asarray(rest[2], dtype=float).tolist()
+    return str(label), np.asarray(xs, dtype=float), own, about
 
 
 def _first_mesh_T(R: Refined) -> float:
