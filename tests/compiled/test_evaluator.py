@@ -17,13 +17,13 @@ from wmm_gym.tasks import available_problems
 RTOL = 1e-12
 
 
-def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+def _close(a: np.ndarray, b: np.ndarray, what: str, atol: float = 0.0) -> None:
     a, b = np.asarray(a, float), np.asarray(b, float)
     assert a.shape == b.shape, what
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=what)
     np.testing.assert_array_equal(np.isinf(a), np.isinf(b), err_msg=what)
     ok = np.isfinite(a)
-    np.testing.assert_allclose(b[ok], a[ok], rtol=RTOL, atol=0.0, err_msg=what)
+    np.testing.assert_allclose(b[ok], a[ok], rtol=RTOL, atol=atol, err_msg=what)
     np.testing.assert_array_equal(b[np.isinf(a)], a[np.isinf(a)], err_msg=what)
 
 
@@ -33,8 +33,9 @@ def assert_same(ref: Evaluation, out: Evaluation) -> None:
         _close(getattr(ref, name), getattr(out, name), name)
     assert list(out.margins) == list(ref.margins)
     for name in ref.margins:
-        _close(ref.margins[name], out.margins[name], f"margin {name}")
-        _close(ref.violations[name], out.violations[name], f"violation {name}")
+        # a margin near zero (a near contact) compares to its quantity's scale (m, N m: 1)
+        _close(ref.margins[name], out.margins[name], f"margin {name}", atol=RTOL)
+        _close(ref.violations[name], out.violations[name], f"violation {name}", atol=RTOL)
 
 
 def candidates(ev: Evaluator, n: int, seed: int) -> np.ndarray:
@@ -54,7 +55,9 @@ def test_compiled_backend_evaluates_and_certifies_as_the_reference(pid):
     assert_same(e_ref, e_out)
     c_ref, c_out = ref.certify(X, e_ref), out.certify(X, e_out)
     assert_same(c_ref, c_out)
-    np.testing.assert_array_equal(c_out.T, c_ref.T)  # certified T: identical
+    # certified T: the same to rounding (a numpy built with other vector sin/cos may differ
+    # from numba's libm in the last bit)
+    np.testing.assert_allclose(c_out.T, c_ref.T, rtol=1e-12, atol=0)
     assert_same(ref.certify(X[:1]), out.certify(X[0]))  # B = 1, one (d,) row
 
 
@@ -81,9 +84,8 @@ def test_unknown_backend_is_refused(monkeypatch):
 
 def test_default_backend_follows_the_environment(monkeypatch):
     monkeypatch.delenv(BACKEND_VARIABLE, raising=False)
-    assert Evaluator("p1").backend == "compiled"
-    monkeypatch.setenv(BACKEND_VARIABLE, "numpy")
     ev = Evaluator("p1")
     assert ev.backend == "numpy" and ev.coefficients is dynamics.coefficients
     assert ev.certifier.dynamics is dynamics.coefficients
-    assert Evaluator("p1", backend="compiled").certifier.dynamics is compiled.coefficients
+    monkeypatch.setenv(BACKEND_VARIABLE, "compiled")
+    assert Evaluator("p1").certifier.dynamics is compiled.coefficients

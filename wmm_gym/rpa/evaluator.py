@@ -52,18 +52,21 @@ CONSTRAINTS = constraints.NAMES
 BACKENDS = ("numpy", "compiled")
 
 #: The environment variable naming the backend of evaluators built without one (every
-#: evaluator of a process: the CLI's, the environments', the optimisers'); unset: "compiled".
+#: evaluator of a process: the CLI's, the environments', the optimisers'); unset: "numpy".
 BACKEND_VARIABLE = "WMM_GYM_BACKEND"
 
 
 def default_backend() -> str:
     """The backend of an evaluator built without one: :data:`BACKEND_VARIABLE`'s value, else
-    ``"compiled"`` (the same numbers as the reference, faster)."""
-    backend = os.environ.get(BACKEND_VARIABLE, "") or "compiled"
+    ``"numpy"``. The compiled kernels give the same numbers, but their first use on a machine
+    compiles them (minutes of CPU, then cached), and they pay off on long searches: a user asks
+    for them (``WMM_GYM_BACKEND=compiled``, or ``python -m wmm_gym.compiled`` to compile
+    ahead)."""
+    backend = os.environ.get(BACKEND_VARIABLE, "") or "numpy"
     if backend not in BACKENDS:
         raise ValueError(
             f"environment variable {BACKEND_VARIABLE}={backend!r}; expected one of "
-            f"{', '.join(BACKENDS)} (or unset: compiled)"
+            f"{', '.join(BACKENDS)} (or unset: numpy)"
         )
     return backend
 
