@@ -1,6 +1,7 @@
 """``Evaluator(p, backend="compiled")`` against ``backend="numpy"`` (the reference) on every
 shipped problem: the same margins, T, J and cost to 1e-12 relative, the same feasibility and
-certified T, whatever stages are compiled."""
+certified T, whatever stages are compiled (an infeasible row's margins, taken at its
+least-violating T, to 1e-6)."""
 
 from __future__ import annotations
 
@@ -17,25 +18,38 @@ from wmm_gym.tasks import available_problems
 RTOL = 1e-12
 
 
-def _close(a: np.ndarray, b: np.ndarray, what: str, atol: float = 0.0) -> None:
+def _close(a: np.ndarray, b: np.ndarray, what: str, atol: float = 0.0,
+           rtol: float = RTOL) -> None:
     a, b = np.asarray(a, float), np.asarray(b, float)
     assert a.shape == b.shape, what
     np.testing.assert_array_equal(np.isnan(a), np.isnan(b), err_msg=what)
     np.testing.assert_array_equal(np.isinf(a), np.isinf(b), err_msg=what)
     ok = np.isfinite(a)
-    np.testing.assert_allclose(b[ok], a[ok], rtol=RTOL, atol=atol, err_msg=what)
+    np.testing.assert_allclose(b[ok], a[ok], rtol=rtol, atol=atol, err_msg=what)
     np.testing.assert_array_equal(b[np.isinf(a)], a[np.isinf(a)], err_msg=what)
+
+
+#: An infeasible row's margins are taken at its least-violating T, which a grid-and-zoom search
+#: finds: a rounding-level difference of its inputs moves it by far more than the rounding.
+INFEASIBLE_RTOL = 1e-6
 
 
 def assert_same(ref: Evaluation, out: Evaluation) -> None:
     np.testing.assert_array_equal(out.feasible, ref.feasible)
+    f, i = ref.feasible, ~ref.feasible
     for name in ("cost", "T", "J", "T_eval"):
-        _close(getattr(ref, name), getattr(out, name), name)
+        _close(getattr(ref, name)[f], getattr(out, name)[f], name)
+    _close(ref.cost[i], out.cost[i], "graded cost", atol=RTOL)
+    _close(ref.T_eval[i], out.T_eval[i], "T_eval of infeasible rows", rtol=INFEASIBLE_RTOL)
     assert list(out.margins) == list(ref.margins)
     for name in ref.margins:
         # a margin near zero (a near contact) compares to its quantity's scale (m, N m: 1)
-        _close(ref.margins[name], out.margins[name], f"margin {name}", atol=RTOL)
-        _close(ref.violations[name], out.violations[name], f"violation {name}", atol=RTOL)
+        _close(ref.margins[name][f], out.margins[name][f], f"margin {name}", atol=RTOL)
+        _close(ref.violations[name][f], out.violations[name][f], f"violation {name}",
+               atol=RTOL)
+        for table, what in ((ref.margins, out.margins), (ref.violations, out.violations)):
+            np.testing.assert_allclose(what[name][i], table[name][i], rtol=INFEASIBLE_RTOL,
+                                       atol=INFEASIBLE_RTOL, err_msg=f"{name} of infeasible rows")
 
 
 def candidates(ev: Evaluator, n: int, seed: int) -> np.ndarray:
