@@ -12,17 +12,23 @@ states at the points (:func:`_states_of_motion`).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from wmm_gym.model import dynamics
+from wmm_gym.model.robot import RobotModel
 from wmm_gym.refine.types import Motion
 
-if TYPE_CHECKING:
-    from wmm_gym.refine.transcription import _Model
-
 __all__: list[str] = []  # internal to the collocation
+
+
+class _Chain(Protocol):
+    """What the dense motion needs of the transcription's model (its robot and coordinates),
+    named here so that this module, which the transcription imports, imports none of it."""
+
+    nq: int
+    robot: RobotModel
 
 
 _INNER = (0.25, 0.5, 0.75)  # path points inside each interval, besides its ends
@@ -108,7 +114,7 @@ def _states_of_motion(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 
-def _dense_motion(model: _Model, T: float, Z: np.ndarray, A: np.ndarray, per: int,
+def _dense_motion(model: _Chain, T: float, Z: np.ndarray, A: np.ndarray, per: int,
                   mesh: np.ndarray | None = None, Am: np.ndarray | None = None) -> Motion:
     """The collocated motion on ``per`` uniform samples per interval of the mesh (node
     fractions ``mesh``, None: uniform): controls quadratic through the nodes' ``A`` and the
