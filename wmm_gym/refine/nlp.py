@@ -7,11 +7,23 @@ checks at every IPOPT iteration, so the solve returns within one iteration (stat
 (:class:`~wmm_gym.refine.collocation.CollocationInterrupted`). :func:`sigint_interrupts`
 makes the first Ctrl-C call :func:`interrupt` (a second one raises ``KeyboardInterrupt`` at
 once, as Python's default handler would).
+
+Derivatives built once. Building IPOPT's derivative functions (the Jacobian of the constraints,
+the Hessian of the Lagrangian, their sparsity and colouring) costs most of a solver's set-up,
+seconds to a minute on a long chain's NLP expanded to SX. The NLPs the collocation solves
+again and again with other options (the first mesh from its two starts, with another initial
+barrier parameter and iteration cap; the same mesh of another start of the refinement) have
+the same expression graph: :func:`solver` keeps the derivative functions of the last few
+graphs, keyed by a hash of the graph's serialization (and whether it is expanded), and hands
+them to the next solver of the same graph. They are the functions CasADi would build again,
+so the solve is the same to the bit.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import hashlib
 import signal
 import threading
 
@@ -97,10 +109,38 @@ def _stop_callback() -> _StopCallback:
     return _STOP
 
 
+#: nlpsol's options of the derivative functions it would build, and their names in a solver
+_DERIVATIVES = (("grad_f", "nlp_grad_f"), ("jac_g", "nlp_jac_g"), ("hess_lag", "nlp_hess_l"))
+#: graphs whose derivative functions are kept (a long chain's take hundreds of megabytes)
+_KEEP = 2
+_BUILT: collections.OrderedDict[tuple, dict] = collections.OrderedDict()
+
+
+def _graph_key(nlp: dict, expand: bool) -> tuple:
+    """The NLP's expression graph (x -> f, g) as a hash of its serialization, and ``expand``."""
+    graph = ca.Function("nlp", [nlp["x"]], [nlp["f"], nlp["g"]])
+    return hashlib.sha256(graph.serialize().encode()).hexdigest(), bool(expand)
+
+
+def clear_derivatives() -> None:
+    """Forget the derivative functions kept (:func:`solver`)."""
+    _BUILT.clear()
+
+
 def solver(nlp: dict, opts: dict, *, stop: bool = True):
     """IPOPT (through CasADi's nlpsol) of the NLP ``nlp`` with the options ``opts``; with
-    ``stop``, an iteration callback that ends the solve after :func:`interrupt`."""
+    ``stop``, an iteration callback that ends the solve after :func:`interrupt`. The
+    derivative functions of an NLP of the same graph solved before are reused (module doc)."""
     opts = dict(opts)
     if stop:
         opts["iteration_callback"] = _stop_callback()
-    return ca.nlpsol("collocation", "ipopt", nlp, opts)
+    key = _graph_key(nlp, opts.get("expand", False))
+    built = _BUILT.get(key)
+    if built is not None:
+        _BUILT.move_to_end(key)
+        return ca.nlpsol("collocation", "ipopt", nlp, {**opts, **built})
+    sol = ca.nlpsol("collocation", "ipopt", nlp, opts)
+    _BUILT[key] = {opt: sol.get_function(name) for opt, name in _DERIVATIVES}
+    while len(_BUILT) > _KEEP:
+        _BUILT.popitem(last=False)
+    return sol
