@@ -12,11 +12,12 @@ import numpy as np
 import pytest
 
 import wmm_gym
+from tests.compiled.shipped import shipped_problems
 from tests.compiled.test_profiles import candidates
 from wmm_gym.compiled import checks
 from wmm_gym.rpa import certify, constraints
 
-PROBLEMS = wmm_gym.available_problems()
+PROBLEMS = shipped_problems()
 
 
 def stages(ev: wmm_gym.Evaluator, X: np.ndarray) -> constraints.Stages:

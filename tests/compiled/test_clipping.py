@@ -14,13 +14,14 @@ import numpy as np
 import pytest
 
 import wmm_gym
+from tests.compiled.shipped import shipped_problems
 from tests.compiled.test_profiles import candidates
 from tests.rpa.test_clipping import FEASIBLE, INFEASIBLE, XI, case, cost_for, scan_windows
 from wmm_gym.compiled.clipping import Clipper as CompiledClipper
 from wmm_gym.rpa import certify, constraints
 from wmm_gym.rpa.clipping import KINDS, Clipper
 
-PROBLEMS = wmm_gym.available_problems()
+PROBLEMS = shipped_problems()
 RESULT_FIELDS = ("T", "J", "violation", "T_eval", "windows")
 REPORT_FIELDS = ("windows", "violation", "margin")
 

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from tests.compiled.shipped import shipped_problems
 from tests.geometry.test_collision import (
     body_shapes,
     oracle_clearance,
@@ -22,7 +23,7 @@ from wmm_gym.compiled.collision import CollisionModel as Compiled
 from wmm_gym.geometry.collision import CollisionModel as Reference
 from wmm_gym.geometry.collision import CollisionReport, group_margins
 from wmm_gym.rpa.evaluator import Evaluator
-from wmm_gym.tasks import Obstacle, available_problems, load_problem
+from wmm_gym.tasks import Obstacle, load_problem
 
 FIELDS = [f.name for f in dataclasses.fields(CollisionReport)]
 
@@ -57,7 +58,7 @@ def paths_of(problem, rng, B: int, S: int) -> np.ndarray:
     return ends[:, :1] + (ends[:, 1:] - ends[:, :1]) * t
 
 
-@pytest.mark.parametrize("pid", available_problems())
+@pytest.mark.parametrize("pid", shipped_problems())
 def test_compiled_margins_equal_the_reference_on_every_shipped_problem(pid):
     problem = load_problem(pid)
     ref, comp = Reference(problem), Compiled(problem)

@@ -8,12 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.compiled.shipped import shipped_problems
 from wmm_gym.compiled import dynamics as compiled
 from wmm_gym.envs.task import TaskPool
 from wmm_gym.model import dynamics
 from wmm_gym.rpa.evaluator import BACKEND_VARIABLE, Evaluation, Evaluator
 from wmm_gym.rpa.multitask import MultiTaskEvaluator
-from wmm_gym.tasks import available_problems
 
 RTOL = 1e-12
 
@@ -61,7 +61,7 @@ def candidates(ev: Evaluator, n: int, seed: int) -> np.ndarray:
     return np.vstack([x0, near, rng.uniform(-1.0, 1.0, (2, ev.dim))])
 
 
-@pytest.mark.parametrize("pid", available_problems())
+@pytest.mark.parametrize("pid", shipped_problems())
 def test_compiled_backend_evaluates_and_certifies_as_the_reference(pid):
     ref, out = Evaluator(pid, backend="numpy"), Evaluator(pid, backend="compiled")
     X = candidates(ref, 6, seed=sum(map(ord, pid)))

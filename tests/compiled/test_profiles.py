@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 import wmm_gym
+from tests.compiled.shipped import shipped_problems
 from wmm_gym.compiled.profiles import CompiledProfiles, motion_pieces
 from wmm_gym.rpa.profiles import MotionBasis
 
-PROBLEMS = wmm_gym.available_problems()
+PROBLEMS = shipped_problems()
 CP_FIELDS = ("motion", "platform", "arm", "goal_q", "ee_goal", "residual")
 PROFILE_FIELDS = ("xi", "lam", "lam_xi", "lam_xixi", "q", "q_xi", "q_xixi", "curvature")
 

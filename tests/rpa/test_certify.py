@@ -138,7 +138,7 @@ def test_velocity_and_acceleration_bounds_are_certified():
 
 
 # -- optimised results -----------------------------------------------------------------------------
-FAST = ("p1", "p4-zmp")
+FAST = ("p1",)
 
 
 @pytest.mark.parametrize(

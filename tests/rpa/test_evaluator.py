@@ -126,9 +126,9 @@ WEIGHTED = ["p3", "p3-interior"]
 MIN_TIME = [p for p in FEASIBLE if p not in WEIGHTED]
 
 
-QUICK = {"p1", "p2", "p3", "p3-et", "p4-zmp", "p5b"}
+QUICK = {"p1", "p2", "p3", "p3-et", "p4-zmp"}
 """Problems whose first candidate the default run checks: one of each kind (minimum time, weighted
-cost, effort bound, stability, end-effector goal); the others run with ``-m slow``."""
+cost, effort bound, stability); the others, end-effector goals included, run with ``-m slow``."""
 
 
 def cases(pids):
