@@ -47,6 +47,7 @@ import numpy as np
 from wmm_gym.model import dynamics
 from wmm_gym.rpa import clipping
 from wmm_gym.rpa.constraints import stability_terms
+from wmm_gym.rpa.evaluation import Evaluation
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles
 from wmm_gym.tasks.problem import Problem
 
@@ -54,7 +55,6 @@ if TYPE_CHECKING:  # the evaluator imports this module
     from _typeshed import DataclassInstance
 
     from wmm_gym.model.robot import RobotModel
-    from wmm_gym.rpa.evaluator import Evaluation
 
 _Batch = TypeVar("_Batch", bound="DataclassInstance")
 
