@@ -149,22 +149,19 @@ class Evaluator:
         )
         # the bounds are also checked where lambda crosses the paths' knots (torque kinks)
         self._n_knots = self.parametrisation.knot_count  # and the motion knots (time-law kinks)
-        self._clipper = clipping.Clipper(
-            self.parametrisation.xi, self.problem.limits, self.problem.cost, checks=self._n_knots
-        )
-        # normaliser of the stability excess, so that it reads as -Phi
-        self._H_scale = constraints.stability_scale(self.robot)
+        Clipper = clipping.Clipper
         if self.backend == "compiled":  # numba kernels: profiles, clipping, checks
             from wmm_gym.compiled import checks
-            from wmm_gym.compiled.clipping import Clipper as CompiledClipper
+            from wmm_gym.compiled.clipping import Clipper
             from wmm_gym.compiled.profiles import CompiledProfiles
 
             self._compiled_checks = checks.measure
             self._compiled_profiles = CompiledProfiles(self.parametrisation)
-            self._clipper = CompiledClipper(
-                self.parametrisation.xi, self.problem.limits, self.problem.cost,
-                checks=self._n_knots,
-            )
+        self._clipper = Clipper(
+            self.parametrisation.xi, self.problem.limits, self.problem.cost, checks=self._n_knots
+        )
+        # normaliser of the stability excess, so that it reads as -Phi
+        self._H_scale = constraints.stability_scale(self.robot)
 
     # -- public API ------------------------------------------------------------------------
     @property
