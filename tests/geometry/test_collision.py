@@ -143,6 +143,7 @@ def support_signed_distance(a_pts, a_r, b_pts, b_r, n_dirs=20000):
     return -np.min(h_a + h_b)
 
 
+@pytest.mark.slow
 def test_penetration_depth_matches_support_function_scan():
     """Negative margins are minus the penetration depth (minimal translation distance)."""
     rng = np.random.default_rng(5)

@@ -440,6 +440,7 @@ def test_J_is_least_over_admissible_scan(pid, i):
     assert J == pytest.approx(J_scan.min(), rel=1e-7)
 
 
+@pytest.mark.slow
 def test_variants_make_their_bounds_active():
     """The scan tests see each kind of bound active at T* on some candidate: rates and
     accelerations (p2-va), E/T (p3-et-tight), torques (p2), stability (p4-zmp-strong, p5b)."""
