@@ -20,6 +20,7 @@ PROBLEMS = ("p2", "p5a", "p4-zmp", "mm7-shelf")
 
 def warm(problems: tuple[str, ...] = PROBLEMS, out=sys.stderr) -> None:
     """Evaluate and certify candidates of each problem with the compiled backend."""
+    from wmm_gym.compiled import dynamics
     from wmm_gym.rpa.evaluator import Evaluator
 
     for pid in problems:
@@ -31,6 +32,13 @@ def warm(problems: tuple[str, ...] = PROBLEMS, out=sys.stderr) -> None:
         ev.certify(X[0])
         print(f"compiled kernels ready for {pid} ({time.perf_counter() - t0:.0f} s)", file=out,
               flush=True)
+    # The interpreter too: the robots without a generated compilation on disk run on it.
+    t0 = time.perf_counter()
+    robot = Evaluator(problems[0]).problem.robot
+    q = np.zeros((1, 2, robot.nq))
+    dynamics.coefficients(robot, q, q, q, interpreted=True)
+    print(f"compiled dynamics interpreter ready ({time.perf_counter() - t0:.0f} s)", file=out,
+          flush=True)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
 
 from wmm_gym.compiled.clipping import _nmax
 from wmm_gym.rpa.constraints import Stages
@@ -23,7 +23,14 @@ __all__ = ["COMPILED", "measure"]
 COMPILED = ("joint", "curvature", "reach", "rest")
 
 
-@njit(cache=True, error_model="numpy")
+# One explicit signature, any-layout arrays: the profiles' arrays arrive C-, F- or
+# non-contiguous by backend and path, and each layout would otherwise be compiled anew.
+_A3, _A2, _A1 = types.float64[:, :, :], types.float64[:, :], types.float64[:]
+_SIGNATURE = types.void(_A3, _A2, _A2, _A3, types.int64, _A1, _A1, _A1, types.float64, _A1, _A1,
+                        _A1, _A2)  # fmt: skip
+
+
+@njit(_SIGNATURE, cache=True, error_model="numpy")
 def _check_rows(q, curvature, residual, Q_tau, S, qa_min, qa_max, span, kmax, tau_min, tau_max,
                 tau_ref, out):  # fmt: skip
     """out (B, 4): the margins of joint, curvature, reach and rest of every row."""

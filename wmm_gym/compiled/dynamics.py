@@ -206,10 +206,13 @@ def _as_profile(robot: RobotModel, q, q_xi, q_xixi) -> list[np.ndarray]:
     return [np.ascontiguousarray(a) for a in arrays]
 
 
-def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> _ref.DynamicsCoefficients:
+def coefficients(
+    robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
+) -> _ref.DynamicsCoefficients:
     """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
     :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
-    compiled kernel."""
+    compiled kernel; ``interpreted`` runs the interpreter even where generated code is compiled
+    (the warm-up compiles both)."""
     q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
     rob = _compiled(robot)
     code = rob.code
@@ -217,7 +220,7 @@ def coefficients(robot: RobotModel, q, q_xi, q_xixi) -> _ref.DynamicsCoefficient
     N = B * S
     res = np.empty((code.outputs.size, N))
     flat = [a.reshape(N, n) for a in (q, q_xi, q_xixi)]
-    run = rob.kernel(N)
+    run = None if interpreted else rob.kernel(N)
     if run is not None:
         finite = run(*flat, res)
     else:
