@@ -102,7 +102,8 @@ def test_evaluator_holds_the_model_of_its_problem(evaluator):
     assert not collision_margins(ev.problem, q).collides[0]
 
 
-_ALLOWED = {"__future__", "math", "functools", "dataclasses", "typing", "collections.abc", "numpy"}
+_ALLOWED = {"__future__", "math", "functools", "dataclasses", "typing", "collections.abc", "numpy",
+            "shapely"}  # third-party libraries the project depends on
 
 
 def _runtime_imports(path: Path) -> set[str]:

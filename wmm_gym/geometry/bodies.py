@@ -143,12 +143,12 @@ class Capsule:
             )
         else:
             g = axis_gap(np.stack([ax, bx]), np.stack([ay, by]), ob)
-        return np.maximum(g, segment_axis_gap(ob.vx, ob.vy, ax, ay, bx, by), out=g)
+        return np.maximum(g, segment_axis_gap(*ob.vertex_columns, ax, ay, bx, by), out=g)
 
     def dist(self, idx, ob: ConvexPolygon) -> np.ndarray:
         ax, ay, bx, by = self._seg(idx)
         d2 = outside_d2(np.stack([ax, bx]), np.stack([ay, by]), ob)
-        d2v = vertices_to_segment_d2(ob.vx, ob.vy, ax, ay, bx, by)
+        d2v = vertices_to_segment_d2(*ob.vertex_columns, ax, ay, bx, by)
         return np.sqrt(np.minimum(d2, d2v, out=d2))
 
     def circle(self, idx, ob: Prism) -> np.ndarray:

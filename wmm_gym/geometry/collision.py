@@ -86,6 +86,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import shapely
 
 from wmm_gym.geometry.bodies import Capsule, Platform, pair_clearance, take
 from wmm_gym.geometry.chain import ArmChain, arm_chain, capsule_endpoints, capsule_layout
@@ -212,6 +213,10 @@ class CollisionModel:
         self.reach = reach_coefficients(robot)
         self.self_platform, self.self_pairs = self_checks(robot)
         self.body_names = body_names(robot)
+        #: (body, obstacle, row) triples whose bounding boxes were compared: the collision
+        #: test's work, which its spatial index keeps near the pairs that are close
+        self.box_tests = 0
+        self._tree: tuple | None = None  # (obstacles, STRtree of their boxes): see _index
 
     # -- public --------------------------------------------------------------------------------
     def margins(
@@ -543,11 +548,19 @@ def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndar
     obst = np.full(n, cap)
     ob_idx = np.full(n, -1, dtype=int) if track else None
     ob_body = np.zeros(n, dtype=int) if track else None
-    slots = _slots(((model.obstacles, None),) if scenes is None else scenes)
+    scenes = ((model.obstacles, None),) if scenes is None else scenes
+    slots = _slots(scenes)
+    index = _index(model, scenes, cap)
     for b, body in enumerate(bodies):
         dl = grow[b]
         box = _grown_box(body, dl)
+        near_rows = None if index is None else _near(index, box, cap, scenes[0][1], n)
         for o, ob, part in slots:
+            if near_rows is not None:  # the rows the index left: the others are culled below
+                part = near_rows[o]
+                if part.size == 0:
+                    continue
+            model.box_tests += n if part is None else len(part)
             xlo, xhi, ylo, yhi, zlo, zhi = (take(v, part) for v in box)
             dz = -np.inf if ob.tall else np.maximum(ob.zlo - zhi, zlo - ob.zhi)
             gap = np.maximum(
@@ -573,6 +586,47 @@ def _obstacle_rows(model: CollisionModel, bodies, grow, cap: float, raw: np.ndar
                 ob_idx[rows], ob_body[rows] = o, b
             _lower(obst, idx, m)
     return obst, ob_idx, ob_body
+
+
+_INDEXED = 16
+"""Obstacles from which a scene's rows are looked up in a spatial index of the obstacles'
+bounding boxes (:func:`_near`) before the pairs' box test: on a crowded floor each body is
+near a few obstacles only, and testing every (body, obstacle) pair on every row dominated."""
+
+
+def _index(model: CollisionModel, scenes, cap: float):
+    """The STRtree of the bounding boxes of the one scene's obstacles, built on first use;
+    None (every pair tested) for several scenes, an infinite ``cap`` or few obstacles."""
+    if len(scenes) != 1 or not np.isfinite(cap) or len(scenes[0][0]) < _INDEXED:
+        return None
+    obstacles = scenes[0][0]
+    if model._tree is None or model._tree[0] is not obstacles:
+        boxes = np.array([ob.aabb for ob in obstacles], dtype=float)  # xlo, xhi, ylo, yhi
+        tree = shapely.STRtree(shapely.box(boxes[:, 0], boxes[:, 2], boxes[:, 1], boxes[:, 3]))
+        model._tree = (obstacles, tree)
+    return model._tree[1]
+
+
+def _near(tree, box, cap: float, part, n: int) -> list[np.ndarray]:
+    """For each obstacle of ``tree``, the rows (of ``part``; None: all n) whose bounding box
+    ``box`` (per row, grown already) widened by ``cap`` meets the obstacle's box, in
+    increasing order: the only rows where the box gap, a lower bound of the pair's clearance,
+    can be below a running minimum that starts at ``cap``. Widened by a little more, so that
+    rounding never drops a row; rows with non-finite boxes are kept for every obstacle."""
+    rows = np.arange(n) if part is None else np.asarray(part)
+    xlo, xhi, ylo, yhi = (np.broadcast_to(take(v, part), rows.shape) for v in box[:4])
+    w = cap + 1e-9 * (1.0 + abs(cap) + np.maximum(np.abs(xlo) + np.abs(xhi),
+                                                    np.abs(ylo) + np.abs(yhi)))  # fmt: skip
+    hit, obstacle = tree.query(shapely.box(xlo - w, ylo - w, xhi + w, yhi + w),
+                               predicate="intersects")  # fmt: skip
+    order = np.lexsort((hit, obstacle))
+    found = rows[hit[order]]
+    bounds = np.searchsorted(obstacle[order], np.arange(len(tree.geometries) + 1))
+    out = [found[bounds[o] : bounds[o + 1]] for o in range(len(bounds) - 1)]
+    bad = ~np.isfinite(xlo + xhi + ylo + yhi)
+    if bad.any():
+        out = [np.union1d(r, rows[bad]) for r in out]
+    return out
 
 
 def _slots(scenes) -> list[tuple[int, Prism, np.ndarray | None]]:

@@ -29,18 +29,32 @@ def box_gap(lo_x, hi_x, lo_y, hi_y, box: ConvexPolygon) -> np.ndarray:
     return np.maximum(gx, np.maximum(y0 - hi_y, lo_y - y1), out=gx)
 
 
+_CHUNK = 1 << 15
+"""Elements of the temporary arrays (edges x points x rows) the kernels work on at once: the
+edges of a many-sided polygon are taken together on few rows, one by one on many."""
+
+
+def _slices(k: int, per: int):
+    """Consecutive slices of range(k), each of at most ``_CHUNK // per`` (at least 1) items."""
+    step = max(1, _CHUNK // max(per, 1))
+    return (slice(a, a + step) for a in range(0, k, step))
+
+
 def axis_gap(px: np.ndarray, py: np.ndarray, poly: ConvexPolygon) -> np.ndarray:
     """(n,) separating-axis gap of a point set (k, n) along a fixed polygon's outward normals:
     max over edges of (min over the points of their signed distance to the edge's line)."""
     if poly.box:
         return box_gap(px.min(0), px.max(0), py.min(0), py.max(0), poly)
+    table = poly.edge_columns
     gap = None
-    for _ax, _ay, _dx, _dy, nx, ny, _ln, c, _s0 in poly.edges:
+    for sl in _slices(table.shape[1], px.size):  # (edges, points, rows) at once
+        _ax, _ay, _dx, _dy, nx, ny, _ln, c, _s0 = table[:, sl]
         line = px * nx
         line += py * ny
-        line = line.min(0)
+        line = line.min(1, keepdims=True)
         line -= c
-        gap = line if gap is None else np.maximum(gap, line, out=gap)
+        g = line.max(0)[0]
+        gap = g if gap is None else np.maximum(gap, g, out=gap)
     return gap
 
 
@@ -56,8 +70,10 @@ def outside_d2(px: np.ndarray, py: np.ndarray, poly: ConvexPolygon) -> np.ndarra
         ey *= ey
         ex += ey
         return ex.min(0)
+    table = poly.edge_columns
     d2 = None
-    for _ax, _ay, dx, dy, nx, ny, ln, c, s0 in poly.edges:
+    for sl in _slices(table.shape[1], px.size):  # (edges, points, rows) at once
+        _ax, _ay, dx, dy, nx, ny, ln, c, s0 = table[:, sl]
         line = px * nx
         line += py * ny
         line -= c
@@ -71,7 +87,7 @@ def outside_d2(px: np.ndarray, py: np.ndarray, poly: ConvexPolygon) -> np.ndarra
         ex += s  # how far the foot of the point is beyond the edge's ends
         ex *= ex
         line += ex
-        e2 = line.min(0)
+        e2 = line.min(1).min(0)
         d2 = e2 if d2 is None else np.minimum(d2, e2, out=d2)
     return d2
 
@@ -86,15 +102,17 @@ def point_sd(px: np.ndarray, py: np.ndarray, poly: ConvexPolygon) -> np.ndarray:
 
 
 def segment_axis_gap(ox, oy, ax, ay, bx, by) -> np.ndarray:
-    """(n,) separating-axis gap between fixed points (a polygon's vertices) and segments a-b
-    (n,) along the segments' normals; -inf for a degenerate (point) segment."""
+    """(n,) separating-axis gap between fixed points (a polygon's vertices: (k, 1), or (k, n)
+    one polygon per row, :attr:`ConvexPolygon.vertex_columns`) and segments a-b (n,) along the
+    segments' normals; -inf for a degenerate (point) segment."""
     ux, uy = bx - ax, by - ay
     cmin = cmax = None
-    for px, py in zip(ox, oy, strict=True):
-        cr = (px - ax) * uy  # the vertex's side of the segment's line, times its length
-        cr -= (py - ay) * ux
-        cmin = cr if cmin is None else np.minimum(cmin, cr, out=cmin)
-        cmax = cr.copy() if cmax is None else np.maximum(cmax, cr, out=cmax)
+    for sl in _slices(len(ox), np.size(ax)):  # (vertices, rows) at once
+        cr = (ox[sl] - ax) * uy  # the vertex's side of the segment's line, times its length
+        cr -= (oy[sl] - ay) * ux
+        lo, hi = cr.min(0), cr.max(0)
+        cmin = lo if cmin is None else np.minimum(cmin, lo, out=cmin)
+        cmax = hi if cmax is None else np.maximum(cmax, hi, out=cmax)
     length = np.hypot(ux, uy)
     np.negative(cmax, out=cmax)
     gap = np.maximum(cmin, cmax, out=cmin)
@@ -104,12 +122,13 @@ def segment_axis_gap(ox, oy, ax, ay, bx, by) -> np.ndarray:
 
 
 def vertices_to_segment_d2(ox, oy, ax, ay, bx, by) -> np.ndarray:
-    """(n,) smallest squared distance from fixed points to segments a-b (n,)."""
+    """(n,) smallest squared distance from fixed points (as :func:`segment_axis_gap` takes
+    them) to segments a-b (n,)."""
     ux, uy = bx - ax, by - ay
     inv_uu = 1.0 / np.maximum(ux * ux + uy * uy, EPS)
     d2 = None
-    for px, py in zip(ox, oy, strict=True):
-        wx, wy = px - ax, py - ay
+    for sl in _slices(len(ox), np.size(ax)):  # (vertices, rows) at once
+        wx, wy = ox[sl] - ax, oy[sl] - ay
         t = wx * ux
         t += wy * uy
         t *= inv_uu
@@ -122,7 +141,8 @@ def vertices_to_segment_d2(ox, oy, ax, ay, bx, by) -> np.ndarray:
         np.subtract(wy, t, out=t)
         t *= t
         ex += t
-        d2 = ex if d2 is None else np.minimum(d2, ex, out=d2)
+        e2 = ex.min(0)
+        d2 = e2 if d2 is None else np.minimum(d2, e2, out=d2)
     return d2
 
 

@@ -71,6 +71,21 @@ class ConvexPolygon:
     aabb: tuple[float, float, float, float]
     box: bool
 
+    @functools.cached_property
+    def edge_columns(self) -> np.ndarray:
+        """(9, k, 1, 1) the edges' numbers in ``edges`` order, one edge per slice along the
+        second axis, shaped to broadcast against point sets (p, n); (9, k, 1, n) for a stack
+        (one polygon per row)."""
+        table = np.asarray(self.edges, dtype=float)  # (k, 9) or (k, 9, n)
+        table = np.moveaxis(table, 1, 0)
+        return table.reshape(table.shape[:2] + (1,) + (table.shape[2:] or (1,)))
+
+    @functools.cached_property
+    def vertex_columns(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 1) the vertices' x and y, to broadcast against rows (n,); (k, n) for a stack."""
+        vx, vy = np.asarray(self.vx, dtype=float), np.asarray(self.vy, dtype=float)
+        return (vx[:, None], vy[:, None]) if vx.ndim == 1 else (vx, vy)
+
     @staticmethod
     def make(vertices: np.ndarray) -> ConvexPolygon:
         """Prepare ``vertices`` (k, 2) of a convex polygon (repeats dropped, made CCW)."""
