@@ -1,9 +1,11 @@
-"""The roadmap and the collision test on a floor at the problem files' limits: 256 obstacles of 64 vertices on a 30 m
-square floor (wmm_gym.tasks.loader's MAX_OBSTACLES, MAX_POLYGON_VERTICES, MAX_FLOOR), drawn at
-random as the roadmap benchmark draws them.
+"""The roadmap and the collision test on a floor at the problem files' limits: 256 obstacles of
+64 vertices on a 30 m square floor (wmm_gym.tasks.loader's MAX_OBSTACLES, MAX_POLYGON_VERTICES,
+MAX_FLOOR), drawn at random as the roadmap benchmark draws them.
 
-Oracle: shapely distances from the route to the obstacles as given (not the roadmap's inflated
-polygons), and the work the visibility search may do (its edge budget), never a time.
+Oracles: shapely distances from the route to the obstacles as given (not the roadmap's inflated
+polygons) and from the bodies to them; the work the visibility search may do (its edge budget)
+and the pairs the collision test compares (a brute-force count over shapely's bounds), never a
+time.
 """
 
 from __future__ import annotations
@@ -94,3 +96,31 @@ def test_the_collision_test_on_a_floor_at_the_limits_tests_only_the_pairs_that_a
     full = collision.CollisionModel(p).margins(paths)
     for a, b in zip(dataclasses.astuple(indexed), dataclasses.astuple(full), strict=True):
         np.testing.assert_array_equal(a, b)
+
+
+def test_which_paths_collide_does_not_depend_on_the_cap():
+    """The evaluator's corridor asks only which paths collide, with the clearances capped at 0
+    (fewer pairs computed): the same answer as the search's cap and as no cap at all, on
+    paths that graze, cross and clear the obstacles (growth between samples, refinement)."""
+    p = crowded_floor(64, MAX_POLYGON_VERTICES, seed=2, floor=12.0)
+    q = _configurations(p, 60, seed=7)
+    paths = np.linspace(q, q + np.r_[0.8, -0.5, 0.6, 0.3 * np.ones(p.robot.na)], 30, axis=1)
+    model = collision.CollisionModel(p)
+    hits = [model.margins(paths, cap=cap).collides for cap in (0.0, CAP, np.inf)]
+    assert 0 < hits[2].sum() < len(paths)  # both kinds of path
+    np.testing.assert_array_equal(hits[0], hits[2])
+    np.testing.assert_array_equal(hits[1], hits[2])
+
+
+def test_the_evaluators_configuration_check_is_the_exact_one():
+    """The evaluator's check of single configurations (the MPP task's nominal goal) as paths of
+    one sample capped at 0: the collisions of the exact, uncapped configuration margins."""
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    p = crowded_floor(64, MAX_POLYGON_VERTICES, seed=2, floor=12.0)
+    q = _configurations(p, 300, seed=9).reshape(3, 100, -1)
+    ev = Evaluator.__new__(Evaluator)  # the check alone: no corridor on this floor is needed
+    ev.collision_model = collision.CollisionModel(p)
+    exact = collision.configuration_margin(p, q).collides
+    assert 0 < exact.sum() < exact.size
+    np.testing.assert_array_equal(ev._config_free(q), ~exact)

@@ -179,12 +179,21 @@ class Evaluator:
         return self._x0.copy()
 
     def _path_free(self, q: np.ndarray) -> np.ndarray:
-        """Collision-free (B,) on the checked samples, as :meth:`evaluate` checks them."""
+        """Collision-free (B,) on the checked samples, as :meth:`evaluate` checks them.
+
+        With the clearances capped at 0: which paths collide does not depend on the cap (it
+        only spares the pairs that cannot bring a margin below it), and pairs farther apart
+        than 0 need not be computed."""
         rows = _checked_rows(q.shape[1], self._geometry_problem.discretisation.collision_stride)
-        return ~self.collision_model.margins(q[:, rows]).collides
+        return ~self.collision_model.margins(q[:, rows], cap=0.0).collides
 
     def _config_free(self, q: np.ndarray) -> np.ndarray:
-        return ~self.collision_model.configuration(q).collides
+        """Collision-free (...) configurations q (..., 3 + na): each a path of one sample,
+        capped at 0 as in :meth:`_path_free` (the exact clearances are not needed)."""
+        q = np.asarray(q, dtype=float)
+        flat = q.reshape(-1, 1, q.shape[-1])
+        free = ~self.collision_model.margins(flat, inflate=False, cap=0.0).collides
+        return np.asarray(free.reshape(q.shape[:-1]))
 
     def evaluate(self, X: np.ndarray) -> Evaluation:
         """Evaluate candidates X (B, d) (or one (d,)); see :class:`Evaluation`.
