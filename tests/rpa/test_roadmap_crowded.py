@@ -124,3 +124,32 @@ def test_the_evaluators_configuration_check_is_the_exact_one():
     exact = collision.configuration_margin(p, q).collides
     assert 0 < exact.sum() < exact.size
     np.testing.assert_array_equal(ev._config_free(q), ~exact)
+
+
+@pytest.mark.slow
+def test_an_evaluator_on_a_floor_at_the_limits_is_refused_after_little_work(monkeypatch):
+    """p2's 7 platform nodes cannot follow a route across 256 64-gons: the evaluator refuses
+    the problem (no free initial guess, the problem file to change), having compared a small
+    share of the (body, obstacle, sample) triples the all-pairs test compares."""
+    from wmm_gym.fields import FileFormatError
+    from wmm_gym.rpa import evaluator
+
+    p = crowded_floor(MAX_OBSTACLES, MAX_POLYGON_VERTICES, seed=0, floor=MAX_FLOOR)
+    models, rows = [], [0]
+    build, count = evaluator._collision_model, collision._rows
+
+    def keep(backend, problem):
+        models.append(build(backend, problem))
+        return models[-1]
+
+    def counted(model, qT, *args, **kwargs):
+        rows[0] += qT.shape[1]
+        return count(model, qT, *args, **kwargs)
+
+    monkeypatch.setattr(evaluator, "_collision_model", keep)
+    monkeypatch.setattr(collision, "_rows", counted)
+    with pytest.raises(FileFormatError, match="no collision-free initial guess.*'milestones'"):
+        evaluator.Evaluator(p, backend="numpy")
+    (model,) = models
+    every = rows[0] * len(model.body_names) * len(p.obstacles)
+    assert rows[0] > 0 and model.box_tests < 0.01 * every, (model.box_tests, every)
