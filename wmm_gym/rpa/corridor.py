@@ -28,8 +28,8 @@ import numpy as np
 from wmm_gym.fields import FileFormatError
 from wmm_gym.model.kinematics import platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
-from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, mpp_free_variables
-from wmm_gym.rpa.roadmap import NominalGoal, arm_bounds, goal_position, node_centres
+from wmm_gym.rpa.profiles import ControlPoints, Parametrisation
+from wmm_gym.rpa.roadmap import NominalGoal, goal_position, node_centres
 from wmm_gym.tasks.problem import Problem
 
 PathFree = Callable[[np.ndarray], np.ndarray]
@@ -71,14 +71,14 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     """
     if not problem.is_mpp:
         raise ValueError(f"problem {problem.id!r} is not an MPP task (goal kind 'ee')")
-    lo, hi = arm_bounds(problem)
+    lo, hi = problem.arm_range
     if levels ** len(lo) > _GOAL_GRID:  # a long arm: fewer levels, at least 3 (ends, middle)
         levels = max(3, int(_GOAL_GRID ** (1.0 / len(lo))))
     axes = [np.linspace(a, b, levels) for a, b in zip(lo, hi, strict=True)]
     qa = np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(lo))
     ee0 = np.asarray(problem.goal.ee, dtype=float)
     yaws = [ee0[3]]
-    if 3 in mpp_free_variables(problem):
+    if 3 in problem.free_goal_components:
         yaws += list(np.linspace(-np.pi, np.pi, 8, endpoint=False))
     qa_all = np.repeat(qa, len(yaws), axis=0)
     ee = np.repeat(ee0[None], len(qa_all), axis=0)
@@ -183,8 +183,7 @@ def decimate(
     if milestones is None:
         derived = roadmap.derive(problem, nominal)
     else:
-        lo, hi = arm_bounds(problem)
-        derived = roadmap.Derived(lo, hi, nominal, goal_position(problem, nominal, (lo, hi)),
+        derived = roadmap.Derived(nominal, goal_position(problem, nominal),
                                   np.asarray(milestones, dtype=float))  # fmt: skip
     return _decimate(problem, is_free, derived, arm_path)
 

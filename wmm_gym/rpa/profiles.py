@@ -56,15 +56,13 @@ from scipy.interpolate import BSpline
 from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.candidates import candidates
-from wmm_gym.rpa.roadmap import Derived, arm_bounds
+from wmm_gym.rpa.roadmap import Derived
 from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
 from wmm_gym.tasks.problem import Discretisation, Problem
 
 #: motion coefficients are exp(MOTION_LOG_RANGE * x): their ratio spans exp(2 * 2) ~ 55
 MOTION_LOG_RANGE = 2.0
 
-#: end-effector components (x, y, yaw) of the MPP target that move the platform, and their index
-_EE_PLATFORM_COMPONENTS = (0, 1, 3)
 #: end-effector components (z, pitch, roll) only the arm can reach (the residual of eq. (13))
 _EE_ARM_COMPONENTS = (2, 4, 5)
 
@@ -163,11 +161,9 @@ class Profiles:
 
 
 def mpp_free_variables(problem: Problem) -> tuple[int, ...]:
-    """Indices (into the 6 end-effector components) of the MPP goal variables, in x order."""
-    if not problem.is_mpp:
-        return ()
-    free = np.asarray(problem.goal.free, dtype=bool)
-    return tuple(i for i in _EE_PLATFORM_COMPONENTS if free[i])
+    """Indices (into the 6 end-effector components) of the MPP goal variables, in x order
+    (:attr:`Problem.free_goal_components`)."""
+    return problem.free_goal_components
 
 
 def check_discretisation(disc: Discretisation) -> None:
@@ -221,7 +217,7 @@ class GoalMap:
         robot, na = problem.robot, problem.robot.na
         self.robot, self.qa_lo, self.qa_hi = robot, qa_lo, qa_hi
         self.is_mpp = problem.is_mpp
-        self.free_vars = mpp_free_variables(problem)
+        self.free_vars = problem.free_goal_components
         if not self.is_mpp:
             self.nominal_goal_q = np.asarray(problem.goal.q, dtype=float)
             self.nominal_ee = ee_state(robot, self.nominal_goal_q)
@@ -333,7 +329,7 @@ class Parametrisation:
         the default centres and d0, d1). Default: the middle of the joint ranges.
     goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
         the problem's ``goal.ee``.
-    derived : the problem's joint ranges and milestones worked out already
+    derived : the problem's goal position and milestones worked out already
         (:func:`wmm_gym.rpa.roadmap.derive`; the corridor hands them down), else derived here.
 
     Attributes
@@ -359,8 +355,7 @@ class Parametrisation:
         self.robot = problem.robot
         self.nq = problem.robot.nq
         self.start = np.asarray(problem.start, dtype=float)
-        bounds = arm_bounds(problem) if derived is None else (derived.qa_lo, derived.qa_hi)
-        self.qa_lo, self.qa_hi = bounds
+        self.qa_lo, self.qa_hi = problem.arm_range
         if np.any(self.qa_hi <= self.qa_lo):
             raise ValueError(
                 f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "

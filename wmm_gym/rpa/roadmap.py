@@ -49,28 +49,23 @@ class NominalGoal:
 
 def default_goal_arm(problem: Problem) -> np.ndarray:
     """Nominal final arm configuration of an MPP task without a collision oracle: mid-range."""
-    lo, hi = arm_bounds(problem)
+    lo, hi = problem.arm_range
     return np.asarray(0.5 * (lo + hi), dtype=float)
 
 
 def arm_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """(na,), (na,): joint ranges searched, the problem's limits where finite, else the robot's."""
-    lim = problem.limits
-    lo = np.where(np.isfinite(lim.qa_min), lim.qa_min, problem.robot.qa_min).astype(float)
-    hi = np.where(np.isfinite(lim.qa_max), lim.qa_max, problem.robot.qa_max).astype(float)
-    return lo, hi
+    """(na,), (na,): joint ranges searched (:attr:`Problem.arm_range`)."""
+    return problem.arm_range
 
 
 @dataclass(frozen=True)
 class Derived:
-    """What the corridor and the parametrisation derive from a problem, worked out once and
-    handed down (:func:`derive`): ``qa_lo, qa_hi`` (na,) the joint ranges searched
-    (:func:`arm_bounds`); ``nominal`` the MPP task's nominal end (None: mid-range arm, or a GPP
-    task); ``goal_xy`` (2,) the platform's final position (:func:`goal_position`);
+    """What the corridor and the parametrisation derive from a problem's geometry, worked out
+    once and handed down (:func:`derive`; the joint ranges are the problem's own,
+    :attr:`Problem.arm_range`): ``nominal`` the MPP task's nominal end (None: mid-range arm,
+    or a GPP task); ``goal_xy`` (2,) the platform's final position (:func:`goal_position`);
     ``milestones`` (k, 2) the corridor's interior points (:func:`milestones`)."""
 
-    qa_lo: np.ndarray
-    qa_hi: np.ndarray
     nominal: NominalGoal | None
     goal_xy: np.ndarray
     milestones: np.ndarray
@@ -79,9 +74,8 @@ class Derived:
 def derive(problem: Problem, nominal: NominalGoal | None = None) -> Derived:
     """The :class:`Derived` facts of ``problem`` (with the MPP task's ``nominal`` end, when
     known). Raises ``ValueError`` as :func:`milestones` does."""
-    lo, hi = arm_bounds(problem)
-    goal_xy = goal_position(problem, nominal, bounds=(lo, hi))
-    return Derived(lo, hi, nominal, goal_xy, milestones(problem, goal_xy=goal_xy))
+    goal_xy = goal_position(problem, nominal)
+    return Derived(nominal, goal_xy, milestones(problem, goal_xy=goal_xy))
 
 
 # -- geometry ---------------------------------------------------------------------------------
@@ -115,13 +109,9 @@ def inflated_obstacles(problem: Problem, radius: float) -> Any:
     return unary_union(_platform_obstacles(problem, radius))
 
 
-def goal_position(
-    problem: Problem, nominal: NominalGoal | None = None,
-    bounds: tuple[np.ndarray, np.ndarray] | None = None,
-) -> np.ndarray:
+def goal_position(problem: Problem, nominal: NominalGoal | None = None) -> np.ndarray:
     """(2,) the platform's final position: the goal's, or eq. (13)'s for an MPP task (with the
-    ``nominal`` goal, default the mid-range arm configuration of ``bounds``, default
-    :func:`arm_bounds`)."""
+    ``nominal`` goal, default the mid-range arm configuration)."""
     if not problem.is_mpp:
         if problem.goal.q is None:
             raise ValueError(f"problem {problem.id!r}: the goal has no configuration 'q'")
@@ -130,7 +120,7 @@ def goal_position(
         return np.asarray(nominal.q[:2], dtype=float)
     if problem.goal.ee is None:
         raise ValueError(f"problem {problem.id!r}: the MPP goal has no end-effector target 'ee'")
-    lo, hi = arm_bounds(problem) if bounds is None else bounds
+    lo, hi = problem.arm_range
     pose, _ = platform_pose_for_ee(problem.robot, problem.goal.ee, 0.5 * (lo + hi))
     return np.asarray(pose[:2], dtype=float)
 

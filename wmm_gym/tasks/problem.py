@@ -7,6 +7,7 @@ Orders: q columns (x, y, theta, qa...); tau / actuated columns (right wheel, lef
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -140,3 +141,24 @@ class Problem:
     @property
     def is_mpp(self) -> bool:
         return self.goal.kind == "ee"
+
+    @functools.cached_property
+    def arm_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """(na,), (na,) read-only: the joint ranges the search covers, the problem's limits
+        where finite, else the robot's (worked out once; the corridor, the parametrisation
+        and the nominal goal read them here)."""
+        lim, robot = self.limits, self.robot
+        lo = np.where(np.isfinite(lim.qa_min), lim.qa_min, robot.qa_min).astype(float)
+        hi = np.where(np.isfinite(lim.qa_max), lim.qa_max, robot.qa_max).astype(float)
+        lo.setflags(write=False)
+        hi.setflags(write=False)
+        return lo, hi
+
+    @property
+    def free_goal_components(self) -> tuple[int, ...]:
+        """The MPP goal's free end-effector components among those that move the platform (x,
+        y, yaw: indices 0, 1, 3 into the six), in that order; () for a GPP task."""
+        if not self.is_mpp:
+            return ()
+        free = np.asarray(self.goal.free, dtype=bool)
+        return tuple(i for i in (0, 1, 3) if free[i])
