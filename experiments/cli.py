@@ -325,11 +325,18 @@ def _add_list(sub: Any) -> None:
 
 class _StopFlag:
     """Ctrl-C while a search runs: the first sets the flag (the search stops at the next
-    evaluator call and its best is saved); a second one interrupts at once."""
+    evaluator call and its best is saved); a second one interrupts at once. Once ``refining``
+    (set by :func:`solve` after the search), the first interrupts at once too, and asks a
+    collocation under way to stop at its next IPOPT iteration (IPOPT's C code would not see
+    the ``KeyboardInterrupt``)."""
 
     def __init__(self) -> None:
         self.stopped = False
+        self.refining = False
         self._previous: Any = None
+
+    def __call__(self) -> bool:
+        return self.stopped
 
     def __enter__(self) -> _StopFlag:
         self._previous = signal.signal(signal.SIGINT, self._handle)
@@ -339,7 +346,11 @@ class _StopFlag:
         signal.signal(signal.SIGINT, self._previous)
 
     def _handle(self, signum: int, frame: Any) -> None:
-        if self.stopped:
+        if self.stopped or self.refining:
+            from wmm_gym.refine import nlp
+
+            self.stopped = True
+            nlp.interrupt()
             raise KeyboardInterrupt
         self.stopped = True
 
@@ -418,8 +429,20 @@ def solve(
     record = solution_io.solution_record(
         problem, evaluator, result.to_dict(), budget=budget, interrupted=interrupted
     )
-    record.update(_refinement(evaluator, result, refine and not interrupted, collocation,
-                              max_seconds=max_seconds, progress=progress))
+    if hasattr(stop, "refining"):
+        stop.refining = True  # a Ctrl-C now stops the refinement at once (_StopFlag)
+    try:
+        record.update(_refinement(evaluator, result, refine and not interrupted, collocation,
+                                  max_seconds=max_seconds, progress=progress))
+    except KeyboardInterrupt:  # Ctrl-C in the refinement: the search's best, saved as such
+        from wmm_gym.refine import nlp
+        from wmm_gym.refine.pipeline import rpa_motion
+
+        nlp.clear_interrupt()
+        record["interrupted"] = True
+        record.update(solution_io.unrefined_record(
+            rpa_motion(evaluator, result.x), result.T, result.J,
+            "not refined: interrupted during the refinement"))  # fmt: skip
     record["replay"] = solution_io.replay_record(problem, record)
     import numpy as np
 
@@ -486,7 +509,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
             options=dict(args.option),
             figures=not args.no_figures,
             animation=not args.no_animation,
-            stop=lambda: flag.stopped,
+            stop=flag,
             refine=not args.no_refine,
             collocation=not args.no_collocation,
             max_seconds=args.max_seconds,
@@ -497,10 +520,9 @@ def cmd_solve(args: argparse.Namespace) -> int:
             f" (the complete earlier solution in {out.parent} is kept)"
             if out.name == solution_io.INTERRUPTED_DIR and out != args.out else ""
         )
-        print(
-            f"interrupted after {record['evaluations']} of {record['budget']} evaluations: "
-            f"saved the best solution so far to {out}{kept}"
-        )
+        when = (f"after {record['evaluations']} of {record['budget']} evaluations"
+                if record["evaluations"] < record["budget"] else "during the refinement")
+        print(f"interrupted {when}: saved the best solution so far to {out}{kept}")
         return EXIT_INTERRUPTED
     figures = "" if args.no_figures else f" and the figures in {out}"
     print(record["replay"]["summary"])

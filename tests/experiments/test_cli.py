@@ -278,3 +278,40 @@ def test_the_refinement_phase_reports_each_run_as_it_is_written(tmp_path):
     assert reproduce._refined_line(4, 12, kept, 70.0) == "[4/12] p7: not refined (elapsed 70 s)"
     got = list(reproduce._map(lambda row, out: (row, out), [1, 2, 3], tmp_path, workers=1))
     assert got == [(1, tmp_path), (2, tmp_path), (3, tmp_path)]
+
+
+def test_ctrl_c_in_the_refinement_saves_the_searchs_best_as_interrupted(tmp_path, monkeypatch):
+    """A Ctrl-C that reaches the refinement (a KeyboardInterrupt from its stages, or the
+    collocation's CollocationInterrupted) ends the solve as interrupted with the search's
+    best, unrefined and certified, and the stop-on-request flag of IPOPT cleared."""
+    import optimisers
+    from wmm_gym.refine import nlp
+    from wmm_gym.refine.collocation import CollocationInterrupted
+
+    def refine(*args, **kwargs):
+        nlp.interrupt()  # as _StopFlag does on Ctrl-C in the refinement
+        raise CollocationInterrupted(None)
+
+    monkeypatch.setattr(optimisers, "refine", refine)
+    out, record = cli.solve("p1", budget=200, seed=0, out=tmp_path, figures=False,
+                            progress=False)  # fmt: skip
+    saved = read_solution(out)
+    assert saved["interrupted"] and saved["evaluations"] == 200
+    assert saved["refined"]["stage"] == "rpa" and "interrupted" in saved["refined"]["reason"]
+    assert saved["refined"]["T"] == saved["T"] and not nlp.interrupted()
+
+
+def test_the_stop_flag_interrupts_the_refinement_at_the_first_ctrl_c():
+    """During the search the first Ctrl-C only stops it (its best is then saved); once
+    refining, the first one raises at once and asks IPOPT to stop at its next iteration."""
+    from wmm_gym.refine import nlp
+
+    flag = cli._StopFlag()
+    flag._handle(signal.SIGINT, None)
+    assert flag() and not nlp.interrupted()
+    flag = cli._StopFlag()
+    flag.refining = True
+    with pytest.raises(KeyboardInterrupt):
+        flag._handle(signal.SIGINT, None)
+    assert flag() and nlp.interrupted()
+    nlp.clear_interrupt()
