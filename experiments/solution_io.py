@@ -18,7 +18,6 @@ import math
 import os
 import re
 import shutil
-import sys
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
@@ -522,9 +521,6 @@ def render_solution(
 
     out_dir = Path(out_dir)
     drawn, search, stage = delivered(problem, evaluator, record)
-    # drawing and animating take a while: say what is being done (stderr, beside the progress)
-    print(f"drawing the figures of the delivered motion into {out_dir}", file=sys.stderr,
-          flush=True)  # fmt: skip
     paths = render_figures(problem, drawn, out_dir, search=search, stage=stage)
     with staged(out_dir) as private:
         more = []
@@ -532,8 +528,6 @@ def render_solution(
             more.append(motion_figures.plot_overview(
                 problem, drawn, private / OVERVIEW_FILE, search=search, stage=stage))
         if animation:
-            print(f"animating the motion into {out_dir / ANIMATION_FILE}", file=sys.stderr,
-                  flush=True)  # fmt: skip
             more += motion_figures.animate(problem, drawn, private / ANIMATION_FILE, stage=stage)
     return paths + [out_dir / p.name for p in more]
 
