@@ -185,6 +185,8 @@ def _robot(t: Fields, file: Path | str) -> RobotModel:
         path = Path(name).expanduser()
         if not path.is_absolute() and folder is not None:
             path = folder / path
+        if path.is_dir():  # "" or "." among them: the problem file's mistake, not a robot file's
+            raise ValueError(f"{str(path)!r} is a folder")
         return load_robot(path)
     except FileFormatError:
         raise
