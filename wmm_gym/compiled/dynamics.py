@@ -1,8 +1,8 @@
 """The dynamics and ZMP coefficients by numba kernels: the reference's traced program, replayed.
 
 :func:`wmm_gym.model.dynamics.coefficients` traces the equations, per robot, into a flat program
-of ufunc calls with the robot's constants folded (``_Program``) and replays it with numpy on
-blocks of samples. Here the same program runs compiled, in two tiers:
+of ufunc calls with the robot's constants folded (:class:`wmm_gym.model.tape.Program`) and
+replays it with numpy on blocks of samples. Here the same program runs compiled, in two tiers:
 
 - an interpreter: the program encoded as an opcode array, one robot-independent kernel with an
   outer loop over the steps and an inner loop over a block of samples (every step one tight loop
@@ -65,7 +65,7 @@ def _encode(prog) -> _Code:
     rows = prog.n_inputs + prog.n_buffers
     steps = np.full((len(prog.steps), 4), -1, dtype=np.int64)
     for k, (f, args, out) in enumerate(prog.steps):
-        if args[0] >= rows:  # the tape puts a constant second (_Tape._add, _multiply)
+        if args[0] >= rows:  # the tape puts a constant second (Tape._add, _multiply)
             raise ValueError(f"step {k} of the traced program has a constant first operand")
         steps[k, 0] = _OPCODES[f]
         steps[k, 1 : 1 + len(args)] = args
