@@ -452,7 +452,8 @@ def solve(
                     T=record["trajectory"]["t"][-1])
 
     def draw(folder: Path) -> None:
-        solution_io.render_solution(problem, evaluator, record, folder, animation=animation)
+        solution_io.render_solution(problem, evaluator, record, folder, animation=animation,
+                                    progress=_drawing)  # fmt: skip
 
     csv = solution_io.trajectory_csv(motion, problem.robot.joint_names)
     out = solution_io.write_run(out, record, csv, draw if figures else None)
@@ -558,7 +559,13 @@ def show(directory: Path, out: Path | None = None, *, animation: bool = True) ->
     solution_io.check_writable(target, "--out" if out is not None else "DIR")
     # stdout lists the files written; the replay's verdict goes beside the warnings
     print(solution_io.replay_record(problem, record, evaluator)["summary"], file=sys.stderr)
-    return solution_io.render_solution(problem, evaluator, record, target, animation=animation)
+    return solution_io.render_solution(problem, evaluator, record, target, animation=animation,
+                                       progress=_drawing)  # fmt: skip
+
+
+def _drawing(what: str) -> None:
+    """A progress line on stderr before each slow part of drawing a solution."""
+    print(f"drawing: {what}", file=sys.stderr, flush=True)
 
 
 def cmd_show(args: argparse.Namespace) -> int:

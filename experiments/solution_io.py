@@ -509,18 +509,21 @@ def replay_record(problem: Any, record: Mapping[str, Any], evaluator: Any = None
 
 def render_solution(
     problem: Any, evaluator: Any, record: Mapping[str, Any], out_dir: Path | str, *,
-    animation: bool = True,
+    animation: bool = True, progress: Callable[[str], None] | None = None,
 ) -> list[Path]:
     """Every figure of a solution record in ``out_dir``, all of the delivered motion
     (:func:`delivered`): :func:`render_figures`, the overview ``refined.png`` of a refined run,
     and (``animation``) ``motion.gif`` (and ``motion.mp4`` where ffmpeg is installed).
+    ``progress`` is told (one line) before each of the slow parts: drawing takes seconds.
     Returns the paths written."""
     use_agg()
     from wmm_gym.envs import motion_figures
     from wmm_gym.files import staged
 
+    say = progress or (lambda line: None)
     out_dir = Path(out_dir)
     drawn, search, stage = delivered(problem, evaluator, record)
+    say(f"the figures of the delivered motion ({stage}) in {out_dir}")
     paths = render_figures(problem, drawn, out_dir, search=search, stage=stage)
     with staged(out_dir) as private:
         more = []
@@ -528,6 +531,7 @@ def render_solution(
             more.append(motion_figures.plot_overview(
                 problem, drawn, private / OVERVIEW_FILE, search=search, stage=stage))
         if animation:
+            say(f"the animation {ANIMATION_FILE} ({motion_figures.ANIMATION_FRAMES} frames)")
             more += motion_figures.animate(problem, drawn, private / ANIMATION_FILE, stage=stage)
     return paths + [out_dir / p.name for p in more]
 
