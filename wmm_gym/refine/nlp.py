@@ -17,6 +17,20 @@ the same expression graph: :func:`solver` keeps the derivative functions of the 
 graphs, keyed by a hash of the graph's serialization (and whether it is expanded), and hands
 them to the next solver of the same graph. They are the functions CasADi would build again,
 so the solve is the same to the bit.
+
+Solves done once. A refinement of several starts screens each on its first mesh and then
+refines the best in full, which begins with the very same first-mesh solves: same graph, same
+options, same initial point and bounds. IPOPT is deterministic, so :func:`solver`'s solvers
+remember the outcome (the solution and the statistics, iteration count included, so that the
+work budgets count as before) of the last few solves and hand it back for an identical one
+instead of running IPOPT again: the same bits, without the work. A solve stopped on request,
+or run under a wall-clock cap (whose outcome depends on the load), is not remembered.
+
+Compiled derivatives were weighed and left out: the C code CasADi generates for a mesh's
+Hessian and Jacobian is megabytes (mostly the path functions' derivatives, inlined), which the
+system compiler takes minutes to build, more than the solves it would speed up, and every mesh
+of a refinement is another graph, so a cache on disk would only serve a rerun of the same
+command.
 """
 
 from __future__ import annotations
@@ -28,6 +42,7 @@ import signal
 import threading
 
 import casadi as ca
+import numpy as np
 
 __all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts"]
 
@@ -116,9 +131,17 @@ _KEEP = 2
 _BUILT: collections.OrderedDict[tuple, dict] = collections.OrderedDict()
 
 
-def _graph_key(nlp: dict, expand: bool) -> tuple:
-    """The NLP's expression graph (x -> f, g) as a hash of its serialization, and ``expand``."""
+#: the function classes whose serialization is all they compute (a Python callback's or a
+#: shared library's is their name: their graphs are neither keyed nor remembered)
+_PURE = frozenset({"SXFunction", "MXFunction", "Map"})
+
+
+def _graph_key(nlp: dict, expand: bool) -> tuple | None:
+    """The NLP's expression graph (x -> f, g) as a hash of its serialization, and ``expand``;
+    None for a graph that calls a function other than CasADi's own (:data:`_PURE`)."""
     graph = ca.Function("nlp", [nlp["x"]], [nlp["f"], nlp["g"]])
+    if any(f.class_name() not in _PURE for f in graph.find_functions()):
+        return None
     return hashlib.sha256(graph.serialize().encode()).hexdigest(), bool(expand)
 
 
@@ -127,14 +150,76 @@ def clear_derivatives() -> None:
     _BUILT.clear()
 
 
+#: solves whose outcome is kept (a long chain's refined mesh: some ten thousand variables)
+_KEEP_SOLVES = 8
+_SOLVED: collections.OrderedDict[str, tuple[dict, dict]] = collections.OrderedDict()
+#: IPOPT statuses not remembered: their outcome depends on when the stop came
+_UNREPEATABLE = ("User_Requested_Stop", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
+
+
+def clear_solutions() -> None:
+    """Forget the solves remembered (:class:`_Remembering`)."""
+    _SOLVED.clear()
+
+
+class _Remembering:
+    """An nlpsol solver, built on its first use, that hands back the outcome of an identical
+    solve done before (module doc) instead of building one and running IPOPT again; called and
+    asked for ``stats()`` as the solver."""
+
+    def __init__(self, build, key: tuple | None, opts: dict):
+        self._build, self._solver, self._stats = build, None, None
+        # a clock cap makes the outcome depend on the load: such solves are not remembered
+        timed = any(k in opts for k in ("ipopt.max_wall_time", "ipopt.max_cpu_time"))
+        self._key = None if timed or key is None else repr(key) + repr(sorted(
+            (k, v) for k, v in opts.items() if k != "iteration_callback"))
+
+    def _nlpsol(self):
+        if self._solver is None:
+            self._solver = self._build()
+        return self._solver
+
+    def __call__(self, **args):
+        key = None if self._key is None else hashlib.sha256(self._key.encode() + b"".join(
+            name.encode() + np.ascontiguousarray(np.asarray(args[name], float)).tobytes()
+            for name in sorted(args))).hexdigest()
+        done = _SOLVED.get(key) if key is not None else None
+        if done is not None:
+            _SOLVED.move_to_end(key)
+            self._stats = dict(done[1])
+            return {k: ca.DM(v) for k, v in done[0].items()}
+        out = self._nlpsol()(**args)
+        self._stats = self._nlpsol().stats()
+        if key is not None and not _FLAG.is_set() and (
+                self._stats.get("return_status") not in _UNREPEATABLE):
+            _SOLVED[key] = ({k: ca.DM(v) for k, v in out.items()}, dict(self._stats))
+            while len(_SOLVED) > _KEEP_SOLVES:
+                _SOLVED.popitem(last=False)
+        return out
+
+    def stats(self) -> dict:
+        return dict(self._stats) if self._stats is not None else self._nlpsol().stats()
+
+    def get_function(self, name: str):
+        return self._nlpsol().get_function(name)
+
+
 def solver(nlp: dict, opts: dict, *, stop: bool = True):
     """IPOPT (through CasADi's nlpsol) of the NLP ``nlp`` with the options ``opts``; with
     ``stop``, an iteration callback that ends the solve after :func:`interrupt`. The
-    derivative functions of an NLP of the same graph solved before are reused (module doc)."""
+    derivative functions of an NLP of the same graph solved before are reused, and a solve
+    identical to one done before is not done again (module doc)."""
     opts = dict(opts)
     if stop:
         opts["iteration_callback"] = _stop_callback()
     key = _graph_key(nlp, opts.get("expand", False))
+    return _Remembering(lambda: _nlpsol(nlp, opts, key), key, opts)
+
+
+def _nlpsol(nlp: dict, opts: dict, key: tuple | None):
+    """nlpsol's IPOPT solver, with the derivative functions of the graph ``key`` if kept."""
+    if key is None:
+        return ca.nlpsol("collocation", "ipopt", nlp, opts)
     built = _BUILT.get(key)
     if built is not None:
         _BUILT.move_to_end(key)
