@@ -226,3 +226,27 @@ def test_only_the_start_of_the_best_first_mesh_is_refined_in_full(ev, monkeypatc
         assert ("not refined further" in R.starts[1]["reason"]) == (not wins)
         assert ("not refined further" in R.starts[0]["reason"]) == (wins and not
                                                                     R.starts[0]["accepted"])
+
+
+@pytest.mark.slow
+def test_the_start_refined_in_full_is_not_re_timed_again(ev, monkeypatch):
+    """The full refinement of the screened start takes its re-timing stage from the screening:
+    one re-timing per start, and the same motion to the bit as a re-timing from scratch."""
+    def echo(problem, warm, **kw):
+        return _Result(False, "echo", warm, warm.T, [(len(warm) // 10, warm.T)])
+
+    _fake(monkeypatch, echo)
+    retime, calls = pipeline._retime_stage, []
+
+    def counted(evaluator, x, **kw):
+        calls.append(x.copy())
+        return retime(evaluator, x, **kw)
+
+    monkeypatch.setattr(pipeline, "_retime_stage", counted)
+    x0 = ev.initial_guess()
+    x1 = x0 + 0.01
+    R = pipeline.refine(ev, x0, starts=[("other", x1)], forward=False)
+    assert len(calls) == 2  # one per start, none for the full refinement
+    alone = pipeline.refine_one(ev, R.x, forward=False)  # the oracle: from scratch
+    assert R.stage == alone.stage and R.T == alone.T
+    assert np.array_equal(R.motion.q, alone.motion.q)

@@ -369,12 +369,15 @@ def refine_one(
     report=None,
     deadline: float | None = None,
     infeasible: bool = False,
+    retimed: dict | None = None,
 ) -> Refined:
     """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
     verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
     cap's end, if any; ``infeasible``: refine an infeasible candidate too (its path re-timed:
     a non-uniform timing may meet the bounds where no uniform scaling does; a start built from
-    a route rather than found by the search)."""
+    a route rather than found by the search); ``retimed``: a dict that keeps the re-timing
+    stage by candidate, so that a candidate refined again (in full after its screening) is
+    not re-timed and verified again."""
     say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -393,8 +396,15 @@ def refine_one(
     best = ("rpa", rpa_J if e.feasible[0] else np.inf, rpa, None)
     reasons = []
     t0 = time.perf_counter()
-    rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts, say=say)
-    rep = _timed(rep, t0)
+    key = (x.tobytes(), repr(grid), forward)
+    if retimed is not None and key in retimed:
+        rep, r, dense = retimed[key]
+        say("re-timed as before")
+    else:
+        rep, r, dense = _retime_stage(evaluator, x, grid=grid, verify_opts=opts, say=say)
+        rep = _timed(rep, t0)
+        if retimed is not None:
+            retimed[key] = rep, r, dense
     if rep.ok and not rep.J < best[1]:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
     stages["retimed"] = rep
@@ -488,7 +498,8 @@ def refine(
                 report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
 
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
-              "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0}
+              "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0,
+              "retimed": {}}  # this start's own: kept for its full refinement
         runs.append((ev_k, xs, kw))
         # with several starts each is screened on its first mesh (the basin shows there; the
         # refined meshes cost most), and only the best of them is refined in full below
