@@ -27,9 +27,9 @@ instead of running IPOPT again: the same bits, without the work. A solve stopped
 or run under a wall-clock cap (whose outcome depends on the load), is not remembered.
 
 Compiled derivatives were weighed and left out: the C code CasADi generates for a mesh's
-Hessian and Jacobian is megabytes (mostly the path functions' derivatives, inlined), which the
-system compiler takes minutes to build, more than the solves it would speed up, and every mesh
-of a refinement is another graph, so a cache on disk would only serve a rerun of the same
+Hessian and Jacobian is large (the path functions' derivatives, inlined at every call), the
+system compiler takes longer to build it than the solves it would speed up take, and every mesh
+of a refinement is another graph, so a cache on disk would serve only a rerun of the same
 command.
 """
 
@@ -150,8 +150,10 @@ def clear_derivatives() -> None:
     _BUILT.clear()
 
 
-#: solves whose outcome is kept (a long chain's refined mesh: some ten thousand variables)
-_KEEP_SOLVES = 8
+#: solves whose outcome is kept: every first-mesh solve (starts, repairs, re-solves) of every
+#: start screened, to be handed back when the best start is refined in full (a few hundred
+#: kilobytes each)
+_KEEP_SOLVES = 64
 _SOLVED: collections.OrderedDict[str, tuple[dict, dict]] = collections.OrderedDict()
 #: IPOPT statuses not remembered: their outcome depends on when the stop came
 _UNREPEATABLE = ("User_Requested_Stop", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
