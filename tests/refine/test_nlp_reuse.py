@@ -80,3 +80,16 @@ def test_another_start_another_option_or_a_clock_cap_runs_ipopt():
         if "ipopt.max_wall_time" in o:  # the same solve, run (never remembered)
             assert np.array_equal(np.array(a["x"]), np.array(b["x"]))
             assert len(nlp._SOLVED) == 3
+
+
+def test_the_solves_remembered_are_capped_in_size_oldest_first(monkeypatch):
+    from wmm_gym.refine import nlp
+
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 2}
+    tr, x0 = _p1_nlp()
+    nlp.clear_solutions()
+    one = sum(v.nnz() for v in nlp.solver(tr.nlp, opts)(x0=x0, lbg=tr.lbg, ubg=tr.ubg).values())
+    monkeypatch.setattr(nlp, "_KEEP_DOUBLES", one)
+    (first,) = nlp._SOLVED
+    nlp.solver(tr.nlp, opts)(x0=x0 + 0.5, lbg=tr.lbg, ubg=tr.ubg)
+    assert len(nlp._SOLVED) == 1 and first not in nlp._SOLVED

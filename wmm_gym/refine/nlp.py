@@ -151,9 +151,10 @@ def clear_derivatives() -> None:
 
 
 #: solves whose outcome is kept: every first-mesh solve (starts, repairs, re-solves) of every
-#: start screened, to be handed back when the best start is refined in full (a few hundred
-#: kilobytes each)
+#: start screened, to be handed back when the best start is refined in full; and at most this
+#: many doubles in all (the oldest are forgotten first)
 _KEEP_SOLVES = 64
+_KEEP_DOUBLES = 8_000_000
 _SOLVED: collections.OrderedDict[str, tuple[dict, dict]] = collections.OrderedDict()
 #: IPOPT statuses not remembered: their outcome depends on when the stop came
 _UNREPEATABLE = ("User_Requested_Stop", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded")
@@ -195,7 +196,8 @@ class _Remembering:
         if key is not None and not _FLAG.is_set() and (
                 self._stats.get("return_status") not in _UNREPEATABLE):
             _SOLVED[key] = ({k: ca.DM(v) for k, v in out.items()}, dict(self._stats))
-            while len(_SOLVED) > _KEEP_SOLVES:
+            while len(_SOLVED) > _KEEP_SOLVES or sum(
+                    sum(v.nnz() for v in o.values()) for o, _ in _SOLVED.values()) > _KEEP_DOUBLES:
                 _SOLVED.popitem(last=False)
         return out
 
