@@ -64,6 +64,25 @@ def test_compiled_profiles_equal_the_numpy_path(name, evaluator):
         np.testing.assert_array_equal(p.residual, cp.residual)
 
 
+@pytest.mark.parametrize("name", ["p2", "p4-zmp", "mm7-shelf"])
+def test_compiled_profiles_at_points_equal_at_xi(name, evaluator):
+    """at_xi at each row's own points (the certification's zoom), lambda given at some."""
+    ev = evaluator(name)
+    par = ev.parametrisation
+    X = candidates(ev, seed=7)
+    cp = par.decode(X, trusted=True)
+    rng = np.random.default_rng(1)
+    xs = np.sort(rng.uniform(0.0, 1.0, (len(X), 17)), axis=1)
+    xs[:, 0], xs[:, -1] = 0.0, 1.0
+    lam = np.where(rng.uniform(size=xs.shape) < 0.3, rng.uniform(0.0, 1.0, xs.shape), np.nan)
+    comp = CompiledProfiles(par)
+    for given in (None, lam):
+        ref, got = par.at_xi(cp, xs, given), comp.at_xi(cp, xs, given)
+        for f in PROFILE_FIELDS:
+            assert_close(getattr(got, f), getattr(ref, f), f"at points {f}")
+        np.testing.assert_array_equal(got.goal_q, cp.goal_q)
+
+
 def test_a_row_does_not_depend_on_its_batch(evaluator):
     """Each row is computed alone: one candidate gives the same bits as within a batch."""
     ev = evaluator("p2")

@@ -185,10 +185,11 @@ def _joint_turn(Rs, j, rob, c, sn):
 
 
 @Inline
-def _ends(Rs, ps, o, v, out, s, k):
-    """out[s, k] = ps[o] + Rs[o] v."""
+def _ends(Rs, ps, o, V, out, s, k):
+    """out[s, k] = ps[o] + Rs[o] V[k] (by index: a slice in a loop costs more than the sum)."""
+    v0, v1, v2 = V[k, 0], V[k, 1], V[k, 2]
     for i in range(3):
-        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v[0] + Rs[o, i, 1] * v[1] + Rs[o, i, 2] * v[2])
+        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
 
 
 @njit(cache=True)
@@ -221,8 +222,8 @@ def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
             for i in range(3):
                 O[s, j, i] = ps[j + 1, i]
         for k in range(owner.shape[0]):
-            _ends(Rs, ps, owner[k], start[k], A, s, k)
-            _ends(Rs, ps, owner[k], end[k], Bq, s, k)
+            _ends(Rs, ps, owner[k], start, A, s, k)
+            _ends(Rs, ps, owner[k], end, Bq, s, k)
 
 
 @Inline
@@ -230,12 +231,12 @@ def _axis_distance(A, Bq, O, Z, s, i, k):
     """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis)."""
     out = 0.0
     for e in range(2):
-        P = A if e == 0 else Bq
+        p0, p1, p2 = ((A[s, k, 0], A[s, k, 1], A[s, k, 2]) if e == 0
+                      else (Bq[s, k, 0], Bq[s, k, 1], Bq[s, k, 2]))
         if i == 0:
-            d = math.sqrt(P[s, k, 0] * P[s, k, 0] + P[s, k, 1] * P[s, k, 1])
+            d = math.sqrt(p0 * p0 + p1 * p1)
         else:
-            w0, w1, w2 = (P[s, k, 0] - O[s, i - 1, 0], P[s, k, 1] - O[s, i - 1, 1],
-                          P[s, k, 2] - O[s, i - 1, 2])
+            w0, w1, w2 = p0 - O[s, i - 1, 0], p1 - O[s, i - 1, 1], p2 - O[s, i - 1, 2]
             z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
             along = w0 * z0 + w1 * z1 + w2 * z2
             v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
@@ -246,19 +247,26 @@ def _axis_distance(A, Bq, O, Z, s, i, k):
 
 @Inline
 def _combine(rc, w, v, off, out, col):
-    """out[row, col] = sum over the entries (row, c, weight) of weight * v[off + c], zeros
+    """out[row, col] = sum over the entries (row, c, weight) of weight * v[off + c, 0], zeros
     skipped and weights 1 not multiplied, in the entries' order (as motion.combine)."""
     for t in range(rc.shape[0]):
         out[rc[t, 0], col] = 0.0
     for t in range(rc.shape[0]):
-        x = v[off + rc[t, 1]]
+        x = v[off + rc[t, 1], 0]
         out[rc[t, 0], col] += x if w[t] == 1.0 else w[t] * x
+
+
+@Inline
+def _zero(a, col):
+    """a[:, col] = 0 (by index: a slice in a loop costs more than the loop)."""
+    for i in range(a.shape[0]):
+        a[i, col] = 0.0
 
 
 @njit(cache=True)
 def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
     """Motion bounds (nb, S - 1) and relative to the platform (nb - 1, S - 1) of one path;
-    scratch r (n_dynamic, S), dq (3 + na,), turn (1 + na, 1), turn_rel (na, 1)."""
+    scratch r (n_dynamic, S), dq (3 + na, 1), turn (1 + na, 1), turn_rel (na, 1)."""
     g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
     S, nq = qp.shape
     nd = dyn.shape[0]
@@ -267,19 +275,19 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
             r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
     for k in range(S - 1):
         for c in range(nq):
-            dq[c] = qp[k + 1, c] - qp[k, c]
-        turn[:, 0] = 0.0
-        turn_rel[:, 0] = 0.0
+            dq[c, 0] = qp[k + 1, c] - qp[k, c]
+        _zero(turn, 0)
+        _zero(turn_rel, 0)
         _combine(g_rc, g_w, dq, 2, turn, 0)
         _combine(gr_rc, gr_w, dq, 3, turn_rel, 0)
         for i in range(turn.shape[0]):
             turn[i, 0] = abs(turn[i, 0])
         for i in range(turn_rel.shape[0]):
             turn_rel[i, 0] = abs(turn_rel[i, 0])
-        step[:, k] = 0.0
-        step_rel[:, k] = 0.0
-        _combine(b_rc, b_w, turn[:, 0], 0, step, k)
-        _combine(br_rc, br_w, turn_rel[:, 0], 0, step_rel, k)
+        _zero(step, k)
+        _zero(step_rel, k)
+        _combine(b_rc, b_w, turn, 0, step, k)
+        _combine(br_rc, br_w, turn_rel, 0, step_rel, k)
         for d in range(nd):
             i, b = dyn[d, 0], dyn[d, 1]
             after = 0.0
@@ -291,7 +299,7 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
             step[b, k] -= turn[i, 0] * (coef[i, b] - c_dyn)
             if i > 0:
                 step_rel[b - 1, k] -= turn_rel[i - 1, 0] * (coef[i, b] - c_dyn)
-        dxy = math.hypot(dq[0], dq[1])
+        dxy = math.hypot(dq[0, 0], dq[1, 0])
         for b in range(step.shape[0]):
             step[b, k] += dxy
 
@@ -397,7 +405,7 @@ def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
     return g, g > 0.0
 
 
-@njit(cache=True)
+@Inline
 def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
                py):
     """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
@@ -446,7 +454,7 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
     return obst
 
 
-@njit(cache=True)
+@Inline
 def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
     """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
     The pair ``lead[0]`` (the closest at the previous sample) comes first, so that bounding
@@ -530,7 +538,7 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
     st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
     dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
-    r, dq = np.empty((reach[9].shape[0], S)), np.empty(nq)
+    r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, 1))
     turn, turn_rel = np.empty((na + 1, 1)), np.empty((max(na, 1), 1))
     nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
     ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
@@ -570,7 +578,10 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
                 kinds[0, p, k] = min(mo[k + 1], mo[k])
                 kinds[1, p, k] = min(mf[k + 1], mf[k])
                 kinds[2, p, k] = min(ms[k + 1], ms[k])
-                step[p, k] = st[:, k].max()
+                worst = st[0, k]
+                for b in range(1, nb):
+                    worst = max(worst, st[b, k])
+                step[p, k] = worst
         else:
             for s in range(S):
                 kinds[0, p, s], kinds[1, p, s], kinds[2, p, s] = mo[s], mf[s], ms[s]

@@ -273,6 +273,32 @@ def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, bre
 
 
 @njit(cache=True)
+def _point_rows(motion, platform, arm, Mp, Ma, total, breaks, C, xs, lam_in, out):
+    """Every row's profiles at its own points xs (B, K), lambda from ``lam_in`` (B, K) where
+    not nan: Parametrisation.at_xi; ``out`` the output tuple (lam, ..., curvature)."""
+    lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curv = out
+    cp_plat = np.empty((Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
+    cp_arm = np.empty((Ma.shape[0], Ma.shape[1], Ma.shape[2] * arm.shape[2]))
+    m = np.empty(3)
+    P = np.empty(cp_plat.shape[2])
+    Qa = np.empty(cp_arm.shape[2])
+    for b in range(motion.shape[0]):
+        c = motion[b, 1:-1]
+        _span_coefficients(Mp, platform[b], cp_plat)
+        _span_coefficients(Ma, arm[b], cp_arm)
+        for k in range(xs.shape[1]):
+            _motion_at(c, total, breaks, C, xs[b, k], m)
+            lm = lam_in[b, k]
+            if lm != lm:  # nan: not given
+                lm = min(max(m[0], 0.0), 1.0)
+            lam[b, k], lam_xi[b, k], lam_xixi[b, k] = lm, m[1], m[2]
+            _spline_at(cp_plat, lm, P)
+            _spline_at(cp_arm, lm, Qa)
+            _chain(b, k, m[1], m[2], P, Qa, q, q_xi, q_xixi, curv)
+            q[b, k, 2] = math.atan2(P[3], P[2])
+
+
+@njit(cache=True)
 def _decode_rows(X, m0, m1, p0, p1_, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start, p1, d1,
                  goal_q, motion, platform, arm):  # fmt: skip
     for b in range(X.shape[0]):
@@ -338,6 +364,18 @@ class CompiledProfiles:
         _profile_rows(cp.motion, cp.platform, cp.arm, *self._sample_consts, grid, knots)
         return _profiles(self.xi, grid, cp), _profiles(knots[0], knots[1:], cp)
 
+    def at_xi(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray | None = None) -> Profiles:
+        """``Parametrisation.at_xi(cp, xs, lam)``: the profiles at each row's points xs (B, K)."""
+        f = np.ascontiguousarray
+        xs = f(xs, dtype=float)
+        B, K = xs.shape
+        lam_in = np.full((B, K), np.nan) if lam is None else f(lam, dtype=float)
+        out = _outputs(B, K, 3 + cp.arm.shape[2])
+        Mp, Ma, _, total, _, _, _, breaks, C = self._sample_consts[:9]
+        _point_rows(f(cp.motion), f(cp.platform), f(cp.arm), Mp, Ma, total, breaks, C, xs,
+                    lam_in, out)  # fmt: skip
+        return _profiles(xs, out, cp)
+
     def __call__(self, X: np.ndarray) -> tuple[ControlPoints, Profiles, Profiles]:
         """(control points, grid profiles, knot profiles) of the trusted candidates X (B, d)."""
         cp = self.decode(X)
@@ -355,5 +393,5 @@ def _outputs(B: int, S: int, nq: int) -> tuple[np.ndarray, ...]:
     """Empty (lam, lam_xi, lam_xixi (B, S), q, q_xi, q_xixi (B, S, nq), curvature (B, S)); the
     configurations coordinate-major in memory, as the numpy path lays them out (its consumers
     read one coordinate's (B, S) block at a time)."""
-    q, q_xi, q_xixi = (np.moveaxis(np.empty((nq, B, S)), 0, -1) for _ in range(3))
+    q, q_xi, q_xixi = (np.empty((nq, B, S)).transpose(1, 2, 0) for _ in range(3))
     return np.empty((B, S)), np.empty((B, S)), np.empty((B, S)), q, q_xi, q_xixi, np.empty((B, S))

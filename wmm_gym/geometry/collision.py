@@ -391,10 +391,10 @@ def _report(kinds, step, max_step) -> CollisionReport:
     obstacle, floor, slf = (m.min(axis=1) for m in kinds)
     sample = np.minimum(np.minimum(kinds[0], kinds[1]), kinds[2])
     if step is not None:  # a sample takes the worse of its two steps
-        sample = np.minimum(
-            np.pad(sample, ((0, 0), (1, 0)), mode="edge"),
-            np.pad(sample, ((0, 0), (0, 1)), mode="edge"),
-        )
+        per_step = sample
+        sample = np.empty((per_step.shape[0], per_step.shape[1] + 1))
+        sample[:, 0], sample[:, -1] = per_step[:, 0], per_step[:, -1]
+        np.minimum(per_step[:, 1:], per_step[:, :-1], out=sample[:, 1:-1])
     margin = np.minimum(np.minimum(obstacle, floor), slf)
     return CollisionReport(
         obstacle_margin=obstacle,

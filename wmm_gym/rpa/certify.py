@@ -126,6 +126,10 @@ class Certifier:
         :func:`~wmm_gym.rpa.constraints.stability_scale`, so that it reads as -Phi).
     coefficients : the dynamics coefficients it computes with (:data:`Dynamics`: the
         reference's by default, or the evaluator's backend's).
+    clipper : the class of its clippers (:class:`~wmm_gym.rpa.clipping.Clipper` by default, or
+        the evaluator's backend's).
+    at_xi : ``at_xi(cp, xs)``, the profiles at each row's points (the parametrisation's
+        :meth:`~wmm_gym.rpa.profiles.Parametrisation.at_xi` by default, or a backend's equal).
     """
 
     def __init__(
@@ -134,8 +138,12 @@ class Certifier:
         parametrisation: Parametrisation,
         H_scale: float,
         coefficients: Dynamics = dynamics.coefficients,
+        clipper: type[clipping.Clipper] = clipping.Clipper,
+        at_xi: Callable[[ControlPoints, np.ndarray], Profiles] | None = None,
     ):
         self.problem = problem
+        self._clipper_class = clipper
+        self._at_xi = parametrisation.at_xi if at_xi is None else at_xi
         self.dynamics = coefficients
         self.par = parametrisation
         self.robot = problem.robot
@@ -161,7 +169,8 @@ class Certifier:
     def _clipper(self, checks: int) -> clipping.Clipper:
         if checks not in self._clippers:
             p = self.problem
-            self._clippers[checks] = clipping.Clipper(self.par.xi, p.limits, p.cost, checks=checks)
+            self._clippers[checks] = self._clipper_class(self.par.xi, p.limits, p.cost,
+                                                         checks=checks)
         return self._clippers[checks]
 
     def _coefficients(self, prof: Profiles) -> dynamics.DynamicsCoefficients:
@@ -256,7 +265,7 @@ class Certifier:
         t = np.linspace(0.0, 1.0, ZOOM_POINTS)
         for _ in range(ZOOM_LEVELS):
             pts = lo[:, None] + (hi - lo)[:, None] * t
-            coef = self._coefficients(self.par.at_xi(sub, pts))
+            coef = self._coefficients(self._at_xi(sub, pts))
             e = self.channel_excess(coef, u[rows], channels)  # (M, ZOOM_POINTS)
             j = np.argmax(e, axis=1)
             best_x, best_e = pts[m, j], e[m, j]
@@ -323,7 +332,7 @@ class Certifier:
             moving = np.isin(rows, rows[estar > CONVERGED])
             pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
-            extra = _padded(self._coefficients(par.at_xi(cp, pts)), pts > 0, base)
+            extra = _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base)
             clip = self._clip(base, extra)
             rounds += 1
             T, J = clip.T, clip.J

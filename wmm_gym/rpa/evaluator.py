@@ -209,7 +209,13 @@ class Evaluator:
         certified between samples (see :mod:`wmm_gym.rpa.certify`)."""
         X = self._check(X)
         ev = self.evaluate(X) if evaluation is None else evaluation
-        out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST)
+        certify = None
+        if self.backend == "compiled":  # the rows' profiles by the compiled kernels
+
+            def certify(rows: np.ndarray) -> _certify.Certificate:
+                return self.certifier.controls(*self._compiled_profiles(X[rows]))
+
+        out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST, certify)
         return out
 
     @property
@@ -217,7 +223,9 @@ class Evaluator:
         """The :class:`~wmm_gym.rpa.certify.Certifier` of this problem (built on first use)."""
         if getattr(self, "_certifier", None) is None:
             self._certifier = _certify.Certifier(
-                self.problem, self.parametrisation, self._H_scale, coefficients=self.coefficients
+                self.problem, self.parametrisation, self._H_scale, coefficients=self.coefficients,
+                clipper=type(self._clipper),
+                at_xi=self._compiled_profiles.at_xi if self.backend == "compiled" else None,
             )
         return self._certifier
 
