@@ -6,6 +6,7 @@ Run from the repository root::
     python -m experiments.bench_evaluator [--problems p2 p4-zmp p7 mm7-reach]
         [--batches 1 16 64 256] [--repeats 7] [--clock wall|cpu]
         [--cmaes-problems p1 p2 ...] [--cmaes-budget 3000] [--profile p2] [--profile-batch 256]
+        [--profile-backend numpy|compiled] [--profile-certify]
 
 For each problem and batch size B it times ``Evaluator.evaluate`` of both backends on a fixed
 workload (B = 1: 64 candidates evaluated one at a time; larger B: one batch of B candidates):
@@ -29,8 +30,9 @@ The cmaes table gives the evaluations per second of a cmaes run (its defaults, s
 initial guess) on each problem with either backend: the rate the budgets of
 :mod:`experiments.defaults` are planned on.
 
-``--profile P`` also runs cProfile on the batched path of problem P and prints the top entries by
-internal time.
+``--profile P`` also runs cProfile on the batched path of problem P (``--profile-backend``, with
+the certification of each batch if ``--profile-certify``) and prints the top entries by internal
+time.
 """
 
 from __future__ import annotations
@@ -200,17 +202,21 @@ def cmaes_rates(pid: str, budget: int, backends=BACKENDS) -> dict[str, float]:
     return rates
 
 
-def profile(pid: str, batch: int, calls: int = 20, top: int = 25) -> str:
-    """cProfile's top ``top`` entries by internal time over ``calls`` evaluations of a batch."""
+def profile(pid: str, batch: int, calls: int = 20, top: int = 25, backend: str = "numpy",
+            certify: bool = False) -> str:
+    """cProfile's top ``top`` entries by internal time over ``calls`` evaluations of a batch
+    with ``backend`` (each followed by its certification when ``certify``)."""
     from wmm_gym.rpa.evaluator import Evaluator
 
-    ev = Evaluator(pid)
+    ev = Evaluator(pid, backend=backend)
     (X,) = workload(ev, batch)[:1]
-    ev.evaluate(X)  # warm caches (traced dynamics program, prepared geometry)
+    ev.certify(X)  # warm caches (traced dynamics program, prepared geometry, kernels)
     pr = cProfile.Profile()
     pr.enable()
     for _ in range(calls):
-        ev.evaluate(X)
+        e = ev.evaluate(X)
+        if certify:
+            ev.certify(X, e)
     pr.disable()
     out = io.StringIO()
     pstats.Stats(pr, stream=out).sort_stats("tottime").print_stats(top)
@@ -243,6 +249,9 @@ def main(argv=None) -> None:
                    help="time calls by the wall clock or by this process's CPU time")
     p.add_argument("--profile", metavar="PROBLEM", help="cProfile the batched path of PROBLEM")
     p.add_argument("--profile-batch", type=int, default=256)
+    p.add_argument("--profile-backend", choices=BACKENDS, default="numpy")
+    p.add_argument("--profile-certify", action="store_true",
+                   help="profile the certification of each evaluated batch too")
     bench_report.add_argument(p)
     args = p.parse_args(argv)
     if any(b < 1 for b in args.batches) or args.repeats < 1 or args.cmaes_budget < 1:
@@ -280,8 +289,10 @@ def main(argv=None) -> None:
         bench_report.write_section("bench_evaluator", "The evaluator (one core)",
                                    intro + "\n" + "\n".join(lines), args.markdown)
     if args.profile:
-        print(f"\ncProfile of {args.profile}, B = {args.profile_batch}:\n")
-        print(profile(args.profile, args.profile_batch))
+        print(f"\ncProfile of {args.profile}, B = {args.profile_batch}, "
+              f"{args.profile_backend}{', certified' if args.profile_certify else ''}:\n")
+        print(profile(args.profile, args.profile_batch, backend=args.profile_backend,
+                      certify=args.profile_certify))
 
 
 if __name__ == "__main__":
