@@ -43,6 +43,10 @@ SPHERE_SLACK = 1e-9
 
 
 Inline = njit(cache=True, inline="always")
+#: the per-path and per-sample stages: compiled without reference counting (they allocate
+#: nothing), whose increments and decrements of every array they touch, at each call and in
+#: loops, cost more than their arithmetic
+Uncounted = njit(cache=True, _nrt=False)
 
 
 @Inline
@@ -192,7 +196,7 @@ def _ends(Rs, ps, o, V, out, s, k):
         out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
 
 
-@njit(cache=True)
+@Uncounted
 def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
     """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
     the capsules' ends A[s], Bq[s] (nc, 3) and per link its frame's origin O[s] and axis Z[s]
@@ -263,7 +267,7 @@ def _zero(a, col):
         a[i, col] = 0.0
 
 
-@njit(cache=True)
+@Uncounted
 def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
     """Motion bounds (nb, S - 1) and relative to the platform (nb - 1, S - 1) of one path;
     scratch r (n_dynamic, S), dq (3 + na, 1), turn (1 + na, 1), turn_rel (na, 1)."""
@@ -347,7 +351,7 @@ def _seg3d(A, Bq, s, i, j):
     return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
 
-@Inline
+@Uncounted
 def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     """The bodies at sample s: the footprint in W (wx, wy), every body's bounding box and
     height range ``box`` (nb, 6), the capsules' segments in W ``seg`` (nc, 4)."""
@@ -371,7 +375,7 @@ def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
         box[j + 1, 5] = max(A[s, j, 2], Bq[s, j, 2]) + r
 
 
-@Inline
+@Uncounted
 def _floor(rob, box, dl, s, raw):
     """Floor margin of the bodies grown by dl[:, s]; lowers raw[0]."""
     owner, W, H = rob[4], rob[13][0], rob[13][1]
@@ -405,7 +409,7 @@ def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
     return g, g > 0.0
 
 
-@Inline
+@Uncounted
 def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
                py):
     """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
@@ -454,7 +458,7 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
     return obst
 
 
-@Inline
+@Uncounted
 def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
     """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
     The pair ``lead[0]`` (the closest at the previous sample) comes first, so that bounding

@@ -30,6 +30,10 @@ from wmm_gym.rpa.profiles import (
 )
 from wmm_gym.rpa.splines import UniformBSpline
 
+#: the per-row and per-sample kernels: compiled without reference counting (they allocate
+#: nothing), whose increments and decrements of the arrays they touch cost more than their sums
+Uncounted = njit(cache=True, _nrt=False)
+
 __all__ = ["CompiledProfiles", "motion_pieces"]
 
 
@@ -63,7 +67,7 @@ def _spline_matrix(spline: UniformBSpline) -> np.ndarray:
 # Kernels (one row each; the batch loops call them)
 
 
-@njit(cache=True)
+@Uncounted
 def _decode_row(x, m0, m1, p0, pl1, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start, p1, d1,
                 goal_q, motion, platform, arm):  # fmt: skip
     """Control points of one row x (d,) into motion (Nm + 2,), platform (Np + 4, 2), arm."""
@@ -94,7 +98,7 @@ def _decode_row(x, m0, m1, p0, pl1, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start,
             arm[1 + i, k] = qa_lo[k] + t * (qa_hi[k] - qa_lo[k])
 
 
-@njit(cache=True)
+@Uncounted
 def _span_coefficients(M, ctrl, out):
     """out[j, p, m D + d] = sum_i M[j, p, m, i] ctrl[i, d]: the spans' polynomials of one row
     (coordinates innermost, so that Horner's steps run over contiguous values). Span j of a
@@ -111,7 +115,7 @@ def _span_coefficients(M, ctrl, out):
                     out[j, p, m * D + d] = acc
 
 
-@njit(cache=True)
+@Uncounted
 def _spline_at(coef, u, out):
     """out[m D + d]: m-th derivative of coordinate d at u (clipped to [0, 1]), as
     ``UniformBSpline.derivatives`` computes it (span, local r, Horner's scheme)."""
@@ -127,7 +131,7 @@ def _spline_at(coef, u, out):
             out[f] = out[f] * r + c[p, f]
 
 
-@njit(cache=True)
+@Uncounted
 def _motion_at(c, total, breaks, C, x, out):
     """lambda, lambda', lambda'' (out (3,)) of interior coefficients c (Nm,) at xi = x, from
     the motion basis's pieces (the sums in the numpy path's order)."""
@@ -153,7 +157,7 @@ def _motion_at(c, total, breaks, C, x, out):
         out[q] = acc * inv
 
 
-@njit(cache=True)
+@Uncounted
 def _chain(b, s, l1, l2, P, Qa, q, q_xi, q_xixi, curvature):
     """Sample s of row b from the platform path P (4 x 2) and arm path Qa (3 x na), flat, at its
     lambda,
@@ -177,18 +181,16 @@ def _chain(b, s, l1, l2, P, Qa, q, q_xi, q_xixi, curvature):
         q_xixi[b, s, 3 + k] = Qa[2 * na + k] * l1sq + Qa[na + k] * l2
 
 
-@njit(cache=True)
+@Uncounted
 def _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, lam_xixi,
-              q, q_xi, q_xixi, curvature):  # fmt: skip
-    """Row b's profiles on the grid (motion basis rows A (3, Nm, S)): Parametrisation.sample."""
+              q, q_xi, q_xixi, curvature, P, Qa, vals):  # fmt: skip
+    """Row b's profiles on the grid (motion basis rows A (3, Nm, S)): Parametrisation.sample;
+    scratch P, Qa the paths' values, vals (3,)."""
     S = A.shape[2]
     tot = c[0] * total[0]
     for j in range(1, c.size):
         tot = tot + c[j] * total[j]
     inv = 1.0 / tot
-    P = np.empty(cp_plat.shape[2])
-    Qa = np.empty(cp_arm.shape[2])
-    vals = np.empty(3)
     prev, corr = 0.0, 0.0
     for s in range(S):
         for r in range(3):
@@ -217,15 +219,13 @@ def _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, la
         q[b, s, 2] += shift
 
 
-@njit(cache=True)
+@Uncounted
 def _knot_row(b, c, total, breaks, C, kappa, km, lam_g, xi_g, cp_plat, cp_arm, xs, lam,
-              lam_xi, lam_xixi, q, q_xi, q_xixi, curvature):  # fmt: skip
+              lam_xi, lam_xixi, q, q_xi, q_xixi, curvature, m, P, Qa):  # fmt: skip
     """Row b's profiles where lambda crosses each kappa (Newton's method bracketed on the grid
-    lambda lam_g), then at the motion knots km: Parametrisation.at_knots."""
+    lambda lam_g), then at the motion knots km: Parametrisation.at_knots; scratch m (3,),
+    P, Qa."""
     S = xi_g.size
-    m = np.empty(3)
-    P = np.empty(cp_plat.shape[2])
-    Qa = np.empty(cp_arm.shape[2])
     for k in range(kappa.size + km.size):
         if k < kappa.size:
             kap = kappa[k]
@@ -262,14 +262,15 @@ def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, bre
     xs, klam, klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv = knots
     cp_plat = np.empty((Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
     cp_arm = np.empty((Ma.shape[0], Ma.shape[1], Ma.shape[2] * arm.shape[2]))
+    P, Qa, m = np.empty(cp_plat.shape[2]), np.empty(cp_arm.shape[2]), np.empty(3)
     for b in range(motion.shape[0]):
         c = motion[b, 1:-1]
         _span_coefficients(Mp, platform[b], cp_plat)
         _span_coefficients(Ma, arm[b], cp_arm)
         _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, lam_xixi,
-                  q, q_xi, q_xixi, curv)  # fmt: skip
+                  q, q_xi, q_xixi, curv, P, Qa, m)  # fmt: skip
         _knot_row(b, c, total, breaks, C, kappa, km, lam, xi_g, cp_plat, cp_arm, xs, klam,
-                  klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv)  # fmt: skip
+                  klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv, m, P, Qa)  # fmt: skip
 
 
 @njit(cache=True)
@@ -286,16 +287,24 @@ def _point_rows(motion, platform, arm, Mp, Ma, total, breaks, C, xs, lam_in, out
         c = motion[b, 1:-1]
         _span_coefficients(Mp, platform[b], cp_plat)
         _span_coefficients(Ma, arm[b], cp_arm)
-        for k in range(xs.shape[1]):
-            _motion_at(c, total, breaks, C, xs[b, k], m)
-            lm = lam_in[b, k]
-            if lm != lm:  # nan: not given
-                lm = min(max(m[0], 0.0), 1.0)
-            lam[b, k], lam_xi[b, k], lam_xixi[b, k] = lm, m[1], m[2]
-            _spline_at(cp_plat, lm, P)
-            _spline_at(cp_arm, lm, Qa)
-            _chain(b, k, m[1], m[2], P, Qa, q, q_xi, q_xixi, curv)
-            q[b, k, 2] = math.atan2(P[3], P[2])
+        _points_row(b, c, total, breaks, C, xs, lam_in, cp_plat, cp_arm, lam, lam_xi, lam_xixi,
+                    q, q_xi, q_xixi, curv, m, P, Qa)  # fmt: skip
+
+
+@Uncounted
+def _points_row(b, c, total, breaks, C, xs, lam_in, cp_plat, cp_arm, lam, lam_xi, lam_xixi,
+                q, q_xi, q_xixi, curv, m, P, Qa):  # fmt: skip
+    """Row b of :func:`_point_rows`."""
+    for k in range(xs.shape[1]):
+        _motion_at(c, total, breaks, C, xs[b, k], m)
+        lm = lam_in[b, k]
+        if lm != lm:  # nan: not given
+            lm = min(max(m[0], 0.0), 1.0)
+        lam[b, k], lam_xi[b, k], lam_xixi[b, k] = lm, m[1], m[2]
+        _spline_at(cp_plat, lm, P)
+        _spline_at(cp_arm, lm, Qa)
+        _chain(b, k, m[1], m[2], P, Qa, q, q_xi, q_xixi, curv)
+        q[b, k, 2] = math.atan2(P[3], P[2])
 
 
 @njit(cache=True)

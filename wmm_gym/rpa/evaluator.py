@@ -197,8 +197,11 @@ class Evaluator:
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
         if self.backend == "compiled":
-            _, prof, knots = self._compiled_profiles(X)
-            return self._evaluate_profiles(prof, knots)
+            cp, prof, knots = self._compiled_profiles(X)
+            ev = self._evaluate_profiles(prof, knots)
+            # what its certification reads again (the profiles, the dynamics coefficients)
+            self._recent = (X, ev, cp, prof, knots, self._recent_coef)
+            return ev
         cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
         prof = self.parametrisation.sample(cp)
         knots = self.parametrisation.at_knots(cp, prof)
@@ -213,10 +216,23 @@ class Evaluator:
         if self.backend == "compiled":  # the rows' profiles by the compiled kernels
 
             def certify(rows: np.ndarray) -> _certify.Certificate:
-                return self.certifier.controls(*self._compiled_profiles(X[rows]))
+                return self.certifier.controls(*self._recent_rows(X, ev, rows))
 
         out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST, certify)
         return out
+
+    def _recent_rows(self, X: np.ndarray, ev: Evaluation, rows: np.ndarray) -> tuple:
+        """(control points, grid and knot profiles, dynamics coefficients) of the rows ``rows``
+        of X: taken from the last evaluation when it was of X (the same numbers: each row is
+        computed alone), else computed."""
+        hit = getattr(self, "_recent", None)
+        if hit is not None and hit[1] is ev and hit[0].shape == X.shape and np.array_equal(
+            hit[0], X
+        ):
+            _, _, cp, prof, knots, coef = hit
+            return (_certify.take_rows(cp, rows), _certify.take_rows(prof, rows, ("xi",)),
+                    _certify.take_rows(knots, rows), _certify.coefficient_rows(coef, rows))
+        return self._compiled_profiles(X[rows])
 
     @property
     def certifier(self) -> _certify.Certifier:
@@ -303,6 +319,7 @@ class Evaluator:
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         if coef is None:
             coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
+        self._recent_coef = coef
         H = constraints.stability_terms(coef) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale
