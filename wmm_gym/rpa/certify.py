@@ -231,6 +231,12 @@ class Certifier:
             out[r] = self._stability(H0[r], H2[r], H4[r], uu[r])
         return out
 
+    def _peaks(self, coef: Coefficients, u: np.ndarray, xs: np.ndarray, live: np.ndarray,
+               near: float) -> tuple[np.ndarray, ...]:  # fmt: skip
+        """:meth:`_brackets` of the rows ``live`` at the samples ``xs`` (B, N) of ``coef``, by
+        their :meth:`excess` at ``u`` (B,); the rows as indices into ``live``."""
+        return self._brackets(xs[live], self.excess(coef, u)[live], near)
+
     def _brackets(self, xs: np.ndarray, E: np.ndarray, near: float) -> tuple[np.ndarray, ...]:
         """Near-active discrete local maxima of the excess ``E`` (B, N, C) over the samples at
         ``xs`` (B, N): (rows, lo, hi, channels), each (M,), the brackets between neighbours.
@@ -316,9 +322,8 @@ class Certifier:
                 break
             u = np.where(ok, 1.0 / np.where(ok, T, 1.0) ** 2, 1.0)
             coef = base if extra is None else _join(base, extra)
-            E = self.excess(coef, u)[live]
             xs = _cat(base_xs, np.where(pts > 0, pts, np.inf))  # 0: padding (_scatter)
-            b, lo, hi, c = self._brackets(xs[live], E, NEAR if rnd == 0 else 1e-3)
+            b, lo, hi, c = self._peaks(coef, u, xs, live, NEAR if rnd == 0 else 1e-3)
             rows = live[b]
             xstar, estar = self._zoom(cp, u, rows, lo, hi, c)
             excess[:], over[:] = -np.inf, False

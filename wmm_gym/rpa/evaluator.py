@@ -238,7 +238,10 @@ class Evaluator:
     def certifier(self) -> _certify.Certifier:
         """The :class:`~wmm_gym.rpa.certify.Certifier` of this problem (built on first use)."""
         if getattr(self, "_certifier", None) is None:
-            self._certifier = _certify.Certifier(
+            Certifier = _certify.Certifier
+            if self.backend == "compiled":
+                from wmm_gym.compiled.certify import Certifier
+            self._certifier = Certifier(
                 self.problem, self.parametrisation, self._H_scale, coefficients=self.coefficients,
                 clipper=type(self._clipper),
                 at_xi=self._compiled_profiles.at_xi if self.backend == "compiled" else None,
