@@ -221,7 +221,7 @@ class Evaluator:
         out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST, certify)
         return out
 
-    def _recent_rows(self, X: np.ndarray, ev: Evaluation, rows: np.ndarray) -> tuple:
+    def _recent_rows(self, X: np.ndarray, ev: Evaluation, rows: np.ndarray) -> tuple[Any, ...]:
         """(control points, grid and knot profiles, dynamics coefficients) of the rows ``rows``
         of X: taken from the last evaluation when it was of X (the same numbers: each row is
         computed alone), else computed."""
