@@ -1,10 +1,10 @@
 """A traced program. The dynamics are written once with ordinary operators on 3-tuples of
-components. Tracing runs them on symbols (:class:`Sym`) and Python floats: constants fold (exact zeros
-and ones of the robot description vanish, so vertical joint axes or diagonal inertias cost no
-operation), constant factors and signs are carried along instead of computed, repeated
-sub-expressions are shared, and what remains is a flat list of numpy ufunc calls. Replaying it
-on blocks of samples into a few reused buffers keeps the working set in cache and allocates
-nothing per call.
+components. Tracing runs them on symbols (:class:`Sym`) and Python floats: constants fold (exact
+zeros and ones of the robot description vanish, so vertical joint axes or diagonal inertias cost
+no operation), constant factors and signs are carried along instead of computed, repeated sub-
+expressions are shared, and what remains is a flat list of numpy ufunc calls. Replaying it on
+blocks of samples into a few reused buffers keeps the working set in cache and allocates nothing
+per call.
 
 The dynamics (:mod:`wmm_gym.model.dynamics`) are traced into a :class:`Program` by a
 :class:`Tape`; the compiled backend (:mod:`wmm_gym.compiled.dynamics`) encodes the same program
