@@ -152,16 +152,18 @@ def _sb3_option(text: str) -> tuple[str, Any]:
         raise ValueError(f"--sb3 {key}: {value!r} is not a JSON value") from None
 
 
-def _output_directory(path: Path) -> None:
-    from experiments.solution_io import check_writable
-
+def _not_a_file(path: Path) -> None:
+    """--out naming an existing file: refused at once, before the options' slower checks
+    (torch's import among them)."""
     if path.exists() and not path.is_dir():
         raise UserError(f"--out {str(path)!r}: an existing file; expected a directory (new, or "
                         "one train-policy wrote)")  # fmt: skip
-    check_writable(path)
 
 
 def cmd_train_policy(args: Any) -> int:
+    from experiments.solution_io import check_writable
+
+    _not_a_file(args.out)
     with user_input("--sb3"):
         sb3 = dict(_sb3_option(o) for o in args.sb3)
     env = {"pool_size": args.pool_size, "residual_scale": args.residual_scale}
@@ -171,7 +173,7 @@ def cmd_train_policy(args: Any) -> int:
         policy.check_training(args.algo, args.steps, args.minutes, policy.NUM_ENVS,
                               {**policy.TRAIN_ENV, **env}, sb3, args.family)  # fmt: skip
         import optimisers.rl  # noqa: F401  (ImportError: how to install the extra)
-    _output_directory(args.out)
+    check_writable(args.out)
     cfg = policy.train_policy(
         args.family,
         args.algo,

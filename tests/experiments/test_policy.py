@@ -483,6 +483,19 @@ def test_train_policy_refuses_bad_options_before_building_anything(tmp_path, cap
     assert "--out" in err and "an existing file; expected a directory" in err
 
 
+def test_train_policy_out_a_file_is_refused_before_torch_is_imported(tmp_path):
+    import subprocess
+    import sys
+
+    (tmp_path / "file").write_text("x")
+    code = ("import sys; from experiments.cli import main; "
+            f"rc = main(['train-policy', '--out', {str(tmp_path / 'file')!r}]); "
+            "print(rc, 'torch' in sys.modules)")  # fmt: skip
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.stdout.split() == ["2", "False"], done.stderr
+    assert "an existing file; expected a directory" in done.stderr
+
+
 def test_train_policy_without_the_rl_extra_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     import sys
 
