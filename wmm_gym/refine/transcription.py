@@ -209,6 +209,20 @@ def _pairs(problem: Problem) -> list[_Pair]:
     return out
 
 
+def _joint_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """The arm joints' bounds of the path rows: tightened by ``_Q_MARGIN``, but never beyond
+    the start's (or a configuration goal's) own joint values: a boundary configuration at a
+    joint bound (a lift down at the start) would make the rows at its fixed node infeasible."""
+    lim = problem.limits
+    ends = [np.asarray(problem.start, float)[3:]]
+    if problem.goal.kind == "config":
+        ends.append(np.asarray(problem.goal.q, float)[3:])
+    lo_end, hi_end = np.min(ends, axis=0), np.max(ends, axis=0)
+    lo = lim.qa_min + np.clip(lo_end - lim.qa_min, 0.0, _Q_MARGIN)
+    hi = lim.qa_max - np.clip(lim.qa_max - hi_end, 0.0, _Q_MARGIN)
+    return lo, hi
+
+
 # ---------------------------------------------------------------------------------------------
 # The model on symbols
 
@@ -284,7 +298,7 @@ class _Model:
         qd, qdd = self._qd_qdd(z, a)
         rw, lw = r.wheel_radius, r.half_track
         rows = []  # (expression, lo, hi); the first ones also get Bernstein rows
-        rows.append((q[3:], lim.qa_min + _Q_MARGIN, lim.qa_max - _Q_MARGIN))
+        rows.append((q[3:], *_joint_bounds(p)))
         nu = ca.vertcat((v + lw * w) / rw, (v - lw * w) / rw, qad)
         nud = ca.vertcat((a[0] + lw * a[1]) / rw, (a[0] - lw * a[1]) / rw, a[2:])
         rows.append((nu, lim.v_min, lim.v_max))
