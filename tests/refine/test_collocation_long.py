@@ -66,3 +66,37 @@ def test_a_seven_joint_arm_with_a_lift_collocates_and_verifies_on_a_short_mesh()
                                     budget={"nodes": 4, "mesh_levels": 0, "max_iter": 500})
     assert rep.ok and dense is not None, rep.reason
     assert rep.verify.ok and rep.T < 0.6 * warm.T
+
+
+def test_an_arm_reaching_over_a_table_is_separated_from_it_in_3d():
+    from wmm_gym.geometry import collision
+    from wmm_gym.refine import transcription as Tr
+    from wmm_gym.refine.lines import _line_guess
+
+    p = load_problem("mm7-shelf")
+    m = Tr._Model(p, 0.02)
+    goal = np.asarray(p.goal.q, float)
+    Zc = np.zeros((m.nz, 1))
+    Zc[: m.nq, 0] = goal
+    L, gaps = _line_guess(m, Zc)
+    table = max(range(len(p.obstacles)), key=lambda j: -p.obstacles[j].z_max)
+    spatial = [i for i, pr in enumerate(m.pairs) if pr.heights is not None]
+    assert spatial  # the hand over the table: its pairs by planes in 3-D
+    for i in spatial:
+        assert m.pairs[i].heights == (0.0, p.obstacles[table].z_max)
+    # at the goal the hand is above the table: the 3-D separations are positive lower bounds
+    # of the distances the collision module finds
+    g0 = 1 + len(m.radii)
+    sep = gaps[g0 + np.array(spatial), 0]
+    margin = collision.configuration_margin(p, goal[None]).obstacle[0]
+    assert np.all(sep > 0.0) and np.min(sep) <= margin + 1e-9
+    # and the goal node's rows hold with those planes (the planar rows would not: the NLP
+    # would be infeasible at its fixed goal)
+    rows, _ = m.path_all(Zc[:, 0], np.zeros(m.nu), L[:, 0])
+    rows = np.array(rows).ravel()
+    lo, hi = m.all_rows.lo, m.all_rows.hi
+    geo = np.isin(m.all_rows.group, g0 + np.array(spatial))
+    assert np.all(rows[geo] >= lo[geo] - 1e-12) and np.all(rows[geo] <= hi[geo] + 1e-12)
+    planar = Tr._Model(p, 0.02, ends=np.zeros((0, m.nq)))
+    assert all(pr.heights is None for pr in planar.pairs)
+    assert min(_line_guess(planar, Zc)[1][g0 : g0 + len(planar.pairs), 0]) < 0.0

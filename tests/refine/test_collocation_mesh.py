@@ -16,6 +16,7 @@ import pytest
 
 from wmm_gym.refine import collocation as C
 from wmm_gym.refine import transcription as Tr
+from wmm_gym.refine.lines import _line_guess
 from wmm_gym.refine.types import Motion
 from wmm_gym.tasks import load_problem
 from wmm_gym.tasks.problem import Obstacle
@@ -90,7 +91,7 @@ def test_clearances_of_the_row_groups():
     Zc = np.zeros((model.nz, xs.size))
     Zc[0], Zc[1] = xs, 1.5  # heading 0, arm folded back over the platform
     Zc[3], Zc[4] = 2.35, -2.35
-    _, gaps = Tr._line_guess(model, Zc)
+    _, gaps = _line_guess(model, Zc)
     half = float(np.abs(p.robot.footprint).max())
     for k, x in enumerate(xs):
         exact = _square_circle_distance((x, 1.5), half, circle.center, circle.radius)

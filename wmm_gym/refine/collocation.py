@@ -31,12 +31,11 @@ import numpy as np
 from wmm_gym.geometry import collision
 from wmm_gym.model import dynamics
 from wmm_gym.refine import nlp
+from wmm_gym.refine.lines import _body_points_np, _line_guess
 from wmm_gym.refine.transcription import (
     _INNER,
     _POINTS,
-    _body_points_np,
     _dense_motion,
-    _line_guess,
     _Model,
     _states_of_motion,
     _Transcription,
@@ -551,7 +550,8 @@ def collocate(
             f"{mesh_tol}, {max_iter}, {total_iter}, {mesh_levels}")
     if clearance is None:
         clearance = float(problem.collision_tolerance)
-    model = _Model(problem, _feasible_clearance(problem, warm, clearance))
+    model = _Model(problem, _feasible_clearance(problem, warm, clearance),
+                   np.stack([problem.start, warm.q[-1]]))
     run = _Run(model, _goal_heading(problem, warm), int(max_iter), verbose,
                samples_per_interval, int(total_iter), max_seconds, report)
     N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))

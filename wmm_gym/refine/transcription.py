@@ -177,6 +177,14 @@ class _Pair:
     body: int
     points: np.ndarray  # obstacle's points (k, 2)
     radius: float  # obstacle's radius (circle) or 0
+    #: the obstacle's heights (z_min, z_max) when the pair is separated by a plane in 3-D
+    #: (:func:`_pairs`), else None: a line in the floor's plane
+    heights: tuple[float, float] | None = None
+
+    @property
+    def size(self) -> int:
+        """The separating line's (2: phi, beta) or plane's (3: phi, psi, beta) variables."""
+        return 2 if self.heights is None else 3
 
 
 def _z_range(problem: Problem, body: int) -> tuple[float, float]:
@@ -194,9 +202,21 @@ def _self_pairs(problem: Problem) -> list[tuple[int, int]]:
     return [(-1, j) for j in geom.self_platform] + [tuple(p) for p in geom.self_pairs]
 
 
-def _pairs(problem: Problem) -> list[_Pair]:
+#: a pair is separated in 3-D when a boundary configuration brings its body within this (m,
+#: plus the clearance) of its obstacle in the floor's plane
+_SPATIAL_NEAR = 0.1
+
+
+def _pairs(problem: Problem, ends: np.ndarray | None = None) -> list[_Pair]:
+    """Every (body, obstacle) pair whose heights may meet. A pair of a capsule whose height the
+    joints change and an obstacle of finite height is separated by a plane in 3-D (the body
+    may pass above the obstacle: an arm reaching over a table) where one of the configurations
+    ``ends`` (k, nq) (those the NLP fixes: the start, the goal) brings the body within
+    ``_SPATIAL_NEAR`` plus the clearance of it in the floor's plane; every other pair by a
+    line in that plane, the body treated as tall (conservative; fewer variables)."""
+    near = _near_in_plane(problem, ends)
     out = []
-    for ob in problem.obstacles:
+    for j, ob in enumerate(problem.obstacles):
         if ob.kind == "circle":
             pts, rad = np.asarray(ob.center, dtype=float).reshape(1, 2), float(ob.radius)
         else:
@@ -205,8 +225,39 @@ def _pairs(problem: Problem) -> list[_Pair]:
             lo, hi = _z_range(problem, body)
             if hi < ob.z_min or lo > ob.z_max:
                 continue  # never at the obstacle's heights
-            out.append(_Pair(body, pts, rad))
+            spatial = math.isinf(lo) and math.isfinite(ob.z_max) and near[body + 1, j]
+            heights = (float(ob.z_min), float(ob.z_max)) if spatial else None
+            out.append(_Pair(body, pts, rad, heights))
     return out
+
+
+def _near_in_plane(problem: Problem, ends: np.ndarray | None) -> np.ndarray:
+    """(1 + capsules, obstacles) bool: whether a configuration of ``ends`` brings the body
+    (0: the footprint, k + 1: capsule k) within ``_SPATIAL_NEAR`` plus the clearance of the
+    obstacle in the floor's plane (its support along 72 directions: a lower bound of the
+    distance)."""
+    robot = problem.robot
+    n_caps = len(capsule_layout(robot))
+    near = np.zeros((1 + n_caps, len(problem.obstacles)), bool)
+    q = np.atleast_2d(np.asarray([] if ends is None else ends, dtype=float))
+    if q.size == 0 or not problem.obstacles or robot.is_planar:
+        return near
+    a, b = capsule_endpoints(robot, q)
+    radii = np.array([float(bd.radius) for _, bd in capsule_layout(robot)])
+    ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
+    n = np.stack([np.cos(ang), np.sin(ang)], -1)
+    reach = _SPATIAL_NEAR + float(problem.collision_tolerance)
+    for j, ob in enumerate(problem.obstacles):
+        if ob.kind == "circle":
+            pts, rad = np.asarray(ob.center, float).reshape(1, 2), float(ob.radius)
+        else:
+            pts, rad = np.asarray(ob.vertices, float), 0.0
+        hi_obs = np.max(pts @ n.T, axis=0) + rad  # (D,)
+        for k in range(n_caps):
+            seg = np.stack([a[:, k, :2], b[:, k, :2]], 1)  # (C, 2, 2)
+            lo_body = np.min(seg @ n.T, axis=1) - radii[k]  # (C, D)
+            near[k + 1, j] = bool(np.min(np.max(lo_body - hi_obs, axis=1)) < reach)
+    return near
 
 
 def _joint_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -230,16 +281,24 @@ def _joint_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
 class _Model:
     """CasADi functions of one problem: state derivative, path constraints, cost integrands."""
 
-    def __init__(self, problem: Problem, clearance: float):
+    def __init__(self, problem: Problem, clearance: float, ends: np.ndarray | None = None):
+        """``ends`` (k, nq): the configurations the NLP fixes (default: the start and a
+        configuration goal), which choose the pairs separated in 3-D (:func:`_pairs`)."""
         self.problem = p = problem
+        if ends is None:
+            ends = [p.start] + ([p.goal.q] if p.goal.kind == "config" else [])
         self.robot = r = problem.robot
         self.na, self.nq = r.na, r.nq
         self.radii = tuple(float(b.radius) for _, b in capsule_layout(r))
         self.n_arm = sum(len(lk.bodies) for lk in r.links)  # the capsules that joints move
         self.nz, self.nu = 5 + 2 * r.na, 2 + r.na
-        self.pairs = _pairs(problem)
+        self.pairs = _pairs(problem, ends)
         self.self_pairs = _self_pairs(problem)
-        self.nl = 2 * len(self.pairs) + 3 * len(self.self_pairs)
+        # every pair's first line variable: the obstacle pairs' lines (planes), then the self
+        # pairs' planes
+        sizes = [pr.size for pr in self.pairs]
+        self.pair_at = np.r_[0, np.cumsum(sizes)].astype(int)
+        self.nl = int(self.pair_at[-1]) + 3 * len(self.self_pairs)
         self.clearance = float(clearance)
         lim = p.limits
         self.t_ref = np.maximum(np.abs(lim.tau_min), np.abs(lim.tau_max))
@@ -361,7 +420,11 @@ class _Model:
         rows = []
         g0 = 1 + len(self.radii)
         for i, pair in enumerate(self.pairs):
-            phi, beta = lines[2 * i], lines[2 * i + 1]
+            if pair.heights is not None:
+                rows += self._plane_rows(i, lines, caps, g0 + i, obstacle_side)
+                continue
+            o = int(self.pair_at[i])
+            phi, beta = lines[o], lines[o + 1]
             n = ca.vertcat(ca.cos(phi), ca.sin(phi))
             pts, rad = bodies[pair.body]
             body_side = ca.mtimes(n.T, pts).T - beta
@@ -369,13 +432,32 @@ class _Model:
             if obstacle_side:
                 obs_side = pair.points @ n - beta
                 rows.append((ca.vec(obs_side), -np.inf, -pair.radius, g0 + i, ""))
-        o = 2 * len(self.pairs)
+        o = int(self.pair_at[-1])
         for i, (ba, bb) in enumerate(self.self_pairs):
             phi, psi, beta = lines[o + 3 * i], lines[o + 3 * i + 1], lines[o + 3 * i + 2]
             n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
             (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
             rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS, "lo"))
             rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS, ""))
+        return rows
+
+    def _plane_rows(self, i: int, lines, caps, group: int, obstacle_side: bool) -> list:
+        """Pair ``i``: a capsule against an obstacle prism (polygon or circle times its
+        heights) by a plane of normal (cos phi cos psi, sin phi cos psi, sin psi), psi in
+        [-pi/2, pi/2]: the capsule's segment at ``radius + clearance`` on its side; on the
+        other the obstacle's support (its vertices, or its circle's centre plus radius times
+        cos psi, at both end heights): exact for these convex shapes."""
+        pair, o = self.pairs[i], int(self.pair_at[i])
+        phi, psi, beta = lines[o], lines[o + 1], lines[o + 2]
+        cp, sp = ca.cos(psi), ca.sin(psi)
+        n = ca.vertcat(ca.cos(phi) * cp, ca.sin(phi) * cp, sp)
+        k = pair.body
+        rows = [(ca.mtimes(n.T, caps[:, 2 * k : 2 * k + 2]).T - beta,
+                 self.radii[k] + self.clearance, np.inf, group, "lo")]
+        if obstacle_side:
+            flat = cp * (pair.points @ ca.vertcat(ca.cos(phi), ca.sin(phi)) + pair.radius)
+            side = ca.vertcat(*(flat + sp * z - beta for z in pair.heights))
+            rows.append((side, -np.inf, 0.0, group, ""))
         return rows
 
     def points_3d(self, q, body: int, caps):
@@ -626,7 +708,9 @@ class _Transcription:
         lbx, ubx = np.full(n, -_BIG), np.full(n, _BIG)
         lbx[0], ubx[0] = 0.05 * T_guess, 20.0 * T_guess
         reach = 2.0 * (sum(m.problem.floor) + 5.0)
-        kind = np.r_[np.tile([0, 1], len(m.pairs)), np.tile([0, 2, 1], len(m.self_pairs))]
+        kind = np.r_[np.concatenate([[0, 1] if pr.heights is None else [0, 2, 1]
+                                     for pr in m.pairs] or [np.zeros(0, int)]),
+                     np.tile([0, 2, 1], len(m.self_pairs))].astype(int)
         width = np.where(kind == 0, np.pi, np.where(kind == 2, 0.5 * np.pi, reach))
         centre = np.where(kind[:, None] == 1, 0.0, L_guess)
         o3 = sum(self.sizes[:4])
@@ -641,9 +725,11 @@ class _Transcription:
                 lo[psi], hi[psi] = -0.5 * np.pi, 0.5 * np.pi
                 lbx[o3:o4], ubx[o3:o4] = lo.ravel(order="F"), hi.ravel(order="F")
             if self.drop is not None and m.pairs:  # lines of left-out pairs: fixed
-                P, g0 = len(m.pairs), 1 + len(m.radii)
+                g0 = 1 + len(m.radii)
                 fixed = np.zeros(L_guess.shape, bool)
-                fixed[0 : 2 * P : 2] = fixed[1 : 2 * P : 2] = self.drop[g0 : g0 + P]
+                for i, pr in enumerate(m.pairs):
+                    o = int(m.pair_at[i])
+                    fixed[o : o + pr.size] = self.drop[g0 + i]
                 flat = fixed.ravel(order="F")
                 lbx[o3:o4][flat] = ubx[o3:o4][flat] = L_guess.ravel(order="F")[flat]
         if self.chain:  # E / T accumulated from 0
@@ -677,91 +763,3 @@ class _Transcription:
         A = np.reshape(x[o[2] : o[3]], (m.nu, N + 1), order="F")
         Am = np.reshape(x[o[3] : o[4]], (m.nu, N), order="F")
         return T, Z, A, Am
-
-
-# ---------------------------------------------------------------------------------------------
-# Warm start of the separating lines
-
-
-
-def _body_points_np(model: _Model, q: np.ndarray) -> dict:
-    """Per body (-1 platform, k capsule k): (K, k, 2) world points at the K configurations
-    ``q`` (K, nq) and the body's radius."""
-    a, b = capsule_endpoints(model.robot, q)
-    c, s = np.cos(q[:, 2]), np.sin(q[:, 2])
-    fp = np.asarray(model.robot.footprint, float)
-    corners = np.stack(
-        [
-            q[:, :1] + c[:, None] * fp[:, 0] - s[:, None] * fp[:, 1],
-            q[:, 1:2] + s[:, None] * fp[:, 0] + c[:, None] * fp[:, 1],
-        ],
-        -1,
-    )
-    out = {-1: (corners, 0.0)}
-    for k, rad in enumerate(model.radii):
-        out[k] = (np.stack([a[:, k, :2], b[:, k, :2]], 1), rad)
-    return out
-
-
-def _line_guess(model: _Model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Separating lines (phi, beta) (nl, K) at the K points: the best of 72 directions; and
-    the clearance (m) of every row group (:meth:`_Model._geometry_rows`) there (groups, K): a
-    body's least distance to the walls, a pair's separation along its best direction (a
-    lower bound of their distance)."""
-    q = Zc[: model.nq].T  # (K, nq)
-    K = q.shape[0]
-    bodies = _body_points_np(model, q)
-    W, H = model.problem.floor
-    gaps = np.full((1 + len(model.radii) + len(model.pairs), K), np.inf)
-    for body, (pts, rad) in bodies.items():
-        walls = np.minimum(np.minimum(pts[..., 0], W - pts[..., 0]),
-                           np.minimum(pts[..., 1], H - pts[..., 1]))
-        gaps[body + 1] = walls.min(axis=1) - rad
-    out = np.zeros((model.nl, K))
-    if not model.nl:
-        return out, gaps
-    ang = np.linspace(-np.pi, np.pi, 72, endpoint=False)
-    n = np.stack([np.cos(ang), np.sin(ang)], -1)  # (D, 2)
-    k = np.arange(K)
-    for i, pair in enumerate(model.pairs):
-        pts, rad = bodies[pair.body]
-        lo_body = np.min(pts @ n.T, axis=1) - rad  # (K, D)
-        hi_obs = np.max(pair.points @ n.T, axis=0) + pair.radius  # (D,)
-        best = np.argmax(lo_body - hi_obs, axis=1)
-        out[2 * i] = ang[best]
-        out[2 * i + 1] = 0.5 * (lo_body[k, best] + hi_obs[best])
-        gaps[1 + len(model.radii) + i] = lo_body[k, best] - hi_obs[best]
-    a, b = capsule_endpoints(model.robot, q)
-    _plane_guess(model, q, a, b, bodies[-1][0], out[2 * len(model.pairs) :])
-    return out, gaps
-
-
-def _plane_guess(model: _Model, q, a, b, corners, out) -> None:
-    """Separating planes (phi, psi, beta) of the self-collision pairs: the best of a grid of
-    directions, written into ``out`` (3 n_self, K)."""
-    if not model.self_pairs:
-        return
-    phi, psi = np.meshgrid(
-        np.linspace(-np.pi, np.pi, 36, endpoint=False), np.linspace(-1.4, 1.4, 15)
-    )
-    phi, psi = phi.ravel(), psi.ravel()
-    n = np.stack([np.cos(phi) * np.cos(psi), np.sin(phi) * np.cos(psi), np.sin(psi)], -1)
-    z0, z1 = (float(z) for z in model.robot.platform_height)
-    k = corners.shape[1]
-    prism = np.concatenate(
-        [np.concatenate([corners, np.full((len(q), k, 1), z)], -1) for z in (z0, z1)], 1
-    )
-
-    def pts(body):
-        if body < 0:
-            return prism, 0.0
-        return np.stack([a[:, body], b[:, body]], 1), model.radii[body]
-
-    rows = np.arange(len(q))
-    for i, (ba, bb) in enumerate(model.self_pairs):
-        (pa, ra), (pb, rb) = pts(ba), pts(bb)
-        lo_a = np.min(pa @ n.T, axis=1) - ra
-        hi_b = np.max(pb @ n.T, axis=1) + rb
-        best = np.argmax(lo_a - hi_b, axis=1)
-        out[3 * i], out[3 * i + 1] = phi[best], psi[best]
-        out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
