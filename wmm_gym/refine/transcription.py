@@ -32,6 +32,10 @@ its radius; the spatial arm's capsules above the ground) and every obstacle agai
 footprint and each capsule, by one separating line (angle phi, offset beta) per (body,
 obstacle, point) as extra decision variables, ``n . p >= beta + r_body + clearance`` for the
 body's points and ``n . o <= beta - r_obstacle`` for the obstacle's, exact for convex shapes.
+A capsule whose height the joints change is held off an obstacle of finite height by a plane
+in 3-D instead (phi, psi, beta; the obstacle a prism between its heights) where a fixed
+boundary configuration brings the two near in the floor's plane: an arm reaching over a table
+(:func:`_pairs`); elsewhere the planar line, the body treated as tall, is conservative.
 Pairs whose height ranges never meet are left out (capsules whose heights no joint changes;
 the others are treated as tall, which is conservative). The bodies are the collision module's:
 the footprint and every capsule (several per link, and the platform's own). Self-collision (the
