@@ -74,7 +74,10 @@ def synthetic(kind: str, alpha: float, beta: float, seed: int = 1):
     return c, cost, args
 
 
-@pytest.mark.parametrize("alpha, beta", [(0.0, 0.0), (0.6, 0.4)])  # (0.6, 0.4): J's cubic
+# (0.6, 0.4): J's cubic, the general case; the pure-time cost in the slow run
+@pytest.mark.parametrize(
+    "alpha, beta", [pytest.param(0.0, 0.0, marks=pytest.mark.slow), (0.6, 0.4)]
+)
 @pytest.mark.parametrize("kind", FEASIBLE + INFEASIBLE)
 def test_synthetic_cases_equal_the_reference_and_the_scan(kind, alpha, beta):
     c, cost, args = synthetic(kind, alpha, beta)

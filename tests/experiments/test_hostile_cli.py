@@ -591,7 +591,13 @@ MALFORMED_ROWS = {
 }
 
 
-@pytest.mark.parametrize("name", sorted(MALFORMED_ROWS))
+#: the rows of the default run (one of each kind of fault: size, value, type, shape, nesting);
+#: the others in the slow run
+QUICK_ROWS = ("5000-digit integer", "Infinity", "history lengths", "deep nesting")
+
+
+@pytest.mark.parametrize("name", [n if n in QUICK_ROWS else pytest.param(n, marks=pytest.mark.slow)
+                                  for n in sorted(MALFORMED_ROWS)])  # fmt: skip
 def test_a_malformed_row_is_skipped_and_reported_not_fatal(name, sweep_folder, tmp_path, capsys):
     import shutil
 
