@@ -391,6 +391,7 @@ def solve(
 
     import optimisers
     from experiments import solution_io
+    from experiments.progress import search_printer
     from wmm_gym.rpa.evaluator import Evaluator
 
     with user_input(f"--optimiser {optimiser!r}"):
@@ -413,13 +414,16 @@ def solve(
         disable=not progress or None,
         dynamic_ncols=True,
     ) as bar:
+        say = search_printer("search", budget) if progress else (lambda k, summary: None)
 
         def report(p: Any) -> bool:
             bar.update(p.evaluations - bar.n)
             if p.best_T == p.best_T:  # not nan: a feasible candidate is known
-                bar.set_postfix_str(f"best J={p.best_cost:.4g} T={p.best_T:.4g}s", refresh=False)
+                summary = f"best J={p.best_cost:.4g} T={p.best_T:.4g}s"
             else:
-                bar.set_postfix_str(f"infeasible, cost={p.best_cost:.5g}", refresh=False)
+                summary = f"infeasible, cost={p.best_cost:.5g}"
+            bar.set_postfix_str(summary, refresh=False)
+            say(p.evaluations, summary)  # a line now and then where no bar is drawn
             return bool(stop is not None and stop())
 
         result = optimisers.minimize(

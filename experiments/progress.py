@@ -1,6 +1,7 @@
 """Progress of long jobs (sweeps, the reproduction): a bar on a terminal, a line per finished
 run otherwise (a log file, CI), both with the overall count, the elapsed time and an estimate
-of the time left; and a line per step of a refinement (:func:`step_printer`)."""
+of the time left; a line per step of a refinement (:func:`step_printer`); and a search's line
+now and then off a terminal (:func:`search_printer`)."""
 
 from __future__ import annotations
 
@@ -83,3 +84,28 @@ def step_printer(prefix: str, stream: TextIO | None = None):
         print(f"{prefix}: {text}", file=sys.stderr if stream is None else stream, flush=True)
 
     return report
+
+
+PIPED_EVERY = 5.0
+"""Seconds between the search's progress lines when stderr is not a terminal (a log file, a
+pipe, CI), where no bar is drawn. Only what is printed depends on the clock, never a result."""
+
+
+def search_printer(prefix: str, total: int, stream: TextIO | None = None):
+    """A ``say(evaluations, summary)`` for a search: where ``stream`` (default stderr) is not a
+    terminal, a flushed line ``prefix: k/total evaluations, summary (elapsed s)`` at most every
+    :data:`PIPED_EVERY` seconds; on a terminal nothing (the bar shows it)."""
+    out = sys.stderr if stream is None else stream
+    start = last = time.perf_counter()
+    piped = not _is_terminal(out)
+
+    def say(evaluations: int, summary: str) -> None:
+        nonlocal last
+        now = time.perf_counter()
+        if piped and now - last >= PIPED_EVERY:
+            last = now
+            print(f"{prefix}: {evaluations}/{total} evaluations, {summary} "
+                  f"(elapsed {now - start:.0f} s)", file=out, flush=True)  # fmt: skip
+
+    return say
+

@@ -35,9 +35,10 @@ def _files(root: Path) -> set[Path]:
 
 def _user_error(capsys, *needles: str) -> str:
     """stderr after a user error: one line, no traceback, every needle in it (the progress
-    lines said before drawing left aside)."""
+    lines of the search and of drawing left aside)."""
     err = capsys.readouterr().err
-    err = "".join(line for line in err.splitlines(True) if not line.startswith("drawing: "))
+    progress = ("drawing: ", "search: ")
+    err = "".join(line for line in err.splitlines(True) if not line.startswith(progress))
     assert len(err.strip().splitlines()) == 1, err
     assert "Traceback" not in err and "internal error" not in err, err
     for needle in needles:

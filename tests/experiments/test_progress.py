@@ -50,3 +50,26 @@ def test_report_rows_keep_every_problem_latest_first_in_paper_order():
         ("p7-carry", "joint"),
     ]
     assert out[0]["T"] == 3.2
+
+
+def test_the_search_prints_a_line_now_and_then_off_a_terminal_and_none_on_one(monkeypatch):
+    from experiments import progress
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.setattr(progress, "PIPED_EVERY", 0.0)  # a line at every report
+    log, tty = io.StringIO(), Terminal()
+    for stream in (log, tty):
+        say = progress.search_printer("search", 300, stream)
+        say(100, "best T=5.2s")
+        say(300, "best T=5.1s")
+    lines = log.getvalue().splitlines()
+    assert [line.split(" (elapsed")[0] for line in lines] == [
+        "search: 100/300 evaluations, best T=5.2s", "search: 300/300 evaluations, best T=5.1s"]
+    assert tty.getvalue() == ""
+    monkeypatch.setattr(progress, "PIPED_EVERY", 1e9)  # within the interval: nothing more
+    say = progress.search_printer("search", 300, log)
+    say(1, "x")
+    assert log.getvalue().splitlines() == lines
