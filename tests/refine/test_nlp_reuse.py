@@ -93,3 +93,30 @@ def test_the_solves_remembered_are_capped_in_size_oldest_first(monkeypatch):
     (first,) = nlp._SOLVED
     nlp.solver(tr.nlp, opts)(x0=x0 + 0.5, lbg=tr.lbg, ubg=tr.ubg)
     assert len(nlp._SOLVED) == 1 and first not in nlp._SOLVED
+
+
+def test_the_heartbeat_counts_ipopt_s_iterations_and_leaves_the_solve_unchanged():
+    from wmm_gym.refine import nlp
+
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 8,
+            "ipopt.mu_init": 1e-2, "expand": True}
+    tr, x0 = _p1_nlp()
+    nlp.clear_solutions()
+    nlp.clear_derivatives()
+    quiet = nlp.solver(tr.nlp, opts)
+    a = quiet(x0=x0, lbg=tr.lbg, ubg=tr.ubg)
+    nlp.clear_solutions()
+    nlp.clear_derivatives()
+    lines: list[str] = []
+    with nlp.heartbeat(lines.append, every=0.0):  # a line at every iteration
+        told = nlp.solver(tr.nlp, opts)
+        b = told(x0=x0, lbg=tr.lbg, ubg=tr.ubg)
+    assert np.array_equal(np.array(a["x"]), np.array(b["x"]))
+    n = told.stats()["iter_count"]
+    # the set-up line once, then one per iteration callback: IPOPT calls it at iterations 0..n
+    assert lines[0].startswith("expanding the NLP")
+    assert lines[1:] == [f"IPOPT iteration {k}" for k in range(n + 1)]
+    with nlp.heartbeat(lines.append, every=1e9):  # nothing within the interval
+        nlp.clear_solutions()
+        nlp.solver(tr.nlp, opts)(x0=x0, lbg=tr.lbg, ubg=tr.ubg)
+    assert len(lines) == n + 2

@@ -357,8 +357,9 @@ class _Run:
             tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear, sweep)
             lbx, ubx = tr.bounds(guess.T, L)
             budget = max(1, min(cap - used, self.left()))
-            x, ok, status, its = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx, budget,
-                                        self.verbose, mu_init, self.seconds_left())
+            with nlp.heartbeat(lambda text, N=N: self._say(f"N = {N} {name}: {text}")):
+                x, ok, status, its = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx,
+                                            budget, self.verbose, mu_init, self.seconds_left())
             used += its
             self.iterations += its
             self.last_iter = used

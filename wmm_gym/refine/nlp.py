@@ -8,6 +8,12 @@ checks at every IPOPT iteration, so the solve returns within one iteration (stat
 makes the first Ctrl-C call :func:`interrupt` (a second one raises ``KeyboardInterrupt`` at
 once, as Python's default handler would).
 
+Progress. A solve of a long chain's mesh runs for minutes inside IPOPT; the same callback counts
+its iterations, and within :func:`heartbeat` tells a reporter, at most every few seconds, how
+many it has done, and once when a new graph is expanded and its derivatives built (the long
+set-up before the first iteration). Only what is
+printed depends on the clock, never the solve.
+
 Derivatives built once. Building IPOPT's derivative functions (the Jacobian of the constraints,
 the Hessian of the Lagrangian, their sparsity and colouring) costs most of a solver's set-up,
 seconds to a minute on a long chain's NLP expanded to SX. The NLPs the collocation solves
@@ -40,11 +46,13 @@ import contextlib
 import hashlib
 import signal
 import threading
+import time
+from collections.abc import Callable
 
 import casadi as ca
 import numpy as np
 
-__all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts"]
+__all__ = ["interrupt", "interrupted", "clear_interrupt", "sigint_interrupts", "heartbeat"]
 
 _FLAG = threading.Event()
 
@@ -87,6 +95,44 @@ def sigint_interrupts():
         signal.signal(signal.SIGINT, previous)
 
 
+#: least seconds between two progress lines of one solve
+HEARTBEAT_EVERY = 5.0
+
+
+class _Beat:
+    """The reporter of :func:`heartbeat`, its iteration count and the time of its last line."""
+
+    def __init__(self, report: Callable[[str], None], every: float):
+        self.report, self.every = report, float(every)
+        self.iterations, self.last = 0, time.monotonic()
+
+    def iteration(self) -> None:
+        self.iterations += 1
+        now = time.monotonic()
+        if now - self.last >= self.every:
+            self.last = now
+            # IPOPT calls back at its iterations 0, 1, ...
+            self.report(f"IPOPT iteration {self.iterations - 1}")
+
+    def building(self) -> None:
+        self.report("expanding the NLP to SX and building its derivatives")
+
+
+_BEATS: list[_Beat] = []  # the innermost heartbeat last
+
+
+@contextlib.contextmanager
+def heartbeat(report: Callable[[str], None], every: float = HEARTBEAT_EVERY):
+    """Within: ``report(text)`` is told the iterations of the running solve at most every
+    ``every`` seconds (and when a solver's derivatives are built): a line of progress for
+    solves that last minutes, without changing them."""
+    _BEATS.append(_Beat(report, every))
+    try:
+        yield
+    finally:
+        _BEATS.pop()
+
+
 class _StopCallback(ca.Callback):
     """IPOPT's iteration callback: a non-zero return stops the solve. It reads none of the
     iterate (empty inputs: nothing is copied per iteration), so one serves every NLP."""
@@ -111,6 +157,8 @@ class _StopCallback(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
+        if _BEATS:
+            _BEATS[-1].iteration()
         return [1 if _FLAG.is_set() else 0]
 
 
@@ -222,12 +270,14 @@ def solver(nlp: dict, opts: dict, *, stop: bool = True):
 
 def _nlpsol(nlp: dict, opts: dict, key: tuple | None):
     """nlpsol's IPOPT solver, with the derivative functions of the graph ``key`` if kept."""
-    if key is None:
-        return ca.nlpsol("collocation", "ipopt", nlp, opts)
-    built = _BUILT.get(key)
+    built = None if key is None else _BUILT.get(key)
     if built is not None:
         _BUILT.move_to_end(key)
         return ca.nlpsol("collocation", "ipopt", nlp, {**opts, **built})
+    if _BEATS and opts.get("expand"):  # the long set-up (tens of seconds on a long chain)
+        _BEATS[-1].building()
+    if key is None:
+        return ca.nlpsol("collocation", "ipopt", nlp, opts)
     sol = ca.nlpsol("collocation", "ipopt", nlp, opts)
     _BUILT[key] = {opt: sol.get_function(name) for opt, name in _DERIVATIVES}
     while len(_BUILT) > _KEEP:
