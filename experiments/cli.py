@@ -435,18 +435,19 @@ def solve(
     )
     if hasattr(stop, "refining"):
         stop.refining = True  # a Ctrl-C now stops the refinement at once (_StopFlag)
+    verified: list[Any] = []  # the stages verified on the way: what an interruption keeps
     try:
         record.update(_refinement(evaluator, result, refine and not interrupted, collocation,
-                                  max_seconds=max_seconds, progress=progress))
-    except KeyboardInterrupt:  # Ctrl-C in the refinement: the search's best, saved as such
+                                  max_seconds=max_seconds, progress=progress,
+                                  keep=verified.append))
+    except KeyboardInterrupt:  # Ctrl-C in the refinement: the best verified so far
         from wmm_gym.refine import nlp
         from wmm_gym.refine.pipeline import rpa_motion
 
         nlp.clear_interrupt()
         record["interrupted"] = True
-        record.update(solution_io.unrefined_record(
-            rpa_motion(evaluator, result.x), result.T, result.J,
-            "not refined: interrupted during the refinement"))  # fmt: skip
+        record.update(solution_io.interrupted_record(
+            rpa_motion(evaluator, result.x), result.T, result.J, verified))
     record["replay"] = solution_io.replay_record(problem, record)
     import numpy as np
 
@@ -465,8 +466,10 @@ def solve(
 
 
 def _refinement(evaluator: Any, result: Any, refine: bool, collocation: bool, *,
-                max_seconds: float | None = None, progress: bool = True) -> dict[str, Any]:
-    """The ``rpa``, ``refined`` and ``trajectory`` keys of a solve's record."""
+                max_seconds: float | None = None, progress: bool = True,
+                keep: Any = None) -> dict[str, Any]:
+    """The ``rpa``, ``refined`` and ``trajectory`` keys of a solve's record; ``keep`` is told
+    every stage verified on the way (``optimisers.refine``)."""
     import optimisers
     from experiments import solution_io
     from experiments.progress import step_printer
@@ -474,7 +477,7 @@ def _refinement(evaluator: Any, result: Any, refine: bool, collocation: bool, *,
 
     if refine and result.feasible:
         refined = optimisers.refine(evaluator, result, collocation=collocation,
-                                    max_seconds=max_seconds,
+                                    max_seconds=max_seconds, keep=keep,
                                     report=step_printer("refine") if progress else None)
         return solution_io.refinement_record(refined)
     why = "not refined (--no-refine)" if not refine and result.feasible else (

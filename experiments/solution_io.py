@@ -586,6 +586,23 @@ def unrefined_record(motion: Any, T: float, J: float, reason: str) -> dict[str, 
     }
 
 
+def interrupted_record(motion: Any, T: float, J: float,
+                       verified: Sequence[Any]) -> dict[str, Any]:
+    """:func:`refinement_record`'s keys for a refinement interrupted after the stages
+    ``verified`` (:class:`wmm_gym.refine.pipeline.Verified`): the one of least J when it is
+    below the search's ``J`` (its ``motion``, ``T`` and ``J`` otherwise), the reason saying so.
+    """
+    best = min((v for v in verified if v.J < J), key=lambda v: v.J, default=None)
+    if best is None:
+        return unrefined_record(motion, T, J, "not refined: interrupted during the refinement")
+    why = (f"interrupted during the refinement: the best stage verified so far "
+           f"({best.stage} of the start '{best.start}')")
+    rec = unrefined_record(best.motion, best.T, best.J, why)
+    rec["rpa"] = {"T": json_number(T), "J": json_number(J)}
+    rec["refined"]["stage"] = best.stage
+    return rec
+
+
 def write_trajectory_csv(path: Path | str, motion: Any, joints: int | Sequence[str]) -> Path:
     """Write :func:`trajectory_csv` of the motion to ``path`` (atomically)."""
     return atomic_write(path, trajectory_csv(motion, joints))

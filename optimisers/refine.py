@@ -35,6 +35,7 @@ def refine(
     samples: int = 1000,
     forward: bool = True,
     report: Any = None,
+    keep: Any = None,
 ) -> Refined:
     """Refine the best candidate of ``result``; returns :class:`wmm_gym.refine.pipeline.Refined`.
 
@@ -57,7 +58,9 @@ def refine(
         (:func:`wmm_gym.refine.starts.candidates`; default
         :data:`wmm_gym.refine.starts.STARTS`; 1: the search's best alone).
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
-        simulation in the verification; ``report(text)`` is told every refinement step.
+        simulation in the verification; ``report(text)`` is told every refinement step;
+        ``keep(v)`` every stage verified on the way (:class:`wmm_gym.refine.pipeline.Verified`:
+        what an interrupted caller can still deliver).
 
     Returns
     -------
@@ -85,4 +88,4 @@ def refine(
                     total_iter=total_iter, mesh_levels=mesh_levels, max_nodes=max_nodes,
                     max_seconds=max_seconds)
     return _refine(ev, x, collocation=collocation, grid=grid, budget=budget, samples=samples,
-                   forward=forward, starts=others, report=report)
+                   forward=forward, starts=others, report=report, keep=keep)

@@ -301,6 +301,37 @@ def test_ctrl_c_in_the_refinement_saves_the_searchs_best_as_interrupted(tmp_path
     assert saved["refined"]["T"] == saved["T"] and not nlp.interrupted()
 
 
+def test_ctrl_c_after_a_verified_stage_saves_that_stage_as_interrupted(tmp_path, monkeypatch):
+    """A Ctrl-C that comes once the re-timed motion is verified keeps that motion (better than
+    the search's), not the search's best: the best verified so far, under a name saying so."""
+    import optimisers
+
+    real = optimisers.refine
+    seen = []
+
+    def refine(*args, keep=None, **kwargs):
+        def told(v):
+            seen.append(v)
+            keep(v)
+
+        def report(text):
+            if "re-timed T =" in text:  # the re-timing verified: Ctrl-C now
+                raise KeyboardInterrupt
+        kwargs["report"] = report
+        return real(*args, keep=told, **kwargs)
+
+    monkeypatch.setattr(optimisers, "refine", refine)
+    out, record = cli.solve("p1", budget=200, seed=0, out=tmp_path, figures=False,
+                            progress=False)  # fmt: skip
+    saved = read_solution(out)
+    assert [v.stage for v in seen] == ["retimed"]
+    assert saved["interrupted"] and saved["refined"]["stage"] == "retimed"
+    assert "interrupted" in saved["refined"]["reason"]
+    assert saved["refined"]["T"] == seen[0].T < saved["rpa"]["T"] == saved["T"]
+    assert saved["trajectory"]["t"][-1] == pytest.approx(seen[0].T, rel=1e-12)
+    assert np.array_equal(np.asarray(saved["trajectory"]["q"]), seen[0].motion.q)
+
+
 def test_the_stop_flag_interrupts_the_refinement_at_the_first_ctrl_c():
     """During the search the first Ctrl-C only stops it (its best is then saved); once
     refining, the first one raises at once and asks IPOPT to stop at its next iteration."""

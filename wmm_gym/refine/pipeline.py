@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -104,6 +105,18 @@ class Refined:
             },
             "starts": [dict(r) for r in self.starts],
         }
+
+
+class Verified(NamedTuple):
+    """A stage verified on the way (:func:`refine`'s ``keep``): ``stage`` "retimed" or
+    "collocation", its ``T`` and ``J``, its ``motion`` (uniform in t, the output's samples) and
+    the ``start`` it came from."""
+
+    stage: str
+    T: float
+    J: float
+    motion: Motion
+    start: str
 
 
 def rpa_motion(evaluator, x: np.ndarray, samples: int = OUTPUT_SAMPLES) -> Motion:
@@ -370,6 +383,7 @@ def refine_one(
     deadline: float | None = None,
     infeasible: bool = False,
     retimed: dict | None = None,
+    keep=None,
 ) -> Refined:
     """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
     verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
@@ -377,7 +391,8 @@ def refine_one(
     a non-uniform timing may meet the bounds where no uniform scaling does; a start built from
     a route rather than found by the search); ``retimed``: a dict that keeps the re-timing
     stage by candidate, so that a candidate refined again (in full after its screening) is
-    not re-timed and verified again."""
+    not re-timed and verified again; ``keep(motion, stage, T, J)`` is told every stage
+    verified and better than the RPA candidate (its motion at ``samples`` uniform times)."""
     say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -408,6 +423,8 @@ def refine_one(
     if rep.ok and not rep.J < best[1]:
         rep = _replace(rep, ok=False, reason=f"re-timed J {rep.J:.4f} not below RPA's {rpa_J:.4f}")
     stages["retimed"] = rep
+    if rep.ok and keep is not None:  # before anything a Ctrl-C could cut short
+        keep(_resample(problem, dense, samples, r), "retimed", rep.T, rep.J)
     say(f"re-timed T = {rep.T:.4f} s" + (" (verified)" if rep.ok else f": {rep.reason}"))
     if rep.ok:
         best = ("retimed", rep.J, dense, r)
@@ -426,6 +443,8 @@ def refine_one(
             why = f"collocation J {crep.J:.4f} not below {best[0]}'s {best[1]:.4f}"
             crep = _replace(crep, ok=False, reason=why)
         stages["collocation"] = crep
+        if crep.ok and keep is not None:
+            keep(_resample(problem, cdense, samples, None), "collocation", crep.T, crep.J)
         say(f"collocation T = {crep.T:.4f} s" + (" (verified)" if crep.ok else
                                                   f": {crep.reason}"))
         if crep.ok:
@@ -449,6 +468,7 @@ def refine(
     forward: bool = True,
     starts=(),
     report=None,
+    keep=None,
 ) -> Refined:
     """Refine the RPA candidate ``x`` of ``evaluator`` and the other ``starts`` (see the
     module); the best verified result.
@@ -472,6 +492,9 @@ def refine(
         cost most): one full refinement whatever the number of starts. The one of least
         verified J is returned, ``x`` first on ties.
     report : called with one line per refinement step (start, stage, mesh size, T).
+    keep : called with a :class:`Verified` for every stage verified on the way (better than
+        its start's RPA candidate), so that a caller interrupted mid-refinement still holds
+        the best verified motion so far.
 
     Returns
     -------
@@ -497,9 +520,13 @@ def refine(
             if report is not None:
                 report(f"{tag}: {text} ({time.perf_counter() - t_start:.0f} s)")
 
+        def kept(motion, stage, T, J, label=label):
+            if keep is not None:
+                keep(Verified(stage, float(T), float(J), motion, label))
+
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
               "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0,
-              "retimed": {}}  # this start's own: kept for its full refinement
+              "retimed": {}, "keep": kept}  # retimed: this start's own, for its full refinement
         runs.append((ev_k, xs, kw))
         # with several starts each is screened on its first mesh (the basin shows there; the
         # refined meshes cost most), and only the best of them is refined in full below
