@@ -235,3 +235,30 @@ def test_violations_between_the_points_name_their_intervals():
     tau = motion.tau.copy()
     tau[505, 0] = bound * (1 + 3e-5)
     assert not C._violations(model, dataclasses.replace(motion, tau=tau), 20).any()
+
+
+def test_splits_near_a_contact_stop_once_they_change_t_by_less_than_the_tolerance():
+    """The straight drive past a circle 3 cm from the platform's side, with room for no
+    doubling (max_nodes 20 on a first mesh of 12): the intervals near the contact are split
+    level after level, and the refinement stops at the first split that changes T by less
+    than mesh_tol, within that tolerance of the closed-form bang-bang time; with a tolerance
+    no split meets, it goes on to mesh_levels."""
+    base, _, _ = straight_drive()
+    half = float(np.abs(base.robot.footprint).max())
+    u = np.array([1.0, -1.0]) / np.sqrt(2.0)
+    r = 0.2
+    circle = Obstacle(kind="circle", vertices=None, radius=r,
+                      center=np.array([3.0, 3.0]) + (half + r + 0.03) * u)
+    problem, warm, T_star = straight_drive([circle])
+    kw = {"nodes": 12, "max_nodes": 20, "mesh_levels": 3}
+    res = C.collocate(problem, warm, mesh_tol=1e-3, **kw)
+    (_, T0), *splits = res.mesh
+    Ts = [T0] + [t for _, t in splits]
+    assert res.success and "near a contact" in res.message, res.message
+    # every level but the last changed T by more than the tolerance, the last by less
+    changes = np.abs(np.diff(Ts)) / np.array(Ts[:-1])
+    assert np.all(changes[:-1] > 1e-3) and changes[-1] <= 1e-3
+    assert T_star <= res.motion.T <= T_star * (1 + 1e-3)
+    longer = C.collocate(problem, warm, mesh_tol=1e-12, **kw)
+    assert not longer.success and len(longer.mesh) == 4  # the first mesh and 3 levels
+    assert len(res.mesh) < len(longer.mesh)

@@ -357,7 +357,8 @@ class _Run:
             tr = _Transcription(self.model, N, self.goal_theta, drop, mesh, clear, sweep)
             lbx, ubx = tr.bounds(guess.T, L)
             budget = max(1, min(cap - used, self.left()))
-            with nlp.heartbeat(lambda text, N=N: self._say(f"N = {N} {name}: {text}")):
+            what = " ".join(filter(None, (f"N = {N}", name)))
+            with nlp.heartbeat(lambda text, what=what: self._say(f"{what}: {text}")):
                 x, ok, status, its = _solve(tr, tr.pack(guess.T, Z, A, Am, L), lbx, ubx,
                                             budget, self.verbose, mu_init, self.seconds_left())
             used += its
@@ -563,8 +564,13 @@ def collocate(
     run.derived, run.sweep = derived_clearance, sweep
     doubled = False  # the last mesh doubled the one before (T's change measures the error)
     while ok:
-        if doubled and _settled(run.mesh, mesh_tol):
-            msg = f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to {N}"
+        # a doubling that changes T by less than the tolerance settles the mesh; so does a
+        # split near the contacts (made when no doubling fits): the splits after it would
+        # refine the same few intervals again
+        if len(run.mesh) > 1 and _settled(run.mesh, mesh_tol):
+            where = "" if doubled else " (intervals near a contact split)"
+            msg = (f"converged: T changed by < {mesh_tol:g} from N = {run.mesh[-2][0]} to "
+                   f"{N}{where}")
             break
         mesh, doubling = _split(run.best[3], np.ones(len(run.best[3]) - 1, bool)), True
         if local:  # and the intervals near a contact split once more
