@@ -25,6 +25,6 @@ def test_a_six_joint_arm_collocates_and_verifies():
     assert ev.problem.robot.na == 6 and not ev.problem.robot.is_planar
     # the best candidate of a cmaes search (seed 0, 30,000 evaluations)
     x = np.array(json.loads((DATA / "ur5m-obstacles-x.json").read_text()))
-    res = refine(ev, x, collocation_seconds=None, max_nodes=30)  # the first mesh
+    res = refine(ev, x, max_nodes=30, starts=1)  # the first mesh, of the search best alone
     assert res.stage == "collocation", res.reason
     assert res.stages["collocation"].ok and res.T < res.stages["retimed"].T

@@ -154,7 +154,10 @@ def test_ctrl_c_during_a_collocation_stops_it_and_keeps_the_result():
     print(f"stopped {took:.2f} s after SIGINT")
 
 
-def test_only_cold_solves_of_long_chains_run_on_the_sx_graph(monkeypatch):
+def test_long_chains_run_cold_and_first_mesh_solves_on_the_sx_graph(monkeypatch):
+    """A long chain's cold solves (any mesh) and its solves on meshes of the first mesh's size
+    (warm re-solves and repairs) are expanded to SX; its warm solves of larger (refined) meshes
+    and every solve of a short chain are not."""
     from wmm_gym.refine import transcription as Tr
     from wmm_gym.tasks import load_problem
 
@@ -176,7 +179,8 @@ def test_only_cold_solves_of_long_chains_run_on_the_sx_graph(monkeypatch):
     for name, na in (("p2", 2), (str(data / "ur5m-obstacles.toml"), 6)):
         model = Tr._Model(load_problem(name), 0.02)
         assert model.na == na
-        tr = Tr._Transcription(model, 2, 0.0)
-        for mu in (C._MU_ARM_BLENDED, C._MU_WARM, C._MU_REFINE):
-            C._solve(tr, np.zeros(sum(tr.sizes)), None, None, 10, False, mu)
-    assert seen == [False, False, False, True, True, False]
+        for N in (2, C._EXPAND_NODES + 1):
+            tr = Tr._Transcription(model, N, 0.0)
+            for mu in (C._MU_ARM_BLENDED, C._MU_WARM, C._MU_REFINE):
+                C._solve(tr, np.zeros(sum(tr.sizes)), None, None, 10, False, mu)
+    assert seen == [False] * 6 + [True, True, True] + [True, True, False]

@@ -221,11 +221,11 @@ def test_a_first_mesh_outrun_between_its_points_is_solved_again_with_sweep_rows(
 
     monkeypatch.setattr(C, "_outruns", check)
     res = C.collocate(problem, warm, nodes=12, max_nodes=12)
-    assert res.motion is not None and len(checked) == 1  # the best of the two starts, once
+    assert res.motion is not None and len(checked) == 1  # the first start's optimum, once
     first = [s for s in seen if s[0] == 12]
-    assert first[:2] == [(12, False, False)] * 2  # the two starts as before
+    assert first[:1] == [(12, False, False)]  # the arm-blended start converged: no other
     if outruns:
-        assert first[2] == (12, True, True) and res.mesh[0][0] == 12
+        assert first[1] == (12, True, True) and res.mesh[0][0] == 12
     else:
         assert not any(s[1] for s in first)
     assert abs(res.J - T_star) <= 5e-3 * T_star

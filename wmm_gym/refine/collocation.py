@@ -3,11 +3,12 @@
 :func:`collocate` transcribes the motion on a mesh of N intervals of the free travel time
 (:mod:`wmm_gym.refine.transcription`: states, controls, defects, path constraints at five
 points per interval, separating lines and planes for the geometry, boundary conditions, the cost
-of eq. (7)), solves it from the warm start given and from the same with its arm moved straight
-on a uniform mesh, and doubles the mesh of the better optimum, each solve warm-started from the
-previous one, until T changes by less than ``mesh_tol`` (relative) or the work budget ends
-(IPOPT iterations per solve and in total, refined mesh levels: counts, so that the answer does
-not depend on the machine's speed or load; a wall-clock cap is an option, off by default).
+of eq. (7)), solves it on a uniform mesh from the warm start given with its arm moved straight
+(and from the warm start itself when that does not converge), and doubles the mesh of the
+optimum, each solve warm-started from the previous one, until T changes by less than
+``mesh_tol`` (relative) or the work budget ends (IPOPT iterations per solve and in total,
+refined mesh levels: counts, so that the answer does not depend on the machine's speed or
+load; a wall-clock cap is an option, off by default).
 When the budget (or ``max_nodes``) leaves no room for a doubling, the intervals near a contact
 are split instead (:func:`contact_mesh`, a non-uniform mesh). On refined meshes each point's
 separating lines also hold the bodies at the next point (sweep rows), and the clearance kept at
@@ -141,28 +142,31 @@ _NEXT_MESH_COST = 1.0
 #: the first mesh's intervals at most (by default): p6's 129 (6 per second of its 21.6 s)
 #: did not converge in 60 s from either start, 64 converged in 83 s (T 21.56 -> 9.24 s)
 _FIRST_MAX = 64
-#: the part of the iterations left that a first-mesh start after one that converged may take
-_OTHER_START_SHARE = 0.2
 
 
-#: arms of this many joints or more are solved on the SX graph when cold (see _expands)
+#: arms of this many joints or more are solved on the SX graph when cold, and on meshes of at
+#: most this many intervals (the first mesh's size, its repairs and re-solves) (see _expands)
 _EXPAND_JOINTS = 5
+_EXPAND_NODES = 80
 
 
-def _expands(model: _Model, mu_init: float) -> bool:
-    """Whether a solve runs on the NLP expanded to SX: a first-mesh (cold) solve of an arm of
-    ``_EXPAND_JOINTS`` joints or more. The SX graph's derivatives cost a fraction of the MX
-    graph's per iteration but take long to set up: a cold solve of a long chain takes enough
-    iterations to repay that, a short chain's (whose MX derivatives are cheap) or a warm
-    refined mesh's do not."""
-    return model.na >= _EXPAND_JOINTS and mu_init >= _MU_WARM
+def _expands(model: _Model, mu_init: float, N: int) -> bool:
+    """Whether a solve runs on the NLP expanded to SX: a solve of an arm of ``_EXPAND_JOINTS``
+    joints or more, cold or on a mesh of at most ``_EXPAND_NODES`` intervals. The SX graph's
+    derivatives cost a fraction of the MX graph's per iteration but take long to set up. On a
+    long chain a cold solve takes enough iterations to repay that, and so do the first mesh's
+    re-solves with sweep rows and its repairs (they start from an optimum that breaks their
+    new rows: hundreds of iterations on a six-joint arm); a warm refined mesh's few iterations
+    on a graph several times larger do not, nor does a short chain's (whose MX derivatives are
+    cheap)."""
+    return model.na >= _EXPAND_JOINTS and (mu_init >= _MU_WARM or N <= _EXPAND_NODES)
 
 
 def _solve(tr: _Transcription, x0, lbx, ubx, max_iter: int, verbose: bool, mu_init: float,
            seconds=None):
     opts = {
-        # the MX graph, expanded to SX only for a cold solve of a long chain (_expands)
-        "expand": _expands(tr.m, mu_init),
+        # the MX graph, expanded to SX for a long chain's cold and first-mesh solves (_expands)
+        "expand": _expands(tr.m, mu_init, tr.N),
         "print_time": verbose,
         "ipopt.max_iter": int(max_iter),
         "ipopt.print_level": 5 if verbose else 0,
@@ -204,8 +208,10 @@ def arm_blended(warm: Motion) -> Motion:
 
 
 def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
-    """The first mesh's warm starts (name, motion, IPOPT's initial barrier parameter), the
-    arm-blended one first: its large mu_init solves fast, and it is often the better optimum."""
+    """The first mesh's warm starts (name, motion, IPOPT's initial barrier parameter), in the
+    order tried until one converges: the arm-blended one first (its large mu_init solves fast,
+    and its optimum was the better on every shipped problem where both converged), the warm
+    start itself when the blend does not converge."""
     return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
 
 
@@ -427,8 +433,9 @@ def _repaired(run: _Run, out: tuple) -> tuple:
 
 
 def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
-    """Solve the first mesh from every start while iterations are left; ``run.best`` the best
-    converged (least J). Returns the message of a failure (empty when one converged).
+    """Solve the first mesh from its starts (:func:`_starts`) in turn until one converges,
+    while iterations are left; ``run.best`` that optimum. Returns the message of a failure
+    (empty when one converged).
 
     ``swept``: a best optimum that passes deep into an obstacle between its points
     (:func:`_outruns`: the fixed clearance at the points is less than a fast arm moves between
@@ -439,12 +446,12 @@ def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
         if not run.affords(_MIN_ITER):
             msgs.append(f"iteration budget spent before the {name} start")
             break
-        share = 1.0 if run.best is None else _OTHER_START_SHARE
-        out, status = run.solve(uniform_mesh(N), start, mu, name, None, share)  # every row
+        out, status = run.solve(uniform_mesh(N), start, mu, name, None)  # every row
         if out is None:
             msgs.append(f"IPOPT: {status} on N = {N} from the {name} start")
-        elif run.best is None or out[1] < run.best[1]:
+        else:
             run.best, cost = out, run.last_iter
+            break
     if run.best is None:
         return "; ".join(msgs)
     if swept and _outruns(run.model, run.best[2]):
@@ -499,8 +506,9 @@ def collocate(
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
-    The first mesh is solved from two starts, ``warm`` and ``warm`` with its arm motion
-    replaced by a straight blend (:func:`arm_blended`), and the better optimum is refined.
+    The first mesh is solved from ``warm`` with its arm motion replaced by a straight blend
+    (:func:`arm_blended`), and from ``warm`` itself when that does not converge; the optimum is
+    refined.
 
     Parameters
     ----------
