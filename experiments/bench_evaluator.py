@@ -7,6 +7,7 @@ Run from the repository root::
         [--batches 1 16 64 256] [--repeats 7] [--clock wall|cpu]
         [--cmaes-problems p1 p2 ...] [--cmaes-budget 3000] [--profile p2] [--profile-batch 256]
         [--profile-backend numpy|compiled] [--profile-certify]
+        [--threads N [--thread-batches 64 256] [--threads-only]]
 
 For each problem and batch size B it times ``Evaluator.evaluate`` of both backends on a fixed
 workload (B = 1: 64 candidates evaluated one at a time; larger B: one batch of B candidates):
@@ -29,6 +30,14 @@ inside the evaluation (the searches do not: only the rows that may beat the best
 The cmaes table gives the evaluations per second of a cmaes run (its defaults, seed 0, from the
 initial guess) on each problem with either backend: the rate the budgets of
 :mod:`experiments.defaults` are planned on.
+
+``--threads N`` adds a table of the compiled backend with N threads per evaluator
+(``Evaluator(..., threads=N)``, :mod:`wmm_gym.rpa.threads`) against one, at the batch sizes
+``--thread-batches`` (default 64 and 256): evaluations per second of ``evaluate``, of
+``certify`` given the evaluation, and of both, the two evaluators' passes interleaved, on every
+core the process may use (not pinned: the table says how many), and whether the two gave the
+same bits. ``--threads-only`` skips the other tables; with ``--markdown`` it has a section of
+its own.
 
 ``--profile P`` also runs cProfile on the batched path of problem P (``--profile-backend``, with
 the certification of each batch if ``--profile-certify``) and prints the top entries by internal
@@ -185,6 +194,63 @@ def _shares(ev, batches: list[np.ndarray], repeats: int) -> dict[str, float]:
     return {k: v / timed for k, v in best.items()}
 
 
+def bench_threads(pid: str, batch: int, repeats: int, threads: int) -> dict:
+    """The compiled backend on problem ``pid``, one batch of ``batch`` rows: evaluations per
+    second of 1 and of ``threads`` threads (plain, certified given the evaluation, both), the
+    passes interleaved, each at its least disturbed; ``same``: both gave the same bits."""
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    counts = (1, threads)
+    evs = {t: Evaluator(pid, backend="compiled", threads=t) for t in counts}
+    (X,) = workload(evs[1], batch)[:1]
+    evals = {t: ev.evaluate(X) for t, ev in evs.items()}  # warm, and kept
+    certs = {t: ev.certify(X, evals[t]) for t, ev in evs.items()}  # warm (the certifier)
+    same = all(
+        np.array_equal(getattr(a, f), getattr(b, f), equal_nan=True)
+        for a, b in ((evals[1], evals[threads]), (certs[1], certs[threads]))
+        for f in ("cost", "T", "J", "T_eval")
+    ) and all(np.array_equal(certs[1].margins[k], certs[threads].margins[k], equal_nan=True)
+              for k in certs[1].margins)  # fmt: skip
+    plain, cert = dict.fromkeys(counts, np.inf), dict.fromkeys(counts, np.inf)
+    for _ in range(repeats):
+        for t, ev in evs.items():
+            plain[t] = min(plain[t], _best_calls(ev, [X], lambda e, X, j: e.evaluate(X))[0])
+            cert[t] = min(cert[t], _best_calls(
+                ev, [X], lambda e, X, j, t=t: e.certify(X, evals[t]))[0])  # fmt: skip
+    return {"problem": pid, "batch": batch, "threads": threads, "same": same,
+            "feasible": float(evals[1].feasible.mean()),
+            **{f"rate_{t}": batch / plain[t] for t in counts},
+            **{f"certify_{t}": batch / cert[t] for t in counts},
+            **{f"both_{t}": batch / (plain[t] + cert[t]) for t in counts}}  # fmt: skip
+
+
+def _threads_table(args, cores: set[int] | None) -> tuple[str, list[str]]:
+    """The intro and lines of the ``--threads`` table (on ``cores``: the affinity restored)."""
+    where = "not pinned"
+    if cores is not None:
+        with contextlib.suppress(AttributeError, OSError):
+            os.sched_setaffinity(0, cores)
+            where = f"on {len(cores)} cores ({os.cpu_count()} in the machine)"
+    N = args.threads
+    intro = (f"compiled backend, 1 thread against {N} per evaluator (rows in contiguous chunks); "
+             f"best of {args.repeats} passes ({args.clock} clock), interleaved; {where}; "
+             f"1 BLAS thread; {_load()} at the start\n")  # fmt: skip
+    lines = [f"| problem | B | feasible | evaluate/s: 1 | {N} | ratio | certify/s: 1 | {N} | "
+             f"ratio | both/s: 1 | {N} | ratio | same bits |", "|---|" * 13]  # fmt: skip
+    lines[-1] = lines[-1].replace("||", "|")
+    print(intro + "\n" + "\n".join(lines))
+    for pid in args.problems:
+        for batch in args.thread_batches:
+            r = bench_threads(pid, batch, args.repeats, N)
+            cells = " | ".join(f"{r[f'{k}_1']:.0f} | {r[f'{k}_{N}']:.0f} | "
+                               f"{r[f'{k}_{N}'] / r[f'{k}_1']:.2f}"
+                               for k in ("rate", "certify", "both"))  # fmt: skip
+            lines.append(f"| {pid} | {batch} | {100 * r['feasible']:.0f} % | {cells} | "
+                         f"{'yes' if r['same'] else 'NO'} |")  # fmt: skip
+            print(lines[-1], flush=True)
+    return intro, lines
+
+
 def cmaes_rates(pid: str, budget: int, backends=BACKENDS) -> dict[str, float]:
     """Evaluations per second of cmaes (its defaults, seed 0) from the initial guess, per
     backend (the runs alternate; the same evaluations, as the backends agree)."""
@@ -252,13 +318,42 @@ def main(argv=None) -> None:
     p.add_argument("--profile-backend", choices=BACKENDS, default="numpy")
     p.add_argument("--profile-certify", action="store_true",
                    help="profile the certification of each evaluated batch too")
+    p.add_argument("--threads", type=int, default=None, metavar="N",
+                   help="add a table of the compiled backend with N threads against one")
+    p.add_argument("--thread-batches", nargs="+", type=int, default=[64, 256])
+    p.add_argument("--threads-only", action="store_true",
+                   help="only the --threads table (and --profile)")
     bench_report.add_argument(p)
     args = p.parse_args(argv)
+    if args.threads is not None and not 1 <= args.threads <= 64:
+        p.error(f"--threads {args.threads} must be in [1, 64]")
+    if args.threads_only and args.threads is None:
+        p.error("--threads-only needs --threads N")
     if any(b < 1 for b in args.batches) or args.repeats < 1 or args.cmaes_budget < 1:
         p.error(f"batches {args.batches}, repeats {args.repeats} and cmaes budget "
                 f"{args.cmaes_budget} must be >= 1")  # fmt: skip
-    where = _pin_one_core()
+    cores = None
+    with contextlib.suppress(AttributeError, OSError):
+        cores = set(os.sched_getaffinity(0))
     _CLOCK[0] = CLOCKS[args.clock]
+    if not args.threads_only:
+        _one_core_tables(args)
+    if args.threads is not None:
+        intro, lines = _threads_table(args, cores)
+        if args.markdown:
+            bench_report.write_section("bench_evaluator_threads", "The compiled evaluator's "
+                                       "threads", intro + "\n" + "\n".join(lines),
+                                       args.markdown)  # fmt: skip
+    if args.profile:
+        print(f"\ncProfile of {args.profile}, B = {args.profile_batch}, "
+              f"{args.profile_backend}{', certified' if args.profile_certify else ''}:\n")
+        print(profile(args.profile, args.profile_batch, backend=args.profile_backend,
+                      certify=args.profile_certify))
+
+
+def _one_core_tables(args) -> None:
+    """The per-stage table of both backends and the cmaes rates, pinned to one core."""
+    where = _pin_one_core()
     load = _load()
     intro = (f"default sampling, best of {args.repeats} passes ({args.clock} clock), the backends "
              f"interleaved; {where}; 1 BLAS thread; {load} at the start\n")  # fmt: skip
@@ -288,11 +383,6 @@ def main(argv=None) -> None:
     if args.markdown:
         bench_report.write_section("bench_evaluator", "The evaluator (one core)",
                                    intro + "\n" + "\n".join(lines), args.markdown)
-    if args.profile:
-        print(f"\ncProfile of {args.profile}, B = {args.profile_batch}, "
-              f"{args.profile_backend}{', certified' if args.profile_certify else ''}:\n")
-        print(profile(args.profile, args.profile_batch, backend=args.profile_backend,
-                      certify=args.profile_certify))
 
 
 if __name__ == "__main__":

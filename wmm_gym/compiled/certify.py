@@ -29,7 +29,7 @@ _SIGNATURE = types.int64(_I1, _A2, _A3, _A3, _A3, _A3, _A3, _A3, _A3, types.bool
                          _I1)  # fmt: skip
 
 
-@njit(_SIGNATURE, cache=True, error_model="numpy")
+@njit(_SIGNATURE, cache=True, nogil=True, error_model="numpy")
 def _peaks(live, xs, nu, nuu, D, Q, H0, H2, H4, stab, u, lo, hi, iref, H_scale, near, E,
            rows, blo, bhi, chan):  # fmt: skip
     """Brackets (rows, blo, bhi, chan) of the near-active discrete local maxima of each live

@@ -30,7 +30,7 @@ _SIGNATURE = types.void(_A3, _A2, _A2, _A3, types.int64, _A1, _A1, _A1, types.fl
                         _A1, _A2)  # fmt: skip
 
 
-@njit(_SIGNATURE, cache=True, error_model="numpy")
+@njit(_SIGNATURE, cache=True, nogil=True, error_model="numpy")
 def _check_rows(q, curvature, residual, Q_tau, S, qa_min, qa_max, span, kmax, tau_min, tau_max,
                 tau_ref, out):  # fmt: skip
     """out (B, 4): the margins of joint, curvature, reach and rest of every row."""

@@ -339,7 +339,7 @@ def _to_T(win_u, n, out):
         out[k, 0], out[k, 1] = 1.0 / math.sqrt(hi), 1.0 / math.sqrt(lo)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, nogil=True, error_model="numpy")
 def _clip_rows(nu, nuu, D, Q, H0, H2, H4, HS, stab, lims, lo_f, hi_f, iref_f, cE, cP, flags,
                win, stab_win, single, counts, scalars):  # fmt: skip
     """Every row's clipping, as T windows (windows.T_windows): ``single`` (B, 4, 1, 2) the

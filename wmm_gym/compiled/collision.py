@@ -125,8 +125,8 @@ class CollisionModel(ref.CollisionModel):
         self._scenes: dict[int, tuple] = {}  # id(model) -> (model, its obstacle tables)
 
     def _scene(self, model: ref.CollisionModel) -> tuple:
-        if model is self:
-            return self._obs
+        if isinstance(model, CollisionModel):  # prepared by the model itself
+            return model._obs
         hit = self._scenes.get(id(model))
         if hit is None or hit[0] is not model:
             hit = (model, obstacle_tables(model.obstacles))

@@ -525,7 +525,7 @@ def _finite(qp):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
                  step, max_step):
     """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each

@@ -23,6 +23,7 @@ bit for bit, and both tiers give the same bits.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -174,10 +175,15 @@ class _Robot:
             )
             cached = self.source is not None and codegen.is_cached(self.source)
         if self.source is not None and (cached or self.work >= GENERATE_AFTER):
-            self.run = codegen.load(self.source)
-            if self.run is None:
-                self.source = None  # the cache folder is not writable: keep interpreting
+            with _LOAD_LOCK:  # threads of one batch (wmm_gym.rpa.threads) compile it once
+                if self.run is None and self.source is not None:
+                    self.run = codegen.load(self.source)
+                    if self.run is None:
+                        self.source = None  # the cache folder is not writable: interpret
         return self.run
+
+
+_LOAD_LOCK = threading.Lock()
 
 
 _ROBOTS: dict[int, _Robot] = {}

@@ -253,7 +253,7 @@ def _knot_row(b, c, total, breaks, C, kappa, km, lam_g, xi_g, cp_plat, cp_arm, x
         q[b, k, 2] = math.atan2(P[3], P[2])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, breaks, C,
                   kappa, km, xi_g, grid, knots):  # fmt: skip
     """Every row's profiles on the grid (``grid``) and at the knots (``knots``): the output
@@ -273,7 +273,7 @@ def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, bre
                   klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv, m, P, Qa)  # fmt: skip
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _point_rows(motion, platform, arm, Mp, Ma, total, breaks, C, xs, lam_in, out):
     """Every row's profiles at its own points xs (B, K), lambda from ``lam_in`` (B, K) where
     not nan: Parametrisation.at_xi; ``out`` the output tuple (lam, ..., curvature)."""
@@ -307,7 +307,7 @@ def _points_row(b, c, total, breaks, C, xs, lam_in, cp_plat, cp_arm, lam, lam_xi
         q[b, k, 2] = math.atan2(P[3], P[2])
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _decode_rows(X, m0, m1, p0, p1_, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start, p1, d1,
                  goal_q, motion, platform, arm):  # fmt: skip
     for b in range(X.shape[0]):

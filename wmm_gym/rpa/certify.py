@@ -102,6 +102,16 @@ class Certificate:
     rounds: int
 
 
+def concatenate(parts: list[Certificate]) -> Certificate:
+    """One :class:`Certificate` of the rows of ``parts`` in their order (certificates of
+    consecutive parts of one batch); ``rounds`` the most any part used."""
+    if len(parts) == 1:
+        return parts[0]
+    arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts])
+              for f in fields(Certificate) if f.name != "rounds"}  # fmt: skip
+    return Certificate(**arrays, rounds=max(p.rounds for p in parts))
+
+
 def take_rows(batch: _Batch, rows: np.ndarray, shared: tuple[str, ...] = ()) -> _Batch:
     """The candidates ``rows`` (M,) (repeats allowed) of a dataclass of per-candidate arrays
     (:class:`ControlPoints`, :class:`Profiles`); the fields named in ``shared`` (a grid every

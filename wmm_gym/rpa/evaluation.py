@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Evaluation"]
+__all__ = ["Evaluation", "concatenate"]
 
 
 @dataclass(frozen=True)
@@ -50,3 +50,22 @@ class Evaluation:
             "failed": self.failed(i),
             "margins": {k: float(v[i]) for k, v in self.margins.items()},
         }
+
+
+def concatenate(parts: list[Evaluation]) -> Evaluation:
+    """One :class:`Evaluation` of the rows of ``parts`` in their order (evaluations of
+    consecutive chunks of one batch)."""
+    def cat(values: list[np.ndarray]) -> np.ndarray:
+        return np.concatenate(values)
+
+    first = parts[0]
+    return Evaluation(
+        cost=cat([p.cost for p in parts]),
+        T=cat([p.T for p in parts]),
+        J=cat([p.J for p in parts]),
+        feasible=cat([p.feasible for p in parts]),
+        margins={k: cat([p.margins[k] for p in parts]) for k in first.margins},
+        violations={k: cat([p.violations[k] for p in parts]) for k in first.violations},
+        T_eval=None if any(p.T_eval is None for p in parts)
+        else cat([p.T_eval for p in parts if p.T_eval is not None]),
+    )

@@ -19,6 +19,7 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -28,9 +29,10 @@ from wmm_gym.model import dynamics
 from wmm_gym.model.kinematics import ee_state
 from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa import clipping, constraints, corridor
+from wmm_gym.rpa import threads as threads_module
 from wmm_gym.rpa.candidates import candidates
 from wmm_gym.rpa.constraints import INFEASIBLE_COST
-from wmm_gym.rpa.evaluation import Evaluation
+from wmm_gym.rpa.evaluation import Evaluation, concatenate
 from wmm_gym.rpa.profiles import Profiles
 from wmm_gym.tasks import Problem, load_problem
 
@@ -41,6 +43,7 @@ __all__ = [
     "INFEASIBLE_COST",
     "Evaluation",
     "Evaluator",
+    "THREADS_VARIABLE",
     "Trajectory",
     "default_backend",
 ]
@@ -55,6 +58,10 @@ BACKENDS = ("numpy", "compiled")
 #: The environment variable naming the backend of evaluators built without one (every
 #: evaluator of a process: the CLI's, the environments', the optimisers'); unset: "numpy".
 BACKEND_VARIABLE = "WMM_GYM_BACKEND"
+
+#: The environment variable giving the threads of evaluators built without ``threads``
+#: (:func:`wmm_gym.rpa.threads.default_threads`); unset: 1.
+THREADS_VARIABLE = threads_module.THREADS_VARIABLE
 
 
 def default_backend() -> str:
@@ -118,15 +125,29 @@ class Evaluator:
     problem : a Problem, a shipped problem id (``"p2"``) or the path of a problem file.
     backend : ``"numpy"`` (the reference) or ``"compiled"`` (:mod:`wmm_gym.compiled`: the same
         numbers from numba kernels); None: :func:`default_backend`.
+    threads : with the compiled backend, threads of this process evaluating (and certifying)
+        a batch, its rows cut into contiguous chunks (:mod:`wmm_gym.rpa.threads`: the same
+        numbers whatever the count); None: :data:`THREADS_VARIABLE`'s value, else 1. The numpy
+        backend evaluates in one thread (its stages hold the GIL: threads would slow it down),
+        so with it ``threads`` > 1 is an error and the variable is not read.
     """
 
-    def __init__(self, problem: Problem | str, *, backend: str | None = None):
+    def __init__(
+        self, problem: Problem | str, *, backend: str | None = None, threads: int | None = None
+    ):
         if backend is None:
             backend = default_backend()
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
         #: which implementation of the hot stages runs (:data:`BACKENDS`)
         self.backend = backend
+        #: threads evaluating (and certifying) one batch, on contiguous chunks of its rows
+        self.threads = 1 if threads is None else threads_module.check_threads(threads)
+        if backend == "compiled" and threads is None:
+            self.threads = threads_module.default_threads()
+        elif backend != "compiled" and self.threads > 1:
+            raise ValueError(f"threads={threads} needs backend='compiled' (the numpy backend's "
+                             f"stages hold the GIL); got backend={backend!r}")  # fmt: skip
         #: ``coefficients(robot, q, q_xi, q_xixi)``: the dynamics coefficients of the backend
         self.coefficients: Callable[..., dynamics.DynamicsCoefficients] = dynamics.coefficients
         if backend == "compiled":
@@ -205,43 +226,70 @@ class Evaluator:
         return self._evaluate(self._check(X))
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
+        """The evaluation of trusted X (B, d), its rows in :attr:`threads` chunks; the compiled
+        backend keeps each chunk's profiles and coefficients for :meth:`certify`."""
+        parts = threads_module.chunks(len(X), self.threads)
+        done = threads_module.run(lambda rows: self._evaluate_rows(X[rows]), parts)
+        ev = done[0][0] if len(done) == 1 else concatenate([e for e, _ in done])
+        if self.backend == "compiled":  # what its certification reads again
+            kept = [(rows, part[1]) for rows, part in zip(parts, done, strict=True)]
+            self._recent = (X, ev, kept)
+        return ev
+
+    def _evaluate_rows(self, X: np.ndarray) -> tuple[Evaluation, tuple[Any, ...]]:
+        """(evaluation, (control points, grid and knot profiles, dynamics coefficients)) of
+        trusted X (B, d); nothing of the evaluator changes (chunks run concurrently)."""
         if self.backend == "compiled":
             cp, prof, knots = self._compiled_profiles(X)
-            ev = self._evaluate_profiles(prof, knots)
-            # what its certification reads again (the profiles, the dynamics coefficients)
-            self._recent = (X, ev, cp, prof, knots, self._recent_coef)
-            return ev
-        cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
-        prof = self.parametrisation.sample(cp)
-        knots = self.parametrisation.at_knots(cp, prof)
-        return self._evaluate_profiles(prof, knots)
+        else:
+            cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
+            prof = self.parametrisation.sample(cp)
+            knots = self.parametrisation.at_knots(cp, prof)
+        coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
+        return self._evaluate_profiles(prof, knots, coef=coef), (cp, prof, knots, coef)
 
     def certify(self, X: np.ndarray, evaluation: Evaluation | None = None) -> Evaluation:
         """:meth:`evaluate` (or ``evaluation`` of X) with T, J and cost of the feasible rows
-        certified between samples (see :mod:`wmm_gym.rpa.certify`)."""
+        certified between samples (see :mod:`wmm_gym.rpa.certify`), in :attr:`threads`
+        chunks of those rows."""
         X = self._check(X)
         ev = self.evaluate(X) if evaluation is None else evaluation
-        certify = None
-        if self.backend == "compiled":  # the rows' profiles by the compiled kernels
+        certifier = self.certifier  # built before any thread uses it
 
-            def certify(rows: np.ndarray) -> _certify.Certificate:
-                return self.certifier.controls(*self._recent_rows(X, ev, rows))
+        def certify(rows: np.ndarray) -> _certify.Certificate:
+            pieces = self._certify_pieces(X, ev, rows)
+            return _certify.concatenate(threads_module.run(lambda job: job(), pieces))
 
-        out: Evaluation = _certify.certified(self.certifier, X, ev, INFEASIBLE_COST, certify)
+        out: Evaluation = _certify.certified(certifier, X, ev, INFEASIBLE_COST, certify)
         return out
 
-    def _recent_rows(self, X: np.ndarray, ev: Evaluation, rows: np.ndarray) -> tuple[Any, ...]:
-        """(control points, grid and knot profiles, dynamics coefficients) of the rows ``rows``
-        of X: taken from the last evaluation when it was of X (the same numbers: each row is
-        computed alone), else computed."""
+    def _certify_pieces(
+        self, X: np.ndarray, ev: Evaluation, rows: np.ndarray
+    ) -> list[Callable[[], _certify.Certificate]]:
+        """The certificates of the rows ``rows`` (sorted) of X as jobs, each of a contiguous
+        part of them: the chunks of the last evaluation when it was of X (whose profiles and
+        coefficients they take: the same numbers, each row is computed alone), else
+        :attr:`threads` chunks, computed anew."""
         hit = getattr(self, "_recent", None)
         if hit is not None and hit[1] is ev and hit[0].shape == X.shape and np.array_equal(
             hit[0], X
         ):
-            _, _, cp, prof, knots, coef = hit
-            return (_certify.take_rows(cp, rows), _certify.take_rows(prof, rows, ("xi",)),
-                    _certify.take_rows(knots, rows), _certify.coefficient_rows(coef, rows))
-        return self._compiled_profiles(X[rows])
+            jobs: list[Callable[[], _certify.Certificate]] = []
+            for part, (cp, prof, knots, coef) in hit[2]:
+                local = rows[(rows >= part.start) & (rows < part.stop)] - part.start
+                if local.size:
+                    jobs.append(partial(self.certifier.controls, _certify.take_rows(cp, local),
+                                        _certify.take_rows(prof, local, ("xi",)),
+                                        _certify.take_rows(knots, local),
+                                        _certify.coefficient_rows(coef, local)))  # fmt: skip
+            return jobs
+        pieces = [rows[s] for s in threads_module.chunks(len(rows), self.threads)]
+        if self.backend == "compiled":  # the rows' profiles by the compiled kernels
+            return [partial(self._certify_compiled, X[r]) for r in pieces]
+        return [partial(self.certifier, X[r]) for r in pieces]
+
+    def _certify_compiled(self, X: np.ndarray) -> _certify.Certificate:
+        return self.certifier.controls(*self._compiled_profiles(X))
 
     @property
     def certifier(self) -> _certify.Certifier:
@@ -331,7 +379,6 @@ class Evaluator:
         rep = self.collision_model.margins(q_checked) if collide is None else collide(q_checked)
         if coef is None:
             coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
-        self._recent_coef = coef
         H = constraints.stability_terms(coef) if p.stability else None
         clip = self._clipper(
             coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H, H_scale=self._H_scale

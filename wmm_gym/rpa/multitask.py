@@ -20,6 +20,8 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 
 from __future__ import annotations
 
+import threading
+import weakref
 from collections.abc import Sequence
 from typing import Any
 
@@ -27,6 +29,7 @@ import numpy as np
 
 from wmm_gym.geometry import collision
 from wmm_gym.rpa import certify as _certify
+from wmm_gym.rpa import threads
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles, assemble
 
@@ -64,21 +67,31 @@ def _signature(ev: Evaluator) -> tuple[Any, ...]:
 
 
 def compatible(a: Evaluator, b: Evaluator) -> bool:
-    """True when candidates of ``a``'s and ``b``'s tasks can share one multi-task batch
-    (remembered per pair of evaluators)."""
-    key = (id(a), id(b))
-    hit = _COMPATIBLE.get(key)
-    if hit is not None and hit[0] is a and hit[1] is b:
-        return bool(hit[2])
-    sa, sb = _signature(a), _signature(b)
-    ok = all(_equal(x, y) for x, y in zip(sa, sb, strict=True))
-    if len(_COMPATIBLE) > 100_000:
-        _COMPATIBLE.clear()
-    _COMPATIBLE[key] = (a, b, ok)
-    return ok
+    """True when candidates of ``a``'s and ``b``'s tasks can share one multi-task batch: their
+    :func:`_signature` agree (each evaluator's class of equal signatures found once)."""
+    return a is b or _family(a) == _family(b)
 
 
-_COMPATIBLE: dict[tuple[int, int], tuple[Evaluator, Evaluator, bool]] = {}
+def _family(ev: Evaluator) -> int:
+    """The index of ``ev``'s signature among the distinct signatures met so far."""
+    hit = _FAMILY.get(ev)
+    if hit is None:
+        sig = _signature(ev)
+        with _FAMILY_LOCK:
+            for k, known in enumerate(_SIGNATURES):
+                if all(_equal(x, y) for x, y in zip(sig, known, strict=True)):
+                    hit = k
+                    break
+            else:
+                hit = len(_SIGNATURES)
+                _SIGNATURES.append(sig)
+            _FAMILY[ev] = hit
+    return hit
+
+
+_FAMILY: weakref.WeakKeyDictionary[Evaluator, int] = weakref.WeakKeyDictionary()
+_SIGNATURES: list[tuple[Any, ...]] = []  # one per family met (a handful per process)
+_FAMILY_LOCK = threading.Lock()
 
 
 def merge_evaluations(parts: Sequence[tuple[Evaluation, np.ndarray]], n: int) -> Evaluation:
@@ -262,12 +275,30 @@ def certified_batch(
 ) -> Evaluation:
     """The certified evaluation of ``X`` (B, d), row i by ``evaluators[index[i]]``: one
     evaluator call for a single task, else one multi-task call; evaluators that cannot share a
-    batch with the first are called on their own rows and merged (the results agree)."""
+    batch with the first are called on their own rows and merged (the results agree). Several
+    tasks' rows are cut into the first evaluator's ``threads`` chunks, certified concurrently
+    (:mod:`wmm_gym.rpa.threads`; a single task's evaluator cuts its own)."""
     ref = evaluators[0]
     if len(evaluators) == 1:
         return ref.certify(X)
+    parts = threads.chunks(len(X), ref.threads)
+    if len(parts) == 1:
+        return _certified_tasks(evaluators, index, X)
+    ref.certifier  # noqa: B018 - built before the threads use it
+    done = threads.run(lambda rows: _certified_tasks(evaluators, index[rows], X[rows]), parts)
+    return merge_evaluations(
+        [(ev, np.arange(rows.start, rows.stop)) for ev, rows in zip(done, parts, strict=True)],
+        len(X),
+    )
+
+
+def _certified_tasks(
+    evaluators: Sequence[Evaluator], index: np.ndarray, X: np.ndarray
+) -> Evaluation:
+    """:func:`certified_batch` of several tasks, in this thread."""
+    ref = evaluators[0]
     if all(e is ref or compatible(ref, e) for e in evaluators):
         return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index, certify=True)
-    parts = [(e.certify(X[rows]), rows) for e, rows in
-             ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))]  # fmt: skip
+    groups = ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))
+    parts = [(e.certify(X[rows]), rows) for e, rows in groups if rows.size]
     return merge_evaluations(parts, len(X))
