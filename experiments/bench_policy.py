@@ -5,11 +5,16 @@ train-policy's default steps with its environment's evaluations in 2 worker proc
 on the machine's two cores; 40 held-out tasks of seed 0, or the tasks of ``--reference``;
 warm-start budget 5,000):
 
-1. throughput of ``randomize=True`` vector environments over the family's pool (64 copies,
-   residual actions, random actions), once the pool is built: in this process and with
-   ``workers=2`` (half of each batch here, half in a worker process: 2 cores), one copy per
-   task and 4 copies per task, ``--repeats`` times each (default 3; the settings interleaved),
-   then a table of the runs' min, median and max (``--throughput-only`` stops there);
+1. throughput of ``randomize=True`` vector environments over the family's pool of 256 tasks
+   (residual actions, random actions), once the pool is built: per evaluator backend
+   (``--backends``, default numpy; each setting in a process of its own, whose evaluators
+   the variables ``WMM_GYM_BACKEND`` and ``WMM_GYM_THREADS`` make), ``--num-envs`` copies
+   (default 64), in this process and with ``workers=2`` (half of each batch here, half in a
+   worker process: 2 cores; ``--throughput-workers``), one copy per task and 4 copies per task
+   (``--groups``), and with ``--threads N`` the compiled backend's settings again with N
+   threads per evaluator; ``--repeats`` times each (default 3; the settings interleaved, each
+   timed ``--seconds``), then a table of the runs' min, median and max (``--throughput-only``
+   stops there);
 2. ``wmm-rpa train-policy`` per algorithm (``--steps``, ``--workers``), one after the other,
    then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
@@ -58,6 +63,18 @@ def throughput(family: str = "p2", num_envs: int = 64, seconds: float = 10.0, **
         venv.close()
 
 
+def _setting(backend: str, threads: int, seconds: float, family: str, **env) -> dict:
+    """:func:`throughput` in a new process whose evaluators have ``backend`` and ``threads``
+    (the pool's evaluators are built with the process's variables, and pools are shared
+    within a process)."""
+    spec = json.dumps({"family": family, "seconds": seconds, **env})
+    variables = {**os.environ, "OMP_NUM_THREADS": "1", "WMM_GYM_BACKEND": backend,
+                 "WMM_GYM_THREADS": str(threads)}  # fmt: skip
+    out = subprocess.run([sys.executable, "-m", "experiments.bench_policy", "--one-setting", spec],
+                         env=variables, capture_output=True, text=True, check=True).stdout
+    return {"backend": backend, "threads": threads, **json.loads(out.strip().splitlines()[-1])}
+
+
 def _run(argv: list[str], log: Path) -> subprocess.Popen:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     with open(log, "w") as fh:
@@ -66,19 +83,28 @@ def _run(argv: list[str], log: Path) -> subprocess.Popen:
         )
 
 
-def _throughput_table(family: str, repeats: int) -> str:
-    runs: dict[tuple[int, int], list[float]] = {}
-    for _ in range(repeats):  # the settings interleaved: slow drifts of the host shared
-        for workers in (0, 2):
-            for group in (1, 4):
-                r = throughput(family, task_group=group, workers=workers)
-                runs.setdefault((workers, group), []).append(r["steps_per_s"])
-                print(f"throughput, {family} family: {json.dumps(r)}", flush=True)
-    lines = ["| workers | copies per task | steps/s: min | median | max |", "|---|---|---|---|---|"]
-    for (workers, group), v in runs.items():
-        lines.append(f"| {workers} | {group} | {min(v):,.0f} | {np.median(v):,.0f} | "
-                     f"{max(v):,.0f} |")  # fmt: skip
-    return "\n".join(lines)
+def _throughput_table(args: argparse.Namespace) -> str:
+    settings = [(b, 1) for b in args.backends]
+    if args.threads is not None:
+        settings.append(("compiled", args.threads))
+    runs: dict[tuple, list[float]] = {}
+    for _ in range(args.repeats):  # the settings interleaved: slow drifts of the host shared
+        for backend, threads in settings:
+            for n in args.num_envs:
+                for workers in args.throughput_workers:
+                    for group in args.groups:
+                        r = _setting(backend, threads, args.seconds, args.family, num_envs=n,
+                                     task_group=group, workers=workers)  # fmt: skip
+                        key = (backend, threads, workers, n, group)
+                        runs.setdefault(key, []).append(r["steps_per_s"])
+                        print(f"throughput, {args.family} family: {json.dumps(r)} "
+                              f"(load {os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
+    lines = ["| backend | threads | workers | copies | copies per task | steps/s: min | median "
+             "| max |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for (backend, threads, workers, n, group), v in runs.items():
+        lines.append(f"| {backend} | {threads} | {workers} | {n} | {group} | {min(v):,.0f} | "
+                     f"{np.median(v):,.0f} | {max(v):,.0f} |")  # fmt: skip
+    return f"{os.cpu_count()} cores\n\n" + "\n".join(lines)
 
 
 def _policy_table(out: Path, algos: list[str]) -> str:
@@ -144,15 +170,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--skip-training", action="store_true", help="evaluate existing policies")
     ap.add_argument("--throughput-only", action="store_true", help="stop after the throughput")
     ap.add_argument("--repeats", type=int, default=3, help="throughput runs per setting")
+    ap.add_argument("--backends", nargs="+", choices=("numpy", "compiled"), default=["numpy"])
+    ap.add_argument("--threads", type=int, default=None,
+                    help="also the compiled backend with this many threads per evaluator")
+    ap.add_argument("--num-envs", nargs="+", type=int, default=[64])
+    ap.add_argument("--throughput-workers", nargs="+", type=int, default=[0, 2])
+    ap.add_argument("--groups", nargs="+", type=int, default=[1, 4], help="copies per task")
+    ap.add_argument("--seconds", type=float, default=10.0, help="timed seconds per run")
+    ap.add_argument("--one-setting", metavar="JSON", help=argparse.SUPPRESS)
     bench_report.add_argument(ap)
     args = ap.parse_args(argv)
+    if args.one_setting:  # a run of _setting: its result, the last line of the output
+        print(json.dumps(throughput(**json.loads(args.one_setting))))
+        return 0
     if args.repeats < 1:
         ap.error(f"--repeats must be at least 1, got {args.repeats}")
     args.out.mkdir(parents=True, exist_ok=True)
     algos = args.algos.split(",")
     tables = [f"load average {os.getloadavg()[0]:.1f} at the start"]
     if not args.skip_throughput:
-        tables.append(_throughput_table(args.family, args.repeats))
+        tables.append(_throughput_table(args))
         print(tables[-1])
     if not args.throughput_only:
         if not _evaluate(args, algos):

@@ -51,7 +51,8 @@ def test_thread_counts_give_the_same_bits(pid):
 
 
 def test_multitask_batches_are_cut_between_threads(monkeypatch):
-    """The vector environment's path: tasks of a family, rows of several tasks per chunk."""
+    """The vector environment's path: tasks of a family, rows of several tasks per chunk, each
+    row the bits of its own task's evaluator."""
     monkeypatch.setenv("WMM_GYM_BACKEND", "compiled")
     monkeypatch.setenv(THREADS_VARIABLE, "3")
     pool = TaskPool("p2", seed=5, size=4)
@@ -66,6 +67,12 @@ def test_multitask_batches_are_cut_between_threads(monkeypatch):
     alone = certified_batch(evs, index, X)
     assert alone.feasible.any()
     assert_identical(alone, threaded, "multi-task batch, 3 threads")
+    for t in range(len(evs)):  # the compiled profiles of each row by its own task's constants
+        rows = np.flatnonzero(index == t)
+        assert rows.size
+        own = evs[t].certify(X[rows])
+        for key in ("cost", "T", "J", "feasible", "T_eval"):
+            np.testing.assert_array_equal(getattr(threaded, key)[rows], getattr(own, key))
 
 
 def test_chunks_cover_the_rows_in_order():

@@ -16,6 +16,7 @@ final configuration of an MPP task is decoded by the parametrisation itself
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numba import njit
@@ -34,7 +35,7 @@ from wmm_gym.rpa.splines import UniformBSpline
 #: nothing), whose increments and decrements of the arrays they touch cost more than their sums
 Uncounted = njit(cache=True, _nrt=False)
 
-__all__ = ["CompiledProfiles", "motion_pieces"]
+__all__ = ["CompiledProfiles", "Tasks", "motion_pieces", "task_constants"]
 
 
 def motion_pieces(motion: MotionBasis) -> tuple[np.ndarray, np.ndarray]:
@@ -254,10 +255,11 @@ def _knot_row(b, c, total, breaks, C, kappa, km, lam_g, xi_g, cp_plat, cp_arm, x
 
 
 @njit(cache=True, nogil=True)
-def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, breaks, C,
+def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, task, breaks, C,
                   kappa, km, xi_g, grid, knots):  # fmt: skip
     """Every row's profiles on the grid (``grid``) and at the knots (``knots``): the output
-    tuples (lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), plus xs first for the knots."""
+    tuples (lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), plus xs first for the knots;
+    row b's start heading ``theta0[task[b]]``."""
     lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curv = grid
     xs, klam, klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv = knots
     cp_plat = np.empty((Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
@@ -267,8 +269,8 @@ def _profile_rows(motion, platform, arm, Mp, Ma, A, total, at0, at1, theta0, bre
         c = motion[b, 1:-1]
         _span_coefficients(Mp, platform[b], cp_plat)
         _span_coefficients(Ma, arm[b], cp_arm)
-        _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0, lam, lam_xi, lam_xixi,
-                  q, q_xi, q_xixi, curv, P, Qa, m)  # fmt: skip
+        _grid_row(b, c, A, total, at0, at1, cp_plat, cp_arm, theta0[task[b]], lam, lam_xi,
+                  lam_xixi, q, q_xi, q_xixi, curv, P, Qa, m)  # fmt: skip
         _knot_row(b, c, total, breaks, C, kappa, km, lam, xi_g, cp_plat, cp_arm, xs, klam,
                   klam_xi, klam_xixi, kq, kq_xi, kq_xixi, kcurv, m, P, Qa)  # fmt: skip
 
@@ -309,10 +311,30 @@ def _points_row(b, c, total, breaks, C, xs, lam_in, cp_plat, cp_arm, lam, lam_xi
 
 @njit(cache=True, nogil=True)
 def _decode_rows(X, m0, m1, p0, p1_, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start, p1, d1,
-                 goal_q, motion, platform, arm):  # fmt: skip
+                 task, goal_q, motion, platform, arm):  # fmt: skip
+    """Every row's control points, row b by task ``task[b]``'s boxes, start, p1 and d1."""
     for b in range(X.shape[0]):
-        _decode_row(X[b], m0, m1, p0, p1_, a0, a1, box_lo, box_hi, qa_lo, qa_hi, start, p1,
-                    d1, goal_q[b], motion[b], platform[b], arm[b])  # fmt: skip
+        t = task[b]
+        _decode_row(X[b], m0, m1, p0, p1_, a0, a1, box_lo[t], box_hi[t], qa_lo, qa_hi,
+                    start[t], p1[t], d1[t], goal_q[b], motion[b], platform[b],
+                    arm[b])  # fmt: skip
+
+
+def task_constants(pars: Sequence[Parametrisation]) -> tuple[np.ndarray, ...]:
+    """What decoding and sampling read of each task of a family (parametrisations sharing
+    their bases and joint ranges): (box_lo, box_hi (K, Np, 2), start (K, 3 + na), p1 (K, 2),
+    d1 (K,), start heading (K,))."""
+    f = np.ascontiguousarray
+    box_lo = f(np.stack([np.reshape(p.box_lo, (-1, 2)) for p in pars]), dtype=float)
+    box_hi = f(np.stack([np.reshape(p.box_hi, (-1, 2)) for p in pars]), dtype=float)
+    start = f(np.stack([p.start for p in pars]), dtype=float)
+    p1 = f(np.stack([np.reshape(p.p1, 2) for p in pars]), dtype=float)
+    d1 = np.array([float(p.d1) for p in pars])
+    return box_lo, box_hi, start, p1, d1, f(start[:, 2])
+
+
+#: ``(task (B,), task_constants(...))``: row b of a batch is of task ``task[b]``
+Tasks = tuple[np.ndarray, tuple[np.ndarray, ...]]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -324,7 +346,9 @@ class CompiledProfiles:
 
     ``decode(X)`` gives its ``decode(X, trusted=True)``'s :class:`ControlPoints`, ``profiles(cp)``
     its ``sample(cp)`` and ``at_knots(cp, prof)`` (the grid's :class:`Profiles` and the knots'),
-    within rounding, in the same memory layout.
+    within rounding, in the same memory layout. With ``tasks`` (:data:`Tasks`) the rows are of
+    several tasks of a family (:mod:`wmm_gym.rpa.multitask`), each decoded and sampled as its
+    own task's evaluator does (the same kernels: the same bits).
     """
 
     def __init__(self, par: Parametrisation) -> None:
@@ -333,11 +357,8 @@ class CompiledProfiles:
         self._slices = (L.motion.start, L.motion.stop, L.platform.start, L.platform.stop,
                         L.arm.start, L.arm.stop)  # fmt: skip
         f = np.ascontiguousarray
-        self._decode_consts = (
-            f(par.box_lo, dtype=float).reshape(-1, 2), f(par.box_hi, dtype=float).reshape(-1, 2),
-            f(par.qa_lo, dtype=float), f(par.qa_hi, dtype=float), f(par.start, dtype=float),
-            f(par.p1, dtype=float), float(par.d1),
-        )  # fmt: skip
+        self._joints = (f(par.qa_lo, dtype=float), f(par.qa_hi, dtype=float))
+        self._own = task_constants([par])
         self.xi = np.asarray(par.xi, dtype=float)
         kappa = par.path_knots()
         self.kappa = f(kappa if kappa.size else np.array([0.5]), dtype=float)
@@ -346,31 +367,43 @@ class CompiledProfiles:
         self._sample_consts = (
             _spline_matrix(par.platform), _spline_matrix(par.arm),
             f(par.motion.matrices(self.xi)), f(par.motion.total, dtype=float),
-            self.xi == 0.0, self.xi == 1.0, float(par.start[2]), f(breaks), f(C),
-            self.kappa, self.km, self.xi,
+            self.xi == 0.0, self.xi == 1.0, f(breaks), f(C), self.kappa, self.km, self.xi,
         )  # fmt: skip
         self.knot_count = self.kappa.size + self.km.size
 
-    def decode(self, X: np.ndarray) -> ControlPoints:
-        """Control points of the trusted candidates X (B, d) (finite, in [-1, 1])."""
+    def _tasks(self, B: int, tasks: Tasks | None) -> Tasks:
+        return (np.zeros(B, dtype=np.int64), self._own) if tasks is None else (
+            np.ascontiguousarray(tasks[0], dtype=np.int64), tasks[1])  # fmt: skip
+
+    def decode(self, X: np.ndarray, tasks: Tasks | None = None,
+               goal: tuple[np.ndarray, ...] | None = None) -> ControlPoints:  # fmt: skip
+        """Control points of the trusted candidates X (B, d) (finite, in [-1, 1]); with
+        ``tasks``, ``goal`` (goal_q, ee_goal, residual of each row) is the rows' tasks'."""
         par, L = self.par, self.par.layout
-        goal_q, ee_goal, residual = par.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
+        if goal is None:
+            goal = par.goal.decode(X[:, L.goal_arm], X[:, L.goal_ee])
+        goal_q, ee_goal, residual = goal
         B, na = X.shape[0], par.robot.na
+        task, (box_lo, box_hi, start, p1, d1, _) = self._tasks(B, tasks)
         motion = np.empty((B, par.nm + 2))
         platform = np.empty((B, par.np_ + 4, 2))
         arm = np.empty((B, par.na_nodes + 2, na))
         goal_q = np.ascontiguousarray(goal_q, dtype=float)
-        _decode_rows(np.ascontiguousarray(X, dtype=float), *self._slices, *self._decode_consts,
-                     goal_q, motion, platform, arm)  # fmt: skip
+        _decode_rows(np.ascontiguousarray(X, dtype=float), *self._slices, box_lo, box_hi,
+                     *self._joints, start, p1, d1, task, goal_q, motion, platform,
+                     arm)  # fmt: skip
         return ControlPoints(motion, platform, arm, goal_q, ee_goal, residual)
 
-    def profiles(self, cp: ControlPoints) -> tuple[Profiles, Profiles]:
+    def profiles(self, cp: ControlPoints, tasks: Tasks | None = None) -> tuple[Profiles, Profiles]:
         """(on the grid, at the knots): ``sample(cp)`` and ``at_knots(cp, sample(cp))``."""
         B, S, K = cp.motion.shape[0], self.xi.size, self.knot_count
         nq = 3 + cp.arm.shape[2]
         grid = _outputs(B, S, nq)
         knots = (np.empty((B, K)), *_outputs(B, K, nq))
-        _profile_rows(cp.motion, cp.platform, cp.arm, *self._sample_consts, grid, knots)
+        task, consts = self._tasks(B, tasks)
+        Mp, Ma, A, total, at0, at1, *rest = self._sample_consts
+        _profile_rows(cp.motion, cp.platform, cp.arm, Mp, Ma, A, total, at0, at1, consts[5],
+                      task, *rest, grid, knots)  # fmt: skip
         return _profiles(self.xi, grid, cp), _profiles(knots[0], knots[1:], cp)
 
     def at_xi(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray | None = None) -> Profiles:
@@ -380,15 +413,18 @@ class CompiledProfiles:
         B, K = xs.shape
         lam_in = np.full((B, K), np.nan) if lam is None else f(lam, dtype=float)
         out = _outputs(B, K, 3 + cp.arm.shape[2])
-        Mp, Ma, _, total, _, _, _, breaks, C = self._sample_consts[:9]
+        Mp, Ma, _, total, _, _, breaks, C = self._sample_consts[:8]
         _point_rows(f(cp.motion), f(cp.platform), f(cp.arm), Mp, Ma, total, breaks, C, xs,
                     lam_in, out)  # fmt: skip
         return _profiles(xs, out, cp)
 
-    def __call__(self, X: np.ndarray) -> tuple[ControlPoints, Profiles, Profiles]:
-        """(control points, grid profiles, knot profiles) of the trusted candidates X (B, d)."""
-        cp = self.decode(X)
-        return (cp, *self.profiles(cp))
+    def __call__(self, X: np.ndarray, tasks: Tasks | None = None,
+                 goal: tuple[np.ndarray, ...] | None = None,
+                 ) -> tuple[ControlPoints, Profiles, Profiles]:  # fmt: skip
+        """(control points, grid profiles, knot profiles) of the trusted candidates X (B, d)
+        (of several tasks: ``tasks`` and ``goal`` as :meth:`decode`'s)."""
+        cp = self.decode(X, tasks, goal)
+        return (cp, *self.profiles(cp, tasks))
 
 
 def _profiles(xi: np.ndarray, arrays: tuple[np.ndarray, ...], cp: ControlPoints) -> Profiles:

@@ -160,8 +160,7 @@ class MultiTaskEvaluator:
         the candidates' control points and profiles."""
         X, tasks = self._check(X, tasks)
         groups = _groups(tasks)
-        cp, prof = self._profiles(X, tasks, groups)
-        knots = self.reference.parametrisation.at_knots(cp, prof)
+        cp, prof, knots = self._profiles(X, tasks, groups)
 
         def collide(q: np.ndarray) -> collision.CollisionReport:
             return self._collide(q, groups)
@@ -220,18 +219,28 @@ class MultiTaskEvaluator:
         return X, tasks
 
     def _profiles(self, X: np.ndarray, tasks: np.ndarray,
-                  groups: Groups) -> tuple[ControlPoints, Profiles]:
-        """Control points (decoded by each row's task) and profiles on the default grid."""
-        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
-        cp = self._decode(X, tasks, groups, starts)
-        return cp, _sample(self.reference.parametrisation, cp, starts)
+                  groups: Groups) -> tuple[ControlPoints, Profiles, Profiles]:
+        """Control points (decoded by each row's task), profiles on the default grid and at
+        the knots: by the compiled kernels when the reference evaluator is compiled (each
+        row's task's constants gathered in the kernels: the bits of its own evaluator)."""
+        goal = self._goals(X, tasks, groups)
+        ref = self.reference
+        if ref.backend == "compiled":
+            from wmm_gym.compiled.profiles import task_constants
 
-    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups: Groups,
-                starts: np.ndarray) -> ControlPoints:
-        """Control points of the rows, each by its task: the goals per task (fixed ones
-        gathered, MPP ones decoded on the task's rows), everything else in one
-        :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
-        boxes, ``starts`` (one per row) and goals gathered per row."""
+            consts = task_constants([ev.parametrisation for ev in self.evaluators])
+            out: tuple[ControlPoints, Profiles, Profiles] = ref._compiled_profiles(
+                X, (tasks, consts), tuple(goal))
+            return out
+        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
+        cp = self._decode(X, tasks, starts, goal)
+        prof = _sample(ref.parametrisation, cp, starts)
+        return cp, prof, ref.parametrisation.at_knots(cp, prof)
+
+    def _goals(self, X: np.ndarray, tasks: np.ndarray,
+               groups: Groups) -> list[np.ndarray]:  # fmt: skip
+        """(goal_q, ee_goal, residual) of the rows, each by its task: fixed ones gathered, MPP
+        ones decoded on the task's rows."""
         pars = [ev.parametrisation for ev in self.evaluators]
         ref = self.reference.parametrisation
         L = ref.layout
@@ -246,6 +255,15 @@ class MultiTaskEvaluator:
             goal = [np.stack([pars[t].nominal_goal_q for t in tasks]),
                     np.stack([pars[t].nominal_ee for t in tasks]),
                     np.zeros((len(X), 3))]  # fmt: skip
+        return goal
+
+    def _decode(self, X: np.ndarray, tasks: np.ndarray, starts: np.ndarray,
+                goal: list[np.ndarray]) -> ControlPoints:
+        """Control points of the rows, each by its task: one
+        :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
+        boxes, ``starts`` (one per row) and goals (:meth:`_goals`) gathered per row."""
+        pars = [ev.parametrisation for ev in self.evaluators]
+        ref = self.reference.parametrisation
         lo, hi, p1 = (np.stack([getattr(p, f) for p in pars])[tasks]
                       for f in ("box_lo", "box_hi", "p1"))  # fmt: skip
         d1 = np.array([p.d1 for p in pars])[tasks, None]
