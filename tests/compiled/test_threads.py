@@ -115,3 +115,33 @@ def test_threads_keyword_and_variable(monkeypatch):
     monkeypatch.setenv(THREADS_VARIABLE, "many")
     with pytest.raises(ValueError, match=r"WMM_GYM_THREADS='many'; expected an integer"):
         Evaluator("p1", backend="compiled")
+
+
+def test_vector_env_passes_backend_and_threads_to_its_tasks(monkeypatch):
+    """``gym.make_vec(..., backend=, threads=)``: every task's evaluator built so, and a step
+    the same with 1 or 2 threads."""
+    import gymnasium as gym
+
+    import wmm_gym  # noqa: F401  (registers the ids)
+
+    monkeypatch.delenv("WMM_GYM_BACKEND", raising=False)
+    monkeypatch.delenv(THREADS_VARIABLE, raising=False)
+    steps = {}
+    for k in (1, 2):
+        venv = gym.make_vec("RPA-WMM-v0", num_envs=24, family="p2", pool_size=5,
+                            action_mode="residual", backend="compiled", threads=k)  # fmt: skip
+        try:
+            venv.reset(seed=3)
+            tasks = [venv.unwrapped.pool[i] for i in range(5)] + list(venv.unwrapped.tasks)
+            assert all(t.evaluator.backend == "compiled" and t.evaluator.threads == k
+                       for t in tasks)  # fmt: skip
+            A = np.random.default_rng(0).normal(0.0, 0.3, venv.action_space.shape)
+            steps[k] = venv.step(A.astype(np.float32))
+        finally:
+            venv.close()
+    (_, r1, _, _, info1), (_, r2, _, _, info2) = steps[1], steps[2]
+    np.testing.assert_array_equal(r1, r2)
+    assert info1["final_info"]["feasible"].any()
+    for key in ("cost", "T", "J", "feasible"):
+        np.testing.assert_array_equal(info1["final_info"][key], info2["final_info"][key])
+    assert Evaluator("p1").backend == "numpy"  # the variables untouched

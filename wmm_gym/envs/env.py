@@ -14,7 +14,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from wmm_gym.envs.task import MAX_OBSTACLES, Task, sample_task, t_ratio, task_pool
+from wmm_gym.envs.task import (
+    MAX_OBSTACLES,
+    Task,
+    evaluator_options,
+    sample_task,
+    t_ratio,
+    task_pool,
+)
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator, Trajectory
 from wmm_gym.tasks import Problem, load_problem
 from wmm_gym.tasks.families import load_family
@@ -133,6 +140,8 @@ def init_tasks(
     render_mode=None,
     render_size=(640, 560),
     render_instants=8,
+    backend=None,
+    threads=None,
 ) -> None:
     """The set-up :class:`WMMEnv` and the vector environment share (keywords: the table of
     :class:`WMMEnv`): render settings (checked against ``env.metadata``), the ``base`` task,
@@ -162,6 +171,9 @@ def init_tasks(
         float(residual_scale),
         reward,
     )
+    # every task's evaluator alike, whenever it is built (None: the process's variables)
+    env.backend, env.threads = evaluator_options(backend, threads)
+    options = {"backend": env.backend, "threads": env.threads}
     env.family = None if family is None else load_family(family)
     from_family = problem is None and env.family is not None
     if problem is None:
@@ -176,12 +188,12 @@ def init_tasks(
     env.pool = None
     if env.randomize and pool_size:
         src = env.family if env.family is not None and sampler is env.family.sampler else sampler
-        env.pool = task_pool(src, pool, pool_size, env.max_obstacles)
+        env.pool = task_pool(src, pool, pool_size, env.max_obstacles, **options)
     env.sampler = sampler if env.randomize else None
     if from_family and env.pool is not None:
         env.base = env.pool.base
     else:
-        env.base = Task.make(problem, env.max_obstacles)
+        env.base = Task.make(problem, env.max_obstacles, **options)
 
 
 def to_candidates(env, actions: np.ndarray, tasks) -> np.ndarray:
@@ -218,7 +230,7 @@ def resolve_task(env, spec) -> Task:
             raise ValueError(f"options['task'] = {spec} is a pool index but the env has no pool")
         task = env.pool[int(spec)]
     elif isinstance(spec, (str, Problem)):
-        task = Task.make(spec, env.max_obstacles)
+        task = Task.make(spec, env.max_obstacles, backend=env.backend, threads=env.threads)
     else:
         raise ValueError(
             f"options['task'] must be a Task, a Problem, a problem id or path or a pool index, "
@@ -352,6 +364,7 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
     | ``render_mode`` | None | ``"rgb_array"`` (an (H, W, 3) uint8 image) or ``"human"`` |
     | ``render_size`` | (640, 560) | pixels (width, height) |
     | ``render_instants`` | 8 | robot postures drawn along the path |
+    | ``backend``, ``threads`` | None | the tasks' evaluators' (``Evaluator``'s keywords) |
     | ``num_envs`` | 1 (vector env) | copies |
     | ``task_group`` | 1 (vector env) | copies in groups of this size share a task |
 
@@ -381,6 +394,8 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
         render_mode: str | None = None,
         render_size: tuple[int, int] = (640, 560),
         render_instants: int = 8,
+        backend: str | None = None,
+        threads: int | None = None,
     ):
         init_tasks(
             self,
@@ -397,6 +412,8 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
             render_mode=render_mode,
             render_size=render_size,
             render_instants=render_instants,
+            backend=backend,
+            threads=threads,
         )
         self.task = self.base
         self.action_space, self.observation_space = single_spaces(self.base)
@@ -417,7 +434,8 @@ class WMMEnv(gym.Env[np.ndarray, np.ndarray]):
             self.task = self.pool[int(self.np_random.integers(len(self.pool)))]
         elif self.randomize:
             self.task = sample_task(
-                self.sampler, self.np_random, self.base.evaluator.dim, self.max_obstacles
+                self.sampler, self.np_random, self.base.evaluator.dim, self.max_obstacles,
+                backend=self.backend, threads=self.threads,
             )
         self._last_x = None
         self._last_trajectory = None

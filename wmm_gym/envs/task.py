@@ -16,8 +16,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wmm_gym.model.robot import RobotModel
-from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.rpa.evaluator import Evaluator, default_backend
 from wmm_gym.rpa.multitask import compatible
+from wmm_gym.rpa.threads import default_threads
 from wmm_gym.tasks import Problem, load_problem
 from wmm_gym.tasks.families import load_family, task_rng
 from wmm_gym.tasks.sampler import TaskSampler
@@ -212,9 +213,13 @@ class Task:
     _reference: dict = field(default_factory=dict, repr=False, compare=False)
 
     @classmethod
-    def make(cls, problem: Problem | str, max_obstacles: int = MAX_OBSTACLES) -> Task:
+    def make(cls, problem: Problem | str, max_obstacles: int = MAX_OBSTACLES, *,
+             backend: str | None = None, threads: int | None = None) -> Task:  # fmt: skip
+        """The task of ``problem``, its evaluator built with ``backend`` and ``threads``
+        (:class:`~wmm_gym.rpa.evaluator.Evaluator`'s keywords; None: the process's
+        variables)."""
         problem = load_problem(problem)
-        evaluator = Evaluator(problem)
+        evaluator = Evaluator(problem, backend=backend, threads=threads)
         obs = np.concatenate([encode_task(problem, max_obstacles), encode_plan(problem, evaluator)])
         obs.setflags(write=False)
         task = cls(problem, evaluator, obs)
@@ -246,15 +251,17 @@ def sample_task(
     dim: int | None = None,
     max_obstacles=None,
     like: Evaluator | None = None,
+    backend: str | None = None,
+    threads: int | None = None,
 ) -> Task:
     """A new :class:`Task` (problem, evaluator, observation), redrawn while the
     evaluator cannot be built (no corridor or no collision-free initial guess), its
     dimension differs from ``dim`` or it cannot share a multi-task batch with ``like``
-    (:func:`wmm_gym.rpa.multitask.compatible`)."""
+    (:func:`wmm_gym.rpa.multitask.compatible`); ``backend``, ``threads``: the evaluator's."""
     slots = sampler.max_obstacles if max_obstacles is None else max_obstacles
     for _ in range(sampler.attempts):
         try:
-            task = Task.make(sampler.sample(rng), slots)
+            task = Task.make(sampler.sample(rng), slots, backend=backend, threads=threads)
         except (ValueError, RuntimeError):  # no corridor, no free initial guess
             continue
         if dim is not None and task.evaluator.dim != dim:
@@ -282,9 +289,11 @@ class TaskPool:
     seed : the pool's seed, or ``"train"`` / ``"test"`` for the family's own seeds.
     size : the number of tasks.
     max_obstacles : observation slots (default: the sampler's).
+    backend, threads : the tasks' evaluators' (:func:`evaluator_options`).
     """
 
-    def __init__(self, family, seed: int | str = "train", size: int = 1024, max_obstacles=None):
+    def __init__(self, family, seed: int | str = "train", size: int = 1024, max_obstacles=None,
+                 backend: str | None = None, threads: int | None = None):  # fmt: skip
         if isinstance(family, TaskSampler):
             self.family, self.sampler = None, family
         else:
@@ -300,7 +309,9 @@ class TaskPool:
             raise ValueError(f"pool size must be an integer >= 1, got {size!r}")
         self.seed, self.size = int(seed), int(size)
         self.max_obstacles = self.sampler.max_obstacles if max_obstacles is None else max_obstacles
-        self.base = Task.make(self.sampler.base, self.max_obstacles)
+        self.backend, self.threads = evaluator_options(backend, threads)
+        self.base = Task.make(self.sampler.base, self.max_obstacles, backend=self.backend,
+                              threads=self.threads)  # fmt: skip
         self._tasks: dict[int, Task] = {}
 
     def __len__(self) -> int:
@@ -318,6 +329,8 @@ class TaskPool:
                 self.base.evaluator.dim,
                 self.max_obstacles,
                 like=self.base.evaluator,
+                backend=self.backend,
+                threads=self.threads,
             )
             self._tasks[i] = task
         return task
@@ -329,15 +342,29 @@ class TaskPool:
 _POOLS: dict[tuple, TaskPool] = {}
 
 
-def task_pool(family, seed: int | str = "train", size: int = 1024, max_obstacles=None) -> TaskPool:
-    """The process-wide shared :class:`TaskPool` of a family (by its file), seed and size: the
-    evaluators of a pool are built once however many environments draw from it."""
+def task_pool(family, seed: int | str = "train", size: int = 1024, max_obstacles=None,
+              backend: str | None = None, threads: int | None = None) -> TaskPool:  # fmt: skip
+    """The process-wide shared :class:`TaskPool` of a family (by its file), seed, size and
+    evaluator options: the evaluators of a pool are built once however many environments
+    draw from it."""
+    backend, threads = evaluator_options(backend, threads)
     if isinstance(family, TaskSampler):
-        return TaskPool(family, seed, size, max_obstacles)
+        return TaskPool(family, seed, size, max_obstacles, backend, threads)
     fam = load_family(family)
     s = fam.seed(seed) if isinstance(seed, str) else seed
-    key = (fam.source or fam.id, s, size, max_obstacles)
+    key = (fam.source or fam.id, s, size, max_obstacles, backend, threads)
     pool = _POOLS.get(key)
     if pool is None:
-        pool = _POOLS[key] = TaskPool(fam, s, size, max_obstacles)
+        pool = _POOLS[key] = TaskPool(fam, s, size, max_obstacles, backend, threads)
     return pool
+
+
+def evaluator_options(backend: str | None, threads: int | None) -> tuple[str, int]:
+    """(backend, threads) of evaluators built with these keywords: None resolved as the
+    :class:`~wmm_gym.rpa.evaluator.Evaluator` resolves it now (the process's variables), so
+    that the tasks of one pool or environment agree whenever they are built."""
+    if backend is None:
+        backend = default_backend()
+    if threads is None:
+        threads = default_threads() if backend == "compiled" else 1
+    return backend, threads

@@ -239,8 +239,10 @@ class WMMVectorEnv(VectorEnv):
         elif self.randomize:
             d = self.base.evaluator.dim
             self.tasks = [
-                sample_task(self.sampler, rng, d, self.max_obstacles) for rng in self._generators
-            ]
+                sample_task(self.sampler, rng, d, self.max_obstacles, backend=self.backend,
+                            threads=self.threads)
+                for rng in self._generators
+            ]  # fmt: skip
 
     def _certified(self, X: np.ndarray) -> Evaluation:
         """The batch's evaluation with T, J and cost of its feasible rows certified between
