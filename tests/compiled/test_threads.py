@@ -10,6 +10,7 @@ import pytest
 
 from tests.compiled.test_evaluator import candidates
 from wmm_gym.envs.task import TaskPool
+from wmm_gym.geometry import collision
 from wmm_gym.rpa import threads
 from wmm_gym.rpa.evaluator import THREADS_VARIABLE, Evaluation, Evaluator
 from wmm_gym.rpa.multitask import certified_batch
@@ -48,6 +49,22 @@ def test_thread_counts_give_the_same_bits(pid):
     one = Evaluator(pid, backend="compiled", threads=3).certify(X[5])  # one row: one chunk
     for key in ("cost", "T", "J"):
         np.testing.assert_array_equal(getattr(one, key), getattr(given[1], key)[5:6])
+
+
+def test_the_collision_refinement_budget_spans_the_whole_batch(monkeypatch):
+    """A batch whose collision refinement runs out of budget (wide perturbations of mm7-shelf):
+    the budget is shared by the batch's doubtful steps in order, so the threads' chunks share
+    the whole batch's test."""
+    evs = {k: Evaluator("mm7-shelf", backend="compiled", threads=k) for k in COUNTS}
+    rng = np.random.default_rng(0)
+    rng.normal(0.0, 0.2, (256, evs[1].dim))  # the draws of the batch found binding
+    X = np.clip(evs[1].initial_guess() + rng.normal(0.0, 0.5, (256, evs[1].dim)), -1.0, 1.0)
+    out = {k: ev.evaluate(X) for k, ev in evs.items()}
+    for k in COUNTS[1:]:
+        assert_identical(out[1], out[k], f"mm7-shelf, {k} threads")
+    monkeypatch.setattr(collision, "_refine_budget", lambda B, S: 10**12)
+    unbounded = evs[1].evaluate(X)  # the budget binds in this batch: some margins differ
+    assert any((unbounded.margins[k] != out[1].margins[k]).any() for k in out[1].margins)
 
 
 def test_multitask_batches_are_cut_between_threads(monkeypatch):

@@ -21,6 +21,7 @@ import numpy as np
 from wmm_gym.compiled import collision_kernels as kern
 from wmm_gym.geometry import collision as ref
 from wmm_gym.geometry.shapes import ConvexPolygon, Prism
+from wmm_gym.rpa import threads
 
 __all__ = ["CollisionModel"]
 
@@ -116,7 +117,11 @@ def _robot_tables(model: ref.CollisionModel) -> tuple:
 
 class CollisionModel(ref.CollisionModel):
     """:class:`wmm_gym.geometry.collision.CollisionModel` with compiled path margins (the
-    module docstring): same constructor, methods and results."""
+    module docstring): same constructor, methods and results. ``threads`` (its evaluator's):
+    the kernel's paths cut into that many chunks on threads of the process (each path's
+    margins are its own: the same bits)."""
+
+    threads = 1
 
     def __init__(self, problem: ref.Problem):
         super().__init__(problem)
@@ -156,12 +161,22 @@ class CollisionModel(ref.CollisionModel):
             for g, (_, paths) in enumerate(groups):
                 gid[np.asarray(paths, dtype=int)] = g
         covered = inflate and S > 1
-        kinds = np.empty((3, B, S - 1 if covered else S))
-        raw = np.empty((B, S))
-        step = np.empty((B, max(S - 1, 0)))
-        max_step = np.empty(B)
         turn = q[..., 2:]
-        kern.path_margins(q, np.cos(turn), np.sin(turn), bool(inflate), float(cap), gid,
-                          glo.astype(np.int64), ghi.astype(np.int64), self._rob, self._reach, obs,
-                          kinds, raw, step, max_step)
+        cos_q, sin_q = np.cos(turn), np.sin(turn)
+        glo, ghi = glo.astype(np.int64), ghi.astype(np.int64)
+
+        def paths(rows: slice) -> tuple[np.ndarray, ...]:
+            n = rows.stop - rows.start
+            out = (np.empty((3, n, S - 1 if covered else S)), np.empty((n, S)),
+                   np.empty((n, max(S - 1, 0))), np.empty(n))  # fmt: skip
+            kern.path_margins(q[rows], cos_q[rows], sin_q[rows], bool(inflate), float(cap),
+                              gid[rows], glo, ghi, self._rob, self._reach, obs, *out)
+            return out
+
+        parts = threads.run(paths, threads.chunks(B, self.threads))
+        if len(parts) == 1:
+            kinds, raw, step, max_step = parts[0]
+        else:
+            kinds = np.concatenate([p[0] for p in parts], axis=1)
+            raw, step, max_step = (np.concatenate([p[k] for p in parts]) for k in (1, 2, 3))
         return [kinds[0], kinds[1], kinds[2]], raw, (step if covered else None), max_step

@@ -83,6 +83,7 @@ one per call. A caller checking many batches of one problem (the evaluator) hold
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,7 @@ __all__ = [
     "configuration_margin",
     "group_margins",
     "motion_bounds",
+    "report_rows",
     "same_robot_and_floor",
 ]
 
@@ -389,6 +391,12 @@ def _pieces_groups(model: CollisionModel, groups, g: np.ndarray):
     if len(groups) == 1 and groups[0][0] is model:
         return None
     return [(groups[k][0], np.flatnonzero(g == k)) for k in np.unique(g)]
+
+
+def report_rows(report: CollisionReport, rows: slice) -> CollisionReport:
+    """The paths ``rows`` of a report (each path's fields are its own)."""
+    return CollisionReport(**{f.name: getattr(report, f.name)[rows]
+                              for f in dataclasses.fields(report)})  # fmt: skip
 
 
 def _report(kinds, step, max_step) -> CollisionReport:

@@ -103,12 +103,15 @@ class Trajectory:
     evaluation: dict[str, Any] = field(default_factory=dict)
 
 
-def _collision_model(backend: str, problem: Problem) -> collision.CollisionModel:
-    """The collision test of ``backend`` (the compiled one imports numba only when asked)."""
+def _collision_model(backend: str, problem: Problem, threads: int) -> collision.CollisionModel:
+    """The collision test of ``backend`` (the compiled one imports numba only when asked; its
+    kernel's paths cut between ``threads`` too)."""
     if backend == "compiled":
         from wmm_gym.compiled.collision import CollisionModel
 
-        return CollisionModel(problem)
+        model = CollisionModel(problem)
+        model.threads = threads
+        return model
     return collision.CollisionModel(problem)
 
 
@@ -158,7 +161,7 @@ class Evaluator:
         self.robot = problem.robot
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
         #: the collision test of the problem, its geometry prepared once
-        self.collision_model = _collision_model(backend, problem)
+        self.collision_model = _collision_model(backend, problem, self.threads)
         plan = corridor.plan(problem, self._path_free, self._config_free)
         #: the problem as evaluated (after adaptive decimation of Np, Na when enabled)
         self.problem = plan.problem
@@ -226,27 +229,48 @@ class Evaluator:
         return self._evaluate(self._check(X))
 
     def _evaluate(self, X: np.ndarray) -> Evaluation:
-        """The evaluation of trusted X (B, d), its rows in :attr:`threads` chunks; the compiled
-        backend keeps each chunk's profiles and coefficients for :meth:`certify`."""
+        """The evaluation of trusted X (B, d), its rows in :attr:`threads` chunks (the profiles,
+        then the rest of the chain, per chunk; the collision test of the whole batch between
+        them, whose refinement of doubtful steps shares one budget over the batch's paths);
+        the compiled backend keeps each chunk's profiles and coefficients for
+        :meth:`certify`."""
         parts = threads_module.chunks(len(X), self.threads)
-        done = threads_module.run(lambda rows: self._evaluate_rows(X[rows]), parts)
-        ev = done[0][0] if len(done) == 1 else concatenate([e for e, _ in done])
+        if len(parts) == 1:
+            profiles = [self._profiles(X)]
+            rest = [self._evaluate_rest(*profiles[0])]
+        else:
+            profiles = threads_module.run(lambda rows: self._profiles(X[rows]), parts)
+            q = np.concatenate([prof.q[:, self._collision_rows] for _, prof, _ in profiles])
+            report = self.collision_model.margins(q)
+            rest = threads_module.run(
+                lambda k: self._evaluate_rest(*profiles[k], collision.report_rows(
+                    report, parts[k])), range(len(parts)))  # fmt: skip
+        ev = rest[0][0] if len(rest) == 1 else concatenate([e for e, _ in rest])
         if self.backend == "compiled":  # what its certification reads again
-            kept = [(rows, part[1]) for rows, part in zip(parts, done, strict=True)]
+            kept = [(rows, (*prof, coef)) for rows, prof, (_, coef)
+                    in zip(parts, profiles, rest, strict=True)]  # fmt: skip
             self._recent = (X, ev, kept)
         return ev
 
-    def _evaluate_rows(self, X: np.ndarray) -> tuple[Evaluation, tuple[Any, ...]]:
-        """(evaluation, (control points, grid and knot profiles, dynamics coefficients)) of
-        trusted X (B, d); nothing of the evaluator changes (chunks run concurrently)."""
+    def _profiles(self, X: np.ndarray) -> tuple[Any, Profiles, Profiles]:
+        """(control points, grid profiles, knot profiles) of trusted X (B, d)."""
         if self.backend == "compiled":
-            cp, prof, knots = self._compiled_profiles(X)
-        else:
-            cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
-            prof = self.parametrisation.sample(cp)
-            knots = self.parametrisation.at_knots(cp, prof)
+            out: tuple[Any, Profiles, Profiles] = self._compiled_profiles(X)
+            return out
+        cp = self.parametrisation.decode(X, trusted=True)  # checked by evaluate()
+        prof = self.parametrisation.sample(cp)
+        return cp, prof, self.parametrisation.at_knots(cp, prof)
+
+    def _evaluate_rest(
+        self, cp: Any, prof: Profiles, knots: Profiles,
+        report: collision.CollisionReport | None = None,
+    ) -> tuple[Evaluation, dynamics.DynamicsCoefficients]:  # fmt: skip
+        """(evaluation, dynamics coefficients) of the rows of these profiles (their collision
+        ``report`` if computed: by default, their own); nothing of the evaluator changes
+        (chunks run concurrently)."""
         coef = _certify.base_coefficients(self.robot, prof, knots, self.coefficients)
-        return self._evaluate_profiles(prof, knots, coef=coef), (cp, prof, knots, coef)
+        collide = None if report is None else (lambda q: report)
+        return self._evaluate_profiles(prof, knots, collide=collide, coef=coef), coef
 
     def certify(self, X: np.ndarray, evaluation: Evaluation | None = None) -> Evaluation:
         """:meth:`evaluate` (or ``evaluation`` of X) with T, J and cost of the feasible rows

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import threading
 import weakref
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -30,6 +30,7 @@ import numpy as np
 from wmm_gym.geometry import collision
 from wmm_gym.rpa import certify as _certify
 from wmm_gym.rpa import threads
+from wmm_gym.rpa.evaluation import concatenate
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles, assemble
 
@@ -159,12 +160,33 @@ class MultiTaskEvaluator:
         :meth:`Evaluator.certify` of its rows: the certification depends on a task only through
         the candidates' control points and profiles."""
         X, tasks = self._check(X, tasks)
-        groups = _groups(tasks)
-        cp, prof, knots = self._profiles(X, tasks, groups)
+        ref = self.reference
+        parts = threads.chunks(len(X), ref.threads)
+        if len(parts) == 1:
+            groups = _groups(tasks)
+            return self._rest(X, *self._profiles(X, tasks, groups),
+                              lambda q: self._collide(q, groups), certify)  # fmt: skip
+        if certify:
+            ref.certifier  # noqa: B018 - built before the threads use it
+        # the profiles, then the rest, per chunk of rows on threads (each row's numbers are its
+        # own); the collision test of the whole batch between them (each task's refinement of
+        # doubtful steps shares one budget over all its rows)
+        profiles = threads.run(lambda r: self._profiles(X[r], tasks[r], _groups(tasks[r])), parts)
+        q = np.concatenate([prof.q[:, ref._collision_rows] for _, prof, _ in profiles])
+        report = self._collide(q, _groups(tasks))
 
-        def collide(q: np.ndarray) -> collision.CollisionReport:
-            return self._collide(q, groups)
+        def rest(k: int) -> Evaluation:
+            rows = parts[k]
+            return self._rest(X[rows], *profiles[k],
+                              lambda q: collision.report_rows(report, rows), certify)  # fmt: skip
 
+        return concatenate(threads.run(rest, list(range(len(parts)))))
+
+    def _rest(self, X: np.ndarray, cp: ControlPoints, prof: Profiles, knots: Profiles,
+              collide: Callable[[np.ndarray], collision.CollisionReport],
+              certify: bool) -> Evaluation:  # fmt: skip
+        """The evaluation of the rows of these profiles after them (``collide`` their collision
+        test), certified if ``certify``."""
         ref = self.reference
         coef = _certify.base_coefficients(ref.robot, prof, knots, ref.coefficients)
         ev = ref._evaluate_profiles(prof, knots, collide=collide, coef=coef)
@@ -292,29 +314,12 @@ def certified_batch(
     evaluators: Sequence[Evaluator], index: np.ndarray, X: np.ndarray
 ) -> Evaluation:
     """The certified evaluation of ``X`` (B, d), row i by ``evaluators[index[i]]``: one
-    evaluator call for a single task, else one multi-task call; evaluators that cannot share a
-    batch with the first are called on their own rows and merged (the results agree). Several
-    tasks' rows are cut into the first evaluator's ``threads`` chunks, certified concurrently
-    (:mod:`wmm_gym.rpa.threads`; a single task's evaluator cuts its own)."""
+    evaluator call for a single task, else one multi-task call (its rows cut between the first
+    evaluator's ``threads``, :mod:`wmm_gym.rpa.threads`); evaluators that cannot share a batch
+    with the first are called on their own rows and merged (the results agree)."""
     ref = evaluators[0]
     if len(evaluators) == 1:
         return ref.certify(X)
-    parts = threads.chunks(len(X), ref.threads)
-    if len(parts) == 1:
-        return _certified_tasks(evaluators, index, X)
-    ref.certifier  # noqa: B018 - built before the threads use it
-    done = threads.run(lambda rows: _certified_tasks(evaluators, index[rows], X[rows]), parts)
-    return merge_evaluations(
-        [(ev, np.arange(rows.start, rows.stop)) for ev, rows in zip(done, parts, strict=True)],
-        len(X),
-    )
-
-
-def _certified_tasks(
-    evaluators: Sequence[Evaluator], index: np.ndarray, X: np.ndarray
-) -> Evaluation:
-    """:func:`certified_batch` of several tasks, in this thread."""
-    ref = evaluators[0]
     if all(e is ref or compatible(ref, e) for e in evaluators):
         return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index, certify=True)
     groups = ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))
