@@ -35,9 +35,10 @@ initial guess) on each problem with either backend: the rate the budgets of
 (``Evaluator(..., threads=N)``, :mod:`wmm_gym.rpa.threads`) against one, at the batch sizes
 ``--thread-batches`` (default 64 and 256): evaluations per second of ``evaluate``, of
 ``certify`` given the evaluation, and of both, the two evaluators' passes interleaved, on every
-core the process may use (not pinned: the table says how many), and whether the two gave the
-same bits. ``--threads-only`` skips the other tables; with ``--markdown`` it has a section of
-its own.
+core the process may use (not pinned: the table says how many), whether the two gave the
+same bits, and the share of one thread's CPU time spent in kernels that release the GIL
+(:func:`kernel_share`: with Amdahl's law, the most threads can gain). ``--threads-only``
+skips the other tables; with ``--markdown`` it has a section of its own.
 
 ``--profile P`` also runs cProfile on the batched path of problem P (``--profile-backend``, with
 the certification of each batch if ``--profile-certify``) and prints the top entries by internal
@@ -224,6 +225,70 @@ def bench_threads(pid: str, batch: int, repeats: int, threads: int) -> dict:
             **{f"both_{t}": batch / (plain[t] + cert[t]) for t in counts}}  # fmt: skip
 
 
+#: the compiled kernels called from Python (all ``nogil=True``): (module, attribute)
+NOGIL_KERNELS = (("profiles", "_profile_rows"), ("profiles", "_point_rows"),
+                 ("profiles", "_decode_rows"), ("collision_kernels", "path_margins"),
+                 ("clipping", "_clip_rows"), ("checks", "_check_rows"), ("certify", "_peaks"),
+                 ("dynamics", "_run"))  # fmt: skip
+
+
+@contextlib.contextmanager
+def kernel_clock():
+    """Within the block, the CPU seconds spent in the compiled kernels that release the GIL
+    (:data:`NOGIL_KERNELS` and the robots' generated dynamics) are added up in the list
+    yielded (one float)."""
+    import importlib
+
+    from wmm_gym.compiled import dynamics
+
+    spent = [0.0]
+
+    def timed(fn):
+        def wrapped(*args, **kwargs):
+            t0 = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[0] += time.process_time() - t0
+
+        return wrapped
+
+    saved = [(importlib.import_module(f"wmm_gym.compiled.{m}"), name) for m, name in NOGIL_KERNELS]
+    saved = [(mod, name, getattr(mod, name)) for mod, name in saved]
+    robots = [(rob, rob.run) for rob in dynamics._ROBOTS.values() if rob.run is not None]
+    try:
+        for mod, name, fn in saved:
+            setattr(mod, name, timed(fn))
+        for rob, fn in robots:
+            rob.run = timed(fn)
+        yield spent
+    finally:
+        for mod, name, fn in saved:
+            setattr(mod, name, fn)
+        for rob, fn in robots:
+            rob.run = fn
+
+
+def kernel_share(pid: str, batch: int, calls: int = 5) -> dict[str, float]:
+    """The share of this process's CPU time in kernels that release the GIL, one thread:
+    of ``evaluate`` and of ``certify`` given the evaluation, ``calls`` calls on one batch
+    (what bounds the gain of threads: Amdahl's law)."""
+    from wmm_gym.rpa.evaluator import Evaluator
+
+    ev = Evaluator(pid, backend="compiled", threads=1)
+    (X,) = workload(ev, batch)[:1]
+    e = ev.evaluate(X)
+    ev.certify(X, e)  # warm: the kernels loaded, the generated dynamics compiled if cached
+    out = {}
+    with kernel_clock() as spent:
+        for what in ("evaluate", "certify"):
+            before, t0 = spent[0], time.process_time()
+            for _ in range(calls):
+                ev.evaluate(X) if what == "evaluate" else ev.certify(X, e)
+            out[what] = (spent[0] - before) / (time.process_time() - t0)
+    return out
+
+
 def _threads_table(args, cores: set[int] | None) -> tuple[str, list[str]]:
     """The intro and lines of the ``--threads`` table (on ``cores``: the affinity restored)."""
     where = "not pinned"
@@ -236,7 +301,8 @@ def _threads_table(args, cores: set[int] | None) -> tuple[str, list[str]]:
              f"best of {args.repeats} passes ({args.clock} clock), interleaved; {where}; "
              f"1 BLAS thread; {_load()} at the start\n")  # fmt: skip
     lines = [f"| problem | B | feasible | evaluate/s: 1 | {N} | ratio | certify/s: 1 | {N} | "
-             f"ratio | both/s: 1 | {N} | ratio | same bits |", "|---|" * 13]  # fmt: skip
+             f"ratio | both/s: 1 | {N} | ratio | same bits | evaluate, certify: CPU in nogil "
+             "kernels |", "|---|" * 14]  # fmt: skip
     lines[-1] = lines[-1].replace("||", "|")
     print(intro + "\n" + "\n".join(lines))
     for pid in args.problems:
@@ -245,8 +311,10 @@ def _threads_table(args, cores: set[int] | None) -> tuple[str, list[str]]:
             cells = " | ".join(f"{r[f'{k}_1']:.0f} | {r[f'{k}_{N}']:.0f} | "
                                f"{r[f'{k}_{N}'] / r[f'{k}_1']:.2f}"
                                for k in ("rate", "certify", "both"))  # fmt: skip
+            share = kernel_share(pid, batch)
             lines.append(f"| {pid} | {batch} | {100 * r['feasible']:.0f} % | {cells} | "
-                         f"{'yes' if r['same'] else 'NO'} |")  # fmt: skip
+                         f"{'yes' if r['same'] else 'NO'} | {100 * share['evaluate']:.0f} %, "
+                         f"{100 * share['certify']:.0f} % |")  # fmt: skip
             print(lines[-1], flush=True)
     return intro, lines
 

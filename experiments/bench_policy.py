@@ -13,8 +13,9 @@ warm-start budget 5,000):
    worker process: 2 cores; ``--throughput-workers``), one copy per task and 4 copies per task
    (``--groups``), and with ``--threads N`` the compiled backend's settings again with N
    threads per evaluator; ``--repeats`` times each (default 3; the settings interleaved, each
-   timed ``--seconds``), then a table of the runs' min, median and max (``--throughput-only``
-   stops there);
+   timed ``--seconds``), then a table of the runs' min, median and max and the median CPU
+   time of this process per step (less disturbed by other jobs than the wall clock; without
+   the worker processes' share) (``--throughput-only`` stops there);
 2. ``wmm-rpa train-policy`` per algorithm (``--steps``, ``--workers``), one after the other,
    then ``wmm-rpa eval-policy`` (both at once, one core each);
 3. a table: tasks, feasible rate, median T ratio, median evaluations of the cold and the
@@ -54,11 +55,13 @@ def throughput(family: str = "p2", num_envs: int = 64, seconds: float = 10.0, **
         rng = np.random.default_rng(0)
         for _ in range(8):  # warm
             venv.step(np.zeros((num_envs, d), dtype=np.float32))
-        n, t0 = 0, time.perf_counter()
+        n, t0, c0 = 0, time.perf_counter(), time.process_time()
         while time.perf_counter() - t0 < seconds:
             venv.step(rng.normal(0, 0.3, (num_envs, d)).astype(np.float32))
             n += num_envs
-        return {"num_envs": num_envs, "steps_per_s": n / (time.perf_counter() - t0), **kw}
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return {"num_envs": num_envs, "steps_per_s": n / wall, "cpu_us_per_step": 1e6 * cpu / n,
+                **kw}  # fmt: skip
     finally:
         venv.close()
 
@@ -88,6 +91,7 @@ def _throughput_table(args: argparse.Namespace) -> str:
     if args.threads is not None:
         settings.append(("compiled", args.threads))
     runs: dict[tuple, list[float]] = {}
+    cpu: dict[tuple, list[float]] = {}
     for _ in range(args.repeats):  # the settings interleaved: slow drifts of the host shared
         for backend, threads in settings:
             for n in args.num_envs:
@@ -97,13 +101,17 @@ def _throughput_table(args: argparse.Namespace) -> str:
                                      task_group=group, workers=workers)  # fmt: skip
                         key = (backend, threads, workers, n, group)
                         runs.setdefault(key, []).append(r["steps_per_s"])
+                        cpu.setdefault(key, []).append(r["cpu_us_per_step"])
                         print(f"throughput, {args.family} family: {json.dumps(r)} "
                               f"(load {os.getloadavg()[0]:.1f})", flush=True)  # fmt: skip
     lines = ["| backend | threads | workers | copies | copies per task | steps/s: min | median "
-             "| max |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    for (backend, threads, workers, n, group), v in runs.items():
+             "| max | CPU us per step here: median |",
+             "|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for key, v in runs.items():
+        backend, threads, workers, n, group = key
+        c = np.median(cpu[key])
         lines.append(f"| {backend} | {threads} | {workers} | {n} | {group} | {min(v):,.0f} | "
-                     f"{np.median(v):,.0f} | {max(v):,.0f} |")  # fmt: skip
+                     f"{np.median(v):,.0f} | {max(v):,.0f} | {c:,.0f} |")  # fmt: skip
     return f"{os.cpu_count()} cores\n\n" + "\n".join(lines)
 
 
