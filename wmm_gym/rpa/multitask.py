@@ -20,13 +20,17 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import threading
+import weakref
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
 from wmm_gym.geometry import collision
 from wmm_gym.rpa import certify as _certify
+from wmm_gym.rpa import threads
+from wmm_gym.rpa.evaluation import concatenate
 from wmm_gym.rpa.evaluator import INFEASIBLE_COST, Evaluation, Evaluator
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation, Profiles, assemble
 
@@ -64,21 +68,31 @@ def _signature(ev: Evaluator) -> tuple[Any, ...]:
 
 
 def compatible(a: Evaluator, b: Evaluator) -> bool:
-    """True when candidates of ``a``'s and ``b``'s tasks can share one multi-task batch
-    (remembered per pair of evaluators)."""
-    key = (id(a), id(b))
-    hit = _COMPATIBLE.get(key)
-    if hit is not None and hit[0] is a and hit[1] is b:
-        return bool(hit[2])
-    sa, sb = _signature(a), _signature(b)
-    ok = all(_equal(x, y) for x, y in zip(sa, sb, strict=True))
-    if len(_COMPATIBLE) > 100_000:
-        _COMPATIBLE.clear()
-    _COMPATIBLE[key] = (a, b, ok)
-    return ok
+    """True when candidates of ``a``'s and ``b``'s tasks can share one multi-task batch: their
+    :func:`_signature` agree (each evaluator's class of equal signatures found once)."""
+    return a is b or _family(a) == _family(b)
 
 
-_COMPATIBLE: dict[tuple[int, int], tuple[Evaluator, Evaluator, bool]] = {}
+def _family(ev: Evaluator) -> int:
+    """The index of ``ev``'s signature among the distinct signatures met so far."""
+    hit = _FAMILY.get(ev)
+    if hit is None:
+        sig = _signature(ev)
+        with _FAMILY_LOCK:
+            for k, known in enumerate(_SIGNATURES):
+                if all(_equal(x, y) for x, y in zip(sig, known, strict=True)):
+                    hit = k
+                    break
+            else:
+                hit = len(_SIGNATURES)
+                _SIGNATURES.append(sig)
+            _FAMILY[ev] = hit
+    return hit
+
+
+_FAMILY: weakref.WeakKeyDictionary[Evaluator, int] = weakref.WeakKeyDictionary()
+_SIGNATURES: list[tuple[Any, ...]] = []  # one per family met (a handful per process)
+_FAMILY_LOCK = threading.Lock()
 
 
 def merge_evaluations(parts: Sequence[tuple[Evaluation, np.ndarray]], n: int) -> Evaluation:
@@ -146,13 +160,33 @@ class MultiTaskEvaluator:
         :meth:`Evaluator.certify` of its rows: the certification depends on a task only through
         the candidates' control points and profiles."""
         X, tasks = self._check(X, tasks)
-        groups = _groups(tasks)
-        cp, prof = self._profiles(X, tasks, groups)
-        knots = self.reference.parametrisation.at_knots(cp, prof)
+        ref = self.reference
+        parts = threads.chunks(len(X), ref.threads)
+        if len(parts) == 1:
+            groups = _groups(tasks)
+            return self._rest(X, *self._profiles(X, tasks, groups),
+                              lambda q: self._collide(q, groups), certify)  # fmt: skip
+        if certify:
+            ref.certifier  # noqa: B018 - built before the threads use it
+        # the profiles, then the rest, per chunk of rows on threads (each row's numbers are its
+        # own); the collision test of the whole batch between them (each task's refinement of
+        # doubtful steps shares one budget over all its rows)
+        profiles = threads.run(lambda r: self._profiles(X[r], tasks[r], _groups(tasks[r])), parts)
+        q = np.concatenate([prof.q[:, ref._collision_rows] for _, prof, _ in profiles])
+        report = self._collide(q, _groups(tasks))
 
-        def collide(q: np.ndarray) -> collision.CollisionReport:
-            return self._collide(q, groups)
+        def rest(k: int) -> Evaluation:
+            rows = parts[k]
+            return self._rest(X[rows], *profiles[k],
+                              lambda q: collision.report_rows(report, rows), certify)  # fmt: skip
 
+        return concatenate(threads.run(rest, list(range(len(parts)))))
+
+    def _rest(self, X: np.ndarray, cp: ControlPoints, prof: Profiles, knots: Profiles,
+              collide: Callable[[np.ndarray], collision.CollisionReport],
+              certify: bool) -> Evaluation:  # fmt: skip
+        """The evaluation of the rows of these profiles after them (``collide`` their collision
+        test), certified if ``certify``."""
         ref = self.reference
         coef = _certify.base_coefficients(ref.robot, prof, knots, ref.coefficients)
         ev = ref._evaluate_profiles(prof, knots, collide=collide, coef=coef)
@@ -207,18 +241,28 @@ class MultiTaskEvaluator:
         return X, tasks
 
     def _profiles(self, X: np.ndarray, tasks: np.ndarray,
-                  groups: Groups) -> tuple[ControlPoints, Profiles]:
-        """Control points (decoded by each row's task) and profiles on the default grid."""
-        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
-        cp = self._decode(X, tasks, groups, starts)
-        return cp, _sample(self.reference.parametrisation, cp, starts)
+                  groups: Groups) -> tuple[ControlPoints, Profiles, Profiles]:
+        """Control points (decoded by each row's task), profiles on the default grid and at
+        the knots: by the compiled kernels when the reference evaluator is compiled (each
+        row's task's constants gathered in the kernels: the bits of its own evaluator)."""
+        goal = self._goals(X, tasks, groups)
+        ref = self.reference
+        if ref.backend == "compiled":
+            from wmm_gym.compiled.profiles import task_constants
 
-    def _decode(self, X: np.ndarray, tasks: np.ndarray, groups: Groups,
-                starts: np.ndarray) -> ControlPoints:
-        """Control points of the rows, each by its task: the goals per task (fixed ones
-        gathered, MPP ones decoded on the task's rows), everything else in one
-        :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
-        boxes, ``starts`` (one per row) and goals gathered per row."""
+            consts = task_constants([ev.parametrisation for ev in self.evaluators])
+            out: tuple[ControlPoints, Profiles, Profiles] = ref._compiled_profiles(
+                X, (tasks, consts), tuple(goal))
+            return out
+        starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
+        cp = self._decode(X, tasks, starts, goal)
+        prof = _sample(ref.parametrisation, cp, starts)
+        return cp, prof, ref.parametrisation.at_knots(cp, prof)
+
+    def _goals(self, X: np.ndarray, tasks: np.ndarray,
+               groups: Groups) -> list[np.ndarray]:  # fmt: skip
+        """(goal_q, ee_goal, residual) of the rows, each by its task: fixed ones gathered, MPP
+        ones decoded on the task's rows."""
         pars = [ev.parametrisation for ev in self.evaluators]
         ref = self.reference.parametrisation
         L = ref.layout
@@ -233,6 +277,15 @@ class MultiTaskEvaluator:
             goal = [np.stack([pars[t].nominal_goal_q for t in tasks]),
                     np.stack([pars[t].nominal_ee for t in tasks]),
                     np.zeros((len(X), 3))]  # fmt: skip
+        return goal
+
+    def _decode(self, X: np.ndarray, tasks: np.ndarray, starts: np.ndarray,
+                goal: list[np.ndarray]) -> ControlPoints:
+        """Control points of the rows, each by its task: one
+        :meth:`~wmm_gym.rpa.profiles.Parametrisation.controls` call with the tasks' corridor
+        boxes, ``starts`` (one per row) and goals (:meth:`_goals`) gathered per row."""
+        pars = [ev.parametrisation for ev in self.evaluators]
+        ref = self.reference.parametrisation
         lo, hi, p1 = (np.stack([getattr(p, f) for p in pars])[tasks]
                       for f in ("box_lo", "box_hi", "p1"))  # fmt: skip
         d1 = np.array([p.d1 for p in pars])[tasks, None]
@@ -261,13 +314,14 @@ def certified_batch(
     evaluators: Sequence[Evaluator], index: np.ndarray, X: np.ndarray
 ) -> Evaluation:
     """The certified evaluation of ``X`` (B, d), row i by ``evaluators[index[i]]``: one
-    evaluator call for a single task, else one multi-task call; evaluators that cannot share a
-    batch with the first are called on their own rows and merged (the results agree)."""
+    evaluator call for a single task, else one multi-task call (its rows cut between the first
+    evaluator's ``threads``, :mod:`wmm_gym.rpa.threads`); evaluators that cannot share a batch
+    with the first are called on their own rows and merged (the results agree)."""
     ref = evaluators[0]
     if len(evaluators) == 1:
         return ref.certify(X)
     if all(e is ref or compatible(ref, e) for e in evaluators):
         return MultiTaskEvaluator(evaluators, check=False).evaluate(X, index, certify=True)
-    parts = [(e.certify(X[rows]), rows) for e, rows in
-             ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))]  # fmt: skip
+    groups = ((e, np.flatnonzero(index == k)) for k, e in enumerate(evaluators))
+    parts = [(e.certify(X[rows]), rows) for e, rows in groups if rows.size]
     return merge_evaluations(parts, len(X))
