@@ -113,11 +113,13 @@ def test_the_elbow_flip_keeps_the_end_effector_where_it_was():
 def test_candidates_offer_the_other_route_first_then_a_wider_one_then_the_archive(ev, other):
     x = ev.initial_guess()
     archive = [(np.full(ev.dim, 0.5), 1.0, 1.0), (x, 1.0, 0.99)]
-    got = starts.candidates(ev, x, archive, 3)
-    assert [s.kind for s in got] == ["route", "wide", "archive"]
+    got = starts.candidates(ev, x, archive, 4)
+    # the corridor's initial guess is x itself: its arm swung the other way comes next
+    assert [s.kind for s in got] == ["route", "swing", "wide", "archive"]
     assert np.allclose(got[0].milestones, other.milestones) and got[0].evaluator is not ev
+    assert got[1].evaluator is None and got[1].milestones is None
     ref = _line(ev, ev.corridor.milestones)
-    wide = _line(ev, got[1].milestones)  # the corridor's side, farther from the pillar
+    wide = _line(ev, got[2].milestones)  # the corridor's side, farther from the pillar
     assert not _encloses(wide, ref)
     assert LineString(wide).distance(Point(CENTRE)) > LineString(ref).distance(Point(CENTRE))
     assert [s.kind for s in starts.candidates(ev, x, archive, 1)] == ["route"]
@@ -145,3 +147,45 @@ def test_the_best_verified_start_is_kept_whatever_its_parametrisation(ev, other,
     assert np.allclose(R.starts[1]["milestones"], other.milestones)
     assert R.starts[1]["T_retimed"] == pytest.approx(alone[1].stages["retimed"].T)
     assert R.rpa_T == alone[0].rpa_T
+
+
+def test_a_swung_joint_goes_first_towards_the_bound_away_from_its_goal():
+    """Oracle: the corridor's fold weights (2.5 sin(pi u), at most 1) at the arm's Greville
+    abscissae, the joint moved from its node values to mid-range plus 0.9 (then 0.45) of the
+    way to the bound on the other side of its start from its goal; a joint that returns where
+    it started is not swung."""
+    ev4 = Evaluator("p4")
+    par = ev4.parametrisation
+    arm = par.decode(ev4.initial_guess()).arm[0]  # (0, 90) deg -> (90, -90) deg
+    (j1, (a, b)), (j2, (c, _)) = routes.swung_arms(par, arm)
+    assert (j1, j2) == (0, 1)
+    w = np.minimum(2.5 * np.sin(np.pi * par.arm.greville[1:-1]), 1.0)
+    lo, hi = par.qa_lo, par.qa_hi
+    assert np.allclose(a[:, 0], arm[1:-1, 0] + w * (0.9 * lo[0] - arm[1:-1, 0]))
+    assert np.allclose(b[:, 0], arm[1:-1, 0] + w * (0.45 * lo[0] - arm[1:-1, 0]))
+    assert np.allclose(a[:, 1], arm[1:-1, 1]) and np.allclose(c[:, 0], arm[1:-1, 0])
+    assert np.allclose(c[:, 1], arm[1:-1, 1] + w * (0.9 * hi[1] - arm[1:-1, 1]))  # 90 -> -90
+    back = arm.copy()
+    back[-1] = back[0]  # every joint returns: nothing to swing
+    assert routes.swung_arms(par, back) == []
+
+
+
+def test_p4_is_offered_its_arm_swung_the_other_way():
+    """p4 (the arm's joint 1 from 0 to 90 deg, the platform turning left about the left
+    triangle's tip): after the corridor's initial guess, in which joint 1 never turns right of
+    its start, the default starts offer the same platform path with joint 1 turned right first
+    (below -90 deg, as far as 0.9 of the way to its -135 deg bound), collision-free."""
+    ev4 = Evaluator("p4")
+    x0 = ev4.initial_guess()
+    got = starts.candidates(ev4, np.zeros(ev4.dim), (), starts.STARTS - 1)
+    assert [s.kind for s in got] == ["corridor", "swing"]
+    assert np.array_equal(got[0].x, x0) and "joint 1" in got[1].label
+    par = ev4.parametrisation
+    q0, qs = (par.profiles(x[None]).q[0] for x in (x0, got[1].x))
+    assert np.allclose(qs[:, :3], q0[:, :3])  # the same platform path
+    assert np.allclose(qs[:, 4], q0[:, 4])  # and joint 2's
+    assert q0[:, 3].min() > -0.01
+    assert np.radians(-0.9 * 135.0) - 1e-6 <= qs[:, 3].min() < np.radians(-90.0)
+    assert np.allclose(qs[[0, -1], 3], q0[[0, -1], 3])  # from the same start to the same goal
+    assert not ev4.collision_model.margins(qs[None]).collides[0]

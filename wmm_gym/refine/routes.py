@@ -12,7 +12,11 @@ from candidates the search could not reach (:func:`wmm_gym.refine.pipeline.refin
 - :func:`wide_routes`: the roadmap's route with a wider clearance (the same homotopy class,
   another shape: the shortest route hugs the corners, a wider one turns less sharply);
 - :func:`branches`: for an end-effector goal, the goal arm configuration with an elbow of two
-  parallel revolute axes flipped (the other solution of the same end-effector position).
+  parallel revolute axes flipped (the other solution of the same end-effector position);
+- :func:`swung_arms`: the arm's path with one joint swung the other way first, towards the
+  bound on the other side of its start from its goal, and back (the collocation keeps the side
+  of an obstacle the arm passes it on: a joint turned straight to its goal can hold a link
+  against the obstacle at the inside of a turn, so that the platform goes wide of it).
 
 :func:`route_start` builds a candidate following a route the way the corridor builds its
 initial guess (:func:`wmm_gym.rpa.corridor.initial_guess` in a parametrisation whose boxes
@@ -45,6 +49,9 @@ WIDE_MARGINS = (0.3,)
 WIDE_APART = 0.1
 #: visibility graphs of more nodes than this are not searched (their edges grow as n^2)
 MAX_NODES = 120
+#: how far a swung joint goes towards its bound (the part of the way from mid-range), tried in
+#: order until the path is collision-free
+SWING_STRENGTHS = (0.9, 0.45)
 
 
 @dataclass(frozen=True)
@@ -275,4 +282,31 @@ def branches(robot, qa: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> list[tupl
             continue
         if np.allclose(arm_ee_state(robot, new)[:3], arm_ee_state(robot, qa)[:3], atol=1e-6):
             out.append((f"elbow {j}-{j + 1} flipped", new))
+    return out
+
+
+def swung_arms(par: Parametrisation, arm: np.ndarray) -> list[tuple[int, list[np.ndarray]]]:
+    """For each joint j whose goal differs from its start: (j, interior arm control points
+    (Na, na) for each of :data:`SWING_STRENGTHS`), ``arm``'s (the (Na + 2, na) control points
+    of a candidate, ends included) with joint j moved towards the bound on the other side of
+    its start from its goal (strength s: to mid-range plus s times the way to that bound), by
+    weights rising from the ends of the path (as the corridor folds a joint), the other joints
+    unchanged."""
+    arm = np.asarray(arm, float)
+    inner, q0, q1 = arm[1:-1], arm[0], arm[-1]
+    lo, hi = par.qa_lo, par.qa_hi
+    w = np.clip(2.5 * np.sin(np.pi * par.arm.greville[1:-1]), 0.0, 1.0)
+    out = []
+    for j in range(arm.shape[1]):
+        d = q1[j] - q0[j]
+        if abs(d) < 1e-6:  # a joint that returns where it started has no other way
+            continue
+        bound = lo[j] if d > 0 else hi[j]
+        mid = 0.5 * (lo[j] + hi[j])
+        alts = []
+        for s in SWING_STRENGTHS:
+            nodes = inner.copy()
+            nodes[:, j] += w * (mid + s * (bound - mid) - inner[:, j])
+            alts.append(nodes)
+        out.append((j, alts))
     return out

@@ -11,17 +11,22 @@ basin it is handed, so it is started from several distinct ones and keeps the be
    (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs;
 3. the corridor's own initial guess (:func:`wmm_gym.rpa.corridor.initial_guess`: the same for
    every seed of the search, so that a basin it reaches is reached from any seed);
-4. the corridor's route with a wider clearance (:func:`wmm_gym.refine.routes.wide_routes`);
-5. distinct members of the search's archive (the feasible incumbents it held on the way,
+4. that initial guess with one joint of the arm swung the other way first, joint 1 first
+   (:func:`wmm_gym.refine.routes.swung_arms`, the first strength whose path is collision-free):
+   on p4 the arm turned straight to its goal holds its second link against the triangle the
+   platform turns about, and the platform goes wide of it;
+5. the corridor's route with a wider clearance (:func:`wmm_gym.refine.routes.wide_routes`);
+6. distinct members of the search's archive (the feasible incumbents it held on the way,
    ``optimisers.Result.archive``): those whose RPA cost is within :data:`WITHIN` of the best's,
    farthest first from the best and from each other (in x, the search's own coordinates).
 
-A start of kinds 1, 2 and 4 has its own parametrisation (boxes about its route) and so its own
+A start of kinds 1, 2 and 5 has its own parametrisation (boxes about its route) and so its own
 evaluator (:func:`wmm_gym.refine.routes.with_parametrisation`): its x means something only there.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -38,7 +43,7 @@ DISTINCT = 0.05
 class Start(NamedTuple):
     """One start: ``label``; ``x`` the candidate; ``evaluator`` the evaluator whose
     parametrisation ``x`` is in (None: the search's); ``kind`` "route", "branch", "corridor",
-    "wide" or "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the
+    "swing", "wide" or "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the
     search's)."""
 
     label: str
@@ -110,6 +115,28 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     return out
 
 
+def swing_starts(evaluator, x0: np.ndarray) -> list[Start]:
+    """``x0`` (a candidate of the search's parametrisation) with one joint of its arm swung the
+    other way (kind 4 of the module), one start per joint that moves, joint 1 first: the
+    first of :data:`~wmm_gym.refine.routes.SWING_STRENGTHS` whose path is collision-free."""
+    from wmm_gym.refine.routes import _path_free, swung_arms
+
+    par = evaluator.parametrisation
+    cp = par.decode(np.asarray(x0, dtype=float))
+    free = _path_free(evaluator)
+    out = []
+    for j, alts in swung_arms(par, cp.arm[0]):
+        for nodes in alts:
+            arm = cp.arm.copy()
+            arm[0, 1:-1] = nodes
+            x = np.clip(par.encode(dataclasses.replace(cp, arm=arm))[0], -1.0, 1.0)
+            if bool(np.asarray(free(par.profiles(x[None]).q))[0]):
+                out.append(Start(f"the corridor's initial guess, joint {j + 1} swung the other "
+                                 "way", x, None, "swing"))
+                break
+    return out
+
+
 def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> list[Start]:
     """Up to ``n`` other starts than ``x`` (see the module), in the order of the module's
     kinds; ``evaluator`` None: archive members only."""
@@ -128,6 +155,8 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         x0 = evaluator.initial_guess()
         if len(out) < n and not np.array_equal(x0, x):
             out.append(Start("the corridor's initial guess", x0, None, "corridor"))
+        if len(out) < n:
+            out += swing_starts(evaluator, x0)
         if len(out) < n:
             out += _route_starts(evaluator, routes.wide_routes(problem, goal_xy, ref))
     out = out[:n]
