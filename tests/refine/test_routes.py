@@ -189,3 +189,20 @@ def test_p4_is_offered_its_arm_swung_the_other_way():
     assert np.radians(-0.9 * 135.0) - 1e-6 <= qs[:, 3].min() < np.radians(-90.0)
     assert np.allclose(qs[[0, -1], 3], q0[[0, -1], 3])  # from the same start to the same goal
     assert not ev4.collision_model.margins(qs[None]).collides[0]
+
+
+@pytest.mark.slow
+def test_p4_refined_from_the_default_starts_reaches_the_basin_of_the_swung_arm():
+    """p4 refined from the corridor's initial guess with the default other starts: the swung
+    arm's start has the least first-mesh T, is refined in full and verified, below 4.42 s
+    (an independent direct collocation from hand-made platform routes found 4.400 s; every
+    start the refinement had before stayed in a basin at 4.449 s)."""
+    from wmm_gym.refine import pipeline
+
+    ev4 = Evaluator("p4")
+    x0 = ev4.initial_guess()
+    R = pipeline.refine(ev4, x0, starts=starts.candidates(ev4, x0, (), starts.STARTS - 1))
+    accepted = [r for r in R.starts if r["accepted"]]
+    assert [r["kind"] for r in accepted] == ["swing"]
+    assert R.stage == "collocation" and R.stages["collocation"].ok
+    assert R.stages["collocation"].verify.ok and R.T <= 4.42
