@@ -250,3 +250,25 @@ def test_the_start_refined_in_full_is_not_re_timed_again(ev, monkeypatch):
     alone = pipeline.refine_one(ev, R.x, forward=False)  # the oracle: from scratch
     assert R.stage == alone.stage and R.T == alone.T
     assert np.array_equal(R.motion.q, alone.motion.q)
+
+
+def test_a_swung_arm_start_is_collocated_without_the_arm_blend(ev, monkeypatch):
+    """The first mesh's arm-blended start would replace a swing start's arm motion (the point
+    of that start) by a straight blend: the collocation of a start of kind "swing" is asked
+    for its warm start alone, every other start's for the blend first."""
+    from wmm_gym.refine import collocation as C
+    from wmm_gym.refine.starts import Start
+
+    seen = []
+
+    def collocate(problem, warm, blend=True, **kw):
+        seen.append(blend)
+        return _Result(False, "not run", None, float("nan"), [])
+
+    _fake(monkeypatch, collocate)
+    x0 = ev.initial_guess()
+    pipeline.refine(ev, x0, starts=[Start("swung", x0, None, "swing")], forward=False)
+    assert seen[:2] == [True, False]
+    warm = pipeline.rpa_motion(ev, x0, 50)
+    assert [name for name, *_ in C._starts(warm, blend=False)] == ["warm"]
+    assert [name for name, *_ in C._starts(warm)] == ["arm blended", "warm"]

@@ -207,12 +207,14 @@ def arm_blended(warm: Motion) -> Motion:
     return Motion(t=warm.t, q=q, qd=qd, qdd=qdd, tau=warm.tau, T=warm.T)
 
 
-def _starts(warm: Motion) -> list[tuple[str, Motion, float]]:
+def _starts(warm: Motion, blend: bool = True) -> list[tuple[str, Motion, float]]:
     """The first mesh's warm starts (name, motion, IPOPT's initial barrier parameter), in the
     order tried until one converges: the arm-blended one first (its large mu_init solves fast,
     and its optimum was the better on every shipped problem where both converged), the warm
-    start itself when the blend does not converge."""
-    return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), ("warm", warm, _MU_WARM)]
+    start itself when the blend does not converge. Without ``blend`` (a warm start whose arm
+    motion is the point of it, e.g. a joint swung the other way first) the warm start alone."""
+    own = [("warm", warm, _MU_WARM)]
+    return [("arm blended", arm_blended(warm), _MU_ARM_BLENDED), *own] if blend else own
 
 
 def _points_guess(model: _Model, mesh: np.ndarray, guess: Motion):
@@ -432,7 +434,8 @@ def _repaired(run: _Run, out: tuple) -> tuple:
     return out
 
 
-def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
+def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False,
+                blend: bool = True) -> str:
     """Solve the first mesh from its starts (:func:`_starts`) in turn until one converges,
     while iterations are left; ``run.best`` that optimum. Returns the message of a failure
     (empty when one converged).
@@ -442,7 +445,7 @@ def _first_mesh(run: _Run, N: int, warm: Motion, swept: bool = False) -> str:
     them) is solved again from itself with sweep rows and the clearance of its own bend
     (:func:`sweep_clearance`), and so are its repairs."""
     msgs, cost = [], 0
-    for name, start, mu in _starts(warm):
+    for name, start, mu in _starts(warm, blend):
         if not run.affords(_MIN_ITER):
             msgs.append(f"iteration budget spent before the {name} start")
             break
@@ -503,12 +506,14 @@ def collocate(
     sweep: bool = True,
     sweep_first: bool = True,
     report: Callable[[str], None] | None = None,
+    blend: bool = True,
 ) -> CollocationResult:
     """Optimise a motion locally by direct collocation, warm-started from ``warm``.
 
     The first mesh is solved from ``warm`` with its arm motion replaced by a straight blend
-    (:func:`arm_blended`), and from ``warm`` itself when that does not converge; the optimum is
-    refined.
+    (:func:`arm_blended`), and from ``warm`` itself when that does not converge (``blend``
+    False: from ``warm`` alone, for a warm start whose arm motion is to be kept); the optimum
+    is refined.
 
     Parameters
     ----------
@@ -565,7 +570,7 @@ def collocate(
     run = _Run(model, _goal_heading(problem, warm), int(max_iter), verbose,
                samples_per_interval, int(total_iter), max_seconds, report)
     N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))
-    msg = _first_mesh(run, N, warm, sweep_first and derived_clearance and sweep)
+    msg = _first_mesh(run, N, warm, sweep_first and derived_clearance and sweep, blend)
     ok = not msg
     if ok:
         N = len(run.best[3]) - 1

@@ -254,17 +254,17 @@ def densify(problem, m: Motion, factor: int) -> Motion:
     return Motion(t=t, q=q, qd=qd, qdd=qdd, tau=coef.D_tau[0] + coef.Q_tau[0], T=m.T)
 
 
-def _collocation_stage(problem, warm: Motion, *, verify_opts, budget):
+def _collocation_stage(problem, warm: Motion, *, verify_opts, budget, blend: bool = True):
     """StageReport and dense Motion (or None) of the collocation warm-started from ``warm``;
     ``budget`` the keywords of :func:`~wmm_gym.refine.collocation.collocate`'s budget (its
-    ``report`` is told the verification too)."""
+    ``report`` is told the verification too); ``blend`` its first mesh's arm-blended start."""
     say = budget.get("report") or (lambda text: None)
     try:
         from wmm_gym.refine.collocation import collocate
     except ImportError as e:
         return StageReport("collocation", reason=f"collocation unavailable ({e})"), None
     try:
-        res = collocate(problem, warm, mesh_tol=1e-3, **budget)
+        res = collocate(problem, warm, mesh_tol=1e-3, blend=blend, **budget)
     except Exception as e:  # noqa: BLE001 - a failing stage falls back, with its reason
         why = f"collocation raised {type(e).__name__}: {e}"
         return StageReport("collocation", reason=why), None
@@ -384,6 +384,7 @@ def refine_one(
     infeasible: bool = False,
     retimed: dict | None = None,
     keep=None,
+    blend: bool = True,
 ) -> Refined:
     """Refine one candidate ``x`` (see the module and :func:`refine`): re-time, collocate,
     verify. ``report(text)`` is told every step; ``deadline`` (perf_counter time) the clock
@@ -392,7 +393,9 @@ def refine_one(
     a route rather than found by the search); ``retimed``: a dict that keeps the re-timing
     stage by candidate, so that a candidate refined again (in full after its screening) is
     not re-timed and verified again; ``keep(motion, stage, T, J)`` is told every stage
-    verified and better than the RPA candidate (its motion at ``samples`` uniform times)."""
+    verified and better than the RPA candidate (its motion at ``samples`` uniform times);
+    ``blend`` False: the collocation's first mesh keeps the re-timed arm motion (a start whose
+    arm motion is the point of it: :func:`~wmm_gym.refine.collocation.collocate`)."""
     say = report or (lambda text: None)
     x = np.asarray(x, dtype=float)
     problem = evaluator.problem
@@ -437,6 +440,7 @@ def refine_one(
         crep, cdense = _collocation_stage(
             problem, warm, verify_opts=opts,
             budget=budget.collocation(left, lambda text: say(f"collocation {text}")),
+            blend=blend,
         )
         crep = _timed(crep, t0)
         if crep.ok and not crep.J < best[1]:
@@ -509,7 +513,7 @@ def refine(
     screen = collocation and len(all_starts) > 1
     results = []
     runs = []
-    for k, (label, xs, ev_k, _) in enumerate(all_starts):
+    for k, (label, xs, ev_k, about) in enumerate(all_starts):
         tag = f"start {k + 1}/{len(all_starts)} ({label})"
         if deadline is not None and time.perf_counter() >= deadline and results:
             results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
@@ -526,7 +530,9 @@ def refine(
 
         kw = {"collocation": collocation, "grid": grid, "samples": samples,
               "forward": forward, "report": say, "deadline": deadline, "infeasible": k > 0,
-              "retimed": {}, "keep": kept}  # retimed: this start's own, for its full refinement
+              "retimed": {}, "keep": kept,  # retimed: this start's own, for its full refinement
+              # a swung arm is the point of its start: not blended away on the first mesh
+              "blend": about["kind"] != "swing"}
         runs.append((ev_k, xs, kw))
         # with several starts each is screened on its first mesh (the basin shows there; the
         # refined meshes cost most), and only the best of them is refined in full below
