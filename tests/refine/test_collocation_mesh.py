@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
+from wmm_gym.geometry import collision
 from wmm_gym.refine import collocation as C
 from wmm_gym.refine import transcription as Tr
 from wmm_gym.refine.lines import _line_guess
@@ -262,3 +263,29 @@ def test_splits_near_a_contact_stop_once_they_change_t_by_less_than_the_toleranc
     longer = C.collocate(problem, warm, mesh_tol=1e-12, **kw)
     assert not longer.success and len(longer.mesh) == 4  # the first mesh and 3 levels
     assert len(res.mesh) < len(longer.mesh)
+
+
+def test_dense_gaps_see_an_obstacle_passed_between_the_points():
+    """The straight drive past a small circle that the footprint's path nears only between two
+    points of a coarse mesh: the points' clearance of that pair is large, the dense one (the
+    least over the motion's samples in the intervals a point touches) is the path's own least
+    clearance to the circle, a lower bound of the exact distance (the collision module's) at
+    every sample, and within a centimetre of it."""
+    base, warm, _ = straight_drive()
+    half = float(np.abs(base.robot.footprint).max())
+    u = np.array([1.0, -1.0]) / np.sqrt(2.0)
+    # the footprint's centre passes (3, 3) near t = 0.375 T: between the points 0.25 and 0.5
+    s = np.interp(0.375 * warm.T, warm.t, np.hypot(*(warm.q[:, :2] - warm.q[0, :2]).T))
+    at = warm.q[0, :2] + s * np.array([1.0, 1.0]) / np.sqrt(2.0)
+    circle = Obstacle(kind="circle", vertices=None, radius=0.05,
+                      center=at + (half + 0.05 + 0.03) * u)
+    problem, warm, _ = straight_drive([circle])
+    model = Tr._Model(problem, 0.02)
+    mesh = Tr.uniform_mesh(1)
+    points = C._points_guess(model, mesh, warm)[4]
+    dense = C._dense_gaps(model, mesh, warm)
+    g = 1 + len(model.radii)  # the group of the footprint's pair with the circle
+    exact = collision.configuration_margin(problem, warm.q).obstacle
+    assert points[g].min() > 0.1 and dense[g].max() <= exact.min() + 1e-9
+    assert dense[g].max() >= exact.min() - 0.01
+    assert np.all(dense <= points + 1e-12)

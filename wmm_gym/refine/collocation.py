@@ -228,6 +228,25 @@ def _points_guess(model: _Model, mesh: np.ndarray, guess: Motion):
     return Z, A, inner[1][1], L, gaps
 
 
+def _dense_gaps(model: _Model, mesh: np.ndarray, motion: Motion) -> np.ndarray:
+    """(groups, K) the least row-group clearance (:func:`_line_guess`) over the samples of
+    ``motion`` in the mesh intervals each point of the mesh touches (transcription order: the
+    nodes, then the inner points by ``_INNER``). A fast arm moves its links far between points,
+    so a pair clear at every point may meet between them: leaving its rows out, or trusting an
+    optimum that left them out, is decided on the samples, not on the points alone."""
+    N = len(mesh) - 1
+    tk = motion.T * np.asarray(mesh, dtype=float)
+    g = _line_guess(model, motion.q.T)[1]  # (groups, S)
+    j = np.clip(np.searchsorted(tk, motion.t, side="right") - 1, 0, N - 1)
+    per = np.full((g.shape[0], N), np.inf)
+    for k in range(N):  # the samples of interval k (and its end node's)
+        at = (j == k) | (np.abs(motion.t - tk[k + 1]) <= 1e-12 * motion.T)
+        if at.any():
+            per[:, k] = g[:, at].min(axis=1)
+    nodes = np.minimum(per[:, np.r_[0, 0:N]], per[:, np.r_[0:N, N - 1]])
+    return np.hstack([nodes] + [per] * len(_INNER))
+
+
 #: on refined meshes, the clearance at a point is this (m) plus ``_CLEAR_STEP`` times the
 #: largest motion of a body point to a neighbouring point (from the guess): each point's bodies
 #: grown by half the motion to the farther neighbour cover the motion between them (the
@@ -357,7 +376,9 @@ class _Run:
         for attempt in range(_DROP_RETRIES + 2):
             Z, A, Am, L, gaps = _points_guess(self.model, mesh, guess)
             use = margin is not None and attempt <= _DROP_RETRIES
-            drop = gaps > margin if use else None
+            drop = None
+            if use:  # left out only where the guess keeps the pair apart between points too
+                drop = np.minimum(gaps, _dense_gaps(self.model, mesh, guess)) > margin
             sweep = self.derived and self.sweep
             clear = None
             if self.derived:
@@ -379,8 +400,9 @@ class _Run:
             if not ok:
                 return None, status
             motion = _dense_motion(self.model, T, Zs, As, self.per, mesh, Ams)
-            if drop is not None and np.any(drop & (_points_guess(self.model, mesh, motion)[4]
-                                                    < 0.5 * margin)):
+            if drop is not None and np.any(drop & (np.minimum(
+                    _points_guess(self.model, mesh, motion)[4],
+                    _dense_gaps(self.model, mesh, motion)) < 0.5 * margin)):
                 if used >= cap or self.left() < _MIN_ITER:
                     return None, "iteration budget spent re-solving with the rows near"
                 guess, mu_init = motion, _MU_REFINE
