@@ -365,11 +365,12 @@ class _Run:
         None, and IPOPT's status.
 
         With a ``margin`` (m), the floor rows of a body and the rows of an obstacle pair are
-        left out at the points where the guess keeps them farther apart than that; if the
-        optimum comes within half of it at a point left out, the mesh is solved again from
-        there with the groups chosen anew (twice at most, then with every row). ``share``:
-        of the iterations left, the part this solve may take (never more than ``max_iter``,
-        re-solves included). ``self.last_iter`` its iterations."""
+        left out at the points where the guess keeps them farther apart than that, there and
+        over its samples in the intervals the point touches (:func:`_dense_gaps`); if the
+        optimum comes within half of it at a point left out (the same way), the mesh is
+        solved again from there with the groups chosen anew (twice at most, then with every
+        row). ``share``: of the iterations left, the part this solve may take (never more than
+        ``max_iter``, re-solves included). ``self.last_iter`` its iterations."""
         N = len(mesh) - 1
         cap = min(self.max_iter, max(_MIN_ITER, int(share * self.left())))
         used = 0
