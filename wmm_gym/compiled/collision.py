@@ -121,10 +121,9 @@ class CollisionModel(ref.CollisionModel):
     the kernel's paths cut into that many chunks on threads of the process (each path's
     margins are its own: the same bits)."""
 
-    threads = 1
-
-    def __init__(self, problem: ref.Problem):
+    def __init__(self, problem: ref.Problem, threads: int = 1):
         super().__init__(problem)
+        self.threads = threads
         self._rob, self._reach = _robot_tables(self)
         self._obs = obstacle_tables(self.obstacles)
         self._scenes: dict[int, tuple] = {}  # id(model) -> (model, its obstacle tables)

@@ -55,10 +55,9 @@ class Evaluation:
 def concatenate(parts: list[Evaluation]) -> Evaluation:
     """One :class:`Evaluation` of the rows of ``parts`` in their order (evaluations of
     consecutive chunks of one batch)."""
-    def cat(values: list[np.ndarray]) -> np.ndarray:
-        return np.concatenate(values)
-
+    cat = np.concatenate
     first = parts[0]
+    T_eval = [p.T_eval for p in parts if p.T_eval is not None]  # all of them, or none kept
     return Evaluation(
         cost=cat([p.cost for p in parts]),
         T=cat([p.T for p in parts]),
@@ -66,6 +65,5 @@ def concatenate(parts: list[Evaluation]) -> Evaluation:
         feasible=cat([p.feasible for p in parts]),
         margins={k: cat([p.margins[k] for p in parts]) for k in first.margins},
         violations={k: cat([p.violations[k] for p in parts]) for k in first.violations},
-        T_eval=None if any(p.T_eval is None for p in parts)
-        else cat([p.T_eval for p in parts if p.T_eval is not None]),
+        T_eval=cat(T_eval) if len(T_eval) == len(parts) else None,
     )

@@ -109,9 +109,7 @@ def _collision_model(backend: str, problem: Problem, threads: int) -> collision.
     if backend == "compiled":
         from wmm_gym.compiled.collision import CollisionModel
 
-        model = CollisionModel(problem)
-        model.threads = threads
-        return model
+        return CollisionModel(problem, threads)
     return collision.CollisionModel(problem)
 
 

@@ -20,6 +20,7 @@ multi-task batch is bit-for-bit the evaluation of that candidate by its own task
 
 from __future__ import annotations
 
+import functools
 import threading
 import weakref
 from collections.abc import Callable, Sequence
@@ -248,16 +249,20 @@ class MultiTaskEvaluator:
         goal = self._goals(X, tasks, groups)
         ref = self.reference
         if ref.backend == "compiled":
-            from wmm_gym.compiled.profiles import task_constants
-
-            consts = task_constants([ev.parametrisation for ev in self.evaluators])
             out: tuple[ControlPoints, Profiles, Profiles] = ref._compiled_profiles(
-                X, (tasks, consts), tuple(goal))
+                X, (tasks, self._task_constants), tuple(goal))
             return out
         starts = np.stack([self.evaluators[t].parametrisation.start for t in tasks])
         cp = self._decode(X, tasks, starts, goal)
         prof = _sample(ref.parametrisation, cp, starts)
         return cp, prof, ref.parametrisation.at_knots(cp, prof)
+
+    @functools.cached_property
+    def _task_constants(self) -> tuple[np.ndarray, ...]:
+        """The compiled kernels' constants of every task (``task_constants``), stacked once
+        from those each task's compiled evaluator holds."""
+        own = [ev._compiled_profiles._own for ev in self.evaluators]
+        return tuple(np.concatenate(parts) for parts in zip(*own, strict=True))
 
     def _goals(self, X: np.ndarray, tasks: np.ndarray,
                groups: Groups) -> list[np.ndarray]:  # fmt: skip
