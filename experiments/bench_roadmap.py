@@ -54,14 +54,15 @@ def crowded_floor(n: int, vertices: int = 64, seed: int = 0, floor: float = 30.0
 def measure(problem, evaluator: bool = False) -> dict:
     """Seconds to the milestones (and to the evaluator), with the search's counts."""
     from wmm_gym.rpa import roadmap
+    from wmm_gym.rpa.goal import nominal_at
 
     free = roadmap._Free(problem, roadmap.platform_radius(problem) + roadmap.MARGIN)
-    start, goal = problem.start[:2], roadmap.goal_position(problem)
+    start, goal = problem.start[:2], nominal_at(problem).xy
     nodes = len(roadmap._visibility_nodes(problem, free, start, goal)[0])
     tested = [0]
     found = roadmap._visibility_path(problem, free, start, goal, tested=tested)
     t0 = time.perf_counter()
-    ms = roadmap.milestones(problem)
+    ms = roadmap.milestones(problem, nominal_at(problem).xy)
     row = {"nodes": nodes, "milestones": len(ms), "edges_tested": tested[0],
            "grid": found is None, "milestones_s": time.perf_counter() - t0}  # fmt: skip
     if evaluator:

@@ -55,11 +55,11 @@ def test_the_decoded_goals_of_mm7_reach_meet_the_target():
     """Random points of the search box decode to final configurations whose end-effector is
     the target's (x, y, yaw exactly by eq. 13, z, pitch, roll by the projection) for most."""
     from wmm_gym.model.kinematics import ee_state
-    from wmm_gym.rpa.profiles import Parametrisation
+    from wmm_gym.rpa.corridor import default_parametrisation
     from wmm_gym.tasks import load_problem
 
     p = load_problem("mm7-reach")
-    par = Parametrisation(p)
+    par = default_parametrisation(p)
     x = np.random.default_rng(6).uniform(-1.0, 1.0, (64, par.dim))
     cp = par.decode(x)
     ok = np.max(np.abs(cp.residual), axis=1) <= 1e-9

@@ -12,6 +12,7 @@ from wmm_gym.model.robot import load_robot
 from wmm_gym.refine import routes, starts
 from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.evaluator import Evaluator
+from wmm_gym.rpa.goal import nominal_at
 from wmm_gym.tasks import load_problem
 from wmm_gym.tasks.problem import Obstacle
 
@@ -79,7 +80,7 @@ def test_the_corridor_route_has_no_other_class_where_the_walls_close_it():
     """p4: the left triangle touches the left wall, the right one the right wall: every route
     passes between them, so no other homotopy class is offered."""
     p = load_problem("p4")
-    goal = roadmap.goal_position(p)
+    goal = nominal_at(p).xy
     assert routes.homotopy_routes(p, goal, roadmap.milestones(p, goal_xy=goal), n=3) == []
 
 

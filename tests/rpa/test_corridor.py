@@ -15,6 +15,8 @@ from shapely.geometry import LineString, Point, Polygon, box
 from tests.rpa.test_profiles import PROBLEMS, cfg, make_problem, square
 from wmm_gym.model.kinematics import ee_state, world_frames
 from wmm_gym.rpa import corridor, roadmap
+from wmm_gym.rpa.corridor import default_parametrisation
+from wmm_gym.rpa.goal import nominal_at, nominal_goal
 from wmm_gym.rpa.profiles import Parametrisation
 from wmm_gym.tasks.problem import Discretisation, Goal, Problem
 
@@ -111,7 +113,7 @@ def _assert_clears(problem: Problem, pts: np.ndarray, radius: float):
 @pytest.mark.parametrize("name", ["p2", "p5a", "p7"])
 def test_milestones_clear_the_inflated_obstacles(name):
     p = PROBLEMS[name]
-    goal = roadmap.goal_position(p)
+    goal = nominal_at(p).xy
     ms = roadmap.milestones(p, goal_xy=goal)
     assert len(ms) >= 1  # the straight line is blocked in these layouts
     assert LineString([p.start[:2], goal]).distance(
@@ -136,28 +138,28 @@ def test_grid_fallback_clears_the_inflated_obstacles():
 
 
 def test_milestones_free_floor_given_and_blocked():
-    assert roadmap.milestones(PROBLEMS["p1"]).shape == (0, 2)
-    assert roadmap.milestones(tunnel()).shape == (0, 2)
+    assert roadmap.milestones(PROBLEMS["p1"], nominal_at(PROBLEMS["p1"]).xy).shape == (0, 2)
+    assert roadmap.milestones(tunnel(), nominal_at(tunnel()).xy).shape == (0, 2)
     import dataclasses
 
     given = np.array([[2.0, 5.0], [6.0, 6.0]])
     p = dataclasses.replace(PROBLEMS["p2"], milestones=given)
-    np.testing.assert_array_equal(roadmap.milestones(p), given)
+    np.testing.assert_array_equal(roadmap.milestones(p, nominal_at(p).xy), given)
     wall = make_problem(
         "wall", "wmm2", (6, 4), [square(2.5, 0.0, 3.5, 4.0)], cfg(1, 2, 0, 0, 0),
         Goal("config", q=cfg(5, 2, 0, 0, 0)),
     )  # fmt: skip
     with pytest.raises(ValueError, match="milestones"):
-        roadmap.milestones(wall)
+        roadmap.milestones(wall, nominal_at(wall).xy)
 
 
 @pytest.mark.parametrize("np_", [1, 4, 7, 12])
 def test_node_centres_lie_evenly_on_the_broken_line(np_):
     p = PROBLEMS["p2"]
-    ms = roadmap.milestones(p)
+    ms = roadmap.milestones(p, nominal_at(p).xy)
     pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
     line = LineString(pts)
-    c = roadmap.node_centres(p, ms, np_)
+    c = roadmap.node_centres(p, ms, np_, nominal_at(p).xy)
     assert c.shape == (np_, 2)
     assert max(line.distance(Point(x)) for x in c) < 1e-9
     s = np.array([line.project(Point(x)) for x in c])
@@ -174,42 +176,51 @@ def test_node_centres_lie_evenly_on_the_broken_line(np_):
 @pytest.mark.parametrize("name", ["p5a", "p5b"])
 def test_nominal_goal_is_free_and_reaches_the_target(name):
     p = PROBLEMS[name]
-    nom = corridor.nominal_goal(p, config_free(p))
+    nom = nominal_goal(p, config_free(p))
     assert configs_free(p, nom.q)
     ee = ee_state(p.robot, nom.q)
     np.testing.assert_allclose(ee[[0, 1, 2, 4, 5]], p.goal.ee[[0, 1, 2, 4, 5]], atol=1e-9)
     np.testing.assert_allclose(np.angle(np.exp(1j * (ee[3] - nom.ee[3]))), 0.0, atol=1e-9)
     assert np.all((nom.qa >= p.robot.qa_min) & (nom.qa <= p.robot.qa_max))
-    again = corridor.nominal_goal(p, config_free(p))
+    again = nominal_goal(p, config_free(p))
     np.testing.assert_array_equal(again.q, nom.q)
+    # the parametrisation's goal map decodes the same end from the same arm and target
+    np.testing.assert_allclose(nominal_at(p, nom.qa, nom.ee).q, nom.q, atol=1e-12)
+
+
+def test_a_configuration_goal_is_its_own_nominal_end():
+    p = PROBLEMS["p2"]
+    nom = nominal_at(p)
+    np.testing.assert_array_equal(nom.q, p.goal.q)
+    np.testing.assert_array_equal(nom.xy, p.goal.q[:2])
+    np.testing.assert_allclose(nom.ee, ee_state(p.robot, p.goal.q), atol=1e-15)
 
 
 # -- initial guess ----------------------------------------------------------------------------
 @pytest.mark.parametrize("name", ["p1", "p2", "p5a", "p7"])
 def test_initial_guess_is_collision_free_and_deterministic(name):
     p = PROBLEMS[name]
-    nom = corridor.nominal_goal(p, config_free(p)) if p.is_mpp else None
-    goal = roadmap.goal_position(p, nom)
+    nom = nominal_goal(p, config_free(p)) if p.is_mpp else None
+    goal = (nom or nominal_at(p)).xy
     ms = roadmap.milestones(p, goal_xy=goal)
-    kw = {} if nom is None else {"goal_arm": nom.qa, "goal_ee": nom.ee}
     centres = roadmap.node_centres(p, ms, p.discretisation.platform_nodes, goal)
-    par = Parametrisation(p, centres, **kw)
+    par = Parametrisation(p, centres, nom or nominal_at(p))
     is_free = path_free(p)
-    x0 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
+    x0 = corridor.initial_guess(par, is_free, ms)
     assert x0.shape == (par.dim,) and np.all(np.abs(x0) <= 1)
     pr = par.profiles(x0, np.linspace(0, 1, 400))
     assert is_free(pr.q)[0]
     if nom is not None:
         np.testing.assert_allclose(pr.q[0, -1, 3:], nom.qa, atol=1e-12)
-    x1 = corridor.initial_guess(p, par, is_free, config_free=config_free(p) if nom else None)
+    x1 = corridor.initial_guess(par, is_free, ms)
     np.testing.assert_array_equal(x0, x1)
 
 
 def test_initial_guess_folds_the_arm_when_the_straight_arm_path_collides():
     p = tunnel()
-    par = Parametrisation(p)
+    par = default_parametrisation(p)
     is_free = path_free(p)
-    x0 = corridor.initial_guess(p, par, is_free)
+    x0 = corridor.initial_guess(par, is_free, roadmap.milestones(p, par.nominal.xy))
     pr = par.profiles(x0)
     assert is_free(pr.q)[0]
     straight = pr.q.copy()
@@ -220,24 +231,27 @@ def test_initial_guess_folds_the_arm_when_the_straight_arm_path_collides():
 
 def test_initial_guess_without_a_free_candidate_raises():
     p = tunnel()
-    par = Parametrisation(p)
+    par = default_parametrisation(p)
     with pytest.raises(ValueError, match="initial guess"):
-        corridor.initial_guess(p, par, lambda q: np.zeros(len(q), bool), random_batches=1, batch=4)
+        corridor.initial_guess(par, lambda q: np.zeros(len(q), bool), np.zeros((0, 2)),
+                               random_batches=1, batch=4)
 
 
 # -- decimation and the whole pre-processing --------------------------------------------------
 def test_decimation_reaches_the_minimums_on_a_free_floor():
     p = PROBLEMS["p1"]
     d = p.discretisation
-    assert corridor.decimate(p, path_free(p)) == (d.platform_nodes_min, d.arm_nodes_min)
+    nom = nominal_at(p)
+    ms = roadmap.milestones(p, nom.xy)
+    assert corridor.decimate(p, path_free(p), ms, nom) == (d.platform_nodes_min, d.arm_nodes_min)
 
 
 def _decimated_path_free(p: Problem, np_: int, na: int, arm_path: np.ndarray) -> bool:
     """The decimation's test path, rebuilt here: platform nodes on the broken line, arm nodes
     on ``arm_path`` at the Greville abscissae (interpolated), default motion."""
     q = corridor.with_nodes(p, np_, na)
-    ms = roadmap.milestones(q)
-    par = Parametrisation(q, roadmap.node_centres(q, ms, np_))
+    ms = roadmap.milestones(q, nominal_at(q).xy)
+    par = Parametrisation(q, roadmap.node_centres(q, ms, np_, nominal_at(q).xy), nominal_at(q))
     cp = par.decode(np.zeros(par.dim))
     grid = np.linspace(0, 1, len(arm_path))
     g = par.arm.greville[1:-1]
@@ -260,12 +274,13 @@ def test_decimation_stops_at_the_last_collision_free_counts():
             platform_nodes=9, arm_nodes=4, platform_nodes_min=1, arm_nodes_min=1, decimate=True
         ),
     )
-    par = Parametrisation(p)
-    x0 = corridor.initial_guess(p, par, path_free(p))
+    par = default_parametrisation(p)
+    ms = roadmap.milestones(p, par.nominal.xy)
+    x0 = corridor.initial_guess(par, path_free(p), ms)
     arm_path = corridor.arm_path_of(par, x0)
     assert not _decimated_path_free(p, 9, 4, np.stack([p.start[3:], p.goal.q[3:]]))
     assert _decimated_path_free(p, 9, 4, arm_path)
-    np_, na = corridor.decimate(p, path_free(p), arm_path=arm_path)
+    np_, na = corridor.decimate(p, path_free(p), ms, par.nominal, arm_path)
     assert 1 <= np_ <= 9 and 1 <= na <= 4 and (np_, na) != (9, 4)
     assert _decimated_path_free(p, np_, na, arm_path)
     for trial in [(np_ - 1, na - 1), (np_ - 1, na), (np_, na - 1)]:
@@ -293,7 +308,7 @@ def test_milestones_from_a_start_inside_the_inflated_region():
     )  # fmt: skip
     assert configs_free(p, p.start)
     r = roadmap.platform_radius(p) + roadmap.MARGIN
-    ms = roadmap.milestones(p)
+    ms = roadmap.milestones(p, nominal_at(p).xy)
     assert len(ms) >= 1
     pts = np.vstack([p.start[:2], ms, p.goal.q[:2]])
     first = pts[1] - pts[0]
@@ -360,7 +375,7 @@ def test_the_visibility_search_finds_the_all_pairs_graphs_shortest_path():
     for seed in range(8):
         p = _random_scene(seed)
         free = roadmap._Free(p, roadmap.platform_radius(p) + roadmap.MARGIN)
-        start, goal = p.start[:2], roadmap.goal_position(p)
+        start, goal = p.start[:2], nominal_at(p).xy
         got = roadmap._visibility_path(p, free, start, goal)
         want = _all_pairs_path(p, free, start, goal)
         assert (got is None) == (want is None), seed
@@ -373,7 +388,7 @@ def test_the_visibility_search_finds_the_all_pairs_graphs_shortest_path():
 def test_a_search_past_its_edge_budget_gives_way_to_the_grid_path():
     p = _random_scene(3)
     free = roadmap._Free(p, roadmap.platform_radius(p) + roadmap.MARGIN)
-    start, goal = p.start[:2], roadmap.goal_position(p)
+    start, goal = p.start[:2], nominal_at(p).xy
     assert roadmap._visibility_path(p, free, start, goal) is not None
     assert roadmap._visibility_path(p, free, start, goal, max_tests=10) is None
     grid = roadmap._grid_path(p, free, start, goal)

@@ -17,6 +17,8 @@ from scipy.interpolate import BSpline
 
 from wmm_gym.model.kinematics import ee_state
 from wmm_gym.model.robot import load_robot
+from wmm_gym.rpa.corridor import default_parametrisation
+from wmm_gym.rpa.goal import nominal_at
 from wmm_gym.rpa.profiles import Parametrisation
 from wmm_gym.tasks.problem import Cost, Discretisation, Goal, Limits, Obstacle, Problem
 
@@ -107,8 +109,8 @@ CENTRES = {}  # one corridor per problem (the default centres need the roadmap)
 
 def par_of(name: str) -> Parametrisation:
     if name not in CENTRES:
-        CENTRES[name] = Parametrisation(PROBLEMS[name]).centres
-    return Parametrisation(PROBLEMS[name], CENTRES[name])
+        CENTRES[name] = default_parametrisation(PROBLEMS[name]).centres
+    return Parametrisation(PROBLEMS[name], CENTRES[name], nominal_at(PROBLEMS[name]))
 
 
 def random_x(par: Parametrisation, n: int, seed: int = 0) -> np.ndarray:
@@ -195,7 +197,7 @@ def test_x_outside_the_box_is_clipped_and_non_finite_raises():
 
 def test_bad_centres_raise():
     with pytest.raises(ValueError, match="centres"):
-        Parametrisation(PROBLEMS["p2"], np.full((7, 2), 100.0))
+        Parametrisation(PROBLEMS["p2"], np.full((7, 2), 100.0), nominal_at(PROBLEMS["p2"]))
 
 
 # -- the splines against scipy ----------------------------------------------------------------
@@ -248,7 +250,7 @@ def test_motion_profile_is_monotone_even_at_the_corners(nm):
     import dataclasses
 
     p = dataclasses.replace(p, discretisation=dataclasses.replace(p.discretisation, nm=nm))
-    par = Parametrisation(p, par_of("p2").centres)
+    par = Parametrisation(p, par_of("p2").centres, nominal_at(p))
     corners = np.array(list(itertools.product([-1.0, 1.0], repeat=nm)))
     X = np.zeros((len(corners) + 200, par.dim))
     X[: len(corners), par.layout.motion] = corners
@@ -421,7 +423,7 @@ def test_motion_knots_are_where_lambda_third_derivative_jumps(nm):
     one-sided finite differences of lambda'' have different slopes there, and nowhere else."""
     p = PROBLEMS["p1"]
     p = replace(p, discretisation=replace(p.discretisation, nm=nm))
-    par = Parametrisation(p, par_of("p1").centres)
+    par = Parametrisation(p, par_of("p1").centres, nominal_at(p))
     km = par.motion_knots()
     np.testing.assert_allclose(km, np.arange(1, nm) / nm, atol=1e-15)
     x = random_x(par, 1, seed=5)

@@ -22,6 +22,7 @@ from tests.geometry.test_collision import body_shapes
 from wmm_gym.geometry import collision
 from wmm_gym.geometry.collision import CLEARANCE_CAP as CAP
 from wmm_gym.rpa import roadmap
+from wmm_gym.rpa.goal import nominal_at
 from wmm_gym.tasks.loader import MAX_FLOOR, MAX_OBSTACLES, MAX_POLYGON_VERTICES
 
 
@@ -34,7 +35,7 @@ def test_a_route_across_a_floor_at_the_limits_clears_every_obstacle_within_the_e
     roadmap._visibility_path(p, free, start, goal, tested=tested)
     nodes = len(roadmap._visibility_nodes(p, free, start, goal)[0])
     assert tested[0] <= roadmap.MAX_EDGE_TESTS + nodes  # the budget, overrun by one chunk at most
-    ms = roadmap.milestones(p)
+    ms = roadmap.milestones(p, nominal_at(p).xy)
     route = LineString(np.vstack([start, ms, goal]))
     assert len(ms) >= 3  # no straight line across such a floor
     clearance = min(route.distance(Polygon(ob.vertices)) for ob in p.obstacles)

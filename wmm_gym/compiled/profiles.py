@@ -10,7 +10,7 @@ boxes, joint ranges, the splines' piecewise-polynomial matrices, the motion basi
 the motion profile at points off the grid (the knot crossings) comes from the piecewise
 polynomials of its basis (:func:`motion_pieces`), as scipy's B-splines give it to rounding. The
 final configuration of an MPP task is decoded by the parametrisation itself
-(:class:`~wmm_gym.rpa.profiles.GoalMap`, eq. (13) through the robot's kinematics).
+(:class:`~wmm_gym.rpa.goal.GoalMap`, eq. (13) through the robot's kinematics).
 """
 
 from __future__ import annotations

@@ -38,6 +38,7 @@ import shapely
 from shapely.geometry import LineString, box
 
 from wmm_gym.rpa import corridor, roadmap
+from wmm_gym.rpa.goal import NominalGoal
 from wmm_gym.rpa.profiles import Parametrisation
 from wmm_gym.tasks.problem import Problem
 
@@ -207,23 +208,15 @@ def _path_free(evaluator):
     return free
 
 
-def route_start(evaluator, milestones: np.ndarray, goal_arm: np.ndarray | None = None,
-                goal_ee: np.ndarray | None = None):
+def route_start(evaluator, milestones: np.ndarray, nominal: NominalGoal | None = None):
     """(evaluator, x): a collision-free candidate following ``milestones`` (the corridor's way:
     boxes about node centres on the route, :func:`wmm_gym.rpa.corridor.initial_guess`) and
-    the evaluator of its parametrisation. ``goal_arm``, ``goal_ee`` (MPP tasks): the nominal
-    goal (default the corridor's). Raises ValueError when no candidate is collision-free."""
-    problem = evaluator.problem
-    nom = evaluator.corridor.nominal
-    kw = {}
-    if problem.is_mpp:
-        qa = nom.qa if goal_arm is None and nom is not None else goal_arm
-        ee = nom.ee if goal_ee is None and nom is not None else goal_ee
-        kw = {k: v for k, v in (("goal_arm", qa), ("goal_ee", ee)) if v is not None}
-    goal_xy = Parametrisation(problem, evaluator.parametrisation.centres, **kw).nominal_goal_q[:2]
-    centres = roadmap.node_centres(problem, milestones, evaluator.parametrisation.np_, goal_xy)
-    par = Parametrisation(problem, centres, **kw)
-    x = corridor.initial_guess(problem, par, _path_free(evaluator), milestones=milestones)
+    the evaluator of its parametrisation. ``nominal``: the task's nominal end (default the
+    corridor's). Raises ValueError when no candidate is collision-free."""
+    nominal = evaluator.corridor.nominal if nominal is None else nominal
+    par = corridor.parametrisation(evaluator.problem, milestones, nominal,
+                                   evaluator.parametrisation.np_)
+    x = corridor.initial_guess(par, _path_free(evaluator), milestones)
     return with_parametrisation(evaluator, par, x, milestones), x
 
 

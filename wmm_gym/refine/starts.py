@@ -94,6 +94,7 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     (kind 2 of the module), each on the roadmap's route to the platform pose it needs."""
     from wmm_gym.refine.routes import branches, route_start
     from wmm_gym.rpa import roadmap
+    from wmm_gym.rpa.goal import nominal_at
 
     par = evaluator.parametrisation
     if not par.is_mpp:
@@ -103,12 +104,9 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     out = []
     for label, qa_b in branches(evaluator.robot, qa, par.qa_lo, par.qa_hi):
         try:
-            from wmm_gym.rpa.profiles import Parametrisation
-
-            goal_xy = Parametrisation(evaluator.problem, par.centres, goal_arm=qa_b,
-                                      goal_ee=ee).nominal_goal_q[:2]
-            ms = roadmap.milestones(evaluator.problem, goal_xy=goal_xy)
-            ev, xb = route_start(evaluator, ms, goal_arm=qa_b, goal_ee=ee)
+            nominal = nominal_at(evaluator.problem, qa_b, ee)
+            ms = roadmap.milestones(evaluator.problem, nominal.xy)
+            ev, xb = route_start(evaluator, ms, nominal)
         except ValueError:  # no route to that pose, or no collision-free candidate on it
             continue
         out.append(Start(f"goal arm branch: {label}", xb, ev, "branch", ms))

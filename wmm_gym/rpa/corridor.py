@@ -8,8 +8,9 @@ A pre-processing phase of geometric calculations only, which biases the stochast
 2. :func:`node_centres`: Np points evenly spread by arc length along that broken line, the centres
    of the boxes the platform nodes search (:class:`wmm_gym.rpa.profiles.Parametrisation`).
 3. :func:`decimate`: the paper's adaptive decimation of Np and Na.
-4. :func:`initial_guess`: a collision-free corridor-following x, and for MPP tasks
-   :func:`nominal_goal` (the nominal final arm configuration, eq. (13)).
+4. :func:`initial_guess`: a collision-free corridor-following x.
+
+The task's nominal end (:mod:`wmm_gym.rpa.goal`) is worked out first, once.
 
 :func:`plan` chains them. Collision tests are callables, so this module knows no collision code:
 ``is_free(q (B, S, 3 + na)) -> (B,) bool`` (the whole sampled path of each candidate is free) and
@@ -19,32 +20,31 @@ A pre-processing phase of geometric calculations only, which biases the stochast
 from __future__ import annotations
 
 import dataclasses
-import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from wmm_gym.fields import FileFormatError
-from wmm_gym.model.kinematics import platform_pose_for_ee, reach_target
 from wmm_gym.rpa import roadmap
+from wmm_gym.rpa.goal import ConfigFree, NominalGoal, nominal_at, nominal_goal
 from wmm_gym.rpa.profiles import ControlPoints, Parametrisation
-from wmm_gym.rpa.roadmap import NominalGoal, goal_position, node_centres
+from wmm_gym.rpa.roadmap import node_centres
 from wmm_gym.tasks.problem import Problem
 
 PathFree = Callable[[np.ndarray], np.ndarray]
-ConfigFree = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
 class Corridor:
     """Everything :func:`plan` found: ``milestones`` (k, 2), ``centres`` (Np, 2), ``nominal``
-    (MPP tasks, else None), ``problem`` (with the decimated Np and Na), ``parametrisation`` and
+    the task's nominal end (:class:`~wmm_gym.rpa.goal.NominalGoal`), ``problem`` (with the
+    decimated Np and Na), ``parametrisation`` and
     the collision-free initial guess ``x0`` (d,)."""
 
     milestones: np.ndarray
     centres: np.ndarray
-    nominal: NominalGoal | None
+    nominal: NominalGoal
     problem: Problem
     parametrisation: Parametrisation
     x0: np.ndarray
@@ -54,55 +54,6 @@ def with_nodes(problem: Problem, np_: int, na: int) -> Problem:
     """The problem with ``discretisation.platform_nodes`` and ``na`` replaced."""
     disc = dataclasses.replace(problem.discretisation, platform_nodes=np_, arm_nodes=na)
     return dataclasses.replace(problem, discretisation=disc)
-
-
-# -- MPP nominal goal -------------------------------------------------------------------------
-def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) -> NominalGoal:
-    """Deterministic nominal end of an MPP task (section 5.3).
-
-    Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
-    least 3, when the grid would exceed 5^6 points: an arm of more than 6 joints), and for a
-    free yaw the target's yaw followed by 8 headings; the free x, y keep the target's values;
-    each moved onto the target's fixed z, pitch and roll
-    (:func:`~wmm_gym.model.kinematics.reach_target`, as the parametrisation decodes it). They
-    are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
-    configuration from the start's; the first whose eq. (13) configuration ``config_free``
-    accepts is taken (if none, the first of the order).
-    """
-    if not problem.is_mpp:
-        raise ValueError(f"problem {problem.id!r} is not an MPP task (goal kind 'ee')")
-    lo, hi = problem.arm_range
-    if levels ** len(lo) > _GOAL_GRID:  # a long arm: fewer levels, at least 3 (ends, middle)
-        levels = max(3, int(_GOAL_GRID ** (1.0 / len(lo))))
-    axes = [np.linspace(a, b, levels) for a, b in zip(lo, hi, strict=True)]
-    qa = np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(lo))
-    ee0 = np.asarray(problem.goal.ee, dtype=float)
-    yaws = [ee0[3]]
-    if 3 in problem.free_goal_components:
-        yaws += list(np.linspace(-np.pi, np.pi, 8, endpoint=False))
-    qa_all = np.repeat(qa, len(yaws), axis=0)
-    ee = np.repeat(ee0[None], len(qa_all), axis=0)
-    ee[:, 3] = np.tile(yaws, len(qa))
-    free = np.asarray(problem.goal.free, dtype=bool)[[2, 4, 5]]
-    qa_all = reach_target(problem.robot, ee, qa_all, ~free, lo, hi)  # as decoded: on the target
-    pose, residual = platform_pose_for_ee(problem.robot, ee, qa_all)
-    res = np.round(np.linalg.norm(np.where(free, 0.0, residual), axis=1), 6)
-    dist = np.linalg.norm(qa_all - problem.start[3:], axis=1)
-    order = np.lexsort((np.arange(len(dist)), dist, res))
-    q = np.concatenate([pose, qa_all], axis=1)[order]
-    k = 0
-    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the first free one ends the checks
-        ok = np.asarray(config_free(q[s : s + _GOAL_CHUNK]), dtype=bool)
-        if ok.any():
-            k = s + int(np.argmax(ok))
-            break
-    return NominalGoal(qa=qa_all[order][k], ee=ee[order][k], q=q[k])
-
-
-_GOAL_GRID = 5**6
-"""Most grid points of :func:`nominal_goal` (the paper's 5 levels for up to 6 joints)."""
-_GOAL_CHUNK = 4096
-"""Candidates checked for collisions at once by :func:`nominal_goal`."""
 
 
 # -- decimation and initial guess -------------------------------------------------------------
@@ -143,66 +94,67 @@ def arm_path_of(par: Parametrisation, x: np.ndarray, samples: int = 101) -> np.n
     return par.arm.derivatives(cp.arm, lam)[0, :, 0].T
 
 
-def _reference_x(
-    par: Parametrisation, arm_path: np.ndarray | None, goal_q: np.ndarray, ee: np.ndarray
-) -> np.ndarray:
+def _reference_x(par: Parametrisation, arm_path: np.ndarray | None) -> np.ndarray:
     """x (d,) of the reference profile: platform nodes at the corridor centres, arm nodes on
-    ``arm_path`` (K, na) (lambda-uniform samples; default the straight line to ``goal_q``) at the
-    arm spline's Greville abscissae, the default motion profile."""
+    ``arm_path`` (K, na) (lambda-uniform samples; default the straight line to the nominal goal)
+    at the arm spline's Greville abscissae, the default motion profile."""
+    goal_q = par.nominal_goal_q
     if arm_path is None:
         arm_path = np.stack([par.start[3:], goal_q[3:]])
     nodes = _along(np.asarray(arm_path, dtype=float), par.arm.greville[1:-1])
     return np.asarray(
-        par.encode(_control_points(par, par.centres[None], nodes[None], goal_q, ee))[0]
+        par.encode(_control_points(par, par.centres[None], nodes[None], goal_q, par.nominal_ee))[0]
     )
+
+
+def parametrisation(
+    problem: Problem, milestones: np.ndarray, nominal: NominalGoal, np_: int | None = None
+) -> Parametrisation:
+    """The parametrisation whose ``np_`` platform boxes (default
+    ``discretisation.platform_nodes``) sit on the broken line start -> ``milestones`` -> the
+    ``nominal`` goal's position."""
+    np_ = problem.discretisation.platform_nodes if np_ is None else np_
+    centres = node_centres(problem, milestones, np_, nominal.xy)
+    return Parametrisation(problem, centres, nominal)
+
+
+def default_parametrisation(problem: Problem) -> Parametrisation:
+    """The parametrisation of ``problem`` on the roadmap's route to the default nominal goal
+    (:func:`~wmm_gym.rpa.goal.nominal_at`), without decimation: for users and tests that need
+    no collision oracle."""
+    nominal = nominal_at(problem)
+    return parametrisation(problem, roadmap.milestones(problem, nominal.xy), nominal)
 
 
 def decimate(
     problem: Problem,
     is_free: PathFree,
-    milestones: np.ndarray | None = None,
-    nominal: NominalGoal | None = None,
+    milestones: np.ndarray,
+    nominal: NominalGoal,
     arm_path: np.ndarray | None = None,
 ) -> tuple[int, int]:
     """The paper's adaptive decimation of Np and Na (section 5.6).
 
     From ``discretisation.platform_nodes`` and ``arm_nodes``: Np platform nodes evenly spread on
-    the broken line
-    through ``milestones`` (default :func:`milestones`); Na arm nodes on the selected arm path
-    ``arm_path`` (K, na), samples at lambda = linspace(0, 1, K) (default the straight line from
-    the start to the goal arm configuration), at the platform positions of the same lambda; the
-    default motion profile. The generalized path is checked with ``is_free``. Each step tries,
-    in this order, (Np - 1, Na - 1), (Np - 1, Na), (Np, Na - 1) within ``np_min``, ``na_min``
-    and keeps the first collision-free one; it stops when none is free or the minimums are
-    reached.
+    the broken line through ``milestones`` to the ``nominal`` goal; Na arm nodes on the selected
+    arm path ``arm_path`` (K, na), samples at lambda = linspace(0, 1, K) (default the straight
+    line from the start to the goal arm configuration), at the platform positions of the same
+    lambda; the default motion profile. The generalized path is checked with ``is_free``. Each
+    step tries, in this order, (Np - 1, Na - 1), (Np - 1, Na), (Np, Na - 1) within ``np_min``,
+    ``na_min`` and keeps the first collision-free one; it stops when none is free or the
+    minimums are reached.
 
     Returns
     -------
     (np_, na) : the last collision-free counts (the starting ones when even those collide).
     """
-    if milestones is None:
-        derived = roadmap.derive(problem, nominal)
-    else:
-        derived = roadmap.Derived(nominal, goal_position(problem, nominal),
-                                  np.asarray(milestones, dtype=float))  # fmt: skip
-    return _decimate(problem, is_free, derived, arm_path)
-
-
-def _decimate(
-    problem: Problem, is_free: PathFree, derived: roadmap.Derived, arm_path: np.ndarray | None
-) -> tuple[int, int]:
-    """:func:`decimate` with the problem's goal, joint ranges and milestones worked out."""
     disc = problem.discretisation
-    ms, goal_xy, nominal = derived.milestones, derived.goal_xy, derived.nominal
-    kw = _goal_keywords(nominal)
 
     def free(counts: list[tuple[int, int]]) -> np.ndarray:
         out = []
         for np_, na in counts:
-            p = with_nodes(problem, np_, na)
-            par = Parametrisation(p, node_centres(p, ms, np_, goal_xy), **kw, derived=derived)
-            x = _reference_x(par, arm_path, par.nominal_goal_q, par.nominal_ee)
-            out.append(par.profiles(x).q[0])
+            par = parametrisation(with_nodes(problem, np_, na), milestones, nominal, np_)
+            out.append(par.profiles(_reference_x(par, arm_path)).q[0])
         return np.asarray(is_free(np.stack(out)), dtype=bool)
 
     cur = (disc.platform_nodes, disc.arm_nodes)
@@ -219,11 +171,6 @@ def _decimate(
         if not ok.any():
             return cur
         cur = trials[int(np.argmax(ok))]
-
-
-def _goal_keywords(nominal: NominalGoal | None) -> dict[str, np.ndarray]:
-    """Parametrisation's keywords for the MPP task's nominal end (none without one)."""
-    return {} if nominal is None else {"goal_arm": nominal.qa, "goal_ee": nominal.ee}
 
 
 def _fold_alternatives(par: Parametrisation, linear: np.ndarray) -> list[np.ndarray]:
@@ -273,28 +220,25 @@ def _along_arclength(points: np.ndarray, fractions: np.ndarray) -> np.ndarray:
 
 
 def initial_guess(
-    problem: Problem,
     parametrisation: Parametrisation,
     is_free: PathFree,
+    milestones: np.ndarray,
     rng: np.random.Generator | None = None,
-    config_free: ConfigFree | None = None,
     *,
-    milestones: np.ndarray | None = None,
     random_batches: int = 8,
     batch: int = 64,
 ) -> np.ndarray:
     """x (d,) of a collision-free profile following the corridor; deterministic.
 
-    The motion profile is the default (x = 0). Deterministic candidates, in order, checked in
-    one batch: platform nodes at the corridor centres, then nodes fitted so that the spline
-    follows the broken line through ``milestones`` (default :func:`milestones`); each with the
-    arm path interpolating start to goal, then the arm alternatives (one joint, joint 2 first,
-    folded towards a bound in the middle of the path; all joints to mid-range). Then up to
-    ``random_batches`` batches of ``batch`` random candidates from ``rng`` (default a fixed
-    seed): arm nodes uniform in their ranges, platform nodes perturbed about the centres with a
-    spread growing from 0.1 to 1 (in x units). The first free candidate is returned. For an MPP
-    task the goal variables are the nominal goal: :func:`nominal_goal` with ``config_free`` when
-    given, else the parametrisation's.
+    The motion profile is the default (x = 0); the goal variables are the parametrisation's
+    nominal goal. Deterministic candidates, in order, checked in one batch: platform nodes at
+    the corridor centres, then nodes fitted so that the spline follows the broken line through
+    ``milestones`` (k, 2); each with the arm path interpolating start to goal, then the arm
+    alternatives (one joint, joint 2 first, folded towards a bound in the middle of the path;
+    all joints to mid-range). Then up to ``random_batches`` batches of ``batch`` random
+    candidates from ``rng`` (default a fixed seed): arm nodes uniform in their ranges, platform
+    nodes perturbed about the centres with a spread growing from 0.1 to 1 (in x units). The
+    first free candidate is returned.
 
     Raises
     ------
@@ -302,14 +246,9 @@ def initial_guess(
         to change in it.
     """
     par = parametrisation
+    problem = par.problem
     rng = np.random.default_rng(0) if rng is None else rng
-    if problem.is_mpp and config_free is not None:
-        nom = nominal_goal(problem, config_free)
-        goal_q, ee = nom.q, nom.ee
-    else:
-        goal_q, ee = par.nominal_goal_q, par.nominal_ee
-    if milestones is None:
-        milestones = roadmap.milestones(problem, goal_xy=goal_q[:2])
+    goal_q, ee = par.nominal_goal_q, par.nominal_ee
     linear = _along(np.stack([par.start[3:], goal_q[3:]]), par.arm.greville[1:-1])
     arms = np.stack([linear] + _fold_alternatives(par, linear))
     platforms = np.stack([par.centres, _fitted_nodes(par, milestones, goal_q)])
@@ -351,29 +290,28 @@ def plan(
 ) -> Corridor:
     """The whole pre-processing of section 5.6.
 
-    Nominal goal (MPP tasks, with ``config_free``; else mid-range), milestones, node centres,
-    parametrisation and initial guess at ``discretisation.platform_nodes``, ``na``; then, when
-    ``discretisation.decimate``, the decimation along the initial guess's arm path, and the
-    decimated reference profile (collision-free by construction) as the initial guess.
+    Nominal goal (MPP tasks, with ``config_free``; else :func:`~wmm_gym.rpa.goal.nominal_at`),
+    milestones, node centres, parametrisation and initial guess at
+    ``discretisation.platform_nodes``, ``na``; then, when ``discretisation.decimate``, the
+    decimation along the initial guess's arm path, and the decimated reference profile
+    (collision-free by construction) as the initial guess. The goal and the milestones are
+    worked out once here and handed to every step.
     """
-    nominal = None
     if problem.is_mpp and config_free is not None:
         nominal = nominal_goal(problem, config_free)
-    kw = _goal_keywords(nominal)
-    try:  # the goal, the joint ranges and the milestones, worked out once for every step
-        derived = roadmap.derive(problem, nominal)
+    else:
+        nominal = nominal_at(problem)
+    try:
+        ms = roadmap.milestones(problem, nominal.xy)
     except ValueError as exc:  # no path on the floor: the problem file's fault
         raise FileFormatError(f"{_where(problem)}: {exc}") from None
-    ms, goal_xy = derived.milestones, derived.goal_xy
-    centres = node_centres(problem, ms, problem.discretisation.platform_nodes, goal_xy)
-    par = Parametrisation(problem, centres, **kw, derived=derived)
-    x0 = initial_guess(problem, par, is_free, rng, milestones=ms)
+    par = parametrisation(problem, ms, nominal)
+    x0 = initial_guess(par, is_free, ms, rng)
     if problem.discretisation.decimate:
         arm_path = arm_path_of(par, x0)
-        counts = _decimate(problem, is_free, derived, arm_path)
+        counts = decimate(problem, is_free, ms, nominal, arm_path)
         if counts != (problem.discretisation.platform_nodes, problem.discretisation.arm_nodes):
             problem = with_nodes(problem, *counts)
-            centres = node_centres(problem, ms, counts[0], goal_xy)
-            par = Parametrisation(problem, centres, **kw, derived=derived)
-            x0 = _reference_x(par, arm_path, par.nominal_goal_q, par.nominal_ee)
-    return Corridor(ms, centres, nominal, problem, par, x0)
+            par = parametrisation(problem, ms, nominal)
+            x0 = _reference_x(par, arm_path)
+    return Corridor(ms, par.centres, nominal, problem, par, x0)

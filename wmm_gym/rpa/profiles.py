@@ -53,18 +53,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 
-from wmm_gym.model.kinematics import ee_state, platform_pose_for_ee, reach_target
-from wmm_gym.rpa import roadmap
 from wmm_gym.rpa.candidates import candidates
-from wmm_gym.rpa.roadmap import Derived
+from wmm_gym.rpa.goal import GoalMap, NominalGoal
 from wmm_gym.rpa.splines import UniformBSpline, clamped_uniform_knots, platform_greville
 from wmm_gym.tasks.problem import Discretisation, Problem
 
 #: motion coefficients are exp(MOTION_LOG_RANGE * x): their ratio spans exp(2 * 2) ~ 55
 MOTION_LOG_RANGE = 2.0
-
-#: end-effector components (z, pitch, roll) only the arm can reach (the residual of eq. (13))
-_EE_ARM_COMPONENTS = (2, 4, 5)
 
 
 class MotionBasis:
@@ -198,75 +193,6 @@ def build_layout(
     return layout, int(ends[-1])
 
 
-class GoalMap:
-    """The final configuration of the candidates: fixed (GPP) or from the x variables (MPP).
-
-    For an MPP task (section 5.3) the final arm configuration is searched over the joint ranges
-    ``qa_lo, qa_hi`` and the free end-effector components among (x, y, yaw) over the floor and
-    [-pi, pi]; the decoded arm configuration is moved onto the fixed (z, pitch, roll)
-    components (:func:`~wmm_gym.model.kinematics.reach_target`), the final platform pose
-    follows from eq. (13), and ``residual`` is what is still missed of those.
-
-    Attributes: ``is_mpp``; ``free_vars`` (indices of the free end-effector components, in x
-    order); ``nominal_goal_q`` (3 + na,) and ``nominal_ee`` (6,) the nominal final configuration
-    and end-effector state (``goal_arm``, ``goal_ee`` or their defaults for MPP tasks).
-    """
-
-    def __init__(self, problem: Problem, qa_lo: np.ndarray, qa_hi: np.ndarray,
-                 goal_arm: np.ndarray | None = None, goal_ee: np.ndarray | None = None) -> None:
-        robot, na = problem.robot, problem.robot.na
-        self.robot, self.qa_lo, self.qa_hi = robot, qa_lo, qa_hi
-        self.is_mpp = problem.is_mpp
-        self.free_vars = problem.free_goal_components
-        if not self.is_mpp:
-            self.nominal_goal_q = np.asarray(problem.goal.q, dtype=float)
-            self.nominal_ee = ee_state(robot, self.nominal_goal_q)
-            return
-        free = np.asarray(problem.goal.free, dtype=bool)
-        self._free_residual = np.array([free[i] for i in _EE_ARM_COMPONENTS])
-        W, H = problem.floor
-        ranges = {0: (0.0, W), 1: (0.0, H), 3: (-np.pi, np.pi)}
-        self._ee_lo = np.array([ranges[i][0] for i in self.free_vars])
-        self._ee_hi = np.array([ranges[i][1] for i in self.free_vars])
-        qa_g = 0.5 * (qa_lo + qa_hi) if goal_arm is None else np.asarray(goal_arm, float)
-        ee_g = np.asarray(problem.goal.ee if goal_ee is None else goal_ee, dtype=float)
-        if qa_g.shape != (na,) or ee_g.shape != (6,):
-            raise ValueError(
-                f"goal_arm has shape {qa_g.shape}, goal_ee {ee_g.shape}; expected ({na},), (6,)"
-            )
-        ee_n = np.asarray(problem.goal.ee, dtype=float).copy()
-        ee_n[list(self.free_vars)] = ee_g[list(self.free_vars)]
-        qa_g = reach_target(robot, ee_n, qa_g[None], ~self._free_residual, qa_lo, qa_hi)[0]
-        pose, _ = platform_pose_for_ee(robot, ee_n, qa_g)
-        self.nominal_goal_q = np.concatenate([pose, qa_g])
-        self.nominal_ee = ee_n
-
-    def decode(self, x_arm: np.ndarray, x_ee: np.ndarray) -> tuple[np.ndarray, ...]:
-        """``goal_q`` (B, 3 + na), ``ee_goal`` (B, 6), ``residual`` (B, 3) of the goal variables
-        ``x_arm`` (B, na) and ``x_ee`` (B, len(free_vars)) in [-1, 1] (empty for GPP tasks)."""
-        B = len(x_arm)
-        ee_goal = np.repeat(self.nominal_ee[None], B, axis=0)
-        if not self.is_mpp:
-            return np.repeat(self.nominal_goal_q[None], B, axis=0), ee_goal, np.zeros((B, 3))
-        qa_g = self.qa_lo + 0.5 * (x_arm + 1.0) * (self.qa_hi - self.qa_lo)  # eq. (13)
-        ee_goal[:, list(self.free_vars)] = self._ee_lo + 0.5 * (x_ee + 1.0) * (
-            self._ee_hi - self._ee_lo
-        )
-        qa_g = reach_target(self.robot, ee_goal, qa_g, ~self._free_residual, self.qa_lo,
-                            self.qa_hi)
-        pose, residual = platform_pose_for_ee(self.robot, ee_goal, qa_g)
-        residual = np.where(self._free_residual, 0.0, residual)
-        return np.concatenate([pose, qa_g], axis=1), ee_goal, residual
-
-    def encode(self, goal_q: np.ndarray, ee_goal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The inverse of :meth:`decode` (MPP tasks): ``x_arm``, ``x_ee`` (exact for a goal
-        configuration on the target, which the decode's projection leaves as it is)."""
-        span = self.qa_hi - self.qa_lo
-        x_arm = 2.0 * (np.asarray(goal_q)[:, 3:] - self.qa_lo) / span - 1.0
-        ee = np.asarray(ee_goal, dtype=float)[:, list(self.free_vars)]
-        return x_arm, 2.0 * (ee - self._ee_lo) / (self._ee_hi - self._ee_lo) - 1.0
-
-
 def assemble(
     arm: UniformBSpline, cp: ControlPoints, xi: np.ndarray, lam: np.ndarray, lam_xi: np.ndarray,
     lam_xixi: np.ndarray, P: np.ndarray, theta: np.ndarray
@@ -321,21 +247,18 @@ class Parametrisation:
     Parameters
     ----------
     problem : the problem (robot, start, goal, floor, limits, discretisation).
-    centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor. Default:
-        :func:`wmm_gym.rpa.roadmap.node_centres` on :func:`wmm_gym.rpa.roadmap.milestones` with
-        ``discretisation.platform_nodes`` nodes. Np is ``len(centres)``; Na is
-        ``discretisation.arm_nodes``.
-    goal_arm : (na,) MPP only: nominal final arm configuration that fixes the corridor's end (for
-        the default centres and d0, d1). Default: the middle of the joint ranges.
-    goal_ee : (6,) MPP only: nominal end-effector target (its free components matter). Default:
-        the problem's ``goal.ee``.
-    derived : the problem's goal position and milestones worked out already
-        (:func:`wmm_gym.rpa.roadmap.derive`; the corridor hands them down), else derived here.
+    centres : (Np, 2) corridor centres of the interior platform nodes, inside the floor
+        (:func:`wmm_gym.rpa.corridor.parametrisation` places them on the roadmap's route). Np is
+        ``len(centres)``; Na is ``discretisation.arm_nodes``.
+    nominal : the task's nominal end (:class:`~wmm_gym.rpa.goal.NominalGoal`, worked out once
+        by the corridor), which fixes the platform path's end, d0, d1 and the encoding of a
+        goal.
 
     Attributes
     ----------
     dim : d, the length of x. ``layout`` : :class:`Layout`. ``np_, na_nodes, nm`` : node counts.
-    ``nominal_goal_q`` : (3 + na,) the nominal final configuration.
+    ``nominal`` : the :class:`~wmm_gym.rpa.goal.NominalGoal`; ``nominal_goal_q`` (3 + na,) and
+    ``nominal_ee`` (6,) its configuration and end-effector state.
     ``box_lo, box_hi`` : (Np, 2) the boxes of the platform nodes (m).
     ``qa_lo, qa_hi`` : (na,) the joint ranges of the arm nodes (rad).
     ``d0, d1`` : distances of P_1 and P_{n-1} from the start and goal positions (m).
@@ -344,11 +267,8 @@ class Parametrisation:
     def __init__(
         self,
         problem: Problem,
-        centres: np.ndarray | None = None,
-        *,
-        goal_arm: np.ndarray | None = None,
-        goal_ee: np.ndarray | None = None,
-        derived: Derived | None = None,
+        centres: np.ndarray,
+        nominal: NominalGoal,
     ):
         check_discretisation(problem.discretisation)
         self.problem = problem
@@ -361,35 +281,29 @@ class Parametrisation:
                 f"arm joint ranges qa_min={self.qa_lo.tolist()}, qa_max={self.qa_hi.tolist()}; "
                 "expected qa_min < qa_max"
             )
-        self._init_goal(goal_arm, goal_ee)
-        self._init_corridor(centres, derived)
+        self._init_goal(nominal)
+        self._init_corridor(centres)
         self._init_bases()
         self.layout, self.dim = build_layout(
             self.nm, self.np_, self.na_nodes, self.robot.na, self.is_mpp, len(self.free_vars)
         )
 
-    def _init_goal(self, goal_arm: np.ndarray | None, goal_ee: np.ndarray | None) -> None:
-        """The final configuration's map (:class:`GoalMap`) and its nominal values."""
-        self.goal = GoalMap(self.problem, self.qa_lo, self.qa_hi, goal_arm, goal_ee)
+    def _init_goal(self, nominal: NominalGoal) -> None:
+        """The final configuration's map (:class:`~wmm_gym.rpa.goal.GoalMap`) and its nominal
+        values."""
+        self.goal = GoalMap(self.problem, nominal)
         self.is_mpp, self.free_vars = self.goal.is_mpp, self.goal.free_vars
-        self.nominal_goal_q, self.nominal_ee = self.goal.nominal_goal_q, self.goal.nominal_ee
+        self.nominal = nominal
+        self.nominal_goal_q, self.nominal_ee = nominal.q, nominal.ee
         if self.nominal_goal_q.shape != (self.nq,) or self.start.shape != (self.nq,):
             raise ValueError(
                 f"start has shape {self.start.shape}, goal {self.nominal_goal_q.shape}; "
                 f"expected ({self.nq},) for robot {self.robot.name}"
             )
 
-    def _init_corridor(self, centres: np.ndarray | None, derived: Derived | None) -> None:
-        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a)); the
-        default centres on ``derived``'s milestones when they end where this goal does."""
+    def _init_corridor(self, centres: np.ndarray) -> None:
+        """The platform nodes' boxes about their corridor centres, and d0, d1 (eq. (6a))."""
         problem, disc = self.problem, self.problem.discretisation
-        if centres is None:
-            goal_xy = self.nominal_goal_q[:2]
-            if derived is not None and np.array_equal(derived.goal_xy, goal_xy):
-                ms = derived.milestones
-            else:
-                ms = roadmap.milestones(problem, goal_xy=goal_xy)
-            centres = roadmap.node_centres(problem, ms, disc.platform_nodes, goal_xy=goal_xy)
         centres = np.asarray(centres, dtype=float).reshape(-1, 2)
         W, H = problem.floor
         if not np.all(np.isfinite(centres)) or np.any(centres < 0) or np.any(centres > [W, H]):

@@ -11,7 +11,6 @@ problem: no profile, no collision code.
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,6 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Point, Polygon, box
 from shapely.ops import unary_union
 
-from wmm_gym.model.kinematics import platform_pose_for_ee
 from wmm_gym.rpa.splines import platform_greville
 from wmm_gym.tasks.problem import Problem
 
@@ -34,48 +32,6 @@ _QUAD_SEGS = 3
 #: obstacles makes tens of thousands, while the shipped problems and families need at most
 #: a few hundred; the grid path's work is bounded by the floor's size (MAX_FLOOR)
 MAX_EDGE_TESTS = 5_000
-
-
-@dataclass(frozen=True)
-class NominalGoal:
-    """The nominal end of an MPP task: ``qa`` (na,) final arm configuration, ``ee`` (6,) the
-    end-effector target with its free components chosen, ``q`` (3 + na,) the configuration of
-    eq. (13)."""
-
-    qa: np.ndarray
-    ee: np.ndarray
-    q: np.ndarray
-
-
-def default_goal_arm(problem: Problem) -> np.ndarray:
-    """Nominal final arm configuration of an MPP task without a collision oracle: mid-range."""
-    lo, hi = problem.arm_range
-    return np.asarray(0.5 * (lo + hi), dtype=float)
-
-
-def arm_bounds(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """(na,), (na,): joint ranges searched (:attr:`Problem.arm_range`)."""
-    return problem.arm_range
-
-
-@dataclass(frozen=True)
-class Derived:
-    """What the corridor and the parametrisation derive from a problem's geometry, worked out
-    once and handed down (:func:`derive`; the joint ranges are the problem's own,
-    :attr:`Problem.arm_range`): ``nominal`` the MPP task's nominal end (None: mid-range arm,
-    or a GPP task); ``goal_xy`` (2,) the platform's final position (:func:`goal_position`);
-    ``milestones`` (k, 2) the corridor's interior points (:func:`milestones`)."""
-
-    nominal: NominalGoal | None
-    goal_xy: np.ndarray
-    milestones: np.ndarray
-
-
-def derive(problem: Problem, nominal: NominalGoal | None = None) -> Derived:
-    """The :class:`Derived` facts of ``problem`` (with the MPP task's ``nominal`` end, when
-    known). Raises ``ValueError`` as :func:`milestones` does."""
-    goal_xy = goal_position(problem, nominal)
-    return Derived(nominal, goal_xy, milestones(problem, goal_xy=goal_xy))
 
 
 # -- geometry ---------------------------------------------------------------------------------
@@ -107,22 +63,6 @@ def _platform_obstacles(problem: Problem, radius: float, quad_segs: int = 16) ->
 def inflated_obstacles(problem: Problem, radius: float) -> Any:
     """Union (shapely geometry) of the platform obstacles inflated by ``radius`` (m)."""
     return unary_union(_platform_obstacles(problem, radius))
-
-
-def goal_position(problem: Problem, nominal: NominalGoal | None = None) -> np.ndarray:
-    """(2,) the platform's final position: the goal's, or eq. (13)'s for an MPP task (with the
-    ``nominal`` goal, default the mid-range arm configuration)."""
-    if not problem.is_mpp:
-        if problem.goal.q is None:
-            raise ValueError(f"problem {problem.id!r}: the goal has no configuration 'q'")
-        return np.asarray(problem.goal.q[:2], dtype=float)
-    if nominal is not None:
-        return np.asarray(nominal.q[:2], dtype=float)
-    if problem.goal.ee is None:
-        raise ValueError(f"problem {problem.id!r}: the MPP goal has no end-effector target 'ee'")
-    lo, hi = problem.arm_range
-    pose, _ = platform_pose_for_ee(problem.robot, problem.goal.ee, 0.5 * (lo + hi))
-    return np.asarray(pose[:2], dtype=float)
 
 
 class _Free:
@@ -339,9 +279,7 @@ def _grid_path(
     return [P[k] for k in out]
 
 
-def milestones(
-    problem: Problem, goal_xy: np.ndarray | None = None, *, margin: float = MARGIN
-) -> np.ndarray:
+def milestones(problem: Problem, goal_xy: np.ndarray, *, margin: float = MARGIN) -> np.ndarray:
     """Interior milestone points (k, 2) of the corridor, start and goal positions excluded.
 
     The problem's ``milestones`` if given; otherwise the shortest path from start to goal over a
@@ -351,7 +289,7 @@ def milestones(
     the visibility search would test more than :data:`MAX_EDGE_TESTS` edges); both are retried
     with the inscribed radius before giving up. A start or goal inside the inflated region is
     connected by ignoring the segment's first radius. ``goal_xy`` (2,): the platform's final
-    position (default :func:`goal_position`).
+    position (:attr:`wmm_gym.rpa.goal.NominalGoal.xy`).
 
     Raises
     ------
@@ -360,7 +298,7 @@ def milestones(
     if problem.milestones is not None:
         return np.asarray(problem.milestones, dtype=float).reshape(-1, 2)
     start = np.asarray(problem.start[:2], dtype=float)
-    goal = goal_position(problem) if goal_xy is None else np.asarray(goal_xy, dtype=float)
+    goal = np.asarray(goal_xy, dtype=float)
     r_out = platform_radius(problem)
     r_in = float(np.min(np.abs(problem.robot.footprint).max(axis=1)))
     for radius in (r_out + margin, r_in + margin):
@@ -378,9 +316,10 @@ def milestones(
 
 
 def node_centres(
-    problem: Problem, milestones: np.ndarray, np_: int, goal_xy: np.ndarray | None = None
+    problem: Problem, milestones: np.ndarray, np_: int, goal_xy: np.ndarray
 ) -> np.ndarray:
-    """(np_, 2) points spread by arc length on the broken line start -> milestones -> goal.
+    """(np_, 2) points spread by arc length on the broken line start -> milestones -> goal
+    position ``goal_xy`` (2,).
 
     Node j (1..np_) sits at the fraction of the length given by the Greville abscissae of the
     uniform platform spline (j / (np_ + 1) for order 4), so nodes on a straight line give a
@@ -388,7 +327,7 @@ def node_centres(
     """
     if np_ < 0:
         raise ValueError(f"np_ is {np_}; expected >= 0 platform nodes")
-    goal = goal_position(problem) if goal_xy is None else np.asarray(goal_xy, dtype=float)
+    goal = np.asarray(goal_xy, dtype=float)
     pts = np.vstack([problem.start[:2], np.asarray(milestones, float).reshape(-1, 2), goal])
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     g = platform_greville(np_, problem.discretisation.platform_order)
