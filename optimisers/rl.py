@@ -77,6 +77,7 @@ try:
     import torch
     from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecEnv
     from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 except ImportError as exc:  # pragma: no cover - exercised only without the extra
@@ -296,6 +297,9 @@ def make_model(
             actor.log_std.weight.mul_(0.01)
             actor.log_std.bias.fill_(math.log(sigma0))
     vars(model)["_wmm_policy_kwargs"] = kw  # the plain values, for architecture()
+    # SB3's default logger makes an empty SB3-<date> folder in the temp directory at every
+    # learn(); the values it records are reported by our own callbacks, so log nowhere
+    model.set_logger(Logger(folder=None, output_formats=[]))
     return model
 
 

@@ -51,6 +51,15 @@ def test_budget_is_spent_exactly_one_call_per_batch(method):
     assert r.optimiser == method and r.problem_id == "p1"
 
 
+@pytest.mark.parametrize("method", RL)
+def test_a_run_leaves_no_log_folder_in_the_temp_directory(method, p1, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's default log folder's parent
+    optimisers.minimize(method, p1, budget=20, seed=0, n_envs=4)
+    assert list(tmp_path.glob("SB3-*")) == []
+
+
 @pytest.mark.parametrize("method,budget", [("ppo", 161), ("sac", 161)])
 def test_improves_on_its_first_evaluation_on_p1(method, budget, p1):
     r = optimisers.minimize(method, p1, budget=budget, seed=0)
