@@ -207,3 +207,39 @@ def test_p4_refined_from_the_default_starts_reaches_the_basin_of_the_swung_arm()
     assert [r["kind"] for r in accepted] == ["swing"]
     assert R.stage == "collocation" and R.stages["collocation"].ok
     assert R.stages["collocation"].verify.ok and R.T <= 4.42
+
+
+def test_p5a_is_offered_a_corridor_start_to_a_goal_it_can_stand_still_in():
+    """p5a (an end-effector goal under the stability constraint): the corridor's nominal goal
+    (the grid's configuration nearest the start's arm) tips the robot over at rest, so its
+    initial guess has no travel time; the corridor start is rebuilt on the route to a goal the
+    robot stands still in (Pinocchio's centre of mass in the ellipse), feasible, reaching the
+    end-effector target, and its swung-arm starts share that route."""
+    from tests.rpa.test_corridor import _stands_still
+    from wmm_gym.model.kinematics import ee_state
+
+    ev5 = Evaluator("p5a")
+    assert not _stands_still(ev5.robot, ev5.corridor.nominal.q)
+    assert not ev5.evaluate(ev5.initial_guess()[None]).feasible[0]
+    got = starts.candidates(ev5, np.zeros(ev5.dim), (), 3)
+    kinds = [s.kind for s in got]
+    assert "corridor" in kinds
+    c = got[kinds.index("corridor")]
+    assert c.evaluator is not None and c.milestones is not None
+    goal_q = c.evaluator.parametrisation.decode(c.x).goal_q[0]
+    assert _stands_still(ev5.robot, goal_q)
+    ee = ee_state(ev5.robot, goal_q)
+    np.testing.assert_allclose(ee[[0, 1, 2]], ev5.problem.goal.ee[:3], atol=1e-9)
+    assert c.evaluator.evaluate(c.x[None]).feasible[0]
+    for s in got:
+        if s.kind == "branch":  # a flipped elbow is offered only where the robot stands still
+            assert _stands_still(ev5.robot, s.evaluator.parametrisation.decode(s.x).goal_q[0])
+        if s.kind == "swing":
+            assert s.evaluator is c.evaluator
+            np.testing.assert_array_equal(s.milestones, c.milestones)
+
+
+def test_a_configuration_goal_keeps_the_corridor_s_own_initial_guess():
+    ev4 = Evaluator("p4")
+    c = starts.corridor_start(ev4)
+    assert c.evaluator is None and np.array_equal(c.x, ev4.initial_guess())

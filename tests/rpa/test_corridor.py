@@ -7,9 +7,12 @@ link capsules, floor rectangle, prism obstacles), checked at the samples of the 
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import shapely
+import shapely.affinity
 from shapely.geometry import LineString, Point, Polygon, box
 
 from tests.rpa.test_profiles import PROBLEMS, cfg, make_problem, square
@@ -186,6 +189,90 @@ def test_nominal_goal_is_free_and_reaches_the_target(name):
     np.testing.assert_array_equal(again.q, nom.q)
     # the parametrisation's goal map decodes the same end from the same arm and target
     np.testing.assert_allclose(nominal_at(p, nom.qa, nom.ee).q, nom.q, atol=1e-12)
+
+
+def _stands_still(robot, q: np.ndarray) -> bool:
+    """Pinocchio's oracle: the centre of mass of the robot at rest in ``q`` projects into the
+    stability ellipse (the static ZMP)."""
+    import pinocchio as pin
+
+    from experiments.pinocchio_models import build
+
+    pr = build(robot)
+    qp = pin.neutral(pr.model)
+    i = pr.model.joints[pr.base].idx_q
+    qp[i : i + 4] = [q[0], q[1], np.cos(q[2]), np.sin(q[2])]
+    for k, jid in enumerate(pr.arm):
+        qp[pr.model.joints[jid].idx_q] = q[3 + k]
+    com = pin.centerOfMass(pr.model, pr.data, qp)
+    c, s = np.cos(q[2]), np.sin(q[2])
+    d = np.array([[c, s], [-s, c]]) @ (com[:2] - q[:2]) - np.asarray(robot.msp)
+    return bool((d[0] / robot.zmp_a) ** 2 + (d[1] / robot.zmp_b) ** 2 <= 1.0)
+
+
+@pytest.mark.parametrize("name", ["p5a", "mm7-reach"])
+def test_standing_still_agrees_with_the_centre_of_mass_oracle(name):
+    """The evaluator's test at rest (eq. (20) at u = 0; an ellipse for wmm2, the support polygon
+    for mm7) against Pinocchio's centre of mass projected into the region (shapely)."""
+    import pinocchio as pin
+
+    from experiments.pinocchio_models import build
+    from wmm_gym.rpa.constraints import stands_still
+    from wmm_gym.tasks import load_problem
+
+    p = load_problem(name)
+    if p.robot.stability_polygon is not None:  # mm7 stands still anywhere in its own: shrunk
+        small = 0.1 * np.asarray(p.robot.stability_polygon)
+        p = dataclasses.replace(p, robot=dataclasses.replace(p.robot, stability_polygon=small))
+    robot = p.robot
+    rng = np.random.default_rng(3)
+    lo, hi = p.arm_range
+    q = np.concatenate([rng.uniform(0, 5, (300, 2)), rng.uniform(-np.pi, np.pi, (300, 1)),
+                        rng.uniform(lo, hi, (300, robot.na))], axis=1)  # fmt: skip
+    got = stands_still(robot, q)
+    pr = build(robot)
+    if robot.stability_polygon is None:
+        region = Point(0, 0).buffer(1.0, quad_segs=256)
+        region = shapely.affinity.scale(region, robot.zmp_a, robot.zmp_b, origin=(0, 0))
+        region = shapely.affinity.translate(region, *robot.msp)
+    else:
+        region = Polygon(robot.stability_polygon)
+    want, near = [], []
+    for qi in q:
+        qp = pin.neutral(pr.model)
+        i = pr.model.joints[pr.base].idx_q
+        qp[i : i + 4] = [qi[0], qi[1], np.cos(qi[2]), np.sin(qi[2])]
+        for k, jid in enumerate(pr.arm):
+            j = pr.model.joints[jid]
+            qp[j.idx_q : j.idx_q + j.nq] = [qi[3 + k]] if j.nq == 1 else [np.cos(qi[3 + k]),
+                                                                          np.sin(qi[3 + k])]
+        com = pin.centerOfMass(pr.model, pr.data, qp)
+        c, sn = np.cos(qi[2]), np.sin(qi[2])
+        d = np.array([[c, sn], [-sn, c]]) @ (com[:2] - qi[:2])
+        want.append(region.covers(Point(d)))
+        near.append(region.exterior.distance(Point(d)) < 1e-3)
+    want, near = np.array(want), np.array(near)
+    assert 0.1 < want.mean() < 0.95  # both kinds drawn
+    np.testing.assert_array_equal(got[~near], want[~near])
+
+
+@pytest.mark.parametrize("name", ["p5a", "p5b"])
+def test_a_nominal_goal_the_robot_can_stand_still_in(name):
+    from wmm_gym.rpa.constraints import stands_still
+    from wmm_gym.tasks import load_problem
+
+    p = load_problem(name)
+    assert p.stability
+    plain = nominal_goal(p, config_free(p))
+    # the grid's order alone (nearest the start's arm) picks a goal that tips the robot over
+    assert not _stands_still(p.robot, plain.q)
+    nom = nominal_goal(p, config_free(p), at_rest=lambda q: stands_still(p.robot, q))
+    assert _stands_still(p.robot, nom.q) and configs_free(p, nom.q)
+    ee = ee_state(p.robot, nom.q)
+    np.testing.assert_allclose(ee[[0, 1, 2, 4, 5]], p.goal.ee[[0, 1, 2, 4, 5]], atol=1e-9)
+    # no configuration at all: the first free one, as without the test at rest
+    none = nominal_goal(p, config_free(p), at_rest=lambda q: np.zeros(q.shape[:-1], bool))
+    np.testing.assert_array_equal(none.q, plain.q)
 
 
 def test_a_configuration_goal_is_its_own_nominal_end():

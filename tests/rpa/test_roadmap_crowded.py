@@ -124,7 +124,7 @@ def test_the_evaluators_configuration_check_is_the_exact_one():
     ev.collision_model = collision.CollisionModel(p)
     exact = collision.configuration_margin(p, q).collides
     assert 0 < exact.sum() < exact.size
-    np.testing.assert_array_equal(ev._config_free(q), ~exact)
+    np.testing.assert_array_equal(ev.config_free(q), ~exact)
 
 
 @pytest.mark.slow

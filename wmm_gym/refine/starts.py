@@ -8,9 +8,12 @@ basin it is handed, so it is started from several distinct ones and keeps the be
    homotopy_routes`: they pass some obstacle on another side), each followed by a candidate
    built as the corridor builds its initial guess;
 2. for an end-effector goal, the search's best goal arm configuration with an elbow flipped
-   (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs;
+   (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs (under
+   the stability constraint, only a goal the robot can stand still in);
 3. the corridor's own initial guess (:func:`wmm_gym.rpa.corridor.initial_guess`: the same for
-   every seed of the search, so that a basin it reaches is reached from any seed);
+   every seed of the search, so that a basin it reaches is reached from any seed); for an
+   end-effector goal under the stability constraint whose nominal goal the robot cannot stand
+   still in, the same on the route to one it can (:func:`corridor_start`);
 4. that initial guess with one joint of the arm swung the other way first, joint 1 first
    (:func:`wmm_gym.refine.routes.swung_arms`, the first strength whose path is collision-free):
    on p4 the arm turned straight to its goal holds its second link against the triangle the
@@ -94,6 +97,7 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     (kind 2 of the module), each on the roadmap's route to the platform pose it needs."""
     from wmm_gym.refine.routes import branches, route_start
     from wmm_gym.rpa import roadmap
+    from wmm_gym.rpa.constraints import stands_still
     from wmm_gym.rpa.goal import nominal_at
 
     par = evaluator.parametrisation
@@ -103,8 +107,10 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     qa, ee = cp.goal_q[0, 3:], cp.ee_goal[0]
     out = []
     for label, qa_b in branches(evaluator.robot, qa, par.qa_lo, par.qa_hi):
+        nominal = nominal_at(evaluator.problem, qa_b, ee)
+        if evaluator.problem.stability and not stands_still(evaluator.robot, nominal.q):
+            continue  # no travel time ends at rest there
         try:
-            nominal = nominal_at(evaluator.problem, qa_b, ee)
             ms = roadmap.milestones(evaluator.problem, nominal.xy)
             ev, xb = route_start(evaluator, ms, nominal)
         except ValueError:  # no route to that pose, or no collision-free candidate on it
@@ -113,10 +119,41 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     return out
 
 
-def swing_starts(evaluator, x0: np.ndarray) -> list[Start]:
-    """``x0`` (a candidate of the search's parametrisation) with one joint of its arm swung the
-    other way (kind 4 of the module), one start per joint that moves, joint 1 first: the
-    first of :data:`~wmm_gym.refine.routes.SWING_STRENGTHS` whose path is collision-free."""
+def corridor_start(evaluator) -> Start:
+    """The corridor's initial guess (kind 3 of the module): the evaluator's own, unless the
+    task's nominal goal (an end-effector goal's, chosen nearest the start's arm) is one the
+    robot cannot stand still in under the stability constraint, a goal no travel time reaches;
+    then the same construction on the route to the first goal of the nominal grid that it can
+    stand still in (:func:`~wmm_gym.rpa.goal.nominal_goal`), in that route's parametrisation."""
+    from wmm_gym.refine.routes import route_start
+    from wmm_gym.rpa import roadmap
+    from wmm_gym.rpa.constraints import stands_still
+    from wmm_gym.rpa.goal import nominal_goal
+
+    problem, robot = evaluator.problem, evaluator.robot
+    own = Start("the corridor's initial guess", evaluator.initial_guess(), None, "corridor")
+    if not (problem.is_mpp and problem.stability):
+        return own
+    if stands_still(robot, evaluator.corridor.nominal.q):
+        return own
+    nominal = nominal_goal(problem, evaluator.config_free,
+                           at_rest=lambda q: stands_still(robot, q))  # fmt: skip
+    if not stands_still(robot, nominal.q):
+        return own
+    try:
+        ms = roadmap.milestones(problem, nominal.xy)
+        ev, x = route_start(evaluator, ms, nominal)
+    except ValueError:  # no route to that pose, or no collision-free candidate on it
+        return own
+    return Start("the corridor's initial guess, to a goal it can stand still in", x, ev,
+                 "corridor", ms)  # fmt: skip
+
+
+def swing_starts(evaluator, x0: np.ndarray, milestones: np.ndarray | None = None) -> list[Start]:
+    """``x0`` (a candidate of ``evaluator``'s parametrisation, whose route is ``milestones``:
+    None for the search's) with one joint of its arm swung the other way (kind 4 of the
+    module), one start per joint that moves, joint 1 first: the first of
+    :data:`~wmm_gym.refine.routes.SWING_STRENGTHS` whose path is collision-free."""
     from wmm_gym.refine.routes import _path_free, swung_arms
 
     par = evaluator.parametrisation
@@ -129,8 +166,9 @@ def swing_starts(evaluator, x0: np.ndarray) -> list[Start]:
             arm[0, 1:-1] = nodes
             x = np.clip(par.encode(dataclasses.replace(cp, arm=arm))[0], -1.0, 1.0)
             if bool(np.asarray(free(par.profiles(x[None]).q))[0]):
+                own = None if milestones is None else evaluator
                 out.append(Start(f"the corridor's initial guess, joint {j + 1} swung the other "
-                                 "way", x, None, "swing"))
+                                 "way", x, own, "swing", milestones))
                 break
     return out
 
@@ -150,11 +188,11 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         out += _route_starts(evaluator, routes.homotopy_routes(problem, goal_xy, ref, n))
         if len(out) < n:
             out += branch_starts(evaluator, x)
-        x0 = evaluator.initial_guess()
-        if len(out) < n and not np.array_equal(x0, x):
-            out.append(Start("the corridor's initial guess", x0, None, "corridor"))
+        corridor = corridor_start(evaluator)
+        if len(out) < n and not (corridor.evaluator is None and np.array_equal(corridor.x, x)):
+            out.append(corridor)
         if len(out) < n:
-            out += swing_starts(evaluator, x0)
+            out += swing_starts(corridor.evaluator or evaluator, corridor.x, corridor.milestones)
         if len(out) < n:
             out += _route_starts(evaluator, routes.wide_routes(problem, goal_xy, ref))
     out = out[:n]

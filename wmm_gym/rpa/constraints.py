@@ -523,6 +523,19 @@ def stability_terms(coef: Any) -> Terms:
     return G0, coef.G2, np.broadcast_to(0.0, G0.shape)
 
 
+def stands_still(robot: RobotModel, q: np.ndarray) -> np.ndarray:
+    """(...) bool: the robot at rest in configurations q (..., 3 + na) keeps its ZMP (then its
+    centre of mass's floor projection) in the stability region: eq. (20) at u = 0, every edge
+    of a polygon region. A motion that ends at rest where this fails has no travel time at all
+    under the stability constraint."""
+    q = np.asarray(q, dtype=float)
+    flat = q.reshape(1, -1, q.shape[-1])
+    zero = np.zeros_like(flat)
+    H0 = stability_terms(dynamics.coefficients(robot, flat, zero, zero))[0]
+    ok = H0 >= 0.0 if H0.ndim == 2 else np.all(H0 >= 0.0, axis=-1)
+    return np.asarray(ok.reshape(q.shape[:-1]))
+
+
 def stability_scale(robot: RobotModel) -> float:
     """The normaliser of the stability terms, so that their excess reads as -Phi: the ellipse's
     (a b M g)^2, a polygon region's M g times its size

@@ -160,7 +160,7 @@ class Evaluator:
         self._geometry_problem = problem  # robot, floor, obstacles: unchanged by decimation
         #: the collision test of the problem, its geometry prepared once
         self.collision_model = _collision_model(backend, problem, self.threads)
-        plan = corridor.plan(problem, self._path_free, self._config_free)
+        plan = corridor.plan(problem, self._path_free, self.config_free)
         #: the problem as evaluated (after adaptive decimation of Np, Na when enabled)
         self.problem = plan.problem
         self.corridor = plan
@@ -209,7 +209,7 @@ class Evaluator:
         rows = _checked_rows(q.shape[1], self._geometry_problem.discretisation.collision_stride)
         return ~self.collision_model.margins(q[:, rows], cap=0.0).collides
 
-    def _config_free(self, q: np.ndarray) -> np.ndarray:
+    def config_free(self, q: np.ndarray) -> np.ndarray:
         """Collision-free (...) configurations q (..., 3 + na): each a path of one sample,
         capped at 0 as in :meth:`_path_free` (the exact clearances are not needed)."""
         q = np.asarray(q, dtype=float)

@@ -86,7 +86,10 @@ def nominal_at(
     return NominalGoal(qa=qa_g, ee=ee_n, q=np.concatenate([pose, qa_g]))
 
 
-def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) -> NominalGoal:
+def nominal_goal(
+    problem: Problem, config_free: ConfigFree, *, at_rest: ConfigFree | None = None,
+    levels: int = 5,
+) -> NominalGoal:
     """Deterministic nominal end of an MPP task (section 5.3).
 
     Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
@@ -96,7 +99,11 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     (:func:`~wmm_gym.model.kinematics.reach_target`, as :class:`GoalMap` decodes it). They
     are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
     configuration from the start's; the first whose eq. (13) configuration ``config_free``
-    (``q (..., 3 + na) -> (...) bool``) accepts is taken (if none, the first of the order).
+    (``q (..., 3 + na) -> (...) bool``) and ``at_rest`` (stable at rest, when stability is
+    on) accept is taken; else the first ``config_free`` accepts; else the first of the order.
+    A goal the robot cannot stand still in admits no travel time at all (the ZMP of a motion
+    ending at rest there leaves the region whatever T), so the corridor's initial guess would
+    be infeasible for every T.
     """
     if not problem.is_mpp:
         raise ValueError(f"problem {problem.id!r} is not an MPP task (goal kind 'ee')")
@@ -119,13 +126,22 @@ def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) 
     dist = np.linalg.norm(qa_all - problem.start[3:], axis=1)
     order = np.lexsort((np.arange(len(dist)), dist, res))
     q = np.concatenate([pose, qa_all], axis=1)[order]
-    k = 0
-    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the first free one ends the checks
-        ok = np.asarray(config_free(q[s : s + _GOAL_CHUNK]), dtype=bool)
-        if ok.any():
-            k = s + int(np.argmax(ok))
-            break
+    k = None
+    if at_rest is not None:
+        k = _first(q, lambda c: np.asarray(config_free(c), bool) & np.asarray(at_rest(c), bool))
+    if k is None:
+        k = _first(q, config_free)
+    k = 0 if k is None else k
     return NominalGoal(qa=qa_all[order][k], ee=ee[order][k], q=q[k])
+
+
+def _first(q: np.ndarray, accept: ConfigFree) -> int | None:
+    """Index of the first row of ``q`` (n, 3 + na) that ``accept`` takes (None if none)."""
+    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the first accepted ends the checks
+        ok = np.asarray(accept(q[s : s + _GOAL_CHUNK]), dtype=bool)
+        if ok.any():
+            return s + int(np.argmax(ok))
+    return None
 
 
 class GoalMap:
