@@ -53,10 +53,12 @@ def refine(
     max_seconds : a wall-clock cap on the whole refinement (None, the default: none; with one
         the result depends on the machine's load); a collocation cut short by it is verified
         like any candidate.
-    starts : candidates refined at most, the search's best first, then other routes, arm
+    starts : candidates collocated at most, the search's best first, then other routes, arm
         branches and distinct members of the search's archive
         (:func:`wmm_gym.refine.starts.candidates`; default
-        :data:`wmm_gym.refine.starts.STARTS`; 1: the search's best alone).
+        :data:`wmm_gym.refine.starts.STARTS`; 1: the search's best alone); up to
+        :data:`~wmm_gym.refine.starts.SPARE` more are offered in place of those whose path
+        admits no timing.
     samples : samples (uniform in t) of the returned motions; ``forward`` run the forward
         simulation in the verification; ``report(text)`` is told every refinement step;
         ``keep(v)`` every stage verified on the way (:class:`wmm_gym.refine.pipeline.Verified`:
@@ -83,9 +85,11 @@ def refine(
     if n < 1:
         raise ValueError(f"starts must be >= 1, got {starts}")
     archive = getattr(result, "archive", ()) if isinstance(result, Result) else ()
-    others = _starts.candidates(ev, x, archive, n - 1)
+    # spare candidates take the place of starts whose path admits no timing (found at once)
+    spare = _starts.SPARE if n > 1 else 0
+    others = _starts.candidates(ev, x, archive, n - 1 + spare)
     budget = Budget(max_iter=MAX_ITER if max_iter is None else int(max_iter),
                     total_iter=total_iter, mesh_levels=mesh_levels, max_nodes=max_nodes,
                     max_seconds=max_seconds)
     return _refine(ev, x, collocation=collocation, grid=grid, budget=budget, samples=samples,
-                   forward=forward, starts=others, report=report, keep=keep)
+                   forward=forward, starts=others, report=report, keep=keep, collocated=n)

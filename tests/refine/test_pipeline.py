@@ -272,3 +272,31 @@ def test_a_swung_arm_start_is_collocated_without_the_arm_blend(ev, monkeypatch):
     warm = pipeline.rpa_motion(ev, x0, 50)
     assert [name for name, *_ in C._starts(warm, blend=False)] == ["warm"]
     assert [name for name, *_ in C._starts(warm)] == ["arm blended", "warm"]
+
+
+def test_a_start_whose_path_has_no_timing_costs_no_collocation_slot(monkeypatch):
+    """p5a's corridor guess ends where the robot tips over at rest: no travel time, its
+    re-timing fails at once. With two starts to collocate, it does not count: the start after
+    it is collocated in its place, the next one is left out and says why."""
+    from wmm_gym.refine.starts import Start, corridor_start
+
+    seen = []
+
+    def collocate(problem, warm, **kw):
+        seen.append(warm.T)
+        return _Result(False, "not run", None, float("nan"), [])
+
+    _fake(monkeypatch, collocate)
+    ev5 = Evaluator("p5a")
+    c = corridor_start(ev5)  # on the route to a goal the robot stands still in
+    timeless = Start("timeless", ev5.initial_guess(), ev5, "corridor")
+    others = [timeless, Start("second", c.x, c.evaluator, "corridor", c.milestones),
+              Start("third", c.x, c.evaluator, "corridor", c.milestones)]
+    R = pipeline.refine(c.evaluator, c.x, starts=others, forward=False, collocated=2)
+    assert len(seen) == 2  # the search best and "second"
+    rec = {r["start"]: r for r in R.starts}
+    assert rec["timeless"]["T_retimed"] is None and "T_collocation" not in rec["timeless"]
+    assert "T_collocation" in rec["second"]
+    assert rec["third"]["reason"] == "not refined: 2 starts collocated before it"
+    pipeline.refine(c.evaluator, c.x, starts=others, forward=False)  # no count: every start
+    assert len(seen) == 2 + 3

@@ -473,6 +473,7 @@ def refine(
     starts=(),
     report=None,
     keep=None,
+    collocated: int | None = None,
 ) -> Refined:
     """Refine the RPA candidate ``x`` of ``evaluator`` and the other ``starts`` (see the
     module); the best verified result.
@@ -499,6 +500,10 @@ def refine(
     keep : called with a :class:`Verified` for every stage verified on the way (better than
         its start's RPA candidate), so that a caller interrupted mid-refinement still holds
         the best verified motion so far.
+    collocated : with the collocation, the starts are taken in order until this many (``x``
+        included) have reached the collocation; a start whose path admits no timing (its
+        re-timing fails, in a moment) does not count, and the later ones are recorded as not
+        refined. None: every start.
 
     Returns
     -------
@@ -513,10 +518,15 @@ def refine(
     screen = collocation and len(all_starts) > 1
     results = []
     runs = []
+    reached = 0  # starts that reached the collocation
     for k, (label, xs, ev_k, about) in enumerate(all_starts):
         tag = f"start {k + 1}/{len(all_starts)} ({label})"
         if deadline is not None and time.perf_counter() >= deadline and results:
             results.append((label, None, f"not refined: the {budget.max_seconds:g} s cap spent"))
+            runs.append(None)
+            continue
+        if collocation and collocated is not None and reached >= collocated:
+            results.append((label, None, f"not refined: {collocated} starts collocated before it"))
             runs.append(None)
             continue
 
@@ -538,6 +548,7 @@ def refine(
         # refined meshes cost most), and only the best of them is refined in full below
         once = replace(budget, mesh_levels=0) if screen else budget
         results.append((label, refine_one(ev_k, xs, budget=once, **kw), ""))
+        reached += "collocation" in results[-1][1].stages
     if screen:
         results = _refine_best_screened(results, runs, budget)
     first = results[0][1]

@@ -37,6 +37,9 @@ import numpy as np
 #: candidates refined by default, the search's best included: each is screened on its first
 #: mesh and one refined in full, so every further start costs about a first mesh
 STARTS = 3
+#: candidates offered beyond those: each takes the place of a start whose path admits no timing
+#: (its re-timing fails at once), so that such starts cost no collocation slot
+SPARE = 2
 #: an archive member is a candidate when its RPA J is within this (relative) of the best's
 WITHIN = 0.05
 #: and at least this far (RMS over the coordinates of x, in [-1, 1]) from every start chosen
