@@ -221,7 +221,7 @@ def test_p5a_is_offered_a_corridor_start_to_a_goal_it_can_stand_still_in():
     ev5 = Evaluator("p5a")
     assert not _stands_still(ev5.robot, ev5.corridor.nominal.q)
     assert not ev5.evaluate(ev5.initial_guess()[None]).feasible[0]
-    got = starts.candidates(ev5, np.zeros(ev5.dim), (), 3)
+    got = starts.candidates(ev5, np.zeros(ev5.dim), (), 4)
     kinds = [s.kind for s in got]
     assert "corridor" in kinds
     c = got[kinds.index("corridor")]
@@ -231,12 +231,19 @@ def test_p5a_is_offered_a_corridor_start_to_a_goal_it_can_stand_still_in():
     ee = ee_state(ev5.robot, goal_q)
     np.testing.assert_allclose(ee[[0, 1, 2]], ev5.problem.goal.ee[:3], atol=1e-9)
     assert c.evaluator.evaluate(c.x[None]).feasible[0]
+    assert "wide" in kinds
     for s in got:
+        par = s.evaluator.parametrisation
         if s.kind == "branch":  # a flipped elbow is offered only where the robot stands still
-            assert _stands_still(ev5.robot, s.evaluator.parametrisation.decode(s.x).goal_q[0])
-        if s.kind == "swing":
+            assert _stands_still(ev5.robot, par.decode(s.x).goal_q[0])
+        if s.kind == "wide":  # every route start ends at the goal the robot stands still in
+            np.testing.assert_array_equal(par.nominal_goal_q, c.evaluator.parametrisation.
+                                          nominal_goal_q)  # fmt: skip
+        if s.kind == "swing":  # on the same route, standing still anywhere on it
             assert s.evaluator is c.evaluator
             np.testing.assert_array_equal(s.milestones, c.milestones)
+            q = par.profiles(s.x[None]).q[0]
+            assert all(_stands_still(ev5.robot, qi) for qi in q[::10])
 
 
 def test_a_configuration_goal_keeps_the_corridor_s_own_initial_guess():

@@ -81,13 +81,13 @@ def archive_starts(x: np.ndarray, archive=(), n: int = STARTS - 1) -> list[Start
     return [Start(f"archive (RPA J {J[i]:.4f})", X[i]) for i in chosen]
 
 
-def _route_starts(evaluator, routes) -> list[Start]:
+def _route_starts(evaluator, routes, nominal=None) -> list[Start]:
     from wmm_gym.refine.routes import route_start
 
     out = []
     for r in routes:
         try:
-            ev, x = route_start(evaluator, r.milestones)
+            ev, x = route_start(evaluator, r.milestones, nominal)
         except ValueError:  # no collision-free candidate follows it
             continue
         kind = "route" if any(r.signature) else "wide"
@@ -122,31 +122,44 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     return out
 
 
-def corridor_start(evaluator) -> Start:
-    """The corridor's initial guess (kind 3 of the module): the evaluator's own, unless the
-    task's nominal goal (an end-effector goal's, chosen nearest the start's arm) is one the
-    robot cannot stand still in under the stability constraint, a goal no travel time reaches;
-    then the same construction on the route to the first goal of the nominal grid that it can
-    stand still in (:func:`~wmm_gym.rpa.goal.nominal_goal`), in that route's parametrisation."""
-    from wmm_gym.refine.routes import route_start
+def standing_goal(evaluator):
+    """(nominal goal, its route's milestones) of the refinement's route starts: the corridor's,
+    unless, for an end-effector goal under the stability constraint, the robot cannot stand
+    still in it (the grid configuration nearest the start's arm may tip it over), a goal no
+    travel time reaches; then the first goal of the nominal grid that it can stand still in
+    (:func:`~wmm_gym.rpa.goal.nominal_goal`) and the roadmap's route to it (None when that
+    route does not exist)."""
     from wmm_gym.rpa import roadmap
     from wmm_gym.rpa.constraints import stands_still
     from wmm_gym.rpa.goal import nominal_goal
 
-    problem, robot = evaluator.problem, evaluator.robot
-    own = Start("the corridor's initial guess", evaluator.initial_guess(), None, "corridor")
-    if not (problem.is_mpp and problem.stability):
-        return own
-    if stands_still(robot, evaluator.corridor.nominal.q):
-        return own
+    problem, robot, plan = evaluator.problem, evaluator.robot, evaluator.corridor
+    if not (problem.is_mpp and problem.stability) or stands_still(robot, plan.nominal.q):
+        return plan.nominal, plan.milestones
     nominal = nominal_goal(problem, evaluator.config_free,
                            at_rest=lambda q: stands_still(robot, q))  # fmt: skip
     if not stands_still(robot, nominal.q):
+        return plan.nominal, plan.milestones
+    try:
+        return nominal, roadmap.milestones(problem, nominal.xy)
+    except ValueError:  # no route to that pose
+        return plan.nominal, plan.milestones
+
+
+def corridor_start(evaluator, goal=None) -> Start:
+    """The corridor's initial guess (kind 3 of the module): the evaluator's own, or the same
+    construction on the route to ``goal`` ((nominal goal, milestones) of
+    :func:`standing_goal`, its default) when that is another goal, in that route's
+    parametrisation."""
+    from wmm_gym.refine.routes import route_start
+
+    nominal, ms = standing_goal(evaluator) if goal is None else goal
+    own = Start("the corridor's initial guess", evaluator.initial_guess(), None, "corridor")
+    if nominal is evaluator.corridor.nominal:
         return own
     try:
-        ms = roadmap.milestones(problem, nominal.xy)
         ev, x = route_start(evaluator, ms, nominal)
-    except ValueError:  # no route to that pose, or no collision-free candidate on it
+    except ValueError:  # no collision-free candidate on that route
         return own
     return Start("the corridor's initial guess, to a goal it can stand still in", x, ev,
                  "corridor", ms)  # fmt: skip
@@ -156,19 +169,24 @@ def swing_starts(evaluator, x0: np.ndarray, milestones: np.ndarray | None = None
     """``x0`` (a candidate of ``evaluator``'s parametrisation, whose route is ``milestones``:
     None for the search's) with one joint of its arm swung the other way (kind 4 of the
     module), one start per joint that moves, joint 1 first: the first of
-    :data:`~wmm_gym.refine.routes.SWING_STRENGTHS` whose path is collision-free."""
+    :data:`~wmm_gym.refine.routes.SWING_STRENGTHS` whose path is collision-free and, under the
+    stability constraint, one the robot could stand still anywhere on (else no travel time
+    follows it)."""
     from wmm_gym.refine.routes import _path_free, swung_arms
+    from wmm_gym.rpa.constraints import stands_still
 
     par = evaluator.parametrisation
     cp = par.decode(np.asarray(x0, dtype=float))
     free = _path_free(evaluator)
+    stability = evaluator.problem.stability
     out = []
     for j, alts in swung_arms(par, cp.arm[0]):
         for nodes in alts:
             arm = cp.arm.copy()
             arm[0, 1:-1] = nodes
             x = np.clip(par.encode(dataclasses.replace(cp, arm=arm))[0], -1.0, 1.0)
-            if bool(np.asarray(free(par.profiles(x[None]).q))[0]):
+            q = par.profiles(x[None]).q
+            if bool(np.asarray(free(q))[0]) and (not stability or stands_still(par.robot, q).all()):
                 own = None if milestones is None else evaluator
                 out.append(Start(f"the corridor's initial guess, joint {j + 1} swung the other "
                                  "way", x, own, "swing", milestones))
@@ -186,17 +204,18 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         from wmm_gym.refine import routes
 
         problem = evaluator.problem
-        goal_xy = evaluator.parametrisation.nominal_goal_q[:2]
-        ref = evaluator.corridor.milestones
-        out += _route_starts(evaluator, routes.homotopy_routes(problem, goal_xy, ref, n))
+        goal = standing_goal(evaluator)  # every route start ends there
+        nominal, ref = goal
+        homotopy = routes.homotopy_routes(problem, nominal.xy, ref, n)
+        out += _route_starts(evaluator, homotopy, nominal)
         if len(out) < n:
             out += branch_starts(evaluator, x)
-        corridor = corridor_start(evaluator)
+        corridor = corridor_start(evaluator, goal)
         if len(out) < n and not (corridor.evaluator is None and np.array_equal(corridor.x, x)):
             out.append(corridor)
         if len(out) < n:
             out += swing_starts(corridor.evaluator or evaluator, corridor.x, corridor.milestones)
         if len(out) < n:
-            out += _route_starts(evaluator, routes.wide_routes(problem, goal_xy, ref))
+            out += _route_starts(evaluator, routes.wide_routes(problem, nominal.xy, ref), nominal)
     out = out[:n]
     return out + archive_starts(x, archive, n - len(out))
