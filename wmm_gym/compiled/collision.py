@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from wmm_gym.compiled import collision_kernels as kern
+from wmm_gym.compiled.collision_refine import refine
 from wmm_gym.geometry import collision as ref
 from wmm_gym.geometry.shapes import ConvexPolygon, Prism
 from wmm_gym.rpa import threads
@@ -137,28 +138,34 @@ class CollisionModel(ref.CollisionModel):
             self._scenes[id(model)] = hit
         return hit[1]
 
+    def _tables(self, groups, B: int) -> tuple:
+        """(obs, glo, ghi, gid): the obstacle tables of ``groups`` ``((model, paths), ...)``
+        (None: this model's, every path of B) one after the other, group g's obstacles
+        glo[g] .. ghi[g], path p's group gid[p]."""
+        gid = np.zeros(B, dtype=np.int64)
+        if groups is None:
+            return self._obs, np.array([0]), np.array([len(self.obstacles)]), gid
+        tables = [self._scene(m) for m, _ in groups]
+        counts = [len(t[0]) for t in tables]
+        ghi = np.cumsum(counts).astype(np.int64)
+        glo = ghi - np.asarray(counts, dtype=np.int64)
+        shift = np.r_[0, np.cumsum([len(t[3]) for t in tables])[:-1]]
+        obs = (
+            np.concatenate([t[0] for t in tables]).reshape(-1, 11),
+            np.concatenate([t[1] + d for t, d in zip(tables, shift, strict=True)]),
+            np.concatenate([t[2] for t in tables]),
+            np.concatenate([t[3] for t in tables]),
+            np.concatenate([t[4] for t in tables]),
+        )
+        for g, (_, paths) in enumerate(groups):
+            gid[np.asarray(paths, dtype=int)] = g
+        return obs, glo, ghi, gid
+
     def _path_margins(self, q: np.ndarray, inflate: bool, cap: float, groups=None):
         """As the reference's (same arguments and results), by :func:`.path_margins`."""
         q = np.ascontiguousarray(q, dtype=float)
         B, S, _ = q.shape
-        gid = np.zeros(B, dtype=np.int64)
-        if groups is None:
-            obs, glo, ghi = self._obs, np.array([0]), np.array([len(self.obstacles)])
-        else:
-            tables = [self._scene(m) for m, _ in groups]
-            counts = [len(t[0]) for t in tables]
-            ghi = np.cumsum(counts)
-            glo = ghi - np.asarray(counts)
-            shift = np.r_[0, np.cumsum([len(t[3]) for t in tables])[:-1]]
-            obs = (
-                np.concatenate([t[0] for t in tables]).reshape(-1, 11),
-                np.concatenate([t[1] + d for t, d in zip(tables, shift, strict=True)]),
-                np.concatenate([t[2] for t in tables]),
-                np.concatenate([t[3] for t in tables]),
-                np.concatenate([t[4] for t in tables]),
-            )
-            for g, (_, paths) in enumerate(groups):
-                gid[np.asarray(paths, dtype=int)] = g
+        obs, glo, ghi, gid = self._tables(groups, B)
         covered = inflate and S > 1
         turn = q[..., 2:]
         cos_q, sin_q = np.cos(turn), np.sin(turn)
@@ -179,3 +186,32 @@ class CollisionModel(ref.CollisionModel):
             kinds = np.concatenate([p[0] for p in parts], axis=1)
             raw, step, max_step = (np.concatenate([p[k] for p in parts]) for k in (1, 2, 3))
         return [kinds[0], kinds[1], kinds[2]], raw, (step if covered else None), max_step
+
+    def _refine(self, q, kinds, raw, step, cap: float, groups=None) -> None:
+        """As the reference's (same arguments, the same margins in place), by
+        :func:`.collision_refine.refine` in one call."""
+        q = np.ascontiguousarray(q, dtype=float)
+        B, S, _ = q.shape
+        obs, glo, ghi, gid = self._tables(groups, B)
+        sizes = [B] if groups is None else [len(paths) for _, paths in groups]
+        budget = np.array([ref._refine_budget(n, S) for n in sizes], dtype=np.int64)
+        K = np.stack(kinds)
+        refine(q, K, np.ascontiguousarray(raw, dtype=float),
+               np.ascontiguousarray(step, dtype=float), float(cap),
+               float(self.problem.collision_tolerance), gid, glo, ghi, budget, _LINS,
+               ref._REFINE_LEVELS, ref._REFINE_SPLIT, self._rob, self._reach, obs)  # fmt: skip
+        for m, k in zip(kinds, K, strict=True):
+            m[...] = k
+
+
+def _linspaces(split: int) -> np.ndarray:
+    """Row e: ``np.linspace(0, 1, 2**e + 1)`` (the reference's sub-steps), zero padded, for
+    every power of two up to ``split`` rounded up."""
+    top = max(int(np.ceil(np.log2(split))), 1)
+    out = np.zeros((top + 1, 2**top + 1))
+    for e in range(top + 1):
+        out[e, : 2**e + 1] = np.linspace(0.0, 1.0, 2**e + 1)
+    return out
+
+
+_LINS = _linspaces(ref._REFINE_SPLIT)

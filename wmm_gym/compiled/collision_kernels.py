@@ -525,15 +525,10 @@ def _finite(qp):
     return True
 
 
-@njit(cache=True, nogil=True)
-def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
-                 step, max_step):
-    """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each
-    path p against obstacles glo[gid[p]] .. ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the
-    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
-    (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
-    written in place; a path with a non-finite number gets NaN."""
-    B, S, nq = q.shape
+@njit(cache=True)
+def scratch(S, nq, rob, reach, obs):
+    """The working arrays of :func:`one_path` for paths of up to S samples of 3 + na
+    coordinates (its ``w``)."""
     na, nc = nq - 3, rob[7].shape[0]
     nb = nc + 1
     S1 = max(S - 1, 1)
@@ -551,44 +546,85 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
+    return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
+            py, box, seg, mid, half, mo, mf, ms, rw, lead)
+
+
+@Uncounted
+def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
+    """Margins of one finite path qp (S, 3 + na) (cq, sq (S, 1 + na) the cosines and sines of
+    qp[:, 2:]) against obstacles olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the
+    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
+    (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
+    its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
+    (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
+     box, seg, mid, half, mo, mf, ms, rw, lead) = w
+    S = qp.shape[0]
+    nb = box.shape[0]
+    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
+    top = 0.0
+    if S > 1:
+        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel)
+        top = st[0, 0]
+        for b in range(nb):
+            for k in range(S - 1):
+                top = max(top, st[b, k])
+        if inflate:
+            _growth(st, S - 1, dl)
+            if nb > 1:
+                _growth(st_rel, S - 1, dr)
+    for s in range(S):
+        rw[0] = INF
+        _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
+        mf[s] = _floor(rob, box, dl, s, rw)
+        mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
+                           ox, oy, px, py)
+        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
+        raw[s] = rw[0]
+    if covered_steps(inflate, S):
+        for k in range(S - 1):
+            kinds[0, k] = min(mo[k + 1], mo[k])
+            kinds[1, k] = min(mf[k + 1], mf[k])
+            kinds[2, k] = min(ms[k + 1], ms[k])
+            worst = st[0, k]
+            for b in range(1, nb):
+                worst = max(worst, st[b, k])
+            step[k] = worst
+    else:
+        for s in range(S):
+            kinds[0, s], kinds[1, s], kinds[2, s] = mo[s], mf[s], ms[s]
+    return top
+
+
+@njit(cache=True, nogil=True)
+def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
+                 step, max_step):
+    """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each
+    path p against obstacles glo[gid[p]] .. ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the
+    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
+    (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
+    written in place; a path with a non-finite number gets NaN."""
+    B, S, nq = q.shape
+    w = scratch(S, nq, rob, reach, obs)
+    ko = np.empty((3, kinds.shape[2]))
+    stp = np.empty(max(S - 1, 0))
     for p in range(B):
-        qp, cq, sq = q[p], cos_q[p], sin_q[p]
+        qp = q[p]
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
             step[p] = np.nan
             max_step[p] = np.nan
             continue
-        chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
-        max_step[p] = 0.0
-        if S > 1:
-            steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel)
-            max_step[p] = st.max()
-            if inflate:
-                _growth(st, S - 1, dl)
-                if nc:
-                    _growth(st_rel, S - 1, dr)
         g = gid[p]
-        for s in range(S):
-            rw[0] = INF
-            _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
-            mf[s] = _floor(rob, box, dl, s, rw)
-            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, glo[g], ghi[g], cap, wx, wy, box, seg,
-                               dl, rw, ox, oy, px, py)
-            ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
-            raw[p, s] = rw[0]
+        max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob, reach,
+                               obs, w, ko, raw[p], stp)
+        for c in range(3):
+            for k in range(ko.shape[1]):
+                kinds[c, p, k] = ko[c, k]
         if covered_steps(inflate, S):
             for k in range(S - 1):
-                kinds[0, p, k] = min(mo[k + 1], mo[k])
-                kinds[1, p, k] = min(mf[k + 1], mf[k])
-                kinds[2, p, k] = min(ms[k + 1], ms[k])
-                worst = st[0, k]
-                for b in range(1, nb):
-                    worst = max(worst, st[b, k])
-                step[p, k] = worst
-        else:
-            for s in range(S):
-                kinds[0, p, s], kinds[1, p, s], kinds[2, p, s] = mo[s], mf[s], ms[s]
+                step[p, k] = stp[k]
 
 
 @Inline
