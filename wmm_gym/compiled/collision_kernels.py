@@ -232,21 +232,23 @@ def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
 
 @Inline
 def _axis_distance(A, Bq, O, Z, s, i, k):
-    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis)."""
-    out = 0.0
-    for e in range(2):
-        p0, p1, p2 = ((A[s, k, 0], A[s, k, 1], A[s, k, 2]) if e == 0
-                      else (Bq[s, k, 0], Bq[s, k, 1], Bq[s, k, 2]))
-        if i == 0:
-            d = math.sqrt(p0 * p0 + p1 * p1)
-        else:
-            w0, w1, w2 = p0 - O[s, i - 1, 0], p1 - O[s, i - 1, 1], p2 - O[s, i - 1, 2]
-            z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
-            along = w0 * z0 + w1 * z1 + w2 * z2
-            v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-            d = math.sqrt(max(v0 * v0 + v1 * v1 + v2 * v2, 0.0))
-        out = max(out, d)
-    return out
+    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis): the
+    root of the larger square (the root is monotone and correctly rounded, so this is the
+    larger of the two roots, in one)."""
+    if i == 0:
+        a2 = A[s, k, 0] * A[s, k, 0] + A[s, k, 1] * A[s, k, 1]
+        b2 = Bq[s, k, 0] * Bq[s, k, 0] + Bq[s, k, 1] * Bq[s, k, 1]
+        return math.sqrt(max(a2, b2))
+    o0, o1, o2 = O[s, i - 1, 0], O[s, i - 1, 1], O[s, i - 1, 2]
+    z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
+    w0, w1, w2 = A[s, k, 0] - o0, A[s, k, 1] - o1, A[s, k, 2] - o2
+    along = w0 * z0 + w1 * z1 + w2 * z2
+    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+    a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
+    w0, w1, w2 = Bq[s, k, 0] - o0, Bq[s, k, 1] - o1, Bq[s, k, 2] - o2
+    along = w0 * z0 + w1 * z1 + w2 * z2
+    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+    return math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
 
 
 @Inline
@@ -274,8 +276,8 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
     g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
     S, nq = qp.shape
     nd = dyn.shape[0]
-    for d in range(nd):
-        for s in range(S):
+    for s in range(S):
+        for d in range(nd):
             r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
     for k in range(S - 1):
         for c in range(nq):
