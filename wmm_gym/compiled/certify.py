@@ -5,6 +5,10 @@ channel's normalised excess on the samples, then its near-active discrete local 
 (:meth:`~wmm_gym.rpa.certify.Certifier.excess` then ``_brackets``) runs fused per row, without
 the (rows, samples, channels) arrays: the same formulas in the same order, so the same excess
 bits, the same brackets in the same order (rows, then samples in increasing xi, then channels).
+Its zoom into each bracket takes, per level, the profiles at the points and the dynamics
+kernel's outputs as they come (:func:`wmm_gym.compiled.dynamics.outputs`, no fields built),
+then one kernel computes the bracket's channel there, picks the point and narrows the bracket
+(:func:`_zoom_level`): the reference's formulas and choice, so the same located peaks.
 """
 
 from __future__ import annotations
@@ -14,9 +18,11 @@ import math
 import numpy as np
 from numba import njit, types
 
+from wmm_gym.compiled import dynamics
 from wmm_gym.compiled.clipping import _nmax
 from wmm_gym.rpa import certify as ref
 from wmm_gym.rpa.constraints import stability_terms
+from wmm_gym.rpa.profiles import ControlPoints
 
 __all__ = ["Certifier"]
 
@@ -80,6 +86,51 @@ def _peaks(live, xs, nu, nuu, D, Q, H0, H2, H4, stab, u, lo, hi, iref, H_scale, 
     return count
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _zoom_level(res, o_nu, o_nuu, o_D, o_Q, o_H0, o_H2, o_H4, edges, u, chan, n, lo_b, hi_b,
+                iref, H_scale, t, pts, lo, hi, best_x, best_e):  # fmt: skip
+    """One zoom level of every bracket m (its channel chan[m], u[m]) from the dynamics
+    outputs ``res`` at its points pts[m] (:func:`wmm_gym.compiled.dynamics.outputs`; field
+    starts o_*, ``o_H4`` -1 for a polygon region's zero, ``edges`` its edges, 0 for the
+    ellipse): the channel's excess as ``Certifier.channel_excess``, its first largest
+    (np.argmax) into best_x, best_e, the bracket of its neighbours into lo, hi and the next
+    level's points into pts, in place."""
+    M, P = pts.shape
+    for m in range(M):
+        c = chan[m]
+        k, j = c // n, c % n
+        ub = u[m]
+        su = math.sqrt(ub)
+        jb, eb = 0, -np.inf
+        for p in range(P):
+            col = m * P + p
+            if k < 3:
+                if k == 0:
+                    v = res[o_nu + j, col] * su
+                elif k == 1:
+                    v = res[o_nuu + j, col] * ub
+                else:
+                    v = res[o_D + j, col] * ub + res[o_Q + j, col]
+                e = _nmax(v - hi_b[c], lo_b[c] - v) * iref[c]
+                if not iref[c] > 0.0:
+                    e = -np.inf
+            elif edges == 0:
+                e = -(res[o_H0, col] + (res[o_H2, col] + res[o_H4, col] * ub) * ub) / H_scale
+            else:
+                e = -np.inf
+                for g in range(edges):
+                    h4 = 0.0 if o_H4 < 0 else res[o_H4 + g, col]
+                    h = -(res[o_H0 + g, col] + (res[o_H2 + g, col] + h4 * ub) * ub) / H_scale
+                    e = h if g == 0 else _nmax(e, h)
+            if p == 0 or (eb == eb and (e > eb or e != e)):  # np.argmax: the first NaN wins
+                jb, eb = p, e
+        best_x[m], best_e[m] = pts[m, jb], eb
+        lo[m] = pts[m, max(jb - 1, 0)]
+        hi[m] = pts[m, min(jb + 1, P - 1)]
+        for p in range(P):
+            pts[m, p] = lo[m] + (hi[m] - lo[m]) * t[p]
+
+
 def _three(h: np.ndarray) -> np.ndarray:
     """A stability term as (B, S, edges) (the ellipse's one edge), writeable (a polygon's H4 is
     a broadcast zero; the kernel's one signature takes writeable arrays)."""
@@ -117,3 +168,39 @@ class Certifier(ref.Certifier):
             self._capacity = -(-count // max(live.size, 1))
         rows, lo, hi, chan = (a[:count] for a in out)
         return rows, lo, hi, chan
+
+    def _zoom(self, cp: ControlPoints, u: np.ndarray, rows: np.ndarray, lo: np.ndarray,
+              hi: np.ndarray, channels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """As the reference's (the same located peaks), each level's excess, choice and next
+        bracket by :func:`_zoom_level` on the dynamics kernel's outputs."""
+        if rows.size == 0 or self.dynamics is not dynamics.coefficients:
+            out: tuple[np.ndarray, np.ndarray] = super()._zoom(cp, u, rows, lo, hi, channels)
+            return out
+        sub = ref.take_rows(cp, rows)
+        t = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)
+        pts = lo[:, None] + (hi - lo)[:, None] * t
+        lo, hi = lo.copy(), hi.copy()
+        best_x, best_e = np.empty(rows.size), np.empty(rows.size)
+        start = None
+        for _ in range(ref.ZOOM_LEVELS):
+            prof = self._at_xi(sub, pts)
+            res, start = dynamics.outputs(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+            if self._fields is None:
+                self._fields = _field_rows(start, self.robot)
+            _zoom_level(res, *self._fields, u[rows], np.asarray(channels, dtype=np.int64),
+                        self.n, self._lo, self._hi, self._inv_ref, self.H_scale, t, pts, lo,
+                        hi, best_x, best_e)  # fmt: skip
+        return best_x, best_e
+
+    _fields: tuple[int, ...] | None = None
+
+
+def _field_rows(start: dict[str, int], robot) -> tuple[int, ...]:
+    """(nu_xi, nu_xixi, D_tau, Q_tau, H0, H2, H4, edges) of :func:`_zoom_level`: the first
+    output rows of the fields the excess reads (a polygon region's G0, G2 and no H4)."""
+    rob = dynamics._compiled(robot)
+    if "G0" not in start:
+        return (start["nu_xi"], start["nu_xixi"], start["D_tau"], start["Q_tau"], start["H0"],
+                start["H2"], start["H4"], 0)  # fmt: skip
+    return (start["nu_xi"], start["nu_xixi"], start["D_tau"], start["Q_tau"], start["G0"],
+            start["G2"], -1, int(rob.widths[rob.names.index("G0")]))  # fmt: skip

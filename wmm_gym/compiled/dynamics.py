@@ -158,6 +158,8 @@ class _Robot:
         self.prog, self.code, self.names, self.widths = prog, _encode(prog), names, widths
         self.edges = edges
         self.nq = nq
+        #: the first output row of each field
+        self.start = dict(zip(names, np.cumsum([0, *widths[:-1]]).tolist(), strict=True))
         self.work = 0.0
         self.run: Callable | None = None
         self.source: str | None | bool = False  # False: not generated yet; None: cannot be
@@ -212,13 +214,16 @@ def _as_profile(robot: RobotModel, q, q_xi, q_xixi) -> list[np.ndarray]:
     return [np.ascontiguousarray(a) for a in arrays]
 
 
-def coefficients(
-    robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
-) -> _ref.DynamicsCoefficients:
-    """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
-    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
-    compiled kernel; ``interpreted`` runs the interpreter even where generated code is compiled
-    (the warm-up compiles both)."""
+def outputs(robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
+            ) -> tuple[np.ndarray, dict[str, int]]:  # fmt: skip
+    """The kernel's outputs of :func:`coefficients` (same arguments and errors) before they
+    become fields: ``res`` (k, B S), field f's column c of sample s of row b at
+    ``res[start[f] + c, b S + s]`` (``start`` the second item; H0, H2, H4 one row each)."""
+    res, rob = _outputs(robot, q, q_xi, q_xixi, interpreted)
+    return res, rob.start
+
+
+def _outputs(robot: RobotModel, q, q_xi, q_xixi, interpreted: bool) -> tuple[np.ndarray, _Robot]:
     q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
     rob = _compiled(robot)
     code = rob.code
@@ -234,6 +239,18 @@ def coefficients(
         finite = _run(*args, *flat, res)
     if not finite:
         _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
+    return res, rob
+
+
+def coefficients(
+    robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
+) -> _ref.DynamicsCoefficients:
+    """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
+    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
+    compiled kernel; ``interpreted`` runs the interpreter even where generated code is compiled
+    (the warm-up compiles both)."""
+    res, rob = _outputs(robot, q, q_xi, q_xixi, interpreted)
+    B, S = np.shape(q)[:2]
     out = _ref._fields(res, rob.names, rob.widths, B, S)
     return _ref.DynamicsCoefficients(
         **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=rob.edges
