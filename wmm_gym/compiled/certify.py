@@ -180,16 +180,27 @@ class Certifier(ref.Certifier):
         t = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)
         pts = lo[:, None] + (hi - lo)[:, None] * t
         lo, hi = lo.copy(), hi.copy()
-        best_x, best_e = np.empty(rows.size), np.empty(rows.size)
-        start = None
+        M, P = pts.shape
+        best_x, best_e = np.empty(M), np.empty(M)
+        into = getattr(getattr(self._at_xi, "__self__", None), "at_xi_into", None)
+        # the profiles' arrays, C-contiguous as the dynamics kernel reads them
+        nq = self.robot.nq
+        prof = (*(np.empty((M, P)) for _ in range(3)), *(np.empty((M, P, nq)) for _ in range(3)),
+                np.empty((M, P)))  # fmt: skip
+        nan = np.full((M, P), np.nan)
+        chan = np.asarray(channels, dtype=np.int64)
         for _ in range(ref.ZOOM_LEVELS):
-            prof = self._at_xi(sub, pts)
-            res, start = dynamics.outputs(self.robot, prof.q, prof.q_xi, prof.q_xixi)
+            if into is not None:
+                into(sub, pts, nan, prof)
+                q = prof[3:6]
+            else:
+                p = self._at_xi(sub, pts)
+                q = (p.q, p.q_xi, p.q_xixi)
+            res, start = dynamics.outputs(self.robot, *q)
             if self._fields is None:
                 self._fields = _field_rows(start, self.robot)
-            _zoom_level(res, *self._fields, u[rows], np.asarray(channels, dtype=np.int64),
-                        self.n, self._lo, self._hi, self._inv_ref, self.H_scale, t, pts, lo,
-                        hi, best_x, best_e)  # fmt: skip
+            _zoom_level(res, *self._fields, u[rows], chan, self.n, self._lo, self._hi,
+                        self._inv_ref, self.H_scale, t, pts, lo, hi, best_x, best_e)  # fmt: skip
         return best_x, best_e
 
     _fields: tuple[int, ...] | None = None

@@ -418,6 +418,14 @@ class CompiledProfiles:
                     lam_in, out)  # fmt: skip
         return _profiles(xs, out, cp)
 
+    def at_xi_into(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray,
+                   out: tuple[np.ndarray, ...]) -> None:  # fmt: skip
+        """:meth:`at_xi`'s kernel alone: the profiles at the points xs (B, K) (C-contiguous, as
+        ``cp``'s arrays and ``lam`` (B, K), nan where lambda is the motion's) into ``out``
+        (lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), arrays of any one layout."""
+        Mp, Ma, _, total, _, _, breaks, C = self._sample_consts[:8]
+        _point_rows(cp.motion, cp.platform, cp.arm, Mp, Ma, total, breaks, C, xs, lam, out)
+
     def __call__(self, X: np.ndarray, tasks: Tasks | None = None,
                  goal: tuple[np.ndarray, ...] | None = None,
                  ) -> tuple[ControlPoints, Profiles, Profiles]:  # fmt: skip
