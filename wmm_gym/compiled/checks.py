@@ -61,19 +61,33 @@ def _check_rows(q, curvature, residual, Q_tau, S, qa_min, qa_max, span, kmax, ta
         out[b, 3] = -rest
 
 
+def _limits(lim) -> tuple:
+    """(qa_min, qa_max, span, curvature_max, tau_min, tau_max, tau_ref) of the limits, as the
+    kernel reads them (kept per limits object: a problem's are frozen)."""
+    hit = _LIMITS.get(id(lim))
+    if hit is None or hit[0] is not lim:
+        qa_min = np.asarray(lim.qa_min, dtype=float)
+        qa_max = np.asarray(lim.qa_max, dtype=float)
+        tau_min = np.asarray(lim.tau_min, dtype=float)
+        tau_max = np.asarray(lim.tau_max, dtype=float)
+        span = np.maximum(qa_max - qa_min, 1e-9)
+        ref = np.maximum(np.abs(tau_min), np.abs(tau_max))
+        if len(_LIMITS) > 64:
+            _LIMITS.clear()
+        hit = (lim, (qa_min, qa_max, span, float(lim.curvature_max), tau_min, tau_max, ref))
+        _LIMITS[id(lim)] = hit
+    return hit[1]
+
+
+_LIMITS: dict[int, tuple] = {}
+
+
 def measure(st: Stages) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{name: (margin, violation)} (B,) of the checks in :data:`COMPILED`."""
-    lim, prof = st.problem.limits, st.profiles
-    B = prof.q.shape[0]
-    qa_min = np.asarray(lim.qa_min, dtype=float)
-    qa_max = np.asarray(lim.qa_max, dtype=float)
-    tau_min = np.asarray(lim.tau_min, dtype=float)
-    tau_max = np.asarray(lim.tau_max, dtype=float)
-    span = np.maximum(qa_max - qa_min, 1e-9)
-    ref = np.maximum(np.abs(tau_min), np.abs(tau_max))
-    out = np.empty((B, 4))
-    _check_rows(prof.q, prof.curvature, prof.residual, st.dynamics.Q_tau, prof.xi.size, qa_min,
-                qa_max, span, float(lim.curvature_max), tau_min, tau_max, ref, out)  # fmt: skip
+    prof = st.profiles
+    out = np.empty((prof.q.shape[0], 4))
+    _check_rows(prof.q, prof.curvature, prof.residual, st.dynamics.Q_tau, prof.xi.size,
+                *_limits(st.problem.limits), out)  # fmt: skip
     joint, curvature, reach, rest = out.T
     return {
         "joint": (joint, np.maximum(-joint, 0.0)),

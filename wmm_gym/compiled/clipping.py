@@ -347,16 +347,24 @@ def _clip_rows(nu, nuu, D, Q, H0, H2, H4, HS, stab, lims, lo_f, hi_f, iref_f, cE
     admissible windows (nan-padded), ``counts`` (B, 2) the numbers of the last two (beyond C:
     not stored), ``scalars`` (B, 8): u*, J*, the margins of velocity, acceleration, torque,
     stability and E/T at u* (rows with a window), T* (nan where none)."""
-    B, n, C = nu.shape[0], nu.shape[2], win.shape[1]
+    B, S, n, C = nu.shape[0], nu.shape[1], nu.shape[2], win.shape[1]
     ext = np.empty((4, n))
     A, E = np.empty(4), np.zeros(3)
     swin = np.empty((H0.shape[1] + 1, 2))
     uwin = np.empty((4, 2))
+    # each row's coefficients copied (S, n) C-contiguous: the arrays may come in any layout
+    # (the dynamics' coordinate-major fields), a row's copy is in cache
+    rows = np.empty((4, S, n))
+    nu_b, nuu_b, D_b, Q_b = rows[0], rows[1], rows[2], rows[3]
+    nu2, nuu2, D2, Q2 = (nu_b.reshape(-1), nuu_b.reshape(-1), D_b.reshape(-1),
+                         Q_b.reshape(-1))  # fmt: skip
     for b in range(B):
-        nu2, nuu2 = nu[b].reshape(-1), nuu[b].reshape(-1)
-        D2, Q2 = D[b].reshape(-1), Q[b].reshape(-1)
-        _row_extremes(nu[b], ext[0], ext[1])
-        _row_extremes(nuu[b], ext[2], ext[3])
+        for j in range(n):
+            for i in range(S):
+                nu_b[i, j], nuu_b[i, j] = nu[b, i, j], nuu[b, i, j]
+                D_b[i, j], Q_b[i, j] = D[b, i, j], Q[b, i, j]
+        _row_extremes(nu_b, ext[0], ext[1])
+        _row_extremes(nuu_b, ext[2], ext[3])
         _cost_row(nu2, D2, Q2, cE, cP, flags, E, A)
         _single_row(ext, nu2, nuu2, D2, Q2, E, lims, lo_f, hi_f, flags, uwin)
         _to_T(uwin, 1, single[b, 0])
@@ -430,7 +438,7 @@ class Clipper(clipping.Clipper):
         if D_tau.shape[1] != self.S:
             return super().__call__(nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale=H_scale)
         B = D_tau.shape[0]
-        f = np.ascontiguousarray
+        f = np.asarray  # any layout: the kernel copies each row
         arrays = (f(nu_xi, dtype=float), f(nu_xixi, dtype=float), f(D_tau, dtype=float),
                   f(Q_tau, dtype=float), *_stability_arrays(H, H_scale, B))  # fmt: skip
         while True:

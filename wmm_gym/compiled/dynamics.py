@@ -255,3 +255,8 @@ def coefficients(
     return _ref.DynamicsCoefficients(
         **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=rob.edges
     )
+
+
+#: its inputs are best C-contiguous (:func:`wmm_gym.rpa.certify.base_coefficients` joins the
+#: grid's and the knots' samples so)
+coefficients.reads_rows = True  # type: ignore[attr-defined]

@@ -124,6 +124,13 @@ def _cat(*arrays: np.ndarray) -> np.ndarray:
     return np.concatenate(arrays, axis=1)
 
 
+def _cat_rows(*arrays: np.ndarray) -> np.ndarray:
+    """:func:`_cat` of (B, S_k, n) arrays into a C-contiguous (B, sum S_k, n) one."""
+    a = arrays[0]
+    out = np.empty((a.shape[0], sum(b.shape[1] for b in arrays), a.shape[2]))
+    return np.concatenate(arrays, axis=1, out=out)
+
+
 class Certifier:
     """Certifies candidates of one problem as evaluated (see the module docstring).
 
@@ -374,9 +381,13 @@ def base_coefficients(
     coefficients: Dynamics = dynamics.coefficients,
 ) -> dynamics.DynamicsCoefficients:
     """The dynamics coefficients of the grid samples then the knots (what the evaluation
-    clips), by ``coefficients`` (the reference's, or a compiled backend's)."""
+    clips), by ``coefficients`` (the reference's, or a compiled backend's). The samples are
+    joined in the layout the function reads: coordinate-major as the profiles come (the
+    reference reads one coordinate's samples at a time), or C-contiguous for a function
+    marked ``reads_rows`` (a compiled kernel reading each sample's coordinates)."""
+    cat = _cat_rows if getattr(coefficients, "reads_rows", False) else _cat
     return coefficients(
-        robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi), _cat(prof.q_xixi, knots.q_xixi)
+        robot, cat(prof.q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
     )
 
 

@@ -69,6 +69,8 @@ def chunks(B: int, threads: int) -> list[slice]:
     would hold fewer than :data:`MIN_ROWS` rows (one for a small batch), sizes differing by
     at most one."""
     n = max(1, min(int(threads), B // MIN_ROWS))
+    if n == 1:  # the common case, without an array
+        return [slice(0, B)]
     cuts = np.linspace(0, B, n + 1).astype(int)
     return [slice(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
 
