@@ -189,14 +189,15 @@ class Certifier(ref.Certifier):
                 np.empty((M, P)))  # fmt: skip
         nan = np.full((M, P), np.nan)
         chan = np.asarray(channels, dtype=np.int64)
+        res = np.empty((dynamics.output_rows(self.robot), M * P))
+        flat = tuple(a.reshape(M * P, nq) for a in prof[3:6])
         for _ in range(ref.ZOOM_LEVELS):
             if into is not None:
                 into(sub, pts, nan, prof)
-                q = prof[3:6]
+                start = dynamics.outputs_into(self.robot, flat, res)
             else:
                 p = self._at_xi(sub, pts)
-                q = (p.q, p.q_xi, p.q_xixi)
-            res, start = dynamics.outputs(self.robot, *q)
+                res, start = dynamics.outputs(self.robot, p.q, p.q_xi, p.q_xixi)
             if self._fields is None:
                 self._fields = _field_rows(start, self.robot)
             _zoom_level(res, *self._fields, u[rows], chan, self.n, self._lo, self._hi,

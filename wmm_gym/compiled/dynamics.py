@@ -223,6 +223,29 @@ def outputs(robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
     return res, rob.start
 
 
+def outputs_into(robot: RobotModel, flat: tuple[np.ndarray, ...], res: np.ndarray
+                 ) -> dict[str, int]:  # fmt: skip
+    """:func:`outputs` into ``res`` (k, N) from ``flat``: q, q_xi, q_xixi as C-contiguous
+    (N, 3 + na) float arrays (a caller's own, so their types are not checked again); the same
+    error for a non-finite input. Returns the fields' first rows."""
+    rob = _compiled(robot)
+    run = rob.kernel(res.shape[1])
+    if run is not None:
+        finite = run(*flat, res)
+    else:
+        c = rob.code
+        finite = _run(c.steps, c.consts, c.rows, c.outputs, c.out_consts, c.block, *flat, res)
+    if not finite:
+        q, q_xi, q_xixi = (a[None] for a in flat)
+        _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
+    return rob.start
+
+
+def output_rows(robot: RobotModel) -> int:
+    """k, the rows of the kernel's outputs (:func:`outputs`) for ``robot``."""
+    return int(_compiled(robot).code.outputs.size)
+
+
 def _outputs(robot: RobotModel, q, q_xi, q_xixi, interpreted: bool) -> tuple[np.ndarray, _Robot]:
     q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
     rob = _compiled(robot)
