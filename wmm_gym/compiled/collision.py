@@ -7,7 +7,11 @@ self clearances of every sample) computed by numba kernels one path at a time
 around it is the reference's own code: the refinement of doubtful steps
 (:meth:`~wmm_gym.geometry.collision.CollisionModel._refine`, whose sub-steps come back here),
 the report, :func:`~wmm_gym.geometry.collision.group_margins` for the tasks of a family, and
-the exact single-configuration test (``configuration``) and ``motion_bounds``.
+the exact single-configuration test (``configuration``) and ``motion_bounds``. In one thread,
+``margins`` runs the refinement (:mod:`.collision_refine`, the reference's rounds in one
+kernel) and the report as kernels too, on arrays made once. The refinement's sub-steps take
+their cosines and sines from the C library inside the kernel (numpy's, of the same inputs,
+on common builds: the same bits).
 
 Same margins as the reference to rounding; the one difference is that bounding spheres skip
 the self pairs that can lower neither the margin nor the sign of the raw clearances (which
@@ -19,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from wmm_gym.compiled import collision_kernels as kern
-from wmm_gym.compiled.collision_refine import refine
+from wmm_gym.compiled import collision_refine as refining
 from wmm_gym.geometry import collision as ref
 from wmm_gym.geometry.shapes import ConvexPolygon, Prism
 from wmm_gym.rpa import threads
@@ -138,6 +142,43 @@ class CollisionModel(ref.CollisionModel):
             self._scenes[id(model)] = hit
         return hit[1]
 
+    def margins(self, q: np.ndarray, *, inflate: bool = True, refine: bool = True,
+                cap: float = ref.CLEARANCE_CAP) -> ref.CollisionReport:  # fmt: skip
+        """As the reference's (same arguments and report): in one thread, the path margins,
+        their refinement and the report each one kernel call on arrays made once."""
+        q = ref._check_q(self.problem, q, 3)
+        B, S, _ = q.shape
+        if len(threads.chunks(B, self.threads)) > 1:  # the paths' chunks on threads
+            out: ref.CollisionReport = super().margins(q, inflate=inflate, refine=refine,
+                                                       cap=cap)  # fmt: skip
+            return out
+        q = np.ascontiguousarray(q)
+        cap = float(cap)
+        covered = bool(inflate) and S > 1
+        turn = q[..., 2:]
+        K = np.empty((3, B, S - 1 if covered else S))
+        raw, step, max_step = np.empty((B, S)), np.empty((B, max(S - 1, 0))), np.empty(B)
+        gid = np.zeros(B, dtype=np.int64)
+        glo, ghi = np.zeros(1, dtype=np.int64), np.array([len(self.obstacles)], dtype=np.int64)
+        kern.path_margins(q, np.cos(turn), np.sin(turn), bool(inflate), cap, gid, glo, ghi,
+                          self._rob, self._reach, self._obs, K, raw, step, max_step)
+        if covered and refine:
+            budget = np.array([ref._refine_budget(B, S)], dtype=np.int64)
+            refining.refine(q, K, raw, step, cap, float(self.problem.collision_tolerance), gid,
+                            glo, ghi, budget, _LINS, ref._REFINE_LEVELS, ref._REFINE_SPLIT,
+                            self._rob, self._reach, self._obs)  # fmt: skip
+        fields = (np.empty(B), np.empty(B), np.empty(B), np.empty(B), np.empty(B, dtype=bool),
+                  np.empty((B, S)))  # fmt: skip
+        if K.shape[2]:
+            refining.report(K, covered, *fields)
+        else:  # no samples: the reference's reductions raise
+            return ref._report(list(K), step if covered else None, max_step)
+        obstacle, floor, slf, margin, collides, sample = fields
+        return ref.CollisionReport(
+            obstacle_margin=obstacle, floor_margin=floor, self_margin=slf, margin=margin,
+            collides=collides, sample_margin=sample, max_step=max_step,
+        )  # fmt: skip
+
     def _tables(self, groups, B: int) -> tuple:
         """(obs, glo, ghi, gid): the obstacle tables of ``groups`` ``((model, paths), ...)``
         (None: this model's, every path of B) one after the other, group g's obstacles
@@ -196,7 +237,7 @@ class CollisionModel(ref.CollisionModel):
         sizes = [B] if groups is None else [len(paths) for _, paths in groups]
         budget = np.array([ref._refine_budget(n, S) for n in sizes], dtype=np.int64)
         K = np.stack(kinds)
-        refine(q, K, np.ascontiguousarray(raw, dtype=float),
+        refining.refine(q, K, np.ascontiguousarray(raw, dtype=float),
                np.ascontiguousarray(step, dtype=float), float(cap),
                float(self.problem.collision_tolerance), gid, glo, ghi, budget, _LINS,
                ref._REFINE_LEVELS, ref._REFINE_SPLIT, self._rob, self._reach, obs)  # fmt: skip

@@ -20,7 +20,7 @@ from numba import njit
 
 from wmm_gym.compiled.collision_kernels import one_path, scratch
 
-__all__ = ["refine"]
+__all__ = ["refine", "report"]
 
 INF = np.inf
 
@@ -218,3 +218,27 @@ def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo):
                 stpo[:] = np.nan
                 return
     one_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
+
+
+@njit(cache=True, nogil=True)
+def report(K, per_step, obstacle, floor, slf, margin, collides, sample):
+    """``geometry.collision._report`` of the margins K (3, B, S') (per step when
+    ``per_step``, else per sample) into the (B,) arrays and ``sample`` (B, S), in place: the
+    same minima (NaN if any is)."""
+    B, n = K.shape[1], K.shape[2]
+    for b in range(B):
+        o, f, s = K[0, b, 0], K[1, b, 0], K[2, b, 0]
+        for k in range(1, n):
+            o, f, s = _min(o, K[0, b, k]), _min(f, K[1, b, k]), _min(s, K[2, b, k])
+        obstacle[b], floor[b], slf[b] = o, f, s
+        m = _min(_min(o, f), s)
+        margin[b] = m
+        collides[b] = not (m >= 0.0)
+        if per_step:
+            sample[b, 0] = _total(K, b, 0)
+            sample[b, n] = _total(K, b, n - 1)
+            for k in range(1, n):
+                sample[b, k] = _min(_total(K, b, k), _total(K, b, k - 1))
+        else:
+            for k in range(n):
+                sample[b, k] = _total(K, b, k)
