@@ -176,13 +176,19 @@ class Certifier(ref.Certifier):
         if rows.size == 0 or self.dynamics is not dynamics.coefficients:
             out: tuple[np.ndarray, np.ndarray] = super()._zoom(cp, u, rows, lo, hi, channels)
             return out
-        sub = ref.take_rows(cp, rows)
+        owner = getattr(self._at_xi, "__self__", None)  # the compiled profiles, if they are
+        into = getattr(owner, "at_xi_into", None)
+        if into is not None:  # each candidate's paths prepared once for all its brackets
+            cands, idx = np.unique(rows, return_inverse=True)
+            sub = ref.take_rows(cp, cands)
+            spans = owner.spans(sub)
+        else:
+            sub = ref.take_rows(cp, rows)
         t = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)
         pts = lo[:, None] + (hi - lo)[:, None] * t
         lo, hi = lo.copy(), hi.copy()
         M, P = pts.shape
         best_x, best_e = np.empty(M), np.empty(M)
-        into = getattr(getattr(self._at_xi, "__self__", None), "at_xi_into", None)
         # the profiles' arrays, C-contiguous as the dynamics kernel reads them
         nq = self.robot.nq
         prof = (*(np.empty((M, P)) for _ in range(3)), *(np.empty((M, P, nq)) for _ in range(3)),
@@ -193,7 +199,7 @@ class Certifier(ref.Certifier):
         flat = tuple(a.reshape(M * P, nq) for a in prof[3:6])
         for _ in range(ref.ZOOM_LEVELS):
             if into is not None:
-                into(sub, pts, nan, prof)
+                into(sub, spans, idx, pts, nan, prof)
                 start = dynamics.outputs_into(self.robot, flat, res)
             else:
                 p = self._at_xi(sub, pts)

@@ -293,6 +293,29 @@ def _point_rows(motion, platform, arm, Mp, Ma, total, breaks, C, xs, lam_in, out
                     q, q_xi, q_xixi, curv, m, P, Qa)  # fmt: skip
 
 
+@njit(cache=True, nogil=True)
+def _spans(platform, arm, Mp, Ma, span_p, span_a):
+    """Every row's spans' polynomials of its platform and arm paths (:func:`_span_coefficients`)
+    into span_p, span_a (B, J, P, F)."""
+    for b in range(platform.shape[0]):
+        _span_coefficients(Mp, platform[b], span_p[b])
+        _span_coefficients(Ma, arm[b], span_a[b])
+
+
+@njit(cache=True, nogil=True)
+def _point_rows_of(motion, span_p, span_a, idx, total, breaks, C, xs, lam_in, out):
+    """:func:`_point_rows` of point rows b each of candidate idx[b] (its motion and spans'
+    polynomials, :func:`_spans`), so that candidates of many point rows are prepared once."""
+    lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curv = out
+    m = np.empty(3)
+    P = np.empty(span_p.shape[3])
+    Qa = np.empty(span_a.shape[3])
+    for b in range(xs.shape[0]):
+        r = idx[b]
+        _points_row(b, motion[r, 1:-1], total, breaks, C, xs, lam_in, span_p[r], span_a[r], lam,
+                    lam_xi, lam_xixi, q, q_xi, q_xixi, curv, m, P, Qa)  # fmt: skip
+
+
 @Uncounted
 def _points_row(b, c, total, breaks, C, xs, lam_in, cp_plat, cp_arm, lam, lam_xi, lam_xixi,
                 q, q_xi, q_xixi, curv, m, P, Qa):  # fmt: skip
@@ -418,13 +441,26 @@ class CompiledProfiles:
                     lam_in, out)  # fmt: skip
         return _profiles(xs, out, cp)
 
-    def at_xi_into(self, cp: ControlPoints, xs: np.ndarray, lam: np.ndarray,
+    def spans(self, cp: ControlPoints) -> tuple[np.ndarray, np.ndarray]:
+        """The spans' polynomials of each row's platform and arm paths, for
+        :meth:`at_xi_into` (what :meth:`at_xi` computes per row and call)."""
+        Mp, Ma = self._sample_consts[:2]
+        B, na = cp.motion.shape[0], cp.arm.shape[2]
+        span_p = np.empty((B, Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
+        span_a = np.empty((B, Ma.shape[0], Ma.shape[1], Ma.shape[2] * na))
+        _spans(cp.platform, cp.arm, Mp, Ma, span_p, span_a)
+        return span_p, span_a
+
+    def at_xi_into(self, cp: ControlPoints, spans: tuple[np.ndarray, np.ndarray],
+                   idx: np.ndarray, xs: np.ndarray, lam: np.ndarray,
                    out: tuple[np.ndarray, ...]) -> None:  # fmt: skip
-        """:meth:`at_xi`'s kernel alone: the profiles at the points xs (B, K) (C-contiguous, as
-        ``cp``'s arrays and ``lam`` (B, K), nan where lambda is the motion's) into ``out``
-        (lam, lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), arrays of any one layout."""
-        Mp, Ma, _, total, _, _, breaks, C = self._sample_consts[:8]
-        _point_rows(cp.motion, cp.platform, cp.arm, Mp, Ma, total, breaks, C, xs, lam, out)
+        """:meth:`at_xi` of point rows of the candidates ``idx`` (M,) (rows of ``cp``, whose
+        :meth:`spans` are ``spans``) into ``out`` (lam, lam_xi, lam_xixi, q, q_xi, q_xixi,
+        curvature), arrays of any one layout: the profiles at the points xs (M, K)
+        (C-contiguous, as ``lam`` (M, K), nan where lambda is the motion's). The same numbers
+        as :meth:`at_xi` of ``cp``'s rows ``idx``."""
+        _, _, _, total, _, _, breaks, C = self._sample_consts[:8]
+        _point_rows_of(cp.motion, *spans, idx, total, breaks, C, xs, lam, out)
 
     def __call__(self, X: np.ndarray, tasks: Tasks | None = None,
                  goal: tuple[np.ndarray, ...] | None = None,
