@@ -409,19 +409,23 @@ class Evaluator:
         marg: dict[str, np.ndarray] = {}
         viol: dict[str, np.ndarray] = {}
         compiled = self._compiled_checks(stages) if self.backend == "compiled" else {}
+        clip_margins, clip_violations = clip.margins, clip.violations  # (built per access)
         for kind in constraints.REGISTRY:
             if isinstance(kind, constraints.Check):
                 marg[kind.name], viol[kind.name] = compiled.get(kind.name) or kind.measure(stages)
             else:  # a time-scaling kind: from the clipper
-                marg[kind.name] = clip.margins[kind.name]
-                viol[kind.name] = clip.violations[kind.name]
+                marg[kind.name] = clip_margins[kind.name]
+                viol[kind.name] = clip_violations[kind.name]
         _name_conflicts(clip, marg, viol)
         feasible = clip.feasible & np.logical_and.reduce(
             [viol[k.name] == 0 for k in constraints.CHECKS]
         )
         T = np.where(feasible, clip.T, np.nan)
         J = np.where(feasible, clip.J, np.nan)
-        cost = np.where(feasible, J, constraints.graded_cost(viol, clip.violation))
+        if feasible.all():  # no row is graded
+            cost = J.copy()
+        else:
+            cost = np.where(feasible, J, constraints.graded_cost(viol, clip.violation))
         T_eval = np.where(np.isfinite(clip.T_eval) & (clip.T_eval > 0), clip.T_eval, np.nan)
         return Evaluation(
             cost=cost, T=T, J=J, feasible=feasible, margins=marg, violations=viol, T_eval=T_eval
@@ -432,6 +436,8 @@ def _name_conflicts(clip: clipping.ClipResult, marg: dict[str, np.ndarray],
                     viol: dict[str, np.ndarray]) -> None:
     """Time-scaling kinds that each admit some T but not a common one: name those that fail at
     T_eval (their margins there), in place."""
+    if clip.feasible.all():  # no row is left without a common T
+        return
     joint_only = ~clip.feasible & (sum(clip.violations.values()) == 0)
     if joint_only.any():
         for k in constraints.KINDS:
