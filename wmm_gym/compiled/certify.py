@@ -55,14 +55,18 @@ def _peaks(live, xs, nu, nuu, D, Q, H0, H2, H4, stab, u, lo, hi, iref, H_scale, 
                 for c in range(C):
                     E[t, c] = -np.inf
                 continue
-            for c in range(3 * n):
-                k, j = c // n, c % n
-                if k == 0:
-                    v = nu[b, i, j] * su
-                elif k == 1:
-                    v = nuu[b, i, j] * ub
-                else:
-                    v = D[b, i, j] * ub + Q[b, i, j]
+            for j in range(n):  # the channels c = k n + j, block by block
+                v = nu[b, i, j] * su
+                e = _nmax(v - hi[j], lo[j] - v) * iref[j]
+                E[t, j] = e if iref[j] > 0.0 else -np.inf
+            for j in range(n):
+                c = n + j
+                v = nuu[b, i, j] * ub
+                e = _nmax(v - hi[c], lo[c] - v) * iref[c]
+                E[t, c] = e if iref[c] > 0.0 else -np.inf
+            for j in range(n):
+                c = 2 * n + j
+                v = D[b, i, j] * ub + Q[b, i, j]
                 e = _nmax(v - hi[c], lo[c] - v) * iref[c]
                 E[t, c] = e if iref[c] > 0.0 else -np.inf
             if stab:
