@@ -323,11 +323,11 @@ class Certifier:
         if base is None:
             base = base_coefficients(self.robot, prof, knots, self.dynamics)
         base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
-        clip = self._clip(base, None)
+        clip = self._clip(base)
         T_grid, J_grid = clip.T.copy(), clip.J.copy()
         T, J, ok = clip.T, clip.J, clip.feasible.copy()
         pts = np.zeros((B, 0))
-        extra: _Joined | None = None
+        coef: Coefficients = base  # the grid's, the knots' and the located points' samples
         excess = np.full(B, -np.inf)
         over = np.zeros(B, dtype=bool)
         worst = np.zeros(B, dtype=int)
@@ -338,7 +338,6 @@ class Certifier:
             if live.size == 0:
                 break
             u = np.where(ok, 1.0 / np.where(ok, T, 1.0) ** 2, 1.0)
-            coef = base if extra is None else _join(base, extra)
             xs = _cat(base_xs, np.where(pts > 0, pts, np.inf))  # 0: padding (_scatter)
             b, lo, hi, c = self._peaks(coef, u, xs, live, NEAR if rnd == 0 else 1e-3)
             rows = live[b]
@@ -351,11 +350,13 @@ class Certifier:
             if rnd == MAX_ROUNDS or not np.any(estar > CONVERGED):
                 break
             # rows stop one by one (so a row's T does not depend on the batch)
-            moving = np.isin(rows, rows[estar > CONVERGED])
+            unsettled = np.zeros(B, dtype=bool)  # the rows with a peak still moving
+            unsettled[rows[estar > CONVERGED]] = True
+            moving = unsettled[rows]
             pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
-            extra = _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base)
-            clip = self._clip(base, extra)
+            coef = _join(base, _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base))
+            clip = self._clip(coef)
             rounds += 1
             T, J = clip.T, clip.J
             ok &= clip.feasible
@@ -365,8 +366,7 @@ class Certifier:
             T_grid=T_grid, J_grid=J_grid, excess=excess, worst=worst, peaks=peaks, rounds=rounds,
         )  # fmt: skip
 
-    def _clip(self, base: Coefficients, extra: _Joined | None) -> clipping.ClipResult:
-        coef = base if extra is None else _join(base, extra)
+    def _clip(self, coef: Coefficients) -> clipping.ClipResult:
         checks = coef.D_tau.shape[1] - self.par.xi.size
         H = stability_terms(coef) if self.stability else None
         return self._clipper(checks)(
