@@ -183,12 +183,15 @@ class Certifier(ref.Certifier):
         owner = getattr(self._at_xi, "__self__", None)  # the compiled profiles, if they are
         into = getattr(owner, "at_xi_into", None)
         if into is not None:  # each candidate's paths prepared once for all its brackets
-            cands, idx = np.unique(rows, return_inverse=True)
-            sub = ref.take_rows(cp, cands)
-            spans = owner.spans(sub)
+            # (the brackets come by row: a run of equal rows is one candidate)
+            new = np.ones(rows.size, dtype=bool)
+            new[1:] = rows[1:] != rows[:-1]
+            cands, idx = rows[new], np.cumsum(new) - 1
+            motion = cp.motion[cands]
+            spans = owner.spans(cp.platform[cands], cp.arm[cands])
         else:
             sub = ref.take_rows(cp, rows)
-        t = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)
+        t = _ZOOM_T
         pts = lo[:, None] + (hi - lo)[:, None] * t
         lo, hi = lo.copy(), hi.copy()
         M, P = pts.shape
@@ -199,12 +202,13 @@ class Certifier(ref.Certifier):
                 np.empty((M, P)))  # fmt: skip
         nan = np.full((M, P), np.nan)
         chan = np.asarray(channels, dtype=np.int64)
-        res = np.empty((dynamics.output_rows(self.robot), M * P))
+        rob = dynamics.compiled_robot(self.robot)
+        res = np.empty((rob.code.outputs.size, M * P))
         flat = tuple(a.reshape(M * P, nq) for a in prof[3:6])
         for _ in range(ref.ZOOM_LEVELS):
             if into is not None:
-                into(sub, spans, idx, pts, nan, prof)
-                start = dynamics.outputs_into(self.robot, flat, res)
+                into(motion, spans, idx, pts, nan, prof)
+                start = dynamics.outputs_into(rob, self.robot, flat, res)
             else:
                 p = self._at_xi(sub, pts)
                 res, start = dynamics.outputs(self.robot, p.q, p.q_xi, p.q_xixi)
@@ -215,6 +219,9 @@ class Certifier(ref.Certifier):
         return best_x, best_e
 
     _fields: tuple[int, ...] | None = None
+
+
+_ZOOM_T = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)  # a bracket's points, as the reference's
 
 
 def _field_rows(start: dict[str, int], robot) -> tuple[int, ...]:

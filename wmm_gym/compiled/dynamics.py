@@ -223,12 +223,12 @@ def outputs(robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
     return res, rob.start
 
 
-def outputs_into(robot: RobotModel, flat: tuple[np.ndarray, ...], res: np.ndarray
-                 ) -> dict[str, int]:  # fmt: skip
+def outputs_into(rob: _Robot, robot: RobotModel, flat: tuple[np.ndarray, ...],
+                 res: np.ndarray) -> dict[str, int]:  # fmt: skip
     """:func:`outputs` into ``res`` (k, N) from ``flat``: q, q_xi, q_xixi as C-contiguous
-    (N, 3 + na) float arrays (a caller's own, so their types are not checked again); the same
-    error for a non-finite input. Returns the fields' first rows."""
-    rob = _compiled(robot)
+    (N, 3 + na) float arrays (a caller's own, so their types are not checked again), by
+    ``rob`` (:func:`compiled_robot` of ``robot``); the same error for a non-finite input.
+    Returns the fields' first rows."""
     run = rob.kernel(res.shape[1])
     if run is not None:
         finite = run(*flat, res)
@@ -241,9 +241,10 @@ def outputs_into(robot: RobotModel, flat: tuple[np.ndarray, ...], res: np.ndarra
     return rob.start
 
 
-def output_rows(robot: RobotModel) -> int:
-    """k, the rows of the kernel's outputs (:func:`outputs`) for ``robot``."""
-    return int(_compiled(robot).code.outputs.size)
+def compiled_robot(robot: RobotModel) -> _Robot:
+    """The compiled dynamics of ``robot`` (its encoded program, output layout ``code``,
+    fields' first rows ``start``), for :func:`outputs_into`."""
+    return _compiled(robot)
 
 
 def _outputs(robot: RobotModel, q, q_xi, q_xixi, interpreted: bool) -> tuple[np.ndarray, _Robot]:

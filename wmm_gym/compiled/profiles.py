@@ -441,26 +441,27 @@ class CompiledProfiles:
                     lam_in, out)  # fmt: skip
         return _profiles(xs, out, cp)
 
-    def spans(self, cp: ControlPoints) -> tuple[np.ndarray, np.ndarray]:
-        """The spans' polynomials of each row's platform and arm paths, for
-        :meth:`at_xi_into` (what :meth:`at_xi` computes per row and call)."""
+    def spans(self, platform: np.ndarray, arm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The spans' polynomials of each row's platform and arm paths (control points as in
+        :class:`ControlPoints`), for :meth:`at_xi_into` (what :meth:`at_xi` computes per row
+        and call)."""
         Mp, Ma = self._sample_consts[:2]
-        B, na = cp.motion.shape[0], cp.arm.shape[2]
+        B, na = platform.shape[0], arm.shape[2]
         span_p = np.empty((B, Mp.shape[0], Mp.shape[1], Mp.shape[2] * 2))
         span_a = np.empty((B, Ma.shape[0], Ma.shape[1], Ma.shape[2] * na))
-        _spans(cp.platform, cp.arm, Mp, Ma, span_p, span_a)
+        _spans(platform, arm, Mp, Ma, span_p, span_a)
         return span_p, span_a
 
-    def at_xi_into(self, cp: ControlPoints, spans: tuple[np.ndarray, np.ndarray],
+    def at_xi_into(self, motion: np.ndarray, spans: tuple[np.ndarray, np.ndarray],
                    idx: np.ndarray, xs: np.ndarray, lam: np.ndarray,
                    out: tuple[np.ndarray, ...]) -> None:  # fmt: skip
-        """:meth:`at_xi` of point rows of the candidates ``idx`` (M,) (rows of ``cp``, whose
-        :meth:`spans` are ``spans``) into ``out`` (lam, lam_xi, lam_xixi, q, q_xi, q_xixi,
-        curvature), arrays of any one layout: the profiles at the points xs (M, K)
-        (C-contiguous, as ``lam`` (M, K), nan where lambda is the motion's). The same numbers
-        as :meth:`at_xi` of ``cp``'s rows ``idx``."""
+        """:meth:`at_xi` of point rows of the candidates ``idx`` (M,) (rows of ``motion``,
+        their motion control points, whose :meth:`spans` are ``spans``) into ``out`` (lam,
+        lam_xi, lam_xixi, q, q_xi, q_xixi, curvature), arrays of any one layout: the profiles
+        at the points xs (M, K) (C-contiguous, as ``lam`` (M, K), nan where lambda is the
+        motion's). The same numbers as :meth:`at_xi` of those candidates."""
         _, _, _, total, _, _, breaks, C = self._sample_consts[:8]
-        _point_rows_of(cp.motion, *spans, idx, total, breaks, C, xs, lam, out)
+        _point_rows_of(motion, *spans, idx, total, breaks, C, xs, lam, out)
 
     def __call__(self, X: np.ndarray, tasks: Tasks | None = None,
                  goal: tuple[np.ndarray, ...] | None = None,
