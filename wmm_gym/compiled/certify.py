@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit, types
 
 from wmm_gym.compiled import dynamics
-from wmm_gym.compiled.clipping import _nmax
+from wmm_gym.compiled.clipping import Clipper, _nmax
 from wmm_gym.rpa import certify as ref
 from wmm_gym.rpa.constraints import stability_terms
 from wmm_gym.rpa.profiles import ControlPoints
@@ -217,6 +217,16 @@ class Certifier(ref.Certifier):
             _zoom_level(res, *self._fields, u[rows], chan, self.n, self._lo, self._hi,
                         self._inv_ref, self.H_scale, t, pts, lo, hi, best_x, best_e)  # fmt: skip
         return best_x, best_e
+
+    def _times(self, coef: ref.Coefficients) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """As the reference's, by the compiled clipper's :meth:`~.clipping.Clipper.times`
+        (the rounds read T, J and feasible only)."""
+        clipper = self._clipper(coef.D_tau.shape[1] - self.par.xi.size)
+        if not isinstance(clipper, Clipper):
+            return super()._times(coef)
+        H = stability_terms(coef) if self.stability else None
+        return clipper.times(coef.nu_xi, coef.nu_xixi, coef.D_tau, coef.Q_tau, H,
+                             H_scale=self.H_scale)  # fmt: skip
 
     _fields: tuple[int, ...] | None = None
 

@@ -437,6 +437,27 @@ class Clipper(clipping.Clipper):
         """Clip a batch of B candidates, as :meth:`wmm_gym.rpa.clipping.Clipper.__call__`."""
         if D_tau.shape[1] != self.S:
             return super().__call__(nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale=H_scale)
+        counts, win, stab_win, single, sc = self._kernel(nu_xi, nu_xixi, D_tau, Q_tau, H,
+                                                         H_scale)  # fmt: skip
+        return self._result(counts, win, stab_win, single, sc,
+                            (nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale))  # fmt: skip
+
+    def times(self, nu_xi: np.ndarray, nu_xixi: np.ndarray, D_tau: np.ndarray,
+              Q_tau: np.ndarray, H: Terms | None = None, *, H_scale: ArrayLike | None = None,
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+        """(T, J, feasible) of :meth:`__call__`'s result (the same arguments), without the rest
+        of it (windows, reports, and the grading of the rows without an admissible T)."""
+        if D_tau.shape[1] != self.S:
+            r = super().__call__(nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale=H_scale)
+            return r.T, r.J, r.feasible
+        counts, _, _, _, sc = self._kernel(nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale)
+        return sc[:, 7], sc[:, 1], counts[:, 0] > 0
+
+    def _kernel(self, nu_xi: np.ndarray, nu_xixi: np.ndarray, D_tau: np.ndarray,
+                Q_tau: np.ndarray, H: Terms | None,
+                H_scale: ArrayLike | None) -> tuple[np.ndarray, ...]:  # fmt: skip
+        """:func:`_clip_rows`' outputs (counts, win, stab_win, single, scalars), with room for
+        every row's windows."""
         B = D_tau.shape[0]
         f = np.asarray  # any layout: the kernel copies each row
         arrays = (f(nu_xi, dtype=float), f(nu_xixi, dtype=float), f(D_tau, dtype=float),
@@ -452,10 +473,8 @@ class Clipper(clipping.Clipper):
                        counts, sc)  # fmt: skip
             need = int(counts.max(initial=0))
             if need <= C:
-                break
+                return counts, win, stab_win, single, sc
             self._capacity = need
-        return self._result(counts, win, stab_win, single, sc,
-                            (nu_xi, nu_xixi, D_tau, Q_tau, H, H_scale))  # fmt: skip
 
     def _result(self, counts: np.ndarray, win: np.ndarray, stab_win: np.ndarray,
                 single: np.ndarray, sc: np.ndarray, args: tuple[Any, ...]) -> ClipResult:

@@ -323,9 +323,9 @@ class Certifier:
         if base is None:
             base = base_coefficients(self.robot, prof, knots, self.dynamics)
         base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
-        clip = self._clip(base)
-        T_grid, J_grid = clip.T.copy(), clip.J.copy()
-        T, J, ok = clip.T, clip.J, clip.feasible.copy()
+        T, J, ok = self._times(base)
+        T_grid, J_grid = T.copy(), J.copy()
+        ok = ok.copy()
         pts = np.zeros((B, 0))
         coef: Coefficients = base  # the grid's, the knots' and the located points' samples
         excess = np.full(B, -np.inf)
@@ -356,15 +356,19 @@ class Certifier:
             pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
             coef = _join(base, _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base))
-            clip = self._clip(coef)
+            T, J, admissible = self._times(coef)
             rounds += 1
-            T, J = clip.T, clip.J
-            ok &= clip.feasible
+            ok &= admissible
         ok &= ~over
         return Certificate(
             T=np.where(ok, T, np.nan), J=np.where(ok, J, np.nan), feasible=ok,
             T_grid=T_grid, J_grid=J_grid, excess=excess, worst=worst, peaks=peaks, rounds=rounds,
         )  # fmt: skip
+
+    def _times(self, coef: Coefficients) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T, J, feasible) of the clipping of the samples ``coef`` (what the rounds read)."""
+        clip = self._clip(coef)
+        return clip.T, clip.J, clip.feasible
 
     def _clip(self, coef: Coefficients) -> clipping.ClipResult:
         checks = coef.D_tau.shape[1] - self.par.xi.size
