@@ -276,8 +276,8 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
     g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
     S, nq = qp.shape
     nd = dyn.shape[0]
-    for s in range(S):
-        for d in range(nd):
+    for d in range(nd):
+        for s in range(S):
             r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
     for k in range(S - 1):
         for c in range(nq):
