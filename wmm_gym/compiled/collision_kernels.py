@@ -253,10 +253,9 @@ def _axis_distance(A, Bq, O, Z, s, i, k):
 
 @Inline
 def _combine(rc, w, v, off, out, col):
-    """out[row, col] = sum over the entries (row, c, weight) of weight * v[off + c, 0], zeros
-    skipped and weights 1 not multiplied, in the entries' order (as motion.combine)."""
-    for t in range(rc.shape[0]):
-        out[rc[t, 0], col] = 0.0
+    """out[row, col] += the sum over the entries (row, c, weight) of weight * v[off + c, 0],
+    zeros skipped and weights 1 not multiplied, in the entries' order (as motion.combine, on
+    a column the caller zeroed)."""
     for t in range(rc.shape[0]):
         x = v[off + rc[t, 1], 0]
         out[rc[t, 0], col] += x if w[t] == 1.0 else w[t] * x
