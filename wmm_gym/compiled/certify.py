@@ -183,12 +183,11 @@ class Certifier(ref.Certifier):
         owner = getattr(self._at_xi, "__self__", None)  # the compiled profiles, if they are
         into = getattr(owner, "at_xi_into", None)
         if into is not None:  # each candidate's paths prepared once for all its brackets
-            # (the brackets come by row: a run of equal rows is one candidate)
-            new = np.ones(rows.size, dtype=bool)
-            new[1:] = rows[1:] != rows[:-1]
-            cands, idx = rows[new], np.cumsum(new) - 1
-            motion = cp.motion[cands]
-            spans = owner.spans(cp.platform[cands], cp.arm[cands])
+            hit = self._spans_of  # (cp, its spans): the rounds of one certification share cp
+            if hit is None or hit[0] is not cp:
+                hit = (cp, owner.spans(cp.platform, cp.arm))
+                self._spans_of = hit  # a thread's entry may replace another's: then recomputed
+            spans, motion, idx = hit[1], cp.motion, rows
         else:
             sub = ref.take_rows(cp, rows)
         t = _ZOOM_T
@@ -229,6 +228,7 @@ class Certifier(ref.Certifier):
                              H_scale=self.H_scale)  # fmt: skip
 
     _fields: tuple[int, ...] | None = None
+    _spans_of: tuple[ControlPoints, tuple[np.ndarray, np.ndarray]] | None = None
 
 
 _ZOOM_T = np.linspace(0.0, 1.0, ref.ZOOM_POINTS)  # a bracket's points, as the reference's
