@@ -252,59 +252,91 @@ def _axis_distance(A, Bq, O, Z, s, i, k):
 
 
 @Inline
-def _combine(rc, w, v, off, out, col):
-    """out[row, col] += the sum over the entries (row, c, weight) of weight * v[off + c, 0],
+def _combine(rc, w, v, off, out, K):
+    """out[row, :K] += the sums over the entries (row, c, weight) of weight * v[off + c, :K],
     zeros skipped and weights 1 not multiplied, in the entries' order (as motion.combine, on
-    a column the caller zeroed)."""
+    rows the caller zeroed): every step at once, each step's sum in the reference's order."""
     for t in range(rc.shape[0]):
-        x = v[off + rc[t, 1], 0]
-        out[rc[t, 0], col] += x if w[t] == 1.0 else w[t] * x
+        row, src, wt = rc[t, 0], off + rc[t, 1], w[t]
+        if wt == 1.0:
+            for k in range(K):
+                out[row, k] += v[src, k]
+        else:
+            for k in range(K):
+                out[row, k] += wt * v[src, k]
 
 
 @Inline
-def _zero(a, col):
-    """a[:, col] = 0 (by index: a slice in a loop costs more than the loop)."""
+def _zero(a, K):
+    """a[:, :K] = 0 (by index: a slice in a loop costs more than the loop)."""
     for i in range(a.shape[0]):
-        a[i, col] = 0.0
+        for k in range(K):
+            a[i, k] = 0.0
+
+
+@Inline
+def _abs_rows(a, K):
+    """a[:, :K] = |a[:, :K]|."""
+    for i in range(a.shape[0]):
+        for k in range(K):
+            a[i, k] = abs(a[i, k])
+
+
+@Inline
+def _dynamic_reach(reach, r, turn, turn_rel, step, step_rel, after, c_dyn, K):
+    """The per-step refinement of the dynamic (axis, body) pairs' reach (motion.steps): each
+    pair's coefficient capped by the mean of its distances at the step's ends plus the motion
+    of the axes after it, the bounds lowered by what the cap saves."""
+    coef, dyn, owner = reach[8], reach[9], reach[10]
+    for d in range(dyn.shape[0]):
+        i, b = dyn[d, 0], dyn[d, 1]
+        for k in range(K):
+            after[k] = 0.0
+        for m in range(i + 1, owner[b] + 1):
+            w = coef[m, b]
+            if w == 1.0:
+                for k in range(K):
+                    after[k] += turn[m, k]
+            elif w != 0.0:
+                for k in range(K):
+                    after[k] += w * turn[m, k]
+        cib = coef[i, b]
+        for k in range(K):
+            c_dyn[k] = min(0.5 * (r[d, k + 1] + r[d, k] + after[k]), cib)
+            step[b, k] -= turn[i, k] * (cib - c_dyn[k])
+        if i > 0:
+            for k in range(K):
+                step_rel[b - 1, k] -= turn_rel[i - 1, k] * (cib - c_dyn[k])
 
 
 @Uncounted
-def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
+def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel, after, c_dyn):
     """Motion bounds (nb, S - 1) and relative to the platform (nb - 1, S - 1) of one path;
-    scratch r (n_dynamic, S), dq (3 + na, 1), turn (1 + na, 1), turn_rel (na, 1)."""
-    g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
+    scratch r (n_dynamic, S), dq (3 + na, S - 1), turn (1 + na, S - 1), turn_rel (na, S - 1),
+    after and c_dyn (S - 1). Each step's numbers are the reference's, in its order; the loops
+    run over the steps innermost (the same operations on every step, on contiguous rows)."""
+    g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, _, dyn, _ = reach
     S, nq = qp.shape
-    nd = dyn.shape[0]
-    for d in range(nd):
+    K = S - 1
+    for d in range(dyn.shape[0]):
         for s in range(S):
             r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
-    for k in range(S - 1):
-        for c in range(nq):
-            dq[c, 0] = qp[k + 1, c] - qp[k, c]
-        _zero(turn, 0)
-        _zero(turn_rel, 0)
-        _combine(g_rc, g_w, dq, 2, turn, 0)
-        _combine(gr_rc, gr_w, dq, 3, turn_rel, 0)
-        for i in range(turn.shape[0]):
-            turn[i, 0] = abs(turn[i, 0])
-        for i in range(turn_rel.shape[0]):
-            turn_rel[i, 0] = abs(turn_rel[i, 0])
-        _zero(step, k)
-        _zero(step_rel, k)
-        _combine(b_rc, b_w, turn, 0, step, k)
-        _combine(br_rc, br_w, turn_rel, 0, step_rel, k)
-        for d in range(nd):
-            i, b = dyn[d, 0], dyn[d, 1]
-            after = 0.0
-            for m in range(i + 1, owner[b] + 1):
-                w = coef[m, b]
-                if w != 0.0:
-                    after += turn[m, 0] if w == 1.0 else w * turn[m, 0]
-            c_dyn = min(0.5 * (r[d, k + 1] + r[d, k] + after), coef[i, b])
-            step[b, k] -= turn[i, 0] * (coef[i, b] - c_dyn)
-            if i > 0:
-                step_rel[b - 1, k] -= turn_rel[i - 1, 0] * (coef[i, b] - c_dyn)
-        dxy = math.hypot(dq[0, 0], dq[1, 0])
+    for c in range(nq):
+        for k in range(K):
+            dq[c, k] = qp[k + 1, c] - qp[k, c]
+    _zero(turn, K)
+    _zero(turn_rel, K)
+    _combine(g_rc, g_w, dq, 2, turn, K)
+    _combine(gr_rc, gr_w, dq, 3, turn_rel, K)
+    _abs_rows(turn, K)
+    _abs_rows(turn_rel, K)
+    _zero(step, K)
+    _zero(step_rel, K)
+    _combine(b_rc, b_w, turn, 0, step, K)
+    _combine(br_rc, br_w, turn_rel, 0, step_rel, K)
+    _dynamic_reach(reach, r, turn, turn_rel, step, step_rel, after, c_dyn, K)
+    for k in range(K):
+        dxy = math.hypot(dq[0, k], dq[1, k])
         for b in range(step.shape[0]):
             step[b, k] += dxy
 
@@ -538,8 +570,9 @@ def scratch(S, nq, rob, reach, obs):
     Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
     st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
     dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
-    r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, 1))
-    turn, turn_rel = np.empty((na + 1, 1)), np.empty((max(na, 1), 1))
+    r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, S1))
+    turn, turn_rel = np.empty((na + 1, S1)), np.empty((max(na, 1), S1))
+    after, c_dyn = np.empty(S1), np.empty(S1)
     nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
     ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
                               np.empty(2), np.empty(2))
@@ -548,7 +581,7 @@ def scratch(S, nq, rob, reach, obs):
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, half, mo, mf, ms, rw, lead)
+            py, box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn)
 
 
 @Uncounted
@@ -559,13 +592,13 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, half, mo, mf, ms, rw, lead) = w
+     box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn) = w
     S = qp.shape[0]
     nb = box.shape[0]
     chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
     top = 0.0
     if S > 1:
-        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel)
+        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
         top = st[0, 0]
         for b in range(nb):
             for k in range(S - 1):

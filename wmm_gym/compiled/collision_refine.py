@@ -104,7 +104,7 @@ def _spend(owner, bound, M, gid_piece, left, tol, split, best):
     return ns, go
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # in refine's own compilation, with the scratch it makes
 def _check(sel, owner, t0, t1, bi, ki, q, lin, cap, gid, glo, ghi, rob, reach, obs, w, sub_t,
            sub_K, sub_step, sure):  # fmt: skip
     """The sub-steps (len(lin) - 1 each) of the pieces ``sel`` (indices into the level's
