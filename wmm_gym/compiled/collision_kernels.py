@@ -232,78 +232,111 @@ def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
 
 @Inline
 def _axis_distance(A, Bq, O, Z, s, i, k):
-    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis)."""
-    out = 0.0
-    for e in range(2):
-        p0, p1, p2 = ((A[s, k, 0], A[s, k, 1], A[s, k, 2]) if e == 0
-                      else (Bq[s, k, 0], Bq[s, k, 1], Bq[s, k, 2]))
-        if i == 0:
-            d = math.sqrt(p0 * p0 + p1 * p1)
+    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis): the
+    root of the larger square (the root is monotone and correctly rounded, so this is the
+    larger of the two roots, in one)."""
+    if i == 0:
+        a2 = A[s, k, 0] * A[s, k, 0] + A[s, k, 1] * A[s, k, 1]
+        b2 = Bq[s, k, 0] * Bq[s, k, 0] + Bq[s, k, 1] * Bq[s, k, 1]
+        return math.sqrt(max(a2, b2))
+    o0, o1, o2 = O[s, i - 1, 0], O[s, i - 1, 1], O[s, i - 1, 2]
+    z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
+    w0, w1, w2 = A[s, k, 0] - o0, A[s, k, 1] - o1, A[s, k, 2] - o2
+    along = w0 * z0 + w1 * z1 + w2 * z2
+    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+    a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
+    w0, w1, w2 = Bq[s, k, 0] - o0, Bq[s, k, 1] - o1, Bq[s, k, 2] - o2
+    along = w0 * z0 + w1 * z1 + w2 * z2
+    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+    return math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
+
+
+@Inline
+def _combine(rc, w, v, off, out, K):
+    """out[row, :K] += the sums over the entries (row, c, weight) of weight * v[off + c, :K],
+    zeros skipped and weights 1 not multiplied, in the entries' order (as motion.combine, on
+    rows the caller zeroed): every step at once, each step's sum in the reference's order."""
+    for t in range(rc.shape[0]):
+        row, src, wt = rc[t, 0], off + rc[t, 1], w[t]
+        if wt == 1.0:
+            for k in range(K):
+                out[row, k] += v[src, k]
         else:
-            w0, w1, w2 = p0 - O[s, i - 1, 0], p1 - O[s, i - 1, 1], p2 - O[s, i - 1, 2]
-            z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
-            along = w0 * z0 + w1 * z1 + w2 * z2
-            v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-            d = math.sqrt(max(v0 * v0 + v1 * v1 + v2 * v2, 0.0))
-        out = max(out, d)
-    return out
+            for k in range(K):
+                out[row, k] += wt * v[src, k]
 
 
 @Inline
-def _combine(rc, w, v, off, out, col):
-    """out[row, col] = sum over the entries (row, c, weight) of weight * v[off + c, 0], zeros
-    skipped and weights 1 not multiplied, in the entries' order (as motion.combine)."""
-    for t in range(rc.shape[0]):
-        out[rc[t, 0], col] = 0.0
-    for t in range(rc.shape[0]):
-        x = v[off + rc[t, 1], 0]
-        out[rc[t, 0], col] += x if w[t] == 1.0 else w[t] * x
-
-
-@Inline
-def _zero(a, col):
-    """a[:, col] = 0 (by index: a slice in a loop costs more than the loop)."""
+def _zero(a, K):
+    """a[:, :K] = 0 (by index: a slice in a loop costs more than the loop)."""
     for i in range(a.shape[0]):
-        a[i, col] = 0.0
+        for k in range(K):
+            a[i, k] = 0.0
+
+
+@Inline
+def _abs_rows(a, K):
+    """a[:, :K] = |a[:, :K]|."""
+    for i in range(a.shape[0]):
+        for k in range(K):
+            a[i, k] = abs(a[i, k])
+
+
+@Inline
+def _dynamic_reach(reach, r, turn, turn_rel, step, step_rel, after, c_dyn, K):
+    """The per-step refinement of the dynamic (axis, body) pairs' reach (motion.steps): each
+    pair's coefficient capped by the mean of its distances at the step's ends plus the motion
+    of the axes after it, the bounds lowered by what the cap saves."""
+    coef, dyn, owner = reach[8], reach[9], reach[10]
+    for d in range(dyn.shape[0]):
+        i, b = dyn[d, 0], dyn[d, 1]
+        for k in range(K):
+            after[k] = 0.0
+        for m in range(i + 1, owner[b] + 1):
+            w = coef[m, b]
+            if w == 1.0:
+                for k in range(K):
+                    after[k] += turn[m, k]
+            elif w != 0.0:
+                for k in range(K):
+                    after[k] += w * turn[m, k]
+        cib = coef[i, b]
+        for k in range(K):
+            c_dyn[k] = min(0.5 * (r[d, k + 1] + r[d, k] + after[k]), cib)
+            step[b, k] -= turn[i, k] * (cib - c_dyn[k])
+        if i > 0:
+            for k in range(K):
+                step_rel[b - 1, k] -= turn_rel[i - 1, k] * (cib - c_dyn[k])
 
 
 @Uncounted
-def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel):
+def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel, after, c_dyn):
     """Motion bounds (nb, S - 1) and relative to the platform (nb - 1, S - 1) of one path;
-    scratch r (n_dynamic, S), dq (3 + na, 1), turn (1 + na, 1), turn_rel (na, 1)."""
-    g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, coef, dyn, owner = reach
+    scratch r (n_dynamic, S), dq (3 + na, S - 1), turn (1 + na, S - 1), turn_rel (na, S - 1),
+    after and c_dyn (S - 1). Each step's numbers are the reference's, in its order; the loops
+    run over the steps innermost (the same operations on every step, on contiguous rows)."""
+    g_rc, g_w, gr_rc, gr_w, b_rc, b_w, br_rc, br_w, _, dyn, _ = reach
     S, nq = qp.shape
-    nd = dyn.shape[0]
-    for d in range(nd):
+    K = S - 1
+    for d in range(dyn.shape[0]):
         for s in range(S):
             r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
-    for k in range(S - 1):
-        for c in range(nq):
-            dq[c, 0] = qp[k + 1, c] - qp[k, c]
-        _zero(turn, 0)
-        _zero(turn_rel, 0)
-        _combine(g_rc, g_w, dq, 2, turn, 0)
-        _combine(gr_rc, gr_w, dq, 3, turn_rel, 0)
-        for i in range(turn.shape[0]):
-            turn[i, 0] = abs(turn[i, 0])
-        for i in range(turn_rel.shape[0]):
-            turn_rel[i, 0] = abs(turn_rel[i, 0])
-        _zero(step, k)
-        _zero(step_rel, k)
-        _combine(b_rc, b_w, turn, 0, step, k)
-        _combine(br_rc, br_w, turn_rel, 0, step_rel, k)
-        for d in range(nd):
-            i, b = dyn[d, 0], dyn[d, 1]
-            after = 0.0
-            for m in range(i + 1, owner[b] + 1):
-                w = coef[m, b]
-                if w != 0.0:
-                    after += turn[m, 0] if w == 1.0 else w * turn[m, 0]
-            c_dyn = min(0.5 * (r[d, k + 1] + r[d, k] + after), coef[i, b])
-            step[b, k] -= turn[i, 0] * (coef[i, b] - c_dyn)
-            if i > 0:
-                step_rel[b - 1, k] -= turn_rel[i - 1, 0] * (coef[i, b] - c_dyn)
-        dxy = math.hypot(dq[0, 0], dq[1, 0])
+    for c in range(nq):
+        for k in range(K):
+            dq[c, k] = qp[k + 1, c] - qp[k, c]
+    _zero(turn, K)
+    _zero(turn_rel, K)
+    _combine(g_rc, g_w, dq, 2, turn, K)
+    _combine(gr_rc, gr_w, dq, 3, turn_rel, K)
+    _abs_rows(turn, K)
+    _abs_rows(turn_rel, K)
+    _zero(step, K)
+    _zero(step_rel, K)
+    _combine(b_rc, b_w, turn, 0, step, K)
+    _combine(br_rc, br_w, turn_rel, 0, step_rel, K)
+    _dynamic_reach(reach, r, turn, turn_rel, step, step_rel, after, c_dyn, K)
+    for k in range(K):
+        dxy = math.hypot(dq[0, k], dq[1, k])
         for b in range(step.shape[0]):
             step[b, k] += dxy
 
@@ -525,6 +558,78 @@ def _finite(qp):
     return True
 
 
+@njit(cache=True)
+def scratch(S, nq, rob, reach, obs):
+    """The working arrays of :func:`one_path` for paths of up to S samples of 3 + na
+    coordinates (its ``w``)."""
+    na, nc = nq - 3, rob[7].shape[0]
+    nb = nc + 1
+    S1 = max(S - 1, 1)
+    A, Bq = np.empty((S, nc, 3)), np.empty((S, nc, 3))
+    O, Z = np.empty((S, na, 3)), np.empty((S, na, 3))
+    Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
+    st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
+    dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
+    r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, S1))
+    turn, turn_rel = np.empty((na + 1, S1)), np.empty((max(na, 1), S1))
+    after, c_dyn = np.empty(S1), np.empty(S1)
+    nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
+    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
+                              np.empty(2), np.empty(2))
+    box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
+    mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
+    mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
+    lead = np.zeros(1, dtype=np.int64)
+    return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
+            py, box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn)
+
+
+@Uncounted
+def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
+    """Margins of one finite path qp (S, 3 + na) (cq, sq (S, 1 + na) the cosines and sines of
+    qp[:, 2:]) against obstacles olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the
+    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
+    (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
+    its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
+    (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
+     box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn) = w
+    S = qp.shape[0]
+    nb = box.shape[0]
+    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
+    top = 0.0
+    if S > 1:
+        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
+        top = st[0, 0]
+        for b in range(nb):
+            for k in range(S - 1):
+                top = max(top, st[b, k])
+        if inflate:
+            _growth(st, S - 1, dl)
+            if nb > 1:
+                _growth(st_rel, S - 1, dr)
+    for s in range(S):
+        rw[0] = INF
+        _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
+        mf[s] = _floor(rob, box, dl, s, rw)
+        mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
+                           ox, oy, px, py)
+        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
+        raw[s] = rw[0]
+    if covered_steps(inflate, S):
+        for k in range(S - 1):
+            kinds[0, k] = min(mo[k + 1], mo[k])
+            kinds[1, k] = min(mf[k + 1], mf[k])
+            kinds[2, k] = min(ms[k + 1], ms[k])
+            worst = st[0, k]
+            for b in range(1, nb):
+                worst = max(worst, st[b, k])
+            step[k] = worst
+    else:
+        for s in range(S):
+            kinds[0, s], kinds[1, s], kinds[2, s] = mo[s], mf[s], ms[s]
+    return top
+
+
 @njit(cache=True, nogil=True)
 def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
                  step, max_step):
@@ -534,61 +639,26 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
     written in place; a path with a non-finite number gets NaN."""
     B, S, nq = q.shape
-    na, nc = nq - 3, rob[7].shape[0]
-    nb = nc + 1
-    S1 = max(S - 1, 1)
-    A, Bq = np.empty((S, nc, 3)), np.empty((S, nc, 3))
-    O, Z = np.empty((S, na, 3)), np.empty((S, na, 3))
-    Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
-    st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
-    dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
-    r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, 1))
-    turn, turn_rel = np.empty((na + 1, 1)), np.empty((max(na, 1), 1))
-    nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
-    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
-                              np.empty(2), np.empty(2))
-    box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
-    mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
-    mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
-    lead = np.zeros(1, dtype=np.int64)
+    w = scratch(S, nq, rob, reach, obs)
+    ko = np.empty((3, kinds.shape[2]))
+    stp = np.empty(max(S - 1, 0))
     for p in range(B):
-        qp, cq, sq = q[p], cos_q[p], sin_q[p]
+        qp = q[p]
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
             step[p] = np.nan
             max_step[p] = np.nan
             continue
-        chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
-        max_step[p] = 0.0
-        if S > 1:
-            steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel)
-            max_step[p] = st.max()
-            if inflate:
-                _growth(st, S - 1, dl)
-                if nc:
-                    _growth(st_rel, S - 1, dr)
         g = gid[p]
-        for s in range(S):
-            rw[0] = INF
-            _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
-            mf[s] = _floor(rob, box, dl, s, rw)
-            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, glo[g], ghi[g], cap, wx, wy, box, seg,
-                               dl, rw, ox, oy, px, py)
-            ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
-            raw[p, s] = rw[0]
+        max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob, reach,
+                               obs, w, ko, raw[p], stp)
+        for c in range(3):
+            for k in range(ko.shape[1]):
+                kinds[c, p, k] = ko[c, k]
         if covered_steps(inflate, S):
             for k in range(S - 1):
-                kinds[0, p, k] = min(mo[k + 1], mo[k])
-                kinds[1, p, k] = min(mf[k + 1], mf[k])
-                kinds[2, p, k] = min(ms[k + 1], ms[k])
-                worst = st[0, k]
-                for b in range(1, nb):
-                    worst = max(worst, st[b, k])
-                step[p, k] = worst
-        else:
-            for s in range(S):
-                kinds[0, p, s], kinds[1, p, s], kinds[2, p, s] = mo[s], mf[s], ms[s]
+                step[p, k] = stp[k]
 
 
 @Inline

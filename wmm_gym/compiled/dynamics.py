@@ -158,6 +158,8 @@ class _Robot:
         self.prog, self.code, self.names, self.widths = prog, _encode(prog), names, widths
         self.edges = edges
         self.nq = nq
+        #: the first output row of each field
+        self.start = dict(zip(names, np.cumsum([0, *widths[:-1]]).tolist(), strict=True))
         self.work = 0.0
         self.run: Callable | None = None
         self.source: str | None | bool = False  # False: not generated yet; None: cannot be
@@ -212,13 +214,40 @@ def _as_profile(robot: RobotModel, q, q_xi, q_xixi) -> list[np.ndarray]:
     return [np.ascontiguousarray(a) for a in arrays]
 
 
-def coefficients(
-    robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
-) -> _ref.DynamicsCoefficients:
-    """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
-    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
-    compiled kernel; ``interpreted`` runs the interpreter even where generated code is compiled
-    (the warm-up compiles both)."""
+def outputs(robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
+            ) -> tuple[np.ndarray, dict[str, int]]:  # fmt: skip
+    """The kernel's outputs of :func:`coefficients` (same arguments and errors) before they
+    become fields: ``res`` (k, B S), field f's column c of sample s of row b at
+    ``res[start[f] + c, b S + s]`` (``start`` the second item; H0, H2, H4 one row each)."""
+    res, rob = _outputs(robot, q, q_xi, q_xixi, interpreted)
+    return res, rob.start
+
+
+def outputs_into(rob: _Robot, robot: RobotModel, flat: tuple[np.ndarray, ...],
+                 res: np.ndarray) -> dict[str, int]:  # fmt: skip
+    """:func:`outputs` into ``res`` (k, N) from ``flat``: q, q_xi, q_xixi as C-contiguous
+    (N, 3 + na) float arrays (a caller's own, so their types are not checked again), by
+    ``rob`` (:func:`compiled_robot` of ``robot``); the same error for a non-finite input.
+    Returns the fields' first rows."""
+    run = rob.kernel(res.shape[1])
+    if run is not None:
+        finite = run(*flat, res)
+    else:
+        c = rob.code
+        finite = _run(c.steps, c.consts, c.rows, c.outputs, c.out_consts, c.block, *flat, res)
+    if not finite:
+        q, q_xi, q_xixi = (a[None] for a in flat)
+        _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
+    return rob.start
+
+
+def compiled_robot(robot: RobotModel) -> _Robot:
+    """The compiled dynamics of ``robot`` (its encoded program, output layout ``code``,
+    fields' first rows ``start``), for :func:`outputs_into`."""
+    return _compiled(robot)
+
+
+def _outputs(robot: RobotModel, q, q_xi, q_xixi, interpreted: bool) -> tuple[np.ndarray, _Robot]:
     q, q_xi, q_xixi = _as_profile(robot, q, q_xi, q_xixi)
     rob = _compiled(robot)
     code = rob.code
@@ -234,7 +263,24 @@ def coefficients(
         finite = _run(*args, *flat, res)
     if not finite:
         _ref._check_profile(robot, q=q, q_xi=q_xi, q_xixi=q_xixi)  # raises, naming the input
+    return res, rob
+
+
+def coefficients(
+    robot: RobotModel, q, q_xi, q_xixi, *, interpreted: bool = False
+) -> _ref.DynamicsCoefficients:
+    """:func:`wmm_gym.model.dynamics.coefficients` (same arguments, the same
+    :class:`~wmm_gym.model.dynamics.DynamicsCoefficients` to rounding, the same errors) by the
+    compiled kernel; ``interpreted`` runs the interpreter even where generated code is compiled
+    (the warm-up compiles both)."""
+    res, rob = _outputs(robot, q, q_xi, q_xixi, interpreted)
+    B, S = np.shape(q)[:2]
     out = _ref._fields(res, rob.names, rob.widths, B, S)
     return _ref.DynamicsCoefficients(
         **out, zmp_a=float(robot.zmp_a), zmp_b=float(robot.zmp_b), edges=rob.edges
     )
+
+
+#: its inputs are best C-contiguous (:func:`wmm_gym.rpa.certify.base_coefficients` joins the
+#: grid's and the knots' samples so)
+coefficients.reads_rows = True  # type: ignore[attr-defined]

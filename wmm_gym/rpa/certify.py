@@ -124,6 +124,13 @@ def _cat(*arrays: np.ndarray) -> np.ndarray:
     return np.concatenate(arrays, axis=1)
 
 
+def _cat_rows(*arrays: np.ndarray) -> np.ndarray:
+    """:func:`_cat` of (B, S_k, n) arrays into a C-contiguous (B, sum S_k, n) one."""
+    a = arrays[0]
+    out = np.empty((a.shape[0], sum(b.shape[1] for b in arrays), a.shape[2]))
+    return np.concatenate(arrays, axis=1, out=out)
+
+
 class Certifier:
     """Certifies candidates of one problem as evaluated (see the module docstring).
 
@@ -316,11 +323,11 @@ class Certifier:
         if base is None:
             base = base_coefficients(self.robot, prof, knots, self.dynamics)
         base_xs = _cat(np.broadcast_to(prof.xi, (B, S)), knots.xi)
-        clip = self._clip(base, None)
-        T_grid, J_grid = clip.T.copy(), clip.J.copy()
-        T, J, ok = clip.T, clip.J, clip.feasible.copy()
+        T, J, ok = self._times(base)
+        T_grid, J_grid = T.copy(), J.copy()
+        ok = ok.copy()
         pts = np.zeros((B, 0))
-        extra: _Joined | None = None
+        coef: Coefficients = base  # the grid's, the knots' and the located points' samples
         excess = np.full(B, -np.inf)
         over = np.zeros(B, dtype=bool)
         worst = np.zeros(B, dtype=int)
@@ -331,7 +338,6 @@ class Certifier:
             if live.size == 0:
                 break
             u = np.where(ok, 1.0 / np.where(ok, T, 1.0) ** 2, 1.0)
-            coef = base if extra is None else _join(base, extra)
             xs = _cat(base_xs, np.where(pts > 0, pts, np.inf))  # 0: padding (_scatter)
             b, lo, hi, c = self._peaks(coef, u, xs, live, NEAR if rnd == 0 else 1e-3)
             rows = live[b]
@@ -344,22 +350,27 @@ class Certifier:
             if rnd == MAX_ROUNDS or not np.any(estar > CONVERGED):
                 break
             # rows stop one by one (so a row's T does not depend on the batch)
-            moving = np.isin(rows, rows[estar > CONVERGED])
+            unsettled = np.zeros(B, dtype=bool)  # the rows with a peak still moving
+            unsettled[rows[estar > CONVERGED]] = True
+            moving = unsettled[rows]
             pts = _cat(pts, _scatter(rows[moving], xstar[moving], B))
             peaks = np.count_nonzero(pts > 0, axis=1)
-            extra = _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base)
-            clip = self._clip(base, extra)
+            coef = _join(base, _padded(self._coefficients(self._at_xi(cp, pts)), pts > 0, base))
+            T, J, admissible = self._times(coef)
             rounds += 1
-            T, J = clip.T, clip.J
-            ok &= clip.feasible
+            ok &= admissible
         ok &= ~over
         return Certificate(
             T=np.where(ok, T, np.nan), J=np.where(ok, J, np.nan), feasible=ok,
             T_grid=T_grid, J_grid=J_grid, excess=excess, worst=worst, peaks=peaks, rounds=rounds,
         )  # fmt: skip
 
-    def _clip(self, base: Coefficients, extra: _Joined | None) -> clipping.ClipResult:
-        coef = base if extra is None else _join(base, extra)
+    def _times(self, coef: Coefficients) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(T, J, feasible) of the clipping of the samples ``coef`` (what the rounds read)."""
+        clip = self._clip(coef)
+        return clip.T, clip.J, clip.feasible
+
+    def _clip(self, coef: Coefficients) -> clipping.ClipResult:
         checks = coef.D_tau.shape[1] - self.par.xi.size
         H = stability_terms(coef) if self.stability else None
         return self._clipper(checks)(
@@ -374,9 +385,13 @@ def base_coefficients(
     coefficients: Dynamics = dynamics.coefficients,
 ) -> dynamics.DynamicsCoefficients:
     """The dynamics coefficients of the grid samples then the knots (what the evaluation
-    clips), by ``coefficients`` (the reference's, or a compiled backend's)."""
+    clips), by ``coefficients`` (the reference's, or a compiled backend's). The samples are
+    joined in the layout the function reads: coordinate-major as the profiles come (the
+    reference reads one coordinate's samples at a time), or C-contiguous for a function
+    marked ``reads_rows`` (a compiled kernel reading each sample's coordinates)."""
+    cat = _cat_rows if getattr(coefficients, "reads_rows", False) else _cat
     return coefficients(
-        robot, _cat(prof.q, knots.q), _cat(prof.q_xi, knots.q_xi), _cat(prof.q_xixi, knots.q_xixi)
+        robot, cat(prof.q, knots.q), cat(prof.q_xi, knots.q_xi), cat(prof.q_xixi, knots.q_xixi)
     )
 
 
