@@ -300,11 +300,15 @@ def sweep_clearance(model: _Model, mesh: np.ndarray, guess: Motion) -> np.ndarra
     bend that the chord argument leaves uncovered); never above the model's clearance."""
     t, q = _time_ordered(mesh, guess)
 
-    def points(q):  # (len, k, 3): the footprint's corners (at z = 0), the capsules' ends
+    def points(q):  # (len, k, 3): the footprint's corners (at z = 0), the capsules' ends,
+        # and each end's floor point at the other end's height (a corner of the capsule's
+        # prism, which the rows against the platform hold)
         corners = _body_points_np(model, q)[-1][0]
         a, b = collision.capsule_endpoints(model.robot, q)
         flat = np.concatenate([corners, np.zeros(corners.shape[:2] + (1,))], axis=-1)
-        return np.concatenate([flat, a, b], axis=1)
+        ab = np.concatenate([a[..., :2], b[..., 2:]], axis=-1)
+        ba = np.concatenate([b[..., :2], a[..., 2:]], axis=-1)
+        return np.concatenate([flat, a, b, ab, ba], axis=1)
 
     P, Pm = points(q), points(_q_at(guess, 0.5 * (t[:-1] + t[1:])))
     bend = np.linalg.norm(Pm - 0.5 * (P[:-1] + P[1:]), axis=-1).max(axis=1)  # (4N,)

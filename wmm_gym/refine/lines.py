@@ -58,8 +58,9 @@ def _line_guess(model, Zc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         o = int(model.pair_at[i])
         if pair.heights is not None:  # a plane in 3-D: the best of a grid of directions
             seg = np.stack([a3[:, pair.body], b3[:, pair.body]], 1)  # (K, 2, 3)
-            lo_body = np.min(seg @ _N3.T, axis=1) - model.radii[pair.body]  # (K, D)
             cp, sp = np.cos(_PSI), np.sin(_PSI)
+            rad = model.radii[pair.body]  # the capsule's prism, as the rows hold it
+            lo_body = np.min(prism_points(seg, rad) @ _N3.T, axis=1) - rad * cp  # (K, D)
             flat = np.max(pair.points @ _N3[:, :2].T / np.maximum(cp, 1e-12), axis=0)
             hi_obs = cp * (flat + pair.radius) + np.maximum(sp * pair.heights[0],
                                                              sp * pair.heights[1])
@@ -100,7 +101,20 @@ def _plane_guess(model, q, a, b, corners, out) -> None:
     for i, (ba, bb) in enumerate(model.self_pairs):
         (pa, ra), (pb, rb) = pts(ba), pts(bb)
         lo_a = np.min(pa @ n.T, axis=1) - ra
-        hi_b = np.max(pb @ n.T, axis=1) + rb
+        if ba < 0:  # a capsule against the platform: its prism (stadium times heights)
+            hi_b = np.max(prism_points(pb, rb) @ n.T, axis=1) + rb * np.cos(psi)
+        else:
+            hi_b = np.max(pb @ n.T, axis=1) + rb
         best = np.argmax(lo_a - hi_b, axis=1)
         out[3 * i], out[3 * i + 1] = phi[best], psi[best]
         out[3 * i + 2] = 0.5 * (lo_a[rows, best] + hi_b[rows, best])
+
+
+def prism_points(seg: np.ndarray, r: float) -> np.ndarray:
+    """(K, 8, 3) the corners of capsules' prisms but for their horizontal discs (radius ``r``)
+    from their segments (K, 2, 3): both ends' floor points at both ends' heights +- ``r``
+    (as :meth:`~wmm_gym.refine.transcription._Model.prism_points`)."""
+    z = seg[:, :, 2]
+    zs = np.stack([z[:, 0] - r, z[:, 0] + r, z[:, 1] - r, z[:, 1] + r], 1)  # (K, 4)
+    xy = np.repeat(seg[:, :, :2], 4, axis=1)  # (K, 8, 2): a's four, then b's
+    return np.concatenate([xy, np.tile(zs, 2)[..., None]], -1)

@@ -40,12 +40,13 @@ Pairs whose height ranges never meet are left out (capsules whose heights no joi
 the others are treated as tall, which is conservative). The bodies are the collision module's:
 the footprint and every capsule (several per link, and the platform's own). Self-collision (the
 pairs the collision module checks: the bodies of rigid parts neither adjacent nor disabled) by
-separating planes (phi, psi, beta) in 3-D. With ``sweep`` (refined meshes), each point's lines
-and planes also hold the bodies at the next point in time: each body point's chord between the
-two points is then on the right side, so the motion between the points is clear up to how far
-it bends away from its chords (second order in the step), which the clearance covers. The rows
-of a group (a body's floor rows, an obstacle pair's rows) are evaluated only at the points that
-keep them.
+separating planes (phi, psi, beta) in 3-D (a capsule against the platform as the collision
+module takes it: its stadium times its height range). With ``sweep`` (refined meshes), each
+point's lines and planes also hold the bodies at the next point in time: each body point's
+chord between the two points is then on the right side, so the motion between the points is
+clear up to how far it bends away from its chords (second order in the step), which the
+clearance covers. The rows of a group (a body's floor rows, an obstacle pair's rows) are
+evaluated only at the points that keep them.
 
 Boundary conditions: the start configuration at rest; at the goal, rest and either the goal
 configuration (GPP, heading shifted by 2 pi k to the warm start's) or the end-effector's
@@ -442,13 +443,31 @@ class _Model:
             n = ca.vertcat(ca.cos(phi) * ca.cos(psi), ca.sin(phi) * ca.cos(psi), ca.sin(psi))
             (pa, ra), (pb, rb) = self.points_3d(q, ba, caps), self.points_3d(q, bb, caps)
             rows.append((ca.mtimes(n.T, pa).T - beta, ra + self.clearance, np.inf, _ALWAYS, "lo"))
-            rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS, ""))
+            if ba < 0:  # against the platform prism: the capsule's prism, as the collision
+                # module takes it (its stadium times its height range), not the capsule
+                pb = self.prism_points(caps, bb)
+                rows.append((ca.mtimes(n.T, pb).T - beta + rb * ca.cos(psi), -np.inf, 0.0,
+                             _ALWAYS, ""))
+            else:
+                rows.append((ca.mtimes(n.T, pb).T - beta, -np.inf, -rb, _ALWAYS, ""))
         return rows
+
+    def prism_points(self, caps, k: int):
+        """(3, 8) the corners of capsule ``k``'s prism but for its horizontal disc (radius
+        ``radii[k]``): both ends' floor points at both ends' heights, each +- the radius. The
+        collision module takes a capsule against a prism (the platform, an obstacle) as its
+        stadium times its height range (conservative for a tilted link): a separating plane
+        of normal n holds it when it holds these points grown by the radius times n's
+        horizontal part."""
+        a, b, r = caps[:, 2 * k], caps[:, 2 * k + 1], self.radii[k]
+        return ca.horzcat(*(ca.vertcat(p[:2], z + d) for p in (a, b) for z in (a[2], b[2])
+                            for d in (-r, r)))
 
     def _plane_rows(self, i: int, lines, caps, group: int, obstacle_side: bool) -> list:
         """Pair ``i``: a capsule against an obstacle prism (polygon or circle times its
         heights) by a plane of normal (cos phi cos psi, sin phi cos psi, sin psi), psi in
-        [-pi/2, pi/2]: the capsule's segment at ``radius + clearance`` on its side; on the
+        [-pi/2, pi/2]: the capsule's prism as the collision module takes it (its stadium
+        times its height range, :meth:`prism_points`) at ``clearance`` on its side; on the
         other the obstacle's support (its vertices, or its circle's centre plus radius times
         cos psi, at both end heights): exact for these convex shapes."""
         pair, o = self.pairs[i], int(self.pair_at[i])
@@ -456,8 +475,8 @@ class _Model:
         cp, sp = ca.cos(psi), ca.sin(psi)
         n = ca.vertcat(ca.cos(phi) * cp, ca.sin(phi) * cp, sp)
         k = pair.body
-        rows = [(ca.mtimes(n.T, caps[:, 2 * k : 2 * k + 2]).T - beta,
-                 self.radii[k] + self.clearance, np.inf, group, "lo")]
+        rows = [(ca.mtimes(n.T, self.prism_points(caps, k)).T - beta - self.radii[k] * cp,
+                 self.clearance, np.inf, group, "lo")]
         if obstacle_side:
             flat = cp * (pair.points @ ca.vertcat(ca.cos(phi), ca.sin(phi)) + pair.radius)
             side = ca.vertcat(*(flat + sp * z - beta for z in pair.heights))
