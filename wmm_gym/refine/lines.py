@@ -8,9 +8,12 @@ import numpy as np
 
 from wmm_gym.geometry.collision import capsule_endpoints
 
-#: the grid of plane normals (cos phi cos psi, sin phi cos psi, sin psi) tried
-_PHI, _PSI = (g.ravel() for g in np.meshgrid(np.linspace(-np.pi, np.pi, 36, endpoint=False),
-                                             np.linspace(-1.4, 1.4, 15)))
+#: the grid of plane normals (cos phi cos psi, sin phi cos psi, sin psi) tried, and the
+#: vertical ones: a capsule's prism above the platform's (or a table's) top is held off it by a
+#: horizontal plane, which the tilted ones approach only by a part of the top's width
+_PHI, _PSI = (np.r_[g.ravel(), 0.0, 0.0] for g in np.meshgrid(
+    np.linspace(-np.pi, np.pi, 36, endpoint=False), np.linspace(-1.4, 1.4, 15)))
+_PSI[-2:] = -0.5 * np.pi, 0.5 * np.pi
 _N3 = np.stack([np.cos(_PHI) * np.cos(_PSI), np.sin(_PHI) * np.cos(_PSI), np.sin(_PSI)], -1)
 
 
