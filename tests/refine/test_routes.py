@@ -250,3 +250,24 @@ def test_a_configuration_goal_keeps_the_corridor_s_own_initial_guess():
     ev4 = Evaluator("p4")
     c = starts.corridor_start(ev4)
     assert c.evaluator is None and np.array_equal(c.x, ev4.initial_guess())
+
+
+def test_p5a_is_offered_another_goal_arm_it_can_stand_still_in():
+    """The second accepted configuration of the nominal grid, on the route to its own platform
+    pose: another goal arm than the corridor start's, on the end-effector target, standing
+    still there (Pinocchio), and a feasible candidate."""
+    from tests.rpa.test_corridor import _stands_still
+    from wmm_gym.model.kinematics import ee_state
+
+    ev5 = Evaluator("p5a")
+    goal = starts.standing_goal(ev5)
+    got = starts.goal_starts(ev5, goal)
+    assert [s.kind for s in got] == ["goal"]
+    g = got[0]
+    goal_q = g.evaluator.parametrisation.decode(g.x).goal_q[0]
+    assert not np.allclose(goal_q[3:], goal[0].qa)
+    assert _stands_still(ev5.robot, goal_q)
+    np.testing.assert_allclose(ee_state(ev5.robot, goal_q)[:3], ev5.problem.goal.ee[:3],
+                               atol=1e-9)  # fmt: skip
+    assert g.evaluator.evaluate(g.x[None]).feasible[0]
+    assert starts.goal_starts(Evaluator("p4"), starts.standing_goal(Evaluator("p4"))) == []

@@ -275,6 +275,30 @@ def test_a_nominal_goal_the_robot_can_stand_still_in(name):
     np.testing.assert_array_equal(none.q, plain.q)
 
 
+def test_the_nominal_goals_are_the_grid_s_accepted_configurations_in_order():
+    from wmm_gym.rpa.constraints import stands_still
+    from wmm_gym.rpa.goal import nominal_goals
+    from wmm_gym.tasks import load_problem
+
+    p = load_problem("p5a")
+
+    def accept(q):
+        return configs_free(p, q) & stands_still(p.robot, q)
+
+    goals = nominal_goals(p, accept, 3)
+    assert len(goals) == 3
+    first = nominal_goal(p, config_free(p), at_rest=lambda q: stands_still(p.robot, q))
+    np.testing.assert_array_equal(goals[0].q, first.q)
+    assert len({tuple(np.round(g.qa, 9)) for g in goals}) == 3  # distinct arm configurations
+    for g in goals:  # each on the target, free and standing still (Pinocchio)
+        assert _stands_still(p.robot, g.q) and configs_free(p, g.q)
+        np.testing.assert_allclose(ee_state(p.robot, g.q)[:3], p.goal.ee[:3], atol=1e-9)
+    # in the grid's order: nearest the start's arm first
+    d = [np.linalg.norm(g.qa - p.start[3:]) for g in goals]
+    assert d == sorted(d)
+    assert nominal_goals(p, lambda q: np.zeros(q.shape[:-1], bool), 3) == []
+
+
 def test_a_configuration_goal_is_its_own_nominal_end():
     p = PROBLEMS["p2"]
     nom = nominal_at(p)

@@ -13,7 +13,8 @@ basin it is handed, so it is started from several distinct ones and keeps the be
 3. the corridor's own initial guess (:func:`wmm_gym.rpa.corridor.initial_guess`: the same for
    every seed of the search, so that a basin it reaches is reached from any seed); for an
    end-effector goal under the stability constraint whose nominal goal the robot cannot stand
-   still in, the same on the route to one it can (:func:`corridor_start`);
+   still in, the same on the route to one it can (:func:`corridor_start`); then the same
+   construction to another final arm configuration of the nominal grid (:func:`goal_starts`);
 4. that initial guess with one joint of the arm swung the other way first, joint 1 first
    (:func:`wmm_gym.refine.routes.swung_arms`, the first strength whose path is collision-free):
    on p4 the arm turned straight to its goal holds its second link against the triangle the
@@ -40,6 +41,8 @@ STARTS = 3
 #: candidates offered beyond those: each takes the place of a start whose path admits no timing
 #: (its re-timing fails at once), so that such starts cost no collocation slot
 SPARE = 2
+#: other final arm configurations of an end-effector goal offered as starts
+GOAL_STARTS = 1
 #: an archive member is a candidate when its RPA J is within this (relative) of the best's
 WITHIN = 0.05
 #: and at least this far (RMS over the coordinates of x, in [-1, 1]) from every start chosen
@@ -49,8 +52,8 @@ DISTINCT = 0.05
 class Start(NamedTuple):
     """One start: ``label``; ``x`` the candidate; ``evaluator`` the evaluator whose
     parametrisation ``x`` is in (None: the search's); ``kind`` "route", "branch", "corridor",
-    "swing", "wide" or "archive"; ``milestones`` (k, 2) the route its corridor follows (None: the
-    search's)."""
+    "goal", "swing", "wide" or "archive"; ``milestones`` (k, 2) the route its corridor follows
+    (None: the search's)."""
 
     label: str
     x: np.ndarray
@@ -165,6 +168,43 @@ def corridor_start(evaluator, goal=None) -> Start:
                  "corridor", ms)  # fmt: skip
 
 
+def goal_starts(evaluator, goal, n: int = GOAL_STARTS) -> list[Start]:
+    """For an end-effector goal: up to ``n`` other final arm configurations of the nominal grid
+    (:func:`~wmm_gym.rpa.goal.nominal_goals`: collision-free and, under the stability
+    constraint, ones the robot stands still in), in the grid's order, other than ``goal``'s
+    ((nominal goal, milestones) of :func:`standing_goal`), each by the corridor's construction
+    on the roadmap's route to its platform pose (kind 3 of the module). The search's basin
+    depends on the goal branch it settles in; these are the same for every seed."""
+    from wmm_gym.refine.routes import route_start
+    from wmm_gym.rpa import roadmap
+    from wmm_gym.rpa.constraints import stands_still
+    from wmm_gym.rpa.goal import nominal_goals
+
+    problem, robot = evaluator.problem, evaluator.robot
+    if not problem.is_mpp or n <= 0:
+        return []
+
+    def accept(q: np.ndarray) -> np.ndarray:
+        ok = np.asarray(evaluator.config_free(q), dtype=bool)
+        return ok & stands_still(robot, q) if problem.stability else ok
+
+    out = []
+    for nominal in nominal_goals(problem, accept, n + 1):
+        if len(out) >= n:
+            break
+        if np.array_equal(nominal.q, goal[0].q):
+            continue
+        try:
+            ms = roadmap.milestones(problem, nominal.xy)
+            ev, x = route_start(evaluator, ms, nominal)
+        except ValueError:  # no route to that pose, or no collision-free candidate on it
+            continue
+        arm = ", ".join(f"{v:.0f}" for v in np.rad2deg(nominal.qa))
+        out.append(Start(f"the corridor's initial guess, to the goal arm ({arm}) deg", x, ev,
+                         "goal", ms))  # fmt: skip
+    return out
+
+
 def swing_starts(evaluator, x0: np.ndarray, milestones: np.ndarray | None = None) -> list[Start]:
     """``x0`` (a candidate of ``evaluator``'s parametrisation, whose route is ``milestones``:
     None for the search's) with one joint of its arm swung the other way (kind 4 of the
@@ -213,6 +253,8 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         corridor = corridor_start(evaluator, goal)
         if len(out) < n and not (corridor.evaluator is None and np.array_equal(corridor.x, x)):
             out.append(corridor)
+        if len(out) < n:
+            out += goal_starts(evaluator, goal)
         if len(out) < n:
             out += swing_starts(corridor.evaluator or evaluator, corridor.x, corridor.milestones)
         if len(out) < n:

@@ -86,25 +86,9 @@ def nominal_at(
     return NominalGoal(qa=qa_g, ee=ee_n, q=np.concatenate([pose, qa_g]))
 
 
-def nominal_goal(
-    problem: Problem, config_free: ConfigFree, *, at_rest: ConfigFree | None = None,
-    levels: int = 5,
-) -> NominalGoal:
-    """Deterministic nominal end of an MPP task (section 5.3).
-
-    Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
-    least 3, when the grid would exceed 5^6 points: an arm of more than 6 joints), and for a
-    free yaw the target's yaw followed by 8 headings; the free x, y keep the target's values;
-    each moved onto the target's fixed z, pitch and roll
-    (:func:`~wmm_gym.model.kinematics.reach_target`, as :class:`GoalMap` decodes it). They
-    are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
-    configuration from the start's; the first whose eq. (13) configuration ``config_free``
-    (``q (..., 3 + na) -> (...) bool``) and ``at_rest`` (stable at rest, when stability is
-    on) accept is taken; else the first ``config_free`` accepts; else the first of the order.
-    A goal the robot cannot stand still in admits no travel time at all (the ZMP of a motion
-    ending at rest there leaves the region whatever T), so the corridor's initial guess would
-    be infeasible for every T.
-    """
+def _goal_grid(problem: Problem, levels: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(qa (n, na), ee (n, 6), q (n, 3 + na)): the candidates of :func:`nominal_goal`, in its
+    order."""
     if not problem.is_mpp:
         raise ValueError(f"problem {problem.id!r} is not an MPP task (goal kind 'ee')")
     lo, hi = problem.arm_range
@@ -126,13 +110,50 @@ def nominal_goal(
     dist = np.linalg.norm(qa_all - problem.start[3:], axis=1)
     order = np.lexsort((np.arange(len(dist)), dist, res))
     q = np.concatenate([pose, qa_all], axis=1)[order]
+    return qa_all[order], ee[order], q
+
+
+def nominal_goal(
+    problem: Problem, config_free: ConfigFree, *, at_rest: ConfigFree | None = None,
+    levels: int = 5,
+) -> NominalGoal:
+    """Deterministic nominal end of an MPP task (section 5.3).
+
+    Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
+    least 3, when the grid would exceed 5^6 points: an arm of more than 6 joints), and for a
+    free yaw the target's yaw followed by 8 headings; the free x, y keep the target's values;
+    each moved onto the target's fixed z, pitch and roll
+    (:func:`~wmm_gym.model.kinematics.reach_target`, as :class:`GoalMap` decodes it). They
+    are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
+    configuration from the start's; the first whose eq. (13) configuration ``config_free``
+    (``q (..., 3 + na) -> (...) bool``) and ``at_rest`` (stable at rest, when stability is
+    on) accept is taken; else the first ``config_free`` accepts; else the first of the order.
+    A goal the robot cannot stand still in admits no travel time at all (the ZMP of a motion
+    ending at rest there leaves the region whatever T), so the corridor's initial guess would
+    be infeasible for every T.
+    """
+    qa, ee, q = _goal_grid(problem, levels)
     k = None
     if at_rest is not None:
         k = _first(q, lambda c: np.asarray(config_free(c), bool) & np.asarray(at_rest(c), bool))
     if k is None:
         k = _first(q, config_free)
     k = 0 if k is None else k
-    return NominalGoal(qa=qa_all[order][k], ee=ee[order][k], q=q[k])
+    return NominalGoal(qa=qa[k], ee=ee[k], q=q[k])
+
+
+def nominal_goals(problem: Problem, accept: ConfigFree, n: int, *, levels: int = 5
+                  ) -> list[NominalGoal]:  # fmt: skip
+    """The first ``n`` candidates of :func:`nominal_goal`'s grid, in its order, that
+    ``accept`` takes: distinct final arm configurations (arm branches) an MPP task may end in."""
+    qa, ee, q = _goal_grid(problem, levels)
+    out: list[NominalGoal] = []
+    for s in range(0, len(q), _GOAL_CHUNK):
+        ok = np.flatnonzero(np.asarray(accept(q[s : s + _GOAL_CHUNK]), dtype=bool))
+        out += [NominalGoal(qa=qa[s + i], ee=ee[s + i], q=q[s + i]) for i in ok[: n - len(out)]]
+        if len(out) >= n:
+            break
+    return out
 
 
 def _first(q: np.ndarray, accept: ConfigFree) -> int | None:
