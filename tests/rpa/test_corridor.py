@@ -266,13 +266,14 @@ def test_a_nominal_goal_the_robot_can_stand_still_in(name):
     plain = nominal_goal(p, config_free(p))
     # the grid's order alone (nearest the start's arm) picks a goal that tips the robot over
     assert not _stands_still(p.robot, plain.q)
-    nom = nominal_goal(p, config_free(p), at_rest=lambda q: stands_still(p.robot, q))
+    nom = nominal_goal(p, lambda q: configs_free(p, q) & stands_still(p.robot, q))
     assert _stands_still(p.robot, nom.q) and configs_free(p, nom.q)
     ee = ee_state(p.robot, nom.q)
     np.testing.assert_allclose(ee[[0, 1, 2, 4, 5]], p.goal.ee[[0, 1, 2, 4, 5]], atol=1e-9)
-    # no configuration at all: the first free one, as without the test at rest
-    none = nominal_goal(p, config_free(p), at_rest=lambda q: np.zeros(q.shape[:-1], bool))
-    np.testing.assert_array_equal(none.q, plain.q)
+    # none accepted: the first of the grid's order
+    none = nominal_goal(p, lambda q: np.zeros(q.shape[:-1], bool))
+    anything = nominal_goal(p, lambda q: np.ones(q.shape[:-1], bool))
+    np.testing.assert_array_equal(none.q, anything.q)
 
 
 def test_the_nominal_goals_are_the_grid_s_accepted_configurations_in_order():
@@ -287,7 +288,7 @@ def test_the_nominal_goals_are_the_grid_s_accepted_configurations_in_order():
 
     goals = nominal_goals(p, accept, 3)
     assert len(goals) == 3
-    first = nominal_goal(p, config_free(p), at_rest=lambda q: stands_still(p.robot, q))
+    first = nominal_goal(p, accept)
     np.testing.assert_array_equal(goals[0].q, first.q)
     assert len({tuple(np.round(g.qa, 9)) for g in goals}) == 3  # distinct arm configurations
     for g in goals:  # each on the target, free and standing still (Pinocchio)

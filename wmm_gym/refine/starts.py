@@ -125,26 +125,40 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     return out
 
 
+def _goal_accept(evaluator):
+    """``accept(q (..., 3 + na)) -> (...) bool``: collision-free goal configurations and, under
+    the stability constraint, ones the robot can stand still in (else no travel time ends
+    there)."""
+    from wmm_gym.rpa.constraints import stands_still
+
+    problem, robot = evaluator.problem, evaluator.robot
+
+    def accept(q: np.ndarray) -> np.ndarray:
+        ok = np.asarray(evaluator.config_free(q), dtype=bool)
+        return ok & stands_still(robot, q) if problem.stability else ok
+
+    return accept
+
+
 def standing_goal(evaluator):
     """(nominal goal, its route's milestones) of the refinement's route starts: the corridor's,
     unless, for an end-effector goal under the stability constraint, the robot cannot stand
     still in it (the grid configuration nearest the start's arm may tip it over), a goal no
     travel time reaches; then the first goal of the nominal grid that it can stand still in
-    (:func:`~wmm_gym.rpa.goal.nominal_goal`) and the roadmap's route to it (None when that
-    route does not exist)."""
+    (:func:`~wmm_gym.rpa.goal.nominal_goals`) and the roadmap's route to it (the corridor's own
+    when there is none)."""
     from wmm_gym.rpa import roadmap
     from wmm_gym.rpa.constraints import stands_still
-    from wmm_gym.rpa.goal import nominal_goal
+    from wmm_gym.rpa.goal import nominal_goals
 
-    problem, robot, plan = evaluator.problem, evaluator.robot, evaluator.corridor
-    if not (problem.is_mpp and problem.stability) or stands_still(robot, plan.nominal.q):
+    problem, plan = evaluator.problem, evaluator.corridor
+    if not (problem.is_mpp and problem.stability) or stands_still(evaluator.robot, plan.nominal.q):
         return plan.nominal, plan.milestones
-    nominal = nominal_goal(problem, evaluator.config_free,
-                           at_rest=lambda q: stands_still(robot, q))  # fmt: skip
-    if not stands_still(robot, nominal.q):
+    goals = nominal_goals(problem, _goal_accept(evaluator), 1)
+    if not goals:
         return plan.nominal, plan.milestones
     try:
-        return nominal, roadmap.milestones(problem, nominal.xy)
+        return goals[0], roadmap.milestones(problem, goals[0].xy)
     except ValueError:  # no route to that pose
         return plan.nominal, plan.milestones
 
@@ -177,19 +191,13 @@ def goal_starts(evaluator, goal, n: int = GOAL_STARTS) -> list[Start]:
     depends on the goal branch it settles in; these are the same for every seed."""
     from wmm_gym.refine.routes import route_start
     from wmm_gym.rpa import roadmap
-    from wmm_gym.rpa.constraints import stands_still
     from wmm_gym.rpa.goal import nominal_goals
 
-    problem, robot = evaluator.problem, evaluator.robot
+    problem = evaluator.problem
     if not problem.is_mpp or n <= 0:
         return []
-
-    def accept(q: np.ndarray) -> np.ndarray:
-        ok = np.asarray(evaluator.config_free(q), dtype=bool)
-        return ok & stands_still(robot, q) if problem.stability else ok
-
     out = []
-    for nominal in nominal_goals(problem, accept, n + 1):
+    for nominal in nominal_goals(problem, _goal_accept(evaluator), n + 1):
         if len(out) >= n:
             break
         if np.array_equal(nominal.q, goal[0].q):

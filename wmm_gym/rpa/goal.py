@@ -113,10 +113,7 @@ def _goal_grid(problem: Problem, levels: int) -> tuple[np.ndarray, np.ndarray, n
     return qa_all[order], ee[order], q
 
 
-def nominal_goal(
-    problem: Problem, config_free: ConfigFree, *, at_rest: ConfigFree | None = None,
-    levels: int = 5,
-) -> NominalGoal:
+def nominal_goal(problem: Problem, config_free: ConfigFree, *, levels: int = 5) -> NominalGoal:
     """Deterministic nominal end of an MPP task (section 5.3).
 
     Candidates: a grid of ``levels`` values per joint over the joint ranges (fewer, but at
@@ -126,43 +123,32 @@ def nominal_goal(
     (:func:`~wmm_gym.model.kinematics.reach_target`, as :class:`GoalMap` decodes it). They
     are ordered by the residual of eq. (13) (rounded to 1e-6), then by the distance of the arm
     configuration from the start's; the first whose eq. (13) configuration ``config_free``
-    (``q (..., 3 + na) -> (...) bool``) and ``at_rest`` (stable at rest, when stability is
-    on) accept is taken; else the first ``config_free`` accepts; else the first of the order.
-    A goal the robot cannot stand still in admits no travel time at all (the ZMP of a motion
-    ending at rest there leaves the region whatever T), so the corridor's initial guess would
-    be infeasible for every T.
+    (``q (..., 3 + na) -> (...) bool``) accepts is taken (if none, the first of the order).
     """
     qa, ee, q = _goal_grid(problem, levels)
-    k = None
-    if at_rest is not None:
-        k = _first(q, lambda c: np.asarray(config_free(c), bool) & np.asarray(at_rest(c), bool))
-    if k is None:
-        k = _first(q, config_free)
-    k = 0 if k is None else k
+    k = (_accepted(q, config_free, 1) or [0])[0]
     return NominalGoal(qa=qa[k], ee=ee[k], q=q[k])
 
 
 def nominal_goals(problem: Problem, accept: ConfigFree, n: int, *, levels: int = 5
                   ) -> list[NominalGoal]:  # fmt: skip
     """The first ``n`` candidates of :func:`nominal_goal`'s grid, in its order, that
-    ``accept`` takes: distinct final arm configurations (arm branches) an MPP task may end in."""
+    ``accept`` takes: distinct final arm configurations (arm branches) an MPP task may end in
+    (for instance collision-free ones the robot can stand still in: a goal where it tips over
+    at rest admits no travel time under the stability constraint)."""
     qa, ee, q = _goal_grid(problem, levels)
-    out: list[NominalGoal] = []
-    for s in range(0, len(q), _GOAL_CHUNK):
+    return [NominalGoal(qa=qa[k], ee=ee[k], q=q[k]) for k in _accepted(q, accept, n)]
+
+
+def _accepted(q: np.ndarray, accept: ConfigFree, n: int) -> list[int]:
+    """Indices of the first ``n`` rows of ``q`` (m, 3 + na) that ``accept`` takes, in order."""
+    out: list[int] = []
+    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the n-th accepted ends the checks
         ok = np.flatnonzero(np.asarray(accept(q[s : s + _GOAL_CHUNK]), dtype=bool))
-        out += [NominalGoal(qa=qa[s + i], ee=ee[s + i], q=q[s + i]) for i in ok[: n - len(out)]]
+        out += [s + int(i) for i in ok[: n - len(out)]]
         if len(out) >= n:
             break
     return out
-
-
-def _first(q: np.ndarray, accept: ConfigFree) -> int | None:
-    """Index of the first row of ``q`` (n, 3 + na) that ``accept`` takes (None if none)."""
-    for s in range(0, len(q), _GOAL_CHUNK):  # in order, so the first accepted ends the checks
-        ok = np.asarray(accept(q[s : s + _GOAL_CHUNK]), dtype=bool)
-        if ok.any():
-            return s + int(np.argmax(ok))
-    return None
 
 
 class GoalMap:
