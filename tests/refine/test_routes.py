@@ -252,22 +252,48 @@ def test_a_configuration_goal_keeps_the_corridor_s_own_initial_guess():
     assert c.evaluator is None and np.array_equal(c.x, ev4.initial_guess())
 
 
-def test_p5a_is_offered_another_goal_arm_it_can_stand_still_in():
-    """The second accepted configuration of the nominal grid, on the route to its own platform
-    pose: another goal arm than the corridor start's, on the end-effector target, standing
-    still there (Pinocchio), and a feasible candidate."""
+def test_p5a_is_offered_other_goal_arms_it_can_stand_still_in():
+    """The next accepted configuration of the nominal grid, then the first on the other elbow
+    side, each on the route to its own platform pose: other goal arms than the corridor
+    start's, on the end-effector target, standing still there (Pinocchio), candidates
+    collision-free whose paths admit a rest-to-rest timing."""
     from tests.rpa.test_corridor import _stands_still
     from wmm_gym.model.kinematics import ee_state
+    from wmm_gym.refine.retime import GeometricPath, retime
 
     ev5 = Evaluator("p5a")
     goal = starts.standing_goal(ev5)
     got = starts.goal_starts(ev5, goal)
-    assert [s.kind for s in got] == ["goal"]
-    g = got[0]
-    goal_q = g.evaluator.parametrisation.decode(g.x).goal_q[0]
-    assert not np.allclose(goal_q[3:], goal[0].qa)
-    assert _stands_still(ev5.robot, goal_q)
-    np.testing.assert_allclose(ee_state(ev5.robot, goal_q)[:3], ev5.problem.goal.ee[:3],
-                               atol=1e-9)  # fmt: skip
-    assert g.evaluator.evaluate(g.x[None]).feasible[0]
+    assert [s.kind for s in got] == ["goal", "goal"]
+    arms = []
+    for g in got:
+        par = g.evaluator.parametrisation
+        goal_q = par.decode(g.x).goal_q[0]
+        assert not np.allclose(goal_q[3:], goal[0].qa)
+        assert _stands_still(ev5.robot, goal_q)
+        np.testing.assert_allclose(ee_state(ev5.robot, goal_q)[:3], ev5.problem.goal.ee[:3],
+                                   atol=1e-9)  # fmt: skip
+        # collision-free; a uniform scaling may tip it over on the way, a re-timing does not
+        assert g.evaluator.evaluate(g.x[None]).margins["collision"][0] > 0
+        assert np.isfinite(retime(ev5.problem, GeometricPath(par, g.x), grid=200).T)
+        arms.append(goal_q[3:])
+    # a planar two-link arm's elbow side: the sign of its relative angle qa2
+    assert np.sign(arms[0][1]) == np.sign(goal[0].qa[1]) != np.sign(arms[1][1])
     assert starts.goal_starts(Evaluator("p4"), starts.standing_goal(Evaluator("p4"))) == []
+
+
+def test_elbow_sides_of_a_planar_arm_follow_the_sign_of_its_relative_angle():
+    from wmm_gym.refine.routes import elbow_sides
+
+    robot = Evaluator("p5a").robot
+    for qa2, side in ((1.0, None), (-0.7, None), (0.0, 0)):
+        got = elbow_sides(robot, np.array([0.3, qa2]))
+        assert len(got) == 1
+        if side == 0:
+            assert got == (0,)
+    up, down = elbow_sides(robot, np.array([0.3, 1.0])), elbow_sides(robot, np.array([0.3, -1.0]))
+    assert up != down and 0 not in up + down
+    # the flip moves the elbow to the other side
+    from wmm_gym.refine.routes import _elbow_flip
+    flipped = _elbow_flip(robot, np.array([0.3, 1.0]), 1)
+    assert elbow_sides(robot, flipped) == down

@@ -224,10 +224,11 @@ def _angle(v: np.ndarray) -> float:
     return float(np.arctan2(v[1], v[0]))
 
 
-def _elbow_flip(robot, qa: np.ndarray, j: int) -> np.ndarray | None:
-    """``qa`` with the elbow of revolute joints j - 1, j (parallel axes) mirrored about the line
-    from axis j - 1 to the end-effector (the end-effector's position kept), or None when the
-    axes are not parallel revolute ones."""
+def _elbow_plane(robot, qa: np.ndarray, j: int):
+    """(O, A, E, R, z0): axis j - 1, axis j and the end-effector in the plane normal to the
+    parallel axes of revolute joints j - 1, j (2-D coordinates turning as the joints do), the
+    joints' frames R and the axis z0; None when the axes are not parallel revolute ones or
+    the elbow is degenerate (axis j or the end-effector on axis j - 1)."""
     from wmm_gym.model.kinematics import arm_ee_state, arm_frames
 
     steps = robot.joint_steps
@@ -237,7 +238,6 @@ def _elbow_flip(robot, qa: np.ndarray, j: int) -> np.ndarray | None:
     z0, z1 = R[j - 1] @ robot.links[j - 1].axis, R[j] @ robot.links[j].axis
     if abs(float(z0 @ z1)) < 1.0 - 1e-9:
         return None
-    # the plane normal to the axis, with coordinates (u, v) turning as the joints do
     u = R[j - 1][:, 0] - (R[j - 1][:, 0] @ z0) * z0
     u = u / np.linalg.norm(u)
     v = np.cross(z0, u)
@@ -246,6 +246,34 @@ def _elbow_flip(robot, qa: np.ndarray, j: int) -> np.ndarray | None:
     O, A, E2 = flat(p[j - 1]), flat(p[j]), flat(E)
     if np.linalg.norm(E2 - O) < 1e-9 or np.linalg.norm(A - O) < 1e-9:
         return None
+    return O, A, E2, R, z0
+
+
+def elbow_sides(robot, qa: np.ndarray) -> tuple[int, ...]:
+    """The arm branch of ``qa``: for each elbow of two revolute joints j - 1, j with parallel
+    axes, the side (+1, -1; 0 when straight) of the line from axis j - 1 to the end-effector
+    that axis j lies on (:func:`_elbow_flip` moves it to the other side)."""
+    out = []
+    for j in range(1, robot.na):
+        plane = _elbow_plane(robot, np.asarray(qa, float), j)
+        if plane is None:
+            continue
+        O, A, E2 = plane[:3]
+        d, a = E2 - O, A - O
+        cross = float(d[0] * a[1] - d[1] * a[0])
+        out.append(0 if abs(cross) < 1e-9 * float(np.linalg.norm(d) * np.linalg.norm(a))
+                   else int(np.sign(cross)))  # fmt: skip
+    return tuple(out)
+
+
+def _elbow_flip(robot, qa: np.ndarray, j: int) -> np.ndarray | None:
+    """``qa`` with the elbow of revolute joints j - 1, j (parallel axes) mirrored about the line
+    from axis j - 1 to the end-effector (the end-effector's position kept), or None when the
+    axes are not parallel revolute ones."""
+    plane = _elbow_plane(robot, qa, j)
+    if plane is None:
+        return None
+    O, A, E2, R, z0 = plane
     delta = 2.0 * (_angle(E2 - O) - _angle(A - O))
     c, s = np.cos(delta), np.sin(delta)
     rot = np.array([[c, -s], [s, c]])

@@ -11,10 +11,11 @@ basin it is handed, so it is started from several distinct ones and keeps the be
    (:func:`wmm_gym.refine.routes.branches`), on a route to the platform pose it needs (under
    the stability constraint, only a goal the robot can stand still in);
 3. the corridor's own initial guess (:func:`wmm_gym.rpa.corridor.initial_guess`: the same for
-   every seed of the search, so that a basin it reaches is reached from any seed); for an
-   end-effector goal under the stability constraint whose nominal goal the robot cannot stand
-   still in, the same on the route to one it can (:func:`corridor_start`); then the same
-   construction to another final arm configuration of the nominal grid (:func:`goal_starts`);
+   every seed of the search, so that a basin it reaches is reached from any seed), for an
+   end-effector goal preceded by the same construction to other final arm configurations of
+   the nominal grid, the next one and one of each other arm branch (:func:`goal_starts`);
+   for an end-effector goal under the stability constraint whose nominal goal the robot
+   cannot stand still in, the corridor's on the route to one it can (:func:`corridor_start`);
 4. that initial guess with one joint of the arm swung the other way first, joint 1 first
    (:func:`wmm_gym.refine.routes.swung_arms`, the first strength whose path is collision-free):
    on p4 the arm turned straight to its goal holds its second link against the triangle the
@@ -42,7 +43,11 @@ STARTS = 3
 #: (its re-timing fails at once), so that such starts cost no collocation slot
 SPARE = 2
 #: other final arm configurations of an end-effector goal offered as starts
-GOAL_STARTS = 1
+GOAL_STARTS = 2
+#: accepted configurations of the nominal grid examined for them at most
+GOAL_SCAN = 256
+#: points of the re-timing that checks that a goal start's path admits a timing
+TIMING_CHECK = 200
 #: an archive member is a candidate when its RPA J is within this (relative) of the best's
 WITHIN = 0.05
 #: and at least this far (RMS over the coordinates of x, in [-1, 1]) from every start chosen
@@ -182,34 +187,59 @@ def corridor_start(evaluator, goal=None) -> Start:
                  "corridor", ms)  # fmt: skip
 
 
+def _goal_start(evaluator, nominal) -> Start | None:
+    """The corridor's construction on the roadmap's route to the platform pose of ``nominal``
+    (a :class:`~wmm_gym.rpa.goal.NominalGoal`), in that route's parametrisation; None when
+    there is no route, no collision-free candidate on it, or no rest-to-rest timing of its
+    path (a re-timing on :data:`TIMING_CHECK` points: such a start would cost a slot and
+    deliver nothing)."""
+    from wmm_gym.refine.retime import GeometricPath, RetimingError, retime
+    from wmm_gym.refine.routes import route_start
+    from wmm_gym.rpa import roadmap
+
+    try:
+        ms = roadmap.milestones(evaluator.problem, nominal.xy)
+        ev, x = route_start(evaluator, ms, nominal)
+        retime(evaluator.problem, GeometricPath(ev.parametrisation, x), grid=TIMING_CHECK)
+    except (ValueError, RetimingError):
+        return None
+    steps = evaluator.robot.joint_steps
+    arm = ", ".join(f"{np.rad2deg(v):.0f} deg" if st.revolute else f"{v:.3f} m"
+                    for v, st in zip(nominal.qa, steps, strict=True))  # fmt: skip
+    return Start(f"the corridor's initial guess, to the goal arm ({arm})", x, ev, "goal", ms)
+
+
 def goal_starts(evaluator, goal, n: int = GOAL_STARTS) -> list[Start]:
     """For an end-effector goal: up to ``n`` other final arm configurations of the nominal grid
     (:func:`~wmm_gym.rpa.goal.nominal_goals`: collision-free and, under the stability
-    constraint, ones the robot stands still in), in the grid's order, other than ``goal``'s
-    ((nominal goal, milestones) of :func:`standing_goal`), each by the corridor's construction
-    on the roadmap's route to its platform pose (kind 3 of the module). The search's basin
-    depends on the goal branch it settles in; these are the same for every seed."""
-    from wmm_gym.refine.routes import route_start
-    from wmm_gym.rpa import roadmap
+    constraint, ones the robot stands still in; the first :data:`GOAL_SCAN` in the grid's
+    order), each by the corridor's construction on the roadmap's route to its platform pose
+    (kind 3 of the module, :func:`_goal_start`): the first whose arm configuration differs
+    from ``goal``'s ((nominal goal, milestones) of :func:`standing_goal`), then the first of
+    each arm branch (:func:`~wmm_gym.refine.routes.elbow_sides`) that none of those is in.
+    The grid's order (nearest the start's arm first) favours the start's branch; the search's
+    basin depends on the goal branch it settles in, and these starts are the same for every
+    seed."""
+    from wmm_gym.refine.routes import elbow_sides
     from wmm_gym.rpa.goal import nominal_goals
 
-    problem = evaluator.problem
+    problem, robot = evaluator.problem, evaluator.robot
     if not problem.is_mpp or n <= 0:
         return []
-    out = []
-    for nominal in nominal_goals(problem, _goal_accept(evaluator), n + 1):
+    arms, sides = [goal[0].qa], {elbow_sides(robot, goal[0].qa)}
+    out: list[Start] = []
+    for nominal in nominal_goals(problem, _goal_accept(evaluator), GOAL_SCAN):
         if len(out) >= n:
             break
-        if np.array_equal(nominal.q, goal[0].q):
+        side = elbow_sides(robot, nominal.qa)
+        other_branch = 0 not in side and side not in sides  # a straight elbow is on none
+        if any(np.allclose(nominal.qa, a) for a in arms) or (out and not other_branch):
             continue
-        try:
-            ms = roadmap.milestones(problem, nominal.xy)
-            ev, x = route_start(evaluator, ms, nominal)
-        except ValueError:  # no route to that pose, or no collision-free candidate on it
-            continue
-        arm = ", ".join(f"{v:.0f}" for v in np.rad2deg(nominal.qa))
-        out.append(Start(f"the corridor's initial guess, to the goal arm ({arm}) deg", x, ev,
-                         "goal", ms))  # fmt: skip
+        start = _goal_start(evaluator, nominal)
+        if start is not None:
+            out.append(start)
+            arms.append(nominal.qa)
+            sides.add(side)
     return out
 
 
@@ -258,11 +288,11 @@ def candidates(evaluator, x: np.ndarray, archive=(), n: int = STARTS - 1) -> lis
         out += _route_starts(evaluator, homotopy, nominal)
         if len(out) < n:
             out += branch_starts(evaluator, x)
+        if len(out) < n:  # other goal arms before the corridor's own goal (none for GPP)
+            out += goal_starts(evaluator, goal)
         corridor = corridor_start(evaluator, goal)
         if len(out) < n and not (corridor.evaluator is None and np.array_equal(corridor.x, x)):
             out.append(corridor)
-        if len(out) < n:
-            out += goal_starts(evaluator, goal)
         if len(out) < n:
             out += swing_starts(corridor.evaluator or evaluator, corridor.x, corridor.milestones)
         if len(out) < n:
