@@ -289,3 +289,24 @@ def test_dense_gaps_see_an_obstacle_passed_between_the_points():
     assert points[g].min() > 0.1 and dense[g].max() <= exact.min() + 1e-9
     assert dense[g].max() >= exact.min() - 0.01
     assert np.all(dense <= points + 1e-12)
+
+
+def test_a_repair_never_goes_beyond_max_nodes(monkeypatch):
+    """A repair splits the intervals where the optimum exceeds a bound between its points; a
+    split beyond ``max_nodes`` is not solved (the budget's largest mesh holds for repairs too),
+    one within it is."""
+    solved = []
+
+    def solve(mesh, guess, mu_init, name="", margin=None, share=1.0):
+        solved.append(len(mesh) - 1)
+        return (1.0, 1.0, guess, mesh, None, None), "Solve_Succeeded"
+
+    monkeypatch.setattr(C, "_violations", lambda model, motion, per: np.ones(8, bool))
+    for max_nodes, expected in ((12, []), (16, [16])):
+        solved.clear()
+        run = C._Run(None, 0.0, 100, False, 20, 10_000, max_nodes=max_nodes)
+        run.solve = solve  # type: ignore[method-assign]
+        monkeypatch.setattr(C, "_REPAIRS", 1)
+        out = C._repaired(run, (1.0, 1.0, None, C.uniform_mesh(8), None, None))
+        assert solved == expected
+        assert len(out[3]) - 1 == (16 if expected else 8)

@@ -332,6 +332,7 @@ class _Run:
     total_iter: int
     max_seconds: float | None = None
     report: Callable[[str], None] | None = None
+    max_nodes: int = 320  # intervals at most, repairs included
     mesh: list = field(default_factory=list)
     best: tuple | None = None  # (T, J, dense motion, mesh, Z, A)
     iterations: int = 0  # IPOPT iterations used so far
@@ -452,9 +453,10 @@ def _repaired(run: _Run, out: tuple) -> tuple:
         bad = _violations(run.model, out[2], run.per)
         if not bad.any():
             break
-        if not run.affords(_MIN_ITER):
+        mesh = _split(out[3], bad)
+        if not run.affords(_MIN_ITER) or len(mesh) - 1 > run.max_nodes:
             break
-        fixed, _ = run.solve(_split(out[3], bad), out[2], _MU_REFINE, "repair", _DROP_REFINE)
+        fixed, _ = run.solve(mesh, out[2], _MU_REFINE, "repair", _DROP_REFINE)
         if fixed is None:
             break
         out = fixed
@@ -554,7 +556,8 @@ def collocate(
     mesh_tol : stop refining the mesh when T changes by less than this (relative).
     verbose : print IPOPT's log and the mesh history.
     nodes : intervals of the first mesh (default: about 6 per second of ``warm.T``, 24 to 64).
-    max_nodes : the mesh is not refined beyond this many intervals.
+    max_nodes : the mesh is not refined beyond this many intervals, nor repaired beyond them
+        (the repair is left out: the verification judges the optimum as it is).
     clearance : clearance (m) kept to the obstacles and between the robot's bodies at the
         collocation points of the first mesh (and the most kept on refined ones); default
         ``problem.collision_tolerance``, which leaves room for the motion between the points and
@@ -595,7 +598,7 @@ def collocate(
     model = _Model(problem, _feasible_clearance(problem, warm, clearance),
                    np.stack([problem.start, warm.q[-1]]))
     run = _Run(model, _goal_heading(problem, warm), int(max_iter), verbose,
-               samples_per_interval, int(total_iter), max_seconds, report)
+               samples_per_interval, int(total_iter), max_seconds, report, int(max_nodes))
     N = int(nodes) if nodes else min(_FIRST_MAX, max(24, int(round(6 * warm.T))))
     msg = _first_mesh(run, N, warm, sweep_first and derived_clearance and sweep, blend)
     ok = not msg
