@@ -182,6 +182,9 @@ def main(argv=None) -> int:
                    help="the collocation's largest mesh (intervals)")
     p.add_argument("--pin", action="store_true", help="pin the process to one core")
     p.add_argument("--out", type=Path, default=Path("runs/bench_refine"))
+    p.add_argument("--section", default="", metavar="NAME", type=_section_name,
+                   help="with --markdown, a section of its own (bench_refine-NAME) beside the "
+                        "default one, e.g. for another set of problems")
     bench_report.add_argument(p)
     args = p.parse_args(argv)
     command = "python -m experiments.bench_refine " + " ".join(argv)
@@ -213,11 +216,23 @@ def main(argv=None) -> int:
     print(table(lines))
     print(summary(lines))
     if args.markdown is not None:
-        bench_report.write_section("bench_refine", "The refinement (search, then re-timing and "
-                                   "collocation, per problem and seed)",
+        key = f"bench_refine-{args.section}" if args.section else "bench_refine"
+        title = "The refinement (search, then re-timing and collocation, per problem and seed)"
+        bench_report.write_section(key, title + (f": {args.section}" if args.section else ""),
                                    load + summary(lines) + "\n\n" + table(lines), args.markdown,
                                    command=command)
     return 0
+
+
+def _section_name(text: str) -> str:
+    """A --section NAME checked before the run (not when its table is written at the end)."""
+    import argparse
+    import re
+
+    if not re.fullmatch(r"[A-Za-z0-9_.-]*", text):
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: a section name is letters, digits, '.', '_' or '-'")
+    return text
 
 
 def _write(out: Path, lines: list[dict]) -> None:

@@ -36,3 +36,12 @@ def test_a_planted_link_is_replaced_not_written_through(tmp_path):
 def test_bad_key_refused(tmp_path):
     with pytest.raises(ValueError, match="section key"):
         bench_report.write_section("../x", "A", "body", tmp_path / "b.md")
+
+
+def test_bench_refine_refuses_a_bad_section_name_before_running(capsys):
+    from experiments import bench_refine
+
+    with pytest.raises(SystemExit) as e:
+        bench_refine.main(["--problems", "p1", "--section", "../x", "--markdown", "out.md"])
+    assert e.value.code == 2
+    assert "section name" in capsys.readouterr().err
