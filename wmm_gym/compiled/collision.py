@@ -87,6 +87,16 @@ def _entries(matrix: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rc, np.asarray(matrix, dtype=float)[rows, cols]
 
 
+def _pair_reach(start: np.ndarray, end: np.ndarray, radius: np.ndarray, pairs) -> np.ndarray:
+    """Per self pair (i, j): the half lengths of both segments plus both radii and the sphere
+    test's slack, the reach of the bounding spheres about the segments' midpoints when the
+    pair is in contact (a capsule's length is the same in every frame)."""
+    half = 0.5 * np.sqrt(((end - start) ** 2).sum(axis=1))
+    pairs = np.array(pairs, dtype=np.int64).reshape(-1, 2)
+    i, j = pairs[:, 0], pairs[:, 1]
+    return half[i] + half[j] + radius[i] + radius[j] + kern.SPHERE_SLACK
+
+
 def _robot_tables(model: ref.CollisionModel) -> tuple:
     """The kernels' ``rob`` and ``reach`` tables of a model's robot."""
     robot = model.robot
@@ -109,6 +119,7 @@ def _robot_tables(model: ref.CollisionModel) -> tuple:
         np.array(model.floor, dtype=float),
         *_signed_permutations([lk.origin_R for lk in links]),
         *_coordinate_axes([lk.axis for lk in links]),
+        _pair_reach(start, end, radius, model.self_pairs),
     )  # fmt: skip
     r = model.reach
     coef = np.ascontiguousarray(r.coef, dtype=float)

@@ -13,13 +13,15 @@ reference's order with the same culling, so the margins are the same to rounding
 The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
 
 - ``rob``: ``(kind, origin_p, origin_R, axis, owner, start, end, radius, fp_v, fp_e, fp_h,
-  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign)``: per link its joint
-  kind (1 prismatic), fixed origin and axis, and where they are simple the origin's rotation
+  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign, pair_reach)``: per
+  link its joint kind (1 prismatic), fixed origin and axis, and where simple the origin's rotation
   as a signed permutation of columns (``origin_R[:, k] = sign[k] e_perm[k]``; perm -1
   otherwise) and the axis as ``axis_sign e_axis_index`` (index -1 otherwise); per capsule
   its owner link (0 the platform), segment ends in its link frame, radius;
   the footprint's vertices (k, 2) and edges (k, 9, as :class:`~wmm_gym.geometry.shapes.
-  ConvexPolygon`), its height range; the self-collision checks; the floor (W, H);
+  ConvexPolygon`), its height range; the self-collision checks; the floor (W, H); per self
+  pair the reach of its bounding spheres in contact (:func:`wmm_gym.compiled.collision.
+  _pair_reach`);
 - ``reach``: ``(groups, groups_rel, bodies, bodies_rel, coef, dynamic, owner)`` of
   :class:`~wmm_gym.geometry.motion.Reach`: the group matrix, its part without the heading, the
   coefficients' transposes and the relative ones, each as its non-zero entries (row, column,
@@ -384,7 +386,7 @@ def _seg3d(A, Bq, s, i, j):
     return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
 
 
-@Uncounted
+@Inline
 def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     """The bodies at sample s: the footprint in W (wx, wy), every body's bounding box and
     height range ``box`` (nb, 6), the capsules' segments in W ``seg`` (nc, 4)."""
@@ -408,7 +410,7 @@ def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
         box[j + 1, 5] = max(A[s, j, 2], Bq[s, j, 2]) + r
 
 
-@Uncounted
+@Inline
 def _floor(rob, box, dl, s, raw):
     """Floor margin of the bodies grown by dl[:, s]; lowers raw[0]."""
     owner, W, H = rob[4], rob[13][0], rob[13][1]
@@ -442,7 +444,7 @@ def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
     return g, g > 0.0
 
 
-@Uncounted
+@Inline
 def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
                py):
     """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
@@ -491,20 +493,70 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
     return obst
 
 
-@Uncounted
-def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
+@Inline
+def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, lead):
     """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
-    The pair ``lead[0]`` (the closest at the previous sample) comes first, so that bounding
-    spheres skip most others; ``lead[0]`` becomes the closest pair here."""
-    radius, fp_v, fp_e, fp_h, splat, spairs = rob[7], rob[8], rob[9], rob[10], rob[11], rob[12]
+    Of the capsule pairs, ``lead[0]`` (the closest at the previous sample) comes first, so
+    that bounding spheres cull most others; ``lead[0]`` becomes the closest pair here. A culled
+    check could lower neither the margin nor raw below zero (raw's other values only bound the
+    clearance)."""
+    radius, spairs, hh = rob[7], rob[12], rob[18]
+    # the platform first, from the cap: whether a check in contact outside the footprint
+    # comes out in raw depends on the margin it meets, the reference's
+    slf = _platform_checks(rob, A, Bq, s, dr, cap, raw, px, py)
+    n = spairs.shape[0]
+    if n == 0:
+        return slf
+    for j in range(radius.shape[0]):
+        for c in range(3):
+            mid[j, c] = 0.5 * (A[s, j, c] + Bq[s, j, c])
+    first = lead[0] if lead[0] < n else 0
+    slf = _capsules(rob, A, Bq, s, dr, first, slf, raw, lead)
+    for t in range(n):
+        if t == first:
+            continue
+        i, j = spairs[t, 0], spairs[t, 1]
+        # bounding spheres: a pair surely apart by more than the running minimum and not in
+        # contact leaves both the margin and raw's sign as they are (compared squared)
+        reach = hh[t] + max(slf + dr[i, s] + dr[j, s], 0.0)
+        c2 = 0.0
+        for c in range(3):
+            c2 += (mid[i, c] - mid[j, c]) ** 2
+        if c2 >= reach * reach:
+            continue
+        slf = _capsules(rob, A, Bq, s, dr, t, slf, raw, lead)
+    return slf
+
+
+@Inline
+def _capsules(rob, A, Bq, s, dr, t, slf, raw, lead):
+    """Self pair t's clearance at sample s: lowers raw[0], returns the margin lowered by it
+    grown (``lead[0]`` = t when it is the closest so far)."""
+    i, j = rob[12][t, 0], rob[12][t, 1]
+    dd = _seg3d(A, Bq, s, i, j) - (rob[7][i] + rob[7][j])
+    raw[0] = min(raw[0], dd)
+    dd = dd - dr[i, s] - dr[j, s]
+    if dd < slf:
+        lead[0] = t
+        return dd
+    return slf
+
+
+@Inline
+def _platform_checks(rob, A, Bq, s, dr, slf, raw, px, py):
+    """The capsules checked against the platform prism at sample s: lowers raw[0], returns
+    the margin lowered by them. A capsule whose grown height gap is at least the margin and
+    whose own is not negative is skipped: its clearance is at least that gap, and raw's."""
+    radius, fp_v, fp_e, fp_h, splat = rob[7], rob[8], rob[9], rob[10], rob[11]
     k = fp_v.shape[0]
-    slf = cap
     for idx in range(splat.shape[0]):
         j = splat[idx]
         r, d = radius[j], dr[j, s]
-        px[0], py[0], px[1], py[1] = A[s, j, 0], A[s, j, 1], Bq[s, j, 0], Bq[s, j, 1]
         zlo, zhi = min(A[s, j, 2], Bq[s, j, 2]) - r, max(A[s, j, 2], Bq[s, j, 2]) + r
         dz = max(fp_h[0] - (zhi + d), (zlo - d) - fp_h[1])
+        if dz >= slf and dz + d >= 0.0:
+            continue
+        px[0], py[0], px[1], py[1] = A[s, j, 0], A[s, j, 1], Bq[s, j, 0], Bq[s, j, 1]
         cur = slf
         g = _capsule_gap(px, py, fp_v, fp_e, 0, k)
         sd = g - r
@@ -517,34 +569,6 @@ def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
                 sd = INF
         slf = min(slf, m)
         raw[0] = min(raw[0], _pc(sd, dz + d))
-    n = spairs.shape[0]
-    if n == 0:
-        return slf
-    for j in range(radius.shape[0]):
-        h2 = 0.0
-        for c in range(3):
-            mid[j, c] = 0.5 * (A[s, j, c] + Bq[s, j, c])
-            h2 += (Bq[s, j, c] - A[s, j, c]) ** 2
-        half[j] = 0.5 * math.sqrt(h2)
-    first = lead[0] if lead[0] < n else 0
-    for t in range(n):
-        idx = first if t == 0 else (t - 1 if t <= first else t)
-        i, j = spairs[idx, 0], spairs[idx, 1]
-        rr = radius[i] + radius[j]
-        # bounding spheres: a pair surely apart by more than the running minimum and not in
-        # contact leaves both the margin and raw's sign as they are (compared squared)
-        reach = half[i] + half[j] + rr + SPHERE_SLACK + max(slf + dr[i, s] + dr[j, s], 0.0)
-        c2 = 0.0
-        for c in range(3):
-            c2 += (mid[i, c] - mid[j, c]) ** 2
-        if c2 >= reach * reach:
-            continue
-        dd = _seg3d(A, Bq, s, i, j) - rr
-        raw[0] = min(raw[0], dd)
-        dd = dd - dr[i, s] - dr[j, s]
-        if dd < slf:
-            slf = dd
-            lead[0] = idx
     return slf
 
 
@@ -577,11 +601,11 @@ def scratch(S, nq, rob, reach, obs):
     ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
                               np.empty(2), np.empty(2))
     box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
-    mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
+    mid = np.empty((max(nc, 1), 3))
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn)
+            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn)
 
 
 @Uncounted
@@ -592,7 +616,7 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn) = w
     S = qp.shape[0]
     nb = box.shape[0]
     chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
@@ -613,7 +637,7 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
         mf[s] = _floor(rob, box, dl, s, rw)
         mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
                            ox, oy, px, py)
-        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
+        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, lead)
         raw[s] = rw[0]
     if covered_steps(inflate, S):
         for k in range(S - 1):
