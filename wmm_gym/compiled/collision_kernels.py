@@ -195,14 +195,15 @@ def _ends(Rs, ps, o, V, out, s, k):
     """out[s, k] = ps[o] + Rs[o] V[k] (by index: a slice in a loop costs more than the sum)."""
     v0, v1, v2 = V[k, 0], V[k, 1], V[k, 2]
     for i in range(3):
-        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
+        out[k, i, s] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
 
 
 @Uncounted
 def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
     """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
-    the capsules' ends A[s], Bq[s] (nc, 3) and per link its frame's origin O[s] and axis Z[s]
-    (na, 3), in P; scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
+    the capsules' ends A[:, :, s], Bq[:, :, s] (nc, 3) and per link its frame's origin
+    O[:, :, s] and axis Z[:, :, s] (na, 3), in P (the samples last: the motion bounds run over
+    them); scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
     kind, op, axis, owner, start, end = rob[0], rob[1], rob[3], rob[4], rob[5], rob[6]
     ax_i, ax_s = rob[16], rob[17]
     for i in range(3):
@@ -217,40 +218,44 @@ def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
             _origin_turn(Rs, j, rob)
             ai = ax_i[j]
             for i in range(3):
-                Z[s, j, i] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
+                Z[j, i, s] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
                     Rs[j + 1, i, 0] * axis[j, 0] + Rs[j + 1, i, 1] * axis[j, 1]
                     + Rs[j + 1, i, 2] * axis[j, 2])
             if kind[j] == 1:
                 for i in range(3):
-                    ps[j + 1, i] = ps[j + 1, i] + Z[s, j, i] * qp[s, 3 + j]
+                    ps[j + 1, i] = ps[j + 1, i] + Z[j, i, s] * qp[s, 3 + j]
             else:
                 _joint_turn(Rs, j, rob, cq[s, 1 + j], sq[s, 1 + j])
             for i in range(3):
-                O[s, j, i] = ps[j + 1, i]
+                O[j, i, s] = ps[j + 1, i]
         for k in range(owner.shape[0]):
             _ends(Rs, ps, owner[k], start, A, s, k)
             _ends(Rs, ps, owner[k], end, Bq, s, k)
 
 
 @Inline
-def _axis_distance(A, Bq, O, Z, s, i, k):
-    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis): the
-    root of the larger square (the root is monotone and correctly rounded, so this is the
-    larger of the two roots, in one)."""
+def _axis_distances(A, Bq, O, Z, S, i, k, r, d):
+    """r[d, :S] = the largest distance of capsule k's ends to axis i (0: the platform's
+    vertical axis) at each sample: the root of the larger square (the root is monotone and
+    correctly rounded, so this is the larger of the two roots, in one). Loops over the
+    samples on contiguous rows, the same operations on each."""
     if i == 0:
-        a2 = A[s, k, 0] * A[s, k, 0] + A[s, k, 1] * A[s, k, 1]
-        b2 = Bq[s, k, 0] * Bq[s, k, 0] + Bq[s, k, 1] * Bq[s, k, 1]
-        return math.sqrt(max(a2, b2))
-    o0, o1, o2 = O[s, i - 1, 0], O[s, i - 1, 1], O[s, i - 1, 2]
-    z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
-    w0, w1, w2 = A[s, k, 0] - o0, A[s, k, 1] - o1, A[s, k, 2] - o2
-    along = w0 * z0 + w1 * z1 + w2 * z2
-    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-    a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
-    w0, w1, w2 = Bq[s, k, 0] - o0, Bq[s, k, 1] - o1, Bq[s, k, 2] - o2
-    along = w0 * z0 + w1 * z1 + w2 * z2
-    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-    return math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
+        for s in range(S):
+            a2 = A[k, 0, s] * A[k, 0, s] + A[k, 1, s] * A[k, 1, s]
+            b2 = Bq[k, 0, s] * Bq[k, 0, s] + Bq[k, 1, s] * Bq[k, 1, s]
+            r[d, s] = math.sqrt(max(a2, b2))
+        return
+    for s in range(S):
+        o0, o1, o2 = O[i - 1, 0, s], O[i - 1, 1, s], O[i - 1, 2, s]
+        z0, z1, z2 = Z[i - 1, 0, s], Z[i - 1, 1, s], Z[i - 1, 2, s]
+        w0, w1, w2 = A[k, 0, s] - o0, A[k, 1, s] - o1, A[k, 2, s] - o2
+        along = w0 * z0 + w1 * z1 + w2 * z2
+        v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+        a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
+        w0, w1, w2 = Bq[k, 0, s] - o0, Bq[k, 1, s] - o1, Bq[k, 2, s] - o2
+        along = w0 * z0 + w1 * z1 + w2 * z2
+        v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+        r[d, s] = math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
 
 
 @Inline
@@ -321,8 +326,7 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel, after, 
     S, nq = qp.shape
     K = S - 1
     for d in range(dyn.shape[0]):
-        for s in range(S):
-            r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
+        _axis_distances(A, Bq, O, Z, S, dyn[d, 0], dyn[d, 1] - 1, r, d)
     for c in range(nq):
         for k in range(K):
             dq[c, k] = qp[k + 1, c] - qp[k, c]
@@ -358,9 +362,9 @@ def _growth(step, S1, out):
 def _seg3d(A, Bq, s, i, j):
     """Distance of capsules i and j's segments at sample s, as
     :func:`wmm_gym.geometry.distances.segment_segment_3d`."""
-    d10, d11, d12 = Bq[s, i, 0] - A[s, i, 0], Bq[s, i, 1] - A[s, i, 1], Bq[s, i, 2] - A[s, i, 2]
-    d20, d21, d22 = Bq[s, j, 0] - A[s, j, 0], Bq[s, j, 1] - A[s, j, 1], Bq[s, j, 2] - A[s, j, 2]
-    r0, r1, r2 = A[s, i, 0] - A[s, j, 0], A[s, i, 1] - A[s, j, 1], A[s, i, 2] - A[s, j, 2]
+    d10, d11, d12 = Bq[i, 0, s] - A[i, 0, s], Bq[i, 1, s] - A[i, 1, s], Bq[i, 2, s] - A[i, 2, s]
+    d20, d21, d22 = Bq[j, 0, s] - A[j, 0, s], Bq[j, 1, s] - A[j, 1, s], Bq[j, 2, s] - A[j, 2, s]
+    r0, r1, r2 = A[i, 0, s] - A[j, 0, s], A[i, 1, s] - A[j, 1, s], A[i, 2, s] - A[j, 2, s]
     a = d10 * d10 + d11 * d11 + d12 * d12
     e = d20 * d20 + d21 * d21 + d22 * d22
     f = d20 * r0 + d21 * r1 + d22 * r2
@@ -401,13 +405,13 @@ def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     box[0, 4], box[0, 5] = fp_h[0], fp_h[1]
     for j in range(radius.shape[0]):
         r = radius[j]
-        ax, ay = x + c * A[s, j, 0] - sn * A[s, j, 1], y + sn * A[s, j, 0] + c * A[s, j, 1]
-        bx, by = x + c * Bq[s, j, 0] - sn * Bq[s, j, 1], y + sn * Bq[s, j, 0] + c * Bq[s, j, 1]
+        ax, ay = x + c * A[j, 0, s] - sn * A[j, 1, s], y + sn * A[j, 0, s] + c * A[j, 1, s]
+        bx, by = x + c * Bq[j, 0, s] - sn * Bq[j, 1, s], y + sn * Bq[j, 0, s] + c * Bq[j, 1, s]
         seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3] = ax, ay, bx, by
         box[j + 1, 0], box[j + 1, 1] = min(ax, bx) - r, max(ax, bx) + r
         box[j + 1, 2], box[j + 1, 3] = min(ay, by) - r, max(ay, by) + r
-        box[j + 1, 4] = min(A[s, j, 2], Bq[s, j, 2]) - r
-        box[j + 1, 5] = max(A[s, j, 2], Bq[s, j, 2]) + r
+        box[j + 1, 4] = min(A[j, 2, s], Bq[j, 2, s]) - r
+        box[j + 1, 5] = max(A[j, 2, s], Bq[j, 2, s]) + r
 
 
 @Inline
@@ -509,7 +513,7 @@ def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, lead):
         return slf
     for j in range(radius.shape[0]):
         for c in range(3):
-            mid[j, c] = 0.5 * (A[s, j, c] + Bq[s, j, c])
+            mid[j, c] = 0.5 * (A[j, c, s] + Bq[j, c, s])
     first = lead[0] if lead[0] < n else 0
     slf = _capsules(rob, A, Bq, s, dr, first, slf, raw, lead)
     for t in range(n):
@@ -552,11 +556,11 @@ def _platform_checks(rob, A, Bq, s, dr, slf, raw, px, py):
     for idx in range(splat.shape[0]):
         j = splat[idx]
         r, d = radius[j], dr[j, s]
-        zlo, zhi = min(A[s, j, 2], Bq[s, j, 2]) - r, max(A[s, j, 2], Bq[s, j, 2]) + r
+        zlo, zhi = min(A[j, 2, s], Bq[j, 2, s]) - r, max(A[j, 2, s], Bq[j, 2, s]) + r
         dz = max(fp_h[0] - (zhi + d), (zlo - d) - fp_h[1])
         if dz >= slf and dz + d >= 0.0:
             continue
-        px[0], py[0], px[1], py[1] = A[s, j, 0], A[s, j, 1], Bq[s, j, 0], Bq[s, j, 1]
+        px[0], py[0], px[1], py[1] = A[j, 0, s], A[j, 1, s], Bq[j, 0, s], Bq[j, 1, s]
         cur = slf
         g = _capsule_gap(px, py, fp_v, fp_e, 0, k)
         sd = g - r
@@ -589,8 +593,8 @@ def scratch(S, nq, rob, reach, obs):
     na, nc = nq - 3, rob[7].shape[0]
     nb = nc + 1
     S1 = max(S - 1, 1)
-    A, Bq = np.empty((S, nc, 3)), np.empty((S, nc, 3))
-    O, Z = np.empty((S, na, 3)), np.empty((S, na, 3))
+    A, Bq = np.empty((nc, 3, S)), np.empty((nc, 3, S))
+    O, Z = np.empty((na, 3, S)), np.empty((na, 3, S))
     Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
     st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
     dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
