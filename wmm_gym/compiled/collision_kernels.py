@@ -2,7 +2,8 @@
 
 Each function mirrors a piece of the numpy reference (:mod:`wmm_gym.geometry`), on scalars
 and by index into the tables (slices of arrays in the inner loops cost more than the sums):
-the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`), the motion bounds
+the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`, in :mod:`.collision_chains`; short
+paths chained in blocks of many), the motion bounds
 (:func:`wmm_gym.geometry.motion.steps` and :func:`~wmm_gym.geometry.motion.growth`), the
 bodies' clearances to the floor, the obstacles and each other
 (:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``, ``_obstacle_rows``, ``_self_rows`` and
@@ -37,6 +38,8 @@ import math
 
 import numpy as np
 from numba import njit
+
+from wmm_gym.compiled.collision_chains import BLOCK, block, chains, take
 
 EPS = 1e-12  # as wmm_gym.geometry.distances.EPS
 INF = np.inf
@@ -149,90 +152,7 @@ def _capsule_dist(px, py, V, E, v0, v1):
     return math.sqrt(min(d2, _verts_seg_d2(V, v0, v1, px[0], py[0], px[1], py[1])))
 
 
-# -- the arm chain and the motion bounds -------------------------------------------------------
-@Inline
-def _origin_turn(Rs, j, rob):
-    """Rs[j + 1] = Rs[j] origin_R[j]."""
-    oR, perm, sign = rob[2], rob[14], rob[15]
-    if perm[j, 0] >= 0:  # a signed permutation (the MDH twists, URDF quarter turns)
-        for i in range(3):
-            for k in range(3):
-                Rs[j + 1, i, k] = sign[j, k] * Rs[j, i, perm[j, k]]
-        return
-    for i in range(3):
-        for k in range(3):
-            Rs[j + 1, i, k] = (Rs[j, i, 0] * oR[j, 0, k] + Rs[j, i, 1] * oR[j, 1, k]
-                               + Rs[j, i, 2] * oR[j, 2, k])
-
-
-@Inline
-def _joint_turn(Rs, j, rob, c, sn):
-    """Rs[j + 1] = Rs[j + 1] Rot(axis_j, q) of cosine c and sine sn."""
-    axis, ai = rob[3], rob[16][j]
-    if ai >= 0:  # about a coordinate axis: two columns turn
-        sn = rob[17][j] * sn
-        ka, kb = (ai + 1) % 3, (ai + 2) % 3
-        for i in range(3):
-            ra, rb = Rs[j + 1, i, ka], Rs[j + 1, i, kb]
-            Rs[j + 1, i, ka] = ra * c + rb * sn
-            Rs[j + 1, i, kb] = (-sn) * ra + c * rb
-        return
-    a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]  # a a^T + (I - a a^T) cos + [a]x sin
-    k00, k11, k22 = a0 * a0 + (1.0 - a0 * a0) * c, a1 * a1 + (1.0 - a1 * a1) * c, \
-        a2 * a2 + (1.0 - a2 * a2) * c
-    k01, k02, k12 = a0 * a1 - a0 * a1 * c, a0 * a2 - a0 * a2 * c, a1 * a2 - a1 * a2 * c
-    k10, k20, k21 = k01 + a2 * sn, k02 - a1 * sn, k12 + a0 * sn
-    k01, k02, k12 = k01 - a2 * sn, k02 + a1 * sn, k12 - a0 * sn
-    for i in range(3):
-        r0, r1, r2 = Rs[j + 1, i, 0], Rs[j + 1, i, 1], Rs[j + 1, i, 2]
-        Rs[j + 1, i, 0] = r0 * k00 + r1 * k10 + r2 * k20
-        Rs[j + 1, i, 1] = r0 * k01 + r1 * k11 + r2 * k21
-        Rs[j + 1, i, 2] = r0 * k02 + r1 * k12 + r2 * k22
-
-
-@Inline
-def _ends(Rs, ps, o, V, out, s, k):
-    """out[s, k] = ps[o] + Rs[o] V[k] (by index: a slice in a loop costs more than the sum)."""
-    v0, v1, v2 = V[k, 0], V[k, 1], V[k, 2]
-    for i in range(3):
-        out[k, i, s] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
-
-
-@Uncounted
-def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
-    """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
-    the capsules' ends A[:, :, s], Bq[:, :, s] (nc, 3) and per link its frame's origin
-    O[:, :, s] and axis Z[:, :, s] (na, 3), in P (the samples last: the motion bounds run over
-    them); scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
-    kind, op, axis, owner, start, end = rob[0], rob[1], rob[3], rob[4], rob[5], rob[6]
-    ax_i, ax_s = rob[16], rob[17]
-    for i in range(3):
-        ps[0, i] = 0.0
-        for k in range(3):
-            Rs[0, i, k] = 1.0 if i == k else 0.0
-    for s in range(qp.shape[0]):
-        for j in range(kind.shape[0]):
-            for i in range(3):
-                ps[j + 1, i] = ps[j, i] + (Rs[j, i, 0] * op[j, 0] + Rs[j, i, 1] * op[j, 1]
-                                           + Rs[j, i, 2] * op[j, 2])
-            _origin_turn(Rs, j, rob)
-            ai = ax_i[j]
-            for i in range(3):
-                Z[j, i, s] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
-                    Rs[j + 1, i, 0] * axis[j, 0] + Rs[j + 1, i, 1] * axis[j, 1]
-                    + Rs[j + 1, i, 2] * axis[j, 2])
-            if kind[j] == 1:
-                for i in range(3):
-                    ps[j + 1, i] = ps[j + 1, i] + Z[j, i, s] * qp[s, 3 + j]
-            else:
-                _joint_turn(Rs, j, rob, cq[s, 1 + j], sq[s, 1 + j])
-            for i in range(3):
-                O[j, i, s] = ps[j + 1, i]
-        for k in range(owner.shape[0]):
-            _ends(Rs, ps, owner[k], start, A, s, k)
-            _ends(Rs, ps, owner[k], end, Bq, s, k)
-
-
+# -- the motion bounds -----------------------------------------------------------------------
 @Inline
 def _axis_distances(A, Bq, O, Z, S, i, k, r, d):
     """r[d, :S] = the largest distance of capsule k's ends to axis i (0: the platform's
@@ -595,7 +515,8 @@ def scratch(S, nq, rob, reach, obs):
     S1 = max(S - 1, 1)
     A, Bq = np.empty((nc, 3, S)), np.empty((nc, 3, S))
     O, Z = np.empty((na, 3, S)), np.empty((na, 3, S))
-    Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
+    Rs, ps = np.empty((na + 1, 3, 3, S)), np.empty((na + 1, 3, S))
+    col_c, col_s = np.empty(S), np.empty(S)
     st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
     dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
     r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, S1))
@@ -609,7 +530,7 @@ def scratch(S, nq, rob, reach, obs):
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn)
+            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s)
 
 
 @Uncounted
@@ -619,11 +540,20 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
+    A, Bq, O, Z, Rs, ps, col_c, col_s = w[0], w[1], w[2], w[3], w[4], w[5], w[30], w[31]
+    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s)
+    return chained_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
+                        step)
+
+
+@Uncounted
+def chained_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
+    """:func:`one_path` of a path whose chain is in ``w`` already (:func:`.collision_chains.
+    take`)."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s) = w
     S = qp.shape[0]
     nb = box.shape[0]
-    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
     top = 0.0
     if S > 1:
         steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
@@ -670,8 +600,17 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     w = scratch(S, nq, rob, reach, obs)
     ko = np.empty((3, kinds.shape[2]))
     stp = np.empty(max(S - 1, 0))
+    per = max(BLOCK // max(S, 1), 1) if S < BLOCK // 16 else 0  # short paths: chained in blocks
+    if per:
+        blk = block(per * S, nq, rob)
+        qf, cf, sf = (q.reshape(B * S, nq), cos_q.reshape(B * S, nq - 2),
+                      sin_q.reshape(B * S, nq - 2))
     for p in range(B):
         qp = q[p]
+        if per and p % per == 0:
+            p1 = min(p + per, B)
+            chains(qf[p * S : p1 * S], cf[p * S : p1 * S], sf[p * S : p1 * S], rob, blk[0], blk[1],
+                   blk[2], blk[3], blk[4], blk[5], blk[6], blk[7])
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
@@ -679,8 +618,13 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
             max_step[p] = np.nan
             continue
         g = gid[p]
-        max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob, reach,
-                               obs, w, ko, raw[p], stp)
+        if per:
+            take(blk, (p % per) * S, S, w[0], w[1], w[2], w[3])
+            max_step[p] = chained_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
+                                       reach, obs, w, ko, raw[p], stp)
+        else:
+            max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
+                                   reach, obs, w, ko, raw[p], stp)
         for c in range(3):
             for k in range(ko.shape[1]):
                 kinds[c, p, k] = ko[c, k]

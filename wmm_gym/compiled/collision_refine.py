@@ -6,9 +6,10 @@ checking its pieces by sub-step count (2, then 4, then 8) as paths of their own,
 budget of extra configurations per group of paths spent in the pieces' order. Its numpy rounds
 cost a few dozen array calls and one margins call per level and sub-step count; here
 :func:`refine` runs the same rounds in one call: the same pieces in the same order, the same
-sub-step counts and budget, each piece's margins by :func:`.collision_kernels.one_path` (the
-kernel of every path), ``sure`` updated after each sub-step count's pieces as there. So the
-refined margins are the reference's to the bits of the path kernel.
+sub-step counts and budget, each piece's margins by the kernel of every path
+(:func:`.collision_kernels.chained_path`, the pieces' chains computed many at once), ``sure``
+updated after each sub-step count's pieces as there. So the refined margins are the
+reference's to the bits of the path kernel.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import math
 import numpy as np
 from numba import njit
 
-from wmm_gym.compiled.collision_kernels import one_path, scratch
+from wmm_gym.compiled.collision_chains import BLOCK, block, chains, take
+from wmm_gym.compiled.collision_kernels import chained_path, scratch
 
 __all__ = ["refine", "report"]
 
@@ -109,30 +111,44 @@ def _check(sel, owner, t0, t1, bi, ki, q, lin, cap, gid, glo, ghi, rob, reach, o
            sub_K, sub_step, sure):  # fmt: skip
     """The sub-steps (len(lin) - 1 each) of the pieces ``sel`` (indices into the level's
     pieces) as paths: their spans ``sub_t``, margins ``sub_K`` and bounds ``sub_step`` in
-    place, then ``sure`` of the paths where one of their samples surely collides."""
+    place, then ``sure`` of the paths where one of their samples surely collides. The
+    pieces' chains are computed in blocks of many pieces (:mod:`.collision_chains`)."""
     nq = q.shape[2]
     count = lin.size - 1
-    qs, cs, ss = np.empty((count + 1, nq)), np.empty((count + 1, nq - 2)), np.empty((count + 1,
-                                                                                    nq - 2))
+    m = count + 1
+    per = max(BLOCK // m, 1)  # pieces per block
+    qs, cs, ss = np.empty((per * m, nq)), np.empty((per * m, nq - 2)), np.empty((per * m,
+                                                                                nq - 2))
+    blk = block(per * m, nq, rob)
     ko, rwo, stpo = np.empty((3, count)), np.empty(count + 1), np.empty(count)
     neg = np.zeros(sel.size, dtype=np.bool_)
-    for r in range(sel.size):
-        i = sel[r]
-        b, k = bi[owner[i]], ki[owner[i]]
-        for j in range(count + 1):
-            t = t0[i] + (t1[i] - t0[i]) * lin[j]
-            sub_t[r, j] = t
-            for c in range(nq):
-                qs[j, c] = q[b, k, c] + (q[b, k + 1, c] - q[b, k, c]) * t
-            for c in range(nq - 2):
-                cs[j, c], ss[j, c] = math.cos(qs[j, 2 + c]), math.sin(qs[j, 2 + c])
-        _piece(qs, cs, ss, cap, glo[gid[b]], ghi[gid[b]], rob, reach, obs, w, ko, rwo, stpo)
-        for j in range(count + 1):
-            neg[r] = neg[r] or rwo[j] < 0.0
-        for j in range(count):
-            sub_step[r, j] = stpo[j]
-            for c in range(3):
-                sub_K[r, c, j] = ko[c, j]
+    for r0 in range(0, sel.size, per):
+        r1 = min(r0 + per, sel.size)
+        for r in range(r0, r1):
+            i = sel[r]
+            b, k = bi[owner[i]], ki[owner[i]]
+            for j in range(m):
+                t = t0[i] + (t1[i] - t0[i]) * lin[j]
+                sub_t[r, j] = t
+                row = (r - r0) * m + j
+                for c in range(nq):
+                    qs[row, c] = q[b, k, c] + (q[b, k + 1, c] - q[b, k, c]) * t
+                for c in range(nq - 2):
+                    cs[row, c], ss[row, c] = math.cos(qs[row, 2 + c]), math.sin(qs[row, 2 + c])
+        n = (r1 - r0) * m
+        chains(qs[:n], cs[:n], ss[:n], rob, blk[0], blk[1], blk[2], blk[3], blk[4], blk[5],
+               blk[6], blk[7])
+        for r in range(r0, r1):
+            b = bi[owner[sel[r]]]
+            a = (r - r0) * m
+            _piece(qs[a : a + m], cs[a : a + m], ss[a : a + m], cap, glo[gid[b]], ghi[gid[b]],
+                   rob, reach, obs, w, blk, a, ko, rwo, stpo)
+            for j in range(m):
+                neg[r] = neg[r] or rwo[j] < 0.0
+            for j in range(count):
+                sub_step[r, j] = stpo[j]
+                for c in range(3):
+                    sub_K[r, c, j] = ko[c, j]
     for r in range(sel.size):
         if neg[r]:
             sure[bi[owner[sel[r]]]] = True
@@ -208,8 +224,9 @@ def refine(q, K, raw, step, cap, tol, gid, glo, ghi, budget, lins, levels, split
 
 
 @njit(cache=True, inline="always")
-def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo):
-    """The grown margins of one piece's sub-steps (a path of its own); NaN if not finite."""
+def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, blk, a, ko, rwo, stpo):
+    """The grown margins of one piece's sub-steps (a path of its own, its chain the block's
+    samples from a); NaN if not finite."""
     for s in range(qp.shape[0]):
         for c in range(qp.shape[1]):
             if not math.isfinite(qp[s, c]):
@@ -217,7 +234,8 @@ def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo):
                 rwo[:] = np.nan
                 stpo[:] = np.nan
                 return
-    one_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
+    take(blk, a, qp.shape[0], w[0], w[1], w[2], w[3])
+    chained_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
 
 
 @njit(cache=True, nogil=True)
