@@ -5,22 +5,17 @@ samples last.
 Each operation of the chain's recursion (over the links) is a loop over the samples on
 contiguous rows, the same operations on every sample in the reference's order, so the same
 bits as one sample at a time, side by side (LLVM vectorises them). Short paths and the
-refinement's pieces are chained many at once, as one path of all their samples, into a
-:func:`block` whose columns :func:`take` copies into a path's scratch.
+refinement's pieces are chained many at once, as one path of all their samples
+(:func:`wmm_gym.compiled.collision_kernels.chain_block`).
 """
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 Inline = njit(cache=True, inline="always")
 #: compiled without reference counting (it allocates nothing): see collision_kernels
 Uncounted = njit(cache=True, _nrt=False)
-#: samples of a block: the chains of this many samples at once, a few scratch rows in cache
-BLOCK = 256
-
-
 @Inline
 def _origin_turn(Rs, j, rob, s0, s1):
     """Rs[j + 1] = Rs[j] origin_R[j] at samples s0 .. s1."""
@@ -85,8 +80,7 @@ def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s):
     3, >= S) the link frames (0: P), col_c, col_s (>= S) a joint's cosines and sines (or
     slides). The samples last, each operation a loop over them (the same operations on every
     sample, in the reference's order per sample): the chain's recursion runs over the links,
-    the samples side by side (short paths and refined pieces are chained in blocks: see
-    :func:`block`)."""
+    the samples side by side."""
     S = qp.shape[0]
     owner, start, end = rob[4], rob[5], rob[6]
     for i in range(3):
@@ -137,23 +131,3 @@ def _link(qp, cq, sq, rob, j, O, Z, Rs, ps, col_c, col_s, S):
     for i in range(3):
         for s in range(S):
             O[j, i, s] = ps[j + 1, i, s]
-
-
-@njit(cache=True)
-def block(n, nq, rob):
-    """The chain's outputs and scratch of n samples of 3 + na coordinates: (A, Bq, O, Z, Rs,
-    ps, col_c, col_s) as :func:`chains` takes them."""
-    na, nc = nq - 3, rob[7].shape[0]
-    return (np.empty((nc, 3, n)), np.empty((nc, 3, n)), np.empty((na, 3, n)),
-            np.empty((na, 3, n)), np.empty((na + 1, 3, 3, n)), np.empty((na + 1, 3, n)),
-            np.empty(n), np.empty(n))
-
-
-@Inline
-def take(blk, s0, m, A, Bq, O, Z):
-    """A, Bq, O, Z[:, :, :m] = the block's samples s0 .. s0 + m (a path of them)."""
-    for dst, src in ((A, blk[0]), (Bq, blk[1]), (O, blk[2]), (Z, blk[3])):
-        for k in range(src.shape[0]):
-            for c in range(3):
-                for s in range(m):
-                    dst[k, c, s] = src[k, c, s0 + s]

@@ -2,13 +2,14 @@
 
 Each function mirrors a piece of the numpy reference (:mod:`wmm_gym.geometry`), on scalars
 and by index into the tables (slices of arrays in the inner loops cost more than the sums):
-the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`, in :mod:`.collision_chains`; short
-paths chained in blocks of many), the motion bounds
-(:func:`wmm_gym.geometry.motion.steps` and :func:`~wmm_gym.geometry.motion.growth`), the
-bodies' clearances to the floor, the obstacles and each other
-(:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``, ``_obstacle_rows``, ``_self_rows`` and
-:func:`wmm_gym.geometry.bodies.pair_clearance`). A row meets the (body, obstacle) pairs in the
-reference's order with the same culling, so the margins are the same to rounding and the
+the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`, in :mod:`.collision_chains`), the
+motion bounds (:func:`wmm_gym.geometry.motion.steps` and
+:func:`~wmm_gym.geometry.motion.growth`; both of short paths and of the refinement's pieces
+computed many at once, in blocks: :func:`chain_block`), the bodies' clearances to the floor,
+the obstacles and each other (:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``,
+``_obstacle_rows``, ``_self_rows`` and :func:`wmm_gym.geometry.bodies.pair_clearance`). A row
+meets the (body, obstacle) pairs in the reference's order with the same culling, so the
+margins are the same to rounding and the
 ``raw`` bounds have the same signs.
 
 The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
@@ -39,12 +40,14 @@ import math
 import numpy as np
 from numba import njit
 
-from wmm_gym.compiled.collision_chains import BLOCK, block, chains, take
+from wmm_gym.compiled.collision_chains import chains
 
 EPS = 1e-12  # as wmm_gym.geometry.distances.EPS
 INF = np.inf
 #: slack of the bounding-sphere test of self pairs, so rounding never drops a pair in contact
 SPHERE_SLACK = 1e-9
+#: samples of a block (:func:`chain_block`): this many at once, their rows still in cache
+BLOCK = 256
 
 
 Inline = njit(cache=True, inline="always")
@@ -540,23 +543,69 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
-    A, Bq, O, Z, Rs, ps, col_c, col_s = w[0], w[1], w[2], w[3], w[4], w[5], w[30], w[31]
+    (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s) = w
     chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s)
-    return chained_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
+    if qp.shape[0] > 1:
+        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
+    return stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
                         step)
 
 
+@njit(cache=True)
+def block(n, nq, rob, reach):
+    """The chains and motion bounds of n samples of 3 + na coordinates as :func:`chain_block`
+    takes them: (A, Bq, O, Z, Rs, ps, col_c, col_s) of :func:`.collision_chains.chains`, then
+    (step, step_rel, r, dq, turn, turn_rel, after, c_dyn) of :func:`steps`."""
+    na, nc = nq - 3, rob[7].shape[0]
+    n1 = max(n - 1, 1)
+    return (np.empty((nc, 3, n)), np.empty((nc, 3, n)), np.empty((na, 3, n)),
+            np.empty((na, 3, n)), np.empty((na + 1, 3, 3, n)), np.empty((na + 1, 3, n)),
+            np.empty(n), np.empty(n), np.zeros((nc + 1, n1)), np.zeros((max(nc, 1), n1)),
+            np.empty((reach[9].shape[0], n)), np.empty((nq, n1)), np.empty((na + 1, n1)),
+            np.empty((max(na, 1), n1)), np.empty(n1), np.empty(n1))
+
+
 @Uncounted
-def chained_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
-    """:func:`one_path` of a path whose chain is in ``w`` already (:func:`.collision_chains.
-    take`)."""
+def chain_block(qf, cf, sf, rob, reach, blk):
+    """The chain and the motion bounds of the samples qf (n, 3 + na) (cf, sf the cosines and
+    sines of qf[:, 2:]), paths one after the other, as one path: each sample's chain and each
+    step's bounds are its own (the same bits as path by path), so a path's are the block's
+    columns (:func:`take`); the steps between two paths are not used."""
+    chains(qf, cf, sf, rob, blk[0], blk[1], blk[2], blk[3], blk[4], blk[5], blk[6], blk[7])
+    if qf.shape[0] > 1:
+        steps(qf, reach, blk[0], blk[1], blk[2], blk[3], blk[8], blk[9], blk[10], blk[11],
+              blk[12], blk[13], blk[14], blk[15])
+
+
+@Inline
+def take(blk, s0, m, w):
+    """The capsules' ends and the motion bounds of the path of a block's samples s0 .. s0 + m
+    into its scratch ``w`` (what :func:`stepped_path` reads)."""
+    A, Bq, st, st_rel = w[0], w[1], w[6], w[7]
+    for k in range(A.shape[0]):
+        for c in range(3):
+            for s in range(m):
+                A[k, c, s] = blk[0][k, c, s0 + s]
+                Bq[k, c, s] = blk[1][k, c, s0 + s]
+    for b in range(st.shape[0]):
+        for s in range(m - 1):
+            st[b, s] = blk[8][b, s0 + s]
+    for b in range(st_rel.shape[0]):
+        for s in range(m - 1):
+            st_rel[b, s] = blk[9][b, s0 + s]
+
+
+@Uncounted
+def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
+    """:func:`one_path` of a path whose capsules' ends and motion bounds are in ``w`` already
+    (:func:`take`)."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
      box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s) = w
     S = qp.shape[0]
     nb = box.shape[0]
     top = 0.0
     if S > 1:
-        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
         top = st[0, 0]
         for b in range(nb):
             for k in range(S - 1):
@@ -600,17 +649,17 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     w = scratch(S, nq, rob, reach, obs)
     ko = np.empty((3, kinds.shape[2]))
     stp = np.empty(max(S - 1, 0))
-    per = max(BLOCK // max(S, 1), 1) if S < BLOCK // 16 else 0  # short paths: chained in blocks
+    per = max(BLOCK // max(S, 1), 1) if S < BLOCK // 16 else 0  # short paths: in blocks
     if per:
-        blk = block(per * S, nq, rob)
+        blk = block(per * S, nq, rob, reach)
         qf, cf, sf = (q.reshape(B * S, nq), cos_q.reshape(B * S, nq - 2),
                       sin_q.reshape(B * S, nq - 2))
     for p in range(B):
         qp = q[p]
         if per and p % per == 0:
             p1 = min(p + per, B)
-            chains(qf[p * S : p1 * S], cf[p * S : p1 * S], sf[p * S : p1 * S], rob, blk[0], blk[1],
-                   blk[2], blk[3], blk[4], blk[5], blk[6], blk[7])
+            chain_block(qf[p * S : p1 * S], cf[p * S : p1 * S], sf[p * S : p1 * S], rob, reach,
+                        blk)
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
@@ -619,8 +668,8 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
             continue
         g = gid[p]
         if per:
-            take(blk, (p % per) * S, S, w[0], w[1], w[2], w[3])
-            max_step[p] = chained_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
+            take(blk, (p % per) * S, S, w)
+            max_step[p] = stepped_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
                                        reach, obs, w, ko, raw[p], stp)
         else:
             max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,

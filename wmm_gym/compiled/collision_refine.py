@@ -7,9 +7,10 @@ budget of extra configurations per group of paths spent in the pieces' order. It
 cost a few dozen array calls and one margins call per level and sub-step count; here
 :func:`refine` runs the same rounds in one call: the same pieces in the same order, the same
 sub-step counts and budget, each piece's margins by the kernel of every path
-(:func:`.collision_kernels.chained_path`, the pieces' chains computed many at once), ``sure``
-updated after each sub-step count's pieces as there. So the refined margins are the
-reference's to the bits of the path kernel.
+(:func:`.collision_kernels.stepped_path`, the pieces' chains and motion bounds computed many
+at once: :func:`.collision_kernels.chain_block`), ``sure`` updated after each sub-step
+count's pieces as there. So the refined margins are the reference's to the bits of the path
+kernel.
 """
 
 from __future__ import annotations
@@ -19,8 +20,14 @@ import math
 import numpy as np
 from numba import njit
 
-from wmm_gym.compiled.collision_chains import BLOCK, block, chains, take
-from wmm_gym.compiled.collision_kernels import chained_path, scratch
+from wmm_gym.compiled.collision_kernels import (
+    BLOCK,
+    block,
+    chain_block,
+    scratch,
+    stepped_path,
+    take,
+)
 
 __all__ = ["refine", "report"]
 
@@ -112,14 +119,14 @@ def _check(sel, owner, t0, t1, bi, ki, q, lin, cap, gid, glo, ghi, rob, reach, o
     """The sub-steps (len(lin) - 1 each) of the pieces ``sel`` (indices into the level's
     pieces) as paths: their spans ``sub_t``, margins ``sub_K`` and bounds ``sub_step`` in
     place, then ``sure`` of the paths where one of their samples surely collides. The
-    pieces' chains are computed in blocks of many pieces (:mod:`.collision_chains`)."""
+    pieces' chains and motion bounds are computed in blocks of many pieces."""
     nq = q.shape[2]
     count = lin.size - 1
     m = count + 1
     per = max(BLOCK // m, 1)  # pieces per block
     qs, cs, ss = np.empty((per * m, nq)), np.empty((per * m, nq - 2)), np.empty((per * m,
                                                                                 nq - 2))
-    blk = block(per * m, nq, rob)
+    blk = block(per * m, nq, rob, reach)
     ko, rwo, stpo = np.empty((3, count)), np.empty(count + 1), np.empty(count)
     neg = np.zeros(sel.size, dtype=np.bool_)
     for r0 in range(0, sel.size, per):
@@ -136,8 +143,7 @@ def _check(sel, owner, t0, t1, bi, ki, q, lin, cap, gid, glo, ghi, rob, reach, o
                 for c in range(nq - 2):
                     cs[row, c], ss[row, c] = math.cos(qs[row, 2 + c]), math.sin(qs[row, 2 + c])
         n = (r1 - r0) * m
-        chains(qs[:n], cs[:n], ss[:n], rob, blk[0], blk[1], blk[2], blk[3], blk[4], blk[5],
-               blk[6], blk[7])
+        chain_block(qs[:n], cs[:n], ss[:n], rob, reach, blk)
         for r in range(r0, r1):
             b = bi[owner[sel[r]]]
             a = (r - r0) * m
@@ -225,8 +231,8 @@ def refine(q, K, raw, step, cap, tol, gid, glo, ghi, budget, lins, levels, split
 
 @njit(cache=True, inline="always")
 def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, blk, a, ko, rwo, stpo):
-    """The grown margins of one piece's sub-steps (a path of its own, its chain the block's
-    samples from a); NaN if not finite."""
+    """The grown margins of one piece's sub-steps (a path of its own, its chain and motion
+    bounds the block's from sample a); NaN if not finite."""
     for s in range(qp.shape[0]):
         for c in range(qp.shape[1]):
             if not math.isfinite(qp[s, c]):
@@ -234,8 +240,8 @@ def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, blk, a, ko, rwo, stpo)
                 rwo[:] = np.nan
                 stpo[:] = np.nan
                 return
-    take(blk, a, qp.shape[0], w[0], w[1], w[2], w[3])
-    chained_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
+    take(blk, a, qp.shape[0], w)
+    stepped_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
 
 
 @njit(cache=True, nogil=True)
