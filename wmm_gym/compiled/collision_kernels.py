@@ -48,6 +48,8 @@ INF = np.inf
 SPHERE_SLACK = 1e-9
 #: samples of a block (:func:`chain_block`): this many at once, their rows still in cache
 BLOCK = 256
+#: samples whose self pairs bounding spheres cull at once (:func:`_self_window`)
+SELF_WINDOW = 8
 
 
 Inline = njit(cache=True, inline="always")
@@ -421,52 +423,89 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
 
 
 @Inline
-def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, lead):
-    """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
-    Of the capsule pairs, ``lead[0]`` (the closest at the previous sample) comes first, so
-    that bounding spheres cull most others; ``lead[0]`` becomes the closest pair here. A culled
-    check could lower neither the margin nor raw below zero (raw's other values only bound the
-    clearance)."""
-    radius, spairs, hh = rob[7], rob[12], rob[18]
-    # the platform first, from the cap: whether a check in contact outside the footprint
-    # comes out in raw depends on the margin it meets, the reference's
+def _self_first(rob, A, Bq, s, dr, cap, raw, px, py, first):
+    """The self margin (at most cap) at sample s grown by dr[:, s] of the capsules against the
+    platform, then of the capsule pair ``first`` (any: the closest of late); lowers raw[0].
+    The platform first, from the cap: whether a check in contact outside the footprint comes
+    out in raw depends on the margin it meets, the reference's."""
     slf = _platform_checks(rob, A, Bq, s, dr, cap, raw, px, py)
-    n = spairs.shape[0]
-    if n == 0:
+    if rob[12].shape[0] == 0:
         return slf
-    for j in range(radius.shape[0]):
-        for c in range(3):
-            mid[j, c] = 0.5 * (A[j, c, s] + Bq[j, c, s])
-    first = lead[0] if lead[0] < n else 0
-    slf = _capsules(rob, A, Bq, s, dr, first, slf, raw, lead)
-    for t in range(n):
-        if t == first:
-            continue
-        i, j = spairs[t, 0], spairs[t, 1]
-        # bounding spheres: a pair surely apart by more than the running minimum and not in
-        # contact leaves both the margin and raw's sign as they are (compared squared)
-        reach = hh[t] + max(slf + dr[i, s] + dr[j, s], 0.0)
-        c2 = 0.0
-        for c in range(3):
-            c2 += (mid[i, c] - mid[j, c]) ** 2
-        if c2 >= reach * reach:
-            continue
-        slf = _capsules(rob, A, Bq, s, dr, t, slf, raw, lead)
-    return slf
+    i, j = rob[12][first, 0], rob[12][first, 1]
+    dd = _seg3d(A, Bq, s, i, j) - (rob[7][i] + rob[7][j])
+    raw[0] = min(raw[0], dd)
+    return min(slf, dd - dr[i, s] - dr[j, s])
 
 
 @Inline
-def _capsules(rob, A, Bq, s, dr, t, slf, raw, lead):
-    """Self pair t's clearance at sample s: lowers raw[0], returns the margin lowered by it
-    grown (``lead[0]`` = t when it is the closest so far)."""
-    i, j = rob[12][t, 0], rob[12][t, 1]
-    dd = _seg3d(A, Bq, s, i, j) - (rob[7][i] + rob[7][j])
-    raw[0] = min(raw[0], dd)
-    dd = dd - dr[i, s] - dr[j, s]
-    if dd < slf:
-        lead[0] = t
-        return dd
-    return slf
+def _window_spheres(A, Bq, s0, s1, dr, mid, nc):
+    """Per capsule j: its midpoint at s0 mid[j, :3], the farthest its midpoint gets from
+    there at s0 .. s1 mid[j, 3], its largest growth there mid[j, 4]."""
+    for j in range(nc):
+        for c in range(3):
+            mid[j, c] = 0.5 * (A[j, c, s0] + Bq[j, c, s0])
+        e2, grow = 0.0, dr[j, s0]
+        for s in range(s0 + 1, s1):
+            d2 = 0.0
+            for c in range(3):
+                d2 += (0.5 * (A[j, c, s] + Bq[j, c, s]) - mid[j, c]) ** 2
+            e2, grow = max(e2, d2), max(grow, dr[j, s])
+        mid[j, 3], mid[j, 4] = math.sqrt(e2), grow
+
+
+@Inline
+def _self_window(rob, A, Bq, s0, s1, dr, ms, raw, mid, cand, lead):
+    """The other capsule pairs at the samples s0 .. s1 after :func:`_self_first` of pair
+    ``lead[0]`` (their margins ms, raw in place); ``lead[0]`` becomes the closest at s1 - 1.
+
+    Bounding spheres about the capsules' midpoints cull most pairs, first once for the window:
+    a pair whose midpoints at s0, each widened by the farthest it gets from there in the
+    window, are farther apart than their spheres reach with the largest margin so far and
+    the largest growth of the window, is farther than its spheres reach at every sample; then
+    at each sample. A culled pair could lower neither a margin nor raw below zero (raw's
+    other values only bound the clearance). mid (nc, 8) and cand (pairs) are scratch."""
+    radius, spairs, hh = rob[7], rob[12], rob[18]
+    n, nc = spairs.shape[0], radius.shape[0]
+    first = lead[0]
+    top = ms[s0]
+    for s in range(s0 + 1, s1):
+        top = max(top, ms[s])
+    _window_spheres(A, Bq, s0, s1, dr, mid, nc)
+    nn = 0
+    for t in range(n):
+        i, j = spairs[t, 0], spairs[t, 1]
+        reach = hh[t] + mid[i, 3] + mid[j, 3] + max(top + mid[i, 4] + mid[j, 4], 0.0)
+        c2 = 0.0
+        for c in range(3):
+            c2 += (mid[i, c] - mid[j, c]) ** 2
+        if t != first and c2 < reach * reach:
+            cand[nn] = t
+            nn += 1
+    for s in range(s0, s1):
+        if nn == 0:
+            break
+        for j in range(nc):
+            for c in range(3):
+                mid[j, 5 + c] = 0.5 * (A[j, c, s] + Bq[j, c, s])
+        slf = ms[s]
+        for u in range(nn):
+            t = cand[u]
+            i, j = spairs[t, 0], spairs[t, 1]
+            # compared squared, as the window's
+            reach = hh[t] + max(slf + dr[i, s] + dr[j, s], 0.0)
+            c2 = 0.0
+            for c in range(3):
+                c2 += (mid[i, 5 + c] - mid[j, 5 + c]) ** 2
+            if c2 >= reach * reach:
+                continue
+            dd = _seg3d(A, Bq, s, i, j) - (radius[i] + radius[j])
+            raw[s] = min(raw[s], dd)
+            dd = dd - dr[i, s] - dr[j, s]
+            if dd < slf:
+                slf = dd
+                if s == s1 - 1:
+                    lead[0] = t
+        ms[s] = slf
 
 
 @Inline
@@ -529,11 +568,12 @@ def scratch(S, nq, rob, reach, obs):
     ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
                               np.empty(2), np.empty(2))
     box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
-    mid = np.empty((max(nc, 1), 3))
+    mid = np.empty((max(nc, 1), 8))
+    cand = np.empty(max(rob[12].shape[0], 1), dtype=np.int64)
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s)
+            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand)
 
 
 @Uncounted
@@ -544,7 +584,7 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand) = w
     chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s)
     if qp.shape[0] > 1:
         steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
@@ -601,7 +641,7 @@ def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, 
     """:func:`one_path` of a path whose capsules' ends and motion bounds are in ``w`` already
     (:func:`take`)."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand) = w
     S = qp.shape[0]
     nb = box.shape[0]
     top = 0.0
@@ -614,14 +654,21 @@ def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, 
             _growth(st, S - 1, dl)
             if nb > 1:
                 _growth(st_rel, S - 1, dr)
-    for s in range(S):
-        rw[0] = INF
-        _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
-        mf[s] = _floor(rob, box, dl, s, rw)
-        mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
-                           ox, oy, px, py)
-        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, lead)
-        raw[s] = rw[0]
+    npairs = rob[12].shape[0]
+    if lead[0] >= npairs:
+        lead[0] = 0
+    for s0 in range(0, S, SELF_WINDOW):
+        s1 = min(s0 + SELF_WINDOW, S)
+        for s in range(s0, s1):
+            rw[0] = INF
+            _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
+            mf[s] = _floor(rob, box, dl, s, rw)
+            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
+                               ox, oy, px, py)
+            ms[s] = _self_first(rob, A, Bq, s, dr, cap, rw, px, py, lead[0])
+            raw[s] = rw[0]
+        if npairs > 1:
+            _self_window(rob, A, Bq, s0, s1, dr, ms, raw, mid, cand, lead)
     if covered_steps(inflate, S):
         for k in range(S - 1):
             kinds[0, k] = min(mo[k + 1], mo[k])
