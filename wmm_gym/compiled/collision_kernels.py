@@ -7,10 +7,12 @@ motion bounds (:func:`wmm_gym.geometry.motion.steps` and
 :func:`~wmm_gym.geometry.motion.growth`; both of short paths and of the refinement's pieces
 computed many at once, in blocks: :func:`chain_block`), the bodies' clearances to the floor,
 the obstacles and each other (:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``,
-``_obstacle_rows``, ``_self_rows`` and :func:`wmm_gym.geometry.bodies.pair_clearance`). A row
+``_obstacle_rows``, ``_self_rows`` and :func:`wmm_gym.geometry.bodies.pair_clearance`; the
+plane geometry in :mod:`.collision_shapes`, the self checks in :mod:`.collision_self`). A row
 meets the (body, obstacle) pairs in the reference's order with the same culling, so the
-margins are the same to rounding and the
-``raw`` bounds have the same signs.
+margins are the same to rounding and the ``raw`` bounds have the same signs: the boxes of a
+window of samples (:func:`_far_pairs`) only spare the pairs the reference's box test culls at
+each of its samples.
 
 The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
 
@@ -41,15 +43,24 @@ import numpy as np
 from numba import njit
 
 from wmm_gym.compiled.collision_chains import chains
+from wmm_gym.compiled.collision_self import SPHERE_SLACK, _self_first, _self_window
+from wmm_gym.compiled.collision_shapes import (
+    INF,
+    _capsule_dist,
+    _capsule_gap,
+    _outside_d2,
+    _pc,
+    _point_seg,
+    _sat,
+)
 
-EPS = 1e-12  # as wmm_gym.geometry.distances.EPS
-INF = np.inf
-#: slack of the bounding-sphere test of self pairs, so rounding never drops a pair in contact
-SPHERE_SLACK = 1e-9
+__all__ = ["SPHERE_SLACK", "chain_block", "one_path", "path_margins", "stepped_path"]
+
 #: samples of a block (:func:`chain_block`): this many at once, their rows still in cache
 BLOCK = 256
-#: samples whose self pairs bounding spheres cull at once (:func:`_self_window`)
-SELF_WINDOW = 8
+#: samples whose pairs bounding boxes and spheres cull at once (:func:`_far_pairs`,
+#: :func:`.collision_self._self_window`)
+WINDOW = 8
 
 
 Inline = njit(cache=True, inline="always")
@@ -59,105 +70,7 @@ Inline = njit(cache=True, inline="always")
 Uncounted = njit(cache=True, _nrt=False)
 
 
-@Inline
-def _pc(d, h):
-    """prism_clearance of scalars (h = -inf: d); hypot(d, 0) is d, so only a gap in both
-    directions needs the hypot."""
-    if d > 0.0:
-        return math.hypot(d, h) if h > 0.0 else d
-    if h > 0.0:
-        return h
-    return max(d, h)
-
-
-# -- polygons: points (px, py)[:n] against the edges e0 .. e1 of a table ------------------------
-@Inline
-def _sat(px, py, n, E, e0, e1):
-    """Separating-axis gap of the points along the polygon's outward normals."""
-    gap = -INF
-    for e in range(e0, e1):
-        nx, ny = E[e, 4], E[e, 5]
-        lo = INF
-        for i in range(n):
-            v = px[i] * nx + py[i] * ny
-            if v < lo:
-                lo = v
-        v = lo - E[e, 7]
-        if v > gap:
-            gap = v
-    return gap
-
-
-@Inline
-def _outside_d2(px, py, n, E, e0, e1):
-    """Smallest squared distance of points outside a polygon to its edges."""
-    best = INF
-    for e in range(e0, e1):
-        dx, dy, nx, ny = E[e, 2], E[e, 3], E[e, 4], E[e, 5]
-        ln, c, s0 = E[e, 6], E[e, 7], E[e, 8]
-        for i in range(n):
-            line = px[i] * nx + py[i] * ny - c
-            s = px[i] * dx + py[i] * dy - s0
-            ex = min(s, 0.0) + max(s - ln, 0.0)
-            d2 = line * line + ex * ex
-            if d2 < best:
-                best = d2
-    return best
-
-
-@Inline
-def _seg_gap(V, v0, v1, ax, ay, bx, by):
-    """Separating-axis gap of a polygon's vertices and a segment along the segment's normal."""
-    ux, uy = bx - ax, by - ay
-    cmin, cmax = INF, -INF
-    for i in range(v0, v1):
-        cr = (V[i, 0] - ax) * uy - (V[i, 1] - ay) * ux
-        cmin = min(cmin, cr)
-        cmax = max(cmax, cr)
-    length = math.hypot(ux, uy)
-    if length < 1e-9:
-        return -INF  # a point: the polygon's axes decide alone
-    return max(cmin, -cmax) / max(length, EPS)
-
-
-@Inline
-def _verts_seg_d2(V, v0, v1, ax, ay, bx, by):
-    """Smallest squared distance of a polygon's vertices to a segment."""
-    ux, uy = bx - ax, by - ay
-    inv_uu = 1.0 / max(ux * ux + uy * uy, EPS)
-    best = INF
-    for i in range(v0, v1):
-        wx, wy = V[i, 0] - ax, V[i, 1] - ay
-        t = min(max((wx * ux + wy * uy) * inv_uu, 0.0), 1.0)
-        ex, ey = wx - t * ux, wy - t * uy
-        d2 = ex * ex + ey * ey
-        if d2 < best:
-            best = d2
-    return best
-
-
-@Inline
-def _point_seg(px, py, ax, ay, bx, by):
-    ux, uy = bx - ax, by - ay
-    wx, wy = px - ax, py - ay
-    t = min(max((wx * ux + wy * uy) / max(ux * ux + uy * uy, EPS), 0.0), 1.0)
-    return math.hypot(wx - t * ux, wy - t * uy)
-
-
-@Inline
-def _capsule_gap(px, py, V, E, v0, v1):
-    """A segment (its ends in px, py[:2]) against a polygon: the separating-axis gap."""
-    g = _sat(px, py, 2, E, v0, v1)
-    return max(g, _seg_gap(V, v0, v1, px[0], py[0], px[1], py[1]))
-
-
-@Inline
-def _capsule_dist(px, py, V, E, v0, v1):
-    d2 = _outside_d2(px, py, 2, E, v0, v1)
-    return math.sqrt(min(d2, _verts_seg_d2(V, v0, v1, px[0], py[0], px[1], py[1])))
-
-
-# -- the motion bounds -----------------------------------------------------------------------
+# -- the motion bounds -------------------------------------------------------------------------
 @Inline
 def _axis_distances(A, Bq, O, Z, S, i, k, r, d):
     """r[d, :S] = the largest distance of capsule k's ends to axis i (0: the platform's
@@ -284,38 +197,6 @@ def _growth(step, S1, out):
 
 # -- clearances of one sample ------------------------------------------------------------------
 @Inline
-def _seg3d(A, Bq, s, i, j):
-    """Distance of capsules i and j's segments at sample s, as
-    :func:`wmm_gym.geometry.distances.segment_segment_3d`."""
-    d10, d11, d12 = Bq[i, 0, s] - A[i, 0, s], Bq[i, 1, s] - A[i, 1, s], Bq[i, 2, s] - A[i, 2, s]
-    d20, d21, d22 = Bq[j, 0, s] - A[j, 0, s], Bq[j, 1, s] - A[j, 1, s], Bq[j, 2, s] - A[j, 2, s]
-    r0, r1, r2 = A[i, 0, s] - A[j, 0, s], A[i, 1, s] - A[j, 1, s], A[i, 2, s] - A[j, 2, s]
-    a = d10 * d10 + d11 * d11 + d12 * d12
-    e = d20 * d20 + d21 * d21 + d22 * d22
-    f = d20 * r0 + d21 * r1 + d22 * r2
-    c = d10 * r0 + d11 * r1 + d12 * r2
-    b = d10 * d20 + d11 * d21 + d12 * d22
-    a_ok, e_ok = a > EPS, e > EPS
-    a_s = a if a_ok else 1.0
-    e_s = e if e_ok else 1.0
-    denom = a * e - b * b
-    t = 0.0 if denom <= 1e-12 * a_s * e_s else min(max((b * f - c * e) / denom, 0.0), 1.0)
-    u = (b * t + f) / e_s
-    u_c = min(max(u, 0.0), 1.0)
-    if u != u_c:
-        t = min(max((b * u_c - c) / a_s, 0.0), 1.0)
-    u = u_c
-    if not e_ok:
-        t = min(max(-c / a_s, 0.0), 1.0)
-        u = 0.0
-    if not a_ok:
-        u = min(max(f / e_s, 0.0), 1.0) if e_ok else 0.0
-        t = 0.0
-    v0, v1, v2 = r0 + d10 * t - d20 * u, r1 + d11 * t - d21 * u, r2 + d12 * t - d22 * u
-    return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-
-
-@Inline
 def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     """The bodies at sample s: the footprint in W (wx, wy), every body's bounding box and
     height range ``box`` (nb, 6), the capsules' segments in W ``seg`` (nc, 4)."""
@@ -375,20 +256,26 @@ def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
 
 @Inline
 def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
-               py):
+               py, far, near):
     """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
-    olo .. ohi; lowers raw[0]. The reference's order and culling: bodies, then obstacles."""
+    olo .. ohi; lowers raw[0]. The reference's order and culling: bodies, then obstacles; the
+    pairs its box test culls at every sample of the window (``far``, bodies with none
+    ``near``: :func:`_far_pairs`) skipped."""
     H, first, count, V, E = obs
     radius, nk, fp_e = rob[7], rob[8].shape[0], rob[9]
     x, y, c, sn = qp[s, 0], qp[s, 1], cq[s, 0], sq[s, 0]
     obst = cap
     for b in range(box.shape[0]):
+        if not near[b]:
+            continue
         d = dl[b, s]
         xlo, xhi, ylo, yhi = box[b, 0] - d, box[b, 1] + d, box[b, 2] - d, box[b, 3] + d
         zlo, zhi = box[b, 4] - d, box[b, 5] + d
         if b > 0:
             px[0], py[0], px[1], py[1] = seg[b - 1, 0], seg[b - 1, 1], seg[b - 1, 2], seg[b - 1, 3]
         for o in range(olo, ohi):
+            if far[b, o - olo]:
+                continue
             tall = H[o, 10] != 0.0
             dz = -INF if tall else max(H[o, 8] - zhi, zlo - H[o, 9])
             gap = max(max(H[o, 4] - xhi, xlo - H[o, 5]), max(H[o, 6] - yhi, ylo - H[o, 7]))
@@ -422,123 +309,31 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
     return obst
 
 
-@Inline
-def _self_first(rob, A, Bq, s, dr, cap, raw, px, py, first):
-    """The self margin (at most cap) at sample s grown by dr[:, s] of the capsules against the
-    platform, then of the capsule pair ``first`` (any: the closest of late); lowers raw[0].
-    The platform first, from the cap: whether a check in contact outside the footprint comes
-    out in raw depends on the margin it meets, the reference's."""
-    slf = _platform_checks(rob, A, Bq, s, dr, cap, raw, px, py)
-    if rob[12].shape[0] == 0:
-        return slf
-    i, j = rob[12][first, 0], rob[12][first, 1]
-    dd = _seg3d(A, Bq, s, i, j) - (rob[7][i] + rob[7][j])
-    raw[0] = min(raw[0], dd)
-    return min(slf, dd - dr[i, s] - dr[j, s])
-
-
-@Inline
-def _window_spheres(A, Bq, s0, s1, dr, mid, nc):
-    """Per capsule j: its midpoint at s0 mid[j, :3], the farthest its midpoint gets from
-    there at s0 .. s1 mid[j, 3], its largest growth there mid[j, 4]."""
-    for j in range(nc):
-        for c in range(3):
-            mid[j, c] = 0.5 * (A[j, c, s0] + Bq[j, c, s0])
-        e2, grow = 0.0, dr[j, s0]
-        for s in range(s0 + 1, s1):
-            d2 = 0.0
-            for c in range(3):
-                d2 += (0.5 * (A[j, c, s] + Bq[j, c, s]) - mid[j, c]) ** 2
-            e2, grow = max(e2, d2), max(grow, dr[j, s])
-        mid[j, 3], mid[j, 4] = math.sqrt(e2), grow
-
-
-@Inline
-def _self_window(rob, A, Bq, s0, s1, dr, ms, raw, mid, cand, lead):
-    """The other capsule pairs at the samples s0 .. s1 after :func:`_self_first` of pair
-    ``lead[0]`` (their margins ms, raw in place); ``lead[0]`` becomes the closest at s1 - 1.
-
-    Bounding spheres about the capsules' midpoints cull most pairs, first once for the window:
-    a pair whose midpoints at s0, each widened by the farthest it gets from there in the
-    window, are farther apart than their spheres reach with the largest margin so far and
-    the largest growth of the window, is farther than its spheres reach at every sample; then
-    at each sample. A culled pair could lower neither a margin nor raw below zero (raw's
-    other values only bound the clearance). mid (nc, 8) and cand (pairs) are scratch."""
-    radius, spairs, hh = rob[7], rob[12], rob[18]
-    n, nc = spairs.shape[0], radius.shape[0]
-    first = lead[0]
-    top = ms[s0]
-    for s in range(s0 + 1, s1):
-        top = max(top, ms[s])
-    _window_spheres(A, Bq, s0, s1, dr, mid, nc)
-    nn = 0
-    for t in range(n):
-        i, j = spairs[t, 0], spairs[t, 1]
-        reach = hh[t] + mid[i, 3] + mid[j, 3] + max(top + mid[i, 4] + mid[j, 4], 0.0)
-        c2 = 0.0
-        for c in range(3):
-            c2 += (mid[i, c] - mid[j, c]) ** 2
-        if t != first and c2 < reach * reach:
-            cand[nn] = t
-            nn += 1
-    for s in range(s0, s1):
-        if nn == 0:
-            break
-        for j in range(nc):
-            for c in range(3):
-                mid[j, 5 + c] = 0.5 * (A[j, c, s] + Bq[j, c, s])
-        slf = ms[s]
-        for u in range(nn):
-            t = cand[u]
-            i, j = spairs[t, 0], spairs[t, 1]
-            # compared squared, as the window's
-            reach = hh[t] + max(slf + dr[i, s] + dr[j, s], 0.0)
-            c2 = 0.0
-            for c in range(3):
-                c2 += (mid[i, 5 + c] - mid[j, 5 + c]) ** 2
-            if c2 >= reach * reach:
-                continue
-            dd = _seg3d(A, Bq, s, i, j) - (radius[i] + radius[j])
-            raw[s] = min(raw[s], dd)
-            dd = dd - dr[i, s] - dr[j, s]
-            if dd < slf:
-                slf = dd
-                if s == s1 - 1:
-                    lead[0] = t
-        ms[s] = slf
-
-
-@Inline
-def _platform_checks(rob, A, Bq, s, dr, slf, raw, px, py):
-    """The capsules checked against the platform prism at sample s: lowers raw[0], returns
-    the margin lowered by them. A capsule whose grown height gap is at least the margin and
-    whose own is not negative is skipped: its clearance is at least that gap, and raw's."""
-    radius, fp_v, fp_e, fp_h, splat = rob[7], rob[8], rob[9], rob[10], rob[11]
-    k = fp_v.shape[0]
-    for idx in range(splat.shape[0]):
-        j = splat[idx]
-        r, d = radius[j], dr[j, s]
-        zlo, zhi = min(A[j, 2, s], Bq[j, 2, s]) - r, max(A[j, 2, s], Bq[j, 2, s]) + r
-        dz = max(fp_h[0] - (zhi + d), (zlo - d) - fp_h[1])
-        if dz >= slf and dz + d >= 0.0:
-            continue
-        px[0], py[0], px[1], py[1] = A[j, 0, s], A[j, 1, s], Bq[j, 0, s], Bq[j, 1, s]
-        cur = slf
-        g = _capsule_gap(px, py, fp_v, fp_e, 0, k)
-        sd = g - r
-        m = _pc(sd - d, dz)
-        if g > 0.0:
-            if m < cur:
-                sd = _capsule_dist(px, py, fp_v, fp_e, 0, k) - r
-                m = _pc(sd - d, dz)
-            else:
-                sd = INF
-        slf = min(slf, m)
-        raw[0] = min(raw[0], _pc(sd, dz + d))
-    return slf
-
-
 # -- paths -------------------------------------------------------------------------------------
+@Inline
+def _far_pairs(obs, olo, ohi, cap, box, dl, s0, s1, ub, far, near):
+    """far[b, o - olo]: the reference's box test culls body b and obstacle o (olo .. ohi) at
+    every sample s0 .. s1, whose boxes are ``box[s - s0]``: the box gap (or the heights' gap)
+    of the union ``ub`` of the grown boxes is at least cap, so each sample's is, and the
+    running minimum never exceeds cap; ``near[b]``: some obstacle is not far."""
+    H = obs[0]
+    for b in range(ub.shape[0]):
+        for k in range(3):  # the grown bounds as _obstacles grows them, then their union
+            lo, hi = INF, -INF
+            for s in range(s0, s1):
+                d = dl[b, s]
+                lo = min(lo, box[s - s0, b, 2 * k] - d)
+                hi = max(hi, box[s - s0, b, 2 * k + 1] + d)
+            ub[b, 2 * k], ub[b, 2 * k + 1] = lo, hi
+        near[b] = False
+        for o in range(olo, ohi):
+            gap = max(max(H[o, 4] - ub[b, 1], ub[b, 0] - H[o, 5]),
+                      max(H[o, 6] - ub[b, 3], ub[b, 2] - H[o, 7]))
+            dz = max(H[o, 8] - ub[b, 5], ub[b, 4] - H[o, 9])
+            far[b, o - olo] = gap >= cap or (H[o, 10] == 0.0 and dz >= cap)
+            near[b] = near[b] or not far[b, o - olo]
+
+
 @Inline
 def _finite(qp):
     for s in range(qp.shape[0]):
@@ -565,15 +360,18 @@ def scratch(S, nq, rob, reach, obs):
     turn, turn_rel = np.empty((na + 1, S1)), np.empty((max(na, 1), S1))
     after, c_dyn = np.empty(S1), np.empty(S1)
     nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
-    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
-                              np.empty(2), np.empty(2))
-    box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
+    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty((WINDOW, nv)),
+                              np.empty((WINDOW, nv)), np.empty(2), np.empty(2))
+    box, seg = np.empty((WINDOW, nb, 6)), np.empty((WINDOW, max(nc, 1), 4))
+    ub, far = np.empty((nb, 6)), np.empty((nb, max(obs[0].shape[0], 1)), dtype=np.bool_)
+    near = np.empty(nb, dtype=np.bool_)
     mid = np.empty((max(nc, 1), 8))
     cand = np.empty(max(rob[12].shape[0], 1), dtype=np.int64)
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand)
+            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far,
+            near)
 
 
 @Uncounted
@@ -584,7 +382,7 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
     (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
     its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far, near) = w
     chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s)
     if qp.shape[0] > 1:
         steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
@@ -641,9 +439,9 @@ def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, 
     """:func:`one_path` of a path whose capsules' ends and motion bounds are in ``w`` already
     (:func:`take`)."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far, near) = w
     S = qp.shape[0]
-    nb = box.shape[0]
+    nb = box.shape[1]
     top = 0.0
     if S > 1:
         top = st[0, 0]
@@ -657,14 +455,18 @@ def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, 
     npairs = rob[12].shape[0]
     if lead[0] >= npairs:
         lead[0] = 0
-    for s0 in range(0, S, SELF_WINDOW):
-        s1 = min(s0 + SELF_WINDOW, S)
+    for s0 in range(0, S, WINDOW):
+        s1 = min(s0 + WINDOW, S)
         for s in range(s0, s1):
+            i = s - s0
+            _place(qp, cq, sq, s, A, Bq, rob, wx[i], wy[i], box[i], seg[i])
+        _far_pairs(obs, olo, ohi, cap, box, dl, s0, s1, ub, far, near)
+        for s in range(s0, s1):
+            i = s - s0
             rw[0] = INF
-            _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
-            mf[s] = _floor(rob, box, dl, s, rw)
-            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
-                               ox, oy, px, py)
+            mf[s] = _floor(rob, box[i], dl, s, rw)
+            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx[i], wy[i], box[i],
+                               seg[i], dl, rw, ox, oy, px, py, far, near)
             ms[s] = _self_first(rob, A, Bq, s, dr, cap, rw, px, py, lead[0])
             raw[s] = rw[0]
         if npairs > 1:
