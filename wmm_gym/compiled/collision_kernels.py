@@ -54,7 +54,7 @@ from wmm_gym.compiled.collision_shapes import (
     _sat,
 )
 
-__all__ = ["SPHERE_SLACK", "chain_block", "one_path", "path_margins", "stepped_path"]
+__all__ = ["SPHERE_SLACK", "chain_block", "path_margins", "stepped_path"]
 
 #: samples of a block (:func:`chain_block`): this many at once, their rows still in cache
 BLOCK = 256
@@ -345,7 +345,7 @@ def _finite(qp):
 
 @njit(cache=True)
 def scratch(S, nq, rob, reach, obs):
-    """The working arrays of :func:`one_path` for paths of up to S samples of 3 + na
+    """The working arrays of :func:`stepped_path` for paths of up to S samples of 3 + na
     coordinates (its ``w``)."""
     na, nc = nq - 3, rob[7].shape[0]
     nb = nc + 1
@@ -372,22 +372,6 @@ def scratch(S, nq, rob, reach, obs):
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
             py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far,
             near)
-
-
-@Uncounted
-def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
-    """Margins of one finite path qp (S, 3 + na) (cq, sq (S, 1 + na) the cosines and sines of
-    qp[:, 2:]) against obstacles olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the
-    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
-    (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
-    its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
-    (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far, near) = w
-    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps, col_c, col_s)
-    if qp.shape[0] > 1:
-        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
-    return stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
-                        step)
 
 
 @njit(cache=True)
@@ -436,8 +420,12 @@ def take(blk, s0, m, w):
 
 @Uncounted
 def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
-    """:func:`one_path` of a path whose capsules' ends and motion bounds are in ``w`` already
-    (:func:`take`)."""
+    """Margins of one finite path qp (S, 3 + na) (cq, sq (S, 1 + na) the cosines and sines of
+    qp[:, 2:]) whose capsules' ends and motion bounds are in its :func:`scratch` ``w`` (of at
+    least S samples) already (:func:`chain_block`, :func:`take`), against obstacles
+    olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the obstacle, floor and self margins
+    per step (``inflate`` and S > 1) or per sample, ``raw`` (>= S), ``step`` (>= S - 1) the
+    largest motion bound of each step (when per step). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
      box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far, near) = w
     S = qp.shape[0]
@@ -501,12 +489,15 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     per = max(BLOCK // max(S, 1), 1) if S < BLOCK // 16 else 0  # short paths: in blocks
     if per:
         blk = block(per * S, nq, rob, reach)
-        qf, cf, sf = (q.reshape(B * S, nq), cos_q.reshape(B * S, nq - 2),
-                      sin_q.reshape(B * S, nq - 2))
+    else:  # a long path is its own block, in its scratch
+        blk = (w[0], w[1], w[2], w[3], w[4], w[5], w[30], w[31], w[6], w[7], w[10], w[11],
+               w[12], w[13], w[28], w[29])
+    qf, cf, sf = (q.reshape(B * S, nq), cos_q.reshape(B * S, nq - 2),
+                  sin_q.reshape(B * S, nq - 2))
     for p in range(B):
         qp = q[p]
-        if per and p % per == 0:
-            p1 = min(p + per, B)
+        if not per or p % per == 0:
+            p1 = min(p + max(per, 1), B)
             chain_block(qf[p * S : p1 * S], cf[p * S : p1 * S], sf[p * S : p1 * S], rob, reach,
                         blk)
         if not _finite(qp):
@@ -518,10 +509,7 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
         g = gid[p]
         if per:
             take(blk, (p % per) * S, S, w)
-            max_step[p] = stepped_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
-                                       reach, obs, w, ko, raw[p], stp)
-        else:
-            max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
+        max_step[p] = stepped_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
                                    reach, obs, w, ko, raw[p], stp)
         for c in range(3):
             for k in range(ko.shape[1]):

@@ -241,7 +241,8 @@ def _piece(qp, cq, sq, cap, olo, ohi, rob, reach, obs, w, blk, a, ko, rwo, stpo)
                 stpo[:] = np.nan
                 return
     take(blk, a, qp.shape[0], w)
-    stepped_path(qp, cq, sq, True, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
+    grown = qp.shape[0] > 1  # True, as a run-time bool: a literal would compile the kernel again
+    stepped_path(qp, cq, sq, grown, cap, olo, ohi, rob, reach, obs, w, ko, rwo, stpo)
 
 
 @njit(cache=True, nogil=True)
