@@ -9,13 +9,15 @@ around it is the reference's own code: the refinement of doubtful steps
 the report, :func:`~wmm_gym.geometry.collision.group_margins` for the tasks of a family, and
 the exact single-configuration test (``configuration``) and ``motion_bounds``. In one thread,
 ``margins`` runs the refinement (:mod:`.collision_refine`, the reference's rounds in one
-kernel) and the report as kernels too, on arrays made once. The refinement's sub-steps take
-their cosines and sines from the C library inside the kernel (numpy's, of the same inputs,
-on common builds: the same bits).
+kernel) and the report as kernels too, on arrays made once. The paths and the refinement's
+sub-steps take their cosines and sines from the C library inside the kernels (numpy's, of
+the same inputs, on common builds: the same bits).
 
-Same margins as the reference to rounding; the one difference is that bounding spheres skip
-the self pairs that can lower neither the margin nor the sign of the raw clearances (which
-only feed the refinement's "surely colliding" test), so raw values above zero may differ.
+Same margins as the reference to rounding; the one difference is that the kernels skip
+checks that can lower neither a margin nor the sign of the raw clearances (which only feed
+the refinement's "surely colliding" test): self pairs by bounding spheres, a capsule against
+the platform by its height gap, both per window of samples too, so raw values above zero may
+differ.
 """
 
 from __future__ import annotations
@@ -166,13 +168,12 @@ class CollisionModel(ref.CollisionModel):
         q = np.ascontiguousarray(q)
         cap = float(cap)
         covered = bool(inflate) and S > 1
-        turn = q[..., 2:]
         K = np.empty((3, B, S - 1 if covered else S))
         raw, step, max_step = np.empty((B, S)), np.empty((B, max(S - 1, 0))), np.empty(B)
         gid = np.zeros(B, dtype=np.int64)
         glo, ghi = np.zeros(1, dtype=np.int64), np.array([len(self.obstacles)], dtype=np.int64)
-        kern.path_margins(q, np.cos(turn), np.sin(turn), bool(inflate), cap, gid, glo, ghi,
-                          self._rob, self._reach, self._obs, K, raw, step, max_step)
+        kern.path_margins(q, bool(inflate), cap, gid, glo, ghi, self._rob, self._reach,
+                          self._obs, K, raw, step, max_step)
         if covered and refine:
             budget = np.array([ref._refine_budget(B, S)], dtype=np.int64)
             refining.refine(q, K, raw, step, cap, float(self.problem.collision_tolerance), gid,
@@ -219,16 +220,14 @@ class CollisionModel(ref.CollisionModel):
         B, S, _ = q.shape
         obs, glo, ghi, gid = self._tables(groups, B)
         covered = inflate and S > 1
-        turn = q[..., 2:]
-        cos_q, sin_q = np.cos(turn), np.sin(turn)
         glo, ghi = glo.astype(np.int64), ghi.astype(np.int64)
 
         def paths(rows: slice) -> tuple[np.ndarray, ...]:
             n = rows.stop - rows.start
             out = (np.empty((3, n, S - 1 if covered else S)), np.empty((n, S)),
                    np.empty((n, max(S - 1, 0))), np.empty(n))  # fmt: skip
-            kern.path_margins(q[rows], cos_q[rows], sin_q[rows], bool(inflate), float(cap),
-                              gid[rows], glo, ghi, self._rob, self._reach, obs, *out)
+            kern.path_margins(q[rows], bool(inflate), float(cap), gid[rows], glo, ghi,
+                              self._rob, self._reach, obs, *out)
             return out
 
         parts = threads.run(paths, threads.chunks(B, self.threads))

@@ -475,13 +475,13 @@ def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, 
 
 
 @njit(cache=True, nogil=True)
-def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
-                 step, max_step):
-    """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each
-    path p against obstacles glo[gid[p]] .. ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the
-    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
-    (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
-    written in place; a path with a non-finite number gets NaN."""
+def path_margins(q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw, step, max_step):
+    """Margins of paths q (B, S, 3 + na), each path p against obstacles glo[gid[p]] ..
+    ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the obstacle, floor and self margins per step
+    (``inflate`` and S > 1) or per sample, ``raw`` (B, S), ``step`` (B, S - 1) the largest
+    motion bound of each step, ``max_step`` (B,), all written in place; a path with a
+    non-finite number gets NaN. The cosines and sines of q[..., 2:] from the C library, a
+    block of paths at a time (numpy's, of the same inputs, on common builds)."""
     B, S, nq = q.shape
     w = scratch(S, nq, rob, reach, obs)
     ko = np.empty((3, kinds.shape[2]))
@@ -492,14 +492,19 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
     else:  # a long path is its own block, in its scratch
         blk = (w[0], w[1], w[2], w[3], w[4], w[5], w[30], w[31], w[6], w[7], w[10], w[11],
                w[12], w[13], w[28], w[29])
-    qf, cf, sf = (q.reshape(B * S, nq), cos_q.reshape(B * S, nq - 2),
-                  sin_q.reshape(B * S, nq - 2))
+    qf = q.reshape(B * S, nq)
+    cf, sf = np.empty((max(per, 1) * S, nq - 2)), np.empty((max(per, 1) * S, nq - 2))
+    p0 = 0  # the block's first path
     for p in range(B):
         qp = q[p]
         if not per or p % per == 0:
-            p1 = min(p + max(per, 1), B)
-            chain_block(qf[p * S : p1 * S], cf[p * S : p1 * S], sf[p * S : p1 * S], rob, reach,
-                        blk)
+            p0, p1 = p, min(p + max(per, 1), B)
+            n = (p1 - p0) * S
+            for i in range(n):
+                for c in range(nq - 2):
+                    a = qf[p0 * S + i, 2 + c]
+                    cf[i, c], sf[i, c] = math.cos(a), math.sin(a)
+            chain_block(qf[p0 * S : p1 * S], cf[:n], sf[:n], rob, reach, blk)
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
@@ -507,10 +512,11 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
             max_step[p] = np.nan
             continue
         g = gid[p]
+        a0 = (p - p0) * S
         if per:
-            take(blk, (p % per) * S, S, w)
-        max_step[p] = stepped_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob,
-                                   reach, obs, w, ko, raw[p], stp)
+            take(blk, a0, S, w)
+        max_step[p] = stepped_path(qp, cf[a0 : a0 + S], sf[a0 : a0 + S], inflate, cap, glo[g],
+                                   ghi[g], rob, reach, obs, w, ko, raw[p], stp)
         for c in range(3):
             for k in range(ko.shape[1]):
                 kinds[c, p, k] = ko[c, k]
