@@ -7,6 +7,11 @@ contiguous rows, the same operations on every sample in the reference's order, s
 bits as one sample at a time, side by side (LLVM vectorises them). Short paths and the
 refinement's pieces are chained many at once, as one path of all their samples
 (:func:`wmm_gym.compiled.collision_kernels.chain_block`).
+
+numba keys the cache of a compiled function on its own file only: the path kernels of
+:mod:`.collision_kernels` and :mod:`.collision_refine` compile this module's code into
+theirs, so after a change here remove ``wmm_gym/compiled/__pycache__`` (or touch those two
+files), or they keep the old code.
 """
 
 from __future__ import annotations

@@ -2,6 +2,11 @@
 capsules against the platform prism and against each other (:mod:`wmm_gym.geometry.
 collision`'s ``_self_rows``), with the culling that leaves the margins and raw's signs as
 the reference's (:func:`_platform_checks`, :func:`_self_window`).
+
+numba keys the cache of a compiled function on its own file only: the path kernels of
+:mod:`.collision_kernels` and :mod:`.collision_refine` compile this module's code into
+theirs, so after a change here remove ``wmm_gym/compiled/__pycache__`` (or touch those two
+files), or they keep the old code.
 """
 
 from __future__ import annotations

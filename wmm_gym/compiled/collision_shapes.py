@@ -3,6 +3,11 @@
 given by their tables of vertices (k, 2) and edges (k, 9, as :class:`~wmm_gym.geometry.
 shapes.ConvexPolygon`), by index (slices of arrays in the inner loops cost more than the
 sums), and the prisms' clearance from a plane distance and a height gap.
+
+numba keys the cache of a compiled function on its own file only: the path kernels of
+:mod:`.collision_kernels` and :mod:`.collision_refine` compile this module's code into
+theirs, so after a change here remove ``wmm_gym/compiled/__pycache__`` (or touch those two
+files), or they keep the old code.
 """
 
 from __future__ import annotations
