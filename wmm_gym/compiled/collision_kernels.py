@@ -2,24 +2,30 @@
 
 Each function mirrors a piece of the numpy reference (:mod:`wmm_gym.geometry`), on scalars
 and by index into the tables (slices of arrays in the inner loops cost more than the sums):
-the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`), the motion bounds
-(:func:`wmm_gym.geometry.motion.steps` and :func:`~wmm_gym.geometry.motion.growth`), the
-bodies' clearances to the floor, the obstacles and each other
-(:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``, ``_obstacle_rows``, ``_self_rows`` and
-:func:`wmm_gym.geometry.bodies.pair_clearance`). A row meets the (body, obstacle) pairs in the
-reference's order with the same culling, so the margins are the same to rounding and the
-``raw`` bounds have the same signs.
+the arm chain (:func:`wmm_gym.geometry.chain.arm_chain`, in :mod:`.collision_chains`), the
+motion bounds (:func:`wmm_gym.geometry.motion.steps` and
+:func:`~wmm_gym.geometry.motion.growth`; both of short paths and of the refinement's pieces
+computed many at once, in blocks: :func:`chain_block`), the bodies' clearances to the floor,
+the obstacles and each other (:mod:`wmm_gym.geometry.collision`'s ``_floor_rows``,
+``_obstacle_rows``, ``_self_rows`` and :func:`wmm_gym.geometry.bodies.pair_clearance`; the
+plane geometry in :mod:`.collision_shapes`, the self checks in :mod:`.collision_self`). A row
+meets the (body, obstacle) pairs in the reference's order with the same culling, so the
+margins are the same to rounding and the ``raw`` bounds have the same signs: the boxes of a
+window of samples (:func:`_far_pairs`) only spare the pairs the reference's box test culls at
+each of its samples.
 
 The tables the kernels read are built by :mod:`wmm_gym.compiled.collision`:
 
 - ``rob``: ``(kind, origin_p, origin_R, axis, owner, start, end, radius, fp_v, fp_e, fp_h,
-  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign)``: per link its joint
-  kind (1 prismatic), fixed origin and axis, and where they are simple the origin's rotation
+  self_platform, self_pairs, floor, perm, sign, axis_index, axis_sign, pair_reach)``: per
+  link its joint kind (1 prismatic), fixed origin and axis, and where simple the origin's rotation
   as a signed permutation of columns (``origin_R[:, k] = sign[k] e_perm[k]``; perm -1
   otherwise) and the axis as ``axis_sign e_axis_index`` (index -1 otherwise); per capsule
   its owner link (0 the platform), segment ends in its link frame, radius;
   the footprint's vertices (k, 2) and edges (k, 9, as :class:`~wmm_gym.geometry.shapes.
-  ConvexPolygon`), its height range; the self-collision checks; the floor (W, H);
+  ConvexPolygon`), its height range; the self-collision checks; the floor (W, H); per self
+  pair the reach of its bounding spheres in contact (:func:`wmm_gym.compiled.collision.
+  _pair_reach`);
 - ``reach``: ``(groups, groups_rel, bodies, bodies_rel, coef, dynamic, owner)`` of
   :class:`~wmm_gym.geometry.motion.Reach`: the group matrix, its part without the heading, the
   coefficients' transposes and the relative ones, each as its non-zero entries (row, column,
@@ -36,10 +42,25 @@ import math
 import numpy as np
 from numba import njit
 
-EPS = 1e-12  # as wmm_gym.geometry.distances.EPS
-INF = np.inf
-#: slack of the bounding-sphere test of self pairs, so rounding never drops a pair in contact
-SPHERE_SLACK = 1e-9
+from wmm_gym.compiled.collision_chains import chains
+from wmm_gym.compiled.collision_self import SPHERE_SLACK, _self_first, _self_window
+from wmm_gym.compiled.collision_shapes import (
+    INF,
+    _capsule_dist,
+    _capsule_gap,
+    _outside_d2,
+    _pc,
+    _point_seg,
+    _sat,
+)
+
+__all__ = ["SPHERE_SLACK", "chain_block", "path_margins", "stepped_path"]
+
+#: samples of a block (:func:`chain_block`): this many at once, their rows still in cache
+BLOCK = 256
+#: samples whose pairs bounding boxes and spheres cull at once (:func:`_far_pairs`,
+#: :func:`.collision_self._self_window`)
+WINDOW = 8
 
 
 Inline = njit(cache=True, inline="always")
@@ -49,206 +70,30 @@ Inline = njit(cache=True, inline="always")
 Uncounted = njit(cache=True, _nrt=False)
 
 
+# -- the motion bounds -------------------------------------------------------------------------
 @Inline
-def _pc(d, h):
-    """prism_clearance of scalars (h = -inf: d); hypot(d, 0) is d, so only a gap in both
-    directions needs the hypot."""
-    if d > 0.0:
-        return math.hypot(d, h) if h > 0.0 else d
-    if h > 0.0:
-        return h
-    return max(d, h)
-
-
-# -- polygons: points (px, py)[:n] against the edges e0 .. e1 of a table ------------------------
-@Inline
-def _sat(px, py, n, E, e0, e1):
-    """Separating-axis gap of the points along the polygon's outward normals."""
-    gap = -INF
-    for e in range(e0, e1):
-        nx, ny = E[e, 4], E[e, 5]
-        lo = INF
-        for i in range(n):
-            v = px[i] * nx + py[i] * ny
-            if v < lo:
-                lo = v
-        v = lo - E[e, 7]
-        if v > gap:
-            gap = v
-    return gap
-
-
-@Inline
-def _outside_d2(px, py, n, E, e0, e1):
-    """Smallest squared distance of points outside a polygon to its edges."""
-    best = INF
-    for e in range(e0, e1):
-        dx, dy, nx, ny = E[e, 2], E[e, 3], E[e, 4], E[e, 5]
-        ln, c, s0 = E[e, 6], E[e, 7], E[e, 8]
-        for i in range(n):
-            line = px[i] * nx + py[i] * ny - c
-            s = px[i] * dx + py[i] * dy - s0
-            ex = min(s, 0.0) + max(s - ln, 0.0)
-            d2 = line * line + ex * ex
-            if d2 < best:
-                best = d2
-    return best
-
-
-@Inline
-def _seg_gap(V, v0, v1, ax, ay, bx, by):
-    """Separating-axis gap of a polygon's vertices and a segment along the segment's normal."""
-    ux, uy = bx - ax, by - ay
-    cmin, cmax = INF, -INF
-    for i in range(v0, v1):
-        cr = (V[i, 0] - ax) * uy - (V[i, 1] - ay) * ux
-        cmin = min(cmin, cr)
-        cmax = max(cmax, cr)
-    length = math.hypot(ux, uy)
-    if length < 1e-9:
-        return -INF  # a point: the polygon's axes decide alone
-    return max(cmin, -cmax) / max(length, EPS)
-
-
-@Inline
-def _verts_seg_d2(V, v0, v1, ax, ay, bx, by):
-    """Smallest squared distance of a polygon's vertices to a segment."""
-    ux, uy = bx - ax, by - ay
-    inv_uu = 1.0 / max(ux * ux + uy * uy, EPS)
-    best = INF
-    for i in range(v0, v1):
-        wx, wy = V[i, 0] - ax, V[i, 1] - ay
-        t = min(max((wx * ux + wy * uy) * inv_uu, 0.0), 1.0)
-        ex, ey = wx - t * ux, wy - t * uy
-        d2 = ex * ex + ey * ey
-        if d2 < best:
-            best = d2
-    return best
-
-
-@Inline
-def _point_seg(px, py, ax, ay, bx, by):
-    ux, uy = bx - ax, by - ay
-    wx, wy = px - ax, py - ay
-    t = min(max((wx * ux + wy * uy) / max(ux * ux + uy * uy, EPS), 0.0), 1.0)
-    return math.hypot(wx - t * ux, wy - t * uy)
-
-
-@Inline
-def _capsule_gap(px, py, V, E, v0, v1):
-    """A segment (its ends in px, py[:2]) against a polygon: the separating-axis gap."""
-    g = _sat(px, py, 2, E, v0, v1)
-    return max(g, _seg_gap(V, v0, v1, px[0], py[0], px[1], py[1]))
-
-
-@Inline
-def _capsule_dist(px, py, V, E, v0, v1):
-    d2 = _outside_d2(px, py, 2, E, v0, v1)
-    return math.sqrt(min(d2, _verts_seg_d2(V, v0, v1, px[0], py[0], px[1], py[1])))
-
-
-# -- the arm chain and the motion bounds -------------------------------------------------------
-@Inline
-def _origin_turn(Rs, j, rob):
-    """Rs[j + 1] = Rs[j] origin_R[j]."""
-    oR, perm, sign = rob[2], rob[14], rob[15]
-    if perm[j, 0] >= 0:  # a signed permutation (the MDH twists, URDF quarter turns)
-        for i in range(3):
-            for k in range(3):
-                Rs[j + 1, i, k] = sign[j, k] * Rs[j, i, perm[j, k]]
-        return
-    for i in range(3):
-        for k in range(3):
-            Rs[j + 1, i, k] = (Rs[j, i, 0] * oR[j, 0, k] + Rs[j, i, 1] * oR[j, 1, k]
-                               + Rs[j, i, 2] * oR[j, 2, k])
-
-
-@Inline
-def _joint_turn(Rs, j, rob, c, sn):
-    """Rs[j + 1] = Rs[j + 1] Rot(axis_j, q) of cosine c and sine sn."""
-    axis, ai = rob[3], rob[16][j]
-    if ai >= 0:  # about a coordinate axis: two columns turn
-        sn = rob[17][j] * sn
-        ka, kb = (ai + 1) % 3, (ai + 2) % 3
-        for i in range(3):
-            ra, rb = Rs[j + 1, i, ka], Rs[j + 1, i, kb]
-            Rs[j + 1, i, ka] = ra * c + rb * sn
-            Rs[j + 1, i, kb] = (-sn) * ra + c * rb
-        return
-    a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]  # a a^T + (I - a a^T) cos + [a]x sin
-    k00, k11, k22 = a0 * a0 + (1.0 - a0 * a0) * c, a1 * a1 + (1.0 - a1 * a1) * c, \
-        a2 * a2 + (1.0 - a2 * a2) * c
-    k01, k02, k12 = a0 * a1 - a0 * a1 * c, a0 * a2 - a0 * a2 * c, a1 * a2 - a1 * a2 * c
-    k10, k20, k21 = k01 + a2 * sn, k02 - a1 * sn, k12 + a0 * sn
-    k01, k02, k12 = k01 - a2 * sn, k02 + a1 * sn, k12 - a0 * sn
-    for i in range(3):
-        r0, r1, r2 = Rs[j + 1, i, 0], Rs[j + 1, i, 1], Rs[j + 1, i, 2]
-        Rs[j + 1, i, 0] = r0 * k00 + r1 * k10 + r2 * k20
-        Rs[j + 1, i, 1] = r0 * k01 + r1 * k11 + r2 * k21
-        Rs[j + 1, i, 2] = r0 * k02 + r1 * k12 + r2 * k22
-
-
-@Inline
-def _ends(Rs, ps, o, V, out, s, k):
-    """out[s, k] = ps[o] + Rs[o] V[k] (by index: a slice in a loop costs more than the sum)."""
-    v0, v1, v2 = V[k, 0], V[k, 1], V[k, 2]
-    for i in range(3):
-        out[s, k, i] = ps[o, i] + (Rs[o, i, 0] * v0 + Rs[o, i, 1] * v1 + Rs[o, i, 2] * v2)
-
-
-@Uncounted
-def chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps):
-    """For every sample s of a path qp (S, 3 + na) (cq, sq the cosines and sines of qp[:, 2:]):
-    the capsules' ends A[s], Bq[s] (nc, 3) and per link its frame's origin O[s] and axis Z[s]
-    (na, 3), in P; scratch Rs (na + 1, 3, 3), ps (na + 1, 3) the link frames (0: P)."""
-    kind, op, axis, owner, start, end = rob[0], rob[1], rob[3], rob[4], rob[5], rob[6]
-    ax_i, ax_s = rob[16], rob[17]
-    for i in range(3):
-        ps[0, i] = 0.0
-        for k in range(3):
-            Rs[0, i, k] = 1.0 if i == k else 0.0
-    for s in range(qp.shape[0]):
-        for j in range(kind.shape[0]):
-            for i in range(3):
-                ps[j + 1, i] = ps[j, i] + (Rs[j, i, 0] * op[j, 0] + Rs[j, i, 1] * op[j, 1]
-                                           + Rs[j, i, 2] * op[j, 2])
-            _origin_turn(Rs, j, rob)
-            ai = ax_i[j]
-            for i in range(3):
-                Z[s, j, i] = ax_s[j] * Rs[j + 1, i, ai] if ai >= 0 else (
-                    Rs[j + 1, i, 0] * axis[j, 0] + Rs[j + 1, i, 1] * axis[j, 1]
-                    + Rs[j + 1, i, 2] * axis[j, 2])
-            if kind[j] == 1:
-                for i in range(3):
-                    ps[j + 1, i] = ps[j + 1, i] + Z[s, j, i] * qp[s, 3 + j]
-            else:
-                _joint_turn(Rs, j, rob, cq[s, 1 + j], sq[s, 1 + j])
-            for i in range(3):
-                O[s, j, i] = ps[j + 1, i]
-        for k in range(owner.shape[0]):
-            _ends(Rs, ps, owner[k], start, A, s, k)
-            _ends(Rs, ps, owner[k], end, Bq, s, k)
-
-
-@Inline
-def _axis_distance(A, Bq, O, Z, s, i, k):
-    """Largest distance of capsule k's ends to axis i (0: the platform's vertical axis): the
-    root of the larger square (the root is monotone and correctly rounded, so this is the
-    larger of the two roots, in one)."""
+def _axis_distances(A, Bq, O, Z, S, i, k, r, d):
+    """r[d, :S] = the largest distance of capsule k's ends to axis i (0: the platform's
+    vertical axis) at each sample: the root of the larger square (the root is monotone and
+    correctly rounded, so this is the larger of the two roots, in one). Loops over the
+    samples on contiguous rows, the same operations on each."""
     if i == 0:
-        a2 = A[s, k, 0] * A[s, k, 0] + A[s, k, 1] * A[s, k, 1]
-        b2 = Bq[s, k, 0] * Bq[s, k, 0] + Bq[s, k, 1] * Bq[s, k, 1]
-        return math.sqrt(max(a2, b2))
-    o0, o1, o2 = O[s, i - 1, 0], O[s, i - 1, 1], O[s, i - 1, 2]
-    z0, z1, z2 = Z[s, i - 1, 0], Z[s, i - 1, 1], Z[s, i - 1, 2]
-    w0, w1, w2 = A[s, k, 0] - o0, A[s, k, 1] - o1, A[s, k, 2] - o2
-    along = w0 * z0 + w1 * z1 + w2 * z2
-    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-    a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
-    w0, w1, w2 = Bq[s, k, 0] - o0, Bq[s, k, 1] - o1, Bq[s, k, 2] - o2
-    along = w0 * z0 + w1 * z1 + w2 * z2
-    v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
-    return math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
+        for s in range(S):
+            a2 = A[k, 0, s] * A[k, 0, s] + A[k, 1, s] * A[k, 1, s]
+            b2 = Bq[k, 0, s] * Bq[k, 0, s] + Bq[k, 1, s] * Bq[k, 1, s]
+            r[d, s] = math.sqrt(max(a2, b2))
+        return
+    for s in range(S):
+        o0, o1, o2 = O[i - 1, 0, s], O[i - 1, 1, s], O[i - 1, 2, s]
+        z0, z1, z2 = Z[i - 1, 0, s], Z[i - 1, 1, s], Z[i - 1, 2, s]
+        w0, w1, w2 = A[k, 0, s] - o0, A[k, 1, s] - o1, A[k, 2, s] - o2
+        along = w0 * z0 + w1 * z1 + w2 * z2
+        v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+        a2 = max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)
+        w0, w1, w2 = Bq[k, 0, s] - o0, Bq[k, 1, s] - o1, Bq[k, 2, s] - o2
+        along = w0 * z0 + w1 * z1 + w2 * z2
+        v0, v1, v2 = w0 - along * z0, w1 - along * z1, w2 - along * z2
+        r[d, s] = math.sqrt(max(a2, max(v0 * v0 + v1 * v1 + v2 * v2, 0.0)))
 
 
 @Inline
@@ -319,8 +164,7 @@ def steps(qp, reach, A, Bq, O, Z, step, step_rel, r, dq, turn, turn_rel, after, 
     S, nq = qp.shape
     K = S - 1
     for d in range(dyn.shape[0]):
-        for s in range(S):
-            r[d, s] = _axis_distance(A, Bq, O, Z, s, dyn[d, 0], dyn[d, 1] - 1)
+        _axis_distances(A, Bq, O, Z, S, dyn[d, 0], dyn[d, 1] - 1, r, d)
     for c in range(nq):
         for k in range(K):
             dq[c, k] = qp[k + 1, c] - qp[k, c]
@@ -353,38 +197,6 @@ def _growth(step, S1, out):
 
 # -- clearances of one sample ------------------------------------------------------------------
 @Inline
-def _seg3d(A, Bq, s, i, j):
-    """Distance of capsules i and j's segments at sample s, as
-    :func:`wmm_gym.geometry.distances.segment_segment_3d`."""
-    d10, d11, d12 = Bq[s, i, 0] - A[s, i, 0], Bq[s, i, 1] - A[s, i, 1], Bq[s, i, 2] - A[s, i, 2]
-    d20, d21, d22 = Bq[s, j, 0] - A[s, j, 0], Bq[s, j, 1] - A[s, j, 1], Bq[s, j, 2] - A[s, j, 2]
-    r0, r1, r2 = A[s, i, 0] - A[s, j, 0], A[s, i, 1] - A[s, j, 1], A[s, i, 2] - A[s, j, 2]
-    a = d10 * d10 + d11 * d11 + d12 * d12
-    e = d20 * d20 + d21 * d21 + d22 * d22
-    f = d20 * r0 + d21 * r1 + d22 * r2
-    c = d10 * r0 + d11 * r1 + d12 * r2
-    b = d10 * d20 + d11 * d21 + d12 * d22
-    a_ok, e_ok = a > EPS, e > EPS
-    a_s = a if a_ok else 1.0
-    e_s = e if e_ok else 1.0
-    denom = a * e - b * b
-    t = 0.0 if denom <= 1e-12 * a_s * e_s else min(max((b * f - c * e) / denom, 0.0), 1.0)
-    u = (b * t + f) / e_s
-    u_c = min(max(u, 0.0), 1.0)
-    if u != u_c:
-        t = min(max((b * u_c - c) / a_s, 0.0), 1.0)
-    u = u_c
-    if not e_ok:
-        t = min(max(-c / a_s, 0.0), 1.0)
-        u = 0.0
-    if not a_ok:
-        u = min(max(f / e_s, 0.0), 1.0) if e_ok else 0.0
-        t = 0.0
-    v0, v1, v2 = r0 + d10 * t - d20 * u, r1 + d11 * t - d21 * u, r2 + d12 * t - d22 * u
-    return math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-
-
-@Uncounted
 def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     """The bodies at sample s: the footprint in W (wx, wy), every body's bounding box and
     height range ``box`` (nb, 6), the capsules' segments in W ``seg`` (nc, 4)."""
@@ -399,16 +211,16 @@ def _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg):
     box[0, 4], box[0, 5] = fp_h[0], fp_h[1]
     for j in range(radius.shape[0]):
         r = radius[j]
-        ax, ay = x + c * A[s, j, 0] - sn * A[s, j, 1], y + sn * A[s, j, 0] + c * A[s, j, 1]
-        bx, by = x + c * Bq[s, j, 0] - sn * Bq[s, j, 1], y + sn * Bq[s, j, 0] + c * Bq[s, j, 1]
+        ax, ay = x + c * A[j, 0, s] - sn * A[j, 1, s], y + sn * A[j, 0, s] + c * A[j, 1, s]
+        bx, by = x + c * Bq[j, 0, s] - sn * Bq[j, 1, s], y + sn * Bq[j, 0, s] + c * Bq[j, 1, s]
         seg[j, 0], seg[j, 1], seg[j, 2], seg[j, 3] = ax, ay, bx, by
         box[j + 1, 0], box[j + 1, 1] = min(ax, bx) - r, max(ax, bx) + r
         box[j + 1, 2], box[j + 1, 3] = min(ay, by) - r, max(ay, by) + r
-        box[j + 1, 4] = min(A[s, j, 2], Bq[s, j, 2]) - r
-        box[j + 1, 5] = max(A[s, j, 2], Bq[s, j, 2]) + r
+        box[j + 1, 4] = min(A[j, 2, s], Bq[j, 2, s]) - r
+        box[j + 1, 5] = max(A[j, 2, s], Bq[j, 2, s]) + r
 
 
-@Uncounted
+@Inline
 def _floor(rob, box, dl, s, raw):
     """Floor margin of the bodies grown by dl[:, s]; lowers raw[0]."""
     owner, W, H = rob[4], rob[13][0], rob[13][1]
@@ -442,22 +254,28 @@ def _platform_sd(H, o, V, E, v0, v1, fp_e, x, y, c, sn, wx, wy, nk, ox, oy):
     return g, g > 0.0
 
 
-@Uncounted
+@Inline
 def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw, ox, oy, px,
-               py):
+               py, far, near):
     """Obstacle margin (at most cap) of the bodies grown by dl[:, s] against obstacles
-    olo .. ohi; lowers raw[0]. The reference's order and culling: bodies, then obstacles."""
+    olo .. ohi; lowers raw[0]. The reference's order and culling: bodies, then obstacles; the
+    pairs its box test culls at every sample of the window (``far``, bodies with none
+    ``near``: :func:`_far_pairs`) skipped."""
     H, first, count, V, E = obs
     radius, nk, fp_e = rob[7], rob[8].shape[0], rob[9]
     x, y, c, sn = qp[s, 0], qp[s, 1], cq[s, 0], sq[s, 0]
     obst = cap
     for b in range(box.shape[0]):
+        if not near[b]:
+            continue
         d = dl[b, s]
         xlo, xhi, ylo, yhi = box[b, 0] - d, box[b, 1] + d, box[b, 2] - d, box[b, 3] + d
         zlo, zhi = box[b, 4] - d, box[b, 5] + d
         if b > 0:
             px[0], py[0], px[1], py[1] = seg[b - 1, 0], seg[b - 1, 1], seg[b - 1, 2], seg[b - 1, 3]
         for o in range(olo, ohi):
+            if far[b, o - olo]:
+                continue
             tall = H[o, 10] != 0.0
             dz = -INF if tall else max(H[o, 8] - zhi, zlo - H[o, 9])
             gap = max(max(H[o, 4] - xhi, xlo - H[o, 5]), max(H[o, 6] - yhi, ylo - H[o, 7]))
@@ -491,64 +309,31 @@ def _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, raw
     return obst
 
 
-@Uncounted
-def _self(rob, A, Bq, s, dr, cap, raw, px, py, mid, half, lead):
-    """Self margin (at most cap) of the capsules at sample s grown by dr[:, s]; lowers raw[0].
-    The pair ``lead[0]`` (the closest at the previous sample) comes first, so that bounding
-    spheres skip most others; ``lead[0]`` becomes the closest pair here."""
-    radius, fp_v, fp_e, fp_h, splat, spairs = rob[7], rob[8], rob[9], rob[10], rob[11], rob[12]
-    k = fp_v.shape[0]
-    slf = cap
-    for idx in range(splat.shape[0]):
-        j = splat[idx]
-        r, d = radius[j], dr[j, s]
-        px[0], py[0], px[1], py[1] = A[s, j, 0], A[s, j, 1], Bq[s, j, 0], Bq[s, j, 1]
-        zlo, zhi = min(A[s, j, 2], Bq[s, j, 2]) - r, max(A[s, j, 2], Bq[s, j, 2]) + r
-        dz = max(fp_h[0] - (zhi + d), (zlo - d) - fp_h[1])
-        cur = slf
-        g = _capsule_gap(px, py, fp_v, fp_e, 0, k)
-        sd = g - r
-        m = _pc(sd - d, dz)
-        if g > 0.0:
-            if m < cur:
-                sd = _capsule_dist(px, py, fp_v, fp_e, 0, k) - r
-                m = _pc(sd - d, dz)
-            else:
-                sd = INF
-        slf = min(slf, m)
-        raw[0] = min(raw[0], _pc(sd, dz + d))
-    n = spairs.shape[0]
-    if n == 0:
-        return slf
-    for j in range(radius.shape[0]):
-        h2 = 0.0
-        for c in range(3):
-            mid[j, c] = 0.5 * (A[s, j, c] + Bq[s, j, c])
-            h2 += (Bq[s, j, c] - A[s, j, c]) ** 2
-        half[j] = 0.5 * math.sqrt(h2)
-    first = lead[0] if lead[0] < n else 0
-    for t in range(n):
-        idx = first if t == 0 else (t - 1 if t <= first else t)
-        i, j = spairs[idx, 0], spairs[idx, 1]
-        rr = radius[i] + radius[j]
-        # bounding spheres: a pair surely apart by more than the running minimum and not in
-        # contact leaves both the margin and raw's sign as they are (compared squared)
-        reach = half[i] + half[j] + rr + SPHERE_SLACK + max(slf + dr[i, s] + dr[j, s], 0.0)
-        c2 = 0.0
-        for c in range(3):
-            c2 += (mid[i, c] - mid[j, c]) ** 2
-        if c2 >= reach * reach:
-            continue
-        dd = _seg3d(A, Bq, s, i, j) - rr
-        raw[0] = min(raw[0], dd)
-        dd = dd - dr[i, s] - dr[j, s]
-        if dd < slf:
-            slf = dd
-            lead[0] = idx
-    return slf
-
-
 # -- paths -------------------------------------------------------------------------------------
+@Inline
+def _far_pairs(obs, olo, ohi, cap, box, dl, s0, s1, ub, far, near):
+    """far[b, o - olo]: the reference's box test culls body b and obstacle o (olo .. ohi) at
+    every sample s0 .. s1, whose boxes are ``box[s - s0]``: the box gap (or the heights' gap)
+    of the union ``ub`` of the grown boxes is at least cap, so each sample's is, and the
+    running minimum never exceeds cap; ``near[b]``: some obstacle is not far."""
+    H = obs[0]
+    for b in range(ub.shape[0]):
+        for k in range(3):  # the grown bounds as _obstacles grows them, then their union
+            lo, hi = INF, -INF
+            for s in range(s0, s1):
+                d = dl[b, s]
+                lo = min(lo, box[s - s0, b, 2 * k] - d)
+                hi = max(hi, box[s - s0, b, 2 * k + 1] + d)
+            ub[b, 2 * k], ub[b, 2 * k + 1] = lo, hi
+        near[b] = False
+        for o in range(olo, ohi):
+            gap = max(max(H[o, 4] - ub[b, 1], ub[b, 0] - H[o, 5]),
+                      max(H[o, 6] - ub[b, 3], ub[b, 2] - H[o, 7]))
+            dz = max(H[o, 8] - ub[b, 5], ub[b, 4] - H[o, 9])
+            far[b, o - olo] = gap >= cap or (H[o, 10] == 0.0 and dz >= cap)
+            near[b] = near[b] or not far[b, o - olo]
+
+
 @Inline
 def _finite(qp):
     for s in range(qp.shape[0]):
@@ -560,45 +345,93 @@ def _finite(qp):
 
 @njit(cache=True)
 def scratch(S, nq, rob, reach, obs):
-    """The working arrays of :func:`one_path` for paths of up to S samples of 3 + na
+    """The working arrays of :func:`stepped_path` for paths of up to S samples of 3 + na
     coordinates (its ``w``)."""
     na, nc = nq - 3, rob[7].shape[0]
     nb = nc + 1
     S1 = max(S - 1, 1)
-    A, Bq = np.empty((S, nc, 3)), np.empty((S, nc, 3))
-    O, Z = np.empty((S, na, 3)), np.empty((S, na, 3))
-    Rs, ps = np.empty((na + 1, 3, 3)), np.empty((na + 1, 3))
+    A, Bq = np.empty((nc, 3, S)), np.empty((nc, 3, S))
+    O, Z = np.empty((na, 3, S)), np.empty((na, 3, S))
+    Rs, ps = np.empty((na + 1, 3, 3, S)), np.empty((na + 1, 3, S))
+    col_c, col_s = np.empty(S), np.empty(S)
     st, st_rel = np.zeros((nb, S1)), np.zeros((max(nc, 1), S1))
     dl, dr = np.zeros((nb, S)), np.zeros((max(nc, 1), S))
     r, dq = np.empty((reach[9].shape[0], S)), np.empty((nq, S1))
     turn, turn_rel = np.empty((na + 1, S1)), np.empty((max(na, 1), S1))
     after, c_dyn = np.empty(S1), np.empty(S1)
     nv = max(rob[8].shape[0], obs[2].max() if obs[2].size else 1, 2)
-    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty(nv), np.empty(nv),
-                              np.empty(2), np.empty(2))
-    box, seg = np.empty((nb, 6)), np.empty((max(nc, 1), 4))
-    mid, half = np.empty((max(nc, 1), 3)), np.empty(max(nc, 1))
+    ox, oy, wx, wy, px, py = (np.empty(nv), np.empty(nv), np.empty((WINDOW, nv)),
+                              np.empty((WINDOW, nv)), np.empty(2), np.empty(2))
+    box, seg = np.empty((WINDOW, nb, 6)), np.empty((WINDOW, max(nc, 1), 4))
+    ub, far = np.empty((nb, 6)), np.empty((nb, max(obs[0].shape[0], 1)), dtype=np.bool_)
+    near = np.empty(nb, dtype=np.bool_)
+    mid = np.empty((max(nc, 1), 8))
+    cand = np.empty(max(rob[12].shape[0], 1), dtype=np.int64)
     mo, mf, ms, rw = np.empty(S), np.empty(S), np.empty(S), np.empty(1)
     lead = np.zeros(1, dtype=np.int64)
     return (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px,
-            py, box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn)
+            py, box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far,
+            near)
+
+
+@njit(cache=True)
+def block(n, nq, rob, reach):
+    """The chains and motion bounds of n samples of 3 + na coordinates as :func:`chain_block`
+    takes them: (A, Bq, O, Z, Rs, ps, col_c, col_s) of :func:`.collision_chains.chains`, then
+    (step, step_rel, r, dq, turn, turn_rel, after, c_dyn) of :func:`steps`."""
+    na, nc = nq - 3, rob[7].shape[0]
+    n1 = max(n - 1, 1)
+    return (np.empty((nc, 3, n)), np.empty((nc, 3, n)), np.empty((na, 3, n)),
+            np.empty((na, 3, n)), np.empty((na + 1, 3, 3, n)), np.empty((na + 1, 3, n)),
+            np.empty(n), np.empty(n), np.zeros((nc + 1, n1)), np.zeros((max(nc, 1), n1)),
+            np.empty((reach[9].shape[0], n)), np.empty((nq, n1)), np.empty((na + 1, n1)),
+            np.empty((max(na, 1), n1)), np.empty(n1), np.empty(n1))
 
 
 @Uncounted
-def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
+def chain_block(qf, cf, sf, rob, reach, blk):
+    """The chain and the motion bounds of the samples qf (n, 3 + na) (cf, sf the cosines and
+    sines of qf[:, 2:]), paths one after the other, as one path: each sample's chain and each
+    step's bounds are its own (the same bits as path by path), so a path's are the block's
+    columns (:func:`take`); the steps between two paths are not used."""
+    chains(qf, cf, sf, rob, blk[0], blk[1], blk[2], blk[3], blk[4], blk[5], blk[6], blk[7])
+    if qf.shape[0] > 1:
+        steps(qf, reach, blk[0], blk[1], blk[2], blk[3], blk[8], blk[9], blk[10], blk[11],
+              blk[12], blk[13], blk[14], blk[15])
+
+
+@Inline
+def take(blk, s0, m, w):
+    """The capsules' ends and the motion bounds of the path of a block's samples s0 .. s0 + m
+    into its scratch ``w`` (what :func:`stepped_path` reads)."""
+    A, Bq, st, st_rel = w[0], w[1], w[6], w[7]
+    for k in range(A.shape[0]):
+        for c in range(3):
+            for s in range(m):
+                A[k, c, s] = blk[0][k, c, s0 + s]
+                Bq[k, c, s] = blk[1][k, c, s0 + s]
+    for b in range(st.shape[0]):
+        for s in range(m - 1):
+            st[b, s] = blk[8][b, s0 + s]
+    for b in range(st_rel.shape[0]):
+        for s in range(m - 1):
+            st_rel[b, s] = blk[9][b, s0 + s]
+
+
+@Uncounted
+def stepped_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw, step):
     """Margins of one finite path qp (S, 3 + na) (cq, sq (S, 1 + na) the cosines and sines of
-    qp[:, 2:]) against obstacles olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the
-    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
-    (>= S), ``step`` (>= S - 1) the largest motion bound of each step (when per step); ``w``
-    its :func:`scratch` (of at least S samples). Returns the largest motion bound."""
+    qp[:, 2:]) whose capsules' ends and motion bounds are in its :func:`scratch` ``w`` (of at
+    least S samples) already (:func:`chain_block`, :func:`take`), against obstacles
+    olo .. ohi, in place: ``kinds`` (3, >= S - 1 or S) the obstacle, floor and self margins
+    per step (``inflate`` and S > 1) or per sample, ``raw`` (>= S), ``step`` (>= S - 1) the
+    largest motion bound of each step (when per step). Returns the largest motion bound."""
     (A, Bq, O, Z, Rs, ps, st, st_rel, dl, dr, r, dq, turn, turn_rel, ox, oy, wx, wy, px, py,
-     box, seg, mid, half, mo, mf, ms, rw, lead, after, c_dyn) = w
+     box, seg, mid, mo, mf, ms, rw, lead, after, c_dyn, col_c, col_s, cand, ub, far, near) = w
     S = qp.shape[0]
-    nb = box.shape[0]
-    chains(qp, cq, sq, rob, A, Bq, O, Z, Rs, ps)
+    nb = box.shape[1]
     top = 0.0
     if S > 1:
-        steps(qp, reach, A, Bq, O, Z, st, st_rel, r, dq, turn, turn_rel, after, c_dyn)
         top = st[0, 0]
         for b in range(nb):
             for k in range(S - 1):
@@ -607,14 +440,25 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
             _growth(st, S - 1, dl)
             if nb > 1:
                 _growth(st_rel, S - 1, dr)
-    for s in range(S):
-        rw[0] = INF
-        _place(qp, cq, sq, s, A, Bq, rob, wx, wy, box, seg)
-        mf[s] = _floor(rob, box, dl, s, rw)
-        mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx, wy, box, seg, dl, rw,
-                           ox, oy, px, py)
-        ms[s] = _self(rob, A, Bq, s, dr, cap, rw, px, py, mid, half, lead)
-        raw[s] = rw[0]
+    npairs = rob[12].shape[0]
+    if lead[0] >= npairs:
+        lead[0] = 0
+    for s0 in range(0, S, WINDOW):
+        s1 = min(s0 + WINDOW, S)
+        for s in range(s0, s1):
+            i = s - s0
+            _place(qp, cq, sq, s, A, Bq, rob, wx[i], wy[i], box[i], seg[i])
+        _far_pairs(obs, olo, ohi, cap, box, dl, s0, s1, ub, far, near)
+        for s in range(s0, s1):
+            i = s - s0
+            rw[0] = INF
+            mf[s] = _floor(rob, box[i], dl, s, rw)
+            mo[s] = _obstacles(qp, cq, sq, s, rob, obs, olo, ohi, cap, wx[i], wy[i], box[i],
+                               seg[i], dl, rw, ox, oy, px, py, far, near)
+            ms[s] = _self_first(rob, A, Bq, s, dr, cap, rw, px, py, lead[0])
+            raw[s] = rw[0]
+        if npairs > 1:
+            _self_window(rob, A, Bq, s0, s1, dr, ms, raw, mid, cand, lead)
     if covered_steps(inflate, S):
         for k in range(S - 1):
             kinds[0, k] = min(mo[k + 1], mo[k])
@@ -631,19 +475,36 @@ def one_path(qp, cq, sq, inflate, cap, olo, ohi, rob, reach, obs, w, kinds, raw,
 
 
 @njit(cache=True, nogil=True)
-def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw,
-                 step, max_step):
-    """Margins of paths q (B, S, 3 + na) (cos_q, sin_q (B, S, 1 + na) of q[..., 2:]), each
-    path p against obstacles glo[gid[p]] .. ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the
-    obstacle, floor and self margins per step (``inflate`` and S > 1) or per sample, ``raw``
-    (B, S), ``step`` (B, S - 1) the largest motion bound of each step, ``max_step`` (B,), all
-    written in place; a path with a non-finite number gets NaN."""
+def path_margins(q, inflate, cap, gid, glo, ghi, rob, reach, obs, kinds, raw, step, max_step):
+    """Margins of paths q (B, S, 3 + na), each path p against obstacles glo[gid[p]] ..
+    ghi[gid[p]]: ``kinds`` (3, B, S - 1 or S) the obstacle, floor and self margins per step
+    (``inflate`` and S > 1) or per sample, ``raw`` (B, S), ``step`` (B, S - 1) the largest
+    motion bound of each step, ``max_step`` (B,), all written in place; a path with a
+    non-finite number gets NaN. The cosines and sines of q[..., 2:] from the C library, a
+    block of paths at a time (numpy's, of the same inputs, on common builds)."""
     B, S, nq = q.shape
     w = scratch(S, nq, rob, reach, obs)
     ko = np.empty((3, kinds.shape[2]))
     stp = np.empty(max(S - 1, 0))
+    per = max(BLOCK // max(S, 1), 1) if S < BLOCK // 16 else 0  # short paths: in blocks
+    if per:
+        blk = block(per * S, nq, rob, reach)
+    else:  # a long path is its own block, in its scratch
+        blk = (w[0], w[1], w[2], w[3], w[4], w[5], w[30], w[31], w[6], w[7], w[10], w[11],
+               w[12], w[13], w[28], w[29])
+    qf = q.reshape(B * S, nq)
+    cf, sf = np.empty((max(per, 1) * S, nq - 2)), np.empty((max(per, 1) * S, nq - 2))
+    p0 = 0  # the block's first path
     for p in range(B):
         qp = q[p]
+        if not per or p % per == 0:
+            p0, p1 = p, min(p + max(per, 1), B)
+            n = (p1 - p0) * S
+            for i in range(n):
+                for c in range(nq - 2):
+                    a = qf[p0 * S + i, 2 + c]
+                    cf[i, c], sf[i, c] = math.cos(a), math.sin(a)
+            chain_block(qf[p0 * S : p1 * S], cf[:n], sf[:n], rob, reach, blk)
         if not _finite(qp):
             kinds[:, p] = np.nan
             raw[p] = np.nan
@@ -651,8 +512,11 @@ def path_margins(q, cos_q, sin_q, inflate, cap, gid, glo, ghi, rob, reach, obs, 
             max_step[p] = np.nan
             continue
         g = gid[p]
-        max_step[p] = one_path(qp, cos_q[p], sin_q[p], inflate, cap, glo[g], ghi[g], rob, reach,
-                               obs, w, ko, raw[p], stp)
+        a0 = (p - p0) * S
+        if per:
+            take(blk, a0, S, w)
+        max_step[p] = stepped_path(qp, cf[a0 : a0 + S], sf[a0 : a0 + S], inflate, cap, glo[g],
+                                   ghi[g], rob, reach, obs, w, ko, raw[p], stp)
         for c in range(3):
             for k in range(ko.shape[1]):
                 kinds[c, p, k] = ko[c, k]
