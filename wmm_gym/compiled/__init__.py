@@ -8,3 +8,7 @@ and cost; the tests compare the two on every shipped problem. Kernels are compil
 Those called from Python are compiled ``nogil=True``: an evaluator with ``threads`` > 1
 (:mod:`wmm_gym.rpa.threads`) runs chunks of a batch's rows on threads of the process.
 """
+
+from wmm_gym.compiled.cache_stamp import ensure_fresh
+
+ensure_fresh()  # before any kernel module loads from numba's cache (see cache_stamp)
