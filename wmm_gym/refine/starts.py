@@ -106,8 +106,7 @@ def _route_starts(evaluator, routes, nominal=None) -> list[Start]:
 def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
     """For an end-effector goal: the search's best goal configuration with an elbow flipped
     (kind 2 of the module), each on the roadmap's route to the platform pose it needs."""
-    from wmm_gym.refine.routes import branches, route_start
-    from wmm_gym.rpa import roadmap
+    from wmm_gym.refine.routes import branches
     from wmm_gym.rpa.constraints import stands_still
     from wmm_gym.rpa.goal import nominal_at
 
@@ -121,13 +120,25 @@ def branch_starts(evaluator, x: np.ndarray) -> list[Start]:
         nominal = nominal_at(evaluator.problem, qa_b, ee)
         if evaluator.problem.stability and not stands_still(evaluator.robot, nominal.q):
             continue  # no travel time ends at rest there
-        try:
-            ms = roadmap.milestones(evaluator.problem, nominal.xy)
-            ev, xb = route_start(evaluator, ms, nominal)
-        except ValueError:  # no route to that pose, or no collision-free candidate on it
-            continue
-        out.append(Start(f"goal arm branch: {label}", xb, ev, "branch", ms))
+        route = _route_to(evaluator, nominal)
+        if route is not None:
+            out.append(Start(f"goal arm branch: {label}", route[1], route[0], "branch", route[2]))
     return out
+
+
+def _route_to(evaluator, nominal):
+    """(evaluator, x, milestones): the corridor's construction on the roadmap's route to the
+    platform pose of ``nominal`` (a :class:`~wmm_gym.rpa.goal.NominalGoal`), in that route's
+    parametrisation; None when there is no route or no collision-free candidate on it."""
+    from wmm_gym.refine.routes import route_start
+    from wmm_gym.rpa import roadmap
+
+    try:
+        ms = roadmap.milestones(evaluator.problem, nominal.xy)
+        ev, x = route_start(evaluator, ms, nominal)
+    except ValueError:
+        return None
+    return ev, x, ms
 
 
 def _goal_accept(evaluator):
@@ -188,20 +199,18 @@ def corridor_start(evaluator, goal=None) -> Start:
 
 
 def _goal_start(evaluator, nominal) -> Start | None:
-    """The corridor's construction on the roadmap's route to the platform pose of ``nominal``
-    (a :class:`~wmm_gym.rpa.goal.NominalGoal`), in that route's parametrisation; None when
-    there is no route, no collision-free candidate on it, or no rest-to-rest timing of its
-    path (a re-timing on :data:`TIMING_CHECK` points: such a start would cost a slot and
-    deliver nothing)."""
+    """The start of :func:`_route_to` to ``nominal``; None when there is none or its path admits
+    no rest-to-rest timing (a re-timing on :data:`TIMING_CHECK` points: such a start would cost
+    a slot and deliver nothing)."""
     from wmm_gym.refine.retime import GeometricPath, RetimingError, retime
-    from wmm_gym.refine.routes import route_start
-    from wmm_gym.rpa import roadmap
 
+    route = _route_to(evaluator, nominal)
+    if route is None:
+        return None
+    ev, x, ms = route
     try:
-        ms = roadmap.milestones(evaluator.problem, nominal.xy)
-        ev, x = route_start(evaluator, ms, nominal)
         retime(evaluator.problem, GeometricPath(ev.parametrisation, x), grid=TIMING_CHECK)
-    except (ValueError, RetimingError):
+    except RetimingError:
         return None
     steps = evaluator.robot.joint_steps
     arm = ", ".join(f"{np.rad2deg(v):.0f} deg" if st.revolute else f"{v:.3f} m"
